@@ -1,0 +1,158 @@
+"""Mass flow through a pneumatic orifice: the ISO 6358 law and the paper's secant laws.
+
+The law is written once, in CasADi operations. Called with CasADi symbols it returns
+an expression (the plant builds on it); called with floats or numpy arrays it
+evaluates the same expression numerically and returns numpy values.
+
+Conventions: flow runs from port ``a`` (pressure ``p_up``) to port ``b``
+(pressure ``p_down``) and is positive when ``p_up > p_down``; when the pressures are
+the other way round the flow reverses and the upstream conditions are those of port
+``b`` (ERRATA E1-E2: pressure *ratios* downstream/upstream, upstream temperature).
+
+With ``s = (p_a - p_b) / (p_hi (1 - b))`` (the normalised pressure drop, ``p_hi`` the
+higher pressure) and ``u = 1 - |s|`` the ISO 6358 factor is
+``Psi = ((2 - |s|) |s|)^m = (1 - u^2)^m`` for ``|s| < 1`` and ``1`` (choked) beyond.
+The exact law has an infinite slope at ``s = 0``; the smooth regularisation replaces
+``|s|^m`` by ``s (s^2 + e^2)^((m-1)/2)`` (odd in ``s``, smooth, unchanged far from
+``s = 0``), with ``e = (1 - b_lam)/(1 - b)``, renormalised so that the choked value
+stays exactly ``1`` (the join with the choked branch stays continuous).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "iso6358_mass_flow",
+    "iso6358_psi",
+    "regularisation_error_bound",
+    "secant_charge_flow",
+    "secant_discharge_flow",
+]
+
+_CASADI_TYPES = (ca.SX, ca.MX)
+
+
+def _is_symbolic(*args) -> bool:
+    return any(isinstance(a, _CASADI_TYPES) for a in args)
+
+
+def iso6358_psi(s, b, m=0.5, b_lam=None):
+    """ISO 6358 flow factor as a function of the signed normalised pressure drop ``s``.
+
+    ``s`` is ``(p_a - p_b) / (p_hi (1 - b))``; the factor is odd in ``s`` and equals
+    ``+-1`` for ``|s| >= 1`` (choked). CasADi types in, CasADi types out.
+    """
+    sc = ca.fmin(ca.fmax(s, -1.0), 1.0)
+    a = ca.fabs(sc)
+    if b_lam is None:
+        core = ca.sign(sc) * a**m
+    else:
+        e = (1.0 - b_lam) / (1.0 - b)
+        core = sc * (sc**2 + e**2) ** ((m - 1.0) / 2.0) / (1.0 + e**2) ** ((m - 1.0) / 2.0)
+    return (2.0 - a) ** m * core
+
+
+def _mass_flow_expr(p_up, p_down, C, b, T_up, T_down, m, rho_ANR, T_ANR, b_lam):
+    dp = p_up - p_down
+    p_hi = ca.fmax(p_up, p_down)
+    s = dp / (p_hi * (1.0 - b))
+    T_hi = ca.if_else(dp >= 0, T_up, T_down)
+    return C * rho_ANR * p_hi * ca.sqrt(T_ANR / T_hi) * iso6358_psi(s, b, m, b_lam)
+
+
+def iso6358_mass_flow(
+    p_up,
+    p_down,
+    C,
+    b,
+    T_up=293.15,
+    *,
+    T_down=None,
+    m=0.5,
+    rho_ANR=1.2,
+    T_ANR=293.15,
+    b_lam=None,
+):
+    """Mass flow rate through an ISO 6358 orifice [kg/s].
+
+    Parameters
+    ----------
+    p_up, p_down : float, array or CasADi symbol
+        Absolute pressures at the nominal inlet and outlet [Pa]. The flow is
+        positive from ``p_up`` to ``p_down`` and negative when ``p_down > p_up``.
+    C : float, array or CasADi symbol
+        Sonic conductance [m^3/(s Pa)].
+    b : float or CasADi symbol
+        Critical pressure ratio [-], ``0 < b < 1``.
+    T_up : float
+        Temperature at the nominal inlet [K].
+    T_down : float, optional
+        Temperature at the nominal outlet [K], used when the flow reverses; defaults
+        to ``T_up``.
+    m : float
+        Subsonic index [-] (0.5: the elliptic law of the paper).
+    rho_ANR, T_ANR : float
+        Density [kg/m^3] and temperature [K] of the reference atmosphere.
+    b_lam : float, optional
+        ``None`` gives the exact law; a ratio ``b < b_lam < 1`` gives the smooth
+        regularisation near zero pressure drop (see :func:`regularisation_error_bound`).
+
+    Returns
+    -------
+    float, ndarray or CasADi expression
+        The mass flow [kg/s], of the type of the inputs.
+
+    Examples
+    --------
+    Choked flow from 8 bar to 1 bar through 9e-8 m^3/(s Pa):
+
+    >>> round(float(iso6358_mass_flow(8e5, 1e5, 9e-8, 0.2)), 6)
+    0.0864
+    """
+    if T_down is None:
+        T_down = T_up
+    args = (p_up, p_down, C, b, T_up, T_down, m, rho_ANR, T_ANR)
+    if _is_symbolic(*args) or _is_symbolic(b_lam):
+        return _mass_flow_expr(*args, b_lam)
+    arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in args])
+    shape = arrays[0].shape
+    flat = [ca.DM(a.reshape(-1)) for a in arrays]
+    out = _mass_flow_expr(*flat, b_lam)
+    res = np.asarray(ca.DM(out)).reshape(shape)
+    return float(res) if res.ndim == 0 else res
+
+
+def regularisation_error_bound(r, b, m=0.5, b_lam=0.999):
+    """Largest relative error of the regularised law against the exact one at ratio ``r``.
+
+    For a pressure ratio ``r = p_down/p_up`` in ``(b, 1)`` the regularised factor
+    differs from the exact one by the factor
+    ``((1 + e^2/s^2)/(1 + e^2))^((m - 1)/2)`` with ``s = (1 - r)/(1 - b)`` and
+    ``e = (1 - b_lam)/(1 - b)``; this returns ``|factor - 1|`` (0 in the choked range).
+    The bound falls like ``(1 - m)/2 (e/s)^2`` away from ``r = 1``.
+    """
+    r = np.asarray(r, dtype=float)
+    s = np.clip((1.0 - r) / (1.0 - b), 1e-300, 1.0)
+    e = (1.0 - b_lam) / (1.0 - b)
+    factor = ((1.0 + e**2 / s**2) / (1.0 + e**2)) ** ((m - 1.0) / 2.0)
+    return np.abs(factor - 1.0)
+
+
+def secant_charge_flow(P_s, P, C, b_a, rho_ANR=1.2):
+    """The paper's secant law of the charging orifice, Eq. (10) [kg/s].
+
+    The straight line through ``(P, G) = (P_s, 0)`` and ``(b_a P_s, rho_ANR C P_s)``:
+    ``G = rho_ANR C (P_s - P) / (1 - b_a)``. No temperature factor (``T = T_ANR``).
+    """
+    return rho_ANR * C * (P_s - P) / (1.0 - b_a)
+
+
+def secant_discharge_flow(P, P_d, C, b, b_s, rho_ANR=1.2):
+    """The paper's secant law of the discharging orifice, Eq. (14) [kg/s].
+
+    The straight line through ``(P, G) = (P_d, 0)`` and ``(P_d/b_s, rho_ANR C P_d/b)``:
+    ``G = rho_ANR b_s C (P - P_d) / (b (1 - b_s))``.
+    """
+    return rho_ANR * b_s * C * (P - P_d) / (b * (1.0 - b_s))

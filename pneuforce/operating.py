@@ -1,0 +1,264 @@
+"""Operating points: the paper's linearization point and trimmed equilibria.
+
+Every :class:`OperatingPoint` carries the drift ``f(x0, z0, u0)``; the paper's point of
+Section IV (``P10 = b_a P_s``, ``P20 = P_d/b_s``, ``C = C_0``, rod still at mid-stroke)
+is *not* an equilibrium of the nonlinear plant (ERRATA: with the rod blocked and
+``C_0 != 0`` air keeps flowing), and says so. Trimmed equilibria are found with a
+CasADi rootfinder on the plant's own expressions, in scaled variables.
+
+A leak-free, critically lapped valve can hold the blocked rod only at ``C = 0``, where
+both chambers are sealed: any pressure pair with the requested force is then an
+equilibrium. The trim fixes the free pressure level by ``P1 + P2 = P_sum`` (default
+``P_s + P_d``, which puts both chambers at ``(P_s + P_d)/2`` at zero force with equal
+areas). With leakage (``C_leak > 0``) the equilibrium is unique and ``P_sum`` is not used.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .errors import OperatingPointError
+from .params import Bench
+from .plant import Plant, plant_for
+
+__all__ = ["OperatingPoint", "paper_point", "trim", "consistent_z", "linear_model_bench"]
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """A point ``(x0, z0, u0)`` of one plant structure with one bench.
+
+    Attributes
+    ----------
+    plant : Plant
+    bench : Bench
+        The bench the point was computed with (for the paper's point: ``n = 1`` and
+        friction off, as Section IV assumes).
+    x, z, u : ndarray
+        States, algebraic variables and inputs [SI], in the plant's order.
+    drift : ndarray
+        ``dx/dt`` at the point [SI]; zero at an equilibrium.
+    kind : str
+        ``"paper"`` or ``"trim"``.
+    """
+
+    plant: Plant
+    bench: Bench
+    x: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    drift: np.ndarray
+    kind: str
+    description: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def is_equilibrium(self) -> bool:
+        """True when the scaled drift is below 1e-8 (numerical zero of the trim)."""
+        return bool(np.max(np.abs(self.drift / self.plant.x_scale)) < 1e-8)
+
+    @property
+    def state(self) -> dict[str, float]:
+        return dict(zip(self.plant.state_names, self.x.tolist(), strict=True))
+
+    @property
+    def outputs(self) -> dict[str, float]:
+        return self.plant.outputs_dict(self.x, self.z, self.u, self.plant.param_vector(self.bench))
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary (SI)."""
+        return {
+            "kind": self.kind,
+            "description": self.description,
+            "is_equilibrium": self.is_equilibrium,
+            "states": self.state,
+            "algebraic": dict(zip(self.plant.alg_names, self.z.tolist(), strict=True)),
+            "inputs": dict(zip(self.plant.input_names, self.u.tolist(), strict=True)),
+            "drift": dict(zip(self.plant.state_names, self.drift.tolist(), strict=True)),
+            "outputs": self.outputs,
+        }
+
+
+@functools.lru_cache(maxsize=32)
+def _z_solver(plant: Plant):
+    zs = ca.SX.sym("zs", plant.nz)
+    res = ca.substitute(plant.alg, plant.z, zs * ca.DM(plant.z_scale))
+    g = ca.Function("g", [zs, ca.vertcat(plant.x, plant.u, plant.p)], [res])
+    return ca.rootfinder("zsolve", "newton", g, {"abstol": 1e-12, "max_iter": 20, "error_on_fail": True})
+
+
+def consistent_z(plant: Plant, x, u, p, z_guess=None) -> np.ndarray:
+    """Algebraic variables consistent with ``(x, u, p)`` (solves the plant's ``alg = 0``)."""
+    if plant.nz == 0:
+        return np.zeros(0)
+    z0 = np.zeros(plant.nz) if z_guess is None else np.asarray(z_guess, float) / plant.z_scale
+    zs = plant_z = _z_solver(plant)(z0, np.concatenate([np.ravel(x), np.ravel(u), np.ravel(p)]))
+    del plant_z
+    return np.asarray(zs).ravel() * plant.z_scale
+
+
+def linear_model_bench(bench: Bench) -> Bench:
+    """The bench as Section IV linearizes it: ``n = 1`` and friction off."""
+    return bench.replace(n=1.0, F_C=0.0, F_brk=0.0, f_v=0.0)
+
+
+def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
+                plant: Plant | None = None) -> OperatingPoint:
+    """The linearization point of Section IV.
+
+    ``P10 = b_a P_s``, ``P20 = P_d/b_s``, ``C = C_0``, rod still at ``x = 0``, valve
+    and sensor at rest, with ``n = 1`` and friction off (:func:`linear_model_bench`).
+    In the closed loop the PI holds ``V_ref = C_0/k_v`` with zero error. The point is
+    not an equilibrium: its drift is the flow the open valve keeps passing.
+    """
+    lb = linear_model_bench(bench)
+    plant = plant or plant_for(lb, loop=loop, orifice_law=orifice_law)
+    p = plant.param_vector(lb)
+    V0 = lb.C_0 / lb.k_v
+    vals = {"C": lb.C_0, "C_dot": 0.0, "P1": lb.P_10, "P2": lb.P_20, "F_m_dot": 0.0}
+    F0 = lb.A_1 * lb.P_10 - lb.A_2 * lb.P_20 - lb.P_amb * (lb.A_1 - lb.A_2)
+    vals["F_m"] = F0
+    if plant.options.loop == "closed":
+        vals["q"] = V0
+        if plant.options.pade_order:
+            from .plant import pade_realization
+
+            A, B, _, _ = pade_realization(plant.options.pade_order)
+            xd = -np.linalg.solve(A, B[:, 0] * V0)
+            for k, v in enumerate(xd):
+                vals[f"d{k + 1}"] = float(v)
+        u = np.array([F0, 0.0, 0.0, 0.0])
+    else:
+        u = np.array([V0, 0.0, 0.0, 0.0])
+    x = np.array([vals[k] for k in plant.state_names])
+    z = consistent_z(plant, x, u, p, z_guess=[F0] if plant.nz else None)
+    drift = plant.evaluate(x, z, u, p)["ode"]
+    return OperatingPoint(plant, lb, x, z, u, drift, "paper",
+                          "Section IV point: P10 = b_a P_s, P20 = P_d/b_s, C = C_0, rod still at mid-stroke")
+
+
+@functools.lru_cache(maxsize=32)
+def _trim_solver(plant: Plant, leak_free: bool, integral: bool):
+    """Rootfinder over the scaled states (and V_ref in open loop) for an equilibrium."""
+    nx = plant.nx
+    open_loop = plant.options.loop == "open"
+    xs = ca.SX.sym("xs", nx)
+    zs = ca.SX.sym("zs", plant.nz)
+    vs = ca.SX.sym("vs", 1 if open_loop else 0)
+    force = ca.SX.sym("force")
+    x_rod = ca.SX.sym("x_rod")
+    P_sum = ca.SX.sym("P_sum")
+    x = xs * ca.DM(plant.x_scale)
+    z = zs * ca.DM(plant.z_scale)
+    if open_loop:
+        u = ca.vertcat(vs * plant.p[plant.param_names.index("V_max")], x_rod, 0, 0)
+    else:
+        u = ca.vertcat(force, x_rod, 0, 0)
+    ode, alg, y = plant.f(x, z, u, plant.p)
+    res = ode / ca.DM(plant.x_scale)
+    rows = [res[k] for k in range(nx)]
+    i1, i2 = plant.state_names.index("P1"), plant.state_names.index("P2")
+    if leak_free:
+        rows[i2] = (x[i1] + x[i2] - P_sum) / 1e5
+    if plant.options.loop == "closed" and not integral:
+        iq = plant.state_names.index("q")
+        rows[iq] = xs[iq]
+    eqs = ca.vertcat(*rows, alg)
+    if open_loop:
+        iF = plant.output_names.index("F_e")
+        eqs = ca.vertcat(eqs, (y[iF] - force) / 1e3)
+    w = ca.vertcat(xs, zs, vs)
+    g = ca.Function("trim_res", [w, ca.vertcat(plant.p, force, x_rod, P_sum)], [eqs])
+    return ca.rootfinder("trim", "newton", g, {"abstol": 1e-11, "max_iter": 60, "error_on_fail": False})
+
+
+def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "closed",
+         P_sum: float | None = None, plant: Plant | None = None) -> OperatingPoint:
+    """A blocked-rod equilibrium that holds the load-cell force ``force`` [N] at ``x_rod`` [m].
+
+    Parameters
+    ----------
+    bench : Bench
+    force : float
+        Requested load-cell force [N]; in the closed loop the setpoint ``F_set``.
+    x_rod : float
+        Rod position [m], within ``+-L/2``.
+    loop : {"closed", "open"}
+        In open loop the valve voltage ``V_ref`` is solved for as well.
+    P_sum : float, optional
+        ``P1 + P2`` [Pa] for a leak-free valve (default ``P_s + P_d``); not used with leakage.
+    plant : Plant, optional
+        The plant structure; by default the one the bench calls for.
+
+    Raises
+    ------
+    OperatingPointError
+        The force is beyond what the supply can hold, the rod position is outside the
+        stroke, or the rootfinder did not converge; the message says which.
+
+    Examples
+    --------
+    >>> from pneuforce.params import load_bench
+    >>> op = trim(load_bench("bertolino2025"), force=1000.0)
+    >>> op.is_equilibrium
+    True
+    """
+    plant = plant or plant_for(bench, loop=loop)
+    if abs(x_rod) > bench.L / 2:
+        raise OperatingPointError(
+            f"x_rod = {x_rod!r} m is outside the stroke; allowed [-{bench.L / 2:g}, {bench.L / 2:g}] m"
+        )
+    F_lo = bench.A_1 * bench.P_d - bench.A_2 * bench.P_s - bench.P_amb * (bench.A_1 - bench.A_2)
+    F_hi = bench.stall_force
+    if not F_lo < force < F_hi:
+        raise OperatingPointError(
+            f"force = {force!r} N cannot be held: with P_s = {bench.P_s:g} Pa and P_d = {bench.P_d:g} Pa "
+            f"the blocked-rod force lies in ({F_lo:.6g}, {F_hi:.6g}) N"
+        )
+    leak_free = bench.C_leak == 0.0
+    if not leak_free and P_sum is not None:
+        raise ValueError("P_sum applies to a leak-free valve only (C_leak = 0); with leakage the "
+                         "equilibrium pressures are unique")
+    if P_sum is None:
+        P_sum = bench.P_s + bench.P_d
+    p = plant.param_vector(bench)
+    # initial guess: valve closed, pressures splitting the force about P_sum / 2
+    A = 0.5 * (bench.A_1 + bench.A_2)
+    guess = {"P1": 0.5 * P_sum + 0.5 * force / A, "P2": 0.5 * P_sum - 0.5 * force / A, "F_m": force}
+    x_guess = np.array([guess.get(k, 0.0) for k in plant.state_names]) / plant.x_scale
+    w0 = np.concatenate([x_guess, np.full(plant.nz, force / 1e3),
+                         np.zeros(1 if plant.options.loop == "open" else 0)])
+    solver = _trim_solver(plant, leak_free, bench.K_i > 0)
+    w = np.asarray(solver(w0, np.concatenate([p, [force, x_rod, P_sum]]))).ravel()
+    stats = solver.stats()
+    xs, zs = w[: plant.nx], w[plant.nx: plant.nx + plant.nz]
+    x = xs * plant.x_scale
+    z = zs * plant.z_scale
+    if plant.options.loop == "open":
+        u = np.array([w[-1] * bench.V_max, x_rod, 0.0, 0.0])
+    else:
+        u = np.array([force, x_rod, 0.0, 0.0])
+    drift = plant.evaluate(x, z, u, p)["ode"]
+    st = dict(zip(plant.state_names, x, strict=True))
+    tol = 1e-6 * bench.P_s
+    if not stats.get("success", False) or not np.all(np.isfinite(w)):
+        raise OperatingPointError(
+            f"the trim for force = {force!r} N at x_rod = {x_rod!r} m did not converge "
+            f"({stats.get('return_status', 'unknown')}); last iterate P1 = {st['P1']:.6g} Pa, "
+            f"P2 = {st['P2']:.6g} Pa, C = {st['C']:.6g} m^3/(s Pa)"
+        )
+    if not (bench.P_d - tol <= st["P1"] <= bench.P_s + tol and bench.P_d - tol <= st["P2"] <= bench.P_s + tol):
+        raise OperatingPointError(
+            f"no equilibrium for force = {force!r} N with P1 + P2 = {P_sum:g} Pa: it needs P1 = {st['P1']:.6g} Pa "
+            f"and P2 = {st['P2']:.6g} Pa, outside [P_d, P_s] = [{bench.P_d:g}, {bench.P_s:g}] Pa"
+        )
+    if abs(st["C"]) > bench.C_max:
+        raise OperatingPointError(f"no equilibrium for force = {force!r} N: it needs |C| > C_max")
+    desc = f"blocked-rod equilibrium at F = {force:g} N, x = {x_rod:g} m"
+    if leak_free:
+        desc += f", P1 + P2 = {P_sum:g} Pa"
+    return OperatingPoint(plant, bench, x, z, u, drift, "trim", desc, {"P_sum": P_sum if leak_free else None})

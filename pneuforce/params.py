@@ -1,0 +1,480 @@
+"""Bench parameter sets: frozen, validated, SI.
+
+A bench is read from a TOML file in ``models/`` (by name) or from any path. Each
+parameter is written as an inline table::
+
+    P_s = { value = "8 bar", provenance = "table-1", note = "supply absolute pressure" }
+
+``value`` is a number (SI) or a ``"<number> <unit>"`` string; ``provenance`` is one
+of ``table-1`` (given by the paper), ``assumed`` (chosen by us, with a reason) or
+``fitted`` (fitted with the toolkit, the note gives the command). Every value is
+checked against its physical range on construction, and the cross-parameter rules
+(``P_s > P_d``, ``b <= b_a < 1``, chamber volumes positive over the whole stroke, ...)
+are checked too. Every error names the file, the key, the value, the unit and the
+allowed range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import ParameterError
+from .units import parse_quantity
+
+__all__ = [
+    "Bench",
+    "ParamSpec",
+    "PARAM_SPECS",
+    "PROVENANCES",
+    "load_bench",
+    "list_benches",
+    "bench_path",
+    "models_dir",
+]
+
+PROVENANCES = ("table-1", "paper", "derived", "assumed", "fitted")
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """Metadata of one bench parameter."""
+
+    name: str
+    unit: str
+    lo: float
+    hi: float
+    description: str
+    lo_open: bool = True
+    hi_open: bool = False
+    integer: bool = False
+
+    def range_text(self) -> str:
+        left = "(" if self.lo_open else "["
+        right = ")" if self.hi_open else "]"
+        return f"{left}{self.lo:g}, {self.hi:g}{right} {self.unit}"
+
+    def contains(self, v: float) -> bool:
+        if not math.isfinite(v):
+            return False
+        above = v > self.lo if self.lo_open else v >= self.lo
+        below = v < self.hi if self.hi_open else v <= self.hi
+        return above and below
+
+
+def _s(name, unit, lo, hi, desc, lo_open=True, hi_open=False, integer=False):
+    return ParamSpec(name, unit, lo, hi, desc, lo_open, hi_open, integer)
+
+
+# The order of this table is the order of the plant's parameter vector.
+PARAM_SPECS: tuple[ParamSpec, ...] = (
+    # supply and reference conditions
+    _s("P_s", "Pa", 0.0, 5e6, "supply absolute pressure"),
+    _s("P_d", "Pa", 0.0, 5e6, "exhaust absolute pressure"),
+    _s("P_amb", "Pa", 0.0, 5e6, "ambient absolute pressure (acts on the rod area difference)"),
+    _s("T", "K", 150.0, 600.0, "supply temperature, and chamber temperature at P_i"),
+    _s("n", "-", 1.0, 1.4, "polytropic index of the chamber process", lo_open=False),
+    _s("P_i", "Pa", 0.0, 5e6, "reference pressure of the polytropic law (chamber at temperature T)"),
+    _s("R", "J/(kg K)", 0.0, 1e4, "specific gas constant of air"),
+    _s("rho_ANR", "kg/m^3", 0.0, 10.0, "density at the ISO 8778 reference (ANR) conditions"),
+    _s("T_ANR", "K", 150.0, 600.0, "temperature at the ANR reference conditions"),
+    _s("P_ANR", "Pa", 0.0, 5e6, "pressure at the ANR reference conditions"),
+    # valve
+    _s("b", "-", 0.0, 1.0, "critical pressure ratio of the valve orifices", hi_open=True),
+    _s("m_sub", "-", 0.0, 1.0, "ISO 6358 subsonic index (0.5: elliptic law)"),
+    _s("C_max", "m^3/(s Pa)", 0.0, 1e-4, "sonic conductance at full spool stroke"),
+    _s("V_max", "V", 0.0, 1000.0, "maximum reference voltage (valve and PI output limit)"),
+    _s("sigma_n", "rad/s", 0.0, 1e6, "natural frequency of the spool/conductance dynamics, Eq. (8)"),
+    _s("xi_n", "-", 0.0, 10.0, "damping ratio of the spool/conductance dynamics, Eq. (8)"),
+    _s("C_leak", "m^3/(s Pa)", 0.0, 1e-4, "leakage conductance of each orifice at any spool position",
+       lo_open=False),
+    _s("C_eps", "-", 0.0, 0.5, "width of the smooth port switch at C = 0, as a fraction of C_max"),
+    _s("b_lam", "-", 0.0, 1.0, "pressure ratio above which the flow law is regularised (laminar zone)",
+       hi_open=True),
+    # linearization point of the paper (Section IV)
+    _s("b_a", "-", 0.0, 1.0, "charging linearization pressure ratio, P10 = b_a P_s", hi_open=True),
+    _s("b_s", "-", 0.0, 1.0, "discharging linearization pressure ratio, P20 = P_d / b_s", hi_open=True),
+    _s("C_0", "m^3/(s Pa)", 0.0, 1e-4, "linearization conductance"),
+    # cylinder and rod
+    _s("D", "m", 0.0, 5.0, "piston bore"),
+    _s("d_rod", "m", 0.0, 5.0, "rod diameter on the chamber-2 side (0: equal areas)", lo_open=False),
+    _s("L", "m", 0.0, 20.0, "actuator total stroke"),
+    _s("x_0", "m", 0.0, 20.0, "chamber length at mid-stroke (rod coordinate x = 0)"),
+    _s("x_m", "m", 0.0, 20.0, "equivalent length of each chamber's dead volume", lo_open=False),
+    _s("F_max", "N", 0.0, 1e8, "actuator stall force (full scale of the load cell)"),
+    _s("M", "kg", 0.0, 1e5, "equivalent mass of the moving parts"),
+    _s("gamma", "N s/m", 0.0, 1e8, "viscous damping coefficient of the rod, Eq. (6)", lo_open=False),
+    _s("F_C", "N", 0.0, 1e7, "Coulomb friction force", lo_open=False),
+    _s("F_brk", "N", 0.0, 1e7, "breakaway (static) friction force, >= F_C", lo_open=False),
+    _s("v_brk", "m/s", 0.0, 10.0, "breakaway velocity of the Stribeck curve"),
+    _s("f_v", "N s/m", 0.0, 1e8, "viscous friction coefficient of the seals", lo_open=False),
+    _s("k_lc", "N/m", 0.0, 1e13, "load-cell/structure stiffness (0: rigid, F_e algebraic)", lo_open=False),
+    # load cell and conditioning
+    _s("sigma_R", "rad/s", 0.0, 1e7, "natural frequency of the force sensor and conditioning"),
+    _s("xi_R", "-", 0.0, 10.0, "damping ratio of the force sensor and conditioning"),
+    _s("K_tf", "V/N", 0.0, 1e3, "static gain of the force transducer, V_fb,max / F_e,max"),
+    # controller
+    _s("K_p", "-", 0.0, 1e5, "PI proportional gain on V_set - V_fb [V/V]", lo_open=False),
+    _s("K_i", "1/s", 0.0, 1e7, "PI integral gain [V/(V s)]", lo_open=False),
+    _s("T_aw", "s", 0.0, 1e3, "anti-windup (back-calculation) tracking time constant"),
+    _s("tau_d", "s", 0.0, 1.0, "total loop delay: acquisition, computation and output", lo_open=False),
+    _s("pade_order", "-", 0, 10, "order of the Pade approximation of tau_d (0: no delay)",
+       lo_open=False, integer=True),
+)
+
+SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
+PARAM_NAMES: tuple[str, ...] = tuple(s.name for s in PARAM_SPECS)
+_META_KEYS = ("bench",)
+
+
+@dataclass(frozen=True)
+class Bench:
+    """A validated bench parameter set, every value in SI.
+
+    Build one with :func:`load_bench`; derive a variant with :meth:`replace`, which
+    validates again. Field names are the paper's symbols in ASCII (see
+    :data:`PARAM_SPECS` for units and ranges).
+
+    Examples
+    --------
+    >>> bench = load_bench("bertolino2025")
+    >>> round(bench.A_1 * (bench.P_s - bench.P_d))   # stall force [N]
+    14074
+    """
+
+    P_s: float
+    P_d: float
+    P_amb: float
+    T: float
+    n: float
+    P_i: float
+    R: float
+    rho_ANR: float
+    T_ANR: float
+    P_ANR: float
+    b: float
+    m_sub: float
+    C_max: float
+    V_max: float
+    sigma_n: float
+    xi_n: float
+    C_leak: float
+    C_eps: float
+    b_lam: float
+    b_a: float
+    b_s: float
+    C_0: float
+    D: float
+    d_rod: float
+    L: float
+    x_0: float
+    x_m: float
+    F_max: float
+    M: float
+    gamma: float
+    F_C: float
+    F_brk: float
+    v_brk: float
+    f_v: float
+    k_lc: float
+    sigma_R: float
+    xi_R: float
+    K_tf: float
+    K_p: float
+    K_i: float
+    T_aw: float
+    tau_d: float
+    pade_order: int
+    name: str = "unnamed"
+    source: str = "<memory>"
+    title: str = ""
+    provenance: Mapping[str, str] = field(default_factory=dict, compare=False)
+    notes: Mapping[str, str] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        for spec in PARAM_SPECS:
+            v = getattr(self, spec.name)
+            _check_value(spec, v, self.source)
+        _check_cross(self)
+
+    # ----- derived quantities (SI) -------------------------------------------------
+    @property
+    def A_1(self) -> float:
+        """Active piston area of chamber 1 [m^2]."""
+        return math.pi * self.D**2 / 4.0
+
+    @property
+    def A_2(self) -> float:
+        """Active piston area of chamber 2 [m^2]."""
+        return math.pi * (self.D**2 - self.d_rod**2) / 4.0
+
+    @property
+    def k_v(self) -> float:
+        """Static valve gain C_max / V_max of Eq. (9) [m^3/(s Pa V)]."""
+        return self.C_max / self.V_max
+
+    @property
+    def P_10(self) -> float:
+        """Chamber-1 pressure of the paper's linearization point, b_a P_s [Pa]."""
+        return self.b_a * self.P_s
+
+    @property
+    def P_20(self) -> float:
+        """Chamber-2 pressure of the paper's linearization point, P_d / b_s [Pa]."""
+        return self.P_d / self.b_s
+
+    @property
+    def stall_force(self) -> float:
+        """Blocked-rod force with chamber 1 at P_s and chamber 2 at P_d [N]."""
+        return self.A_1 * self.P_s - self.A_2 * self.P_d - self.P_amb * (self.A_1 - self.A_2)
+
+    @property
+    def effective_pade_order(self) -> int:
+        """Pade order actually used: 0 when tau_d is 0."""
+        return self.pade_order if self.tau_d > 0.0 else 0
+
+    # ----- conversions --------------------------------------------------------------
+    def to_dict(self) -> dict[str, float]:
+        """Every parameter in SI keyed by symbol (the plant's parameter order)."""
+        return {s.name: getattr(self, s.name) for s in PARAM_SPECS}
+
+    def describe(self) -> dict[str, dict[str, Any]]:
+        """Every parameter with its SI value, unit, provenance and note."""
+        return {
+            s.name: {
+                "value": getattr(self, s.name),
+                "unit": s.unit,
+                "provenance": self.provenance.get(s.name, "unspecified"),
+                "note": self.notes.get(s.name, ""),
+            }
+            for s in PARAM_SPECS
+        }
+
+    def replace(self, **changes: Any) -> Bench:
+        """A validated copy with some values changed (SI, or ``"<number> <unit>"``)."""
+        parsed = {}
+        for key, value in changes.items():
+            if key not in SPEC_BY_NAME:
+                raise ParameterError(_unknown_key_message(key), key=key, source=self.source)
+            parsed[key] = _coerce(SPEC_BY_NAME[key], value, self.source)
+        prov = dict(self.provenance)
+        for key in parsed:
+            prov.setdefault(key, "assumed")
+        return dataclasses.replace(self, provenance=prov, **parsed)
+
+
+def _unknown_key_message(key: str) -> str:
+    close = difflib.get_close_matches(key, PARAM_NAMES, n=3, cutoff=0.6)
+    hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+    return f"unknown parameter {key!r}{hint} (known: {', '.join(PARAM_NAMES)})"
+
+
+def _check_value(spec: ParamSpec, v: Any, source: str) -> None:
+    if spec.integer:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ParameterError(
+                f"{spec.name} = {v!r}: expected a whole number in {spec.range_text()}",
+                key=spec.name, source=source,
+            )
+    elif isinstance(v, bool) or not isinstance(v, int | float):
+        raise ParameterError(
+            f"{spec.name} = {v!r}: expected a number in {spec.unit}, allowed {spec.range_text()}",
+            key=spec.name, source=source,
+        )
+    if not spec.contains(float(v)):
+        raise ParameterError(
+            f"{spec.name} = {v!r} {spec.unit} is out of range; allowed {spec.range_text()} "
+            f"({spec.description})",
+            key=spec.name, source=source,
+        )
+
+
+def _cross_error(b: Bench, key: str, rule: str) -> ParameterError:
+    spec = SPEC_BY_NAME[key]
+    v = getattr(b, key)
+    return ParameterError(f"{key} = {v!r} {spec.unit} violates {rule}", key=key, source=b.source)
+
+
+def _check_cross(b: Bench) -> None:
+    if not b.P_s > b.P_d:
+        raise _cross_error(b, "P_s", f"P_s > P_d (P_d = {b.P_d!r} Pa)")
+    if not b.b <= b.b_a:
+        raise _cross_error(b, "b_a", f"b <= b_a < 1 (b = {b.b!r}): P10 = b_a P_s must be subsonic")
+    if not b.b <= b.b_s:
+        raise _cross_error(b, "b_s", f"b <= b_s < 1 (b = {b.b!r}): P20 = P_d/b_s must be subsonic")
+    if not b.b < b.b_lam:
+        raise _cross_error(b, "b_lam", f"b < b_lam < 1 (b = {b.b!r})")
+    if b.P_10 > b.P_s or b.P_20 > b.P_s:
+        raise _cross_error(b, "b_s", f"P20 = P_d/b_s = {b.P_20:g} Pa <= P_s = {b.P_s:g} Pa")
+    if not b.C_0 <= b.C_max:
+        raise _cross_error(b, "C_0", f"0 < C_0 <= C_max (C_max = {b.C_max!r} m^3/(s Pa))")
+    if not b.C_leak <= b.C_max:
+        raise _cross_error(b, "C_leak", f"0 <= C_leak <= C_max (C_max = {b.C_max!r} m^3/(s Pa))")
+    if not b.d_rod < b.D:
+        raise _cross_error(b, "d_rod", f"0 <= d_rod < D (D = {b.D!r} m)")
+    if not b.x_0 + b.x_m - b.L / 2.0 > 0.0:
+        raise _cross_error(
+            b, "x_0",
+            f"x_0 + x_m > L/2 (x_m = {b.x_m!r} m, L = {b.L!r} m): a chamber volume would vanish "
+            "within the stroke",
+        )
+    if not b.F_brk >= b.F_C:
+        raise _cross_error(b, "F_brk", f"F_brk >= F_C (F_C = {b.F_C!r} N)")
+    if not b.P_amb <= b.P_s:
+        raise _cross_error(b, "P_amb", f"P_amb <= P_s (P_s = {b.P_s!r} Pa)")
+
+
+def _coerce(spec: ParamSpec, raw: Any, source: str) -> float | int:
+    if spec.integer:
+        if isinstance(raw, bool) or not isinstance(raw, int):
+            if isinstance(raw, float) and raw.is_integer():
+                return int(raw)
+            raise ParameterError(
+                f"{spec.name} = {raw!r}: expected a whole number in {spec.range_text()}",
+                key=spec.name, source=source,
+            )
+        return raw
+    try:
+        v = parse_quantity(raw, spec.unit)
+    except (TypeError, ValueError) as exc:
+        raise ParameterError(
+            f"{spec.name} = {raw!r}: {exc}; expected {spec.unit} in {spec.range_text()}",
+            key=spec.name, source=source,
+        ) from None
+    return v
+
+
+def models_dir() -> Path:
+    """The folder of the shipped bench files."""
+    env = os.environ.get("PNEUFORCE_MODELS")
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve().parent
+    for cand in (here.parent / "models", here / "_models"):
+        if cand.is_dir():
+            return cand
+    return here.parent / "models"
+
+
+def list_benches() -> list[str]:
+    """Names of the shipped bench files."""
+    return sorted(p.stem for p in models_dir().glob("*.toml"))
+
+
+def bench_path(name_or_path: str | os.PathLike) -> Path:
+    """Resolve a bench name (``"bertolino2025"``) or a path to a TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists() or os.sep in str(name_or_path):
+        if not p.is_file():
+            raise ParameterError(f"bench file {str(p)!r} does not exist", source=str(p))
+        return p
+    cand = models_dir() / f"{name_or_path}.toml"
+    if not cand.is_file():
+        names = list_benches()
+        close = difflib.get_close_matches(str(name_or_path), names, n=3, cutoff=0.5)
+        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise ParameterError(
+            f"no bench named {str(name_or_path)!r}{hint} (shipped: {', '.join(names) or 'none'})"
+        )
+    return cand
+
+
+def load_bench(name_or_path: str | os.PathLike, **overrides: Any) -> Bench:
+    """Read and validate a bench file.
+
+    Parameters
+    ----------
+    name_or_path : str or path
+        A shipped bench name (see :func:`list_benches`) or the path of a TOML file.
+    **overrides
+        Values to change after reading (SI numbers or ``"<number> <unit>"``).
+
+    Raises
+    ------
+    ParameterError
+        Anything missing, unknown, mistyped or out of range; the message names the
+        file, the key, the value, the unit and the allowed range.
+
+    Examples
+    --------
+    >>> b = load_bench("bertolino2025")
+    >>> b.P_s
+    800000.0
+    """
+    path = bench_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"not valid TOML: {exc}", source=str(path)) from None
+    bench = bench_from_mapping(data, source=str(path), name=path.stem)
+    return bench.replace(**overrides) if overrides else bench
+
+
+def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", name: str = "unnamed") -> Bench:
+    """Build a :class:`Bench` from the parsed content of a bench file."""
+    if not isinstance(data, Mapping):
+        raise ParameterError("a bench file must be a table of parameters", source=source)
+    meta = data.get("bench", {})
+    if not isinstance(meta, Mapping):
+        raise ParameterError("[bench] must be a table (name, title, citation)", key="bench", source=source)
+    values: dict[str, Any] = {}
+    prov: dict[str, str] = {}
+    notes: dict[str, str] = {}
+    for key, entry in data.items():
+        if key in _META_KEYS:
+            continue
+        if key not in SPEC_BY_NAME:
+            raise ParameterError(_unknown_key_message(key), key=key, source=source)
+        spec = SPEC_BY_NAME[key]
+        if isinstance(entry, Mapping):
+            extra = set(entry) - {"value", "provenance", "note", "source"}
+            if extra:
+                raise ParameterError(
+                    f"{key}: unknown field(s) {sorted(extra)}; allowed: value, provenance, note, source",
+                    key=key, source=source,
+                )
+            if "value" not in entry:
+                raise ParameterError(f"{key}: the table has no 'value'", key=key, source=source)
+            raw = entry["value"]
+            p = entry.get("provenance", "unspecified")
+            if p not in PROVENANCES:
+                raise ParameterError(
+                    f"{key}: provenance {p!r} is not one of {', '.join(PROVENANCES)}", key=key, source=source
+                )
+            prov[key] = p
+            note = entry.get("note", "")
+            if not isinstance(note, str):
+                raise ParameterError(f"{key}: note must be a string", key=key, source=source)
+            notes[key] = note
+        else:
+            raw = entry
+            prov[key] = "unspecified"
+        values[key] = _coerce(spec, raw, source)
+    missing = [k for k in PARAM_NAMES if k not in values]
+    if missing:
+        raise ParameterError(f"missing parameter(s): {', '.join(missing)}", key=missing[0], source=source)
+    return Bench(
+        **values,
+        name=str(meta.get("name", name)),
+        source=source,
+        title=str(meta.get("title", "")),
+        provenance=prov,
+        notes=notes,
+    )
+
+
+def _check_specs_match_fields() -> None:
+    fields = [f.name for f in dataclasses.fields(Bench)][: len(PARAM_SPECS)]
+    if tuple(fields) != PARAM_NAMES:  # pragma: no cover - a developer error
+        raise RuntimeError("Bench fields and PARAM_SPECS are out of order")
+
+
+_check_specs_match_fields()

@@ -1,0 +1,366 @@
+"""The nonlinear servo plant, built once as CasADi expressions with symbolic parameters.
+
+Sections II-III of the paper, with ERRATA E1-E2 and E5-E6:
+
+* valve: second-order conductance dynamics from ``V_ref`` (Eq. 8) with the static
+  gain ``k_v = C_max/V_max`` (Eq. 9), end-stroke saturation ``|C| <= C_max``, port
+  switching by the sign of ``C`` (Eq. 7; smooth over a width ``C_eps C_max``), and an
+  optional leakage conductance on each of the four orifices;
+* four orifices, supply->1, 1->exhaust, supply->2, 2->exhaust, each with
+  :func:`pneuforce.flow.iso6358_mass_flow` (or, for the check of Section IV, the
+  paper's secant laws, Eqs. (10) and (14));
+* two polytropic chambers, ``dP/dt = n R T_j/V (G_in - G_out) - n P/V dV/dt`` with
+  ``T_j = T (P/P_i)^((n-1)/n)``, ``V1 = A1 (x_0 + x_m + x)``, ``V2 = A2 (x_0 + x_m - x)``;
+* the rod equilibrium of Eq. (6) with mass, damping and smooth Stribeck + Coulomb +
+  viscous friction. The electromechanical actuator imposes the rod motion (position,
+  speed, acceleration are inputs), so the load-cell force ``F_e`` is an algebraic
+  variable; with ``k_lc > 0`` a compliant load cell makes the piston position a state;
+* load cell and conditioning, second order (``sigma_R``, ``xi_R``), gain ``K_tf``;
+* closed loop: PI on ``V_set - V_fb`` (``V_set = K_tf F_set``) with output saturation
+  ``+-V_max`` and back-calculation anti-windup, then the loop delay as a Pade
+  approximation of order ``pade_order``.
+
+Each plant structure (loop, orifice law, regularisation, Pade order, compliance) is
+built once per process (:func:`build_plant` is cached); the bench enters only as the
+numeric parameter vector ``p``, so one compiled Function serves every bench file.
+Numerical methods see the states scaled to order one (:attr:`Plant.x_scale`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .errors import ParameterError
+from .flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
+from .params import PARAM_NAMES, Bench
+
+__all__ = ["PlantOptions", "Plant", "build_plant", "plant_for", "pade_realization"]
+
+LOOPS = ("closed", "open")
+ORIFICE_LAWS = ("iso6358", "secant")
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Structural choices of a plant (everything that is not a parameter value).
+
+    Attributes
+    ----------
+    loop : {"closed", "open"}
+        ``closed``: the PI loop with its delay, input ``F_set``; ``open``: the valve
+        driven directly by the input ``V_ref``.
+    orifice_law : {"iso6358", "secant"}
+        ``secant`` uses the paper's Eqs. (10) and (14) (the object of Section IV's check).
+    regularise : bool
+        Smooth the ISO 6358 law near zero pressure drop (ratio above ``b_lam``).
+        Needed by IDAS and by Jacobians at zero pressure drop; ``False`` gives the exact law.
+    pade_order : int
+        Order of the Pade approximation of the loop delay (closed loop only).
+    compliant : bool
+        Compliant load cell (``k_lc``): the piston position becomes a state.
+    """
+
+    loop: str = "closed"
+    orifice_law: str = "iso6358"
+    regularise: bool = True
+    pade_order: int = 0
+    compliant: bool = False
+
+    def __post_init__(self):
+        if self.loop not in LOOPS:
+            raise ValueError(f"loop must be one of {LOOPS}, got {self.loop!r}")
+        if self.orifice_law not in ORIFICE_LAWS:
+            raise ValueError(f"orifice_law must be one of {ORIFICE_LAWS}, got {self.orifice_law!r}")
+        if not (isinstance(self.pade_order, int) and 0 <= self.pade_order <= 10):
+            raise ValueError(f"pade_order must be a whole number in [0, 10], got {self.pade_order!r}")
+
+
+def pade_realization(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """State-space ``(A, B, C, D)`` of the ``[order/order]`` Pade approximant of ``exp(-sigma)``.
+
+    ``sigma = s tau`` is the Laplace variable in units of the delay, so the realization
+    in time is ``dx/dt = (A x + B u)/tau``, ``y = C x + D u`` and its states are of the
+    order of the input. Controllable canonical form of ``p(-sigma)/p(sigma)`` with
+    ``p(sigma) = sum_k c_k sigma^k``, ``c_k = (2n-k)! n! / ((2n)! k! (n-k)!)``.
+    """
+    n = order
+    c = np.array(
+        [math.factorial(2 * n - k) * math.factorial(n)
+         / (math.factorial(2 * n) * math.factorial(k) * math.factorial(n - k)) for k in range(n + 1)]
+    )
+    den = c / c[n]  # monic, ascending powers
+    num = np.array([(-1) ** k * ck for k, ck in enumerate(c)]) / c[n]
+    D = np.array([[num[n]]])
+    A = np.zeros((n, n))
+    A[:-1, 1:] = np.eye(n - 1)
+    A[-1, :] = -den[:n]
+    B = np.zeros((n, 1))
+    B[-1, 0] = 1.0
+    Cm = (num[:n] - num[n] * den[:n]).reshape(1, n)
+    return A, B, Cm, D
+
+
+class Plant:
+    """One plant structure: CasADi expressions, Functions and signal metadata.
+
+    Build with :func:`build_plant` or :func:`plant_for` (both cached). All quantities
+    are SI; ``x_scale``/``z_scale`` are the constant scales that numerical methods use.
+
+    Attributes
+    ----------
+    state_names, alg_names, input_names, output_names : tuple of str
+    x, z, u, p, t : casadi.SX
+        Symbols of the states, algebraic variables, inputs, parameters and time.
+    ode, alg, y : casadi.SX
+        ``dx/dt``, the algebraic residual (scaled to order one) and the outputs.
+    f : casadi.Function
+        ``(x, z, u, p) -> (ode, alg, y)``.
+    """
+
+    def __init__(self, options: PlantOptions):
+        self.options = options
+        self._build()
+
+    # ------------------------------------------------------------------ building
+    def _build(self) -> None:
+        o = self.options
+        P = {name: ca.SX.sym(name) for name in PARAM_NAMES}
+        p = ca.vertcat(*[P[k] for k in PARAM_NAMES])
+
+        names: list[str] = ["C", "C_dot", "P1", "P2", "F_m", "F_m_dot"]
+        units: list[str] = ["m^3/(s Pa)", "m^3/(s^2 Pa)", "Pa", "Pa", "N", "N/s"]
+        scale: list[float] = [1e-7, 1e-4, 1e5, 1e5, 1e3, 1e5]
+        if o.compliant:
+            names += ["x_p", "v_p"]
+            units += ["m", "m/s"]
+            scale += [1e-3, 1e-2]
+        if o.loop == "closed":
+            names += ["q"]
+            units += ["V"]
+            scale += [1.0]
+            names += [f"d{k + 1}" for k in range(o.pade_order)]
+            units += ["V"] * o.pade_order
+            scale += [1.0] * o.pade_order
+        X = {k: ca.SX.sym(k) for k in names}
+        x = ca.vertcat(*[X[k] for k in names])
+
+        in_names = ["F_set" if o.loop == "closed" else "V_ref", "x_rod", "v_rod", "a_rod"]
+        in_units = ["N" if o.loop == "closed" else "V", "m", "m/s", "m/s^2"]
+        U = {k: ca.SX.sym(k) for k in in_names}
+        u = ca.vertcat(*[U[k] for k in in_names])
+
+        alg_names = [] if o.compliant else ["F_e"]
+        Z = {k: ca.SX.sym(k) for k in alg_names}
+        z = ca.vertcat(*[Z[k] for k in alg_names]) if alg_names else ca.SX(0, 1)
+
+        A1 = ca.pi * P["D"] ** 2 / 4.0
+        A2 = ca.pi * (P["D"] ** 2 - P["d_rod"] ** 2) / 4.0
+        k_v = P["C_max"] / P["V_max"]
+        d: dict[str, ca.SX] = {}
+
+        # ---- controller and delay (closed loop) ----
+        out_extra: dict[str, ca.SX] = {}
+        V_fb = P["K_tf"] * X["F_m"]
+        if o.loop == "closed":
+            V_set = P["K_tf"] * U["F_set"]
+            e = V_set - V_fb
+            v_pi = P["K_p"] * e + X["q"]
+            v_sat = ca.fmin(ca.fmax(v_pi, -P["V_max"]), P["V_max"])
+            d["q"] = P["K_i"] * e + (v_sat - v_pi) / P["T_aw"]
+            if o.pade_order > 0:
+                Ad, Bd, Cd, Dd = pade_realization(o.pade_order)
+                xd = ca.vertcat(*[X[f"d{k + 1}"] for k in range(o.pade_order)])
+                dxd = (ca.mtimes(ca.DM(Ad), xd) + ca.DM(Bd) * v_sat) / P["tau_d"]
+                for k in range(o.pade_order):
+                    d[f"d{k + 1}"] = dxd[k]
+                V_ref = ca.mtimes(ca.DM(Cd), xd) + float(Dd[0, 0]) * v_sat
+            else:
+                V_ref = v_sat
+            out_extra = {"F_set": U["F_set"], "V_set": V_set, "V_pi": v_pi}
+        else:
+            V_ref = U["V_ref"]
+
+        # ---- valve: conductance dynamics, end stroke, port switch (Eqs. 7-9) ----
+        C_eff = ca.fmin(ca.fmax(X["C"], -P["C_max"]), P["C_max"])
+        d["C"] = X["C_dot"]
+        d["C_dot"] = P["sigma_n"] ** 2 * (k_v * V_ref - X["C"]) - 2.0 * P["xi_n"] * P["sigma_n"] * X["C_dot"]
+        w_pos = 0.5 * (1.0 + ca.tanh(C_eff / (P["C_eps"] * P["C_max"])))
+        C_pos = C_eff * w_pos  # supply->1 and 2->exhaust open
+        C_neg = C_pos - C_eff  # supply->2 and 1->exhaust open (>= 0)
+
+        # ---- rod kinematics ----
+        if o.compliant:
+            xr, vr = X["x_p"], X["v_p"]
+        else:
+            xr, vr = U["x_rod"], U["v_rod"]
+        V1 = A1 * (P["x_0"] + P["x_m"] + xr)
+        V2 = A2 * (P["x_0"] + P["x_m"] - xr)
+        P1, P2 = X["P1"], X["P2"]
+        T1 = P["T"] * (P1 / P["P_i"]) ** ((P["n"] - 1.0) / P["n"])
+        T2 = P["T"] * (P2 / P["P_i"]) ** ((P["n"] - 1.0) / P["n"])
+
+        # ---- orifices ----
+        if o.orifice_law == "iso6358":
+            b_lam = P["b_lam"] if o.regularise else None
+
+            def orifice(pa, pb, Cc, Ta, Tb):
+                return iso6358_mass_flow(
+                    pa, pb, Cc, P["b"], Ta, T_down=Tb, m=P["m_sub"], rho_ANR=P["rho_ANR"],
+                    T_ANR=P["T_ANR"], b_lam=b_lam,
+                )
+
+            G_s1 = orifice(P["P_s"], P1, C_pos + P["C_leak"], P["T"], T1)
+            G_1d = orifice(P1, P["P_d"], C_neg + P["C_leak"], T1, P["T"])
+            G_s2 = orifice(P["P_s"], P2, C_neg + P["C_leak"], P["T"], T2)
+            G_2d = orifice(P2, P["P_d"], C_pos + P["C_leak"], T2, P["T"])
+        else:
+            rho = P["rho_ANR"]
+            G_s1 = secant_charge_flow(P["P_s"], P1, C_pos + P["C_leak"], P["b_a"], rho)
+            G_1d = secant_discharge_flow(P1, P["P_d"], C_neg + P["C_leak"], P["b"], P["b_s"], rho)
+            G_s2 = secant_charge_flow(P["P_s"], P2, C_neg + P["C_leak"], P["b_a"], rho)
+            G_2d = secant_discharge_flow(P2, P["P_d"], C_pos + P["C_leak"], P["b"], P["b_s"], rho)
+        G1 = G_s1 - G_1d  # net flow into chamber 1 (Fig. 1 sign)
+        G2 = G_2d - G_s2  # net flow out of chamber 2 (Fig. 1 sign)
+
+        # ---- chambers (Eqs. 2-5 with ERRATA E5-E6) ----
+        n = P["n"]
+        d["P1"] = n * P["R"] * T1 / V1 * G1 - n * P1 / V1 * (A1 * vr)
+        d["P2"] = -n * P["R"] * T2 / V2 * G2 + n * P2 / V2 * (A2 * vr)
+
+        # ---- rod equilibrium (Eq. 6) with smooth friction ----
+        v_st = P["v_brk"] * math.sqrt(2.0)
+        v_coul = P["v_brk"] / 10.0
+        F_fr = (
+            math.sqrt(2.0 * math.e) * (P["F_brk"] - P["F_C"]) * ca.exp(-((vr / v_st) ** 2)) * (vr / v_st)
+            + P["F_C"] * ca.tanh(vr / v_coul)
+            + P["f_v"] * vr
+        )
+        F_press = P1 * A1 - P2 * A2 - P["P_amb"] * (A1 - A2)
+        if o.compliant:
+            F_e = P["k_lc"] * (X["x_p"] - U["x_rod"])
+            d["x_p"] = X["v_p"]
+            d["v_p"] = (F_press - P["gamma"] * vr - F_fr - F_e) / P["M"]
+            alg = ca.SX(0, 1)
+        else:
+            F_e = Z["F_e"]
+            F_rod = F_press - P["M"] * U["a_rod"] - P["gamma"] * vr - F_fr
+            alg = (Z["F_e"] - F_rod) / 1e3
+
+        # ---- load cell and conditioning ----
+        d["F_m"] = X["F_m_dot"]
+        d["F_m_dot"] = P["sigma_R"] ** 2 * (F_e - X["F_m"]) - 2.0 * P["xi_R"] * P["sigma_R"] * X["F_m_dot"]
+
+        outputs = {
+            "F_e": F_e, "F_m": X["F_m"], "V_fb": V_fb, "V_ref": V_ref, "P1": P1, "P2": P2,
+            "G1": G1, "G2": G2, "C": C_eff, "T1": T1, "T2": T2, "F_fr": F_fr,
+            "x": xr, "v": vr,
+        }
+        outputs.update(out_extra)
+
+        self.state_names = tuple(names)
+        self.state_units = tuple(units)
+        self.alg_names = tuple(alg_names)
+        self.input_names = tuple(in_names)
+        self.input_units = tuple(in_units)
+        self.output_names = tuple(outputs)
+        self.param_names = PARAM_NAMES
+        self.x_scale = np.array(scale)
+        self.z_scale = np.array([1e3] * len(alg_names))
+        self.x, self.z, self.u, self.p = x, z, u, p
+        self.t = ca.SX.sym("t")
+        self.ode = ca.vertcat(*[d[k] for k in names])
+        self.alg = alg
+        self.y = ca.vertcat(*outputs.values())
+        self.f = ca.Function(
+            "plant", [x, z, u, p], [self.ode, self.alg, self.y], ["x", "z", "u", "p"], ["ode", "alg", "y"]
+        )
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def nx(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def nz(self) -> int:
+        return len(self.alg_names)
+
+    @property
+    def nu(self) -> int:
+        return len(self.input_names)
+
+    def param_vector(self, bench: Bench) -> np.ndarray:
+        """The numeric parameter vector of ``bench`` in the plant's order [SI].
+
+        Raises
+        ------
+        ParameterError
+            The bench does not fit this structure (a Pade delay with ``tau_d = 0``,
+            a compliant plant with ``k_lc = 0``).
+        """
+        o = self.options
+        if o.loop == "closed" and o.pade_order > 0 and not bench.tau_d > 0:
+            raise ParameterError(
+                f"tau_d = {bench.tau_d!r} s: a plant with a Pade delay of order {o.pade_order} needs "
+                "tau_d in (0, 1] s", key="tau_d", source=bench.source,
+            )
+        if o.compliant and not bench.k_lc > 0:
+            raise ParameterError(
+                f"k_lc = {bench.k_lc!r} N/m: a compliant plant needs k_lc in (0, 1e13] N/m",
+                key="k_lc", source=bench.source,
+            )
+        return np.array([float(getattr(bench, k)) for k in PARAM_NAMES])
+
+    def index(self, name: str) -> tuple[str, int]:
+        """``("x"|"z"|"u"|"y", position)`` of a named signal."""
+        for kind, names in (("x", self.state_names), ("z", self.alg_names), ("u", self.input_names),
+                            ("y", self.output_names)):
+            if name in names:
+                return kind, names.index(name)
+        known = self.state_names + self.alg_names + self.input_names + self.output_names
+        raise KeyError(f"no signal {name!r} in this plant; known: {', '.join(dict.fromkeys(known))}")
+
+    def evaluate(self, x, z, u, p) -> dict[str, np.ndarray]:
+        """Numeric ``ode``, ``alg`` and ``y`` at one point."""
+        r = self.f(x=x, z=z, u=u, p=p)
+        return {k: np.asarray(r[k]).ravel() for k in ("ode", "alg", "y")}
+
+    def outputs_dict(self, x, z, u, p) -> dict[str, float]:
+        y = self.evaluate(x, z, u, p)["y"]
+        return dict(zip(self.output_names, y.tolist(), strict=True))
+
+    def __repr__(self) -> str:
+        o = self.options
+        return (f"Plant(loop={o.loop!r}, orifice_law={o.orifice_law!r}, regularise={o.regularise}, "
+                f"pade_order={o.pade_order}, compliant={o.compliant}, states={list(self.state_names)})")
+
+
+@functools.lru_cache(maxsize=64)
+def build_plant(options: PlantOptions = PlantOptions()) -> Plant:
+    """The plant of one structure, built once per process."""
+    return Plant(options)
+
+
+def plant_for(bench: Bench, loop: str = "closed", orifice_law: str = "iso6358", regularise: bool = True) -> Plant:
+    """The plant structure that ``bench`` calls for (its Pade order and compliance).
+
+    Examples
+    --------
+    >>> from pneuforce.params import load_bench
+    >>> plant = plant_for(load_bench("bertolino2025"))
+    >>> plant.input_names
+    ('F_set', 'x_rod', 'v_rod', 'a_rod')
+    """
+    return build_plant(
+        PlantOptions(
+            loop=loop,
+            orifice_law=orifice_law,
+            regularise=regularise,
+            pade_order=bench.effective_pade_order if loop == "closed" else 0,
+            compliant=bench.k_lc > 0,
+        )
+    )

@@ -1,0 +1,237 @@
+"""Input signals of a simulation: setpoints, valve voltages and rod motion profiles.
+
+Every signal is a CasADi expression of time ``t`` and of a small numeric parameter
+vector ``theta``, so that one integrator, built once, serves every amplitude,
+frequency or step size of the same kind of signal. ``Signal.evaluate`` gives the
+numeric values through the same expression.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "Signal", "Constant", "Step", "Sine", "Chirp", "Sampled",
+    "RodMotion", "RodStill", "RodSine", "RodConstantSpeed", "Scenario",
+]
+
+
+def _smoothstep(t, t0, tr):
+    s = ca.fmin(ca.fmax((t - t0) / tr, 0.0), 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+class Signal:
+    """Base class: a scalar signal ``expr(t, theta)``."""
+
+    #: names of the entries of ``theta``
+    param_names: tuple[str, ...] = ()
+
+    def params(self) -> np.ndarray:
+        return np.array([float(getattr(self, k)) for k in self.param_names])
+
+    def structure_key(self) -> tuple:
+        """What decides the shape of the expression (not the parameter values)."""
+        return (type(self).__name__,)
+
+    def expr(self, t, theta):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def initial_value(self) -> float:
+        return float(self.evaluate(np.array([0.0]))[0])
+
+    def evaluate(self, t) -> np.ndarray:
+        """Numeric values at the times ``t`` [s]."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        ts = ca.SX.sym("t")
+        th = ca.SX.sym("theta", len(self.param_names) or 0)
+        f = ca.Function("sig", [ts, th], [self.expr(ts, th)])
+        return np.asarray(f.map(t.size)(t.reshape(1, -1), self.params())).ravel()
+
+
+@dataclass(frozen=True)
+class Constant(Signal):
+    """A constant value."""
+
+    value: float = 0.0
+    param_names = ("value",)
+
+    def expr(self, t, theta):
+        return theta[0] + 0.0 * t
+
+
+@dataclass(frozen=True)
+class Step(Signal):
+    """A step from ``initial`` to ``final`` at ``t_step`` [s], rising smoothly over ``t_rise`` [s].
+
+    The rise is a C1 smoothstep (an ideal step is a discontinuity IDAS would have to
+    find by step-size failure); ``t_rise`` defaults to 1 ms.
+    """
+
+    final: float = 1.0
+    initial: float = 0.0
+    t_step: float = 0.0
+    t_rise: float = 1e-3
+    param_names = ("initial", "final", "t_step", "t_rise")
+
+    def __post_init__(self):
+        if not self.t_rise > 0:
+            raise ValueError(f"t_rise = {self.t_rise!r} s: must be > 0")
+
+    def expr(self, t, theta):
+        return theta[0] + (theta[1] - theta[0]) * _smoothstep(t, theta[2], theta[3])
+
+
+@dataclass(frozen=True)
+class Sine(Signal):
+    """``offset + amplitude sin(omega (t - t_start))`` for ``t >= t_start`` [omega in rad/s].
+
+    ``ramp`` [s] fades the amplitude in smoothly (0: none).
+    """
+
+    amplitude: float = 1.0
+    omega: float = 1.0
+    offset: float = 0.0
+    t_start: float = 0.0
+    ramp: float = 0.0
+    param_names = ("amplitude", "omega", "offset", "t_start", "ramp")
+
+    def expr(self, t, theta):
+        amp, w, off, t0, ramp = (theta[k] for k in range(5))
+        env = ca.if_else(ramp > 0, _smoothstep(t, t0, ca.fmax(ramp, 1e-12)), ca.if_else(t >= t0, 1.0, 0.0))
+        return off + amp * env * ca.sin(w * (t - t0))
+
+
+@dataclass(frozen=True)
+class Chirp(Signal):
+    """Linear chirp from ``omega0`` to ``omega1`` [rad/s] over ``duration`` [s]."""
+
+    amplitude: float = 1.0
+    omega0: float = 1.0
+    omega1: float = 100.0
+    duration: float = 1.0
+    offset: float = 0.0
+    param_names = ("amplitude", "omega0", "omega1", "duration", "offset")
+
+    def expr(self, t, theta):
+        amp, w0, w1, T, off = (theta[k] for k in range(5))
+        tc = ca.fmin(t, T)
+        phase = w0 * tc + 0.5 * (w1 - w0) / T * tc**2
+        return off + amp * ca.sin(phase)
+
+
+@dataclass(frozen=True)
+class Sampled(Signal):
+    """Linear interpolation of samples ``values`` at times ``t`` (held at the ends)."""
+
+    t: tuple = ()
+    values: tuple = ()
+
+    def __post_init__(self):
+        t = np.asarray(self.t, dtype=float)
+        v = np.asarray(self.values, dtype=float)
+        if t.ndim != 1 or t.size < 2 or v.shape != t.shape:
+            raise ValueError("Sampled needs 1-D t and values of the same length >= 2")
+        if np.any(np.diff(t) <= 0):
+            raise ValueError("Sampled t must be strictly increasing")
+        if not np.all(np.isfinite(v)):
+            raise ValueError("Sampled values must be finite")
+        object.__setattr__(self, "t", tuple(t.tolist()))
+        object.__setattr__(self, "values", tuple(v.tolist()))
+
+    @property
+    def param_names(self):  # one parameter per sample
+        return tuple(f"v{k}" for k in range(len(self.values)))
+
+    def params(self) -> np.ndarray:
+        return np.asarray(self.values, dtype=float)
+
+    def structure_key(self) -> tuple:
+        return ("Sampled", self.t)
+
+    def expr(self, t, theta):
+        f = ca.interpolant("sampled", "linear", [list(self.t)], 1)
+        tc = ca.fmin(ca.fmax(t, self.t[0]), self.t[-1])
+        return f(tc, theta)
+
+
+class RodMotion:
+    """Base class of imposed rod motions: ``exprs(t, theta) -> (x, v, a)``."""
+
+    param_names: tuple[str, ...] = ()
+
+    def params(self) -> np.ndarray:
+        return np.array([float(getattr(self, k)) for k in self.param_names])
+
+    def structure_key(self) -> tuple:
+        return (type(self).__name__,)
+
+    def exprs(self, t, theta):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class RodStill(RodMotion):
+    """Rod held at ``x`` [m] (the default: the electromechanical actuator at rest)."""
+
+    x: float = 0.0
+    param_names = ("x",)
+
+    def exprs(self, t, theta):
+        return theta[0] + 0.0 * t, 0.0 * t, 0.0 * t
+
+
+@dataclass(frozen=True)
+class RodSine(RodMotion):
+    """``x = offset + amplitude sin(omega t)`` [m, rad/s], with consistent speed and acceleration."""
+
+    amplitude: float = 0.01
+    omega: float = 1.0
+    offset: float = 0.0
+    param_names = ("amplitude", "omega", "offset")
+
+    def exprs(self, t, theta):
+        a, w, off = theta[0], theta[1], theta[2]
+        return off + a * ca.sin(w * t), a * w * ca.cos(w * t), -a * w**2 * ca.sin(w * t)
+
+
+@dataclass(frozen=True)
+class RodConstantSpeed(RodMotion):
+    """Rod moving at ``speed`` [m/s] from ``x_start`` [m] after ``t_start`` [s] (smooth start over 10 ms)."""
+
+    speed: float = 0.01
+    x_start: float = 0.0
+    t_start: float = 0.0
+    t_rise: float = 0.01
+    param_names = ("speed", "x_start", "t_start", "t_rise")
+
+    def exprs(self, t, theta):
+        v0, x0, t0, tr = (theta[k] for k in range(4))
+        s = ca.fmin(ca.fmax((t - t0) / tr, 0.0), 1.0)
+        h = s * s * (3.0 - 2.0 * s)          # speed profile 0 -> 1
+        dh = 6.0 * s * (1.0 - s) / tr        # its time derivative
+        ih = ca.if_else(s < 1.0, tr * (s**3 - 0.5 * s**4), tr * 0.5 + (t - t0 - tr))  # its integral
+        return x0 + v0 * ih, v0 * h, v0 * dh
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """What drives a simulation: the loop input (``F_set`` or ``V_ref``) and the rod motion."""
+
+    command: Signal = field(default_factory=Constant)
+    rod: RodMotion = field(default_factory=RodStill)
+
+    def params(self) -> np.ndarray:
+        return np.concatenate([self.command.params(), self.rod.params()])
+
+    def structure_key(self) -> tuple:
+        return (self.command.structure_key(), len(self.command.param_names), self.rod.structure_key())
+
+    def exprs(self, t, theta):
+        nc = len(self.command.param_names)
+        cmd = self.command.expr(t, theta[:nc])
+        xr, vr, ar = self.rod.exprs(t, theta[nc:])
+        return ca.vertcat(cmd, xr, vr, ar)

@@ -1,0 +1,313 @@
+"""Simulation of the nonlinear plant with IDAS (CasADi), one call for the whole output grid.
+
+The integrator sees the plant in scaled variables (:attr:`Plant.x_scale`), with the
+bench parameters and the scenario's signal parameters as its parameter vector, so one
+integrator per plant structure, signal kind and output grid serves every bench and
+every amplitude or frequency (:func:`simulator` is cached).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .errors import SimulationError
+from .operating import consistent_z, trim
+from .params import Bench
+from .plant import Plant, plant_for
+from .signals import Scenario
+
+__all__ = ["SimulationResult", "simulate", "simulator", "dae_functions"]
+
+DEFAULT_RTOL = 1e-6
+DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
+
+
+@dataclass
+class SimulationResult:
+    """Named signals on the output grid (SI).
+
+    Attributes
+    ----------
+    t : ndarray
+        Output times [s].
+    signals : dict of ndarray
+        States, algebraic variables, inputs and outputs by name.
+    wall_time : float
+        Wall-clock time of the integration [s].
+    """
+
+    t: np.ndarray
+    signals: dict[str, np.ndarray]
+    bench: str = ""
+    scenario: Scenario | None = None
+    wall_time: float = 0.0
+    complete: bool = True
+    meta: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"no signal {name!r}; known: {', '.join(self.signals)}") from None
+
+    def to_frame(self):
+        """A pandas DataFrame indexed by time [s], one column per signal."""
+        import pandas as pd
+
+        df = pd.DataFrame(self.signals, index=pd.Index(self.t, name="t_s"))
+        df.attrs.update({"bench": self.bench, "wall_time_s": self.wall_time})
+        return df
+
+    def summary(self) -> dict[str, float]:
+        """Key figures (SI): final force, pressure extremes, simulated and wall time."""
+        P = np.concatenate([self["P1"], self["P2"]])
+        return {
+            "final_force_N": float(self["F_e"][-1]),
+            "min_pressure_Pa": float(P.min()),
+            "max_pressure_Pa": float(P.max()),
+            "sim_time_s": float(self.t[-1] - self.t[0]),
+            "wall_time_s": float(self.wall_time),
+            "real_time_factor": float((self.t[-1] - self.t[0]) / max(self.wall_time, 1e-12)),
+            "n_points": int(self.t.size),
+        }
+
+    def plot(self, signals=None, ax=None):
+        """Force, pressures and valve signals against time; returns the figure."""
+        import matplotlib.pyplot as plt
+
+        if ax is not None:
+            fig = ax.figure
+            axes = [ax]
+            groups = [signals or ["F_e"]]
+        else:
+            groups = [[s for s in ("F_set", "F_e", "F_m") if s in self.signals], ["P1", "P2"], ["V_ref"]]
+            if signals:
+                groups = [list(signals)]
+            fig, axes = plt.subplots(len(groups), 1, sharex=True, figsize=(8, 2.4 * len(groups)),
+                                     squeeze=False)
+            axes = list(axes[:, 0])
+        units = {"F_set": "N", "F_e": "N", "F_m": "N", "P1": "bar", "P2": "bar", "V_ref": "V"}
+        for a, group in zip(axes, groups, strict=False):
+            for s in group:
+                scale = 1e-5 if units.get(s) == "bar" else 1.0
+                a.plot(self.t, self[s] * scale, label=s)
+            a.set_ylabel(", ".join(sorted({units.get(s, '') for s in group})))
+            a.grid(True, alpha=0.3)
+            a.legend(loc="best", fontsize=8)
+        axes[-1].set_xlabel("t [s]")
+        fig.suptitle(f"pneuforce simulation: {self.bench}" + ("" if self.complete else " (incomplete)"))
+        fig.tight_layout()
+        return fig
+
+
+@functools.lru_cache(maxsize=64)
+def dae_functions(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template):
+    """The scaled DAE of ``plant`` driven by a scenario of one structure.
+
+    Returns a dict of SX expressions (``x, z, p, t, ode, alg``) and a Function
+    ``inputs(t, theta) -> u``.
+    """
+    xs = ca.SX.sym("xs", plant.nx)
+    zs = ca.SX.sym("zs", plant.nz)
+    t = ca.SX.sym("t")
+    theta = ca.SX.sym("theta", n_theta)
+    u = scenario_template.exprs(t, theta)
+    x = xs * ca.DM(plant.x_scale)
+    z = zs * ca.DM(plant.z_scale)
+    ode, alg, _ = plant.f(x, z, u, plant.p)
+    pf = ca.vertcat(plant.p, theta)
+    dae = {"x": xs, "z": zs, "p": pf, "t": t, "ode": ode / ca.DM(plant.x_scale), "alg": alg}
+    inputs = ca.Function("inputs", [t, theta], [u])
+    return dae, inputs
+
+
+def _options(rtol, atol, max_step):
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 200000, "calc_ic": True,
+            "show_eval_warnings": False}
+    if max_step:
+        opts["max_step_size"] = max_step
+    return opts
+
+
+@functools.lru_cache(maxsize=64)
+def simulator(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template, grid: tuple,
+              rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, max_step: float = 0.0):
+    """The IDAS integrator for one plant, scenario structure and output grid (cached)."""
+    dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
+    return ca.integrator("sim", "idas", dae, grid[0], list(grid), _options(rtol, atol, max_step))
+
+
+@functools.lru_cache(maxsize=64)
+def _stepper(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template, rtol, atol, max_step):
+    """A one-interval integrator over normalised time, used to locate a failure."""
+    dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
+    t0 = ca.SX.sym("t0")
+    h = ca.SX.sym("h")
+    tau = ca.SX.sym("tau")
+    ode = ca.substitute(dae["ode"], dae["t"], t0 + h * tau) * h
+    alg = ca.substitute(dae["alg"], dae["t"], t0 + h * tau)
+    d2 = {"x": dae["x"], "z": dae["z"], "p": ca.vertcat(dae["p"], t0, h), "t": tau, "ode": ode, "alg": alg}
+    return ca.integrator("step", "idas", d2, 0.0, 1.0, _options(rtol, atol, max_step))
+
+
+def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun):
+    N = t.size
+    U = np.asarray(inputs_fun.map(N)(t.reshape(1, -1), np.tile(theta.reshape(-1, 1), (1, N))))
+    X = xs * plant.x_scale[:, None]
+    Z = zs * plant.z_scale[:, None] if plant.nz else np.zeros((0, N))
+    Y = np.asarray(plant.f.map(N)(X, Z, U, np.tile(p.reshape(-1, 1), (1, N)))[2])
+    sig: dict[str, np.ndarray] = {}
+    for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U), (plant.output_names, Y)):
+        for k, name in enumerate(names):
+            sig.setdefault(name, np.asarray(M[k]).ravel().copy())
+    return sig
+
+
+def simulate(
+    bench: Bench,
+    scenario: Scenario,
+    t_end: float,
+    *,
+    dt: float | None = None,
+    t: np.ndarray | None = None,
+    loop: str = "closed",
+    plant: Plant | None = None,
+    x0: np.ndarray | dict | None = None,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    max_step: float = 0.0,
+) -> SimulationResult:
+    """Simulate the nonlinear plant over an output grid.
+
+    Parameters
+    ----------
+    bench : Bench
+    scenario : Scenario
+        The loop input (``F_set`` [N] in closed loop, ``V_ref`` [V] in open loop) and
+        the rod motion.
+    t_end : float
+        Final time [s].
+    dt : float, optional
+        Output step [s] (default: ``t_end/2000``). Ignored when ``t`` is given.
+    t : array, optional
+        Explicit output grid [s], starting at 0.
+    loop : {"closed", "open"}
+    plant : Plant, optional
+        A plant structure (default: the one the bench calls for, ISO 6358 orifices).
+    x0 : array or dict, optional
+        Initial states [SI] (array in the plant's order, or a dict of some states on top
+        of the default). Default: the blocked-rod equilibrium (:func:`trim`) that
+        holds the initial command (closed loop: ``F_set(0)``; open loop: the force of
+        the valve closed at ``P1 + P2 = P_s + P_d``).
+    rtol, atol : float
+        IDAS tolerances; ``atol`` applies to the scaled states.
+    max_step : float
+        IDAS maximum step [s] (0: no limit).
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    SimulationError
+        IDAS failed; the error gives the last time reached, the state there and the
+        partial result up to it.
+
+    Examples
+    --------
+    >>> from pneuforce.params import load_bench
+    >>> from pneuforce.signals import Scenario, Step
+    >>> res = simulate(load_bench("bertolino2025"), Scenario(Step(final=1000.0, t_step=0.01)), 0.5)
+    >>> abs(res["F_e"][-1] - 1000.0) < 1.0
+    True
+    """
+    plant = plant or plant_for(bench, loop=loop)
+    p = plant.param_vector(bench)
+    if t is None:
+        if not t_end > 0:
+            raise ValueError(f"t_end = {t_end!r} s: must be > 0")
+        dt = dt or t_end / 2000.0
+        n = int(round(t_end / dt))
+        t = np.linspace(0.0, n * dt, n + 1)
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
+        raise ValueError("the output grid t must be 1-D, strictly increasing, with >= 2 points")
+    theta = scenario.params()
+    key = scenario.structure_key()
+    dae, inputs_fun = dae_functions(plant, key, theta.size, scenario)
+    u0 = np.asarray(inputs_fun(t[0], theta)).ravel()
+
+    if x0 is None or isinstance(x0, dict):
+        if plant.options.loop == "closed":
+            op = trim(bench, float(u0[0]), float(u0[1]), plant=plant)
+        else:
+            op = trim(bench, 0.0, float(u0[1]), loop="open", plant=plant)
+        x_init = op.x.copy()
+        if isinstance(x0, dict):
+            for k, v in x0.items():
+                x_init[plant.state_names.index(k)] = v
+    else:
+        x_init = np.asarray(x0, dtype=float).ravel()
+        if x_init.size != plant.nx:
+            raise ValueError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
+    z_init = consistent_z(plant, x_init, u0, p)
+    pf = np.concatenate([p, theta])
+    integ = simulator(plant, key, theta.size, scenario, tuple(t.tolist()), rtol, atol, max_step)
+    tic = time.perf_counter()
+    try:
+        r = integ(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
+        xs = np.asarray(r["xf"])
+        zs = np.asarray(r["zf"]) if plant.nz else np.zeros((0, t.size))
+        if not np.all(np.isfinite(xs)):
+            raise RuntimeError("non-finite state in the IDAS output")
+    except RuntimeError as exc:
+        wall = time.perf_counter() - tic
+        _locate_failure(plant, scenario, key, theta, t, x_init, z_init, p, rtol, atol, max_step, bench, exc,
+                        inputs_fun, wall)
+        raise  # pragma: no cover - _locate_failure always raises
+    wall = time.perf_counter() - tic
+    if xs.shape[1] == t.size - 1:  # older CasADi: grid output excludes t0
+        xs = np.hstack([(x_init / plant.x_scale)[:, None], xs])
+        zs = np.hstack([(z_init / plant.z_scale)[:, None], zs]) if plant.nz else zs
+    sig = _outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun)
+    return SimulationResult(t, sig, bench.name, scenario, wall)
+
+
+def _locate_failure(plant, scenario, key, theta, t, x_init, z_init, p, rtol, atol, max_step, bench, exc,
+                    inputs_fun, wall):
+    """Step the grid interval by interval to find where IDAS fails; raise SimulationError."""
+    step = _stepper(plant, key, theta.size, scenario, rtol, atol, max_step)
+    xs_list = [x_init / plant.x_scale]
+    zs_list = [z_init / plant.z_scale if plant.nz else np.zeros(0)]
+    k_ok = 0
+    reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    for k in range(t.size - 1):
+        try:
+            r = step(x0=xs_list[-1], z0=zs_list[-1], p=np.concatenate([p, theta, [t[k], t[k + 1] - t[k]]]))
+            xn = np.asarray(r["xf"]).ravel()
+            if not np.all(np.isfinite(xn)):
+                raise RuntimeError("non-finite state")
+        except RuntimeError as e2:
+            reason = str(e2).splitlines()[0] if str(e2) else reason
+            break
+        xs_list.append(xn)
+        zs_list.append(np.asarray(r["zf"]).ravel() if plant.nz else np.zeros(0))
+        k_ok = k + 1
+    tp = t[: k_ok + 1]
+    xs = np.array(xs_list).T
+    zs = np.array(zs_list).T if plant.nz else np.zeros((0, tp.size))
+    sig = _outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun)
+    partial = SimulationResult(tp, sig, bench.name, scenario, wall, complete=False)
+    state = {name: float(sig[name][-1]) for name in plant.state_names}
+    shown = ", ".join(f"{k} = {v:.6g}" for k, v in state.items())
+    raise SimulationError(
+        f"IDAS failed after t = {tp[-1]:.6g} s (interval to {t[min(k_ok + 1, t.size - 1)]:.6g} s): {reason}; "
+        f"state there: {shown}",
+        t_fail=float(tp[-1]), state=state, partial=partial,
+    ) from exc
