@@ -1,0 +1,151 @@
+"""Exact Jacobian linearization of the plant (CasADi AD), with the algebraic variable eliminated.
+
+At a point ``(x0, z0, u0)`` the DAE ``dx/dt = f(x, z, u)``, ``0 = g(x, z, u)``,
+``y = h(x, z, u)`` linearizes to
+
+``A = f_x - f_z g_z^-1 g_x``, ``B = f_u - f_z g_z^-1 g_u``,
+``C = h_x - h_z g_z^-1 g_x``, ``D = h_u - h_z g_z^-1 g_u``,
+
+all from CasADi's exact derivatives of the very expressions IDAS integrates. The drift
+``f(x0, z0, u0)`` is returned alongside: it is zero only at an equilibrium (the paper's
+point of Section IV is not one).
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import control
+import numpy as np
+
+from .operating import OperatingPoint
+from .plant import Plant
+
+__all__ = ["LinearModel", "linearize", "jacobian_functions"]
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """A linearization: the python-control system plus what it was taken about.
+
+    Attributes
+    ----------
+    sys : control.StateSpace
+        Named states, inputs and outputs (SI).
+    drift : ndarray
+        ``dx/dt`` at the point [SI] (zero at an equilibrium).
+    point : OperatingPoint
+    """
+
+    sys: control.StateSpace
+    drift: np.ndarray
+    point: OperatingPoint
+
+    @property
+    def A(self) -> np.ndarray:
+        return np.asarray(self.sys.A)
+
+    @property
+    def B(self) -> np.ndarray:
+        return np.asarray(self.sys.B)
+
+    @property
+    def C(self) -> np.ndarray:
+        return np.asarray(self.sys.C)
+
+    @property
+    def D(self) -> np.ndarray:
+        return np.asarray(self.sys.D)
+
+
+@functools.lru_cache(maxsize=32)
+def jacobian_functions(plant: Plant) -> ca.Function:
+    """``(x, z, u, p) -> (A, B, C, D, drift)`` with ``z`` eliminated exactly (SI)."""
+    x, z, u, p = plant.x, plant.z, plant.u, plant.p
+    f, g, h = plant.ode, plant.alg, plant.y
+    fx, fu = ca.jacobian(f, x), ca.jacobian(f, u)
+    hx, hu = ca.jacobian(h, x), ca.jacobian(h, u)
+    if plant.nz:
+        fz, gz, gx, gu = ca.jacobian(f, z), ca.jacobian(g, z), ca.jacobian(g, x), ca.jacobian(g, u)
+        hz = ca.jacobian(h, z)
+        # dz = -gz^-1 (gx dx + gu du)
+        Zx = -ca.solve(gz, gx)
+        Zu = -ca.solve(gz, gu)
+        A = fx + ca.mtimes(fz, Zx)
+        B = fu + ca.mtimes(fz, Zu)
+        C = hx + ca.mtimes(hz, Zx)
+        D = hu + ca.mtimes(hz, Zu)
+    else:
+        A, B, C, D = fx, fu, hx, hu
+    return ca.Function("lin", [x, z, u, p], [A, B, C, D, f], ["x", "z", "u", "p"], ["A", "B", "C", "D", "drift"])
+
+
+def linearize(
+    plant: Plant,
+    point: OperatingPoint,
+    inputs: Sequence[str] | None = None,
+    outputs: Sequence[str] | None = None,
+    name: str | None = None,
+) -> LinearModel:
+    """Linearize ``plant`` about ``point`` with CasADi's exact Jacobians.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant structure (must be the point's own).
+    point : OperatingPoint
+    inputs : list of str, optional
+        Input names to keep (default: all of ``plant.input_names``).
+    outputs : list of str, optional
+        Output names to keep, from ``plant.output_names`` or ``plant.state_names``
+        (default: all outputs).
+
+    Returns
+    -------
+    LinearModel
+        ``.sys`` is a :class:`control.StateSpace` with named signals; ``.drift`` the
+        state derivative at the point.
+
+    Examples
+    --------
+    >>> from pneuforce import load_bench, paper_point
+    >>> pt = paper_point(load_bench("bertolino2025"))
+    >>> lin = linearize(pt.plant, pt, inputs=["V_ref"], outputs=["F_e"])
+    >>> lin.sys.ninputs, lin.sys.noutputs
+    (1, 1)
+    """
+    if point.plant is not plant:
+        raise ValueError("the operating point belongs to another plant structure")
+    p = plant.param_vector(point.bench)
+    r = jacobian_functions(plant)(x=point.x, z=point.z, u=point.u, p=p)
+    A, B, C, D = (np.asarray(r[k]) for k in ("A", "B", "C", "D"))
+    drift = np.asarray(r["drift"]).ravel()
+    in_names = list(inputs) if inputs is not None else list(plant.input_names)
+    out_names = list(outputs) if outputs is not None else list(plant.output_names)
+    iu = []
+    for nm in in_names:
+        if nm not in plant.input_names:
+            raise KeyError(f"no input {nm!r}; inputs are {', '.join(plant.input_names)}")
+        iu.append(plant.input_names.index(nm))
+    rows_C, rows_D = [], []
+    for nm in out_names:
+        if nm in plant.output_names:
+            k = plant.output_names.index(nm)
+            rows_C.append(C[k])
+            rows_D.append(D[k])
+        elif nm in plant.state_names:
+            k = plant.state_names.index(nm)
+            e = np.zeros(plant.nx)
+            e[k] = 1.0
+            rows_C.append(e)
+            rows_D.append(np.zeros(plant.nu))
+        else:
+            raise KeyError(f"no output {nm!r}; outputs are {', '.join(plant.output_names)} and the states")
+    Cs = np.array(rows_C).reshape(len(out_names), plant.nx)
+    Ds = np.array(rows_D).reshape(len(out_names), plant.nu)[:, iu]
+    sys = control.ss(A, B[:, iu], Cs, Ds, states=list(plant.state_names), inputs=in_names, outputs=out_names,
+                     name=name or f"lin_{plant.options.orifice_law}_{plant.options.loop}")
+    return LinearModel(sys, drift, point)

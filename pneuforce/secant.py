@@ -1,0 +1,143 @@
+"""The paper's hand-derived linear model (Section IV, Eqs. 8-26), kept as printed.
+
+The flow gains (Eqs. 12, 13, 16, 17) and the actuator's static gain, zero, natural
+frequency and damping (Eqs. 22-25) are written here from the formulas, with
+ERRATA E5 (``w = (x_0 + x_m)/(n R T)``). :func:`coefficients_from_linear` extracts the
+same numbers from any linearization of the plant, so the formulas (a) can be
+checked against the exact Jacobian of the secant plant (b) and of the ISO 6358
+plant (c).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import control
+import numpy as np
+
+from .params import Bench
+
+__all__ = ["COEFFICIENT_NAMES", "SecantCoefficients", "secant_coefficients", "coefficients_from_linear",
+           "secant_plant_tf", "secant_disturbance_tf"]
+
+COEFFICIENT_NAMES = ("G_Q1", "G_PQ1", "G_Q2", "G_PQ2", "K_f", "tau", "sigma_A", "xi_A")
+
+
+@dataclass(frozen=True)
+class SecantCoefficients:
+    """Flow gains [kg/(s m^3/(s Pa))= kg Pa/m^3, kg/(s Pa)] and actuator coefficients.
+
+    ``G_Q1, G_Q2`` [kg/(s) per m^3/(s Pa)], ``G_PQ1, G_PQ2`` [kg/(s Pa)], ``K_f`` [N/V],
+    ``tau`` [s], ``sigma_A`` [rad/s], ``xi_A`` [-].
+    """
+
+    G_Q1: float
+    G_PQ1: float
+    G_Q2: float
+    G_PQ2: float
+    K_f: float
+    tau: float
+    sigma_A: float
+    xi_A: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {k: float(v) for k, v in asdict(self).items()}
+
+
+def secant_coefficients(bench: Bench) -> SecantCoefficients:
+    """The paper's closed-form coefficients, Eqs. (12), (13), (16), (17), (22)-(25).
+
+    Evaluated at the bench's linearization point ``P10 = b_a P_s``, ``P20 = P_d/b_s``,
+    ``C_0``, with ``w = (x_0 + x_m)/(n R T)`` (ERRATA E5).
+
+    Examples
+    --------
+    >>> from pneuforce import load_bench
+    >>> c = secant_coefficients(load_bench("bertolino2025"))
+    >>> round(c.G_PQ1 * 1e7, 4)   # -rho C_0/(1 - b_a)
+    -1.08
+    """
+    b = bench
+    rho, C0, ba, bs, bb = b.rho_ANR, b.C_0, b.b_a, b.b_s, b.b
+    P10, P20, Ps, Pd = b.P_10, b.P_20, b.P_s, b.P_d
+    A1, A2 = b.A_1, b.A_2
+    w = (b.x_0 + b.x_m) / (b.n * b.R * b.T)
+    G_Q1 = rho * (Ps - P10) / (1.0 - ba)
+    G_PQ1 = -rho * C0 / (1.0 - ba)
+    G_Q2 = rho * bs * (P20 - Pd) / (bb * (1.0 - bs))
+    G_PQ2 = rho * bs * C0 / (bb * (1.0 - bs))
+    D1, D2 = Ps - P10, P20 - Pd
+    K_f = b.k_v * (A1 * D1 + A2 * D2) / C0
+    tau = (A1 * A2 * w * (D1 * (1.0 - bs) * bb / bs + D2 * (1.0 - ba))) / (rho * C0 * (A1 * D1 + A2 * D2))
+    sigma_A = rho * C0 / w * np.sqrt(bs / (A1 * A2 * bb * (1.0 - ba) * (1.0 - bs)))
+    xi_A = 0.5 * (A1 * bs * (1.0 - ba) / bb + A2 * (1.0 - bs)) / np.sqrt(bs * A1 * A2 / bb * (1.0 - ba) * (1.0 - bs))
+    return SecantCoefficients(G_Q1, G_PQ1, G_Q2, G_PQ2, K_f, tau, float(sigma_A), float(xi_A))
+
+
+def coefficients_from_linear(lin, bench: Bench) -> SecantCoefficients:
+    """Extract the eight coefficients from a linearization of the open-loop plant.
+
+    The flow gains are the output Jacobians of ``G1``, ``G2`` with respect to ``C``,
+    ``P1``, ``P2``; the actuator coefficients come from the transfer function from
+    the conductance state ``C`` to ``F_e`` with the pressure states alone
+    (``num = b1 s + b0``, ``den = s^2 + a1 s + a0``: ``K_f = k_v b0/a0``,
+    ``tau = b1/b0``, ``sigma_A = sqrt(a0)``, ``xi_A = a1/(2 sqrt(a0))``).
+
+    ``lin`` must be a :class:`~pneuforce.linearize.LinearModel` whose outputs include
+    ``G1``, ``G2`` and ``F_e`` (all states are kept by :func:`linearize`).
+    """
+    sys = lin.sys
+    states = list(sys.state_labels)
+    outs = list(sys.output_labels)
+    iC, i1, i2 = states.index("C"), states.index("P1"), states.index("P2")
+    Cm = np.asarray(sys.C)
+    A = np.asarray(sys.A)
+    G_Q1 = Cm[outs.index("G1"), iC]
+    G_PQ1 = Cm[outs.index("G1"), i1]
+    G_Q2 = Cm[outs.index("G2"), iC]
+    G_PQ2 = Cm[outs.index("G2"), i2]
+    idx = [i1, i2]
+    Ap = A[np.ix_(idx, idx)]
+    Bp = A[idx, iC].reshape(2, 1)
+    Cp = Cm[outs.index("F_e"), idx].reshape(1, 2)
+    # num/den of Cp (sI - Ap)^-1 Bp: den = s^2 - tr(Ap) s + det(Ap); num = Cp adj(sI - Ap) Bp
+    a1 = -np.trace(Ap)
+    a0 = np.linalg.det(Ap)
+    b1 = (Cp @ Bp).item()
+    adjA = np.array([[Ap[1, 1], -Ap[0, 1]], [-Ap[1, 0], Ap[0, 0]]])
+    b0 = -(Cp @ adjA @ Bp).item()
+    K_f = bench.k_v * b0 / a0
+    return SecantCoefficients(float(G_Q1), float(G_PQ1), float(G_Q2), float(G_PQ2), float(K_f), b1 / b0,
+                              float(np.sqrt(a0)), float(a1 / (2.0 * np.sqrt(a0))))
+
+
+def secant_plant_tf(bench: Bench, coeffs: SecantCoefficients | None = None) -> dict[str, control.TransferFunction]:
+    """Transfer functions of Fig. 4: servovalve ``V_ref -> C``, actuator ``C -> F_e``, sensor ``F_e -> V_fb``."""
+    c = coeffs or secant_coefficients(bench)
+    wn, zn = bench.sigma_n, bench.xi_n
+    valve = control.tf([bench.k_v * wn**2], [1.0, 2 * zn * wn, wn**2], inputs="V_ref", outputs="C", name="valve")
+    actuator = control.tf(np.array([c.tau, 1.0]) * c.K_f / bench.k_v,
+                          [1.0 / c.sigma_A**2, 2 * c.xi_A / c.sigma_A, 1.0], inputs="C", outputs="F_e",
+                          name="actuator")
+    wr, zr = bench.sigma_R, bench.xi_R
+    sensor = control.tf([bench.K_tf * wr**2], [1.0, 2 * zr * wr, wr**2], inputs="F_e", outputs="V_fb",
+                        name="sensor")
+    return {"valve": valve, "actuator": actuator, "sensor": sensor}
+
+
+def secant_disturbance_tf(bench: Bench, coeffs: SecantCoefficients | None = None) -> control.TransferFunction:
+    """Open-loop (valve held) transfer from rod speed ``v`` [m/s] to ``F_e`` [N], which the paper omits.
+
+    From Eqs. (19)-(21) with the velocity terms kept: chamber ``j`` takes
+    ``P_j0 A_j/(R T) dx/dt`` (polytropic density at the point, ERRATA E6), and the rod
+    adds ``-(M s + gamma)``. Improper because of the inertia term.
+    """
+    c = coeffs or secant_coefficients(bench)
+    w = (bench.x_0 + bench.x_m) / (bench.n * bench.R * bench.T)
+    A1, A2 = bench.A_1, bench.A_2
+    k1 = bench.P_10 * A1 / (bench.R * bench.T)
+    k2 = bench.P_20 * A2 / (bench.R * bench.T)
+    s = control.tf("s")
+    g1 = -A1 * k1 / (A1 * w * s - c.G_PQ1)
+    g2 = -A2 * k2 / (A2 * w * s + c.G_PQ2)
+    return g1 + g2 - (bench.M * s + bench.gamma)
