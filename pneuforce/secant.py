@@ -17,7 +17,8 @@ import numpy as np
 
 from .params import Bench
 
-__all__ = ["COEFFICIENT_NAMES", "SecantCoefficients", "secant_coefficients", "coefficients_from_linear",
+__all__ = ["COEFFICIENT_NAMES", "FORMULA_INPUTS", "SecantCoefficients", "secant_coefficients", "secant_formulas",
+           "coefficients_from_linear",
            "secant_plant_tf", "secant_disturbance_tf"]
 
 COEFFICIENT_NAMES = ("G_Q1", "G_PQ1", "G_Q2", "G_PQ2", "K_f", "tau", "sigma_A", "xi_A")
@@ -57,21 +58,56 @@ def secant_coefficients(bench: Bench) -> SecantCoefficients:
     >>> round(c.G_PQ1 * 1e7, 4)   # -rho C_0/(1 - b_a)
     -1.08
     """
-    b = bench
-    rho, C0, ba, bs, bb = b.rho_ANR, b.C_0, b.b_a, b.b_s, b.b
-    P10, P20, Ps, Pd = b.P_10, b.P_20, b.P_s, b.P_d
-    A1, A2 = b.A_1, b.A_2
-    w = (b.x_0 + b.x_m) / (b.n * b.R * b.T)
+    vals = secant_formulas({k: getattr(bench, k) for k in FORMULA_INPUTS})
+    return SecantCoefficients(*(float(vals[k]) for k in COEFFICIENT_NAMES))
+
+
+#: the bench symbols the closed-form coefficients depend on
+FORMULA_INPUTS = ("rho_ANR", "C_0", "b_a", "b_s", "b", "P_s", "P_d", "D", "d_rod", "x_0", "x_m", "n", "R", "T",
+                  "C_max", "V_max")
+
+
+def secant_formulas(q, x_rod=None):
+    """Eqs. (12), (13), (16), (17), (22)-(25) on plain arithmetic.
+
+    ``q`` maps the names of :data:`FORMULA_INPUTS` to floats or CasADi symbols, so the
+    same formulas serve numbers and automatic differentiation. With ``x_rod=None`` they
+    are the paper's printed forms (rod at mid-stroke, one ``w`` for both chambers);
+    with a rod position the chambers get ``w_1 = (x_0 + x_m + x)/(n R T)`` and
+    ``w_2 = (x_0 + x_m - x)/(n R T)`` (the same derivation, unequal volumes).
+    """
+    rho, C0, ba, bs, bb = q["rho_ANR"], q["C_0"], q["b_a"], q["b_s"], q["b"]
+    Ps, Pd = q["P_s"], q["P_d"]
+    P10, P20 = ba * Ps, Pd / bs
+    A1 = 3.141592653589793 * q["D"] ** 2 / 4.0
+    A2 = 3.141592653589793 * (q["D"] ** 2 - q["d_rod"] ** 2) / 4.0
+    k_v = q["C_max"] / q["V_max"]
+    nRT = q["n"] * q["R"] * q["T"]
     G_Q1 = rho * (Ps - P10) / (1.0 - ba)
     G_PQ1 = -rho * C0 / (1.0 - ba)
     G_Q2 = rho * bs * (P20 - Pd) / (bb * (1.0 - bs))
     G_PQ2 = rho * bs * C0 / (bb * (1.0 - bs))
     D1, D2 = Ps - P10, P20 - Pd
-    K_f = b.k_v * (A1 * D1 + A2 * D2) / C0
-    tau = (A1 * A2 * w * (D1 * (1.0 - bs) * bb / bs + D2 * (1.0 - ba))) / (rho * C0 * (A1 * D1 + A2 * D2))
-    sigma_A = rho * C0 / w * np.sqrt(bs / (A1 * A2 * bb * (1.0 - ba) * (1.0 - bs)))
-    xi_A = 0.5 * (A1 * bs * (1.0 - ba) / bb + A2 * (1.0 - bs)) / np.sqrt(bs * A1 * A2 / bb * (1.0 - ba) * (1.0 - bs))
-    return SecantCoefficients(G_Q1, G_PQ1, G_Q2, G_PQ2, K_f, tau, float(sigma_A), float(xi_A))
+    K_f = k_v * (A1 * D1 + A2 * D2) / C0  # Eq. (22)
+    if x_rod is None:
+        w = (q["x_0"] + q["x_m"]) / nRT
+        # Eq. (23)
+        tau = (A1 * A2 * w * (D1 * (1.0 - bs) * bb / bs + D2 * (1.0 - ba))) / (rho * C0 * (A1 * D1 + A2 * D2))
+        # Eq. (24)
+        sigma_A = rho * C0 / w * (bs / (A1 * A2 * bb * (1.0 - ba) * (1.0 - bs))) ** 0.5
+        # Eq. (25)
+        xi_A = 0.5 * (A1 * bs * (1.0 - ba) / bb + A2 * (1.0 - bs)) / (bs * A1 * A2 / bb * (1.0 - ba) * (1.0 - bs)) ** 0.5
+    else:
+        w1 = (q["x_0"] + q["x_m"] + x_rod) / nRT
+        w2 = (q["x_0"] + q["x_m"] - x_rod) / nRT
+        a, c = -G_PQ1, G_PQ2
+        tau = A1 * A2 * (a * D1 * w2 + c * D2 * w1) / (a * c * (A1 * D1 + A2 * D2))
+        sigma_A = (a * c / (A1 * A2 * w1 * w2)) ** 0.5
+        xi_A = sigma_A * (A1 * w1 * c + A2 * w2 * a) / (2.0 * a * c)
+    return {"G_Q1": G_Q1, "G_PQ1": G_PQ1, "G_Q2": G_Q2, "G_PQ2": G_PQ2, "K_f": K_f, "tau": tau,
+            "sigma_A": sigma_A, "xi_A": xi_A}
+
+
 
 
 def coefficients_from_linear(lin, bench: Bench) -> SecantCoefficients:

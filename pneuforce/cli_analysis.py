@@ -1,0 +1,128 @@
+"""Analysis subcommands of the CLI: linearize, margins, sensitivity, fit-margins."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def _out(args, obj, text):
+    from .cli import _print_json
+
+    if args.json:
+        _print_json(obj)
+    else:
+        print(text)
+
+
+def _cmd_linearize(args) -> int:
+    from .check import secant_check
+    from .params import load_bench
+
+    bench = load_bench(args.bench)
+    chk = secant_check(bench)
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from .figures import bode_overlay, fig2_charging, fig3_discharging
+
+        d = Path(args.plot)
+        d.mkdir(parents=True, exist_ok=True)
+        iso = chk.coefficients["iso_jacobian"]
+        fig2_charging(bench, iso["G_PQ1"]).savefig(d / "fig2_charging.png", dpi=110)
+        fig3_discharging(bench, iso["G_PQ2"]).savefig(d / "fig3_discharging.png", dpi=110)
+        names = {"secant_formula": "(a) secant formulas", "secant_jacobian": "(b) secant Jacobian",
+                 "iso_jacobian": "(c) ISO 6358 Jacobian"}
+        bode_overlay({names[k]: lm.plant[0, 0] for k, lm in chk.loops.items()},
+                     title="V_ref -> F_e at the paper's point").savefig(d / "bode_plant.png", dpi=110)
+        bode_overlay({names[k]: lm.T for k, lm in chk.loops.items()},
+                     title="closed loop F_set -> F_e").savefig(d / "bode_closed_loop.png", dpi=110)
+    _out(args, chk.to_dict(), chk.table())
+    return 0
+
+
+def _cmd_margins(args) -> int:
+    from .fit import compare_to_paper, loop_figures
+    from .params import load_bench
+
+    bench = load_bench(args.bench)
+    model = {"secant": "secant", "jacobian": "jacobian"}[args.model]
+    figs = loop_figures(bench, model)
+    from .freqresp import peak_sensitivity
+    from .loop import loop_model
+
+    figs["ms"] = peak_sensitivity(loop_model(bench, model).L)
+    cmp = compare_to_paper(figs)
+    obj = dict(figs)
+    obj.update({"model": args.model, "bench": bench.name, "paper": cmp})
+    lines = [f"{bench.name}, {args.model} model, bench PI K_p = {bench.K_p:g}, K_i = {bench.K_i:g} 1/s"]
+    for k, row in cmp.items():
+        flag = "matches" if row["within"] else "DIFFERS"
+        d = f"{row['difference']:+.3g}" + ("" if row["kind"] == "abs" else " (rel)")
+        lines.append(f"  {k:<22} {row['toolkit']:>10.4g}   paper {row['paper']:>7.4g}   {d:>14}  {flag}")
+    lines.append(f"  {'ms':<22} {figs['ms']:>10.4g}")
+    _out(args, obj, "\n".join(lines))
+    return 0
+
+
+def _cmd_sensitivity(args) -> int:
+    from .params import load_bench
+    from .sensitivity import sensitivities
+
+    bench = load_bench(args.bench)
+    tab = sensitivities(bench)
+    if args.json:
+        _out(args, tab.to_dict(), "")
+        return 0
+    lines = [f"normalised sensitivities (p/y) dy/dp of the secant model, {bench.name}, rod at mid-stroke"]
+    for y, v in tab.values.items():
+        lines.append(f"\n{y} = {v:.6g}")
+        for p, r, a in tab.ranked(y, args.top):
+            lines.append(f"  {p:<10} {r:>+10.4f}   (dy/dp = {a:.4g})")
+    print("\n".join(lines))
+    return 0
+
+
+def _cmd_fit(args) -> int:
+    from .fit import fit_paper_margins
+    from .params import load_bench
+
+    bench = load_bench(args.bench)
+    res = fit_paper_margins(bench, include_bandwidth=args.include_bandwidth)
+    obj = {"values": res.values, "figures": res.figures, "paper": res.comparison, "cost": res.cost}
+    lines = ["fitted (write these into the bench file with provenance 'fitted'):"]
+    lines += [f"  {k} = {v:.6g}" for k, v in res.values.items()]
+    lines.append("against the paper:")
+    for k, row in res.comparison.items():
+        lines.append(f"  {k:<22} {row['toolkit']:>10.4g}  paper {row['paper']:>7.4g}  "
+                     f"{'matches' if row['within'] else 'DIFFERS'}")
+    _out(args, obj, "\n".join(lines))
+    return 0
+
+
+def register(sub) -> None:
+    lp = sub.add_parser("linearize", help="three-way check of the paper's secant model")
+    lp.add_argument("bench")
+    lp.add_argument("--json", action="store_true")
+    lp.add_argument("--plot", metavar="DIR", help="write Fig. 2, Fig. 3 and Bode overlays as PNG into DIR")
+    lp.set_defaults(func=_cmd_linearize)
+
+    mp = sub.add_parser("margins", help="gain/phase margins and bandwidth of the bench's loop")
+    mp.add_argument("bench")
+    mp.add_argument("--model", choices=["secant", "jacobian"], default="secant")
+    mp.add_argument("--json", action="store_true")
+    mp.set_defaults(func=_cmd_margins)
+
+    sp = sub.add_parser("sensitivity", help="AD sensitivities of the secant model and margins")
+    sp.add_argument("bench")
+    sp.add_argument("--top", type=int, default=8, help="rows per output (default 8)")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_sensitivity)
+
+    fp = sub.add_parser("fit-margins", help="fit xi_n, sigma_R, K_p, K_i, tau_d to the paper's margins")
+    fp.add_argument("bench")
+    fp.add_argument("--include-bandwidth", action="store_true", help="also fit the 6.8 Hz bandwidth")
+    fp.add_argument("--json", action="store_true")
+    fp.set_defaults(func=_cmd_fit)
