@@ -122,7 +122,8 @@ def secant_check(bench: Bench, omega=None) -> SecantCheck:
     loops = {k: loop_model(bench, m) for k, m in MODEL_KEYS.items()}
     coeffs = {k: lm.coefficients.to_dict() for k, lm in loops.items()}
     ref = coeffs["secant_formula"]
-    rel = {k: {c: (coeffs[k][c] / ref[c] - 1.0) for c in COEFFICIENT_NAMES} for k in ("secant_jacobian", "iso_jacobian")}
+    rel = {k: {c: (coeffs[k][c] / ref[c] - 1.0) for c in COEFFICIENT_NAMES}
+           for k in ("secant_jacobian", "iso_jacobian")}
     findings = [
         f"{c}: formula (a) = {ref[c]:.10g}, secant Jacobian (b) = {coeffs['secant_jacobian'][c]:.10g} "
         f"(relative difference {rel['secant_jacobian'][c]:.2e} > {AGREEMENT_RTOL:g})"

@@ -96,7 +96,8 @@ def secant_formulas(q, x_rod=None):
         # Eq. (24)
         sigma_A = rho * C0 / w * (bs / (A1 * A2 * bb * (1.0 - ba) * (1.0 - bs))) ** 0.5
         # Eq. (25)
-        xi_A = 0.5 * (A1 * bs * (1.0 - ba) / bb + A2 * (1.0 - bs)) / (bs * A1 * A2 / bb * (1.0 - ba) * (1.0 - bs)) ** 0.5
+        xi_A = (0.5 * (A1 * bs * (1.0 - ba) / bb + A2 * (1.0 - bs))
+                / (bs * A1 * A2 / bb * (1.0 - ba) * (1.0 - bs)) ** 0.5)
     else:
         w1 = (q["x_0"] + q["x_m"] + x_rod) / nRT
         w2 = (q["x_0"] + q["x_m"] - x_rod) / nRT
