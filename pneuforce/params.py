@@ -445,7 +445,7 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
                 raise ParameterError(f"{key}: the table has no 'value'", key=key, source=source)
             raw = entry["value"]
             p = entry.get("provenance", "unspecified")
-            if p not in PROVENANCES:
+            if p not in PROVENANCES and p != "unspecified":
                 raise ParameterError(
                     f"{key}: provenance {p!r} is not one of {', '.join(PROVENANCES)}", key=key, source=source
                 )

@@ -21,7 +21,7 @@ from .params import Bench
 from .plant import Plant, plant_for
 from .signals import Scenario
 
-__all__ = ["SimulationResult", "simulate", "simulator", "dae_functions"]
+__all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode"]
 
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
@@ -126,8 +126,33 @@ def dae_functions(plant: Plant, scenario_key: tuple, n_theta: int, scenario_temp
     return dae, inputs
 
 
-def _options(rtol, atol, max_step):
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 200000, "calc_ic": True,
+@functools.lru_cache(maxsize=32)
+def explicit_ode(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template):
+    """The scaled DAE as an explicit ODE for other integrators (scipy's ``solve_ivp``).
+
+    The algebraic residual of the rigid plant is affine in ``z`` (``z = F_e``), so one
+    Newton step from ``z = 0`` eliminates it exactly. Returns Functions
+    ``rhs(t, xs, p) -> dxs/dt`` and ``jac(t, xs, p) -> d(dxs/dt)/dxs`` (scaled states).
+    """
+    dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
+    xs, zs, t, pf = dae["x"], dae["z"], dae["t"], dae["p"]
+    if plant.nz:
+        g = dae["alg"]
+        gz = ca.jacobian(g, zs)
+        if ca.depends_on(gz, zs):
+            raise ValueError("the algebraic equation is not affine in z; use IDAS")
+        z0 = ca.DM.zeros(plant.nz)
+        zsol = z0 - ca.solve(ca.substitute(gz, zs, z0), ca.substitute(g, zs, z0))
+        ode = ca.substitute(dae["ode"], zs, zsol)
+    else:
+        ode = dae["ode"]
+    rhs = ca.Function("rhs", [t, xs, pf], [ode], ["t", "xs", "p"], ["xdot"])
+    jac = ca.Function("jac", [t, xs, pf], [ca.jacobian(ode, xs)], ["t", "xs", "p"], ["J"])
+    return rhs, jac
+
+
+def _options(rtol, atol, max_step, max_num_steps=200000):
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_num_steps, "calc_ic": True,
             "show_eval_warnings": False}
     if max_step:
         opts["max_step_size"] = max_step
@@ -136,23 +161,11 @@ def _options(rtol, atol, max_step):
 
 @functools.lru_cache(maxsize=64)
 def simulator(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template, grid: tuple,
-              rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, max_step: float = 0.0):
+              rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, max_step: float = 0.0,
+              max_num_steps: int = 200000):
     """The IDAS integrator for one plant, scenario structure and output grid (cached)."""
     dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
-    return ca.integrator("sim", "idas", dae, grid[0], list(grid), _options(rtol, atol, max_step))
-
-
-@functools.lru_cache(maxsize=64)
-def _stepper(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template, rtol, atol, max_step):
-    """A one-interval integrator over normalised time, used to locate a failure."""
-    dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
-    t0 = ca.SX.sym("t0")
-    h = ca.SX.sym("h")
-    tau = ca.SX.sym("tau")
-    ode = ca.substitute(dae["ode"], dae["t"], t0 + h * tau) * h
-    alg = ca.substitute(dae["alg"], dae["t"], t0 + h * tau)
-    d2 = {"x": dae["x"], "z": dae["z"], "p": ca.vertcat(dae["p"], t0, h), "t": tau, "ode": ode, "alg": alg}
-    return ca.integrator("step", "idas", d2, 0.0, 1.0, _options(rtol, atol, max_step))
+    return ca.integrator("sim", "idas", dae, grid[0], list(grid), _options(rtol, atol, max_step, max_num_steps))
 
 
 def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun):
@@ -181,6 +194,7 @@ def simulate(
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     max_step: float = 0.0,
+    max_num_steps: int = 200000,
 ) -> SimulationResult:
     """Simulate the nonlinear plant over an output grid.
 
@@ -208,6 +222,8 @@ def simulate(
         IDAS tolerances; ``atol`` applies to the scaled states.
     max_step : float
         IDAS maximum step [s] (0: no limit).
+    max_num_steps : int
+        IDAS step budget per output interval.
 
     Returns
     -------
@@ -258,7 +274,7 @@ def simulate(
             raise ValueError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
     z_init = consistent_z(plant, x_init, u0, p)
     pf = np.concatenate([p, theta])
-    integ = simulator(plant, key, theta.size, scenario, tuple(t.tolist()), rtol, atol, max_step)
+    integ = simulator(plant, key, theta.size, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps)
     tic = time.perf_counter()
     try:
         r = integ(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
@@ -268,8 +284,8 @@ def simulate(
             raise RuntimeError("non-finite state in the IDAS output")
     except RuntimeError as exc:
         wall = time.perf_counter() - tic
-        _locate_failure(plant, scenario, key, theta, t, x_init, z_init, p, rtol, atol, max_step, bench, exc,
-                        inputs_fun, wall)
+        _locate_failure(plant, scenario, key, theta, t, x_init, z_init, p, (rtol, atol, max_step, max_num_steps),
+                        bench, exc, inputs_fun, wall)
         raise  # pragma: no cover - _locate_failure always raises
     wall = time.perf_counter() - tic
     if xs.shape[1] == t.size - 1:  # older CasADi: grid output excludes t0
@@ -279,35 +295,57 @@ def simulate(
     return SimulationResult(t, sig, bench.name, scenario, wall)
 
 
-def _locate_failure(plant, scenario, key, theta, t, x_init, z_init, p, rtol, atol, max_step, bench, exc,
-                    inputs_fun, wall):
-    """Step the grid interval by interval to find where IDAS fails; raise SimulationError."""
-    step = _stepper(plant, key, theta.size, scenario, rtol, atol, max_step)
-    xs_list = [x_init / plant.x_scale]
-    zs_list = [z_init / plant.z_scale if plant.nz else np.zeros(0)]
-    k_ok = 0
-    reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-    for k in range(t.size - 1):
+def _idas_reason(exc: BaseException) -> str:
+    text = str(exc)
+    for tag in ("IDA_TOO_MUCH_WORK", "IDA_CONV_FAIL", "IDA_ERR_FAIL", "IDA_REP_RES_ERR", "IDA_RES_FAIL",
+                "IDA_LSETUP_FAIL", "IDA_LSOLVE_FAIL", "IDA_CONSTR_FAIL", "IDA_TOO_MUCH_ACC", "non-finite"):
+        if tag in text:
+            return tag
+    return text.splitlines()[-1] if text else type(exc).__name__
+
+
+def _locate_failure(plant, scenario, key, theta, t, x_init, z_init, p, tols, bench, exc, inputs_fun, wall):
+    """Find the last output time IDAS reaches and raise SimulationError with the partial result.
+
+    IDAS is restarted over prefixes of the output grid (bisection, about log2(N) runs):
+    the same steps are taken as in the failed run, so the prefix that succeeds is
+    exactly what the failed run had computed.
+    """
+    pf = np.concatenate([p, theta])
+    x0s = x_init / plant.x_scale
+    z0s = z_init / plant.z_scale if plant.nz else []
+
+    def run(k):  # integrate over t[0..k]; None on failure
         try:
-            r = step(x0=xs_list[-1], z0=zs_list[-1], p=np.concatenate([p, theta, [t[k], t[k + 1] - t[k]]]))
-            xn = np.asarray(r["xf"]).ravel()
-            if not np.all(np.isfinite(xn)):
-                raise RuntimeError("non-finite state")
-        except RuntimeError as e2:
-            reason = str(e2).splitlines()[0] if str(e2) else reason
-            break
-        xs_list.append(xn)
-        zs_list.append(np.asarray(r["zf"]).ravel() if plant.nz else np.zeros(0))
-        k_ok = k + 1
-    tp = t[: k_ok + 1]
-    xs = np.array(xs_list).T
-    zs = np.array(zs_list).T if plant.nz else np.zeros((0, tp.size))
+            integ = ca.integrator("sim_prefix", "idas", dae_functions(plant, key, theta.size, scenario)[0], t[0],
+                                  list(t[: k + 1]), _options(*tols))
+            r = integ(x0=x0s, z0=z0s, p=pf)
+        except RuntimeError:
+            return None
+        xs = np.asarray(r["xf"])
+        if not np.all(np.isfinite(xs)):
+            return None
+        return xs, (np.asarray(r["zf"]) if plant.nz else np.zeros((0, xs.shape[1])))
+
+    lo, hi, best = 0, t.size - 1, None  # t[lo] reachable, t[hi] not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        out = run(mid)
+        if out is None:
+            hi = mid
+        else:
+            lo, best = mid, out
+    if best is None:
+        xs, zs = x0s.reshape(-1, 1), np.asarray(z0s, float).reshape(-1, 1) if plant.nz else np.zeros((0, 1))
+    else:
+        xs, zs = best
+    tp = t[: lo + 1]
     sig = _outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun)
     partial = SimulationResult(tp, sig, bench.name, scenario, wall, complete=False)
     state = {name: float(sig[name][-1]) for name in plant.state_names}
     shown = ", ".join(f"{k} = {v:.6g}" for k, v in state.items())
     raise SimulationError(
-        f"IDAS failed after t = {tp[-1]:.6g} s (interval to {t[min(k_ok + 1, t.size - 1)]:.6g} s): {reason}; "
-        f"state there: {shown}",
+        f"IDAS failed between t = {tp[-1]:.6g} s and t = {t[lo + 1]:.6g} s ({_idas_reason(exc)}); "
+        f"last state reached: {shown}",
         t_fail=float(tp[-1]), state=state, partial=partial,
     ) from exc
