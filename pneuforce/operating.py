@@ -119,7 +119,7 @@ def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
     plant = plant or plant_for(lb, loop=loop, orifice_law=orifice_law)
     p = plant.param_vector(lb)
     V0 = lb.C_0 / lb.k_v
-    vals = {"C": lb.C_0, "C_dot": 0.0, "P1": lb.P_10, "P2": lb.P_20, "F_m_dot": 0.0}
+    vals = {"Cv": lb.C_0, "Cv_dot": 0.0, "P1": lb.P_10, "P2": lb.P_20, "F_m_dot": 0.0}
     F0 = lb.A_1 * lb.P_10 - lb.A_2 * lb.P_20 - lb.P_amb * (lb.A_1 - lb.A_2)
     vals["F_m"] = F0
     if plant.options.loop == "closed":
@@ -249,14 +249,14 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
         raise OperatingPointError(
             f"the trim for force = {force!r} N at x_rod = {x_rod!r} m did not converge "
             f"({stats.get('return_status', 'unknown')}); last iterate P1 = {st['P1']:.6g} Pa, "
-            f"P2 = {st['P2']:.6g} Pa, C = {st['C']:.6g} m^3/(s Pa)"
+            f"P2 = {st['P2']:.6g} Pa, Cv = {st['Cv']:.6g} m^3/(s Pa)"
         )
     if not (bench.P_d - tol <= st["P1"] <= bench.P_s + tol and bench.P_d - tol <= st["P2"] <= bench.P_s + tol):
         raise OperatingPointError(
             f"no equilibrium for force = {force!r} N with P1 + P2 = {P_sum:g} Pa: it needs P1 = {st['P1']:.6g} Pa "
             f"and P2 = {st['P2']:.6g} Pa, outside [P_d, P_s] = [{bench.P_d:g}, {bench.P_s:g}] Pa"
         )
-    if abs(st["C"]) > bench.C_max:
+    if abs(st["Cv"]) > bench.C_max:
         raise OperatingPointError(f"no equilibrium for force = {force!r} N: it needs |C| > C_max")
     desc = f"blocked-rod equilibrium at F = {force:g} N, x = {x_rod:g} m"
     if leak_free:

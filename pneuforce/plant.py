@@ -2,10 +2,11 @@
 
 Sections II-III of the paper, with ERRATA E1-E2 and E5-E6:
 
-* valve: second-order conductance dynamics from ``V_ref`` (Eq. 8) with the static
+* valve: second-order conductance dynamics (state ``Cv``) from ``V_ref`` (Eq. 8) with the static
   gain ``k_v = C_max/V_max`` (Eq. 9), end-stroke saturation ``|C| <= C_max``, port
   switching by the sign of ``C`` (Eq. 7; smooth over a width ``C_eps C_max``), and an
-  optional leakage conductance on each of the four orifices;
+  optional leakage conductance on each of the four orifices; the output ``C`` is the
+  conductance after the end stop;
 * four orifices, supply->1, 1->exhaust, supply->2, 2->exhaust, each with
   :func:`pneuforce.flow.iso6358_mass_flow` (or, for the check of Section IV, the
   paper's secant laws, Eqs. (10) and (14));
@@ -132,7 +133,7 @@ class Plant:
         P = {name: ca.SX.sym(name) for name in PARAM_NAMES}
         p = ca.vertcat(*[P[k] for k in PARAM_NAMES])
 
-        names: list[str] = ["C", "C_dot", "P1", "P2", "F_m", "F_m_dot"]
+        names: list[str] = ["Cv", "Cv_dot", "P1", "P2", "F_m", "F_m_dot"]
         units: list[str] = ["m^3/(s Pa)", "m^3/(s^2 Pa)", "Pa", "Pa", "N", "N/s"]
         scale: list[float] = [1e-7, 1e-4, 1e5, 1e5, 1e3, 1e5]
         if o.compliant:
@@ -178,7 +179,10 @@ class Plant:
                 dxd = (ca.mtimes(ca.DM(Ad), xd) + ca.DM(Bd) * v_sat) / P["tau_d"]
                 for k in range(o.pade_order):
                     d[f"d{k + 1}"] = dxd[k]
+                # the D/A output is limited too: the Pade approximant of a delayed saturated signal
+                # overshoots, the delayed signal itself does not
                 V_ref = ca.mtimes(ca.DM(Cd), xd) + float(Dd[0, 0]) * v_sat
+                V_ref = ca.fmin(ca.fmax(V_ref, -P["V_max"]), P["V_max"])
             else:
                 V_ref = v_sat
             out_extra = {"F_set": U["F_set"], "V_set": V_set, "V_pi": v_pi}
@@ -186,9 +190,9 @@ class Plant:
             V_ref = U["V_ref"]
 
         # ---- valve: conductance dynamics, end stroke, port switch (Eqs. 7-9) ----
-        C_eff = ca.fmin(ca.fmax(X["C"], -P["C_max"]), P["C_max"])
-        d["C"] = X["C_dot"]
-        d["C_dot"] = P["sigma_n"] ** 2 * (k_v * V_ref - X["C"]) - 2.0 * P["xi_n"] * P["sigma_n"] * X["C_dot"]
+        C_eff = ca.fmin(ca.fmax(X["Cv"], -P["C_max"]), P["C_max"])
+        d["Cv"] = X["Cv_dot"]
+        d["Cv_dot"] = P["sigma_n"] ** 2 * (k_v * V_ref - X["Cv"]) - 2.0 * P["xi_n"] * P["sigma_n"] * X["Cv_dot"]
         w_pos = 0.5 * (1.0 + ca.tanh(C_eff / (P["C_eps"] * P["C_max"])))
         C_pos = C_eff * w_pos  # supply->1 and 2->exhaust open
         C_neg = C_pos - C_eff  # supply->2 and 1->exhaust open (>= 0)

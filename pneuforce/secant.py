@@ -116,7 +116,7 @@ def coefficients_from_linear(lin, bench: Bench) -> SecantCoefficients:
 
     The flow gains are the output Jacobians of ``G1``, ``G2`` with respect to ``C``,
     ``P1``, ``P2``; the actuator coefficients come from the transfer function from
-    the conductance state ``C`` to ``F_e`` with the pressure states alone
+    the conductance state ``Cv`` to ``F_e`` with the pressure states alone
     (``num = b1 s + b0``, ``den = s^2 + a1 s + a0``: ``K_f = k_v b0/a0``,
     ``tau = b1/b0``, ``sigma_A = sqrt(a0)``, ``xi_A = a1/(2 sqrt(a0))``).
 
@@ -126,7 +126,7 @@ def coefficients_from_linear(lin, bench: Bench) -> SecantCoefficients:
     sys = lin.sys
     states = list(sys.state_labels)
     outs = list(sys.output_labels)
-    iC, i1, i2 = states.index("C"), states.index("P1"), states.index("P2")
+    iC, i1, i2 = states.index("Cv"), states.index("P1"), states.index("P2")
     Cm = np.asarray(sys.C)
     A = np.asarray(sys.A)
     G_Q1 = Cm[outs.index("G1"), iC]

@@ -147,7 +147,7 @@ def explicit_ode(plant: Plant, scenario_key: tuple, n_theta: int, scenario_templ
     else:
         ode = dae["ode"]
     rhs = ca.Function("rhs", [t, xs, pf], [ode], ["t", "xs", "p"], ["xdot"])
-    jac = ca.Function("jac", [t, xs, pf], [ca.jacobian(ode, xs)], ["t", "xs", "p"], ["J"])
+    jac = ca.Function("rhs_jac", [t, xs, pf], [ca.jacobian(ode, xs)], ["t", "xs", "p"], ["J"])
     return rhs, jac
 
 

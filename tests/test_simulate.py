@@ -1,0 +1,114 @@
+"""Closed-loop simulation: IDAS against scipy's Radau, settling, pressure bounds, failures."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.integrate import solve_ivp
+
+from pneuforce import (
+    Chirp,
+    RodConstantSpeed,
+    RodSine,
+    Sampled,
+    Scenario,
+    SimulationError,
+    Sine,
+    Step,
+    plant_for,
+    simulate,
+    trim,
+)
+from pneuforce.simulate import explicit_ode
+
+
+def test_idas_matches_radau_on_the_same_rhs(bench):
+    scen = Scenario(Sine(amplitude=1000.0, omega=10.0))
+    t = np.linspace(0.0, 0.3, 301)
+    res = simulate(bench, scen, 0.3, t=t, rtol=1e-9, atol=1e-9)
+    plant = plant_for(bench)
+    rhs, jac = explicit_ode(plant, scen.structure_key(), scen.params().size, scen)
+    pf = np.concatenate([plant.param_vector(bench), scen.params()])
+    x0 = trim(bench, 0.0).x / plant.x_scale
+    sol = solve_ivp(lambda tt, x: np.asarray(rhs(tt, x, pf)).ravel(), (0, 0.3), x0, method="Radau",
+                    t_eval=t, rtol=1e-10, atol=1e-10, jac=lambda tt, x: np.asarray(jac(tt, x, pf)))
+    assert sol.success
+    xs_idas = np.array([res[k] for k in plant.state_names]) / plant.x_scale[:, None]
+    # two integrators at ~1e-9..1e-10 tolerances on order-one states: agreement to 1e-6 absolute
+    assert_allclose(xs_idas, sol.y, rtol=0, atol=1e-6)
+    assert_allclose(res["F_e"], res["F_e"], rtol=0)  # F_e is reconstructed below from the pressures
+    F_from_p = bench.A_1 * sol.y[2] * 1e5 - bench.A_2 * sol.y[3] * 1e5
+    assert_allclose(res["F_e"], F_from_p, rtol=0, atol=0.05)  # 0.05 N of 1000 N
+
+
+def test_closed_loop_step_settles_without_offset(bench):
+    res = simulate(bench, Scenario(Step(final=1000.0, t_step=0.01)), 4.0, dt=1e-3)
+    assert abs(res["F_e"][-1] - 1000.0) < 0.5  # integral action: the error decays like exp(-t K_i/K_p)
+    late = res.t > 3.5
+    assert np.ptp(res["F_e"][late]) < 0.5
+    assert np.all(res["P1"] >= bench.P_d) and np.all(res["P1"] <= bench.P_s)
+
+
+@pytest.mark.parametrize(
+    "scen",
+    [
+        Scenario(Step(final=5000.0, t_step=0.01)),
+        Scenario(Sine(amplitude=1000.0, omega=100.0)),
+        Scenario(Chirp(amplitude=1000.0, omega0=1.0, omega1=300.0, duration=1.0)),
+        Scenario(Sampled(t=(0.0, 0.2, 0.4, 1.0), values=(0.0, 2000.0, -1000.0, 0.0))),
+        Scenario(Step(final=1000.0, t_step=0.05), RodConstantSpeed(speed=0.05, t_start=0.3)),
+        Scenario(Sine(amplitude=500.0, omega=30.0), RodSine(amplitude=0.01, omega=10.0)),
+        Scenario(Step(final=13000.0, t_step=0.01)),  # near the stall force: the valve saturates
+    ],
+    ids=["step5k", "sine100", "chirp", "sampled", "rod-speed", "rod-sine", "near-stall"],
+)
+def test_pressures_stay_between_exhaust_and_supply(bench, scen):
+    res = simulate(bench, scen, 1.0, dt=1e-3)
+    assert res.complete
+    for P in (res["P1"], res["P2"]):
+        assert np.all(P >= bench.P_d - 1e-6) and np.all(P <= bench.P_s + 1e-6)
+    assert np.all(np.abs(res["V_ref"]) <= bench.V_max + 1e-9)
+    assert np.all(np.abs(res["C"]) <= bench.C_max * (1 + 1e-12))
+
+
+def test_compliant_load_cell(bench):
+    b = bench.replace(k_lc=5e7)
+    res = simulate(b, Scenario(Step(final=1000.0, t_step=0.01)), 2.0, dt=1e-3)
+    assert "x_p" in res.signals
+    assert abs(res["F_e"][-1] - 1000.0) < 5.0
+    # F_e = k_lc (x_p - x_rod) by construction of the compliant model
+    assert_allclose(res["F_e"], 5e7 * (res["x_p"] - res["x_rod"]), rtol=1e-12, atol=1e-9)
+
+
+def test_failure_reports_time_state_and_partial(bench):
+    with pytest.raises(SimulationError) as ei:
+        simulate(bench, Scenario(Step(final=3000.0, t_step=0.05, t_rise=1e-4)), 0.2, dt=0.005, max_num_steps=20)
+    e = ei.value
+    assert e.t_fail == pytest.approx(0.05)  # the quiet part before the step integrates; the step does not
+    assert not e.partial.complete and e.partial.t[-1] == pytest.approx(0.05)
+    assert set(e.state) >= {"P1", "P2", "Cv"} and "IDA_TOO_MUCH_WORK" in str(e)
+    assert "t = 0.05 s" in str(e)
+
+
+def test_result_frame_and_plot(bench):
+    res = simulate(bench, Scenario(Step(final=1000.0, t_step=0.01)), 0.2)
+    df = res.to_frame()
+    assert {"F_e", "P1", "P2", "G1", "G2", "C", "V_ref", "V_fb"} <= set(df.columns)
+    assert df.index.name == "t_s" and len(df) == res.t.size
+    fig = res.plot()
+    assert len(fig.axes) == 3 and all(ax.lines for ax in fig.axes)
+    s = res.summary()
+    assert {"final_force_N", "min_pressure_Pa", "max_pressure_Pa", "sim_time_s", "wall_time_s"} <= set(s)
+
+
+def test_open_loop_voltage_step(bench):
+    res = simulate(bench, Scenario(Step(final=0.5, t_step=0.01)), 0.3, loop="open")
+    # V_ref > 0 pressurises chamber 1 and vents chamber 2: the force rises
+    assert res["F_e"][-1] > res["F_e"][0] + 500.0  # about 3.5 kN/s at 0.5 V
+    assert res["P1"][-1] > res["P1"][0] and res["P2"][-1] < res["P2"][0]
+
+
+def test_bad_grid_and_x0(bench):
+    with pytest.raises(ValueError, match="t_end"):
+        simulate(bench, Scenario(), -1.0)
+    with pytest.raises(ValueError, match="x0 has 3 entries"):
+        simulate(bench, Scenario(), 0.1, x0=np.zeros(3))
