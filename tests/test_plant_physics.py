@@ -8,14 +8,14 @@ at zero pressure drop, which the closed orifices would otherwise put into the Ja
 (0 times infinity).
 """
 
-EPS_P = 1.0  # Pa
-
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
 from pneuforce import PlantOptions, RodSine, Scenario, Sine, build_plant, simulate
 from pneuforce.signals import Constant
+
+EPS_P = 1.0  # Pa
 
 
 def _open_valve_run(bench, T, t_end, n=401):
@@ -58,8 +58,8 @@ def test_regularised_filling_differs_only_near_full(bench):
     b = bench.replace(n=1.0, C_leak=0.0)
     x0 = {"Cv": b.C_max, "Cv_dot": 0.0, "P1": b.P_d + EPS_P, "P2": b.P_s - EPS_P}
     t = np.linspace(0, 0.4, 201)
-    exact = simulate(b, Scenario(Constant(b.V_max)), 0.4, t=t, plant=build_plant(PlantOptions("open", regularise=False)),
-                     x0=x0, rtol=1e-10, atol=1e-10)
+    exact_plant = build_plant(PlantOptions("open", regularise=False))
+    exact = simulate(b, Scenario(Constant(b.V_max)), 0.4, t=t, plant=exact_plant, x0=x0, rtol=1e-10, atol=1e-10)
     reg = simulate(b, Scenario(Constant(b.V_max)), 0.4, t=t, plant=build_plant(PlantOptions("open")), x0=x0,
                    rtol=1e-10, atol=1e-10)
     # up to r = 0.98 the law differs by < 0.1 % (test_flow), so the pressure by less than that
