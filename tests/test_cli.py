@@ -1,0 +1,89 @@
+"""The command line: JSON keys, readable output, and clean errors (exit 2, no traceback)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from pneuforce.cli import main
+
+
+def run(capsys, *args):
+    rc = main(list(args))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_bench_list_and_show(capsys):
+    rc, out, _ = run(capsys, "bench", "list")
+    assert rc == 0 and "bertolino2025" in out
+    rc, out, _ = run(capsys, "bench", "show", "bertolino2025", "--json")
+    d = json.loads(out)
+    assert rc == 0 and d["parameters"]["P_s"]["value"] == 8e5
+    assert d["parameters"]["xi_n"]["provenance"] == "fitted" and d["parameters"]["D"]["unit"] == "m"
+
+
+def test_simulate_json_and_files(capsys, tmp_path):
+    csv, png = tmp_path / "s.csv", tmp_path / "s.png"
+    rc, out, _ = run(capsys, "simulate", "bertolino2025", "--duration", "0.3", "--out", str(csv), "--plot", str(png),
+                     "--json")
+    d = json.loads(out)
+    assert rc == 0
+    assert {"final_force_N", "min_pressure_Pa", "max_pressure_Pa", "sim_time_s", "wall_time_s"} <= set(d)
+    assert csv.stat().st_size > 1000 and png.stat().st_size > 1000
+    rc, out, _ = run(capsys, "simulate", "bertolino2025", "--scenario", "sine", "--frequency", "50",
+                     "--duration", "0.2", "--out", str(tmp_path / "s.parquet"))
+    assert rc == 0 and (tmp_path / "s.parquet").exists()
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["simulate", "nosuch"], "no bench named 'nosuch'"),
+        (["bench", "show", "bertolino2024"], "did you mean 'bertolino2025'"),
+        (["simulate", "bertolino2025", "--scenario", "step", "--offset", "20000"], "cannot be held"),
+    ],
+)
+def test_errors_exit_2_with_message(capsys, args, needle):
+    rc, _, err = run(capsys, *args)
+    assert rc == 2 and needle in err and "Traceback" not in err
+
+
+def test_bad_bench_file_via_subprocess(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('P_s = { value = "8 parsec", provenance = "table-1" }\n')
+    p = subprocess.run([sys.executable, "-m", "pneuforce.cli", "bench", "show", str(bad)], capture_output=True,
+                       text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "bad.toml" in p.stderr and "P_s" in p.stderr and "Pa" in p.stderr
+
+
+def test_linearize_json(capsys):
+    rc, out, _ = run(capsys, "linearize", "bertolino2025", "--json")
+    d = json.loads(out)
+    keys = {"G_Q1", "G_PQ1", "G_Q2", "G_PQ2", "K_f", "tau", "sigma_A", "xi_A"}
+    assert rc == 0 and all(set(d[m]) == keys for m in ("secant_formula", "secant_jacobian", "iso_jacobian"))
+    assert "operating_point" in d and d["bench"]["C_0"] == 4.5e-8
+    rc, out, _ = run(capsys, "linearize", "bertolino2025")
+    assert rc == 0 and "G_PQ1" in out and "(a) formula" in out
+
+
+def test_margins_json(capsys):
+    for model in ("secant", "jacobian"):
+        rc, out, _ = run(capsys, "margins", "bertolino2025", "--model", model, "--json")
+        d = json.loads(out)
+        assert rc == 0
+        assert {"gain_margin_db", "phase_crossover_rad_s", "phase_margin_deg", "gain_crossover_rad_s",
+                "bandwidth_hz"} <= set(d)
+
+
+def test_sensitivity_and_fit(capsys):
+    rc, out, _ = run(capsys, "sensitivity", "bertolino2025", "--json")
+    d = json.loads(out)
+    assert rc == 0 and d["sensitivities"]["K_f"][0]["parameter"] == "D"  # K_f ~ D^2, the largest
+    rc, out, _ = run(capsys, "sensitivity", "bertolino2025", "--top", "3")
+    assert rc == 0 and "gain_margin_db" in out
+    rc, out, _ = run(capsys, "fit-margins", "bertolino2025", "--json")
+    d = json.loads(out)
+    assert rc == 0 and d["paper"]["gain_margin_db"]["within"] and d["paper"]["phase_margin_deg"]["within"]
