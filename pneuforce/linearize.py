@@ -14,6 +14,7 @@ point of Section IV is not one).
 from __future__ import annotations
 
 import functools
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -21,6 +22,7 @@ import casadi as ca
 import control
 import numpy as np
 
+from ._fast import FastFunction
 from .operating import OperatingPoint
 from .plant import Plant
 
@@ -61,15 +63,35 @@ class LinearModel:
         return np.asarray(self.sys.D)
 
 
-@functools.lru_cache(maxsize=32)
-def jacobian_functions(plant: Plant) -> ca.Function:
-    """``(x, z, u, p) -> (A, B, C, D, drift)`` with ``z`` eliminated exactly (SI)."""
+@functools.lru_cache(maxsize=128)
+def jacobian_functions(plant: Plant, inputs: tuple[str, ...] | None = None,
+                       outputs: tuple[str, ...] | None = None) -> ca.Function:
+    """``(x, z, u, p) -> (A, B, C, D, drift)`` with ``z`` eliminated exactly (SI).
+
+    ``inputs``/``outputs`` select the columns of ``B, D`` and the rows of ``C, D``
+    (outputs may also name states); default: all. Built once per selection.
+    """
     x, z, u, p = plant.x, plant.z, plant.u, plant.p
-    f, g, h = plant.ode, plant.alg, plant.y
-    fx, fu = ca.jacobian(f, x), ca.jacobian(f, u)
-    hx, hu = ca.jacobian(h, x), ca.jacobian(h, u)
+    in_names = plant.input_names if inputs is None else inputs
+    out_names = plant.output_names if outputs is None else outputs
+    for nm in in_names:
+        if nm not in plant.input_names:
+            raise KeyError(f"no input {nm!r}; inputs are {', '.join(plant.input_names)}")
+    rows = []
+    for nm in out_names:
+        if nm in plant.output_names:
+            rows.append(plant.y[plant.output_names.index(nm)])
+        elif nm in plant.state_names:
+            rows.append(x[plant.state_names.index(nm)])
+        else:
+            raise KeyError(f"no output {nm!r}; outputs are {', '.join(plant.output_names)} and the states")
+    h = ca.vertcat(*rows)
+    us = ca.vertcat(*[u[plant.input_names.index(nm)] for nm in in_names])
+    f, g = plant.ode, plant.alg
+    fx, fu = ca.jacobian(f, x), ca.jacobian(f, us)
+    hx, hu = ca.jacobian(h, x), ca.jacobian(h, us)
     if plant.nz:
-        fz, gz, gx, gu = ca.jacobian(f, z), ca.jacobian(g, z), ca.jacobian(g, x), ca.jacobian(g, u)
+        fz, gz, gx, gu = ca.jacobian(f, z), ca.jacobian(g, z), ca.jacobian(g, x), ca.jacobian(g, us)
         hz = ca.jacobian(h, z)
         # dz = -gz^-1 (gx dx + gu du)
         Zx = -ca.solve(gz, gx)
@@ -81,6 +103,12 @@ def jacobian_functions(plant: Plant) -> ca.Function:
     else:
         A, B, C, D = fx, fu, hx, hu
     return ca.Function("lin", [x, z, u, p], [A, B, C, D, f], ["x", "z", "u", "p"], ["A", "B", "C", "D", "drift"])
+
+
+@functools.lru_cache(maxsize=128)
+def _fast_jacobian(plant: Plant, inputs: tuple[str, ...], outputs: tuple[str, ...], thread: int) -> FastFunction:
+    # one buffer set per thread: FastFunction is not thread-safe
+    return FastFunction(jacobian_functions(plant, inputs, outputs))
 
 
 def linearize(
@@ -119,33 +147,10 @@ def linearize(
     """
     if point.plant is not plant:
         raise ValueError("the operating point belongs to another plant structure")
-    p = plant.param_vector(point.bench)
-    r = jacobian_functions(plant)(x=point.x, z=point.z, u=point.u, p=p)
-    A, B, C, D = (np.asarray(r[k]) for k in ("A", "B", "C", "D"))
-    drift = np.asarray(r["drift"]).ravel()
-    in_names = list(inputs) if inputs is not None else list(plant.input_names)
-    out_names = list(outputs) if outputs is not None else list(plant.output_names)
-    iu = []
-    for nm in in_names:
-        if nm not in plant.input_names:
-            raise KeyError(f"no input {nm!r}; inputs are {', '.join(plant.input_names)}")
-        iu.append(plant.input_names.index(nm))
-    rows_C, rows_D = [], []
-    for nm in out_names:
-        if nm in plant.output_names:
-            k = plant.output_names.index(nm)
-            rows_C.append(C[k])
-            rows_D.append(D[k])
-        elif nm in plant.state_names:
-            k = plant.state_names.index(nm)
-            e = np.zeros(plant.nx)
-            e[k] = 1.0
-            rows_C.append(e)
-            rows_D.append(np.zeros(plant.nu))
-        else:
-            raise KeyError(f"no output {nm!r}; outputs are {', '.join(plant.output_names)} and the states")
-    Cs = np.array(rows_C).reshape(len(out_names), plant.nx)
-    Ds = np.array(rows_D).reshape(len(out_names), plant.nu)[:, iu]
-    sys = control.ss(A, B[:, iu], Cs, Ds, states=list(plant.state_names), inputs=in_names, outputs=out_names,
+    in_names = tuple(inputs) if inputs is not None else plant.input_names
+    out_names = tuple(outputs) if outputs is not None else plant.output_names
+    fun = _fast_jacobian(plant, in_names, out_names, threading.get_ident())
+    A, B, C, D, drift = fun(point.x, point.z, point.u, plant.param_vector(point.bench))
+    sys = control.ss(A, B, C, D, states=list(plant.state_names), inputs=list(in_names), outputs=list(out_names),
                      name=name or f"lin_{plant.options.orifice_law}_{plant.options.loop}")
-    return LinearModel(sys, drift, point)
+    return LinearModel(sys, drift.ravel(), point)

@@ -168,16 +168,24 @@ def simulator(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template
     return ca.integrator("sim", "idas", dae, grid[0], list(grid), _options(rtol, atol, max_step, max_num_steps))
 
 
+@functools.lru_cache(maxsize=64)
+def _grid_maps(plant: Plant, inputs_fun: ca.Function, N: int):
+    """Output and input Functions mapped over N grid points (built once per plant, scenario and size)."""
+    yfun = ca.Function("outputs", [plant.x, plant.z, plant.u, plant.p], [plant.y])
+    return yfun.map(N, "serial"), inputs_fun.map(N, "serial")
+
+
 def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun):
     N = t.size
-    U = np.asarray(inputs_fun.map(N)(t.reshape(1, -1), np.tile(theta.reshape(-1, 1), (1, N))))
+    ymap, umap = _grid_maps(plant, inputs_fun, N)
+    U = umap(t.reshape(1, -1), theta.reshape(-1, 1)).full()
     X = xs * plant.x_scale[:, None]
     Z = zs * plant.z_scale[:, None] if plant.nz else np.zeros((0, N))
-    Y = np.asarray(plant.f.map(N)(X, Z, U, np.tile(p.reshape(-1, 1), (1, N)))[2])
+    Y = ymap(X, Z, U, p.reshape(-1, 1)).full()
     sig: dict[str, np.ndarray] = {}
     for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U), (plant.output_names, Y)):
         for k, name in enumerate(names):
-            sig.setdefault(name, np.asarray(M[k]).ravel().copy())
+            sig.setdefault(name, np.array(M[k], dtype=float))
     return sig
 
 
@@ -278,8 +286,8 @@ def simulate(
     tic = time.perf_counter()
     try:
         r = integ(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
-        xs = np.asarray(r["xf"])
-        zs = np.asarray(r["zf"]) if plant.nz else np.zeros((0, t.size))
+        xs = r["xf"].full()
+        zs = r["zf"].full() if plant.nz else np.zeros((0, t.size))
         if not np.all(np.isfinite(xs)):
             raise RuntimeError("non-finite state in the IDAS output")
     except RuntimeError as exc:
