@@ -23,6 +23,36 @@ from pneuforce.simulate import explicit_ode, simulator
 RTOL, ATOL = 1e-6, 1e-7
 
 
+def run_case(bench, plant, omega: float) -> list[tuple[str, float, float]]:
+    scen = Scenario(Sine(amplitude=1000.0, omega=omega))
+    t = np.linspace(0.0, 1.0, 1001)
+    ref = simulate(bench, scen, 1.0, t=t, rtol=1e-11, atol=1e-11)
+    xref = np.array([ref[k] for k in plant.state_names]) / plant.x_scale[:, None]
+    # the integrator call alone (what solve_ivp is compared with) ...
+    integ = simulator(plant, scen.structure_key(), scen.params().size, scen, tuple(t.tolist()), RTOL, ATOL)
+    pf = np.concatenate([plant.param_vector(bench), scen.params()])
+    x0 = trim(bench, 0.0).x / plant.x_scale
+    z0 = consistent_z(plant, x0 * plant.x_scale, [0.0, 0.0, 0.0, 0.0], plant.param_vector(bench)) / 1e3
+    t_idas, r = median_time(lambda: integ(x0=x0, z0=z0, p=pf), repeat=15)
+    x_idas = r["xf"].full()
+    # ... and the whole simulate() call: trim, integration, all outputs on the grid
+    t_sim, _ = median_time(lambda: simulate(bench, scen, 1.0, t=t, rtol=RTOL, atol=ATOL), repeat=15)
+    rows = [("IDAS", t_idas, np.max(np.abs(x_idas - xref))), ("simulate", t_sim, float("nan"))]
+    rhs, jac = explicit_ode(plant, scen.structure_key(), scen.params().size, scen)
+
+    def f(tt, x):
+        return np.asarray(rhs(tt, x, pf)).ravel()
+
+    def J(tt, x):
+        return np.asarray(jac(tt, x, pf))
+
+    for method in ("Radau", "BDF"):
+        tm, sol = median_time(
+            lambda m=method: solve_ivp(f, (0.0, 1.0), x0, method=m, t_eval=t, rtol=RTOL, atol=ATOL, jac=J), repeat=3)
+        rows.append((method, tm, np.max(np.abs(sol.y - xref)) if sol.success else float("nan")))
+    return rows
+
+
 def main() -> int:
     bench = load_bench("bertolino2025")
     plant = plant_for(bench)
@@ -31,28 +61,8 @@ def main() -> int:
     print("IDAS = the CasADi integrator call; simulate = simulate() with trim and every output on the grid")
     print(f"{'case':<16} {'method':<9} {'wall [s]':>10} {'RTF':>8} {'vs IDAS':>9} {'max err':>10}")
     for omega in (10.0, 100.0):
-        scen = Scenario(Sine(amplitude=1000.0, omega=omega))
-        t = np.linspace(0.0, 1.0, 1001)
-        ref = simulate(bench, scen, 1.0, t=t, rtol=1e-11, atol=1e-11)
-        xref = np.array([ref[k] for k in plant.state_names]) / plant.x_scale[:, None]
-        # the integrator call alone (what solve_ivp is compared with) ...
-        integ = simulator(plant, scen.structure_key(), scen.params().size, scen, tuple(t.tolist()), RTOL, ATOL)
-        pf = np.concatenate([plant.param_vector(bench), scen.params()])
-        x0 = trim(bench, 0.0).x / plant.x_scale
-        z0 = consistent_z(plant, x0 * plant.x_scale, [0.0, 0.0, 0.0, 0.0], plant.param_vector(bench)) / 1e3
-        t_idas, r = median_time(lambda: integ(x0=x0, z0=z0, p=pf), repeat=15)
-        x_idas = r["xf"].full()
-        # ... and the whole simulate() call: trim, integration, all outputs on the grid
-        t_sim, _ = median_time(lambda s=scen: simulate(bench, s, 1.0, t=t, rtol=RTOL, atol=ATOL), repeat=15)
-        rows = [("IDAS", t_idas, np.max(np.abs(x_idas - xref))), ("simulate", t_sim, float("nan"))]
-        rhs, jac = explicit_ode(plant, scen.structure_key(), scen.params().size, scen)
-        f = lambda tt, x: np.asarray(rhs(tt, x, pf)).ravel()  # noqa: E731
-        J = lambda tt, x: np.asarray(jac(tt, x, pf))  # noqa: E731
-        for method in ("Radau", "BDF"):
-            def run(m=method):
-                return solve_ivp(f, (0.0, 1.0), x0, method=m, t_eval=t, rtol=RTOL, atol=ATOL, jac=J)
-            tm, sol = median_time(run, repeat=3)
-            rows.append((method, tm, np.max(np.abs(sol.y - xref)) if sol.success else float("nan")))
+        rows = run_case(bench, plant, omega)
+        t_idas = rows[0][1]
         for name, tm, err in rows:
             print(f"sine {omega:>5g} rad/s {name:<9} {tm:>10.4f} {1.0 / tm:>8.0f} {tm / t_idas:>8.1f}x {err:>10.2e}")
     return 0
