@@ -247,8 +247,8 @@ def simulate(
     --------
     >>> from pneuforce.params import load_bench
     >>> from pneuforce.signals import Scenario, Step
-    >>> res = simulate(load_bench("bertolino2025"), Scenario(Step(final=1000.0, t_step=0.01)), 0.5)
-    >>> abs(res["F_e"][-1] - 1000.0) < 1.0
+    >>> res = simulate(load_bench("bertolino2025"), Scenario(Step(final=1000.0, t_step=0.01)), 3.0)
+    >>> bool(abs(res["F_e"][-1] - 1000.0) < 1.0)
     True
     """
     plant = plant or plant_for(bench, loop=loop)
