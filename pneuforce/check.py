@@ -80,6 +80,7 @@ class SecantCheck:
     operating_point: dict
     bench: dict[str, float]
     loops: dict[str, LoopModel]
+    disturbance: dict | None = None
 
     def to_dict(self) -> dict:
         out = {k: self.coefficients[k] for k in MODEL_KEYS}
@@ -88,6 +89,7 @@ class SecantCheck:
             "models": self.models,
             "max_differences": self.max_differences,
             "findings": self.findings,
+            "disturbance": self.disturbance,
             "operating_point": self.operating_point,
             "bench": self.bench,
         })
@@ -113,6 +115,11 @@ class SecantCheck:
                          "over 0.1-1000 rad/s")
         lines.append("")
         lines.extend(self.findings or ["(a) and (b) agree: no slip in the hand algebra at this point"])
+        if self.disturbance:
+            d = self.disturbance
+            lines.append(f"disturbance rod speed -> F_e: hand form vs secant Jacobian (speed and acceleration terms) "
+                         f"max rel. diff {d['speed_terms_max_rel_diff']:.2e}; the Jacobian's position term, "
+                         f"{d['position_term_max_rel_size']:.3g} of the speed terms at most, comes from the drift")
         return "\n".join(lines)
 
 
@@ -142,8 +149,33 @@ def secant_check(bench: Bench, omega=None) -> SecantCheck:
             "closed_loop_mag_db": float(np.max(np.abs(tm_a - tm_b))),
             "closed_loop_phase_deg": float(np.max(np.abs(tp_a - tp_b))),
         }
+    disturbance = _disturbance_check(loops["secant_formula"], loops["secant_jacobian"], w)
     pt = loops["iso_jacobian"].point
     op = pt.to_dict()
     op.update({"P10_Pa": bench.P_10, "P20_Pa": bench.P_20, "C0_m3_per_s_Pa": bench.C_0, "x_rod_m": 0.0,
                "n_linear_model": 1.0, "friction": "off"})
-    return SecantCheck(coeffs, rel, models, maxd, findings, op, pt.bench.to_dict(), loops)
+    return SecantCheck(coeffs, rel, models, maxd, findings, op, pt.bench.to_dict(), loops, disturbance)
+
+
+def _disturbance_check(secant: LoopModel, secant_jac: LoopModel, w) -> dict:
+    """The disturbance rod speed -> F_e of the paper's model against the secant plant's Jacobian.
+
+    The Jacobian's rod-speed and acceleration columns reproduce the hand-derived disturbance; its
+    rod-position column adds a term the hand derivation cannot have: at the paper's point the valve
+    still passes G10, and a change of chamber volume changes ``R T G10 / V``. It vanishes at an
+    equilibrium.
+    """
+    from .linearize import linearize
+    from .loop import _lin_to_tf
+
+    pt = secant_jac.point
+    lin = linearize(pt.plant, pt, inputs=["V_ref", "x_rod", "v_rod", "a_rod"], outputs=["F_e"])
+    gv, ga, gx = (_lin_to_tf(lin, "F_e", k) for k in ("v_rod", "a_rod", "x_rod"))
+    hand = np.array([complex(secant.disturbance(1j * x)) for x in w])
+    speed = np.array([complex(gv(1j * x)) + 1j * x * complex(ga(1j * x)) for x in w])
+    pos = np.array([complex(gx(1j * x)) / (1j * x) for x in w])
+    return {
+        "speed_terms_max_rel_diff": float(np.max(np.abs(hand / speed - 1.0))),
+        "position_term_max_rel_size": float(np.max(np.abs(pos / speed))),
+        "note": "the Jacobian adds a rod-position term R T G10 d(1/V)/dx from the drift at the paper's point",
+    }

@@ -124,6 +124,11 @@ def test_three_way_check(bench):
     for key in ("secant_formula", "secant_jacobian", "iso_jacobian"):
         assert set(js[key]) == {"G_Q1", "G_PQ1", "G_Q2", "G_PQ2", "K_f", "tau", "sigma_A", "xi_A"}
     assert "P_s" in js["bench"] and js["operating_point"]["is_equilibrium"] is False
+    # the disturbance the paper leaves out: hand form (a) vs the secant Jacobian's speed and acceleration
+    # columns, both exact rational functions; ss -> tf conversion rounding only
+    assert chk.disturbance["speed_terms_max_rel_diff"] < 1e-9
+    # the drift at the paper's point adds a position term (large at low frequency) the hand model cannot have
+    assert chk.disturbance["position_term_max_rel_size"] > 0.1
 
 
 @pytest.mark.parametrize("model", ["secant", "jacobian", "secant_jacobian"])
