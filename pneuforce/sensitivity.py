@@ -189,7 +189,7 @@ def sensitivities(bench: Bench, x_rod: float = 0.0) -> SensitivityTable:
     absolute["bandwidth_hz"] = -dF_p / T2w.item() / (2 * math.pi)
 
     abs_d = {y: dict(zip(POINT_NAMES, map(float, absolute[y]), strict=True)) for y in SENSITIVITY_OUTPUTS}
-    rel_d = {y: {p: (float(pv[i] / values[y] * abs_d[y][p]) if values[y] != 0 else 0.0) for i, p in enumerate(POINT_NAMES)}
-             for y in SENSITIVITY_OUTPUTS}
+    rel_d = {y: {p: (float(pv[i] / values[y] * abs_d[y][p]) if values[y] != 0 else 0.0)
+                 for i, p in enumerate(POINT_NAMES)} for y in SENSITIVITY_OUTPUTS}
     point = {"b_a": bench.b_a, "b_s": bench.b_s, "C_0": bench.C_0, "x_rod": x_rod}
     return SensitivityTable({y: float(values[y]) for y in SENSITIVITY_OUTPUTS}, abs_d, rel_d, point)
