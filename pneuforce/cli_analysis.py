@@ -126,3 +126,73 @@ def register(sub) -> None:
     fp.add_argument("--include-bandwidth", action="store_true", help="also fit the 6.8 Hz bandwidth")
     fp.add_argument("--json", action="store_true")
     fp.set_defaults(func=_cmd_fit)
+    register_freqresp(sub)
+
+
+def _cmd_freqresp(args) -> int:
+    import numpy as np
+
+    from .fit import loop_figures
+    from .params import load_bench
+    from .sinestream import frequency_response, multisine_response, plot_validity_map, validity_map
+
+    bench = load_bench(args.bench)
+    omegas = np.logspace(np.log10(args.omega_min), np.log10(args.omega_max), args.points)
+    if args.map:
+        fractions = [float(f) for f in args.fractions.split(",")]
+        df = validity_map(bench, fractions, omegas, path=args.path, workers=args.workers, progress=not args.json)
+        if args.plot:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+            plot_validity_map(df).savefig(args.plot, dpi=110)
+        if args.out:
+            df.to_csv(args.out, index=False)
+        table = (df.groupby("fraction_of_stall")[["secant_valid", "jacobian_valid"]].mean() * 100).round(1)
+        obj = {"bench": bench.name, "path": args.path, "mag_tol_db": 1.0, "phase_tol_deg": 5.0,
+               "valid_percent": {str(k): v for k, v in table.to_dict(orient="index").items()},
+               "points": df.drop(columns=["error"]).to_dict(orient="records")}
+        text = "share of frequencies where each linear model is within 1 dB and 5 deg [%]\n" + table.to_string()
+        _out(args, obj, text)
+        return 0
+    if args.multisine:
+        df = multisine_response(bench, amplitude=args.amplitude, path=args.path)
+        _out(args, {"points": df.to_dict(orient="records")}, df.to_string())
+        return 0
+    fr = frequency_response(bench, omegas, args.amplitude, path=args.path, workers=args.workers,
+                            progress=not args.json)
+    bw = loop_figures(bench, "secant")["bandwidth_hz"] if args.path == "closed" else None
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+        fr.plot().savefig(args.plot, dpi=110)
+    if args.out:
+        fr.frame.to_csv(args.out, index=False)
+    cols = ["omega_rad_s", "nonlinear_mag_db", "nonlinear_phase_deg", "secant_mag_db", "secant_phase_deg",
+            "jacobian_mag_db", "jacobian_phase_deg", "thd"]
+    obj = {"bench": bench.name, "path": args.path, "amplitude": args.amplitude, "wall_time_s": fr.wall_time,
+           "points": fr.frame[cols + ["settled", "settle_periods", "convergence", "error"]].to_dict(orient="records"),
+           "summary": fr.summary(bw)}
+    _out(args, obj, fr.frame[cols + ["settled"]].to_string(index=False) + "\n" + str(fr.summary(bw)))
+    return 0
+
+
+def register_freqresp(sub) -> None:
+    fp = sub.add_parser("freqresp", help="nonlinear frequency response by sine-stream (Fig. 6), validity map")
+    fp.add_argument("bench")
+    fp.add_argument("--amplitude", type=float, default=1000.0, help="excitation amplitude [N, V or m/s]")
+    fp.add_argument("--path", choices=["closed", "open", "disturbance"], default="closed")
+    fp.add_argument("--points", type=int, default=40, help="log-spaced frequencies (default 40)")
+    fp.add_argument("--omega-min", type=float, default=0.1, help="[rad/s]")
+    fp.add_argument("--omega-max", type=float, default=1000.0, help="[rad/s]")
+    fp.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    fp.add_argument("--map", action="store_true", help="validity map over amplitudes")
+    fp.add_argument("--fractions", default="0.01,0.05,0.1,0.2,0.4,0.6", help="map amplitudes, fractions of stall")
+    fp.add_argument("--multisine", action="store_true", help="Schroeder multisine per decade instead")
+    fp.add_argument("--plot", help="PNG of Fig. 6 (or of the map)")
+    fp.add_argument("--out", help="CSV of the table")
+    fp.add_argument("--json", action="store_true")
+    fp.set_defaults(func=_cmd_freqresp)

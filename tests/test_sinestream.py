@@ -1,0 +1,110 @@
+"""The sine-stream estimator on known systems, and the nonlinear plant against its own Jacobian."""
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from pneuforce import trim
+from pneuforce.freqresp import freq_eval
+from pneuforce.linearize import linearize
+from pneuforce.loop import loop_model
+from pneuforce.sinestream import (
+    LinearPath,
+    PlantPath,
+    SineStreamOptions,
+    StaticPath,
+    frequency_response,
+    multisine_point,
+    plot_validity_map,
+    sine_stream_point,
+    validity_map,
+)
+
+
+def _db(H):
+    return 20 * np.log10(np.abs(H))
+
+
+def test_linear_system_recovered_exactly(bench):
+    """The closed secant loop as a state space: the estimate equals the exact response."""
+    T = loop_model(bench, "secant").T
+    sys = LinearPath(T.A, T.B, T.C, T.D)
+    opts = SineStreamOptions(settle_tol=1e-6, rtol=1e-10, atol=1e-12)
+    for w in (0.3, 3.0, 30.0, 300.0):
+        pt = sine_stream_point(sys, w, 1.0, opts)
+        ex = freq_eval(T, [w])[0]
+        assert pt.settled
+        assert abs(_db(pt.H) - _db(ex)) < 0.01  # the issue's bound; observed ~1e-6 dB
+        assert abs(math.degrees(np.angle(pt.H / ex))) < 0.1
+        assert pt.thd < 1e-5  # a linear system makes no harmonics
+
+
+@pytest.mark.parametrize("A", [1.5, 2.0, 5.0])
+def test_saturation_describing_function(A):
+    """y = sat(u) with unit limits: N(A) = (2/pi) (asin(1/A) + sqrt(1 - 1/A^2)/A), phase 0."""
+    sys = StaticPath(lambda e: ca.fmin(ca.fmax(e, -1.0), 1.0), "sat1")
+    opts = SineStreamOptions(samples=512, settle_tol=1e-6)
+    pt = sine_stream_point(sys, 7.0, A, opts)
+    a = 1.0 / A
+    N = 2 / np.pi * (np.arcsin(a) + a * np.sqrt(1 - a * a))
+    # 512 samples per period: aliasing of the clipped sine's odd harmonics is below 1e-5 relative
+    assert_allclose(pt.H.real, N, rtol=1e-4)
+    assert abs(pt.H.imag) < 1e-6
+    assert pt.thd > 0.01  # and the estimator reports the distortion
+
+
+def _smooth_point_bench(bench):
+    # a leaky valve and a narrow port switch: at 5 kN the conductance stays positive for small signals
+    return bench.replace(C_leak=0.02 * bench.C_max, C_eps=1e-6)
+
+
+def test_small_amplitude_converges_to_jacobian(bench):
+    b = _smooth_point_bench(bench)
+    op = trim(b, 5000.0)
+    lin = linearize(op.plant, op, inputs=["F_set"], outputs=["F_e"])
+    system = PlantPath(b, offset=5000.0)
+    for w in (1.0, 10.0, 50.0, 200.0):
+        pt = sine_stream_point(system, w, 5.0)
+        ex = freq_eval(lin.sys, [w])[0]
+        # 5 N about 5 kN: second-order terms ~1e-3; the settling check leaves ~5e-4
+        assert abs(_db(pt.H) - _db(ex)) < 0.02
+        assert abs(math.degrees(np.angle(pt.H / ex))) < 0.2
+
+
+def test_multisine_agrees_with_sine_stream_at_small_amplitude(bench):
+    b = _smooth_point_bench(bench)
+    system = PlantPath(b, offset=5000.0)
+    for w0, db_tol, deg_tol in ((1.0, 0.005, 0.02), (10.0, 0.005, 0.02), (100.0, 0.05, 0.1)):
+        oms, H, _ = multisine_point(system, w0, range(1, 11), 5.0)
+        ref = np.array([sine_stream_point(system, w, 5.0).H for w in oms])
+        # the top decade's upper lines sit 40 dB down, where both estimates carry IDAS noise
+        assert np.max(np.abs(_db(H) - _db(ref))) < db_tol
+        assert np.max(np.abs(np.degrees(np.angle(H / ref)))) < deg_tol
+
+
+def test_paper_case_sweep(bench):
+    omegas = np.logspace(-1, 3, 8)
+    fr = frequency_response(bench, omegas, 1000.0, workers=2, progress=False)
+    df = fr.frame
+    assert list(df["omega_rad_s"]) == pytest.approx(list(omegas))
+    assert (df["error"] == "").all()
+    # 1000 N about the paper's point: the nonlinear response is within 1 dB/5 deg of the Jacobian model
+    assert (df["nonlinear_mag_db"] - df["jacobian_mag_db"]).abs().max() < 1.0
+    s = fr.summary(5.9)
+    assert {"secant", "jacobian", "failed_points"} <= set(s)
+    fig = fr.plot()
+    assert len(fig.axes) == 2
+    serial = frequency_response(bench, omegas[:3], 1000.0, workers=1, progress=False)
+    assert_allclose(serial.frame["nonlinear_mag_db"], df["nonlinear_mag_db"][:3], rtol=0, atol=1e-9)
+
+
+def test_validity_map_small(bench):
+    df = validity_map(bench, (0.01, 0.4), np.logspace(0, 2.5, 4), workers=1, progress=False)
+    assert len(df) == 8 and {"secant_valid", "jacobian_valid", "secant_dmag_db"} <= set(df.columns)
+    # small amplitude is at least as valid as large amplitude
+    share = df.groupby("fraction_of_stall")["jacobian_valid"].mean()
+    assert share[0.01] >= share[0.4]
+    assert len(plot_validity_map(df).axes) >= 2
