@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .operating import consistent_z, paper_point, trim
+from .operating import paper_point, trim
 from .params import Bench
 from .plant import plant_for
 
