@@ -127,6 +127,7 @@ def register(sub) -> None:
     fp.add_argument("--json", action="store_true")
     fp.set_defaults(func=_cmd_fit)
     register_freqresp(sub)
+    register_tune(sub)
 
 
 def _cmd_freqresp(args) -> int:
@@ -196,3 +197,43 @@ def register_freqresp(sub) -> None:
     fp.add_argument("--out", help="CSV of the table")
     fp.add_argument("--json", action="store_true")
     fp.set_defaults(func=_cmd_freqresp)
+
+
+def _cmd_tune(args) -> int:
+    from .loop import loop_model
+    from .params import load_bench
+    from .tuning import verify_nonlinear
+
+    bench = load_bench(args.bench)
+    from .tuning import tune_pi
+
+    res = tune_pi(loop_model(bench, args.model), gm=args.gm, pm=args.pm, ms=args.ms, crossover=args.crossover)
+    obj = res.to_dict()
+    if not args.no_verify:
+        nl = verify_nonlinear(bench, res.kp, res.ki, step=args.step, sine_omega=args.sine_omega)
+        obj.update(nl.to_dict())
+    lines = [f"{bench.name}, {args.model} model: K_p = {res.kp:.5g} [V/V], K_i = {res.ki:.5g} [1/s]",
+             f"  GM {res.gain_margin_db:.3g} dB at {res.phase_crossover_rad_s:.4g} rad/s, "
+             f"PM {res.phase_margin_deg:.3g} deg at {res.gain_crossover_rad_s:.4g} rad/s, "
+             f"bandwidth {res.bandwidth_hz:.3g} Hz, Ms {res.ms:.3g}"]
+    if not args.no_verify:
+        lines.append(f"  nonlinear {args.step:g} N step: overshoot {obj['overshoot_pct']:.3g} %, settling "
+                     f"{obj['settling_time_s']:.3g} s, IAE {obj['iae']:.4g} N s; sine {args.sine_omega:g} rad/s: "
+                     f"RMS error {obj['sine_rms_error_N']:.4g} N")
+    _out(args, obj, "\n".join(lines))
+    return 0
+
+
+def register_tune(sub) -> None:
+    tp = sub.add_parser("tune", help="PI design to margin and bandwidth targets, checked on the nonlinear plant")
+    tp.add_argument("bench")
+    tp.add_argument("--gm", type=float, default=10.0, help="gain margin >= [dB] (default 10)")
+    tp.add_argument("--pm", type=float, default=60.0, help="phase margin >= [deg] (default 60)")
+    tp.add_argument("--ms", type=float, default=None, help="peak sensitivity <= (optional)")
+    tp.add_argument("--crossover", type=float, default=None, help="gain crossover [rad/s] instead of max bandwidth")
+    tp.add_argument("--model", choices=["secant", "jacobian"], default="secant")
+    tp.add_argument("--step", type=float, default=1000.0, help="nonlinear check step [N]")
+    tp.add_argument("--sine-omega", type=float, default=10.0, help="nonlinear check sine [rad/s]")
+    tp.add_argument("--no-verify", action="store_true", help="skip the nonlinear check")
+    tp.add_argument("--json", action="store_true")
+    tp.set_defaults(func=_cmd_tune)

@@ -12,6 +12,8 @@ approximant the nonlinear plant uses:
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import control
@@ -58,8 +60,9 @@ class LoopModel:
     controller, delay : control.StateSpace
     K_tf : float
         Setpoint and feedback gain [V/N].
-    disturbance : control.TransferFunction
-        Open-loop rod speed -> ``F_e`` [N s/m] (valve held).
+    disturbance_factory : callable
+        Builds the open-loop rod speed -> ``F_e`` transfer function [N s/m] (valve held),
+        exposed lazily as ``disturbance``.
     """
 
     name: str
@@ -68,14 +71,19 @@ class LoopModel:
     controller: control.StateSpace
     delay: control.StateSpace
     K_tf: float
-    disturbance: control.TransferFunction
+    disturbance_factory: Callable[[], control.TransferFunction]
     point: OperatingPoint | None = None
     coefficients: SecantCoefficients | None = None
+
+    @functools.cached_property
+    def disturbance(self) -> control.TransferFunction:
+        """Open-loop rod speed [m/s] -> F_e [N] (valve held); built on first use."""
+        return self.disturbance_factory()
 
     def with_gains(self, K_p: float, K_i: float) -> LoopModel:
         """The same loop with other PI gains."""
         return LoopModel(self.name, self.bench, self.plant, pi_controller(K_p, K_i), self.delay, self.K_tf,
-                         self.disturbance, self.point, self.coefficients)
+                         self.disturbance_factory, self.point, self.coefficients)
 
     @property
     def forward(self) -> control.StateSpace:
@@ -126,7 +134,7 @@ def secant_loop(bench: Bench) -> LoopModel:
                        name="secant_plant")
     return LoopModel("secant", bench, plant, pi_controller(bench.K_p, bench.K_i),
                      delay_model(bench.tau_d, bench.effective_pade_order), bench.K_tf,
-                     secant_disturbance_tf(bench, c), None, c)
+                     functools.partial(secant_disturbance_tf, bench, c), None, c)
 
 
 def _lin_to_tf(lin: LinearModel, out: str, inp: str) -> control.TransferFunction:
@@ -148,15 +156,19 @@ def jacobian_loop(bench: Bench, point: OperatingPoint | None = None, orifice_law
     sys = lin.sys
     ps = control.ss(sys.A, sys.B[:, [0]], sys.C[:2], sys.D[:2, [0]], inputs="V_ref", outputs=["F_e", "V_fb"],
                     states=list(sys.state_labels), name=f"jacobian_{plant.options.orifice_law}")
-    s = control.tf("s")
-    Gd = _lin_to_tf(lin, "F_e", "v_rod") + _lin_to_tf(lin, "F_e", "x_rod") / s + _lin_to_tf(lin, "F_e", "a_rod") * s
+
+    def disturbance():
+        s = control.tf("s")
+        return (_lin_to_tf(lin, "F_e", "v_rod") + _lin_to_tf(lin, "F_e", "x_rod") / s
+                + _lin_to_tf(lin, "F_e", "a_rod") * s)
+
     name = "jacobian" if plant.options.orifice_law == "iso6358" else "secant_jacobian"
     from .secant import coefficients_from_linear
 
     coeffs = coefficients_from_linear(lin, point.bench)
     b = point.bench
     return LoopModel(name, b, ps, pi_controller(b.K_p, b.K_i), delay_model(b.tau_d, b.effective_pade_order),
-                     b.K_tf, Gd, point, coeffs)
+                     b.K_tf, disturbance, point, coeffs)
 
 
 def loop_model(bench: Bench, model: str = "secant", point: OperatingPoint | None = None) -> LoopModel:

@@ -1,0 +1,326 @@
+"""PI design on the linear loop models, and its check on the nonlinear plant.
+
+The loop without the controller, ``G(j w) = D(j w) P_fb(j w)`` (delay and plant
+``V_ref -> V_fb``), and the forward path to the force, ``D P_F``, are evaluated once on a
+frequency grid. Every candidate PI ``K_p (1 + 1/(T_i s))`` then costs one multiply per
+frequency, so margins, bandwidth and peak sensitivity are computed for whole arrays of
+candidates at once (:func:`batch_margins`). The final design's margins are confirmed with
+python-control's ``stability_margins``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import asdict, dataclass
+
+import control
+import numpy as np
+
+from .errors import PneuforceError
+from .freqresp import freq_eval
+from .loop import LoopModel
+
+__all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
+           "NonlinearMetrics"]
+
+
+class TuningError(PneuforceError, ValueError):
+    """The targets cannot all be met; ``binding`` names the target that cannot be satisfied."""
+
+    def __init__(self, message: str, binding: str):
+        self.binding = binding
+        super().__init__(message)
+
+
+DEFAULT_OMEGA = np.logspace(-2, 4.5, 800)
+
+
+@dataclass(frozen=True)
+class LoopResponse:
+    """``G = D P_fb`` and ``F = D P_F`` of a loop on a frequency grid [rad/s]."""
+
+    omega: np.ndarray
+    G: np.ndarray
+    F: np.ndarray
+    K_tf: float
+
+    @functools.cached_property
+    def phase_G(self) -> np.ndarray:
+        """Unwrapped phase of ``G`` [rad]."""
+        return np.unwrap(np.angle(self.G))
+
+    @classmethod
+    def of(cls, loop: LoopModel, omega=None) -> LoopResponse:
+        w = DEFAULT_OMEGA if omega is None else np.asarray(omega, float)
+        Dl = freq_eval(loop.delay, w)
+        return cls(w, Dl * freq_eval(loop.plant[1, 0], w), Dl * freq_eval(loop.plant[0, 0], w), loop.K_tf)
+
+
+def _interp_log(w, a, b, ya, yb, target):
+    """log-frequency interpolation of the crossing of y = target between grid points a and b."""
+    t = (target - ya) / (yb - ya)
+    return np.exp(np.log(w[a]) + t * (np.log(w[b]) - np.log(w[a])))
+
+
+def batch_margins(resp: LoopResponse, kp, ki, closed_loop: bool = True) -> dict[str, np.ndarray]:
+    """Margins, crossovers, -3 dB bandwidth and Ms for arrays of PI gains (vectorised).
+
+    Returns arrays ``gain_margin_db, phase_crossover_rad_s, phase_margin_deg,
+    gain_crossover_rad_s, bandwidth_hz, ms`` of the broadcast shape of ``kp, ki``. The
+    crossings are located on the grid and interpolated in log frequency; accuracy is
+    that of the grid (1500 points over 6.5 decades: about 0.3 % in frequency).
+    ``closed_loop=False`` skips the bandwidth (NaN) for speed.
+    """
+    kp, ki = np.broadcast_arrays(np.asarray(kp, float), np.asarray(ki, float))
+    shape = kp.shape
+    kp, ki = kp.reshape(-1, 1), ki.reshape(-1, 1)
+    w = resp.omega
+    C = kp + ki / (1j * w[None, :])
+    L = C * resp.G[None, :]
+    lmag = np.log(np.abs(L))
+    # the PI's phase lies in (-90, 0] deg, so the loop phase unwraps with G's (computed once)
+    ph = resp.phase_G[None, :] + np.angle(C)
+    n, m = L.shape
+    rows = np.arange(n)
+    # gain crossover: first downward crossing of |L| = 1
+    down = (lmag[:, :-1] > 0) & (lmag[:, 1:] <= 0)
+    has = down.any(axis=1)
+    k = np.where(has, down.argmax(axis=1), 0)
+    wgc = np.where(has, _interp_log(w, k, k + 1, lmag[rows, k], lmag[rows, k + 1], 0.0), np.nan)
+    t = np.where(has, -lmag[rows, k] / (lmag[rows, k + 1] - lmag[rows, k]), 0.0)
+    ph_gc = ph[rows, k] + t * (ph[rows, k + 1] - ph[rows, k])
+    pm = np.full(n, np.inf)
+    pm[has] = (np.degrees(ph_gc[has]) + 360.0) % 360.0 - 180.0
+    # phase crossover: first crossing of -180 deg (mod 360)
+    sh = np.floor((ph + np.pi) / (2 * np.pi))
+    cr = sh[:, :-1] != sh[:, 1:]
+    hasp = cr.any(axis=1)
+    kq = np.where(hasp, cr.argmax(axis=1), 0)
+    target = np.maximum(sh[rows, kq], sh[rows, kq + 1]) * 2 * np.pi - np.pi
+    wpc = np.where(hasp, _interp_log(w, kq, kq + 1, ph[rows, kq], ph[rows, kq + 1], target), np.nan)
+    tq = np.where(hasp, (target - ph[rows, kq]) / (ph[rows, kq + 1] - ph[rows, kq]), 0.0)
+    lm_pc = lmag[rows, kq] + tq * (lmag[rows, kq + 1] - lmag[rows, kq])
+    gm = np.where(hasp, -20.0 / math.log(10.0) * lm_pc, np.inf)
+    ms = np.max(1.0 / np.abs(1.0 + L), axis=1)
+    out = {"gain_margin_db": gm, "phase_crossover_rad_s": wpc, "phase_margin_deg": pm, "gain_crossover_rad_s": wgc,
+           "ms": ms}
+    if not closed_loop:
+        out["bandwidth_hz"] = np.full(n, np.nan)
+        return {k: v.reshape(shape) for k, v in out.items()}
+    # closed loop F_set -> F_e and its -3 dB point relative to the low-frequency gain
+    T = resp.K_tf * C * resp.F[None, :] / (1.0 + L)
+    tdb = 20 * np.log10(np.abs(T))
+    d = tdb - tdb[:, :1] + 3.0
+    below = (d[:, :-1] > 0) & (d[:, 1:] <= 0)
+    hasb = below.any(axis=1)
+    kb = np.where(hasb, below.argmax(axis=1), 0)
+    wbw = np.where(hasb, _interp_log(w, kb, kb + 1, d[rows, kb], d[rows, kb + 1], 0.0), np.nan)
+    out["bandwidth_hz"] = wbw / (2 * np.pi)
+    return {k: v.reshape(shape) for k, v in out.items()}
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    """A PI design and what it achieves on the linear loop (margins confirmed by python-control)."""
+
+    kp: float
+    ki: float
+    gain_margin_db: float
+    phase_margin_deg: float
+    gain_crossover_rad_s: float
+    phase_crossover_rad_s: float
+    bandwidth_hz: float
+    ms: float
+    model: str
+    targets: dict
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _feasible(mg, gm_min, pm_min, ms_max):
+    # a stable loop of this kind has positive margins (an encirclement shows as a negative one)
+    ok = (mg["gain_margin_db"] > 0) & (mg["phase_margin_deg"] > 0)
+    if gm_min is not None:
+        ok &= mg["gain_margin_db"] >= gm_min
+    if pm_min is not None:
+        ok &= mg["phase_margin_deg"] >= pm_min
+    if ms_max is not None:
+        ok &= mg["ms"] <= ms_max
+    return ok
+
+
+def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0, ms: float | None = None,
+            crossover: float | None = None, ti_range=(1e-3, 10.0), n_ti: int = 40, omega=None,
+            confirm: bool = True) -> TuningResult:
+    """Design a PI for ``loop``.
+
+    Objectives:
+
+    * default: maximise the closed-loop bandwidth subject to ``GM >= gm`` [dB],
+      ``PM >= pm`` [deg] and ``Ms <= ms``;
+    * ``crossover = w`` [rad/s]: gain crossover at ``w`` with the strongest integral action
+      (smallest ``T_i``) that keeps the margins.
+
+    ``confirm=True`` recomputes the final margins with python-control's ``stability_margins``
+    (exact crossings); ``False`` reports the grid figures (for batch sweeps).
+
+    Raises
+    ------
+    TuningError
+        The targets cannot all be met; the message says which one binds and what is reachable.
+
+    Examples
+    --------
+    >>> from pneuforce import load_bench
+    >>> from pneuforce.loop import loop_model
+    >>> r = tune_pi(loop_model(load_bench("bertolino2025"), "secant"), gm=10, pm=60)
+    >>> r.gain_margin_db >= 10 - 0.05 and r.phase_margin_deg >= 60 - 0.2
+    True
+    """
+    resp = LoopResponse.of(loop, omega)
+    ti = np.logspace(np.log10(ti_range[0]), np.log10(ti_range[1]), n_ti)
+    targets = {"gm_db": gm, "pm_deg": pm, "ms": ms, "crossover_rad_s": crossover}
+    if crossover is not None:
+        G = freq_eval(loop.delay, [crossover])[0] * freq_eval(loop.plant[1, 0], [crossover])[0]
+        kp = 1.0 / (np.abs(1.0 + 1.0 / (1j * crossover * ti)) * abs(G))
+        ki = kp / ti
+        mg = batch_margins(resp, kp, ki)
+        ok = _feasible(mg, gm, pm, ms)
+        if not ok.any():
+            pure_p_pm = 180.0 + math.degrees(np.angle(G))
+            limit = {"gm": mg["gain_margin_db"].max(), "pm": mg["phase_margin_deg"].max(), "ms": mg["ms"].min()}
+            binding = _binding(mg, gm, pm, ms)
+            raise TuningError(
+                f"no PI crosses over at {crossover:g} rad/s with the targets: {binding} binds "
+                f"(best reachable there: GM {limit['gm']:.3g} dB, PM {limit['pm']:.3g} deg, Ms {limit['ms']:.3g}; "
+                f"a pure P controller would have PM {pure_p_pm:.3g} deg)", binding)
+        i = int(np.argmax(ok))  # smallest feasible T_i: strongest integral action
+        return _finish(loop, float(kp[i]), float(ki[i]), targets, resp if not confirm else None)
+    # bandwidth objective: for every T_i, the largest K_p meeting the targets, all T_i at once.
+    # The PI's phase -atan(1/(w T_i)) does not depend on K_p, so the phase crossover and the frequency
+    # where the phase margin would be exactly `pm` are fixed per T_i, and with a falling |L| the
+    # GM and PM limits on K_p are closed forms; the candidates are then checked, and bisection takes
+    # over where they fail (a non-monotonic |L|) or where Ms is a target.
+    lo = np.full(n_ti, 1e-4)
+    ok_lo = _feasible(batch_margins(resp, lo, lo / ti, False), gm, pm, ms)
+    if not ok_lo.any():
+        mg = batch_margins(resp, lo, lo / ti, False)
+        binding = _binding(mg, gm, pm, ms)
+        raise TuningError(f"the targets cannot be met even at the smallest gains: {binding} binds", binding)
+    w = resp.omega
+    ph = np.unwrap(np.angle(resp.G))[None, :] - np.arctan(1.0 / (w[None, :] * ti[:, None]))
+    M = np.abs(resp.G)[None, :] * np.abs(1.0 + 1.0 / (1j * w[None, :] * ti[:, None]))
+    # bracket each limit between the grid points either side of its crossing
+    k_lo, k_hi = np.full(n_ti, 1e4), np.full(n_ti, 1e4)
+    rows = np.arange(n_ti)
+    for level, margin in ((-np.pi, gm), (None if pm is None else np.radians(pm) - np.pi, 0.0)):
+        if level is None or margin is None:
+            continue
+        below = ph <= level
+        has = below.any(axis=1) & ~below[:, 0]
+        k = np.where(has, below.argmax(axis=1), 1)
+        gain = 10 ** (-margin / 20.0)
+        k_lo = np.where(has, np.minimum(k_lo, gain / M[rows, k - 1]), k_lo)
+        k_hi = np.where(has, np.minimum(k_hi, gain / M[rows, k]), k_hi)
+    lo_c, hi_c = np.minimum(k_lo, k_hi) * 0.999, np.maximum(k_lo, k_hi) * 1.001
+    ok_c = _feasible(batch_margins(resp, lo_c, lo_c / ti, False), gm, pm, ms)
+    lo = np.where(ok_c, lo_c, lo)
+    hi = np.where(ok_c, hi_c, np.where(ok_lo, np.maximum(lo_c, lo * 1.0001), lo))
+    for it in range(40):
+        if it >= 12 and (ok_c | ~ok_lo).all():  # a few-% bracket to 1e-5 in 12 halvings
+            break
+        mid = np.sqrt(lo * hi)
+        ok = _feasible(batch_margins(resp, mid, mid / ti, False), gm, pm, ms)
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    mg = batch_margins(resp, lo, lo / ti)
+    ok = _feasible(mg, gm, pm, ms) & ok_lo
+    bw = np.where(ok, mg["bandwidth_hz"], -np.inf)
+    i = int(np.argmax(bw))
+    return _finish(loop, float(lo[i]), float(lo[i] / ti[i]), targets, resp if not confirm else None)
+
+
+def _binding(mg, gm, pm, ms) -> str:
+    fails = []
+    if gm is not None and not (mg["gain_margin_db"] >= gm).any():
+        fails.append(f"GM >= {gm:g} dB")
+    if pm is not None and not (mg["phase_margin_deg"] >= pm).any():
+        fails.append(f"PM >= {pm:g} deg")
+    if ms is not None and not (mg["ms"] <= ms).any():
+        fails.append(f"Ms <= {ms:g}")
+    return " and ".join(fails) if fails else "the combination of the targets"
+
+
+def _finish(loop: LoopModel, kp: float, ki: float, targets: dict, resp: LoopResponse | None = None) -> TuningResult:
+    """Confirm the design with python-control and package it (``resp`` given: the grid figures instead)."""
+    from .freqresp import bandwidth, peak_sensitivity
+
+    if resp is not None:
+        mg = {k: float(v) for k, v in batch_margins(resp, kp, ki).items()}
+        return TuningResult(kp, ki, mg["gain_margin_db"], mg["phase_margin_deg"], mg["gain_crossover_rad_s"],
+                            mg["phase_crossover_rad_s"], mg["bandwidth_hz"], mg["ms"], loop.name, targets)
+
+    lm = loop.with_gains(kp, ki)
+    gm_abs, pm_deg, _, wpc, wgc, _ = control.stability_margins(lm.L)
+    gm_db = 20 * math.log10(gm_abs) if np.isfinite(gm_abs) and gm_abs > 0 else math.inf
+    return TuningResult(kp, ki, float(gm_db), float(pm_deg), float(wgc), float(wpc), float(bandwidth(lm.T)),
+                        float(peak_sensitivity(lm.L)), loop.name, targets)
+
+
+# ------------------------------------------------------------------------------ nonlinear verification
+@dataclass(frozen=True)
+class NonlinearMetrics:
+    """Closed-loop step and sine tracking of the nonlinear plant (SI)."""
+
+    overshoot_pct: float
+    settling_time_s: float
+    iae: float
+    sine_omega_rad_s: float
+    sine_rms_error_N: float
+    sine_gain_db: float
+    sine_phase_deg: float
+    final_error_N: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offset: float = 0.0,
+                     t_end: float = 1.5, sine_omega: float = 10.0, sine_amplitude: float = 1000.0,
+                     band: float = 0.02) -> NonlinearMetrics:
+    """Run a tuned PI on the nonlinear plant: a step and a sine, both about ``offset`` [N].
+
+    Overshoot [%] and settling time [s] (into +-``band`` of the step) of a ``step`` [N] at
+    ``t = 0.01 s``; IAE [N s] over the run; for the sine, RMS tracking error [N] and the
+    gain [dB] and phase [deg] of the fundamental over the last two periods.
+    """
+    from .signals import Scenario, Sine, Step
+    from .simulate import simulate
+
+    b = bench.replace(K_p=kp, K_i=ki)
+    t0 = 0.01
+    res = simulate(b, Scenario(Step(final=offset + step, initial=offset, t_step=t0)), t_end, dt=5e-4)
+    t, F = res.t, res["F_e"] - offset
+    ref = res["F_set"] - offset
+    peak = np.max(F) if step > 0 else np.min(F)
+    overshoot = max(0.0, (peak - step) / step * 100.0)
+    outside = np.nonzero(np.abs(F - step) > band * abs(step))[0]
+    settle = float(t[outside[-1] + 1] - t0) if outside.size and outside[-1] + 1 < t.size else (
+        math.inf if outside.size else 0.0)
+    iae = float(np.trapezoid(np.abs(ref - F), t))
+    period = 2 * np.pi / sine_omega
+    n_per = max(3, int(np.ceil(0.6 / period)) + 2)
+    ts = np.linspace(0, n_per * period, n_per * 128 + 1)
+    rs = simulate(b, Scenario(Sine(amplitude=sine_amplitude, omega=sine_omega, offset=offset)), ts[-1], t=ts)
+    last = ts >= (n_per - 2) * period
+    e = rs["F_set"][last] - rs["F_e"][last]
+    y = rs["F_e"][last][:-1] - offset
+    tt = ts[last][:-1]
+    Y = 2 * np.mean(y * np.exp(-1j * sine_omega * tt))
+    U = 2 * np.mean(sine_amplitude * np.sin(sine_omega * tt) * np.exp(-1j * sine_omega * tt))
+    H = Y / U
+    return NonlinearMetrics(overshoot, settle, iae, sine_omega, float(np.sqrt(np.mean(e**2))),
+                            float(20 * np.log10(abs(H))), float(np.degrees(np.angle(H))),
+                            float(step - F[-1]))
