@@ -128,6 +128,7 @@ def register(sub) -> None:
     fp.set_defaults(func=_cmd_fit)
     register_freqresp(sub)
     register_tune(sub)
+    register_sweep(sub)
 
 
 def _cmd_freqresp(args) -> int:
@@ -237,3 +238,34 @@ def register_tune(sub) -> None:
     tp.add_argument("--no-verify", action="store_true", help="skip the nonlinear check")
     tp.add_argument("--json", action="store_true")
     tp.set_defaults(func=_cmd_tune)
+
+
+def _cmd_sweep(args) -> int:
+    from .sweep import load_job, plot_sweep, run_sweep
+
+    job = load_job(args.job)
+    df = run_sweep(args.job, args.out, scheduler=args.scheduler, workers=args.workers, progress=not args.json,
+                   chunk_size=args.chunk_size)
+    ok = int((df["status"] == "ok").sum())
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
+        plot_sweep(df, title=job.name).savefig(args.plot, dpi=110)
+    obj = {"job": job.name, "out": str(args.out), "cases": len(df), "ok": ok, "failed": len(df) - ok,
+           "results": str(Path(args.out) / "results.parquet")}
+    _out(args, obj, f"{job.name}: {len(df)} cases, {ok} ok, {len(df) - ok} failed -> {obj['results']}")
+    return 0
+
+
+def register_sweep(sub) -> None:
+    sp = sub.add_parser("sweep", help="batch tuning sweep from a job spec, on dask.distributed, resumable")
+    sp.add_argument("job", help="job spec (TOML), e.g. synthesis/pi_supply_pressure.toml")
+    sp.add_argument("--out", required=True, help="output folder (a Parquet dataset; resumed if it exists)")
+    sp.add_argument("--scheduler", default=None, help="address of a running dask scheduler")
+    sp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default 2)")
+    sp.add_argument("--chunk-size", type=int, default=None, help="cases per task and per Parquet part")
+    sp.add_argument("--plot", help="PNG of the gains and figures against the first swept input")
+    sp.add_argument("--json", action="store_true")
+    sp.set_defaults(func=_cmd_sweep)

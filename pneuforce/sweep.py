@@ -1,0 +1,334 @@
+"""Batch tuning sweeps on dask.distributed, streamed to a Parquet dataset, resumable.
+
+A job spec (TOML, in ``synthesis/``) names a bench, the linear model, the targets, the
+nonlinear check and the cases: a ``[grid]`` (cartesian product) or a list of ``[[cases]]``,
+over bench parameters (values with units allowed), targets (``gm``, ``pm``, ``ms``,
+``crossover``), the model and the operating force (``force``: the Jacobian is then taken at
+the trimmed open-loop equilibrium holding that force).
+
+Cases are cut into fixed chunks; each finished chunk is written as one Parquet file of the
+output folder (atomically: written aside, then renamed), so the folder is a Parquet dataset
+that grows as cases finish. Re-running the same command skips the chunks already written:
+an interrupted sweep (even ``kill -9``) resumes with only the missing cases, and the final
+table equals that of an uninterrupted run. A failing case is a row with ``status = "failed"``
+and its error text; the sweep goes on.
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import hashlib
+import itertools
+import json
+import math
+import os
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import JobSpecError
+
+__all__ = ["JobSpec", "load_job", "expand_cases", "run_case", "run_sweep", "read_results", "plot_sweep"]
+
+JOB_KEYS = {"name", "kind", "bench", "model", "description", "chunk_size"}
+TARGET_KEYS = {"gm", "pm", "ms", "crossover"}
+VERIFY_KEYS = {"enabled", "step", "sine_omega", "t_end"}
+SPECIAL_CASE_KEYS = TARGET_KEYS | {"model", "force"}
+TOP_KEYS = {"job", "targets", "verify", "grid", "cases", "overrides", "plot"}
+
+
+@dataclass(frozen=True)
+class JobSpec:
+    """A parsed job spec."""
+
+    name: str
+    bench: str
+    model: str
+    targets: dict
+    verify: dict
+    overrides: dict
+    cases: tuple
+    chunk_size: int | None
+    plot: dict
+    source: str
+    raw_hash: str
+
+    @property
+    def n_cases(self) -> int:
+        return len(self.cases)
+
+
+def _suggest(key: str, allowed) -> str:
+    close = difflib.get_close_matches(key, sorted(allowed), n=2, cutoff=0.6)
+    return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+
+
+def _check_keys(table: dict, allowed: set, where: str, source: str):
+    for k in table:
+        if k not in allowed:
+            raise JobSpecError(f"{source}: unknown key {k!r} in [{where}]{_suggest(k, allowed)} "
+                               f"(allowed: {', '.join(sorted(allowed))})")
+
+
+def load_job(path: str | os.PathLike) -> JobSpec:
+    """Read and check a job spec (cases are validated when they run, one by one)."""
+    from .params import PARAM_NAMES
+
+    p = Path(path)
+    if not p.is_file():
+        raise JobSpecError(f"job spec {str(p)!r} does not exist")
+    text = p.read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise JobSpecError(f"{p}: not valid TOML: {exc}") from None
+    src = str(p)
+    _check_keys(data, TOP_KEYS, "top level", src)
+    job = data.get("job", {})
+    _check_keys(job, JOB_KEYS, "job", src)
+    targets = {"gm": 10.0, "pm": 60.0, "ms": None, "crossover": None}
+    t_in = data.get("targets", {})
+    _check_keys(t_in, TARGET_KEYS, "targets", src)
+    targets.update(t_in)
+    verify = {"enabled": True, "step": 1000.0, "sine_omega": 10.0, "t_end": 1.5}
+    v_in = data.get("verify", {})
+    _check_keys(v_in, VERIFY_KEYS, "verify", src)
+    verify.update(v_in)
+    overrides = data.get("overrides", {})
+    _check_keys(overrides, set(PARAM_NAMES), "overrides", src)
+    case_keys = set(PARAM_NAMES) | SPECIAL_CASE_KEYS
+    grid = data.get("grid", {})
+    listed = data.get("cases", [])
+    if grid and listed:
+        raise JobSpecError(f"{src}: give either [grid] or [[cases]], not both")
+    _check_keys(grid, case_keys, "grid", src)
+    for c in listed:
+        _check_keys(c, case_keys, "cases", src)
+    for k, v in grid.items():
+        if not isinstance(v, list) or not v:
+            raise JobSpecError(f"{src}: [grid] {k} must be a non-empty list, got {v!r}")
+    cases = tuple(expand_cases(grid, listed))
+    if not cases:
+        cases = ({},)
+    model = job.get("model", "secant")
+    if model not in ("secant", "jacobian"):
+        raise JobSpecError(f"{src}: [job] model = {model!r}: must be 'secant' or 'jacobian'")
+    chunk = job.get("chunk_size")
+    if chunk is not None and (not isinstance(chunk, int) or chunk < 1):
+        raise JobSpecError(f"{src}: [job] chunk_size = {chunk!r}: must be a whole number >= 1")
+    canonical = json.dumps({k: data.get(k) for k in sorted(TOP_KEYS - {'plot'})}, sort_keys=True, default=str)
+    return JobSpec(str(job.get("name", p.stem)), str(job.get("bench", "bertolino2025")), model, targets, verify,
+                   overrides, cases, chunk, data.get("plot", {}), src,
+                   hashlib.sha256(canonical.encode()).hexdigest()[:16])
+
+
+def expand_cases(grid: dict, listed: list) -> list[dict]:
+    """The cartesian product of ``grid`` (keys in file order), or the listed cases."""
+    if listed:
+        return [dict(c) for c in listed]
+    if not grid:
+        return []
+    keys = list(grid)
+    return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(grid[k] for k in keys))]
+
+
+@functools.lru_cache(maxsize=8)
+def _base_bench(name: str):
+    from .params import load_bench
+
+    return load_bench(name)
+
+
+def _si(key: str, value: Any) -> Any:
+    """SI value of a case entry (for the table)."""
+    from .params import SPEC_BY_NAME
+    from .units import parse_quantity
+
+    if key in SPEC_BY_NAME and isinstance(value, str):
+        try:
+            return parse_quantity(value, SPEC_BY_NAME[key].unit)
+        except (TypeError, ValueError):
+            return value
+    return value
+
+
+RESULT_KEYS = ("kp", "ki", "gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s", "phase_crossover_rad_s",
+               "bandwidth_hz", "ms")
+NL_KEYS = ("overshoot_pct", "settling_time_s", "iae", "sine_rms_error_N", "final_error_N")
+
+
+def run_case(spec: dict, case: dict) -> dict:
+    """One case: bench variant, linear model, PI design, nonlinear check. Never raises."""
+    from .loop import jacobian_loop, loop_model
+    from .operating import trim
+    from .tuning import tune_pi, verify_nonlinear
+
+    tic = time.perf_counter()
+    row: dict[str, Any] = {f"in_{k}": _si(k, v) for k, v in case.items()}
+    row.update({k: math.nan for k in RESULT_KEYS + NL_KEYS})
+    try:
+        params = {k: v for k, v in case.items() if k not in SPECIAL_CASE_KEYS}
+        bench = _base_bench(spec["bench"]).replace(**{**spec["overrides"], **params})
+        targets = {**spec["targets"], **{k: case[k] for k in TARGET_KEYS if k in case}}
+        model = case.get("model", spec["model"])
+        if "force" in case:
+            if model != "jacobian":
+                raise ValueError("an operating force needs the jacobian model")
+            op = trim(bench, float(case["force"]), loop="open")
+            loop = jacobian_loop(bench, op)
+        else:
+            loop = loop_model(bench, model)
+        res = tune_pi(loop, gm=targets["gm"], pm=targets["pm"], ms=targets["ms"], crossover=targets["crossover"],
+                      confirm=False)
+        row.update({k: getattr(res, k) for k in RESULT_KEYS})
+        if spec["verify"]["enabled"]:
+            nl = verify_nonlinear(bench, res.kp, res.ki, step=spec["verify"]["step"],
+                                  offset=float(case.get("force", 0.0)), t_end=spec["verify"]["t_end"],
+                                  sine_omega=spec["verify"]["sine_omega"])
+            row.update({k: getattr(nl, k) for k in NL_KEYS})
+        row["status"], row["error"] = "ok", ""
+    except Exception as exc:  # a failed case is data, not a crash
+        row["status"], row["error"] = "failed", f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+    row["wall_time_s"] = time.perf_counter() - tic
+    return row
+
+
+def _run_chunk(spec: dict, indexed_cases: list) -> list[dict]:
+    rows = []
+    for idx, case in indexed_cases:
+        r = run_case(spec, case)
+        r["case_index"] = idx
+        rows.append(r)
+    return rows
+
+
+def _spec_dict(job: JobSpec) -> dict:
+    return {"bench": job.bench, "model": job.model, "targets": job.targets, "verify": job.verify,
+            "overrides": job.overrides}
+
+
+def _chunks(n: int, size: int) -> list[tuple[int, int]]:
+    return [(a, min(a + size, n)) for a in range(0, n, size)]
+
+
+def _part_name(a: int, b: int) -> str:
+    return f"part-{a:06d}-{b - 1:06d}.parquet"
+
+
+def _write_part(out: Path, a: int, b: int, rows: list[dict]) -> None:
+    import pandas as pd
+
+    df = pd.DataFrame(rows).sort_values("case_index")
+    tmp = out / f".{_part_name(a, b)}.tmp-{os.getpid()}"
+    df.to_parquet(tmp, index=False)
+    os.replace(tmp, out / _part_name(a, b))
+
+
+def read_results(out_dir: str | os.PathLike):
+    """The sweep's table so far: every written chunk, sorted by case index."""
+    import pandas as pd
+
+    out = Path(out_dir)
+    parts = sorted(out.glob("part-*.parquet"))
+    if not parts:
+        return pd.DataFrame()
+    df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
+    return df.sort_values("case_index").reset_index(drop=True)
+
+
+def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, scheduler: str | None = None,
+              workers: int = 2, progress: bool = True, chunk_size: int | None = None):
+    """Run (or resume) a sweep; returns the final table (a pandas DataFrame).
+
+    Parameters
+    ----------
+    job_path : path of the TOML job spec
+    out_dir : folder of the Parquet dataset (created; resumed when it holds this job)
+    scheduler : address of a running dask scheduler; default: a LocalCluster of ``workers`` processes
+    """
+    from tqdm.auto import tqdm
+
+    job = load_job(job_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n = job.n_cases
+    size = chunk_size or job.chunk_size or max(1, min(50, math.ceil(n / (8 * max(workers, 1)))))
+    manifest = {"job": job.name, "source": job.source, "spec_hash": job.raw_hash, "n_cases": n, "chunk_size": size}
+    mpath = out / "job.json"
+    if mpath.exists():
+        old = json.loads(mpath.read_text())
+        if old.get("spec_hash") != job.raw_hash or old.get("chunk_size") != size:
+            raise JobSpecError(f"{out} holds results of another job spec (or chunk size); use a new --out folder")
+    else:
+        mpath.write_text(json.dumps(manifest, indent=2))
+    for tmp in out.glob(".part-*.tmp-*"):
+        tmp.unlink(missing_ok=True)  # half-written chunks of an interrupted run
+    chunks = _chunks(n, size)
+    done = {p.name for p in out.glob("part-*.parquet")}
+    todo = [(a, b) for a, b in chunks if _part_name(a, b) not in done]
+    n_done = sum(b - a for a, b in chunks if _part_name(a, b) in done)
+    spec = _spec_dict(job)
+    bar = tqdm(total=n, initial=n_done, desc=f"sweep {job.name}", unit="case", disable=not progress, smoothing=0.1)
+    if todo:
+        from dask.distributed import Client, LocalCluster, as_completed
+
+        cluster = None
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+            client = Client(cluster)
+        try:
+            futs = {}
+            for a, b in todo:
+                f = client.submit(_run_chunk, spec, [(i, job.cases[i]) for i in range(a, b)], pure=False)
+                futs[f] = (a, b)
+            for f in as_completed(futs):
+                a, b = futs[f]
+                _write_part(out, a, b, f.result())
+                bar.update(b - a)
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    bar.close()
+    df = read_results(out)
+    df.to_parquet(out / "results.parquet", index=False)
+    return df
+
+
+def plot_sweep(df, x: str | None = None, ys=("kp", "ki", "bandwidth_hz", "phase_margin_deg"), title: str = ""):
+    """Gains and figures against the first swept input, one line per combination of the others."""
+    import matplotlib.pyplot as plt
+
+    ins = [c for c in df.columns if c.startswith("in_")]
+    x = x or (ins[0] if ins else "case_index")
+    others = [c for c in ins if c != x]
+    fig, axes = plt.subplots(len(ys), 1, sharex=True, figsize=(7.5, 2.3 * len(ys)), squeeze=False)
+    ok = df[df["status"] == "ok"]
+    groups = ok.groupby(others) if others else [((), ok)]
+    for key, sub in groups:
+        sub = sub.sort_values(x)
+        label = ", ".join(f"{o[3:]}={v:g}" if isinstance(v, float | int) else f"{o[3:]}={v}"
+                          for o, v in zip(others, key if isinstance(key, tuple) else (key,), strict=False))
+        for ax, y in zip(axes[:, 0], ys, strict=True):
+            ax.plot(sub[x], sub[y], marker="o", ms=3, label=label or None)
+    for ax, y in zip(axes[:, 0], ys, strict=True):
+        ax.set_ylabel(y)
+        ax.grid(True, alpha=0.3)
+    axes[-1, 0].set_xlabel(x[3:] if x.startswith("in_") else x)
+    if others and len(groups) <= 12:
+        axes[0, 0].legend(fontsize=7, ncol=2)
+    failed = int((df["status"] != "ok").sum())
+    fig.suptitle(title + (f" ({failed} failed cases)" if failed else ""))
+    fig.tight_layout()
+    return fig
+
+
+def _np():  # numpy is used by callers through the DataFrame; keep the import explicit
+    return np

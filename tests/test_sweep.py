@@ -1,0 +1,104 @@
+"""Batch sweeps: job specs, failures recorded, the Dask path, and resume after kill -9."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from pneuforce.errors import JobSpecError
+from pneuforce.sweep import expand_cases, load_job, read_results, run_case, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _write(tmp_path, text, name="job.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+JOB = """
+[job]
+name = "t"
+bench = "bertolino2025"
+model = "secant"
+[targets]
+gm = 10.0
+pm = 60.0
+[verify]
+enabled = {verify}
+[grid]
+P_s = ["5 bar", "8 bar", "0.5 bar"]
+b_a = [0.45, 0.5]
+"""
+
+
+def test_job_spec_and_cases(tmp_path):
+    job = load_job(_write(tmp_path, JOB.format(verify="false")))
+    assert job.n_cases == 6 and job.cases[0] == {"P_s": "5 bar", "b_a": 0.45}
+    assert expand_cases({"a": [1, 2], "b": [3]}, []) == [{"a": 1, "b": 3}, {"a": 2, "b": 3}]
+    with pytest.raises(JobSpecError, match="unknown key 'P_ss' in \\[grid\\]; did you mean 'P_s'"):
+        load_job(_write(tmp_path, "[grid]\nP_ss = [1]\n", "bad.toml"))
+    for name in ("pi_supply_pressure", "gain_schedule_force"):
+        assert load_job(ROOT / "synthesis" / f"{name}.toml").n_cases > 1
+
+
+def test_failed_case_is_recorded():
+    spec = {"bench": "bertolino2025", "model": "secant", "targets": {"gm": 10.0, "pm": 60.0, "ms": None,
+            "crossover": None}, "verify": {"enabled": False}, "overrides": {}}
+    row = run_case(spec, {"P_s": "0.5 bar"})  # below the exhaust pressure: invalid bench
+    assert row["status"] == "failed" and "P_s" in row["error"] and "P_d" in row["error"]
+    row = run_case(spec, {"P_s": "6 bar"})
+    assert row["status"] == "ok" and row["kp"] > 0 and row["in_P_s"] == 6e5
+
+
+def test_dask_local_cluster_sweep(tmp_path):
+    job = _write(tmp_path, JOB.format(verify="false"))
+    df = run_sweep(job, tmp_path / "out", workers=2, progress=False, chunk_size=2)
+    assert len(df) == 6 and list(df["case_index"]) == list(range(6))
+    assert (df["status"] == "failed").sum() == 2  # the two 0.5 bar cases
+    assert (tmp_path / "out" / "results.parquet").exists()
+    assert len(list((tmp_path / "out").glob("part-*.parquet"))) == 3
+    # a second run finds everything done and does nothing
+    again = run_sweep(job, tmp_path / "out", workers=2, progress=False, chunk_size=2)
+    pd.testing.assert_frame_equal(df.drop(columns="wall_time_s"), again.drop(columns="wall_time_s"))
+    with pytest.raises(JobSpecError, match="another job"):
+        run_sweep(_write(tmp_path, JOB.format(verify="true"), "other.toml"), tmp_path / "out", progress=False,
+                  chunk_size=2)
+
+
+@pytest.mark.slow
+def test_resume_after_kill_9(tmp_path):
+    """Kill a running sweep (and its Dask workers) with SIGKILL, re-run: only the missing cases run."""
+    grid = ", ".join(f'"{p} bar"' for p in (4, 4.5, 5, 5.5, 6, 6.5, 7, 7.5, 8, 8.5, 9, 9.5))
+    text = JOB.format(verify="true").replace('P_s = ["5 bar", "8 bar", "0.5 bar"]', f"P_s = [{grid}]")
+    job = _write(tmp_path, text)  # 24 cases with the nonlinear check
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "pneuforce.cli", "sweep", str(job), "--out", str(out), "--chunk-size", "2",
+           "--json"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(out.glob("part-*.parquet"))) < 3:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    parts_before = {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")}
+    assert 3 <= len(parts_before) < 12, "the sweep was interrupted part-way"
+    partial = read_results(out)
+    assert partial["case_index"].is_unique
+    # resume
+    p2 = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p2.returncode == 0, p2.stderr
+    for name, mtime in parts_before.items():
+        assert (out / name).stat().st_mtime_ns == mtime, f"{name} was recomputed"
+    resumed = read_results(out)
+    assert len(resumed) == 24 and resumed["case_index"].is_unique
+    # an uninterrupted run gives the same table (nothing lost, nothing twice)
+    ref = run_sweep(job, tmp_path / "ref", workers=2, progress=False, chunk_size=2)
+    cols = [c for c in ref.columns if c != "wall_time_s"]
+    pd.testing.assert_frame_equal(resumed[cols], ref[cols])
