@@ -57,10 +57,15 @@ class ParamSpec:
     hi_open: bool = False
     integer: bool = False
 
+    @property
+    def unit_text(self) -> str:
+        """The unit as shown in messages ('' for a dimensionless parameter)."""
+        return "" if self.unit == "-" else f" {self.unit}"
+
     def range_text(self) -> str:
         left = "(" if self.lo_open else "["
         right = ")" if self.hi_open else "]"
-        return f"{left}{self.lo:g}, {self.hi:g}{right} {self.unit}"
+        return f"{left}{self.lo:g}, {self.hi:g}{right}{self.unit_text}"
 
     def contains(self, v: float) -> bool:
         if not math.isfinite(v):
@@ -286,12 +291,12 @@ def _check_value(spec: ParamSpec, v: Any, source: str) -> None:
             )
     elif isinstance(v, bool) or not isinstance(v, int | float):
         raise ParameterError(
-            f"{spec.name} = {v!r}: expected a number in {spec.unit}, allowed {spec.range_text()}",
+            f"{spec.name} = {v!r}: expected a number, allowed {spec.range_text()}",
             key=spec.name, source=source,
         )
     if not spec.contains(float(v)):
         raise ParameterError(
-            f"{spec.name} = {v!r} {spec.unit} is out of range; allowed {spec.range_text()} "
+            f"{spec.name} = {v!r}{spec.unit_text} is out of range; allowed {spec.range_text()} "
             f"({spec.description})",
             key=spec.name, source=source,
         )
@@ -300,7 +305,7 @@ def _check_value(spec: ParamSpec, v: Any, source: str) -> None:
 def _cross_error(b: Bench, key: str, rule: str) -> ParameterError:
     spec = SPEC_BY_NAME[key]
     v = getattr(b, key)
-    return ParameterError(f"{key} = {v!r} {spec.unit} violates {rule}", key=key, source=b.source)
+    return ParameterError(f"{key} = {v!r}{spec.unit_text} violates {rule}", key=key, source=b.source)
 
 
 def _check_cross(b: Bench) -> None:
@@ -346,7 +351,7 @@ def _coerce(spec: ParamSpec, raw: Any, source: str) -> float | int:
         v = parse_quantity(raw, spec.unit)
     except (TypeError, ValueError) as exc:
         raise ParameterError(
-            f"{spec.name} = {raw!r}: {exc}; expected {spec.unit} in {spec.range_text()}",
+            f"{spec.name} = {raw!r}: {exc}; expected a value in {spec.range_text()}",
             key=spec.name, source=source,
         ) from None
     return v

@@ -132,7 +132,8 @@ def test_fuzzed_bench_files_accept_or_explain(key, value, action):
         assert msg.startswith("fuzz.toml: ")
         if exc.key in PARAM_NAMES and "missing" not in msg and "provenance" not in msg:
             spec = {s.name: s for s in PARAM_SPECS}[exc.key]
-            assert exc.key in msg and (spec.unit in msg or "whole number" in msg)
+            # the key, and either its allowed range (with its unit) or the cross-rule it breaks
+            assert exc.key in msg and (spec.range_text() in msg or "violates" in msg)
         return
     for k, v in b.to_dict().items():
         assert math.isfinite(v), k
