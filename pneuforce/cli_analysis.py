@@ -129,6 +129,7 @@ def register(sub) -> None:
     register_freqresp(sub)
     register_tune(sub)
     register_sweep(sub)
+    register_mpc(sub)
 
 
 def _cmd_freqresp(args) -> int:
@@ -269,3 +270,38 @@ def register_sweep(sub) -> None:
     sp.add_argument("--plot", help="PNG of the gains and figures against the first swept input")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_mpc(args) -> int:
+    from .mpc_runner import load_mpc_spec, run_mpc
+
+    sc = load_mpc_spec(args.spec)
+    run = run_mpc(sc, progress=not args.json)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        run.log.to_parquet(out / "mpc_log.parquet", index=False)
+        run.pi_log.to_parquet(out / "pi_log.parquet", index=False)
+        import matplotlib
+
+        matplotlib.use("Agg")
+        run.plot().savefig(out / f"{sc.name}.png", dpi=110)
+    s = run.summary
+    text = "\n".join([
+        f"{sc.name}: {s['steps']} steps of {s['Ts_s'] * 1e3:g} ms, horizon {s['N']}, {s['model']} model",
+        f"  tracking RMS error: MPC {s['mpc_rms_error_N']:.4g} N, PI {s['pi_rms_error_N']:.4g} N; max: MPC "
+        f"{s['mpc_max_error_N']:.4g} N, PI {s['pi_max_error_N']:.4g} N",
+        f"  controller time per step: median {s['step_time_median_s'] * 1e6:.0f} us, p99 "
+        f"{s['step_time_p99_s'] * 1e6:.0f} us, max {s['step_time_max_s'] * 1e6:.0f} us; deadline misses "
+        f"{s['deadline_misses']}; solver failures {s['solver_failures']}; fallbacks {s['fallbacks']}",
+    ])
+    _out(args, s, text)
+    return 0
+
+
+def register_mpc(sub) -> None:
+    mp = sub.add_parser("mpc", help="run the linear MPC in closed loop against the nonlinear plant")
+    mp.add_argument("spec", help="scenario spec, e.g. synthesis/mpc_sine.toml")
+    mp.add_argument("--out", help="folder for the Parquet logs and the plot")
+    mp.add_argument("--json", action="store_true")
+    mp.set_defaults(func=_cmd_mpc)

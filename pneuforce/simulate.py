@@ -21,7 +21,7 @@ from .params import Bench
 from .plant import Plant, plant_for
 from .signals import Scenario
 
-__all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode"]
+__all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator"]
 
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
@@ -149,6 +149,25 @@ def explicit_ode(plant: Plant, scenario_key: tuple, n_theta: int, scenario_templ
     rhs = ca.Function("rhs", [t, xs, pf], [ode], ["t", "xs", "p"], ["xdot"])
     jac = ca.Function("rhs_jac", [t, xs, pf], [ca.jacobian(ode, xs)], ["t", "xs", "p"], ["J"])
     return rhs, jac
+
+
+@functools.lru_cache(maxsize=32)
+def interval_integrator(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template, h: float,
+                        rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL):
+    """IDAS over one sample interval ``[t_k, t_k + h]`` for sampled-data loops (built once).
+
+    Parameters of the integrator: ``[p, theta, t_k]``; the scenario's signals (the command, e.g. a
+    held ``V_ref``, and the rod motion) are evaluated at absolute time ``t_k + tau``.
+    """
+    dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
+    tk = ca.SX.sym("t_k")
+    tau = ca.SX.sym("tau")
+    sub = dict(dae)
+    sub["ode"] = ca.substitute(dae["ode"], dae["t"], tk + tau)
+    sub["alg"] = ca.substitute(dae["alg"], dae["t"], tk + tau)
+    sub["t"] = tau
+    sub["p"] = ca.vertcat(dae["p"], tk)
+    return ca.integrator("interval", "idas", sub, 0.0, h, _options(rtol, atol, 0.0))
 
 
 def _options(rtol, atol, max_step, max_num_steps=200000):

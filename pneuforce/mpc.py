@@ -1,0 +1,334 @@
+"""Linear MPC of the force loop on a linear model, run in closed loop against the nonlinear plant.
+
+* Model: the exact Jacobian of the open-loop plant, ``V_ref -> (F_e, F_m, P1, P2)``, of the ISO 6358
+  plant (``jacobian``) or of the secant plant (``secant``, which equals the paper's formulas), taken
+  about a trimmed equilibrium (or the paper's point, drift ignored as the paper does), scaled to
+  order one (kN, bar, ``C/C_max``-like states, ``V/V_max``) and discretised with a zero-order hold.
+* Problem (cvxpy, DPP): horizon ``N``, cost ``sum q (F_e - r)^2 + r_du (du)^2 + rho eps^2 + rho1 eps``,
+  hard limits ``|V_ref| <= V_max`` and ``|du| <= du_max``, soft limits ``P_d - eps <= P_j <= P_s + eps``.
+  Parameters: the state estimate, the disturbance estimate, the reference over the horizon, the
+  previous input.
+* Estimator: a steady-state Kalman filter on the measured load-cell force and both chamber
+  pressures, the model augmented with an input disturbance (valve offset) and a force
+  disturbance (friction of a moving rod): offset-free tracking of the force.
+* Fast path: the QP is extracted from cvxpy once; its vectors are affine in the parameters
+  (DPP), so they are probed once and then updated directly in OSQP, warm-started, each step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import control
+import cvxpy as cp
+import numpy as np
+import scipy.linalg
+import scipy.sparse as sp
+
+from .linearize import linearize
+from .operating import paper_point, trim
+from .params import Bench
+from .plant import plant_for
+
+__all__ = ["MPCSettings", "DiscreteModel", "discrete_model", "LinearMPC", "KalmanEstimator", "lq_first_move"]
+
+F_SCALE = 1e3  # N per model force unit (kN)
+P_SCALE = 1e5  # Pa per model pressure unit (bar)
+
+
+@dataclass(frozen=True)
+class MPCSettings:
+    """Tuning of the MPC (weights on the scaled quantities: kN, V/V_max)."""
+
+    Ts: float = 1e-3
+    N: int = 20
+    q_force: float = 1.0       # on (F_e - r)^2, per kN^2
+    r_du: float = 0.05         # on (du)^2, per (V/V_max)^2
+    du_max: float = 0.5        # |du| per step, V/V_max
+    rho: float = 1e4           # on eps^2 (pressure softening, bar^2)
+    rho1: float = 1e2          # on eps (exact penalty)
+    model: str = "jacobian"    # or "secant"
+    point_force: float | None = None  # linearise at the trimmed equilibrium holding this force
+    kf_q_x: float = 1e-4       # process noise on the scaled states
+    kf_q_d: tuple = (1e-3, 1e-3)  # on the input disturbance (valve offset) and the force disturbance [kN^2]
+    kf_r: tuple = (1e-4, 1e-4, 1e-4)    # measurement noise: F_m [kN^2], P1, P2 [bar^2]
+    osqp_eps: float = 1e-6
+    osqp_max_iter: int = 400
+
+
+@dataclass(frozen=True)
+class DiscreteModel:
+    """ZOH model in scaled deviation coordinates about ``x0, u0``.
+
+    ``x+ = A x + B u``, tracked force ``F = Cf x`` [kN], measurements ``y = Cy x`` (F_m [kN], P1, P2 [bar]).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    Cf: np.ndarray
+    Cy: np.ndarray
+    Cp: np.ndarray
+    x0: np.ndarray        # SI operating state
+    u0: float             # V
+    F0: float             # N
+    P0: np.ndarray        # Pa
+    x_scale: np.ndarray
+    V_max: float
+    Ts: float
+    state_names: tuple
+    bench: Bench = field(repr=False)
+
+
+def discrete_model(bench: Bench, settings: MPCSettings = MPCSettings()) -> DiscreteModel:
+    """Linearise, scale and discretise the open-loop plant for the MPC."""
+    law = "iso6358" if settings.model == "jacobian" else "secant"
+    if settings.point_force is None and settings.model == "secant":
+        pt = paper_point(bench, loop="open", orifice_law="secant")
+    else:
+        pl = plant_for(bench, loop="open", orifice_law=law)
+        pt = trim(bench, float(settings.point_force or 0.0), loop="open", plant=pl)
+    lin = linearize(pt.plant, pt, inputs=["V_ref"], outputs=["F_e", "F_m", "P1", "P2"])
+    S = pt.plant.x_scale
+    A = lin.A * (1.0 / S)[:, None] * S[None, :]
+    B = lin.B[:, 0] / S * bench.V_max
+    C = lin.C * S[None, :]
+    Cf, Cy = C[0] / F_SCALE, np.vstack([C[1] / F_SCALE, C[2] / P_SCALE, C[3] / P_SCALE])
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n] = A, B
+    E = scipy.linalg.expm(M * settings.Ts)
+    outs = pt.plant.outputs_dict(pt.x, pt.z, pt.u, pt.plant.param_vector(pt.bench))
+    return DiscreteModel(E[:n, :n], E[:n, n], Cf, Cy, Cy[1:], pt.x.copy(), float(pt.u[0]), float(outs["F_e"]),
+                         np.array([outs["P1"], outs["P2"]]), S, bench.V_max, settings.Ts,
+                         tuple(pt.plant.state_names), pt.bench)
+
+
+class KalmanEstimator:
+    """Steady-state Kalman filter on (F_m, P1, P2), augmented with two constant disturbances.
+
+    An input disturbance (a valve offset, entering like ``V_ref``) and a force disturbance added to
+    ``F_e`` (friction and damping of a moving rod, which the still-rod model does not have), seen by
+    the load cell and tracked by the MPC. Offsets on the pressure readings cannot be told apart from
+    the chamber pressures themselves, which integrate the valve flow (the augmented model would not
+    be observable); a load-cell bias cannot be told apart from a force disturbance.
+    """
+
+    def __init__(self, m: DiscreteModel, s: MPCSettings):
+        n = m.A.shape[0]
+        nd = 2
+        Bd = np.zeros((n, nd))
+        Bd[:, 0] = m.B  # valve offset enters like the input
+        Cd = np.zeros((3, nd))
+        Cd[0, 1] = 1.0  # force disturbance, seen by the load cell
+        self.Aa = np.block([[m.A, Bd], [np.zeros((nd, n)), np.eye(nd)]])
+        self.Ba = np.concatenate([m.B, np.zeros(nd)])
+        self.Ca = np.hstack([m.Cy, Cd])
+        Q = np.diag([s.kf_q_x] * n + list(s.kf_q_d))
+        R = np.diag(s.kf_r)
+        obs = np.linalg.matrix_rank(control.obsv(self.Aa, self.Ca))
+        if obs < n + nd:
+            raise ValueError(f"the disturbance-augmented model is not observable (rank {obs} < {n + nd})")
+        P = scipy.linalg.solve_discrete_are(self.Aa.T, self.Ca.T, Q, R)
+        self.L = P @ self.Ca.T @ np.linalg.inv(self.Ca @ P @ self.Ca.T + R)
+        self.n, self.nd = n, nd
+        self.xa = np.zeros(n + nd)  # prior estimate (deviation, scaled)
+
+    def update(self, y: np.ndarray) -> np.ndarray:
+        """Measurement update with scaled deviations ``y``; returns the posterior [x; d]."""
+        self.xa = self.xa + self.L @ (y - self.Ca @ self.xa)
+        return self.xa
+
+    def predict(self, u: float) -> None:
+        self.xa = self.Aa @ self.xa + self.Ba * u
+
+
+class LinearMPC:
+    """The MPC problem, built once in cvxpy; solved each step by OSQP through the extracted QP.
+
+    ``solve(x, d, r, u_prev)`` takes scaled deviations: state ``x``, disturbances ``d`` (input
+    ``V/V_max``, force kN), reference ``r`` (N values, kN deviation), previous input
+    (``V/V_max`` deviation); returns ``(u_plan, status)``.
+    """
+
+    def __init__(self, m: DiscreteModel, s: MPCSettings = MPCSettings()):
+        self.m, self.s = m, s
+        n, N = m.A.shape[0], s.N
+        self.x0 = cp.Parameter(n, name="x0")
+        self.d = cp.Parameter(2, name="d")
+        self.r = cp.Parameter(N, name="r")
+        self.u_prev = cp.Parameter(name="u_prev")
+        self.u = cp.Variable(N, name="u")
+        self.eps = cp.Variable(nonneg=True, name="eps")
+        # condensed predictions: x_k = A^k x0 + sum_j A^(k-1-j) B (u_j + d_u), k = 1..N
+        Phi, Gam = _prediction_matrices(m.A, m.B, N)
+        self.Phi, self.Gam = Phi, Gam
+        Phi_f = np.array([m.Cf @ Phi[k] for k in range(N)])
+        Gam_f = np.array([m.Cf @ Gam[k] for k in range(N)])
+        ones = np.ones(N)
+        u_abs0 = m.u0 / m.V_max
+        P0 = m.P0 / P_SCALE
+        D = np.eye(N) - np.eye(N, k=-1)
+        e0 = np.zeros(N)
+        e0[0] = 1.0
+        du = D @ self.u - e0 * self.u_prev
+        # two-sided linear limits (cp.abs would add an auxiliary variable per entry)
+        cons = [du <= s.du_max, du >= -s.du_max, self.u + u_abs0 <= 1.0, self.u + u_abs0 >= -1.0]
+        for j in range(2):
+            Phi_p = np.array([m.Cp[j] @ Phi[k] for k in range(N)])
+            Gam_p = np.array([m.Cp[j] @ Gam[k] for k in range(N)])
+            Pj = Phi_p @ self.x0 + Gam_p @ (self.u + self.d[0] * ones) + P0[j]
+            cons += [Pj <= m.bench.P_s / P_SCALE + self.eps, Pj >= m.bench.P_d / P_SCALE - self.eps]
+        # q |F - r|^2 + r_du |du|^2 with F = Phi_f x0 + Gam_f (u + d_u 1), expanded so that the QP's
+        # Hessian is the constant H and the parameters enter the linear term only (DPP)
+        H = s.q_force * Gam_f.T @ Gam_f + s.r_du * D.T @ D
+        H = 0.5 * (H + H.T)
+        free = Phi_f @ self.x0 + (Gam_f @ ones) * self.d[0] + self.d[1] - self.r
+        lin = 2.0 * (s.q_force * (Gam_f.T @ free) - s.r_du * (D.T @ e0) * self.u_prev)
+        cost = cp.quad_form(self.u, H) + lin @ self.u + s.rho * cp.square(self.eps) + s.rho1 * self.eps
+        self.Phi_f, self.Gam_f = Phi_f, Gam_f
+        self.problem = cp.Problem(cp.Minimize(cost), cons)
+        if not self.problem.is_dpp():  # pragma: no cover - a developer error
+            raise RuntimeError("the MPC problem is not DPP")
+        self._params = [self.x0, self.d, self.r, self.u_prev]
+        self._build_fast_path()
+        self._last_x = None
+
+    # ------------------------------------------------------------------ plain cvxpy
+    def solve_cvxpy(self, x, d, r, u_prev, **kw):
+        """The same problem with ``cvxpy.Problem.solve`` (DPP, warm start)."""
+        self.x0.value, self.d.value, self.r.value, self.u_prev.value = x, d, r, float(u_prev)
+        kw.setdefault("solver", cp.OSQP)
+        kw.setdefault("warm_start", True)
+        if kw["solver"] == cp.OSQP:
+            kw.setdefault("eps_abs", self.s.osqp_eps)
+            kw.setdefault("eps_rel", self.s.osqp_eps)
+            kw.setdefault("max_iter", 20000)
+        self.problem.solve(**kw)
+        return np.asarray(self.u.value, float).copy(), self.problem.status
+
+    # ------------------------------------------------------------------ fast path
+    def _param_vector(self, x, d, r, u_prev):
+        return np.concatenate([np.ravel(x), np.ravel(d), np.ravel(r), [float(u_prev)]])
+
+    def _set(self, pv):
+        i = 0
+        for prm in self._params:
+            size = int(np.prod(prm.shape)) if prm.shape else 1
+            prm.value = pv[i:i + size].reshape(prm.shape) if prm.shape else float(pv[i])
+            i += size
+
+    def _build_fast_path(self):
+        """Extract the QP once; probe its affine dependence on the parameters."""
+        npar = sum(int(np.prod(p.shape)) if p.shape else 1 for p in self._params)
+        self._set(np.zeros(npar))
+        data, _, _ = self.problem.get_problem_data(cp.OSQP)
+        P, A, F = data["P"], data["A"], data["F"]
+        base = (data["q"].copy(), data["b"].copy(), data["G"].copy())
+        Mq = np.zeros((base[0].size, npar))
+        Mb = np.zeros((base[1].size, npar))
+        MG = np.zeros((base[2].size, npar))
+        for j in range(npar):
+            e = np.zeros(npar)
+            e[j] = 1.0
+            self._set(e)
+            dj, _, _ = self.problem.get_problem_data(cp.OSQP)
+            if _differs(dj["P"], P) or _differs(dj["A"], A) or _differs(dj["F"], F):
+                raise RuntimeError("a parameter enters the QP matrices; the fast path needs it in the vectors only")
+            Mq[:, j] = dj["q"] - base[0]
+            Mb[:, j] = dj["b"] - base[1]
+            MG[:, j] = dj["G"] - base[2]
+        if base[1].size:  # pragma: no cover - the condensed problem has no equalities
+            raise RuntimeError("the fast path expects inequality constraints only")
+        self._base, self._M = base, (Mq, Mb, MG)
+        col = data["param_prob"].var_id_to_col
+        self._u_cols = np.arange(col[self.u.id], col[self.u.id] + self.s.N)
+        self._H = np.ascontiguousarray(P.toarray())
+        self._F = np.ascontiguousarray(F.toarray())
+        self._lower = np.full(base[2].size, -1e30)
+        self._Pcsc, self._Fcsc = _csc32(sp.triu(P)), _csc32(F)
+        self._osqp = None
+
+    def _vectors(self, pv):
+        Mq, _, MG = self._M
+        return self._base[0] + Mq @ pv, self._base[2] + MG @ pv
+
+    def solve(self, x, d, r, u_prev, backend: str = "daqp"):
+        """Fast path on the extracted QP; returns ``(u_plan, status)``.
+
+        ``backend="daqp"`` (default: a dual active-set solver for small dense QPs, chosen by
+        measurement, see BENCHMARKS.md) or ``"osqp"`` (warm-started ADMM on the same QP).
+        Status is ``"optimal"`` or the solver's word for what went wrong.
+        """
+        q, g = self._vectors(self._param_vector(x, d, r, u_prev))
+        if backend == "daqp":
+            import daqp
+
+            xs, _, flag, _ = daqp.solve(self._H, q, self._F, g, self._lower)
+            status = "optimal" if flag in (1, 2) else {-1: "infeasible", -2: "cycling", -3: "unbounded",
+                                                      -4: "iteration_limit", -5: "nonconvex",
+                                                      -6: "initial_working_set_overdetermined"}.get(flag, f"daqp_{flag}")
+            return np.asarray(xs)[self._u_cols].copy(), status
+        if self._osqp is None:
+            import osqp
+
+            self._osqp = osqp.OSQP()
+            self._osqp.setup(self._Pcsc, q, self._Fcsc, self._lower, g, verbose=False, eps_abs=self.s.osqp_eps,
+                             eps_rel=self.s.osqp_eps, max_iter=self.s.osqp_max_iter, polishing=False,
+                             warm_starting=True)
+        else:
+            self._osqp.update(q=q, u=g)
+        res = self._osqp.solve()
+        st = str(res.info.status)
+        return res.x[self._u_cols].copy(), ("optimal" if st == "solved" else st)
+
+
+def _prediction_matrices(A, B, N):
+    """``Phi[k] = A^(k+1)`` and ``Gam[k][:, j] = A^(k-j) B`` (j <= k), for the states x_1..x_N."""
+    n = A.shape[0]
+    powers = [np.eye(n)]
+    for _ in range(N):
+        powers.append(A @ powers[-1])
+    Phi = np.array([powers[k + 1] for k in range(N)])
+    Gam = np.zeros((N, n, N))
+    for k in range(N):
+        for j in range(k + 1):
+            Gam[k][:, j] = powers[k - j] @ B
+    return Phi, Gam
+
+
+def _differs(X, Y) -> bool:
+    return X.shape != Y.shape or (sp.csr_matrix(X) - sp.csr_matrix(Y)).count_nonzero() > 0
+
+
+def _csc32(M) -> sp.csc_matrix:
+    """CSC with 32-bit indices, as OSQP wants them."""
+    M = sp.csc_matrix(M, dtype=float)
+    M.indices = M.indices.astype(np.int32)
+    M.indptr = M.indptr.astype(np.int32)
+    return M
+
+
+def lq_first_move(m: DiscreteModel, s: MPCSettings, x, d, r, u_prev) -> np.ndarray:
+    """The unconstrained finite-horizon LQ solution of the same cost (batch least squares, numpy).
+
+    Predictions ``F = Phi x + Gamma (u + d_u)``; cost ``q |F - r|^2 + r_du |D u - e u_prev|^2``.
+    """
+    n, N = m.A.shape[0], s.N
+    Phi = np.zeros((N, n))
+    Gam = np.zeros((N, N))
+    Ak = np.eye(n)
+    powers = [np.eye(n)]
+    for _ in range(N):
+        powers.append(m.A @ powers[-1])
+    for k in range(N):
+        Ak = powers[k + 1]
+        Phi[k] = m.Cf @ Ak
+        for j in range(k + 1):
+            Gam[k, j] = m.Cf @ powers[k - j] @ m.B
+    Dm = np.eye(N) - np.eye(N, k=-1)
+    e = np.zeros(N)
+    e[0] = 1.0
+    free = Phi @ x + Gam @ np.full(N, d[0]) + d[1]
+    H = s.q_force * Gam.T @ Gam + s.r_du * Dm.T @ Dm
+    g = s.q_force * Gam.T @ (free - r) - s.r_du * Dm.T @ e * u_prev
+    return np.linalg.solve(H, -g)
