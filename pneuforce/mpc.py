@@ -264,9 +264,7 @@ class LinearMPC:
             import daqp
 
             xs, _, flag, _ = daqp.solve(self._H, q, self._F, g, self._lower)
-            status = "optimal" if flag in (1, 2) else {-1: "infeasible", -2: "cycling", -3: "unbounded",
-                                                      -4: "iteration_limit", -5: "nonconvex",
-                                                      -6: "initial_working_set_overdetermined"}.get(flag, f"daqp_{flag}")
+            status = "optimal" if flag in (1, 2) else _DAQP_STATUS.get(flag, f"daqp_{flag}")
             return np.asarray(xs)[self._u_cols].copy(), status
         if self._osqp is None:
             import osqp
@@ -294,6 +292,10 @@ def _prediction_matrices(A, B, N):
         for j in range(k + 1):
             Gam[k][:, j] = powers[k - j] @ B
     return Phi, Gam
+
+
+_DAQP_STATUS = {-1: "infeasible", -2: "cycling", -3: "unbounded", -4: "iteration_limit", -5: "nonconvex",
+                -6: "initial_working_set_overdetermined"}
 
 
 def _differs(X, Y) -> bool:

@@ -125,7 +125,8 @@ class MPCRun:
             a.grid(True, alpha=0.3)
             a.legend(fontsize=8, loc="best")
         s = self.summary
-        fig.suptitle(f"{self.scenario.name}: RMS error MPC {s['mpc_rms_error_N']:.1f} N, PI {s['pi_rms_error_N']:.1f} N")
+        fig.suptitle(f"{self.scenario.name}: RMS error MPC {s['mpc_rms_error_N']:.1f} N, "
+                     f"PI {s['pi_rms_error_N']:.1f} N")
         fig.tight_layout()
         return fig
 
