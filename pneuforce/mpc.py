@@ -275,7 +275,7 @@ class LinearMPC:
                              warm_starting=True)
         else:
             self._osqp.update(q=q, u=g)
-        res = self._osqp.solve()
+        res = self._osqp.solve(raise_error=False)
         st = str(res.info.status)
         return res.x[self._u_cols].copy(), ("optimal" if st == "solved" else st)
 

@@ -1,0 +1,128 @@
+"""Linear MPC: LQ equivalence, the fast path against plain cvxpy, constraints, offset-free tracking, fallback."""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from pneuforce.mpc import LinearMPC, MPCSettings, discrete_model, lq_first_move
+from pneuforce.mpc_runner import MPCScenario, load_mpc_spec, run_mpc
+from pneuforce.signals import Constant, RodStill, Sampled, Step
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def mpc_setup(request):
+    from pneuforce import load_bench
+
+    bench = load_bench("bertolino2025")
+    s = MPCSettings(point_force=0.0)
+    m = discrete_model(bench, s)
+    return bench, s, m, LinearMPC(m, s)
+
+
+def test_unconstrained_mpc_equals_lq(mpc_setup):
+    _, s, m, mpc = mpc_setup
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x = rng.normal(0, 0.01, m.A.shape[0])
+        d = rng.normal(0, 0.01, 2)
+        r = np.full(s.N, rng.uniform(-0.05, 0.05))  # small: no limit is reached
+        u, status = mpc.solve(x, d, r, 0.0)
+        assert status == "optimal"
+        assert np.max(np.abs(u)) < 0.9 * s.du_max  # really unconstrained
+        # the LQ solution by batch least squares in numpy: only the solver's tolerance differs
+        assert_allclose(u, lq_first_move(m, s, x, d, r, 0.0), rtol=0, atol=1e-6)
+
+
+def test_fast_path_equals_cvxpy(mpc_setup):
+    _, s, m, mpc = mpc_setup
+    rng = np.random.default_rng(2)
+    for scale in (0.01, 1.0, 10.0):  # from unconstrained to the input and rate limits active
+        x = rng.normal(0, 0.01, m.A.shape[0])
+        d = rng.normal(0, 0.01, 2)
+        r = rng.uniform(-scale, scale) * np.ones(s.N)
+        u_prev = rng.uniform(-0.1, 0.1)
+        u_ref, st_ref = mpc.solve_cvxpy(x, d, r, u_prev)
+        u_fast, st_fast = mpc.solve(x, d, r, u_prev)
+        assert st_fast == "optimal" and st_ref == "optimal"
+        # both solve the same QP: DAQP to 1e-6 primal tolerance, cvxpy's OSQP to 1e-6 (scaled input)
+        assert_allclose(u_fast, u_ref, rtol=0, atol=2e-5)
+    # the OSQP backend on the extracted QP agrees too (ADMM needs many iterations on this conditioning)
+    slow = LinearMPC(m, replace(s, osqp_max_iter=100000))
+    u_osqp, st = slow.solve(x, d, r, u_prev, backend="osqp")
+    assert st == "optimal"
+    assert_allclose(u_osqp, u_ref, rtol=0, atol=1e-3)
+
+
+def _scenario(bench, setpoint, duration, **kw):
+    return MPCScenario("t", bench, MPCSettings(**kw.pop("settings", {})), setpoint, RodStill(), duration, **kw)
+
+
+def test_constraints_hold_in_closed_loop(mpc_setup):
+    bench, *_ = mpc_setup
+    sp = Sampled(t=(0.0, 0.02, 0.022, 0.3), values=(0.0, 0.0, 12000.0, 12000.0))
+    run = run_mpc(_scenario(bench, sp, 0.3))
+    lg = run.log
+    V = lg["V_ref_V"].to_numpy()
+    assert np.all(np.abs(V) <= bench.V_max + 1e-9)
+    assert np.abs(V).max() == pytest.approx(bench.V_max)  # the limit is reached: it matters here
+    # rate limit between samples (all steps were optimal, no fallback)
+    assert (lg["solver_status"] == "optimal").all()
+    assert np.max(np.abs(np.diff(V))) <= MPCSettings().du_max * bench.V_max * (1 + 1e-4) + 1e-6
+    # soft pressure limits: within [P_d, P_s] up to a small violation
+    P = np.concatenate([lg["P1_Pa"], lg["P2_Pa"]])
+    assert P.min() >= bench.P_d - 2e3 and P.max() <= bench.P_s + 2e3
+
+
+def test_offset_free_under_model_mismatch(mpc_setup):
+    bench, *_ = mpc_setup
+    # the MPC model comes from a bench with 30 % more valve conductance and 20 % larger dead volume
+    wrong = bench.replace(C_max=1.3 * bench.C_max, C_0=1.3 * bench.C_0, x_m=1.2 * bench.x_m)
+    sc = _scenario(bench, Step(final=2000.0, t_step=0.01), 0.6, settings={"point_force": 0.0})
+    m_wrong = discrete_model(wrong, sc.settings)
+    import pneuforce.mpc_runner as runner
+
+    orig = runner.discrete_model
+    runner.discrete_model = lambda b, s: m_wrong
+    try:
+        run = run_mpc(sc)
+    finally:
+        runner.discrete_model = orig
+    late = run.log["t_s"] > 0.45
+    err = run.log["F_set_N"][late] - run.log["F_e_N"][late]
+    assert np.max(np.abs(err)) < 1.0  # N, of a 2000 N step: the disturbance estimate removes the offset
+
+
+def test_fallback_on_injected_solver_failure(mpc_setup):
+    bench, *_ = mpc_setup
+    fails = tuple(range(100, 131))
+    run = run_mpc(_scenario(bench, Constant(1000.0), 0.3, inject_failures=fails))
+    lg = run.log
+    assert run.summary["solver_failures"] == len(fails)
+    fb = lg["fallback"].to_numpy()
+    N = MPCSettings().N
+    assert all(fb[k] == "shifted_plan" for k in range(100, 100 + N - 1))
+    assert all(fb[k] == "pi" for k in range(100 + N - 1, 131))
+    assert fb[131] == "" and len(lg) == 300  # recovers, and the loop ran to the end
+    assert abs(lg["F_e_N"].iloc[-1] - 1000.0) < 5.0
+
+
+def test_shipped_scenarios_parse():
+    for name in ("mpc_sine", "mpc_steps", "mpc_rod_speed"):
+        sc = load_mpc_spec(ROOT / "synthesis" / f"{name}.toml")
+        assert sc.duration > 0 and sc.settings.N == 20
+
+
+@pytest.mark.slow
+def test_shipped_sine_scenario_beats_pi():
+    sc = load_mpc_spec(ROOT / "synthesis" / "mpc_sine.toml")
+    run = run_mpc(replace(sc, duration=0.5))
+    s = run.summary
+    assert s["mpc_rms_error_N"] < s["pi_rms_error_N"]
+    assert s["solver_failures"] == 0
+    assert {"mpc_rms_error_N", "pi_rms_error_N", "mpc_max_error_N", "pi_max_error_N", "step_time_median_s",
+            "step_time_p99_s", "deadline_misses", "solver_failures"} <= set(s)
