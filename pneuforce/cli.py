@@ -201,9 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (PneuforceError, ValueError, KeyError) as exc:
-        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else str(exc)
-        print(f"pneuforce {args.command}: error: {msg}", file=sys.stderr)
+    except (PneuforceError, ValueError) as exc:
+        print(f"pneuforce {args.command}: error: {exc}", file=sys.stderr)
         return 2
 
 

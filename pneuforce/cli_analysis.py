@@ -130,6 +130,7 @@ def register(sub) -> None:
     register_tune(sub)
     register_sweep(sub)
     register_mpc(sub)
+    register_report(sub)
 
 
 def _cmd_freqresp(args) -> int:
@@ -305,3 +306,25 @@ def register_mpc(sub) -> None:
     mp.add_argument("--out", help="folder for the Parquet logs and the plot")
     mp.add_argument("--json", action="store_true")
     mp.set_defaults(func=_cmd_mpc)
+
+
+def _cmd_report(args) -> int:
+    from .params import load_bench
+    from .report import build_report
+
+    bench = load_bench(args.bench)
+    R = build_report(bench, args.out, quick=args.quick, progress=not args.json, workers=args.workers)
+    obj = {"out": str(args.out), "report": str(Path(args.out) / "report.md"), "wall_time_s": R["wall_time_s"],
+           "figures": R["figures"]}
+    _out(args, obj, f"report written to {Path(args.out) / 'report.md'} and report.html in {R['wall_time_s']:.0f} s")
+    return 0
+
+
+def register_report(sub) -> None:
+    rp = sub.add_parser("report", help="the paper reproduced end to end: figures, tables, report.md/.html")
+    rp.add_argument("bench", nargs="?", default="bertolino2025")
+    rp.add_argument("--out", default="out/report", help="output folder (default out/report)")
+    rp.add_argument("--quick", action="store_true", help="smoke version (fewer points, short MPC runs)")
+    rp.add_argument("--workers", type=int, default=None, help="processes for the sine-stream (default: cores)")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=_cmd_report)
