@@ -256,8 +256,9 @@ def _markdown(R: dict, paper: dict) -> str:
           "the nonlinear plant.", ""]
     # MPC
     L += ["## MPC against the PI on the shipped scenarios", "",
-          "| scenario | RMS error MPC [N] | RMS error PI [N] | max error MPC [N] | max error PI [N] | step median [us] | "
-          "step p99 [us] | deadline misses | solver failures |", "|---|---|---|---|---|---|---|---|---|"]
+          "| scenario | RMS error MPC [N] | RMS error PI [N] | max error MPC [N] | max error PI [N] | "
+          "step median [us] | step p99 [us] | deadline misses | solver failures |",
+          "|---|---|---|---|---|---|---|---|---|"]
     for name, s in R["mpc"].items():
         L.append(f"| {name} | {_fmt(s['mpc_rms_error_N'])} | {_fmt(s['pi_rms_error_N'])} | "
                  f"{_fmt(s['mpc_max_error_N'])} | {_fmt(s['pi_max_error_N'])} | {s['step_time_median_s'] * 1e6:.0f} | "
