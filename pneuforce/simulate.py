@@ -21,7 +21,8 @@ from .params import Bench
 from .plant import Plant, plant_for
 from .signals import Scenario
 
-__all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator"]
+__all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator",
+           "eliminate_affine_z"]
 
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
@@ -126,6 +127,21 @@ def dae_functions(plant: Plant, scenario_key: tuple, n_theta: int, scenario_temp
     return dae, inputs
 
 
+def eliminate_affine_z(ode, alg, zs):
+    """Substitute ``z`` solved from an algebraic residual that is affine in it (one exact Newton step).
+
+    Returns ``(ode(x), z(x))``; ``z(x)`` is None when there is no algebraic variable.
+    """
+    if zs.numel() == 0:
+        return ode, None
+    gz = ca.jacobian(alg, zs)
+    if ca.depends_on(gz, zs):
+        raise ValueError("the algebraic equation is not affine in z; use IDAS")
+    z0 = ca.DM.zeros(zs.numel())
+    zsol = z0 - ca.solve(ca.substitute(gz, zs, z0), ca.substitute(alg, zs, z0))
+    return ca.substitute(ode, zs, zsol), zsol
+
+
 @functools.lru_cache(maxsize=32)
 def explicit_ode(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template):
     """The scaled DAE as an explicit ODE for other integrators (scipy's ``solve_ivp``).
@@ -136,16 +152,7 @@ def explicit_ode(plant: Plant, scenario_key: tuple, n_theta: int, scenario_templ
     """
     dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
     xs, zs, t, pf = dae["x"], dae["z"], dae["t"], dae["p"]
-    if plant.nz:
-        g = dae["alg"]
-        gz = ca.jacobian(g, zs)
-        if ca.depends_on(gz, zs):
-            raise ValueError("the algebraic equation is not affine in z; use IDAS")
-        z0 = ca.DM.zeros(plant.nz)
-        zsol = z0 - ca.solve(ca.substitute(gz, zs, z0), ca.substitute(g, zs, z0))
-        ode = ca.substitute(dae["ode"], zs, zsol)
-    else:
-        ode = dae["ode"]
+    ode, _ = eliminate_affine_z(dae["ode"], dae["alg"], zs)
     rhs = ca.Function("rhs", [t, xs, pf], [ode], ["t", "xs", "p"], ["xdot"])
     jac = ca.Function("rhs_jac", [t, xs, pf], [ca.jacobian(ode, xs)], ["t", "xs", "p"], ["J"])
     return rhs, jac

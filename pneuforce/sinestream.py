@@ -172,8 +172,13 @@ def _register(system: FRSystem) -> None:
 
 
 @functools.lru_cache(maxsize=16)
-def _chunk_integrator(key, samples: int, chunk_periods: int, rtol: float, atol: float):
-    """IDAS over ``chunk_periods`` periods in normalised time, output every period/samples."""
+def _chunk_dae(key):
+    """The system driven by the sine-stream excitation, in normalised time ``tau = omega t``.
+
+    Returns ``(xs, zs, tau, pf, ode, alg, y, s)``: scaled states and algebraic variables, the
+    parameters ``[system p, omega, amplitude, env_on, ramp]``, ``d(xs)/d(tau)``, the algebraic
+    residual, the output and the excitation.
+    """
     system = _SYSTEMS[key]
     xs = ca.SX.sym("xs", system.nx)
     zs = ca.SX.sym("zs", system.nz)
@@ -187,11 +192,17 @@ def _chunk_integrator(key, samples: int, chunk_periods: int, rtol: float, atol: 
     x = xs * ca.DM(system.x_scale)
     z = zs * ca.DM(system.z_scale) if system.nz else zs
     ode, alg, y = system.exprs(e, omega, amp)
-    ode = ca.substitute(ode, ca.vertcat(system.x, system.z), ca.vertcat(x, z))
-    alg = ca.substitute(alg, ca.vertcat(system.x, system.z), ca.vertcat(x, z))
-    y = ca.substitute(y, ca.vertcat(system.x, system.z), ca.vertcat(x, z))
+    sub = (ca.vertcat(system.x, system.z), ca.vertcat(x, z))
+    ode, alg, y = (ca.substitute(v, *sub) for v in (ode, alg, y))
     pf = ca.vertcat(system.p, omega, amp, env_on, ramp)
-    dae = {"x": xs, "z": zs, "p": pf, "t": tau, "ode": ode / omega / ca.DM(system.x_scale), "alg": alg}
+    return xs, zs, tau, pf, ode / omega / ca.DM(system.x_scale), alg, y, s
+
+
+@functools.lru_cache(maxsize=16)
+def _chunk_integrator(key, samples: int, chunk_periods: int, rtol: float, atol: float):
+    """IDAS over ``chunk_periods`` periods in normalised time, output every period/samples."""
+    xs, zs, tau, pf, ode, alg, y, s = _chunk_dae(key)
+    dae = {"x": xs, "z": zs, "p": pf, "t": tau, "ode": ode, "alg": alg}
     n = samples * chunk_periods
     grid = np.linspace(0.0, 2 * math.pi * chunk_periods, n + 1)
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 500000, "show_eval_warnings": False}
@@ -206,30 +217,13 @@ def _chunk_scipy(key, samples: int, chunk_periods: int, rtol: float, atol: float
     from scipy.integrate import solve_ivp
 
     _, _, grid = _chunk_integrator(key, samples, chunk_periods, rtol, atol)
-    system = _SYSTEMS[key]
-    xs = ca.SX.sym("xs", system.nx)
-    zs = ca.SX.sym("zs", system.nz)
-    tau = ca.SX.sym("tau")
-    omega, amp, env_on, ramp = (ca.SX.sym(k) for k in ("omega", "amp", "env_on", "ramp"))
-    env = env_on + (1.0 - env_on) * _smoothstep(tau / (2 * math.pi * ca.fmax(ramp, 1e-9)))
-    s = amp * env * ca.sin(tau)
-    e = ca.vertcat(s, amp / omega * env * (1.0 - ca.cos(tau)), amp * omega * env * ca.cos(tau))
-    x = xs * ca.DM(system.x_scale)
-    z = zs * ca.DM(system.z_scale) if system.nz else zs
-    ode, alg, _ = system.exprs(e, omega, amp)
-    sub = (ca.vertcat(system.x, system.z), ca.vertcat(x, z))
-    ode, alg = ca.substitute(ode, *sub), ca.substitute(alg, *sub)
-    if system.nz:
-        z0 = ca.DM.zeros(system.nz)
-        zsol = z0 - ca.solve(ca.substitute(ca.jacobian(alg, zs), zs, z0), ca.substitute(alg, zs, z0))
-        ode = ca.substitute(ode, zs, zsol)
-        zfun = ca.Function("zsol", [xs, ca.vertcat(system.p, omega, amp, env_on, ramp), tau], [zsol])
-    else:
-        zfun = None
-    pf = ca.vertcat(system.p, omega, amp, env_on, ramp)
-    rhs_e = ode / omega / ca.DM(system.x_scale)
-    rhs = ca.Function("rhs", [tau, xs, pf], [rhs_e])
-    jac = ca.Function("rhs_jac", [tau, xs, pf], [ca.jacobian(rhs_e, xs)])
+    from .simulate import eliminate_affine_z
+
+    xs, zs, tau, pf, ode, alg, _, _ = _chunk_dae(key)
+    ode, zsol = eliminate_affine_z(ode, alg, zs)
+    zfun = ca.Function("zsol", [xs, pf, tau], [zsol]) if zsol is not None else None
+    rhs = ca.Function("rhs", [tau, xs, pf], [ode])
+    jac = ca.Function("rhs_jac", [tau, xs, pf], [ca.jacobian(ode, xs)])
 
     def run(xs0, p):
         sol = solve_ivp(lambda t, x: rhs(t, x, p).full().ravel(), (grid[0], grid[-1]), xs0, method=method.capitalize()
