@@ -245,6 +245,7 @@ class LinearMPC:
         self._H = np.ascontiguousarray(P.toarray())
         self._F = np.ascontiguousarray(F.toarray())
         self._lower = np.full(base[2].size, -1e30)
+        self._sense = np.zeros(base[2].size, dtype=np.int32)
         self._Pcsc, self._Fcsc = _csc32(sp.triu(P)), _csc32(F)
         self._osqp = None
 
@@ -256,15 +257,21 @@ class LinearMPC:
         """Fast path on the extracted QP; returns ``(u_plan, status)``.
 
         ``backend="daqp"`` (default: a dual active-set solver for small dense QPs, chosen by
-        measurement, see BENCHMARKS.md) or ``"osqp"`` (warm-started ADMM on the same QP).
+        measurement, see BENCHMARKS.md; warm-started from the previous active set) or ``"osqp"``
+        (warm-started ADMM on the same QP).
         Status is ``"optimal"`` or the solver's word for what went wrong.
         """
         q, g = self._vectors(self._param_vector(x, d, r, u_prev))
         if backend == "daqp":
             import daqp
 
-            xs, _, flag, _ = daqp.solve(self._H, q, self._F, g, self._lower)
+            # warm start: the previous step's active set (constraints with a non-zero multiplier)
+            xs, _, flag, info = daqp.solve(self._H, q, self._F, g, self._lower, self._sense.copy())
+            if flag not in (1, 2):  # a stale working set can be inconsistent: retry cold
+                xs, _, flag, info = daqp.solve(self._H, q, self._F, g, self._lower)
             status = "optimal" if flag in (1, 2) else _DAQP_STATUS.get(flag, f"daqp_{flag}")
+            if status == "optimal":
+                self._sense = np.where(np.asarray(info["lam"]) != 0.0, 1, 0).astype(np.int32)
             return np.asarray(xs)[self._u_cols].copy(), status
         if self._osqp is None:
             import osqp
