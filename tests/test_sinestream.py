@@ -108,3 +108,32 @@ def test_validity_map_small(bench):
     share = df.groupby("fraction_of_stall")["jacobian_valid"].mean()
     assert share[0.01] >= share[0.4]
     assert len(plot_validity_map(df).axes) >= 2
+
+
+def _lin_at(op, inputs):
+    return linearize(op.plant, op, inputs=inputs, outputs=["F_e"])
+
+
+def test_open_loop_path_matches_jacobian(bench):
+    """V_ref -> F_e about a leaky, smooth open-loop equilibrium (finite DC gain: it settles)."""
+    b = _smooth_point_bench(bench)
+    system = PlantPath(b, "open", offset=5000.0)
+    lin = _lin_at(system.op, ["V_ref"])
+    for w in (1.0, 30.0, 300.0):
+        pt = sine_stream_point(system, w, 0.005)  # 5 mV: the conductance stays on one side of 0
+        ex = freq_eval(lin.sys, [w])[0]
+        assert abs(_db(pt.H) - _db(ex)) < 0.02
+        assert abs(math.degrees(np.angle(pt.H / ex))) < 0.2
+
+
+def test_disturbance_path_matches_jacobian(bench):
+    """Rod speed -> F_e in closed loop, friction off: G_v + G_x/s + G_a s of the closed-loop Jacobian."""
+    b = _smooth_point_bench(bench).replace(F_C=0.0, F_brk=0.0, f_v=0.0)
+    system = PlantPath(b, "disturbance", offset=5000.0)
+    lin = _lin_at(system.op, ["x_rod", "v_rod", "a_rod"])
+    for w in (3.0, 30.0):
+        pt = sine_stream_point(system, w, 1e-4)  # 0.1 mm/s
+        Gx, Gv, Ga = (freq_eval(lin.sys[0, j], [w])[0] for j in range(3))
+        ex = Gv + Gx / (1j * w) + Ga * 1j * w
+        assert abs(_db(pt.H) - _db(ex)) < 0.05
+        assert abs(math.degrees(np.angle(pt.H / ex))) < 0.5
