@@ -72,6 +72,15 @@ def _describe(sys) -> dict:
 
 @dataclass(frozen=True)
 class SecantCheck:
+    """The three-way check at one point.
+
+    ``coefficients[model][name]`` for ``model`` in ``secant_formula``, ``secant_jacobian``,
+    ``iso_jacobian`` (SI units, see :class:`~pneuforce.secant.SecantCoefficients`);
+    ``relative_differences`` against the formulas; ``models``: poles, zeros and static gain of
+    ``V_ref -> F_e``; ``max_differences``: largest magnitude [dB] and phase [deg] gaps over
+    0.1-1000 rad/s; ``findings``: disagreements of (a) and (b), empty when the algebra holds.
+    """
+
     coefficients: dict[str, dict[str, float]]
     relative_differences: dict[str, dict[str, float]]
     models: dict[str, dict]

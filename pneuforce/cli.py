@@ -153,6 +153,7 @@ def _cmd_simulate(args) -> int:
 
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand."""
     ap = argparse.ArgumentParser(prog="pneuforce", description="Pneumatic force-control servo design toolkit")
     sub = ap.add_subparsers(dest="command", required=True)
 
@@ -197,6 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``pneuforce``; returns the exit status (2 for a bad argument or bench file)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

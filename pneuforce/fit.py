@@ -73,6 +73,8 @@ def compare_to_paper(figures: dict[str, float]) -> dict[str, dict]:
 
 @dataclass(frozen=True)
 class FitResult:
+    """A fit: the fitted bench, the fitted values (SI), its loop figures and their comparison with the paper."""
+
     bench: Bench
     values: dict[str, float]
     figures: dict[str, float]

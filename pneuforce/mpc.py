@@ -139,6 +139,7 @@ class KalmanEstimator:
         return self.xa
 
     def predict(self, u: float) -> None:
+        """Time update with the applied input ``u`` (scaled deviation, ``V/V_max``)."""
         self.xa = self.Aa @ self.xa + self.Ba * u
 
 

@@ -29,6 +29,12 @@ __all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metric
 
 @dataclass(frozen=True)
 class MPCScenario:
+    """One closed-loop MPC run: bench, MPC settings, setpoint [N] and rod motion signals, duration [s].
+
+    ``noise`` is the standard deviation of the measurement noise on ``F_m`` [N], ``P1``, ``P2`` [Pa];
+    ``inject_failures`` lists sample indices whose solve is declared failed (to exercise the fallback).
+    """
+
     name: str
     bench: Bench
     settings: MPCSettings
@@ -89,6 +95,7 @@ def load_mpc_spec(path: str | Path) -> MPCScenario:
 
 
 def tracking_metrics(t, ref, F) -> dict:
+    """RMS [N], max [N] and integral [N s] of the absolute tracking error ``ref - F`` over ``t`` [s]."""
     e = np.asarray(ref) - np.asarray(F)
     return {"rms_error_N": float(np.sqrt(np.mean(e**2))), "max_error_N": float(np.max(np.abs(e))),
             "iae": float(np.trapezoid(np.abs(e), t))}
@@ -104,6 +111,7 @@ class MPCRun:
     summary: dict = field(default_factory=dict)
 
     def plot(self):
+        """Force, valve voltage and pressures of the MPC and the PI runs; returns the figure."""
         import matplotlib.pyplot as plt
 
         lg, pl = self.log, self.pi_log

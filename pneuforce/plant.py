@@ -334,6 +334,7 @@ class Plant:
         return {k: np.asarray(r[k]).ravel() for k in ("ode", "alg", "y")}
 
     def outputs_dict(self, x, z, u, p) -> dict[str, float]:
+        """The outputs at one point, by name (SI)."""
         y = self.evaluate(x, z, u, p)["y"]
         return dict(zip(self.output_names, y.tolist(), strict=True))
 
