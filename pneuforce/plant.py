@@ -40,7 +40,7 @@ from .errors import ParameterError
 from .flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
 from .params import PARAM_NAMES, Bench
 
-__all__ = ["PlantOptions", "Plant", "build_plant", "plant_for", "pade_realization"]
+__all__ = ["PlantOptions", "Plant", "build_plant", "plant_for", "pade_realization", "pade_coefficients"]
 
 LOOPS = ("closed", "open")
 ORIFICE_LAWS = ("iso6358", "secant")
@@ -81,6 +81,16 @@ class PlantOptions:
             raise ValueError(f"pade_order must be a whole number in [0, 10], got {self.pade_order!r}")
 
 
+def pade_coefficients(order: int) -> np.ndarray:
+    """Ascending coefficients ``c_k`` of ``p(sigma)`` in the Pade approximant ``p(-sigma)/p(sigma)`` of ``exp(-sigma)``.
+
+    ``c_k = (2n-k)! n! / ((2n)! k! (n-k)!)``, ``n = order``.
+    """
+    n = order
+    return np.array([math.factorial(2 * n - k) * math.factorial(n)
+                     / (math.factorial(2 * n) * math.factorial(k) * math.factorial(n - k)) for k in range(n + 1)])
+
+
 def pade_realization(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """State-space ``(A, B, C, D)`` of the ``[order/order]`` Pade approximant of ``exp(-sigma)``.
 
@@ -90,10 +100,7 @@ def pade_realization(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     ``p(sigma) = sum_k c_k sigma^k``, ``c_k = (2n-k)! n! / ((2n)! k! (n-k)!)``.
     """
     n = order
-    c = np.array(
-        [math.factorial(2 * n - k) * math.factorial(n)
-         / (math.factorial(2 * n) * math.factorial(k) * math.factorial(n - k)) for k in range(n + 1)]
-    )
+    c = pade_coefficients(n)
     den = c / c[n]  # monic, ascending powers
     num = np.array([(-1) ** k * ck for k, ck in enumerate(c)]) / c[n]
     D = np.array([[num[n]]])

@@ -23,6 +23,7 @@ import numpy as np
 
 from .fit import loop_figures
 from .params import PARAM_NAMES, Bench
+from .plant import pade_coefficients
 from .secant import secant_formulas
 
 __all__ = ["SensitivityTable", "sensitivities", "SENSITIVITY_OUTPUTS"]
@@ -88,8 +89,7 @@ def _sensitivity_functions(pade_order: int):
     pi = _Cx(q["K_p"], -q["K_i"] / w)
     if pade_order:
         n = pade_order
-        ck = [math.factorial(2 * n - k) * math.factorial(n)
-              / (math.factorial(2 * n) * math.factorial(k) * math.factorial(n - k)) for k in range(n + 1)]
+        ck = pade_coefficients(n)  # the approximant the plant and the linear loops use
         tau = q["tau_d"]
         delay = _poly([(-1) ** k * ck[k] * tau**k for k in range(n + 1)], w) / _poly(
             [ck[k] * tau**k for k in range(n + 1)], w)
