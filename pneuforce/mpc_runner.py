@@ -210,9 +210,10 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False) -> MPCRun:
         u_prev = u_dev
         th = np.concatenate([[V], theta_rod])
         uk = np.asarray(inputs_fun(tk, th)).ravel()
-        Fe = float(plant.evaluate(x, z, uk, p)["y"][iFe])
+        yk = plant.evaluate(x, z, uk, p)["y"]
+        Fe = float(yk[iFe])
         rows.append((tk, F_ref[k], Fe, x[iP1], x[iP2], x[iF], V, t_ctrl, status, deadline, fallback,
-                     float(xa[kf.n])))
+                     float(xa[kf.n]), float(xa[kf.n + 1]) * F_SCALE, *x, *uk[1:], *yk))
         try:
             res = integ(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]))
         except RuntimeError as exc:
@@ -221,8 +222,10 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False) -> MPCRun:
         z = res["zf"].full().ravel() * plant.z_scale
         bar.update(1)
     bar.close()
-    cols = ["t_s", "F_set_N", "F_e_N", "P1_Pa", "P2_Pa", "F_m_N", "V_ref_V", "controller_time_s", "solver_status",
-            "deadline_miss", "fallback", "d_valve"]
+    cols = (["t_s", "F_set_N", "F_e_N", "P1_Pa", "P2_Pa", "F_m_N", "V_ref_V", "controller_time_s", "solver_status",
+             "deadline_miss", "fallback", "d_valve", "d_force_N"]
+            + [f"x_{n}" for n in plant.state_names] + [f"u_{n}" for n in plant.input_names[1:]]
+            + [f"y_{n}" for n in plant.output_names])
     log = pd.DataFrame(rows, columns=cols)
     tt = log["t_s"].to_numpy()
     # the PI reference run on the same scenario (the closed-loop plant with the bench's PI and delay)

@@ -108,6 +108,7 @@ def test_fallback_on_injected_solver_failure(mpc_setup):
     assert all(fb[k] == "shifted_plan" for k in range(100, 100 + N - 1))
     assert all(fb[k] == "pi" for k in range(100 + N - 1, 131))
     assert fb[131] == "" and len(lg) == 300  # recovers, and the loop ran to the end
+    assert {"x_Cv", "x_P1", "y_G1", "y_G2", "y_C", "u_v_rod"} <= set(lg.columns)  # every signal is logged
     assert abs(lg["F_e_N"].iloc[-1] - 1000.0) < 5.0
 
 

@@ -72,6 +72,16 @@ def test_dask_local_cluster_sweep(tmp_path):
                   chunk_size=2)
 
 
+def test_sweep_on_an_existing_scheduler(tmp_path):
+    """--scheduler: the sweep connects to a running cluster instead of starting its own."""
+    from dask.distributed import LocalCluster
+
+    job = _write(tmp_path, JOB.format(verify="false"))
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        df = run_sweep(job, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False, chunk_size=3)
+    assert len(df) == 6 and (df["status"] == "ok").sum() == 4
+
+
 @pytest.mark.slow
 def test_resume_after_kill_9(tmp_path):
     """Kill a running sweep (and its Dask workers) with SIGKILL, re-run: only the missing cases run."""
