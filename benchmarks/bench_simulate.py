@@ -35,9 +35,12 @@ def run_case(bench, plant, omega: float) -> list[tuple[str, float, float]]:
     z0 = consistent_z(plant, x0 * plant.x_scale, [0.0, 0.0, 0.0, 0.0], plant.param_vector(bench)) / 1e3
     t_idas, r = median_time(lambda: integ(x0=x0, z0=z0, p=pf), repeat=15)
     x_idas = r["xf"].full()
-    # ... and the whole simulate() call: trim, integration, all outputs on the grid
+    # ... and the whole simulate() call (trim, integration; outputs evaluated on first use), and with
+    # every output signal evaluated on the grid (to_frame)
     t_sim, _ = median_time(lambda: simulate(bench, scen, 1.0, t=t, rtol=RTOL, atol=ATOL), repeat=15)
-    rows = [("IDAS", t_idas, np.max(np.abs(x_idas - xref))), ("simulate", t_sim, float("nan"))]
+    t_all, _ = median_time(lambda: simulate(bench, scen, 1.0, t=t, rtol=RTOL, atol=ATOL).to_frame(), repeat=15)
+    rows = [("IDAS", t_idas, np.max(np.abs(x_idas - xref))), ("simulate", t_sim, float("nan")),
+            ("+outputs", t_all, float("nan"))]
     rhs, jac = explicit_ode(plant, scen.structure_key(), scen.params().size, scen)
 
     def f(tt, x):
@@ -58,7 +61,8 @@ def main() -> int:
     plant = plant_for(bench)
     print(f"machine: {machine()}")
     print(f"tolerances: rtol = {RTOL:g}, atol = {ATOL:g} (scaled states); 1 s, output every 1 ms")
-    print("IDAS = the CasADi integrator call; simulate = simulate() with trim and every output on the grid")
+    print("IDAS = the CasADi integrator call; simulate = simulate() (trim, IDAS, states); +outputs = and every")
+    print("output signal on the grid as a DataFrame")
     print(f"{'case':<16} {'method':<9} {'wall [s]':>10} {'RTF':>8} {'vs IDAS':>9} {'max err':>10}")
     for omega in (10.0, 100.0):
         rows = run_case(bench, plant, omega)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -43,7 +44,7 @@ class SimulationResult:
     """
 
     t: np.ndarray
-    signals: dict[str, np.ndarray]
+    signals: Mapping[str, np.ndarray]
     bench: str = ""
     scenario: Scenario | None = None
     wall_time: float = 0.0
@@ -60,7 +61,7 @@ class SimulationResult:
         """A pandas DataFrame indexed by time [s], one column per signal."""
         import pandas as pd
 
-        df = pd.DataFrame(self.signals, index=pd.Index(self.t, name="t_s"))
+        df = pd.DataFrame({k: self.signals[k] for k in self.signals}, index=pd.Index(self.t, name="t_s"))
         df.attrs.update({"bench": self.bench, "wall_time_s": self.wall_time})
         return df
 
@@ -201,18 +202,52 @@ def _grid_maps(plant: Plant, inputs_fun: ca.Function, N: int):
     return yfun.map(N, "serial"), inputs_fun.map(N, "serial")
 
 
+class _Signals(Mapping):
+    """States, algebraic variables and inputs at once; the outputs computed on first use.
+
+    Evaluating every output on a long grid costs more than the integration itself, and a caller
+    that wants a summary or a few states does not need them.
+    """
+
+    def __init__(self, eager: dict, compute_outputs, output_names):
+        self._d = dict(eager)
+        self._compute = compute_outputs
+        self._names = list(eager) + [n for n in output_names if n not in eager]
+
+    def _fill(self):
+        if self._compute is not None:
+            for k, v in self._compute().items():
+                self._d.setdefault(k, v)
+            self._compute = None
+
+    def __getitem__(self, key):
+        if key not in self._d and key in self._names:
+            self._fill()
+        return self._d[key]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self):
+        return len(self._names)
+
+
 def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun):
     N = t.size
     ymap, umap = _grid_maps(plant, inputs_fun, N)
     U = umap(t.reshape(1, -1), theta.reshape(-1, 1)).full()
     X = xs * plant.x_scale[:, None]
     Z = zs * plant.z_scale[:, None] if plant.nz else np.zeros((0, N))
-    Y = ymap(X, Z, U, p.reshape(-1, 1)).full()
-    sig: dict[str, np.ndarray] = {}
-    for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U), (plant.output_names, Y)):
+    eager: dict[str, np.ndarray] = {}
+    for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U)):
         for k, name in enumerate(names):
-            sig.setdefault(name, np.array(M[k], dtype=float))
-    return sig
+            eager.setdefault(name, np.array(M[k], dtype=float))
+
+    def outputs():
+        Y = ymap(X, Z, U, p.reshape(-1, 1)).full()
+        return {name: np.array(Y[k], dtype=float) for k, name in enumerate(plant.output_names)}
+
+    return _Signals(eager, outputs, plant.output_names)
 
 
 def simulate(
