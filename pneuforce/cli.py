@@ -123,8 +123,6 @@ def _cmd_simulate(args) -> int:
     from .simulate import simulate
 
     bench = load_bench(args.bench)
-    if args.loop == "open" and args.scenario == "chirp":
-        pass
     scen = _scenario_from_args(args, bench)
     res = simulate(bench, scen, args.duration, dt=args.dt, loop=args.loop)
     if args.out:

@@ -29,8 +29,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .errors import JobSpecError
 
 __all__ = ["JobSpec", "load_job", "expand_cases", "run_case", "run_sweep", "read_results", "plot_sweep"]
@@ -328,7 +326,3 @@ def plot_sweep(df, x: str | None = None, ys=("kp", "ki", "bandwidth_hz", "phase_
     fig.suptitle(title + (f" ({failed} failed cases)" if failed else ""))
     fig.tight_layout()
     return fig
-
-
-def _np():  # numpy is used by callers through the DataFrame; keep the import explicit
-    return np
