@@ -91,7 +91,13 @@ def _cmd_fit(args) -> int:
 
     bench = load_bench(args.bench)
     res = fit_paper_margins(bench, include_bandwidth=args.include_bandwidth)
-    obj = {"values": res.values, "figures": res.figures, "paper": res.comparison, "cost": res.cost}
+    if args.write:
+        from .fit import write_fitted
+
+        write_fitted(bench.source, res.values, f"pneuforce fit-margins {args.bench}"
+                     + (" --include-bandwidth" if args.include_bandwidth else ""))
+    obj = {"values": res.values, "figures": res.figures, "paper": res.comparison, "cost": res.cost,
+           "written_to": bench.source if args.write else None}
     lines = ["fitted (write these into the bench file with provenance 'fitted'):"]
     lines += [f"  {k} = {v:.6g}" for k, v in res.values.items()]
     lines.append("against the paper:")
@@ -124,6 +130,8 @@ def register(sub) -> None:
     fp = sub.add_parser("fit-margins", help="fit xi_n, sigma_R, K_p, K_i, tau_d to the paper's margins")
     fp.add_argument("bench")
     fp.add_argument("--include-bandwidth", action="store_true", help="also fit the 6.8 Hz bandwidth")
+    fp.add_argument("--write", action="store_true", help="write the fitted values into the bench file (provenance "
+                    "'fitted')")
     fp.add_argument("--json", action="store_true")
     fp.set_defaults(func=_cmd_fit)
     register_freqresp(sub)

@@ -19,7 +19,8 @@ from .freqresp import bandwidth, loop_margins
 from .loop import loop_model
 from .params import Bench
 
-__all__ = ["PAPER_FIGURES", "PAPER_TOLERANCES", "FitResult", "fit_paper_margins", "compare_to_paper", "loop_figures"]
+__all__ = ["PAPER_FIGURES", "PAPER_TOLERANCES", "FitResult", "fit_paper_margins", "compare_to_paper", "loop_figures",
+           "write_fitted"]
 
 #: Section V's reported figures (ERRATA E7 for the crossover frequencies)
 PAPER_FIGURES = {
@@ -125,3 +126,37 @@ def fit_paper_margins(bench: Bench, free=FREE, include_bandwidth: bool = False, 
     fitted = bench.replace(**values)
     figs = loop_figures(fitted)
     return FitResult(fitted, values, figs, compare_to_paper(figs), float(sol.cost))
+
+
+def write_fitted(path, values: dict[str, float], command: str) -> None:
+    """Write fitted values into a bench file in place, marking them ``fitted`` with the command.
+
+    Only the ``value`` and ``provenance`` of the one-line inline tables of those keys change; the
+    rest of the file (comments, order, notes of other keys) is kept. The file is re-read and
+    validated afterwards.
+    """
+    import re
+    from pathlib import Path
+
+    from .params import load_bench
+
+    p = Path(path)
+    lines = p.read_text().splitlines()
+    done = set()
+    for i, line in enumerate(lines):
+        m = re.match(r"^(\s*)([A-Za-z_][A-Za-z0-9_]*)(\s*=\s*)\{(.*)\}\s*$", line)
+        if not m or m.group(2) not in values:
+            continue
+        key = m.group(2)
+        note = re.search(r'note\s*=\s*"([^"]*)"', m.group(4))
+        text = note.group(1) if note else ""
+        text = re.sub(r";?\s*fitted:.*$", "", text).strip()
+        text = (text + "; " if text else "") + f"fitted: {command}"
+        lines[i] = (f'{m.group(1)}{key}{m.group(3)}{{ value = {values[key]!r}, provenance = "fitted", '
+                    f'note = "{text}" }}')
+        done.add(key)
+    missing = set(values) - done
+    if missing:
+        raise ValueError(f"{p}: no one-line entry for {sorted(missing)} to write the fitted values into")
+    p.write_text("\n".join(lines) + "\n")
+    load_bench(p)  # validates what was written

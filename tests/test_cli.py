@@ -87,3 +87,20 @@ def test_sensitivity_and_fit(capsys):
     rc, out, _ = run(capsys, "fit-margins", "bertolino2025", "--json")
     d = json.loads(out)
     assert rc == 0 and d["paper"]["gain_margin_db"]["within"] and d["paper"]["phase_margin_deg"]["within"]
+
+
+def test_fit_margins_write(tmp_path, capsys):
+    import shutil
+
+    from pneuforce.params import bench_path, load_bench
+
+    p = tmp_path / "bench.toml"
+    shutil.copy(bench_path("bertolino2025"), p)
+    rc, out, _ = run(capsys, "fit-margins", str(p), "--write", "--json")
+    assert rc == 0
+    b = load_bench(p)
+    d = json.loads(out)
+    for k, v in d["values"].items():
+        assert getattr(b, k) == pytest.approx(v, rel=1e-12)
+        assert b.provenance[k] == "fitted" and "pneuforce fit-margins" in b.notes[k]
+    assert "# Bench of Bertolino" in p.read_text()  # comments kept
