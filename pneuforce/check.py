@@ -19,6 +19,7 @@ import scipy.linalg
 
 from .freqresp import bode_data
 from .loop import LoopModel, loop_model
+from .operating import linear_model_bench
 from .params import Bench
 from .secant import COEFFICIENT_NAMES
 
@@ -133,9 +134,16 @@ class SecantCheck:
 
 
 def secant_check(bench: Bench, omega=None) -> SecantCheck:
-    """Run the three-way check at the paper's operating point of ``bench``."""
+    """Run the three-way check at the paper's operating point of ``bench``.
+
+    All three models are taken under the assumptions of Section IV (``n = 1``, friction off, a
+    leak-free valve: :func:`~pneuforce.operating.linear_model_bench`), so that a difference
+    between (a) and (b) can only be the hand algebra's.
+    """
     w = np.logspace(-1, 3, 400) if omega is None else np.asarray(omega, float)
-    loops = {k: loop_model(bench, m) for k, m in MODEL_KEYS.items()}
+    # all three under Section IV's assumptions (n = 1, no friction, no leakage): like with like
+    lb = linear_model_bench(bench)
+    loops = {k: loop_model(lb, m) for k, m in MODEL_KEYS.items()}
     coeffs = {k: lm.coefficients.to_dict() for k, lm in loops.items()}
     ref = coeffs["secant_formula"]
     rel = {k: {c: (coeffs[k][c] / ref[c] - 1.0) for c in COEFFICIENT_NAMES}

@@ -63,6 +63,8 @@ def _cmd_margins(args) -> int:
         d = f"{row['difference']:+.3g}" + ("" if row["kind"] == "abs" else " (rel)")
         lines.append(f"  {k:<22} {row['toolkit']:>10.4g}   paper {row['paper']:>7.4g}   {d:>14}  {flag}")
     lines.append(f"  {'ms':<22} {figs['ms']:>10.4g}")
+    if bench.name != "bertolino2025":
+        lines.append("  (the paper's figures belong to the bertolino2025 bench; shown here for reference)")
     _out(args, obj, "\n".join(lines))
     return 0
 

@@ -102,8 +102,8 @@ def consistent_z(plant: Plant, x, u, p, z_guess=None) -> np.ndarray:
 
 
 def linear_model_bench(bench: Bench) -> Bench:
-    """The bench as Section IV linearizes it: ``n = 1`` and friction off."""
-    return bench.replace(n=1.0, F_C=0.0, F_brk=0.0, f_v=0.0)
+    """The bench as Section IV linearizes it: ``n = 1``, friction off, a leak-free valve (Eq. 7)."""
+    return bench.replace(n=1.0, F_C=0.0, F_brk=0.0, f_v=0.0, C_leak=0.0)
 
 
 def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
@@ -111,7 +111,7 @@ def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
     """The linearization point of Section IV.
 
     ``P10 = b_a P_s``, ``P20 = P_d/b_s``, ``C = C_0``, rod still at ``x = 0``, valve
-    and sensor at rest, with ``n = 1`` and friction off (:func:`linear_model_bench`).
+    and sensor at rest, with ``n = 1``, friction off and no leakage (:func:`linear_model_bench`).
     In the closed loop the PI holds ``V_ref = C_0/k_v`` with zero error. The point is
     not an equilibrium: its drift is the flow the open valve keeps passing.
     """

@@ -57,8 +57,8 @@ def _check_against_fd(plant, point):
             assert_allclose(M[:, j], M_fd[:, j], rtol=0, atol=1e-6 * scale)
 
 
-def test_jacobian_vs_central_differences_paper_point(bench):
-    pt = paper_point(bench, loop="open")
+def test_jacobian_vs_central_differences_paper_point(any_bench):
+    pt = paper_point(any_bench, loop="open")
     _check_against_fd(pt.plant, pt)
 
 
@@ -111,8 +111,8 @@ def test_secant_formulas_vs_hand_computation(bench):
     assert_allclose(c.xi_A, den.coeffs[1] / 2 * c.sigma_A, rtol=1e-12)
 
 
-def test_three_way_check(bench):
-    chk = secant_check(bench)
+def test_three_way_check(any_bench):
+    chk = secant_check(any_bench)
     assert chk.findings == []
     for k, v in chk.relative_differences["secant_jacobian"].items():
         assert abs(v) <= AGREEMENT_RTOL, k  # (a) and (b) are the same rational numbers: rounding only
@@ -172,6 +172,17 @@ def test_trim_is_an_equilibrium(bench):
         assert op.is_equilibrium
     op = trim(bench, 2000.0, loop="open")
     assert op.is_equilibrium and abs(op.outputs["F_e"] - 2000.0) < 1e-6
+
+
+@pytest.mark.parametrize("fraction", [-0.7, -0.2, 0.0, 0.4, 0.9])
+def test_trim_across_the_force_range(any_bench, fraction):
+    F = fraction * any_bench.stall_force
+    op = trim(any_bench, F)
+    r = op.plant.evaluate(op.x, op.z, op.u, op.plant.param_vector(any_bench))
+    assert np.max(np.abs(r["ode"] / op.plant.x_scale)) < 1e-9  # Newton's tolerance on scaled residuals
+    assert_allclose(op.outputs["F_e"], F, rtol=1e-9, atol=1e-6)
+    for k in ("P1", "P2"):
+        assert any_bench.P_d <= op.state[k] <= any_bench.P_s
 
 
 def test_trim_errors(bench):

@@ -28,8 +28,8 @@ def _open_valve_run(bench, T, t_end, n=401):
 
 
 @pytest.mark.parametrize("T", [293.15, 330.0])
-def test_filling_and_choked_discharge_closed_forms(bench, T):
-    b, res = _open_valve_run(bench, T, 0.4)
+def test_filling_and_choked_discharge_closed_forms(any_bench, T):
+    b, res = _open_valve_run(any_bench, T, 0.4)
     t = res.t
     V1 = b.A_1 * (b.x_0 + b.x_m)
     V2 = b.A_2 * (b.x_0 + b.x_m)
@@ -38,14 +38,16 @@ def test_filling_and_choked_discharge_closed_forms(bench, T):
     K = b.R * T * b.C_max * b.rho_ANR * b.P_s * tf / V1
     P10 = b.P_d + EPS_P
     t_ch = (b.b * b.P_s - P10) / K
-    # case 2: the whole isothermal filling curve (m = 0.5)
+    # case 2: the whole isothermal filling curve (m = 0.5), up to 90 % of the time to full
+    t_full = t_ch + 0.5 * np.pi * (1 - b.b) * b.P_s / K
+    keep = t <= 0.9 * t_full
     expected1 = np.where(
         t <= t_ch,
         P10 + K * t,
         b.P_s * (b.b + (1 - b.b) * np.sin(K * (t - t_ch) / (b.P_s * (1 - b.b)))),
     )
     # IDAS at rtol 1e-10 on a smooth solution: 1e-7 relative leaves room for the kink at t_ch
-    assert_allclose(res["P1"], expected1, rtol=1e-7)
+    assert_allclose(res["P1"][keep], expected1[keep], rtol=1e-7)
     # case 3: choked isothermal discharge while P2 >= P_d / b
     k2 = b.R * T * b.C_max * b.rho_ANR * tf / V2
     choked = res["P2"] >= b.P_d / b.b
@@ -67,10 +69,11 @@ def test_regularised_filling_differs_only_near_full(bench):
 
 
 @pytest.mark.parametrize("n_poly", [1.0, 1.25])
-def test_mass_balance(bench, n_poly):
+def test_mass_balance(any_bench, n_poly):
     """The integral of each chamber's net flow equals its change of mass rho V."""
-    b = bench.replace(n=n_poly)
-    scen = Scenario(Sine(amplitude=2000.0, omega=20.0, offset=1000.0), RodSine(amplitude=0.02, omega=6.0))
+    b = any_bench.replace(n=n_poly)
+    F = b.stall_force
+    scen = Scenario(Sine(amplitude=0.14 * F, omega=20.0, offset=0.07 * F), RodSine(amplitude=0.1 * b.L, omega=6.0))
     t = np.linspace(0.0, 0.5, 20001)
     res = simulate(b, scen, 0.5, t=t, rtol=1e-9, atol=1e-9)
     x = res["x_rod"]

@@ -40,12 +40,16 @@ def test_idas_matches_radau_on_the_same_rhs(bench):
     assert_allclose(res["F_e"], F_from_p, rtol=0, atol=0.05)  # 0.05 N of 1000 N
 
 
-def test_closed_loop_step_settles_without_offset(bench):
-    res = simulate(bench, Scenario(Step(final=1000.0, t_step=0.01)), 4.0, dt=1e-3)
-    assert abs(res["F_e"][-1] - 1000.0) < 0.5  # integral action: the error decays like exp(-t K_i/K_p)
+def test_closed_loop_step_settles_without_offset(any_bench):
+    b = any_bench
+    F = 0.07 * b.stall_force  # the paper's 1000 N is 7 % of its stall force
+    res = simulate(b, Scenario(Step(final=F, t_step=0.01)), 4.0, dt=1e-3)
+    # integral action: the error decays like exp(-t K_i/K_p); after 4 s it is below 0.05 % of the step
+    assert abs(res["F_e"][-1] - F) < 5e-4 * F
     late = res.t > 3.5
-    assert np.ptp(res["F_e"][late]) < 0.5
-    assert np.all(res["P1"] >= bench.P_d) and np.all(res["P1"] <= bench.P_s)
+    assert np.ptp(res["F_e"][late]) < 5e-4 * F
+    for P in (res["P1"], res["P2"]):
+        assert np.all(P >= b.P_d) and np.all(P <= b.P_s)
 
 
 @pytest.mark.parametrize(
