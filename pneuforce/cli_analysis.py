@@ -222,15 +222,17 @@ def _cmd_tune(args) -> int:
 
     res = tune_pi(loop_model(bench, args.model), gm=args.gm, pm=args.pm, ms=args.ms, crossover=args.crossover)
     obj = res.to_dict()
+    # the paper's 1000 N, scaled to the bench's stall force (1000 N exactly on the paper's bench)
+    step = args.step if args.step is not None else 1000.0 * bench.stall_force / load_bench("bertolino2025").stall_force
     if not args.no_verify:
-        nl = verify_nonlinear(bench, res.kp, res.ki, step=args.step, sine_omega=args.sine_omega)
+        nl = verify_nonlinear(bench, res.kp, res.ki, step=step, sine_amplitude=step, sine_omega=args.sine_omega)
         obj.update(nl.to_dict())
     lines = [f"{bench.name}, {args.model} model: K_p = {res.kp:.5g} [V/V], K_i = {res.ki:.5g} [1/s]",
              f"  GM {res.gain_margin_db:.3g} dB at {res.phase_crossover_rad_s:.4g} rad/s, "
              f"PM {res.phase_margin_deg:.3g} deg at {res.gain_crossover_rad_s:.4g} rad/s, "
              f"bandwidth {res.bandwidth_hz:.3g} Hz, Ms {res.ms:.3g}"]
     if not args.no_verify:
-        lines.append(f"  nonlinear {args.step:g} N step: overshoot {obj['overshoot_pct']:.3g} %, settling "
+        lines.append(f"  nonlinear {step:.4g} N step: overshoot {obj['overshoot_pct']:.3g} %, settling "
                      f"{obj['settling_time_s']:.3g} s, IAE {obj['iae']:.4g} N s; sine {args.sine_omega:g} rad/s: "
                      f"RMS error {obj['sine_rms_error_N']:.4g} N")
     _out(args, obj, "\n".join(lines))
@@ -245,7 +247,9 @@ def register_tune(sub) -> None:
     tp.add_argument("--ms", type=float, default=None, help="peak sensitivity <= (optional)")
     tp.add_argument("--crossover", type=float, default=None, help="gain crossover [rad/s] instead of max bandwidth")
     tp.add_argument("--model", choices=["secant", "jacobian"], default="secant")
-    tp.add_argument("--step", type=float, default=1000.0, help="nonlinear check step [N]")
+    tp.add_argument("--step", type=float, default=None,
+                    help="nonlinear check step and sine amplitude [N] (default: 1000 N on the paper's bench, the "
+                         "same fraction of the stall force on others)")
     tp.add_argument("--sine-omega", type=float, default=10.0, help="nonlinear check sine [rad/s]")
     tp.add_argument("--no-verify", action="store_true", help="skip the nonlinear check")
     tp.add_argument("--json", action="store_true")

@@ -41,9 +41,29 @@ def _synthesis_dir() -> Path:
     return here.parent / "synthesis"
 
 
+def _scale_signal(sig, k: float):
+    """The same signal with its force values multiplied by ``k``."""
+    from .signals import Constant, Sampled, Sine, Step
+
+    if isinstance(sig, Constant):
+        return replace(sig, value=sig.value * k)
+    if isinstance(sig, Sine):
+        return replace(sig, amplitude=sig.amplitude * k, offset=sig.offset * k)
+    if isinstance(sig, Step):
+        return replace(sig, initial=sig.initial * k, final=sig.final * k)
+    if isinstance(sig, Sampled):
+        return Sampled(t=sig.t, values=tuple(v * k for v in sig.values))
+    return sig
+
+
 def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, progress: bool = True,
                  workers: int | None = None) -> dict:
-    """Build the report; returns the dictionary written to ``report.json``."""
+    """Build the report; returns the dictionary written to ``report.json``.
+
+    Forces are the paper's (1000 N excitation and step, the scenarios' setpoints) scaled by the
+    ratio of the bench's stall force to the scenario bench's, so that another bench is driven as
+    hard as the paper drives its own.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -92,12 +112,16 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     R["margins"] = {m: compare_to_paper(loop_figures(bench, m)) for m in ("secant", "jacobian")}
     bar.update(1)
 
-    # 3. Fig. 6
+    # 3. Fig. 6 (1000 N on the paper's bench: about 7 % of its stall force)
     bar.set_postfix_str(steps[2])
+    from .params import load_bench
+
+    paper_stall = load_bench("bertolino2025").stall_force
+    amp = 1000.0 * bench.stall_force / paper_stall
     omegas = np.logspace(-1, 3, 10 if quick else 40)
-    fr = frequency_response(bench, omegas, 1000.0, workers=workers, progress=False)
+    fr = frequency_response(bench, omegas, amp, workers=workers, progress=False)
     bw = loop_figures(bench, "secant")["bandwidth_hz"]
-    R["fig6"] = {"amplitude_N": 1000.0, "summary": fr.summary(bw),
+    R["fig6"] = {"amplitude_N": amp, "summary": fr.summary(bw),
                  "points": fr.frame.drop(columns=["error"]).to_dict(orient="records")}
     save(fr.plot(), "fig6_frequency_response")
     bar.update(1)
@@ -124,7 +148,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     for name, (kp, ki) in designs.items():
         fig = loop_figures(bench.replace(K_p=kp, K_i=ki), "secant")
         fig["ms"] = peak_sensitivity(lm.with_gains(kp, ki).L)
-        nl = verify_nonlinear(bench, kp, ki, t_end=0.8 if quick else 1.5)
+        nl = verify_nonlinear(bench, kp, ki, step=amp, sine_amplitude=amp, t_end=0.8 if quick else 1.5)
         pi_rows[name] = {"kp": kp, "ki": ki, **fig, **nl.to_dict()}
     R["pi"] = pi_rows
     bar.update(1)
@@ -134,7 +158,8 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     R["mpc"] = {}
     for name in SCENARIOS:
         sc = load_mpc_spec(_synthesis_dir() / f"{name}.toml")
-        sc = replace(sc, bench=bench)
+        k = bench.stall_force / sc.bench.stall_force
+        sc = replace(sc, bench=bench, setpoint=_scale_signal(sc.setpoint, k))
         if quick:
             sc = replace(sc, duration=min(sc.duration, 0.3))
         run = run_mpc(sc)
@@ -226,7 +251,7 @@ def _markdown(R: dict, paper: dict) -> str:
           "![Bode](bode_closed_loop.png)", ""]
     # fig 6
     s6 = R["fig6"]["summary"]
-    L += ["## Fig. 6: nonlinear frequency response at 1000 N", "",
+    L += [f"## Fig. 6: nonlinear frequency response at {R['fig6']['amplitude_N']:.4g} N", "",
           f"Sine-stream on the nonlinear IDAS plant, {len(R['fig6']['points'])} frequencies. Largest difference "
           f"from the secant model: {s6['secant']['max_mag_diff_db']:.3g} dB and "
           f"{s6['secant']['max_phase_diff_deg']:.3g} deg overall ({s6['secant']['max_mag_diff_db_in_band']:.3g} dB, "
