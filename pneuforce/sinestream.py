@@ -171,6 +171,34 @@ def _register(system: FRSystem) -> None:
     _SYSTEMS.setdefault(system.key, system)
 
 
+def _driven(system: FRSystem, e, omega, amp, extra):
+    """``system`` driven by the excitation ``e`` (CasADi, of normalised time), in scaled variables.
+
+    Returns ``(xs, zs, pf, ode, alg, y)`` with ``pf = [system p, omega, amp, *extra]`` and ``ode``
+    the derivative with respect to normalised time ``tau = omega t``.
+    """
+    xs = ca.SX.sym("xs", system.nx)
+    zs = ca.SX.sym("zs", system.nz)
+    x = xs * ca.DM(system.x_scale)
+    z = zs * ca.DM(system.z_scale) if system.nz else zs
+    ode, alg, y = system.exprs(e, omega, amp)
+    sub = (ca.vertcat(system.x, system.z), ca.vertcat(x, z))
+    ode, alg, y = (ca.substitute(v, *sub) for v in (ode, alg, y))
+    pf = ca.vertcat(system.p, omega, amp, *extra)
+    return xs, zs, pf, ode / omega / ca.DM(system.x_scale), alg, y
+
+
+def _grid_integrator(name, xs, zs, tau, pf, ode, alg, outputs, samples, chunk_periods, rtol, atol, max_steps):
+    """IDAS over ``chunk_periods`` periods of normalised time, ``samples`` outputs per period."""
+    dae = {"x": xs, "z": zs, "p": pf, "t": tau, "ode": ode, "alg": alg}
+    n = samples * chunk_periods
+    grid = np.linspace(0.0, 2 * math.pi * chunk_periods, n + 1)
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, "show_eval_warnings": False}
+    integ = ca.integrator(name, "idas", dae, 0.0, list(grid), opts)
+    yfun = ca.Function(name + "_y", [xs, zs, pf, tau], outputs).map(n + 1, "serial")
+    return integ, yfun, grid
+
+
 @functools.lru_cache(maxsize=16)
 def _chunk_dae(key):
     """The system driven by the sine-stream excitation, in normalised time ``tau = omega t``.
@@ -180,8 +208,6 @@ def _chunk_dae(key):
     residual, the output and the excitation.
     """
     system = _SYSTEMS[key]
-    xs = ca.SX.sym("xs", system.nx)
-    zs = ca.SX.sym("zs", system.nz)
     tau = ca.SX.sym("tau")
     omega, amp, env_on = ca.SX.sym("omega"), ca.SX.sym("amp"), ca.SX.sym("env_on")
     ramp = ca.SX.sym("ramp")  # ramp length in periods
@@ -189,26 +215,15 @@ def _chunk_dae(key):
     s = amp * env * ca.sin(tau)
     # rod motion consistent with a speed excitation v = s: x = (A/omega)(1 - cos tau), a = omega A cos tau
     e = ca.vertcat(s, amp / omega * env * (1.0 - ca.cos(tau)), amp * omega * env * ca.cos(tau))
-    x = xs * ca.DM(system.x_scale)
-    z = zs * ca.DM(system.z_scale) if system.nz else zs
-    ode, alg, y = system.exprs(e, omega, amp)
-    sub = (ca.vertcat(system.x, system.z), ca.vertcat(x, z))
-    ode, alg, y = (ca.substitute(v, *sub) for v in (ode, alg, y))
-    pf = ca.vertcat(system.p, omega, amp, env_on, ramp)
-    return xs, zs, tau, pf, ode / omega / ca.DM(system.x_scale), alg, y, s
+    xs, zs, pf, ode, alg, y = _driven(system, e, omega, amp, (env_on, ramp))
+    return xs, zs, tau, pf, ode, alg, y, s
 
 
 @functools.lru_cache(maxsize=16)
 def _chunk_integrator(key, samples: int, chunk_periods: int, rtol: float, atol: float):
     """IDAS over ``chunk_periods`` periods in normalised time, output every period/samples."""
     xs, zs, tau, pf, ode, alg, y, s = _chunk_dae(key)
-    dae = {"x": xs, "z": zs, "p": pf, "t": tau, "ode": ode, "alg": alg}
-    n = samples * chunk_periods
-    grid = np.linspace(0.0, 2 * math.pi * chunk_periods, n + 1)
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 500000, "show_eval_warnings": False}
-    integ = ca.integrator("fr", "idas", dae, 0.0, list(grid), opts)
-    yfun = ca.Function("fry", [xs, zs, pf, tau], [y, s]).map(n + 1, "serial")
-    return integ, yfun, grid
+    return _grid_integrator("fr", xs, zs, tau, pf, ode, alg, [y, s], samples, chunk_periods, rtol, atol, 500000)
 
 
 @functools.lru_cache(maxsize=16)
@@ -566,29 +581,16 @@ def schroeder_phases(K: int) -> np.ndarray:
 
 @functools.lru_cache(maxsize=16)
 def _multisine_integrator(key, harmonics: tuple, samples: int, chunk_periods: int, rtol: float, atol: float):
+    """IDAS over one period of a Schroeder multisine (lines ``harmonics * omega0``), in ``tau = omega0 t``."""
     system = _SYSTEMS[key]
-    xs = ca.SX.sym("xs", system.nx)
-    zs = ca.SX.sym("zs", system.nz)
     tau = ca.SX.sym("tau")
     omega0, scale, env_on = ca.SX.sym("omega0"), ca.SX.sym("scale"), ca.SX.sym("env_on")
     K = len(harmonics)
     phases = schroeder_phases(K)
     env = env_on + (1.0 - env_on) * _smoothstep(tau / (2 * math.pi))
     s = scale * env * sum(ca.cos(h * tau + ph) for h, ph in zip(harmonics, phases, strict=True))
-    e = ca.vertcat(s, 0.0, 0.0)
-    x = xs * ca.DM(system.x_scale)
-    z = zs * ca.DM(system.z_scale) if system.nz else zs
-    ode, alg, y = system.exprs(e, omega0, scale)
-    sub = (ca.vertcat(system.x, system.z), ca.vertcat(x, z))
-    ode, alg, y = (ca.substitute(v, *sub) for v in (ode, alg, y))
-    pf = ca.vertcat(system.p, omega0, scale, env_on)
-    dae = {"x": xs, "z": zs, "p": pf, "t": tau, "ode": ode / omega0 / ca.DM(system.x_scale), "alg": alg}
-    n = samples * chunk_periods
-    grid = np.linspace(0.0, 2 * math.pi * chunk_periods, n + 1)
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 1000000, "show_eval_warnings": False}
-    integ = ca.integrator("ms", "idas", dae, 0.0, list(grid), opts)
-    yfun = ca.Function("msy", [xs, zs, pf, tau], [y, s]).map(n + 1, "serial")
-    return integ, yfun, grid
+    xs, zs, pf, ode, alg, y = _driven(system, ca.vertcat(s, 0.0, 0.0), omega0, scale, (env_on,))
+    return _grid_integrator("ms", xs, zs, tau, pf, ode, alg, [y, s], samples, chunk_periods, rtol, atol, 1000000)
 
 
 def multisine_point(system: FRSystem, omega0: float, harmonics, amplitude: float, *, settle_tol: float = 1e-3,
