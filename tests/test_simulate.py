@@ -35,7 +35,7 @@ def test_idas_matches_radau_on_the_same_rhs(bench):
     xs_idas = np.array([res[k] for k in plant.state_names]) / plant.x_scale[:, None]
     # two integrators at ~1e-9..1e-10 tolerances on order-one states: agreement to 1e-6 absolute
     assert_allclose(xs_idas, sol.y, rtol=0, atol=1e-6)
-    assert_allclose(res["F_e"], res["F_e"], rtol=0)  # F_e is reconstructed below from the pressures
+    # the load-cell force from Radau's pressures (rod still, equal areas: F_e = A (P1 - P2)) against IDAS's
     F_from_p = bench.A_1 * sol.y[2] * 1e5 - bench.A_2 * sol.y[3] * 1e5
     assert_allclose(res["F_e"], F_from_p, rtol=0, atol=0.05)  # 0.05 N of 1000 N
 
