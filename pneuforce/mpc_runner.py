@@ -139,8 +139,13 @@ class MPCRun:
         return fig
 
 
-def run_mpc(sc: MPCScenario, *, progress: bool = False) -> MPCRun:
-    """Run the sampled-data MPC loop and the bench's PI on the same scenario."""
+def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
+    """Run the sampled-data MPC loop and the bench's PI on the same scenario.
+
+    ``model`` (a :class:`~pneuforce.mpc.DiscreteModel`) replaces the MPC's own linear model, e.g. one
+    taken from another bench, to study model mismatch; by default the model is the bench's, linearised
+    at the equilibrium holding the initial setpoint.
+    """
     import pandas as pd
     from tqdm.auto import tqdm
 
@@ -149,7 +154,7 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False) -> MPCRun:
     n_steps = int(round(sc.duration / Ts))
     F_first = float(sc.setpoint.evaluate([0.0])[0])
     settings = s if s.point_force is not None else MPCSettings(**{**s.__dict__, "point_force": F_first})
-    model = discrete_model(b, settings)
+    model = model if model is not None else discrete_model(b, settings)
     mpc = LinearMPC(model, settings)
     kf = KalmanEstimator(model, settings)
     # the plant between samples: open loop, V_ref held, the rod motion of the scenario

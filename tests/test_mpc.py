@@ -83,15 +83,7 @@ def test_offset_free_under_model_mismatch(mpc_setup):
     # the MPC model comes from a bench with 30 % more valve conductance and 20 % larger dead volume
     wrong = bench.replace(C_max=1.3 * bench.C_max, C_0=1.3 * bench.C_0, x_m=1.2 * bench.x_m)
     sc = _scenario(bench, Step(final=2000.0, t_step=0.01), 0.6, settings={"point_force": 0.0})
-    m_wrong = discrete_model(wrong, sc.settings)
-    import pneuforce.mpc_runner as runner
-
-    orig = runner.discrete_model
-    runner.discrete_model = lambda b, s: m_wrong
-    try:
-        run = run_mpc(sc)
-    finally:
-        runner.discrete_model = orig
+    run = run_mpc(sc, model=discrete_model(wrong, sc.settings))
     late = run.log["t_s"] > 0.45
     err = run.log["F_set_N"][late] - run.log["F_e_N"][late]
     assert np.max(np.abs(err)) < 1.0  # N, of a 2000 N step: the disturbance estimate removes the offset
