@@ -489,6 +489,10 @@ def frequency_response(bench: Bench, omegas=None, amplitude: float = 1000.0, *, 
         import multiprocessing as mp
 
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        if ctx is not None:  # build the plant path and its integrator once; forked workers inherit them
+            system = _plant_path(bench, path, offset)
+            _register(system)
+            _chunk_integrator(system.key, options.samples, options.chunk_periods, options.rtol, options.atol)
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
             for pt in ex.map(_plant_worker, tasks, chunksize=1):
                 points.append(pt)
