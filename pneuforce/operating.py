@@ -25,7 +25,7 @@ from .errors import OperatingPointError
 from .params import Bench
 from .plant import Plant, plant_for
 
-__all__ = ["OperatingPoint", "paper_point", "trim", "consistent_z", "linear_model_bench"]
+__all__ = ["OperatingPoint", "paper_point", "trim", "consistent_z", "linear_model_bench", "blocked_force"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,23 @@ class OperatingPoint:
         }
 
 
+def blocked_force(bench: Bench, P1: float, P2: float, x_rod: float = 0.0) -> float:
+    """Load-cell force [N] of the still rod with chamber pressures ``P1``, ``P2`` [Pa].
+
+    Evaluated through the plant's own rod equilibrium (the rigid open-loop plant), not restated.
+    """
+    from .plant import PlantOptions, build_plant
+
+    plant = build_plant(PlantOptions(loop="open"))
+    b = bench.replace(k_lc=0.0) if bench.k_lc > 0 else bench
+    p = plant.param_vector(b)
+    x = np.zeros(plant.nx)
+    x[plant.state_names.index("P1")], x[plant.state_names.index("P2")] = P1, P2
+    u = np.array([0.0, x_rod, 0.0, 0.0])
+    z = consistent_z(plant, x, u, p)
+    return float(plant.evaluate(x, z, u, p)["y"][plant.output_names.index("F_e")])
+
+
 @functools.lru_cache(maxsize=32)
 def _z_solver(plant: Plant):
     zs = ca.SX.sym("zs", plant.nz)
@@ -120,7 +137,7 @@ def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
     p = plant.param_vector(lb)
     V0 = lb.C_0 / lb.k_v
     vals = {"Cv": lb.C_0, "Cv_dot": 0.0, "P1": lb.P_10, "P2": lb.P_20, "F_m_dot": 0.0}
-    F0 = lb.A_1 * lb.P_10 - lb.A_2 * lb.P_20 - lb.P_amb * (lb.A_1 - lb.A_2)
+    F0 = blocked_force(lb, lb.P_10, lb.P_20)
     vals["F_m"] = F0
     if plant.options.loop == "closed":
         vals["q"] = V0
@@ -212,8 +229,8 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
         raise OperatingPointError(
             f"x_rod = {x_rod!r} m is outside the stroke; allowed [-{bench.L / 2:g}, {bench.L / 2:g}] m"
         )
-    F_lo = bench.A_1 * bench.P_d - bench.A_2 * bench.P_s - bench.P_amb * (bench.A_1 - bench.A_2)
-    F_hi = bench.stall_force
+    F_lo = blocked_force(bench, bench.P_d, bench.P_s, x_rod)
+    F_hi = blocked_force(bench, bench.P_s, bench.P_d, x_rod)
     if not F_lo < force < F_hi:
         raise OperatingPointError(
             f"force = {force!r} N cannot be held: with P_s = {bench.P_s:g} Pa and P_d = {bench.P_d:g} Pa "

@@ -238,8 +238,10 @@ class Bench:
 
     @property
     def stall_force(self) -> float:
-        """Blocked-rod force with chamber 1 at P_s and chamber 2 at P_d [N]."""
-        return self.A_1 * self.P_s - self.A_2 * self.P_d - self.P_amb * (self.A_1 - self.A_2)
+        """Blocked-rod force with chamber 1 at P_s and chamber 2 at P_d [N] (from the plant's rod equilibrium)."""
+        from .operating import blocked_force
+
+        return blocked_force(self, self.P_s, self.P_d)
 
     @property
     def effective_pade_order(self) -> int:
