@@ -15,7 +15,7 @@ import numpy as np
 from _common import machine, median_time
 
 from pneuforce import load_bench
-from pneuforce.sinestream import SineStreamOptions, frequency_response, multisine_response
+from pneuforce.analysis.sinestream import SineStreamOptions, frequency_response, multisine_response
 
 
 def main(argv) -> int:

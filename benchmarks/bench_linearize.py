@@ -17,8 +17,8 @@ import numpy as np
 from _common import machine, median_time
 
 from pneuforce import load_bench, paper_point
-from pneuforce.linearize import linearize
-from pneuforce.operating import consistent_z
+from pneuforce.analysis.linearize import linearize
+from pneuforce.analysis.operating import consistent_z
 
 
 def col_rel_err(M, M_ref):

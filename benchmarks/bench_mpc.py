@@ -19,7 +19,7 @@ import numpy as np
 from _common import machine
 
 from pneuforce import load_bench
-from pneuforce.mpc import LinearMPC, MPCSettings, discrete_model
+from pneuforce.control.mpc import LinearMPC, MPCSettings, discrete_model
 
 
 def _times(fn, n):

@@ -1,7 +1,7 @@
 """Benchmark: 1 s of closed-loop sine response, IDAS (CasADi) vs scipy solve_ivp Radau and BDF.
 
 All integrators see the same CasADi right-hand side and exact Jacobian (the rigid plant's
-algebraic force eliminated exactly, :func:`pneuforce.simulate.explicit_ode`), the same
+algebraic force eliminated exactly, :func:`pneuforce.analysis.simulate.explicit_ode`), the same
 scaled states and the same tolerances. Accuracy: max error of the scaled states against
 a tight IDAS reference (rtol = atol = 1e-11).
 
@@ -17,8 +17,8 @@ from _common import machine, median_time
 from scipy.integrate import solve_ivp
 
 from pneuforce import Scenario, Sine, load_bench, plant_for, simulate, trim
-from pneuforce.operating import consistent_z
-from pneuforce.simulate import explicit_ode, simulator
+from pneuforce.analysis.operating import consistent_z
+from pneuforce.analysis.simulate import explicit_ode, simulator
 
 RTOL, ATOL = 1e-6, 1e-7
 

@@ -2,7 +2,7 @@
 
 1. Cases per second of a 1000-case linear sweep (secant model, GM >= 10 dB, PM >= 60 deg, no
    nonlinear check) on a LocalCluster of 2 worker processes, and serially in this process.
-2. The vectorised margin evaluation (:func:`pneuforce.tuning.batch_margins`) against a loop of
+2. The vectorised margin evaluation (:func:`pneuforce.control.tuning.batch_margins`) against a loop of
    ``control.tf`` + ``control.stability_margins`` on the same 1000 designs.
 
 Run: python benchmarks/bench_sweep.py
@@ -20,9 +20,9 @@ import numpy as np
 from _common import machine, median_time
 
 from pneuforce import load_bench
-from pneuforce.loop import loop_model
-from pneuforce.sweep import run_case, run_sweep
-from pneuforce.tuning import LoopResponse, batch_margins
+from pneuforce.analysis.loop import loop_model
+from pneuforce.batch.sweep import run_case, run_sweep
+from pneuforce.control.tuning import LoopResponse, batch_margins
 
 JOB = """
 [job]

@@ -4,7 +4,7 @@ import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-from pneuforce.params import list_benches, load_bench  # noqa: E402
+from pneuforce.model.params import list_benches, load_bench  # noqa: E402
 
 BENCHES = [pytest.param(name, id=name) for name in list_benches()]
 

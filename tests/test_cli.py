@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from pneuforce.cli import main
+from pneuforce.app.cli import main
 
 
 def run(capsys, *args):
@@ -53,7 +53,7 @@ def test_errors_exit_2_with_message(capsys, args, needle):
 def test_bad_bench_file_via_subprocess(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('P_s = { value = "8 parsec", provenance = "table-1" }\n')
-    p = subprocess.run([sys.executable, "-m", "pneuforce.cli", "bench", "show", str(bad)], capture_output=True,
+    p = subprocess.run([sys.executable, "-m", "pneuforce.app.cli", "bench", "show", str(bad)], capture_output=True,
                        text=True)
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert "bad.toml" in p.stderr and "P_s" in p.stderr and "Pa" in p.stderr
@@ -92,7 +92,7 @@ def test_sensitivity_and_fit(capsys):
 def test_fit_margins_write(tmp_path, capsys):
     import shutil
 
-    from pneuforce.params import bench_path, load_bench
+    from pneuforce.model.params import bench_path, load_bench
 
     p = tmp_path / "bench.toml"
     shutil.copy(bench_path("bertolino2025"), p)

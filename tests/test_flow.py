@@ -5,7 +5,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from pneuforce.flow import iso6358_mass_flow, regularisation_error_bound, secant_charge_flow, secant_discharge_flow
+from pneuforce.model.flow import (
+    iso6358_mass_flow,
+    regularisation_error_bound,
+    secant_charge_flow,
+    secant_discharge_flow,
+)
 
 RHO, T0 = 1.2, 293.15
 C, B = 9e-8, 0.2

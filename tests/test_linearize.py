@@ -5,15 +5,15 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from pneuforce import OperatingPointError, Scenario, Step, paper_point, plant_for, simulate, trim
-from pneuforce.check import AGREEMENT_RTOL, secant_check
-from pneuforce.fit import PAPER_FIGURES, compare_to_paper, loop_figures
-from pneuforce.freqresp import bandwidth, freq_eval, loop_margins
-from pneuforce.linearize import linearize
-from pneuforce.loop import loop_model
-from pneuforce.operating import consistent_z
-from pneuforce.secant import FORMULA_INPUTS, secant_coefficients, secant_formulas
-from pneuforce.sensitivity import sensitivities
+from pneuforce import OperatingPointError, Scenario, Step, paper_point, plant_for, simulate, stall_force, trim
+from pneuforce.analysis.check import AGREEMENT_RTOL, secant_check
+from pneuforce.analysis.freqresp import bandwidth, freq_eval, loop_margins
+from pneuforce.analysis.linearize import linearize
+from pneuforce.analysis.loop import loop_model
+from pneuforce.analysis.margins import PAPER_FIGURES, compare_to_paper, loop_figures
+from pneuforce.analysis.operating import consistent_z
+from pneuforce.analysis.secant import FORMULA_INPUTS, secant_coefficients, secant_formulas
+from pneuforce.analysis.sensitivity import sensitivities
 
 
 def _fd_jacobians(plant, point):
@@ -176,7 +176,7 @@ def test_trim_is_an_equilibrium(bench):
 
 @pytest.mark.parametrize("fraction", [-0.7, -0.2, 0.0, 0.4, 0.9])
 def test_trim_across_the_force_range(any_bench, fraction):
-    F = fraction * any_bench.stall_force
+    F = fraction * stall_force(any_bench)
     op = trim(any_bench, F)
     r = op.plant.evaluate(op.x, op.z, op.u, op.plant.param_vector(any_bench))
     assert np.max(np.abs(r["ode"] / op.plant.x_scale)) < 1e-9  # Newton's tolerance on scaled residuals

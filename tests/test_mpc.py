@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from pneuforce.mpc import LinearMPC, MPCSettings, discrete_model, lq_first_move
-from pneuforce.mpc_runner import MPCScenario, load_mpc_spec, run_mpc
-from pneuforce.signals import Constant, RodStill, Sampled, Step
+from pneuforce.control.mpc import LinearMPC, MPCSettings, discrete_model, lq_first_move
+from pneuforce.control.mpc_runner import MPCScenario, load_mpc_spec, run_mpc
+from pneuforce.model.signals import Constant, RodStill, Sampled, Step
 
 ROOT = Path(__file__).resolve().parents[1]
 

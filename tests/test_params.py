@@ -7,9 +7,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from pneuforce import stall_force
 from pneuforce.errors import ParameterError
-from pneuforce.params import PARAM_NAMES, PARAM_SPECS, bench_from_mapping, bench_path, list_benches, load_bench
-from pneuforce.units import parse_quantity
+from pneuforce.model.params import PARAM_NAMES, PARAM_SPECS, bench_from_mapping, bench_path, list_benches, load_bench
+from pneuforce.model.units import parse_quantity
 
 
 def test_shipped_benches_load(any_bench):
@@ -30,7 +31,7 @@ def test_paper_values_in_si(bench):
     # K_tf = V_max / F_max (ERRATA: parameters the paper does not give)
     assert bench.K_tf == pytest.approx(10.0 / 14100.0, rel=1e-12)
     # the stall force 14.1 kN equals (P_s - P_d) pi D^2/4 within the paper's rounding (0.2 %)
-    assert bench.stall_force == pytest.approx(14.1e3, rel=2e-3)
+    assert stall_force(bench) == pytest.approx(14.1e3, rel=2e-3)
 
 
 def test_units():

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from pneuforce import PlantOptions, RodSine, Scenario, Sine, build_plant, simulate
-from pneuforce.signals import Constant
+from pneuforce import PlantOptions, RodSine, Scenario, Sine, build_plant, simulate, stall_force
+from pneuforce.model.signals import Constant
 
 EPS_P = 1.0  # Pa
 
@@ -72,7 +72,7 @@ def test_regularised_filling_differs_only_near_full(bench):
 def test_mass_balance(any_bench, n_poly):
     """The integral of each chamber's net flow equals its change of mass rho V."""
     b = any_bench.replace(n=n_poly)
-    F = b.stall_force
+    F = stall_force(b)
     scen = Scenario(Sine(amplitude=0.14 * F, omega=20.0, offset=0.07 * F), RodSine(amplitude=0.1 * b.L, omega=6.0))
     t = np.linspace(0.0, 0.5, 20001)
     res = simulate(b, scen, 0.5, t=t, rtol=1e-9, atol=1e-9)

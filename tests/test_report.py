@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from pneuforce.check import secant_check
-from pneuforce.fit import compare_to_paper, loop_figures
-from pneuforce.report import build_report
+from pneuforce.analysis.check import secant_check
+from pneuforce.analysis.margins import compare_to_paper, loop_figures
+from pneuforce.app.report import build_report
 
 
 @pytest.fixture(scope="module")

@@ -16,9 +16,10 @@ from pneuforce import (
     Step,
     plant_for,
     simulate,
+    stall_force,
     trim,
 )
-from pneuforce.simulate import explicit_ode
+from pneuforce.analysis.simulate import explicit_ode
 
 
 def test_idas_matches_radau_on_the_same_rhs(bench):
@@ -26,7 +27,7 @@ def test_idas_matches_radau_on_the_same_rhs(bench):
     t = np.linspace(0.0, 0.3, 301)
     res = simulate(bench, scen, 0.3, t=t, rtol=1e-9, atol=1e-9)
     plant = plant_for(bench)
-    rhs, jac = explicit_ode(plant, scen.structure_key(), scen.params().size, scen)
+    rhs, jac = explicit_ode(plant, scen)
     pf = np.concatenate([plant.param_vector(bench), scen.params()])
     x0 = trim(bench, 0.0).x / plant.x_scale
     sol = solve_ivp(lambda tt, x: np.asarray(rhs(tt, x, pf)).ravel(), (0, 0.3), x0, method="Radau",
@@ -42,7 +43,7 @@ def test_idas_matches_radau_on_the_same_rhs(bench):
 
 def test_closed_loop_step_settles_without_offset(any_bench):
     b = any_bench
-    F = 0.07 * b.stall_force  # the paper's 1000 N is 7 % of its stall force
+    F = 0.07 * stall_force(b)  # the paper's 1000 N is 7 % of its stall force
     res = simulate(b, Scenario(Step(final=F, t_step=0.01)), 4.0, dt=1e-3)
     # integral action: the error decays like exp(-t K_i/K_p); after 4 s it is below 0.05 % of the step
     assert abs(res["F_e"][-1] - F) < 5e-4 * F

@@ -8,10 +8,10 @@ import pytest
 from numpy.testing import assert_allclose
 
 from pneuforce import trim
-from pneuforce.freqresp import freq_eval
-from pneuforce.linearize import linearize
-from pneuforce.loop import loop_model
-from pneuforce.sinestream import (
+from pneuforce.analysis.freqresp import freq_eval
+from pneuforce.analysis.linearize import linearize
+from pneuforce.analysis.loop import loop_model
+from pneuforce.analysis.sinestream import (
     LinearPath,
     PlantPath,
     SineStreamOptions,

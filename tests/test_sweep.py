@@ -10,8 +10,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from pneuforce.batch.sweep import expand_cases, load_job, read_results, run_case, run_sweep
 from pneuforce.errors import JobSpecError
-from pneuforce.sweep import expand_cases, load_job, read_results, run_case, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -89,7 +89,7 @@ def test_resume_after_kill_9(tmp_path):
     text = JOB.format(verify="true").replace('P_s = ["5 bar", "8 bar", "0.5 bar"]', f"P_s = [{grid}]")
     job = _write(tmp_path, text)  # 24 cases with the nonlinear check
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "pneuforce.cli", "sweep", str(job), "--out", str(out), "--chunk-size", "2",
+    cmd = [sys.executable, "-m", "pneuforce.app.cli", "sweep", str(job), "--out", str(out), "--chunk-size", "2",
            "--json"]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120

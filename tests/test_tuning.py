@@ -4,8 +4,8 @@ import control
 import numpy as np
 import pytest
 
-from pneuforce.loop import loop_model
-from pneuforce.tuning import LoopResponse, TuningError, batch_margins, tune_pi, verify_nonlinear
+from pneuforce.analysis.loop import loop_model
+from pneuforce.control.tuning import LoopResponse, TuningError, batch_margins, tune_pi, verify_nonlinear
 
 
 @pytest.mark.parametrize("model", ["secant", "jacobian"])

@@ -1,6 +1,6 @@
 """Sensitivities of the secant model's coefficients and of the loop's margins (CasADi AD).
 
-The secant coefficients (:func:`pneuforce.secant.secant_formulas`) and the loop
+The secant coefficients (:func:`pneuforce.analysis.secant.secant_formulas`) and the loop
 transfer ``L(j omega)`` of Fig. 4 are built as CasADi expressions of the bench
 parameters and the rod position; derivatives come from automatic differentiation.
 Margins and crossovers are implicit functions of the parameters (``|L| = 1`` at the
@@ -21,9 +21,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .fit import loop_figures
-from .params import PARAM_NAMES, Bench
-from .plant import pade_coefficients
+from ..model.params import PARAM_NAMES, Bench
+from .fig4 import loop_blocks, loop_response_jw
+from .margins import loop_figures
 from .secant import secant_formulas
 
 __all__ = ["SensitivityTable", "sensitivities", "SENSITIVITY_OUTPUTS"]
@@ -33,46 +33,6 @@ SENSITIVITY_OUTPUTS = ("K_f", "tau", "sigma_A", "xi_A", "gain_margin_db", "phase
 POINT_NAMES = PARAM_NAMES + ("x_rod",)
 
 
-class _Cx:
-    """A complex number as two CasADi expressions (CasADi has no complex type)."""
-
-    def __init__(self, re, im=0.0):
-        self.re, self.im = re, im
-
-    def __mul__(self, o):
-        o = o if isinstance(o, _Cx) else _Cx(o)
-        return _Cx(self.re * o.re - self.im * o.im, self.re * o.im + self.im * o.re)
-
-    def __truediv__(self, o):
-        o = o if isinstance(o, _Cx) else _Cx(o)
-        d = o.re**2 + o.im**2
-        return _Cx((self.re * o.re + self.im * o.im) / d, (self.im * o.re - self.re * o.im) / d)
-
-    def __add__(self, o):
-        o = o if isinstance(o, _Cx) else _Cx(o)
-        return _Cx(self.re + o.re, self.im + o.im)
-
-    def abs2(self):
-        return self.re**2 + self.im**2
-
-
-def _poly(coeffs, w) -> _Cx:
-    """``sum_k c_k (j w)^k`` for ascending coefficients."""
-    re, im = 0.0, 0.0
-    for k, c in enumerate(coeffs):
-        wk = w**k
-        r = k % 4
-        if r == 0:
-            re = re + c * wk
-        elif r == 1:
-            im = im + c * wk
-        elif r == 2:
-            re = re - c * wk
-        else:
-            im = im - c * wk
-    return _Cx(re, im)
-
-
 @functools.lru_cache(maxsize=8)
 def _sensitivity_functions(pade_order: int):
     q = {k: ca.SX.sym(k) for k in PARAM_NAMES}
@@ -80,29 +40,14 @@ def _sensitivity_functions(pade_order: int):
     w = ca.SX.sym("w")
     pvec = ca.vertcat(*[q[k] for k in POINT_NAMES[:-1]], x_rod)
     c = secant_formulas(q, x_rod=x_rod)
-    k_v = q["C_max"] / q["V_max"]
-    # Fig. 4 factors at s = j w
-    valve = _Cx(k_v * q["sigma_n"] ** 2) / _poly([q["sigma_n"] ** 2, 2 * q["xi_n"] * q["sigma_n"], 1.0], w)
-    act = _poly([c["K_f"] / k_v, c["K_f"] / k_v * c["tau"]], w) / _poly(
-        [1.0, 2 * c["xi_A"] / c["sigma_A"], 1.0 / c["sigma_A"] ** 2], w)
-    sens = _Cx(q["K_tf"] * q["sigma_R"] ** 2) / _poly([q["sigma_R"] ** 2, 2 * q["xi_R"] * q["sigma_R"], 1.0], w)
-    pi = _Cx(q["K_p"], -q["K_i"] / w)
-    if pade_order:
-        n = pade_order
-        ck = pade_coefficients(n)  # the approximant the plant and the linear loops use
-        tau = q["tau_d"]
-        delay = _poly([(-1) ** k * ck[k] * tau**k for k in range(n + 1)], w) / _poly(
-            [ck[k] * tau**k for k in range(n + 1)], w)
-    else:
-        delay = _Cx(1.0)
-    fwd = pi * delay * valve * act
-    L = fwd * sens
-    T = fwd * q["K_tf"] / (L + 1.0)
+    # Fig. 4 at s = j w, from the same coefficient formulas as the python-control models
+    resp = loop_response_jw(loop_blocks(q, c, pade_order), q["K_tf"], w)
+    (Lr, Li), (Tr, Ti) = resp["L"], resp["T"]
     exprs = {
-        "mag2": L.abs2(),
-        "im_negL": -L.im,
-        "ang_negL": ca.atan2(-L.im, -L.re),
-        "T2": T.abs2(),
+        "mag2": Lr**2 + Li**2,
+        "im_negL": -Li,
+        "ang_negL": ca.atan2(-Li, -Lr),
+        "T2": Tr**2 + Ti**2,
     }
     coef = ca.vertcat(*[c[k] for k in ("K_f", "tau", "sigma_A", "xi_A")])
     out = {}

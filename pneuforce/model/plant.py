@@ -1,6 +1,6 @@
 """The nonlinear servo plant, built once as CasADi expressions with symbolic parameters.
 
-Sections II-III of the paper, with ERRATA E1-E2 and E5-E6:
+Sections II-III of the paper, with the departures D1-D2 and D5-D6 of ``docs/departures.md``:
 
 * valve: second-order conductance dynamics (state ``Cv``) from ``V_ref`` (Eq. 8) with the static
   gain ``k_v = C_max/V_max`` (Eq. 9), end-stroke saturation ``|C| <= C_max``, port
@@ -8,7 +8,7 @@ Sections II-III of the paper, with ERRATA E1-E2 and E5-E6:
   optional leakage conductance on each of the four orifices; the output ``C`` is the
   conductance after the end stop;
 * four orifices, supply->1, 1->exhaust, supply->2, 2->exhaust, each with
-  :func:`pneuforce.flow.iso6358_mass_flow` (or, for the check of Section IV, the
+  :func:`pneuforce.model.flow.iso6358_mass_flow` (or, for the check of Section IV, the
   paper's secant laws, Eqs. (10) and (14));
 * two polytropic chambers, ``dP/dt = n R T_j/V (G_in - G_out) - n P/V dV/dt`` with
   ``T_j = T (P/P_i)^((n-1)/n)``, ``V1 = A1 (x_0 + x_m + x)``, ``V2 = A2 (x_0 + x_m - x)``;
@@ -17,9 +17,9 @@ Sections II-III of the paper, with ERRATA E1-E2 and E5-E6:
   speed, acceleration are inputs), so the load-cell force ``F_e`` is an algebraic
   variable; with ``k_lc > 0`` a compliant load cell makes the piston position a state;
 * load cell and conditioning, second order (``sigma_R``, ``xi_R``), gain ``K_tf``;
-* closed loop: PI on ``V_set - V_fb`` (``V_set = K_tf F_set``) with output saturation
-  ``+-V_max`` and back-calculation anti-windup, then the loop delay as a Pade
-  approximation of order ``pade_order``.
+* closed loop: the PI of :mod:`pneuforce.model.pi` on ``V_set - V_fb`` (``V_set = K_tf F_set``)
+  with output saturation ``+-V_max`` and its anti-windup, then the loop delay as the Pade
+  approximation of :mod:`pneuforce.model.delay` of order ``pade_order``.
 
 Each plant structure (loop, orifice law, regularisation, Pade order, compliance) is
 built once per process (:func:`build_plant` is cached); the bench enters only as the
@@ -36,11 +36,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
+from .delay import pade_realization
 from .flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
-from .params import PARAM_NAMES, Bench
+from .params import PARAM_NAMES, Bench, piston_areas
+from .pi import ANTI_WINDUP, pi_law
 
-__all__ = ["PlantOptions", "Plant", "build_plant", "plant_for", "pade_realization", "pade_coefficients"]
+__all__ = ["PlantOptions", "Plant", "build_plant", "plant_for"]
 
 LOOPS = ("closed", "open")
 ORIFICE_LAWS = ("iso6358", "secant")
@@ -64,6 +66,8 @@ class PlantOptions:
         Order of the Pade approximation of the loop delay (closed loop only).
     compliant : bool
         Compliant load cell (``k_lc``): the piston position becomes a state.
+    anti_windup : {"back-calculation", "clamping"}
+        The PI's anti-windup (closed loop only), see :mod:`pneuforce.model.pi`.
     """
 
     loop: str = "closed"
@@ -71,46 +75,17 @@ class PlantOptions:
     regularise: bool = True
     pade_order: int = 0
     compliant: bool = False
+    anti_windup: str = "back-calculation"
 
     def __post_init__(self):
         if self.loop not in LOOPS:
             raise ValueError(f"loop must be one of {LOOPS}, got {self.loop!r}")
         if self.orifice_law not in ORIFICE_LAWS:
             raise ValueError(f"orifice_law must be one of {ORIFICE_LAWS}, got {self.orifice_law!r}")
+        if self.anti_windup not in ANTI_WINDUP:
+            raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {self.anti_windup!r}")
         if not (isinstance(self.pade_order, int) and 0 <= self.pade_order <= 10):
             raise ValueError(f"pade_order must be a whole number in [0, 10], got {self.pade_order!r}")
-
-
-def pade_coefficients(order: int) -> np.ndarray:
-    """Ascending coefficients ``c_k`` of ``p(sigma)`` in the Pade approximant ``p(-sigma)/p(sigma)`` of ``exp(-sigma)``.
-
-    ``c_k = (2n-k)! n! / ((2n)! k! (n-k)!)``, ``n = order``.
-    """
-    n = order
-    return np.array([math.factorial(2 * n - k) * math.factorial(n)
-                     / (math.factorial(2 * n) * math.factorial(k) * math.factorial(n - k)) for k in range(n + 1)])
-
-
-def pade_realization(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """State-space ``(A, B, C, D)`` of the ``[order/order]`` Pade approximant of ``exp(-sigma)``.
-
-    ``sigma = s tau`` is the Laplace variable in units of the delay, so the realization
-    in time is ``dx/dt = (A x + B u)/tau``, ``y = C x + D u`` and its states are of the
-    order of the input. Controllable canonical form of ``p(-sigma)/p(sigma)`` with
-    ``p(sigma) = sum_k c_k sigma^k``, ``c_k = (2n-k)! n! / ((2n)! k! (n-k)!)``.
-    """
-    n = order
-    c = pade_coefficients(n)
-    den = c / c[n]  # monic, ascending powers
-    num = np.array([(-1) ** k * ck for k, ck in enumerate(c)]) / c[n]
-    D = np.array([[num[n]]])
-    A = np.zeros((n, n))
-    A[:-1, 1:] = np.eye(n - 1)
-    A[-1, :] = -den[:n]
-    B = np.zeros((n, 1))
-    B[-1, 0] = 1.0
-    Cm = (num[:n] - num[n] * den[:n]).reshape(1, n)
-    return A, B, Cm, D
 
 
 class Plant:
@@ -166,8 +141,7 @@ class Plant:
         Z = {k: ca.SX.sym(k) for k in alg_names}
         z = ca.vertcat(*[Z[k] for k in alg_names]) if alg_names else ca.SX(0, 1)
 
-        A1 = ca.pi * P["D"] ** 2 / 4.0
-        A2 = ca.pi * (P["D"] ** 2 - P["d_rod"] ** 2) / 4.0
+        A1, A2 = piston_areas(P["D"], P["d_rod"])
         k_v = P["C_max"] / P["V_max"]
         d: dict[str, ca.SX] = {}
 
@@ -177,9 +151,7 @@ class Plant:
         if o.loop == "closed":
             V_set = P["K_tf"] * U["F_set"]
             e = V_set - V_fb
-            v_pi = P["K_p"] * e + X["q"]
-            v_sat = ca.fmin(ca.fmax(v_pi, -P["V_max"]), P["V_max"])
-            d["q"] = P["K_i"] * e + (v_sat - v_pi) / P["T_aw"]
+            v_pi, v_sat, d["q"] = pi_law(e, X["q"], P["K_p"], P["K_i"], P["V_max"], P["T_aw"], o.anti_windup)
             if o.pade_order > 0:
                 Ad, Bd, Cd, Dd = pade_realization(o.pade_order)
                 xd = ca.vertcat(*[X[f"d{k + 1}"] for k in range(o.pade_order)])
@@ -238,7 +210,7 @@ class Plant:
         G1 = G_s1 - G_1d  # net flow into chamber 1 (Fig. 1 sign)
         G2 = G_2d - G_s2  # net flow out of chamber 2 (Fig. 1 sign)
 
-        # ---- chambers (Eqs. 2-5 with ERRATA E5-E6) ----
+        # ---- chambers (Eqs. 2-5 with docs/departures.md D5-D6) ----
         n = P["n"]
         d["P1"] = n * P["R"] * T1 / V1 * G1 - n * P1 / V1 * (A1 * vr)
         d["P2"] = -n * P["R"] * T2 / V2 * G2 + n * P2 / V2 * (A2 * vr)
@@ -326,6 +298,25 @@ class Plant:
             )
         return np.array([float(getattr(bench, k)) for k in PARAM_NAMES])
 
+    def input_vector(self, **values) -> np.ndarray:
+        """The input vector in the plant's order from named inputs; missing ones are 0 [SI].
+
+        With CasADi symbols among the values the result is a CasADi column instead.
+
+        Examples
+        --------
+        >>> plant = build_plant(PlantOptions(loop="open"))
+        >>> plant.input_vector(V_ref=1.5, x_rod=0.01).tolist()
+        [1.5, 0.01, 0.0, 0.0]
+        """
+        unknown = set(values) - set(self.input_names)
+        if unknown:
+            raise KeyError(f"no input {sorted(unknown)[0]!r} in this plant; inputs are {', '.join(self.input_names)}")
+        col = [values.get(k, 0.0) for k in self.input_names]
+        if any(isinstance(v, ca.SX | ca.MX | ca.DM) for v in col):
+            return ca.vertcat(*col)
+        return np.array([float(v) for v in col])
+
     def index(self, name: str) -> tuple[str, int]:
         """``("x"|"z"|"u"|"y", position)`` of a named signal."""
         for kind, names in (("x", self.state_names), ("z", self.alg_names), ("u", self.input_names),
@@ -348,7 +339,8 @@ class Plant:
     def __repr__(self) -> str:
         o = self.options
         return (f"Plant(loop={o.loop!r}, orifice_law={o.orifice_law!r}, regularise={o.regularise}, "
-                f"pade_order={o.pade_order}, compliant={o.compliant}, states={list(self.state_names)})")
+                f"pade_order={o.pade_order}, compliant={o.compliant}, anti_windup={o.anti_windup!r}, "
+                f"states={list(self.state_names)})")
 
 
 @functools.lru_cache(maxsize=64)
@@ -362,7 +354,7 @@ def plant_for(bench: Bench, loop: str = "closed", orifice_law: str = "iso6358", 
 
     Examples
     --------
-    >>> from pneuforce.params import load_bench
+    >>> from pneuforce.model.params import load_bench
     >>> plant = plant_for(load_bench("bertolino2025"))
     >>> plant.input_names
     ('F_set', 'x_rod', 'v_rod', 'a_rod')

@@ -25,10 +25,10 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
-from .linearize import linearize
-from .operating import paper_point, trim
-from .params import Bench
-from .plant import plant_for
+from ..analysis.linearize import linearize
+from ..analysis.operating import paper_point, trim
+from ..model.params import Bench
+from ..model.plant import plant_for
 
 __all__ = ["MPCSettings", "DiscreteModel", "discrete_model", "LinearMPC", "KalmanEstimator", "lq_first_move"]
 

@@ -8,41 +8,19 @@ no traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from .errors import PneuforceError
+from ..errors import PneuforceError
+from . import cli_analysis
+from .jsonio import dumps
 
 __all__ = ["main", "build_parser"]
 
 
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.floating | np.integer):
-        return o.item()
-    if isinstance(o, complex):
-        return {"re": o.real, "im": o.imag}
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _clean(o):
-    """Replace non-finite floats by None so that the output is strict JSON."""
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, list | tuple):
-        return [_clean(v) for v in o]
-    if isinstance(o, float | np.floating) and not math.isfinite(float(o)):
-        return None
-    return o
-
-
 def _print_json(obj) -> None:
-    print(json.dumps(_clean(json.loads(json.dumps(obj, default=_json_default))), indent=2, allow_nan=False))
+    print(dumps(obj))
 
 
 def _positive(name):
@@ -73,7 +51,7 @@ def _finite(name):
 
 # ----------------------------------------------------------------------------- bench
 def _cmd_bench_list(args) -> int:
-    from .params import list_benches, load_bench
+    from ..model.params import list_benches, load_bench
 
     for name in list_benches():
         b = load_bench(name)
@@ -82,7 +60,7 @@ def _cmd_bench_list(args) -> int:
 
 
 def _cmd_bench_show(args) -> int:
-    from .params import load_bench
+    from ..model.params import load_bench
 
     b = load_bench(args.bench)
     desc = b.describe()
@@ -97,7 +75,7 @@ def _cmd_bench_show(args) -> int:
 
 # ----------------------------------------------------------------------------- simulate
 def _scenario_from_args(args, bench):
-    from .signals import Chirp, Constant, RodConstantSpeed, RodSine, RodStill, Scenario, Sine, Step
+    from ..model.signals import Chirp, Constant, RodConstantSpeed, RodSine, RodStill, Scenario, Sine, Step
 
     amp, off = args.amplitude, args.offset
     if args.scenario == "step":
@@ -119,8 +97,8 @@ def _scenario_from_args(args, bench):
 
 
 def _cmd_simulate(args) -> int:
-    from .params import load_bench
-    from .simulate import simulate
+    from ..analysis.simulate import simulate
+    from ..model.params import load_bench
 
     bench = load_bench(args.bench)
     scen = _scenario_from_args(args, bench)
@@ -186,12 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", action="store_true", help="print the summary as JSON")
     sp.set_defaults(func=_cmd_simulate)
 
-    try:
-        from . import cli_analysis
-    except ImportError:  # pragma: no cover
-        cli_analysis = None
-    if cli_analysis is not None:
-        cli_analysis.register(sub)
+    cli_analysis.register(sub)
     return ap
 
 

@@ -4,21 +4,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .jsonio import dumps
+
 __all__ = ["register"]
 
 
 def _out(args, obj, text):
-    from .cli import _print_json
-
     if args.json:
-        _print_json(obj)
+        print(dumps(obj))
     else:
         print(text)
 
 
 def _cmd_linearize(args) -> int:
-    from .check import secant_check
-    from .params import load_bench
+    from ..analysis.check import secant_check
+    from ..model.params import load_bench
 
     bench = load_bench(args.bench)
     chk = secant_check(bench)
@@ -44,16 +44,12 @@ def _cmd_linearize(args) -> int:
 
 
 def _cmd_margins(args) -> int:
-    from .fit import compare_to_paper, loop_figures
-    from .params import load_bench
+    from ..analysis.margins import compare_to_paper, loop_figures
+    from ..model.params import load_bench
 
     bench = load_bench(args.bench)
     model = {"secant": "secant", "jacobian": "jacobian"}[args.model]
-    figs = loop_figures(bench, model)
-    from .freqresp import peak_sensitivity
-    from .loop import loop_model
-
-    figs["ms"] = peak_sensitivity(loop_model(bench, model).L)
+    figs = loop_figures(bench, model, ms=True)
     cmp = compare_to_paper(figs)
     obj = dict(figs)
     obj.update({"model": args.model, "bench": bench.name, "paper": cmp})
@@ -70,8 +66,8 @@ def _cmd_margins(args) -> int:
 
 
 def _cmd_sensitivity(args) -> int:
-    from .params import load_bench
-    from .sensitivity import sensitivities
+    from ..analysis.sensitivity import sensitivities
+    from ..model.params import load_bench
 
     bench = load_bench(args.bench)
     tab = sensitivities(bench)
@@ -88,13 +84,13 @@ def _cmd_sensitivity(args) -> int:
 
 
 def _cmd_fit(args) -> int:
-    from .fit import fit_paper_margins
-    from .params import load_bench
+    from ..analysis.fit import fit_paper_margins
+    from ..model.params import load_bench
 
     bench = load_bench(args.bench)
     res = fit_paper_margins(bench, include_bandwidth=args.include_bandwidth)
     if args.write:
-        from .fit import write_fitted
+        from ..analysis.fit import write_fitted
 
         write_fitted(bench.source, res.values, f"pneuforce fit-margins {args.bench}"
                      + (" --include-bandwidth" if args.include_bandwidth else ""))
@@ -146,9 +142,9 @@ def register(sub) -> None:
 def _cmd_freqresp(args) -> int:
     import numpy as np
 
-    from .fit import loop_figures
-    from .params import load_bench
-    from .sinestream import frequency_response, multisine_response, plot_validity_map, validity_map
+    from ..analysis.margins import loop_figures
+    from ..analysis.sinestream import frequency_response, multisine_response, plot_validity_map, validity_map
+    from ..model.params import load_bench
 
     bench = load_bench(args.bench)
     omegas = np.logspace(np.log10(args.omega_min), np.log10(args.omega_max), args.points)
@@ -213,17 +209,17 @@ def register_freqresp(sub) -> None:
 
 
 def _cmd_tune(args) -> int:
-    from .loop import loop_model
-    from .params import load_bench
-    from .tuning import verify_nonlinear
+    from ..analysis.loop import loop_model
+    from ..analysis.margins import paper_scaled_force
+    from ..control.tuning import tune_pi, verify_nonlinear
+    from ..model.params import load_bench
 
     bench = load_bench(args.bench)
-    from .tuning import tune_pi
 
     res = tune_pi(loop_model(bench, args.model), gm=args.gm, pm=args.pm, ms=args.ms, crossover=args.crossover)
     obj = res.to_dict()
     # the paper's 1000 N, scaled to the bench's stall force (1000 N exactly on the paper's bench)
-    step = args.step if args.step is not None else 1000.0 * bench.stall_force / load_bench("bertolino2025").stall_force
+    step = args.step if args.step is not None else paper_scaled_force(bench)
     if not args.no_verify:
         nl = verify_nonlinear(bench, res.kp, res.ki, step=step, sine_amplitude=step, sine_omega=args.sine_omega)
         obj.update(nl.to_dict())
@@ -257,7 +253,7 @@ def register_tune(sub) -> None:
 
 
 def _cmd_sweep(args) -> int:
-    from .sweep import load_job, plot_sweep, run_sweep
+    from ..batch.sweep import load_job, plot_sweep, run_sweep
 
     job = load_job(args.job)
     df = run_sweep(args.job, args.out, scheduler=args.scheduler, workers=args.workers, progress=not args.json,
@@ -288,7 +284,7 @@ def register_sweep(sub) -> None:
 
 
 def _cmd_mpc(args) -> int:
-    from .mpc_runner import load_mpc_spec, run_mpc
+    from ..control.mpc_runner import load_mpc_spec, run_mpc
 
     sc = load_mpc_spec(args.spec)
     run = run_mpc(sc, progress=not args.json)
@@ -323,7 +319,7 @@ def register_mpc(sub) -> None:
 
 
 def _cmd_report(args) -> int:
-    from .params import load_bench
+    from ..model.params import load_bench
     from .report import build_report
 
     bench = load_bench(args.bench)

@@ -17,12 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import JobSpecError
+from ..analysis.operating import trim
+from ..analysis.simulate import dae_functions, interval_integrator, simulate
+from ..errors import JobSpecError
+from ..model.params import Bench, load_bench
+from ..model.pi import DiscretePI
+from ..model.plant import plant_for
+from ..model.signals import Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Scenario, Sine, Step
 from .mpc import F_SCALE, P_SCALE, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
-from .params import Bench, load_bench
-from .plant import plant_for
-from .signals import Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Scenario, Sine, Step
-from .simulate import interval_integrator, simulate
 
 __all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metrics"]
 
@@ -142,7 +144,7 @@ class MPCRun:
 def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
     """Run the sampled-data MPC loop and the bench's PI on the same scenario.
 
-    ``model`` (a :class:`~pneuforce.mpc.DiscreteModel`) replaces the MPC's own linear model, e.g. one
+    ``model`` (a :class:`~pneuforce.control.mpc.DiscreteModel`) replaces the MPC's own linear model, e.g. one
     taken from another bench, to study model mismatch; by default the model is the bench's, linearised
     at the equilibrium holding the initial setpoint.
     """
@@ -160,12 +162,9 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
     # the plant between samples: open loop, V_ref held, the rod motion of the scenario
     plant = plant_for(b, loop="open")
     held = Scenario(Constant(0.0), sc.rod)
-    integ = interval_integrator(plant, held.structure_key(), held.params().size, held, Ts, 1e-7, 1e-8)
+    integ = interval_integrator(plant, held, Ts, 1e-7, 1e-8)
     p = plant.param_vector(b)
-    from .operating import trim
-    from .simulate import dae_functions
-
-    _, inputs_fun = dae_functions(plant, held.structure_key(), held.params().size, held)
+    _, inputs_fun = dae_functions(plant, held)
     theta_rod = held.params()[1:]
     x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]))).ravel()[1])
     op = trim(b, F_first, x_rod0, loop="open", plant=plant)
@@ -177,7 +176,7 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
     F_ref = sc.setpoint.evaluate(t_grid)
     u_prev = 0.0
     plan, plan_age = None, 0
-    pi_int = 0.0
+    pi = DiscretePI.of_bench(b, Ts)  # the fallback PI, sampled, running alongside all the time
     rows = []
     fails = set(sc.inject_failures)
     bar = tqdm(total=n_steps, disable=not progress, desc=f"mpc {sc.name}", unit="step")
@@ -193,9 +192,9 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
         t_ctrl = time.perf_counter() - tic
         if k in fails:
             status = "injected_failure"
-        # the PI that runs alongside (error in V, as the bench's PI), anti-windup on the applied input
+        # the PI that runs alongside (error in V, as the bench's PI); its integrator tracks the applied input
         e_pi = b.K_tf * (F_ref[k] - y_meas[0])
-        v_pi = b.K_p * e_pi + pi_int
+        v_pi = pi.output(e_pi)
         deadline = t_ctrl > Ts
         fallback = ""
         if status == "optimal" and not deadline and np.all(np.isfinite(u_plan)):
@@ -206,11 +205,11 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
             u_dev = float(plan[plan_age])
             fallback = "shifted_plan"
         else:
-            u_dev = (float(np.clip(v_pi, -b.V_max, b.V_max)) - model.u0) / b.V_max
+            u_dev = (v_pi - model.u0) / b.V_max
             fallback = "pi"
         V = float(np.clip(model.u0 + u_dev * b.V_max, -b.V_max, b.V_max))
         u_dev = (V - model.u0) / b.V_max
-        pi_int += Ts * (b.K_i * e_pi + (V - v_pi) / b.T_aw)
+        pi.step(e_pi, applied=V)
         kf.predict(u_dev)
         u_prev = u_dev
         th = np.concatenate([[V], theta_rod])

@@ -2,8 +2,8 @@
 
 Every :class:`OperatingPoint` carries the drift ``f(x0, z0, u0)``; the paper's point of
 Section IV (``P10 = b_a P_s``, ``P20 = P_d/b_s``, ``C = C_0``, rod still at mid-stroke)
-is *not* an equilibrium of the nonlinear plant (ERRATA: with the rod blocked and
-``C_0 != 0`` air keeps flowing), and says so. Trimmed equilibria are found with a
+is *not* an equilibrium of the nonlinear plant (``docs/departures.md`` D8: with the rod
+blocked and ``C_0 != 0`` air keeps flowing), and says so. Trimmed equilibria are found with a
 CasADi rootfinder on the plant's own expressions, in scaled variables.
 
 A leak-free, critically lapped valve can hold the blocked rod only at ``C = 0``, where
@@ -21,11 +21,13 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .errors import OperatingPointError
-from .params import Bench
-from .plant import Plant, plant_for
+from ..errors import OperatingPointError
+from ..model.delay import pade_realization
+from ..model.params import Bench
+from ..model.plant import Plant, PlantOptions, build_plant, plant_for
 
-__all__ = ["OperatingPoint", "paper_point", "trim", "consistent_z", "linear_model_bench", "blocked_force"]
+__all__ = ["OperatingPoint", "paper_point", "trim", "consistent_z", "linear_model_bench", "blocked_force",
+           "stall_force"]
 
 
 @dataclass(frozen=True)
@@ -88,16 +90,26 @@ def blocked_force(bench: Bench, P1: float, P2: float, x_rod: float = 0.0) -> flo
 
     Evaluated through the plant's own rod equilibrium (the rigid open-loop plant), not restated.
     """
-    from .plant import PlantOptions, build_plant
-
     plant = build_plant(PlantOptions(loop="open"))
     b = bench.replace(k_lc=0.0) if bench.k_lc > 0 else bench
     p = plant.param_vector(b)
     x = np.zeros(plant.nx)
     x[plant.state_names.index("P1")], x[plant.state_names.index("P2")] = P1, P2
-    u = np.array([0.0, x_rod, 0.0, 0.0])
+    u = plant.input_vector(x_rod=x_rod)
     z = consistent_z(plant, x, u, p)
     return float(plant.evaluate(x, z, u, p)["y"][plant.output_names.index("F_e")])
+
+
+def stall_force(bench: Bench) -> float:
+    """Blocked-rod force with chamber 1 at ``P_s`` and chamber 2 at ``P_d`` [N] (the plant's rod equilibrium).
+
+    Examples
+    --------
+    >>> from pneuforce.model.params import load_bench
+    >>> round(stall_force(load_bench("bertolino2025")))
+    14074
+    """
+    return blocked_force(bench, bench.P_s, bench.P_d)
 
 
 @functools.lru_cache(maxsize=32)
@@ -142,15 +154,13 @@ def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
     if plant.options.loop == "closed":
         vals["q"] = V0
         if plant.options.pade_order:
-            from .plant import pade_realization
-
             A, B, _, _ = pade_realization(plant.options.pade_order)
             xd = -np.linalg.solve(A, B[:, 0] * V0)
             for k, v in enumerate(xd):
                 vals[f"d{k + 1}"] = float(v)
-        u = np.array([F0, 0.0, 0.0, 0.0])
+        u = plant.input_vector(F_set=F0)
     else:
-        u = np.array([V0, 0.0, 0.0, 0.0])
+        u = plant.input_vector(V_ref=V0)
     x = np.array([vals[k] for k in plant.state_names])
     z = consistent_z(plant, x, u, p, z_guess=[F0] if plant.nz else None)
     drift = plant.evaluate(x, z, u, p)["ode"]
@@ -172,9 +182,9 @@ def _trim_solver(plant: Plant, leak_free: bool, integral: bool):
     x = xs * ca.DM(plant.x_scale)
     z = zs * ca.DM(plant.z_scale)
     if open_loop:
-        u = ca.vertcat(vs * plant.p[plant.param_names.index("V_max")], x_rod, 0, 0)
+        u = plant.input_vector(V_ref=vs * plant.p[plant.param_names.index("V_max")], x_rod=x_rod)
     else:
-        u = ca.vertcat(force, x_rod, 0, 0)
+        u = plant.input_vector(F_set=force, x_rod=x_rod)
     ode, alg, y = plant.f(x, z, u, plant.p)
     res = ode / ca.DM(plant.x_scale)
     rows = [res[k] for k in range(nx)]
@@ -219,7 +229,7 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
 
     Examples
     --------
-    >>> from pneuforce.params import load_bench
+    >>> from pneuforce.model.params import load_bench
     >>> op = trim(load_bench("bertolino2025"), force=1000.0)
     >>> op.is_equilibrium
     True
@@ -256,9 +266,9 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     x = xs * plant.x_scale
     z = zs * plant.z_scale
     if plant.options.loop == "open":
-        u = np.array([w[-1] * bench.V_max, x_rod, 0.0, 0.0])
+        u = plant.input_vector(V_ref=w[-1] * bench.V_max, x_rod=x_rod)
     else:
-        u = np.array([force, x_rod, 0.0, 0.0])
+        u = plant.input_vector(F_set=force, x_rod=x_rod)
     drift = plant.evaluate(x, z, u, p)["ode"]
     st = dict(zip(plant.state_names, x, strict=True))
     tol = 1e-6 * bench.P_s

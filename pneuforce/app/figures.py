@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
-from .freqresp import bode_data
-from .params import Bench
+from ..analysis.freqresp import bode_data
+from ..model.flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
+from ..model.params import Bench
 
 __all__ = ["fig2_charging", "fig3_discharging", "bode_overlay"]
 
@@ -23,7 +23,7 @@ def fig2_charging(bench: Bench, tangent_slope: float | None = None):
     """Fig. 2: supply -> chamber 1 flow against ``P1`` at ``C_0``, with the secant of Eq. (10).
 
     ``tangent_slope`` [kg/(s Pa)] is ``dG1/dP1`` of the ISO 6358 law at ``P10`` (from the
-    exact Jacobian, :func:`pneuforce.check.secant_check`); drawn when given.
+    exact Jacobian, :func:`pneuforce.analysis.check.secant_check`); drawn when given.
     """
     import matplotlib.pyplot as plt
 

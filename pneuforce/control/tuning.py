@@ -17,9 +17,11 @@ from dataclasses import asdict, dataclass
 import control
 import numpy as np
 
-from .errors import PneuforceError
-from .freqresp import freq_eval
-from .loop import LoopModel
+from ..analysis.fig4 import block_jw
+from ..analysis.freqresp import bandwidth, freq_eval, peak_sensitivity
+from ..analysis.loop import LoopModel
+from ..errors import PneuforceError
+from ..model.pi import pi_tf_coefficients
 
 __all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
            "NonlinearMetrics"]
@@ -57,6 +59,12 @@ class LoopResponse:
         return cls(w, Dl * freq_eval(loop.plant[1, 0], w), Dl * freq_eval(loop.plant[0, 0], w), loop.K_tf)
 
 
+def pi_response(kp, ki, w) -> np.ndarray:
+    """``C(j w)`` of the PI of :mod:`pneuforce.model.pi` for (broadcast) arrays of gains and frequencies."""
+    re, im = block_jw(pi_tf_coefficients(kp, ki), w)
+    return re + 1j * im
+
+
 def _interp_log(w, a, b, ya, yb, target):
     """log-frequency interpolation of the crossing of y = target between grid points a and b."""
     t = (target - ya) / (yb - ya)
@@ -76,7 +84,7 @@ def batch_margins(resp: LoopResponse, kp, ki, closed_loop: bool = True) -> dict[
     shape = kp.shape
     kp, ki = kp.reshape(-1, 1), ki.reshape(-1, 1)
     w = resp.omega
-    C = kp + ki / (1j * w[None, :])
+    C = pi_response(kp, ki, w[None, :])
     L = C * resp.G[None, :]
     lmag = np.log(np.abs(L))
     # the PI's phase lies in (-90, 0] deg, so the loop phase unwraps with G's (computed once)
@@ -174,7 +182,7 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
     Examples
     --------
     >>> from pneuforce import load_bench
-    >>> from pneuforce.loop import loop_model
+    >>> from pneuforce.analysis.loop import loop_model
     >>> r = tune_pi(loop_model(load_bench("bertolino2025"), "secant"), gm=10, pm=60)
     >>> r.gain_margin_db >= 10 - 0.05 and r.phase_margin_deg >= 60 - 0.2
     True
@@ -184,7 +192,7 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
     targets = {"gm_db": gm, "pm_deg": pm, "ms": ms, "crossover_rad_s": crossover}
     if crossover is not None:
         G = freq_eval(loop.delay, [crossover])[0] * freq_eval(loop.plant[1, 0], [crossover])[0]
-        kp = 1.0 / (np.abs(1.0 + 1.0 / (1j * crossover * ti)) * abs(G))
+        kp = 1.0 / (np.abs(pi_response(1.0, 1.0 / ti, crossover)) * abs(G))
         ki = kp / ti
         mg = batch_margins(resp, kp, ki)
         ok = _feasible(mg, gm, pm, ms)
@@ -229,8 +237,9 @@ def _closed_form(resp, ti, gm, pm, ms):
     """Best (kp, ti, bandwidth) over ``ti`` by the closed form; None where it does not apply."""
     w = resp.omega
     n = ti.size
-    ph = resp.phase_G[None, :] - np.arctan(1.0 / (w[None, :] * ti[:, None]))
-    lM = np.log(np.abs(resp.G))[None, :] + 0.5 * np.log1p(1.0 / (w[None, :] * ti[:, None]) ** 2)
+    C1 = pi_response(1.0, 1.0 / ti[:, None], w[None, :])  # the PI per unit K_p: its phase does not depend on K_p
+    ph = resp.phase_G[None, :] + np.angle(C1)
+    lM = np.log(np.abs(resp.G))[None, :] + np.log(np.abs(C1))
     if not np.all(np.diff(lM, axis=1) < 0):
         return None
     rows = np.arange(n)
@@ -313,8 +322,6 @@ def _binding(mg, gm, pm, ms) -> str:
 
 def _finish(loop: LoopModel, kp: float, ki: float, targets: dict, resp: LoopResponse | None = None) -> TuningResult:
     """Confirm the design with python-control and package it (``resp`` given: the grid figures instead)."""
-    from .freqresp import bandwidth, peak_sensitivity
-
     if resp is not None:
         mg = {k: float(v) for k, v in batch_margins(resp, kp, ki).items()}
         return TuningResult(kp, ki, mg["gain_margin_db"], mg["phase_margin_deg"], mg["gain_crossover_rad_s"],
@@ -354,8 +361,8 @@ def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offse
     ``t = 0.01 s``; IAE [N s] over the run; for the sine, RMS tracking error [N] and the
     gain [dB] and phase [deg] of the fundamental over the last two periods.
     """
-    from .signals import Scenario, Sine, Step
-    from .simulate import simulate
+    from ..analysis.simulate import simulate
+    from ..model.signals import Scenario, Sine, Step
 
     b = bench.replace(K_p=kp, K_i=ki)
     t0 = 0.01

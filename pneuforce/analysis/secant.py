@@ -2,7 +2,7 @@
 
 The flow gains (Eqs. 12, 13, 16, 17) and the actuator's static gain, zero, natural
 frequency and damping (Eqs. 22-25) are written here from the formulas, with
-ERRATA E5 (``w = (x_0 + x_m)/(n R T)``). :func:`coefficients_from_linear` extracts the
+``docs/departures.md`` D5 (``w = (x_0 + x_m)/(n R T)``). :func:`coefficients_from_linear` extracts the
 same numbers from any linearization of the plant, so the formulas (a) can be
 checked against the exact Jacobian of the secant plant (b) and of the ISO 6358
 plant (c).
@@ -15,7 +15,8 @@ from dataclasses import asdict, dataclass
 import control
 import numpy as np
 
-from .params import Bench
+from ..model.params import Bench, piston_areas
+from .fig4 import actuator_block, sensor_block, to_tf, valve_block
 
 __all__ = ["COEFFICIENT_NAMES", "FORMULA_INPUTS", "SecantCoefficients", "secant_coefficients", "secant_formulas",
            "coefficients_from_linear",
@@ -49,7 +50,7 @@ def secant_coefficients(bench: Bench) -> SecantCoefficients:
     """The paper's closed-form coefficients, Eqs. (12), (13), (16), (17), (22)-(25).
 
     Evaluated at the bench's linearization point ``P10 = b_a P_s``, ``P20 = P_d/b_s``,
-    ``C_0``, with ``w = (x_0 + x_m)/(n R T)`` (ERRATA E5).
+    ``C_0``, with ``w = (x_0 + x_m)/(n R T)`` (``docs/departures.md`` D5).
 
     Examples
     --------
@@ -79,8 +80,7 @@ def secant_formulas(q, x_rod=None):
     rho, C0, ba, bs, bb = q["rho_ANR"], q["C_0"], q["b_a"], q["b_s"], q["b"]
     Ps, Pd = q["P_s"], q["P_d"]
     P10, P20 = ba * Ps, Pd / bs
-    A1 = 3.141592653589793 * q["D"] ** 2 / 4.0
-    A2 = 3.141592653589793 * (q["D"] ** 2 - q["d_rod"] ** 2) / 4.0
+    A1, A2 = piston_areas(q["D"], q["d_rod"])
     k_v = q["C_max"] / q["V_max"]
     nRT = q["n"] * q["R"] * q["T"]
     G_Q1 = rho * (Ps - P10) / (1.0 - ba)
@@ -109,8 +109,6 @@ def secant_formulas(q, x_rod=None):
             "sigma_A": sigma_A, "xi_A": xi_A}
 
 
-
-
 def coefficients_from_linear(lin, bench: Bench) -> SecantCoefficients:
     """Extract the eight coefficients from a linearization of the open-loop plant.
 
@@ -120,7 +118,7 @@ def coefficients_from_linear(lin, bench: Bench) -> SecantCoefficients:
     (``num = b1 s + b0``, ``den = s^2 + a1 s + a0``: ``K_f = k_v b0/a0``,
     ``tau = b1/b0``, ``sigma_A = sqrt(a0)``, ``xi_A = a1/(2 sqrt(a0))``).
 
-    ``lin`` must be a :class:`~pneuforce.linearize.LinearModel` whose outputs include
+    ``lin`` must be a :class:`~pneuforce.analysis.linearize.LinearModel` whose outputs include
     ``G1``, ``G2`` and ``F_e`` (all states are kept by :func:`linearize`).
     """
     sys = lin.sys
@@ -149,24 +147,23 @@ def coefficients_from_linear(lin, bench: Bench) -> SecantCoefficients:
 
 
 def secant_plant_tf(bench: Bench, coeffs: SecantCoefficients | None = None) -> dict[str, control.TransferFunction]:
-    """Transfer functions of Fig. 4: servovalve ``V_ref -> C``, actuator ``C -> F_e``, sensor ``F_e -> V_fb``."""
+    """Transfer functions of Fig. 4 (from :mod:`~pneuforce.analysis.fig4`): servovalve ``V_ref -> C``,
+    actuator ``C -> F_e``, sensor ``F_e -> V_fb``."""
     c = coeffs or secant_coefficients(bench)
-    wn, zn = bench.sigma_n, bench.xi_n
-    valve = control.tf([bench.k_v * wn**2], [1.0, 2 * zn * wn, wn**2], inputs="V_ref", outputs="C", name="valve")
-    actuator = control.tf(np.array([c.tau, 1.0]) * c.K_f / bench.k_v,
-                          [1.0 / c.sigma_A**2, 2 * c.xi_A / c.sigma_A, 1.0], inputs="C", outputs="F_e",
-                          name="actuator")
-    wr, zr = bench.sigma_R, bench.xi_R
-    sensor = control.tf([bench.K_tf * wr**2], [1.0, 2 * zr * wr, wr**2], inputs="F_e", outputs="V_fb",
-                        name="sensor")
-    return {"valve": valve, "actuator": actuator, "sensor": sensor}
+    return {
+        "valve": to_tf(valve_block(bench.k_v, bench.sigma_n, bench.xi_n), inputs="V_ref", outputs="C", name="valve"),
+        "actuator": to_tf(actuator_block(c.K_f, bench.k_v, c.tau, c.sigma_A, c.xi_A), inputs="C", outputs="F_e",
+                          name="actuator"),
+        "sensor": to_tf(sensor_block(bench.K_tf, bench.sigma_R, bench.xi_R), inputs="F_e", outputs="V_fb",
+                        name="sensor"),
+    }
 
 
 def secant_disturbance_tf(bench: Bench, coeffs: SecantCoefficients | None = None) -> control.TransferFunction:
     """Open-loop (valve held) transfer from rod speed ``v`` [m/s] to ``F_e`` [N], which the paper omits.
 
     From Eqs. (19)-(21) with the velocity terms kept: chamber ``j`` takes
-    ``P_j0 A_j/(R T) dx/dt`` (polytropic density at the point, ERRATA E6), and the rod
+    ``P_j0 A_j/(R T) dx/dt`` (polytropic density at the point, ``docs/departures.md`` D6), and the rod
     adds ``-(M s + gamma)``. Improper because of the inertia term.
     """
     c = coeffs or secant_coefficients(bench)

@@ -10,7 +10,6 @@ give every number with its status; ``report.json`` holds the same numbers for ma
 from __future__ import annotations
 
 import base64
-import json
 import math
 import time
 from dataclasses import replace
@@ -18,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import Bench
+from ..analysis.operating import stall_force
+from ..model.params import Bench, synthesis_dir
+from .jsonio import write_json
 
 __all__ = ["build_report"]
 
@@ -33,17 +34,9 @@ def _fmt(v, nd=4):
     return str(v)
 
 
-def _synthesis_dir() -> Path:
-    here = Path(__file__).resolve().parent
-    for cand in (here.parent / "synthesis", here / "_synthesis"):
-        if cand.is_dir():
-            return cand
-    return here.parent / "synthesis"
-
-
 def _scale_signal(sig, k: float):
     """The same signal with its force values multiplied by ``k``."""
-    from .signals import Constant, Sampled, Sine, Step
+    from ..model.signals import Constant, Sampled, Sine, Step
 
     if isinstance(sig, Constant):
         return replace(sig, value=sig.value * k)
@@ -70,14 +63,14 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     import matplotlib.pyplot as plt
     from tqdm.auto import tqdm
 
-    from .check import secant_check
+    from ..analysis.check import secant_check
+    from ..analysis.freqresp import peak_sensitivity
+    from ..analysis.loop import loop_model
+    from ..analysis.margins import PAPER_FIGURES, compare_to_paper, loop_figures, paper_scaled_force
+    from ..analysis.sinestream import frequency_response, plot_validity_map, validity_map
+    from ..control.mpc_runner import load_mpc_spec, run_mpc
+    from ..control.tuning import tune_pi, verify_nonlinear
     from .figures import bode_overlay, fig2_charging, fig3_discharging
-    from .fit import PAPER_FIGURES, compare_to_paper, loop_figures
-    from .freqresp import peak_sensitivity
-    from .loop import loop_model
-    from .mpc_runner import load_mpc_spec, run_mpc
-    from .sinestream import frequency_response, plot_validity_map, validity_map
-    from .tuning import tune_pi, verify_nonlinear
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -114,10 +107,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
 
     # 3. Fig. 6 (1000 N on the paper's bench: about 7 % of its stall force)
     bar.set_postfix_str(steps[2])
-    from .params import load_bench
-
-    paper_stall = load_bench("bertolino2025").stall_force
-    amp = 1000.0 * bench.stall_force / paper_stall
+    amp = paper_scaled_force(bench)
     omegas = np.logspace(-1, 3, 10 if quick else 40)
     fr = frequency_response(bench, omegas, amp, workers=workers, progress=False)
     bw = loop_figures(bench, "secant")["bandwidth_hz"]
@@ -157,8 +147,8 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     bar.set_postfix_str(steps[5])
     R["mpc"] = {}
     for name in SCENARIOS:
-        sc = load_mpc_spec(_synthesis_dir() / f"{name}.toml")
-        k = bench.stall_force / sc.bench.stall_force
+        sc = load_mpc_spec(synthesis_dir() / f"{name}.toml")
+        k = stall_force(bench) / stall_force(sc.bench)
         sc = replace(sc, bench=bench, setpoint=_scale_signal(sc.setpoint, k))
         if quick:
             sc = replace(sc, duration=min(sc.duration, 0.3))
@@ -170,33 +160,13 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     bar.set_postfix_str(steps[6])
     R["wall_time_s"] = time.perf_counter() - tic
     R["figures"] = figs
-    (out / "report.json").write_text(json.dumps(_clean(R), indent=2, default=_default))
+    write_json(out / "report.json", R)
     md = _markdown(R, PAPER_FIGURES)
     (out / "report.md").write_text(md)
     (out / "report.html").write_text(_html(md, out, figs))
     bar.update(1)
     bar.close()
     return R
-
-
-def _default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return str(o)
-
-
-def _clean(o):
-    if isinstance(o, dict):
-        return {str(k): _clean(v) for k, v in o.items()}
-    if isinstance(o, list | tuple):
-        return [_clean(v) for v in o]
-    if isinstance(o, float | np.floating):
-        return float(o) if math.isfinite(float(o)) else None
-    if isinstance(o, np.integer | np.bool_):
-        return o.item()
-    return o
 
 
 def _markdown(R: dict, paper: dict) -> str:

@@ -1,11 +1,12 @@
 """Fitting the parameters the paper does not give to the figures it reports.
 
 Section V reports, for its linear loop with its (unstated) PI gains: gain margin
-17.5 dB, phase margin 87.5 deg, closed-loop bandwidth about 6.8 Hz; by ERRATA E7 the
-gain margin belongs to the phase crossover near 442 rad/s and the phase margin to
-the gain crossover near 35.4 rad/s. :func:`fit_paper_margins` fits ``xi_n``,
-``sigma_R``, ``K_p``, ``K_i`` and ``tau_d`` (``xi_R`` held) to the four margin figures
-by bounded least squares on the secant loop, and reports the bandwidth it implies.
+17.5 dB, phase margin 87.5 deg, closed-loop bandwidth about 6.8 Hz; read as in
+``docs/departures.md`` D7, the gain margin belongs to the phase crossover near 442 rad/s and
+the phase margin to the gain crossover near 35.4 rad/s (see
+:data:`~pneuforce.analysis.margins.PAPER_FIGURES`). :func:`fit_paper_margins` fits ``xi_n``,
+``sigma_R``, ``K_p``, ``K_i`` and ``tau_d`` (``xi_R`` held) to the four margin figures by bounded
+least squares on the secant loop, and reports the bandwidth it implies.
 """
 
 from __future__ import annotations
@@ -15,29 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from .freqresp import bandwidth, loop_margins
-from .loop import loop_model
-from .params import Bench
+from ..model.params import Bench, load_bench
+from .margins import PAPER_FIGURES, PAPER_TOLERANCES, compare_to_paper, loop_figures
 
-__all__ = ["PAPER_FIGURES", "PAPER_TOLERANCES", "FitResult", "fit_paper_margins", "compare_to_paper", "loop_figures",
-           "write_fitted"]
-
-#: Section V's reported figures (ERRATA E7 for the crossover frequencies)
-PAPER_FIGURES = {
-    "gain_margin_db": 17.5,
-    "phase_margin_deg": 87.5,
-    "gain_crossover_rad_s": 35.4,
-    "phase_crossover_rad_s": 442.0,
-    "bandwidth_hz": 6.8,
-}
-#: the tolerances the toolkit holds itself to (absolute for dB/deg, relative for frequencies)
-PAPER_TOLERANCES = {
-    "gain_margin_db": ("abs", 0.5),
-    "phase_margin_deg": ("abs", 1.0),
-    "gain_crossover_rad_s": ("rel", 0.05),
-    "phase_crossover_rad_s": ("rel", 0.05),
-    "bandwidth_hz": ("rel", 0.05),
-}
+__all__ = ["FitResult", "fit_paper_margins", "write_fitted"]
 
 FREE = ("xi_n", "sigma_R", "K_p", "K_i", "tau_d")
 BOUNDS = {  # plausible ranges for this class of valve, sensor and digital loop
@@ -48,28 +30,6 @@ BOUNDS = {  # plausible ranges for this class of valve, sensor and digital loop
     "tau_d": (1e-4, 5e-3),
 }
 SCALES = {"xi_n": 0.1, "sigma_R": 1000.0, "K_p": 1.0, "K_i": 5.0, "tau_d": 1e-3}
-
-
-def loop_figures(bench: Bench, model: str = "secant") -> dict[str, float]:
-    """Margins, crossovers and bandwidth of the bench's loop."""
-    lm = loop_model(bench, model)
-    m = loop_margins(lm.L)
-    out = m.to_dict()
-    out["bandwidth_hz"] = bandwidth(lm.T)
-    out.pop("ms", None)
-    return out
-
-
-def compare_to_paper(figures: dict[str, float]) -> dict[str, dict]:
-    """Per figure: paper value, ours, difference and whether it is within tolerance."""
-    rows = {}
-    for k, ref in PAPER_FIGURES.items():
-        v = figures[k]
-        kind, tol = PAPER_TOLERANCES[k]
-        diff = v - ref if kind == "abs" else (v - ref) / ref
-        rows[k] = {"paper": ref, "toolkit": v, "difference": diff, "kind": kind, "tolerance": tol,
-                   "within": bool(np.isfinite(v) and abs(diff) <= tol)}
-    return rows
 
 
 @dataclass(frozen=True)
@@ -95,7 +55,7 @@ def fit_paper_margins(bench: Bench, free=FREE, include_bandwidth: bool = False, 
     include_bandwidth : bool
         Also fit the 6.8 Hz bandwidth. It conflicts with the two crossovers: with a phase
         margin near 87.5 deg the loop behaves like ``omega_c/s`` near crossover and the
-        -3 dB bandwidth sits near ``1.09 omega_c`` (about 6.1 Hz for 35.4 rad/s).
+        -3 dB bandwidth sits just above ``omega_c``.
     """
     keys = [k for k in PAPER_FIGURES if include_bandwidth or k != "bandwidth_hz"]
     lo = np.array([BOUNDS[k][0] for k in free])
@@ -138,7 +98,6 @@ def write_fitted(path, values: dict[str, float], command: str) -> None:
     import re
     from pathlib import Path
 
-    from .params import load_bench
 
     p = Path(path)
     lines = p.read_text().splitlines()

@@ -1,6 +1,6 @@
 """The three-way check of the paper's secant model at one operating point.
 
-(a) the paper's closed-form formulas (:func:`pneuforce.secant.secant_coefficients`);
+(a) the paper's closed-form formulas (:func:`pneuforce.analysis.secant.secant_coefficients`);
 (b) the exact Jacobian of the plant variant whose orifices follow the secant laws,
     Eqs. (10) and (14), with the coefficients extracted from the linear model;
 (c) the exact Jacobian of the full ISO 6358 plant (tangents instead of secants).
@@ -17,10 +17,11 @@ import control
 import numpy as np
 import scipy.linalg
 
+from ..model.params import Bench
 from .freqresp import bode_data
+from .linearize import linearize
 from .loop import LoopModel, loop_model
 from .operating import linear_model_bench
-from .params import Bench
 from .secant import COEFFICIENT_NAMES
 
 __all__ = ["SecantCheck", "secant_check", "AGREEMENT_RTOL"]
@@ -76,7 +77,7 @@ class SecantCheck:
     """The three-way check at one point.
 
     ``coefficients[model][name]`` for ``model`` in ``secant_formula``, ``secant_jacobian``,
-    ``iso_jacobian`` (SI units, see :class:`~pneuforce.secant.SecantCoefficients`);
+    ``iso_jacobian`` (SI units, see :class:`~pneuforce.analysis.secant.SecantCoefficients`);
     ``relative_differences`` against the formulas; ``models``: poles, zeros and static gain of
     ``V_ref -> F_e``; ``max_differences``: largest magnitude [dB] and phase [deg] gaps over
     0.1-1000 rad/s; ``findings``: disagreements of (a) and (b), empty when the algebra holds.
@@ -137,7 +138,7 @@ def secant_check(bench: Bench, omega=None) -> SecantCheck:
     """Run the three-way check at the paper's operating point of ``bench``.
 
     All three models are taken under the assumptions of Section IV (``n = 1``, friction off, a
-    leak-free valve: :func:`~pneuforce.operating.linear_model_bench`), so that a difference
+    leak-free valve: :func:`~pneuforce.analysis.operating.linear_model_bench`), so that a difference
     between (a) and (b) can only be the hand algebra's.
     """
     w = np.logspace(-1, 3, 400) if omega is None else np.asarray(omega, float)
@@ -182,12 +183,9 @@ def _disturbance_check(secant: LoopModel, secant_jac: LoopModel, w) -> dict:
     still passes G10, and a change of chamber volume changes ``R T G10 / V``. It vanishes at an
     equilibrium.
     """
-    from .linearize import linearize
-    from .loop import _lin_to_tf
-
     pt = secant_jac.point
     lin = linearize(pt.plant, pt, inputs=["V_ref", "x_rod", "v_rod", "a_rod"], outputs=["F_e"])
-    gv, ga, gx = (_lin_to_tf(lin, "F_e", k) for k in ("v_rod", "a_rod", "x_rod"))
+    gv, ga, gx = (lin.transfer_function("F_e", k) for k in ("v_rod", "a_rod", "x_rod"))
     hand = np.array([complex(secant.disturbance(1j * x)) for x in w])
     speed = np.array([complex(gv(1j * x)) + 1j * x * complex(ga(1j * x)) for x in w])
     pos = np.array([complex(gx(1j * x)) / (1j * x) for x in w])

@@ -26,18 +26,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import ParameterError
+from ..errors import ParameterError
 from .units import parse_quantity
 
 __all__ = [
     "Bench",
     "ParamSpec",
+    "piston_areas",
     "PARAM_SPECS",
     "PROVENANCES",
     "load_bench",
     "list_benches",
     "bench_path",
     "models_dir",
+    "synthesis_dir",
 ]
 
 PROVENANCES = ("table-1", "paper", "derived", "assumed", "fitted")
@@ -214,12 +216,12 @@ class Bench:
     @property
     def A_1(self) -> float:
         """Active piston area of chamber 1 [m^2]."""
-        return math.pi * self.D**2 / 4.0
+        return piston_areas(self.D, self.d_rod)[0]
 
     @property
     def A_2(self) -> float:
         """Active piston area of chamber 2 [m^2]."""
-        return math.pi * (self.D**2 - self.d_rod**2) / 4.0
+        return piston_areas(self.D, self.d_rod)[1]
 
     @property
     def k_v(self) -> float:
@@ -235,13 +237,6 @@ class Bench:
     def P_20(self) -> float:
         """Chamber-2 pressure of the paper's linearization point, P_d / b_s [Pa]."""
         return self.P_d / self.b_s
-
-    @property
-    def stall_force(self) -> float:
-        """Blocked-rod force with chamber 1 at P_s and chamber 2 at P_d [N] (from the plant's rod equilibrium)."""
-        from .operating import blocked_force
-
-        return blocked_force(self, self.P_s, self.P_d)
 
     @property
     def effective_pade_order(self) -> int:
@@ -276,6 +271,14 @@ class Bench:
         for key in parsed:
             prov.setdefault(key, "assumed")
         return dataclasses.replace(self, provenance=prov, **parsed)
+
+
+def piston_areas(D, d_rod):
+    """Active areas ``(A_1, A_2)`` [m^2] of a bore ``D`` with a rod ``d_rod`` on the chamber-2 side [m].
+
+    Floats or CasADi symbols: the plant, the secant formulas and :class:`Bench` all use this.
+    """
+    return math.pi * D**2 / 4.0, math.pi * (D**2 - d_rod**2) / 4.0
 
 
 def _unknown_key_message(key: str) -> str:
@@ -364,11 +367,20 @@ def models_dir() -> Path:
     env = os.environ.get("PNEUFORCE_MODELS")
     if env:
         return Path(env)
-    here = Path(__file__).resolve().parent
-    for cand in (here.parent / "models", here / "_models"):
+    pkg = Path(__file__).resolve().parent.parent  # the pneuforce package
+    for cand in (pkg.parent / "models", pkg / "_models"):
         if cand.is_dir():
             return cand
-    return here.parent / "models"
+    return pkg.parent / "models"
+
+
+def synthesis_dir() -> Path:
+    """The folder of the shipped job specs (tuning sweeps, MPC scenarios)."""
+    pkg = Path(__file__).resolve().parent.parent
+    for cand in (pkg.parent / "synthesis", pkg / "_synthesis"):
+        if cand.is_dir():
+            return cand
+    return pkg.parent / "synthesis"
 
 
 def list_benches() -> list[str]:

@@ -3,7 +3,8 @@
 The integrator sees the plant in scaled variables (:attr:`Plant.x_scale`), with the
 bench parameters and the scenario's signal parameters as its parameter vector, so one
 integrator per plant structure, signal kind and output grid serves every bench and
-every amplitude or frequency (:func:`simulator` is cached).
+every amplitude or frequency: the caches are keyed on the scenario's structure, never on
+its values (:func:`simulator`).
 """
 
 from __future__ import annotations
@@ -16,11 +17,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .errors import SimulationError
+from ..errors import SimulationError
+from ..model.params import Bench
+from ..model.plant import Plant, plant_for
+from ..model.signals import Scenario
 from .operating import consistent_z, trim
-from .params import Bench
-from .plant import Plant, plant_for
-from .signals import Scenario
 
 __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator",
            "eliminate_affine_z"]
@@ -107,18 +108,44 @@ class SimulationResult:
         return fig
 
 
-@functools.lru_cache(maxsize=64)
-def dae_functions(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template):
-    """The scaled DAE of ``plant`` driven by a scenario of one structure.
+class _ByStructure:
+    """A scenario as a cache key: equal to every scenario of the same structure, whatever its values.
 
-    Returns a dict of SX expressions (``x, z, p, t, ode, alg``) and a Function
-    ``inputs(t, theta) -> u``.
+    The integrators take the signal values as parameters, so one build serves every amplitude,
+    frequency or step size of one kind of signal; the wrapped scenario is only the template the
+    expressions are built from.
     """
+
+    __slots__ = ("scenario", "key", "n_theta")
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        self.key = scenario.structure_key()
+        self.n_theta = int(scenario.params().size)
+
+    def __hash__(self) -> int:
+        return hash((self.key, self.n_theta))
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _ByStructure) and (self.key, self.n_theta) == (other.key, other.n_theta)
+
+
+def dae_functions(plant: Plant, scenario: Scenario):
+    """The scaled DAE of ``plant`` driven by a scenario of one structure (built once per structure).
+
+    Returns a dict of SX expressions (``x, z, p, t, ode, alg``) with ``p = [bench p, theta]``, and a
+    Function ``inputs(t, theta) -> u``.
+    """
+    return _dae_functions(plant, _ByStructure(scenario))
+
+
+@functools.lru_cache(maxsize=64)
+def _dae_functions(plant: Plant, s: _ByStructure):
     xs = ca.SX.sym("xs", plant.nx)
     zs = ca.SX.sym("zs", plant.nz)
     t = ca.SX.sym("t")
-    theta = ca.SX.sym("theta", n_theta)
-    u = scenario_template.exprs(t, theta)
+    theta = ca.SX.sym("theta", s.n_theta)
+    u = s.scenario.exprs(t, theta)
     x = xs * ca.DM(plant.x_scale)
     z = zs * ca.DM(plant.z_scale)
     ode, alg, _ = plant.f(x, z, u, plant.p)
@@ -143,15 +170,19 @@ def eliminate_affine_z(ode, alg, zs):
     return ca.substitute(ode, zs, zsol), zsol
 
 
-@functools.lru_cache(maxsize=32)
-def explicit_ode(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template):
+def explicit_ode(plant: Plant, scenario: Scenario):
     """The scaled DAE as an explicit ODE for other integrators (scipy's ``solve_ivp``).
 
     The algebraic residual of the rigid plant is affine in ``z`` (``z = F_e``), so one
     Newton step from ``z = 0`` eliminates it exactly. Returns Functions
     ``rhs(t, xs, p) -> dxs/dt`` and ``jac(t, xs, p) -> d(dxs/dt)/dxs`` (scaled states).
     """
-    dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
+    return _explicit_ode(plant, _ByStructure(scenario))
+
+
+@functools.lru_cache(maxsize=32)
+def _explicit_ode(plant: Plant, s: _ByStructure):
+    dae, _ = _dae_functions(plant, s)
     xs, zs, t, pf = dae["x"], dae["z"], dae["t"], dae["p"]
     ode, _ = eliminate_affine_z(dae["ode"], dae["alg"], zs)
     rhs = ca.Function("rhs", [t, xs, pf], [ode], ["t", "xs", "p"], ["xdot"])
@@ -159,15 +190,19 @@ def explicit_ode(plant: Plant, scenario_key: tuple, n_theta: int, scenario_templ
     return rhs, jac
 
 
-@functools.lru_cache(maxsize=32)
-def interval_integrator(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template, h: float,
-                        rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL):
-    """IDAS over one sample interval ``[t_k, t_k + h]`` for sampled-data loops (built once).
+def interval_integrator(plant: Plant, scenario: Scenario, h: float, rtol: float = DEFAULT_RTOL,
+                        atol: float = DEFAULT_ATOL):
+    """IDAS over one sample interval ``[t_k, t_k + h]`` for sampled-data loops (built once per structure).
 
     Parameters of the integrator: ``[p, theta, t_k]``; the scenario's signals (the command, e.g. a
     held ``V_ref``, and the rod motion) are evaluated at absolute time ``t_k + tau``.
     """
-    dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
+    return _interval_integrator(plant, _ByStructure(scenario), float(h), float(rtol), float(atol))
+
+
+@functools.lru_cache(maxsize=32)
+def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, atol: float):
+    dae, _ = _dae_functions(plant, s)
     tk = ca.SX.sym("t_k")
     tau = ca.SX.sym("tau")
     sub = dict(dae)
@@ -186,12 +221,17 @@ def _options(rtol, atol, max_step, max_num_steps=200000):
     return opts
 
 
+def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+              max_step: float = 0.0, max_num_steps: int = 200000):
+    """The IDAS integrator for one plant, scenario structure and output grid (built once, any signal values)."""
+    return _simulator(plant, _ByStructure(scenario), tuple(float(v) for v in grid), float(rtol), float(atol),
+                      float(max_step), int(max_num_steps))
+
+
 @functools.lru_cache(maxsize=64)
-def simulator(plant: Plant, scenario_key: tuple, n_theta: int, scenario_template, grid: tuple,
-              rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, max_step: float = 0.0,
-              max_num_steps: int = 200000):
-    """The IDAS integrator for one plant, scenario structure and output grid (cached)."""
-    dae, _ = dae_functions(plant, scenario_key, n_theta, scenario_template)
+def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: float, max_step: float,
+               max_num_steps: int):
+    dae, _ = _dae_functions(plant, s)
     return ca.integrator("sim", "idas", dae, grid[0], list(grid), _options(rtol, atol, max_step, max_num_steps))
 
 
@@ -306,8 +346,8 @@ def simulate(
 
     Examples
     --------
-    >>> from pneuforce.params import load_bench
-    >>> from pneuforce.signals import Scenario, Step
+    >>> from pneuforce.model.params import load_bench
+    >>> from pneuforce.model.signals import Scenario, Step
     >>> res = simulate(load_bench("bertolino2025"), Scenario(Step(final=1000.0, t_step=0.01)), 3.0)
     >>> bool(abs(res["F_e"][-1] - 1000.0) < 1.0)
     True
@@ -324,8 +364,7 @@ def simulate(
     if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
         raise ValueError("the output grid t must be 1-D, strictly increasing, with >= 2 points")
     theta = scenario.params()
-    key = scenario.structure_key()
-    dae, inputs_fun = dae_functions(plant, key, theta.size, scenario)
+    _, inputs_fun = dae_functions(plant, scenario)
     u0 = np.asarray(inputs_fun(t[0], theta)).ravel()
 
     if x0 is None or isinstance(x0, dict):
@@ -343,7 +382,7 @@ def simulate(
             raise ValueError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
     z_init = consistent_z(plant, x_init, u0, p)
     pf = np.concatenate([p, theta])
-    integ = simulator(plant, key, theta.size, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps)
+    integ = simulator(plant, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps)
     tic = time.perf_counter()
     try:
         r = integ(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
@@ -353,7 +392,7 @@ def simulate(
             raise RuntimeError("non-finite state in the IDAS output")
     except RuntimeError as exc:
         wall = time.perf_counter() - tic
-        _locate_failure(plant, scenario, key, theta, t, x_init, z_init, p, (rtol, atol, max_step, max_num_steps),
+        _locate_failure(plant, scenario, theta, t, x_init, z_init, p, (rtol, atol, max_step, max_num_steps),
                         bench, exc, inputs_fun, wall)
         raise  # pragma: no cover - _locate_failure always raises
     wall = time.perf_counter() - tic
@@ -373,7 +412,7 @@ def _idas_reason(exc: BaseException) -> str:
     return text.splitlines()[-1] if text else type(exc).__name__
 
 
-def _locate_failure(plant, scenario, key, theta, t, x_init, z_init, p, tols, bench, exc, inputs_fun, wall):
+def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, exc, inputs_fun, wall):
     """Find the last output time IDAS reaches and raise SimulationError with the partial result.
 
     IDAS is restarted over prefixes of the output grid (bisection, about log2(N) runs):
@@ -386,7 +425,7 @@ def _locate_failure(plant, scenario, key, theta, t, x_init, z_init, p, tols, ben
 
     def run(k):  # integrate over t[0..k]; None on failure
         try:
-            integ = ca.integrator("sim_prefix", "idas", dae_functions(plant, key, theta.size, scenario)[0], t[0],
+            integ = ca.integrator("sim_prefix", "idas", dae_functions(plant, scenario)[0], t[0],
                                   list(t[: k + 1]), _options(*tols))
             r = integ(x0=x0s, z0=z0s, p=pf)
         except RuntimeError:

@@ -19,11 +19,19 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from .linearize import LinearModel, linearize
+from ..model.delay import pade_realization
+from ..model.params import Bench
+from ..model.pi import pi_tf_coefficients
+from .fig4 import to_tf
+from .linearize import linearize
 from .operating import OperatingPoint, paper_point
-from .params import Bench
-from .plant import pade_realization
-from .secant import SecantCoefficients, secant_coefficients, secant_disturbance_tf, secant_plant_tf
+from .secant import (
+    SecantCoefficients,
+    coefficients_from_linear,
+    secant_coefficients,
+    secant_disturbance_tf,
+    secant_plant_tf,
+)
 
 __all__ = ["LoopModel", "pi_controller", "delay_model", "secant_loop", "jacobian_loop", "loop_model"]
 
@@ -31,9 +39,10 @@ MODELS = ("secant", "jacobian", "secant_jacobian")
 
 
 def pi_controller(K_p: float, K_i: float) -> control.StateSpace:
-    """PI ``K_p + K_i/s`` as a state space (error [V] -> V_ref [V])."""
+    """The PI of :mod:`pneuforce.model.pi`, ``K_p + K_i/s``, as a state space (error [V] -> V_ref [V])."""
     if K_i > 0:
-        return control.ss([[0.0]], [[1.0]], [[K_i]], [[K_p]], inputs="e", outputs="u", name="PI")
+        ss = control.tf2ss(to_tf(pi_tf_coefficients(K_p, K_i)))
+        return control.ss(ss.A, ss.B, ss.C, ss.D, inputs="e", outputs="u", name="PI")
     return control.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[K_p]], inputs="e", outputs="u",
                       name="P")
 
@@ -137,13 +146,6 @@ def secant_loop(bench: Bench) -> LoopModel:
                      functools.partial(secant_disturbance_tf, bench, c), None, c)
 
 
-def _lin_to_tf(lin: LinearModel, out: str, inp: str) -> control.TransferFunction:
-    sys = lin.sys
-    i = list(sys.output_labels).index(out)
-    j = list(sys.input_labels).index(inp)
-    return control.ss2tf(control.ss(sys.A, sys.B[:, [j]], sys.C[[i], :], sys.D[[i]][:, [j]]))
-
-
 def jacobian_loop(bench: Bench, point: OperatingPoint | None = None, orifice_law: str = "iso6358") -> LoopModel:
     """The exact Jacobian of the open-loop plant at ``point`` (default: the paper's point), closed by the PI."""
     if point is None:
@@ -159,12 +161,10 @@ def jacobian_loop(bench: Bench, point: OperatingPoint | None = None, orifice_law
 
     def disturbance():
         s = control.tf("s")
-        return (_lin_to_tf(lin, "F_e", "v_rod") + _lin_to_tf(lin, "F_e", "x_rod") / s
-                + _lin_to_tf(lin, "F_e", "a_rod") * s)
+        return (lin.transfer_function("F_e", "v_rod") + lin.transfer_function("F_e", "x_rod") / s
+                + lin.transfer_function("F_e", "a_rod") * s)
 
     name = "jacobian" if plant.options.orifice_law == "iso6358" else "secant_jacobian"
-    from .secant import coefficients_from_linear
-
     coeffs = coefficients_from_linear(lin, point.bench)
     b = point.bench
     return LoopModel(name, b, ps, pi_controller(b.K_p, b.K_i), delay_model(b.tau_d, b.effective_pade_order),

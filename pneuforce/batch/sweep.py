@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .errors import JobSpecError
+from ..errors import JobSpecError
 
 __all__ = ["JobSpec", "load_job", "expand_cases", "run_case", "run_sweep", "read_results", "plot_sweep"]
 
@@ -75,7 +75,7 @@ def _check_keys(table: dict, allowed: set, where: str, source: str):
 
 def load_job(path: str | os.PathLike) -> JobSpec:
     """Read and check a job spec (cases are validated when they run, one by one)."""
-    from .params import PARAM_NAMES
+    from ..model.params import PARAM_NAMES
 
     p = Path(path)
     if not p.is_file():
@@ -137,15 +137,15 @@ def expand_cases(grid: dict, listed: list) -> list[dict]:
 
 @functools.lru_cache(maxsize=8)
 def _base_bench(name: str):
-    from .params import load_bench
+    from ..model.params import load_bench
 
     return load_bench(name)
 
 
 def _si(key: str, value: Any) -> Any:
     """SI value of a case entry (for the table)."""
-    from .params import SPEC_BY_NAME
-    from .units import parse_quantity
+    from ..model.params import SPEC_BY_NAME
+    from ..model.units import parse_quantity
 
     if key in SPEC_BY_NAME and isinstance(value, str):
         try:
@@ -162,9 +162,9 @@ NL_KEYS = ("overshoot_pct", "settling_time_s", "iae", "sine_rms_error_N", "final
 
 def run_case(spec: dict, case: dict) -> dict:
     """One case: bench variant, linear model, PI design, nonlinear check. Never raises."""
-    from .loop import jacobian_loop, loop_model
-    from .operating import trim
-    from .tuning import tune_pi, verify_nonlinear
+    from ..analysis.loop import jacobian_loop, loop_model
+    from ..analysis.operating import trim
+    from ..control.tuning import tune_pi, verify_nonlinear
 
     tic = time.perf_counter()
     row: dict[str, Any] = {f"in_{k}": _si(k, v) for k, v in case.items()}

@@ -22,9 +22,9 @@ import casadi as ca
 import control
 import numpy as np
 
-from ._fast import FastFunction
+from ..fastcall import FastFunction
+from ..model.plant import Plant
 from .operating import OperatingPoint
-from .plant import Plant
 
 __all__ = ["LinearModel", "linearize", "jacobian_functions"]
 
@@ -61,6 +61,15 @@ class LinearModel:
     @property
     def D(self) -> np.ndarray:
         return np.asarray(self.sys.D)
+
+    def transfer_function(self, output: str, input: str) -> control.TransferFunction:
+        """The SISO transfer function from one named input to one named output."""
+        sys = self.sys
+        outs, ins = list(sys.output_labels), list(sys.input_labels)
+        if output not in outs or input not in ins:
+            raise KeyError(f"no path {input!r} -> {output!r}; inputs {', '.join(ins)}, outputs {', '.join(outs)}")
+        i, j = outs.index(output), ins.index(input)
+        return control.ss2tf(control.ss(sys.A, sys.B[:, [j]], sys.C[[i], :], sys.D[[i]][:, [j]]))
 
 
 @functools.lru_cache(maxsize=128)

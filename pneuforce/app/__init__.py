@@ -1,0 +1,1 @@
+"""The application layer: the ``pneuforce`` command, the report and the figures."""

@@ -1,0 +1,1 @@
+"""Batch work: tuning sweeps on dask.distributed, streamed to Parquet, resumable."""
