@@ -11,14 +11,24 @@ from __future__ import annotations
 
 import base64
 import math
+import re
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from ..analysis.check import secant_check
+from ..analysis.freqresp import peak_sensitivity
+from ..analysis.loop import loop_model
+from ..analysis.margins import PAPER_BENCH, PAPER_FIGURES, compare_to_paper, loop_figures, paper_scaled_force
 from ..analysis.operating import stall_force
+from ..analysis.sinestream import frequency_response, plot_validity_map, validity_map
+from ..control.mpc_runner import load_mpc_spec, run_mpc
+from ..control.tuning import tune_pi, verify_nonlinear
 from ..model.params import Bench, synthesis_dir
+from ..model.signals import Constant, Sampled, Sine, Step
+from .figures import bode_overlay, fig2_charging, fig3_discharging
 from .jsonio import write_json
 
 __all__ = ["build_report"]
@@ -36,8 +46,6 @@ def _fmt(v, nd=4):
 
 def _scale_signal(sig, k: float):
     """The same signal with its force values multiplied by ``k``."""
-    from ..model.signals import Constant, Sampled, Sine, Step
-
     if isinstance(sig, Constant):
         return replace(sig, value=sig.value * k)
     if isinstance(sig, Sine):
@@ -63,14 +71,6 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     import matplotlib.pyplot as plt
     from tqdm.auto import tqdm
 
-    from ..analysis.check import secant_check
-    from ..analysis.freqresp import peak_sensitivity
-    from ..analysis.loop import loop_model
-    from ..analysis.margins import PAPER_FIGURES, compare_to_paper, loop_figures, paper_scaled_force
-    from ..analysis.sinestream import frequency_response, plot_validity_map, validity_map
-    from ..control.mpc_runner import load_mpc_spec, run_mpc
-    from ..control.tuning import tune_pi, verify_nonlinear
-    from .figures import bode_overlay, fig2_charging, fig3_discharging
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -175,7 +175,11 @@ def _markdown(R: dict, paper: dict) -> str:
         L += ["*Quick version (fewer frequencies and amplitudes, shortened MPC runs): a smoke test, not the "
               "figures to quote.*", ""]
     L += ["Every number comes from the bench file through the toolkit's API; the status says whether it "
-          "matches the paper's reported figure (Section V, ERRATA E7 for the crossover frequencies).", ""]
+          "matches the paper's reported figure (Section V; the crossover frequencies read as in "
+          "`docs/departures.md` D7).", ""]
+    if R["bench"] != PAPER_BENCH:
+        L += [f"*The paper's figures belong to the `{PAPER_BENCH}` bench; for `{R['bench']}` they are shown for "
+              "reference only.*", ""]
     # margins
     L += ["## Margins and bandwidth against the paper", "",
           "| figure | paper | secant model | status | Jacobian model | status |", "|---|---|---|---|---|---|"]
@@ -187,13 +191,7 @@ def _markdown(R: dict, paper: dict) -> str:
             dd = f"{d:+.3g}" + (" (rel.)" if row["kind"] == "rel" else "")
             return ("matches" if row["within"] else "differs") + f", {dd}"
         L.append(f"| {k} | {paper[k]:g} | {_fmt(a['toolkit'])} | {st(a)} | {_fmt(b['toolkit'])} | {st(b)} |")
-    L += ["", "The parameters the paper does not give (valve damping, sensor, PI gains, delay) were fitted to the "
-          "four margin figures with `pneuforce fit-margins` on the secant model. The 6.8 Hz bandwidth is not "
-          "reached together with them: with a phase margin near 87.5 deg the loop behaves like `omega_c/s` around "
-          "the crossover, so the -3 dB bandwidth sits just above the 35.4 rad/s crossover (5.6 Hz); 6.8 Hz would "
-          "need a crossover near 40 rad/s. The Jacobian model (tangents of the ISO 6358 law instead of secants) "
-          "with the same PI gives a lower crossover and the margins differ: they measure how far the secant "
-          "approximation moves the loop.", ""]
+    L += ["", _margins_prose(R["margins"]), ""]
     # secant check
     sc = R["secant_check"]
     L += ["## The paper's secant model checked three ways", "",
@@ -208,7 +206,7 @@ def _markdown(R: dict, paper: dict) -> str:
     L += [""]
     L += (["Findings: " + "; ".join(sc["findings"])] if sc["findings"] else
           ["(a) and (b) agree to rounding: the hand algebra of Eqs. (12)-(25) holds once the dead volume is "
-           "in `w` (ERRATA E5)."])
+           "in `w` (`docs/departures.md` D5)."])
     d = sc["disturbance"]
     L += ["", f"The disturbance rod speed -> F_e that the paper leaves out: the hand form matches the secant "
           f"Jacobian's speed and acceleration terms to {d['speed_terms_max_rel_diff']:.1e}; the Jacobian adds a "
@@ -227,8 +225,7 @@ def _markdown(R: dict, paper: dict) -> str:
           f"{s6['secant']['max_phase_diff_deg']:.3g} deg overall ({s6['secant']['max_mag_diff_db_in_band']:.3g} dB, "
           f"{s6['secant']['max_phase_diff_deg_in_band']:.3g} deg within the {s6['bandwidth_hz']:.3g} Hz bandwidth); "
           f"from the Jacobian model: {s6['jacobian']['max_mag_diff_db']:.3g} dB and "
-          f"{s6['jacobian']['max_phase_diff_deg']:.3g} deg. The paper reports a strong agreement of its linear "
-          "model in the band of interest: matched, within the 1 dB / 5 deg used for the validity map.", "",
+          f"{s6['jacobian']['max_phase_diff_deg']:.3g} deg. " + _fig6_verdict(s6, R["validity_map"]), "",
           "![Fig. 6](fig6_frequency_response.png)", ""]
     # validity
     vm = R["validity_map"]["valid_percent"]
@@ -246,9 +243,7 @@ def _markdown(R: dict, paper: dict) -> str:
         L.append(f"| {name} | {_fmt(r['kp'])} | {_fmt(r['ki'])} | {_fmt(r['gain_margin_db'])} | "
                  f"{_fmt(r['phase_margin_deg'])} | {_fmt(r['bandwidth_hz'])} | {_fmt(r['ms'])} | "
                  f"{_fmt(r['overshoot_pct'])} | {_fmt(r['settling_time_s'])} | {_fmt(r['iae'])} |")
-    L += ["", "The paper calls its gains not yet optimised; the toolkit's designs trade the paper's 87.5 deg of "
-          "phase margin for about three times the bandwidth; the linear figures are checked by a 1000 N step on "
-          "the nonlinear plant.", ""]
+    L += ["", _pi_prose(R["pi"], R["fig6"]["amplitude_N"]), ""]
     # MPC
     L += ["## MPC against the PI on the shipped scenarios", "",
           "| scenario | RMS error MPC [N] | RMS error PI [N] | max error MPC [N] | max error PI [N] | "
@@ -258,12 +253,85 @@ def _markdown(R: dict, paper: dict) -> str:
         L.append(f"| {name} | {_fmt(s['mpc_rms_error_N'])} | {_fmt(s['pi_rms_error_N'])} | "
                  f"{_fmt(s['mpc_max_error_N'])} | {_fmt(s['pi_max_error_N'])} | {s['step_time_median_s'] * 1e6:.0f} | "
                  f"{s['step_time_p99_s'] * 1e6:.0f} | {s['deadline_misses']} | {s['solver_failures']} |")
-    L += ["", "The MPC sees the reference over its horizon and models the valve limits; the bench's PI does not. "
-          "Its controller step stays far inside the 1 ms sample.", ""]
+    L += ["", _mpc_prose(R["mpc"]), ""]
     for name in R["mpc"]:
         L += [f"![{name}](mpc_{name}.png)", ""]
     L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
     return "\n".join(L)
+
+
+def _margins_prose(margins: dict) -> str:
+    """What the margin table says, in words, from its own numbers."""
+    sec, jac = margins["secant"], margins["jacobian"]
+    wgc = sec["gain_crossover_rad_s"]["toolkit"]
+    bw = sec["bandwidth_hz"]["toolkit"]
+    pm = sec["phase_margin_deg"]["toolkit"]
+    bw_paper = sec["bandwidth_hz"]["paper"]
+    ratio = 2 * math.pi * bw / wgc
+    text = ("The parameters the paper does not give (valve damping, sensor, PI gains, delay) come from the bench "
+            f"file (`pneuforce fit-margins` fits them to the four margin figures on the secant model). With a phase "
+            f"margin of {pm:.3g} deg the loop behaves like `omega_c/s` around its {wgc:.4g} rad/s crossover "
+            f"({wgc / (2 * math.pi):.3g} Hz), and the -3 dB bandwidth, {bw:.3g} Hz, sits {ratio:.3g} times above it. ")
+    if sec["bandwidth_hz"]["within"]:
+        text += f"That matches the paper's {bw_paper:g} Hz. "
+    else:
+        text += (f"The paper's {bw_paper:g} Hz is not reached: with this loop shape it would need a crossover near "
+                 f"{2 * math.pi * bw_paper / ratio:.3g} rad/s. ")
+    wj = jac["gain_crossover_rad_s"]["toolkit"]
+    text += (f"The Jacobian model (tangents of the ISO 6358 law instead of secants) with the same PI crosses over "
+             f"at {wj:.4g} rad/s with a phase margin of {jac['phase_margin_deg']['toolkit']:.3g} deg and a gain "
+             f"margin of {jac['gain_margin_db']['toolkit']:.3g} dB (secant: {sec['gain_margin_db']['toolkit']:.3g} "
+             "dB): the differences measure how far the secant approximation moves the loop.")
+    return text
+
+
+def _fig6_verdict(s6: dict, vm: dict) -> str:
+    tol_m, tol_p = vm["mag_tol_db"], vm["phase_tol_deg"]
+    sec = s6["secant"]
+    ok = sec["max_mag_diff_db_in_band"] <= tol_m and sec["max_phase_diff_deg_in_band"] <= tol_p
+    return ("The paper reports a strong agreement of its linear model in the band of interest: "
+            + ("matched" if ok else "not matched") + f", against the {tol_m:g} dB / {tol_p:g} deg used for the "
+            "validity map.")
+
+
+def _pi_prose(pi: dict, step: float) -> str:
+    bench = pi["bench"]
+    tuned = {k: v for k, v in pi.items() if k != "bench"}
+    best = max(tuned, key=lambda k: tuned[k]["bandwidth_hz"])
+    r = tuned[best]
+    return (f"The paper calls its gains not yet optimised. The widest-band design here (`{best}`) trades the "
+            f"bench's {bench['phase_margin_deg']:.3g} deg of phase margin for {r['phase_margin_deg']:.3g} deg and "
+            f"{r['bandwidth_hz'] / bench['bandwidth_hz']:.2g} times the bandwidth ({r['bandwidth_hz']:.3g} Hz against "
+            f"{bench['bandwidth_hz']:.3g} Hz); every design is checked by a {step:.4g} N step and a sine on the "
+            "nonlinear plant.")
+
+
+def _mpc_prose(mpc: dict) -> str:
+    if not mpc:
+        return ""
+    p99 = max(s["step_time_p99_s"] for s in mpc.values())
+    Ts = min(s["Ts_s"] for s in mpc.values())
+    horizons = sorted({f"{s['N']} samples ({s['N'] * s['Ts_s'] * 1e3:g} ms)" for s in mpc.values()})
+    return (f"The MPC sees the reference over its horizon ({', '.join(horizons)}) and models the valve limits; the "
+            f"bench's PI does not. Its controller step takes at most {p99 * 1e6:.0f} us at the 99th percentile, "
+            f"{p99 / Ts * 100:.2g} % of the {Ts * 1e3:g} ms sample.")
+
+
+_INLINE = (
+    (re.compile(r"`([^`]+)`"), r"<code>\1</code>"),
+    (re.compile(r"\*\*([^*]+)\*\*"), r"<strong>\1</strong>"),
+    (re.compile(r"(?<![*\w])\*([^*]+)\*(?![*\w])"), r"<em>\1</em>"),
+)
+
+
+def _inline(text: str) -> str:
+    """The Markdown inline marks the report uses (code spans, bold, italics), escaped and rendered."""
+    import html
+
+    out = html.escape(text, quote=False)
+    for pattern, repl in _INLINE:
+        out = pattern.sub(repl, out)
+    return out
 
 
 def _html(md: str, out: Path, figs: dict) -> str:
@@ -280,9 +348,9 @@ def _html(md: str, out: Path, figs: dict) -> str:
             if not in_table:
                 body.append("<table>")
                 in_table = True
-                body.append("<tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in cells) + "</tr>")
+                body.append("<tr>" + "".join(f"<th>{_inline(c)}</th>" for c in cells) + "</tr>")
             else:
-                body.append("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>")
+                body.append("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in cells) + "</tr>")
             continue
         if in_table:
             body.append("</table>")
@@ -293,13 +361,13 @@ def _html(md: str, out: Path, figs: dict) -> str:
             body.append(f'<p><img alt="{html.escape(name)}" src="data:image/png;base64,{data}" '
                         'style="max-width:100%"></p>')
         elif line.startswith("# "):
-            body.append(f"<h1>{html.escape(line[2:])}</h1>")
+            body.append(f"<h1>{_inline(line[2:])}</h1>")
         elif line.startswith("## "):
-            body.append(f"<h2>{html.escape(line[3:])}</h2>")
+            body.append(f"<h2>{_inline(line[3:])}</h2>")
         elif line.startswith("- "):
-            body.append(f"<ul><li>{html.escape(line[2:])}</li></ul>")
+            body.append(f"<ul><li>{_inline(line[2:])}</li></ul>")
         elif line.strip():
-            body.append(f"<p>{html.escape(line)}</p>")
+            body.append(f"<p>{_inline(line)}</p>")
     if in_table:
         body.append("</table>")
     style = ("body{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}"
