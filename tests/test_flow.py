@@ -17,7 +17,7 @@ C, B = 9e-8, 0.2
 
 
 def closed_form(p_up, p_down, C, b, T_up, m=0.5):
-    """ISO 6358-1 written directly from the standard (ratio form, ERRATA E1)."""
+    """ISO 6358-1 written directly from the standard (ratio form, docs/departures.md D1)."""
     r = p_down / p_up
     if r <= b:
         psi = 1.0
@@ -38,7 +38,7 @@ def test_exact_law_matches_closed_form(p_up, p_down, T_up):
 
 
 def test_reversed_flow_uses_the_other_port():
-    # flow from b to a: negative, with the b-side pressure and temperature upstream (ERRATA E2)
+    # flow from b to a: negative, with the b-side pressure and temperature upstream (docs/departures.md D2)
     got = iso6358_mass_flow(1e5, 8e5, C, B, T_up=293.15, T_down=353.15)
     assert_allclose(got, -closed_form(8e5, 1e5, C, B, 353.15), rtol=1e-13)
     assert iso6358_mass_flow(3e5, 3e5, C, B) == 0.0

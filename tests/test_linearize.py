@@ -86,7 +86,7 @@ def test_secant_formulas_vs_hand_computation(bench):
     Ps, Pd = 8e5, 1e5
     P10, P20 = ba * Ps, Pd / bs
     A = np.pi * 0.160**2 / 4
-    w = (0.175 + 0.010) / (1.0 * 287.5 * 293.15)  # x_0 + x_m over n R T (ERRATA E5)
+    w = (0.175 + 0.010) / (1.0 * 287.5 * 293.15)  # x_0 + x_m over n R T (docs/departures.md D5)
     GQ1 = rho * (Ps - P10) / (1 - ba)
     GPQ1 = -rho * C0 / (1 - ba)
     GQ2 = rho * bs * (P20 - Pd) / (b * (1 - bs))
@@ -157,7 +157,7 @@ def test_paper_figures_reproduced(bench):
     cmp = compare_to_paper(loop_figures(bench, "secant"))
     for k in ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s", "phase_crossover_rad_s"):
         assert cmp[k]["within"], (k, cmp[k])
-    # 6.8 Hz is not reachable together with a 35.4 rad/s crossover at 87.5 deg (see ERRATA notes in README)
+    # 6.8 Hz is not reachable together with a 35.4 rad/s crossover at 87.5 deg (docs/departures.md D7, README)
     assert not cmp["bandwidth_hz"]["within"]
     assert cmp["bandwidth_hz"]["toolkit"] < PAPER_FIGURES["bandwidth_hz"]
 

@@ -28,7 +28,7 @@ def test_paper_values_in_si(bench):
     assert bench.C_max == 9e-8 and bench.C_0 == pytest.approx(4.5e-8, rel=1e-15)
     assert bench.F_max == pytest.approx(14100.0, rel=1e-15)
     assert bench.sigma_n == 440.0 and bench.b == 0.2 and bench.b_a == 0.5 and bench.b_s == 0.24
-    # K_tf = V_max / F_max (ERRATA: parameters the paper does not give)
+    # K_tf = V_max / F_max (docs/assumptions.md A6: values the paper does not give)
     assert bench.K_tf == pytest.approx(10.0 / 14100.0, rel=1e-12)
     # the stall force 14.1 kN equals (P_s - P_d) pi D^2/4 within the paper's rounding (0.2 %)
     assert stall_force(bench) == pytest.approx(14.1e3, rel=2e-3)

@@ -1,4 +1,4 @@
-"""The full plant in open loop against the closed-form cases of PHYSICS.md, and mass balance.
+"""The full plant in open loop against the closed-form cases of docs/closed_forms.md, and mass balance.
 
 Set-up for the closed forms: valve held fully open (C = C_max from t = 0, V_ref = V_max),
 rod still at mid-stroke (rigid volumes), isothermal (n = 1), no leakage, exact ISO 6358
@@ -91,3 +91,21 @@ def test_mass_balance(any_bench, n_poly):
     # trapezoid error at dt = 25 us on flows varying at <= 100 rad/s is ~1e-6 of the span
     assert_allclose(int1, m1 - m1[0], rtol=0, atol=1e-4 * span)
     assert_allclose(-int2, m2 - m2[0], rtol=0, atol=1e-4 * span)
+
+
+def test_adiabatic_choked_discharge_closed_form(any_bench):
+    """docs/closed_forms.md C4: n = 1.4, the chamber temperature follows the pressure and enters the flow."""
+    k = 1.4
+    P0 = any_bench.P_s - EPS_P
+    b = any_bench.replace(n=k, P_i=P0, C_leak=0.0)  # chamber 2 starts at the polytropic reference (T_2 = T)
+    plant = build_plant(PlantOptions(loop="open", regularise=False))
+    x0 = {"Cv": b.C_max, "Cv_dot": 0.0, "P1": b.P_d + EPS_P, "P2": P0}
+    t = np.linspace(0.0, 0.2, 401)
+    res = simulate(b, Scenario(Constant(b.V_max)), 0.2, t=t, plant=plant, x0=x0, rtol=1e-10, atol=1e-10)
+    V2 = b.A_2 * (b.x_0 + b.x_m)
+    a = b.R * b.C_max * b.rho_ANR * np.sqrt(b.T_ANR * b.T) / V2
+    expected = P0 * (1.0 + 0.5 * (k - 1.0) * a * t) ** (-2.0 * k / (k - 1.0))
+    choked = res["P2"] >= b.P_d / b.b
+    assert choked.sum() > 50
+    # the same IDAS tolerances as the isothermal cases: 1e-7 relative
+    assert_allclose(res["P2"][choked], expected[choked], rtol=1e-7)

@@ -7,7 +7,7 @@ evaluates the same expression numerically and returns numpy values.
 Conventions: flow runs from port ``a`` (pressure ``p_up``) to port ``b``
 (pressure ``p_down``) and is positive when ``p_up > p_down``; when the pressures are
 the other way round the flow reverses and the upstream conditions are those of port
-``b`` (ERRATA E1-E2: pressure *ratios* downstream/upstream, upstream temperature).
+``b`` (docs/departures.md D1-D2: pressure *ratios* downstream/upstream, upstream temperature).
 
 With ``s = (p_a - p_b) / (p_hi (1 - b))`` (the normalised pressure drop, ``p_hi`` the
 higher pressure) and ``u = 1 - |s|`` the ISO 6358 factor is
