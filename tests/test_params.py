@@ -138,3 +138,37 @@ def test_fuzzed_bench_files_accept_or_explain(key, value, action):
         return
     for k, v in b.to_dict().items():
         assert math.isfinite(v), k
+
+
+@pytest.mark.parametrize("text, si, expected", [
+    ("116 psi", "Pa", 116 * 6894.757293168361),       # 1 psi = 0.45359237 kgf / (0.0254 m)^2
+    ("20 degC", "K", 293.15),
+    ("68 degF", "K", 293.15),
+    ("6.3 in", "m", 6.3 * 0.0254),
+    ("100 l/min", "m^3/s", 100e-3 / 60),
+    ("100 Nl/min", "m^3/s", 100e-3 / 60),             # normal litres: volume at the ANR conditions
+    ("60 rpm", "rad/s", 2 * math.pi),
+    ("440 rad/s", "rad/s", 440.0),
+    ("5 kN/mm", "N/m", 5e6),
+    ("50 %", "-", 0.5),
+])
+def test_units_the_catalogues_use(text, si, expected):
+    # the conversion factors above are the definitions (NIST SP 811), written out independently of pint
+    assert parse_quantity(text, si) == pytest.approx(expected, rel=1e-12)
+
+
+def test_unit_errors_say_what_would_work():
+    with pytest.raises(ValueError, match=r"unknown unit 'barr'; did you mean 'bar'"):
+        parse_quantity("8 barr", "Pa")
+    with pytest.raises(ValueError, match=r"unit 'degC' is not a unit of Pa; e.g. 'Pa', 'kPa'"):
+        parse_quantity("20 degC", "Pa")
+
+
+def test_bench_file_in_catalogue_units(tmp_path):
+    text = bench_path("bertolino2025").read_text()
+    text = text.replace('value = "293.15 K"', 'value = "20 degC"').replace('value = "8 bar"', 'value = "116.030 psi"', 1)
+    p = tmp_path / "catalogue.toml"
+    p.write_text(text)
+    b = load_bench(p)
+    assert b.T == pytest.approx(293.15, rel=1e-12)
+    assert b.P_s == pytest.approx(116.030 * 6894.757293168361, rel=1e-12)

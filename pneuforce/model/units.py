@@ -1,41 +1,65 @@
-"""Parsing of values written with units in bench files (``"8 bar"``, ``"160 mm"``).
+"""Values written with units in bench files and job specs (``"8 bar"``, ``"116 psi"``, ``"20 degC"``).
 
-Every parameter has one SI unit; a value may be a bare number (taken as SI) or a
-string ``"<number> <unit>"`` whose unit must be one of the spellings known for that
-parameter's SI unit.
+Every parameter has one SI unit; a value may be a bare number (taken as SI) or a string
+``"<number> <unit>"``. The unit is parsed and converted by pint, the unit library of scientific
+Python, so the spellings of catalogues and bench sheets work: ``psi``, ``inch``/``in``, ``degC``,
+``l/min``, ``kN/mm``, ``dm^3/(s bar)``. Two conventions of the field are added on top:
+
+* a cycle frequency (``Hz``, ``kHz``) given for an angular frequency (``rad/s``) is converted with
+  ``2 pi`` (pint treats the radian as dimensionless and would not);
+* ``Nl`` (normal litre: a litre of air at the ANR reference conditions), so that catalogue flows
+  in ``Nl/min`` convert to ``m^3/s`` (ANR).
 """
 
 from __future__ import annotations
 
+import difflib
+import functools
 import math
 import re
 
-__all__ = ["UNIT_FACTORS", "parse_quantity"]
+__all__ = ["parse_quantity", "unit_registry", "EXAMPLES"]
 
-# SI unit -> {spelling: factor to SI}
-UNIT_FACTORS: dict[str, dict[str, float]] = {
-    "Pa": {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "bar": 1e5, "mbar": 1e2, "hPa": 1e2},
-    "m": {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "um": 1e-6},
-    "m^2": {"m^2": 1.0, "mm^2": 1e-6, "cm^2": 1e-4},
-    "N": {"N": 1.0, "kN": 1e3, "daN": 10.0},
-    "V": {"V": 1.0, "mV": 1e-3},
-    "s": {"s": 1.0, "ms": 1e-3, "us": 1e-6},
-    "K": {"K": 1.0},
-    "kg": {"kg": 1.0, "g": 1e-3},
-    "rad/s": {"rad/s": 1.0, "Hz": 2.0 * math.pi},
-    "1/s": {"1/s": 1.0, "Hz": 1.0},
-    "m/s": {"m/s": 1.0, "mm/s": 1e-3},
-    "N s/m": {"N s/m": 1.0, "N/(m/s)": 1.0, "kN s/m": 1e3},
-    "N/m": {"N/m": 1.0, "kN/mm": 1e6, "N/mm": 1e3, "kN/m": 1e3},
-    "m^3/(s Pa)": {"m^3/(s Pa)": 1.0, "dm^3/(s bar)": 1e-8, "l/(s bar)": 1e-8},
-    "kg/m^3": {"kg/m^3": 1.0},
-    "J/(kg K)": {"J/(kg K)": 1.0},
-    "V/N": {"V/N": 1.0, "V/kN": 1e-3},
-    "-": {"-": 1.0, "": 1.0},
+#: spellings shown in error messages, per SI unit of a parameter (pint accepts many more)
+EXAMPLES: dict[str, tuple[str, ...]] = {
+    "Pa": ("Pa", "kPa", "MPa", "bar", "mbar", "psi"),
+    "m": ("m", "mm", "cm", "um", "in"),
+    "m^2": ("m^2", "mm^2", "cm^2"),
+    "N": ("N", "kN", "daN", "lbf"),
+    "V": ("V", "mV"),
+    "s": ("s", "ms", "us"),
+    "K": ("K", "degC", "degF"),
+    "kg": ("kg", "g", "lb"),
+    "rad/s": ("rad/s", "Hz", "rpm"),
+    "1/s": ("1/s", "Hz"),
+    "m/s": ("m/s", "mm/s"),
+    "m/s^2": ("m/s^2", "mm/s^2"),
+    "N s/m": ("N s/m", "kN s/m", "N/(m/s)"),
+    "N/m": ("N/m", "N/mm", "kN/mm"),
+    "m^3/(s Pa)": ("m^3/(s Pa)", "dm^3/(s bar)", "l/(s bar)"),
+    "m^3/s": ("m^3/s", "l/min", "Nl/min"),
+    "kg/m^3": ("kg/m^3", "g/l"),
+    "J/(kg K)": ("J/(kg K)",),
+    "V/N": ("V/N", "V/kN"),
+    "-": ("-", "%"),
 }
 
-_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_QTY = re.compile(rf"^\s*({_NUM})\s*(.*?)\s*$")
+_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:inf|nan)"
+_QTY = re.compile(rf"^\s*({_NUM})\s*(.*?)\s*$", re.IGNORECASE)
+
+
+@functools.cache
+def unit_registry():
+    """The toolkit's pint registry (built on first use): pint's defaults plus the normal litre."""
+    import pint
+
+    ureg = pint.UnitRegistry()
+    ureg.define("normal_litre = liter = Nl = NL")
+    return ureg
+
+
+def _known(si_unit: str) -> str:
+    return ", ".join(repr(k) for k in EXAMPLES.get(si_unit, (si_unit,)))
 
 
 def parse_quantity(value: object, si_unit: str) -> float:
@@ -46,14 +70,15 @@ def parse_quantity(value: object, si_unit: str) -> float:
     value : float, int or str
         A number (already SI) or ``"<number> <unit>"``.
     si_unit : str
-        The SI unit of the parameter, a key of :data:`UNIT_FACTORS`.
+        The SI unit of the parameter (``"Pa"``, ``"m^3/(s Pa)"``, ``"-"`` for a dimensionless one).
 
     Raises
     ------
     TypeError
         ``value`` is neither a number nor a string (booleans are refused).
     ValueError
-        The string does not parse, or its unit is not a spelling of ``si_unit``.
+        The string does not parse, its unit is unknown, or it is not a unit of ``si_unit``; the
+        message says which and gives spellings that work.
 
     Examples
     --------
@@ -61,6 +86,10 @@ def parse_quantity(value: object, si_unit: str) -> float:
     800000.0
     >>> parse_quantity(0.16, "m")
     0.16
+    >>> round(parse_quantity("20 degC", "K"), 2)
+    293.15
+    >>> round(parse_quantity("1 Hz", "rad/s"), 6)   # 2 pi rad/s
+    6.283185
     """
     if isinstance(value, bool):
         raise TypeError(f"expected a number or a '<number> <unit>' string, got the boolean {value!r}")
@@ -74,10 +103,24 @@ def parse_quantity(value: object, si_unit: str) -> float:
     if not m:
         raise ValueError(f"cannot read {value!r} as '<number> <unit>'")
     number, unit = float(m.group(1)), m.group(2)
-    table = UNIT_FACTORS.get(si_unit, {si_unit: 1.0})
-    if unit == "" and si_unit != "-":
+    if unit == "" or (unit == "-" and si_unit == "-"):
         return number
-    if unit not in table:
-        known = ", ".join(repr(k) for k in table if k)
-        raise ValueError(f"unit {unit!r} is not a unit of {si_unit}; known spellings: {known}")
-    return number * table[unit]
+    import pint
+
+    ureg = unit_registry()
+    target = "dimensionless" if si_unit == "-" else si_unit
+    try:
+        q = ureg.Quantity(number, unit)
+    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, AttributeError, TypeError,
+            ValueError, AssertionError) as exc:
+        close = difflib.get_close_matches(unit, [s for v in EXAMPLES.values() for s in v], n=3, cutoff=0.6)
+        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        raise ValueError(f"unknown unit {unit!r}{hint} (a unit of {si_unit} is e.g. {_known(si_unit)})") from (
+            exc if not isinstance(exc, pint.errors.UndefinedUnitError) else None)
+    try:
+        if si_unit == "rad/s" and "radian" not in str(q.to_root_units().units):
+            # a cycle frequency for an angular one: 1 Hz = 2 pi rad/s
+            return float(q.to("1/s").magnitude) * 2.0 * math.pi
+        return float(q.to(target).magnitude)
+    except pint.errors.DimensionalityError:
+        raise ValueError(f"unit {unit!r} is not a unit of {si_unit}; e.g. {_known(si_unit)}") from None
