@@ -70,7 +70,8 @@ def test_imports_point_down_the_layers(mod):
     for target, names, line in _imports(MODULES[mod]):
         t = _resolve(target)
         assert _layer(t) <= _layer(mod), f"{mod}:{line} imports {t}, a layer above it"
-        if t != "pneuforce" and not (t.rsplit(".", 1)[0] == mod.rsplit(".", 1)[0] and MODULES[mod].name == "__init__.py"):
+        own_package_init = MODULES[mod].name == "__init__.py" and t.rsplit(".", 1)[0] == mod.rsplit(".", 1)[0]
+        if t != "pneuforce" and not own_package_init:
             private = [n for n in names if n.startswith("_") and n != "__version__"]
             assert not private, f"{mod}:{line} imports private name(s) {private} from {t}"
 

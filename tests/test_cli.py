@@ -4,8 +4,12 @@ import json
 import subprocess
 import sys
 
+import control
+import numpy as np
+import pandas as pd
 import pytest
 
+from pneuforce import load_bench, loop_model
 from pneuforce.app.cli import main
 
 
@@ -30,8 +34,14 @@ def test_simulate_json_and_files(capsys, tmp_path):
                      "--json")
     d = json.loads(out)
     assert rc == 0
-    assert {"final_force_N", "min_pressure_Pa", "max_pressure_Pa", "sim_time_s", "wall_time_s"} <= set(d)
-    assert csv.stat().st_size > 1000 and png.stat().st_size > 1000
+    # the default 1000 N step at 10 ms, 0.3 s: within 5 % of the step (the bench PI's slow zero leaves a tail
+    # that test_simulate follows to the end), pressures in range
+    assert d["final_force_N"] == pytest.approx(1000.0, abs=50.0)
+    assert 1e5 <= d["min_pressure_Pa"] <= d["max_pressure_Pa"] <= 8e5 and d["sim_time_s"] == pytest.approx(0.3)
+    frame = pd.read_csv(csv)
+    assert len(frame) == 2001 and frame["F_e"].iloc[-1] == pytest.approx(d["final_force_N"], rel=1e-9)
+    assert frame["F_set"].iloc[0] == 0.0 and frame["F_set"].iloc[-1] == 1000.0
+    assert png.stat().st_size > 1000
     rc, out, _ = run(capsys, "simulate", "bertolino2025", "--scenario", "sine", "--frequency", "50",
                      "--duration", "0.2", "--out", str(tmp_path / "s.parquet"))
     assert rc == 0 and (tmp_path / "s.parquet").exists()
@@ -74,8 +84,12 @@ def test_margins_json(capsys):
         rc, out, _ = run(capsys, "margins", "bertolino2025", "--model", model, "--json")
         d = json.loads(out)
         assert rc == 0
-        assert {"gain_margin_db", "phase_crossover_rad_s", "phase_margin_deg", "gain_crossover_rad_s",
-                "bandwidth_hz"} <= set(d)
+        # against python-control's own margin computation on the same loop (another algorithm)
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(loop_model(load_bench("bertolino2025"), model).L)
+        assert d["gain_margin_db"] == pytest.approx(20 * np.log10(gm), abs=1e-4)
+        assert d["phase_margin_deg"] == pytest.approx(pm, abs=1e-4)
+        assert d["phase_crossover_rad_s"] == pytest.approx(wpc, rel=1e-6)
+        assert d["gain_crossover_rad_s"] == pytest.approx(wgc, rel=1e-6)
 
 
 def test_sensitivity_and_fit(capsys):

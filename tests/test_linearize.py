@@ -87,10 +87,13 @@ def test_secant_formulas_vs_hand_computation(bench):
     P10, P20 = ba * Ps, Pd / bs
     A = np.pi * 0.160**2 / 4
     w = (0.175 + 0.010) / (1.0 * 287.5 * 293.15)  # x_0 + x_m over n R T (docs/departures.md D5)
-    GQ1 = rho * (Ps - P10) / (1 - ba)
-    GPQ1 = -rho * C0 / (1 - ba)
-    GQ2 = rho * bs * (P20 - Pd) / (b * (1 - bs))
-    GPQ2 = rho * bs * C0 / (b * (1 - bs))
+    # the flow gains from the geometry of the two secant lines (docs/departures.md, facts about the secant
+    # model), not from the formulas: Eq. (10) joins (Ps, 0) to (P10, rho C Ps), Eq. (14) joins (Pd, 0) to
+    # (P20, rho C Pd/b); each line's value at its reference point is linear in C
+    GQ1 = rho * Ps                        # dG1/dC at P10: the line's value per unit conductance
+    GPQ1 = (0.0 - rho * C0 * Ps) / (Ps - P10)      # the slope of the line through both points
+    GQ2 = rho * Pd / b
+    GPQ2 = (rho * C0 * Pd / b - 0.0) / (P20 - Pd)
     assert_allclose([GQ1, GPQ1], [960000.0, -1.08e-7], rtol=1e-12)
     # Chamber balances with the rod blocked, in s (ascending-power polynomials avoided: numpy poly1d)
     s = np.poly1d([1.0, 0.0])

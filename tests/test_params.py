@@ -166,7 +166,8 @@ def test_unit_errors_say_what_would_work():
 
 def test_bench_file_in_catalogue_units(tmp_path):
     text = bench_path("bertolino2025").read_text()
-    text = text.replace('value = "293.15 K"', 'value = "20 degC"').replace('value = "8 bar"', 'value = "116.030 psi"', 1)
+    text = text.replace('value = "293.15 K"', 'value = "20 degC"')
+    text = text.replace('value = "8 bar"', 'value = "116.030 psi"', 1)
     p = tmp_path / "catalogue.toml"
     p.write_text(text)
     b = load_bench(p)

@@ -66,6 +66,27 @@ def test_regularised_filling_differs_only_near_full(bench):
                    rtol=1e-10, atol=1e-10)
     # up to r = 0.98 the law differs by < 0.1 % (test_flow), so the pressure by less than that
     assert_allclose(reg["P1"], exact["P1"], rtol=1e-3)
+    # ... but it does differ (measured 2.2e-6 at the end of the run): with the regularisation switched off
+    # the two runs would agree to the integrators' 1e-10
+    assert np.max(np.abs(reg["P1"] / exact["P1"] - 1.0)) > 1e-7
+
+
+def test_regularisation_makes_the_jacobian_finite_at_zero_pressure_drop(bench):
+    """Its purpose: chamber 1 at supply pressure with the valve open has dG/dP1 = -inf under the exact law."""
+    from pneuforce.analysis.linearize import jacobian_functions
+
+    b = bench.replace(n=1.0, C_leak=0.0)
+    slopes = {}
+    for reg in (False, True):
+        plant = build_plant(PlantOptions("open", regularise=reg))
+        x = np.zeros(plant.nx)
+        for k, v in {"Cv": b.C_max, "P1": b.P_s, "P2": b.P_d}.items():
+            x[plant.state_names.index(k)] = v
+        A = np.asarray(jacobian_functions(plant)(x, [0.0], plant.input_vector(V_ref=b.V_max), plant.param_vector(b))[0])
+        i = plant.state_names.index("P1")
+        slopes[reg] = A[i, i]
+    assert not np.isfinite(slopes[False])
+    assert np.isfinite(slopes[True]) and slopes[True] < 0.0  # more pressure, less inflow: a stable pole
 
 
 @pytest.mark.parametrize("n_poly", [1.0, 1.25])

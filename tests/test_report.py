@@ -1,18 +1,20 @@
-"""The quick report runs and its numbers are those of the API calls behind them."""
+"""The quick report: its files, its numbers against independent routes, and prose that follows the numbers."""
 
+import copy
 import json
+import math
+import re
 
+import control
+import numpy as np
 import pytest
 
-from pneuforce.analysis.check import secant_check
-from pneuforce.analysis.margins import compare_to_paper, loop_figures
-from pneuforce.app.report import build_report
+from pneuforce import load_bench, loop_model
+from pneuforce.app.report import build_report, render_markdown
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory, request):
-    from pneuforce import load_bench
-
+def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     R = build_report(load_bench("bertolino2025"), out, quick=True, progress=False, workers=1)
     return out, R
@@ -26,19 +28,58 @@ def test_report_files(report):
         assert (out / png).stat().st_size > 5000
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(R["figures"])  # figures inline
-    md = (out / "report.md").read_text()
-    assert "matches" in md and "differs" in md and "## MPC against the PI" in md
+    # the HTML renders the Markdown it carries: code spans, not raw backticks
+    assert "<code>pneuforce fit-margins</code>" in html and "`" not in re.sub(r"<[^>]+>", "", html)
     js = json.loads((out / "report.json").read_text())
     assert js["bench"] == "bertolino2025" and js["quick"] is True
 
 
-def test_report_numbers_equal_api(report, bench):
+def test_report_margins_against_python_control(report, bench):
+    """The margin table against python-control's own crossover search on the same loops."""
     _, R = report
-    assert R["margins"]["secant"] == compare_to_paper(loop_figures(bench, "secant"))
-    chk = secant_check(bench)
-    assert R["secant_check"]["secant_formula"] == chk.coefficients["secant_formula"]
-    assert R["secant_check"]["iso_jacobian"] == chk.coefficients["iso_jacobian"]
-    assert R["pi"]["bench"]["kp"] == bench.K_p and R["pi"]["bench"]["ki"] == bench.K_i
-    assert R["pi"]["bench"]["gain_margin_db"] == loop_figures(bench, "secant")["gain_margin_db"]
-    for s in R["mpc"].values():
-        assert s["solver_failures"] == 0 and s["mpc_rms_error_N"] > 0
+    for model in ("secant", "jacobian"):
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(loop_model(bench, model).L)
+        row = R["margins"][model]
+        assert row["gain_margin_db"]["toolkit"] == pytest.approx(20 * math.log10(gm), abs=1e-4)
+        assert row["phase_margin_deg"]["toolkit"] == pytest.approx(pm, abs=1e-4)
+        assert row["gain_crossover_rad_s"]["toolkit"] == pytest.approx(wgc, rel=1e-6)
+        assert row["phase_crossover_rad_s"]["toolkit"] == pytest.approx(wpc, rel=1e-6)
+
+
+def test_report_pi_designs_meet_their_targets(report, bench):
+    _, R = report
+    assert (R["pi"]["bench"]["kp"], R["pi"]["bench"]["ki"]) == (bench.K_p, bench.K_i)
+    for name in ("tuned_gm10_pm60", "tuned_gm10_pm60_ms1.4"):
+        r = R["pi"][name]
+        gm, pm, _, _, _, _ = control.stability_margins(loop_model(bench.replace(K_p=r["kp"], K_i=r["ki"])).L)
+        # the tuner's targets, within the grid's resolution (0.05 dB, 0.2 deg)
+        assert 20 * math.log10(gm) >= 10 - 0.05 and pm >= 60 - 0.2
+
+
+def test_report_fig6_has_unit_gain_at_low_frequency(report):
+    """Integral action: the nonlinear closed loop follows a slow setpoint with gain 1 (0 dB, 0 deg)."""
+    _, R = report
+    low = R["fig6"]["points"][0]
+    assert low["omega_rad_s"] == pytest.approx(0.1)
+    assert low["nonlinear_mag_db"] == pytest.approx(0.0, abs=0.01)
+    assert low["nonlinear_phase_deg"] == pytest.approx(0.0, abs=0.5)
+
+
+def test_prose_is_built_from_the_numbers(report):
+    _, R = report
+    md = render_markdown(R)
+    bw = R["margins"]["secant"]["bandwidth_hz"]["toolkit"]
+    assert f"the -3 dB bandwidth, {bw:.3g} Hz" in md
+    # move the numbers: the sentences move with them, and no figure of the paper's bench is left behind
+    R2 = copy.deepcopy(R)
+    R2["bench"] = "other"
+    R2["margins"]["secant"]["bandwidth_hz"].update(toolkit=7.77, within=True)
+    R2["margins"]["secant"]["gain_crossover_rad_s"]["toolkit"] = 44.4
+    R2["fig6"]["summary"]["bandwidth_hz"] = 7.77
+    md2 = render_markdown(R2)
+    assert "the -3 dB bandwidth, 7.77 Hz" in md2 and "44.4 rad/s" in md2
+    assert f"the -3 dB bandwidth, {bw:.3g} Hz" not in md2
+    assert "That matches the paper's 6.8 Hz" in md2 and "for `other` they are shown for reference" in md2
+    for name, s in R["mpc"].items():
+        assert f"{s['N']} samples" in md, name
+    assert np.isfinite(R["fig6"]["summary"]["secant"]["max_mag_diff_db"])

@@ -75,13 +75,21 @@ def test_pressures_stay_between_exhaust_and_supply(bench, scen):
     assert np.all(np.abs(res["C"]) <= bench.C_max * (1 + 1e-12))
 
 
-def test_compliant_load_cell(bench):
-    b = bench.replace(k_lc=5e7)
-    res = simulate(b, Scenario(Step(final=1000.0, t_step=0.01)), 2.0, dt=1e-3)
-    assert "x_p" in res.signals
-    assert abs(res["F_e"][-1] - 1000.0) < 5.0
-    # F_e = k_lc (x_p - x_rod) by construction of the compliant model
-    assert_allclose(res["F_e"], 5e7 * (res["x_p"] - res["x_rod"]), rtol=1e-12, atol=1e-9)
+def test_compliant_load_cell_converges_to_the_rigid_model(bench):
+    """A stiffer load cell brings the compliant plant (piston position a state, F_e = k_lc (x_p - x_rod))
+    to the rigid one (F_e algebraic, Eq. 6): two formulations of the rod, compared."""
+    t = np.linspace(0.0, 0.5, 1001)
+    scen = Scenario(Step(final=1000.0, t_step=0.01))
+    rigid = simulate(bench, scen, 0.5, t=t)
+    gaps = []
+    for k_lc in (5e7, 5e8):
+        comp = simulate(bench.replace(k_lc=k_lc), scen, 0.5, t=t)
+        assert "x_p" in comp.signals
+        gaps.append(np.max(np.abs(comp["F_e"] - rigid["F_e"])))
+        # once the transient of the mass on the load cell has died out, the same force
+        assert abs(comp["F_e"][-1] - rigid["F_e"][-1]) < 1.0
+    # measured: 154 N and 25 N of 1000 N at the step's transient; the gap must shrink with stiffness
+    assert gaps[1] < 0.3 * gaps[0]
 
 
 def test_failure_reports_time_state_and_partial(bench):

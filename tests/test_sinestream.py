@@ -104,9 +104,13 @@ def test_paper_case_sweep(bench):
 def test_validity_map_small(bench):
     df = validity_map(bench, (0.01, 0.4), np.logspace(0, 2.5, 4), workers=1, progress=False)
     assert len(df) == 8 and {"secant_valid", "jacobian_valid", "secant_dmag_db"} <= set(df.columns)
-    # small amplitude is at least as valid as large amplitude
-    share = df.groupby("fraction_of_stall")["jacobian_valid"].mean()
-    assert share[0.01] >= share[0.4]
+    small, large = df[df["fraction_of_stall"] == 0.01], df[df["fraction_of_stall"] == 0.4]
+    # at 1 % of the stall force the plant is linear enough: the Jacobian model holds at every frequency
+    assert small["jacobian_valid"].all() and (small["thd"] < 0.01).all()
+    # at 40 % the valve saturates at high frequency: the model fails exactly where the response distorts
+    # (THD above 5 %), and holds at low frequency, where the loop follows the setpoint slowly
+    assert large["jacobian_valid"].iloc[0] and not large["jacobian_valid"].iloc[-1]
+    assert ((large["thd"] > 0.05) == ~large["jacobian_valid"]).all()
     assert len(plot_validity_map(df).axes) >= 2
 
 

@@ -31,7 +31,7 @@ from ..model.signals import Constant, Sampled, Sine, Step
 from .figures import bode_overlay, fig2_charging, fig3_discharging
 from .jsonio import write_json
 
-__all__ = ["build_report"]
+__all__ = ["build_report", "render_markdown", "render_html"]
 
 SCENARIOS = ("mpc_sine", "mpc_steps", "mpc_rod_speed")
 
@@ -161,15 +161,16 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     R["wall_time_s"] = time.perf_counter() - tic
     R["figures"] = figs
     write_json(out / "report.json", R)
-    md = _markdown(R, PAPER_FIGURES)
+    md = render_markdown(R)
     (out / "report.md").write_text(md)
-    (out / "report.html").write_text(_html(md, out, figs))
+    (out / "report.html").write_text(render_html(md, out, figs))
     bar.update(1)
     bar.close()
     return R
 
 
-def _markdown(R: dict, paper: dict) -> str:
+def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
+    """The report as Markdown, every sentence built from the numbers in ``R`` (the report.json content)."""
     L = [f"# pneuforce report: {R['bench']}", ""]
     if R["quick"]:
         L += ["*Quick version (fewer frequencies and amplitudes, shortened MPC runs): a smoke test, not the "
@@ -334,7 +335,7 @@ def _inline(text: str) -> str:
     return out
 
 
-def _html(md: str, out: Path, figs: dict) -> str:
+def render_html(md: str, out: Path, figs: dict) -> str:
     """A self-contained HTML page: the Markdown rendered simply, figures embedded as base64."""
     import html
 
