@@ -13,9 +13,10 @@ import sys
 
 import numpy as np
 from _common import machine, median_time
+from scipy_sinestream import scipy_sine_stream_point
 
 from pneuforce import load_bench
-from pneuforce.analysis.sinestream import SineStreamOptions, frequency_response, multisine_response
+from pneuforce.analysis.sinestream import PlantPath, frequency_response, multisine_response
 
 
 def main(argv) -> int:
@@ -32,10 +33,13 @@ def main(argv) -> int:
     print(f"{'IDAS, serial':<44} {t1:>9.2f} {1.0:>8.2f}")
     print(f"{'IDAS, 2 processes':<44} {t2:>9.2f} {t1 / t2:>8.2f}  (speed-up; results equal to {same:.1e} dB)")
     if "--skip-scipy" not in argv:
-        opts = SineStreamOptions(backend="bdf")
-        t3, fr3 = median_time(lambda: frequency_response(bench, omegas, 1000.0, workers=1, progress=False,
-                                                         options=opts), repeat=1, warmup=0)
-        d = np.max(np.abs(fr3.frame["nonlinear_mag_db"] - fr1.frame["nonlinear_mag_db"]))
+        system = PlantPath(bench, "closed")
+
+        def scipy_sweep():
+            return np.array([scipy_sine_stream_point(system, float(w), 1000.0, "BDF") for w in omegas])
+
+        t3, H3 = median_time(scipy_sweep, repeat=1, warmup=0)
+        d = np.max(np.abs(20 * np.log10(np.abs(H3)) - fr1.frame["nonlinear_mag_db"].to_numpy()))
         print(f"{'scipy solve_ivp BDF, serial':<44} {t3:>9.2f} {t3 / t1:>8.1f}x slower (max |dmag| {d:.1e} dB)")
     ms_omegas = multisine_response(bench, amplitude=1000.0)["omega_rad_s"].to_numpy()
     t4, _ = median_time(lambda: multisine_response(bench, amplitude=1000.0), repeat=3)

@@ -29,10 +29,10 @@ def run_case(bench, plant, omega: float) -> list[tuple[str, float, float]]:
     ref = simulate(bench, scen, 1.0, t=t, rtol=1e-11, atol=1e-11)
     xref = np.array([ref[k] for k in plant.state_names]) / plant.x_scale[:, None]
     # the integrator call alone (what solve_ivp is compared with) ...
-    integ = simulator(plant, scen.structure_key(), scen.params().size, scen, tuple(t.tolist()), RTOL, ATOL)
+    integ = simulator(plant, scen, tuple(t.tolist()), RTOL, ATOL)
     pf = np.concatenate([plant.param_vector(bench), scen.params()])
     x0 = trim(bench, 0.0).x / plant.x_scale
-    z0 = consistent_z(plant, x0 * plant.x_scale, [0.0, 0.0, 0.0, 0.0], plant.param_vector(bench)) / 1e3
+    z0 = consistent_z(plant, x0 * plant.x_scale, plant.input_vector(), plant.param_vector(bench)) / 1e3
     t_idas, r = median_time(lambda: integ(x0=x0, z0=z0, p=pf), repeat=15)
     x_idas = r["xf"].full()
     # ... and the whole simulate() call (trim, integration; outputs evaluated on first use), and with
@@ -41,7 +41,7 @@ def run_case(bench, plant, omega: float) -> list[tuple[str, float, float]]:
     t_all, _ = median_time(lambda: simulate(bench, scen, 1.0, t=t, rtol=RTOL, atol=ATOL).to_frame(), repeat=15)
     rows = [("IDAS", t_idas, np.max(np.abs(x_idas - xref))), ("simulate", t_sim, float("nan")),
             ("+outputs", t_all, float("nan"))]
-    rhs, jac = explicit_ode(plant, scen.structure_key(), scen.params().size, scen)
+    rhs, jac = explicit_ode(plant, scen)
 
     def f(tt, x):
         return np.asarray(rhs(tt, x, pf)).ravel()
@@ -54,6 +54,23 @@ def run_case(bench, plant, omega: float) -> list[tuple[str, float, float]]:
             lambda m=method: solve_ivp(f, (0.0, 1.0), x0, method=m, t_eval=t, rtol=RTOL, atol=ATOL, jac=J), repeat=3)
         rows.append((method, tm, np.max(np.abs(sol.y - xref)) if sol.success else float("nan")))
     return rows
+
+
+def cache_by_structure(bench) -> None:
+    """A repeated 1 s sine and a new amplitude each call: the integrator is built once for both.
+
+    The new amplitudes differ by 0.01 N, so that the integration does the same work (a larger sine takes
+    more steps) and the comparison isolates what the cache saves.
+    """
+    t = np.linspace(0.0, 1.0, 1001)
+    simulate(bench, Scenario(Sine(amplitude=1000.0, omega=10.0)), 1.0, t=t)  # build once
+    t_rep, _ = median_time(lambda: simulate(bench, Scenario(Sine(amplitude=1000.0, omega=10.0)), 1.0, t=t),
+                           repeat=15)
+    amps = iter(1000.0 + 0.01 * np.arange(1, 40))
+    t_new, _ = median_time(lambda: simulate(bench, Scenario(Sine(amplitude=float(next(amps)), omega=10.0)), 1.0,
+                                            t=t), repeat=15)
+    print(f"{'simulate(), repeated 1000 N sine':<40} {t_rep * 1e3:>8.2f} ms")
+    print(f"{'simulate(), a new amplitude each call':<40} {t_new * 1e3:>8.2f} ms   ratio {t_new / t_rep:.2f}")
 
 
 def main() -> int:
@@ -69,6 +86,7 @@ def main() -> int:
         t_idas = rows[0][1]
         for name, tm, err in rows:
             print(f"sine {omega:>5g} rad/s {name:<9} {tm:>10.4f} {1.0 / tm:>8.0f} {tm / t_idas:>8.1f}x {err:>10.2e}")
+    cache_by_structure(bench)
     return 0
 
 

@@ -65,7 +65,13 @@ class OperatingPoint:
 
     @property
     def state(self) -> dict[str, float]:
+        """The states by name [SI]."""
         return dict(zip(self.plant.state_names, self.x.tolist(), strict=True))
+
+    @property
+    def inputs(self) -> dict[str, float]:
+        """The inputs by name [SI]."""
+        return dict(zip(self.plant.input_names, self.u.tolist(), strict=True))
 
     @property
     def outputs(self) -> dict[str, float]:

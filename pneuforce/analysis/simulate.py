@@ -369,9 +369,10 @@ def simulate(
 
     if x0 is None or isinstance(x0, dict):
         if plant.options.loop == "closed":
-            op = trim(bench, float(u0[0]), float(u0[1]), plant=plant)
+            u_named = dict(zip(plant.input_names, u0.tolist(), strict=True))
+            op = trim(bench, u_named["F_set"], u_named["x_rod"], plant=plant)
         else:
-            op = trim(bench, 0.0, float(u0[1]), loop="open", plant=plant)
+            op = trim(bench, 0.0, float(u0[plant.input_names.index("x_rod")]), loop="open", plant=plant)
         x_init = op.x.copy()
         if isinstance(x0, dict):
             for k, v in x0.items():

@@ -166,7 +166,9 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
     p = plant.param_vector(b)
     _, inputs_fun = dae_functions(plant, held)
     theta_rod = held.params()[1:]
-    x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]))).ravel()[1])
+    i_xrod = plant.input_names.index("x_rod")
+    i_rod = [plant.input_names.index(k) for k in ("x_rod", "v_rod", "a_rod")]  # the imposed rod motion
+    x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]))).ravel()[i_xrod])
     op = trim(b, F_first, x_rod0, loop="open", plant=plant)
     x, z = op.x.copy(), op.z.copy()
     iF, iP1, iP2 = (plant.state_names.index(k) for k in ("F_m", "P1", "P2"))
@@ -217,7 +219,7 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
         yk = plant.evaluate(x, z, uk, p)["y"]
         Fe = float(yk[iFe])
         rows.append((tk, F_ref[k], Fe, x[iP1], x[iP2], x[iF], V, t_ctrl, status, deadline, fallback,
-                     float(xa[kf.n]), float(xa[kf.n + 1]) * F_SCALE, *x, *uk[1:], *yk))
+                     float(xa[kf.n]), float(xa[kf.n + 1]) * F_SCALE, *x, *uk[i_rod], *yk))
         try:
             res = integ(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]))
         except RuntimeError as exc:
@@ -228,7 +230,7 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
     bar.close()
     cols = (["t_s", "F_set_N", "F_e_N", "P1_Pa", "P2_Pa", "F_m_N", "V_ref_V", "controller_time_s", "solver_status",
              "deadline_miss", "fallback", "d_valve", "d_force_N"]
-            + [f"x_{n}" for n in plant.state_names] + [f"u_{n}" for n in plant.input_names[1:]]
+            + [f"x_{n}" for n in plant.state_names] + [f"u_{plant.input_names[i]}" for i in i_rod]
             + [f"y_{n}" for n in plant.output_names])
     log = pd.DataFrame(rows, columns=cols)
     tt = log["t_s"].to_numpy()

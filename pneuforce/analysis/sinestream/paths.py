@@ -40,7 +40,7 @@ class PlantPath:
         F0 = float(pp.outputs["F_e"]) if offset is None or path == "open" else float(offset)
         P_sum = bench.P_10 + bench.P_20 if bench.C_leak == 0 else None
         self.op = trim(bench, F0, loop=loop, P_sum=P_sum, plant=self.plant)
-        self.offset = float(self.op.u[0]) if path != "disturbance" else 0.0
+        self.offset = float(self.op.inputs[self.plant.input_names[0]]) if path != "disturbance" else 0.0
         pl = self.plant
         self.nx, self.nz, self.x_scale, self.z_scale = pl.nx, pl.nz, pl.x_scale, pl.z_scale
         # the operating inputs are parameters too, so that one integrator serves every operating point
