@@ -98,8 +98,8 @@ def discrete_model(bench: Bench, settings: MPCSettings = MPCSettings()) -> Discr
     M[:n, :n], M[:n, n] = A, B
     E = scipy.linalg.expm(M * settings.Ts)
     outs = pt.plant.outputs_dict(pt.x, pt.z, pt.u, pt.plant.param_vector(pt.bench))
-    return DiscreteModel(E[:n, :n], E[:n, n], Cf, Cy, Cy[1:], pt.x.copy(), float(pt.inputs["V_ref"]), float(outs["F_e"]),
-                         np.array([outs["P1"], outs["P2"]]), S, bench.V_max, settings.Ts,
+    return DiscreteModel(E[:n, :n], E[:n, n], Cf, Cy, Cy[1:], pt.x.copy(), float(pt.inputs["V_ref"]),
+                         float(outs["F_e"]), np.array([outs["P1"], outs["P2"]]), S, bench.V_max, settings.Ts,
                          tuple(pt.plant.state_names), pt.bench)
 
 
