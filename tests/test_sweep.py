@@ -82,26 +82,51 @@ def test_sweep_on_an_existing_scheduler(tmp_path):
     assert len(df) == 6 and (df["status"] == "ok").sum() == 4
 
 
+HOLD = """
+import sys, time
+from pathlib import Path
+from pneuforce.batch.sweep import run_sweep
+
+out = Path(sys.argv[2])
+
+def hold(written):  # the injected fault: after 3 parts the run stops writing and waits to be killed
+    if written == 3:
+        (out.parent / "held").write_text("3")
+        while True:
+            time.sleep(60)
+
+run_sweep(sys.argv[1], out, workers=2, progress=False, chunk_size=2, on_part=hold)
+"""
+
+
 @pytest.mark.slow
 def test_resume_after_kill_9(tmp_path):
-    """Kill a running sweep (and its Dask workers) with SIGKILL, re-run: only the missing cases run."""
+    """Kill a running sweep (and its Dask workers) with SIGKILL, re-run: only the missing cases run.
+
+    Deterministic: the sweep is held after its third part is on disk (no race against a poll), then the
+    whole process group is killed; whatever the workers computed and the main process had not written is
+    lost, as in a real crash, and recomputed on resume.
+    """
     grid = ", ".join(f'"{p} bar"' for p in (4, 4.5, 5, 5.5, 6, 6.5, 7, 7.5, 8, 8.5, 9, 9.5))
     text = JOB.format(verify="true").replace('P_s = ["5 bar", "8 bar", "0.5 bar"]', f"P_s = [{grid}]")
-    job = _write(tmp_path, text)  # 24 cases with the nonlinear check
+    job = _write(tmp_path, text)  # 24 cases with the nonlinear check, 12 parts of 2
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "pneuforce.app.cli", "sweep", str(job), "--out", str(out), "--chunk-size", "2",
-           "--json"]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 120
-    while time.time() < deadline and len(list(out.glob("part-*.parquet"))) < 3:
-        time.sleep(0.05)
+    proc = subprocess.Popen([sys.executable, "-c", HOLD, str(job), str(out)], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    held = tmp_path / "held"
+    deadline = time.monotonic() + 300  # a bound on a hang, not a race: the hold waits for the kill
+    while not held.exists():
+        assert proc.poll() is None, "the sweep ended before it was held"
+        assert time.monotonic() < deadline, "the sweep never reached its third part"
+        time.sleep(0.2)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     parts_before = {p.name: p.stat().st_mtime_ns for p in out.glob("part-*.parquet")}
-    assert 3 <= len(parts_before) < 12, "the sweep was interrupted part-way"
+    assert len(parts_before) == 3, "exactly the parts written before the hold"
     partial = read_results(out)
-    assert partial["case_index"].is_unique
-    # resume
+    assert partial["case_index"].is_unique and len(partial) == 6
+    # resume through the command line
+    cmd = [sys.executable, "-m", "pneuforce", "sweep", str(job), "--out", str(out), "--chunk-size", "2", "--json"]
     p2 = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert p2.returncode == 0, p2.stderr
     for name, mtime in parts_before.items():
@@ -112,3 +137,25 @@ def test_resume_after_kill_9(tmp_path):
     ref = run_sweep(job, tmp_path / "ref", workers=2, progress=False, chunk_size=2)
     cols = [c for c in ref.columns if c != "wall_time_s"]
     pd.testing.assert_frame_equal(resumed[cols], ref[cols])
+
+
+def test_unreadable_part_is_quarantined_and_recomputed(tmp_path):
+    job = _write(tmp_path, JOB.format(verify="false"))
+    out = tmp_path / "out"
+    ref = run_sweep(job, out, workers=1, progress=False, chunk_size=2)
+    parts = sorted(out.glob("part-*.parquet"))
+    parts[0].write_bytes(parts[0].read_bytes()[:40])  # truncated
+    parts[1].write_bytes(b"")                          # emptied
+    again = run_sweep(job, out, workers=1, progress=False, chunk_size=2)
+    cols = [c for c in ref.columns if c != "wall_time_s"]
+    pd.testing.assert_frame_equal(again[cols], ref[cols])
+    assert len(list(out.glob("part-*.parquet.unreadable-*"))) == 2
+
+
+@pytest.mark.parametrize("kw, needle", [({"workers": 0}, "workers = 0"), ({"chunk_size": -1}, "chunk_size = -1"),
+                                        ({"chunk_size": 0}, "chunk_size = 0")])
+def test_bad_arguments_write_nothing(tmp_path, kw, needle):
+    job = _write(tmp_path, JOB.format(verify="false"))
+    with pytest.raises(JobSpecError, match=needle):
+        run_sweep(job, tmp_path / "out", progress=False, **kw)
+    assert not (tmp_path / "out").exists()

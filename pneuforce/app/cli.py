@@ -177,6 +177,10 @@ def main(argv: list[str] | None = None) -> int:
     except (PneuforceError, ValueError) as exc:
         print(f"pneuforce {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        again = "; run the same command again to resume" if args.command == "sweep" else ""
+        print(f"pneuforce {args.command}: interrupted{again}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

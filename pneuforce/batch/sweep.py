@@ -23,8 +23,10 @@ import itertools
 import json
 import math
 import os
+import sys
 import time
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -227,6 +229,24 @@ def _write_part(out: Path, a: int, b: int, rows: list[dict]) -> None:
     os.replace(tmp, out / _part_name(a, b))
 
 
+def _readable(path: Path) -> bool:
+    """Whether a part file is a complete Parquet file with the case index (footer and schema read)."""
+    import pyarrow.parquet as pq
+
+    try:
+        meta = pq.read_metadata(path)
+        return "case_index" in meta.schema.names and meta.num_rows > 0
+    except Exception:  # truncated, empty or not Parquet: the reason is in the quarantined file itself
+        return False
+
+
+def _quarantine(path: Path) -> Path:
+    """Rename an unreadable part so that its chunk is computed again; the file is kept for inspection."""
+    dest = path.with_name(path.name + f".unreadable-{time.strftime('%Y%m%dT%H%M%S')}")
+    os.replace(path, dest)
+    return dest
+
+
 def read_results(out_dir: str | os.PathLike):
     """The sweep's table so far: every written chunk, sorted by case index."""
     import pandas as pd
@@ -240,7 +260,8 @@ def read_results(out_dir: str | os.PathLike):
 
 
 def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, scheduler: str | None = None,
-              workers: int = 2, progress: bool = True, chunk_size: int | None = None):
+              workers: int = 2, progress: bool = True, chunk_size: int | None = None,
+              on_part: Callable[[int], None] | None = None):
     """Run (or resume) a sweep; returns the final table (a pandas DataFrame).
 
     Parameters
@@ -248,11 +269,25 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
     job_path : path of the TOML job spec
     out_dir : folder of the Parquet dataset (created; resumed when it holds this job)
     scheduler : address of a running dask scheduler; default: a LocalCluster of ``workers`` processes
+    workers : LocalCluster worker processes, 1 to 256
+    chunk_size : cases per task and per Parquet part, >= 1 (default: from the job, or about 8 chunks per worker)
+    on_part : called with the number of parts written so far in this run, after each one is on disk
+        (progress reporting, and the fault-injection hook of the interruption tests)
+
+    A part file that cannot be read (truncated by a crash of the disk or the machine, emptied) is renamed
+    ``*.unreadable-<time>`` and its chunk computed again. Nothing is written before the job spec and the
+    arguments are valid.
     """
     from tqdm.auto import tqdm
 
     job = load_job(job_path)
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= 256:
+        raise JobSpecError(f"workers = {workers!r}: must be a whole number of processes in [1, 256]")
+    if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1):
+        raise JobSpecError(f"chunk_size = {chunk_size!r}: must be a whole number of cases >= 1")
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise JobSpecError(f"--out {str(out)!r} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     n = job.n_cases
     size = chunk_size or job.chunk_size or max(1, min(50, math.ceil(n / (8 * max(workers, 1)))))
@@ -267,6 +302,11 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
     for tmp in out.glob(".part-*.tmp-*"):
         tmp.unlink(missing_ok=True)  # half-written chunks of an interrupted run
     chunks = _chunks(n, size)
+    for part in out.glob("part-*.parquet"):
+        if not _readable(part):
+            dest = _quarantine(part)
+            print(f"pneuforce sweep: {part.name} could not be read; moved to {dest.name}, its chunk runs again",
+                  file=sys.stderr)
     done = {p.name for p in out.glob("part-*.parquet")}
     todo = [(a, b) for a, b in chunks if _part_name(a, b) not in done]
     n_done = sum(b - a for a, b in chunks if _part_name(a, b) in done)
@@ -286,10 +326,14 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
             for a, b in todo:
                 f = client.submit(_run_chunk, spec, [(i, job.cases[i]) for i in range(a, b)], pure=False)
                 futs[f] = (a, b)
+            written = 0
             for f in as_completed(futs):
                 a, b = futs[f]
                 _write_part(out, a, b, f.result())
+                written += 1
                 bar.update(b - a)
+                if on_part is not None:
+                    on_part(written)
         finally:
             client.close()
             if cluster is not None:
