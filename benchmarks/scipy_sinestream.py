@@ -18,18 +18,27 @@ from scipy.integrate import solve_ivp
 from pneuforce.analysis.simulate import eliminate_affine_z
 from pneuforce.analysis.sinestream import SineStreamOptions, estimate_fundamentals, sine_stream_dae
 
+_BUILT: dict = {}
+
+
+def _functions(system):
+    """The right-hand side, its Jacobian and the outputs, built once per system structure."""
+    if system.key not in _BUILT:
+        d = sine_stream_dae(system)
+        xs, zs, tau, pf = d["xs"], d["zs"], d["tau"], d["p"]
+        ode, zsol = eliminate_affine_z(d["ode"], d["alg"], zs)
+        y_expr = ca.substitute(d["y"], zs, zsol) if zsol is not None else d["y"]
+        _BUILT[system.key] = (ca.Function("rhs", [tau, xs, pf], [ode]),
+                              ca.Function("rhs_jac", [tau, xs, pf], [ca.jacobian(ode, xs)]),
+                              ca.Function("out", [tau, xs, pf], [y_expr, d["s"]]))
+    return _BUILT[system.key]
+
 
 def scipy_sine_stream_point(system, omega: float, amplitude: float, method: str = "BDF",
                             options: SineStreamOptions | None = None) -> complex:
     """The fundamental response at ``omega`` by sine-stream with ``solve_ivp``; returns ``H``."""
     o = options or SineStreamOptions()
-    d = sine_stream_dae(system)
-    xs, zs, tau, pf = d["xs"], d["zs"], d["tau"], d["p"]
-    ode, zsol = eliminate_affine_z(d["ode"], d["alg"], zs)
-    rhs = ca.Function("rhs", [tau, xs, pf], [ode])
-    jac = ca.Function("jac", [tau, xs, pf], [ca.jacobian(ode, xs)])
-    y_expr = ca.substitute(d["y"], zs, zsol) if zsol is not None else d["y"]
-    out = ca.Function("out", [tau, xs, pf], [y_expr, d["s"]])
+    rhs, jac, out = _functions(system)
     n = o.samples * o.chunk_periods
     grid = np.linspace(0.0, 2 * math.pi * o.chunk_periods, n + 1)
     x0, _ = system.initial()
