@@ -65,7 +65,7 @@ def _scenario(bench, setpoint, duration, **kw):
 def test_constraints_hold_in_closed_loop(mpc_setup):
     bench, *_ = mpc_setup
     sp = Sampled(t=(0.0, 0.02, 0.022, 0.3), values=(0.0, 0.0, 12000.0, 12000.0))
-    run = run_mpc(_scenario(bench, sp, 0.3))
+    run = run_mpc(_scenario(bench, sp, 0.3), controllers=("mpc",))
     lg = run.log
     V = lg["V_ref_V"].to_numpy()
     assert np.all(np.abs(V) <= bench.V_max + 1e-9)
@@ -83,7 +83,7 @@ def test_offset_free_under_model_mismatch(mpc_setup):
     # the MPC model comes from a bench with 30 % more valve conductance and 20 % larger dead volume
     wrong = bench.replace(C_max=1.3 * bench.C_max, C_0=1.3 * bench.C_0, x_m=1.2 * bench.x_m)
     sc = _scenario(bench, Step(final=2000.0, t_step=0.01), 0.6, settings={"point_force": 0.0})
-    run = run_mpc(sc, model=discrete_model(wrong, sc.settings))
+    run = run_mpc(sc, model=discrete_model(wrong, sc.settings), controllers=("mpc",))
     late = run.log["t_s"] > 0.45
     err = run.log["F_set_N"][late] - run.log["F_e_N"][late]
     assert np.max(np.abs(err)) < 1.0  # N, of a 2000 N step: the disturbance estimate removes the offset
@@ -92,7 +92,7 @@ def test_offset_free_under_model_mismatch(mpc_setup):
 def test_fallback_on_injected_solver_failure(mpc_setup):
     bench, *_ = mpc_setup
     fails = tuple(range(100, 131))
-    run = run_mpc(_scenario(bench, Constant(1000.0), 0.3, inject_failures=fails))
+    run = run_mpc(_scenario(bench, Constant(1000.0), 0.3, inject_failures=fails), controllers=("mpc",))
     lg = run.log
     assert run.summary["solver_failures"] == len(fails)
     fb = lg["fallback"].to_numpy()
@@ -111,11 +111,20 @@ def test_shipped_scenarios_parse():
 
 
 @pytest.mark.slow
-def test_shipped_sine_scenario_beats_pi():
+def test_shipped_sine_scenario_like_for_like():
+    """Both comparisons on the 20 rad/s sine: each pair sees the reference equally far ahead."""
     sc = load_mpc_spec(ROOT / "synthesis" / "mpc_sine.toml")
     run = run_mpc(replace(sc, duration=0.5))
     s = run.summary
-    assert s["mpc_rms_error_N"] < s["pi_rms_error_N"]
-    assert s["solver_failures"] == 0
-    assert {"mpc_rms_error_N", "pi_rms_error_N", "mpc_max_error_N", "pi_max_error_N", "step_time_median_s",
-            "step_time_p99_s", "deadline_misses", "solver_failures"} <= set(s)
+    assert s["solver_failures"] == 0 and set(run.logs) == {"mpc", "mpc_no_preview", "pi", "pi_ff"}
+    c = s["comparisons"]
+    assert c["no_preview"]["preview_samples"] == 0 and c["preview"]["preview_samples"] == sc.settings.N
+    assert (c["preview"]["mpc"]["controller"], c["preview"]["pi"]["controller"]) == ("mpc", "pi_ff")
+    # the feedforward of the same preview removes most of the PI's phase lag on the sine (measured 391 N ->
+    # 7 N over 1 s); the MPC with preview tracks better still, and without preview both lag
+    assert c["preview"]["pi"]["rms_error_N"] < 0.1 * c["no_preview"]["pi"]["rms_error_N"]
+    assert c["preview"]["mpc"]["rms_error_N"] < c["preview"]["pi"]["rms_error_N"]
+    assert c["no_preview"]["mpc"]["rms_error_N"] > 10 * c["preview"]["mpc"]["rms_error_N"]
+    # the same measurement noise sequence and sampling: the logs share their grid and setpoint
+    for lg in run.logs.values():
+        assert_allclose(lg["F_set_N"], run.log["F_set_N"], rtol=0, atol=0)

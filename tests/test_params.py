@@ -18,7 +18,7 @@ def test_shipped_benches_load(any_bench):
     assert set(d) == set(PARAM_NAMES)
     assert all(math.isfinite(v) for v in d.values())
     assert all(p in ("table-1", "paper", "derived", "assumed", "fitted") for p in any_bench.provenance.values())
-    assert set(any_bench.provenance) == set(PARAM_NAMES), "every parameter states its provenance"
+    assert set(any_bench.provenance) == set(PARAM_NAMES) | {"anti_windup"}, "every parameter states its provenance"
 
 
 def test_paper_values_in_si(bench):

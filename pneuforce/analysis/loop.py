@@ -22,7 +22,6 @@ import numpy as np
 from ..model.delay import pade_realization
 from ..model.params import Bench
 from ..model.pi import pi_tf_coefficients
-from .fig4 import to_tf
 from .linearize import linearize
 from .operating import OperatingPoint, paper_point
 from .secant import (
@@ -41,8 +40,8 @@ MODELS = ("secant", "jacobian", "secant_jacobian")
 def pi_controller(K_p: float, K_i: float) -> control.StateSpace:
     """The PI of :mod:`pneuforce.model.pi`, ``K_p + K_i/s``, as a state space (error [V] -> V_ref [V])."""
     if K_i > 0:
-        ss = control.tf2ss(to_tf(pi_tf_coefficients(K_p, K_i)))
-        return control.ss(ss.A, ss.B, ss.C, ss.D, inputs="e", outputs="u", name="PI")
+        (b0, b1), _ = pi_tf_coefficients(K_p, K_i)  # (b1 s + b0)/s = b1 + b0/s: one integrator
+        return control.ss([[0.0]], [[1.0]], [[b0]], [[b1]], inputs="e", outputs="u", name="PI")
     return control.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[K_p]], inputs="e", outputs="u",
                       name="P")
 

@@ -86,13 +86,18 @@ def _cmd_sensitivity(args) -> int:
 def _cmd_fit(args) -> int:
     from ..analysis.fit import fit_paper_margins
     from ..model.params import load_bench
+    from ..model.pi import tracking_time
 
     bench = load_bench(args.bench)
     res = fit_paper_margins(bench, include_bandwidth=args.include_bandwidth)
     if args.write:
         from ..analysis.fit import write_fitted
 
-        write_fitted(bench.source, res.values, f"pneuforce fit-margins {args.bench}"
+        # the anti-windup tracking time follows the fitted gains (docs/controllers.md K1)
+        aw = ({"T_aw": tracking_time(res.values["K_p"], res.values["K_i"])}
+              if {"K_p", "K_i"} <= set(res.values) and res.values["K_i"] > 0 else {})
+        write_fitted(bench.source, {**res.values, **aw},
+                     f"pneuforce fit-margins {args.bench}"
                      + (" --include-bandwidth" if args.include_bandwidth else ""))
     obj = {"values": res.values, "figures": res.figures, "paper": res.comparison, "cost": res.cost,
            "written_to": bench.source if args.write else None}
@@ -291,17 +296,20 @@ def _cmd_mpc(args) -> int:
     out = Path(args.out) if args.out else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        run.log.to_parquet(out / "mpc_log.parquet", index=False)
-        run.pi_log.to_parquet(out / "pi_log.parquet", index=False)
+        for name, lg in run.logs.items():
+            lg.to_parquet(out / f"{name}_log.parquet", index=False)
         import matplotlib
 
         matplotlib.use("Agg")
         run.plot().savefig(out / f"{sc.name}.png", dpi=110)
     s = run.summary
+    cmp = s["comparisons"]
     text = "\n".join([
         f"{sc.name}: {s['steps']} steps of {s['Ts_s'] * 1e3:g} ms, horizon {s['N']}, {s['model']} model",
-        f"  tracking RMS error: MPC {s['mpc_rms_error_N']:.4g} N, PI {s['pi_rms_error_N']:.4g} N; max: MPC "
-        f"{s['mpc_max_error_N']:.4g} N, PI {s['pi_max_error_N']:.4g} N",
+        *[f"  {label.replace('_', ' ')} ({c['preview_samples']} samples): RMS error MPC "
+          f"{c['mpc']['rms_error_N']:.4g} N, "
+          f"{'PI + feedforward' if label == 'preview' else 'PI'} {c['pi']['rms_error_N']:.4g} N; max: MPC "
+          f"{c['mpc']['max_error_N']:.4g} N, PI {c['pi']['max_error_N']:.4g} N" for label, c in cmp.items()],
         f"  controller time per step: median {s['step_time_median_s'] * 1e6:.0f} us, p99 "
         f"{s['step_time_p99_s'] * 1e6:.0f} us, max {s['step_time_max_s'] * 1e6:.0f} us; deadline misses "
         f"{s['deadline_misses']}; solver failures {s['solver_failures']}; fallbacks {s['fallbacks']}",

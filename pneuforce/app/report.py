@@ -246,14 +246,27 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
                  f"{_fmt(r['overshoot_pct'])} | {_fmt(r['settling_time_s'])} | {_fmt(r['iae'])} |")
     L += ["", _pi_prose(R["pi"], R["fig6"]["amplitude_N"]), ""]
     # MPC
-    L += ["## MPC against the PI on the shipped scenarios", "",
-          "| scenario | RMS error MPC [N] | RMS error PI [N] | max error MPC [N] | max error PI [N] | "
-          "step median [us] | step p99 [us] | deadline misses | solver failures |",
-          "|---|---|---|---|---|---|---|---|---|"]
+    L += ["## MPC against the PI on the shipped scenarios, like for like", "",
+          "Every controller runs in the same sampled loop against the nonlinear plant: the same sample time, "
+          "measurements and D/A limit. Each comparison states how far ahead both controllers see the reference: "
+          "*no preview* pits the MPC holding the current reference over its horizon against the bench's PI; "
+          "*preview* pits the MPC with the reference over its horizon against the same PI with a model-based "
+          "reference feedforward of the same preview length (docs/controllers.md K3).", "",
+          "| scenario | comparison | preview | RMS error MPC [N] | RMS error PI [N] | max error MPC [N] | "
+          "max error PI [N] | PI saturated [%] |", "|---|---|---|---|---|---|---|---|"]
     for name, s in R["mpc"].items():
-        L.append(f"| {name} | {_fmt(s['mpc_rms_error_N'])} | {_fmt(s['pi_rms_error_N'])} | "
-                 f"{_fmt(s['mpc_max_error_N'])} | {_fmt(s['pi_max_error_N'])} | {s['step_time_median_s'] * 1e6:.0f} | "
-                 f"{s['step_time_p99_s'] * 1e6:.0f} | {s['deadline_misses']} | {s['solver_failures']} |")
+        for label, c in s["comparisons"].items():
+            pv = f"{c['preview_samples']} samples ({c['preview_s'] * 1e3:g} ms)" if c["preview_samples"] else "none"
+            pi_name = "PI + feedforward" if label == "preview" else "PI"
+            L.append(f"| {name} | {label.replace('_', ' ')}: MPC vs {pi_name} | {pv} | "
+                     f"{_fmt(c['mpc']['rms_error_N'])} | {_fmt(c['pi']['rms_error_N'])} | "
+                     f"{_fmt(c['mpc']['max_error_N'])} | {_fmt(c['pi']['max_error_N'])} | "
+                     f"{c['pi']['saturated_fraction'] * 100:.3g} |")
+    L += ["", "| scenario | MPC step median [us] | step p99 [us] | deadline misses | solver failures |",
+          "|---|---|---|---|---|"]
+    for name, s in R["mpc"].items():
+        L.append(f"| {name} | {s['step_time_median_s'] * 1e6:.0f} | {s['step_time_p99_s'] * 1e6:.0f} | "
+                 f"{s['deadline_misses']} | {s['solver_failures']} |")
     L += ["", _mpc_prose(R["mpc"]), ""]
     for name in R["mpc"]:
         L += [f"![{name}](mpc_{name}.png)", ""]
@@ -312,10 +325,18 @@ def _mpc_prose(mpc: dict) -> str:
         return ""
     p99 = max(s["step_time_p99_s"] for s in mpc.values())
     Ts = min(s["Ts_s"] for s in mpc.values())
-    horizons = sorted({f"{s['N']} samples ({s['N'] * s['Ts_s'] * 1e3:g} ms)" for s in mpc.values()})
-    return (f"The MPC sees the reference over its horizon ({', '.join(horizons)}) and models the valve limits; the "
-            f"bench's PI does not. Its controller step takes at most {p99 * 1e6:.0f} us at the 99th percentile, "
-            f"{p99 / Ts * 100:.2g} % of the {Ts * 1e3:g} ms sample.")
+    parts = []
+    for name, s in mpc.items():
+        c = s["comparisons"]
+        ratios = []
+        for label in ("no_preview", "preview"):
+            if label in c:
+                ratio = c[label]["pi"]["rms_error_N"] / max(c[label]["mpc"]["rms_error_N"], 1e-12)
+                ratios.append(f"{label.replace('_', ' ')} {ratio:.3g}x")
+        parts.append(f"{name}: {', '.join(ratios)}")
+    return ("The PI's RMS error over the MPC's, per comparison (above 1: the MPC tracks better): "
+            + "; ".join(parts) + f". The MPC's controller step takes at most {p99 * 1e6:.0f} us at the 99th "
+            f"percentile, {p99 / Ts * 100:.2g} % of the {Ts * 1e3:g} ms sample.")
 
 
 _INLINE = (

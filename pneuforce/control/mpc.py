@@ -30,7 +30,8 @@ from ..analysis.operating import paper_point, trim
 from ..model.params import Bench
 from ..model.plant import plant_for
 
-__all__ = ["MPCSettings", "DiscreteModel", "discrete_model", "LinearMPC", "KalmanEstimator", "lq_first_move"]
+__all__ = ["MPCSettings", "DiscreteModel", "discrete_model", "LinearMPC", "KalmanEstimator", "lq_first_move",
+           "lq_tracking_matrices"]
 
 F_SCALE = 1e3  # N per model force unit (kN)
 P_SCALE = 1e5  # Pa per model pressure unit (bar)
@@ -318,27 +319,37 @@ def _csc32(M) -> sp.csc_matrix:
     return M
 
 
-def lq_first_move(m: DiscreteModel, s: MPCSettings, x, d, r, u_prev) -> np.ndarray:
-    """The unconstrained finite-horizon LQ solution of the same cost (batch least squares, numpy).
+def lq_tracking_matrices(m: DiscreteModel, s: MPCSettings):
+    """``(Phi, Gam, H)`` of the unconstrained finite-horizon tracking cost on the tracked force.
 
-    Predictions ``F = Phi x + Gamma (u + d_u)``; cost ``q |F - r|^2 + r_du |D u - e u_prev|^2``.
+    Predictions ``F = Phi x + Gam (u + d_u)`` over the horizon; cost
+    ``q |F - r|^2 + r_du |D u - e u_prev|^2`` with the Hessian ``H`` (the MPC's cost without its limits).
     """
     n, N = m.A.shape[0], s.N
     Phi = np.zeros((N, n))
     Gam = np.zeros((N, N))
-    Ak = np.eye(n)
     powers = [np.eye(n)]
     for _ in range(N):
         powers.append(m.A @ powers[-1])
     for k in range(N):
-        Ak = powers[k + 1]
-        Phi[k] = m.Cf @ Ak
+        Phi[k] = m.Cf @ powers[k + 1]
         for j in range(k + 1):
             Gam[k, j] = m.Cf @ powers[k - j] @ m.B
+    Dm = np.eye(N) - np.eye(N, k=-1)
+    H = s.q_force * Gam.T @ Gam + s.r_du * Dm.T @ Dm
+    return Phi, Gam, H
+
+
+def lq_first_move(m: DiscreteModel, s: MPCSettings, x, d, r, u_prev) -> np.ndarray:
+    """The unconstrained finite-horizon LQ solution of the same cost (batch least squares, numpy): the plan.
+
+    Predictions ``F = Phi x + Gamma (u + d_u)``; cost ``q |F - r|^2 + r_du |D u - e u_prev|^2``.
+    """
+    Phi, Gam, H = lq_tracking_matrices(m, s)
+    N = s.N
     Dm = np.eye(N) - np.eye(N, k=-1)
     e = np.zeros(N)
     e[0] = 1.0
     free = Phi @ x + Gam @ np.full(N, d[0]) + d[1]
-    H = s.q_force * Gam.T @ Gam + s.r_du * Dm.T @ Dm
     g = s.q_force * Gam.T @ (free - r) - s.r_du * Dm.T @ e * u_prev
     return np.linalg.solve(H, -g)

@@ -1,11 +1,22 @@
-"""The MPC prototype runner: the sampled-data loop against the nonlinear plant, next to the bench's PI.
+"""The MPC prototype runner: sampled-data loops against the nonlinear plant, compared like for like.
 
-Every ``Ts`` the controller measures the load-cell force and both chamber pressures, updates the
-Kalman filter, solves the MPC and holds the first move over the interval, while IDAS integrates the
-nonlinear open-loop plant (the same CasADi plant as everywhere else) between samples. A solver
-status other than optimal, or a controller step longer than ``Ts`` (a deadline miss), is counted
-and logged, and the loop applies the fallback: the previous plan shifted by one sample while it
-lasts, then a saturated PI (the bench's gains) that runs alongside all the time.
+Every ``Ts`` a controller measures the load-cell force and both chamber pressures and holds its valve
+command over the interval, while IDAS integrates the nonlinear open-loop plant (the same CasADi plant as
+everywhere else) between samples. Four controllers run the same scenario in the same loop -- the same
+sample time, the same measurement (and noise sequence), the same D/A limit, the command applied at the
+sample (no extra delay for either):
+
+* ``mpc``: the MPC seeing the reference ``N`` samples ahead (preview);
+* ``mpc_no_preview``: the same MPC with the current reference held over its horizon;
+* ``pi``: the bench's PI (:class:`~pneuforce.model.pi.DiscretePI`, its gains and anti-windup), sampled;
+* ``pi_ff``: the same PI with the model-based reference feedforward of the same preview length
+  (:class:`~pneuforce.control.feedforward.PreviewFeedforward`).
+
+Two comparisons are labelled with their preview length: ``no_preview`` (``mpc_no_preview`` against
+``pi``) and ``preview`` (``mpc`` against ``pi_ff``). In the MPC, a solver status other than optimal or a
+controller step longer than ``Ts`` (a deadline miss) is counted and logged, and the loop applies the
+fallback: the previous plan shifted by one sample while it lasts, then the PI that runs alongside all
+the time, tracking the applied command.
 """
 
 from __future__ import annotations
@@ -18,15 +29,20 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.operating import trim
-from ..analysis.simulate import dae_functions, interval_integrator, simulate
+from ..analysis.simulate import dae_functions, interval_integrator
 from ..errors import JobSpecError
 from ..model.params import Bench, load_bench
 from ..model.pi import DiscretePI
 from ..model.plant import plant_for
 from ..model.signals import Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Scenario, Sine, Step
+from .feedforward import PreviewFeedforward
 from .mpc import F_SCALE, P_SCALE, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
 
-__all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metrics"]
+__all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metrics", "CONTROLLERS", "COMPARISONS"]
+
+#: the controllers of a run, and the like-for-like pairs (MPC, PI) with their preview
+CONTROLLERS = ("mpc", "mpc_no_preview", "pi", "pi_ff")
+COMPARISONS = {"no_preview": ("mpc_no_preview", "pi"), "preview": ("mpc", "pi_ff")}
 
 
 @dataclass(frozen=True)
@@ -105,125 +121,145 @@ def tracking_metrics(t, ref, F) -> dict:
 
 @dataclass
 class MPCRun:
-    """Logs and figures of one closed-loop run (MPC and the PI reference)."""
+    """Logs and figures of one scenario: every controller's log, and the summary with the comparisons."""
 
     scenario: MPCScenario
-    log: object          # DataFrame, one row per sample
-    pi_log: object       # DataFrame of the PI run on the same grid
+    logs: dict           # controller name -> DataFrame, one row per sample
     summary: dict = field(default_factory=dict)
 
+    @property
+    def log(self):
+        """The MPC (with preview) log."""
+        return self.logs["mpc"]
+
+    @property
+    def pi_log(self):
+        """The bench PI's log (sampled, no feedforward)."""
+        return self.logs["pi"]
+
     def plot(self):
-        """Force, valve voltage and pressures of the MPC and the PI runs; returns the figure."""
+        """Force, valve voltage and pressures of every controller; returns the figure."""
         import matplotlib.pyplot as plt
 
-        lg, pl = self.log, self.pi_log
         fig, ax = plt.subplots(3, 1, sharex=True, figsize=(8, 7.5))
-        ax[0].plot(lg["t_s"], lg["F_set_N"], "k--", lw=1, label="F_set")
-        ax[0].plot(lg["t_s"], lg["F_e_N"], label="MPC")
-        ax[0].plot(pl["t_s"], pl["F_e_N"], label="PI (bench)", alpha=0.8)
+        ref = self.logs["mpc"]
+        ax[0].plot(ref["t_s"], ref["F_set_N"], "k--", lw=1, label="F_set")
+        styles = {"mpc": "-", "mpc_no_preview": "-", "pi": ":", "pi_ff": "--"}
+        for name, lg in self.logs.items():
+            ax[0].plot(lg["t_s"], lg["F_e_N"], styles.get(name, "-"), label=name)
+            ax[1].plot(lg["t_s"], lg["V_ref_V"], styles.get(name, "-"), label=name)
+        for name in ("mpc", "pi"):
+            lg = self.logs[name]
+            ax[2].plot(lg["t_s"], lg["P1_Pa"] / 1e5, styles[name], label=f"P1 {name}")
+            ax[2].plot(lg["t_s"], lg["P2_Pa"] / 1e5, styles[name], label=f"P2 {name}")
         ax[0].set_ylabel("F_e [N]")
-        ax[1].plot(lg["t_s"], lg["V_ref_V"], label="MPC")
-        ax[1].plot(pl["t_s"], pl["V_ref_V"], label="PI", alpha=0.8)
         ax[1].set_ylabel("V_ref [V]")
-        ax[2].plot(lg["t_s"], lg["P1_Pa"] / 1e5, label="P1 MPC")
-        ax[2].plot(lg["t_s"], lg["P2_Pa"] / 1e5, label="P2 MPC")
-        ax[2].plot(pl["t_s"], pl["P1_Pa"] / 1e5, ":", label="P1 PI")
-        ax[2].plot(pl["t_s"], pl["P2_Pa"] / 1e5, ":", label="P2 PI")
         ax[2].set_ylabel("pressure [bar]")
         ax[2].set_xlabel("t [s]")
         for a in ax:
             a.grid(True, alpha=0.3)
-            a.legend(fontsize=8, loc="best")
-        s = self.summary
-        fig.suptitle(f"{self.scenario.name}: RMS error MPC {s['mpc_rms_error_N']:.1f} N, "
-                     f"PI {s['pi_rms_error_N']:.1f} N")
+            a.legend(fontsize=7, loc="best", ncol=2)
+        c = self.summary["comparisons"]
+        npv, pv = c["no_preview"], c["preview"]
+        fig.suptitle(f"{self.scenario.name}: RMS error, no preview: MPC {npv['mpc']['rms_error_N']:.1f} N, PI "
+                     f"{npv['pi']['rms_error_N']:.1f} N; preview {pv['preview_samples']}: MPC "
+                     f"{pv['mpc']['rms_error_N']:.1f} N, PI+FF {pv['pi']['rms_error_N']:.1f} N", fontsize=9)
         fig.tight_layout()
         return fig
 
 
-def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
-    """Run the sampled-data MPC loop and the bench's PI on the same scenario.
+class _MPCController:
+    """The MPC with its Kalman filter and the fallback chain (shifted plan, then the tracking PI)."""
 
-    ``model`` (a :class:`~pneuforce.control.mpc.DiscreteModel`) replaces the MPC's own linear model, e.g. one
-    taken from another bench, to study model mismatch; by default the model is the bench's, linearised
-    at the equilibrium holding the initial setpoint.
-    """
-    import pandas as pd
-    from tqdm.auto import tqdm
+    def __init__(self, model, settings, bench: Bench, preview: bool, fails):
+        self.m, self.s, self.b, self.preview = model, settings, bench, preview
+        self.mpc = LinearMPC(model, settings)
+        self.kf = KalmanEstimator(model, settings)
+        self.pi = DiscretePI.of_bench(bench, settings.Ts)
+        self.fails = set(fails)
+        self.u_prev, self.plan, self.plan_age = 0.0, None, 0
 
-    b, s = sc.bench, sc.settings
-    Ts, N = s.Ts, s.N
-    n_steps = int(round(sc.duration / Ts))
-    F_first = float(sc.setpoint.evaluate([0.0])[0])
-    settings = s if s.point_force is not None else MPCSettings(**{**s.__dict__, "point_force": F_first})
-    model = model if model is not None else discrete_model(b, settings)
-    mpc = LinearMPC(model, settings)
-    kf = KalmanEstimator(model, settings)
-    # the plant between samples: open loop, V_ref held, the rod motion of the scenario
-    plant = plant_for(b, loop="open")
-    held = Scenario(Constant(0.0), sc.rod)
-    integ = interval_integrator(plant, held, Ts, 1e-7, 1e-8)
-    p = plant.param_vector(b)
-    _, inputs_fun = dae_functions(plant, held)
-    theta_rod = held.params()[1:]
-    i_xrod = plant.input_names.index("x_rod")
-    i_rod = [plant.input_names.index(k) for k in ("x_rod", "v_rod", "a_rod")]  # the imposed rod motion
-    x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]))).ravel()[i_xrod])
-    op = trim(b, F_first, x_rod0, loop="open", plant=plant)
-    x, z = op.x.copy(), op.z.copy()
-    iF, iP1, iP2 = (plant.state_names.index(k) for k in ("F_m", "P1", "P2"))
-    iFe = plant.output_names.index("F_e")
-    rng = np.random.default_rng(sc.seed)
-    t_grid = np.arange(n_steps + N + 1) * Ts
-    F_ref = sc.setpoint.evaluate(t_grid)
-    u_prev = 0.0
-    plan, plan_age = None, 0
-    pi = DiscretePI.of_bench(b, Ts)  # the fallback PI, sampled, running alongside all the time
-    rows = []
-    fails = set(sc.inject_failures)
-    bar = tqdm(total=n_steps, disable=not progress, desc=f"mpc {sc.name}", unit="step")
-    for k in range(n_steps):
-        tk = k * Ts
-        y_meas = np.array([x[iF], x[iP1], x[iP2]]) + rng.normal(0.0, 1.0, 3) * np.asarray(sc.noise)
+    def step(self, k, y_meas, F_ref):
+        m, s, b, N = self.m, self.s, self.b, self.s.N
         tic = time.perf_counter()
-        y = np.array([(y_meas[0] - model.F0) / F_SCALE, (y_meas[1] - model.P0[0]) / P_SCALE,
-                      (y_meas[2] - model.P0[1]) / P_SCALE])
-        xa = kf.update(y)
-        r = (F_ref[k + 1:k + 1 + N] - model.F0) / F_SCALE
-        u_plan, status = mpc.solve(xa[:kf.n], xa[kf.n:], r, u_prev)
+        y = np.array([(y_meas[0] - m.F0) / F_SCALE, (y_meas[1] - m.P0[0]) / P_SCALE,
+                      (y_meas[2] - m.P0[1]) / P_SCALE])
+        xa = self.kf.update(y)
+        window = F_ref[k + 1:k + 1 + N] if self.preview else np.full(N, F_ref[k])
+        u_plan, status = self.mpc.solve(xa[:self.kf.n], xa[self.kf.n:], (window - m.F0) / F_SCALE, self.u_prev)
         t_ctrl = time.perf_counter() - tic
-        if k in fails:
+        if k in self.fails:
             status = "injected_failure"
-        # the PI that runs alongside (error in V, as the bench's PI); its integrator tracks the applied input
         e_pi = b.K_tf * (F_ref[k] - y_meas[0])
-        v_pi = pi.output(e_pi)
-        deadline = t_ctrl > Ts
+        deadline = t_ctrl > s.Ts
         fallback = ""
         if status == "optimal" and not deadline and np.all(np.isfinite(u_plan)):
             u_dev = float(u_plan[0])
-            plan, plan_age = u_plan, 0
-        elif plan is not None and plan_age + 1 < N:
-            plan_age += 1
-            u_dev = float(plan[plan_age])
+            self.plan, self.plan_age = u_plan, 0
+        elif self.plan is not None and self.plan_age + 1 < N:
+            self.plan_age += 1
+            u_dev = float(self.plan[self.plan_age])
             fallback = "shifted_plan"
         else:
-            u_dev = (v_pi - model.u0) / b.V_max
+            u_dev = (self.pi.output(e_pi) - m.u0) / b.V_max
             fallback = "pi"
-        V = float(np.clip(model.u0 + u_dev * b.V_max, -b.V_max, b.V_max))
-        u_dev = (V - model.u0) / b.V_max
-        pi.step(e_pi, applied=V)
-        kf.predict(u_dev)
-        u_prev = u_dev
+        V = float(np.clip(m.u0 + u_dev * b.V_max, -b.V_max, b.V_max))
+        u_dev = (V - m.u0) / b.V_max
+        self.pi.step(e_pi, applied=V)  # the PI alongside tracks what was applied: a bumpless take-over
+        self.kf.predict(u_dev)
+        self.u_prev = u_dev
+        return V, {"controller_time_s": t_ctrl, "solver_status": status, "deadline_miss": deadline,
+                   "fallback": fallback, "d_valve": float(xa[self.kf.n]),
+                   "d_force_N": float(xa[self.kf.n + 1]) * F_SCALE}
+
+
+class _PIController:
+    """The bench's PI, sampled; with ``feedforward`` its setpoint is the nominal model's force."""
+
+    def __init__(self, bench: Bench, Ts: float, feedforward: PreviewFeedforward | None = None):
+        self.b, self.ff = bench, feedforward
+        self.pi = DiscretePI.of_bench(bench, Ts)
+
+    def step(self, k, y_meas, F_ref):
+        tic = time.perf_counter()
+        if self.ff is None:
+            V = self.pi.step(self.b.K_tf * (F_ref[k] - y_meas[0]))
+        else:
+            V_ff, F_nom = self.ff.step(F_ref[k + 1:k + 1 + self.ff.N])
+            V = self.pi.step(self.b.K_tf * (F_nom - y_meas[0]), ff=V_ff)
+        return V, {"controller_time_s": time.perf_counter() - tic, "solver_status": "optimal",
+                   "deadline_miss": False, "fallback": "", "d_valve": 0.0, "d_force_N": 0.0}
+
+
+def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
+    """One controller on the scenario, sampled at ``Ts`` against the nonlinear plant; the log as a DataFrame."""
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    plant, integ, inputs_fun, p = loop["plant"], loop["integ"], loop["inputs_fun"], loop["p"]
+    Ts, n_steps, F_ref = loop["Ts"], loop["n_steps"], loop["F_ref"]
+    theta_rod, i_rod = loop["theta_rod"], loop["i_rod"]
+    iF, iP1, iP2 = (plant.state_names.index(k) for k in ("F_m", "P1", "P2"))
+    iFe = plant.output_names.index("F_e")
+    x, z = loop["x0"].copy(), loop["z0"].copy()
+    rng = np.random.default_rng(sc.seed)  # the same noise sequence for every controller
+    rows = []
+    bar = tqdm(total=n_steps, disable=not progress, desc=f"{label} {sc.name}", unit="step")
+    for k in range(n_steps):
+        tk = k * Ts
+        y_meas = np.array([x[iF], x[iP1], x[iP2]]) + rng.normal(0.0, 1.0, 3) * np.asarray(sc.noise)
+        V, info = ctrl.step(k, y_meas, F_ref)
         th = np.concatenate([[V], theta_rod])
         uk = np.asarray(inputs_fun(tk, th)).ravel()
         yk = plant.evaluate(x, z, uk, p)["y"]
-        Fe = float(yk[iFe])
-        rows.append((tk, F_ref[k], Fe, x[iP1], x[iP2], x[iF], V, t_ctrl, status, deadline, fallback,
-                     float(xa[kf.n]), float(xa[kf.n + 1]) * F_SCALE, *x, *uk[i_rod], *yk))
+        rows.append((tk, F_ref[k], float(yk[iFe]), x[iP1], x[iP2], x[iF], V, info["controller_time_s"],
+                     info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
+                     info["d_force_N"], *x, *uk[i_rod], *yk))
         try:
             res = integ(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]))
         except RuntimeError as exc:
-            raise RuntimeError(f"the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V") from exc
+            raise RuntimeError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
+                               f"state {dict(zip(plant.state_names, x.tolist(), strict=True))}") from exc
         x = res["xf"].full().ravel() * plant.x_scale
         z = res["zf"].full().ravel() * plant.z_scale
         bar.update(1)
@@ -232,28 +268,76 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None) -> MPCRun:
              "deadline_miss", "fallback", "d_valve", "d_force_N"]
             + [f"x_{n}" for n in plant.state_names] + [f"u_{plant.input_names[i]}" for i in i_rod]
             + [f"y_{n}" for n in plant.output_names])
-    log = pd.DataFrame(rows, columns=cols)
-    tt = log["t_s"].to_numpy()
-    # the PI reference run on the same scenario (the closed-loop plant with the bench's PI and delay)
-    pi_res = simulate(b, Scenario(sc.setpoint, sc.rod), sc.duration, t=np.append(tt, tt[-1] + Ts))
-    pi_log = pd.DataFrame({"t_s": pi_res.t[:-1], "F_set_N": pi_res["F_set"][:-1], "F_e_N": pi_res["F_e"][:-1],
-                           "V_ref_V": pi_res["V_ref"][:-1], "P1_Pa": pi_res["P1"][:-1], "P2_Pa": pi_res["P2"][:-1]})
-    mm = tracking_metrics(tt, log["F_set_N"], log["F_e_N"])
-    pm = tracking_metrics(tt, pi_log["F_set_N"], pi_log["F_e_N"])
-    ct = log["controller_time_s"].to_numpy()
-    summary = {
-        "scenario": sc.name, "model": settings.model, "Ts_s": Ts, "N": N, "steps": n_steps,
-        "mpc_rms_error_N": mm["rms_error_N"], "pi_rms_error_N": pm["rms_error_N"],
-        "mpc_max_error_N": mm["max_error_N"], "pi_max_error_N": pm["max_error_N"],
-        "mpc_iae": mm["iae"], "pi_iae": pm["iae"],
-        "step_time_median_s": float(np.median(ct)), "step_time_p99_s": float(np.percentile(ct, 99)),
-        "step_time_max_s": float(np.max(ct)),
-        "deadline_misses": int(log["deadline_miss"].sum()),
-        "solver_failures": int((log["solver_status"] != "optimal").sum()),
-        "solver_status_counts": {str(k): int(v) for k, v in log["solver_status"].value_counts().items()},
-        "fallbacks": {str(k): int(v) for k, v in log["fallback"][log["fallback"] != ""].value_counts().items()},
-        "mpc_min_pressure_Pa": float(min(log["P1_Pa"].min(), log["P2_Pa"].min())),
-        "mpc_max_pressure_Pa": float(max(log["P1_Pa"].max(), log["P2_Pa"].max())),
-        "mpc_max_abs_V_ref_V": float(log["V_ref_V"].abs().max()),
+    return pd.DataFrame(rows, columns=cols)
+
+
+def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=CONTROLLERS) -> MPCRun:
+    """Run the MPC and the bench's PI, each with and without preview, on the same scenario.
+
+    ``model`` (a :class:`~pneuforce.control.mpc.DiscreteModel`) replaces the MPC's (and the feedforward's)
+    linear model, e.g. one taken from another bench, to study model mismatch; by default the model is the
+    bench's, linearised at the equilibrium holding the initial setpoint. ``controllers`` selects a subset
+    of :data:`CONTROLLERS` (a comparison is summarised when both its controllers ran).
+    """
+    b, s = sc.bench, sc.settings
+    Ts, N = s.Ts, s.N
+    n_steps = int(round(sc.duration / Ts))
+    F_first = float(sc.setpoint.evaluate([0.0])[0])
+    settings = s if s.point_force is not None else MPCSettings(**{**s.__dict__, "point_force": F_first})
+    model = model if model is not None else discrete_model(b, settings)
+    # the plant between samples: open loop, V_ref held, the rod motion of the scenario
+    plant = plant_for(b, loop="open")
+    held = Scenario(Constant(0.0), sc.rod)
+    integ = interval_integrator(plant, held, Ts, 1e-7, 1e-8)
+    _, inputs_fun = dae_functions(plant, held)
+    theta_rod = held.params()[1:]
+    i_rod = [plant.input_names.index(k) for k in ("x_rod", "v_rod", "a_rod")]  # the imposed rod motion
+    x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]))).ravel()[i_rod[0]])
+    op = trim(b, F_first, x_rod0, loop="open", plant=plant)
+    loop = {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "p": plant.param_vector(b), "Ts": Ts,
+            "n_steps": n_steps, "F_ref": sc.setpoint.evaluate(np.arange(n_steps + N + 1) * Ts),
+            "theta_rod": theta_rod, "i_rod": i_rod, "x0": op.x, "z0": op.z}
+    make = {
+        "mpc": lambda: _MPCController(model, settings, b, True, sc.inject_failures),
+        "mpc_no_preview": lambda: _MPCController(model, settings, b, False, sc.inject_failures),
+        "pi": lambda: _PIController(b, Ts),
+        "pi_ff": lambda: _PIController(b, Ts, PreviewFeedforward(model, settings)),
     }
-    return MPCRun(sc, log, pi_log, summary)
+    unknown = set(controllers) - set(make)
+    if unknown:
+        raise ValueError(f"controllers {sorted(unknown)}: known are {', '.join(CONTROLLERS)}")
+    logs = {name: _closed_loop(sc, make[name](), loop, progress, name) for name in controllers}
+    return MPCRun(sc, logs, _summary(sc, settings, logs))
+
+
+def _summary(sc: MPCScenario, settings: MPCSettings, logs: dict) -> dict:
+    metrics = {}
+    for name, lg in logs.items():
+        mm = tracking_metrics(lg["t_s"].to_numpy(), lg["F_set_N"], lg["F_e_N"])
+        mm["max_abs_V_ref_V"] = float(lg["V_ref_V"].abs().max())
+        mm["saturated_fraction"] = float((lg["V_ref_V"].abs() >= sc.bench.V_max * (1 - 1e-9)).mean())
+        metrics[name] = mm
+    comparisons = {}
+    for label, (a, b) in COMPARISONS.items():
+        if a in metrics and b in metrics:
+            comparisons[label] = {"preview_samples": settings.N if label == "preview" else 0,
+                                  "preview_s": settings.N * settings.Ts if label == "preview" else 0.0,
+                                  "mpc": {"controller": a, **metrics[a]}, "pi": {"controller": b, **metrics[b]}}
+    summary = {"scenario": sc.name, "model": settings.model, "Ts_s": settings.Ts, "N": settings.N,
+               "steps": int(next(iter(logs.values())).shape[0]), "controllers": metrics, "comparisons": comparisons,
+               "sampling": "every controller sampled at Ts in the same loop, command applied at the sample, the "
+                           "same measurement noise and D/A limit"}
+    if "mpc" in logs:
+        lg = logs["mpc"]
+        ct = lg["controller_time_s"].to_numpy()
+        summary.update({
+            "step_time_median_s": float(np.median(ct)), "step_time_p99_s": float(np.percentile(ct, 99)),
+            "step_time_max_s": float(np.max(ct)),
+            "deadline_misses": int(lg["deadline_miss"].sum()),
+            "solver_failures": int((lg["solver_status"] != "optimal").sum()),
+            "solver_status_counts": {str(k): int(v) for k, v in lg["solver_status"].value_counts().items()},
+            "fallbacks": {str(k): int(v) for k, v in lg["fallback"][lg["fallback"] != ""].value_counts().items()},
+            "mpc_min_pressure_Pa": float(min(lg["P1_Pa"].min(), lg["P2_Pa"].min())),
+            "mpc_max_pressure_Pa": float(max(lg["P1_Pa"].max(), lg["P2_Pa"].max())),
+        })
+    return summary

@@ -21,7 +21,7 @@ from ..analysis.fig4 import block_jw
 from ..analysis.freqresp import bandwidth, freq_eval, peak_sensitivity
 from ..analysis.loop import LoopModel
 from ..errors import PneuforceError
-from ..model.pi import pi_tf_coefficients
+from ..model.pi import pi_tf_coefficients, tracking_time
 
 __all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
            "NonlinearMetrics"]
@@ -143,8 +143,15 @@ class TuningResult:
     model: str
     targets: dict
 
+    @property
+    def t_aw(self) -> float:
+        """The anti-windup tracking time designed with the gains [s] (:func:`~pneuforce.model.pi.tracking_time`)."""
+        return tracking_time(self.kp, self.ki) if self.ki > 0 else math.inf
+
     def to_dict(self) -> dict:
-        return asdict(self)
+        out = asdict(self)
+        out["T_aw"] = self.t_aw
+        return out
 
 
 def _feasible(mg, gm_min, pm_min, ms_max):
@@ -354,8 +361,11 @@ class NonlinearMetrics:
 
 def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offset: float = 0.0,
                      t_end: float = 1.5, sine_omega: float = 10.0, sine_amplitude: float = 1000.0,
-                     band: float = 0.02) -> NonlinearMetrics:
+                     band: float = 0.02, t_aw: float | None = None) -> NonlinearMetrics:
     """Run a tuned PI on the nonlinear plant: a step and a sine, both about ``offset`` [N].
+
+    The anti-windup tracking time is ``t_aw`` [s], by default the one designed with the gains
+    (:func:`~pneuforce.model.pi.tracking_time`; the bench's own ``T_aw`` when the gains are the bench's).
 
     Overshoot [%] and settling time [s] (into +-``band`` of the step) of a ``step`` [N] at
     ``t = 0.01 s``; IAE [N s] over the run; for the sine, RMS tracking error [N] and the
@@ -364,7 +374,10 @@ def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offse
     from ..analysis.simulate import simulate
     from ..model.signals import Scenario, Sine, Step
 
-    b = bench.replace(K_p=kp, K_i=ki)
+    if t_aw is None:
+        same = (kp, ki) == (bench.K_p, bench.K_i)
+        t_aw = bench.T_aw if same or not ki > 0 else tracking_time(kp, ki)
+    b = bench.replace(K_p=kp, K_i=ki, T_aw=t_aw)
     t0 = 0.01
     res = simulate(b, Scenario(Step(final=offset + step, initial=offset, t_step=t0)), t_end, dt=5e-4)
     t, F = res.t, res["F_e"] - offset

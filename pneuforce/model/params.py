@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError
+from .pi import ANTI_WINDUP
 from .units import parse_quantity
 
 __all__ = [
@@ -138,6 +139,8 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
 )
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
+#: bench entries that are a choice among names, not a number
+CHOICE_KEYS = {"anti_windup": ANTI_WINDUP}
 PARAM_NAMES: tuple[str, ...] = tuple(s.name for s in PARAM_SPECS)
 _META_KEYS = ("bench",)
 
@@ -200,6 +203,7 @@ class Bench:
     T_aw: float
     tau_d: float
     pade_order: int
+    anti_windup: str = "back-calculation"
     name: str = "unnamed"
     source: str = "<memory>"
     title: str = ""
@@ -210,6 +214,11 @@ class Bench:
         for spec in PARAM_SPECS:
             v = getattr(self, spec.name)
             _check_value(spec, v, self.source)
+        if self.anti_windup not in ANTI_WINDUP:
+            raise ParameterError(
+                f"anti_windup = {self.anti_windup!r}: must be one of {', '.join(repr(a) for a in ANTI_WINDUP)}",
+                key="anti_windup", source=self.source,
+            )
         _check_cross(self)
 
     # ----- derived quantities (SI) -------------------------------------------------
@@ -250,7 +259,7 @@ class Bench:
 
     def describe(self) -> dict[str, dict[str, Any]]:
         """Every parameter with its SI value, unit, provenance and note."""
-        return {
+        out = {
             s.name: {
                 "value": getattr(self, s.name),
                 "unit": s.unit,
@@ -259,11 +268,17 @@ class Bench:
             }
             for s in PARAM_SPECS
         }
+        out["anti_windup"] = {"value": self.anti_windup, "unit": "", "provenance": self.provenance.get(
+            "anti_windup", "unspecified"), "note": self.notes.get("anti_windup", "")}
+        return out
 
     def replace(self, **changes: Any) -> Bench:
         """A validated copy with some values changed (SI, or ``"<number> <unit>"``)."""
         parsed = {}
         for key, value in changes.items():
+            if key in CHOICE_KEYS:
+                parsed[key] = value
+                continue
             if key not in SPEC_BY_NAME:
                 raise ParameterError(_unknown_key_message(key), key=key, source=self.source)
             parsed[key] = _coerce(SPEC_BY_NAME[key], value, self.source)
@@ -282,9 +297,10 @@ def piston_areas(D, d_rod):
 
 
 def _unknown_key_message(key: str) -> str:
-    close = difflib.get_close_matches(key, PARAM_NAMES, n=3, cutoff=0.6)
+    known = PARAM_NAMES + tuple(CHOICE_KEYS)
+    close = difflib.get_close_matches(key, known, n=3, cutoff=0.6)
     hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-    return f"unknown parameter {key!r}{hint} (known: {', '.join(PARAM_NAMES)})"
+    return f"unknown parameter {key!r}{hint} (known: {', '.join(known)})"
 
 
 def _check_value(spec: ParamSpec, v: Any, source: str) -> None:
@@ -447,8 +463,21 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
     values: dict[str, Any] = {}
     prov: dict[str, str] = {}
     notes: dict[str, str] = {}
+    choices: dict[str, str] = {}
     for key, entry in data.items():
         if key in _META_KEYS:
+            continue
+        if key in CHOICE_KEYS:
+            raw = entry.get("value") if isinstance(entry, Mapping) else entry
+            if isinstance(entry, Mapping):
+                prov[key] = entry.get("provenance", "unspecified")
+                notes[key] = str(entry.get("note", ""))
+            if raw not in CHOICE_KEYS[key]:
+                close = difflib.get_close_matches(str(raw), CHOICE_KEYS[key], n=1, cutoff=0.5)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise ParameterError(f"{key} = {raw!r}{hint}: must be one of "
+                                     f"{', '.join(repr(c) for c in CHOICE_KEYS[key])}", key=key, source=source)
+            choices[key] = raw
             continue
         if key not in SPEC_BY_NAME:
             raise ParameterError(_unknown_key_message(key), key=key, source=source)
@@ -482,6 +511,7 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
         raise ParameterError(f"missing parameter(s): {', '.join(missing)}", key=missing[0], source=source)
     return Bench(
         **values,
+        **choices,
         name=str(meta.get("name", name)),
         source=source,
         title=str(meta.get("title", "")),

@@ -29,10 +29,23 @@ import functools
 
 import casadi as ca
 
-__all__ = ["ANTI_WINDUP", "DISCRETISATIONS", "pi_law", "pi_tf_coefficients", "discrete_pi_function", "DiscretePI"]
+__all__ = ["ANTI_WINDUP", "DISCRETISATIONS", "pi_law", "pi_tf_coefficients", "discrete_pi_function", "DiscretePI",
+           "tracking_time"]
 
 ANTI_WINDUP = ("back-calculation", "clamping")
 DISCRETISATIONS = ("zoh", "tustin")
+
+
+def tracking_time(K_p: float, K_i: float) -> float:
+    """The default back-calculation tracking time [s]: the integral time ``T_i = K_p/K_i``.
+
+    Astrom and Hagglund (*Advanced PID Control*, ISA 2006, sec. 3.5) advise a tracking time of the order
+    of the integral time for a PI (``sqrt(T_i T_d)`` with derivative action): much shorter and the
+    integrator is reset by measurement noise, much longer and it winds up (docs/controllers.md K1).
+    """
+    if not K_i > 0:
+        raise ValueError(f"K_i = {K_i!r} 1/s: the tracking time T_i = K_p/K_i needs K_i > 0")
+    return float(K_p) / float(K_i)
 
 
 def _check(anti_windup: str) -> None:

@@ -366,5 +366,6 @@ def plant_for(bench: Bench, loop: str = "closed", orifice_law: str = "iso6358", 
             regularise=regularise,
             pade_order=bench.effective_pade_order if loop == "closed" else 0,
             compliant=bench.k_lc > 0,
+            anti_windup=bench.anti_windup,
         )
     )
