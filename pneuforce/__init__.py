@@ -15,30 +15,42 @@ The package is layered; data flows one way (bench file -> parameters -> plant ->
 The names most used are importable from here.
 """
 
-from .analysis.check import SecantCheck, secant_check
-from .analysis.freqresp import bandwidth, loop_margins, peak_sensitivity
-from .analysis.linearize import LinearModel, linearize
-from .analysis.loop import LoopModel, loop_model
-from .analysis.margins import compare_to_paper, loop_figures
-from .analysis.operating import OperatingPoint, paper_point, stall_force, trim
-from .analysis.secant import secant_coefficients
-from .analysis.simulate import SimulationResult, simulate
-from .errors import OperatingPointError, ParameterError, PneuforceError, SimulationError
-from .model.flow import iso6358_mass_flow
-from .model.params import Bench, list_benches, load_bench
-from .model.pi import DiscretePI
-from .model.plant import Plant, PlantOptions, build_plant, plant_for
-from .model.signals import (
-    Chirp,
-    Constant,
-    RodConstantSpeed,
-    RodSine,
-    RodStill,
-    Sampled,
-    Scenario,
-    Sine,
-    Step,
-)
+import importlib
+
+#: public name -> the module that defines it; imported on first use (PEP 562), so that ``import pneuforce``
+#: and the command line start fast and a bad argument is answered before python-control or CasADi load
+_LAZY = {
+    "SecantCheck": "analysis.check", "secant_check": "analysis.check",
+    "bandwidth": "analysis.freqresp", "loop_margins": "analysis.freqresp", "peak_sensitivity": "analysis.freqresp",
+    "LinearModel": "analysis.linearize", "linearize": "analysis.linearize",
+    "LoopModel": "analysis.loop", "loop_model": "analysis.loop",
+    "compare_to_paper": "analysis.margins", "loop_figures": "analysis.margins",
+    "OperatingPoint": "analysis.operating", "paper_point": "analysis.operating", "stall_force": "analysis.operating",
+    "trim": "analysis.operating",
+    "secant_coefficients": "analysis.secant",
+    "SimulationResult": "analysis.simulate", "simulate": "analysis.simulate",
+    "OperatingPointError": "errors", "ParameterError": "errors", "PneuforceError": "errors",
+    "SimulationError": "errors",
+    "iso6358_mass_flow": "model.flow",
+    "Bench": "model.params", "list_benches": "model.params", "load_bench": "model.params",
+    "DiscretePI": "model.pi",
+    "Plant": "model.plant", "PlantOptions": "model.plant", "build_plant": "model.plant", "plant_for": "model.plant",
+    **{k: "model.signals" for k in ("Chirp", "Constant", "RodConstantSpeed", "RodSine", "RodStill", "Sampled",
+                                     "Scenario", "Sine", "Step")},
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'pneuforce' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __version__ = "0.2.0"
 
