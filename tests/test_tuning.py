@@ -62,8 +62,13 @@ def test_infeasible_targets_name_the_binding_one(bench):
     with pytest.raises(TuningError, match="PM >= 60 deg") as ei:
         tune_pi(loop, crossover=400.0, pm=60.0, gm=None)
     assert "PM" in ei.value.binding
-    with pytest.raises(TuningError, match="Ms <= 0.99"):  # |S| -> 1 at high frequency: Ms >= 1 always
+    # |S| -> 1 at high frequency, so Ms >= 1 always: refused before any work
+    with pytest.raises(ValueError, match=r"target ms = 0.99: allowed \(1, 100\]"):
         tune_pi(loop, gm=10.0, pm=60.0, ms=0.99)
+    # a phase margin the loop cannot have (the plant's phase falls below -90 deg before any useful crossover):
+    # an error, never a design that misses it and is reported as a success
+    with pytest.raises(TuningError, match="PM >= 179"):
+        tune_pi(loop, gm=10.0, pm=179.0)
 
 
 def test_nonlinear_verification(bench):

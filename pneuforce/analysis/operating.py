@@ -241,6 +241,9 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     True
     """
     plant = plant or plant_for(bench, loop=loop)
+    for name, v, unit in (("force", force, "N"), ("x_rod", x_rod, "m")):
+        if not (isinstance(v, int | float | np.floating) and np.isfinite(v)):
+            raise OperatingPointError(f"{name} = {v!r} {unit}: must be a finite number")
     if abs(x_rod) > bench.L / 2:
         raise OperatingPointError(
             f"x_rod = {x_rod!r} m is outside the stroke; allowed [-{bench.L / 2:g}, {bench.L / 2:g}] m"

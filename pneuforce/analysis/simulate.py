@@ -10,6 +10,7 @@ its values (:func:`simulator`).
 from __future__ import annotations
 
 import functools
+import math
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,11 +22,13 @@ from ..errors import SimulationError
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
 from ..model.signals import Scenario
-from .operating import consistent_z, trim
+from .operating import blocked_force, consistent_z, trim
 
 __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator",
            "eliminate_affine_z"]
 
+#: the largest output grid a simulation accepts: about 40 signals of 8 bytes each per point, 0.3 GB
+MAX_GRID_POINTS = 1_000_000
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
 
@@ -355,17 +358,27 @@ def simulate(
     plant = plant or plant_for(bench, loop=loop)
     p = plant.param_vector(bench)
     if t is None:
-        if not t_end > 0:
-            raise ValueError(f"t_end = {t_end!r} s: must be > 0")
+        if not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
+            raise ValueError(f"t_end = {t_end!r} s: must be a finite number > 0")
+        if dt is not None and not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt = {dt!r} s: must be a finite number > 0")
         dt = dt or t_end / 2000.0
         n = int(round(t_end / dt))
+        if n + 1 > MAX_GRID_POINTS:
+            raise ValueError(f"dt = {dt:g} s over t_end = {t_end:g} s gives {n + 1:.3g} output points; at most "
+                             f"{MAX_GRID_POINTS:.0e} (dt >= {t_end / (MAX_GRID_POINTS - 1):.3g} s for this duration)")
         t = np.linspace(0.0, n * dt, n + 1)
     t = np.asarray(t, dtype=float)
-    if t.ndim != 1 or t.size < 2 or np.any(np.diff(t) <= 0):
-        raise ValueError("the output grid t must be 1-D, strictly increasing, with >= 2 points")
+    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise ValueError("the output grid t must be 1-D, finite, strictly increasing, with >= 2 points")
+    if t.size > MAX_GRID_POINTS:
+        raise ValueError(f"the output grid has {t.size} points; at most {MAX_GRID_POINTS:.0e}")
     theta = scenario.params()
+    if not np.all(np.isfinite(theta)):
+        raise ValueError(f"the scenario has a non-finite value: {scenario!r}")
     _, inputs_fun = dae_functions(plant, scenario)
     u0 = np.asarray(inputs_fun(t[0], theta)).ravel()
+    warnings = _check_scenario(bench, plant, inputs_fun, theta, t)
 
     if x0 is None or isinstance(x0, dict):
         if plant.options.loop == "closed":
@@ -401,7 +414,33 @@ def simulate(
         xs = np.hstack([(x_init / plant.x_scale)[:, None], xs])
         zs = np.hstack([(z_init / plant.z_scale)[:, None], zs]) if plant.nz else zs
     sig = _outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun)
-    return SimulationResult(t, sig, bench.name, scenario, wall)
+    return SimulationResult(t, sig, bench.name, scenario, wall, meta={"warnings": warnings})
+
+
+def _check_scenario(bench: Bench, plant: Plant, inputs_fun, theta, t) -> list[str]:
+    """Refuse a rod motion that leaves the stroke; warn of a setpoint the bench cannot hold.
+
+    The signals are evaluated on the output grid (and midway between its points) through the same
+    CasADi Function the integrator sees.
+    """
+    tt = np.concatenate([t, 0.5 * (t[1:] + t[:-1])])
+    U = np.asarray(inputs_fun.map(tt.size)(tt.reshape(1, -1), np.asarray(theta).reshape(-1, 1)))
+    x_rod = U[plant.input_names.index("x_rod")]
+    half = bench.L / 2.0
+    if np.max(np.abs(x_rod)) > half:
+        k = int(np.argmax(np.abs(x_rod) > half))
+        raise ValueError(f"the rod motion leaves the stroke: x_rod = {x_rod[k]:.6g} m at t = {tt[k]:.6g} s; the "
+                         f"stroke allows [-{half:g}, {half:g}] m (L = {bench.L:g} m)")
+    warnings = []
+    if plant.options.loop == "closed":
+        F = U[plant.input_names.index("F_set")]
+        lo = blocked_force(bench, bench.P_d, bench.P_s)
+        hi = blocked_force(bench, bench.P_s, bench.P_d)
+        if F.max() >= hi or F.min() <= lo:
+            worst = F.max() if F.max() >= hi else F.min()
+            warnings.append(f"the setpoint reaches {worst:.6g} N, beyond the force the bench can hold at its supply "
+                            f"pressure, ({lo:.6g}, {hi:.6g}) N: the valve saturates and the force cannot follow")
+    return warnings
 
 
 def _idas_reason(exc: BaseException) -> str:

@@ -8,12 +8,14 @@ no traceback.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from ..errors import PneuforceError
 from . import cli_analysis
+from .argtypes import OneLineParser, number, output_file
 from .jsonio import dumps
 
 __all__ = ["main", "build_parser"]
@@ -21,32 +23,6 @@ __all__ = ["main", "build_parser"]
 
 def _print_json(obj) -> None:
     print(dumps(obj))
-
-
-def _positive(name):
-    def conv(s):
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} = {s!r}: expected a number") from None
-        if not (v > 0 and math.isfinite(v)):
-            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be a finite number > 0")
-        return v
-
-    return conv
-
-
-def _finite(name):
-    def conv(s):
-        try:
-            v = float(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} = {s!r}: expected a number") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name} = {s!r}: must be finite")
-        return v
-
-    return conv
 
 
 # ----------------------------------------------------------------------------- bench
@@ -101,13 +77,32 @@ def _cmd_simulate(args) -> int:
     from ..model.params import load_bench
 
     bench = load_bench(args.bench)
+    # checks that need the values together, before any work
+    if args.dt is not None and args.dt >= args.duration:
+        raise ValueError(f"--dt = {args.dt:g} s: must be shorter than --duration = {args.duration:g} s")
+    dt = args.dt or args.duration / 2000.0
+    nyquist = np.pi / dt
+    for flag, w in (("--frequency", args.frequency), ("--frequency-end", args.frequency_end),
+                    ("--rod-frequency", args.rod_frequency)):
+        used = (flag != "--frequency-end" or args.scenario == "chirp") and (
+            flag != "--frequency" or args.scenario in ("sine", "chirp")) and (
+            flag != "--rod-frequency" or args.rod_amplitude)
+        if used and w >= nyquist:
+            raise ValueError(f"{flag} = {w:g} rad/s is at or above the output grid's Nyquist frequency pi/dt = "
+                             f"{nyquist:.4g} rad/s (dt = {dt:g} s); use a smaller --dt")
+    if args.scenario == "step" and not 0.0 <= args.t_step < args.duration:
+        raise ValueError(f"--t-step = {args.t_step:g} s: must lie in [0, {args.duration:g}) s (the --duration)")
+    if args.rod_speed and args.rod_amplitude:
+        raise ValueError("--rod-speed and --rod-amplitude are two rod motions; give one")
     scen = _scenario_from_args(args, bench)
     res = simulate(bench, scen, args.duration, dt=args.dt, loop=args.loop)
+    for w in res.meta.get("warnings", []):
+        print(f"pneuforce simulate: warning: {w}", file=sys.stderr)
     if args.out:
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
         df = res.to_frame()
-        if out.suffix == ".parquet":
+        if out.suffix.lower() == ".parquet":
             df.to_parquet(out)
         else:
             df.to_csv(out)
@@ -120,7 +115,7 @@ def _cmd_simulate(args) -> int:
         res.plot().savefig(p, dpi=110)
     summary = res.summary()
     if args.json:
-        _print_json(summary)
+        print(dumps({**summary, "warnings": res.meta.get("warnings", [])}))
     else:
         for k, v in summary.items():
             print(f"{k:<18} {v:.6g}")
@@ -130,8 +125,8 @@ def _cmd_simulate(args) -> int:
 # ----------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every subcommand."""
-    ap = argparse.ArgumentParser(prog="pneuforce", description="Pneumatic force-control servo design toolkit")
-    sub = ap.add_subparsers(dest="command", required=True)
+    ap = OneLineParser(prog="pneuforce", description="Pneumatic force-control servo design toolkit")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
 
     bp = sub.add_parser("bench", help="list or show bench parameter sets")
     bsub = bp.add_subparsers(dest="bench_command", required=True)
@@ -147,20 +142,29 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--loop", choices=["closed", "open"], default="closed",
                     help="closed: command is F_set [N]; open: command is V_ref [V]")
     sp.add_argument("--scenario", choices=["step", "sine", "chirp", "constant"], default="step")
-    sp.add_argument("--amplitude", type=_finite("amplitude"), default=1000.0,
+    sp.add_argument("--amplitude", type=number("--amplitude", "N or V", -1e8, 1e8), default=1000.0,
                     help="step size or sine amplitude [N closed loop, V open loop] (default 1000)")
-    sp.add_argument("--offset", type=_finite("offset"), default=0.0, help="command offset [N or V]")
-    sp.add_argument("--frequency", type=_positive("frequency"), default=10.0, help="sine/chirp start [rad/s]")
-    sp.add_argument("--frequency-end", type=_positive("frequency-end"), default=300.0, help="chirp end [rad/s]")
-    sp.add_argument("--t-step", type=_finite("t-step"), default=0.01, help="step time [s]")
-    sp.add_argument("--duration", type=_positive("duration"), default=1.0, help="simulated time [s]")
-    sp.add_argument("--dt", type=_positive("dt"), default=None, help="output step [s]")
-    sp.add_argument("--rod-position", type=_finite("rod-position"), default=0.0, help="rod position [m]")
-    sp.add_argument("--rod-speed", type=_finite("rod-speed"), default=0.0, help="constant rod speed [m/s]")
-    sp.add_argument("--rod-amplitude", type=_finite("rod-amplitude"), default=0.0, help="rod sine amplitude [m]")
-    sp.add_argument("--rod-frequency", type=_positive("rod-frequency"), default=1.0, help="rod sine [rad/s]")
-    sp.add_argument("--out", help="write all signals to CSV (or .parquet)")
-    sp.add_argument("--plot", help="write a PNG plot")
+    sp.add_argument("--offset", type=number("--offset", "N or V", -1e8, 1e8), default=0.0,
+                    help="command offset [N or V]")
+    sp.add_argument("--frequency", type=number("--frequency", "rad/s", 0.0, 1e6, lo_open=True), default=10.0,
+                    help="sine/chirp start [rad/s]")
+    sp.add_argument("--frequency-end", type=number("--frequency-end", "rad/s", 0.0, 1e6, lo_open=True),
+                    default=300.0, help="chirp end [rad/s]")
+    sp.add_argument("--t-step", type=number("--t-step", "s", 0.0, 3600.0), default=0.01, help="step time [s]")
+    sp.add_argument("--duration", type=number("--duration", "s", 0.0, 3600.0, lo_open=True), default=1.0,
+                    help="simulated time [s]")
+    sp.add_argument("--dt", type=number("--dt", "s", 1e-7, 10.0), default=None, help="output step [s]")
+    sp.add_argument("--rod-position", type=number("--rod-position", "m", -10.0, 10.0), default=0.0,
+                    help="rod position [m]")
+    sp.add_argument("--rod-speed", type=number("--rod-speed", "m/s", -10.0, 10.0), default=0.0,
+                    help="constant rod speed [m/s]")
+    sp.add_argument("--rod-amplitude", type=number("--rod-amplitude", "m", 0.0, 10.0), default=0.0,
+                    help="rod sine amplitude [m]")
+    sp.add_argument("--rod-frequency", type=number("--rod-frequency", "rad/s", 0.0, 1e5, lo_open=True),
+                    default=1.0, help="rod sine [rad/s]")
+    sp.add_argument("--out", type=output_file("--out", (".csv", ".parquet")),
+                    help="write all signals to CSV (or .parquet)")
+    sp.add_argument("--plot", type=output_file("--plot", (".png", ".pdf", ".svg")), help="write a plot")
     sp.add_argument("--json", action="store_true", help="print the summary as JSON")
     sp.set_defaults(func=_cmd_simulate)
 

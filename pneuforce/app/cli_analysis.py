@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
+from .argtypes import fractions, integer, number, output_dir, output_file
 from .jsonio import dumps
 
 __all__ = ["register"]
@@ -115,7 +117,8 @@ def register(sub) -> None:
     lp = sub.add_parser("linearize", help="three-way check of the paper's secant model")
     lp.add_argument("bench")
     lp.add_argument("--json", action="store_true")
-    lp.add_argument("--plot", metavar="DIR", help="write Fig. 2, Fig. 3 and Bode overlays as PNG into DIR")
+    lp.add_argument("--plot", metavar="DIR", type=output_dir("--plot"),
+                    help="write Fig. 2, Fig. 3 and Bode overlays as PNG into DIR")
     lp.set_defaults(func=_cmd_linearize)
 
     mp = sub.add_parser("margins", help="gain/phase margins and bandwidth of the bench's loop")
@@ -126,7 +129,7 @@ def register(sub) -> None:
 
     sp = sub.add_parser("sensitivity", help="AD sensitivities of the secant model and margins")
     sp.add_argument("bench")
-    sp.add_argument("--top", type=int, default=8, help="rows per output (default 8)")
+    sp.add_argument("--top", type=integer("--top", 1, 1000), default=8, help="rows per output (default 8)")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_sensitivity)
 
@@ -148,14 +151,26 @@ def _cmd_freqresp(args) -> int:
     import numpy as np
 
     from ..analysis.margins import loop_figures
+    from ..analysis.operating import stall_force
     from ..analysis.sinestream import frequency_response, multisine_response, plot_validity_map, validity_map
     from ..model.params import load_bench
 
     bench = load_bench(args.bench)
+    if not args.omega_max > args.omega_min:
+        raise ValueError(f"--omega-max = {args.omega_max:g} rad/s: must exceed --omega-min = {args.omega_min:g} rad/s")
+    if args.map and args.multisine:
+        raise ValueError("--map and --multisine are two kinds of measurement; give one")
+    if args.path == "closed" and not args.map:
+        hold = stall_force(bench)
+        if args.amplitude >= hold:
+            raise ValueError(f"--amplitude = {args.amplitude:g} N on the closed path: at or beyond the stall force "
+                             f"{hold:.6g} N, the force cannot follow; allowed (0, {hold:.6g}) N")
+    if args.path == "open" and args.amplitude > bench.V_max:
+        raise ValueError(f"--amplitude = {args.amplitude:g} V on the open path: beyond the valve's input range "
+                         f"V_max = {bench.V_max:g} V; allowed (0, {bench.V_max:g}] V")
     omegas = np.logspace(np.log10(args.omega_min), np.log10(args.omega_max), args.points)
     if args.map:
-        fractions = [float(f) for f in args.fractions.split(",")]
-        df = validity_map(bench, fractions, omegas, path=args.path, workers=args.workers, progress=not args.json)
+        df = validity_map(bench, args.fractions, omegas, path=args.path, workers=args.workers, progress=not args.json)
         if args.plot:
             import matplotlib
 
@@ -198,17 +213,23 @@ def _cmd_freqresp(args) -> int:
 def register_freqresp(sub) -> None:
     fp = sub.add_parser("freqresp", help="nonlinear frequency response by sine-stream (Fig. 6), validity map")
     fp.add_argument("bench")
-    fp.add_argument("--amplitude", type=float, default=1000.0, help="excitation amplitude [N, V or m/s]")
+    fp.add_argument("--amplitude", type=number("--amplitude", "N, V or m/s", 0.0, 1e8, lo_open=True),
+                    default=1000.0, help="excitation amplitude [N, V or m/s]")
     fp.add_argument("--path", choices=["closed", "open", "disturbance"], default="closed")
-    fp.add_argument("--points", type=int, default=40, help="log-spaced frequencies (default 40)")
-    fp.add_argument("--omega-min", type=float, default=0.1, help="[rad/s]")
-    fp.add_argument("--omega-max", type=float, default=1000.0, help="[rad/s]")
-    fp.add_argument("--workers", type=int, default=None, help="processes (default: the cores)")
+    fp.add_argument("--points", type=integer("--points", 2, 2000), default=40,
+                    help="log-spaced frequencies (default 40)")
+    fp.add_argument("--omega-min", type=number("--omega-min", "rad/s", 0.0, 1e6, lo_open=True), default=0.1,
+                    help="[rad/s]")
+    fp.add_argument("--omega-max", type=number("--omega-max", "rad/s", 0.0, 1e6, lo_open=True), default=1000.0,
+                    help="[rad/s]")
+    fp.add_argument("--workers", type=integer("--workers", 1, 256), default=None,
+                    help="processes (default: the cores)")
     fp.add_argument("--map", action="store_true", help="validity map over amplitudes")
-    fp.add_argument("--fractions", default="0.01,0.05,0.1,0.2,0.4,0.6", help="map amplitudes, fractions of stall")
+    fp.add_argument("--fractions", type=fractions("--fractions"), default=[0.01, 0.05, 0.1, 0.2, 0.4, 0.6],
+                    help="map amplitudes, fractions of the stall force in (0, 1]")
     fp.add_argument("--multisine", action="store_true", help="Schroeder multisine per decade instead")
-    fp.add_argument("--plot", help="PNG of Fig. 6 (or of the map)")
-    fp.add_argument("--out", help="CSV of the table")
+    fp.add_argument("--plot", type=output_file("--plot", (".png", ".pdf", ".svg")), help="Fig. 6 (or the map)")
+    fp.add_argument("--out", type=output_file("--out", (".csv",)), help="CSV of the table")
     fp.add_argument("--json", action="store_true")
     fp.set_defaults(func=_cmd_freqresp)
 
@@ -243,15 +264,20 @@ def _cmd_tune(args) -> int:
 def register_tune(sub) -> None:
     tp = sub.add_parser("tune", help="PI design to margin and bandwidth targets, checked on the nonlinear plant")
     tp.add_argument("bench")
-    tp.add_argument("--gm", type=float, default=10.0, help="gain margin >= [dB] (default 10)")
-    tp.add_argument("--pm", type=float, default=60.0, help="phase margin >= [deg] (default 60)")
-    tp.add_argument("--ms", type=float, default=None, help="peak sensitivity <= (optional)")
-    tp.add_argument("--crossover", type=float, default=None, help="gain crossover [rad/s] instead of max bandwidth")
+    tp.add_argument("--gm", type=number("--gm", "dB", 0.0, 60.0, lo_open=True), default=10.0,
+                    help="gain margin >= [dB] (default 10)")
+    tp.add_argument("--pm", type=number("--pm", "deg", 0.0, 180.0, lo_open=True, hi_open=True), default=60.0,
+                    help="phase margin >= [deg] (default 60)")
+    tp.add_argument("--ms", type=number("--ms", "", 1.0, 100.0, lo_open=True), default=None,
+                    help="peak sensitivity <= (optional; Ms >= 1 for every loop)")
+    tp.add_argument("--crossover", type=number("--crossover", "rad/s", 0.0, 1e6, lo_open=True), default=None,
+                    help="gain crossover [rad/s] instead of max bandwidth")
     tp.add_argument("--model", choices=["secant", "jacobian"], default="secant")
-    tp.add_argument("--step", type=float, default=None,
+    tp.add_argument("--step", type=number("--step", "N", -1e8, 1e8), default=None,
                     help="nonlinear check step and sine amplitude [N] (default: 1000 N on the paper's bench, the "
                          "same fraction of the stall force on others)")
-    tp.add_argument("--sine-omega", type=float, default=10.0, help="nonlinear check sine [rad/s]")
+    tp.add_argument("--sine-omega", type=number("--sine-omega", "rad/s", 0.0, 1e5, lo_open=True), default=10.0,
+                    help="nonlinear check sine [rad/s]")
     tp.add_argument("--no-verify", action="store_true", help="skip the nonlinear check")
     tp.add_argument("--json", action="store_true")
     tp.set_defaults(func=_cmd_tune)
@@ -279,11 +305,15 @@ def _cmd_sweep(args) -> int:
 def register_sweep(sub) -> None:
     sp = sub.add_parser("sweep", help="batch tuning sweep from a job spec, on dask.distributed, resumable")
     sp.add_argument("job", help="job spec (TOML), e.g. synthesis/pi_supply_pressure.toml")
-    sp.add_argument("--out", required=True, help="output folder (a Parquet dataset; resumed if it exists)")
-    sp.add_argument("--scheduler", default=None, help="address of a running dask scheduler")
-    sp.add_argument("--workers", type=int, default=2, help="LocalCluster worker processes (default 2)")
-    sp.add_argument("--chunk-size", type=int, default=None, help="cases per task and per Parquet part")
-    sp.add_argument("--plot", help="PNG of the gains and figures against the first swept input")
+    sp.add_argument("--out", required=True, type=output_dir("--out"),
+                    help="output folder (a Parquet dataset; resumed if it exists)")
+    sp.add_argument("--scheduler", default=None, help="address of a running dask scheduler (tcp://HOST:PORT)")
+    sp.add_argument("--workers", type=integer("--workers", 1, 256), default=2,
+                    help="LocalCluster worker processes (default 2)")
+    sp.add_argument("--chunk-size", type=integer("--chunk-size", 1, 100000), default=None,
+                    help="cases per task and per Parquet part")
+    sp.add_argument("--plot", type=output_file("--plot", (".png", ".pdf", ".svg")),
+                    help="the gains and figures against the first swept input")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_sweep)
 
@@ -293,6 +323,8 @@ def _cmd_mpc(args) -> int:
 
     sc = load_mpc_spec(args.spec)
     run = run_mpc(sc, progress=not args.json)
+    for w in run.summary["warnings"]:
+        print(f"pneuforce mpc: warning: {w}", file=sys.stderr)
     out = Path(args.out) if args.out else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
@@ -321,7 +353,7 @@ def _cmd_mpc(args) -> int:
 def register_mpc(sub) -> None:
     mp = sub.add_parser("mpc", help="run the linear MPC in closed loop against the nonlinear plant")
     mp.add_argument("spec", help="scenario spec, e.g. synthesis/mpc_sine.toml")
-    mp.add_argument("--out", help="folder for the Parquet logs and the plot")
+    mp.add_argument("--out", type=output_dir("--out"), help="folder for the Parquet logs and the plot")
     mp.add_argument("--json", action="store_true")
     mp.set_defaults(func=_cmd_mpc)
 
@@ -341,8 +373,10 @@ def _cmd_report(args) -> int:
 def register_report(sub) -> None:
     rp = sub.add_parser("report", help="the paper reproduced end to end: figures, tables, report.md/.html")
     rp.add_argument("bench", nargs="?", default="bertolino2025")
-    rp.add_argument("--out", default="out/report", help="output folder (default out/report)")
+    rp.add_argument("--out", default="out/report", type=output_dir("--out"),
+                    help="output folder (default out/report)")
     rp.add_argument("--quick", action="store_true", help="smoke version (fewer points, short MPC runs)")
-    rp.add_argument("--workers", type=int, default=None, help="processes for the sine-stream (default: cores)")
+    rp.add_argument("--workers", type=integer("--workers", 1, 256), default=None,
+                    help="processes for the sine-stream (default: cores)")
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=_cmd_report)

@@ -31,7 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import JobSpecError
+from ..errors import JobSpecError, ParameterError
+from ..model.params import load_bench
 
 __all__ = ["JobSpec", "load_job", "expand_cases", "run_case", "run_sweep", "read_results", "plot_sweep"]
 
@@ -119,12 +120,41 @@ def load_job(path: str | os.PathLike) -> JobSpec:
     if model not in ("secant", "jacobian"):
         raise JobSpecError(f"{src}: [job] model = {model!r}: must be 'secant' or 'jacobian'")
     chunk = job.get("chunk_size")
-    if chunk is not None and (not isinstance(chunk, int) or chunk < 1):
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise JobSpecError(f"{src}: [job] chunk_size = {chunk!r}: must be a whole number >= 1")
+    from ..control.tuning import check_targets
+
+    try:
+        check_targets(**targets)
+        for k in TARGET_KEYS & set(grid):
+            for v in grid[k]:
+                check_targets(**{k: v})
+        for c in listed:
+            check_targets(**{k: c[k] for k in TARGET_KEYS & set(c)})
+    except ValueError as exc:
+        raise JobSpecError(f"{src}: [targets] {exc}") from None
+    _check_verify(verify, src)
+    bench_name = str(job.get("bench", "bertolino2025"))
+    try:
+        load_bench(bench_name, **overrides)
+    except ParameterError as exc:
+        raise JobSpecError(f"{src}: [job] bench = {bench_name!r} with the [overrides]: {exc}") from None
     canonical = json.dumps({k: data.get(k) for k in sorted(TOP_KEYS - {'plot'})}, sort_keys=True, default=str)
     return JobSpec(str(job.get("name", p.stem)), str(job.get("bench", "bertolino2025")), model, targets, verify,
                    overrides, cases, chunk, data.get("plot", {}), src,
                    hashlib.sha256(canonical.encode()).hexdigest()[:16])
+
+
+def _check_verify(verify: dict, src: str) -> None:
+    rules = {"step": ("N", lambda v: v != 0 and abs(v) < 1e8, "a non-zero force below 1e8 N"),
+             "sine_omega": ("rad/s", lambda v: 0 < v <= 1e5, "(0, 1e5] rad/s"),
+             "t_end": ("s", lambda v: 0 < v <= 60, "(0, 60] s")}
+    if not isinstance(verify.get("enabled"), bool):
+        raise JobSpecError(f"{src}: [verify] enabled = {verify.get('enabled')!r}: must be true or false")
+    for k, (unit, ok, allowed) in rules.items():
+        v = verify.get(k)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not ok(v):
+            raise JobSpecError(f"{src}: [verify] {k} = {v!r} {unit}: allowed {allowed}")
 
 
 def expand_cases(grid: dict, listed: list) -> list[dict]:

@@ -21,6 +21,8 @@ the time, tracking the applied command.
 
 from __future__ import annotations
 
+import difflib
+import math
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -28,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.operating import trim
+from ..analysis.operating import blocked_force, trim
 from ..analysis.simulate import dae_functions, interval_integrator
-from ..errors import JobSpecError
+from ..errors import JobSpecError, ParameterError
 from ..model.params import Bench, load_bench
 from ..model.pi import DiscretePI
 from ..model.plant import plant_for
@@ -64,52 +66,175 @@ class MPCScenario:
     inject_failures: tuple = ()     # step indices whose solve is declared failed (testing the fallback)
 
 
-def _signal(d: dict, where: str):
-    kind = d.get("kind", "constant")
-    args = {k: v for k, v in d.items() if k != "kind"}
+#: signal kinds of a spec: the class, and the unit of each of its keys
+SETPOINT_KINDS = {
+    "constant": (Constant, {"value": "N"}),
+    "step": (Step, {"final": "N", "initial": "N", "t_step": "s", "t_rise": "s"}),
+    "sine": (Sine, {"amplitude": "N", "omega": "rad/s", "offset": "N", "t_start": "s", "ramp": "s"}),
+    "sampled": (Sampled, {"t": "s", "values": "N"}),
+}
+ROD_KINDS = {
+    "still": (RodStill, {"x": "m"}),
+    "constant_speed": (RodConstantSpeed, {"speed": "m/s", "x_start": "m", "t_start": "s", "t_rise": "s"}),
+    "rod_sine": (RodSine, {"amplitude": "m", "omega": "rad/s", "offset": "m"}),
+}
+TOP_KEYS = ("name", "description", "mpc", "scenario", "overrides")
+SCENARIO_KEYS = ("duration", "setpoint", "rod", "noise", "seed", "inject_failures")
+#: MPC settings: (unit, low, high, low open, high open); None: checked separately
+SETTING_RANGES = {
+    "Ts": ("s", 1e-5, 0.1, False, False), "N": ("samples", 1, 200, False, False),
+    "q_force": ("per kN^2", 0.0, 1e6, True, False), "r_du": ("", 0.0, 1e6, False, False),
+    "du_max": ("V/V_max per step", 0.0, 2.0, True, False), "rho": ("", 0.0, 1e9, False, False),
+    "rho1": ("", 0.0, 1e9, False, False), "point_force": ("N", -1e8, 1e8, False, False),
+    "kf_q_x": ("", 0.0, 1e6, True, False), "osqp_eps": ("", 0.0, 1e-2, True, False),
+    "osqp_max_iter": ("iterations", 1, 10**7, False, False),
+}
+MAX_STEPS = 200_000  # samples of one run (a 60 s scenario at 0.3 ms); the logs hold ~40 columns per sample
+
+
+def _suggest(key: str, allowed) -> str:
+    close = difflib.get_close_matches(str(key), list(allowed), n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def _keys(table, allowed, where: str, src: str) -> None:
+    if not isinstance(table, dict):
+        raise JobSpecError(f"{src}: [{where}] must be a table, got {table!r}")
+    for k in table:
+        if k not in allowed:
+            raise JobSpecError(f"{src}: unknown key {k!r} in [{where}]{_suggest(k, allowed)} (allowed: "
+                               f"{', '.join(allowed)})")
+
+
+def _num(v, key: str, where: str, src: str, unit: str) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise JobSpecError(f"{src}: [{where}] {key} = {v!r}: expected a finite number [{unit}]")
+    return float(v)
+
+
+def _signal(d, where: str, kinds: dict, default: str, src: str):
+    _keys(d, ("kind",) + tuple(k for _, keys in kinds.values() for k in keys), where, src)
+    kind = d.get("kind", default)
+    if kind not in kinds:
+        raise JobSpecError(f"{src}: [{where}] kind = {kind!r}{_suggest(kind, kinds)}: must be one of "
+                           f"{', '.join(kinds)}")
+    cls, units = kinds[kind]
+    _keys({k: v for k, v in d.items() if k != "kind"}, tuple(units), f"{where}, kind = {kind}", src)
+    args = {}
+    for k, v in d.items():
+        if k == "kind":
+            continue
+        if isinstance(v, list):
+            args[k] = tuple(_num(x, k, where, src, units[k]) for x in v)
+        else:
+            args[k] = _num(v, k, where, src, units[k])
     try:
-        if kind == "constant":
-            return Constant(float(args.get("value", 0.0)))
-        if kind == "step":
-            return Step(**args)
-        if kind == "sine":
-            return Sine(**args)
-        if kind == "sampled":
-            return Sampled(t=tuple(args["t"]), values=tuple(args["values"]))
-        if kind == "still":
-            return RodStill(**args)
-        if kind == "constant_speed":
-            return RodConstantSpeed(**args)
-        if kind == "rod_sine":
-            return RodSine(**args)
-    except (TypeError, KeyError, ValueError) as exc:
-        raise JobSpecError(f"[{where}] kind = {kind!r}: {exc}") from None
-    raise JobSpecError(f"[{where}] kind = {kind!r} is not one of constant, step, sine, sampled, still, "
-                       "constant_speed, rod_sine")
+        return cls(**args)
+    except (TypeError, ValueError) as exc:
+        raise JobSpecError(f"{src}: [{where}] kind = {kind!r}: {exc}") from None
+
+
+def _settings(m: dict, src: str) -> MPCSettings:
+    _keys(m, ("bench",) + tuple(MPCSettings.__dataclass_fields__), "mpc", src)
+    out = {}
+    for k, v in m.items():
+        if k == "bench":
+            continue
+        if k == "model":
+            if v not in ("jacobian", "secant"):
+                raise JobSpecError(f"{src}: [mpc] model = {v!r}{_suggest(v, ('jacobian', 'secant'))}: must be "
+                                   "'jacobian' or 'secant'")
+            out[k] = v
+        elif k in ("kf_q_d", "kf_r"):
+            n = 2 if k == "kf_q_d" else 3
+            if not isinstance(v, list) or len(v) != n:
+                raise JobSpecError(f"{src}: [mpc] {k} = {v!r}: expected a list of {n} positive numbers")
+            vals = tuple(_num(x, k, "mpc", src, "") for x in v)
+            if min(vals) <= 0:
+                raise JobSpecError(f"{src}: [mpc] {k} = {v!r}: every entry must be > 0")
+            out[k] = vals
+        else:
+            unit, lo, hi, lo_open, hi_open = SETTING_RANGES[k]
+            if k in ("N", "osqp_max_iter") and (isinstance(v, bool) or not isinstance(v, int)):
+                raise JobSpecError(f"{src}: [mpc] {k} = {v!r}: expected a whole number in [{lo}, {hi}] {unit}")
+            x = _num(v, k, "mpc", src, unit)
+            if not ((x > lo if lo_open else x >= lo) and (x < hi if hi_open else x <= hi)):
+                rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'} {unit}".rstrip()
+                raise JobSpecError(f"{src}: [mpc] {k} = {v!r}: allowed {rng}")
+            out[k] = int(v) if k in ("N", "osqp_max_iter") else x
+    return MPCSettings(**out)
 
 
 def load_mpc_spec(path: str | Path) -> MPCScenario:
-    """Read an MPC scenario spec (``synthesis/mpc_*.toml``)."""
+    """Read and check an MPC scenario spec (``synthesis/mpc_*.toml``) before any work.
+
+    Unknown tables and keys are refused with a close-match suggestion, every value is checked for type,
+    finiteness and range, and the run is checked as a whole: the sample count against a budget, sine
+    frequencies against the sample rate, the rod motion against the stroke, the failure indices against
+    the run. Every error names the file, the table, the key, the value and what is allowed.
+    """
     p = Path(path)
     if not p.is_file():
         raise JobSpecError(f"MPC spec {str(p)!r} does not exist")
-    data = tomllib.loads(p.read_text())
-    m = dict(data.get("mpc", {}))
-    bench = load_bench(m.pop("bench", "bertolino2025"), **data.get("overrides", {}))
-    allowed = set(MPCSettings.__dataclass_fields__)
-    bad = set(m) - allowed
-    if bad:
-        raise JobSpecError(f"{p}: unknown [mpc] key(s) {sorted(bad)}; allowed: {sorted(allowed)}")
-    for k in ("kf_q_d", "kf_r"):
-        if k in m:
-            m[k] = tuple(m[k])
-    settings = MPCSettings(**m)
-    sc = data.get("scenario", {})
-    return MPCScenario(str(data.get("name", p.stem)), bench, settings,
-                       _signal(sc.get("setpoint", {}), "scenario.setpoint"),
-                       _signal(sc.get("rod", {"kind": "still"}), "scenario.rod"), float(sc.get("duration", 1.0)),
-                       tuple(sc.get("noise", (0.0, 0.0, 0.0))), int(sc.get("seed", 0)),
-                       tuple(sc.get("inject_failures", ())))
+    src = str(p)
+    try:
+        data = tomllib.loads(p.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise JobSpecError(f"{src}: not valid TOML: {exc}") from None
+    _keys(data, TOP_KEYS, "top level", src)
+    if "scenario" not in data or "mpc" not in data:
+        missing = [t for t in ("mpc", "scenario") if t not in data]
+        raise JobSpecError(f"{src}: no [{'] or ['.join(missing)}] table; an MPC spec needs [mpc] (bench, model, Ts, "
+                           "N, ...) and [scenario] (duration, setpoint, rod)")
+    m = dict(data["mpc"]) if isinstance(data["mpc"], dict) else data["mpc"]
+    settings = _settings(m, src)
+    overrides = data.get("overrides", {})
+    _keys(overrides, tuple(overrides), "overrides", src)
+    try:
+        bench = load_bench(m.get("bench", "bertolino2025"), **overrides)
+    except ParameterError as exc:
+        raise JobSpecError(f"{src}: [mpc] bench / [overrides]: {exc}") from None
+    sc = data["scenario"]
+    _keys(sc, SCENARIO_KEYS, "scenario", src)
+    if "duration" not in sc or "setpoint" not in sc:
+        raise JobSpecError(f"{src}: [scenario] needs a duration [s] and a [scenario.setpoint]")
+    duration = _num(sc["duration"], "duration", "scenario", src, "s")
+    steps = duration / settings.Ts
+    if not 0 < duration or steps > MAX_STEPS or steps < 1:
+        raise JobSpecError(f"{src}: [scenario] duration = {sc['duration']!r} s: with Ts = {settings.Ts:g} s it must "
+                           f"lie in [{settings.Ts:g}, {MAX_STEPS * settings.Ts:g}] s ({MAX_STEPS} samples at most)")
+    setpoint = _signal(sc["setpoint"], "scenario.setpoint", SETPOINT_KINDS, "constant", src)
+    rod = _signal(sc.get("rod", {"kind": "still"}), "scenario.rod", ROD_KINDS, "still", src)
+    nyquist = math.pi / settings.Ts
+    for where, sig in (("scenario.setpoint", setpoint), ("scenario.rod", rod)):
+        w = getattr(sig, "omega", None)
+        if w is not None and not 0 < w < nyquist:
+            raise JobSpecError(f"{src}: [{where}] omega = {w:g} rad/s: must lie in (0, {nyquist:.4g}) rad/s, below "
+                               f"the Nyquist frequency pi/Ts of Ts = {settings.Ts:g} s")
+    noise = sc.get("noise", [0.0, 0.0, 0.0])
+    if not isinstance(noise, list) or len(noise) != 3:
+        raise JobSpecError(f"{src}: [scenario] noise = {noise!r}: expected [F_m in N, P1 in Pa, P2 in Pa]")
+    noise = tuple(_num(x, "noise", "scenario", src, "N, Pa, Pa") for x in noise)
+    if min(noise) < 0:
+        raise JobSpecError(f"{src}: [scenario] noise = {list(noise)!r}: standard deviations must be >= 0")
+    seed = sc.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise JobSpecError(f"{src}: [scenario] seed = {seed!r}: expected a whole number >= 0")
+    fails = sc.get("inject_failures", [])
+    n_steps = int(round(steps))
+    if not isinstance(fails, list) or any(isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < n_steps
+                                          for k in fails):
+        raise JobSpecError(f"{src}: [scenario] inject_failures = {fails!r}: expected sample indices in "
+                           f"[0, {n_steps - 1}]")
+    tt = np.linspace(0.0, duration, 2001)
+    half = bench.L / 2
+    xr = rod.evaluate(tt)[0]
+    if np.max(np.abs(xr)) > half:
+        k = int(np.argmax(np.abs(xr) > half))
+        raise JobSpecError(f"{src}: [scenario.rod] leaves the stroke: x_rod = {xr[k]:.6g} m at t = {tt[k]:.4g} s; "
+                           f"allowed [-{half:g}, {half:g}] m")
+    return MPCScenario(str(data.get("name", p.stem)), bench, settings, setpoint, rod, duration, noise, seed,
+                       tuple(fails))
 
 
 def tracking_metrics(t, ref, F) -> dict:
@@ -307,7 +432,13 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     if unknown:
         raise ValueError(f"controllers {sorted(unknown)}: known are {', '.join(CONTROLLERS)}")
     logs = {name: _closed_loop(sc, make[name](), loop, progress, name) for name in controllers}
-    return MPCRun(sc, logs, _summary(sc, settings, logs))
+    summary = _summary(sc, settings, logs)
+    lo, hi = blocked_force(b, b.P_d, b.P_s, x_rod0), blocked_force(b, b.P_s, b.P_d, x_rod0)
+    F = loop["F_ref"]
+    summary["warnings"] = ([f"the setpoint reaches {F.max() if F.max() >= hi else F.min():.6g} N, beyond the force "
+                            f"the bench can hold, ({lo:.6g}, {hi:.6g}) N: no controller can follow it there"]
+                           if F.max() >= hi or F.min() <= lo else [])
+    return MPCRun(sc, logs, summary)
 
 
 def _summary(sc: MPCScenario, settings: MPCSettings, logs: dict) -> dict:

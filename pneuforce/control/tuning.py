@@ -24,6 +24,7 @@ from ..errors import PneuforceError
 from ..model.pi import pi_tf_coefficients, tracking_time
 
 __all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
+           "check_targets", "TARGET_RANGES",
            "NonlinearMetrics"]
 
 
@@ -36,6 +37,29 @@ class TuningError(PneuforceError, ValueError):
 
 
 DEFAULT_OMEGA = np.logspace(-2, 4.5, 500)
+
+#: what a target may be: (unit, low, high, low open, high open); a PM is below 180 deg and Ms above 1 by definition
+TARGET_RANGES = {
+    "gm": ("dB", 0.0, 60.0, True, False),
+    "pm": ("deg", 0.0, 180.0, True, True),
+    "ms": ("", 1.0, 100.0, True, False),
+    "crossover": ("rad/s", 0.0, 1e6, True, False),
+}
+#: how close the confirmed design must come to a target (the frequency grid's resolution)
+TARGET_SLACK = {"gm": 0.05, "pm": 0.2, "ms": 0.01, "crossover": 0.01}
+
+
+def check_targets(**targets) -> None:
+    """``ValueError`` naming the first target (``gm``, ``pm``, ``ms``, ``crossover``) that is not a finite number
+    in its range; ``None`` means no target."""
+    for name, v in targets.items():
+        if v is None:
+            continue
+        unit, lo, hi, lo_open, hi_open = TARGET_RANGES[name]
+        rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}{' ' + unit if unit else ''}"
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not (
+                (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)):
+            raise ValueError(f"target {name} = {v!r}{' ' + unit if unit else ''}: allowed {rng}")
 
 
 @dataclass(frozen=True)
@@ -194,6 +218,7 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
     >>> r.gain_margin_db >= 10 - 0.05 and r.phase_margin_deg >= 60 - 0.2
     True
     """
+    check_targets(gm=gm, pm=pm, ms=ms, crossover=crossover)
     resp = LoopResponse.of(loop, omega)
     ti = np.logspace(np.log10(ti_range[0]), np.log10(ti_range[1]), n_ti)
     targets = {"gm_db": gm, "pm_deg": pm, "ms": ms, "crossover_rad_s": crossover}
@@ -212,7 +237,7 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
                 f"(best reachable there: GM {limit['gm']:.3g} dB, PM {limit['pm']:.3g} deg, Ms {limit['ms']:.3g}; "
                 f"a pure P controller would have PM {pure_p_pm:.3g} deg)", binding)
         i = int(np.argmax(ok))  # smallest feasible T_i: strongest integral action
-        return _finish(loop, float(kp[i]), float(ki[i]), targets, resp if not confirm else None)
+        return _met(_finish(loop, float(kp[i]), float(ki[i]), targets, resp if not confirm else None))
     # bandwidth objective. The PI's phase -atan(1/(w T_i)) does not depend on K_p; where |L| falls
     # monotonically, the gain crossover moves up with K_p, so the best K_p for a T_i puts the crossover
     # at the highest frequency where the phase still leaves `pm` and |L| there still leaves `gm` at the
@@ -237,7 +262,25 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
     if best2 is not None and best2[2] > best[2]:
         best = best2
     kp, t_i, _ = best
-    return _finish(loop, float(kp), float(kp / t_i), targets, resp if not confirm else None)
+    return _met(_finish(loop, float(kp), float(kp / t_i), targets, resp if not confirm else None))
+
+
+def _met(r: TuningResult) -> TuningResult:
+    """The design, or ``TuningError`` when the confirmed figures miss a target by more than the grid's slack."""
+    t = r.targets
+    misses = []
+    if t["gm_db"] is not None and r.gain_margin_db < t["gm_db"] - TARGET_SLACK["gm"]:
+        misses.append(("gm", f"GM >= {t['gm_db']:g} dB (reached {r.gain_margin_db:.4g} dB)"))
+    if t["pm_deg"] is not None and r.phase_margin_deg < t["pm_deg"] - TARGET_SLACK["pm"]:
+        misses.append(("pm", f"PM >= {t['pm_deg']:g} deg (reached {r.phase_margin_deg:.4g} deg)"))
+    if t["ms"] is not None and r.ms > t["ms"] + TARGET_SLACK["ms"]:
+        misses.append(("ms", f"Ms <= {t['ms']:g} (reached {r.ms:.4g})"))
+    c = t["crossover_rad_s"]
+    if c is not None and abs(r.gain_crossover_rad_s / c - 1.0) > TARGET_SLACK["crossover"]:
+        misses.append(("crossover", f"crossover {c:g} rad/s (reached {r.gain_crossover_rad_s:.4g} rad/s)"))
+    if misses:
+        raise TuningError("the targets cannot all be met: " + "; ".join(m for _, m in misses), misses[0][0])
+    return r
 
 
 def _closed_form(resp, ti, gm, pm, ms):

@@ -54,6 +54,19 @@ def iso6358_psi(s, b, m=0.5, b_lam=None):
     return (2.0 - a) ** m * core
 
 
+def _check_inputs(**named) -> None:
+    """``ValueError`` naming the first input that is not finite or out of its range."""
+    for name, (value, unit, lo, hi, lo_open) in named.items():
+        a = np.asarray(value, dtype=float)
+        u = f" {unit}" if unit else ""
+        bad = ~np.isfinite(a) | (a <= lo if lo_open else a < lo) | (a >= hi if name == "b" else a > hi)
+        if np.any(bad):
+            v = a[bad].flat[0] if a.ndim else float(a)
+            left = "(" if lo_open else "["
+            right = ")" if name == "b" or not np.isfinite(hi) else "]"
+            raise ValueError(f"{name} = {v!r}{u}: allowed {left}{lo:g}, {hi:g}{right}{u}")
+
+
 def _mass_flow_expr(p_up, p_down, C, b, T_up, T_down, m, rho_ANR, T_ANR, b_lam):
     dp = p_up - p_down
     p_hi = ca.fmax(p_up, p_down)
@@ -74,6 +87,7 @@ def iso6358_mass_flow(
     rho_ANR=1.2,
     T_ANR=293.15,
     b_lam=None,
+    check: bool = True,
 ):
     """Mass flow rate through an ISO 6358 orifice [kg/s].
 
@@ -98,6 +112,10 @@ def iso6358_mass_flow(
     b_lam : float, optional
         ``None`` gives the exact law; a ratio ``b < b_lam < 1`` gives the smooth
         regularisation near zero pressure drop (see :func:`regularisation_error_bound`).
+    check : bool
+        Check numeric inputs (finite, pressures and temperatures > 0, ``C >= 0``, ``0 <= b < 1``,
+        ``0 < m <= 1``) and raise ``ValueError`` naming the first one out of range. Symbolic inputs
+        (the plant's inner loop) are never checked; ``check=False`` skips it for numbers too.
 
     Returns
     -------
@@ -116,6 +134,14 @@ def iso6358_mass_flow(
     args = (p_up, p_down, C, b, T_up, T_down, m, rho_ANR, T_ANR)
     if _is_symbolic(*args) or _is_symbolic(b_lam):
         return _mass_flow_expr(*args, b_lam)
+    if check:
+        _check_inputs(p_up=(p_up, "Pa", 0.0, np.inf, True), p_down=(p_down, "Pa", 0.0, np.inf, True),
+                      C=(C, "m^3/(s Pa)", 0.0, np.inf, False), b=(b, "", 0.0, 1.0, False),
+                      T_up=(T_up, "K", 0.0, np.inf, True), T_down=(T_down, "K", 0.0, np.inf, True),
+                      m=(m, "", 0.0, 1.0, True), rho_ANR=(rho_ANR, "kg/m^3", 0.0, np.inf, True),
+                      T_ANR=(T_ANR, "K", 0.0, np.inf, True))
+        if b_lam is not None and not (b < b_lam < 1.0):
+            raise ValueError(f"b_lam = {b_lam!r}: must lie in (b, 1) = ({b!r}, 1)")
     arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in args])
     shape = arrays[0].shape
     flat = [ca.DM(a.reshape(-1)) for a in arrays]

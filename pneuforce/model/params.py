@@ -143,6 +143,7 @@ SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 CHOICE_KEYS = {"anti_windup": ANTI_WINDUP}
 PARAM_NAMES: tuple[str, ...] = tuple(s.name for s in PARAM_SPECS)
 _META_KEYS = ("bench",)
+BENCH_META_KEYS = ("name", "title", "citation", "description")
 
 
 @dataclass(frozen=True)
@@ -460,6 +461,16 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
     meta = data.get("bench", {})
     if not isinstance(meta, Mapping):
         raise ParameterError("[bench] must be a table (name, title, citation)", key="bench", source=source)
+    for key in meta:
+        if key in SPEC_BY_NAME or key in CHOICE_KEYS:
+            raise ParameterError(
+                f"{key} is written below the [bench] header, so TOML reads it as bench.{key} and it would be "
+                "ignored; move it above [bench] (or put [bench] last)", key=key, source=source)
+        if key not in BENCH_META_KEYS:
+            close = difflib.get_close_matches(key, BENCH_META_KEYS, n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise ParameterError(f"unknown key {key!r} in [bench]{hint} (allowed: {', '.join(BENCH_META_KEYS)})",
+                                 key=key, source=source)
     values: dict[str, Any] = {}
     prov: dict[str, str] = {}
     notes: dict[str, str] = {}

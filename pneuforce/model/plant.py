@@ -194,7 +194,7 @@ class Plant:
             def orifice(pa, pb, Cc, Ta, Tb):
                 return iso6358_mass_flow(
                     pa, pb, Cc, P["b"], Ta, T_down=Tb, m=P["m_sub"], rho_ANR=P["rho_ANR"],
-                    T_ANR=P["T_ANR"], b_lam=b_lam,
+                    T_ANR=P["T_ANR"], b_lam=b_lam, check=False,
                 )
 
             G_s1 = orifice(P["P_s"], P1, C_pos + P["C_leak"], P["T"], T1)

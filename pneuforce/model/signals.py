@@ -172,6 +172,14 @@ class RodMotion:
     def exprs(self, t, theta):  # pragma: no cover - abstract
         raise NotImplementedError
 
+    def evaluate(self, t) -> np.ndarray:
+        """Position [m], speed [m/s] and acceleration [m/s^2] at the times ``t`` [s], rows in that order."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        ts = ca.SX.sym("t")
+        th = ca.SX.sym("theta", len(self.param_names) or 0)
+        f = ca.Function("rod", [ts, th], [ca.vertcat(*self.exprs(ts, th))])
+        return np.asarray(f.map(t.size)(t.reshape(1, -1), self.params()))
+
 
 @dataclass(frozen=True)
 class RodStill(RodMotion):
