@@ -1,0 +1,202 @@
+"""Bad input through the command line, as a user types it: exit 2, one line, no traceback, no files written.
+
+Each row runs ``python -m pneuforce ...`` as a subprocess in an empty folder holding only the row's input
+files; the line must name what is wrong (the ``needle``). Rows run two at a time.
+"""
+
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCH = (ROOT / "models" / "bertolino2025.toml").read_text()
+JOB = """[job]
+name = "t"
+bench = "bertolino2025"
+model = "secant"
+[targets]
+gm = 10.0
+pm = 60.0
+[verify]
+enabled = false
+[grid]
+P_s = ["6 bar", "8 bar"]
+"""
+MPC = (ROOT / "synthesis" / "mpc_sine.toml").read_text()
+
+
+def _bench(old, new):
+    assert old in BENCH
+    return BENCH.replace(old, new, 1)
+
+
+def _mpc(old, new):
+    assert old in MPC
+    return MPC.replace(old, new, 1)
+
+
+# (id, args, input files {name: text}, needle in the one line)
+ROWS = [
+    # ---- bench files and names
+    ("bench-unknown-name", ["bench", "show", "nosuch"], {}, "no bench named 'nosuch'"),
+    ("bench-unit-of-other-quantity", ["bench", "show", "b.toml"], {"b.toml": _bench('value = "8 bar"', 'value = "8 mm"')},
+     "unit 'mm' is not a unit of Pa"),
+    ("bench-unknown-unit", ["bench", "show", "b.toml"], {"b.toml": _bench('value = "8 bar"', 'value = "8 barr"')},
+     "did you mean 'bar'"),
+    ("bench-value-below-[bench]", ["bench", "show", "b.toml"], {"b.toml": BENCH + 'P_s = "7 bar"\n'},
+     "below the [bench] header"),
+    ("bench-missing", ["bench", "show", "b.toml"], {"b.toml": "\n".join(
+        ln for ln in BENCH.splitlines() if not ln.startswith("D "))}, "missing parameter(s): D"),
+    ("bench-misspelt-key", ["bench", "show", "b.toml"], {"b.toml": BENCH.replace("P_s ", "P_ss", 1)},
+     "did you mean 'P_s'"),
+    ("bench-bad-provenance", ["bench", "show", "b.toml"], {"b.toml": _bench('provenance = "table-1"',
+                                                                           'provenance = "guess"')}, "provenance"),
+    ("bench-nan", ["bench", "show", "b.toml"], {"b.toml": _bench('value = "8 bar"', "value = nan")}, "P_s = nan"),
+    ("bench-anti-windup-typo", ["bench", "show", "b.toml"], {"b.toml": _bench('value = "back-calculation"',
+                                                                             'value = "back-calc"')}, "anti_windup"),
+    ("bench-not-toml", ["bench", "show", "b.toml"], {"b.toml": "P_s = = 3\n"}, "not valid TOML"),
+    ("bench-out-of-range", ["bench", "show", "b.toml"], {"b.toml": _bench("value = 0.2,", "value = 1.5,")},
+     "out of range"),
+    ("bench-cross-rule", ["bench", "show", "b.toml"], {"b.toml": _bench('value = "8 bar"', 'value = "0.5 bar"')},
+     "P_s > P_d"),
+    # ---- simulate
+    ("sim-dt-tiny", ["simulate", "bertolino2025", "--dt", "1e-9"], {}, "--dt"),
+    ("sim-dt-over-duration", ["simulate", "bertolino2025", "--dt", "0.5", "--duration", "0.1"], {},
+     "shorter than --duration"),
+    ("sim-duration-negative", ["simulate", "bertolino2025", "--duration", "-1"], {}, "--duration"),
+    ("sim-duration-nan", ["simulate", "bertolino2025", "--duration", "nan"], {}, "--duration"),
+    ("sim-amplitude-inf", ["simulate", "bertolino2025", "--amplitude", "inf"], {}, "--amplitude"),
+    ("sim-frequency-zero", ["simulate", "bertolino2025", "--frequency", "0"], {}, "--frequency"),
+    ("sim-above-nyquist", ["simulate", "bertolino2025", "--scenario", "sine", "--frequency", "5000", "--dt",
+                           "1e-3"], {}, "Nyquist"),
+    ("sim-rod-speed-leaves-stroke", ["simulate", "bertolino2025", "--rod-speed", "1.0"], {}, "leaves the stroke"),
+    ("sim-rod-amplitude-leaves-stroke", ["simulate", "bertolino2025", "--rod-amplitude", "0.5"], {},
+     "leaves the stroke"),
+    ("sim-rod-position-outside", ["simulate", "bertolino2025", "--rod-position", "0.3"], {}, "leaves the stroke"),
+    ("sim-t-step-after-end", ["simulate", "bertolino2025", "--t-step", "5"], {}, "--t-step"),
+    ("sim-out-extension", ["simulate", "bertolino2025", "--out", "out.txt"], {}, "extension"),
+    ("sim-out-is-folder", ["simulate", "bertolino2025", "--out", "adir.csv"], {"adir.csv/keep": ""}, "is a folder"),
+    ("sim-plot-extension", ["simulate", "bertolino2025", "--plot", "plot.jpg"], {}, "extension"),
+    ("sim-out-parent-is-file", ["simulate", "bertolino2025", "--out", "f.txt/x.csv"], {"f.txt": "x"},
+     "is a file, not a folder"),
+    ("sim-bad-loop", ["simulate", "bertolino2025", "--loop", "sideways"], {}, "invalid choice"),
+    ("sim-two-rod-motions", ["simulate", "bertolino2025", "--rod-speed", "0.01", "--rod-amplitude", "0.01"], {},
+     "two rod motions"),
+    ("sim-unknown-flag", ["simulate", "bertolino2025", "--foo"], {}, "unrecognized arguments"),
+    ("sim-unknown-bench", ["simulate", "nosuch"], {}, "no bench named"),
+    ("sim-amplitude-text", ["simulate", "bertolino2025", "--amplitude", "lots"], {}, "--amplitude"),
+    # ---- linearize, margins, sensitivity, fit-margins
+    ("lin-plot-is-file", ["linearize", "bertolino2025", "--plot", "f.txt"], {"f.txt": "x"}, "is a file"),
+    ("margins-bad-model", ["margins", "bertolino2025", "--model", "tangent"], {}, "invalid choice"),
+    ("sens-top-zero", ["sensitivity", "bertolino2025", "--top", "0"], {}, "--top"),
+    ("sens-top-text", ["sensitivity", "bertolino2025", "--top", "x"], {}, "--top"),
+    ("fit-unknown-bench", ["fit-margins", "nosuch"], {}, "no bench named"),
+    # ---- freqresp
+    ("fr-points-one", ["freqresp", "bertolino2025", "--points", "1"], {}, "--points"),
+    ("fr-omega-min-zero", ["freqresp", "bertolino2025", "--omega-min", "0"], {}, "--omega-min"),
+    ("fr-omega-order", ["freqresp", "bertolino2025", "--omega-min", "100", "--omega-max", "10"], {}, "must exceed"),
+    ("fr-beyond-stall", ["freqresp", "bertolino2025", "--amplitude", "50000"], {}, "stall force"),
+    ("fr-amplitude-negative", ["freqresp", "bertolino2025", "--amplitude", "-5"], {}, "--amplitude"),
+    ("fr-open-beyond-vmax", ["freqresp", "bertolino2025", "--path", "open", "--amplitude", "50"], {}, "V_max"),
+    ("fr-fraction-zero", ["freqresp", "bertolino2025", "--map", "--fractions", "0,0.5"], {}, "--fractions"),
+    ("fr-fraction-above-one", ["freqresp", "bertolino2025", "--map", "--fractions", "2"], {}, "outside"),
+    ("fr-workers-zero", ["freqresp", "bertolino2025", "--workers", "0"], {}, "--workers"),
+    ("fr-map-and-multisine", ["freqresp", "bertolino2025", "--map", "--multisine"], {}, "give one"),
+    ("fr-out-extension", ["freqresp", "bertolino2025", "--out", "x.parquet"], {}, "extension"),
+    # ---- tune
+    ("tune-pm-200", ["tune", "bertolino2025", "--pm", "200", "--no-verify"], {}, "--pm"),
+    ("tune-pm-negative", ["tune", "bertolino2025", "--pm", "-10"], {}, "--pm"),
+    ("tune-gm-negative", ["tune", "bertolino2025", "--gm", "-5"], {}, "--gm"),
+    ("tune-crossover-negative", ["tune", "bertolino2025", "--crossover", "-50"], {}, "--crossover"),
+    ("tune-ms-below-one", ["tune", "bertolino2025", "--ms", "0.5"], {}, "--ms"),
+    ("tune-unreachable-pm", ["tune", "bertolino2025", "--pm", "179", "--no-verify"], {}, "cannot all be met"),
+    ("tune-sine-omega-zero", ["tune", "bertolino2025", "--sine-omega", "0"], {}, "--sine-omega"),
+    # ---- sweep and job specs
+    ("sweep-missing-job", ["sweep", "nosuch.toml", "--out", "o"], {}, "does not exist"),
+    ("sweep-workers-zero", ["sweep", "job.toml", "--out", "o", "--workers", "0"], {"job.toml": JOB}, "--workers"),
+    ("sweep-chunk-negative", ["sweep", "job.toml", "--out", "o", "--chunk-size", "-1"], {"job.toml": JOB},
+     "--chunk-size"),
+    ("job-misspelt-grid-key", ["sweep", "job.toml", "--out", "o"], {"job.toml": JOB.replace("P_s =", "P_ss =")},
+     "did you mean 'P_s'"),
+    ("job-pm-200", ["sweep", "job.toml", "--out", "o"], {"job.toml": JOB.replace("pm = 60.0", "pm = 200.0")},
+     "target pm = 200"),
+    ("job-verify-step-zero", ["sweep", "job.toml", "--out", "o"],
+     {"job.toml": JOB.replace("enabled = false", "enabled = true\nstep = 0")}, "[verify] step"),
+    ("job-unknown-bench", ["sweep", "job.toml", "--out", "o"],
+     {"job.toml": JOB.replace('bench = "bertolino2025"', 'bench = "nosuch"')}, "no bench named"),
+    ("job-out-is-file", ["sweep", "job.toml", "--out", "f.txt"], {"job.toml": JOB, "f.txt": "x"}, "is a file"),
+    ("job-not-toml", ["sweep", "job.toml", "--out", "o"], {"job.toml": "[job\n"}, "not valid TOML"),
+    ("job-model-typo", ["sweep", "job.toml", "--out", "o"],
+     {"job.toml": JOB.replace('model = "secant"', 'model = "secnat"')}, "model"),
+    # ---- MPC specs
+    ("mpc-missing-spec", ["mpc", "nosuch.toml"], {}, "does not exist"),
+    ("mpc-model-typo", ["mpc", "s.toml"], {"s.toml": _mpc('model = "jacobian"', 'model = "jacobain"')},
+     "did you mean 'jacobian'"),
+    ("mpc-table-typo", ["mpc", "s.toml"], {"s.toml": MPC.replace("[scenario]", "[scenaro]", 1)},
+     "unknown key 'scenaro'"),
+    ("mpc-key-typo", ["mpc", "s.toml"], {"s.toml": _mpc("duration = 1.0", "duraton = 1.0")},
+     "unknown key 'duraton'"),
+    ("mpc-empty", ["mpc", "s.toml"], {"s.toml": ""}, "no [mpc] or [scenario]"),
+    ("mpc-Ts-zero", ["mpc", "s.toml"], {"s.toml": _mpc("Ts = 0.001", "Ts = 0.0")}, "Ts = 0.0"),
+    ("mpc-N-zero", ["mpc", "s.toml"], {"s.toml": _mpc("N = 20", "N = 0")}, "N = 0"),
+    ("mpc-N-fraction", ["mpc", "s.toml"], {"s.toml": _mpc("N = 20", "N = 2.5")}, "whole number"),
+    ("mpc-kind-typo", ["mpc", "s.toml"], {"s.toml": _mpc('kind = "sine"', 'kind = "sinus"')}, "did you mean 'sine'"),
+    ("mpc-above-nyquist", ["mpc", "s.toml"], {"s.toml": _mpc("omega = 20.0", "omega = 5000.0")}, "Nyquist"),
+    ("mpc-rod-leaves-stroke", ["mpc", "s.toml"], {"s.toml": _mpc('kind = "still"',
+                                                               'kind = "constant_speed"\nspeed = 1.0')},
+     "leaves the stroke"),
+    ("mpc-noise-negative", ["mpc", "s.toml"], {"s.toml": _mpc("duration = 1.0", "duration = 1.0\nnoise = [-1, 0, 0]")},
+     "noise"),
+    ("mpc-failure-index", ["mpc", "s.toml"], {"s.toml": _mpc("duration = 1.0",
+                                                           "duration = 1.0\ninject_failures = [5000]")},
+     "inject_failures"),
+    ("mpc-duration-huge", ["mpc", "s.toml"], {"s.toml": _mpc("duration = 1.0", "duration = 1e6")}, "duration"),
+    ("mpc-setpoint-text", ["mpc", "s.toml"], {"s.toml": _mpc("amplitude = 1000.0", 'amplitude = "big"')},
+     "amplitude"),
+    ("mpc-out-is-file", ["mpc", "s.toml", "--out", "f.txt"], {"s.toml": MPC, "f.txt": "x"}, "is a file"),
+    # ---- report
+    ("report-out-is-file", ["report", "bertolino2025", "--out", "f.txt"], {"f.txt": "x"}, "is a file"),
+    ("report-workers-zero", ["report", "bertolino2025", "--workers", "0"], {}, "--workers"),
+    ("report-unknown-bench", ["report", "nosuch", "--out", "r"], {}, "no bench named"),
+]
+
+
+def _run(row, base: Path):
+    name, args, files, needle = row
+    d = base / name
+    d.mkdir()
+    for fn, text in files.items():
+        (d / fn).parent.mkdir(parents=True, exist_ok=True)
+        if fn.endswith("/keep"):
+            continue
+        (d / fn).write_text(text)
+    before = sorted(p.relative_to(d) for p in d.rglob("*"))
+    p = subprocess.run([sys.executable, "-m", "pneuforce", *args], cwd=d, capture_output=True, text=True, timeout=60,
+                       stdin=subprocess.DEVNULL)
+    after = sorted(p_.relative_to(d) for p_ in d.rglob("*"))
+    return name, p.returncode, p.stderr, needle, before, after
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    base = tmp_path_factory.mktemp("bad")
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        return {r[0]: r for r in ex.map(lambda row: _run(row, base), ROWS)}
+
+
+def test_the_table_is_large_enough():
+    assert len(ROWS) >= 60 and len({r[0] for r in ROWS}) == len(ROWS)
+
+
+@pytest.mark.parametrize("name", [r[0] for r in ROWS])
+def test_bad_input_answers_with_one_line(results, name):
+    _, rc, err, needle, before, after = results[name]
+    lines = err.strip().splitlines()
+    assert rc == 2, err
+    assert "Traceback" not in err
+    assert len(lines) == 1, err
+    assert needle in lines[0], lines[0]
+    assert after == before, "a file was written"
