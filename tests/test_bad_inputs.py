@@ -42,8 +42,8 @@ def _mpc(old, new):
 ROWS = [
     # ---- bench files and names
     ("bench-unknown-name", ["bench", "show", "nosuch"], {}, "no bench named 'nosuch'"),
-    ("bench-unit-of-other-quantity", ["bench", "show", "b.toml"], {"b.toml": _bench('value = "8 bar"', 'value = "8 mm"')},
-     "unit 'mm' is not a unit of Pa"),
+    ("bench-unit-of-other-quantity", ["bench", "show", "b.toml"],
+     {"b.toml": _bench('value = "8 bar"', 'value = "8 mm"')}, "unit 'mm' is not a unit of Pa"),
     ("bench-unknown-unit", ["bench", "show", "b.toml"], {"b.toml": _bench('value = "8 bar"', 'value = "8 barr"')},
      "did you mean 'bar'"),
     ("bench-value-below-[bench]", ["bench", "show", "b.toml"], {"b.toml": BENCH + 'P_s = "7 bar"\n'},
@@ -157,6 +157,13 @@ ROWS = [
     ("mpc-setpoint-text", ["mpc", "s.toml"], {"s.toml": _mpc("amplitude = 1000.0", 'amplitude = "big"')},
      "amplitude"),
     ("mpc-out-is-file", ["mpc", "s.toml", "--out", "f.txt"], {"s.toml": MPC, "f.txt": "x"}, "is a file"),
+    # ---- found by a second round of hostile input, after the table above passed
+    ("bench-empty-name", ["bench", "show", ""], {}, "the bench name is empty"),
+    ("bench-is-folder", ["simulate", "adir"], {"adir/keep": ""}, "is a folder"),
+    ("tune-crossover-off-grid", ["tune", "bertolino2025", "--crossover", "1e6", "--no-verify"], {},
+     "outside the design grid"),
+    ("sim-open-loop-beyond-vmax", ["simulate", "bertolino2025", "--loop", "open", "--amplitude", "50"], {},
+     "beyond the valve's input range"),
     # ---- report
     ("report-out-is-file", ["report", "bertolino2025", "--out", "f.txt"], {"f.txt": "x"}, "is a file"),
     ("report-workers-zero", ["report", "bertolino2025", "--workers", "0"], {}, "--workers"),

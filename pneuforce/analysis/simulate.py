@@ -432,6 +432,12 @@ def _check_scenario(bench: Bench, plant: Plant, inputs_fun, theta, t) -> list[st
         raise ValueError(f"the rod motion leaves the stroke: x_rod = {x_rod[k]:.6g} m at t = {tt[k]:.6g} s; the "
                          f"stroke allows [-{half:g}, {half:g}] m (L = {bench.L:g} m)")
     warnings = []
+    if plant.options.loop == "open":
+        V = U[plant.input_names.index("V_ref")]
+        if np.max(np.abs(V)) > bench.V_max:
+            k = int(np.argmax(np.abs(V) > bench.V_max))
+            raise ValueError(f"V_ref = {V[k]:.6g} V at t = {tt[k]:.6g} s is beyond the valve's input range "
+                             f"[-{bench.V_max:g}, {bench.V_max:g}] V (V_max)")
     if plant.options.loop == "closed":
         F = U[plant.input_names.index("F_set")]
         lo = blocked_force(bench, bench.P_d, bench.P_s)

@@ -220,6 +220,9 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
     """
     check_targets(gm=gm, pm=pm, ms=ms, crossover=crossover)
     resp = LoopResponse.of(loop, omega)
+    if crossover is not None and not resp.omega[0] < crossover < resp.omega[-1]:
+        raise ValueError(f"target crossover = {crossover:g} rad/s: outside the design grid "
+                         f"({resp.omega[0]:g}, {resp.omega[-1]:.6g}) rad/s")
     ti = np.logspace(np.log10(ti_range[0]), np.log10(ti_range[1]), n_ti)
     targets = {"gm_db": gm, "pm_deg": pm, "ms": ms, "crossover_rad_s": crossover}
     if crossover is not None:

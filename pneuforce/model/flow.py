@@ -61,7 +61,7 @@ def _check_inputs(**named) -> None:
         u = f" {unit}" if unit else ""
         bad = ~np.isfinite(a) | (a <= lo if lo_open else a < lo) | (a >= hi if name == "b" else a > hi)
         if np.any(bad):
-            v = a[bad].flat[0] if a.ndim else float(a)
+            v = float(a[bad].flat[0]) if a.ndim else float(a)
             left = "(" if lo_open else "["
             right = ")" if name == "b" or not np.isfinite(hi) else "]"
             raise ValueError(f"{name} = {v!r}{u}: allowed {left}{lo:g}, {hi:g}{right}{u}")
@@ -135,11 +135,13 @@ def iso6358_mass_flow(
     if _is_symbolic(*args) or _is_symbolic(b_lam):
         return _mass_flow_expr(*args, b_lam)
     if check:
-        _check_inputs(p_up=(p_up, "Pa", 0.0, np.inf, True), p_down=(p_down, "Pa", 0.0, np.inf, True),
+        _check_inputs(p_up=(p_up, "Pa", 0.0, np.inf, False), p_down=(p_down, "Pa", 0.0, np.inf, False),
                       C=(C, "m^3/(s Pa)", 0.0, np.inf, False), b=(b, "", 0.0, 1.0, False),
                       T_up=(T_up, "K", 0.0, np.inf, True), T_down=(T_down, "K", 0.0, np.inf, True),
                       m=(m, "", 0.0, 1.0, True), rho_ANR=(rho_ANR, "kg/m^3", 0.0, np.inf, True),
                       T_ANR=(T_ANR, "K", 0.0, np.inf, True))
+        if np.any(np.maximum(np.asarray(p_up, float), np.asarray(p_down, float)) <= 0.0):
+            raise ValueError("p_up = p_down = 0 Pa: at least one side of the orifice needs a pressure > 0")
         if b_lam is not None and not (b < b_lam < 1.0):
             raise ValueError(f"b_lam = {b_lam!r}: must lie in (b, 1) = ({b!r}, 1)")
     arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in args])

@@ -407,8 +407,13 @@ def list_benches() -> list[str]:
 
 def bench_path(name_or_path: str | os.PathLike) -> Path:
     """Resolve a bench name (``"bertolino2025"``) or a path to a TOML file."""
+    if not str(name_or_path).strip():
+        raise ParameterError(f"the bench name is empty; shipped benches: {', '.join(list_benches())}")
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists() or os.sep in str(name_or_path):
+        if p.is_dir():
+            raise ParameterError(f"bench {str(p)!r} is a folder; give a bench file (.toml) or a shipped name",
+                                 source=str(p))
         if not p.is_file():
             raise ParameterError(f"bench file {str(p)!r} does not exist", source=str(p))
         return p

@@ -1,0 +1,75 @@
+"""The public API refuses bad input with a typed error that names it, never a NaN or a silent clamp."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import pneuforce as pf
+from pneuforce.analysis.linearize import linearize
+from pneuforce.errors import OperatingPointError, ParameterError
+
+
+@pytest.mark.parametrize("args, needle", [
+    ((float("nan"), 1e5, 9e-8, 0.2), "p_up = nan"),
+    ((8e5, float("inf"), 9e-8, 0.2), "p_down = inf"),
+    ((8e5, 1e5, 9e-8, 1.5), "b = 1.5"),
+    ((8e5, 1e5, -1e-8, 0.2), "C = -1e-08"),
+    ((-8e5, 1e5, 9e-8, 0.2), "p_up = -800000.0"),
+    ((0.0, 0.0, 9e-8, 0.2), "p_up = p_down = 0 Pa"),
+    ((8e5, np.array([1e5, -1.0]), 9e-8, 0.2), "p_down = -1.0"),
+])
+def test_flow_law_refuses_bad_numbers(args, needle):
+    with pytest.raises(ValueError, match=needle.replace("(", r"\(")):
+        pf.iso6358_mass_flow(*args)
+
+
+def test_flow_law_opt_out_and_symbols_are_not_checked():
+    import casadi as ca
+
+    pf.iso6358_mass_flow(float("nan"), 1e5, 9e-8, 0.2, check=False)  # unchecked on request: no error
+    p = ca.SX.sym("p")
+    assert isinstance(pf.iso6358_mass_flow(p, 1e5, 9e-8, 0.2), ca.SX)  # the plant's inner loop
+
+
+def test_trim_and_linearize_refuse_bad_points(bench):
+    with pytest.raises(OperatingPointError, match="force = nan N"):
+        pf.trim(bench, float("nan"))
+    with pytest.raises(OperatingPointError, match="outside the stroke"):
+        pf.trim(bench, 0.0, x_rod=0.3)
+    op = pf.trim(bench, 1000.0, loop="open")
+    u = op.u.copy()
+    u[op.plant.input_names.index("x_rod")] = 0.3
+    with pytest.raises(ValueError, match="x_rod = 0.3 m: the operating point is outside the stroke"):
+        linearize(op.plant, dataclasses.replace(op, u=u))
+    x = op.x.copy()
+    x[0] = np.nan
+    with pytest.raises(ValueError, match="non-finite x"):
+        linearize(op.plant, dataclasses.replace(op, x=x))
+
+
+def test_simulate_checks_before_integrating(bench):
+    with pytest.raises(ValueError, match="leaves the stroke: x_rod"):
+        pf.simulate(bench, pf.Scenario(pf.Constant(0.0), pf.RodSine(amplitude=0.2, omega=5.0)), 1.0)
+    with pytest.raises(ValueError, match="at most 1e\\+06"):
+        pf.simulate(bench, pf.Scenario(), 10.0, dt=1e-6)
+    with pytest.raises(ValueError, match="t_end = inf"):
+        pf.simulate(bench, pf.Scenario(), float("inf"))
+    with pytest.raises(ValueError, match="non-finite"):
+        pf.simulate(bench, pf.Scenario(pf.Sine(amplitude=float("nan"))), 0.1)
+
+
+def test_unreachable_setpoint_runs_with_a_warning(bench):
+    res = pf.simulate(bench, pf.Scenario(pf.Step(final=50000.0, t_step=0.01)), 0.2)
+    (w,) = res.meta["warnings"]
+    assert "50000 N" in w and "cannot follow" in w
+    assert res["F_e"].max() < pf.stall_force(bench)  # and indeed it does not
+
+
+def test_bench_values_are_checked_on_replace(bench):
+    with pytest.raises(ParameterError, match="P_s = nan"):
+        bench.replace(P_s=float("nan"))
+    with pytest.raises(ParameterError, match="anti_windup"):
+        bench.replace(anti_windup="none")
+    with pytest.raises(ParameterError, match="unknown parameter 'Ps'; did you mean 'P_s'"):
+        bench.replace(Ps=7e5)
