@@ -36,7 +36,8 @@ def _fd_jacobians(plant, point):
         A[:, i] = (fp - fm) / (2 * h)
         Cm[:, i] = (yp - ym) / (2 * h)
     B = np.zeros((nx, nu))
-    u_scale = np.array([1e3 if plant.options.loop == "closed" else 1.0, 1e-3, 1e-2, 1.0])
+    scales = {"F_set": 1e3, "V_ref": 1.0, "x_rod": 1e-3, "v_rod": 1e-2, "a_rod": 1.0, "V_ff": 1.0}
+    u_scale = np.array([scales[k] for k in plant.input_names])
     for j in range(nu):
         h = 1e-6 * u_scale[j]
         e = np.zeros(nu)

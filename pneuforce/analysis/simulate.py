@@ -119,12 +119,14 @@ class _ByStructure:
     expressions are built from.
     """
 
-    __slots__ = ("scenario", "key", "n_theta")
+    __slots__ = ("scenario", "compensator", "key", "n_theta", "n_scenario")
 
-    def __init__(self, scenario: Scenario):
-        self.scenario = scenario
-        self.key = scenario.structure_key()
-        self.n_theta = int(scenario.params().size)
+    def __init__(self, scenario: Scenario, compensator=None):
+        self.scenario, self.compensator = scenario, compensator
+        self.n_scenario = int(scenario.params().size)
+        n_c = int(compensator.params().size) if compensator is not None else 0
+        self.key = (scenario.structure_key(), compensator.key if compensator is not None else None)
+        self.n_theta = self.n_scenario + n_c
 
     def __hash__(self) -> int:
         return hash((self.key, self.n_theta))
@@ -133,13 +135,17 @@ class _ByStructure:
         return isinstance(other, _ByStructure) and (self.key, self.n_theta) == (other.key, other.n_theta)
 
 
-def dae_functions(plant: Plant, scenario: Scenario):
+def dae_functions(plant: Plant, scenario: Scenario, compensator=None):
     """The scaled DAE of ``plant`` driven by a scenario of one structure (built once per structure).
 
     Returns a dict of SX expressions (``x, z, p, t, ode, alg``) with ``p = [bench p, theta]``, and a
-    Function ``inputs(t, theta) -> u``.
+    Function ``inputs(t, theta) -> u`` (the scenario's inputs, no feedforward). ``theta`` holds the
+    scenario's values, then the compensator's. With a ``compensator`` (an object with ``key``, ``params()``
+    and ``v_ff(plant, x, z, inputs, t, theta_c)``, see :mod:`pneuforce.control.compensators`) the
+    closed loop's ``V_ff`` input is its feedforward, an expression of the states and the rod motion, and
+    the dict has ``ff``, a Function ``(t, theta, x, z) -> V_ff`` in SI.
     """
-    return _dae_functions(plant, _ByStructure(scenario))
+    return _dae_functions(plant, _ByStructure(scenario, compensator))
 
 
 @functools.lru_cache(maxsize=64)
@@ -148,13 +154,24 @@ def _dae_functions(plant: Plant, s: _ByStructure):
     zs = ca.SX.sym("zs", plant.nz)
     t = ca.SX.sym("t")
     theta = ca.SX.sym("theta", s.n_theta)
-    u = s.scenario.exprs(t, theta)
+    d = s.scenario.input_exprs(t, theta[:s.n_scenario])
+    named = {plant.input_names[0]: d["command"], "x_rod": d["x_rod"], "v_rod": d["v_rod"], "a_rod": d["a_rod"]}
+    u_plain = plant.input_vector(**named)
+    inputs = ca.Function("inputs", [t, theta], [u_plain])
     x = xs * ca.DM(plant.x_scale)
     z = zs * ca.DM(plant.z_scale)
+    dae = {}
+    u = u_plain
+    if s.compensator is not None:
+        if "V_ff" not in plant.input_names:
+            raise ValueError("a feedforward compensator needs the closed-loop plant (its V_ff input)")
+        ff = s.compensator.v_ff(plant, plant.x, plant.z, {**d, "t": t}, t, theta[s.n_scenario:])
+        ff_fun = ca.Function("ff", [t, theta, plant.x, plant.z], [ff])
+        u = plant.input_vector(**named, V_ff=ff_fun(t, theta, x, z))
+        dae["ff"] = ff_fun
     ode, alg, _ = plant.f(x, z, u, plant.p)
     pf = ca.vertcat(plant.p, theta)
-    dae = {"x": xs, "z": zs, "p": pf, "t": t, "ode": ode / ca.DM(plant.x_scale), "alg": alg}
-    inputs = ca.Function("inputs", [t, theta], [u])
+    dae.update({"x": xs, "z": zs, "p": pf, "t": t, "ode": ode / ca.DM(plant.x_scale), "alg": alg})
     return dae, inputs
 
 
@@ -213,7 +230,13 @@ def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, a
     sub["alg"] = ca.substitute(dae["alg"], dae["t"], tk + tau)
     sub["t"] = tau
     sub["p"] = ca.vertcat(dae["p"], tk)
+    sub.pop("ff", None)
     return ca.integrator("interval", "idas", sub, 0.0, h, _options(rtol, atol, 0.0))
+
+
+def _integrable(dae: dict) -> dict:
+    """The DAE dict as ``casadi.integrator`` takes it (without the feedforward Function)."""
+    return {k: v for k, v in dae.items() if k != "ff"}
 
 
 def _options(rtol, atol, max_step, max_num_steps=200000):
@@ -225,17 +248,18 @@ def _options(rtol, atol, max_step, max_num_steps=200000):
 
 
 def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
-              max_step: float = 0.0, max_num_steps: int = 200000):
+              max_step: float = 0.0, max_num_steps: int = 200000, compensator=None):
     """The IDAS integrator for one plant, scenario structure and output grid (built once, any signal values)."""
-    return _simulator(plant, _ByStructure(scenario), tuple(float(v) for v in grid), float(rtol), float(atol),
-                      float(max_step), int(max_num_steps))
+    return _simulator(plant, _ByStructure(scenario, compensator), tuple(float(v) for v in grid), float(rtol),
+                      float(atol), float(max_step), int(max_num_steps))
 
 
 @functools.lru_cache(maxsize=64)
 def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: float, max_step: float,
                max_num_steps: int):
     dae, _ = _dae_functions(plant, s)
-    return ca.integrator("sim", "idas", dae, grid[0], list(grid), _options(rtol, atol, max_step, max_num_steps))
+    return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid),
+                         _options(rtol, atol, max_step, max_num_steps))
 
 
 @functools.lru_cache(maxsize=64)
@@ -275,12 +299,15 @@ class _Signals(Mapping):
         return len(self._names)
 
 
-def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun):
+def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None):
     N = t.size
     ymap, umap = _grid_maps(plant, inputs_fun, N)
     U = umap(t.reshape(1, -1), theta.reshape(-1, 1)).full()
     X = xs * plant.x_scale[:, None]
     Z = zs * plant.z_scale[:, None] if plant.nz else np.zeros((0, N))
+    if ff_fun is not None:  # the feedforward is a function of the states: evaluated on the grid like an output
+        U[plant.input_names.index("V_ff")] = np.asarray(ff_fun.map(N)(t.reshape(1, -1), theta.reshape(-1, 1), X,
+                                                                        Z)).ravel()
     eager: dict[str, np.ndarray] = {}
     for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U)):
         for k, name in enumerate(names):
@@ -307,6 +334,7 @@ def simulate(
     atol: float = DEFAULT_ATOL,
     max_step: float = 0.0,
     max_num_steps: int = 200000,
+    compensator=None,
 ) -> SimulationResult:
     """Simulate the nonlinear plant over an output grid.
 
@@ -336,6 +364,9 @@ def simulate(
         IDAS maximum step [s] (0: no limit).
     max_num_steps : int
         IDAS step budget per output interval.
+    compensator : optional
+        A feedforward of the rod motion added to the PI's output (closed loop only), e.g.
+        :class:`pneuforce.control.compensators.FlowFeedforward`; its signal is the output ``V_ff``.
 
     Returns
     -------
@@ -374,9 +405,11 @@ def simulate(
     if t.size > MAX_GRID_POINTS:
         raise ValueError(f"the output grid has {t.size} points; at most {MAX_GRID_POINTS:.0e}")
     theta = scenario.params()
+    if compensator is not None:
+        theta = np.concatenate([theta, compensator.params()])
     if not np.all(np.isfinite(theta)):
         raise ValueError(f"the scenario has a non-finite value: {scenario!r}")
-    _, inputs_fun = dae_functions(plant, scenario)
+    dae, inputs_fun = dae_functions(plant, scenario, compensator)
     u0 = np.asarray(inputs_fun(t[0], theta)).ravel()
     warnings = _check_scenario(bench, plant, inputs_fun, theta, t)
 
@@ -396,7 +429,7 @@ def simulate(
             raise ValueError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
     z_init = consistent_z(plant, x_init, u0, p)
     pf = np.concatenate([p, theta])
-    integ = simulator(plant, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps)
+    integ = simulator(plant, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps, compensator)
     tic = time.perf_counter()
     try:
         r = integ(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
@@ -407,13 +440,13 @@ def simulate(
     except RuntimeError as exc:
         wall = time.perf_counter() - tic
         _locate_failure(plant, scenario, theta, t, x_init, z_init, p, (rtol, atol, max_step, max_num_steps),
-                        bench, exc, inputs_fun, wall)
+                        bench, exc, inputs_fun, wall, compensator)
         raise  # pragma: no cover - _locate_failure always raises
     wall = time.perf_counter() - tic
     if xs.shape[1] == t.size - 1:  # older CasADi: grid output excludes t0
         xs = np.hstack([(x_init / plant.x_scale)[:, None], xs])
         zs = np.hstack([(z_init / plant.z_scale)[:, None], zs]) if plant.nz else zs
-    sig = _outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun)
+    sig = _outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"))
     return SimulationResult(t, sig, bench.name, scenario, wall, meta={"warnings": warnings})
 
 
@@ -458,7 +491,8 @@ def _idas_reason(exc: BaseException) -> str:
     return text.splitlines()[-1] if text else type(exc).__name__
 
 
-def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, exc, inputs_fun, wall):
+def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, exc, inputs_fun, wall,
+                    compensator=None):
     """Find the last output time IDAS reaches and raise SimulationError with the partial result.
 
     IDAS is restarted over prefixes of the output grid (bisection, about log2(N) runs):
@@ -471,7 +505,8 @@ def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, e
 
     def run(k):  # integrate over t[0..k]; None on failure
         try:
-            integ = ca.integrator("sim_prefix", "idas", dae_functions(plant, scenario)[0], t[0],
+            dae_c = _integrable(dae_functions(plant, scenario, compensator)[0])
+            integ = ca.integrator("sim_prefix", "idas", dae_c, t[0],
                                   list(t[: k + 1]), _options(*tols))
             r = integ(x0=x0s, z0=z0s, p=pf)
         except RuntimeError:
@@ -494,7 +529,8 @@ def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, e
     else:
         xs, zs = best
     tp = t[: lo + 1]
-    sig = _outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun)
+    sig = _outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun,
+                           dae_functions(plant, scenario, compensator)[0].get("ff"))
     partial = SimulationResult(tp, sig, bench.name, scenario, wall, complete=False)
     state = {name: float(sig[name][-1]) for name in plant.state_names}
     shown = ", ".join(f"{k} = {v:.6g}" for k, v in state.items())

@@ -134,6 +134,9 @@ class Plant:
 
         in_names = ["F_set" if o.loop == "closed" else "V_ref", "x_rod", "v_rod", "a_rod"]
         in_units = ["N" if o.loop == "closed" else "V", "m", "m/s", "m/s^2"]
+        if o.loop == "closed":  # a feedforward voltage added to the PI's output, before the limit (0: none)
+            in_names.append("V_ff")
+            in_units.append("V")
         U = {k: ca.SX.sym(k) for k in in_names}
         u = ca.vertcat(*[U[k] for k in in_names])
 
@@ -151,7 +154,8 @@ class Plant:
         if o.loop == "closed":
             V_set = P["K_tf"] * U["F_set"]
             e = V_set - V_fb
-            v_pi, v_sat, d["q"] = pi_law(e, X["q"], P["K_p"], P["K_i"], P["V_max"], P["T_aw"], o.anti_windup)
+            v_pi, v_sat, d["q"] = pi_law(e, X["q"], P["K_p"], P["K_i"], P["V_max"], P["T_aw"], o.anti_windup,
+                                         feedforward=U["V_ff"])
             if o.pade_order > 0:
                 Ad, Bd, Cd, Dd = pade_realization(o.pade_order)
                 xd = ca.vertcat(*[X[f"d{k + 1}"] for k in range(o.pade_order)])
@@ -164,7 +168,7 @@ class Plant:
                 V_ref = ca.fmin(ca.fmax(V_ref, -P["V_max"]), P["V_max"])
             else:
                 V_ref = v_sat
-            out_extra = {"F_set": U["F_set"], "V_set": V_set, "V_pi": v_pi}
+            out_extra = {"F_set": U["F_set"], "V_set": V_set, "V_pi": v_pi, "V_ff": U["V_ff"]}
         else:
             V_ref = U["V_ref"]
 
@@ -357,7 +361,7 @@ def plant_for(bench: Bench, loop: str = "closed", orifice_law: str = "iso6358", 
     >>> from pneuforce.model.params import load_bench
     >>> plant = plant_for(load_bench("bertolino2025"))
     >>> plant.input_names
-    ('F_set', 'x_rod', 'v_rod', 'a_rod')
+    ('F_set', 'x_rod', 'v_rod', 'a_rod', 'V_ff')
     """
     return build_plant(
         PlantOptions(

@@ -239,7 +239,19 @@ class Scenario:
         return (self.command.structure_key(), len(self.command.param_names), self.rod.structure_key())
 
     def exprs(self, t, theta):
+        """``(command, x_rod, v_rod, a_rod)`` as one CasADi column."""
+        d = self.input_exprs(t, theta)
+        return ca.vertcat(d["command"], d["x_rod"], d["v_rod"], d["a_rod"])
+
+    def input_exprs(self, t, theta) -> dict:
+        """The loop command and the rod motion by name, as CasADi expressions of ``t`` and ``theta``.
+
+        A command that depends on the rod motion (force emulation, :class:`RodCoupledForce`) sees it here.
+        """
         nc = len(self.command.param_names)
-        cmd = self.command.expr(t, theta[:nc])
         xr, vr, ar = self.rod.exprs(t, theta[nc:])
-        return ca.vertcat(cmd, xr, vr, ar)
+        if hasattr(self.command, "coupled_expr"):
+            cmd = self.command.coupled_expr(t, theta[:nc], xr, vr, ar)
+        else:
+            cmd = self.command.expr(t, theta[:nc])
+        return {"command": cmd, "x_rod": xr, "v_rod": vr, "a_rod": ar}
