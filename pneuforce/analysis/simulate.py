@@ -143,7 +143,7 @@ def dae_functions(plant: Plant, scenario: Scenario, compensator=None):
     scenario's values, then the compensator's. With a ``compensator`` (an object with ``key``, ``params()``
     and ``v_ff(plant, x, z, inputs, t, theta_c)``, see :mod:`pneuforce.control.compensators`) the
     closed loop's ``V_ff`` input is its feedforward, an expression of the states and the rod motion, and
-    the dict has ``ff``, a Function ``(t, theta, x, z) -> V_ff`` in SI.
+    the dict has ``ff``, a Function ``(t, theta, x, z, p) -> V_ff`` in SI.
     """
     return _dae_functions(plant, _ByStructure(scenario, compensator))
 
@@ -166,8 +166,8 @@ def _dae_functions(plant: Plant, s: _ByStructure):
         if "V_ff" not in plant.input_names:
             raise ValueError("a feedforward compensator needs the closed-loop plant (its V_ff input)")
         ff = s.compensator.v_ff(plant, plant.x, plant.z, {**d, "t": t}, t, theta[s.n_scenario:])
-        ff_fun = ca.Function("ff", [t, theta, plant.x, plant.z], [ff])
-        u = plant.input_vector(**named, V_ff=ff_fun(t, theta, x, z))
+        ff_fun = ca.Function("ff", [t, theta, plant.x, plant.z, plant.p], [ff])
+        u = plant.input_vector(**named, V_ff=ff_fun(t, theta, x, z, plant.p))
         dae["ff"] = ff_fun
     ode, alg, _ = plant.f(x, z, u, plant.p)
     pf = ca.vertcat(plant.p, theta)
@@ -307,7 +307,7 @@ def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None)
     Z = zs * plant.z_scale[:, None] if plant.nz else np.zeros((0, N))
     if ff_fun is not None:  # the feedforward is a function of the states: evaluated on the grid like an output
         U[plant.input_names.index("V_ff")] = np.asarray(ff_fun.map(N)(t.reshape(1, -1), theta.reshape(-1, 1), X,
-                                                                        Z)).ravel()
+                                                                        Z, p.reshape(-1, 1))).ravel()
     eager: dict[str, np.ndarray] = {}
     for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U)):
         for k, name in enumerate(names):

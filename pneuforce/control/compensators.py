@@ -1,0 +1,163 @@
+"""Load-simulation compensators: feedforward of the rod motion that the actuator under test imposes.
+
+The bench must hold its force while the electromechanical actuator drives the rod; the rod's motion
+changes the chamber volumes and produces a *surplus force*. The remedy of load simulators is feedforward
+of the actuator's velocity (and acceleration), from its command or measured. Each compensator here is
+derived from the one CasADi plant; none restates its physics:
+
+* :class:`FlowFeedforward` (nonlinear): the valve conductance that makes the pressure force change
+  exactly as the force balance requires, at the present pressures and rod motion. It inverts the plant's
+  own chamber equations: ``A1 dP1/dt - A2 dP2/dt`` is evaluated through :attr:`Plant.f` with the spool
+  state set to a trial conductance; since the orifice flows are linear in the conductance on each side of
+  the port switch, two evaluations per side give the inverse, saturation and port switch included;
+* :class:`VelocityFeedforward` (linear): ``V_ff = K_v v + K_a a`` with the gains of
+  :func:`linear_feedforward_gains`, the first two terms of ``-G_d(s)/P_F(s)`` at low frequency, from the
+  exact Jacobian (``G_d``: rod speed to force, the disturbance path the paper leaves out; ``P_F``: valve
+  voltage to force).
+
+Both produce ``V_ff``, the plant's feedforward input added to the PI's output before the D/A limit
+(:func:`pneuforce.analysis.simulate.simulate` takes them as ``compensator``). Both are zero while the rod
+is still. The velocity source: the actuator's command (exact, previewable), or delayed by ``delay`` [s]
+(a measured speed).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..analysis.linearize import linearize
+from ..analysis.operating import trim
+from ..model.params import Bench, piston_areas
+from ..model.plant import Plant, plant_for
+
+__all__ = ["FlowFeedforward", "VelocityFeedforward", "linear_feedforward_gains", "pressure_force_rate"]
+
+
+def _param(plant: Plant, name: str):
+    return plant.p[plant.param_names.index(name)]
+
+
+def pressure_force_rate(plant: Plant, x, z, u, C):
+    """``A1 dP1/dt - A2 dP2/dt`` [N/s] of the plant with its valve conductance held at ``C`` [m^3/(s Pa)].
+
+    The spool state ``Cv`` is set to ``C`` (at rest) and the chamber equations are those of
+    :attr:`Plant.f`: the one place they are written.
+    """
+    i_c, i_cd = plant.state_names.index("Cv"), plant.state_names.index("Cv_dot")
+    rows = [x[k] for k in range(plant.nx)]
+    rows[i_c], rows[i_cd] = C, 0.0
+    ode, _, _ = plant.f(ca.vertcat(*rows), z, u, plant.p)
+    A1, A2 = piston_areas(_param(plant, "D"), _param(plant, "d_rod"))
+    return A1 * ode[plant.state_names.index("P1")] - A2 * ode[plant.state_names.index("P2")]
+
+
+def _motion(inputs: dict, t, delay):
+    """Rod speed, acceleration and jerk as seen ``delay`` [s] late (0: the actuator's command)."""
+    v, a = inputs["v_rod"], inputs["a_rod"]
+    j = ca.jacobian(a, t)
+    if delay is not None:
+        v, a, j = (ca.substitute(e, t, t - delay) for e in (v, a, j))
+    return v, a, j
+
+
+@dataclass(frozen=True)
+class FlowFeedforward:
+    """The conductance that supplies the flow the moving piston needs (nonlinear, from the plant's equations).
+
+    The required rate of the pressure force is what keeps the load-cell force on its setpoint while the
+    rod moves: ``dF_set/dt + M j + gamma a + (dF_fr/dv) a`` (Eq. 6 differentiated; ``j`` the jerk). The
+    terms are options: ``friction`` (the rate of the seal friction, which jumps at each velocity reversal),
+    ``inertia``, ``setpoint_rate`` (emulated stiffness and damping make the setpoint move with the rod).
+    ``delay`` [s] uses a late velocity (a measured one) instead of the command.
+    """
+
+    friction: bool = True
+    inertia: bool = True
+    setpoint_rate: bool = True
+    delay: float = 0.0
+
+    @property
+    def key(self) -> tuple:
+        return ("flow", self.friction, self.inertia, self.setpoint_rate, self.delay > 0)
+
+    def params(self) -> np.ndarray:
+        return np.array([self.delay]) if self.delay > 0 else np.zeros(0)
+
+    def v_ff(self, plant: Plant, x, z, inputs: dict, t, theta):
+        delay = theta[0] if self.delay > 0 else None
+        v, a, jerk = _motion(inputs, t, delay)
+        named = {plant.input_names[0]: inputs["command"], "x_rod": inputs["x_rod"], "v_rod": v, "a_rod": a}
+        u = plant.input_vector(**named)
+        need = 0.0
+        if self.setpoint_rate:
+            need = need + ca.jacobian(inputs["command"], t)
+        if self.inertia:
+            need = need + _param(plant, "M") * jerk
+        need = need + _param(plant, "gamma") * a
+        if self.friction:
+            us = ca.SX.sym("us", plant.nu)
+            F_fr = plant.f(x, z, us, plant.p)[2][plant.output_names.index("F_fr")]
+            dfr = ca.substitute(ca.jacobian(F_fr, us[plant.input_names.index("v_rod")]), us, u)
+            need = need + dfr * a
+        C_max = _param(plant, "C_max")
+
+        def inverse(u_, demand):
+            r0 = pressure_force_rate(plant, x, z, u_, 0.0)
+            pos = (pressure_force_rate(plant, x, z, u_, C_max) - r0) / C_max
+            neg = (r0 - pressure_force_rate(plant, x, z, u_, -C_max)) / C_max
+            gap = demand - r0
+            return ca.fmin(ca.fmax(ca.if_else(gap >= 0, gap / pos, gap / neg), -C_max), C_max)
+
+        still = plant.input_vector(**{**named, "v_rod": 0.0, "a_rod": 0.0})
+        C_ff = inverse(u, need) - inverse(still, 0.0)  # only what the motion asks for: zero when still
+        return C_ff / (C_max / _param(plant, "V_max"))
+
+
+@dataclass(frozen=True)
+class VelocityFeedforward:
+    """``V_ff = K_v v + K_a a`` [V] (linear), with ``v``, ``a`` the rod's speed and acceleration ``delay`` late."""
+
+    K_v: float
+    K_a: float = 0.0
+    delay: float = 0.0
+
+    @property
+    def key(self) -> tuple:
+        return ("velocity", self.delay > 0)
+
+    def params(self) -> np.ndarray:
+        return np.array([self.K_v, self.K_a] + ([self.delay] if self.delay > 0 else []))
+
+    def v_ff(self, plant: Plant, x, z, inputs: dict, t, theta):
+        v, a, _ = _motion(inputs, t, theta[2] if self.delay > 0 else None)
+        return theta[0] * v + theta[1] * a
+
+
+def linear_feedforward_gains(bench: Bench, force: float = 0.0, x_rod: float = 0.0, omega0: float = 1e-2) -> tuple:
+    """``(K_v, K_a)`` [V s/m, V s^2/m]: the low-frequency expansion of ``-G_d(s)/P_F(s)`` at a blocked-rod trim.
+
+    ``G_d`` is the exact Jacobian's rod-motion path to the load-cell force (speed, plus position over ``s``
+    and acceleration times ``s``), ``P_F`` its valve-voltage path; both are integrators at low frequency, so
+    their ratio tends to a constant ``K_v``; ``K_a`` is the next term. Evaluated at ``s = j omega0``
+    (``omega0`` [rad/s] far below the loop's poles: the neglected terms are of order ``omega0^2``). At a
+    leak-free valve's ``C = 0`` the Jacobian's flow gains are the mean of the two sides of the port switch.
+
+    The gains are designed on the bench without seal friction: at a still rod the smooth friction law's
+    slope is that of its Coulomb step (``F_C/v_Coul``, tens of kN per m/s), which no linear
+    feedforward can follow; the friction stays a disturbance for the PI (or for :class:`FlowFeedforward`).
+    """
+    bench = bench.replace(F_C=0.0, F_brk=0.0, f_v=0.0)
+    plant = plant_for(bench, loop="open")
+    op = trim(bench, force, x_rod, loop="open", plant=plant)
+    lin = linearize(plant, op, inputs=["V_ref", "x_rod", "v_rod", "a_rod"], outputs=["F_e"])
+    s = 1j * omega0
+    tf = {k: lin.transfer_function("F_e", k) for k in ("V_ref", "x_rod", "v_rod", "a_rod")}
+    Gd = complex(tf["v_rod"](s)) + complex(tf["x_rod"](s)) / s + complex(tf["a_rod"](s)) * s
+    R = -Gd / complex(tf["V_ref"](s))
+    if not (math.isfinite(R.real) and math.isfinite(R.imag)):
+        raise ValueError(f"the feedforward gains are not finite at force = {force!r} N, x_rod = {x_rod!r} m")
+    return float(R.real), float(R.imag / omega0)
