@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PneuforceError
-from . import cli_analysis
+from . import cli_analysis, cli_loadsim
 from .argtypes import OneLineParser, number, output_file
 from .jsonio import dumps
 
@@ -169,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_simulate)
 
     cli_analysis.register(sub)
+    cli_loadsim.register(sub)
     return ap
 
 

@@ -15,11 +15,12 @@ import numpy as np
 
 __all__ = [
     "Signal", "Constant", "Step", "Sine", "Chirp", "Sampled",
-    "RodMotion", "RodStill", "RodSine", "RodConstantSpeed", "Scenario",
+    "RodMotion", "RodStill", "RodSine", "RodConstantSpeed", "Scenario", "smoothstep",
 ]
 
 
-def _smoothstep(t, t0, tr):
+def smoothstep(t, t0, tr):
+    """A C1 ramp from 0 at ``t0`` to 1 at ``t0 + tr`` (``3 s^2 - 2 s^3``), as a CasADi expression."""
     s = ca.fmin(ca.fmax((t - t0) / tr, 0.0), 1.0)
     return s * s * (3.0 - 2.0 * s)
 
@@ -82,7 +83,7 @@ class Step(Signal):
             raise ValueError(f"t_rise = {self.t_rise!r} s: must be > 0")
 
     def expr(self, t, theta):
-        return theta[0] + (theta[1] - theta[0]) * _smoothstep(t, theta[2], theta[3])
+        return theta[0] + (theta[1] - theta[0]) * smoothstep(t, theta[2], theta[3])
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,7 @@ class Sine(Signal):
 
     def expr(self, t, theta):
         amp, w, off, t0, ramp = (theta[k] for k in range(5))
-        env = ca.if_else(ramp > 0, _smoothstep(t, t0, ca.fmax(ramp, 1e-12)), ca.if_else(t >= t0, 1.0, 0.0))
+        env = ca.if_else(ramp > 0, smoothstep(t, t0, ca.fmax(ramp, 1e-12)), ca.if_else(t >= t0, 1.0, 0.0))
         return off + amp * env * ca.sin(w * (t - t0))
 
 

@@ -1,0 +1,53 @@
+"""``pneuforce loadsim``: the surplus force of each controller on a load-simulation profile."""
+
+from __future__ import annotations
+
+from .argtypes import output_dir
+from .jsonio import dumps
+
+__all__ = ["register"]
+
+
+def _cmd_loadsim(args) -> int:
+    from ..control.loadsim import load_loadsim_spec, run_loadsim
+
+    spec = load_loadsim_spec(args.spec)
+    res = run_loadsim(spec, progress=not args.json)
+    import sys
+
+    for w in res.summary["warnings"]:
+        print(f"pneuforce loadsim: warning: {w}", file=sys.stderr)
+    if args.out is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        args.out.mkdir(parents=True, exist_ok=True)
+        for name, df in res.frames.items():
+            df.to_parquet(args.out / f"{spec.name}_{name.replace('+', '_')}.parquet", index=False)
+        res.plot().savefig(args.out / f"{spec.name}.png", dpi=110)
+    s = res.summary
+    if args.json:
+        print(dumps(s))
+        return 0
+    lines = [f"{s['profile']} on {s['bench']}: {s['duration_s']:g} s, metrics after {s['settle_s']:g} s, velocity "
+             f"{s['velocity']}" + (f" ({s['delay_s'] * 1e3:g} ms late)" if s["delay_s"] else "")]
+    lines.append(f"  {'controller':<14} {'RMS [N]':>9} {'peak [N]':>9} {'atten. [dB]':>11} {'max |V| [V]':>11} "
+                 f"{'saturated':>9}")
+    for c in s["controllers"]:
+        att = "" if c["attenuation_db"] is None else f"{c['attenuation_db']:.1f}"
+        lines.append(f"  {c['name']:<14} {c['surplus_rms_N']:>9.4g} {c['surplus_peak_N']:>9.4g} {att:>11} "
+                     f"{c['max_valve_command_V']:>11.3g} {c['saturated_fraction'] * 100:>8.2g}%")
+    b = s["bounds"]
+    lines.append(f"  valve: slew {b['slew_up_N_per_s'] / 1e3:.3g}/{b['slew_down_N_per_s'] / 1e3:.3g} kN/s up/down, "
+                 f"speed capacity {b['speed_capacity_m_per_s']:.3g} m/s; a friction reversal "
+                 f"({b['friction_jump_N']:.4g} N) takes at least {b['friction_reversal_time_s'] * 1e3:.3g} ms")
+    print("\n".join(lines))
+    return 0
+
+
+def register(sub) -> None:
+    lp = sub.add_parser("loadsim", help="load simulation: the surplus force of each controller on a moving rod")
+    lp.add_argument("spec", help="profile spec, e.g. synthesis/loadsim_sine_20mm_1Hz.toml")
+    lp.add_argument("--out", type=output_dir("--out"), help="folder for the Parquet logs and the plot")
+    lp.add_argument("--json", action="store_true")
+    lp.set_defaults(func=_cmd_loadsim)

@@ -1,0 +1,364 @@
+"""Load simulation: hold the force while the actuator under test moves the rod, and measure the surplus force.
+
+A spec (``synthesis/loadsim_*.toml``) names the bench, the motion of the electromechanical actuator and the
+force to apply; :func:`run_loadsim` runs the nonlinear plant (IDAS, the bench's PI in the loop) once per
+controller -- the PI alone, with the linear velocity feedforward, with the flow feedforward
+(:mod:`pneuforce.control.compensators`) -- and measures the surplus force ``F_e - F_set``: its RMS and peak
+after the settling time, its spectrum, the attenuation against the PI alone, how hard the valve works.
+
+Spec layout (values with units, as in bench files)::
+
+    name = "loadsim_sine_20mm_1Hz"
+    [loadsim]      bench, duration, dt (output step), settle (metrics after), controllers, velocity
+                   ("command" or "measured"), delay (of a measured speed)
+    [motion]       kind = "sine" (amplitude, frequency, offset) | "sweep" (amplitude, f0, f1, ramp)
+                   | "scurve" (points, v_max, a_max, j_max, dwell) | "file" (path: t, x_rod[, v_rod, a_rod])
+    [force]        kind = "constant" (value) | "file" (path: t, F_set) | "stiffness" (F_0, k)
+                   | "spring_damper" (F_0, k, c)
+    [overrides]    bench values for this profile (e.g. friction off)
+
+A profile the bench cannot follow is refused before any work, with the figure that is exceeded: the
+stroke, or a rod speed beyond what the valve can supply at the operating pressures.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..analysis.operating import stall_force, trim
+from ..analysis.simulate import MAX_GRID_POINTS, simulate
+from ..errors import JobSpecError, ParameterError
+from ..model.params import Bench, load_bench
+from ..model.plant import plant_for
+from ..model.profiles import (
+    ProfileError,
+    RodCoupledForce,
+    RodSineSweep,
+    read_force,
+    read_trajectory,
+    scurve_moves,
+)
+from ..model.signals import Constant, RodMotion, RodSine, Scenario, Signal
+from ..model.units import parse_quantity
+from .compensators import FlowFeedforward, VelocityFeedforward, linear_feedforward_gains, pressure_force_rate
+
+__all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "LoadSimResult", "valve_limits"]
+
+CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow")
+TOP_KEYS = ("name", "description", "loadsim", "motion", "force", "overrides")
+LOADSIM_KEYS = ("bench", "duration", "dt", "settle", "controllers", "velocity", "delay")
+MOTION_KEYS = {"sine": {"amplitude": "m", "frequency": "Hz", "offset": "m"},
+               "sweep": {"amplitude": "m", "f0": "Hz", "f1": "Hz", "offset": "m", "ramp": "s"},
+               "scurve": {"points": "m", "v_max": "m/s", "a_max": "m/s^2", "j_max": "m/s^3", "dwell": "s"},
+               "file": {"path": "", "dt": "s"}}
+FORCE_KEYS = {"constant": {"value": "N"}, "file": {"path": ""}, "stiffness": {"F_0": "N", "k": "N/m"},
+              "spring_damper": {"F_0": "N", "k": "N/m", "c": "N s/m"}}
+
+
+@dataclass(frozen=True)
+class LoadSimSpec:
+    """One load-simulation profile: bench, motion, force, duration [s], output step [s], settling [s]."""
+
+    name: str
+    bench: Bench
+    motion: RodMotion
+    force: Signal
+    duration: float
+    dt: float = 1e-4
+    settle: float = 1.0
+    controllers: tuple = CONTROLLERS
+    velocity: str = "command"
+    delay: float = 0.0
+    description: str = ""
+    source: str = ""
+
+
+def _bad(src, msg):
+    return JobSpecError(f"{src}: {msg}")
+
+
+def _keys(table, allowed, where, src):
+    if not isinstance(table, dict):
+        raise _bad(src, f"[{where}] must be a table, got {table!r}")
+    for k in table:
+        if k not in allowed:
+            close = difflib.get_close_matches(str(k), list(allowed), n=1, cutoff=0.6)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            raise _bad(src, f"unknown key {k!r} in [{where}]{hint} (allowed: {', '.join(allowed)})")
+
+
+def _qty(v, key, where, unit, src, positive=False):
+    try:
+        x = parse_quantity(v, "1/s" if unit == "Hz" else unit)
+    except (TypeError, ValueError) as exc:
+        raise _bad(src, f"[{where}] {key} = {v!r}: {exc}") from None
+    if not math.isfinite(x) or (positive and not x > 0):
+        raise _bad(src, f"[{where}] {key} = {v!r}: must be a finite number{' > 0' if positive else ''} [{unit}]")
+    return x
+
+
+def _kind(table, kinds, where, src):
+    _keys(table, ("kind",) + tuple(sorted({k for ks in kinds.values() for k in ks})), where, src)
+    kind = table.get("kind")
+    if kind not in kinds:
+        close = difflib.get_close_matches(str(kind), list(kinds), n=1, cutoff=0.5)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise _bad(src, f"[{where}] kind = {kind!r}{hint}: must be one of {', '.join(kinds)}")
+    _keys({k: v for k, v in table.items() if k != "kind"}, tuple(kinds[kind]), f"{where}, kind = {kind}", src)
+    return kind
+
+
+def _motion(m, src, base: Path) -> RodMotion:
+    kind = _kind(m, MOTION_KEYS, "motion", src)
+    q = {k: v for k, v in m.items() if k != "kind"}
+    u = MOTION_KEYS[kind]
+    try:
+        if kind == "sine":
+            return RodSine(amplitude=_qty(q.get("amplitude", 0.0), "amplitude", "motion", "m", src),
+                           omega=2 * math.pi * _qty(q.get("frequency", 1.0), "frequency", "motion", "Hz", src, True),
+                           offset=_qty(q.get("offset", 0.0), "offset", "motion", "m", src))
+        if kind == "sweep":
+            return RodSineSweep(*(_qty(q[k], k, "motion", u[k], src, k in ("f0", "f1"))
+                                  for k in ("amplitude", "f0", "f1")), duration=0.0,
+                                offset=_qty(q.get("offset", 0.0), "offset", "motion", "m", src),
+                                ramp=_qty(q.get("ramp", 0.2), "ramp", "motion", "s", src))
+        if kind == "scurve":
+            pts = q.get("points")
+            if not isinstance(pts, list) or len(pts) < 2:
+                raise _bad(src, f"[motion] points = {pts!r}: a list of at least two positions [m]")
+            return scurve_moves([_qty(p, "points", "motion", "m", src) for p in pts],
+                                *(_qty(q[k], k, "motion", u[k], src, True) for k in ("v_max", "a_max", "j_max")),
+                                dwell=_qty(q.get("dwell", 0.2), "dwell", "motion", "s", src))
+        path = q.get("path")
+        if not isinstance(path, str):
+            raise _bad(src, f"[motion] path = {path!r}: the trajectory file (CSV or Parquet)")
+        dt = _qty(q["dt"], "dt", "motion", "s", src, True) if "dt" in q else None
+        return read_trajectory(base / path, dt=dt)
+    except KeyError as exc:
+        raise _bad(src, f"[motion] kind = {kind!r} needs {exc.args[0]!r}") from None
+    except ProfileError as exc:
+        raise _bad(src, f"[motion] {exc}") from None
+
+
+def _force(f, src, base: Path) -> Signal:
+    kind = _kind(f, FORCE_KEYS, "force", src)
+    q = {k: v for k, v in f.items() if k != "kind"}
+    try:
+        if kind == "constant":
+            return Constant(_qty(q.get("value", 0.0), "value", "force", "N", src))
+        if kind == "file":
+            path = q.get("path")
+            if not isinstance(path, str):
+                raise _bad(src, f"[force] path = {path!r}: the force file (CSV or Parquet)")
+            return read_force(base / path)
+        k = _qty(q.get("k", 0.0), "k", "force", "N/m", src)
+        c = _qty(q.get("c", 0.0), "c", "force", "N s/m", src) if kind == "spring_damper" else 0.0
+        if k < 0 or c < 0:
+            raise _bad(src, f"[force] k = {k:g} N/m, c = {c:g} N s/m: an emulated spring and damper are >= 0")
+        return RodCoupledForce(_qty(q.get("F_0", 0.0), "F_0", "force", "N", src), k, c)
+    except ProfileError as exc:
+        raise _bad(src, f"[force] {exc}") from None
+
+
+def load_loadsim_spec(path) -> LoadSimSpec:
+    """Read and check a load-simulation spec; errors name the file, the table, the key and what is allowed."""
+    p = Path(path)
+    if not p.is_file():
+        raise JobSpecError(f"load-simulation spec {str(p)!r} does not exist")
+    src = str(p)
+    try:
+        data = tomllib.loads(p.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise _bad(src, f"not valid TOML: {exc}") from None
+    _keys(data, TOP_KEYS, "top level", src)
+    for t in ("loadsim", "motion", "force"):
+        if t not in data:
+            raise _bad(src, f"no [{t}] table; a load-simulation spec needs [loadsim], [motion] and [force]")
+    ls = data["loadsim"]
+    _keys(ls, LOADSIM_KEYS, "loadsim", src)
+    try:
+        bench = load_bench(ls.get("bench", "bertolino2025"), **data.get("overrides", {}))
+    except ParameterError as exc:
+        raise _bad(src, f"[loadsim] bench / [overrides]: {exc}") from None
+    duration = _qty(ls.get("duration", 0.0), "duration", "loadsim", "s", src, True)
+    dt = _qty(ls.get("dt", 1e-4), "dt", "loadsim", "s", src, True)
+    if duration / dt + 1 > MAX_GRID_POINTS:
+        raise _bad(src, f"[loadsim] duration = {duration:g} s at dt = {dt:g} s: {duration / dt + 1:.3g} points, at "
+                        f"most {MAX_GRID_POINTS:.0e}")
+    settle = _qty(ls.get("settle", min(1.0, duration / 3)), "settle", "loadsim", "s", src)
+    if not 0 <= settle < duration:
+        raise _bad(src, f"[loadsim] settle = {settle:g} s: must lie in [0, {duration:g}) s")
+    ctrl = ls.get("controllers", list(CONTROLLERS))
+    if not isinstance(ctrl, list) or not ctrl or any(c not in CONTROLLERS for c in ctrl):
+        raise _bad(src, f"[loadsim] controllers = {ctrl!r}: a list from {', '.join(CONTROLLERS)}")
+    velocity = ls.get("velocity", "command")
+    if velocity not in ("command", "measured"):
+        raise _bad(src, f"[loadsim] velocity = {velocity!r}: 'command' (the actuator's) or 'measured'")
+    delay = _qty(ls.get("delay", 1e-3 if velocity == "measured" else 0.0), "delay", "loadsim", "s", src)
+    if velocity == "command" and delay:
+        raise _bad(src, "[loadsim] delay applies to a measured velocity only (velocity = 'measured')")
+    if not 0 <= delay <= 0.1:
+        raise _bad(src, f"[loadsim] delay = {delay:g} s: allowed [0, 0.1] s")
+    motion = _motion(data["motion"], src, p.parent)
+    if isinstance(motion, RodSineSweep):
+        motion = RodSineSweep(motion.amplitude, motion.f0, motion.f1, duration, motion.offset, motion.ramp)
+    force = _force(data["force"], src, p.parent)
+    spec = LoadSimSpec(str(data.get("name", p.stem)), bench, motion, force, duration, dt, settle, tuple(ctrl),
+                       velocity, delay, str(data.get("description", "")), src)
+    check_followable(spec)
+    return spec
+
+
+def valve_limits(bench: Bench, force: float, x_rod: float = 0.0) -> dict:
+    """What the valve can do for a moving rod at the blocked-rod trim holding ``force`` [N].
+
+    ``slew_up_N_per_s``/``slew_down_N_per_s``: the largest rate of the pressure force with the valve fully
+    open either way; ``speed_capacity_m_per_s``: the rod speed at which the pneumatic stiffness alone asks
+    for all of it (above it no feedforward can hold the force); all from the plant's own chamber equations.
+    """
+    plant = plant_for(bench, loop="open")
+    op = trim(bench, force, x_rod, loop="open", plant=plant)
+    v = ca.SX.sym("v")
+    u = plant.input_vector(x_rod=x_rod, v_rod=v)
+    p = plant.param_vector(bench)
+    rate = ca.Function("rate", [v, plant.p], [pressure_force_rate(plant, op.x, op.z, u, bench.C_max),
+                                              pressure_force_rate(plant, op.x, op.z, u, 0.0),
+                                              pressure_force_rate(plant, op.x, op.z, u, -bench.C_max)])
+    up, zero, down = (float(r) for r in rate(0.0, p))
+    stiff = float(ca.Function("d", [v, plant.p], [ca.jacobian(pressure_force_rate(plant, op.x, op.z, u, 0.0), v)])(
+        0.0, p))  # N/s per m/s: minus the pneumatic stiffness
+    cap = min(up - zero, zero - down) / abs(stiff)
+    return {"slew_up_N_per_s": up - zero, "slew_down_N_per_s": zero - down, "pneumatic_stiffness_N_per_m": -stiff,
+            "speed_capacity_m_per_s": cap}
+
+
+def _initial_force(spec: LoadSimSpec) -> float:
+    if isinstance(spec.force, RodCoupledForce):
+        x0 = float(spec.motion.evaluate([0.0])[0, 0])
+        return spec.force.F_0 - spec.force.k * x0
+    return float(spec.force.evaluate([0.0])[0])
+
+
+def check_followable(spec: LoadSimSpec) -> None:
+    """Refuse a profile beyond the stroke or beyond the valve's flow for the rod speed (with the figure)."""
+    b = spec.bench
+    t = np.linspace(0.0, spec.duration, 4001)
+    x, v, _ = spec.motion.evaluate(t)
+    half = b.L / 2
+    if np.max(np.abs(x)) > half:
+        k = int(np.argmax(np.abs(x) > half))
+        raise _bad(spec.source, f"[motion] leaves the stroke: x_rod = {x[k]:.6g} m at t = {t[k]:.4g} s; the stroke "
+                                f"allows [-{half:g}, {half:g}] m")
+    F0 = _initial_force(spec)
+    hold = stall_force(b)
+    if not abs(F0) < hold:
+        raise _bad(spec.source, f"[force] {F0:g} N at t = 0: beyond the stall force {hold:.6g} N")
+    cap = valve_limits(b, F0, float(x[0]))["speed_capacity_m_per_s"]
+    if np.max(np.abs(v)) > cap:
+        k = int(np.argmax(np.abs(v) > cap))
+        raise _bad(spec.source, f"[motion] the rod speed reaches {v[k]:.4g} m/s at t = {t[k]:.4g} s, beyond the "
+                                f"{cap:.4g} m/s the valve can supply at the operating pressures (C_max = "
+                                f"{b.C_max:g} m^3/(s Pa), force {F0:g} N)")
+
+
+@dataclass
+class LoadSimResult:
+    """Per controller a DataFrame (``t_s``, ``F_set_N``, ``F_e_N``, ``surplus_N``, ``V_ref_V``, ``V_ff_V``,
+    ``x_rod_m``, ``v_rod_m_s``), and the summary."""
+
+    spec: LoadSimSpec
+    frames: dict
+    summary: dict = field(default_factory=dict)
+
+    def plot(self):
+        """Surplus force against time, and its spectrum, per controller; returns the figure."""
+        import matplotlib.pyplot as plt
+
+        fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(8, 8.5))
+        for name, df in self.frames.items():
+            a1.plot(df["t_s"], df["surplus_N"], lw=0.9, label=name)
+            late = df["t_s"] >= self.spec.settle
+            s = df["surplus_N"][late].to_numpy()
+            tt = df["t_s"][late].to_numpy()
+            spec = np.abs(np.fft.rfft(s - s.mean())) * 2 / s.size
+            f = np.fft.rfftfreq(s.size, tt[1] - tt[0])
+            a2.loglog(f[1:], spec[1:] + 1e-9, lw=0.8, label=name)
+            a3.plot(df["t_s"], df["V_ref_V"], lw=0.8, label=name)
+        df0 = next(iter(self.frames.values()))
+        ax_x = a1.twinx()
+        ax_x.plot(df0["t_s"], df0["x_rod_m"] * 1e3, "k:", lw=0.7)
+        ax_x.set_ylabel("x_rod [mm] (dotted)")
+        a1.set_ylabel("F_e - F_set [N]")
+        a1.set_xlabel("t [s]")
+        a2.set_xlabel("frequency [Hz]")
+        a2.set_ylabel("surplus amplitude [N]")
+        a3.set_ylabel("V_ref [V]")
+        a3.set_xlabel("t [s]")
+        for a in (a1, a2, a3):
+            a.grid(True, which="both", alpha=0.3)
+            a.legend(fontsize=8, loc="upper right")
+        rows = ", ".join(f"{c['name']} {c['surplus_rms_N']:.3g} N" for c in self.summary["controllers"])
+        fig.suptitle(f"{self.spec.name}: surplus force RMS {rows}", fontsize=9)
+        fig.tight_layout()
+        return fig
+
+
+def _compensator(name: str, spec: LoadSimSpec, F0: float):
+    b = spec.bench
+    if name == "pi":
+        return None
+    if name == "pi+ff_linear":
+        return VelocityFeedforward(*linear_feedforward_gains(b, F0), delay=spec.delay)
+    has_friction = b.F_C > 0 or b.F_brk > 0 or b.f_v > 0
+    return FlowFeedforward(friction=has_friction, delay=spec.delay)
+
+
+def run_loadsim(spec: LoadSimSpec, *, progress: bool = False) -> LoadSimResult:
+    """Run every controller of ``spec`` on the nonlinear plant; the surplus force of each."""
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    b = spec.bench
+    scen = Scenario(spec.force, spec.motion)
+    t = np.linspace(0.0, spec.duration, int(round(spec.duration / spec.dt)) + 1)
+    F0 = _initial_force(spec)
+    frames, rows, warnings = {}, [], []
+    for name in tqdm(spec.controllers, disable=not progress, desc=f"loadsim {spec.name}", unit="controller"):
+        tic = time.perf_counter()
+        res = simulate(b, scen, spec.duration, t=t, compensator=_compensator(name, spec, F0))
+        wall = time.perf_counter() - tic
+        warnings += [w for w in res.meta.get("warnings", []) if w not in warnings]
+        df = pd.DataFrame({"t_s": res.t, "F_set_N": res["F_set"], "F_e_N": res["F_e"],
+                           "surplus_N": res["F_e"] - res["F_set"], "V_ref_V": res["V_ref"], "V_ff_V": res["V_ff"],
+                           "x_rod_m": res["x_rod"], "v_rod_m_s": res["v_rod"]})
+        frames[name] = df
+        late = df["t_s"] >= spec.settle
+        s = df["surplus_N"][late].to_numpy()
+        V = df["V_ref_V"][late].to_numpy()
+        rows.append({"name": name, "surplus_rms_N": float(np.sqrt(np.mean(s**2))),
+                     "surplus_peak_N": float(np.max(np.abs(s))), "max_valve_command_V": float(np.max(np.abs(V))),
+                     "saturated_fraction": float(np.mean(np.abs(V) >= b.V_max * (1 - 1e-9))),
+                     "wall_time_s": wall, "real_time_factor": spec.duration / wall})
+    base = next((r["surplus_rms_N"] for r in rows if r["name"] == "pi"), None)
+    for r in rows:
+        r["attenuation_db"] = (20 * math.log10(base / r["surplus_rms_N"]) if base and r["surplus_rms_N"] > 0
+                               else None)
+    lim = valve_limits(b, F0)
+    jump = 2.0 * b.F_brk
+    bounds = {**lim, "friction_jump_N": jump,
+              "friction_reversal_time_s": jump / min(lim["slew_up_N_per_s"], lim["slew_down_N_per_s"]),
+              "note": "each velocity reversal asks the pressure force for a jump of about 2 F_brk; the valve "
+                      "delivers it at most at the slew rate, so a reversal leaves a surplus for about "
+                      "friction_reversal_time_s unless the change starts before it (preview)"}
+    summary = {"bench": b.name, "profile": spec.name, "duration_s": spec.duration, "settle_s": spec.settle,
+               "velocity": spec.velocity, "delay_s": spec.delay, "controllers": rows, "bounds": bounds,
+               "warnings": warnings}
+    return LoadSimResult(spec, frames, summary)

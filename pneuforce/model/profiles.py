@@ -1,0 +1,256 @@
+"""Test profiles of a load simulation: the actuator's motion and the force to apply, as signals.
+
+Motions (:class:`~pneuforce.model.signals.RodMotion`): a sine sweep, jerk-limited S-curve point-to-point
+moves (:func:`scurve_moves`), and a measured trajectory from CSV or Parquet (:func:`read_trajectory`),
+whose speed and acceleration, when the file does not give them, come from a Savitzky-Golay smoothing
+differentiator (scipy's ``savgol_filter``: a local cubic least-squares fit, differentiated; it trades
+noise for a delay-free estimate, unlike a filtered difference). Forces: constant, from a file
+(:func:`read_force`), or emulating a stiffness or a spring-damper attached to the rod
+(:class:`RodCoupledForce`, ``F = F_0 - k x - c v``: what aircraft actuator benches emulate).
+
+Every profile is a CasADi expression of time with its values as parameters, like every other signal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .signals import RodMotion, Sampled, Signal
+
+__all__ = ["RodSineSweep", "RodSampled", "RodCoupledForce", "scurve_moves", "read_trajectory", "read_force",
+           "ProfileError"]
+
+
+class ProfileError(ValueError):
+    """A profile file or description is unusable; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class RodSineSweep(RodMotion):
+    """``x = offset + amplitude env(t) sin(phi(t))``, the frequency rising linearly from ``f0`` to ``f1`` [Hz]
+    over ``duration`` [s] (held after), faded in over ``ramp`` [s]; speed and acceleration by differentiation."""
+
+    amplitude: float = 0.01
+    f0: float = 0.5
+    f1: float = 10.0
+    duration: float = 10.0
+    offset: float = 0.0
+    ramp: float = 0.2
+    param_names = ("amplitude", "f0", "f1", "duration", "offset", "ramp")
+
+    def exprs(self, t, theta):
+        A, f0, f1, T, off, ramp = (theta[k] for k in range(6))
+        tc = ca.fmin(t, T)
+        phase = 2 * math.pi * (f0 * tc + 0.5 * (f1 - f0) / T * tc**2) + 2 * math.pi * f1 * (t - tc)
+        # a C2 fade-in (6 s^5 - 15 s^4 + 10 s^3): the acceleration stays continuous, so the algebraic force
+        # of Eq. (6) has no jump for the integrator to stop at
+        s = ca.fmin(ca.fmax(t / ca.fmax(ramp, 1e-9), 0.0), 1.0)
+        x = off + A * s**3 * (10.0 - 15.0 * s + 6.0 * s**2) * ca.sin(phase)
+        v = ca.jacobian(x, t)
+        return x, v, ca.jacobian(v, t)
+
+
+@dataclass(frozen=True)
+class RodSampled(RodMotion):
+    """A sampled motion: position, speed and acceleration at times ``t`` (linear interpolation, held at the ends)."""
+
+    t: tuple = ()
+    x: tuple = ()
+    v: tuple = ()
+    a: tuple = ()
+
+    def __post_init__(self):
+        arrs = [np.asarray(getattr(self, k), float) for k in ("t", "x", "v", "a")]
+        if arrs[0].ndim != 1 or arrs[0].size < 2 or any(a.shape != arrs[0].shape for a in arrs):
+            raise ProfileError("a sampled motion needs t, x, v, a of one length >= 2")
+        if np.any(np.diff(arrs[0]) <= 0) or not all(np.all(np.isfinite(a)) for a in arrs):
+            raise ProfileError("a sampled motion needs strictly increasing times and finite values")
+        for k, a in zip(("t", "x", "v", "a"), arrs, strict=True):
+            object.__setattr__(self, k, tuple(a.tolist()))
+
+    @property
+    def param_names(self):
+        n = len(self.t)
+        return tuple(f"{k}{i}" for k in ("x", "v", "a") for i in range(n))
+
+    def params(self) -> np.ndarray:
+        return np.concatenate([self.x, self.v, self.a])
+
+    def structure_key(self) -> tuple:
+        return ("RodSampled", self.t)
+
+    def exprs(self, t, theta):
+        n = len(self.t)
+        f = ca.interpolant("rod_sampled", "linear", [list(self.t)], 1)
+        tc = ca.fmin(ca.fmax(t, self.t[0]), self.t[-1])
+        return f(tc, theta[:n]), f(tc, theta[n:2 * n]), f(tc, theta[2 * n:])
+
+
+@dataclass(frozen=True)
+class RodCoupledForce(Signal):
+    """A force that emulates a spring-damper on the rod: ``F_0 - k x - c v`` [N] (``c = 0``: a stiffness)."""
+
+    F_0: float = 0.0
+    k: float = 0.0
+    c: float = 0.0
+    param_names = ("F_0", "k", "c")
+
+    def expr(self, t, theta):  # the rod still at x = 0
+        return theta[0] + 0.0 * t
+
+    def coupled_expr(self, t, theta, x, v, a):
+        return theta[0] - theta[1] * x - theta[2] * v
+
+
+def _scurve(distance: float, v_max: float, a_max: float, j_max: float):
+    """Durations ``(Tj, Ta, Tv)`` of a rest-to-rest jerk-limited move and the peak speed it reaches.
+
+    Jerk ``+-j_max`` for ``Tj``, acceleration ``a_max`` held for ``Ta - 2 Tj``, cruise for ``Tv`` (the
+    double-S of Biagiotti and Melchiorri, *Trajectory Planning for Automatic Machines and Robots*, 2008,
+    sec. 3.4, zero boundary speed and acceleration); the peak speed is lowered by bisection when the
+    distance is too short to reach ``v_max``.
+    """
+    def times(v):
+        if v * j_max >= a_max**2:
+            Tj = a_max / j_max
+            Ta = Tj + v / a_max
+        else:
+            Tj = math.sqrt(v / j_max)
+            Ta = 2 * Tj
+        return Tj, Ta, distance / v - Ta
+
+    Tj, Ta, Tv = times(v_max)
+    v = v_max
+    if Tv < 0:
+        lo, hi = 0.0, v_max
+        for _ in range(80):
+            v = 0.5 * (lo + hi)
+            lo, hi = (v, hi) if times(v)[2] >= 0 else (lo, v)
+        v = lo
+        Tj, Ta, Tv = times(v)
+        Tv = max(Tv, 0.0)
+    return Tj, Ta, Tv, v
+
+
+def scurve_moves(points, v_max: float, a_max: float, j_max: float, dwell: float = 0.2, dt: float = 1e-3):
+    """Point-to-point moves through ``points`` [m] with speed, acceleration and jerk limits, ``dwell`` [s]
+    at each point; returns a :class:`RodSampled` (samples every ``dt`` [s], the jerk integrated exactly)."""
+    pts = [float(p) for p in points]
+    for name, val in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max), ("dt", dt)):
+        if not (math.isfinite(val) and val > 0):
+            raise ProfileError(f"S-curve {name} = {val!r}: must be a finite number > 0")
+    if len(pts) < 2:
+        raise ProfileError("an S-curve needs at least two points")
+    segs = [(0.0, dwell)]  # (jerk, duration)
+    for p0, p1 in zip(pts[:-1], pts[1:], strict=True):
+        d = abs(p1 - p0)
+        if d == 0:
+            segs.append((0.0, dwell))
+            continue
+        Tj, Ta, Tv, _ = _scurve(d, v_max, a_max, j_max)
+        s = math.copysign(1.0, p1 - p0)
+        segs += [(s * j_max, Tj), (0.0, Ta - 2 * Tj), (-s * j_max, Tj), (0.0, Tv), (-s * j_max, Tj),
+                 (0.0, Ta - 2 * Tj), (s * j_max, Tj), (0.0, dwell)]
+    # integrate the piecewise-constant jerk exactly, then sample
+    knots_t, state = [0.0], [(pts[0], 0.0, 0.0)]
+    for j, T in segs:
+        x, v, a = state[-1]
+        state.append((x + v * T + a * T**2 / 2 + j * T**3 / 6, v + a * T + j * T**2 / 2, a + j * T))
+        knots_t.append(knots_t[-1] + T)
+    t = np.arange(0.0, knots_t[-1] + dt / 2, dt)
+    k = np.clip(np.searchsorted(knots_t, t, side="right") - 1, 0, len(segs) - 1)
+    tau = t - np.asarray(knots_t)[k]
+    jj = np.array([s[0] for s in segs])[k]
+    x0, v0, a0 = (np.array([st[i] for st in state])[k] for i in range(3))
+    x = x0 + v0 * tau + a0 * tau**2 / 2 + jj * tau**3 / 6
+    v = v0 + a0 * tau + jj * tau**2 / 2
+    a = a0 + jj * tau
+    return RodSampled(tuple(t), tuple(x), tuple(v), tuple(a))
+
+
+def _read_table(path, kind: str):
+    import pandas as pd
+
+
+    p = Path(path)
+    if not p.is_file():
+        raise ProfileError(f"{kind} file {str(p)!r} does not exist")
+    try:
+        df = pd.read_parquet(p) if p.suffix.lower() == ".parquet" else pd.read_csv(p)
+    except Exception as exc:  # pandas raises many kinds for a malformed file; the message says which
+        raise ProfileError(f"{p}: cannot read the {kind} table: {exc}") from None
+    cols = {}
+    for c in df.columns:
+        name, _, unit = str(c).partition("[")
+        name, unit = name.strip(), unit.rstrip("]").strip()
+        cols[name] = (c, unit)
+    return p, df, cols
+
+
+def _column(p, df, cols, name: str, si: str) -> np.ndarray:
+    from .units import parse_quantity
+
+    col, unit = cols[name]
+    vals = df[col].to_numpy(dtype=float)
+    if unit:
+        try:
+            vals = vals * parse_quantity(f"1 {unit}", si)
+        except ValueError as exc:
+            raise ProfileError(f"{p}: column {col!r}: {exc}") from None
+    return vals
+
+
+def _time(p, df, cols) -> np.ndarray:
+    if "t" not in cols:
+        raise ProfileError(f"{p}: no time column 't' (columns: {', '.join(map(str, df.columns))})")
+    t = _column(p, df, cols, "t", "s")
+    if t.size < 5:
+        raise ProfileError(f"{p}: {t.size} samples; a profile needs at least 5")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        k = int(np.argmax(~(np.diff(t) > 0))) if np.any(np.diff(t) <= 0) else 0
+        raise ProfileError(f"{p}: the time column must be finite and strictly increasing (row {k + 1}: "
+                           f"t = {t[k]!r} then {t[min(k + 1, t.size - 1)]!r} s)")
+    return t - t[0]
+
+
+def read_trajectory(path, dt: float | None = None, window: float = 0.02) -> RodSampled:
+    """A measured rod trajectory: columns ``t``, ``x_rod``, optional ``v_rod``, ``a_rod``, units in the header
+    (``x_rod [mm]``) or SI. Resampled uniformly at ``dt`` [s] (default: the median sample step); the speed and
+    acceleration, when absent, by a Savitzky-Golay differentiator (cubic, ``window`` [s] wide)."""
+    from scipy.signal import savgol_filter
+
+    p, df, cols = _read_table(path, "trajectory")
+    t = _time(p, df, cols)
+    if "x_rod" not in cols:
+        raise ProfileError(f"{p}: no column 'x_rod' (columns: {', '.join(map(str, df.columns))})")
+    x = _column(p, df, cols, "x_rod", "m")
+    if not np.all(np.isfinite(x)):
+        raise ProfileError(f"{p}: x_rod has {int((~np.isfinite(x)).sum())} missing or non-finite values")
+    step = float(np.median(np.diff(t))) if dt is None else float(dt)
+    tu = np.arange(0.0, t[-1] + step / 2, step)
+    xu = np.interp(tu, t, x)
+    n = max(5, int(round(window / step)) | 1)
+    if n >= tu.size:
+        raise ProfileError(f"{p}: {tu.size} samples are fewer than the {n} of the differentiator's window")
+    v = (np.interp(tu, t, _column(p, df, cols, "v_rod", "m/s")) if "v_rod" in cols
+         else savgol_filter(xu, n, 3, deriv=1, delta=step))
+    a = (np.interp(tu, t, _column(p, df, cols, "a_rod", "m/s^2")) if "a_rod" in cols
+         else savgol_filter(xu, n, 3, deriv=2, delta=step))
+    return RodSampled(tuple(tu), tuple(xu), tuple(v), tuple(a))
+
+
+def read_force(path) -> Sampled:
+    """A force setpoint from a file: columns ``t`` and ``F_set`` (units in the header, SI by default)."""
+    p, df, cols = _read_table(path, "force")
+    t = _time(p, df, cols)
+    if "F_set" not in cols:
+        raise ProfileError(f"{p}: no column 'F_set' (columns: {', '.join(map(str, df.columns))})")
+    F = _column(p, df, cols, "F_set", "N")
+    if not np.all(np.isfinite(F)):
+        raise ProfileError(f"{p}: F_set has missing or non-finite values")
+    return Sampled(t=tuple(t), values=tuple(F))
