@@ -29,8 +29,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..analysis.fig4 import block_jw
 from ..analysis.linearize import linearize
 from ..analysis.operating import trim
+from ..model.delay import pade_tf_coefficients
 from ..model.params import Bench, piston_areas
 from ..model.plant import Plant, plant_for
 
@@ -71,7 +73,8 @@ class FlowFeedforward:
     The required rate of the pressure force is what keeps the load-cell force on its setpoint while the
     rod moves: ``dF_set/dt + M j + gamma a + (dF_fr/dv) a`` (Eq. 6 differentiated; ``j`` the jerk). The
     terms are options: ``friction`` (the rate of the seal friction, which jumps at each velocity reversal),
-    ``inertia``, ``setpoint_rate`` (emulated stiffness and damping make the setpoint move with the rod).
+    ``inertia``, ``setpoint_rate`` (emulated stiffness and damping make the setpoint move with the rod;
+    only that part of the setpoint's rate, so the compensator is zero while the rod is still).
     ``delay`` [s] uses a late velocity (a measured one) instead of the command.
     """
 
@@ -93,8 +96,9 @@ class FlowFeedforward:
         named = {plant.input_names[0]: inputs["command"], "x_rod": inputs["x_rod"], "v_rod": v, "a_rod": a}
         u = plant.input_vector(**named)
         need = 0.0
-        if self.setpoint_rate:
-            need = need + ca.jacobian(inputs["command"], t)
+        if self.setpoint_rate:  # the part of the setpoint's rate that the motion causes (emulated spring, damper)
+            rate = ca.jacobian(inputs["command"], t) - ca.jacobian(inputs.get("command_still", inputs["command"]), t)
+            need = need + (ca.substitute(rate, t, t - delay) if delay is not None else rate)
         if self.inertia:
             need = need + _param(plant, "M") * jerk
         need = need + _param(plant, "gamma") * a
@@ -137,14 +141,17 @@ class VelocityFeedforward:
         return theta[0] * v + theta[1] * a
 
 
-def linear_feedforward_gains(bench: Bench, force: float = 0.0, x_rod: float = 0.0, omega0: float = 1e-2) -> tuple:
-    """``(K_v, K_a)`` [V s/m, V s^2/m]: the low-frequency expansion of ``-G_d(s)/P_F(s)`` at a blocked-rod trim.
+def linear_feedforward_gains(bench: Bench, force: float = 0.0, x_rod: float = 0.0,
+                             omega0: float = 2 * math.pi) -> tuple:
+    """``(K_v, K_a)`` [V s/m, V s^2/m] such that ``K_v + K_a s = -G_d(s)/P_F(s)`` at ``s = j omega0``.
 
-    ``G_d`` is the exact Jacobian's rod-motion path to the load-cell force (speed, plus position over ``s``
-    and acceleration times ``s``), ``P_F`` its valve-voltage path; both are integrators at low frequency, so
-    their ratio tends to a constant ``K_v``; ``K_a`` is the next term. Evaluated at ``s = j omega0``
-    (``omega0`` [rad/s] far below the loop's poles: the neglected terms are of order ``omega0^2``). At a
-    leak-free valve's ``C = 0`` the Jacobian's flow gains are the mean of the two sides of the port switch.
+    ``G_d`` is the exact Jacobian's rod-motion path to the load-cell force at a blocked-rod trim (speed,
+    plus position over ``s`` and acceleration times ``s``), ``P_F`` its valve-voltage path. The feedforward
+    ``V_ff = K_v v + K_a a`` then cancels the linear model's disturbance path exactly at the design
+    frequency ``omega0`` [rad/s] (default 1 Hz; the profile's own frequency for a sine), and approximately
+    around it: for a leak-free valve both paths are integrators at low frequency and their ratio is nearly
+    flat, for a leaky one it is not. At a leak-free valve's ``C = 0`` the Jacobian's flow gains are the
+    mean of the two sides of the port switch.
 
     The gains are designed on the bench without seal friction: at a still rod the smooth friction law's
     slope is that of its Coulomb step (``F_C/v_Coul``, tens of kN per m/s), which no linear
@@ -157,7 +164,9 @@ def linear_feedforward_gains(bench: Bench, force: float = 0.0, x_rod: float = 0.
     s = 1j * omega0
     tf = {k: lin.transfer_function("F_e", k) for k in ("V_ref", "x_rod", "v_rod", "a_rod")}
     Gd = complex(tf["v_rod"](s)) + complex(tf["x_rod"](s)) / s + complex(tf["a_rod"](s)) * s
-    R = -Gd / complex(tf["V_ref"](s))
+    # the feedforward joins the PI's output, so it passes the loop delay as well (the same Pade approximant)
+    dr, di = block_jw(pade_tf_coefficients(bench.tau_d, bench.effective_pade_order), omega0)
+    R = -Gd / (complex(tf["V_ref"](s)) * complex(dr, di))
     if not (math.isfinite(R.real) and math.isfinite(R.imag)):
         raise ValueError(f"the feedforward gains are not finite at force = {force!r} N, x_rod = {x_rod!r} m")
     return float(R.real), float(R.imag / omega0)

@@ -315,8 +315,9 @@ def _compensator(name: str, spec: LoadSimSpec, F0: float):
     b = spec.bench
     if name == "pi":
         return None
-    if name == "pi+ff_linear":
-        return VelocityFeedforward(*linear_feedforward_gains(b, F0), delay=spec.delay)
+    if name == "pi+ff_linear":  # designed at the profile's frequency (a sine's), else at 1 Hz
+        w = spec.motion.omega if isinstance(spec.motion, RodSine) else 2 * math.pi
+        return VelocityFeedforward(*linear_feedforward_gains(b, F0, omega0=w), delay=spec.delay)
     has_friction = b.F_C > 0 or b.F_brk > 0 or b.f_v > 0
     return FlowFeedforward(friction=has_friction, delay=spec.delay)
 

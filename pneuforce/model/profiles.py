@@ -235,7 +235,7 @@ def read_trajectory(path, dt: float | None = None, window: float = 0.02) -> RodS
     tu = np.arange(0.0, t[-1] + step / 2, step)
     xu = np.interp(tu, t, x)
     n = max(5, int(round(window / step)) | 1)
-    if n >= tu.size:
+    if n > tu.size:
         raise ProfileError(f"{p}: {tu.size} samples are fewer than the {n} of the differentiator's window")
     v = (np.interp(tu, t, _column(p, df, cols, "v_rod", "m/s")) if "v_rod" in cols
          else savgol_filter(xu, n, 3, deriv=1, delta=step))

@@ -251,8 +251,10 @@ class Scenario:
         """
         nc = len(self.command.param_names)
         xr, vr, ar = self.rod.exprs(t, theta[nc:])
+        still = self.command.expr(t, theta[:nc])
         if hasattr(self.command, "coupled_expr"):
             cmd = self.command.coupled_expr(t, theta[:nc], xr, vr, ar)
         else:
-            cmd = self.command.expr(t, theta[:nc])
-        return {"command": cmd, "x_rod": xr, "v_rod": vr, "a_rod": ar}
+            cmd = still
+        # command_still: the command were the rod held still (it differs for a force coupled to the motion)
+        return {"command": cmd, "command_still": still, "x_rod": xr, "v_rod": vr, "a_rod": ar}

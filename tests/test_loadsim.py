@@ -1,0 +1,171 @@
+"""Load simulation: compensators, profiles and the surplus force, against independent routes."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import pneuforce as pf
+from pneuforce.analysis.freqresp import freq_eval
+from pneuforce.control.compensators import FlowFeedforward, VelocityFeedforward, linear_feedforward_gains
+from pneuforce.control.loadsim import load_loadsim_spec, run_loadsim, valve_limits
+from pneuforce.errors import JobSpecError
+from pneuforce.model.profiles import ProfileError, read_trajectory, scurve_moves
+
+FRICTION_OFF = {"F_C": 0.0, "F_brk": 0.0, "f_v": 0.0}
+
+
+@pytest.mark.parametrize("comp", [FlowFeedforward(), VelocityFeedforward(17.0, 50.0)], ids=["flow", "linear"])
+def test_compensators_are_zero_while_the_rod_is_still(any_bench, comp):
+    res = pf.simulate(any_bench, pf.Scenario(pf.Step(final=0.05 * pf.stall_force(any_bench), t_step=0.01)), 0.3,
+                      compensator=comp)
+    assert np.max(np.abs(res["V_ff"])) == 0.0
+
+
+def _fundamental(t, y, omega):
+    return abs(2 * np.mean(y * np.exp(-1j * omega * t)))
+
+
+def test_small_motion_surplus_as_the_linear_model_predicts():
+    """d63_rod (a leaky valve), friction off, 0.1 mm at 2 Hz about 1 kN: the surplus force's fundamental
+    against the Jacobian loop's closed-loop disturbance path, with and without the linear feedforward.
+
+    At 1 kN the leaky valve holds the force with C = 3e-10 m^3/(s Pa), and the motion moves C by about a
+    tenth of that: the point stays on one side of the port switch (a kink at C = 0), where the plant is smooth.
+    """
+    b = pf.load_bench("d63_rod").replace(**FRICTION_OFF)
+    F0, A, w = 1000.0, 1e-4, 2 * math.pi * 2.0
+    K_v, K_a = linear_feedforward_gains(b, F0, omega0=w)
+    op = pf.trim(b, F0, loop="open")
+    loop = pf.loop_model(b, "jacobian", point=op)
+    S = 1.0 / (1.0 + complex(freq_eval(loop.L, [w])[0]))
+    Gd = complex(loop.disturbance(1j * w))
+    PF = complex(freq_eval(loop.plant[0, 0], [w])[0]) * complex(
+        freq_eval(loop.delay, [w])[0])
+    predicted = {"pi": abs(Gd * S) * A * w, "pi+ff_linear": abs((Gd + PF * (K_v + 1j * w * K_a)) * S) * A * w}
+    # in the linear model the feedforward cancels the disturbance path at its design frequency, to rounding
+    assert abs(Gd + PF * (K_v + 1j * w * K_a)) < 1e-10 * abs(Gd)
+    t = np.linspace(0.0, 4.0, 40001)
+    scen = pf.Scenario(pf.Constant(F0), pf.RodSine(amplitude=A, omega=w))
+    late = t >= 2.0  # four periods, after the start-up transient
+    measured = {}
+    for name, comp in (("pi", None), ("pi+ff_linear", VelocityFeedforward(K_v, K_a))):
+        r = pf.simulate(b, scen, 4.0, t=t, compensator=comp)
+        measured[name] = _fundamental(t[late], (r["F_e"] - r["F_set"])[late], w)
+    # small motion on a smooth point: within 5 % of the linear prediction (the pressures move by 0.1 %, and
+    # the fundamental over four periods carries the start-up transient's tail)
+    assert measured["pi"] == pytest.approx(predicted["pi"], rel=0.05)
+    # compensated, the linear model predicts nothing left: what remains on the nonlinear plant is below 2 % of
+    # the uncompensated surplus (the second-order terms of a 0.1 mm motion)
+    assert measured["pi+ff_linear"] < 0.02 * measured["pi"]
+
+
+def test_flow_feedforward_meets_the_friction_free_targets():
+    """20 mm at 1 Hz and 4 mm at 5 Hz, friction off: the flow feedforward's attenuation (measured 40 and 26 dB)."""
+    b = pf.load_bench("bertolino2025").replace(**FRICTION_OFF)
+    for A, f, target in ((0.02, 1.0, 35.0), (0.004, 5.0, 25.0)):
+        w = 2 * math.pi * f
+        t = np.linspace(0.0, 2.0, 20001)
+        scen = pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=A, omega=w))
+        late = t >= 1.0
+        rms = {}
+        for name, comp in (("pi", None), ("flow", FlowFeedforward(friction=False))):
+            r = pf.simulate(b, scen, 2.0, t=t, compensator=comp)
+            rms[name] = np.sqrt(np.mean((r["F_e"] - r["F_set"])[late] ** 2))
+        assert 20 * math.log10(rms["pi"] / rms["flow"]) >= target, (A, f, rms)
+
+
+def test_valve_limits_against_the_choked_flow():
+    """The slew rate of the pressure force at zero force, by hand: chamber 1 charging choked at C_max."""
+    b = pf.load_bench("bertolino2025")
+    lim = valve_limits(b, 0.0)
+    P = 0.5 * (b.P_s + b.P_d)  # both chambers at the trim's mean pressure
+    V = b.A_1 * (b.x_0 + b.x_m)
+    G_in = b.C_max * b.rho_ANR * b.P_s  # choked: P / P_s = 0.56 > b? no: subsonic; use the ISO law
+    G_in = float(pf.iso6358_mass_flow(b.P_s, P, b.C_max, b.b))
+    G_out = float(pf.iso6358_mass_flow(P, b.P_d, b.C_max, b.b))
+    up = b.A_1 * b.R * b.T * G_in / V + b.A_2 * b.R * b.T * G_out / V  # n = 1: dP/dt = R T G / V
+    assert lim["slew_up_N_per_s"] == pytest.approx(up, rel=1e-3)
+    assert lim["pneumatic_stiffness_N_per_m"] == pytest.approx(b.A_1**2 * P / V + b.A_2**2 * P / V, rel=1e-9)
+
+
+def test_scurve_respects_its_limits_and_reaches_its_points():
+    m = scurve_moves([0.0, 0.1, -0.05], v_max=0.2, a_max=2.0, j_max=50.0, dwell=0.1, dt=1e-4)
+    x, v, a = (np.asarray(getattr(m, k)) for k in "xva")
+    assert np.max(np.abs(v)) <= 0.2 * (1 + 1e-12) and np.max(np.abs(a)) <= 2.0 * (1 + 1e-12)
+    assert x[-1] == pytest.approx(-0.05, abs=1e-12) and np.max(x) == pytest.approx(0.1, abs=1e-12)
+    # the samples are consistent: v and a are the derivatives of x (central differences, 1e-4 s)
+    t = np.asarray(m.t)
+    assert np.allclose(np.gradient(x, t)[1:-1], v[1:-1], atol=2e-4)
+    # a short move does not reach v_max: the bisection lowers the peak speed
+    short = scurve_moves([0.0, 0.002], v_max=0.2, a_max=2.0, j_max=50.0)
+    assert 0 < np.max(np.asarray(short.v)) < 0.2
+
+
+def test_measured_trajectory_derivatives(tmp_path):
+    """A recorded sine in mm, non-uniformly sampled with noise: the Savitzky-Golay speed within 1 % of the truth."""
+    rng = np.random.default_rng(3)
+    t = np.sort(rng.uniform(0.0, 2.0, 2000))
+    t[0] = 0.0
+    A, w = 10.0, 2 * math.pi * 1.5
+    pd.DataFrame({"t [s]": t, "x_rod [mm]": A * np.sin(w * t) + rng.normal(0, 1e-3, t.size)}).to_csv(
+        tmp_path / "tr.csv", index=False)
+    m = read_trajectory(tmp_path / "tr.csv", dt=1e-3)
+    tt, v = np.asarray(m.t), np.asarray(m.v)
+    inner = (tt > 0.1) & (tt < 1.9)
+    truth = A * 1e-3 * w * np.cos(w * tt[inner])
+    assert np.max(np.abs(v[inner] - truth)) < 0.01 * A * 1e-3 * w
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("x_rod\n0\n1\n", "no time column 't'"),
+    ("t,x_rod\n0,0\n2,0\n1,0\n3,0\n4,0\n5,0\n", "strictly increasing"),
+    ("t,y\n0,0\n1,0\n2,0\n3,0\n4,0\n", "no column 'x_rod'"),
+    ("t,x_rod [blorp]\n0,0\n1,0\n2,0\n3,0\n4,0\n", "unknown unit 'blorp'"),
+    ("t,x_rod\n0,0\n1,0\n", "at least 5"),
+    ("t,x_rod\n0,0\n1,nan\n2,0\n3,0\n4,0\n", "non-finite"),
+])
+def test_bad_trajectory_files(tmp_path, text, needle):
+    (tmp_path / "bad.csv").write_text(text)
+    with pytest.raises(ProfileError, match=needle.replace("(", r"\(")):
+        read_trajectory(tmp_path / "bad.csv")
+
+
+@pytest.mark.parametrize("old, new, needle", [
+    ('kind = "sine"', 'kind = "sinus"', "did you mean 'sine'"),
+    ('amplitude = "20 mm"', 'amplitude = "200 mm"', "leaves the stroke"),
+    ('amplitude = "20 mm"\nfrequency = "1 Hz"', 'amplitude = "20 mm"\nfrequency = "8 Hz"', "valve can supply"),
+    ('value = "2 kN"', 'value = "20 kN"', "beyond the stall force"),
+    ('settle = "1 s"', 'settle = "5 s"', "settle"),
+    ("[force]", "[forse]", "unknown key 'forse'"),
+])
+def test_bad_loadsim_specs(tmp_path, old, new, needle):
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "synthesis" / "loadsim_sine_20mm_1Hz.toml").read_text()
+    assert old in text
+    (tmp_path / "s.toml").write_text(text.replace(old, new))
+    with pytest.raises(JobSpecError, match=needle):
+        load_loadsim_spec(tmp_path / "s.toml")
+
+
+def test_shipped_profiles_load():
+    from pathlib import Path
+
+    for p in sorted((Path(__file__).resolve().parents[1] / "synthesis").glob("loadsim_*.toml")):
+        spec = load_loadsim_spec(p)
+        assert spec.duration > spec.settle >= 0
+
+
+@pytest.mark.slow
+def test_shipped_sine_profile_runs():
+    from pathlib import Path
+
+    spec = load_loadsim_spec(Path(__file__).resolve().parents[1] / "synthesis" / "loadsim_sine_4mm_5Hz.toml")
+    res = run_loadsim(spec)
+    rows = {r["name"]: r for r in res.summary["controllers"]}
+    assert set(rows) == {"pi", "pi+ff_linear", "pi+ff_flow"} and rows["pi"]["attenuation_db"] == 0.0
+    # friction on: each reversal asks for 2 F_brk, which the valve delivers in >= 15 ms; a few dB at most
+    assert res.summary["bounds"]["friction_reversal_time_s"] > 0.01
+    assert rows["pi+ff_flow"]["surplus_rms_N"] < rows["pi"]["surplus_rms_N"]
