@@ -24,8 +24,10 @@ from ..analysis.loop import loop_model
 from ..analysis.margins import PAPER_BENCH, PAPER_FIGURES, compare_to_paper, loop_figures, paper_scaled_force
 from ..analysis.operating import stall_force
 from ..analysis.sinestream import frequency_response, plot_validity_map, validity_map
+from ..control.loadsim import check_followable, load_loadsim_spec, run_loadsim
 from ..control.mpc_runner import load_mpc_spec, run_mpc
 from ..control.tuning import tune_pi, verify_nonlinear
+from ..errors import JobSpecError
 from ..model.params import Bench, synthesis_dir
 from ..model.signals import Constant, Sampled, Sine, Step
 from .figures import bode_overlay, fig2_charging, fig3_discharging
@@ -34,6 +36,7 @@ from .jsonio import write_json
 __all__ = ["build_report", "render_markdown", "render_html"]
 
 SCENARIOS = ("mpc_sine", "mpc_steps", "mpc_rod_speed")
+LOADSIM_PROFILE = "loadsim_sine_20mm_1Hz"
 
 
 def _fmt(v, nd=4):
@@ -76,7 +79,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     out.mkdir(parents=True, exist_ok=True)
     tic = time.perf_counter()
     steps = ["secant check and Figs. 2-3", "margins", "Fig. 6 (sine-stream)", "validity map", "PI tuning",
-             "MPC scenarios", "writing"]
+             "MPC scenarios", "load simulation", "writing"]
     bar = tqdm(total=len(steps), desc="report", disable=not progress, unit="part")
     R: dict = {"bench": bench.name, "quick": quick}
     figs: dict[str, str] = {}
@@ -157,7 +160,22 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
         save(run.plot(), f"mpc_{name}")
     bar.update(1)
 
+    # 7. load simulation: the shipped 20 mm / 1 Hz profile, the force scaled like the other scenarios
     bar.set_postfix_str(steps[6])
+    spec = load_loadsim_spec(synthesis_dir() / f"{LOADSIM_PROFILE}.toml")
+    k = stall_force(bench) / stall_force(spec.bench)
+    spec = replace(spec, bench=bench, force=_scale_signal(spec.force, k),
+                   **({"duration": 1.5, "settle": 0.5} if quick else {}))
+    try:
+        check_followable(spec)
+        ls = run_loadsim(spec)
+        R["loadsim"] = ls.summary
+        save(ls.plot(), "loadsim")
+    except JobSpecError as exc:  # another bench may not follow the paper bench's profile: say so
+        R["loadsim"] = {"profile": spec.name, "refused": str(exc)}
+    bar.update(1)
+
+    bar.set_postfix_str(steps[7])
     R["wall_time_s"] = time.perf_counter() - tic
     R["figures"] = figs
     write_json(out / "report.json", R)
@@ -270,8 +288,36 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     L += ["", _mpc_prose(R["mpc"]), ""]
     for name in R["mpc"]:
         L += [f"![{name}](mpc_{name}.png)", ""]
+    L += _loadsim_markdown(R.get("loadsim"))
     L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
     return "\n".join(L)
+
+
+def _loadsim_markdown(ls: dict | None) -> list[str]:
+    if not ls:
+        return []
+    L = [f"## Load simulation: holding the force while the rod moves ({ls['profile']})", ""]
+    if "refused" in ls:
+        return L + [f"The profile was refused for this bench: {ls['refused']}", ""]
+    L += [f"The actuator under test drives the rod while the bench holds its force; the surplus force "
+          f"`F_e - F_set` after {ls['settle_s']:g} s of {ls['duration_s']:g} s, velocity from the actuator's "
+          f"{ls['velocity']} (docs/controllers.md K5).", "",
+          "| controller | surplus RMS [N] | surplus peak [N] | attenuation [dB] | max valve command [V] | "
+          "saturated [%] |", "|---|---|---|---|---|---|"]
+    for c in ls["controllers"]:
+        att = "" if c["attenuation_db"] is None else f"{c['attenuation_db']:.3g}"
+        L.append(f"| {c['name']} | {_fmt(c['surplus_rms_N'])} | {_fmt(c['surplus_peak_N'])} | {att} | "
+                 f"{_fmt(c['max_valve_command_V'])} | {c['saturated_fraction'] * 100:.2g} |")
+    b = ls["bounds"]
+    best = max(ls["controllers"], key=lambda c: c["attenuation_db"] or 0.0)
+    slew = min(b["slew_up_N_per_s"], b["slew_down_N_per_s"])
+    L += ["", f"The best here is `{best['name']}` ({best['attenuation_db']:.3g} dB). What limits it: each velocity "
+          f"reversal asks the pressure force for a jump of about {b['friction_jump_N']:.4g} N (twice the breakaway "
+          f"friction), which the valve delivers at most at {slew / 1e3:.3g} kN/s, so each reversal leaves a surplus "
+          f"for at least {b['friction_reversal_time_s'] * 1e3:.3g} ms. The "
+          f"valve can feed the piston up to {b['speed_capacity_m_per_s']:.3g} m/s at these pressures.", "",
+          "![load simulation](loadsim.png)", ""]
+    return L
 
 
 def _margins_prose(margins: dict) -> str:

@@ -33,7 +33,7 @@ from ..analysis.fig4 import block_jw
 from ..analysis.linearize import linearize
 from ..analysis.operating import trim
 from ..model.delay import pade_tf_coefficients
-from ..model.params import Bench, piston_areas
+from ..model.params import PARAM_NAMES, Bench, piston_areas
 from ..model.plant import Plant, plant_for
 
 __all__ = ["FlowFeedforward", "VelocityFeedforward", "linear_feedforward_gains", "pressure_force_rate"]
@@ -75,23 +75,34 @@ class FlowFeedforward:
     terms are options: ``friction`` (the rate of the seal friction, which jumps at each velocity reversal),
     ``inertia``, ``setpoint_rate`` (emulated stiffness and damping make the setpoint move with the rod;
     only that part of the setpoint's rate, so the compensator is zero while the rod is still).
-    ``delay`` [s] uses a late velocity (a measured one) instead of the command.
+    ``delay`` [s] uses a late velocity (a measured one) instead of the command; ``model``, another bench,
+    puts a mismatched model into the compensator (friction or dead volume off by some percent).
     """
 
     friction: bool = True
     inertia: bool = True
     setpoint_rate: bool = True
     delay: float = 0.0
+    model: Bench | None = None
 
     @property
     def key(self) -> tuple:
-        return ("flow", self.friction, self.inertia, self.setpoint_rate, self.delay > 0)
+        return ("flow", self.friction, self.inertia, self.setpoint_rate, self.delay > 0, self.model is not None)
 
     def params(self) -> np.ndarray:
-        return np.array([self.delay]) if self.delay > 0 else np.zeros(0)
+        d = [self.delay] if self.delay > 0 else []
+        m = [float(getattr(self.model, k)) for k in PARAM_NAMES] if self.model is not None else []
+        return np.array(d + m)
 
     def v_ff(self, plant: Plant, x, z, inputs: dict, t, theta):
-        delay = theta[0] if self.delay > 0 else None
+        """The feedforward voltage; with ``model`` its equations take that bench's values (a mismatched model)."""
+        n_d = 1 if self.delay > 0 else 0
+        expr = self._v_ff(plant, x, z, inputs, t, theta[0] if n_d else None)
+        if self.model is not None:
+            expr = ca.substitute(expr, plant.p, theta[n_d:n_d + plant.p.numel()])
+        return expr
+
+    def _v_ff(self, plant: Plant, x, z, inputs: dict, t, delay):
         v, a, jerk = _motion(inputs, t, delay)
         named = {plant.input_names[0]: inputs["command"], "x_rod": inputs["x_rod"], "v_rod": v, "a_rod": a}
         u = plant.input_vector(**named)
