@@ -76,6 +76,19 @@ def test_flow_feedforward_meets_the_friction_free_targets():
         assert 20 * math.log10(rms["pi"] / rms["flow"]) >= target, (A, f, rms)
 
 
+@pytest.mark.slow
+def test_preview_meets_the_friction_target_at_1_hz():
+    """20 mm / 1 Hz with the bench's friction: >= 16 dB with preview (17.7 measured), 12.7 dB without."""
+    from pathlib import Path
+
+    spec = load_loadsim_spec(Path(__file__).resolve().parents[1] / "synthesis" / "loadsim_sine_20mm_1Hz.toml")
+    from dataclasses import replace
+
+    res = run_loadsim(replace(spec, controllers=("pi", "pi+ff_flow_preview")))
+    rows = {r["name"]: r for r in res.summary["controllers"]}
+    assert rows["pi+ff_flow_preview"]["attenuation_db"] >= 16.0
+
+
 def test_valve_limits_against_the_choked_flow():
     """The slew rate of the pressure force at zero force, by hand: chamber 1 charging choked at C_max."""
     b = pf.load_bench("bertolino2025")
@@ -165,7 +178,11 @@ def test_shipped_sine_profile_runs():
     spec = load_loadsim_spec(Path(__file__).resolve().parents[1] / "synthesis" / "loadsim_sine_4mm_5Hz.toml")
     res = run_loadsim(spec)
     rows = {r["name"]: r for r in res.summary["controllers"]}
-    assert set(rows) == {"pi", "pi+ff_linear", "pi+ff_flow"} and rows["pi"]["attenuation_db"] == 0.0
-    # friction on: each reversal asks for 2 F_brk, which the valve delivers in >= 15 ms; a few dB at most
+    assert set(rows) == {"pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview"}
+    assert rows["pi"]["attenuation_db"] == 0.0
+    # friction on: each reversal asks for 2 F_brk, which the valve delivers in >= 15 ms; without preview a
+    # couple of dB at most, with the preview of the actuator's command the issue's target, >= 6 dB (7.9 measured)
     assert res.summary["bounds"]["friction_reversal_time_s"] > 0.01
-    assert rows["pi+ff_flow"]["surplus_rms_N"] < rows["pi"]["surplus_rms_N"]
+    assert 0 < rows["pi+ff_flow"]["attenuation_db"] < 6.0
+    assert rows["pi+ff_flow_preview"]["attenuation_db"] >= 6.0
+    assert rows["pi+ff_flow_preview"]["saturated_fraction"] < rows["pi+ff_flow"]["saturated_fraction"]

@@ -31,11 +31,11 @@ def _cmd_loadsim(args) -> int:
         return 0
     lines = [f"{s['profile']} on {s['bench']}: {s['duration_s']:g} s, metrics after {s['settle_s']:g} s, velocity "
              f"{s['velocity']}" + (f" ({s['delay_s'] * 1e3:g} ms late)" if s["delay_s"] else "")]
-    lines.append(f"  {'controller':<14} {'RMS [N]':>9} {'peak [N]':>9} {'atten. [dB]':>11} {'max |V| [V]':>11} "
+    lines.append(f"  {'controller':<19} {'RMS [N]':>9} {'peak [N]':>9} {'atten. [dB]':>11} {'max |V| [V]':>11} "
                  f"{'saturated':>9}")
     for c in s["controllers"]:
         att = "" if c["attenuation_db"] is None else f"{c['attenuation_db']:.1f}"
-        lines.append(f"  {c['name']:<14} {c['surplus_rms_N']:>9.4g} {c['surplus_peak_N']:>9.4g} {att:>11} "
+        lines.append(f"  {c['name']:<19} {c['surplus_rms_N']:>9.4g} {c['surplus_peak_N']:>9.4g} {att:>11} "
                      f"{c['max_valve_command_V']:>11.3g} {c['saturated_fraction'] * 100:>8.2g}%")
     b = s["bounds"]
     lines.append(f"  valve: slew {b['slew_up_N_per_s'] / 1e3:.3g}/{b['slew_down_N_per_s'] / 1e3:.3g} kN/s up/down, "

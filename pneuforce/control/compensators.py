@@ -36,7 +36,8 @@ from ..model.delay import pade_tf_coefficients
 from ..model.params import PARAM_NAMES, Bench, piston_areas
 from ..model.plant import Plant, plant_for
 
-__all__ = ["FlowFeedforward", "VelocityFeedforward", "linear_feedforward_gains", "pressure_force_rate"]
+__all__ = ["FlowFeedforward", "VelocityFeedforward", "linear_feedforward_gains", "pressure_force_rate",
+           "preview_flow_feedforward"]
 
 
 def _param(plant: Plant, name: str):
@@ -77,6 +78,13 @@ class FlowFeedforward:
     only that part of the setpoint's rate, so the compensator is zero while the rod is still).
     ``delay`` [s] uses a late velocity (a measured one) instead of the command; ``model``, another bench,
     puts a mismatched model into the compensator (friction or dead volume off by some percent).
+
+    Preview of the actuator's command (``lead`` [s], ``friction_v_brk`` [m/s]): at a reversal the friction
+    asks for a jump of about ``2 F_brk`` that the valve can deliver only at its slew rate, over
+    ``T_rev = 2 F_brk/slew`` (:func:`pneuforce.control.loadsim.valve_limits`). The preview asks for the
+    friction's change ``lead`` early and spreads it over a wider speed band (the compensator's friction
+    model with a breakaway speed ``friction_v_brk``), so that the valve ramps through the reversal instead
+    of saturating after it. :func:`preview_flow_feedforward` sets both from the valve's limits.
     """
 
     friction: bool = True
@@ -84,25 +92,33 @@ class FlowFeedforward:
     setpoint_rate: bool = True
     delay: float = 0.0
     model: Bench | None = None
+    lead: float = 0.0
+    friction_v_brk: float | None = None
 
     @property
     def key(self) -> tuple:
-        return ("flow", self.friction, self.inertia, self.setpoint_rate, self.delay > 0, self.model is not None)
+        return ("flow", self.friction, self.inertia, self.setpoint_rate, self.delay > 0, self.model is not None,
+                self.lead > 0, self.friction_v_brk is not None)
 
     def params(self) -> np.ndarray:
         d = [self.delay] if self.delay > 0 else []
         m = [float(getattr(self.model, k)) for k in PARAM_NAMES] if self.model is not None else []
-        return np.array(d + m)
+        return np.array(d + m + ([self.lead] if self.lead > 0 else [])
+                        + ([self.friction_v_brk] if self.friction_v_brk is not None else []))
 
     def v_ff(self, plant: Plant, x, z, inputs: dict, t, theta):
         """The feedforward voltage; with ``model`` its equations take that bench's values (a mismatched model)."""
         n_d = 1 if self.delay > 0 else 0
-        expr = self._v_ff(plant, x, z, inputs, t, theta[0] if n_d else None)
+        k = n_d + (plant.p.numel() if self.model is not None else 0)
+        lead = theta[k] if self.lead > 0 else None
+        k += 1 if self.lead > 0 else 0
+        v_brk = theta[k] if self.friction_v_brk is not None else None
+        expr = self._v_ff(plant, x, z, inputs, t, theta[0] if n_d else None, lead, v_brk)
         if self.model is not None:
             expr = ca.substitute(expr, plant.p, theta[n_d:n_d + plant.p.numel()])
         return expr
 
-    def _v_ff(self, plant: Plant, x, z, inputs: dict, t, delay):
+    def _v_ff(self, plant: Plant, x, z, inputs: dict, t, delay, lead=None, v_brk=None):
         v, a, jerk = _motion(inputs, t, delay)
         named = {plant.input_names[0]: inputs["command"], "x_rod": inputs["x_rod"], "v_rod": v, "a_rod": a}
         u = plant.input_vector(**named)
@@ -117,7 +133,12 @@ class FlowFeedforward:
             us = ca.SX.sym("us", plant.nu)
             F_fr = plant.f(x, z, us, plant.p)[2][plant.output_names.index("F_fr")]
             dfr = ca.substitute(ca.jacobian(F_fr, us[plant.input_names.index("v_rod")]), us, u)
-            need = need + dfr * a
+            term = dfr * a
+            if v_brk is not None:  # the compensator's friction model, its step spread over a wider speed band
+                term = ca.substitute(term, plant.p[plant.param_names.index("v_brk")], v_brk)
+            if lead is not None:  # preview: the friction jump of a reversal asked for `lead` early
+                term = ca.substitute(term, t, t + lead)
+            need = need + term
         C_max = _param(plant, "C_max")
 
         def inverse(u_, demand):
@@ -181,3 +202,15 @@ def linear_feedforward_gains(bench: Bench, force: float = 0.0, x_rod: float = 0.
     if not (math.isfinite(R.real) and math.isfinite(R.imag)):
         raise ValueError(f"the feedforward gains are not finite at force = {force!r} N, x_rod = {x_rod!r} m")
     return float(R.real), float(R.imag / omega0)
+
+
+def preview_flow_feedforward(bench: Bench, reversal_time: float) -> FlowFeedforward:
+    """The flow feedforward with preview of the actuator's command, for a bench whose valve needs
+    ``reversal_time`` [s] to deliver a reversal's friction jump.
+
+    ``lead = reversal_time/4`` and ``friction_v_brk = 5 v_brk``: chosen on the shipped 20 mm / 1 Hz and
+    4 mm / 5 Hz sines (BENCHMARKS.md, load simulation), not derived; a lead of the whole reversal time, or
+    a band much wider, asks for the force change too early and loses again.
+    """
+    has_friction = bench.F_C > 0 or bench.F_brk > 0 or bench.f_v > 0
+    return FlowFeedforward(friction=has_friction, lead=reversal_time / 4.0, friction_v_brk=5.0 * bench.v_brk)

@@ -48,11 +48,17 @@ from ..model.profiles import (
 )
 from ..model.signals import Constant, RodMotion, RodSine, Scenario, Signal
 from ..model.units import parse_quantity
-from .compensators import FlowFeedforward, VelocityFeedforward, linear_feedforward_gains, pressure_force_rate
+from .compensators import (
+    FlowFeedforward,
+    VelocityFeedforward,
+    linear_feedforward_gains,
+    pressure_force_rate,
+    preview_flow_feedforward,
+)
 
 __all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "LoadSimResult", "valve_limits"]
 
-CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow")
+CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview")
 TOP_KEYS = ("name", "description", "loadsim", "motion", "force", "overrides")
 LOADSIM_KEYS = ("bench", "duration", "dt", "settle", "controllers", "velocity", "delay")
 MOTION_KEYS = {"sine": {"amplitude": "m", "frequency": "Hz", "offset": "m"},
@@ -202,6 +208,8 @@ def load_loadsim_spec(path) -> LoadSimSpec:
     velocity = ls.get("velocity", "command")
     if velocity not in ("command", "measured"):
         raise _bad(src, f"[loadsim] velocity = {velocity!r}: 'command' (the actuator's) or 'measured'")
+    if velocity == "measured" and "pi+ff_flow_preview" in ctrl:
+        raise _bad(src, "[loadsim] pi+ff_flow_preview needs the actuator's command (a measured speed has no preview)")
     delay = _qty(ls.get("delay", 1e-3 if velocity == "measured" else 0.0), "delay", "loadsim", "s", src)
     if velocity == "command" and delay:
         raise _bad(src, "[loadsim] delay applies to a measured velocity only (velocity = 'measured')")
@@ -319,6 +327,10 @@ def _compensator(name: str, spec: LoadSimSpec, F0: float):
         w = spec.motion.omega if isinstance(spec.motion, RodSine) else 2 * math.pi
         return VelocityFeedforward(*linear_feedforward_gains(b, F0, omega0=w), delay=spec.delay)
     has_friction = b.F_C > 0 or b.F_brk > 0 or b.f_v > 0
+    if name == "pi+ff_flow_preview":
+        lim = valve_limits(b, F0)
+        t_rev = 2.0 * b.F_brk / min(lim["slew_up_N_per_s"], lim["slew_down_N_per_s"])
+        return preview_flow_feedforward(b, t_rev)
     return FlowFeedforward(friction=has_friction, delay=spec.delay)
 
 
