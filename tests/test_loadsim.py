@@ -186,3 +186,14 @@ def test_shipped_sine_profile_runs():
     assert 0 < rows["pi+ff_flow"]["attenuation_db"] < 6.0
     assert rows["pi+ff_flow_preview"]["attenuation_db"] >= 6.0
     assert rows["pi+ff_flow_preview"]["saturated_fraction"] < rows["pi+ff_flow"]["saturated_fraction"]
+
+
+def test_attenuation_map_records_what_cannot_be_followed():
+    from pneuforce.control.loadsim import attenuation_map, plot_attenuation_map
+
+    b = pf.load_bench("bertolino2025").replace(**FRICTION_OFF)
+    df = attenuation_map(b, [0.004], [2.0, 40.0], controllers=("pi+ff_flow",))
+    ok, refused = df.iloc[0], df.iloc[1]
+    assert ok["note"] == "" and ok["pi+ff_flow_db"] > 25.0  # friction off, 0.05 m/s peak
+    assert "beyond the valve" in refused["note"] and np.isnan(refused["pi_rms_N"])  # 1 m/s peak
+    assert len(plot_attenuation_map(df).axes) >= 1

@@ -2,16 +2,29 @@
 
 from __future__ import annotations
 
-from .argtypes import output_dir
+from .argtypes import fractions, output_dir
 from .jsonio import dumps
 
 __all__ = ["register"]
 
 
 def _cmd_loadsim(args) -> int:
-    from ..control.loadsim import load_loadsim_spec, run_loadsim
+    from ..control.loadsim import attenuation_map, load_loadsim_spec, plot_attenuation_map, run_loadsim
 
     spec = load_loadsim_spec(args.spec)
+    if args.map:
+        F0 = float(spec.force.evaluate([0.0])[0])
+        df = attenuation_map(spec.bench, args.amplitudes, args.frequencies, force=F0, progress=not args.json)
+        if args.out is not None:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            args.out.mkdir(parents=True, exist_ok=True)
+            df.to_csv(args.out / "attenuation_map.csv", index=False)
+            plot_attenuation_map(df).savefig(args.out / "attenuation_map.png", dpi=110)
+        print(dumps({"bench": spec.bench.name, "force_N": F0, "points": df.to_dict(orient="records")}) if args.json
+              else df.to_string(index=False))
+        return 0
     res = run_loadsim(spec, progress=not args.json)
     import sys
 
@@ -49,5 +62,11 @@ def register(sub) -> None:
     lp = sub.add_parser("loadsim", help="load simulation: the surplus force of each controller on a moving rod")
     lp.add_argument("spec", help="profile spec, e.g. synthesis/loadsim_sine_20mm_1Hz.toml")
     lp.add_argument("--out", type=output_dir("--out"), help="folder for the Parquet logs and the plot")
+    lp.add_argument("--map", action="store_true",
+                    help="attenuation map over rod amplitude x frequency (sines) at the profile's bench and force")
+    lp.add_argument("--amplitudes", type=fractions("--amplitudes", 0.0, 0.5), default=[0.002, 0.005, 0.01, 0.02],
+                    help="map amplitudes [m], comma-separated (default 0.002,0.005,0.01,0.02)")
+    lp.add_argument("--frequencies", type=fractions("--frequencies", 0.0, 100.0), default=[0.5, 1.0, 2.0, 5.0, 10.0],
+                    help="map frequencies [Hz], comma-separated (default 0.5,1,2,5,10)")
     lp.add_argument("--json", action="store_true")
     lp.set_defaults(func=_cmd_loadsim)

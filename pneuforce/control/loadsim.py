@@ -56,7 +56,8 @@ from .compensators import (
     preview_flow_feedforward,
 )
 
-__all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "LoadSimResult", "valve_limits"]
+__all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "LoadSimResult", "valve_limits",
+           "attenuation_map", "plot_attenuation_map", "check_followable"]
 
 CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview")
 TOP_KEYS = ("name", "description", "loadsim", "motion", "force", "overrides")
@@ -375,3 +376,64 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False) -> LoadSimResult:
                "velocity": spec.velocity, "delay_s": spec.delay, "controllers": rows, "bounds": bounds,
                "warnings": warnings}
     return LoadSimResult(spec, frames, summary)
+
+
+def attenuation_map(bench: Bench, amplitudes, frequencies, *, force: float = 2000.0, controllers=CONTROLLERS[1:],
+                    periods: int = 6, progress: bool = False):
+    """Surplus-force attenuation [dB] of each controller against the PI alone over rod amplitude x frequency.
+
+    One sine per (amplitude [m], frequency [Hz]) on the nonlinear plant, ``max(1 s, periods/f)`` long,
+    measured over its second half; the force ``force`` [N] held. A motion the bench cannot follow (stroke,
+    valve flow) is recorded as such, not run. Returns a DataFrame with ``amplitude_m``, ``frequency_hz``,
+    ``peak_speed_m_s``, ``pi_rms_N``, one ``<controller>_db`` column per controller and ``note``.
+    """
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    rows = []
+    grid = [(float(A), float(f)) for A in amplitudes for f in frequencies]
+    cap = valve_limits(bench, force)["speed_capacity_m_per_s"]
+    for A, f in tqdm(grid, disable=not progress, desc="attenuation map", unit="case"):
+        w = 2 * math.pi * f
+        row = {"amplitude_m": A, "frequency_hz": f, "peak_speed_m_s": A * w, "note": ""}
+        if A > bench.L / 2 or A * w > cap:
+            row["note"] = "beyond the stroke" if A > bench.L / 2 else f"beyond the valve's {cap:.3g} m/s"
+            rows.append(row)
+            continue
+        T = max(1.0, periods / f)
+        spec = LoadSimSpec("map", bench, RodSine(amplitude=A, omega=w), Constant(force), T,
+                           dt=min(1e-4, 1 / (200 * f)), settle=T / 2, controllers=("pi",) + tuple(controllers))
+        res = run_loadsim(spec)
+        for r in res.summary["controllers"]:
+            if r["name"] == "pi":
+                row["pi_rms_N"] = r["surplus_rms_N"]
+            else:
+                row[f"{r['name']}_db"] = r["attenuation_db"]
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def plot_attenuation_map(df):
+    """One heat map per controller: attenuation [dB] over amplitude and frequency; returns the figure."""
+    import matplotlib.pyplot as plt
+
+    cols = [c for c in df.columns if c.endswith("_db")]
+    amps = np.sort(df["amplitude_m"].unique())
+    freqs = np.sort(df["frequency_hz"].unique())
+    fig, axes = plt.subplots(1, len(cols), figsize=(4.2 * len(cols), 3.6), squeeze=False)
+    for ax, c in zip(axes[0], cols, strict=True):
+        M = np.full((amps.size, freqs.size), np.nan)
+        for _, r in df.iterrows():
+            M[np.searchsorted(amps, r["amplitude_m"]), np.searchsorted(freqs, r["frequency_hz"])] = r.get(c, np.nan)
+        pc = ax.pcolormesh(freqs, amps * 1e3, M, cmap="RdYlGn", vmin=-10, vmax=40, shading="nearest")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_title(c[:-3], fontsize=9)
+        for i, A in enumerate(amps):
+            for j, f in enumerate(freqs):
+                if np.isfinite(M[i, j]):
+                    ax.text(f, A * 1e3, f"{M[i, j]:.0f}", ha="center", va="center", fontsize=7)
+    axes[0, 0].set_ylabel("rod amplitude [mm]")
+    fig.colorbar(pc, ax=list(axes[0]), label="attenuation [dB] (grey: not followable)")
+    return fig
