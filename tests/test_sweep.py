@@ -15,6 +15,11 @@ from pneuforce.errors import JobSpecError
 
 ROOT = Path(__file__).resolve().parents[1]
 
+# On a loaded machine dask's LocalCluster can, while shutting down, raise inside its own callbacks after the
+# cluster has closed ("Cluster is closed", seen once in about 60 runs); Python reports that as unraisable and
+# pytest would fail the test for it. The sweeps' results are what these tests check.
+pytestmark = pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+
 
 def _write(tmp_path, text, name="job.toml"):
     p = tmp_path / name

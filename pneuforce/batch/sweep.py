@@ -16,7 +16,6 @@ and its error text; the sweep goes on.
 
 from __future__ import annotations
 
-import difflib
 import functools
 import hashlib
 import itertools
@@ -33,6 +32,7 @@ from typing import Any
 
 from ..errors import JobSpecError, ParameterError
 from ..model.params import load_bench
+from ..specfile import check_keys
 
 __all__ = ["JobSpec", "load_job", "expand_cases", "run_case", "run_sweep", "read_results", "plot_sweep"]
 
@@ -64,18 +64,6 @@ class JobSpec:
         return len(self.cases)
 
 
-def _suggest(key: str, allowed) -> str:
-    close = difflib.get_close_matches(key, sorted(allowed), n=2, cutoff=0.6)
-    return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-
-
-def _check_keys(table: dict, allowed: set, where: str, source: str):
-    for k in table:
-        if k not in allowed:
-            raise JobSpecError(f"{source}: unknown key {k!r} in [{where}]{_suggest(k, allowed)} "
-                               f"(allowed: {', '.join(sorted(allowed))})")
-
-
 def load_job(path: str | os.PathLike) -> JobSpec:
     """Read and check a job spec (cases are validated when they run, one by one)."""
     from ..model.params import PARAM_NAMES
@@ -89,27 +77,27 @@ def load_job(path: str | os.PathLike) -> JobSpec:
     except tomllib.TOMLDecodeError as exc:
         raise JobSpecError(f"{p}: not valid TOML: {exc}") from None
     src = str(p)
-    _check_keys(data, TOP_KEYS, "top level", src)
+    check_keys(data, TOP_KEYS, "top level", src)
     job = data.get("job", {})
-    _check_keys(job, JOB_KEYS, "job", src)
+    check_keys(job, JOB_KEYS, "job", src)
     targets = {"gm": 10.0, "pm": 60.0, "ms": None, "crossover": None}
     t_in = data.get("targets", {})
-    _check_keys(t_in, TARGET_KEYS, "targets", src)
+    check_keys(t_in, TARGET_KEYS, "targets", src)
     targets.update(t_in)
     verify = {"enabled": True, "step": 1000.0, "sine_omega": 10.0, "t_end": 1.5}
     v_in = data.get("verify", {})
-    _check_keys(v_in, VERIFY_KEYS, "verify", src)
+    check_keys(v_in, VERIFY_KEYS, "verify", src)
     verify.update(v_in)
     overrides = data.get("overrides", {})
-    _check_keys(overrides, set(PARAM_NAMES), "overrides", src)
+    check_keys(overrides, set(PARAM_NAMES), "overrides", src)
     case_keys = set(PARAM_NAMES) | SPECIAL_CASE_KEYS
     grid = data.get("grid", {})
     listed = data.get("cases", [])
     if grid and listed:
         raise JobSpecError(f"{src}: give either [grid] or [[cases]], not both")
-    _check_keys(grid, case_keys, "grid", src)
+    check_keys(grid, case_keys, "grid", src)
     for c in listed:
-        _check_keys(c, case_keys, "cases", src)
+        check_keys(c, case_keys, "cases", src)
     for k, v in grid.items():
         if not isinstance(v, list) or not v:
             raise JobSpecError(f"{src}: [grid] {k} must be a non-empty list, got {v!r}")

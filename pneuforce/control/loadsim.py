@@ -26,7 +26,6 @@ from __future__ import annotations
 import difflib
 import math
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,6 +47,7 @@ from ..model.profiles import (
 )
 from ..model.signals import Constant, RodMotion, RodSine, Scenario, Signal
 from ..model.units import parse_quantity
+from ..specfile import check_keys, read_toml
 from .compensators import (
     FlowFeedforward,
     VelocityFeedforward,
@@ -92,16 +92,6 @@ def _bad(src, msg):
     return JobSpecError(f"{src}: {msg}")
 
 
-def _keys(table, allowed, where, src):
-    if not isinstance(table, dict):
-        raise _bad(src, f"[{where}] must be a table, got {table!r}")
-    for k in table:
-        if k not in allowed:
-            close = difflib.get_close_matches(str(k), list(allowed), n=1, cutoff=0.6)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise _bad(src, f"unknown key {k!r} in [{where}]{hint} (allowed: {', '.join(allowed)})")
-
-
 def _qty(v, key, where, unit, src, positive=False):
     try:
         x = parse_quantity(v, "1/s" if unit == "Hz" else unit)
@@ -113,13 +103,13 @@ def _qty(v, key, where, unit, src, positive=False):
 
 
 def _kind(table, kinds, where, src):
-    _keys(table, ("kind",) + tuple(sorted({k for ks in kinds.values() for k in ks})), where, src)
+    check_keys(table, ("kind",) + tuple(sorted({k for ks in kinds.values() for k in ks})), where, src)
     kind = table.get("kind")
     if kind not in kinds:
         close = difflib.get_close_matches(str(kind), list(kinds), n=1, cutoff=0.5)
         hint = f"; did you mean {close[0]!r}?" if close else ""
         raise _bad(src, f"[{where}] kind = {kind!r}{hint}: must be one of {', '.join(kinds)}")
-    _keys({k: v for k, v in table.items() if k != "kind"}, tuple(kinds[kind]), f"{where}, kind = {kind}", src)
+    check_keys({k: v for k, v in table.items() if k != "kind"}, tuple(kinds[kind]), f"{where}, kind = {kind}", src)
     return kind
 
 
@@ -177,20 +167,14 @@ def _force(f, src, base: Path) -> Signal:
 
 def load_loadsim_spec(path) -> LoadSimSpec:
     """Read and check a load-simulation spec; errors name the file, the table, the key and what is allowed."""
-    p = Path(path)
-    if not p.is_file():
-        raise JobSpecError(f"load-simulation spec {str(p)!r} does not exist")
+    p, data = read_toml(path, "load-simulation spec")
     src = str(p)
-    try:
-        data = tomllib.loads(p.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise _bad(src, f"not valid TOML: {exc}") from None
-    _keys(data, TOP_KEYS, "top level", src)
+    check_keys(data, TOP_KEYS, "top level", src)
     for t in ("loadsim", "motion", "force"):
         if t not in data:
             raise _bad(src, f"no [{t}] table; a load-simulation spec needs [loadsim], [motion] and [force]")
     ls = data["loadsim"]
-    _keys(ls, LOADSIM_KEYS, "loadsim", src)
+    check_keys(ls, LOADSIM_KEYS, "loadsim", src)
     try:
         bench = load_bench(ls.get("bench", "bertolino2025"), **data.get("overrides", {}))
     except ParameterError as exc:

@@ -21,10 +21,8 @@ the time, tracking the applied command.
 
 from __future__ import annotations
 
-import difflib
 import math
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,6 +35,7 @@ from ..model.params import Bench, load_bench
 from ..model.pi import DiscretePI
 from ..model.plant import plant_for
 from ..model.signals import Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Scenario, Sine, Step
+from ..specfile import check_keys, read_toml, suggest
 from .feedforward import PreviewFeedforward
 from .mpc import F_SCALE, P_SCALE, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
 
@@ -92,20 +91,6 @@ SETTING_RANGES = {
 MAX_STEPS = 200_000  # samples of one run (a 60 s scenario at 0.3 ms); the logs hold ~40 columns per sample
 
 
-def _suggest(key: str, allowed) -> str:
-    close = difflib.get_close_matches(str(key), list(allowed), n=1, cutoff=0.6)
-    return f"; did you mean {close[0]!r}?" if close else ""
-
-
-def _keys(table, allowed, where: str, src: str) -> None:
-    if not isinstance(table, dict):
-        raise JobSpecError(f"{src}: [{where}] must be a table, got {table!r}")
-    for k in table:
-        if k not in allowed:
-            raise JobSpecError(f"{src}: unknown key {k!r} in [{where}]{_suggest(k, allowed)} (allowed: "
-                               f"{', '.join(allowed)})")
-
-
 def _num(v, key: str, where: str, src: str, unit: str) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
         raise JobSpecError(f"{src}: [{where}] {key} = {v!r}: expected a finite number [{unit}]")
@@ -113,13 +98,13 @@ def _num(v, key: str, where: str, src: str, unit: str) -> float:
 
 
 def _signal(d, where: str, kinds: dict, default: str, src: str):
-    _keys(d, ("kind",) + tuple(k for _, keys in kinds.values() for k in keys), where, src)
+    check_keys(d, ("kind",) + tuple(k for _, keys in kinds.values() for k in keys), where, src)
     kind = d.get("kind", default)
     if kind not in kinds:
-        raise JobSpecError(f"{src}: [{where}] kind = {kind!r}{_suggest(kind, kinds)}: must be one of "
+        raise JobSpecError(f"{src}: [{where}] kind = {kind!r}{suggest(kind, kinds)}: must be one of "
                            f"{', '.join(kinds)}")
     cls, units = kinds[kind]
-    _keys({k: v for k, v in d.items() if k != "kind"}, tuple(units), f"{where}, kind = {kind}", src)
+    check_keys({k: v for k, v in d.items() if k != "kind"}, tuple(units), f"{where}, kind = {kind}", src)
     args = {}
     for k, v in d.items():
         if k == "kind":
@@ -135,14 +120,14 @@ def _signal(d, where: str, kinds: dict, default: str, src: str):
 
 
 def _settings(m: dict, src: str) -> MPCSettings:
-    _keys(m, ("bench",) + tuple(MPCSettings.__dataclass_fields__), "mpc", src)
+    check_keys(m, ("bench",) + tuple(MPCSettings.__dataclass_fields__), "mpc", src)
     out = {}
     for k, v in m.items():
         if k == "bench":
             continue
         if k == "model":
             if v not in ("jacobian", "secant"):
-                raise JobSpecError(f"{src}: [mpc] model = {v!r}{_suggest(v, ('jacobian', 'secant'))}: must be "
+                raise JobSpecError(f"{src}: [mpc] model = {v!r}{suggest(v, ('jacobian', 'secant'))}: must be "
                                    "'jacobian' or 'secant'")
             out[k] = v
         elif k in ("kf_q_d", "kf_r"):
@@ -173,15 +158,9 @@ def load_mpc_spec(path: str | Path) -> MPCScenario:
     frequencies against the sample rate, the rod motion against the stroke, the failure indices against
     the run. Every error names the file, the table, the key, the value and what is allowed.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise JobSpecError(f"MPC spec {str(p)!r} does not exist")
+    p, data = read_toml(path, "MPC spec")
     src = str(p)
-    try:
-        data = tomllib.loads(p.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise JobSpecError(f"{src}: not valid TOML: {exc}") from None
-    _keys(data, TOP_KEYS, "top level", src)
+    check_keys(data, TOP_KEYS, "top level", src)
     if "scenario" not in data or "mpc" not in data:
         missing = [t for t in ("mpc", "scenario") if t not in data]
         raise JobSpecError(f"{src}: no [{'] or ['.join(missing)}] table; an MPC spec needs [mpc] (bench, model, Ts, "
@@ -189,13 +168,13 @@ def load_mpc_spec(path: str | Path) -> MPCScenario:
     m = dict(data["mpc"]) if isinstance(data["mpc"], dict) else data["mpc"]
     settings = _settings(m, src)
     overrides = data.get("overrides", {})
-    _keys(overrides, tuple(overrides), "overrides", src)
+    check_keys(overrides, tuple(overrides), "overrides", src)
     try:
         bench = load_bench(m.get("bench", "bertolino2025"), **overrides)
     except ParameterError as exc:
         raise JobSpecError(f"{src}: [mpc] bench / [overrides]: {exc}") from None
     sc = data["scenario"]
-    _keys(sc, SCENARIO_KEYS, "scenario", src)
+    check_keys(sc, SCENARIO_KEYS, "scenario", src)
     if "duration" not in sc or "setpoint" not in sc:
         raise JobSpecError(f"{src}: [scenario] needs a duration [s] and a [scenario.setpoint]")
     duration = _num(sc["duration"], "duration", "scenario", src, "s")
