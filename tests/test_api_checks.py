@@ -73,3 +73,10 @@ def test_bench_values_are_checked_on_replace(bench):
         bench.replace(anti_windup="none")
     with pytest.raises(ParameterError, match="unknown parameter 'Ps'; did you mean 'P_s'"):
         bench.replace(Ps=7e5)
+
+
+def test_rod_faster_than_the_valve_can_feed_runs_with_a_warning(bench):
+    long = bench.replace(L=2.0, x_0=1.1)  # a long stroke, so the motion fits and only the valve limits it
+    res = pf.simulate(long, pf.Scenario(pf.Constant(0.0), pf.RodConstantSpeed(speed=0.8, t_start=0.1)), 0.5)
+    (w,) = res.meta["warnings"]
+    assert "0.8 m/s" in w and "valve can feed" in w

@@ -18,10 +18,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..errors import SimulationError
+from ..errors import OperatingPointError, SimulationError
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
 from ..model.signals import Scenario
+from .capacity import valve_limits
 from .operating import blocked_force, consistent_z, trim
 
 __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator",
@@ -465,6 +466,16 @@ def _check_scenario(bench: Bench, plant: Plant, inputs_fun, theta, t) -> list[st
         raise ValueError(f"the rod motion leaves the stroke: x_rod = {x_rod[k]:.6g} m at t = {tt[k]:.6g} s; the "
                          f"stroke allows [-{half:g}, {half:g}] m (L = {bench.L:g} m)")
     warnings = []
+    v_rod = U[plant.input_names.index("v_rod")]
+    if np.max(np.abs(v_rod)) > 0 and not plant.options.compliant:
+        F0 = float(U[0, 0]) if plant.options.loop == "closed" else 0.0
+        try:
+            cap = valve_limits(bench, F0, float(x_rod[0]))["speed_capacity_m_per_s"]
+        except OperatingPointError:  # no blocked-rod trim at the initial command: nothing to compare with
+            cap = math.inf
+        if np.max(np.abs(v_rod)) > cap:
+            warnings.append(f"the rod speed reaches {np.max(np.abs(v_rod)):.4g} m/s, beyond the {cap:.4g} m/s the "
+                            "valve can feed at the operating pressures: the force cannot be held while it moves")
     if plant.options.loop == "open":
         V = U[plant.input_names.index("V_ref")]
         if np.max(np.abs(V)) > bench.V_max:

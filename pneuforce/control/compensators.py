@@ -29,33 +29,17 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..analysis.capacity import plant_param as _param
+from ..analysis.capacity import pressure_force_rate
 from ..analysis.fig4 import block_jw
 from ..analysis.linearize import linearize
 from ..analysis.operating import trim
 from ..model.delay import pade_tf_coefficients
-from ..model.params import PARAM_NAMES, Bench, piston_areas
+from ..model.params import PARAM_NAMES, Bench
 from ..model.plant import Plant, plant_for
 
 __all__ = ["FlowFeedforward", "VelocityFeedforward", "linear_feedforward_gains", "pressure_force_rate",
            "preview_flow_feedforward"]
-
-
-def _param(plant: Plant, name: str):
-    return plant.p[plant.param_names.index(name)]
-
-
-def pressure_force_rate(plant: Plant, x, z, u, C):
-    """``A1 dP1/dt - A2 dP2/dt`` [N/s] of the plant with its valve conductance held at ``C`` [m^3/(s Pa)].
-
-    The spool state ``Cv`` is set to ``C`` (at rest) and the chamber equations are those of
-    :attr:`Plant.f`: the one place they are written.
-    """
-    i_c, i_cd = plant.state_names.index("Cv"), plant.state_names.index("Cv_dot")
-    rows = [x[k] for k in range(plant.nx)]
-    rows[i_c], rows[i_cd] = C, 0.0
-    ode, _, _ = plant.f(ca.vertcat(*rows), z, u, plant.p)
-    A1, A2 = piston_areas(_param(plant, "D"), _param(plant, "d_rod"))
-    return A1 * ode[plant.state_names.index("P1")] - A2 * ode[plant.state_names.index("P2")]
 
 
 def _motion(inputs: dict, t, delay):

@@ -29,14 +29,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
-from ..analysis.operating import stall_force, trim
+from ..analysis.capacity import valve_limits
+from ..analysis.operating import stall_force
 from ..analysis.simulate import MAX_GRID_POINTS, simulate
 from ..errors import JobSpecError, ParameterError
 from ..model.params import Bench, load_bench
-from ..model.plant import plant_for
 from ..model.profiles import (
     ProfileError,
     RodCoupledForce,
@@ -52,7 +51,6 @@ from .compensators import (
     FlowFeedforward,
     VelocityFeedforward,
     linear_feedforward_gains,
-    pressure_force_rate,
     preview_flow_feedforward,
 )
 
@@ -208,29 +206,6 @@ def load_loadsim_spec(path) -> LoadSimSpec:
                        velocity, delay, str(data.get("description", "")), src)
     check_followable(spec)
     return spec
-
-
-def valve_limits(bench: Bench, force: float, x_rod: float = 0.0) -> dict:
-    """What the valve can do for a moving rod at the blocked-rod trim holding ``force`` [N].
-
-    ``slew_up_N_per_s``/``slew_down_N_per_s``: the largest rate of the pressure force with the valve fully
-    open either way; ``speed_capacity_m_per_s``: the rod speed at which the pneumatic stiffness alone asks
-    for all of it (above it no feedforward can hold the force); all from the plant's own chamber equations.
-    """
-    plant = plant_for(bench, loop="open")
-    op = trim(bench, force, x_rod, loop="open", plant=plant)
-    v = ca.SX.sym("v")
-    u = plant.input_vector(x_rod=x_rod, v_rod=v)
-    p = plant.param_vector(bench)
-    rate = ca.Function("rate", [v, plant.p], [pressure_force_rate(plant, op.x, op.z, u, bench.C_max),
-                                              pressure_force_rate(plant, op.x, op.z, u, 0.0),
-                                              pressure_force_rate(plant, op.x, op.z, u, -bench.C_max)])
-    up, zero, down = (float(r) for r in rate(0.0, p))
-    stiff = float(ca.Function("d", [v, plant.p], [ca.jacobian(pressure_force_rate(plant, op.x, op.z, u, 0.0), v)])(
-        0.0, p))  # N/s per m/s: minus the pneumatic stiffness
-    cap = min(up - zero, zero - down) / abs(stiff)
-    return {"slew_up_N_per_s": up - zero, "slew_down_N_per_s": zero - down, "pneumatic_stiffness_N_per_m": -stiff,
-            "speed_capacity_m_per_s": cap}
 
 
 def _initial_force(spec: LoadSimSpec) -> float:
