@@ -82,7 +82,7 @@ def test_sweep_on_an_existing_scheduler(tmp_path):
     from dask.distributed import LocalCluster
 
     job = _write(tmp_path, JOB.format(verify="false"))
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster:
         df = run_sweep(job, tmp_path / "out", scheduler=cluster.scheduler_address, progress=False, chunk_size=3)
     assert len(df) == 6 and (df["status"] == "ok").sum() == 4
 

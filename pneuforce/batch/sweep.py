@@ -337,7 +337,9 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
         if scheduler:
             client = Client(scheduler)
         else:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+            # ":0": the scheduler's HTTP server (dashboard, /metrics) on a free port, never a clash with another
+            # cluster on the default 8787 (dask then warns and moves, and a warning-strict caller fails)
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
             client = Client(cluster)
         try:
             futs = {}
