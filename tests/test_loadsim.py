@@ -89,6 +89,17 @@ def test_preview_meets_the_friction_target_at_1_hz():
     assert rows["pi+ff_flow_preview"]["attenuation_db"] >= 16.0
 
 
+def test_mpc_with_rod_preview_rejects_the_motion():
+    """Friction off, 10 mm at 1 Hz: the rod speed in the MPC's model removes most of the surplus force."""
+    from pneuforce.control.loadsim import LoadSimSpec
+
+    b = pf.load_bench("bertolino2025").replace(**FRICTION_OFF)
+    spec = LoadSimSpec("t", b, pf.RodSine(amplitude=0.01, omega=2 * math.pi), pf.Constant(2000.0), 1.5, dt=1e-3,
+                       settle=0.5, controllers=("pi", "mpc"))
+    rows = {r["name"]: r for r in run_loadsim(spec).summary["controllers"]}
+    assert rows["mpc"]["attenuation_db"] > 15.0, rows
+
+
 def test_valve_limits_against_the_choked_flow():
     """The slew rate of the pressure force at zero force, by hand: chamber 1 charging choked at C_max."""
     b = pf.load_bench("bertolino2025")
@@ -178,7 +189,7 @@ def test_shipped_sine_profile_runs():
     spec = load_loadsim_spec(Path(__file__).resolve().parents[1] / "synthesis" / "loadsim_sine_4mm_5Hz.toml")
     res = run_loadsim(spec)
     rows = {r["name"]: r for r in res.summary["controllers"]}
-    assert set(rows) == {"pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview"}
+    assert set(rows) == {"pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview", "mpc"}
     assert rows["pi"]["attenuation_db"] == 0.0
     # friction on: each reversal asks for 2 F_brk, which the valve delivers in >= 15 ms; without preview a
     # couple of dB at most, with the preview of the actuator's command the issue's target, >= 6 dB (7.9 measured)
@@ -186,6 +197,8 @@ def test_shipped_sine_profile_runs():
     assert 0 < rows["pi+ff_flow"]["attenuation_db"] < 6.0
     assert rows["pi+ff_flow_preview"]["attenuation_db"] >= 6.0
     assert rows["pi+ff_flow_preview"]["saturated_fraction"] < rows["pi+ff_flow"]["saturated_fraction"]
+    # the MPC with the actuator's speed over its horizon: sampled at 1 ms, a known disturbance in its model
+    assert rows["mpc"]["attenuation_db"] > 0.0
 
 
 def test_attenuation_map_records_what_cannot_be_followed():

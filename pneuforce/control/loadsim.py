@@ -57,7 +57,7 @@ from .compensators import (
 __all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "LoadSimResult", "valve_limits",
            "attenuation_map", "plot_attenuation_map", "check_followable"]
 
-CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview")
+CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview", "mpc")
 TOP_KEYS = ("name", "description", "loadsim", "motion", "force", "overrides")
 LOADSIM_KEYS = ("bench", "duration", "dt", "settle", "controllers", "velocity", "delay")
 MOTION_KEYS = {"sine": {"amplitude": "m", "frequency": "Hz", "offset": "m"},
@@ -294,6 +294,21 @@ def _compensator(name: str, spec: LoadSimSpec, F0: float):
     return FlowFeedforward(friction=has_friction, delay=spec.delay)
 
 
+def _mpc_frame(spec: LoadSimSpec, F0: float):
+    """The linear MPC at 1 ms with the actuator's speed over its 20-sample horizon as a known disturbance."""
+    import pandas as pd
+
+    from .mpc import MPCSettings
+    from .mpc_runner import MPCScenario, run_mpc
+
+    settings = MPCSettings(Ts=1e-3, N=20, point_force=F0, rod_preview=True)
+    sc = MPCScenario(spec.name, spec.bench, settings, spec.force, spec.motion, spec.duration)
+    lg = run_mpc(sc, controllers=("mpc",)).log
+    return pd.DataFrame({"t_s": lg["t_s"], "F_set_N": lg["F_set_N"], "F_e_N": lg["F_e_N"],
+                         "surplus_N": lg["F_e_N"] - lg["F_set_N"], "V_ref_V": lg["V_ref_V"], "V_ff_V": 0.0 * lg["t_s"],
+                         "x_rod_m": lg["u_x_rod"], "v_rod_m_s": lg["u_v_rod"]})
+
+
 def run_loadsim(spec: LoadSimSpec, *, progress: bool = False) -> LoadSimResult:
     """Run every controller of ``spec`` on the nonlinear plant; the surplus force of each."""
     import pandas as pd
@@ -306,12 +321,15 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False) -> LoadSimResult:
     frames, rows, warnings = {}, [], []
     for name in tqdm(spec.controllers, disable=not progress, desc=f"loadsim {spec.name}", unit="controller"):
         tic = time.perf_counter()
-        res = simulate(b, scen, spec.duration, t=t, compensator=_compensator(name, spec, F0))
+        if name == "mpc":
+            df = _mpc_frame(spec, F0)
+        else:
+            res = simulate(b, scen, spec.duration, t=t, compensator=_compensator(name, spec, F0))
+            warnings += [w for w in res.meta.get("warnings", []) if w not in warnings]
+            df = pd.DataFrame({"t_s": res.t, "F_set_N": res["F_set"], "F_e_N": res["F_e"],
+                               "surplus_N": res["F_e"] - res["F_set"], "V_ref_V": res["V_ref"],
+                               "V_ff_V": res["V_ff"], "x_rod_m": res["x_rod"], "v_rod_m_s": res["v_rod"]})
         wall = time.perf_counter() - tic
-        warnings += [w for w in res.meta.get("warnings", []) if w not in warnings]
-        df = pd.DataFrame({"t_s": res.t, "F_set_N": res["F_set"], "F_e_N": res["F_e"],
-                           "surplus_N": res["F_e"] - res["F_set"], "V_ref_V": res["V_ref"], "V_ff_V": res["V_ff"],
-                           "x_rod_m": res["x_rod"], "v_rod_m_s": res["v_rod"]})
         frames[name] = df
         late = df["t_s"] >= spec.settle
         s = df["surplus_N"][late].to_numpy()

@@ -17,6 +17,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import control
@@ -55,13 +56,15 @@ class MPCSettings:
     kf_r: tuple = (1e-4, 1e-4, 1e-4)    # measurement noise: F_m [kN^2], P1, P2 [bar^2]
     osqp_eps: float = 1e-6
     osqp_max_iter: int = 400
+    rod_preview: bool = False  # the rod speed over the horizon as a known disturbance (the actuator's command)
 
 
 @dataclass(frozen=True)
 class DiscreteModel:
     """ZOH model in scaled deviation coordinates about ``x0, u0``.
 
-    ``x+ = A x + B u``, tracked force ``F = Cf x`` [kN], measurements ``y = Cy x`` (F_m [kN], P1, P2 [bar]).
+    ``x+ = A x + B u + Bv v``, tracked force ``F = Cf x`` [kN], measurements ``y = Cy x`` (F_m [kN], P1, P2
+    [bar]); ``v`` the rod speed [m/s] over the sample (a known disturbance: the actuator's command).
     """
 
     A: np.ndarray
@@ -78,6 +81,7 @@ class DiscreteModel:
     Ts: float
     state_names: tuple
     bench: Bench = field(repr=False)
+    Bv: np.ndarray | None = None
 
 
 def discrete_model(bench: Bench, settings: MPCSettings = MPCSettings()) -> DiscreteModel:
@@ -89,19 +93,24 @@ def discrete_model(bench: Bench, settings: MPCSettings = MPCSettings()) -> Discr
         pl = plant_for(bench, loop="open", orifice_law=law)
         pt = trim(bench, float(settings.point_force or 0.0), loop="open", plant=pl)
     lin = linearize(pt.plant, pt, inputs=["V_ref"], outputs=["F_e", "F_m", "P1", "P2"])
+    # the rod speed's column on the friction-free plant: at a still rod the smooth friction law's slope is its
+    # Coulomb step's, which a linear model cannot use (the friction stays a disturbance, estimated by the KF)
+    smooth = dataclasses.replace(pt, bench=pt.bench.replace(F_C=0.0, F_brk=0.0, f_v=0.0))
+    lin_v = linearize(pt.plant, smooth, inputs=["v_rod"], outputs=["F_e"])
     S = pt.plant.x_scale
     A = lin.A * (1.0 / S)[:, None] * S[None, :]
     B = lin.B[:, 0] / S * bench.V_max
+    Bv = lin_v.B[:, 0] / S
     C = lin.C * S[None, :]
     Cf, Cy = C[0] / F_SCALE, np.vstack([C[1] / F_SCALE, C[2] / P_SCALE, C[3] / P_SCALE])
     n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n] = A, B
-    E = scipy.linalg.expm(M * settings.Ts)
+    M = np.zeros((n + 2, n + 2))
+    M[:n, :n], M[:n, n], M[:n, n + 1] = A, B, Bv
+    E = scipy.linalg.expm(M * settings.Ts)  # ZOH of both inputs held over the sample
     outs = pt.plant.outputs_dict(pt.x, pt.z, pt.u, pt.plant.param_vector(pt.bench))
     return DiscreteModel(E[:n, :n], E[:n, n], Cf, Cy, Cy[1:], pt.x.copy(), float(pt.inputs["V_ref"]),
                          float(outs["F_e"]), np.array([outs["P1"], outs["P2"]]), S, bench.V_max, settings.Ts,
-                         tuple(pt.plant.state_names), pt.bench)
+                         tuple(pt.plant.state_names), pt.bench, E[:n, n + 1])
 
 
 class KalmanEstimator:
@@ -123,6 +132,7 @@ class KalmanEstimator:
         Cd[0, 1] = 1.0  # force disturbance, seen by the load cell
         self.Aa = np.block([[m.A, Bd], [np.zeros((nd, n)), np.eye(nd)]])
         self.Ba = np.concatenate([m.B, np.zeros(nd)])
+        self.Bva = np.concatenate([m.Bv if m.Bv is not None else np.zeros(n), np.zeros(nd)])
         self.Ca = np.hstack([m.Cy, Cd])
         Q = np.diag([s.kf_q_x] * n + list(s.kf_q_d))
         R = np.diag(s.kf_r)
@@ -139,9 +149,9 @@ class KalmanEstimator:
         self.xa = self.xa + self.L @ (y - self.Ca @ self.xa)
         return self.xa
 
-    def predict(self, u: float) -> None:
-        """Time update with the applied input ``u`` (scaled deviation, ``V/V_max``)."""
-        self.xa = self.Aa @ self.xa + self.Ba * u
+    def predict(self, u: float, v: float = 0.0) -> None:
+        """Time update with the applied input ``u`` (scaled deviation, ``V/V_max``) and the rod speed ``v`` [m/s]."""
+        self.xa = self.Aa @ self.xa + self.Ba * u + self.Bva * v
 
 
 class LinearMPC:
@@ -159,13 +169,16 @@ class LinearMPC:
         self.d = cp.Parameter(2, name="d")
         self.r = cp.Parameter(N, name="r")
         self.u_prev = cp.Parameter(name="u_prev")
+        self.w = cp.Parameter(N, name="w")  # the rod speed over the horizon [m/s] (0: a still rod)
         self.u = cp.Variable(N, name="u")
         self.eps = cp.Variable(nonneg=True, name="eps")
         # condensed predictions: x_k = A^k x0 + sum_j A^(k-1-j) B (u_j + d_u), k = 1..N
         Phi, Gam = _prediction_matrices(m.A, m.B, N)
+        _, Gam_v = _prediction_matrices(m.A, m.Bv if m.Bv is not None else np.zeros(n), N)
         self.Phi, self.Gam = Phi, Gam
         Phi_f = np.array([m.Cf @ Phi[k] for k in range(N)])
         Gam_f = np.array([m.Cf @ Gam[k] for k in range(N)])
+        Gam_fv = np.array([m.Cf @ Gam_v[k] for k in range(N)])
         ones = np.ones(N)
         u_abs0 = m.u0 / m.V_max
         P0 = m.P0 / P_SCALE
@@ -178,27 +191,29 @@ class LinearMPC:
         for j in range(2):
             Phi_p = np.array([m.Cp[j] @ Phi[k] for k in range(N)])
             Gam_p = np.array([m.Cp[j] @ Gam[k] for k in range(N)])
-            Pj = Phi_p @ self.x0 + Gam_p @ (self.u + self.d[0] * ones) + P0[j]
+            Gam_pv = np.array([m.Cp[j] @ Gam_v[k] for k in range(N)])
+            Pj = Phi_p @ self.x0 + Gam_p @ (self.u + self.d[0] * ones) + Gam_pv @ self.w + P0[j]
             cons += [Pj <= m.bench.P_s / P_SCALE + self.eps, Pj >= m.bench.P_d / P_SCALE - self.eps]
         # q |F - r|^2 + r_du |du|^2 with F = Phi_f x0 + Gam_f (u + d_u 1), expanded so that the QP's
         # Hessian is the constant H and the parameters enter the linear term only (DPP)
         H = s.q_force * Gam_f.T @ Gam_f + s.r_du * D.T @ D
         H = 0.5 * (H + H.T)
-        free = Phi_f @ self.x0 + (Gam_f @ ones) * self.d[0] + self.d[1] - self.r
+        free = Phi_f @ self.x0 + (Gam_f @ ones) * self.d[0] + self.d[1] + Gam_fv @ self.w - self.r
         lin = 2.0 * (s.q_force * (Gam_f.T @ free) - s.r_du * (D.T @ e0) * self.u_prev)
         cost = cp.quad_form(self.u, H) + lin @ self.u + s.rho * cp.square(self.eps) + s.rho1 * self.eps
         self.Phi_f, self.Gam_f = Phi_f, Gam_f
         self.problem = cp.Problem(cp.Minimize(cost), cons)
         if not self.problem.is_dpp():  # pragma: no cover - a developer error
             raise RuntimeError("the MPC problem is not DPP")
-        self._params = [self.x0, self.d, self.r, self.u_prev]
+        self._params = [self.x0, self.d, self.r, self.u_prev, self.w]
         self._build_fast_path()
         self._last_x = None
 
     # ------------------------------------------------------------------ plain cvxpy
-    def solve_cvxpy(self, x, d, r, u_prev, **kw):
+    def solve_cvxpy(self, x, d, r, u_prev, w=None, **kw):
         """The same problem with ``cvxpy.Problem.solve`` (DPP, warm start)."""
         self.x0.value, self.d.value, self.r.value, self.u_prev.value = x, d, r, float(u_prev)
+        self.w.value = np.zeros(self.s.N) if w is None else np.asarray(w, float)
         kw.setdefault("solver", cp.OSQP)
         kw.setdefault("warm_start", True)
         if kw["solver"] == cp.OSQP:
@@ -209,8 +224,9 @@ class LinearMPC:
         return np.asarray(self.u.value, float).copy(), self.problem.status
 
     # ------------------------------------------------------------------ fast path
-    def _param_vector(self, x, d, r, u_prev):
-        return np.concatenate([np.ravel(x), np.ravel(d), np.ravel(r), [float(u_prev)]])
+    def _param_vector(self, x, d, r, u_prev, w=None):
+        w = np.zeros(self.s.N) if w is None else np.ravel(w)
+        return np.concatenate([np.ravel(x), np.ravel(d), np.ravel(r), [float(u_prev)], w])
 
     def _set(self, pv):
         i = 0
@@ -255,7 +271,7 @@ class LinearMPC:
         Mq, _, MG = self._M
         return self._base[0] + Mq @ pv, self._base[2] + MG @ pv
 
-    def solve(self, x, d, r, u_prev, backend: str = "daqp"):
+    def solve(self, x, d, r, u_prev, backend: str = "daqp", w=None):
         """Fast path on the extracted QP; returns ``(u_plan, status)``.
 
         ``backend="daqp"`` (default: a dual active-set solver for small dense QPs, chosen by
@@ -263,7 +279,7 @@ class LinearMPC:
         (warm-started ADMM on the same QP).
         Status is ``"optimal"`` or the solver's word for what went wrong.
         """
-        q, g = self._vectors(self._param_vector(x, d, r, u_prev))
+        q, g = self._vectors(self._param_vector(x, d, r, u_prev, w))
         if backend == "daqp":
             import daqp
 

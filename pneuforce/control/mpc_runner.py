@@ -275,8 +275,10 @@ class MPCRun:
 class _MPCController:
     """The MPC with its Kalman filter and the fallback chain (shifted plan, then the tracking PI)."""
 
-    def __init__(self, model, settings, bench: Bench, preview: bool, fails):
+    def __init__(self, model, settings, bench: Bench, preview: bool, fails, v_rod=None):
         self.m, self.s, self.b, self.preview = model, settings, bench, preview
+        # with rod_preview the actuator's commanded speed is known over the horizon (a load simulation)
+        self.v = np.asarray(v_rod, float) if settings.rod_preview and v_rod is not None else None
         self.mpc = LinearMPC(model, settings)
         self.kf = KalmanEstimator(model, settings)
         self.pi = DiscretePI.of_bench(bench, settings.Ts)
@@ -290,7 +292,8 @@ class _MPCController:
                       (y_meas[2] - m.P0[1]) / P_SCALE])
         xa = self.kf.update(y)
         window = F_ref[k + 1:k + 1 + N] if self.preview else np.full(N, F_ref[k])
-        u_plan, status = self.mpc.solve(xa[:self.kf.n], xa[self.kf.n:], (window - m.F0) / F_SCALE, self.u_prev)
+        w = self.v[k:k + N] if self.v is not None else None
+        u_plan, status = self.mpc.solve(xa[:self.kf.n], xa[self.kf.n:], (window - m.F0) / F_SCALE, self.u_prev, w=w)
         t_ctrl = time.perf_counter() - tic
         if k in self.fails:
             status = "injected_failure"
@@ -310,7 +313,7 @@ class _MPCController:
         V = float(np.clip(m.u0 + u_dev * b.V_max, -b.V_max, b.V_max))
         u_dev = (V - m.u0) / b.V_max
         self.pi.step(e_pi, applied=V)  # the PI alongside tracks what was applied: a bumpless take-over
-        self.kf.predict(u_dev)
+        self.kf.predict(u_dev, float(self.v[k]) if self.v is not None else 0.0)
         self.u_prev = u_dev
         return V, {"controller_time_s": t_ctrl, "solver_status": status, "deadline_miss": deadline,
                    "fallback": fallback, "d_valve": float(xa[self.kf.n]),
@@ -398,11 +401,12 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     i_rod = [plant.input_names.index(k) for k in ("x_rod", "v_rod", "a_rod")]  # the imposed rod motion
     x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]))).ravel()[i_rod[0]])
     op = trim(b, F_first, x_rod0, loop="open", plant=plant)
+    grid = Scenario(sc.setpoint, sc.rod).evaluate(np.arange(n_steps + N + 1) * Ts)
     loop = {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "p": plant.param_vector(b), "Ts": Ts,
-            "n_steps": n_steps, "F_ref": sc.setpoint.evaluate(np.arange(n_steps + N + 1) * Ts),
+            "n_steps": n_steps, "F_ref": grid["command"], "v_rod": grid["v_rod"],
             "theta_rod": theta_rod, "i_rod": i_rod, "x0": op.x, "z0": op.z}
     make = {
-        "mpc": lambda: _MPCController(model, settings, b, True, sc.inject_failures),
+        "mpc": lambda: _MPCController(model, settings, b, True, sc.inject_failures, loop["v_rod"]),
         "mpc_no_preview": lambda: _MPCController(model, settings, b, False, sc.inject_failures),
         "pi": lambda: _PIController(b, Ts),
         "pi_ff": lambda: _PIController(b, Ts, PreviewFeedforward(model, settings)),

@@ -239,6 +239,15 @@ class Scenario:
     def structure_key(self) -> tuple:
         return (self.command.structure_key(), len(self.command.param_names), self.rod.structure_key())
 
+    def evaluate(self, t) -> dict:
+        """The command and the rod motion at the times ``t`` [s], as numpy arrays by name."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        ts = ca.SX.sym("t")
+        th = ca.SX.sym("theta", self.params().size)
+        f = ca.Function("scenario", [ts, th], [self.exprs(ts, th)])
+        M = np.asarray(f.map(t.size)(t.reshape(1, -1), self.params()))
+        return dict(zip(("command", "x_rod", "v_rod", "a_rod"), M, strict=True))
+
     def exprs(self, t, theta):
         """``(command, x_rod, v_rod, a_rod)`` as one CasADi column."""
         d = self.input_exprs(t, theta)
