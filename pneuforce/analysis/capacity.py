@@ -8,6 +8,8 @@ faster than the valve can feed, and the load simulation refuses one.
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 
 from ..model.params import Bench, piston_areas
@@ -36,6 +38,20 @@ def pressure_force_rate(plant: Plant, x, z, u, C):
     return A1 * ode[plant.state_names.index("P1")] - A2 * ode[plant.state_names.index("P2")]
 
 
+@functools.lru_cache(maxsize=8)
+def _rates(plant: Plant) -> ca.Function:
+    """``(x, z, x_rod, p) -> (rate at +C_max, at 0, at -C_max, d rate/d v at 0)`` for a still rod, built once."""
+    v = ca.SX.sym("v")
+    x_rod = ca.SX.sym("x_rod")
+    u = plant.input_vector(x_rod=x_rod, v_rod=v)
+    C_max = plant_param(plant, "C_max")
+    r0 = pressure_force_rate(plant, plant.x, plant.z, u, 0.0)
+    out = [pressure_force_rate(plant, plant.x, plant.z, u, C_max), r0,
+           pressure_force_rate(plant, plant.x, plant.z, u, -C_max), ca.jacobian(r0, v)]
+    return ca.Function("valve_rates", [plant.x, plant.z, x_rod, plant.p],
+                       [ca.substitute(o, v, 0.0) for o in out])
+
+
 def valve_limits(bench: Bench, force: float, x_rod: float = 0.0) -> dict:
     """What the valve can do for a moving rod at the blocked-rod trim holding ``force`` [N].
 
@@ -45,17 +61,7 @@ def valve_limits(bench: Bench, force: float, x_rod: float = 0.0) -> dict:
     """
     plant = plant_for(bench, loop="open")
     op = trim(bench, force, x_rod, loop="open", plant=plant)
-    v = ca.SX.sym("v")
-    u = plant.input_vector(x_rod=x_rod, v_rod=v)
-    p = plant.param_vector(bench)
-    rate = ca.Function("rate", [v, plant.p], [pressure_force_rate(plant, op.x, op.z, u, bench.C_max),
-                                              pressure_force_rate(plant, op.x, op.z, u, 0.0),
-                                              pressure_force_rate(plant, op.x, op.z, u, -bench.C_max)])
-    up, zero, down = (float(r) for r in rate(0.0, p))
-    stiff = float(ca.Function("d", [v, plant.p], [ca.jacobian(pressure_force_rate(plant, op.x, op.z, u, 0.0), v)])(
-        0.0, p))  # N/s per m/s: minus the pneumatic stiffness
-    cap = min(up - zero, zero - down) / abs(stiff)
+    up, zero, down, stiff = (float(r) for r in _rates(plant)(op.x, op.z, x_rod, plant.param_vector(bench)))
+    cap = min(up - zero, zero - down) / abs(stiff)  # stiff: N/s per m/s, minus the pneumatic stiffness
     return {"slew_up_N_per_s": up - zero, "slew_down_N_per_s": zero - down, "pneumatic_stiffness_N_per_m": -stiff,
             "speed_capacity_m_per_s": cap}
-
-

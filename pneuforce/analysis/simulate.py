@@ -458,7 +458,7 @@ def _check_scenario(bench: Bench, plant: Plant, inputs_fun, theta, t) -> list[st
     CasADi Function the integrator sees.
     """
     tt = np.concatenate([t, 0.5 * (t[1:] + t[:-1])])
-    U = np.asarray(inputs_fun.map(tt.size)(tt.reshape(1, -1), np.asarray(theta).reshape(-1, 1)))
+    U = _grid_maps(plant, inputs_fun, tt.size)[1](tt.reshape(1, -1), np.asarray(theta).reshape(-1, 1)).full()
     x_rod = U[plant.input_names.index("x_rod")]
     half = bench.L / 2.0
     if np.max(np.abs(x_rod)) > half:
