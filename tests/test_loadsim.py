@@ -100,6 +100,14 @@ def test_mpc_with_rod_preview_rejects_the_motion():
     assert rows["mpc"]["attenuation_db"] > 15.0, rows
 
 
+def test_measured_speed_noise_reaches_the_feedforward_as_stated(bench):
+    """Rod still, 2 mm/s of speed noise: V_ff = K_v v has the standard deviation K_v 2 mm/s (within 10 %: a
+    32-line multisine over 2 s)."""
+    r = pf.simulate(bench, pf.Scenario(pf.Constant(2000.0)), 2.0, dt=1e-4,
+                    compensator=VelocityFeedforward(10.0, 0.0, noise=0.002, seed=4))
+    assert np.std(r["V_ff"]) == pytest.approx(10.0 * 0.002, rel=0.1)
+
+
 def test_valve_limits_against_the_choked_flow():
     """The slew rate of the pressure force at zero force, by hand: chamber 1 charging choked at C_max."""
     b = pf.load_bench("bertolino2025")

@@ -43,7 +43,8 @@ def _cmd_loadsim(args) -> int:
         print(dumps(s))
         return 0
     lines = [f"{s['profile']} on {s['bench']}: {s['duration_s']:g} s, metrics after {s['settle_s']:g} s, velocity "
-             f"{s['velocity']}" + (f" ({s['delay_s'] * 1e3:g} ms late)" if s["delay_s"] else "")]
+             f"{s['velocity']}" + (f" ({s['delay_s'] * 1e3:g} ms late" + (f", {s['noise_m_per_s'] * 1e3:g} mm/s noise" if s["noise_m_per_s"]
+                                                    else "") + ")" if s["delay_s"] else "")]
     lines.append(f"  {'controller':<19} {'RMS [N]':>9} {'peak [N]':>9} {'atten. [dB]':>11} {'max |V| [V]':>11} "
                  f"{'saturated':>9}")
     for c in s["controllers"]:

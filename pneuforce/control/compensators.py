@@ -42,12 +42,32 @@ __all__ = ["FlowFeedforward", "VelocityFeedforward", "linear_feedforward_gains",
            "preview_flow_feedforward"]
 
 
-def _motion(inputs: dict, t, delay):
-    """Rod speed, acceleration and jerk as seen ``delay`` [s] late (0: the actuator's command)."""
+#: sinusoids of the measurement noise (a random-phase multisine: smooth, stationary, reproducible by its seed)
+NOISE_LINES = 32
+
+
+def noise_params(std: float, band: float, seed: int) -> np.ndarray:
+    """``[std, omega_1..K, phase_1..K]`` of a speed-measurement noise of standard deviation ``std`` [m/s] spread
+    over ``(0.02, 1) band`` [Hz]."""
+    rng = np.random.default_rng(seed)
+    w = 2 * math.pi * band * rng.uniform(0.02, 1.0, NOISE_LINES)
+    return np.concatenate([[std], w, rng.uniform(0.0, 2 * math.pi, NOISE_LINES)])
+
+
+def _noise(t, th):
+    K = NOISE_LINES
+    return th[0] * math.sqrt(2.0 / K) * sum(ca.cos(th[1 + i] * t + th[1 + K + i]) for i in range(K))
+
+
+def _motion(inputs: dict, t, delay, noise=None):
+    """Rod speed, acceleration and jerk as seen ``delay`` [s] late (0: the actuator's command), the speed with
+    the measurement noise of parameters ``noise`` (:func:`noise_params`) when given."""
     v, a = inputs["v_rod"], inputs["a_rod"]
     j = ca.jacobian(a, t)
     if delay is not None:
         v, a, j = (ca.substitute(e, t, t - delay) for e in (v, a, j))
+    if noise is not None:
+        v = v + _noise(t, noise)
     return v, a, j
 
 
@@ -60,7 +80,9 @@ class FlowFeedforward:
     terms are options: ``friction`` (the rate of the seal friction, which jumps at each velocity reversal),
     ``inertia``, ``setpoint_rate`` (emulated stiffness and damping make the setpoint move with the rod;
     only that part of the setpoint's rate, so the compensator is zero while the rod is still).
-    ``delay`` [s] uses a late velocity (a measured one) instead of the command; ``model``, another bench,
+    ``delay`` [s] uses a late velocity (a measured one) instead of the command, ``noise`` [m/s] adds a
+    measurement noise of that standard deviation to its speed (a random-phase multisine over
+    ``noise_band`` [Hz], reproducible by ``seed``; the acceleration stays the command's); ``model``, another bench,
     puts a mismatched model into the compensator (friction or dead volume off by some percent).
 
     Preview of the actuator's command (``lead`` [s], ``friction_v_brk`` [m/s]): at a reversal the friction
@@ -78,17 +100,21 @@ class FlowFeedforward:
     model: Bench | None = None
     lead: float = 0.0
     friction_v_brk: float | None = None
+    noise: float = 0.0
+    noise_band: float = 200.0
+    seed: int = 0
 
     @property
     def key(self) -> tuple:
         return ("flow", self.friction, self.inertia, self.setpoint_rate, self.delay > 0, self.model is not None,
-                self.lead > 0, self.friction_v_brk is not None)
+                self.lead > 0, self.friction_v_brk is not None, self.noise > 0)
 
     def params(self) -> np.ndarray:
         d = [self.delay] if self.delay > 0 else []
         m = [float(getattr(self.model, k)) for k in PARAM_NAMES] if self.model is not None else []
-        return np.array(d + m + ([self.lead] if self.lead > 0 else [])
+        base = np.array(d + m + ([self.lead] if self.lead > 0 else [])
                         + ([self.friction_v_brk] if self.friction_v_brk is not None else []))
+        return np.concatenate([base, noise_params(self.noise, self.noise_band, self.seed)]) if self.noise > 0 else base
 
     def v_ff(self, plant: Plant, x, z, inputs: dict, t, theta):
         """The feedforward voltage; with ``model`` its equations take that bench's values (a mismatched model)."""
@@ -97,13 +123,15 @@ class FlowFeedforward:
         lead = theta[k] if self.lead > 0 else None
         k += 1 if self.lead > 0 else 0
         v_brk = theta[k] if self.friction_v_brk is not None else None
-        expr = self._v_ff(plant, x, z, inputs, t, theta[0] if n_d else None, lead, v_brk)
+        k += 1 if self.friction_v_brk is not None else 0
+        noise = theta[k:k + 1 + 2 * NOISE_LINES] if self.noise > 0 else None
+        expr = self._v_ff(plant, x, z, inputs, t, theta[0] if n_d else None, lead, v_brk, noise)
         if self.model is not None:
             expr = ca.substitute(expr, plant.p, theta[n_d:n_d + plant.p.numel()])
         return expr
 
-    def _v_ff(self, plant: Plant, x, z, inputs: dict, t, delay, lead=None, v_brk=None):
-        v, a, jerk = _motion(inputs, t, delay)
+    def _v_ff(self, plant: Plant, x, z, inputs: dict, t, delay, lead=None, v_brk=None, noise=None):
+        v, a, jerk = _motion(inputs, t, delay, noise)
         named = {plant.input_names[0]: inputs["command"], "x_rod": inputs["x_rod"], "v_rod": v, "a_rod": a}
         u = plant.input_vector(**named)
         need = 0.0
@@ -139,21 +167,28 @@ class FlowFeedforward:
 
 @dataclass(frozen=True)
 class VelocityFeedforward:
-    """``V_ff = K_v v + K_a a`` [V] (linear), with ``v``, ``a`` the rod's speed and acceleration ``delay`` late."""
+    """``V_ff = K_v v + K_a a`` [V] (linear), with ``v``, ``a`` the rod's speed and acceleration ``delay`` late
+    (and ``v`` with a measurement noise of standard deviation ``noise`` [m/s], see :class:`FlowFeedforward`)."""
 
     K_v: float
     K_a: float = 0.0
     delay: float = 0.0
+    noise: float = 0.0
+    noise_band: float = 200.0
+    seed: int = 0
 
     @property
     def key(self) -> tuple:
-        return ("velocity", self.delay > 0)
+        return ("velocity", self.delay > 0, self.noise > 0)
 
     def params(self) -> np.ndarray:
-        return np.array([self.K_v, self.K_a] + ([self.delay] if self.delay > 0 else []))
+        base = np.array([self.K_v, self.K_a] + ([self.delay] if self.delay > 0 else []))
+        return np.concatenate([base, noise_params(self.noise, self.noise_band, self.seed)]) if self.noise > 0 else base
 
     def v_ff(self, plant: Plant, x, z, inputs: dict, t, theta):
-        v, a, _ = _motion(inputs, t, theta[2] if self.delay > 0 else None)
+        k = 3 if self.delay > 0 else 2
+        noise = theta[k:k + 1 + 2 * NOISE_LINES] if self.noise > 0 else None
+        v, a, _ = _motion(inputs, t, theta[2] if self.delay > 0 else None, noise)
         return theta[0] * v + theta[1] * a
 
 

@@ -59,7 +59,7 @@ __all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "Lo
 
 CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview", "mpc")
 TOP_KEYS = ("name", "description", "loadsim", "motion", "force", "overrides")
-LOADSIM_KEYS = ("bench", "duration", "dt", "settle", "controllers", "velocity", "delay")
+LOADSIM_KEYS = ("bench", "duration", "dt", "settle", "controllers", "velocity", "delay", "noise")
 MOTION_KEYS = {"sine": {"amplitude": "m", "frequency": "Hz", "offset": "m"},
                "sweep": {"amplitude": "m", "f0": "Hz", "f1": "Hz", "offset": "m", "ramp": "s"},
                "scurve": {"points": "m", "v_max": "m/s", "a_max": "m/s^2", "j_max": "m/s^3", "dwell": "s"},
@@ -82,6 +82,7 @@ class LoadSimSpec:
     controllers: tuple = CONTROLLERS
     velocity: str = "command"
     delay: float = 0.0
+    noise: float = 0.0
     description: str = ""
     source: str = ""
 
@@ -198,12 +199,17 @@ def load_loadsim_spec(path) -> LoadSimSpec:
         raise _bad(src, "[loadsim] delay applies to a measured velocity only (velocity = 'measured')")
     if not 0 <= delay <= 0.1:
         raise _bad(src, f"[loadsim] delay = {delay:g} s: allowed [0, 0.1] s")
+    noise = _qty(ls.get("noise", 0.0), "noise", "loadsim", "m/s", src)
+    if noise and velocity == "command":
+        raise _bad(src, "[loadsim] noise applies to a measured velocity only (velocity = 'measured')")
+    if not 0 <= noise <= 1.0:
+        raise _bad(src, f"[loadsim] noise = {noise:g} m/s: allowed [0, 1] m/s (a standard deviation)")
     motion = _motion(data["motion"], src, p.parent)
     if isinstance(motion, RodSineSweep):
         motion = RodSineSweep(motion.amplitude, motion.f0, motion.f1, duration, motion.offset, motion.ramp)
     force = _force(data["force"], src, p.parent)
     spec = LoadSimSpec(str(data.get("name", p.stem)), bench, motion, force, duration, dt, settle, tuple(ctrl),
-                       velocity, delay, str(data.get("description", "")), src)
+                       velocity, delay, noise, str(data.get("description", "")), src)
     check_followable(spec)
     return spec
 
@@ -285,13 +291,13 @@ def _compensator(name: str, spec: LoadSimSpec, F0: float):
         return None
     if name == "pi+ff_linear":  # designed at the profile's frequency (a sine's), else at 1 Hz
         w = spec.motion.omega if isinstance(spec.motion, RodSine) else 2 * math.pi
-        return VelocityFeedforward(*linear_feedforward_gains(b, F0, omega0=w), delay=spec.delay)
+        return VelocityFeedforward(*linear_feedforward_gains(b, F0, omega0=w), delay=spec.delay, noise=spec.noise)
     has_friction = b.F_C > 0 or b.F_brk > 0 or b.f_v > 0
     if name == "pi+ff_flow_preview":
         lim = valve_limits(b, F0)
         t_rev = 2.0 * b.F_brk / min(lim["slew_up_N_per_s"], lim["slew_down_N_per_s"])
         return preview_flow_feedforward(b, t_rev)
-    return FlowFeedforward(friction=has_friction, delay=spec.delay)
+    return FlowFeedforward(friction=has_friction, delay=spec.delay, noise=spec.noise)
 
 
 def _mpc_frame(spec: LoadSimSpec, F0: float):
@@ -350,7 +356,8 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False) -> LoadSimResult:
                       "delivers it at most at the slew rate, so a reversal leaves a surplus for about "
                       "friction_reversal_time_s unless the change starts before it (preview)"}
     summary = {"bench": b.name, "profile": spec.name, "duration_s": spec.duration, "settle_s": spec.settle,
-               "velocity": spec.velocity, "delay_s": spec.delay, "controllers": rows, "bounds": bounds,
+               "velocity": spec.velocity, "delay_s": spec.delay, "noise_m_per_s": spec.noise,
+               "controllers": rows, "bounds": bounds,
                "warnings": warnings}
     return LoadSimResult(spec, frames, summary)
 
