@@ -42,9 +42,11 @@ def _cmd_loadsim(args) -> int:
     if args.json:
         print(dumps(s))
         return 0
+    source = s["velocity"]
+    if s["delay_s"] or s["noise_m_per_s"]:
+        source += f" ({s['delay_s'] * 1e3:g} ms late, {s['noise_m_per_s'] * 1e3:g} mm/s noise)"
     lines = [f"{s['profile']} on {s['bench']}: {s['duration_s']:g} s, metrics after {s['settle_s']:g} s, velocity "
-             f"{s['velocity']}" + (f" ({s['delay_s'] * 1e3:g} ms late" + (f", {s['noise_m_per_s'] * 1e3:g} mm/s noise" if s["noise_m_per_s"]
-                                                    else "") + ")" if s["delay_s"] else "")]
+             f"{source}"]
     lines.append(f"  {'controller':<19} {'RMS [N]':>9} {'peak [N]':>9} {'atten. [dB]':>11} {'max |V| [V]':>11} "
                  f"{'saturated':>9}")
     for c in s["controllers"]:
