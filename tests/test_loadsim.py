@@ -108,6 +108,20 @@ def test_measured_speed_noise_reaches_the_feedforward_as_stated(bench):
     assert np.std(r["V_ff"]) == pytest.approx(10.0 * 0.002, rel=0.1)
 
 
+def test_disturbance_path_against_the_linear_models():
+    """Friction off, 5 mm/s: the nonlinear disturbance path with the PI alone within 0.2 dB of the Jacobian loop's
+    at 30 and 100 rad/s (away from the valve's kink at C = 0, whose one-sided gains the Jacobian averages),
+    the linear feedforward too; the flow feedforward below both."""
+    from pneuforce.control.loadsim import disturbance_response
+
+    b = pf.load_bench("bertolino2025").replace(**FRICTION_OFF)
+    df = disturbance_response(b, [30.0, 100.0], speed=0.005)
+    for _, r in df.iterrows():
+        assert r["pi_mag_db"] == pytest.approx(r["linear_pi_mag_db"], abs=0.2)
+        assert r["pi+ff_linear_mag_db"] == pytest.approx(r["linear_ff_mag_db"], abs=1.0)
+        assert r["pi+ff_flow_mag_db"] < r["pi_mag_db"] - 10.0
+
+
 def test_valve_limits_against_the_choked_flow():
     """The slew rate of the pressure force at zero force, by hand: chamber 1 charging choked at C_max."""
     b = pf.load_bench("bertolino2025")

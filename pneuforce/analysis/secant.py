@@ -10,6 +10,7 @@ plant (c).
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import control
@@ -141,9 +142,15 @@ def coefficients_from_linear(lin, bench: Bench) -> SecantCoefficients:
     b1 = (Cp @ Bp).item()
     adjA = np.array([[Ap[1, 1], -Ap[0, 1]], [-Ap[1, 0], Ap[0, 0]]])
     b0 = -(Cp @ adjA @ Bp).item()
-    K_f = bench.k_v * b0 / a0
-    return SecantCoefficients(float(G_Q1), float(G_PQ1), float(G_Q2), float(G_PQ2), float(K_f), b1 / b0,
-                              float(np.sqrt(a0)), float(a1 / (2.0 * np.sqrt(a0))))
+    # at a leak-free valve's C = 0 the flow-pressure gains vanish (a0 = 0): the actuator is a pure integrator
+    # there and these coefficients are undefined; they are NaN then, not an error (the loop itself is fine)
+    def ratio(a, b):
+        return float(a / b) if b != 0 else math.nan
+
+    K_f = bench.k_v * ratio(b0, a0)
+    return SecantCoefficients(float(G_Q1), float(G_PQ1), float(G_Q2), float(G_PQ2), float(K_f), ratio(b1, b0),
+                              float(np.sqrt(a0)) if a0 > 0 else math.nan,
+                              ratio(a1, 2.0 * np.sqrt(a0)) if a0 > 0 else math.nan)
 
 
 def secant_plant_tf(bench: Bench, coeffs: SecantCoefficients | None = None) -> dict[str, control.TransferFunction]:

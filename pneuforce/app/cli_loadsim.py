@@ -2,16 +2,39 @@
 
 from __future__ import annotations
 
-from .argtypes import fractions, output_dir
+from .argtypes import fractions, integer, number, output_dir
 from .jsonio import dumps
 
 __all__ = ["register"]
 
 
 def _cmd_loadsim(args) -> int:
-    from ..control.loadsim import attenuation_map, load_loadsim_spec, plot_attenuation_map, run_loadsim
+    import numpy as np
+
+    from ..control.loadsim import (
+        attenuation_map,
+        disturbance_response,
+        load_loadsim_spec,
+        plot_attenuation_map,
+        plot_disturbance_response,
+        run_loadsim,
+    )
 
     spec = load_loadsim_spec(args.spec)
+    if args.disturbance:
+        F0 = float(spec.force.evaluate([0.0])[0])
+        df = disturbance_response(spec.bench, np.logspace(0, 2.5, args.points), speed=args.speed, force=F0,
+                                  progress=not args.json)
+        if args.out is not None:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            args.out.mkdir(parents=True, exist_ok=True)
+            df.to_csv(args.out / "disturbance_response.csv", index=False)
+            plot_disturbance_response(df).savefig(args.out / "disturbance_response.png", dpi=110)
+        print(dumps({"bench": spec.bench.name, "force_N": F0, "speed_m_per_s": args.speed,
+                     "points": df.to_dict(orient="records")}) if args.json else df.round(3).to_string(index=False))
+        return 0
     if args.map:
         F0 = float(spec.force.evaluate([0.0])[0])
         df = attenuation_map(spec.bench, args.amplitudes, args.frequencies, force=F0, progress=not args.json)
@@ -71,5 +94,11 @@ def register(sub) -> None:
                     help="map amplitudes [m], comma-separated (default 0.002,0.005,0.01,0.02)")
     lp.add_argument("--frequencies", type=fractions("--frequencies", 0.0, 100.0), default=[0.5, 1.0, 2.0, 5.0, 10.0],
                     help="map frequencies [Hz], comma-separated (default 0.5,1,2,5,10)")
+    lp.add_argument("--disturbance", action="store_true",
+                    help="the disturbance path (rod speed -> surplus force) per controller against the linear models")
+    lp.add_argument("--speed", type=number("--speed", "m/s", 0.0, 1.0, lo_open=True), default=0.005,
+                    help="peak rod speed of the --disturbance sines [m/s] (default 0.005)")
+    lp.add_argument("--points", type=integer("--points", 2, 60), default=12,
+                    help="frequencies of --disturbance over 1-316 rad/s (default 12)")
     lp.add_argument("--json", action="store_true")
     lp.set_defaults(func=_cmd_loadsim)
