@@ -166,7 +166,8 @@ def _dae_functions(plant: Plant, s: _ByStructure):
     if s.compensator is not None:
         if "V_ff" not in plant.input_names:
             raise ValueError("a feedforward compensator needs the closed-loop plant (its V_ff input)")
-        ff = s.compensator.v_ff(plant, plant.x, plant.z, {**d, "t": t}, t, theta[s.n_scenario:])
+        # common subexpressions merged: a compensator evaluates the chamber equations at several trial points
+        ff = ca.cse(s.compensator.v_ff(plant, plant.x, plant.z, {**d, "t": t}, t, theta[s.n_scenario:]))
         ff_fun = ca.Function("ff", [t, theta, plant.x, plant.z, plant.p], [ff])
         u = plant.input_vector(**named, V_ff=ff_fun(t, theta, x, z, plant.p))
         dae["ff"] = ff_fun

@@ -153,15 +153,21 @@ class FlowFeedforward:
             need = need + term
         C_max = _param(plant, "C_max")
 
-        def inverse(u_, demand):
-            r0 = pressure_force_rate(plant, x, z, u_, 0.0)
-            pos = (pressure_force_rate(plant, x, z, u_, C_max) - r0) / C_max
-            neg = (r0 - pressure_force_rate(plant, x, z, u_, -C_max)) / C_max
-            gap = demand - r0
+        # The chamber equations are affine in the rod speed, with a coefficient that does not depend on the
+        # valve (minus the pneumatic stiffness): the side slopes are the same for the moving and the still rod,
+        # and the still rod's rate follows from the moving one's; three evaluations of the plant serve both.
+        vs = ca.SX.sym("v")
+        u_s = plant.input_vector(**{**named, "v_rod": vs})
+        r0_s = pressure_force_rate(plant, x, z, u_s, 0.0)
+        r0 = ca.substitute(r0_s, vs, v)
+        r0_still = r0 - ca.substitute(ca.jacobian(r0_s, vs), vs, v) * v
+        pos = (pressure_force_rate(plant, x, z, u, C_max) - r0) / C_max
+        neg = (r0 - pressure_force_rate(plant, x, z, u, -C_max)) / C_max
+
+        def inverse(gap):
             return ca.fmin(ca.fmax(ca.if_else(gap >= 0, gap / pos, gap / neg), -C_max), C_max)
 
-        still = plant.input_vector(**{**named, "v_rod": 0.0, "a_rod": 0.0})
-        C_ff = inverse(u, need) - inverse(still, 0.0)  # only what the motion asks for: zero when still
+        C_ff = inverse(need - r0) - inverse(-r0_still)  # only what the motion asks for: zero when still
         return C_ff / (C_max / _param(plant, "V_max"))
 
 
