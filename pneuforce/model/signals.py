@@ -15,8 +15,17 @@ import numpy as np
 
 __all__ = [
     "Signal", "Constant", "Step", "Sine", "Chirp", "Sampled",
-    "RodMotion", "RodStill", "RodSine", "RodConstantSpeed", "Scenario", "smoothstep",
+    "RodMotion", "RodStill", "RodSine", "RodConstantSpeed", "Scenario", "smoothstep", "evaluate_on",
 ]
+
+
+def evaluate_on(exprs, params, t) -> np.ndarray:
+    """``exprs(t, theta)`` (CasADi) evaluated at the times ``t`` [s] for the values ``params``: rows x times."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    ts = ca.SX.sym("t")
+    th = ca.SX.sym("theta", int(np.size(params)))
+    f = ca.Function("signal", [ts, th], [exprs(ts, th)])
+    return np.asarray(f.map(t.size)(t.reshape(1, -1), np.asarray(params, float)))
 
 
 def smoothstep(t, t0, tr):
@@ -46,11 +55,7 @@ class Signal:
 
     def evaluate(self, t) -> np.ndarray:
         """Numeric values at the times ``t`` [s]."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        ts = ca.SX.sym("t")
-        th = ca.SX.sym("theta", len(self.param_names) or 0)
-        f = ca.Function("sig", [ts, th], [self.expr(ts, th)])
-        return np.asarray(f.map(t.size)(t.reshape(1, -1), self.params())).ravel()
+        return evaluate_on(lambda ts, th: self.expr(ts, th), self.params(), t).ravel()
 
 
 @dataclass(frozen=True)
@@ -175,11 +180,7 @@ class RodMotion:
 
     def evaluate(self, t) -> np.ndarray:
         """Position [m], speed [m/s] and acceleration [m/s^2] at the times ``t`` [s], rows in that order."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        ts = ca.SX.sym("t")
-        th = ca.SX.sym("theta", len(self.param_names) or 0)
-        f = ca.Function("rod", [ts, th], [ca.vertcat(*self.exprs(ts, th))])
-        return np.asarray(f.map(t.size)(t.reshape(1, -1), self.params()))
+        return evaluate_on(lambda ts, th: ca.vertcat(*self.exprs(ts, th)), self.params(), t)
 
 
 @dataclass(frozen=True)
@@ -241,11 +242,7 @@ class Scenario:
 
     def evaluate(self, t) -> dict:
         """The command and the rod motion at the times ``t`` [s], as numpy arrays by name."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        ts = ca.SX.sym("t")
-        th = ca.SX.sym("theta", self.params().size)
-        f = ca.Function("scenario", [ts, th], [self.exprs(ts, th)])
-        M = np.asarray(f.map(t.size)(t.reshape(1, -1), self.params()))
+        M = evaluate_on(self.exprs, self.params(), t)
         return dict(zip(("command", "x_rod", "v_rod", "a_rod"), M, strict=True))
 
     def exprs(self, t, theta):
