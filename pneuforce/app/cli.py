@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PneuforceError
-from . import cli_analysis, cli_loadsim
+from . import cli_analysis, cli_export, cli_loadsim
 from .argtypes import OneLineParser, number, output_file
 from .jsonio import dumps
 
@@ -170,6 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_analysis.register(sub)
     cli_loadsim.register(sub)
+    cli_export.register(sub)
     return ap
 
 

@@ -39,7 +39,8 @@ from ..specfile import check_keys, read_toml, suggest
 from .feedforward import PreviewFeedforward
 from .mpc import F_SCALE, P_SCALE, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
 
-__all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metrics", "CONTROLLERS", "COMPARISONS"]
+__all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metrics", "CONTROLLERS", "COMPARISONS",
+           "run_controller", "sampled_loop"]
 
 #: the controllers of a run, and the like-for-like pairs (MPC, PI) with their preview
 CONTROLLERS = ("mpc", "mpc_no_preview", "pi", "pi_ff")
@@ -387,24 +388,12 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     of :data:`CONTROLLERS` (a comparison is summarised when both its controllers ran).
     """
     b, s = sc.bench, sc.settings
-    Ts, N = s.Ts, s.N
-    n_steps = int(round(sc.duration / Ts))
+    Ts = s.Ts
     F_first = float(sc.setpoint.evaluate([0.0])[0])
     settings = s if s.point_force is not None else MPCSettings(**{**s.__dict__, "point_force": F_first})
     model = model if model is not None else discrete_model(b, settings)
-    # the plant between samples: open loop, V_ref held, the rod motion of the scenario
-    plant = plant_for(b, loop="open")
-    held = Scenario(Constant(0.0), sc.rod)
-    integ = interval_integrator(plant, held, Ts, 1e-7, 1e-8)
-    _, inputs_fun = dae_functions(plant, held)
-    theta_rod = held.params()[1:]
-    i_rod = [plant.input_names.index(k) for k in ("x_rod", "v_rod", "a_rod")]  # the imposed rod motion
-    x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]))).ravel()[i_rod[0]])
-    op = trim(b, F_first, x_rod0, loop="open", plant=plant)
-    grid = Scenario(sc.setpoint, sc.rod).evaluate(np.arange(n_steps + N + 1) * Ts)
-    loop = {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "p": plant.param_vector(b), "Ts": Ts,
-            "n_steps": n_steps, "F_ref": grid["command"], "v_rod": grid["v_rod"],
-            "theta_rod": theta_rod, "i_rod": i_rod, "x0": op.x, "z0": op.z}
+    loop = sampled_loop(sc)
+    x_rod0 = loop["x_rod0"]
     make = {
         "mpc": lambda: _MPCController(model, settings, b, True, sc.inject_failures, loop["v_rod"]),
         "mpc_no_preview": lambda: _MPCController(model, settings, b, False, sc.inject_failures),
@@ -422,6 +411,39 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
                             f"the bench can hold, ({lo:.6g}, {hi:.6g}) N: no controller can follow it there"]
                            if F.max() >= hi or F.min() <= lo else [])
     return MPCRun(sc, logs, summary)
+
+
+def run_controller(sc: MPCScenario, controller, *, progress: bool = False, label: str = "controller"):
+    """Any controller in the scenario's sampled loop against the nonlinear plant; its log (a DataFrame).
+
+    ``controller.step(k, y_meas, F_ref) -> (V_ref, info)``: the sample index, the measured ``(F_m, P1, P2)``
+    [N, Pa, Pa] and the setpoint over the whole run [N]; ``info`` holds ``controller_time_s``,
+    ``solver_status``, ``deadline_miss``, ``fallback``, ``d_valve``, ``d_force_N`` (zeros where they do not
+    apply). For software-in-the-loop runs of exported controllers.
+    """
+    return _closed_loop(sc, controller, sampled_loop(sc), progress, label)
+
+
+def sampled_loop(sc: MPCScenario) -> dict:
+    """The sampled loop's set-up: the open-loop plant held over each sample, its integrator, the trim at the
+    initial setpoint, the setpoint and the rod speed on the sample grid (plus the horizon)."""
+    b, s = sc.bench, sc.settings
+    Ts, N = s.Ts, s.N
+    n_steps = int(round(sc.duration / Ts))
+    F_first = float(sc.setpoint.evaluate([0.0])[0])
+    # the plant between samples: open loop, V_ref held, the rod motion of the scenario
+    plant = plant_for(b, loop="open")
+    held = Scenario(Constant(0.0), sc.rod)
+    integ = interval_integrator(plant, held, Ts, 1e-7, 1e-8)
+    _, inputs_fun = dae_functions(plant, held)
+    theta_rod = held.params()[1:]
+    i_rod = [plant.input_names.index(k) for k in ("x_rod", "v_rod", "a_rod")]  # the imposed rod motion
+    x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]))).ravel()[i_rod[0]])
+    op = trim(b, F_first, x_rod0, loop="open", plant=plant)
+    grid = Scenario(sc.setpoint, sc.rod).evaluate(np.arange(n_steps + N + 1) * Ts)
+    return {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "p": plant.param_vector(b), "Ts": Ts,
+            "n_steps": n_steps, "F_ref": grid["command"], "v_rod": grid["v_rod"],
+            "theta_rod": theta_rod, "i_rod": i_rod, "x0": op.x, "z0": op.z, "x_rod0": x_rod0}
 
 
 def _summary(sc: MPCScenario, settings: MPCSettings, logs: dict) -> dict:
