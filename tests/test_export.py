@@ -14,13 +14,15 @@ from pneuforce.model.params import synthesis_dir
 from pneuforce.model.pi import DiscretePI
 
 CC = shutil.which("gcc") or shutil.which("cc")
-needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (gcc or cc) on PATH: the export is not compiled here")
+MAKE = shutil.which("make")
+needs_cc = pytest.mark.skipif(CC is None or MAKE is None,
+                              reason="no C compiler (gcc or cc) or no make on PATH: the export is not compiled here")
 
 
 @pytest.fixture(scope="module")
 def lib(tmp_path_factory):
-    if CC is None:
-        pytest.skip("no C compiler (gcc or cc) on PATH")
+    if CC is None or MAKE is None:
+        pytest.skip("no C compiler (gcc or cc) or no make on PATH: the export is not compiled here")
     out = tmp_path_factory.mktemp("pi")
     export_pi(pf.load_bench("bertolino2025"), out, 1e-3)
     p = subprocess.run(["make", "-C", str(out), f"CC={CC}"], capture_output=True, text=True)
