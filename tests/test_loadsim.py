@@ -128,8 +128,7 @@ def test_valve_limits_against_the_choked_flow():
     lim = valve_limits(b, 0.0)
     P = 0.5 * (b.P_s + b.P_d)  # both chambers at the trim's mean pressure
     V = b.A_1 * (b.x_0 + b.x_m)
-    G_in = b.C_max * b.rho_ANR * b.P_s  # choked: P / P_s = 0.56 > b? no: subsonic; use the ISO law
-    G_in = float(pf.iso6358_mass_flow(b.P_s, P, b.C_max, b.b))
+    G_in = float(pf.iso6358_mass_flow(b.P_s, P, b.C_max, b.b))  # P/P_s = 0.56 > b: subsonic
     G_out = float(pf.iso6358_mass_flow(P, b.P_d, b.C_max, b.b))
     up = b.A_1 * b.R * b.T * G_in / V + b.A_2 * b.R * b.T * G_out / V  # n = 1: dP/dt = R T G / V
     assert lim["slew_up_N_per_s"] == pytest.approx(up, rel=1e-3)

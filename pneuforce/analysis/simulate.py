@@ -469,7 +469,7 @@ def _check_scenario(bench: Bench, plant: Plant, inputs_fun, theta, t) -> list[st
     warnings = []
     v_rod = U[plant.input_names.index("v_rod")]
     if np.max(np.abs(v_rod)) > 0 and not plant.options.compliant:
-        F0 = float(U[0, 0]) if plant.options.loop == "closed" else 0.0
+        F0 = float(U[plant.input_names.index("F_set"), 0]) if plant.options.loop == "closed" else 0.0
         try:
             cap = valve_limits(bench, F0, float(x_rod[0]))["speed_capacity_m_per_s"]
         except OperatingPointError:  # no blocked-rod trim at the initial command: nothing to compare with

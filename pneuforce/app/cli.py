@@ -8,6 +8,7 @@ no traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import numpy as np
 from ..errors import PneuforceError
 from . import cli_analysis, cli_export, cli_loadsim
 from .argtypes import OneLineParser, number, output_file
+from .figures import save_figure
 from .jsonio import dumps
 
 __all__ = ["main", "build_parser"]
@@ -107,12 +109,7 @@ def _cmd_simulate(args) -> int:
         else:
             df.to_csv(out)
     if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        p = Path(args.plot)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        res.plot().savefig(p, dpi=110)
+        save_figure(res.plot(), args.plot)
     summary = res.summary()
     if args.json:
         print(dumps({**summary, "warnings": res.meta.get("warnings", [])}))
@@ -176,6 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``pneuforce``; returns the exit status (2 for a bad argument or bench file)."""
+    os.environ.setdefault("MPLBACKEND", "Agg")  # the command line writes figures, it never shows them
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from .argtypes import fractions, integer, number, output_dir, output_file
+from .figures import save_figure
 from .jsonio import dumps
 
 __all__ = ["register"]
@@ -25,22 +26,18 @@ def _cmd_linearize(args) -> int:
     bench = load_bench(args.bench)
     chk = secant_check(bench)
     if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
         from .figures import bode_overlay, fig2_charging, fig3_discharging
 
         d = Path(args.plot)
-        d.mkdir(parents=True, exist_ok=True)
         iso = chk.coefficients["iso_jacobian"]
-        fig2_charging(bench, iso["G_PQ1"]).savefig(d / "fig2_charging.png", dpi=110)
-        fig3_discharging(bench, iso["G_PQ2"]).savefig(d / "fig3_discharging.png", dpi=110)
+        save_figure(fig2_charging(bench, iso["G_PQ1"]), d / "fig2_charging.png")
+        save_figure(fig3_discharging(bench, iso["G_PQ2"]), d / "fig3_discharging.png")
         names = {"secant_formula": "(a) secant formulas", "secant_jacobian": "(b) secant Jacobian",
                  "iso_jacobian": "(c) ISO 6358 Jacobian"}
-        bode_overlay({names[k]: lm.plant[0, 0] for k, lm in chk.loops.items()},
-                     title="V_ref -> F_e at the paper's point").savefig(d / "bode_plant.png", dpi=110)
-        bode_overlay({names[k]: lm.T for k, lm in chk.loops.items()},
-                     title="closed loop F_set -> F_e").savefig(d / "bode_closed_loop.png", dpi=110)
+        save_figure(bode_overlay({names[k]: lm.plant[0, 0] for k, lm in chk.loops.items()},
+                                 title="V_ref -> F_e at the paper's point"), d / "bode_plant.png")
+        save_figure(bode_overlay({names[k]: lm.T for k, lm in chk.loops.items()},
+                                 title="closed loop F_set -> F_e"), d / "bode_closed_loop.png")
     _out(args, chk.to_dict(), chk.table())
     return 0
 
@@ -172,11 +169,7 @@ def _cmd_freqresp(args) -> int:
     if args.map:
         df = validity_map(bench, args.fractions, omegas, path=args.path, workers=args.workers, progress=not args.json)
         if args.plot:
-            import matplotlib
-
-            matplotlib.use("Agg")
-            Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-            plot_validity_map(df).savefig(args.plot, dpi=110)
+            save_figure(plot_validity_map(df), args.plot)
         if args.out:
             df.to_csv(args.out, index=False)
         table = (df.groupby("fraction_of_stall")[["secant_valid", "jacobian_valid"]].mean() * 100).round(1)
@@ -194,11 +187,7 @@ def _cmd_freqresp(args) -> int:
                             progress=not args.json)
     bw = loop_figures(bench, "secant")["bandwidth_hz"] if args.path == "closed" else None
     if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-        fr.plot().savefig(args.plot, dpi=110)
+        save_figure(fr.plot(), args.plot)
     if args.out:
         fr.frame.to_csv(args.out, index=False)
     cols = ["omega_rad_s", "nonlinear_mag_db", "nonlinear_phase_deg", "secant_mag_db", "secant_phase_deg",
@@ -291,11 +280,7 @@ def _cmd_sweep(args) -> int:
                    chunk_size=args.chunk_size)
     ok = int((df["status"] == "ok").sum())
     if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        Path(args.plot).parent.mkdir(parents=True, exist_ok=True)
-        plot_sweep(df, title=job.name).savefig(args.plot, dpi=110)
+        save_figure(plot_sweep(df, title=job.name), args.plot)
     obj = {"job": job.name, "out": str(args.out), "cases": len(df), "ok": ok, "failed": len(df) - ok,
            "results": str(Path(args.out) / "results.parquet")}
     _out(args, obj, f"{job.name}: {len(df)} cases, {ok} ok, {len(df) - ok} failed -> {obj['results']}")
@@ -330,10 +315,7 @@ def _cmd_mpc(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         for name, lg in run.logs.items():
             lg.to_parquet(out / f"{name}_log.parquet", index=False)
-        import matplotlib
-
-        matplotlib.use("Agg")
-        run.plot().savefig(out / f"{sc.name}.png", dpi=110)
+        save_figure(run.plot(), out / f"{sc.name}.png")
     s = run.summary
     cmp = s["comparisons"]
     text = "\n".join([

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from .argtypes import fractions, integer, number, output_dir
+from .figures import save_figure
 from .jsonio import dumps
 
 __all__ = ["register"]
@@ -26,12 +27,9 @@ def _cmd_loadsim(args) -> int:
         df = disturbance_response(spec.bench, np.logspace(0, 2.5, args.points), speed=args.speed, force=F0,
                                   progress=not args.json)
         if args.out is not None:
-            import matplotlib
-
-            matplotlib.use("Agg")
             args.out.mkdir(parents=True, exist_ok=True)
             df.to_csv(args.out / "disturbance_response.csv", index=False)
-            plot_disturbance_response(df).savefig(args.out / "disturbance_response.png", dpi=110)
+            save_figure(plot_disturbance_response(df), args.out / "disturbance_response.png")
         print(dumps({"bench": spec.bench.name, "force_N": F0, "speed_m_per_s": args.speed,
                      "points": df.to_dict(orient="records")}) if args.json else df.round(3).to_string(index=False))
         return 0
@@ -39,12 +37,9 @@ def _cmd_loadsim(args) -> int:
         F0 = float(spec.force.evaluate([0.0])[0])
         df = attenuation_map(spec.bench, args.amplitudes, args.frequencies, force=F0, progress=not args.json)
         if args.out is not None:
-            import matplotlib
-
-            matplotlib.use("Agg")
             args.out.mkdir(parents=True, exist_ok=True)
             df.to_csv(args.out / "attenuation_map.csv", index=False)
-            plot_attenuation_map(df).savefig(args.out / "attenuation_map.png", dpi=110)
+            save_figure(plot_attenuation_map(df), args.out / "attenuation_map.png")
         print(dumps({"bench": spec.bench.name, "force_N": F0, "points": df.to_dict(orient="records")}) if args.json
               else df.to_string(index=False))
         return 0
@@ -54,13 +49,10 @@ def _cmd_loadsim(args) -> int:
     for w in res.summary["warnings"]:
         print(f"pneuforce loadsim: warning: {w}", file=sys.stderr)
     if args.out is not None:
-        import matplotlib
-
-        matplotlib.use("Agg")
         args.out.mkdir(parents=True, exist_ok=True)
         for name, df in res.frames.items():
             df.to_parquet(args.out / f"{spec.name}_{name.replace('+', '_')}.parquet", index=False)
-        res.plot().savefig(args.out / f"{spec.name}.png", dpi=110)
+        save_figure(res.plot(), args.out / f"{spec.name}.png")
     s = res.summary
     if args.json:
         print(dumps(s))

@@ -11,7 +11,19 @@ from ..analysis.freqresp import bode_data
 from ..model.flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
 from ..model.params import Bench
 
-__all__ = ["fig2_charging", "fig3_discharging", "bode_overlay"]
+__all__ = ["fig2_charging", "fig3_discharging", "bode_overlay", "save_figure"]
+
+
+def save_figure(fig, path) -> None:
+    """Write ``fig`` to ``path`` (the folder made if needed) at the toolkit's resolution, then close it."""
+    from pathlib import Path
+
+    import matplotlib.pyplot as plt
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
 
 
 def _flow(bench: Bench, p_up, p_down):

@@ -132,7 +132,7 @@ class DiscretePI:
     def of_bench(cls, bench, Ts: float, *, method: str = "zoh", q0: float = 0.0) -> DiscretePI:
         """The bench's PI (gains, limit, anti-windup) sampled at ``Ts``."""
         return cls(bench.K_p, bench.K_i, bench.V_max, bench.T_aw, Ts, method=method,
-                   anti_windup=getattr(bench, "anti_windup", "back-calculation"), q0=q0)
+                   anti_windup=bench.anti_windup, q0=q0)
 
     def output(self, e: float, ff: float = 0.0) -> float:
         """The limited output [V] for error ``e`` [V], the state left as it is."""
