@@ -55,6 +55,7 @@ class MPCSettings:
     kf_q_d: tuple = (1e-3, 1e-3)  # on the input disturbance (valve offset) and the force disturbance [kN^2]
     kf_r: tuple = (1e-4, 1e-4, 1e-4)    # measurement noise: F_m [kN^2], P1, P2 [bar^2]
     osqp_eps: float = 1e-6
+    daqp_primal_tol: float = 1e-9  # DAQP's primal feasibility tolerance (its default)
     osqp_max_iter: int = 400
     rod_preview: bool = False  # the rod speed over the horizon as a known disturbance (the actuator's command)
 
@@ -284,9 +285,10 @@ class LinearMPC:
             import daqp
 
             # warm start: the previous step's active set (constraints with a non-zero multiplier)
-            xs, _, flag, info = daqp.solve(self._H, q, self._F, g, self._lower, self._sense.copy())
+            tol = self.s.daqp_primal_tol
+            xs, _, flag, info = daqp.solve(self._H, q, self._F, g, self._lower, self._sense.copy(), primal_tol=tol)
             if flag not in (1, 2):  # a stale working set can be inconsistent: retry cold
-                xs, _, flag, info = daqp.solve(self._H, q, self._F, g, self._lower)
+                xs, _, flag, info = daqp.solve(self._H, q, self._F, g, self._lower, primal_tol=tol)
             status = "optimal" if flag in (1, 2) else _DAQP_STATUS.get(flag, f"daqp_{flag}")
             if status == "optimal":
                 self._sense = np.where(np.asarray(info["lam"]) != 0.0, 1, 0).astype(np.int32)

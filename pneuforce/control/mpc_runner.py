@@ -37,10 +37,10 @@ from ..model.plant import plant_for
 from ..model.signals import Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Scenario, Sine, Step
 from ..specfile import check_keys, read_toml, suggest
 from .feedforward import PreviewFeedforward
-from .mpc import F_SCALE, P_SCALE, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
+from .mpc import F_SCALE, P_SCALE, DiscreteModel, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
 
 __all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metrics", "CONTROLLERS", "COMPARISONS",
-           "run_controller", "sampled_loop"]
+           "run_controller", "sampled_loop", "mpc_model"]
 
 #: the controllers of a run, and the like-for-like pairs (MPC, PI) with their preview
 CONTROLLERS = ("mpc", "mpc_no_preview", "pi", "pi_ff")
@@ -387,11 +387,10 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     bench's, linearised at the equilibrium holding the initial setpoint. ``controllers`` selects a subset
     of :data:`CONTROLLERS` (a comparison is summarised when both its controllers ran).
     """
-    b, s = sc.bench, sc.settings
-    Ts = s.Ts
-    F_first = float(sc.setpoint.evaluate([0.0])[0])
-    settings = s if s.point_force is not None else MPCSettings(**{**s.__dict__, "point_force": F_first})
-    model = model if model is not None else discrete_model(b, settings)
+    b = sc.bench
+    Ts = sc.settings.Ts
+    own, settings = mpc_model(sc)
+    model = model if model is not None else own
     loop = sampled_loop(sc)
     x_rod0 = loop["x_rod0"]
     make = {
@@ -411,6 +410,16 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
                             f"the bench can hold, ({lo:.6g}, {hi:.6g}) N: no controller can follow it there"]
                            if F.max() >= hi or F.min() <= lo else [])
     return MPCRun(sc, logs, summary)
+
+
+def mpc_model(sc: MPCScenario) -> tuple[DiscreteModel, MPCSettings]:
+    """The MPC's linear model and settings for a scenario: the bench's plant linearised at the equilibrium
+    holding the initial setpoint unless the spec names a ``point_force``. The one place the runner and the
+    C export take them from."""
+    s = sc.settings
+    F_first = float(sc.setpoint.evaluate([0.0])[0])
+    settings = s if s.point_force is not None else MPCSettings(**{**s.__dict__, "point_force": F_first})
+    return discrete_model(sc.bench, settings), settings
 
 
 def run_controller(sc: MPCScenario, controller, *, progress: bool = False, label: str = "controller"):
