@@ -14,6 +14,21 @@ def _cmd_export(args) -> int:
     from ..model.params import load_bench
 
     bench = load_bench(args.bench)
+    if args.plant:
+        from ..control.plant_export import export_plant
+
+        if args.spec is not None or args.ts is not None or args.method is not None or args.controller is not None:
+            raise ValueError("--plant exports the plant: --controller, --spec, --ts and --method are the controllers'")
+        args.rate = 1e5 if args.rate is None else args.rate
+        args.loop, args.scheme = args.loop or "open", args.scheme or "be"
+        files = export_plant(bench, args.out, args.rate, args.loop, args.scheme, force=args.force)
+        obj = {"bench": bench.name, "plant": args.loop, "scheme": args.scheme, "rate_Hz": args.rate,
+               "force_N": args.force, "files": [str(p) for p in files.values()]}
+        print(dumps(obj) if args.json else f"{bench.name}: the {args.loop}-loop plant ({args.scheme}, {args.rate:g} Hz)"
+              f" in {args.out}: " + ", ".join(files) + "; build with make")
+        return 0
+    if args.rate is not None or args.loop is not None or args.scheme is not None:
+        raise ValueError("--rate, --loop and --scheme are the plant's: give --plant")
     if args.controller == "mpc":
         from ..control.export import export_mpc
         from ..control.mpc_runner import load_mpc_spec
@@ -48,11 +63,21 @@ def _cmd_export(args) -> int:
 def register(sub) -> None:
     ep = sub.add_parser("export", help="the bench's controller as a self-contained C99 library")
     ep.add_argument("bench")
-    ep.add_argument("--controller", choices=["pi", "mpc"], default="pi", help="the controller to export (pi, mpc)")
+    ep.add_argument("--controller", choices=["pi", "mpc"], default=None,
+                    help="the controller to export (pi, the default, or mpc)")
     ep.add_argument("--spec", type=str, default=None, help="with --controller mpc: the MPC job spec (TOML)")
     ep.add_argument("--out", required=True, type=output_dir("--out"), help="output folder")
     ep.add_argument("--ts", type=number("--ts", "s", 0.0, 0.1, lo_open=True), default=None,
                     help="the PI's sample time [s] (default 1e-3)")
     ep.add_argument("--method", choices=["zoh", "tustin"], default=None, help="the PI's discretisation (docs K2)")
+    ep.add_argument("--plant", action="store_true", help="export the nonlinear plant as a fixed-step C step (HIL)")
+    ep.add_argument("--rate", type=number("--rate", "Hz", 1e3, 1e7), default=None,
+                    help="with --plant: the step rate [Hz] (default 100000, the paper's)")
+    ep.add_argument("--loop", choices=["open", "closed"], default=None,
+                    help="with --plant: open (input V_ref, for HIL; the default) or closed (the bench with its PI)")
+    ep.add_argument("--scheme", choices=["be", "radau2"], default=None,
+                    help="with --plant: backward Euler (the paper's ode1be; the default) or 2-stage Radau IIA")
+    ep.add_argument("--force", type=number("--force", "N", -1e7, 1e7), default=0.0,
+                    help="with --plant: the initial equilibrium's force [N] (default 0)")
     ep.add_argument("--json", action="store_true")
     ep.set_defaults(func=_cmd_export)

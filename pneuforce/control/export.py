@@ -38,7 +38,7 @@ DAQP_VERSION = "0.11.0"
 PRAGMA = '#if defined(__GNUC__)\n#pragma GCC diagnostic ignored "-Wunused-parameter"\n#endif\n'
 
 
-def _c_string(text: str) -> str:
+def c_string(text: str) -> str:
     return text.replace("*/", "* /").replace("\n", " ")
 
 
@@ -55,7 +55,7 @@ def _write_pi_core(out: Path, method: str, anti_windup: str) -> str:
 
 def _define(macro: str, bench: Bench, key: str, value: float, unit: str) -> str:
     prov = bench.provenance.get(key, "unspecified")
-    note = _c_string(bench.notes.get(key, ""))
+    note = c_string(bench.notes.get(key, ""))
     return f"#define {macro} {float(value)!r} /* {key} [{unit}], {prov}: {note} */"
 
 
@@ -66,7 +66,7 @@ def _bench_params_header(bench: Bench, Ts: float, method: str, extra: tuple = ()
             ("PF_V_MAX", "V_max", bench.V_max, "V"), ("PF_T_AW", "T_aw", bench.T_aw, "s"),
             ("PF_K_TF", "K_tf", bench.K_tf, "V/N")]
     lines = ["/* pneuforce: the bench's numbers, generated; do not edit. */", "#ifndef PF_BENCH_PARAMS_H",
-             "#define PF_BENCH_PARAMS_H", f"/* bench: {_c_string(bench.name)} ({_c_string(bench.source)}) */",
+             "#define PF_BENCH_PARAMS_H", f"/* bench: {c_string(bench.name)} ({c_string(bench.source)}) */",
              f"/* PI: {method} discretisation, {bench.anti_windup} anti-windup (docs/controllers.md K1-K2) */"]
     lines += [_define(macro, bench, key, value, unit) for macro, key, value, unit in rows]
     lines += [f"#define PF_TS {float(Ts)!r} /* sample time [s] */",
@@ -216,7 +216,7 @@ def export_mpc(scenario, out_dir) -> dict:
     npar = Mq.shape[1]
     if npar != n + 2 + N + 1 + N:  # pragma: no cover - a developer error: the parameter layout changed
         raise RuntimeError("the MPC's parameter vector is not (x, d, r, u_prev, w)")
-    extra = (f"/* MPC: spec {_c_string(scenario.name)}, model {settings.model} linearised at "
+    extra = (f"/* MPC: spec {c_string(scenario.name)}, model {settings.model} linearised at "
              f"{model.F0:.6g} N (docs/controllers.md K3) */",
              f"#define PF_MPC_N {N} /* horizon [samples] */", f"#define PF_MPC_NX {n} /* model states */",
              f"#define PF_MPC_NA {n + 2} /* estimator states (model + valve offset + force disturbance) */",

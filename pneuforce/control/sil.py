@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CompilerMissing", "compiler", "build", "ExportedPI", "ExportedMPC"]
+__all__ = ["CompilerMissing", "compiler", "build", "ExportedPI", "ExportedMPC", "ExportedPlant"]
 
 #: the fallback codes of ``pf_mpc_info.fallback``, as the Python runner names them
 FALLBACKS = {0: "", 1: "shifted_plan", 2: "pi"}
@@ -134,3 +134,51 @@ class ExportedMPC:
         so = getattr(self, "so", None)
         if so is not None and getattr(self, "_buf", None) is not None:
             so.pf_mpc_free(self._buf)
+
+
+class ExportedPlant:
+    """The exported plant (``libpneuforce_plant.so``): ``run(u)`` steps it over a sequence of inputs.
+
+    ``u``: ``(n, nu)`` held inputs, or ``(n, stages, nu)`` inputs at each stage's time. Returns the SI states
+    after each step ``(n, nx)`` and the outputs ``(n, ny)``; a failed step raises with its time and state.
+    """
+
+    def __init__(self, lib):
+        so = ctypes.CDLL(str(lib))
+        so.pf_plant_state_size.restype = ctypes.c_size_t
+        so.pf_plant_step_size.restype = ctypes.c_double
+        so.pf_plant_run.restype = ctypes.c_long
+        so.pf_plant_run.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        so.pf_plant_init.argtypes = [ctypes.c_void_p]
+        so.pf_plant_reset.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        dims = (ctypes.c_int * 5)()
+        so.pf_plant_dims(dims)
+        self.nx, self.nz, self.nu, self.ny, self.stages = list(dims)
+        self.so, self.h = so, so.pf_plant_step_size()
+        self._buf = ctypes.create_string_buffer(so.pf_plant_state_size())
+        so.pf_plant_init(self._buf)
+
+    def reset(self, x=None, z=None) -> None:
+        """Back to the export's equilibrium, or to the SI state ``x`` (and algebraic ``z``)."""
+        if x is None:
+            self.so.pf_plant_init(self._buf)
+            return
+        xa = np.ascontiguousarray(x, float)
+        za = np.ascontiguousarray(np.zeros(self.nz) if z is None else z, float)
+        self.so.pf_plant_reset(self._buf, xa.ctypes.data, za.ctypes.data)
+
+    def run(self, u):
+        u = np.asarray(u, float)
+        if u.ndim == 2:
+            u = np.repeat(u[:, None, :], self.stages, axis=1)
+        if u.ndim != 3 or u.shape[1:] != (self.stages, self.nu):
+            raise ValueError(f"u has shape {u.shape}: expected (n, {self.nu}) or (n, {self.stages}, {self.nu})")
+        u = np.ascontiguousarray(u)
+        n = u.shape[0]
+        x, y = np.zeros((n, self.nx)), np.zeros((n, self.ny))
+        done = self.so.pf_plant_run(self._buf, n, u.ctypes.data, x.ctypes.data, y.ctypes.data)
+        if done != n:
+            last = x[done - 1] if done > 0 else None
+            raise RuntimeError(f"the exported plant's Newton iteration failed at step {done} (t = {done * self.h:.6g}"
+                               f" s from the start of this run); the state before it: {last}")
+        return x, y
