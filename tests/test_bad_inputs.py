@@ -168,6 +168,23 @@ ROWS = [
     ("report-out-is-file", ["report", "bertolino2025", "--out", "f.txt"], {"f.txt": "x"}, "is a file"),
     ("report-workers-zero", ["report", "bertolino2025", "--workers", "0"], {}, "--workers"),
     ("report-unknown-bench", ["report", "nosuch", "--out", "r"], {}, "no bench named"),
+    # ---- export
+    ("export-mpc-without-spec", ["export", "bertolino2025", "--controller", "mpc", "--out", "x"], {},
+     "--controller mpc needs --spec"),
+    ("export-mpc-spec-missing", ["export", "bertolino2025", "--controller", "mpc", "--spec", "no.toml", "--out", "x"],
+     {}, "'no.toml' does not exist"),
+    ("export-mpc-with-ts", ["export", "bertolino2025", "--controller", "mpc", "--spec", "m.toml", "--ts", "1e-3",
+                            "--out", "x"], {"m.toml": MPC}, "--ts and --method are the PI's"),
+    ("export-pi-with-spec", ["export", "bertolino2025", "--spec", "m.toml", "--out", "x"], {"m.toml": MPC},
+     "--spec is the MPC's"),
+    ("export-plant-with-controller", ["export", "bertolino2025", "--plant", "--controller", "pi", "--out", "x"], {},
+     "--plant exports the plant"),
+    ("export-rate-without-plant", ["export", "bertolino2025", "--rate", "1e5", "--out", "x"], {},
+     "give --plant"),
+    ("export-plant-rate-too-low", ["export", "bertolino2025", "--plant", "--rate", "10", "--out", "x"], {},
+     "--rate = '10' Hz: allowed [1000, 1e+07] Hz"),
+    ("export-plant-unknown-scheme", ["export", "bertolino2025", "--plant", "--scheme", "rk4", "--out", "x"], {},
+     "invalid choice: 'rk4'"),
 ]
 
 

@@ -167,7 +167,8 @@ class ExportedPlant:
         za = np.ascontiguousarray(np.zeros(self.nz) if z is None else z, float)
         self.so.pf_plant_reset(self._buf, xa.ctypes.data, za.ctypes.data)
 
-    def run(self, u):
+    def run(self, u, outputs: bool = True):
+        """Step over ``u``; the states after each step and (with ``outputs``) the outputs, else ``None``."""
         u = np.asarray(u, float)
         if u.ndim == 2:
             u = np.repeat(u[:, None, :], self.stages, axis=1)
@@ -175,8 +176,8 @@ class ExportedPlant:
             raise ValueError(f"u has shape {u.shape}: expected (n, {self.nu}) or (n, {self.stages}, {self.nu})")
         u = np.ascontiguousarray(u)
         n = u.shape[0]
-        x, y = np.zeros((n, self.nx)), np.zeros((n, self.ny))
-        done = self.so.pf_plant_run(self._buf, n, u.ctypes.data, x.ctypes.data, y.ctypes.data)
+        x, y = np.zeros((n, self.nx)), (np.zeros((n, self.ny)) if outputs else None)
+        done = self.so.pf_plant_run(self._buf, n, u.ctypes.data, x.ctypes.data, None if y is None else y.ctypes.data)
         if done != n:
             last = x[done - 1] if done > 0 else None
             raise RuntimeError(f"the exported plant's Newton iteration failed at step {done} (t = {done * self.h:.6g}"
