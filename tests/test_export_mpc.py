@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pneuforce.control.export import daqp_sources, export_mpc
-from pneuforce.control.mpc_runner import load_mpc_spec, mpc_model, run_controller, run_mpc, sampled_loop
+from pneuforce.control.mpc_runner import load_mpc_spec, mpc_model, run_controller, sampled_loop
 from pneuforce.control.sil import CompilerMissing, ExportedMPC, build, compiler
 from pneuforce.model.params import synthesis_dir
 
@@ -53,7 +53,9 @@ def python_mpc(sc, preview, loop):
     from pneuforce.control.mpc_runner import _MPCController  # the runner's own controller, as run_mpc builds it
 
     model, settings = mpc_model(sc)
-    return _MPCController(model, settings, sc.bench, preview, sc.inject_failures, loop["v_rod"] if preview else None)
+    # no deadline check: a step that a busy machine makes late must not change the commands compared
+    return _MPCController(model, settings, sc.bench, preview, sc.inject_failures, loop["v_rod"] if preview else None,
+                          check_deadline=False)
 
 
 @needs_cc
@@ -86,8 +88,8 @@ def test_software_in_the_loop_on_the_nonlinear_plant(built):
     """The C MPC against the IDAS plant on the shipped sine: the Python MPC's commands to 1e-9 relative."""
     sc, d = built["mpc_sine"]
     sc = dataclasses.replace(sc, duration=0.4)
-    ref = run_mpc(sc, controllers=("mpc",)).logs["mpc"]
     loop = sampled_loop(sc)
+    ref = run_controller(sc, python_mpc(sc, True, loop))
     log = run_controller(sc, ExportedMPC(d / "libpneuforce_mpc.so", True, loop["v_rod"]))
     np.testing.assert_allclose(log["V_ref_V"], ref["V_ref_V"], rtol=1e-9, atol=1e-9 * sc.bench.V_max)
 

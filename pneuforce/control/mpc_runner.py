@@ -276,8 +276,9 @@ class MPCRun:
 class _MPCController:
     """The MPC with its Kalman filter and the fallback chain (shifted plan, then the tracking PI)."""
 
-    def __init__(self, model, settings, bench: Bench, preview: bool, fails, v_rod=None):
+    def __init__(self, model, settings, bench: Bench, preview: bool, fails, v_rod=None, check_deadline: bool = True):
         self.m, self.s, self.b, self.preview = model, settings, bench, preview
+        self.check_deadline = check_deadline  # off: the result does not depend on the machine's speed (tests)
         # with rod_preview the actuator's commanded speed is known over the horizon (a load simulation)
         self.v = np.asarray(v_rod, float) if settings.rod_preview and v_rod is not None else None
         self.mpc = LinearMPC(model, settings)
@@ -299,7 +300,7 @@ class _MPCController:
         if k in self.fails:
             status = "injected_failure"
         e_pi = b.K_tf * (F_ref[k] - y_meas[0])
-        deadline = t_ctrl > s.Ts
+        deadline = self.check_deadline and t_ctrl > s.Ts
         fallback = ""
         if status == "optimal" and not deadline and np.all(np.isfinite(u_plan)):
             u_dev = float(u_plan[0])
