@@ -27,7 +27,7 @@ from ..model.params import Bench
 from ..model.plant import Plant, PlantOptions, build_plant, plant_for
 
 __all__ = ["OperatingPoint", "paper_point", "trim", "consistent_z", "linear_model_bench", "blocked_force",
-           "stall_force"]
+           "stall_force", "equilibrium_function"]
 
 
 @dataclass(frozen=True)
@@ -207,6 +207,24 @@ def _trim_solver(plant: Plant, leak_free: bool, integral: bool):
     w = ca.vertcat(xs, zs, vs)
     g = ca.Function("trim_res", [w, ca.vertcat(plant.p, force, x_rod, P_sum)], [eqs])
     return ca.rootfinder("trim", "newton", g, {"abstol": 1e-11, "max_iter": 60, "error_on_fail": False})
+
+
+def equilibrium_function(plant: Plant, bench: Bench, force: float, x_rod: float = 0.0):
+    """The closed-loop blocked-rod equilibrium as a function of the plant's parameters, for derivatives.
+
+    Returns ``f(p) -> (xs, zs)`` (a CasADi Function of the parameter vector, scaled states and algebraic
+    variables) built on the same rootfinder as :func:`trim`, started from ``bench``'s own equilibrium; CasADi
+    differentiates it by the implicit function theorem (a calibration's sensitivities of the initial state).
+    """
+    if plant.options.loop != "closed":
+        raise ValueError("equilibrium_function is the closed loop's (the setpoint fixes the equilibrium)")
+    op = trim(bench, force, x_rod, loop="closed", plant=plant)
+    solver = _trim_solver(plant, bench.C_leak == 0.0, bench.K_i > 0)
+    w0 = np.concatenate([op.x / plant.x_scale, op.z / plant.z_scale])
+    p = ca.MX.sym("p", plant.p.numel())
+    P_sum = float(op.extra.get("P_sum") or (bench.P_s + bench.P_d))
+    w = solver(ca.DM(w0), ca.vertcat(p, force, x_rod, P_sum))
+    return ca.Function("equilibrium", [p], [w[:plant.nx], w[plant.nx:plant.nx + plant.nz]])
 
 
 def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "closed",

@@ -250,18 +250,26 @@ def _options(rtol, atol, max_step, max_num_steps=200000):
 
 
 def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
-              max_step: float = 0.0, max_num_steps: int = 200000, compensator=None):
-    """The IDAS integrator for one plant, scenario structure and output grid (built once, any signal values)."""
+              max_step: float = 0.0, max_num_steps: int = 200000, compensator=None,
+              sensitivity_error_control: bool = True):
+    """The IDAS integrator for one plant, scenario structure and output grid (built once, any signal values).
+
+    ``sensitivity_error_control=False`` leaves forward sensitivities out of IDAS's error test (they then
+    follow the states' steps): for a Gauss-Newton Jacobian, whose accuracy sets the convergence rate but
+    not the optimum.
+    """
     return _simulator(plant, _ByStructure(scenario, compensator), tuple(float(v) for v in grid), float(rtol),
-                      float(atol), float(max_step), int(max_num_steps))
+                      float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control))
 
 
 @functools.lru_cache(maxsize=64)
 def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: float, max_step: float,
-               max_num_steps: int):
+               max_num_steps: int, sens_err: bool = True):
     dae, _ = _dae_functions(plant, s)
-    return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid),
-                         _options(rtol, atol, max_step, max_num_steps))
+    opts = _options(rtol, atol, max_step, max_num_steps)
+    if not sens_err:
+        opts["fsens_err_con"] = False
+    return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
 
 
 @functools.lru_cache(maxsize=64)

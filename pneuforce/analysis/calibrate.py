@@ -1,0 +1,426 @@
+"""Calibration: the bench's parameters from its own recordings, with honest error bars (docs/calibration.md).
+
+Weighted least squares on the recordings (:mod:`pneuforce.analysis.recordings`) with the exact derivatives of
+the one CasADi plant: each experiment is the IDAS integrator of :func:`~pneuforce.analysis.simulate.simulator`
+on the recording's own time grid, driven by its recorded input and rod motion, started from the closed
+loop's equilibrium at the first setpoint (:func:`~pneuforce.analysis.operating.equilibrium_function`, a
+rootfinder that CasADi differentiates by the implicit function theorem) or, in the open loop, from the first
+measured pressures and force. CasADi differentiates the whole chain; IDAS integrates the forward
+sensitivities. The optimiser is scipy's trust-region reflective ``least_squares`` (bounds, robust losses)
+on the parameters scaled by their initial values.
+
+At the optimum: standard errors and 95 % intervals from the Fisher information (the Gauss-Newton
+``J^T J``, scaled by the residual variance), the correlation matrix, and the singular value decomposition of
+the relative sensitivity matrix: a direction with a small singular value is a combination of parameters the
+data cannot tell (two parameters entering as a product give a direction ``(+1, -1)/sqrt 2``); each is
+reported with the candidate experiment that separates it best.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
+from ..model.plant import plant_for
+from ..model.signals import RodStill, Scenario
+from .operating import equilibrium_function
+from .recordings import CHANNELS, RecordedRod, RecordedSignal, Recording, noise_sigma
+from .simulate import simulator
+
+__all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent"]
+
+RTOL, ATOL = 1e-8, 1e-9
+#: a direction of the scaled sensitivities this much weaker than the strongest is not identified
+WEAK_RATIO = 1e-5
+#: nor is one whose combination the data know no better than this (one standard deviation, relative)
+WEAK_STD = 0.5
+
+
+class CalibrationError(ValueError):
+    """A calibration that cannot be set up (unknown parameter, no usable channel, ...)."""
+
+
+def fit_percent(y, yhat) -> float:
+    """The normalised fit ``100 (1 - |y - yhat| / |y - mean y|)`` [%] (100: exact; 0: no better than the mean)."""
+    y, yhat = np.asarray(y, float), np.asarray(yhat, float)
+    ok = np.isfinite(y) & np.isfinite(yhat)
+    den = np.linalg.norm(y[ok] - y[ok].mean())
+    return float(100.0 * (1.0 - np.linalg.norm(y[ok] - yhat[ok]) / den)) if den > 0 else float("nan")
+
+
+class _Experiment:
+    """One recording as CasADi Functions of the scaled fitted parameters: residuals and their Jacobian."""
+
+    def __init__(self, bench: Bench, rec: Recording, names, scale, sigma: dict):
+        self.rec = rec
+        plant = plant_for(bench, loop=rec.loop)
+        t = rec.t - rec.t[0]
+        cmd = RecordedSignal(tuple(t.tolist()), tuple(rec.command.tolist()))
+        if rec.x_rod is not None:
+            rod = RecordedRod(tuple(t.tolist()), tuple(rec.x_rod.tolist()), tuple(rec.v_rod.tolist()),
+                              tuple(rec.a_rod.tolist()))
+        else:
+            rod = RodStill(0.0)
+        scen = Scenario(cmd, rod)
+        integ = simulator(plant, scen, tuple(t), RTOL, ATOL, 0.0, 10**6, sensitivity_error_control=False)
+        p_nom = plant.param_vector(bench)
+        th = ca.MX.sym("theta", len(names))
+        idx = {n: i for i, n in enumerate(names)}
+        p = ca.vertcat(*[th[idx[k]] * scale[idx[k]] if k in idx else p_nom[i] for i, k in enumerate(PARAM_NAMES)])
+        x_rod0 = float(rec.x_rod[0]) if rec.x_rod is not None else 0.0
+        if rec.loop == "closed":
+            xs0, zs0 = equilibrium_function(plant, bench, float(rec.command[0]), x_rod0)(p)
+        else:  # the open loop: the first measured pressures and force; the spool at rest at the first command
+            x0 = []
+            for k in plant.state_names:
+                if k == "Cv":
+                    x0.append(p[PARAM_NAMES.index("C_max")] / bench.V_max * float(rec.command[0]))
+                elif k in rec.channels:
+                    first = rec.channels[k][np.isfinite(rec.channels[k])][0]
+                    x0.append(float(first))
+                elif k in ("P1", "P2"):
+                    x0.append(0.5 * (bench.P_s + bench.P_d))
+                else:
+                    x0.append(0.0)
+            xs0 = ca.vertcat(*x0) / ca.DM(plant.x_scale)
+            zs0 = ca.DM(np.zeros(plant.nz))
+        out = integ(x0=xs0, z0=zs0, p=ca.vertcat(p, scen.params()))
+        X = out["xf"] * ca.DM(plant.x_scale)
+        Z = out["zf"] * ca.DM(plant.z_scale) if plant.nz else None
+        rows, self.channel_rows, self.model_rows = [], {}, {}
+        start = 0
+        for name in CHANNELS:
+            if name not in rec.channels:
+                continue
+            y = rec.channels[name]
+            keep = np.flatnonzero(np.isfinite(y))
+            if name in plant.state_names:
+                model = X[plant.state_names.index(name), :].T
+            elif Z is not None and name in plant.alg_names:
+                model = Z[plant.alg_names.index(name), :].T
+            else:
+                continue
+            s = sigma[name]
+            rows.append((model[keep.tolist()] - ca.DM(y[keep])) / s)
+            self.channel_rows[name] = (start, start + keep.size, keep, s)
+            self.model_rows[name] = model
+            start += keep.size
+        if not rows:
+            raise CalibrationError(f"{rec.name}: none of its channels ({', '.join(rec.channels)}) is an output "
+                                   f"of the {rec.loop}-loop plant")
+        r = ca.vertcat(*rows)
+        self.m = start
+        self.f_res = ca.Function("residuals", [th], [r])
+        self.f_jac = ca.Function("res_jac", [th], [r, ca.jacobian(r, th)])
+        self.f_model = ca.Function("model", [th], [ca.horzcat(*self.model_rows.values())])
+
+    def residuals(self, theta):
+        return np.asarray(self.f_res(theta)).ravel()
+
+    def jacobian(self, theta):
+        r, J = self.f_jac(theta)
+        return np.asarray(r).ravel(), np.asarray(J)
+
+    def model(self, theta) -> dict:
+        M = np.asarray(self.f_model(theta))
+        return {name: M[:, k] for k, name in enumerate(self.model_rows)}
+
+
+def experiment_residuals(bench: Bench, rec: Recording, names, values, sigma: dict | None = None) -> dict:
+    """The model's channels for a recording with ``names`` at ``values`` [SI] (a validation run)."""
+    sig = sigma or {k: 1.0 for k in CHANNELS}
+    scale = np.array([abs(v) if v else 1.0 for v in values], float)
+    ex = _Experiment(bench, rec, list(names), scale, sig)
+    return ex.model(np.asarray(values, float) / scale)
+
+
+@dataclass
+class CalibrationResult:
+    """What a calibration found; :meth:`to_json` is the command's ``--json``."""
+
+    bench: Bench
+    names: list
+    initial: np.ndarray
+    values: np.ndarray
+    std_error: np.ndarray
+    ci95: np.ndarray
+    correlation: np.ndarray
+    cost_initial: float
+    cost_final: float
+    iterations: int
+    wall_time_s: float
+    identifiable: dict
+    weak_directions: list
+    sigma: dict
+    recordings: list
+    models: dict = field(default_factory=dict)        # recording name -> {channel: fitted model}
+    validation: dict = field(default_factory=dict)    # recording name -> {channel: fit %, rms}
+    status: str = ""
+
+    def to_json(self) -> dict:
+        params = {n: {"value": float(v), "std_error": float(se), "ci95_low": float(lo), "ci95_high": float(hi),
+                      "initial": float(v0)}
+                  for n, v, se, (lo, hi), v0 in zip(self.names, self.values, self.std_error, self.ci95,
+                                                    self.initial, strict=True)}
+        return {"bench": self.bench.name, "parameters": params,
+                "correlation": {a: {b: float(self.correlation[i, j]) for j, b in enumerate(self.names)}
+                                for i, a in enumerate(self.names)},
+                "cost_initial": self.cost_initial, "cost_final": self.cost_final, "iterations": self.iterations,
+                "wall_time_s": self.wall_time_s, "identifiable": self.identifiable,
+                "weak_directions": self.weak_directions,
+                "noise_sigma": self.sigma, "data": [{"file": r.path, "sha256": r.sha256, "notes": list(r.notes)}
+                                                    for r in self.recordings],
+                "validation": self.validation, "status": self.status}
+
+    def plot(self):
+        """Fit against data and the residuals, one row per recording and channel."""
+        import matplotlib.pyplot as plt
+
+        rows = [(r, ch) for r in self.recordings for ch in self.models.get(r.name, {})]
+        fig, axes = plt.subplots(len(rows), 2, figsize=(11, 2.2 * len(rows)), squeeze=False)
+        for (rec, ch), (a, b) in zip(rows, axes, strict=True):
+            y, m = rec.channels[ch], self.models[rec.name][ch]
+            unit = CHANNELS[ch]
+            a.plot(rec.t, y, ".", ms=1.5, color="0.5", label="data")
+            a.plot(rec.t, m, lw=1.0, label="fitted model")
+            a.set_ylabel(f"{ch} [{unit}]")
+            a.set_title(f"{rec.name}: {ch}", fontsize=8)
+            b.plot(rec.t, y - m, lw=0.6)
+            b.axhline(0, color="k", lw=0.5)
+            b.set_ylabel(f"residual [{unit}]")
+        axes[0, 0].legend(fontsize=7)
+        axes[-1, 0].set_xlabel("t [s]")
+        axes[-1, 1].set_xlabel("t [s]")
+        fig.tight_layout()
+        return fig
+
+
+def _scales(bench: Bench, names) -> np.ndarray:
+    out = []
+    for n in names:
+        v = float(getattr(bench, n))
+        spec = SPEC_BY_NAME[n]
+        out.append(abs(v) if v != 0.0 else (spec.hi if math.isfinite(spec.hi) else 1.0) * 1e-3)
+    return np.array(out)
+
+
+def _bounds(names, scale) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = [], []
+    for n, s in zip(names, scale, strict=True):
+        spec = SPEC_BY_NAME[n]
+        a = spec.lo if math.isfinite(spec.lo) else -np.inf
+        b = spec.hi if math.isfinite(spec.hi) else np.inf
+        if spec.lo_open and math.isfinite(a):
+            a = a + 1e-12 * max(abs(a), s)
+        lo.append(a / s)
+        hi.append(b / s)
+    return np.array(lo), np.array(hi)
+
+
+def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss: str = "linear",
+              validation=(), sigma: dict | None = None, max_iter: int = 50, progress: bool = False,
+              suggest: bool = True) -> CalibrationResult:
+    """Fit the parameters ``fit`` of ``bench`` to ``recordings`` (:class:`~.recordings.Recording`).
+
+    ``priors``: name -> spread [SI] of a Gaussian prior at the bench's value; ``loss``: scipy's
+    ``linear`` (least squares), ``soft_l1``, ``huber`` or ``cauchy`` (robust to outliers); ``validation``:
+    recordings left out of the fit and scored; ``sigma``: channel -> noise standard deviation [SI]
+    (default: estimated from each recording's second differences, pooled per channel).
+    """
+    from scipy.optimize import least_squares
+    from scipy.stats import t as student
+
+    names = list(fit)
+    if not names:
+        raise CalibrationError("nothing to fit: name at least one parameter")
+    for n in names:
+        if n not in SPEC_BY_NAME:
+            from ..specfile import suggest as near
+
+            raise CalibrationError(f"cannot fit {n!r}: not a bench parameter{near(n, PARAM_NAMES)}")
+    if len(set(names)) != len(names):
+        raise CalibrationError(f"a parameter is named twice in {names}")
+    if loss not in ("linear", "soft_l1", "huber", "cauchy", "arctan"):
+        raise CalibrationError(f"loss = {loss!r}: linear, soft_l1, huber, cauchy or arctan")
+    recordings = list(recordings)
+    if not recordings:
+        raise CalibrationError("no recording to fit")
+    tic = time.perf_counter()
+    sig = dict(sigma or {})
+    for ch in CHANNELS:
+        if ch in sig:
+            continue
+        found = [noise_sigma(r.channels[ch]) for r in recordings if ch in r.channels]
+        if found:
+            rng = max(np.nanmax(r.channels[ch]) - np.nanmin(r.channels[ch]) for r in recordings if ch in r.channels)
+            # pooled estimate, floored for noise-free (synthetic) data at 1e-6 of the channel's range
+            sig[ch] = max(float(np.sqrt(np.mean(np.square(found)))), 1e-6 * max(rng, 1.0))
+    scale = _scales(bench, names)
+    th0 = np.array([getattr(bench, n) for n in names], float) / scale
+    lo, hi = _bounds(names, scale)
+    th0 = np.clip(th0, lo, hi)
+    exps = [_Experiment(bench, r, names, scale, sig) for r in recordings]
+    m_data = sum(e.m for e in exps)
+    pri = priors or {}
+    prior_rows = [(names.index(k), float(v) / scale[names.index(k)]) for k, v in pri.items()]
+    for k, v in pri.items():
+        if k not in names:
+            raise CalibrationError(f"a prior on {k!r}, which is not fitted")
+        if not v > 0:
+            raise CalibrationError(f"the prior spread of {k} must be positive, not {v!r}")
+
+    cache = {}
+    n_eval = [0]
+
+    def _prior(th):
+        return np.array([(th[i] - th0[i]) / s for i, s in prior_rows])
+
+    def fun(th):
+        key = th.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = (np.concatenate([e.residuals(th) for e in exps] + [_prior(th)]), None)
+        n_eval[0] += 1
+        return cache[key][0]
+
+    def jac(th):
+        rs, Js = [], []
+        for e in exps:
+            r, J = e.jacobian(th)
+            rs.append(r)
+            Js.append(J)
+        P = np.zeros((len(prior_rows), len(names)))
+        for k, (i, s) in enumerate(prior_rows):
+            P[k, i] = 1.0 / s
+        J = np.vstack(Js + [P])
+        cache.clear()
+        cache[th.tobytes()] = (np.concatenate(rs + [_prior(th)]), J)
+        if progress:
+            print(f"calibrate: iteration, cost {0.5 * float(np.sum(cache[th.tobytes()][0] ** 2)):.6g}", flush=True)
+        return J
+
+    r0 = fun(th0)
+    cost0 = 0.5 * float(r0 @ r0)
+    sol = least_squares(fun, th0, jac=jac, bounds=(lo, hi), method="trf", loss=loss, x_scale="jac",
+                        max_nfev=max_iter, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    th = sol.x
+    r, J = None, None
+    key = th.tobytes()
+    if key in cache and cache[key][1] is not None:
+        r, J = cache[key]
+    else:
+        J = jac(th)
+        r = cache[th.tobytes()][0]
+    cost = 0.5 * float(r @ r)
+    n = len(names)
+    dof = max(m_data - n, 1)
+    s2 = float(np.sum(r[:m_data] ** 2)) / dof
+    U, S, Vt = np.linalg.svd(J, full_matrices=False)
+    with np.errstate(divide="ignore"):
+        inv = np.where(S > S[0] * 1e-14, 1.0 / S**2, 0.0)
+    cov_th = s2 * (Vt.T * inv) @ Vt
+    se = np.sqrt(np.maximum(np.diag(cov_th), 0.0)) * scale
+    se = np.where(np.isfinite(se), se, np.inf)
+    se[S.size < n] = np.inf
+    tq = float(student.ppf(0.975, dof))
+    values = th * scale
+    ci = np.column_stack([values - tq * se, values + tq * se])
+    d = np.sqrt(np.maximum(np.diag(cov_th), 1e-300))
+    corr = cov_th / np.outer(d, d)
+    # identifiability: directions of the relative sensitivities (theta is value / initial) that are weak
+    Jrel = J * th[None, :]
+    _, Sr, Vr = np.linalg.svd(Jrel, full_matrices=False)
+    weak = []
+    flagged = set()
+    for i, sv in enumerate(Sr):
+        rel_std = math.sqrt(s2) / sv if sv > 0 else math.inf
+        if sv < WEAK_RATIO * Sr[0] or rel_std > WEAK_STD:
+            v = Vr[i] / np.max(np.abs(Vr[i])) * np.sign(Vr[i][np.argmax(np.abs(Vr[i]))])
+            combo = {names[j]: round(float(v[j]), 4) for j in range(n) if abs(v[j]) > 0.05}
+            flagged.update(k for k, c in combo.items() if abs(c) > 0.3)
+            weak.append({"singular_value_ratio": float(sv / Sr[0]), "relative_std": rel_std, "combination": combo,
+                         "meaning": _describe(combo)})
+    identifiable = {k: k not in flagged for k in names}
+    fitted = bench.replace(**{k: float(v) for k, v in zip(names, values, strict=True)})
+    models = {e.rec.name: e.model(th) for e in exps}
+    res = CalibrationResult(fitted, names, th0 * scale, values, se, ci, corr, cost0, cost, int(sol.nfev),
+                            0.0, identifiable, weak, sig, recordings, models, {}, str(sol.message))
+    for rec in validation:
+        model = experiment_residuals(bench, rec, names, values, sig)
+        res.validation[rec.name] = {ch: {"fit_percent": fit_percent(rec.channels[ch], model[ch]),
+                                         "rms": float(np.sqrt(np.nanmean((rec.channels[ch] - model[ch]) ** 2)))}
+                                    for ch in model}
+    if weak and suggest:
+        _suggest(res, bench, names, values, sig, Jrel)
+    res.wall_time_s = time.perf_counter() - tic
+    return res
+
+
+def _describe(combo: dict) -> str:
+    keys = list(combo)
+    if len(keys) == 1:
+        return f"{keys[0]} has no effect on the recorded channels"
+    if len(keys) == 2:
+        a, b = keys
+        ca_, cb = combo[a], combo[b]
+        if abs(abs(ca_) - abs(cb)) < 0.1:
+            return (f"only {a}*{b} is seen (they enter as a product)" if ca_ * cb < 0
+                    else f"only {a}/{b} is seen (they enter as a ratio)")
+    terms = " ".join(f"{c:+.2f} d{k}/{k}" for k, c in combo.items())
+    return f"the data cannot tell {terms} from zero"
+
+
+#: candidate experiments for the suggestion: (description, loop, setpoint or command, rod)
+def _candidates():
+    from ..model.signals import Chirp, Constant, RodSine, Step
+
+    return [
+        ("a chirp of the setpoint, 10 to 300 rad/s, 500 N", "closed",
+         Chirp(amplitude=500.0, omega0=10.0, omega1=300.0, duration=1.0), RodStill()),
+        ("a setpoint step of 2 kN", "closed", Step(final=2000.0, t_step=0.05), RodStill()),
+        ("a rod sine, 20 mm at 1 Hz, force held at 2 kN", "closed", Constant(2000.0),
+         RodSine(amplitude=0.02, omega=2 * math.pi)),
+    ]
+
+
+def _suggest(res: CalibrationResult, bench: Bench, names, values, sig, Jrel) -> None:
+    """For each weak direction, the candidate experiment (1 s at 1 kHz, F_m, P1, P2) that informs it most."""
+    from .recordings import make_recording, read_recording
+
+    fitted = res.bench
+    infos = []
+    import tempfile
+    from pathlib import Path
+
+    for desc, loop, cmd, rod in _candidates():
+        try:
+            df = make_recording(fitted, Scenario(cmd, rod), 1.0, rate=1000.0, loop=loop)
+            with tempfile.TemporaryDirectory() as tmp:
+                f = Path(tmp) / "candidate.csv"
+                df.to_csv(f, index=False)
+                rec = read_recording(f)
+            scale = np.array([abs(v) if v else 1.0 for v in values])
+            ex = _Experiment(fitted, rec, names, scale, sig)
+            _, J = ex.jacobian(np.asarray(values) / scale)
+            infos.append((desc, J * (np.asarray(values) / scale)[None, :]))
+        except Exception as exc:  # a candidate that cannot run here is skipped, and said so
+            infos.append((f"{desc} (could not be evaluated: {exc})", None))
+    base = Jrel.T @ Jrel
+    for w in res.weak_directions:
+        v = np.array([w["combination"].get(k, 0.0) for k in names])
+        v = v / np.linalg.norm(v)
+        before = float(v @ base @ v)
+        best, gain = None, 0.0
+        for desc, Jc in infos:
+            if Jc is None:
+                continue
+            g = float(v @ (Jc.T @ Jc) @ v)
+            if g > gain:
+                best, gain = desc, g
+        w["suggestion"] = (f"add {best}: it raises the information on this direction from {before:.3g} to "
+                           f"{before + gain:.3g}" if best else "no candidate experiment informs this direction")

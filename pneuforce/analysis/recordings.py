@@ -1,0 +1,361 @@
+"""Bench recordings: the files a calibration reads, and synthetic ones made from a (perturbed) bench.
+
+A recording is one experiment in one CSV or Parquet file (docs/calibration.md R1):
+
+* a time column ``t`` (or ``time``), strictly increasing; the sampling may be non-uniform and have gaps;
+* the input: ``F_set`` (the closed loop, the bench's PI in charge) or ``V_ref`` (the open loop);
+* measured channels, any subset of ``F_m`` (load cell), ``F_e`` (rod force), ``P1``, ``P2``;
+* optionally the rod's motion ``x_rod`` (and ``v_rod``; without it the speed and acceleration are taken by
+  a Savitzky-Golay differentiator, as for load-simulation trajectories); without ``x_rod`` the rod is still;
+* units in the header, ``P1 [bar]``, any unit of the right kind (pint); a column without one is SI.
+
+NaN samples of a measured channel are left out of the fit (and counted); NaN or missing input samples are
+an error (the model cannot be driven through them). Unknown columns are reported and ignored. A frequency
+response (columns ``omega``, ``mag_db``, ``phase_deg``) is read by :func:`read_frequency_response`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..model.signals import RodMotion, Signal
+from ..model.units import parse_quantity
+
+__all__ = ["Recording", "RecordingError", "read_recording", "make_recording", "noise_sigma", "CHANNELS",
+           "FrequencyResponseData", "read_frequency_response", "RecordedSignal", "RecordedRod", "INTERPOLATION"]
+
+#: how a recorded input drives the model between its samples (docs/calibration.md R2)
+INTERPOLATION = "bspline"
+
+#: measured channels and their SI units
+CHANNELS = {"F_m": "N", "F_e": "N", "P1": "Pa", "P2": "Pa"}
+INPUTS = {"F_set": "N", "V_ref": "V"}
+ROD = {"x_rod": "m", "v_rod": "m/s"}
+TIME = ("t", "time")
+MIN_SAMPLES = 20
+
+
+def _interpolant(name: str, t: tuple, values: tuple, kind: str):
+    import casadi as ca
+
+    return ca.interpolant(name, kind, [list(t)], list(values))
+
+
+@dataclass(frozen=True)
+class RecordedSignal(Signal):
+    """A recorded input: its samples baked into the expression (not parameters: a recording is one structure),
+    through the interpolating cubic spline (``bspline``, C2: no kink at every sample for IDAS to step through)
+    or linearly (``linear``); held at the ends."""
+
+    t: tuple = ()
+    values: tuple = ()
+    interpolation: str = INTERPOLATION
+
+    def structure_key(self) -> tuple:
+        return ("RecordedSignal", self.interpolation, self.t, self.values)
+
+    def expr(self, t, theta):
+        import casadi as ca
+
+        f = _interpolant("recorded", self.t, self.values, self.interpolation)
+        return f(ca.fmin(ca.fmax(t, self.t[0]), self.t[-1]))
+
+
+@dataclass(frozen=True)
+class RecordedRod(RodMotion):
+    """A recorded rod motion (position, speed, acceleration), baked in as :class:`RecordedSignal`."""
+
+    t: tuple = ()
+    x: tuple = ()
+    v: tuple = ()
+    a: tuple = ()
+    interpolation: str = INTERPOLATION
+
+    def structure_key(self) -> tuple:
+        return ("RecordedRod", self.interpolation, self.t, self.x, self.v, self.a)
+
+    def exprs(self, t, theta):
+        import casadi as ca
+
+        tc = ca.fmin(ca.fmax(t, self.t[0]), self.t[-1])
+        return tuple(_interpolant(f"rod_{k}", self.t, getattr(self, k), self.interpolation)(tc)
+                     for k in ("x", "v", "a"))
+
+
+class RecordingError(ValueError):
+    """A recording that cannot be used; the message names the file, the column and what is wrong."""
+
+
+@dataclass(frozen=True)
+class Recording:
+    """One experiment in SI: time [s], the input, the rod motion and the measured channels (NaN = missing)."""
+
+    path: str
+    sha256: str
+    t: np.ndarray
+    loop: str                      # "closed" (F_set) or "open" (V_ref)
+    command: np.ndarray            # F_set [N] or V_ref [V]
+    channels: dict                 # name -> samples [SI], NaN where missing
+    x_rod: np.ndarray | None = None
+    v_rod: np.ndarray | None = None
+    a_rod: np.ndarray | None = None
+    notes: tuple = field(default_factory=tuple)  # what was found and handled (unknown columns, NaN, gaps)
+
+    @property
+    def name(self) -> str:
+        return Path(self.path).name
+
+
+def _column_unit(col: str) -> tuple[str, str | None]:
+    m = re.fullmatch(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*", str(col))
+    if not m:
+        return str(col).strip(), None
+    return m.group(1), (m.group(2).strip() if m.group(2) is not None else None)
+
+
+def _to_si(values: np.ndarray, unit: str | None, si: str, where: str) -> np.ndarray:
+    if unit is None or unit == "" or unit == si:
+        return values.astype(float)
+    try:  # affine, for units with an offset (degC)
+        one, zero = parse_quantity(f"1 {unit}", si), parse_quantity(f"0 {unit}", si)
+    except ValueError as exc:  # unknown unit, or one of another quantity: the message says which
+        raise RecordingError(f"{where}: {exc}") from None
+    return values.astype(float) * (one - zero) + zero
+
+
+def _read_table(path: Path):
+    import pandas as pd
+
+    if not path.exists():
+        raise RecordingError(f"recording {str(path)!r} does not exist")
+    if path.is_dir():
+        raise RecordingError(f"recording {str(path)!r} is a folder; give a .csv or .parquet file")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".csv":
+            return pd.read_csv(path, comment="#")
+        if suffix == ".parquet":
+            return pd.read_parquet(path)
+    except Exception as exc:  # pandas' and pyarrow's parse errors
+        raise RecordingError(f"{path}: cannot be read as {suffix[1:]} ({exc})") from None
+    raise RecordingError(f"{path}: a recording is a .csv or .parquet file, not {suffix or 'a file without suffix'!r}")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def read_recording(path) -> Recording:
+    """Read and check one recording (see the module's docstring for the format)."""
+    path = Path(path)
+    df = _read_table(path)
+    cols = {}
+    notes = []
+    for col in df.columns:
+        name, unit = _column_unit(col)
+        if name in cols:
+            raise RecordingError(f"{path}: column {name!r} appears twice")
+        cols[name] = (col, unit)
+    tname = next((k for k in TIME if k in cols), None)
+    if tname is None:
+        raise RecordingError(f"{path}: no time column: expected 't' or 'time' (e.g. 't [s]'); "
+                             f"found {', '.join(map(str, df.columns))}")
+
+    def column(name, si):
+        col, unit = cols[name]
+        try:
+            v = np.asarray(df[col], dtype=float)
+        except (TypeError, ValueError):
+            raise RecordingError(f"{path}: column {col!r} holds values that are not numbers") from None
+        return _to_si(v, unit, si, f"{path}: column {col!r}")
+
+    t = column(tname, "s")
+    if t.size < MIN_SAMPLES:
+        raise RecordingError(f"{path}: {t.size} samples; a recording needs at least {MIN_SAMPLES}")
+    if not np.all(np.isfinite(t)):
+        raise RecordingError(f"{path}: the time column has {int(np.sum(~np.isfinite(t)))} missing or infinite values")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0))
+        raise RecordingError(f"{path}: time is not strictly increasing at row {k + 2} "
+                             f"(t = {t[k]:.9g} s, then {t[k + 1]:.9g} s)")
+    med = float(np.median(dt))
+    gaps = int(np.sum(dt > 5 * med))
+    if gaps:
+        notes.append(f"{gaps} gaps longer than 5 sample periods (the model runs through them)")
+    if np.max(dt) > 1.5 * np.min(dt):
+        notes.append(f"non-uniform sampling: steps from {np.min(dt):.3g} to {np.max(dt):.3g} s")
+    found = [k for k in INPUTS if k in cols]
+    if len(found) != 1:
+        raise RecordingError(f"{path}: needs one input column, F_set (closed loop) or V_ref (open loop); "
+                             f"found {found or 'neither'}")
+    loop = "closed" if found[0] == "F_set" else "open"
+    command = column(found[0], INPUTS[found[0]])
+    if not np.all(np.isfinite(command)):
+        raise RecordingError(f"{path}: the input {found[0]} has {int(np.sum(~np.isfinite(command)))} missing "
+                             "samples; the model cannot be driven through them")
+    channels = {}
+    for name, si in CHANNELS.items():
+        if name in cols:
+            v = column(name, si)
+            bad = int(np.sum(~np.isfinite(v)))
+            if bad == v.size:
+                raise RecordingError(f"{path}: channel {name} has no valid sample")
+            if bad:
+                notes.append(f"{name}: {bad} missing samples left out of the fit")
+                v = np.where(np.isfinite(v), v, np.nan)
+            channels[name] = v
+    if not channels:
+        raise RecordingError(f"{path}: no measured channel; expected any of {', '.join(CHANNELS)}")
+    x = v = a = None
+    if "x_rod" in cols:
+        x = column("x_rod", "m")
+        if not np.all(np.isfinite(x)):
+            raise RecordingError(f"{path}: x_rod has missing samples; the rod's motion drives the model")
+        if "v_rod" in cols:
+            v = column("v_rod", "m/s")
+            a = _differentiate(t, v, 1)
+        else:
+            v, a = _differentiate(t, x, 1), _differentiate(t, x, 2)
+            notes.append("v_rod and a_rod taken from x_rod (Savitzky-Golay)")
+    elif "v_rod" in cols:
+        raise RecordingError(f"{path}: v_rod without x_rod; give the rod's position too")
+    unknown = [str(cols[k][0]) for k in cols if k not in (*TIME, *INPUTS, *CHANNELS, *ROD)]
+    if unknown:
+        notes.append(f"ignored columns: {', '.join(unknown)}")
+    return Recording(str(path), _sha256(path), t, loop, command, channels, x, v, a, tuple(notes))
+
+
+def _differentiate(t: np.ndarray, y: np.ndarray, order: int, window: float = 0.02) -> np.ndarray:
+    """A Savitzky-Golay derivative (cubic, ``window`` [s]) on a uniform resampling, back on the samples."""
+    from scipy.signal import savgol_filter
+
+    step = float(np.median(np.diff(t)))
+    tu = np.arange(t[0], t[-1] + step / 2, step)
+    n = max(5, int(round(window / step)) | 1)
+    if n > tu.size:
+        return np.zeros_like(y)
+    du = savgol_filter(np.interp(tu, t, y), n, 3, deriv=order, delta=step)
+    return np.interp(t, tu, du)
+
+
+def noise_sigma(y: np.ndarray) -> float:
+    """The standard deviation of white noise on a smooth signal, from its second differences.
+
+    The second difference of white noise of variance s^2 has variance 6 s^2; the median absolute deviation
+    (times 1.4826) makes the estimate robust to the signal's own steps and to outliers.
+    """
+    y = np.asarray(y, float)
+    y = y[np.isfinite(y)]
+    if y.size < 5:
+        return 0.0
+    d2 = np.diff(y, 2)
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
+
+
+def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, loop: str = "closed",
+                   noise: dict | None = None, quantisation: dict | None = None, channels=("F_m", "P1", "P2"),
+                   seed: int = 0, jitter: float = 0.0):
+    """A recording of ``bench`` (perhaps perturbed: the truth) under ``scenario``, as a DataFrame with units.
+
+    ``noise``: channel -> standard deviation [SI] of white Gaussian noise; ``quantisation``: channel -> step
+    [SI] of the A/D converter; ``rate`` [Hz]; ``jitter``: the sampling instants moved by up to this fraction
+    of a period (non-uniform sampling). The time column starts at 0.
+    """
+    import pandas as pd
+
+    from .simulate import simulate
+
+    if not (math.isfinite(rate) and 1.0 <= rate <= 1e6):
+        raise ValueError(f"rate = {rate!r} Hz: allowed [1, 1e6] Hz")
+    if not (math.isfinite(duration) and 0.0 < duration <= 3600.0):
+        raise ValueError(f"duration = {duration!r} s: allowed (0, 3600] s")
+    from ..model.signals import Scenario
+
+    rng = np.random.default_rng(seed)
+    n = int(round(duration * rate)) + 1
+    t = np.arange(n) / rate
+    if jitter:
+        t[1:-1] += rng.uniform(-jitter, jitter, n - 2) / rate
+    # the model is driven by the recorded input as a calibration will see it: the scenario sampled on the
+    # recording's instants and interpolated as every recording is (docs/calibration.md R2)
+    grid = scenario.evaluate(t)
+    tt = tuple(t.tolist())
+    cmd_rec = RecordedSignal(tt, tuple(np.asarray(grid["command"], float).tolist()))
+    x, v, a = (np.asarray(grid[k], float) for k in ("x_rod", "v_rod", "a_rod"))
+    moving = bool(np.any(x != x[0]) or x[0] != 0.0)
+    rod_rec = (RecordedRod(tt, tuple(x.tolist()), tuple(v.tolist()), tuple(a.tolist())) if moving
+               else scenario.rod)
+    # integrated well below any sensor's noise (rtol 1e-10), so that a fit to noise-free data tests the estimator
+    res = simulate(bench, Scenario(cmd_rec, rod_rec), float(t[-1]), t=t, loop=loop, rtol=1e-10, atol=1e-10,
+                   max_num_steps=10**6)
+    cmd = "F_set" if loop == "closed" else "V_ref"
+    data = {"t [s]": t, f"{cmd} [{INPUTS[cmd]}]": np.asarray(res[cmd], float)}
+    for ch in channels:
+        if ch not in CHANNELS:
+            raise ValueError(f"channel {ch!r}: known are {', '.join(CHANNELS)}")
+        y = np.asarray(res[ch], float).copy()
+        sd = (noise or {}).get(ch, 0.0)
+        if sd:
+            y = y + rng.normal(0.0, sd, y.size)
+        q = (quantisation or {}).get(ch, 0.0)
+        if q:
+            y = q * np.round(y / q)
+        data[f"{ch} [{CHANNELS[ch]}]"] = y
+    x = np.asarray(res["x_rod"], float)
+    if np.any(x != x[0]) or x[0] != 0.0:
+        data["x_rod [m]"] = x
+        data["v_rod [m/s]"] = np.asarray(res["v_rod"], float)
+    return pd.DataFrame(data)
+
+
+@dataclass(frozen=True)
+class FrequencyResponseData:
+    """A measured closed-loop frequency response F_m/F_set: omega [rad/s], magnitude [dB], phase [deg]."""
+
+    path: str
+    sha256: str
+    omega: np.ndarray
+    mag_db: np.ndarray
+    phase_deg: np.ndarray
+
+    @property
+    def name(self) -> str:
+        return Path(self.path).name
+
+
+def read_frequency_response(path) -> FrequencyResponseData:
+    """Read ``omega [rad/s]`` (or ``[Hz]``), ``mag_db``, ``phase_deg`` columns."""
+    path = Path(path)
+    df = _read_table(path)
+    cols = {}
+    for col in df.columns:
+        name, unit = _column_unit(col)
+        cols[name] = (col, unit)
+    missing = [k for k in ("omega", "mag_db", "phase_deg") if k not in cols]
+    if missing:
+        raise RecordingError(f"{path}: a frequency response needs omega, mag_db, phase_deg; missing {missing}")
+    col, unit = cols["omega"]
+    w = np.asarray(df[col], float)
+    if unit in ("Hz", "hz"):
+        w = 2 * math.pi * w
+    elif unit not in (None, "", "rad/s"):
+        raise RecordingError(f"{path}: column {col!r}: omega in rad/s or Hz, not {unit!r}")
+    mag = np.asarray(df[cols["mag_db"][0]], float)
+    ph = np.asarray(df[cols["phase_deg"][0]], float)
+    ok = np.isfinite(w) & np.isfinite(mag) & np.isfinite(ph)
+    if ok.sum() < 3:
+        raise RecordingError(f"{path}: {int(ok.sum())} valid frequency points; at least 3 are needed")
+    if np.any(w[ok] <= 0):
+        raise RecordingError(f"{path}: omega must be positive")
+    return FrequencyResponseData(str(path), _sha256(path), w[ok], mag[ok], ph[ok])
