@@ -88,7 +88,7 @@ def fit_paper_margins(bench: Bench, free=FREE, include_bandwidth: bool = False, 
     return FitResult(fitted, values, figs, compare_to_paper(figs), float(sol.cost))
 
 
-def write_fitted(path, values: dict[str, float], command: str) -> None:
+def write_fitted(path, values: dict[str, float], command) -> None:
     """Write fitted values into a bench file in place, marking them ``fitted`` with the command.
 
     Only the ``value`` and ``provenance`` of the one-line inline tables of those keys change; the
@@ -110,7 +110,8 @@ def write_fitted(path, values: dict[str, float], command: str) -> None:
         note = re.search(r'note\s*=\s*"([^"]*)"', m.group(4))
         text = note.group(1) if note else ""
         text = re.sub(r";?\s*fitted:.*$", "", text).strip()
-        text = (text + "; " if text else "") + f"fitted: {command}"
+        how = command[key] if isinstance(command, dict) else command  # one note for all, or one per key
+        text = (text + "; " if text else "") + f"fitted: {how}"
         lines[i] = (f'{m.group(1)}{key}{m.group(3)}{{ value = {values[key]!r}, provenance = "fitted", '
                     f'note = "{text}" }}')
         done.add(key)

@@ -10,8 +10,7 @@ A recording is one experiment in one CSV or Parquet file (docs/calibration.md R1
 * units in the header, ``P1 [bar]``, any unit of the right kind (pint); a column without one is SI.
 
 NaN samples of a measured channel are left out of the fit (and counted); NaN or missing input samples are
-an error (the model cannot be driven through them). Unknown columns are reported and ignored. A frequency
-response (columns ``omega``, ``mag_db``, ``phase_deg``) is read by :func:`read_frequency_response`.
+an error (the model cannot be driven through them). Unknown columns are reported and ignored.
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ from ..model.signals import RodMotion, Signal
 from ..model.units import parse_quantity
 
 __all__ = ["Recording", "RecordingError", "read_recording", "make_recording", "noise_sigma", "CHANNELS",
-           "FrequencyResponseData", "read_frequency_response", "RecordedSignal", "RecordedRod", "INTERPOLATION"]
+           "RecordedSignal", "RecordedRod", "INTERPOLATION"]
 
 #: how a recorded input drives the model between its samples (docs/calibration.md R2)
 INTERPOLATION = "bspline"
@@ -317,45 +316,3 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
         data["x_rod [m]"] = x
         data["v_rod [m/s]"] = np.asarray(res["v_rod"], float)
     return pd.DataFrame(data)
-
-
-@dataclass(frozen=True)
-class FrequencyResponseData:
-    """A measured closed-loop frequency response F_m/F_set: omega [rad/s], magnitude [dB], phase [deg]."""
-
-    path: str
-    sha256: str
-    omega: np.ndarray
-    mag_db: np.ndarray
-    phase_deg: np.ndarray
-
-    @property
-    def name(self) -> str:
-        return Path(self.path).name
-
-
-def read_frequency_response(path) -> FrequencyResponseData:
-    """Read ``omega [rad/s]`` (or ``[Hz]``), ``mag_db``, ``phase_deg`` columns."""
-    path = Path(path)
-    df = _read_table(path)
-    cols = {}
-    for col in df.columns:
-        name, unit = _column_unit(col)
-        cols[name] = (col, unit)
-    missing = [k for k in ("omega", "mag_db", "phase_deg") if k not in cols]
-    if missing:
-        raise RecordingError(f"{path}: a frequency response needs omega, mag_db, phase_deg; missing {missing}")
-    col, unit = cols["omega"]
-    w = np.asarray(df[col], float)
-    if unit in ("Hz", "hz"):
-        w = 2 * math.pi * w
-    elif unit not in (None, "", "rad/s"):
-        raise RecordingError(f"{path}: column {col!r}: omega in rad/s or Hz, not {unit!r}")
-    mag = np.asarray(df[cols["mag_db"][0]], float)
-    ph = np.asarray(df[cols["phase_deg"][0]], float)
-    ok = np.isfinite(w) & np.isfinite(mag) & np.isfinite(ph)
-    if ok.sum() < 3:
-        raise RecordingError(f"{path}: {int(ok.sum())} valid frequency points; at least 3 are needed")
-    if np.any(w[ok] <= 0):
-        raise RecordingError(f"{path}: omega must be positive")
-    return FrequencyResponseData(str(path), _sha256(path), w[ok], mag[ok], ph[ok])

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import PneuforceError
-from . import cli_analysis, cli_export, cli_loadsim
+from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim
 from .argtypes import OneLineParser, number, output_file
 from .figures import save_figure
 from .jsonio import dumps
@@ -168,6 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_analysis.register(sub)
     cli_loadsim.register(sub)
     cli_export.register(sub)
+    cli_calibrate.register(sub)
     return ap
 
 

@@ -1,0 +1,195 @@
+"""``pneuforce calibrate`` and ``pneuforce make-data``: a bench from its recordings, and recordings from a bench."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+from .argtypes import integer, number, output_dir, output_file
+from .figures import save_figure
+from .jsonio import dumps
+
+__all__ = ["register"]
+
+CHANNEL_UNITS = {"F_m": "N", "F_e": "N", "P1": "Pa", "P2": "Pa"}
+
+
+def _assignments(flag: str, units: dict | None = None):
+    """``NAME=VALUE[,NAME=VALUE...]``; a value may carry its unit (``P1=2 mbar``) when ``units`` names the SI one."""
+
+    def conv(text: str) -> dict:
+        out = {}
+        for part in (p for p in text.split(",") if p.strip()):
+            name, eq, value = part.partition("=")
+            name, value = name.strip(), value.strip()
+            if not eq or not name or not value:
+                raise argparse.ArgumentTypeError(f"{flag} = {text!r}: expected NAME=VALUE[,NAME=VALUE...]")
+            if units is not None and name not in units:
+                raise argparse.ArgumentTypeError(f"{flag}: {name!r} is not one of {', '.join(units)}")
+            if units is not None:
+                from ..model.units import parse_quantity
+
+                try:
+                    v = parse_quantity(value if any(c.isalpha() for c in value) else float(value), units[name])
+                except (TypeError, ValueError) as exc:
+                    raise argparse.ArgumentTypeError(f"{flag}: {name} = {value!r}: {exc}") from None
+                if not v >= 0:
+                    raise argparse.ArgumentTypeError(f"{flag}: {name} = {value!r}: must be >= 0 {units[name]}")
+                out[name] = v
+            else:
+                out[name] = value
+        return out
+
+    return conv
+
+
+def _cmd_make_data(args) -> int:
+    import math
+
+    from ..analysis.recordings import make_recording
+    from ..model.params import load_bench
+    from ..model.signals import Chirp, Constant, RodSine, Scenario, Sine, Step
+
+    bench = load_bench(args.bench)
+    truth = bench.replace(**args.set) if args.set else bench
+    amp, w = args.amplitude, args.frequency
+    if args.scenario == "step":
+        scen = Scenario(Step(final=args.offset + amp, initial=args.offset, t_step=0.1 * args.duration))
+    elif args.scenario == "sine":
+        scen = Scenario(Sine(amplitude=amp, omega=w, offset=args.offset))
+    elif args.scenario == "chirp":
+        scen = Scenario(Chirp(amplitude=amp, omega0=w, omega1=args.frequency_end, duration=args.duration,
+                              offset=args.offset))
+    else:  # rod-sine: the force held, the rod moved
+        scen = Scenario(Constant(args.offset), RodSine(amplitude=args.rod_amplitude, omega=2 * math.pi * args.rod_hz))
+    df = make_recording(truth, scen, args.duration, rate=args.rate, loop=args.loop, noise=args.noise,
+                        quantisation=args.quantise, channels=tuple(args.channels.split(",")), seed=args.seed,
+                        jitter=args.jitter)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    if args.out.suffix.lower() == ".parquet":
+        df.to_parquet(args.out)
+    else:
+        with open(args.out, "w") as f:
+            f.write(f"# pneuforce make-data {args.bench} --scenario {args.scenario}; truth: "
+                    + (", ".join(f"{k}={v}" for k, v in args.set.items()) or "the bench as it is")
+                    + f"; noise {args.noise or 'none'}; seed {args.seed}\n")
+            df.to_csv(f, index=False)
+    print(f"{args.out}: {len(df)} samples at {args.rate:g} Hz, columns {', '.join(df.columns)}")
+    return 0
+
+
+def _cmd_calibrate(args) -> int:
+    import numpy as np
+
+    from ..analysis.calibrate import calibrate
+    from ..analysis.fit import write_fitted
+    from ..analysis.recordings import read_recording
+    from ..model.params import load_bench
+
+    bench = load_bench(args.bench)
+    if args.write is not None and Path(args.write).resolve() == Path(bench.source).resolve():
+        raise ValueError(f"--write {args.write}: that is the bench file itself; name a new file")
+    recs = [read_recording(p) for p in args.data]
+    held = [read_recording(p) for p in args.validate]
+    for r in recs + held:
+        for note in r.notes:
+            print(f"pneuforce calibrate: {r.name}: {note}", file=sys.stderr)
+    priors = {}
+    for name, spread in args.prior.items():
+        text = spread.strip()
+        base = abs(float(getattr(bench, name))) if hasattr(bench, name) else 0.0
+        try:
+            priors[name] = float(text[:-1]) / 100.0 * base if text.endswith("%") else float(text)
+        except ValueError:
+            raise ValueError(f"--prior {name}={spread}: a spread in SI or a percentage of the bench value") from None
+    res = calibrate(bench, recs, args.fit, priors=priors, loss=args.loss, validation=held,
+                    progress=not args.json)
+    obj = res.to_json()
+    if args.write is not None:
+        out = Path(args.write)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(bench.source, out)
+        files = "; ".join(f"{Path(r.path).name} (sha256 {r.sha256})" for r in recs)
+        notes = {n: f"pneuforce calibrate on {files}; std error {se:.3g}"
+                 for n, se in zip(res.names, res.std_error, strict=True)}
+        write_fitted(out, {n: float(v) for n, v in zip(res.names, res.values, strict=True)}, notes)
+        obj["written_to"] = str(out)
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        save_figure(res.plot(), args.out / "calibration_fit.png")
+        (args.out / "calibration.json").write_text(dumps(obj) + "\n")
+    if args.json:
+        print(dumps(obj))
+        return 0
+    print(f"{bench.name}: {len(recs)} recordings, cost {res.cost_initial:.6g} -> {res.cost_final:.6g} "
+          f"in {res.iterations} evaluations, {res.wall_time_s:.1f} s")
+    for n, v, se, (lo, hi), v0 in zip(res.names, res.values, res.std_error, res.ci95, res.initial, strict=True):
+        flag = "" if res.identifiable[n] else "   NOT IDENTIFIABLE from these data"
+        print(f"  {n:<10} {v:<14.7g} +- {se:<10.3g} (95 %: {lo:.6g} .. {hi:.6g}; was {v0:.6g}){flag}")
+    for w in res.weak_directions:
+        print(f"  weak direction: {w['meaning']} (relative std {w['relative_std']:.3g})"
+              + (f"; {w['suggestion']}" if "suggestion" in w else ""))
+    for name, sc in res.validation.items():
+        print(f"  validation {name}: " + ", ".join(f"{ch} fit {v['fit_percent']:.2f} %" for ch, v in sc.items()))
+    if np.any(~np.isfinite(res.std_error)):
+        print("  (an infinite standard error: the data do not inform that parameter at all)")
+    return 0
+
+
+def register(sub) -> None:
+    from ..model.params import PARAM_NAMES
+
+    def fit_list(text: str) -> list[str]:
+        names = [p.strip() for p in text.split(",") if p.strip()]
+        from ..specfile import suggest
+
+        for n in names:
+            if n not in PARAM_NAMES:
+                raise argparse.ArgumentTypeError(f"--fit: {n!r} is not a bench parameter{suggest(n, PARAM_NAMES)}")
+        if not names:
+            raise argparse.ArgumentTypeError("--fit: name at least one parameter")
+        return names
+
+    cp = sub.add_parser("calibrate", help="fit bench parameters to recordings (CSV/Parquet), with error bars")
+    cp.add_argument("bench")
+    cp.add_argument("data", nargs="+", help="recordings, one experiment each (docs/calibration.md)")
+    cp.add_argument("--fit", required=True, type=fit_list, help="parameters to fit, e.g. xi_n,C_max,F_C")
+    cp.add_argument("--validate", nargs="*", default=[], help="recordings left out of the fit and scored")
+    cp.add_argument("--prior", type=_assignments("--prior"), default={},
+                    help="Gaussian priors at the bench value: NAME=SPREAD (SI) or NAME=10%%")
+    cp.add_argument("--loss", choices=["linear", "soft_l1", "huber", "cauchy"], default="linear",
+                    help="least squares (linear) or a robust loss")
+    cp.add_argument("--write", type=output_file("--write", (".toml",)), help="a new bench file with the fitted values")
+    cp.add_argument("--out", type=output_dir("--out"), help="folder for calibration_fit.png and calibration.json")
+    cp.add_argument("--json", action="store_true")
+    cp.set_defaults(func=_cmd_calibrate)
+
+    mp = sub.add_parser("make-data", help="a synthetic recording from a (perturbed) bench, with sensor noise")
+    mp.add_argument("bench")
+    mp.add_argument("--scenario", choices=["step", "sine", "chirp", "rod-sine"], default="step")
+    mp.add_argument("--loop", choices=["closed", "open"], default="closed")
+    mp.add_argument("--amplitude", type=number("--amplitude", "N or V", -1e7, 1e7), default=1000.0,
+                    help="step size or sine amplitude [N closed loop, V open loop]")
+    mp.add_argument("--offset", type=number("--offset", "N or V", -1e7, 1e7), default=0.0)
+    mp.add_argument("--frequency", type=number("--frequency", "rad/s", 0.0, 1e5, lo_open=True), default=20.0,
+                    help="sine frequency or chirp start [rad/s]")
+    mp.add_argument("--frequency-end", type=number("--frequency-end", "rad/s", 0.0, 1e5, lo_open=True),
+                    default=100.0, help="chirp end [rad/s]")
+    mp.add_argument("--rod-amplitude", type=number("--rod-amplitude", "m", 0.0, 1.0), default=0.02)
+    mp.add_argument("--rod-hz", type=number("--rod-hz", "Hz", 0.0, 100.0, lo_open=True), default=1.0)
+    mp.add_argument("--duration", type=number("--duration", "s", 0.0, 600.0, lo_open=True), default=2.0)
+    mp.add_argument("--rate", type=number("--rate", "Hz", 10.0, 1e5), default=1000.0, help="sample rate [Hz]")
+    mp.add_argument("--channels", default="F_m,P1,P2", help="measured channels (F_m, F_e, P1, P2)")
+    mp.add_argument("--noise", type=_assignments("--noise", CHANNEL_UNITS), default={},
+                    help="sensor noise std per channel, e.g. F_m=2,P1=500 (SI) or P1=5 mbar")
+    mp.add_argument("--quantise", type=_assignments("--quantise", CHANNEL_UNITS), default={},
+                    help="A/D step per channel, e.g. F_m=0.5")
+    mp.add_argument("--set", type=_assignments("--set"), default={},
+                    help="the truth: bench values changed, e.g. xi_n=0.4,F_C=150 (units allowed)")
+    mp.add_argument("--jitter", type=number("--jitter", "sample periods", 0.0, 0.45), default=0.0,
+                    help="sampling instants moved by up to this fraction of a period")
+    mp.add_argument("--seed", type=integer("--seed", 0, 2**31 - 1), default=0)
+    mp.add_argument("--out", required=True, type=output_file("--out", (".csv", ".parquet")))
+    mp.set_defaults(func=_cmd_make_data)

@@ -1,0 +1,140 @@
+"""Calibration from recordings (docs/calibration.md): synthetic data with a known truth, made by the toolkit."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import pneuforce as pf
+from pneuforce.analysis.calibrate import calibrate, fit_percent
+from pneuforce.analysis.recordings import RecordingError, make_recording, noise_sigma, read_recording
+
+B = pf.load_bench("bertolino2025")
+STEP = pf.Scenario(pf.Step(final=2000.0, t_step=0.1))
+CHIRP = pf.Scenario(pf.Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration=1.0))
+
+
+def recording(tmp_path, name, bench, scen, T=1.0, **kw):
+    f = tmp_path / f"{name}.csv"
+    make_recording(bench, scen, T, **kw).to_csv(f, index=False)
+    return read_recording(f)
+
+
+def test_noise_free_data_give_back_the_truth(tmp_path):
+    """xi_n and C_max moved by +20 % and +10 %, a step and a chirp of 1 s at 1 kHz without noise: the fit
+    lands on the truth to 1e-6 relative (the data are integrated at rtol 1e-10, the fit at 1e-8)."""
+    truth = B.replace(xi_n=1.2 * B.xi_n, C_max=1.1 * B.C_max)
+    recs = [recording(tmp_path, "step", truth, STEP), recording(tmp_path, "chirp", truth, CHIRP)]
+    res = calibrate(B, recs, ["xi_n", "C_max"], suggest=False)
+    for name in ("xi_n", "C_max"):
+        i = res.names.index(name)
+        assert res.values[i] == pytest.approx(getattr(truth, name), rel=1e-6)
+        assert res.identifiable[name]
+    assert res.cost_final < 1e-6 * res.cost_initial
+    j = res.to_json()
+    assert set(j["parameters"]["xi_n"]) == {"value", "std_error", "ci95_low", "ci95_high", "initial"}
+    assert j["parameters"]["xi_n"]["initial"] == B.xi_n
+    assert j["correlation"]["xi_n"]["xi_n"] == pytest.approx(1.0)
+    assert j["data"][0]["sha256"] and len(j["data"][0]["sha256"]) == 64
+
+
+def test_parameters_that_enter_only_together_are_flagged(tmp_path):
+    """The loop sees the load-cell gain K_tf only through K_tf K_p and K_tf K_i: fitting all three, the
+    direction (+1, +1, -1) in relative changes is invisible. It is found, its parameters flagged, and an
+    experiment suggested (none of the candidates can separate a pure gain product: it says so or names one)."""
+    rec = recording(tmp_path, "step", B, STEP, noise={"F_m": 1.0, "P1": 100.0, "P2": 100.0})
+    res = calibrate(B, [rec], ["K_p", "K_i", "K_tf"])
+    assert not any(res.identifiable.values())
+    weak = res.weak_directions[0]
+    c = weak["combination"]
+    assert c["K_p"] == pytest.approx(c["K_i"], abs=1e-3) and c["K_tf"] == pytest.approx(-c["K_p"], abs=1e-3)
+    assert "suggestion" in weak
+
+
+@pytest.mark.slow
+def test_the_95_percent_intervals_cover_the_truth():
+    """20 noisy step recordings (F_m 2 N, P1 and P2 300 Pa, seeds 0-19): each fit's 95 % intervals of xi_n and
+    C_max hold the truth in at least 18 of 20 (90 %)."""
+    import tempfile
+    from pathlib import Path
+
+    truth = B.replace(xi_n=0.4, C_max=1.0e-7)
+    hits = {"xi_n": 0, "C_max": 0}
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in range(20):
+            rec = recording(Path(tmp), f"s{seed}", truth, STEP, T=0.6, noise={"F_m": 2.0, "P1": 300.0, "P2": 300.0},
+                            seed=seed)
+            res = calibrate(B, [rec], ["xi_n", "C_max"], suggest=False)
+            for i, n in enumerate(res.names):
+                lo, hi = res.ci95[i]
+                hits[n] += int(lo <= getattr(truth, n) <= hi)
+    assert min(hits.values()) >= 18, hits
+
+
+def test_noise_sigma_is_the_white_noise_std():
+    """On a smooth signal plus white noise of std 3, the second-difference MAD estimate is within 5 % (2e4 samples:
+    the estimator's own spread is about 1 %)."""
+    rng = np.random.default_rng(1)
+    t = np.linspace(0, 1, 20000)
+    y = 1000 * np.sin(2 * np.pi * 2 * t) + rng.normal(0, 3.0, t.size)
+    assert noise_sigma(y) == pytest.approx(3.0, rel=0.05)
+    assert fit_percent(y, y) == 100.0
+
+
+def test_a_recording_with_units_gaps_nan_and_extra_columns(tmp_path):
+    f = tmp_path / "r.csv"
+    n = 200
+    t = np.arange(n) * 1e-3
+    t[100:] += 0.05  # a gap
+    P1 = np.full(n, 4.5)
+    P1[7] = np.nan
+    import pandas as pd
+
+    pd.DataFrame({"time [ms]": t * 1e3, "F_set [kN]": np.ones(n), "P1 [bar]": P1, "F_m [N]": np.zeros(n),
+                  "temperature [degC]": np.full(n, 20.0)}).to_csv(f, index=False)
+    r = read_recording(f)
+    assert r.t[-1] == pytest.approx(t[-1]) and r.command[0] == pytest.approx(1000.0)
+    assert r.channels["P1"][0] == pytest.approx(4.5e5) and np.isnan(r.channels["P1"][7])
+    text = " ".join(r.notes)
+    assert "1 gaps" in text and "P1: 1 missing" in text and "ignored columns: temperature [degC]" in text
+
+
+@pytest.mark.parametrize("table, needle", [
+    ({"x": [0, 1], "F_set": [0, 0]}, "no time column"),
+    ({"t": [0.0, 0.002, 0.001] + [0.01 + 0.001 * k for k in range(30)], "F_set": [0.0] * 33, "F_m": [0.0] * 33},
+     "not strictly increasing at row 3"),
+    ({"t [s]": np.arange(30) * 1e-3, "F_set [N]": np.zeros(30), "P1 [N]": np.zeros(30)}, "P1 [N]"),
+    ({"t": np.arange(5) * 1e-3, "F_set": np.zeros(5), "F_m": np.zeros(5)}, "5 samples; a recording needs at least"),
+    ({"t": np.arange(30) * 1e-3, "F_m": np.zeros(30)}, "needs one input column"),
+    ({"t": np.arange(30) * 1e-3, "F_set": np.zeros(30)}, "no measured channel"),
+])
+def test_bad_recordings_get_one_clear_error(tmp_path, table, needle):
+    import pandas as pd
+
+    f = tmp_path / "bad.csv"
+    pd.DataFrame(table).to_csv(f, index=False)
+    with pytest.raises(RecordingError, match=None) as exc:
+        read_recording(f)
+    assert needle in str(exc.value) and "bad.csv" in str(exc.value)
+
+
+def test_the_command_line_round_trip(tmp_path):
+    """make-data with a perturbed bench, calibrate --json --write: the written bench holds the fitted value,
+    provenance fitted, and a note naming the data file and its SHA-256."""
+    run = [sys.executable, "-m", "pneuforce"]
+    p = subprocess.run(run + ["make-data", "bertolino2025", "--scenario", "step", "--amplitude", "2000",
+                              "--set", "xi_n=0.4", "--duration", "0.6", "--out", str(tmp_path / "s.csv")],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    p = subprocess.run(run + ["calibrate", "bertolino2025", str(tmp_path / "s.csv"), "--fit", "xi_n", "--json",
+                              "--write", str(tmp_path / "fitted.toml")], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    obj = json.loads(p.stdout)
+    assert obj["parameters"]["xi_n"]["value"] == pytest.approx(0.4, rel=1e-5)
+    for key in ("correlation", "cost_initial", "cost_final", "iterations", "wall_time_s", "identifiable", "validation"):
+        assert key in obj
+    fitted = pf.load_bench(tmp_path / "fitted.toml")
+    assert fitted.xi_n == pytest.approx(0.4, rel=1e-5) and fitted.provenance["xi_n"] == "fitted"
+    assert obj["data"][0]["sha256"] in fitted.notes["xi_n"]
