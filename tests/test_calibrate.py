@@ -138,3 +138,14 @@ def test_the_command_line_round_trip(tmp_path):
     fitted = pf.load_bench(tmp_path / "fitted.toml")
     assert fitted.xi_n == pytest.approx(0.4, rel=1e-5) and fitted.provenance["xi_n"] == "fitted"
     assert obj["data"][0]["sha256"] in fitted.notes["xi_n"]
+
+
+def test_the_shipped_example_recordings_calibrate():
+    """The README's example: the two shipped recordings (truth xi_n = 0.4, C_max = 1e-7) give intervals
+    holding the truth."""
+    from pneuforce.model.params import synthesis_dir
+
+    recs = [read_recording(synthesis_dir() / "data" / f"calibration_{k}.csv") for k in ("step", "chirp")]
+    res = calibrate(B, recs, ["xi_n", "C_max"], suggest=False)
+    for i, truth in enumerate((0.4, 1e-7)):
+        assert res.ci95[i][0] <= truth <= res.ci95[i][1]

@@ -1,0 +1,80 @@
+"""Benchmark: calibration (issue 14) -- the toolkit's estimator against scipy least_squares with finite
+differences over simulate() on the same problem.
+
+Problem: 5 parameters (xi_n, x_m, C_max, F_C, sigma_R) of the paper's bench, moved from the truth by 10-50 %,
+on 3 recordings of 2 s at 1 kHz with F_m, P1, P2 and sensor noise (2 N, 300 Pa): a setpoint step, a setpoint
+chirp 5-100 rad/s and a rod sine (20 mm, 1 Hz, force held at 2 kN; the only one that sees friction).
+The peer: the same weighted residuals computed by ``simulate()`` (the same recorded inputs, rtol 1e-8) with
+scipy's ``least_squares`` (trf, 2-point finite differences), from the same start.
+
+Run: python benchmarks/bench_calibrate.py
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from _common import machine
+from scipy.optimize import least_squares
+
+import pneuforce as pf
+from pneuforce.analysis.calibrate import calibrate
+from pneuforce.analysis.recordings import RecordedRod, RecordedSignal, make_recording, read_recording
+
+NAMES = ["xi_n", "x_m", "C_max", "F_C", "sigma_R"]
+
+
+def main() -> None:
+    print(machine())
+    b = pf.load_bench("bertolino2025")
+    truth = b.replace(xi_n=0.4, x_m=0.008, C_max=1.0e-7, F_C=150.0, sigma_R=9000.0)
+    start = b.replace(xi_n=0.3179, x_m=0.01, C_max=9e-8, F_C=300.0, sigma_R=10000.0)
+    scens = [pf.Scenario(pf.Step(final=2000.0, t_step=0.1)),
+             pf.Scenario(pf.Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration=2.0)),
+             pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=0.02, omega=2 * math.pi))]
+    noise = {"F_m": 2.0, "P1": 300.0, "P2": 300.0}
+    with tempfile.TemporaryDirectory() as tmp:
+        recs = []
+        for i, sc in enumerate(scens):
+            f = Path(tmp) / f"e{i}.csv"
+            make_recording(truth, sc, 2.0, rate=1000.0, noise=noise, seed=i).to_csv(f, index=False)
+            recs.append(read_recording(f))
+    t0 = time.perf_counter()
+    res = calibrate(start, recs, NAMES, suggest=False)
+    ours = time.perf_counter() - t0
+    sig = res.sigma
+
+    def residuals(theta):
+        bench = start.replace(**dict(zip(NAMES, theta * scale, strict=True)))
+        out = []
+        for r in recs:
+            t = r.t - r.t[0]
+            cmd = RecordedSignal(tuple(t.tolist()), tuple(r.command.tolist()))
+            rod = (RecordedRod(tuple(t.tolist()), tuple(r.x_rod.tolist()), tuple(r.v_rod.tolist()),
+                               tuple(r.a_rod.tolist())) if r.x_rod is not None else pf.RodStill())
+            sim = pf.simulate(bench, pf.Scenario(cmd, rod), float(t[-1]), t=t, rtol=1e-8, atol=1e-9,
+                              max_num_steps=10**6)
+            for ch in ("F_m", "P1", "P2"):
+                out.append((np.asarray(sim[ch]) - r.channels[ch]) / sig[ch])
+        return np.concatenate(out)
+
+    scale = np.array([getattr(start, n) for n in NAMES])
+    t0 = time.perf_counter()
+    peer = least_squares(residuals, np.ones(len(NAMES)), method="trf", jac="2-point", x_scale="jac", max_nfev=60)
+    theirs = time.perf_counter() - t0
+    print(f"{'':<34} {'wall s':>8} {'final cost':>12} {'evaluations':>12}")
+    print(f"{'pneuforce calibrate (exact sens.)':<34} {ours:>8.1f} {res.cost_final:>12.6g} {res.iterations:>12d}")
+    print(f"{'scipy least_squares, FD simulate':<34} {theirs:>8.1f} {peer.cost:>12.6g} {peer.nfev:>12d}")
+    print(f"speed-up {theirs / ours:.1f}x; cost ratio (peer / ours) {peer.cost / res.cost_final:.4f}")
+    print(f"{'parameter':<10} {'truth':>12} {'fitted':>12} {'std error':>11} {'peer':>12}")
+    for i, n in enumerate(NAMES):
+        print(f"{n:<10} {getattr(truth, n):>12.6g} {res.values[i]:>12.6g} {res.std_error[i]:>11.3g} "
+              f"{peer.x[i] * scale[i]:>12.6g}")
+
+
+if __name__ == "__main__":
+    main()
