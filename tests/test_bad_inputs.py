@@ -185,6 +185,17 @@ ROWS = [
      "--rate = '10' Hz: allowed [1000, 1e+07] Hz"),
     ("export-plant-unknown-scheme", ["export", "bertolino2025", "--plant", "--scheme", "rk4", "--out", "x"], {},
      "invalid choice: 'rk4'"),
+    # ---- calibrate and make-data
+    ("calibrate-missing-file", ["calibrate", "bertolino2025", "none.csv", "--fit", "xi_n"], {},
+     "recording 'none.csv' does not exist"),
+    ("calibrate-unknown-parameter", ["calibrate", "bertolino2025", "d.csv", "--fit", "xi_m"],
+     {"d.csv": "t,F_set,F_m\n"}, "did you mean"),
+    ("calibrate-no-time-column", ["calibrate", "bertolino2025", "d.csv", "--fit", "xi_n"],
+     {"d.csv": "x,F_set,F_m\n" + "0,0,0\n" * 30}, "no time column"),
+    ("make-data-bad-noise", ["make-data", "bertolino2025", "--noise", "F_m=loud", "--out", "d.csv"], {},
+     "--noise: F_m = 'loud'"),
+    ("make-data-unknown-channel-noise", ["make-data", "bertolino2025", "--noise", "F_x=2", "--out", "d.csv"], {},
+     "'F_x' is not one of"),
 ]
 
 
