@@ -32,7 +32,8 @@ from .operating import equilibrium_function
 from .recordings import CHANNELS, RecordedRod, RecordedSignal, Recording, noise_sigma
 from .simulate import simulator
 
-__all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent"]
+__all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
+           "calibration_loop", "plot_calibration_loop"]
 
 RTOL, ATOL = 1e-8, 1e-9
 #: a direction of the scaled sensitivities this much weaker than the strongest is not identified
@@ -424,3 +425,60 @@ def _suggest(res: CalibrationResult, bench: Bench, names, values, sig, Jrel) -> 
                 best, gain = desc, g
         w["suggestion"] = (f"add {best}: it raises the information on this direction from {before:.3g} to "
                            f"{before + gain:.3g}" if best else "no candidate experiment informs this direction")
+
+
+def calibration_loop(bench: Bench, truth_factors: dict | None = None, *, duration: float = 1.0,
+                     noise: dict | None = None, seed: int = 0, omega=None) -> dict:
+    """One full calibration loop on synthetic data (docs/calibration.md): a truth made from ``bench`` by
+    ``truth_factors`` (name -> factor), a setpoint step and a chirp recorded from it with sensor noise,
+    the fit started from ``bench``; the margins and the closed loop's frequency response (the exact-Jacobian
+    loop, as in Fig. 6) of the start, the fit and the truth.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from ..model.signals import Chirp, Step
+    from .loop import loop_model
+    from .margins import loop_figures
+    from .recordings import make_recording, read_recording
+
+    factors = truth_factors or {"xi_n": 1.25, "C_max": 1.1}
+    truth = bench.replace(**{k: float(getattr(bench, k)) * f for k, f in factors.items()})
+    noise = noise if noise is not None else {"F_m": 2.0, "P1": 300.0, "P2": 300.0}
+    scens = {"step": Scenario(Step(final=2000.0, t_step=0.1)),
+             "chirp": Scenario(Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration=duration))}
+    with tempfile.TemporaryDirectory() as tmp:
+        recs = []
+        for k, (name, sc) in enumerate(scens.items()):
+            f = Path(tmp) / f"{name}.csv"
+            make_recording(truth, sc, duration, noise=noise, seed=seed + k).to_csv(f, index=False)
+            recs.append(read_recording(f))
+    res = calibrate(bench, recs, list(factors), suggest=False)
+    w = np.logspace(0, 3, 200) if omega is None else np.asarray(omega, float)
+    benches = {"start": bench, "fitted": res.bench, "truth": truth}
+    margins, response = {}, {}
+    for key, b in benches.items():
+        margins[key] = loop_figures(b, "jacobian")
+        T = loop_model(b, "jacobian").T
+        H = np.array([complex(T(1j * wk)) for wk in w])
+        response[key] = {"mag_db": 20 * np.log10(np.abs(H)), "phase_deg": np.degrees(np.unwrap(np.angle(H)))}
+    return {"result": res, "truth": truth, "margins": margins, "omega": w, "response": response}
+
+
+def plot_calibration_loop(loop: dict):
+    """The closed loop's magnitude and phase for the start, the fit and the truth."""
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    w = loop["omega"]
+    for key, style in (("start", ":"), ("truth", "-"), ("fitted", "--")):
+        r = loop["response"][key]
+        a.semilogx(w, r["mag_db"], style, label=key)
+        b.semilogx(w, r["phase_deg"], style, label=key)
+    a.set_ylabel("|F_m/F_set| [dB]")
+    b.set_ylabel("phase [deg]")
+    b.set_xlabel("omega [rad/s]")
+    a.legend(fontsize=8)
+    a.set_title("closed loop before and after calibration (exact-Jacobian loop)", fontsize=9)
+    fig.tight_layout()
+    return fig

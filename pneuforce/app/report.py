@@ -79,7 +79,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     out.mkdir(parents=True, exist_ok=True)
     tic = time.perf_counter()
     steps = ["secant check and Figs. 2-3", "margins", "Fig. 6 (sine-stream)", "validity map", "PI tuning",
-             "MPC scenarios", "load simulation", "writing"]
+             "MPC scenarios", "load simulation", "calibration", "writing"]
     bar = tqdm(total=len(steps), desc="report", disable=not progress, unit="part")
     R: dict = {"bench": bench.name, "quick": quick}
     figs: dict[str, str] = {}
@@ -175,7 +175,21 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
         R["loadsim"] = {"profile": spec.name, "refused": str(exc)}
     bar.update(1)
 
+    # 8. calibration: one loop on synthetic data (a perturbed truth, recordings with noise, the fit, margins)
     bar.set_postfix_str(steps[7])
+    from ..analysis.calibrate import calibration_loop, plot_calibration_loop
+
+    cl = calibration_loop(bench, duration=0.6 if quick else 1.0)
+    cres = cl["result"]
+    R["calibration"] = {"truth": {k: float(getattr(cl["truth"], k)) for k in cres.names},
+                        "fit": cres.to_json()["parameters"], "margins": cl["margins"],
+                        "cost_initial": cres.cost_initial, "cost_final": cres.cost_final,
+                        "wall_time_s": cres.wall_time_s}
+    save(plot_calibration_loop(cl), "calibration_loop")
+    save(cres.plot(), "calibration_fit")
+    bar.update(1)
+
+    bar.set_postfix_str(steps[8])
     R["wall_time_s"] = time.perf_counter() - tic
     R["figures"] = figs
     write_json(out / "report.json", R)
@@ -289,8 +303,35 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     for name in R["mpc"]:
         L += [f"![{name}](mpc_{name}.png)", ""]
     L += _loadsim_markdown(R.get("loadsim"))
+    L += _calibration_markdown(R.get("calibration"))
     L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
     return "\n".join(L)
+
+
+def _calibration_markdown(c: dict | None) -> list[str]:
+    if not c:
+        return []
+    L = ["## Calibration from recordings (one loop on synthetic data)", "",
+         "A truth made from this bench, a setpoint step and a chirp recorded from it with sensor noise (2 N, "
+         "300 Pa), the fit started from the bench's own values (docs/calibration.md).", "",
+         "| parameter | bench | truth | fitted | std error | 95 % interval holds the truth |",
+         "|---|---|---|---|---|---|"]
+    for k, p in c["fit"].items():
+        holds = "yes" if p["ci95_low"] <= c["truth"][k] <= p["ci95_high"] else "no"
+        L.append(f"| {k} | {_fmt(p['initial'])} | {_fmt(c['truth'][k])} | {_fmt(p['value'], 6)} | "
+                 f"{_fmt(p['std_error'], 3)} | {holds} |")
+    m = c["margins"]
+    L += ["", "| loop (exact Jacobian) | GM [dB] | PM [deg] | bandwidth [Hz] |", "|---|---|---|---|"]
+    for key in ("start", "fitted", "truth"):
+        L.append(f"| {key} | {m[key]['gain_margin_db']:.3f} | {m[key]['phase_margin_deg']:.3f} | "
+                 f"{m[key]['bandwidth_hz']:.3f} |")
+    dgm = abs(m["fitted"]["gain_margin_db"] - m["truth"]["gain_margin_db"])
+    dgm0 = abs(m["start"]["gain_margin_db"] - m["truth"]["gain_margin_db"])
+    L += ["", f"The fit took {c['wall_time_s']:.1f} s (cost {c['cost_initial']:.4g} to {c['cost_final']:.4g}); "
+          f"the gain margin moved from {dgm0:.3g} dB off the truth to {dgm:.3g} dB off.", "",
+          "![calibration: the closed loop](calibration_loop.png)", "", "![calibration: fit and residuals]"
+          "(calibration_fit.png)", ""]
+    return L
 
 
 def _loadsim_markdown(ls: dict | None) -> list[str]:
