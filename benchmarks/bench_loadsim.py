@@ -58,12 +58,19 @@ def main(argv) -> int:
     # ---- speed
     T = 10.0
     scen = pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=0.02, omega=2 * math.pi))
-    print("\n10 s profile (20 mm, 1 Hz, 2 kN, friction on), output every 1 ms")
-    print(f"{'controller':<16} {'wall [s]':>9} {'x real time':>12}")
+    print("\n10 s profile (20 mm, 1 Hz, 2 kN, friction on), output every 1 ms; the DAE interpreted by CasADi's"
+          " virtual machine, and compiled (jit=True, as a loadsim spec of 5 s or more); the structure built once")
+    print(f"{'controller':<16} {'wall [s]':>9} {'x real time':>12} {'jit wall [s]':>13} {'x real time':>12} "
+          f"{'compile [s]':>12}")
     for name, comp in controllers(bench, 1.0).items():
         pf.simulate(bench, scen, 0.2, dt=1e-3, compensator=comp)  # build once
-        tm, _ = median_time(lambda c=comp: pf.simulate(bench, scen, T, dt=1e-3, compensator=c), repeat=3, warmup=0)
-        print(f"{name:<16} {tm:>9.3f} {T / tm:>12.0f}")
+        tic = time.perf_counter()
+        pf.simulate(bench, scen, 0.2, dt=1e-3, compensator=comp, jit=True)
+        build = time.perf_counter() - tic
+        tm, _ = median_time(lambda c=comp: pf.simulate(bench, scen, T, dt=1e-3, compensator=c), repeat=7, warmup=1)
+        tj, _ = median_time(lambda c=comp: pf.simulate(bench, scen, T, dt=1e-3, compensator=c, jit=True), repeat=7,
+                            warmup=1)
+        print(f"{name:<16} {tm:>9.3f} {T / tm:>12.0f} {tj:>13.3f} {T / tj:>12.0f} {build:>12.2f}")
     plant = pf.plant_for(bench)
     rhs, jac = explicit_ode(plant, scen)
     pv = np.concatenate([plant.param_vector(bench), scen.params()])

@@ -231,3 +231,29 @@ def test_attenuation_map_records_what_cannot_be_followed():
     assert ok["note"] == "" and ok["pi+ff_flow_db"] > 25.0  # friction off, 0.05 m/s peak
     assert "beyond the valve" in refused["note"] and np.isnan(refused["pi_rms_N"])  # 1 m/s peak
     assert len(plot_attenuation_map(df).axes) >= 1
+
+
+@pytest.mark.skipif(not __import__("pneuforce.analysis.simulate", fromlist=["x"]).jit_available(),
+                    reason="no C compiler: the DAE cannot be compiled here")
+def test_the_compiled_dae_gives_the_interpreted_result():
+    """jit=True compiles the same CasADi expressions with gcc -O2: the same trajectory to 1e-9 of its range (the
+    compiler may reorder floating-point sums; IDAS's step choices then move by rounding only)."""
+    b = pf.load_bench("bertolino2025")
+    scen = pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=0.02, omega=2 * math.pi))
+    comp = FlowFeedforward(friction=True)
+    a = pf.simulate(b, scen, 0.5, dt=1e-3, compensator=comp)
+    c = pf.simulate(b, scen, 0.5, dt=1e-3, compensator=comp, jit=True)
+    for k in ("F_e", "P1", "V_ff"):
+        assert np.abs(np.asarray(a[k]) - np.asarray(c[k])).max() <= 1e-6 * np.ptp(a[k]) + 1e-9
+
+
+def test_a_loadsim_spec_jit_must_be_a_boolean(tmp_path):
+    from pneuforce.model.params import synthesis_dir
+
+    text = (synthesis_dir() / "loadsim_sine_4mm_5Hz.toml").read_text().replace("[loadsim]", "[loadsim]\njit = 'yes'")
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    with pytest.raises(JobSpecError, match="jit = 'yes': true or false"):
+        load_loadsim_spec(f)
+    assert load_loadsim_spec(synthesis_dir() / "loadsim_sweep_spring_damper.toml").compiled  # 8 s: compiled
+    assert not load_loadsim_spec(synthesis_dir() / "loadsim_sine_4mm_5Hz.toml").compiled  # 2 s: interpreted

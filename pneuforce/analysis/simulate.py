@@ -173,7 +173,8 @@ def _dae_functions(plant: Plant, s: _ByStructure):
         dae["ff"] = ff_fun
     ode, alg, _ = plant.f(x, z, u, plant.p)
     pf = ca.vertcat(plant.p, theta)
-    dae.update({"x": xs, "z": zs, "p": pf, "t": t, "ode": ode / ca.DM(plant.x_scale), "alg": alg})
+    # common subexpressions merged once here: fewer operations in every residual and Jacobian IDAS evaluates
+    dae.update({"x": xs, "z": zs, "p": pf, "t": t, "ode": ca.cse(ode / ca.DM(plant.x_scale)), "alg": ca.cse(alg)})
     return dae, inputs
 
 
@@ -251,22 +252,34 @@ def _options(rtol, atol, max_step, max_num_steps=200000):
 
 def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
               max_step: float = 0.0, max_num_steps: int = 200000, compensator=None,
-              sensitivity_error_control: bool = True):
+              sensitivity_error_control: bool = True, jit: bool = False):
     """The IDAS integrator for one plant, scenario structure and output grid (built once, any signal values).
 
     ``sensitivity_error_control=False`` leaves forward sensitivities out of IDAS's error test (they then
     follow the states' steps): for a Gauss-Newton Jacobian, whose accuracy sets the convergence rate but
-    not the optimum.
+    not the optimum. ``jit=True`` compiles the DAE's functions with the system C compiler (CasADi's just-in-time
+    option; about 0.5 s once per structure, then each evaluation runs as machine code: measured 1.4-1.5x faster
+    on the load-simulation profiles, BENCHMARKS.md); without a compiler it is ignored.
     """
     return _simulator(plant, _ByStructure(scenario, compensator), tuple(float(v) for v in grid), float(rtol),
-                      float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control))
+                      float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control),
+                      bool(jit) and jit_available())
+
+
+def jit_available() -> bool:
+    """Whether CasADi's just-in-time compilation can run here (a C compiler on PATH)."""
+    import shutil
+
+    return shutil.which("gcc") is not None
 
 
 @functools.lru_cache(maxsize=64)
 def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: float, max_step: float,
-               max_num_steps: int, sens_err: bool = True):
+               max_num_steps: int, sens_err: bool = True, jit: bool = False):
     dae, _ = _dae_functions(plant, s)
     opts = _options(rtol, atol, max_step, max_num_steps)
+    if jit:
+        opts.update({"jit": True, "compiler": "shell", "jit_options": {"compiler": "gcc", "flags": ["-O2"]}})
     if not sens_err:
         opts["fsens_err_con"] = False
     return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
@@ -345,6 +358,7 @@ def simulate(
     max_step: float = 0.0,
     max_num_steps: int = 200000,
     compensator=None,
+    jit: bool = False,
 ) -> SimulationResult:
     """Simulate the nonlinear plant over an output grid.
 
@@ -377,6 +391,9 @@ def simulate(
     compensator : optional
         A feedforward of the rod motion added to the PI's output (closed loop only), e.g.
         :class:`pneuforce.control.compensators.FlowFeedforward`; its signal is the output ``V_ff``.
+    jit : bool
+        Compile the DAE with the system C compiler (see :func:`simulator`): for long or repeated runs of one
+        structure; the results are the same to rounding.
 
     Returns
     -------
@@ -439,7 +456,7 @@ def simulate(
             raise ValueError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
     z_init = consistent_z(plant, x_init, u0, p)
     pf = np.concatenate([p, theta])
-    integ = simulator(plant, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps, compensator)
+    integ = simulator(plant, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
     tic = time.perf_counter()
     try:
         r = integ(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)

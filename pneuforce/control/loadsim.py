@@ -10,7 +10,8 @@ Spec layout (values with units, as in bench files)::
 
     name = "loadsim_sine_20mm_1Hz"
     [loadsim]      bench, duration, dt (output step), settle (metrics after), controllers, velocity
-                   ("command" or "measured"), delay (of a measured speed)
+                   ("command" or "measured"), delay (of a measured speed), jit (compile the DAE; unset: for
+                   profiles of 5 s or more)
     [motion]       kind = "sine" (amplitude, frequency, offset) | "sweep" (amplitude, f0, f1, ramp)
                    | "scurve" (points, v_max, a_max, j_max, dwell) | "file" (path: t, x_rod[, v_rod, a_rod])
     [force]        kind = "constant" (value) | "file" (path: t, F_set) | "stiffness" (F_0, k)
@@ -60,7 +61,9 @@ __all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "Lo
 
 CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview", "mpc")
 TOP_KEYS = ("name", "description", "loadsim", "motion", "force", "overrides")
-LOADSIM_KEYS = ("bench", "duration", "dt", "settle", "controllers", "velocity", "delay", "noise")
+LOADSIM_KEYS = ("bench", "duration", "dt", "settle", "controllers", "velocity", "delay", "noise", "jit")
+#: profiles at least this long [s] are compiled by default (``jit`` unset): the 0.5 s compile pays off
+JIT_AUTO_DURATION = 5.0
 MOTION_KEYS = {"sine": {"amplitude": "m", "frequency": "Hz", "offset": "m"},
                "sweep": {"amplitude": "m", "f0": "Hz", "f1": "Hz", "offset": "m", "ramp": "s"},
                "scurve": {"points": "m", "v_max": "m/s", "a_max": "m/s^2", "j_max": "m/s^3", "dwell": "s"},
@@ -86,6 +89,11 @@ class LoadSimSpec:
     noise: float = 0.0
     description: str = ""
     source: str = ""
+    jit: bool | None = None  # None: compile the DAE when the profile lasts JIT_AUTO_DURATION or longer
+
+    @property
+    def compiled(self) -> bool:
+        return self.jit if self.jit is not None else self.duration >= JIT_AUTO_DURATION
 
 
 def _bad(src, msg):
@@ -209,8 +217,12 @@ def load_loadsim_spec(path) -> LoadSimSpec:
     if isinstance(motion, RodSineSweep):
         motion = RodSineSweep(motion.amplitude, motion.f0, motion.f1, duration, motion.offset, motion.ramp)
     force = _force(data["force"], src, p.parent)
+    jit = ls.get("jit")
+    if jit is not None and not isinstance(jit, bool):
+        raise _bad(src, f"[loadsim] jit = {jit!r}: true or false (unset: compiled when duration >= "
+                        f"{JIT_AUTO_DURATION:g} s)")
     spec = LoadSimSpec(str(data.get("name", p.stem)), bench, motion, force, duration, dt, settle, tuple(ctrl),
-                       velocity, delay, noise, str(data.get("description", "")), src)
+                       velocity, delay, noise, str(data.get("description", "")), src, jit)
     check_followable(spec)
     return spec
 
@@ -331,7 +343,7 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False) -> LoadSimResult:
         if name == "mpc":
             df = _mpc_frame(spec, F0)
         else:
-            res = simulate(b, scen, spec.duration, t=t, compensator=_compensator(name, spec, F0))
+            res = simulate(b, scen, spec.duration, t=t, compensator=_compensator(name, spec, F0), jit=spec.compiled)
             warnings += [w for w in res.meta.get("warnings", []) if w not in warnings]
             df = pd.DataFrame({"t_s": res.t, "F_set_N": res["F_set"], "F_e_N": res["F_e"],
                                "surplus_N": res["F_e"] - res["F_set"], "V_ref_V": res["V_ref"],
