@@ -148,11 +148,11 @@ extern "C" {
 
 typedef struct {
     double xs[PF_PLANT_NX], zs[PF_PLANT_NZ];   /* the state and the algebraic variables, scaled */
-    double w[PF_PLANT_NW], w_prev[PF_PLANT_NW]; /* the last two steps' stages (the predictor) */
+    double w[PF_PLANT_NW], w_prev[PF_PLANT_NW], w_prev2[PF_PLANT_NW]; /* the last three steps' stages */
     double jinv[PF_PLANT_NW * PF_PLANT_NW];     /* inverse Newton matrix, kept from step to step */
     double t;                                   /* time [s] */
     long steps, iterations, refreshes;          /* counters */
-    int have_jinv, have_prev;
+    int have_jinv, have_prev;                   /* how many earlier steps the predictor has (0, 1, 2) */
 } pf_plant_state;
 
 /* The equilibrium of the export (PF_PLANT_X0, PF_PLANT_Z0). */
@@ -257,8 +257,10 @@ int pf_plant_step_stages(pf_plant_state *s, const double *u) {
     double w[PF_PLANT_NW], r[PF_PLANT_NW], dw, norm, prev;
     int i, j, it, attempt;
     for (attempt = 0; attempt < 2; ++attempt) {
-        /* predictor: the last stages extrapolated linearly (the last stages alone on the first step) */
-        for (i = 0; i < PF_PLANT_NW; ++i) w[i] = s->have_prev ? 2.0 * s->w[i] - s->w_prev[i] : s->w[i];
+        /* predictor: the last stages extrapolated quadratically (linearly, or held, on the first steps) */
+        for (i = 0; i < PF_PLANT_NW; ++i)
+            w[i] = s->have_prev >= 2 ? 3.0 * s->w[i] - 3.0 * s->w_prev[i] + s->w_prev2[i]
+                 : s->have_prev == 1 ? 2.0 * s->w[i] - s->w_prev[i] : s->w[i];
         if (!s->have_jinv || attempt > 0) {
             call(pf_plant_jinv, w, s->xs, u, PF_PLANT_H, s->jinv);
             s->have_jinv = 1;
@@ -281,11 +283,12 @@ int pf_plant_step_stages(pf_plant_state *s, const double *u) {
                 if (dw > norm || dw != dw) norm = dw;  /* a NaN counts as the largest */
             }
             if (norm <= PF_PLANT_TOL) {
+                memcpy(s->w_prev2, s->w_prev, sizeof(w));
                 memcpy(s->w_prev, s->w, sizeof(w));
                 memcpy(s->w, w, sizeof(w));
                 memcpy(s->xs, w + (PF_PLANT_STAGES - 1) * NXZ, sizeof(s->xs));
                 memcpy(s->zs, w + (PF_PLANT_STAGES - 1) * NXZ + PF_PLANT_NX, sizeof(s->zs));
-                s->have_prev = 1;
+                if (s->have_prev < 2) s->have_prev += 1;
                 s->t += PF_PLANT_H;
                 s->steps += 1;
                 s->iterations += it;
