@@ -64,7 +64,7 @@ def main() -> None:
 
     scale = np.array([getattr(start, n) for n in NAMES])
     t0 = time.perf_counter()
-    peer = least_squares(residuals, np.ones(len(NAMES)), method="trf", jac="2-point", x_scale="jac", max_nfev=60)
+    peer = least_squares(residuals, np.ones(len(NAMES)), method="trf", jac="2-point", x_scale="jac", max_nfev=400)
     theirs = time.perf_counter() - t0
     print(f"{'':<34} {'wall s':>8} {'final cost':>12} {'evaluations':>12}")
     print(f"{'pneuforce calibrate (exact sens.)':<34} {ours:>8.1f} {res.cost_final:>12.6g} {res.iterations:>12d}")
