@@ -149,3 +149,31 @@ def test_the_shipped_example_recordings_calibrate():
     res = calibrate(B, recs, ["xi_n", "C_max"], suggest=False)
     for i, truth in enumerate((0.4, 1e-7)):
         assert res.ci95[i][0] <= truth <= res.ci95[i][1]
+
+
+def test_a_measured_frequency_response_as_an_experiment(tmp_path):
+    """make-data --scenario frequency-response writes F_m/F_set of a perturbed closed loop; calibrate recovers
+    xi_n and sigma_R from it noise-free to 1e-6 (its Jacobian: central differences of the closed form)."""
+    run = [sys.executable, "-m", "pneuforce"]
+    f = tmp_path / "fr.csv"
+    p = subprocess.run(run + ["make-data", "bertolino2025", "--scenario", "frequency-response", "--frequency", "5",
+                              "--frequency-end", "500", "--points", "25", "--set", "xi_n=0.4,sigma_R=9000",
+                              "--out", str(f)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    from pneuforce.analysis.recordings import FrequencyResponseData, read_any
+
+    fr = read_any(f)
+    assert isinstance(fr, FrequencyResponseData) and fr.omega.size == 25
+    res = calibrate(B, [fr], ["xi_n", "sigma_R"], suggest=False)
+    assert res.values[0] == pytest.approx(0.4, rel=1e-6) and res.values[1] == pytest.approx(9000.0, rel=1e-6)
+    fig = res.plot()
+    assert len(fig.axes) == 4
+
+
+def test_a_frequency_response_with_too_few_points(tmp_path):
+    from pneuforce.analysis.recordings import read_frequency_response
+
+    f = tmp_path / "fr.csv"
+    f.write_text("omega [Hz],mag_db,phase_deg\n1,0,0\n2,,0\n")
+    with pytest.raises(RecordingError, match="1 valid frequency points; at least 3"):
+        read_frequency_response(f)

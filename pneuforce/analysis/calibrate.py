@@ -29,11 +29,11 @@ from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.signals import RodStill, Scenario
 from .operating import equilibrium_function
-from .recordings import CHANNELS, RecordedRod, RecordedSignal, Recording, noise_sigma
+from .recordings import CHANNELS, FrequencyResponseData, RecordedRod, RecordedSignal, Recording, noise_sigma
 from .simulate import simulator
 
 __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
-           "calibration_loop", "plot_calibration_loop"]
+           "calibration_loop", "plot_calibration_loop", "closed_loop_response"]
 
 RTOL, ATOL = 1e-8, 1e-9
 #: a direction of the scaled sensitivities this much weaker than the strongest is not identified
@@ -132,11 +132,69 @@ class _Experiment:
         return {name: M[:, k] for k, name in enumerate(self.model_rows)}
 
 
-def experiment_residuals(bench: Bench, rec: Recording, names, values, sigma: dict | None = None) -> dict:
-    """The model's channels for a recording with ``names`` at ``values`` [SI] (a validation run)."""
+def closed_loop_response(bench: Bench, omega, force: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``F_m/F_set`` of the exact-Jacobian closed loop at the equilibrium holding ``force`` [N]: magnitude [dB]
+    and unwrapped phase [deg] at ``omega`` [rad/s]."""
+    from .linearize import linearize
+    from .operating import trim
+
+    plant = plant_for(bench, loop="closed")
+    op = trim(bench, force, loop="closed", plant=plant)
+    lin = linearize(plant, op, inputs=["F_set"], outputs=["F_m"])
+    A, B, C, D = lin.A, lin.B, lin.C, lin.D
+    n = A.shape[0]
+    H = np.array([(C @ np.linalg.solve(1j * w * np.eye(n) - A, B) + D)[0, 0] for w in np.asarray(omega, float)])
+    return 20 * np.log10(np.abs(H)), np.degrees(np.unwrap(np.angle(H)))
+
+
+class _FRExperiment:
+    """A measured closed-loop frequency response: the exact-Jacobian linearisation at the equilibrium holding the
+    response's force, ``F_m/F_set`` at the measured frequencies. Its Jacobian in the parameters is taken by
+    central differences of that closed form (step 1e-6 of each parameter, relative: truncation ~1e-12, the
+    linearisation's rounding ~1e-10), not by sensitivities of a simulation."""
+
+    def __init__(self, bench: Bench, rec: FrequencyResponseData, names, scale):
+        self.rec, self.bench, self.names, self.scale = rec, bench, list(names), np.asarray(scale, float)
+        self.m = 2 * rec.omega.size
+        self.channel_rows = {"mag_db": (0, rec.omega.size, np.arange(rec.omega.size), None),
+                             "phase_deg": (rec.omega.size, self.m, np.arange(rec.omega.size), None)}
+
+    def model(self, theta) -> dict:
+        b = self.bench.replace(**{k: float(v) for k, v in zip(self.names, np.asarray(theta) * self.scale,
+                                                               strict=True)})
+        mag, phase = closed_loop_response(b, self.rec.omega, self.rec.force)
+        # the branch of the data: the difference wrapped into (-180, 180]
+        phase = self.rec.phase_deg + (phase - self.rec.phase_deg + 180.0) % 360.0 - 180.0
+        return {"mag_db": mag, "phase_deg": phase}
+
+    def residuals(self, theta):
+        m = self.model(theta)
+        r = self.rec
+        return np.concatenate([(m["mag_db"] - r.mag_db) / r.mag_std, (m["phase_deg"] - r.phase_deg) / r.phase_std])
+
+    def jacobian(self, theta):
+        theta = np.asarray(theta, float)
+        r0 = self.residuals(theta)
+        J = np.zeros((r0.size, theta.size))
+        for j in range(theta.size):
+            h = 1e-6 * max(abs(theta[j]), 1.0)
+            e = np.zeros(theta.size)
+            e[j] = h
+            J[:, j] = (self.residuals(theta + e) - self.residuals(theta - e)) / (2 * h)
+        return r0, J
+
+
+def _experiment(bench, rec, names, scale, sigma):
+    if isinstance(rec, FrequencyResponseData):
+        return _FRExperiment(bench, rec, names, scale)
+    return _Experiment(bench, rec, names, scale, sigma)
+
+
+def experiment_residuals(bench: Bench, rec, names, values, sigma: dict | None = None) -> dict:
+    """The model's channels for a recording (or a frequency response) with ``names`` at ``values`` [SI]."""
     sig = sigma or {k: 1.0 for k in CHANNELS}
     scale = np.array([abs(v) if v else 1.0 for v in values], float)
-    ex = _Experiment(bench, rec, list(names), scale, sig)
+    ex = _experiment(bench, rec, list(names), scale, sig)
     return ex.model(np.asarray(values, float) / scale)
 
 
@@ -186,12 +244,16 @@ class CalibrationResult:
         fig, axes = plt.subplots(len(rows), 2, figsize=(11, 2.2 * len(rows)), squeeze=False)
         for (rec, ch), (a, b) in zip(rows, axes, strict=True):
             y, m = rec.channels[ch], self.models[rec.name][ch]
-            unit = CHANNELS[ch]
-            a.plot(rec.t, y, ".", ms=1.5, color="0.5", label="data")
-            a.plot(rec.t, m, lw=1.0, label="fitted model")
+            fr = isinstance(rec, FrequencyResponseData)
+            x, unit = (rec.omega, "dB" if ch == "mag_db" else "deg") if fr else (rec.t, CHANNELS[ch])
+            a.plot(x, y, "o" if fr else ".", ms=3 if fr else 1.5, color="0.5", label="data")
+            a.plot(x, m, lw=1.0, label="fitted model")
             a.set_ylabel(f"{ch} [{unit}]")
-            a.set_title(f"{rec.name}: {ch}", fontsize=8)
-            b.plot(rec.t, y - m, lw=0.6)
+            a.set_title(f"{rec.name}: {ch}" + (" (against omega [rad/s])" if fr else ""), fontsize=8)
+            if fr:
+                a.set_xscale("log")
+                b.set_xscale("log")
+            b.plot(x, y - m, "o-" if fr else "-", lw=0.6, ms=2)
             b.axhline(0, color="k", lw=0.5)
             b.set_ylabel(f"residual [{unit}]")
         axes[0, 0].legend(fontsize=7)
@@ -265,7 +327,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     th0 = np.array([getattr(bench, n) for n in names], float) / scale
     lo, hi = _bounds(names, scale)
     th0 = np.clip(th0, lo, hi)
-    exps = [_Experiment(bench, r, names, scale, sig) for r in recordings]
+    exps = [_experiment(bench, r, names, scale, sig) for r in recordings]
     m_data = sum(e.m for e in exps)
     pri = priors or {}
     prior_rows = [(names.index(k), float(v) / scale[names.index(k)]) for k, v in pri.items()]

@@ -10,7 +10,9 @@ A recording is one experiment in one CSV or Parquet file (docs/calibration.md R1
 * units in the header, ``P1 [bar]``, any unit of the right kind (pint); a column without one is SI.
 
 NaN samples of a measured channel are left out of the fit (and counted); NaN or missing input samples are
-an error (the model cannot be driven through them). Unknown columns are reported and ignored.
+an error (the model cannot be driven through them). Unknown columns are reported and ignored. A measured
+closed-loop frequency response (``omega``, ``mag_db``, ``phase_deg``) is read by
+:func:`read_frequency_response`; :func:`read_any` tells the two apart by their columns.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ from ..model.signals import RodMotion, Signal
 from ..model.units import parse_quantity
 
 __all__ = ["Recording", "RecordingError", "read_recording", "make_recording", "noise_sigma", "CHANNELS",
-           "RecordedSignal", "RecordedRod", "INTERPOLATION"]
+           "FrequencyResponseData", "read_frequency_response", "read_any", "is_frequency_response", "RecordedSignal",
+           "RecordedRod", "INTERPOLATION"]
 
 #: how a recorded input drives the model between its samples (docs/calibration.md R2)
 INTERPOLATION = "bspline"
@@ -316,3 +319,79 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
         data["x_rod [m]"] = x
         data["v_rod [m/s]"] = np.asarray(res["v_rod"], float)
     return pd.DataFrame(data)
+
+
+@dataclass(frozen=True)
+class FrequencyResponseData:
+    """A measured closed-loop frequency response ``F_m/F_set`` about the equilibrium holding ``force`` [N].
+
+    Columns ``omega`` [rad/s] (or ``omega [Hz]``), ``mag_db``, ``phase_deg``; optional ``mag_std`` [dB] and
+    ``phase_std`` [deg] (default 0.1 dB and 1 deg) and ``force`` [N] (the first value; default 0).
+    """
+
+    path: str
+    sha256: str
+    omega: np.ndarray
+    mag_db: np.ndarray
+    phase_deg: np.ndarray
+    mag_std: np.ndarray
+    phase_std: np.ndarray
+    force: float = 0.0
+    notes: tuple = field(default_factory=tuple)
+
+    @property
+    def name(self) -> str:
+        return Path(self.path).name
+
+    @property
+    def channels(self) -> dict:
+        return {"mag_db": self.mag_db, "phase_deg": self.phase_deg}
+
+
+def is_frequency_response(path) -> bool:
+    """Whether a table has the frequency-response columns (``omega``, ``mag_db``, ``phase_deg``)."""
+    df = _read_table(Path(path))
+    names = {_column_unit(c)[0] for c in df.columns}
+    return {"omega", "mag_db", "phase_deg"} <= names
+
+
+def read_frequency_response(path) -> FrequencyResponseData:
+    """Read and check a measured frequency response (see :class:`FrequencyResponseData`)."""
+    path = Path(path)
+    df = _read_table(path)
+    cols = {}
+    for col in df.columns:
+        name, unit = _column_unit(col)
+        cols[name] = (col, unit)
+    missing = [k for k in ("omega", "mag_db", "phase_deg") if k not in cols]
+    if missing:
+        raise RecordingError(f"{path}: a frequency response needs omega, mag_db, phase_deg; missing {missing}")
+
+    def col(name, default=None):
+        if name not in cols:
+            return None if default is None else np.full(len(df), float(default))
+        try:
+            return np.asarray(df[cols[name][0]], dtype=float)
+        except (TypeError, ValueError):
+            raise RecordingError(f"{path}: column {cols[name][0]!r} holds values that are not numbers") from None
+
+    w = _to_si(col("omega"), cols["omega"][1], "rad/s", f"{path}: column {cols['omega'][0]!r}") \
+        if cols["omega"][1] not in ("Hz", "hz") else 2 * math.pi * col("omega")
+    mag, ph = col("mag_db"), col("phase_deg")
+    ms, ps = col("mag_std", 0.1), col("phase_std", 1.0)
+    ok = np.isfinite(w) & np.isfinite(mag) & np.isfinite(ph)
+    notes = [f"{int((~ok).sum())} frequency points with missing values left out"] if (~ok).any() else []
+    if ok.sum() < 3:
+        raise RecordingError(f"{path}: {int(ok.sum())} valid frequency points; at least 3 are needed")
+    if np.any(w[ok] <= 0):
+        raise RecordingError(f"{path}: omega must be positive")
+    if np.any(ms[ok] <= 0) or np.any(ps[ok] <= 0):
+        raise RecordingError(f"{path}: mag_std and phase_std must be positive")
+    force = float(col("force")[0]) if "force" in cols else 0.0
+    return FrequencyResponseData(str(path), _sha256(path), w[ok], mag[ok], ph[ok], ms[ok], ps[ok], force,
+                                 tuple(notes))
+
+
+def read_any(path):
+    """A recording, or a frequency response when the file has its columns."""
+    return read_frequency_response(path) if is_frequency_response(path) else read_recording(path)

@@ -13,7 +13,7 @@ from .jsonio import dumps
 
 __all__ = ["register"]
 
-CHANNEL_UNITS = {"F_m": "N", "F_e": "N", "P1": "Pa", "P2": "Pa"}
+CHANNEL_UNITS = {"F_m": "N", "F_e": "N", "P1": "Pa", "P2": "Pa", "mag_db": "-", "phase_deg": "-"}
 
 
 def _assignments(flag: str, units: dict | None = None):
@@ -55,6 +55,8 @@ def _cmd_make_data(args) -> int:
     bench = load_bench(args.bench)
     truth = bench.replace(**args.set) if args.set else bench
     amp, w = args.amplitude, args.frequency
+    if args.scenario == "frequency-response":
+        return _frequency_response_data(args, truth)
     if args.scenario == "step":
         scen = Scenario(Step(final=args.offset + amp, initial=args.offset, t_step=0.1 * args.duration))
     elif args.scenario == "sine":
@@ -80,19 +82,41 @@ def _cmd_make_data(args) -> int:
     return 0
 
 
+def _frequency_response_data(args, truth) -> int:
+    import numpy as np
+    import pandas as pd
+
+    from ..analysis.calibrate import closed_loop_response
+
+    if args.out.suffix.lower() != ".csv":
+        raise ValueError(f"--out {args.out}: a frequency response is written as .csv")
+    omega = np.logspace(np.log10(args.frequency), np.log10(args.frequency_end), args.points)
+    mag, ph = closed_loop_response(truth, omega, args.offset)
+    rng = np.random.default_rng(args.seed)
+    sd_mag, sd_ph = args.noise.get("mag_db", 0.0), args.noise.get("phase_deg", 0.0)
+    df = pd.DataFrame({"omega [rad/s]": omega, "mag_db": mag + rng.normal(0, 1, omega.size) * sd_mag,
+                       "phase_deg": ph + rng.normal(0, 1, omega.size) * sd_ph,
+                       "mag_std": np.full(omega.size, sd_mag or 0.1), "phase_std": np.full(omega.size, sd_ph or 1.0),
+                       "force [N]": np.full(omega.size, args.offset)})
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    df.to_csv(args.out, index=False)
+    print(f"{args.out}: {omega.size} frequencies from {omega[0]:g} to {omega[-1]:g} rad/s")
+    return 0
+
+
 def _cmd_calibrate(args) -> int:
     import numpy as np
 
     from ..analysis.calibrate import calibrate
     from ..analysis.fit import write_fitted
-    from ..analysis.recordings import read_recording
+    from ..analysis.recordings import read_any
     from ..model.params import load_bench
 
     bench = load_bench(args.bench)
     if args.write is not None and Path(args.write).resolve() == Path(bench.source).resolve():
         raise ValueError(f"--write {args.write}: that is the bench file itself; name a new file")
-    recs = [read_recording(p) for p in args.data]
-    held = [read_recording(p) for p in args.validate]
+    recs = [read_any(p) for p in args.data]
+    held = [read_any(p) for p in args.validate]
     for r in recs + held:
         for note in r.notes:
             print(f"pneuforce calibrate: {r.name}: {note}", file=sys.stderr)
@@ -168,7 +192,10 @@ def register(sub) -> None:
 
     mp = sub.add_parser("make-data", help="a synthetic recording from a (perturbed) bench, with sensor noise")
     mp.add_argument("bench")
-    mp.add_argument("--scenario", choices=["step", "sine", "chirp", "rod-sine"], default="step")
+    mp.add_argument("--scenario", choices=["step", "sine", "chirp", "rod-sine", "frequency-response"],
+                    default="step", help="frequency-response: F_m/F_set of the closed loop at --points "
+                    "frequencies from --frequency to --frequency-end, about --offset")
+    mp.add_argument("--points", type=integer("--points", 3, 1000), default=20)
     mp.add_argument("--loop", choices=["closed", "open"], default="closed")
     mp.add_argument("--amplitude", type=number("--amplitude", "N or V", -1e7, 1e7), default=1000.0,
                     help="step size or sine amplitude [N closed loop, V open loop]")
