@@ -177,3 +177,23 @@ def test_a_frequency_response_with_too_few_points(tmp_path):
     f.write_text("omega [Hz],mag_db,phase_deg\n1,0,0\n2,,0\n")
     with pytest.raises(RecordingError, match="1 valid frequency points; at least 3"):
         read_frequency_response(f)
+
+
+def test_an_open_loop_recording_with_its_initial_pressures_fitted(tmp_path):
+    """V_ref as the input (the bench's PI off): no equilibrium to start from, so the initial chamber pressures are
+    fitted with the parameters (started from the first valid samples; here P1's first is missing). Noise-free: the
+    truth to 1e-5 and the initial pressures to 50 Pa (the dropped sample's neighbour is 30 Pa away)."""
+    import pandas as pd
+
+    truth = B.replace(xi_n=0.4, C_max=1e-7)
+    df = make_recording(truth, pf.Scenario(pf.Sine(amplitude=0.3, omega=30.0)), 0.5, loop="open")
+    df.loc[0, "P1 [Pa]"] = float("nan")  # the first P1 sample missing: the start is the next one
+    f = tmp_path / "ol.csv"
+    df.to_csv(f, index=False)
+    rec = read_recording(f)
+    assert rec.loop == "open"
+    res = calibrate(B, [rec], ["xi_n", "C_max"], suggest=False)
+    assert res.values[0] == pytest.approx(0.4, rel=1e-5) and res.values[1] == pytest.approx(1e-7, rel=1e-5)
+    p0 = pd.read_csv(f).iloc[0]
+    assert res.initial_states["ol.csv:P1(0)"]["value"] == pytest.approx(4.5e5, abs=1.0)  # the equilibrium
+    assert res.to_json()["initial_states"]["ol.csv:P2(0)"]["value"] == pytest.approx(p0["P2 [Pa]"], abs=1.0)

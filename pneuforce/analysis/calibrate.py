@@ -71,21 +71,33 @@ class _Experiment:
         integ = simulator(plant, scen, tuple(t), RTOL, ATOL, 0.0, 10**6, sensitivity_error_control=False)
         p_nom = plant.param_vector(bench)
         th = ca.MX.sym("theta", len(names))
+        # the open loop has no equilibrium to start from: its initial chamber pressures are fitted with the rest
+        # (nuisance parameters, in bar, started from the first samples)
+        self.extra_names, self.extra_init, self.extra_scale, self.extra_bounds = [], [], [], []
+        if rec.loop == "open":
+            for k in ("P1", "P2"):
+                y = rec.channels.get(k)
+                first = float(y[np.isfinite(y)][0]) if y is not None else 0.5 * (bench.P_s + bench.P_d)
+                self.extra_names.append(f"{rec.name}:{k}(0)")
+                self.extra_init.append(first / 1e5)
+                self.extra_scale.append(1e5)
+                self.extra_bounds.append((0.5 * bench.P_d / 1e5, 1.5 * bench.P_s / 1e5))
+        ex = ca.MX.sym("x0", len(self.extra_names))
         idx = {n: i for i, n in enumerate(names)}
         p = ca.vertcat(*[th[idx[k]] * scale[idx[k]] if k in idx else p_nom[i] for i, k in enumerate(PARAM_NAMES)])
         x_rod0 = float(rec.x_rod[0]) if rec.x_rod is not None else 0.0
         if rec.loop == "closed":
             xs0, zs0 = equilibrium_function(plant, bench, float(rec.command[0]), x_rod0)(p)
-        else:  # the open loop: the first measured pressures and force; the spool at rest at the first command
+        else:  # the open loop: the fitted initial pressures, the first measured force, the spool at rest
             x0 = []
             for k in plant.state_names:
                 if k == "Cv":
                     x0.append(p[PARAM_NAMES.index("C_max")] / bench.V_max * float(rec.command[0]))
+                elif k in ("P1", "P2"):
+                    x0.append(ex[("P1", "P2").index(k)] * 1e5)
                 elif k in rec.channels:
                     first = rec.channels[k][np.isfinite(rec.channels[k])][0]
                     x0.append(float(first))
-                elif k in ("P1", "P2"):
-                    x0.append(0.5 * (bench.P_s + bench.P_d))
                 else:
                     x0.append(0.0)
             xs0 = ca.vertcat(*x0) / ca.DM(plant.x_scale)
@@ -116,9 +128,10 @@ class _Experiment:
                                    f"of the {rec.loop}-loop plant")
         r = ca.vertcat(*rows)
         self.m = start
-        self.f_res = ca.Function("residuals", [th], [r])
-        self.f_jac = ca.Function("res_jac", [th], [r, ca.jacobian(r, th)])
-        self.f_model = ca.Function("model", [th], [ca.horzcat(*self.model_rows.values())])
+        w = ca.vertcat(th, ex)  # the experiment's unknowns: the bench's fitted parameters, then its own
+        self.f_res = ca.Function("residuals", [w], [r])
+        self.f_jac = ca.Function("res_jac", [w], [r, ca.jacobian(r, w)])
+        self.f_model = ca.Function("model", [w], [ca.horzcat(*self.model_rows.values())])
 
     def residuals(self, theta):
         return np.asarray(self.f_res(theta)).ravel()
@@ -155,6 +168,7 @@ class _FRExperiment:
 
     def __init__(self, bench: Bench, rec: FrequencyResponseData, names, scale):
         self.rec, self.bench, self.names, self.scale = rec, bench, list(names), np.asarray(scale, float)
+        self.extra_names, self.extra_init, self.extra_scale, self.extra_bounds = [], [], [], []
         self.m = 2 * rec.omega.size
         self.channel_rows = {"mag_db": (0, rec.omega.size, np.arange(rec.omega.size), None),
                              "phase_deg": (rec.omega.size, self.m, np.arange(rec.omega.size), None)}
@@ -195,7 +209,7 @@ def experiment_residuals(bench: Bench, rec, names, values, sigma: dict | None = 
     sig = sigma or {k: 1.0 for k in CHANNELS}
     scale = np.array([abs(v) if v else 1.0 for v in values], float)
     ex = _experiment(bench, rec, list(names), scale, sig)
-    return ex.model(np.asarray(values, float) / scale)
+    return ex.model(np.concatenate([np.asarray(values, float) / scale, ex.extra_init]))
 
 
 @dataclass
@@ -220,6 +234,7 @@ class CalibrationResult:
     models: dict = field(default_factory=dict)        # recording name -> {channel: fitted model}
     validation: dict = field(default_factory=dict)    # recording name -> {channel: fit %, rms}
     status: str = ""
+    initial_states: dict = field(default_factory=dict)  # fitted initial states of open-loop recordings [Pa]
 
     def to_json(self) -> dict:
         params = {n: {"value": float(v), "std_error": float(se), "ci95_low": float(lo), "ci95_high": float(hi),
@@ -234,7 +249,7 @@ class CalibrationResult:
                 "weak_directions": self.weak_directions,
                 "noise_sigma": self.sigma, "data": [{"file": r.path, "sha256": r.sha256, "notes": list(r.notes)}
                                                     for r in self.recordings],
-                "validation": self.validation, "status": self.status}
+                "validation": self.validation, "initial_states": self.initial_states, "status": self.status}
 
     def plot(self):
         """Fit against data and the residuals, one row per recording and channel."""
@@ -328,36 +343,54 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     lo, hi = _bounds(names, scale)
     th0 = np.clip(th0, lo, hi)
     exps = [_experiment(bench, r, names, scale, sig) for r in recordings]
+    n = len(names)
+    # the global unknowns: the bench's parameters, then each experiment's own (an open loop's initial pressures)
+    all_names, all_scale = list(names), list(scale)
+    all_th0, all_lo, all_hi = list(th0), list(lo), list(hi)
+    cols = []
+    for e in exps:
+        c = list(range(n))
+        for nm, init, sc, (a_, b_) in zip(e.extra_names, e.extra_init, e.extra_scale, e.extra_bounds, strict=True):
+            c.append(len(all_names))
+            all_names.append(nm)
+            all_scale.append(sc)
+            all_th0.append(init)
+            all_lo.append(a_)
+            all_hi.append(b_)
+        cols.append(np.array(c))
+    N = len(all_names)
+    all_scale, all_th0 = np.array(all_scale), np.clip(np.array(all_th0), all_lo, all_hi)
     m_data = sum(e.m for e in exps)
     pri = priors or {}
-    prior_rows = [(names.index(k), float(v) / scale[names.index(k)]) for k, v in pri.items()]
     for k, v in pri.items():
         if k not in names:
             raise CalibrationError(f"a prior on {k!r}, which is not fitted")
         if not v > 0:
             raise CalibrationError(f"the prior spread of {k} must be positive, not {v!r}")
+    prior_rows = [(names.index(k), float(v) / scale[names.index(k)]) for k, v in pri.items()]
 
     cache = {}
-    n_eval = [0]
 
     def _prior(th):
-        return np.array([(th[i] - th0[i]) / s for i, s in prior_rows])
+        return np.array([(th[i] - all_th0[i]) / s for i, s in prior_rows])
 
     def fun(th):
         key = th.tobytes()
         if key not in cache:
             cache.clear()
-            cache[key] = (np.concatenate([e.residuals(th) for e in exps] + [_prior(th)]), None)
-        n_eval[0] += 1
+            cache[key] = (np.concatenate([e.residuals(th[c]) for e, c in zip(exps, cols, strict=True)]
+                                         + [_prior(th)]), None)
         return cache[key][0]
 
     def jac(th):
         rs, Js = [], []
-        for e in exps:
-            r, J = e.jacobian(th)
+        for e, c in zip(exps, cols, strict=True):
+            r, Je = e.jacobian(th[c])
+            Jg = np.zeros((r.size, N))
+            Jg[:, c] = Je
             rs.append(r)
-            Js.append(J)
-        P = np.zeros((len(prior_rows), len(names)))
+            Js.append(Jg)
+        P = np.zeros((len(prior_rows), N))
         for k, (i, s) in enumerate(prior_rows):
             P[k, i] = 1.0 / s
         J = np.vstack(Js + [P])
@@ -367,12 +400,11 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
             print(f"calibrate: iteration, cost {0.5 * float(np.sum(cache[th.tobytes()][0] ** 2)):.6g}", flush=True)
         return J
 
-    r0 = fun(th0)
+    r0 = fun(all_th0)
     cost0 = 0.5 * float(r0 @ r0)
-    sol = least_squares(fun, th0, jac=jac, bounds=(lo, hi), method="trf", loss=loss, x_scale="jac",
-                        max_nfev=max_iter, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    sol = least_squares(fun, all_th0, jac=jac, bounds=(np.array(all_lo), np.array(all_hi)), method="trf", loss=loss,
+                        x_scale="jac", max_nfev=max_iter, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     th = sol.x
-    r, J = None, None
     key = th.tobytes()
     if key in cache and cache[key][1] is not None:
         r, J = cache[key]
@@ -380,21 +412,22 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         J = jac(th)
         r = cache[th.tobytes()][0]
     cost = 0.5 * float(r @ r)
-    n = len(names)
-    dof = max(m_data - n, 1)
+    dof = max(m_data - N, 1)
     s2 = float(np.sum(r[:m_data] ** 2)) / dof
-    U, S, Vt = np.linalg.svd(J, full_matrices=False)
+    _, S, Vt = np.linalg.svd(J, full_matrices=False)
     with np.errstate(divide="ignore"):
         inv = np.where(S > S[0] * 1e-14, 1.0 / S**2, 0.0)
     cov_th = s2 * (Vt.T * inv) @ Vt
-    se = np.sqrt(np.maximum(np.diag(cov_th), 0.0)) * scale
-    se = np.where(np.isfinite(se), se, np.inf)
-    se[S.size < n] = np.inf
+    se_all = np.sqrt(np.maximum(np.diag(cov_th), 0.0)) * all_scale
+    se_all = np.where(np.isfinite(se_all), se_all, np.inf)
+    if S.size < N:
+        se_all[:] = np.inf
     tq = float(student.ppf(0.975, dof))
-    values = th * scale
+    values_all = th * all_scale
+    values, se = values_all[:n], se_all[:n]
     ci = np.column_stack([values - tq * se, values + tq * se])
     d = np.sqrt(np.maximum(np.diag(cov_th), 1e-300))
-    corr = cov_th / np.outer(d, d)
+    corr = (cov_th / np.outer(d, d))[:n, :n]
     # identifiability: directions of the relative sensitivities (theta is value / initial) that are weak
     Jrel = J * th[None, :]
     _, Sr, Vr = np.linalg.svd(Jrel, full_matrices=False)
@@ -404,22 +437,24 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         rel_std = math.sqrt(s2) / sv if sv > 0 else math.inf
         if sv < WEAK_RATIO * Sr[0] or rel_std > WEAK_STD:
             v = Vr[i] / np.max(np.abs(Vr[i])) * np.sign(Vr[i][np.argmax(np.abs(Vr[i]))])
-            combo = {names[j]: round(float(v[j]), 4) for j in range(n) if abs(v[j]) > 0.05}
+            combo = {all_names[j]: round(float(v[j]), 4) for j in range(N) if abs(v[j]) > 0.05}
             flagged.update(k for k, c in combo.items() if abs(c) > 0.3)
             weak.append({"singular_value_ratio": float(sv / Sr[0]), "relative_std": rel_std, "combination": combo,
                          "meaning": _describe(combo)})
     identifiable = {k: k not in flagged for k in names}
     fitted = bench.replace(**{k: float(v) for k, v in zip(names, values, strict=True)})
-    models = {e.rec.name: e.model(th) for e in exps}
+    models = {e.rec.name: e.model(th[c]) for e, c in zip(exps, cols, strict=True)}
     res = CalibrationResult(fitted, names, th0 * scale, values, se, ci, corr, cost0, cost, int(sol.nfev),
                             0.0, identifiable, weak, sig, recordings, models, {}, str(sol.message))
+    res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
+                          for j, nm in enumerate(all_names) if j >= n}
     for rec in validation:
         model = experiment_residuals(bench, rec, names, values, sig)
         res.validation[rec.name] = {ch: {"fit_percent": fit_percent(rec.channels[ch], model[ch]),
                                          "rms": float(np.sqrt(np.nanmean((rec.channels[ch] - model[ch]) ** 2)))}
                                     for ch in model}
     if weak and suggest:
-        _suggest(res, bench, names, values, sig, Jrel)
+        _suggest(res, bench, names, values, sig, Jrel[:, :n])
     res.wall_time_s = time.perf_counter() - tic
     return res
 
