@@ -30,7 +30,7 @@ import numpy as np
 from ..model.params import Bench
 from ..model.pi import discrete_pi_function
 
-__all__ = ["export_pi", "export_mpc", "DAQP_VERSION", "daqp_sources"]
+__all__ = ["export_pi", "export_mpc", "DAQP_VERSION", "daqp_sources", "makefile", "c_string", "PRAGMA"]
 
 #: the DAQP release whose C sources are vendored in ``pneuforce/control/vendor/daqp`` (see its README)
 DAQP_VERSION = "0.11.0"
@@ -40,6 +40,33 @@ PRAGMA = '#if defined(__GNUC__)\n#pragma GCC diagnostic ignored "-Wunused-parame
 
 def c_string(text: str) -> str:
     return text.replace("*/", "* /").replace("\n", " ")
+
+
+def makefile(what: str, stem: str, sources: str, headers: str, include: str = "-I.") -> str:
+    """The Makefile of an export: ``lib<stem>.so`` and ``<short>_main`` from ``main.c``, with the flags the tests
+    use (``make``, ``make run``, ``make clean``)."""
+    exe = stem.replace("pneuforce_", "") + "_main"
+    return f"""# pneuforce: build the exported {what} (make; make run)
+CC ?= cc
+CFLAGS ?= -std=c99 -Wall -Wextra -Werror -O2
+INC = {include}
+SRC = {sources}
+HDR = {headers}
+
+all: lib{stem}.so {exe}
+
+lib{stem}.so: $(SRC) $(HDR)
+\t$(CC) $(CFLAGS) $(INC) -fPIC -shared -o $@ $(SRC) -lm
+
+{exe}: main.c $(SRC) $(HDR)
+\t$(CC) $(CFLAGS) $(INC) -o $@ main.c $(SRC) -lm
+
+run: {exe}
+\t./{exe}
+
+clean:
+\trm -f lib{stem}.so {exe}
+"""
 
 
 def _write_pi_core(out: Path, method: str, anti_windup: str) -> str:
@@ -149,25 +176,8 @@ int main(void) {
     return 0;
 }
 ''')
-    (out / "Makefile").write_text('''# pneuforce: build the exported PI (make; make run)
-CC ?= cc
-CFLAGS ?= -std=c99 -Wall -Wextra -Werror -O2
-SRC = pneuforce_pi.c pf_pi_core.c
-
-all: libpneuforce_pi.so pi_main
-
-libpneuforce_pi.so: $(SRC) pneuforce_pi.h pf_pi_core.h bench_params.h
-\t$(CC) $(CFLAGS) -fPIC -shared -o $@ $(SRC) -lm
-
-pi_main: main.c $(SRC)
-\t$(CC) $(CFLAGS) -o $@ main.c $(SRC) -lm
-
-run: pi_main
-\t./pi_main
-
-clean:
-\trm -f libpneuforce_pi.so pi_main
-''')
+    (out / "Makefile").write_text(makefile("PI", "pneuforce_pi", "pneuforce_pi.c pf_pi_core.c",
+                                           "pneuforce_pi.h pf_pi_core.h bench_params.h"))
     return {p.name: p for p in sorted(out.iterdir())}
 
 
@@ -251,7 +261,10 @@ def export_mpc(scenario, out_dir) -> dict:
     (out / "pneuforce_mpc.h").write_text(_MPC_H)
     (out / "pneuforce_mpc.c").write_text(_MPC_C.replace("@PI_NAME@", pi_name))
     (out / "main.c").write_text(_MPC_MAIN)
-    (out / "Makefile").write_text(_MPC_MAKEFILE)
+    (out / "Makefile").write_text(makefile(
+        "MPC (DAQP built with the same flags)", "pneuforce_mpc",
+        "pneuforce_mpc.c pf_mpc_data.c pf_pi_core.c $(wildcard daqp/src/*.c)",
+        "pneuforce_mpc.h pf_mpc_data.h pf_pi_core.h bench_params.h $(wildcard daqp/include/*.h)", "-I. -Idaqp/include"))
     return {p.name: p for p in sorted(out.iterdir())}
 
 
@@ -529,24 +542,3 @@ int main(void) {
 }
 """
 
-_MPC_MAKEFILE = """# pneuforce: build the exported MPC (make; make run). DAQP is built with the same flags.
-CC ?= cc
-CFLAGS ?= -std=c99 -Wall -Wextra -Werror -O2
-INC = -I. -Idaqp/include
-SRC = pneuforce_mpc.c pf_mpc_data.c pf_pi_core.c $(wildcard daqp/src/*.c)
-HDR = pneuforce_mpc.h pf_mpc_data.h pf_pi_core.h bench_params.h $(wildcard daqp/include/*.h)
-
-all: libpneuforce_mpc.so mpc_main
-
-libpneuforce_mpc.so: $(SRC) $(HDR)
-\t$(CC) $(CFLAGS) $(INC) -fPIC -shared -o $@ $(SRC) -lm
-
-mpc_main: main.c $(SRC) $(HDR)
-\t$(CC) $(CFLAGS) $(INC) -o $@ main.c $(SRC) -lm
-
-run: mpc_main
-\t./mpc_main
-
-clean:
-\trm -f libpneuforce_mpc.so mpc_main
-"""

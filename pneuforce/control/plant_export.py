@@ -27,7 +27,7 @@ import numpy as np
 from ..analysis.operating import trim
 from ..model.params import Bench
 from ..model.plant import plant_for
-from .export import PRAGMA, c_string
+from .export import PRAGMA, c_string, makefile
 
 __all__ = ["export_plant", "step_equations", "METHODS"]
 
@@ -133,7 +133,8 @@ def export_plant(bench: Bench, out_dir, rate: float = 1e5, loop: str = "open", m
     sine_input = plant.input_names.index("F_set" if loop == "closed" else "V_ref")
     amp = 1000.0 if loop == "closed" else 1.0
     (out / "main.c").write_text(_PLANT_MAIN.replace("@IN@", str(sine_input)).replace("@AMP@", repr(amp)))
-    (out / "Makefile").write_text(_PLANT_MAKEFILE)
+    (out / "Makefile").write_text(makefile("plant", "pneuforce_plant", "pneuforce_plant.c pf_plant_core.c",
+                                           "pneuforce_plant.h pf_plant_core.h plant_params.h"))
     return {q.name: q for q in sorted(out.iterdir())}
 
 
@@ -342,24 +343,4 @@ int main(void) {
            1.0 / t, (double)s.iterations / s.steps, s.refreshes);
     return 0;
 }
-"""
-
-_PLANT_MAKEFILE = """# pneuforce: build the exported plant (make; make run)
-CC ?= cc
-CFLAGS ?= -std=c99 -Wall -Wextra -Werror -O2
-SRC = pneuforce_plant.c pf_plant_core.c
-
-all: libpneuforce_plant.so plant_main
-
-libpneuforce_plant.so: $(SRC) pneuforce_plant.h pf_plant_core.h plant_params.h
-\t$(CC) $(CFLAGS) -fPIC -shared -o $@ $(SRC) -lm
-
-plant_main: main.c $(SRC)
-\t$(CC) $(CFLAGS) -o $@ main.c $(SRC) -lm
-
-run: plant_main
-\t./plant_main
-
-clean:
-\trm -f libpneuforce_plant.so plant_main
 """
