@@ -370,6 +370,15 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     prior_rows = [(names.index(k), float(v) / scale[names.index(k)]) for k, v in pri.items()]
 
     cache = {}
+    # the experiments' simulations are independent: CasADi releases the GIL while it evaluates, so threads run
+    # them side by side on the machine's cores
+    import os
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(max_workers=max(1, min(len(exps), os.cpu_count() or 1)))
+
+    def _each(method, th):
+        return list(pool.map(lambda ec: getattr(ec[0], method)(th[ec[1]]), zip(exps, cols, strict=True)))
 
     def _prior(th):
         return np.array([(th[i] - all_th0[i]) / s for i, s in prior_rows])
@@ -378,14 +387,12 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         key = th.tobytes()
         if key not in cache:
             cache.clear()
-            cache[key] = (np.concatenate([e.residuals(th[c]) for e, c in zip(exps, cols, strict=True)]
-                                         + [_prior(th)]), None)
+            cache[key] = (np.concatenate(_each("residuals", th) + [_prior(th)]), None)
         return cache[key][0]
 
     def jac(th):
         rs, Js = [], []
-        for e, c in zip(exps, cols, strict=True):
-            r, Je = e.jacobian(th[c])
+        for (r, Je), c in zip(_each("jacobian", th), cols, strict=True):
             Jg = np.zeros((r.size, N))
             Jg[:, c] = Je
             rs.append(r)
@@ -400,17 +407,20 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
             print(f"calibrate: iteration, cost {0.5 * float(np.sum(cache[th.tobytes()][0] ** 2)):.6g}", flush=True)
         return J
 
-    r0 = fun(all_th0)
-    cost0 = 0.5 * float(r0 @ r0)
-    sol = least_squares(fun, all_th0, jac=jac, bounds=(np.array(all_lo), np.array(all_hi)), method="trf", loss=loss,
-                        x_scale="jac", max_nfev=max_iter, xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    th = sol.x
-    key = th.tobytes()
-    if key in cache and cache[key][1] is not None:
-        r, J = cache[key]
-    else:
-        J = jac(th)
-        r = cache[th.tobytes()][0]
+    try:
+        r0 = fun(all_th0)
+        cost0 = 0.5 * float(r0 @ r0)
+        sol = least_squares(fun, all_th0, jac=jac, bounds=(np.array(all_lo), np.array(all_hi)), method="trf",
+                            loss=loss, x_scale="jac", max_nfev=max_iter, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+        th = sol.x
+        key = th.tobytes()
+        if key in cache and cache[key][1] is not None:
+            r, J = cache[key]
+        else:
+            J = jac(th)
+            r = cache[th.tobytes()][0]
+    finally:
+        pool.shutdown()
     cost = 0.5 * float(r @ r)
     dof = max(m_data - N, 1)
     s2 = float(np.sum(r[:m_data] ** 2)) / dof

@@ -154,7 +154,7 @@ def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
     plant = plant or plant_for(lb, loop=loop, orifice_law=orifice_law)
     p = plant.param_vector(lb)
     V0 = lb.C_0 / lb.k_v
-    vals = {"Cv": lb.C_0, "Cv_dot": 0.0, "P1": lb.P_10, "P2": lb.P_20, "F_m_dot": 0.0}
+    vals = {"Cv": lb.C_0, "Cv_dot": 0.0, "P1": lb.P_10, "P2": lb.P_20, "F_m_dot": 0.0, "T1": lb.T, "T2": lb.T}
     F0 = blocked_force(lb, lb.P_10, lb.P_20)
     vals["F_m"] = F0
     if plant.options.loop == "closed":
@@ -282,7 +282,8 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     p = plant.param_vector(bench)
     # initial guess: valve closed, pressures splitting the force about P_sum / 2
     A = 0.5 * (bench.A_1 + bench.A_2)
-    guess = {"P1": 0.5 * P_sum + 0.5 * force / A, "P2": 0.5 * P_sum - 0.5 * force / A, "F_m": force}
+    guess = {"P1": 0.5 * P_sum + 0.5 * force / A, "P2": 0.5 * P_sum - 0.5 * force / A, "F_m": force,
+             "T1": bench.T_w, "T2": bench.T_w}
     x_guess = np.array([guess.get(k, 0.0) for k in plant.state_names]) / plant.x_scale
     w0 = np.concatenate([x_guess, np.full(plant.nz, force / 1e3),
                          np.zeros(1 if plant.options.loop == "open" else 0)])

@@ -106,6 +106,9 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     # 2. margins against the paper
     bar.set_postfix_str(steps[1])
     R["margins"] = {m: compare_to_paper(loop_figures(bench, m)) for m in ("secant", "jacobian")}
+    # the chamber model: the paper's polytropic chambers against the energy balance (docs/assumptions.md A10)
+    R["kappa"] = bench.kappa
+    R["chamber_models"] = {c: loop_figures(bench.replace(chamber=c), "jacobian") for c in ("polytropic", "thermal")}
     bar.update(1)
 
     # 3. Fig. 6 (1000 N on the paper's bench: about 7 % of its stall force)
@@ -225,6 +228,19 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
             return ("matches" if row["within"] else "differs") + f", {dd}"
         L.append(f"| {k} | {paper[k]:g} | {_fmt(a['toolkit'])} | {st(a)} | {_fmt(b['toolkit'])} | {st(b)} |")
     L += ["", _margins_prose(R["margins"]), ""]
+    cm = R.get("chamber_models")
+    if cm:
+        L += ["### The chamber model", "",
+              "The Jacobian loop with the paper's polytropic chambers and with the energy balance of each chamber "
+              f"(temperature a state, heat transfer to the walls; kappa = {_kappa_text(R)}, docs/assumptions.md A10):",
+              "", "| chamber model | GM [dB] | PM [deg] | phase crossover [rad/s] | bandwidth [Hz] |",
+              "|---|---|---|---|---|"]
+        for c, m in cm.items():
+            L.append(f"| {c} | {m['gain_margin_db']:.3f} | {m['phase_margin_deg']:.3f} | "
+                     f"{m['phase_crossover_rad_s']:.4g} | {m['bandwidth_hz']:.3f} |")
+        d = cm["polytropic"]["gain_margin_db"] - cm["thermal"]["gain_margin_db"]
+        L += ["", f"Near the phase crossover the air is compressed faster than it exchanges heat with the walls: the "
+              f"thermal model is stiffer there and its gain margin is {d:.3g} dB lower.", ""]
     # secant check
     sc = R["secant_check"]
     L += ["## The paper's secant model checked three ways", "",
@@ -306,6 +322,10 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     L += _calibration_markdown(R.get("calibration"))
     L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
     return "\n".join(L)
+
+
+def _kappa_text(R: dict) -> str:
+    return str(R.get("kappa", 1.4))
 
 
 def _calibration_markdown(c: dict | None) -> list[str]:

@@ -136,11 +136,20 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _s("tau_d", "s", 0.0, 1.0, "total loop delay: acquisition, computation and output", lo_open=False),
     _s("pade_order", "-", 0, 10, "order of the Pade approximation of tau_d (0: no delay)",
        lo_open=False, integer=True),
+    # the thermal chamber model (chamber = "thermal"; docs/assumptions.md A10): optional in a bench file
+    _s("kappa", "-", 1.0, 2.0, "heat capacity ratio of air (thermal chamber model)"),
+    _s("h_w", "W/(m^2 K)", 0.0, 1e7, "heat transfer coefficient between the chamber air and its walls (thermal "
+       "chamber model; 0: adiabatic)", lo_open=False),
+    _s("T_w", "K", 150.0, 600.0, "wall temperature of the chambers (thermal chamber model)"),
 )
+
+#: parameters a bench file may leave out, with the value they then take ("T" for T_w: the bench's T)
+OPTIONAL_DEFAULTS = {"kappa": 1.4, "h_w": 30.0, "T_w": "T"}
+CHAMBERS = ("polytropic", "thermal")
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 #: bench entries that are a choice among names, not a number
-CHOICE_KEYS = {"anti_windup": ANTI_WINDUP}
+CHOICE_KEYS = {"anti_windup": ANTI_WINDUP, "chamber": CHAMBERS}
 PARAM_NAMES: tuple[str, ...] = tuple(s.name for s in PARAM_SPECS)
 _META_KEYS = ("bench",)
 BENCH_META_KEYS = ("name", "title", "citation", "description")
@@ -204,7 +213,11 @@ class Bench:
     T_aw: float
     tau_d: float
     pade_order: int
+    kappa: float = 1.4
+    h_w: float = 30.0
+    T_w: float = 293.15
     anti_windup: str = "back-calculation"
+    chamber: str = "polytropic"
     name: str = "unnamed"
     source: str = "<memory>"
     title: str = ""
@@ -220,6 +233,9 @@ class Bench:
                 f"anti_windup = {self.anti_windup!r}: must be one of {', '.join(repr(a) for a in ANTI_WINDUP)}",
                 key="anti_windup", source=self.source,
             )
+        if self.chamber not in CHAMBERS:
+            raise ParameterError(f"chamber = {self.chamber!r}: must be one of {', '.join(repr(c) for c in CHAMBERS)}",
+                                 key="chamber", source=self.source)
         _check_cross(self)
 
     # ----- derived quantities (SI) -------------------------------------------------
@@ -522,6 +538,11 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
             raw = entry
             prov[key] = "unspecified"
         values[key] = _coerce(spec, raw, source)
+    for key, default in OPTIONAL_DEFAULTS.items():  # the thermal model's values: optional, stated as defaults
+        if key not in values:
+            values[key] = values.get(default, 293.15) if isinstance(default, str) else default
+            prov[key] = "assumed"
+            notes[key] = "not in the bench file: the toolkit's default (docs/assumptions.md A10)"
     missing = [k for k in PARAM_NAMES if k not in values]
     if missing:
         raise ParameterError(f"missing parameter(s): {', '.join(missing)}", key=missing[0], source=source)

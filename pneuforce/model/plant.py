@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import ParameterError
 from .delay import pade_realization
 from .flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
-from .params import PARAM_NAMES, Bench, piston_areas
+from .params import CHAMBERS, PARAM_NAMES, Bench, piston_areas
 from .pi import ANTI_WINDUP, pi_law
 
 __all__ = ["PlantOptions", "Plant", "build_plant", "plant_for"]
@@ -68,6 +68,10 @@ class PlantOptions:
         Compliant load cell (``k_lc``): the piston position becomes a state.
     anti_windup : {"back-calculation", "clamping"}
         The PI's anti-windup (closed loop only), see :mod:`pneuforce.model.pi`.
+    chamber : {"polytropic", "thermal"}
+        ``polytropic``: the paper's chambers (Eqs. 2-5, a fixed exponent ``n``); ``thermal``: an energy balance
+        of each chamber with its air temperature a state and heat transfer ``h_w`` to walls at ``T_w``
+        (docs/assumptions.md A10).
     """
 
     loop: str = "closed"
@@ -76,6 +80,7 @@ class PlantOptions:
     pade_order: int = 0
     compliant: bool = False
     anti_windup: str = "back-calculation"
+    chamber: str = "polytropic"
 
     def __post_init__(self):
         if self.loop not in LOOPS:
@@ -84,6 +89,8 @@ class PlantOptions:
             raise ValueError(f"orifice_law must be one of {ORIFICE_LAWS}, got {self.orifice_law!r}")
         if self.anti_windup not in ANTI_WINDUP:
             raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {self.anti_windup!r}")
+        if self.chamber not in CHAMBERS:
+            raise ValueError(f"chamber must be one of {CHAMBERS}, got {self.chamber!r}")
         if not (isinstance(self.pade_order, int) and 0 <= self.pade_order <= 10):
             raise ValueError(f"pade_order must be a whole number in [0, 10], got {self.pade_order!r}")
 
@@ -118,6 +125,11 @@ class Plant:
         names: list[str] = ["Cv", "Cv_dot", "P1", "P2", "F_m", "F_m_dot"]
         units: list[str] = ["m^3/(s Pa)", "m^3/(s^2 Pa)", "Pa", "Pa", "N", "N/s"]
         scale: list[float] = [1e-7, 1e-4, 1e5, 1e5, 1e3, 1e5]
+        thermal = o.chamber == "thermal"
+        if thermal:
+            names += ["T1", "T2"]
+            units += ["K", "K"]
+            scale += [300.0, 300.0]
         if o.compliant:
             names += ["x_p", "v_p"]
             units += ["m", "m/s"]
@@ -188,8 +200,11 @@ class Plant:
         V1 = A1 * (P["x_0"] + P["x_m"] + xr)
         V2 = A2 * (P["x_0"] + P["x_m"] - xr)
         P1, P2 = X["P1"], X["P2"]
-        T1 = P["T"] * (P1 / P["P_i"]) ** ((P["n"] - 1.0) / P["n"])
-        T2 = P["T"] * (P2 / P["P_i"]) ** ((P["n"] - 1.0) / P["n"])
+        if thermal:
+            T1, T2 = X["T1"], X["T2"]
+        else:
+            T1 = P["T"] * (P1 / P["P_i"]) ** ((P["n"] - 1.0) / P["n"])
+            T2 = P["T"] * (P2 / P["P_i"]) ** ((P["n"] - 1.0) / P["n"])
 
         # ---- orifices ----
         if o.orifice_law == "iso6358":
@@ -215,9 +230,24 @@ class Plant:
         G2 = G_2d - G_s2  # net flow out of chamber 2 (Fig. 1 sign)
 
         # ---- chambers (Eqs. 2-5 with docs/departures.md D5-D6) ----
-        n = P["n"]
-        d["P1"] = n * P["R"] * T1 / V1 * G1 - n * P1 / V1 * (A1 * vr)
-        d["P2"] = -n * P["R"] * T2 / V2 * G2 + n * P2 / V2 * (A2 * vr)
+        if thermal:
+            # energy balance of each chamber (docs/assumptions.md A10): inflow at the upstream temperature,
+            # outflow at the chamber's, heat h_w A_w (T_w - T) through the barrel, the end cap and the piston face
+            k, R = P["kappa"], P["R"]
+            Vd1, Vd2 = A1 * vr, -A2 * vr
+            Aw1 = 2.0 * A1 + math.pi * P["D"] * (P["x_0"] + P["x_m"] + xr)
+            Aw2 = 2.0 * A2 + math.pi * P["D"] * (P["x_0"] + P["x_m"] - xr)
+            Q1 = P["h_w"] * Aw1 * (P["T_w"] - T1)
+            Q2 = P["h_w"] * Aw2 * (P["T_w"] - T2)
+            d["P1"] = (k * R * (G_s1 * P["T"] - G_1d * T1) - k * P1 * Vd1 + (k - 1.0) * Q1) / V1
+            d["P2"] = (k * R * (G_s2 * P["T"] - G_2d * T2) - k * P2 * Vd2 + (k - 1.0) * Q2) / V2
+            # T = P V / (m R): dT/dt = T (dP/P + dV/V - dm/m), dm/dt the net inflow
+            d["T1"] = T1 * (d["P1"] / P1 + Vd1 / V1 - R * T1 * G1 / (P1 * V1))
+            d["T2"] = T2 * (d["P2"] / P2 + Vd2 / V2 + R * T2 * G2 / (P2 * V2))
+        else:
+            n = P["n"]
+            d["P1"] = n * P["R"] * T1 / V1 * G1 - n * P1 / V1 * (A1 * vr)
+            d["P2"] = -n * P["R"] * T2 / V2 * G2 + n * P2 / V2 * (A2 * vr)
 
         # ---- rod equilibrium (Eq. 6) with smooth friction ----
         v_st = P["v_brk"] * math.sqrt(2.0)
@@ -371,5 +401,6 @@ def plant_for(bench: Bench, loop: str = "closed", orifice_law: str = "iso6358", 
             pade_order=bench.effective_pade_order if loop == "closed" else 0,
             compliant=bench.k_lc > 0,
             anti_windup=bench.anti_windup,
+            chamber=bench.chamber,
         )
     )
