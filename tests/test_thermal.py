@@ -101,3 +101,24 @@ def test_a_bench_file_chooses_the_chamber_model(tmp_path):
     f.write_text('chamber = "thermic"\n' + text)
     with pytest.raises(ParameterError, match="chamber = 'thermic'; did you mean 'thermal'"):
         pf.load_bench(f)
+
+
+def test_energy_balance_of_both_chambers():
+    """The valve opened by a 2 V step while the rod moves (20 mm, 5 Hz) and the walls exchange heat: the internal
+    energy P V / (kappa - 1) of each chamber changes by the time integral of its enthalpy inflow, minus the work
+    P dV/dt, plus the heat from the walls (Simpson on a 10 us grid; to 1e-6 of the energy exchanged)."""
+    from scipy.integrate import simpson
+
+    b = B.replace(chamber="thermal", h_w=200.0)
+    scen = pf.Scenario(pf.Step(final=2.0, t_step=0.01), pf.RodSine(amplitude=0.02, omega=2 * math.pi * 5))
+    t = np.linspace(0.0, 0.1, 10001)
+    x0 = {"P1": 4.5e5, "P2": 4.5e5, "T1": b.T_w, "T2": b.T_w}
+    r = pf.simulate(b, scen, 0.1, t=t, loop="open", x0=x0, rtol=1e-10, atol=1e-10)
+    x, v = np.asarray(r["x"]), np.asarray(r["v"])
+    for i, (V, Vd) in enumerate(((b.A_1 * (b.x_0 + b.x_m + x), b.A_1 * v),
+                                 (b.A_2 * (b.x_0 + b.x_m - x), -b.A_2 * v)), start=1):
+        P = np.asarray(r[f"P{i}"])
+        U = P * V / (b.kappa - 1.0)
+        rate = np.asarray(r[f"H{i}"]) - P * Vd + np.asarray(r[f"Q{i}"])
+        exchanged = simpson(np.abs(rate), x=t)
+        assert U[-1] - U[0] == pytest.approx(simpson(rate, x=t), abs=1e-6 * exchanged)

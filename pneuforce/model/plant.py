@@ -244,6 +244,10 @@ class Plant:
             # T = P V / (m R): dT/dt = T (dP/P + dV/V - dm/m), dm/dt the net inflow
             d["T1"] = T1 * (d["P1"] / P1 + Vd1 / V1 - R * T1 * G1 / (P1 * V1))
             d["T2"] = T2 * (d["P2"] / P2 + Vd2 / V2 + R * T2 * G2 / (P2 * V2))
+            cp = k * R / (k - 1.0)
+            # the energy terms as outputs, for balances: enthalpy inflow and heat into each chamber [W]
+            out_extra.update({"H1": cp * (G_s1 * P["T"] - G_1d * T1), "H2": cp * (G_s2 * P["T"] - G_2d * T2),
+                              "Q1": Q1, "Q2": Q2})
         else:
             n = P["n"]
             d["P1"] = n * P["R"] * T1 / V1 * G1 - n * P1 / V1 * (A1 * vr)
