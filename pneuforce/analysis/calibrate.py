@@ -148,15 +148,13 @@ class _Experiment:
 def closed_loop_response(bench: Bench, omega, force: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """``F_m/F_set`` of the exact-Jacobian closed loop at the equilibrium holding ``force`` [N]: magnitude [dB]
     and unwrapped phase [deg] at ``omega`` [rad/s]."""
+    from .freqresp import freq_eval
     from .linearize import linearize
     from .operating import trim
 
     plant = plant_for(bench, loop="closed")
     op = trim(bench, force, loop="closed", plant=plant)
-    lin = linearize(plant, op, inputs=["F_set"], outputs=["F_m"])
-    A, B, C, D = lin.A, lin.B, lin.C, lin.D
-    n = A.shape[0]
-    H = np.array([(C @ np.linalg.solve(1j * w * np.eye(n) - A, B) + D)[0, 0] for w in np.asarray(omega, float)])
+    H = freq_eval(linearize(plant, op, inputs=["F_set"], outputs=["F_m"]).sys, omega)
     return 20 * np.log10(np.abs(H)), np.degrees(np.unwrap(np.angle(H)))
 
 
@@ -498,20 +496,14 @@ def _candidates():
 
 def _suggest(res: CalibrationResult, bench: Bench, names, values, sig, Jrel) -> None:
     """For each weak direction, the candidate experiment (1 s at 1 kHz, F_m, P1, P2) that informs it most."""
-    from .recordings import make_recording, read_recording
+    from .recordings import make_recording, recording_from_table
 
     fitted = res.bench
     infos = []
-    import tempfile
-    from pathlib import Path
-
     for desc, loop, cmd, rod in _candidates():
         try:
             df = make_recording(fitted, Scenario(cmd, rod), 1.0, rate=1000.0, loop=loop)
-            with tempfile.TemporaryDirectory() as tmp:
-                f = Path(tmp) / "candidate.csv"
-                df.to_csv(f, index=False)
-                rec = read_recording(f)
+            rec = recording_from_table(df, "candidate")
             scale = np.array([abs(v) if v else 1.0 for v in values])
             ex = _Experiment(fitted, rec, names, scale, sig)
             _, J = ex.jacobian(np.asarray(values) / scale)
@@ -538,14 +530,14 @@ def calibration_loop(bench: Bench, truth_factors: dict | None = None, *, duratio
                      noise: dict | None = None, seed: int = 0, omega=None) -> dict:
     """One full calibration loop on synthetic data (docs/calibration.md): a truth made from ``bench`` by
     ``truth_factors`` (name -> factor), a setpoint step and a chirp recorded from it with sensor noise,
-    the fit started from ``bench``; the margins and the closed loop's frequency response (the exact-Jacobian
-    loop, as in Fig. 6) of the start, the fit and the truth.
+    the fit started from ``bench``; the margins and the closed loop's frequency response ``F_m/F_set``
+    (:func:`closed_loop_response`, what a measured response is compared with) of the start, the fit and the
+    truth.
     """
     import tempfile
     from pathlib import Path
 
     from ..model.signals import Chirp, Step
-    from .loop import loop_model
     from .margins import loop_figures
     from .recordings import make_recording, read_recording
 
@@ -566,9 +558,8 @@ def calibration_loop(bench: Bench, truth_factors: dict | None = None, *, duratio
     margins, response = {}, {}
     for key, b in benches.items():
         margins[key] = loop_figures(b, "jacobian")
-        T = loop_model(b, "jacobian").T
-        H = np.array([complex(T(1j * wk)) for wk in w])
-        response[key] = {"mag_db": 20 * np.log10(np.abs(H)), "phase_deg": np.degrees(np.unwrap(np.angle(H)))}
+        mag, phase = closed_loop_response(b, w)
+        response[key] = {"mag_db": mag, "phase_deg": phase}
     return {"result": res, "truth": truth, "margins": margins, "omega": w, "response": response}
 
 
@@ -586,6 +577,6 @@ def plot_calibration_loop(loop: dict):
     b.set_ylabel("phase [deg]")
     b.set_xlabel("omega [rad/s]")
     a.legend(fontsize=8)
-    a.set_title("closed loop before and after calibration (exact-Jacobian loop)", fontsize=9)
+    a.set_title("closed loop F_m/F_set before and after calibration (exact Jacobian)", fontsize=9)
     fig.tight_layout()
     return fig

@@ -19,16 +19,16 @@ from __future__ import annotations
 
 import hashlib
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..model.signals import RodMotion, Signal
-from ..model.units import parse_quantity
+from ..model.units import column_to_si, header_columns
 
-__all__ = ["Recording", "RecordingError", "read_recording", "make_recording", "noise_sigma", "CHANNELS",
+__all__ = ["Recording", "RecordingError", "read_recording", "recording_from_table", "make_recording", "noise_sigma",
+           "CHANNELS",
            "FrequencyResponseData", "read_frequency_response", "read_any", "is_frequency_response", "RecordedSignal",
            "RecordedRod", "INTERPOLATION"]
 
@@ -114,21 +114,18 @@ class Recording:
         return Path(self.path).name
 
 
-def _column_unit(col: str) -> tuple[str, str | None]:
-    m = re.fullmatch(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*", str(col))
-    if not m:
-        return str(col).strip(), None
-    return m.group(1), (m.group(2).strip() if m.group(2) is not None else None)
-
-
 def _to_si(values: np.ndarray, unit: str | None, si: str, where: str) -> np.ndarray:
-    if unit is None or unit == "" or unit == si:
-        return values.astype(float)
-    try:  # affine, for units with an offset (degC)
-        one, zero = parse_quantity(f"1 {unit}", si), parse_quantity(f"0 {unit}", si)
+    try:
+        return column_to_si(values, unit, si)
     except ValueError as exc:  # unknown unit, or one of another quantity: the message says which
         raise RecordingError(f"{where}: {exc}") from None
-    return values.astype(float) * (one - zero) + zero
+
+
+def _columns(df, path) -> dict:
+    try:
+        return header_columns(df.columns)
+    except ValueError as exc:
+        raise RecordingError(f"{path}: {exc}") from None
 
 
 def _read_table(path: Path):
@@ -160,14 +157,14 @@ def _sha256(path: Path) -> str:
 def read_recording(path) -> Recording:
     """Read and check one recording (see the module's docstring for the format)."""
     path = Path(path)
-    df = _read_table(path)
-    cols = {}
+    return recording_from_table(_read_table(path), path, _sha256(path))
+
+
+def recording_from_table(df, path="<table>", sha256: str = "") -> Recording:
+    """A recording from a table already in memory (a DataFrame with the columns of a recording file)."""
+    path = Path(path)
+    cols = _columns(df, path)
     notes = []
-    for col in df.columns:
-        name, unit = _column_unit(col)
-        if name in cols:
-            raise RecordingError(f"{path}: column {name!r} appears twice")
-        cols[name] = (col, unit)
     tname = next((k for k in TIME if k in cols), None)
     if tname is None:
         raise RecordingError(f"{path}: no time column: expected 't' or 'time' (e.g. 't [s]'); "
@@ -235,7 +232,7 @@ def read_recording(path) -> Recording:
     unknown = [str(cols[k][0]) for k in cols if k not in (*TIME, *INPUTS, *CHANNELS, *ROD)]
     if unknown:
         notes.append(f"ignored columns: {', '.join(unknown)}")
-    return Recording(str(path), _sha256(path), t, loop, command, channels, x, v, a, tuple(notes))
+    return Recording(str(path), sha256, t, loop, command, channels, x, v, a, tuple(notes))
 
 
 def _differentiate(t: np.ndarray, y: np.ndarray, order: int, window: float = 0.02) -> np.ndarray:
@@ -350,8 +347,7 @@ class FrequencyResponseData:
 
 def is_frequency_response(path) -> bool:
     """Whether a table has the frequency-response columns (``omega``, ``mag_db``, ``phase_deg``)."""
-    df = _read_table(Path(path))
-    names = {_column_unit(c)[0] for c in df.columns}
+    names = set(_columns(_read_table(Path(path)), path))
     return {"omega", "mag_db", "phase_deg"} <= names
 
 
@@ -359,10 +355,7 @@ def read_frequency_response(path) -> FrequencyResponseData:
     """Read and check a measured frequency response (see :class:`FrequencyResponseData`)."""
     path = Path(path)
     df = _read_table(path)
-    cols = {}
-    for col in df.columns:
-        name, unit = _column_unit(col)
-        cols[name] = (col, unit)
+    cols = _columns(df, path)
     missing = [k for k in ("omega", "mag_db", "phase_deg") if k not in cols]
     if missing:
         raise RecordingError(f"{path}: a frequency response needs omega, mag_db, phase_deg; missing {missing}")
@@ -375,8 +368,8 @@ def read_frequency_response(path) -> FrequencyResponseData:
         except (TypeError, ValueError):
             raise RecordingError(f"{path}: column {cols[name][0]!r} holds values that are not numbers") from None
 
-    w = _to_si(col("omega"), cols["omega"][1], "rad/s", f"{path}: column {cols['omega'][0]!r}") \
-        if cols["omega"][1] not in ("Hz", "hz") else 2 * math.pi * col("omega")
+    # a frequency in Hz for an angular one is converted with 2 pi by the unit parser (docs/assumptions.md A9)
+    w = _to_si(col("omega"), cols["omega"][1], "rad/s", f"{path}: column {cols['omega'][0]!r}")
     mag, ph = col("mag_db"), col("phase_deg")
     ms, ps = col("mag_std", 0.1), col("phase_std", 1.0)
     ok = np.isfinite(w) & np.isfinite(mag) & np.isfinite(ph)

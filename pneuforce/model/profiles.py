@@ -176,33 +176,27 @@ def scurve_moves(points, v_max: float, a_max: float, j_max: float, dwell: float 
 def _read_table(path, kind: str):
     import pandas as pd
 
+    from .units import header_columns
 
     p = Path(path)
     if not p.is_file():
         raise ProfileError(f"{kind} file {str(p)!r} does not exist")
     try:
         df = pd.read_parquet(p) if p.suffix.lower() == ".parquet" else pd.read_csv(p)
+        cols = header_columns(df.columns)
     except Exception as exc:  # pandas raises many kinds for a malformed file; the message says which
         raise ProfileError(f"{p}: cannot read the {kind} table: {exc}") from None
-    cols = {}
-    for c in df.columns:
-        name, _, unit = str(c).partition("[")
-        name, unit = name.strip(), unit.rstrip("]").strip()
-        cols[name] = (c, unit)
     return p, df, cols
 
 
 def _column(p, df, cols, name: str, si: str) -> np.ndarray:
-    from .units import parse_quantity
+    from .units import column_to_si
 
     col, unit = cols[name]
-    vals = df[col].to_numpy(dtype=float)
-    if unit:
-        try:
-            vals = vals * parse_quantity(f"1 {unit}", si)
-        except ValueError as exc:
-            raise ProfileError(f"{p}: column {col!r}: {exc}") from None
-    return vals
+    try:
+        return column_to_si(df[col].to_numpy(dtype=float), unit, si)
+    except ValueError as exc:
+        raise ProfileError(f"{p}: column {col!r}: {exc}") from None
 
 
 def _time(p, df, cols) -> np.ndarray:

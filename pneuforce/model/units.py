@@ -18,7 +18,7 @@ import functools
 import math
 import re
 
-__all__ = ["parse_quantity", "unit_registry", "EXAMPLES"]
+__all__ = ["parse_quantity", "unit_registry", "EXAMPLES", "header_columns", "column_to_si"]
 
 #: spellings shown in error messages, per SI unit of a parameter (pint accepts many more)
 EXAMPLES: dict[str, tuple[str, ...]] = {
@@ -124,3 +124,34 @@ def parse_quantity(value: object, si_unit: str) -> float:
         return float(q.to(target).magnitude)
     except pint.errors.DimensionalityError:
         raise ValueError(f"unit {unit!r} is not a unit of {si_unit}; e.g. {_known(si_unit)}") from None
+
+
+_HEADER = re.compile(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*")
+
+
+def header_columns(columns) -> dict[str, tuple[object, str | None]]:
+    """A table's columns by name, with the unit in their header: ``"P1 [bar]"`` -> ``{"P1": ("P1 [bar]",
+    "bar")}``; a column without ``[...]`` has unit ``None`` (SI). The one reader of unit headers of data files
+    (load-simulation profiles, recordings)."""
+    out: dict[str, tuple[object, str | None]] = {}
+    for col in columns:
+        m = _HEADER.fullmatch(str(col))
+        name, unit = (m.group(1), m.group(2).strip() if m.group(2) is not None else None) if m else (str(col).strip(),
+                                                                                                        None)
+        if name in out:
+            raise ValueError(f"column {name!r} appears twice")
+        out[name] = (col, unit or None)
+    return out
+
+
+def column_to_si(values, unit: str | None, si_unit: str):
+    """Samples in ``unit`` converted to ``si_unit`` (affine, for units with an offset such as ``degC``);
+    ``None`` or the SI unit itself: unchanged. Raises ``ValueError`` naming the unit when it is unknown or of
+    another quantity."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=float)
+    if unit is None or unit == si_unit:
+        return v
+    one, zero = parse_quantity(f"1 {unit}", si_unit), parse_quantity(f"0 {unit}", si_unit)
+    return v * (one - zero) + zero
