@@ -235,14 +235,19 @@ def test_attenuation_map_records_what_cannot_be_followed():
 
 @pytest.mark.skipif(not __import__("pneuforce.analysis.simulate", fromlist=["x"]).jit_available(),
                     reason="no C compiler: the DAE cannot be compiled here")
-def test_the_compiled_dae_gives_the_interpreted_result():
-    """jit=True compiles the same CasADi expressions with gcc -O2: the same trajectory to 1e-9 of its range (the
-    compiler may reorder floating-point sums; IDAS's step choices then move by rounding only)."""
+def test_the_compiled_dae_gives_the_interpreted_result(tmp_path, monkeypatch):
+    """jit=True compiles the same CasADi expressions with gcc -O2 (CasADi writes the generated C in the working
+    folder while the integrator lives: seen here, so the comparison is not interpreted against interpreted).
+    Measured on this machine: the same trajectory to the last bit (-O2 keeps IEEE order); the bound, 1e-6 of the
+    range (IDAS's rtol), leaves room for a compiler that fuses multiply-adds, after which IDAS's step choices
+    move by rounding."""
+    monkeypatch.chdir(tmp_path)
     b = pf.load_bench("bertolino2025")
     scen = pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=0.02, omega=2 * math.pi))
     comp = FlowFeedforward(friction=True)
     a = pf.simulate(b, scen, 0.5, dt=1e-3, compensator=comp)
     c = pf.simulate(b, scen, 0.5, dt=1e-3, compensator=comp, jit=True)
+    assert list(tmp_path.glob("*.c")), "jit=True compiled nothing"
     for k in ("F_e", "P1", "V_ff"):
         assert np.abs(np.asarray(a[k]) - np.asarray(c[k])).max() <= 1e-6 * np.ptp(a[k]) + 1e-9
 
