@@ -241,6 +241,9 @@ def test_the_compiled_dae_gives_the_interpreted_result(tmp_path, monkeypatch):
     Measured on this machine: the same trajectory to the last bit (-O2 keeps IEEE order); the bound, 1e-6 of the
     range (IDAS's rtol), leaves room for a compiler that fuses multiply-adds, after which IDAS's step choices
     move by rounding."""
+    from pneuforce.analysis import simulate as S
+
+    S._simulator.cache_clear()  # built here, whatever ran before: its C file lands in this test's folder
     monkeypatch.chdir(tmp_path)
     b = pf.load_bench("bertolino2025")
     scen = pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=0.02, omega=2 * math.pi))
