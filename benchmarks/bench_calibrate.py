@@ -5,7 +5,13 @@ Problem: 5 parameters (xi_n, x_m, C_max, F_C, sigma_R) of the paper's bench, mov
 on 3 recordings of 2 s at 1 kHz with F_m, P1, P2 and sensor noise (2 N, 300 Pa): a setpoint step, a setpoint
 chirp 5-100 rad/s and a rod sine (20 mm, 1 Hz, force held at 2 kN; the only one that sees friction).
 The peer: the same weighted residuals computed by ``simulate()`` (the same recorded inputs, rtol 1e-8) with
-scipy's ``least_squares`` (trf, 2-point finite differences), from the same start.
+scipy's ``least_squares`` (trf, 2-point finite differences), from the same start, twice: with scipy's default
+difference step (sqrt of machine epsilon, which the adaptive integration's noise swamps) and with a step of
+1e-4 (about the square root of the integration's tolerance, the textbook choice; the peer at its best).
+
+Reported: the whole wall time of each, and the time each takes to reach the noise floor, taken as a cost within
+1e-6 (relative) of the lowest final cost of the three -- here about 0.01, a ten-thousandth of the cost's own
+standard deviation sqrt(m/2) for m residuals, so any fit past it is as good as any other.
 
 Run: python benchmarks/bench_calibrate.py
 """
@@ -43,10 +49,27 @@ def main() -> None:
             f = Path(tmp) / f"e{i}.csv"
             make_recording(truth, sc, 2.0, rate=1000.0, noise=noise, seed=i).to_csv(f, index=False)
             recs.append(read_recording(f))
+    import scipy.optimize as so
+
+    plain = so.least_squares
+    ours_trace = []
+
+    def traced(fun, x0, **kw):  # the toolkit's own optimiser call, its cost recorded against the clock
+        def f(x):
+            r = fun(x)
+            ours_trace.append((time.perf_counter() - t0, 0.5 * float(r @ r)))
+            return r
+        return plain(f, x0, **kw)
+
+    so.least_squares = traced
     t0 = time.perf_counter()
-    res = calibrate(start, recs, NAMES, suggest=False)
+    try:
+        res = calibrate(start, recs, NAMES, suggest=False)
+    finally:
+        so.least_squares = plain
     ours = time.perf_counter() - t0
     sig = res.sigma
+    peer_trace = []
 
     def residuals(theta):
         bench = start.replace(**dict(zip(NAMES, theta * scale, strict=True)))
@@ -60,20 +83,43 @@ def main() -> None:
                               max_num_steps=10**6)
             for ch in ("F_m", "P1", "P2"):
                 out.append((np.asarray(sim[ch]) - r.channels[ch]) / sig[ch])
-        return np.concatenate(out)
+        rr = np.concatenate(out)
+        peer_trace[-1].append((time.perf_counter() - t0, 0.5 * float(rr @ rr)))
+        return rr
 
     scale = np.array([getattr(start, n) for n in NAMES])
-    t0 = time.perf_counter()
-    peer = least_squares(residuals, np.ones(len(NAMES)), method="trf", jac="2-point", x_scale="jac", max_nfev=400)
-    theirs = time.perf_counter() - t0
-    print(f"{'':<34} {'wall s':>8} {'final cost':>12} {'evaluations':>12}")
-    print(f"{'pneuforce calibrate (exact sens.)':<34} {ours:>8.1f} {res.cost_final:>12.6g} {res.iterations:>12d}")
-    print(f"{'scipy least_squares, FD simulate':<34} {theirs:>8.1f} {peer.cost:>12.6g} {peer.nfev:>12d}")
-    print(f"speed-up {theirs / ours:.1f}x; cost ratio (peer / ours) {peer.cost / res.cost_final:.4f}")
-    print(f"{'parameter':<10} {'truth':>12} {'fitted':>12} {'std error':>11} {'peer':>12}")
+    peers = []
+    for label, step in (("scipy FD simulate, default step", None), ("scipy FD simulate, step 1e-4", 1e-4)):
+        peer_trace.append([])
+        t0 = time.perf_counter()
+        sol = least_squares(residuals, np.ones(len(NAMES)), method="trf", jac="2-point", x_scale="jac",
+                            max_nfev=100, diff_step=step)
+        peers.append((label, time.perf_counter() - t0, sol, peer_trace[-1]))
+    floor = min([res.cost_final] + [p[2].cost for p in peers]) * (1 + 1e-6)
+
+    def reached(trace):
+        return next((t for t, c in trace if c <= floor), math.inf)
+
+    t_ours = reached(ours_trace)  # both clocks start at the call, set-up included
+    print(f"noise floor: cost <= {floor:.8g}")
+    print(f"{'':<34} {'wall s':>8} {'to floor s':>11} {'final cost':>14} {'evaluations':>12}")
+    print(f"{'pneuforce calibrate (exact sens.)':<34} {ours:>8.1f} {t_ours:>11.2f} {res.cost_final:>14.8g} "
+          f"{res.iterations:>12d}")
+    for label, wall, sol, trace in peers:
+        print(f"{label:<34} {wall:>8.1f} {reached(trace):>11.2f} {sol.cost:>14.8g} {sol.nfev:>12d}")
+    for label, wall, sol, trace in peers:
+        tp = reached(trace)
+        print(f"against {label}: whole run {wall / ours:.2f}x, to the floor "
+              + (f"{tp / t_ours:.2f}x" if math.isfinite(tp) else "never reached"))
+    # the error bars each Jacobian gives at its optimum: Gauss-Newton covariance s^2 (J^T J)^-1
+    best = peers[1][2]
+    s2 = 2 * best.cost / (best.fun.size - len(NAMES))
+    se_peer = np.sqrt(np.diag(s2 * np.linalg.inv(best.jac.T @ best.jac))) * scale
+    print(f"{'parameter':<10} {'truth':>12} {'fitted':>12} {'std error':>11} {'peer (1e-4)':>12} {'its s.e.':>10} "
+          f"{'s.e. ratio':>10}")
     for i, n in enumerate(NAMES):
         print(f"{n:<10} {getattr(truth, n):>12.6g} {res.values[i]:>12.6g} {res.std_error[i]:>11.3g} "
-              f"{peer.x[i] * scale[i]:>12.6g}")
+              f"{best.x[i] * scale[i]:>12.6g} {se_peer[i]:>10.3g} {se_peer[i] / res.std_error[i]:>10.3f}")
 
 
 if __name__ == "__main__":

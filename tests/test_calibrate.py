@@ -40,6 +40,34 @@ def test_noise_free_data_give_back_the_truth(tmp_path):
     assert j["data"][0]["sha256"] and len(j["data"][0]["sha256"]) == 64
 
 
+def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path, monkeypatch):
+    """The residuals' Jacobian comes from IDAS forward sensitivities with the Gauss-Newton settings (no
+    sensitivity error test, no second-order correction, rtol 1e-8). Against central differences of the same
+    residuals integrated at rtol 1e-11 with a step of 1e-3 relative, where the differences are best (their
+    truncation error ~h^2 ~1e-6; the integration's noise grows as 1e-11/h and wins below h ~1e-4, measured):
+    every column agrees to 1e-5 relative (measured 3e-7 to 8e-7; tight sensitivities differ from the fast
+    ones by 5e-7 at most)."""
+    import pneuforce.analysis.calibrate as cal
+
+    names = ["xi_n", "x_m", "C_max", "F_C"]
+    rec = recording(tmp_path, "chirp", B, CHIRP)
+    sig = {k: 1.0 for k in ("F_m", "F_e", "P1", "P2", "x_rod", "v_rod")}
+    scale = cal._scales(B, names)
+    th = np.array([getattr(B, n) for n in names]) / scale * np.array([1.1, 0.9, 1.05, 1.2])
+    _, J = cal._Experiment(B, rec, names, scale, sig).jacobian(th)
+    monkeypatch.setattr(cal, "RTOL", 1e-11)
+    monkeypatch.setattr(cal, "ATOL", 1e-12)
+    tight = cal._Experiment(B, rec, names, scale, sig)
+    for j, name in enumerate(names):
+        e = np.zeros(th.size)
+        e[j] = 1e-3 * th[j]
+        fd = (tight.residuals(th + e) - tight.residuals(th - e)) / (2 * e[j])
+        if name == "F_C":  # no rod motion in a chirp: friction's column is (near) zero
+            assert np.linalg.norm(J[:, j]) < 1e-6 * np.linalg.norm(J)
+            continue
+        assert np.linalg.norm(J[:, j] - fd) < 1e-5 * np.linalg.norm(fd), name
+
+
 def test_parameters_that_enter_only_together_are_flagged(tmp_path):
     """The loop sees the load-cell gain K_tf only through K_tf K_p and K_tf K_i: fitting all three, the
     direction (+1, +1, -1) in relative changes is invisible. It is found, its parameters flagged, and an

@@ -57,7 +57,7 @@ def fit_percent(y, yhat) -> float:
 class _Experiment:
     """One recording as CasADi Functions of the scaled fitted parameters: residuals and their Jacobian."""
 
-    def __init__(self, bench: Bench, rec: Recording, names, scale, sigma: dict):
+    def __init__(self, bench: Bench, rec: Recording, names, scale, sigma: dict, jit: bool = False):
         self.rec = rec
         plant = plant_for(bench, loop=rec.loop)
         t = rec.t - rec.t[0]
@@ -68,7 +68,8 @@ class _Experiment:
         else:
             rod = RodStill(0.0)
         scen = Scenario(cmd, rod)
-        integ = simulator(plant, scen, tuple(t), RTOL, ATOL, 0.0, 10**6, sensitivity_error_control=False)
+        integ = simulator(plant, scen, tuple(t), RTOL, ATOL, 0.0, 10**6, sensitivity_error_control=False,
+                          jit=jit)
         p_nom = plant.param_vector(bench)
         th = ca.MX.sym("theta", len(names))
         # the open loop has no equilibrium to start from: its initial chamber pressures are fitted with the rest
@@ -196,10 +197,10 @@ class _FRExperiment:
         return r0, J
 
 
-def _experiment(bench, rec, names, scale, sigma):
+def _experiment(bench, rec, names, scale, sigma, jit=False):
     if isinstance(rec, FrequencyResponseData):
         return _FRExperiment(bench, rec, names, scale)
-    return _Experiment(bench, rec, names, scale, sigma)
+    return _Experiment(bench, rec, names, scale, sigma, jit)
 
 
 def experiment_residuals(bench: Bench, rec, names, values, sigma: dict | None = None) -> dict:
@@ -300,13 +301,16 @@ def _bounds(names, scale) -> tuple[np.ndarray, np.ndarray]:
 
 def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss: str = "linear",
               validation=(), sigma: dict | None = None, max_iter: int = 50, progress: bool = False,
-              suggest: bool = True) -> CalibrationResult:
+              suggest: bool = True, jit: bool = False) -> CalibrationResult:
     """Fit the parameters ``fit`` of ``bench`` to ``recordings`` (:class:`~.recordings.Recording`).
 
     ``priors``: name -> spread [SI] of a Gaussian prior at the bench's value; ``loss``: scipy's
     ``linear`` (least squares), ``soft_l1``, ``huber`` or ``cauchy`` (robust to outliers); ``validation``:
     recordings left out of the fit and scored; ``sigma``: channel -> noise standard deviation [SI]
-    (default: estimated from each recording's second differences, pooled per channel).
+    (default: estimated from each recording's second differences, pooled per channel); ``jit``: compile each
+    experiment's DAE and its sensitivity equations with the C compiler (1.5-2x faster Jacobians after about
+    1 s of compiling per experiment: a net loss on the benchmark's 2 s recordings, a gain on long ones;
+    BENCHMARKS.md). Without a compiler it is ignored.
     """
     from scipy.optimize import least_squares
     from scipy.stats import t as student
@@ -340,7 +344,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     th0 = np.array([getattr(bench, n) for n in names], float) / scale
     lo, hi = _bounds(names, scale)
     th0 = np.clip(th0, lo, hi)
-    exps = [_experiment(bench, r, names, scale, sig) for r in recordings]
+    exps = [_experiment(bench, r, names, scale, sig, bool(jit)) for r in recordings]
     n = len(names)
     # the global unknowns: the bench's parameters, then each experiment's own (an open loop's initial pressures)
     all_names, all_scale = list(names), list(scale)
@@ -409,7 +413,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         r0 = fun(all_th0)
         cost0 = 0.5 * float(r0 @ r0)
         sol = least_squares(fun, all_th0, jac=jac, bounds=(np.array(all_lo), np.array(all_hi)), method="trf",
-                            loss=loss, x_scale="jac", max_nfev=max_iter, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+                            loss=loss, x_scale="jac", max_nfev=max_iter, xtol=1e-10, ftol=1e-10, gtol=1e-10)
         th = sol.x
         key = th.tobytes()
         if key in cache and cache[key][1] is not None:

@@ -256,8 +256,10 @@ def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAU
     """The IDAS integrator for one plant, scenario structure and output grid (built once, any signal values).
 
     ``sensitivity_error_control=False`` leaves forward sensitivities out of IDAS's error test (they then
-    follow the states' steps): for a Gauss-Newton Jacobian, whose accuracy sets the convergence rate but
-    not the optimum. ``jit=True`` compiles the DAE's functions with the system C compiler (CasADi's just-in-time
+    follow the states' steps) and solves their Newton systems with the states' Jacobian alone (CasADi's
+    ``second_order_correction`` off): for a Gauss-Newton Jacobian. Measured on a 2 s chirp with five
+    parameter directions: 4x faster, the sensitivities still within 3e-7 of a 1e-10-tolerance reference
+    (tests/test_calibrate.py). ``jit=True`` compiles the DAE's functions with the system C compiler (CasADi's just-in-time
     option; about 0.5 s once per structure, then each evaluation runs as machine code: measured 1.4-1.5x faster
     on the load-simulation profiles, BENCHMARKS.md); without a compiler it is ignored.
     """
@@ -282,6 +284,7 @@ def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: fl
         opts.update({"jit": True, "compiler": "shell", "jit_options": {"compiler": "gcc", "flags": ["-O2"]}})
     if not sens_err:
         opts["fsens_err_con"] = False
+        opts["second_order_correction"] = False
     return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
 
 
