@@ -107,7 +107,7 @@ def main() -> None:
           f"{res.iterations:>12d}")
     for label, wall, sol, trace in peers:
         print(f"{label:<34} {wall:>8.1f} {reached(trace):>11.2f} {sol.cost:>14.8g} {sol.nfev:>12d}")
-    for label, wall, sol, trace in peers:
+    for label, wall, _, trace in peers:
         tp = reached(trace)
         print(f"against {label}: whole run {wall / ours:.2f}x, to the floor "
               + (f"{tp / t_ours:.2f}x" if math.isfinite(tp) else "never reached"))

@@ -20,6 +20,9 @@ def test_tuner_meets_targets(bench, model, variant):
     # allow the grid's interpolation error (0.05 dB, 0.2 deg)
     assert 20 * np.log10(gm) >= 10.0 - 0.05
     assert pm >= 60.0 - 0.2
+    # the reported figures (the toolkit's loop_margins on the state space) are python-control's, to 1e-4
+    assert res.gain_margin_db == pytest.approx(20 * np.log10(gm), abs=1e-4)
+    assert res.phase_margin_deg == pytest.approx(pm, abs=1e-4)
     assert res.ms <= 1.6 + 0.01
     assert res.kp > 0 and res.ki > 0 and res.bandwidth_hz > 0
     # at least one target binds: the design is on the boundary (maximal bandwidth)

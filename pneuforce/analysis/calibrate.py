@@ -94,8 +94,10 @@ class _Experiment:
             for k in plant.state_names:
                 if k == "Cv":
                     x0.append(p[PARAM_NAMES.index("C_max")] / bench.V_max * float(rec.command[0]))
-                elif k in ("P1", "P2"):
-                    x0.append(ex[("P1", "P2").index(k)] * 1e5)
+                elif k[:2] in ("P1", "P2") and (len(k) == 2 or k[2:4] == "_l"):  # a chamber, or its line at rest
+                    x0.append(ex[("P1", "P2").index(k[:2])] * 1e5)
+                elif k in ("T1", "T2"):  # the thermal chambers' air at rest, at the walls' temperature
+                    x0.append(bench.T_w)
                 elif k in rec.channels:
                     first = rec.channels[k][np.isfinite(rec.channels[k])][0]
                     x0.append(float(first))

@@ -167,7 +167,7 @@ def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
         u = plant.input_vector(F_set=F0)
     else:
         u = plant.input_vector(V_ref=V0)
-    x = np.array([vals[k] for k in plant.state_names])
+    x = plant.state_vector(vals)
     z = consistent_z(plant, x, u, p, z_guess=[F0] if plant.nz else None)
     drift = plant.evaluate(x, z, u, p)["ode"]
     return OperatingPoint(plant, lb, x, z, u, drift, "paper",
@@ -284,7 +284,7 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     A = 0.5 * (bench.A_1 + bench.A_2)
     guess = {"P1": 0.5 * P_sum + 0.5 * force / A, "P2": 0.5 * P_sum - 0.5 * force / A, "F_m": force,
              "T1": bench.T_w, "T2": bench.T_w}
-    x_guess = np.array([guess.get(k, 0.0) for k in plant.state_names]) / plant.x_scale
+    x_guess = plant.state_vector(guess) / plant.x_scale
     w0 = np.concatenate([x_guess, np.full(plant.nz, force / 1e3),
                          np.zeros(1 if plant.options.loop == "open" else 0)])
     solver = _trim_solver(plant, leak_free, bench.K_i > 0)

@@ -259,9 +259,9 @@ def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAU
     follow the states' steps) and solves their Newton systems with the states' Jacobian alone (CasADi's
     ``second_order_correction`` off): for a Gauss-Newton Jacobian. Measured on a 2 s chirp with five
     parameter directions: 4x faster, the sensitivities still within 3e-7 of a 1e-10-tolerance reference
-    (tests/test_calibrate.py). ``jit=True`` compiles the DAE's functions with the system C compiler (CasADi's just-in-time
-    option; about 0.5 s once per structure, then each evaluation runs as machine code: measured 1.4-1.5x faster
-    on the load-simulation profiles, BENCHMARKS.md); without a compiler it is ignored.
+    (tests/test_calibrate.py). ``jit=True`` compiles the DAE's functions with the system C compiler (CasADi's
+    just-in-time option; about 0.5 s once per structure, then each evaluation runs as machine code: measured
+    1.4-1.5x faster on the load-simulation profiles, BENCHMARKS.md); without a compiler it is ignored.
     """
     return _simulator(plant, _ByStructure(scenario, compensator), tuple(float(v) for v in grid), float(rtol),
                       float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control),

@@ -33,6 +33,9 @@ from ..model.signals import Constant, Sampled, Sine, Step
 from .figures import bode_overlay, fig2_charging, fig3_discharging
 from .jsonio import write_json
 
+#: connecting-line lengths [m] of the report's fidelity study (docs/assumptions.md A11)
+FIDELITY_LINES = (0.5, 1.0, 2.0)
+
 __all__ = ["build_report", "render_markdown", "render_html"]
 
 SCENARIOS = ("mpc_sine", "mpc_steps", "mpc_rod_speed")
@@ -109,6 +112,15 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     # the chamber model: the paper's polytropic chambers against the energy balance (docs/assumptions.md A10)
     R["kappa"] = bench.kappa
     R["chamber_models"] = {c: loop_figures(bench.replace(chamber=c), "jacobian") for c in ("polytropic", "thermal")}
+    # the plant's fidelity options: connecting lines of 0.5, 1 and 2 m, and the thermal chambers (A10, A11)
+    variants = {"as the bench file": bench}
+    for length in FIDELITY_LINES:
+        variants[f"{length:g} m lines"] = bench.replace(L_line=length)
+    variants["thermal chambers"] = bench.replace(chamber="thermal")
+    R["fidelity"] = {"segments": bench.n_seg, "d_line_m": bench.d_line,
+                     "figures": {k: loop_figures(b, "jacobian") for k, b in variants.items()}}
+    save(bode_overlay({k: loop_model(b, "jacobian").T for k, b in variants.items()},
+                      title="closed loop F_set -> F_e, exact Jacobian"), "fidelity_closed_loop")
     bar.update(1)
 
     # 3. Fig. 6 (1000 N on the paper's bench: about 7 % of its stall force)
@@ -241,6 +253,7 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
         d = cm["polytropic"]["gain_margin_db"] - cm["thermal"]["gain_margin_db"]
         L += ["", f"Near the phase crossover the air is compressed faster than it exchanges heat with the walls: the "
               f"thermal model is stiffer there and its gain margin is {d:.3g} dB lower.", ""]
+    L += _fidelity_markdown(R.get("fidelity"))
     # secant check
     sc = R["secant_check"]
     L += ["## The paper's secant model checked three ways", "",
@@ -322,6 +335,32 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     L += _calibration_markdown(R.get("calibration"))
     L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
     return "\n".join(L)
+
+
+def _fidelity_markdown(fd: dict | None) -> list[str]:
+    if not fd:
+        return []
+    L = ["### Connecting lines and the thermal model", "",
+         f"The Jacobian loop of the bench with hoses between valve and cylinder ({fd['d_line_m'] * 1e3:g} mm bore, "
+         f"{fd['segments']} lumped segments each, docs/assumptions.md A11) and with the thermal chambers (A10), "
+         "at the paper's point:", "",
+         "| plant | GM [dB] | PM [deg] | phase crossover [rad/s] | gain crossover [rad/s] | bandwidth [Hz] |",
+         "|---|---|---|---|---|---|"]
+    figs = fd["figures"]
+    for k, m in figs.items():
+        L.append(f"| {k} | {m['gain_margin_db']:.2f} | {m['phase_margin_deg']:.2f} | {m['phase_crossover_rad_s']:.4g} "
+                 f"| {m['gain_crossover_rad_s']:.4g} | {m['bandwidth_hz']:.3f} |")
+    base = next(iter(figs.values()))["gain_margin_db"]
+    worst = min(figs, key=lambda k: figs[k]["gain_margin_db"])
+    verdict = (f"The line matters most: {worst} leave {figs[worst]['gain_margin_db']:.2f} dB of gain margin "
+               f"({base - figs[worst]['gain_margin_db']:.1f} dB less than the bench as written)")
+    if figs[worst]["gain_margin_db"] < 0:
+        verdict += ", an unstable loop: with hoses that long the PI gains must come down"
+    L += ["", verdict + ". The line's quarter-wave resonance (86 Hz for 1 m, lower for longer lines) sits near "
+          "the loop's phase crossover and lifts the loop gain there; the phase margin and bandwidth, set at the "
+          "gain crossover near 30 rad/s, hardly move.", "",
+          "![closed loop with lines and thermal chambers](fidelity_closed_loop.png)", ""]
+    return L
 
 
 def _kappa_text(R: dict) -> str:

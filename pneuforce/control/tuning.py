@@ -14,11 +14,10 @@ import functools
 import math
 from dataclasses import asdict, dataclass
 
-import control
 import numpy as np
 
 from ..analysis.fig4 import block_jw
-from ..analysis.freqresp import bandwidth, freq_eval, peak_sensitivity
+from ..analysis.freqresp import bandwidth, freq_eval, loop_margins, peak_sensitivity
 from ..analysis.loop import LoopModel
 from ..errors import PneuforceError
 from ..model.pi import pi_tf_coefficients, tracking_time
@@ -374,16 +373,22 @@ def _binding(mg, gm, pm, ms) -> str:
 
 
 def _finish(loop: LoopModel, kp: float, ki: float, targets: dict, resp: LoopResponse | None = None) -> TuningResult:
-    """Confirm the design with python-control and package it (``resp`` given: the grid figures instead)."""
+    """Confirm the design on the loop's state space and package it (``resp`` given: the grid figures instead).
+
+    The margins come from :func:`~pneuforce.analysis.freqresp.loop_margins` (the frequency response of the state
+    space, refined by root finding), not python-control's ``stability_margins``: that one goes through transfer
+    function polynomials, which overflow for plants of high order (a bench with connecting lines has 50
+    states); tests/test_tuning.py holds the two to each other on the paper's bench."""
     if resp is not None:
         mg = {k: float(v) for k, v in batch_margins(resp, kp, ki).items()}
         return TuningResult(kp, ki, mg["gain_margin_db"], mg["phase_margin_deg"], mg["gain_crossover_rad_s"],
                             mg["phase_crossover_rad_s"], mg["bandwidth_hz"], mg["ms"], loop.name, targets)
 
     lm = loop.with_gains(kp, ki)
-    gm_abs, pm_deg, _, wpc, wgc, _ = control.stability_margins(lm.L)
-    gm_db = 20 * math.log10(gm_abs) if np.isfinite(gm_abs) and gm_abs > 0 else math.inf
-    return TuningResult(kp, ki, float(gm_db), float(pm_deg), float(wgc), float(wpc), float(bandwidth(lm.T)),
+    # the PI's integrator puts a gain crossover below any grid for small enough gains: search from 1e-5 rad/s
+    m = loop_margins(lm.L, np.logspace(-5, 5, 6000)).to_dict()
+    return TuningResult(kp, ki, float(m["gain_margin_db"]), float(m["phase_margin_deg"]),
+                        float(m["gain_crossover_rad_s"]), float(m["phase_crossover_rad_s"]), float(bandwidth(lm.T)),
                         float(peak_sensitivity(lm.L)), loop.name, targets)
 
 

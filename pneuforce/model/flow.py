@@ -20,10 +20,15 @@ stays exactly ``1`` (the join with the choked branch stays continuous).
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 
 __all__ = [
+    "conductance_from_nominal_flow",
+    "NOMINAL_P1_GAUGE",
+    "NOMINAL_P2_GAUGE",
     "iso6358_mass_flow",
     "iso6358_psi",
     "regularisation_error_bound",
@@ -52,6 +57,26 @@ def iso6358_psi(s, b, m=0.5, b_lam=None):
         e = (1.0 - b_lam) / (1.0 - b)
         core = sc * (sc**2 + e**2) ** ((m - 1.0) / 2.0) / (1.0 + e**2) ** ((m - 1.0) / 2.0)
     return (2.0 - a) ** m * core
+
+
+#: the catalogue's nominal-flow conditions (VDMA 24575 / ISO 6358): 6 bar gauge upstream, 5 bar gauge downstream
+NOMINAL_P1_GAUGE = 6e5
+NOMINAL_P2_GAUGE = 5e5
+
+
+def conductance_from_nominal_flow(Qn, b, m=0.5, *, p1, p2, T_up=293.15, T_ANR=293.15):
+    """The sonic conductance ``C`` [m^3/(s Pa)] of an orifice that passes the nominal (ANR) volume flow ``Qn``
+    [m^3/s] from ``p1`` to ``p2`` [Pa, absolute] at the upstream temperature ``T_up``: the ISO 6358 law solved
+    for ``C``, ``C = Qn / (p1 sqrt(T_ANR/T_up) psi)``, with ``psi = (1 - ((r - b)/(1 - b))^2)^m`` at
+    ``r = p2/p1`` (:func:`iso6358_psi`; 1 when choked). A catalogue's ``Qn`` alone cannot give ``b``: it is the
+    bench's (docs/assumptions.md A12).
+    """
+    if not (p1 > p2 > 0.0):
+        raise ValueError(f"the nominal flow needs p1 > p2 > 0 Pa, got p1 = {p1!r} Pa, p2 = {p2!r} Pa")
+    if not Qn > 0.0:
+        raise ValueError(f"Qn = {Qn!r} m^3/s (ANR): must be positive")
+    psi = float(iso6358_psi((p1 - p2) / (p1 * (1.0 - b)), b, m))
+    return Qn / (p1 * math.sqrt(T_ANR / T_up) * psi)
 
 
 def _check_inputs(**named) -> None:

@@ -43,7 +43,8 @@ __all__ = [
     "synthesis_dir",
 ]
 
-PROVENANCES = ("table-1", "paper", "derived", "assumed", "fitted")
+#: where a value comes from; "catalogue": a component data sheet
+PROVENANCES = ("table-1", "paper", "catalogue", "derived", "assumed", "fitted")
 INF = math.inf
 
 
@@ -141,13 +142,29 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _s("h_w", "W/(m^2 K)", 0.0, 1e7, "heat transfer coefficient between the chamber air and its walls (thermal "
        "chamber model; 0: adiabatic)", lo_open=False),
     _s("T_w", "K", 150.0, 600.0, "wall temperature of the chambers (thermal chamber model)"),
+    # connecting lines valve -> chambers (docs/assumptions.md A11): optional in a bench file
+    _s("L_line", "m", 0.0, 100.0, "length of each connecting line from a valve port to its chamber (0: the valve "
+       "on the cylinder)", lo_open=False),
+    _s("d_line", "m", 0.0, 1.0, "inner diameter of the connecting lines"),
+    _s("n_seg", "-", 1, 200, "number of lumped segments of each connecting line", lo_open=False, integer=True),
+    _s("mu", "Pa s", 0.0, 1e-2, "dynamic viscosity of air (line friction)"),
 )
 
-#: parameters a bench file may leave out, with the value they then take ("T" for T_w: the bench's T)
-OPTIONAL_DEFAULTS = {"kappa": 1.4, "h_w": 30.0, "T_w": "T"}
+#: parameters a bench file may leave out, with the value they then take ("T" for T_w: the bench's T), and the
+#: section of docs/assumptions.md that states the default
+OPTIONAL_DEFAULTS = {"kappa": 1.4, "h_w": 30.0, "T_w": "T", "L_line": 0.0, "d_line": 0.012, "n_seg": 10,
+                     "mu": 1.81e-5}
+OPTIONAL_DOCS = {"kappa": "A10", "h_w": "A10", "T_w": "A10", "L_line": "A11", "d_line": "A11", "n_seg": "A11",
+                 "mu": "A11"}
 CHAMBERS = ("polytropic", "thermal")
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
+#: catalogue values a bench file may give instead of a parameter (docs/assumptions.md A12): name -> (spec, the
+#: parameter it sets)
+CATALOGUE_SPECS: dict[str, tuple[ParamSpec, str]] = {
+    "Qn": (ParamSpec("Qn", "m^3/s", 0.0, 1.0, "valve nominal flow at full stroke, 6 -> 5 bar gauge (ANR volume "
+                     "flow; Nl/min in a catalogue)", True, False, False), "C_max"),
+}
 #: bench entries that are a choice among names, not a number
 CHOICE_KEYS = {"anti_windup": ANTI_WINDUP, "chamber": CHAMBERS}
 PARAM_NAMES: tuple[str, ...] = tuple(s.name for s in PARAM_SPECS)
@@ -216,6 +233,10 @@ class Bench:
     kappa: float = 1.4
     h_w: float = 30.0
     T_w: float = 293.15
+    L_line: float = 0.0
+    d_line: float = 0.012
+    n_seg: int = 10
+    mu: float = 1.81e-5
     anti_windup: str = "back-calculation"
     chamber: str = "polytropic"
     name: str = "unnamed"
@@ -269,6 +290,11 @@ class Bench:
         """Pade order actually used: 0 when tau_d is 0."""
         return self.pade_order if self.tau_d > 0.0 else 0
 
+    @property
+    def line_segments(self) -> int:
+        """Lumped segments of each connecting line actually used: 0 when there is no line (``L_line = 0``)."""
+        return self.n_seg if self.L_line > 0.0 else 0
+
     # ----- conversions --------------------------------------------------------------
     def to_dict(self) -> dict[str, float]:
         """Every parameter in SI keyed by symbol (the plant's parameter order)."""
@@ -314,7 +340,7 @@ def piston_areas(D, d_rod):
 
 
 def _unknown_key_message(key: str) -> str:
-    known = PARAM_NAMES + tuple(CHOICE_KEYS)
+    known = PARAM_NAMES + tuple(CHOICE_KEYS) + tuple(CATALOGUE_SPECS)
     close = difflib.get_close_matches(key, known, n=3, cutoff=0.6)
     hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
     return f"unknown parameter {key!r}{hint} (known: {', '.join(known)})"
@@ -511,9 +537,9 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
                                      f"{', '.join(repr(c) for c in CHOICE_KEYS[key])}", key=key, source=source)
             choices[key] = raw
             continue
-        if key not in SPEC_BY_NAME:
+        if key not in SPEC_BY_NAME and key not in CATALOGUE_SPECS:
             raise ParameterError(_unknown_key_message(key), key=key, source=source)
-        spec = SPEC_BY_NAME[key]
+        spec = SPEC_BY_NAME[key] if key in SPEC_BY_NAME else CATALOGUE_SPECS[key][0]
         if isinstance(entry, Mapping):
             extra = set(entry) - {"value", "provenance", "note", "source"}
             if extra:
@@ -538,11 +564,12 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
             raw = entry
             prov[key] = "unspecified"
         values[key] = _coerce(spec, raw, source)
-    for key, default in OPTIONAL_DEFAULTS.items():  # the thermal model's values: optional, stated as defaults
+    _from_catalogue(values, prov, notes, source)
+    for key, default in OPTIONAL_DEFAULTS.items():  # optional physics' values, stated as defaults
         if key not in values:
             values[key] = values.get(default, 293.15) if isinstance(default, str) else default
             prov[key] = "assumed"
-            notes[key] = "not in the bench file: the toolkit's default (docs/assumptions.md A10)"
+            notes[key] = f"not in the bench file: the toolkit's default (docs/assumptions.md {OPTIONAL_DOCS[key]})"
     missing = [k for k in PARAM_NAMES if k not in values]
     if missing:
         raise ParameterError(f"missing parameter(s): {', '.join(missing)}", key=missing[0], source=source)
@@ -555,6 +582,33 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
         provenance=prov,
         notes=notes,
     )
+
+
+def _from_catalogue(values: dict, prov: dict, notes: dict, source: str) -> None:
+    """Replace catalogue values (``Qn``) by the parameters they set, derived by the ISO 6358 law (A12)."""
+    from .flow import NOMINAL_P1_GAUGE, NOMINAL_P2_GAUGE, conductance_from_nominal_flow
+
+    for key, (spec, target) in CATALOGUE_SPECS.items():
+        if key not in values:
+            continue
+        Qn = values.pop(key)
+        if not spec.contains(Qn):
+            raise ParameterError(f"{key} = {Qn!r} {spec.unit}: outside {spec.range_text()}", key=key, source=source)
+        if target in values:
+            raise ParameterError(f"{key} and {target} are both given; {key} sets {target} (docs/assumptions.md A12): "
+                                 f"give one", key=key, source=source)
+        need = [k for k in ("b", "m_sub", "P_ANR", "T_ANR") if k not in values]
+        if need:
+            raise ParameterError(f"{key} needs {', '.join(need)} to set {target}", key=key, source=source)
+        p1, p2 = values["P_ANR"] + NOMINAL_P1_GAUGE, values["P_ANR"] + NOMINAL_P2_GAUGE
+        values[target] = conductance_from_nominal_flow(Qn, values["b"], values["m_sub"], p1=p1, p2=p2,
+                                                       T_up=values["T_ANR"], T_ANR=values["T_ANR"])
+        prov[target] = "derived"
+        notes[target] = (f"from {key} = {Qn * 60e3:.6g} Nl/min at {p1:.6g} -> {p2:.6g} Pa (6 -> 5 bar gauge) by the "
+                         f"ISO 6358 law with b = {values['b']:g}, m = {values['m_sub']:g} (docs/assumptions.md A12)"
+                         + (f"; {notes[key]}" if notes.get(key) else ""))
+        prov.pop(key, None)
+        notes.pop(key, None)
 
 
 def _check_specs_match_fields() -> None:

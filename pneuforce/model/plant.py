@@ -39,6 +39,7 @@ import numpy as np
 from ..errors import ParameterError
 from .delay import pade_realization
 from .flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
+from .lines import line_rates
 from .params import CHAMBERS, PARAM_NAMES, Bench, piston_areas
 from .pi import ANTI_WINDUP, pi_law
 
@@ -72,6 +73,11 @@ class PlantOptions:
         ``polytropic``: the paper's chambers (Eqs. 2-5, a fixed exponent ``n``); ``thermal``: an energy balance
         of each chamber with its air temperature a state and heat transfer ``h_w`` to walls at ``T_w``
         (docs/assumptions.md A10).
+    line_segments : int
+        Lumped segments of each connecting line between a valve port and its chamber (0: the valve on the
+        cylinder, the paper's plant; docs/assumptions.md A11). The line's states are ``P1_l1..`` (node
+        pressures, node 1 at the valve) and ``G1_l1..`` (segment mass flows toward the chamber), and the same
+        for side 2; the orifices see the node-1 pressures, outputs ``Pv1``, ``Pv2``.
     """
 
     loop: str = "closed"
@@ -81,6 +87,7 @@ class PlantOptions:
     compliant: bool = False
     anti_windup: str = "back-calculation"
     chamber: str = "polytropic"
+    line_segments: int = 0
 
     def __post_init__(self):
         if self.loop not in LOOPS:
@@ -93,6 +100,8 @@ class PlantOptions:
             raise ValueError(f"chamber must be one of {CHAMBERS}, got {self.chamber!r}")
         if not (isinstance(self.pade_order, int) and 0 <= self.pade_order <= 10):
             raise ValueError(f"pade_order must be a whole number in [0, 10], got {self.pade_order!r}")
+        if not (isinstance(self.line_segments, int) and 0 <= self.line_segments <= 200):
+            raise ValueError(f"line_segments must be a whole number in [0, 200], got {self.line_segments!r}")
 
 
 class Plant:
@@ -130,6 +139,11 @@ class Plant:
             names += ["T1", "T2"]
             units += ["K", "K"]
             scale += [300.0, 300.0]
+        nl = o.line_segments
+        for j in (1, 2):
+            names += [f"P{j}_l{k + 1}" for k in range(nl)] + [f"G{j}_l{k + 1}" for k in range(nl)]
+            units += ["Pa"] * nl + ["kg/s"] * nl
+            scale += [1e5] * nl + [1e-2] * nl
         if o.compliant:
             names += ["x_p", "v_p"]
             units += ["m", "m/s"]
@@ -200,6 +214,8 @@ class Plant:
         V1 = A1 * (P["x_0"] + P["x_m"] + xr)
         V2 = A2 * (P["x_0"] + P["x_m"] - xr)
         P1, P2 = X["P1"], X["P2"]
+        # the pressures (and temperatures) the valve's ports see: the chambers', or the lines' first nodes
+        Pv1, Pv2 = (X["P1_l1"], X["P2_l1"]) if nl else (P1, P2)
         if thermal:
             T1, T2 = X["T1"], X["T2"]
         else:
@@ -216,18 +232,38 @@ class Plant:
                     T_ANR=P["T_ANR"], b_lam=b_lam, check=False,
                 )
 
-            G_s1 = orifice(P["P_s"], P1, C_pos + P["C_leak"], P["T"], T1)
-            G_1d = orifice(P1, P["P_d"], C_neg + P["C_leak"], T1, P["T"])
-            G_s2 = orifice(P["P_s"], P2, C_neg + P["C_leak"], P["T"], T2)
-            G_2d = orifice(P2, P["P_d"], C_pos + P["C_leak"], T2, P["T"])
+            Tv1, Tv2 = (P["T"], P["T"]) if nl else (T1, T2)
+            G_s1 = orifice(P["P_s"], Pv1, C_pos + P["C_leak"], P["T"], Tv1)
+            G_1d = orifice(Pv1, P["P_d"], C_neg + P["C_leak"], Tv1, P["T"])
+            G_s2 = orifice(P["P_s"], Pv2, C_neg + P["C_leak"], P["T"], Tv2)
+            G_2d = orifice(Pv2, P["P_d"], C_pos + P["C_leak"], Tv2, P["T"])
         else:
             rho = P["rho_ANR"]
-            G_s1 = secant_charge_flow(P["P_s"], P1, C_pos + P["C_leak"], P["b_a"], rho)
-            G_1d = secant_discharge_flow(P1, P["P_d"], C_neg + P["C_leak"], P["b"], P["b_s"], rho)
-            G_s2 = secant_charge_flow(P["P_s"], P2, C_neg + P["C_leak"], P["b_a"], rho)
-            G_2d = secant_discharge_flow(P2, P["P_d"], C_pos + P["C_leak"], P["b"], P["b_s"], rho)
-        G1 = G_s1 - G_1d  # net flow into chamber 1 (Fig. 1 sign)
-        G2 = G_2d - G_s2  # net flow out of chamber 2 (Fig. 1 sign)
+            G_s1 = secant_charge_flow(P["P_s"], Pv1, C_pos + P["C_leak"], P["b_a"], rho)
+            G_1d = secant_discharge_flow(Pv1, P["P_d"], C_neg + P["C_leak"], P["b"], P["b_s"], rho)
+            G_s2 = secant_charge_flow(P["P_s"], Pv2, C_neg + P["C_leak"], P["b_a"], rho)
+            G_2d = secant_discharge_flow(Pv2, P["P_d"], C_pos + P["C_leak"], P["b"], P["b_s"], rho)
+        # what enters and leaves each chamber (>= 0 each), the inflow at the supply (or line) temperature T
+        G_in1, G_out1, G_in2, G_out2 = G_s1, G_1d, G_s2, G_2d
+        if nl:  # the lines (docs/assumptions.md A11): the valve feeds node 1, the last segment feeds the chamber
+            line = {"kappa": P["kappa"], "R": P["R"], "T": P["T"], "L": P["L_line"], "d": P["d_line"], "mu": P["mu"]}
+            for j, G_valve, p_end in ((1, G_s1 - G_1d, P1), (2, G_s2 - G_2d, P2)):
+                pn = [X[f"P{j}_l{k + 1}"] for k in range(nl)]
+                Gn = [X[f"G{j}_l{k + 1}"] for k in range(nl)]
+                dp, dG, V_end = line_rates(pn, Gn, G_valve, p_end, **line)
+                for k in range(nl):
+                    d[f"P{j}_l{k + 1}"], d[f"G{j}_l{k + 1}"] = dp[k], dG[k]
+                out_extra[f"Pv{j}"] = pn[0]
+                out_extra[f"Gv{j}"] = G_valve
+                G_end = Gn[-1]
+                if j == 1:
+                    V1 = V1 + V_end
+                    G_in1, G_out1 = ca.fmax(G_end, 0.0), ca.fmax(-G_end, 0.0)
+                else:
+                    V2 = V2 + V_end
+                    G_in2, G_out2 = ca.fmax(G_end, 0.0), ca.fmax(-G_end, 0.0)
+        G1 = G_in1 - G_out1  # net flow into chamber 1 (Fig. 1 sign)
+        G2 = G_out2 - G_in2  # net flow out of chamber 2 (Fig. 1 sign)
 
         # ---- chambers (Eqs. 2-5 with docs/departures.md D5-D6) ----
         if thermal:
@@ -239,14 +275,14 @@ class Plant:
             Aw2 = 2.0 * A2 + math.pi * P["D"] * (P["x_0"] + P["x_m"] - xr)
             Q1 = P["h_w"] * Aw1 * (P["T_w"] - T1)
             Q2 = P["h_w"] * Aw2 * (P["T_w"] - T2)
-            d["P1"] = (k * R * (G_s1 * P["T"] - G_1d * T1) - k * P1 * Vd1 + (k - 1.0) * Q1) / V1
-            d["P2"] = (k * R * (G_s2 * P["T"] - G_2d * T2) - k * P2 * Vd2 + (k - 1.0) * Q2) / V2
+            d["P1"] = (k * R * (G_in1 * P["T"] - G_out1 * T1) - k * P1 * Vd1 + (k - 1.0) * Q1) / V1
+            d["P2"] = (k * R * (G_in2 * P["T"] - G_out2 * T2) - k * P2 * Vd2 + (k - 1.0) * Q2) / V2
             # T = P V / (m R): dT/dt = T (dP/P + dV/V - dm/m), dm/dt the net inflow
             d["T1"] = T1 * (d["P1"] / P1 + Vd1 / V1 - R * T1 * G1 / (P1 * V1))
             d["T2"] = T2 * (d["P2"] / P2 + Vd2 / V2 + R * T2 * G2 / (P2 * V2))
             cp = k * R / (k - 1.0)
             # the energy terms as outputs, for balances: enthalpy inflow and heat into each chamber [W]
-            out_extra.update({"H1": cp * (G_s1 * P["T"] - G_1d * T1), "H2": cp * (G_s2 * P["T"] - G_2d * T2),
+            out_extra.update({"H1": cp * (G_in1 * P["T"] - G_out1 * T1), "H2": cp * (G_in2 * P["T"] - G_out2 * T2),
                               "Q1": Q1, "Q2": Q2})
         else:
             n = P["n"]
@@ -355,6 +391,19 @@ class Plant:
             return ca.vertcat(*col)
         return np.array([float(v) for v in col])
 
+    def state_vector(self, values: dict) -> np.ndarray:
+        """A state vector [SI] from named values, the rest filled in as at rest: a line's node pressures at its
+        chamber's pressure, its flows 0, every other state missing from ``values`` 0."""
+        out = []
+        for k in self.state_names:
+            if k in values:
+                out.append(float(values[k]))
+            elif k[:4] in ("P1_l", "P2_l") and k[:2] in values:
+                out.append(float(values[k[:2]]))
+            else:
+                out.append(0.0)
+        return np.array(out)
+
     def index(self, name: str) -> tuple[str, int]:
         """``("x"|"z"|"u"|"y", position)`` of a named signal."""
         for kind, names in (("x", self.state_names), ("z", self.alg_names), ("u", self.input_names),
@@ -378,6 +427,7 @@ class Plant:
         o = self.options
         return (f"Plant(loop={o.loop!r}, orifice_law={o.orifice_law!r}, regularise={o.regularise}, "
                 f"pade_order={o.pade_order}, compliant={o.compliant}, anti_windup={o.anti_windup!r}, "
+                f"chamber={o.chamber!r}, line_segments={o.line_segments}, "
                 f"states={list(self.state_names)})")
 
 
@@ -406,5 +456,6 @@ def plant_for(bench: Bench, loop: str = "closed", orifice_law: str = "iso6358", 
             compliant=bench.k_lc > 0,
             anti_windup=bench.anti_windup,
             chamber=bench.chamber,
+            line_segments=bench.line_segments,
         )
     )

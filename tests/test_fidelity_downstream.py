@@ -1,0 +1,75 @@
+"""Every consumer runs on the plant with each fidelity option (docs/assumptions.md A10, A11): trim, the
+three-way check, sine-stream, PI tuning, the MPC in closed loop, calibration, and the C export of the plant."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import pneuforce as pf
+from pneuforce.analysis.calibrate import calibrate
+from pneuforce.analysis.check import secant_check
+from pneuforce.analysis.loop import loop_model
+from pneuforce.analysis.recordings import make_recording, read_recording
+from pneuforce.analysis.sinestream import frequency_response
+from pneuforce.control.mpc_runner import load_mpc_spec, run_mpc
+from pneuforce.control.plant_export import export_plant
+from pneuforce.control.sil import CompilerMissing, ExportedPlant, build, compiler
+from pneuforce.control.tuning import tune_pi
+from pneuforce.model.params import synthesis_dir
+
+B = pf.load_bench("bertolino2025")
+OPTIONS = {"lines": B.replace(L_line=1.0, n_seg=4), "thermal": B.replace(chamber="thermal")}
+
+
+@pytest.mark.parametrize("option", sorted(OPTIONS))
+def test_linear_analyses_and_sine_stream(option):
+    """The check's three models; the sine-stream at 100 rad/s (500 N) settles and its nonlinear response agrees
+    with the option's exact Jacobian at the paper's point to 0.3 dB and 1.5 deg (the paper's own bench: 0.17 dB,
+    0.04 deg; measured 0.09-0.26 dB, 0.3-0.8 deg with the options); PI tuning meets its 10 dB gain margin."""
+    b = OPTIONS[option]
+    assert pf.trim(b, 1000.0).is_equilibrium
+    chk = secant_check(b)
+    assert set(chk.loops) == {"secant_formula", "secant_jacobian", "iso_jacobian"}
+    fr = frequency_response(b, [100.0], 500.0, progress=False, workers=1).frame
+    assert bool(fr["settled"][0])
+    assert fr["nonlinear_mag_db"][0] == pytest.approx(fr["jacobian_mag_db"][0], abs=0.3)
+    assert fr["nonlinear_phase_deg"][0] == pytest.approx(fr["jacobian_phase_deg"][0], abs=1.5)
+    res = tune_pi(loop_model(b, "jacobian"))
+    assert res.to_dict()["gain_margin_db"] == pytest.approx(10.0, abs=0.05)
+
+
+@pytest.mark.parametrize("option", sorted(OPTIONS))
+def test_mpc_and_calibration(option, tmp_path):
+    """The MPC of synthesis/mpc_sine.toml for 0.1 s in closed loop against the option's nonlinear plant (its model
+    the option's own linearisation), and xi_n recovered from a noise-free step recording made with the option
+    (to 1e-5: the recording integrated at 1e-10, the fit at 1e-8)."""
+    b = OPTIONS[option]
+    sc = dataclasses.replace(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), bench=b, duration=0.1)
+    run = run_mpc(sc)
+    assert run is not None
+    f = tmp_path / "step.csv"
+    make_recording(b.replace(xi_n=0.4), pf.Scenario(pf.Step(final=2000.0, t_step=0.05)), 0.3,
+                   rate=1000.0).to_csv(f, index=False)
+    res = calibrate(b, [read_recording(f)], ["xi_n"], suggest=False)
+    assert res.values[0] == pytest.approx(0.4, rel=1e-5)
+
+
+@pytest.mark.parametrize("option", sorted(OPTIONS))
+def test_the_exported_plant_holds_its_equilibrium(option, tmp_path):
+    """The option's plant exported as C (backward Euler at 100 kHz), compiled and run for 10 ms at the equilibrium
+    it was exported at: the states stay within 1e-6 of their scales (the Newton tolerance)."""
+    try:
+        compiler()
+    except CompilerMissing as exc:  # CI installs gcc, so this never skips there
+        pytest.skip(str(exc))
+    b = OPTIONS[option]
+    export_plant(b, tmp_path, 1e5, "closed", "be", force=1000.0)
+    build(tmp_path)
+    plant = ExportedPlant(tmp_path / "libpneuforce_plant.so")
+    u = np.zeros((1000, plant.nu))
+    u[:, 0] = 1000.0
+    x, _ = plant.run(u)
+    pl = pf.plant_for(b)
+    x0 = pf.trim(b, 1000.0, plant=pl).x
+    assert np.max(np.abs(x - x0) / pl.x_scale) < 1e-6
