@@ -28,7 +28,7 @@ from ..control.loadsim import check_followable, load_loadsim_spec, run_loadsim
 from ..control.mpc_runner import load_mpc_spec, run_mpc
 from ..control.tuning import tune_pi, verify_nonlinear
 from ..errors import JobSpecError
-from ..model.params import Bench, synthesis_dir
+from ..model.params import CHAMBERS, Bench, synthesis_dir
 from ..model.signals import Constant, Sampled, Sine, Step
 from .figures import bode_overlay, fig2_charging, fig3_discharging
 from .jsonio import write_json
@@ -111,12 +111,13 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     R["margins"] = {m: compare_to_paper(loop_figures(bench, m)) for m in ("secant", "jacobian")}
     # the chamber model: the paper's polytropic chambers against the energy balance (docs/assumptions.md A10)
     R["kappa"] = bench.kappa
-    R["chamber_models"] = {c: loop_figures(bench.replace(chamber=c), "jacobian") for c in ("polytropic", "thermal")}
+    R["chamber_models"] = {c: loop_figures(bench.replace(chamber=c), "jacobian") for c in CHAMBERS}
     # the plant's fidelity options: connecting lines of 0.5, 1 and 2 m, and the thermal chambers (A10, A11)
     variants = {"as the bench file": bench}
     for length in FIDELITY_LINES:
         variants[f"{length:g} m lines"] = bench.replace(L_line=length)
     variants["thermal chambers"] = bench.replace(chamber="thermal")
+    variants["charge-discharge chambers"] = bench.replace(chamber="charge-discharge")
     R["fidelity"] = {"segments": bench.n_seg, "d_line_m": bench.d_line,
                      "figures": {k: loop_figures(b, "jacobian") for k, b in variants.items()}}
     save(bode_overlay({k: loop_model(b, "jacobian").T for k, b in variants.items()},
@@ -243,8 +244,10 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     cm = R.get("chamber_models")
     if cm:
         L += ["### The chamber model", "",
-              "The Jacobian loop with the paper's polytropic chambers and with the energy balance of each chamber "
-              f"(temperature a state, heat transfer to the walls; kappa = {_kappa_text(R)}, docs/assumptions.md A10):",
+              "The Jacobian loop with the paper's polytropic chambers, with the energy balance of each chamber "
+              f"(temperature a state, heat transfer to the walls; kappa = {_kappa_text(R)}, docs/assumptions.md A10) "
+              "and with Richer and Hurmuzlu's separate exponents for charging, discharging and the volume change "
+              "(A13):",
               "", "| chamber model | GM [dB] | PM [deg] | phase crossover [rad/s] | bandwidth [Hz] |",
               "|---|---|---|---|---|"]
         for c, m in cm.items():
@@ -342,8 +345,8 @@ def _fidelity_markdown(fd: dict | None) -> list[str]:
         return []
     L = ["### Connecting lines and the thermal model", "",
          f"The Jacobian loop of the bench with hoses between valve and cylinder ({fd['d_line_m'] * 1e3:g} mm bore, "
-         f"{fd['segments']} lumped segments each, docs/assumptions.md A11) and with the thermal chambers (A10), "
-         "at the paper's point:", "",
+         f"{fd['segments']} lumped segments each, docs/assumptions.md A11) and with the thermal (A10) and "
+         "charge-discharge (A13) chambers, at the paper's point:", "",
          "| plant | GM [dB] | PM [deg] | phase crossover [rad/s] | gain crossover [rad/s] | bandwidth [Hz] |",
          "|---|---|---|---|---|---|"]
     figs = fd["figures"]

@@ -142,6 +142,13 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _s("h_w", "W/(m^2 K)", 0.0, 1e7, "heat transfer coefficient between the chamber air and its walls (thermal "
        "chamber model; 0: adiabatic)", lo_open=False),
     _s("T_w", "K", 150.0, 600.0, "wall temperature of the chambers (thermal chamber model)"),
+    # the charging/discharging chamber model (chamber = "charge-discharge"; docs/assumptions.md A13): optional
+    _s("alpha_in", "-", 1.0, 2.0, "polytropic exponent of the air entering a chamber (charge-discharge model)",
+       lo_open=False),
+    _s("alpha_out", "-", 1.0, 2.0, "polytropic exponent of the air leaving a chamber (charge-discharge model)",
+       lo_open=False),
+    _s("alpha_v", "-", 1.0, 2.0, "polytropic exponent of the volume change (charge-discharge model)",
+       lo_open=False),
     # connecting lines valve -> chambers (docs/assumptions.md A11): optional in a bench file
     _s("L_line", "m", 0.0, 100.0, "length of each connecting line from a valve port to its chamber (0: the valve "
        "on the cylinder)", lo_open=False),
@@ -152,11 +159,13 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
 
 #: parameters a bench file may leave out, with the value they then take ("T" for T_w: the bench's T), and the
 #: section of docs/assumptions.md that states the default
-OPTIONAL_DEFAULTS = {"kappa": 1.4, "h_w": 30.0, "T_w": "T", "L_line": 0.0, "d_line": 0.012, "n_seg": 10,
+OPTIONAL_DEFAULTS = {"kappa": 1.4, "h_w": 30.0, "T_w": "T", "alpha_in": 1.4, "alpha_out": 1.0, "alpha_v": 1.2,
+                     "L_line": 0.0, "d_line": 0.012, "n_seg": 10,
                      "mu": 1.81e-5}
-OPTIONAL_DOCS = {"kappa": "A10", "h_w": "A10", "T_w": "A10", "L_line": "A11", "d_line": "A11", "n_seg": "A11",
+OPTIONAL_DOCS = {"kappa": "A10", "h_w": "A10", "T_w": "A10", "alpha_in": "A13", "alpha_out": "A13",
+                 "alpha_v": "A13", "L_line": "A11", "d_line": "A11", "n_seg": "A11",
                  "mu": "A11"}
-CHAMBERS = ("polytropic", "thermal")
+CHAMBERS = ("polytropic", "thermal", "charge-discharge")
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 #: catalogue values a bench file may give instead of a parameter (docs/assumptions.md A12): name -> (spec, the
@@ -233,6 +242,9 @@ class Bench:
     kappa: float = 1.4
     h_w: float = 30.0
     T_w: float = 293.15
+    alpha_in: float = 1.4
+    alpha_out: float = 1.0
+    alpha_v: float = 1.2
     L_line: float = 0.0
     d_line: float = 0.012
     n_seg: int = 10

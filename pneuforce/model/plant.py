@@ -69,10 +69,11 @@ class PlantOptions:
         Compliant load cell (``k_lc``): the piston position becomes a state.
     anti_windup : {"back-calculation", "clamping"}
         The PI's anti-windup (closed loop only), see :mod:`pneuforce.model.pi`.
-    chamber : {"polytropic", "thermal"}
+    chamber : {"polytropic", "thermal", "charge-discharge"}
         ``polytropic``: the paper's chambers (Eqs. 2-5, a fixed exponent ``n``); ``thermal``: an energy balance
         of each chamber with its air temperature a state and heat transfer ``h_w`` to walls at ``T_w``
-        (docs/assumptions.md A10).
+        (docs/assumptions.md A10); ``charge-discharge``: Richer and Hurmuzlu's chambers, separate exponents for
+        charging, discharging and the volume change (A13).
     line_segments : int
         Lumped segments of each connecting line between a valve port and its chamber (0: the valve on the
         cylinder, the paper's plant; docs/assumptions.md A11). The line's states are ``P1_l1..`` (node
@@ -218,6 +219,8 @@ class Plant:
         Pv1, Pv2 = (X["P1_l1"], X["P2_l1"]) if nl else (P1, P2)
         if thermal:
             T1, T2 = X["T1"], X["T2"]
+        elif o.chamber == "charge-discharge":  # the air in the chambers at the supply's temperature (A13)
+            T1, T2 = P["T"], P["T"]
         else:
             T1 = P["T"] * (P1 / P["P_i"]) ** ((P["n"] - 1.0) / P["n"])
             T2 = P["T"] * (P2 / P["P_i"]) ** ((P["n"] - 1.0) / P["n"])
@@ -284,6 +287,12 @@ class Plant:
             # the energy terms as outputs, for balances: enthalpy inflow and heat into each chamber [W]
             out_extra.update({"H1": cp * (G_in1 * P["T"] - G_out1 * T1), "H2": cp * (G_in2 * P["T"] - G_out2 * T2),
                               "Q1": Q1, "Q2": Q2})
+        elif o.chamber == "charge-discharge":
+            # Richer and Hurmuzlu's chamber (docs/assumptions.md A13): one exponent for the air coming in, one for
+            # the air going out, one for the volume change
+            a_in, a_out, a_v = P["alpha_in"], P["alpha_out"], P["alpha_v"]
+            d["P1"] = P["R"] * T1 / V1 * (a_in * G_in1 - a_out * G_out1) - a_v * P1 / V1 * (A1 * vr)
+            d["P2"] = P["R"] * T2 / V2 * (a_in * G_in2 - a_out * G_out2) + a_v * P2 / V2 * (A2 * vr)
         else:
             n = P["n"]
             d["P1"] = n * P["R"] * T1 / V1 * G1 - n * P1 / V1 * (A1 * vr)
