@@ -1,8 +1,14 @@
 import os
 
 import pytest
+from hypothesis import settings
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# property tests draw the same examples on every run (a fuzz test that finds a new failure one run in six is a
+# broken test): hypothesis derandomised, its example database off
+settings.register_profile("deterministic", derandomize=True, database=None)
+settings.load_profile("deterministic")
 
 from pneuforce.model.params import list_benches, load_bench  # noqa: E402
 

@@ -1,4 +1,4 @@
-"""Every consumer runs on the plant with each fidelity option (docs/assumptions.md A10, A11): trim, the
+"""Every consumer runs on the plant with each fidelity option (docs/assumptions.md A10-A14): trim, the
 three-way check, sine-stream, PI tuning, the MPC in closed loop, calibration, and the C export of the plant."""
 
 import dataclasses
@@ -19,7 +19,15 @@ from pneuforce.control.tuning import tune_pi
 from pneuforce.model.params import synthesis_dir
 
 B = pf.load_bench("bertolino2025")
-OPTIONS = {"lines": B.replace(L_line=1.0, n_seg=4), "thermal": B.replace(chamber="thermal")}
+OPTIONS = {"lines": B.replace(L_line=1.0, n_seg=4), "thermal": B.replace(chamber="thermal"),
+           "charge-discharge": B.replace(chamber="charge-discharge"),
+           "supply": B.replace(C_reg=2e-7, V_res=0.05, L_sup=2.0, n_seg=4)}
+
+
+#: sine-stream against the paper point's Jacobian [dB, deg]: with a regulated supply the two differ more, by
+#: physics: at the paper's point the valve draws and the regulator is part-open, while the sine-stream oscillates
+#: about an equilibrium with the valve and the regulator closed (measured 0.50 dB, 3.3 deg)
+SINE_TOL = {"supply": (0.6, 4.0)}
 
 
 @pytest.mark.parametrize("option", sorted(OPTIONS))
@@ -33,8 +41,9 @@ def test_linear_analyses_and_sine_stream(option):
     assert set(chk.loops) == {"secant_formula", "secant_jacobian", "iso_jacobian"}
     fr = frequency_response(b, [100.0], 500.0, progress=False, workers=1).frame
     assert bool(fr["settled"][0])
-    assert fr["nonlinear_mag_db"][0] == pytest.approx(fr["jacobian_mag_db"][0], abs=0.3)
-    assert fr["nonlinear_phase_deg"][0] == pytest.approx(fr["jacobian_phase_deg"][0], abs=1.5)
+    tol_db, tol_deg = SINE_TOL.get(option, (0.3, 1.5))
+    assert fr["nonlinear_mag_db"][0] == pytest.approx(fr["jacobian_mag_db"][0], abs=tol_db)
+    assert fr["nonlinear_phase_deg"][0] == pytest.approx(fr["jacobian_phase_deg"][0], abs=tol_deg)
     res = tune_pi(loop_model(b, "jacobian"))
     assert res.to_dict()["gain_margin_db"] == pytest.approx(10.0, abs=0.05)
 

@@ -140,6 +140,13 @@ def test_fuzzed_bench_files_accept_or_explain(key, value, action):
         assert math.isfinite(v), k
 
 
+@pytest.mark.parametrize("text", ["0)", "8 bar)", "8 ba(r", "8 (bar"])
+def test_unbalanced_brackets_in_a_unit_are_a_clear_error(text):
+    """Found by the fuzz test: pint's parser raised tokenize.TokenError on '0)'; now an unknown-unit error."""
+    with pytest.raises(ValueError, match="unknown unit|cannot read"):
+        parse_quantity(text, "Pa")
+
+
 @pytest.mark.parametrize("text, si, expected", [
     ("116 psi", "Pa", 116 * 6894.757293168361),       # 1 psi = 0.45359237 kgf / (0.0254 m)^2
     ("20 degC", "K", 293.15),

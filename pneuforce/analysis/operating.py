@@ -167,11 +167,31 @@ def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
         u = plant.input_vector(F_set=F0)
     else:
         u = plant.input_vector(V_ref=V0)
-    x = plant.state_vector(vals)
+    x = plant.state_vector(vals, lb)
     z = consistent_z(plant, x, u, p, z_guess=[F0] if plant.nz else None)
+    x = _settle_supply(plant, x, z, u, p)
     drift = plant.evaluate(x, z, u, p)["ode"]
     return OperatingPoint(plant, lb, x, z, u, drift, "paper",
                           "Section IV point: P10 = b_a P_s, P20 = P_d/b_s, C = C_0, rod still at mid-stroke")
+
+
+def _settle_supply(plant: Plant, x, z, u, p) -> np.ndarray:
+    """``x`` with a regulated supply (docs/assumptions.md A14) in its steady state under the valve's draw at that
+    point: the regulator's outlet drooped and the supply line's flows equal to the draw (the reservoir held)."""
+    idx = [i for i, k in enumerate(plant.state_names) if k == "P_sup" or k[:4] in ("Ps_l", "Gs_l")]
+    if not idx:
+        return x
+    w = ca.SX.sym("w", len(idx))
+    xs = ca.SX(ca.DM(np.asarray(x, float) / plant.x_scale))
+    for j, i in enumerate(idx):
+        xs[i] = w[j]
+    ode = plant.f(xs * ca.DM(plant.x_scale), ca.DM(z), ca.DM(u), ca.DM(p))[0] / ca.DM(plant.x_scale)
+    g = ca.Function("supply_res", [w], [ca.vertcat(*[ode[i] for i in idx])])
+    solver = ca.rootfinder("supply", "newton", g, {"abstol": 1e-12, "max_iter": 60, "error_on_fail": False})
+    sol = np.asarray(solver(np.asarray(x, float)[idx] / plant.x_scale[idx])).ravel()
+    out = np.array(x, float)
+    out[idx] = sol * plant.x_scale[idx]
+    return out
 
 
 @functools.lru_cache(maxsize=32)
@@ -200,6 +220,9 @@ def _trim_solver(plant: Plant, leak_free: bool, integral: bool):
     if plant.options.loop == "closed" and not integral:
         iq = plant.state_names.index("q")
         rows[iq] = xs[iq]
+    if "P_res" in plant.state_names:  # a reservoir is not refilled: at rest any pressure is an equilibrium, so
+        ir = plant.state_names.index("P_res")  # the trim holds it at its starting value P_res
+        rows[ir] = (x[ir] - plant.p[plant.param_names.index("P_res")]) / 1e5
     eqs = ca.vertcat(*rows, alg)
     if open_loop:
         iF = plant.output_names.index("F_e")
@@ -284,7 +307,7 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     A = 0.5 * (bench.A_1 + bench.A_2)
     guess = {"P1": 0.5 * P_sum + 0.5 * force / A, "P2": 0.5 * P_sum - 0.5 * force / A, "F_m": force,
              "T1": bench.T_w, "T2": bench.T_w}
-    x_guess = plant.state_vector(guess) / plant.x_scale
+    x_guess = plant.state_vector(guess, bench) / plant.x_scale
     w0 = np.concatenate([x_guess, np.full(plant.nz, force / 1e3),
                          np.zeros(1 if plant.options.loop == "open" else 0)])
     solver = _trim_solver(plant, leak_free, bench.K_i > 0)

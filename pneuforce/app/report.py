@@ -118,6 +118,10 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
         variants[f"{length:g} m lines"] = bench.replace(L_line=length)
     variants["thermal chambers"] = bench.replace(chamber="thermal")
     variants["charge-discharge chambers"] = bench.replace(chamber="charge-discharge")
+    if not bench.C_reg > 0:  # a regulator twice the valve's size, 0.5 bar band, a 20 l tank and 2 m of supply line
+        variants["regulated supply, 2 m line"] = bench.replace(C_reg=2 * bench.C_max, dP_reg=5e4,
+                                                               P_res=max(bench.P_res, bench.P_s + 2e5), V_res=0.02,
+                                                               L_sup=2.0)
     R["fidelity"] = {"segments": bench.n_seg, "d_line_m": bench.d_line,
                      "figures": {k: loop_figures(b, "jacobian") for k, b in variants.items()}}
     save(bode_overlay({k: loop_model(b, "jacobian").T for k, b in variants.items()},
@@ -345,8 +349,9 @@ def _fidelity_markdown(fd: dict | None) -> list[str]:
         return []
     L = ["### Connecting lines and the thermal model", "",
          f"The Jacobian loop of the bench with hoses between valve and cylinder ({fd['d_line_m'] * 1e3:g} mm bore, "
-         f"{fd['segments']} lumped segments each, docs/assumptions.md A11) and with the thermal (A10) and "
-         "charge-discharge (A13) chambers, at the paper's point:", "",
+         f"{fd['segments']} lumped segments each, docs/assumptions.md A11), with the thermal (A10) and "
+         "charge-discharge (A13) chambers, and with a regulated supply (A14: a regulator of twice the valve's "
+         "conductance with a 0.5 bar band, a 20 l reservoir, 2 m of supply line), at the paper's point:", "",
          "| plant | GM [dB] | PM [deg] | phase crossover [rad/s] | gain crossover [rad/s] | bandwidth [Hz] |",
          "|---|---|---|---|---|---|"]
     figs = fd["figures"]

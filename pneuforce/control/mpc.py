@@ -109,9 +109,52 @@ def discrete_model(bench: Bench, settings: MPCSettings = MPCSettings()) -> Discr
     M[:n, :n], M[:n, n], M[:n, n + 1] = A, B, Bv
     E = scipy.linalg.expm(M * settings.Ts)  # ZOH of both inputs held over the sample
     outs = pt.plant.outputs_dict(pt.x, pt.z, pt.u, pt.plant.param_vector(pt.bench))
-    return DiscreteModel(E[:n, :n], E[:n, n], Cf, Cy, Cy[1:], pt.x.copy(), float(pt.inputs["V_ref"]),
+    Ad, Bd, Bvd, names = E[:n, :n], E[:n, n], E[:n, n + 1], tuple(pt.plant.state_names)
+    Ad, (Bd, Bvd), (Cf, Cy), kept = observable_part(Ad, [Bd, Bvd], [Cf, Cy])
+    if kept < n:  # e.g. a regulated supply behind a closed valve: states the measurements never see
+        names = tuple(f"mode{k + 1}" for k in range(kept))
+    return DiscreteModel(Ad, Bd, Cf, Cy, Cy[1:], pt.x.copy(), float(pt.inputs["V_ref"]),
                          float(outs["F_e"]), np.array([outs["P1"], outs["P2"]]), S, bench.V_max, settings.Ts,
-                         tuple(pt.plant.state_names), pt.bench, E[:n, n + 1])
+                         names, pt.bench, Bvd)
+
+
+def observable_part(A, Bs, Cs, tol: float = 1e-10):
+    """The part of ``x+ = A x + B u``, ``y = C x`` that the outputs see.
+
+    An orthonormal basis ``T`` of the observable subspace, the span of ``C^T, A^T C^T, A^T^2 C^T, ...``, grown
+    block by block with two passes of Gram-Schmidt (directions under ``tol`` of the block's size dropped); that
+    subspace is ``A^T``-invariant, so ``(T^T A T, T^T B, C T)`` has the same response from every input to every
+    output. Hand-written, not SLICOT's TB01PD through slycot: installing slycot also reroutes python-control's
+    frequency responses through SLICOT, which loses the plant's unscaled loop (GM 2.8 dB instead of 18.5,
+    measured), and python-control is this project's independent check.
+
+    ``Bs``: input columns (vectors), ``Cs``: output rows (vectors or matrices); returns them in the kept
+    coordinates and the kept order. A model that is observable comes back unchanged.
+    """
+    n = A.shape[0]
+    rows = [np.atleast_2d(np.asarray(c, float)) for c in Cs]
+    C = np.vstack(rows)
+    basis = np.zeros((n, 0))
+    block = C.T
+    for _ in range(n):
+        for _ in range(2):  # project out what is already there, twice (Gram-Schmidt's loss of orthogonality)
+            block = block - basis @ (basis.T @ block)
+        if block.size == 0:
+            break
+        U, sv, _ = np.linalg.svd(block, full_matrices=False)
+        ref = max(np.linalg.norm(C, 2), 1.0) if basis.shape[1] == 0 else 1.0
+        new = U[:, sv > tol * ref]
+        if new.shape[1] == 0:
+            break
+        basis = np.hstack([basis, new])
+        if basis.shape[1] >= n:
+            break
+        block = A.T @ new
+    if basis.shape[1] >= n:
+        return A, list(Bs), list(Cs), n
+    T = basis
+    out_c = [(r @ T)[0] if np.ndim(c) == 1 else r @ T for c, r in zip(Cs, rows, strict=True)]
+    return T.T @ A @ T, [T.T @ np.asarray(b, float).reshape(n) for b in Bs], out_c, T.shape[1]
 
 
 class KalmanEstimator:

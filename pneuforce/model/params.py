@@ -155,16 +155,29 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _s("d_line", "m", 0.0, 1.0, "inner diameter of the connecting lines"),
     _s("n_seg", "-", 1, 200, "number of lumped segments of each connecting line", lo_open=False, integer=True),
     _s("mu", "Pa s", 0.0, 1e-2, "dynamic viscosity of air (line friction)"),
+    # the supply (docs/assumptions.md A14): optional; C_reg = 0 is the paper's ideal supply at P_s
+    _s("C_reg", "m^3/(s Pa)", 0.0, 1e-4, "sonic conductance of the pressure regulator fully open (0: an ideal "
+       "supply at P_s)", lo_open=False),
+    _s("dP_reg", "Pa", 0.0, 5e6, "proportional band of the regulator: fully open at P_s - dP_reg, fully relieving "
+       "at P_s + dP_reg"),
+    _s("P_res", "Pa", 0.0, 5e6, "pressure upstream of the regulator (the reservoir's at the start)"),
+    _s("V_res", "m^3", 0.0, 10.0, "volume of the reservoir feeding the regulator (0: a network that holds P_res)",
+       lo_open=False),
+    _s("V_sup", "m^3", 0.0, 1.0, "volume between the regulator and the valve's supply port"),
+    _s("L_sup", "m", 0.0, 100.0, "length of the supply line from the regulator to the valve (0: none)",
+       lo_open=False),
 )
 
 #: parameters a bench file may leave out, with the value they then take ("T" for T_w: the bench's T), and the
 #: section of docs/assumptions.md that states the default
 OPTIONAL_DEFAULTS = {"kappa": 1.4, "h_w": 30.0, "T_w": "T", "alpha_in": 1.4, "alpha_out": 1.0, "alpha_v": 1.2,
                      "L_line": 0.0, "d_line": 0.012, "n_seg": 10,
-                     "mu": 1.81e-5}
+                     "mu": 1.81e-5, "C_reg": 0.0, "dP_reg": 5e4, "P_res": 1e6, "V_res": 0.0, "V_sup": 1e-4,
+                     "L_sup": 0.0}
 OPTIONAL_DOCS = {"kappa": "A10", "h_w": "A10", "T_w": "A10", "alpha_in": "A13", "alpha_out": "A13",
                  "alpha_v": "A13", "L_line": "A11", "d_line": "A11", "n_seg": "A11",
-                 "mu": "A11"}
+                 "mu": "A11", "C_reg": "A14", "dP_reg": "A14", "P_res": "A14", "V_res": "A14", "V_sup": "A14",
+                 "L_sup": "A14"}
 CHAMBERS = ("polytropic", "thermal", "charge-discharge")
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
@@ -249,6 +262,12 @@ class Bench:
     d_line: float = 0.012
     n_seg: int = 10
     mu: float = 1.81e-5
+    C_reg: float = 0.0
+    dP_reg: float = 5e4
+    P_res: float = 1e6
+    V_res: float = 0.0
+    V_sup: float = 1e-4
+    L_sup: float = 0.0
     anti_windup: str = "back-calculation"
     chamber: str = "polytropic"
     name: str = "unnamed"
@@ -301,6 +320,12 @@ class Bench:
     def effective_pade_order(self) -> int:
         """Pade order actually used: 0 when tau_d is 0."""
         return self.pade_order if self.tau_d > 0.0 else 0
+
+    @property
+    def supply_kind(self) -> tuple[bool, bool, int]:
+        """The supply's structure: (regulated, with a reservoir, supply-line segments) (docs/assumptions.md A14)."""
+        reg = self.C_reg > 0.0
+        return reg, reg and self.V_res > 0.0, self.n_seg if reg and self.L_sup > 0.0 else 0
 
     @property
     def line_segments(self) -> int:
@@ -411,6 +436,12 @@ def _check_cross(b: Bench) -> None:
         raise _cross_error(b, "F_brk", f"F_brk >= F_C (F_C = {b.F_C!r} N)")
     if not b.P_amb <= b.P_s:
         raise _cross_error(b, "P_amb", f"P_amb <= P_s (P_s = {b.P_s!r} Pa)")
+    if b.C_reg > 0.0 and not b.P_res > b.P_s:
+        raise _cross_error(b, "P_res", f"P_res > P_s (P_s = {b.P_s!r} Pa): the regulator needs a higher pressure "
+                                       "upstream")
+    if b.L_sup > 0.0 and not b.C_reg > 0.0:
+        raise _cross_error(b, "L_sup", "C_reg > 0 with a supply line: the line runs from the regulator (an ideal "
+                                       "supply has none)")
 
 
 def _coerce(spec: ParamSpec, raw: Any, source: str) -> float | int:

@@ -21,7 +21,11 @@ Sections II-III of the paper, with the departures D1-D2 and D5-D6 of ``docs/depa
   with output saturation ``+-V_max`` and its anti-windup, then the loop delay as the Pade
   approximation of :mod:`pneuforce.model.delay` of order ``pade_order``.
 
-Each plant structure (loop, orifice law, regularisation, Pade order, compliance) is
+Options beyond the paper (docs/assumptions.md): the thermal (A10) and charge-discharge (A13) chambers, connecting
+lines valve -> chambers of lumped segments (A11, :mod:`pneuforce.model.lines`), and a regulated supply with
+reservoir and supply line (A14, :mod:`pneuforce.model.supply`).
+
+Each plant structure (loop, orifice law, regularisation, Pade order, compliance, options) is
 built once per process (:func:`build_plant` is cached); the bench enters only as the
 numeric parameter vector ``p``, so one compiled Function serves every bench file.
 Numerical methods see the states scaled to order one (:attr:`Plant.x_scale`).
@@ -42,6 +46,7 @@ from .flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
 from .lines import line_rates
 from .params import CHAMBERS, PARAM_NAMES, Bench, piston_areas
 from .pi import ANTI_WINDUP, pi_law
+from .supply import regulator_flows
 
 __all__ = ["PlantOptions", "Plant", "build_plant", "plant_for"]
 
@@ -79,6 +84,10 @@ class PlantOptions:
         cylinder, the paper's plant; docs/assumptions.md A11). The line's states are ``P1_l1..`` (node
         pressures, node 1 at the valve) and ``G1_l1..`` (segment mass flows toward the chamber), and the same
         for side 2; the orifices see the node-1 pressures, outputs ``Pv1``, ``Pv2``.
+    regulated, reservoir, supply_segments
+        The supply (docs/assumptions.md A14): a pressure regulator (state ``P_sup``, its outlet) instead of an
+        ideal supply at ``P_s``; a finite reservoir upstream of it (state ``P_res``); a supply line of that many
+        segments from the regulator to the valve (states ``Ps_l1..``, ``Gs_l1..``, node 1 at the valve).
     """
 
     loop: str = "closed"
@@ -89,6 +98,9 @@ class PlantOptions:
     anti_windup: str = "back-calculation"
     chamber: str = "polytropic"
     line_segments: int = 0
+    regulated: bool = False
+    reservoir: bool = False
+    supply_segments: int = 0
 
     def __post_init__(self):
         if self.loop not in LOOPS:
@@ -103,6 +115,10 @@ class PlantOptions:
             raise ValueError(f"pade_order must be a whole number in [0, 10], got {self.pade_order!r}")
         if not (isinstance(self.line_segments, int) and 0 <= self.line_segments <= 200):
             raise ValueError(f"line_segments must be a whole number in [0, 200], got {self.line_segments!r}")
+        if not (isinstance(self.supply_segments, int) and 0 <= self.supply_segments <= 200):
+            raise ValueError(f"supply_segments must be a whole number in [0, 200], got {self.supply_segments!r}")
+        if (self.reservoir or self.supply_segments) and not self.regulated:
+            raise ValueError("a reservoir or a supply line needs the regulated supply (regulated=True)")
 
 
 class Plant:
@@ -145,6 +161,14 @@ class Plant:
             names += [f"P{j}_l{k + 1}" for k in range(nl)] + [f"G{j}_l{k + 1}" for k in range(nl)]
             units += ["Pa"] * nl + ["kg/s"] * nl
             scale += [1e5] * nl + [1e-2] * nl
+        ns = o.supply_segments
+        if o.regulated:
+            names += ["P_sup"] + (["P_res"] if o.reservoir else [])
+            units += ["Pa"] * (2 if o.reservoir else 1)
+            scale += [1e5] * (2 if o.reservoir else 1)
+            names += [f"Ps_l{k + 1}" for k in range(ns)] + [f"Gs_l{k + 1}" for k in range(ns)]
+            units += ["Pa"] * ns + ["kg/s"] * ns
+            scale += [1e5] * ns + [1e-2] * ns
         if o.compliant:
             names += ["x_p", "v_p"]
             units += ["m", "m/s"]
@@ -217,6 +241,8 @@ class Plant:
         P1, P2 = X["P1"], X["P2"]
         # the pressures (and temperatures) the valve's ports see: the chambers', or the lines' first nodes
         Pv1, Pv2 = (X["P1_l1"], X["P2_l1"]) if nl else (P1, P2)
+        # the pressure at the valve's supply port: the ideal supply, the regulator's outlet or the supply line's end
+        Pvs = X["Ps_l1"] if ns else (X["P_sup"] if o.regulated else P["P_s"])
         if thermal:
             T1, T2 = X["T1"], X["T2"]
         elif o.chamber == "charge-discharge":  # the air in the chambers at the supply's temperature (A13)
@@ -236,15 +262,15 @@ class Plant:
                 )
 
             Tv1, Tv2 = (P["T"], P["T"]) if nl else (T1, T2)
-            G_s1 = orifice(P["P_s"], Pv1, C_pos + P["C_leak"], P["T"], Tv1)
+            G_s1 = orifice(Pvs, Pv1, C_pos + P["C_leak"], P["T"], Tv1)
             G_1d = orifice(Pv1, P["P_d"], C_neg + P["C_leak"], Tv1, P["T"])
-            G_s2 = orifice(P["P_s"], Pv2, C_neg + P["C_leak"], P["T"], Tv2)
+            G_s2 = orifice(Pvs, Pv2, C_neg + P["C_leak"], P["T"], Tv2)
             G_2d = orifice(Pv2, P["P_d"], C_pos + P["C_leak"], Tv2, P["T"])
         else:
             rho = P["rho_ANR"]
-            G_s1 = secant_charge_flow(P["P_s"], Pv1, C_pos + P["C_leak"], P["b_a"], rho)
+            G_s1 = secant_charge_flow(Pvs, Pv1, C_pos + P["C_leak"], P["b_a"], rho)
             G_1d = secant_discharge_flow(Pv1, P["P_d"], C_neg + P["C_leak"], P["b"], P["b_s"], rho)
-            G_s2 = secant_charge_flow(P["P_s"], Pv2, C_neg + P["C_leak"], P["b_a"], rho)
+            G_s2 = secant_charge_flow(Pvs, Pv2, C_neg + P["C_leak"], P["b_a"], rho)
             G_2d = secant_discharge_flow(Pv2, P["P_d"], C_pos + P["C_leak"], P["b"], P["b_s"], rho)
         # what enters and leaves each chamber (>= 0 each), the inflow at the supply (or line) temperature T
         G_in1, G_out1, G_in2, G_out2 = G_s1, G_1d, G_s2, G_2d
@@ -265,6 +291,30 @@ class Plant:
                 else:
                     V2 = V2 + V_end
                     G_in2, G_out2 = ca.fmax(G_end, 0.0), ca.fmax(-G_end, 0.0)
+        if o.regulated:  # the supply (docs/assumptions.md A14)
+            draw = G_s1 + G_s2  # what the valve takes from its supply port
+            V_node = P["V_sup"]
+            if ns:  # the supply line, node 1 at the valve: fed by minus the draw, its far end at the regulator
+                line_s = {"kappa": P["kappa"], "R": P["R"], "T": P["T"], "L": P["L_sup"], "d": P["d_line"],
+                          "mu": P["mu"]}
+                pn = [X[f"Ps_l{k + 1}"] for k in range(ns)]
+                Gn = [X[f"Gs_l{k + 1}"] for k in range(ns)]
+                dp, dG, V_end = line_rates(pn, Gn, -draw, X["P_sup"], **line_s)
+                for k in range(ns):
+                    d[f"Ps_l{k + 1}"], d[f"Gs_l{k + 1}"] = dp[k], dG[k]
+                draw, V_node = -Gn[-1], V_node + V_end
+            P_up = X["P_res"] if o.reservoir else P["P_res"]
+
+            def reg_orifice(pa, pb, Cc):  # the regulator's orifices: ISO 6358 with the valve's b and m, regularised
+                return iso6358_mass_flow(pa, pb, Cc, P["b"], P["T"], m=P["m_sub"], rho_ANR=P["rho_ANR"],
+                                         T_ANR=P["T_ANR"], b_lam=P["b_lam"], check=False)
+
+            G_reg_in, G_relief = regulator_flows(X["P_sup"], P_up, P["P_s"], P["dP_reg"], P["C_reg"], P["P_amb"],
+                                                 reg_orifice)
+            d["P_sup"] = P["kappa"] * P["R"] * P["T"] / V_node * (G_reg_in - G_relief - draw)
+            if o.reservoir:  # a large tank: isothermal at the supply temperature
+                d["P_res"] = -P["R"] * P["T"] / P["V_res"] * G_reg_in
+            out_extra.update({"P_vs": Pvs, "G_reg": G_reg_in - G_relief, "G_draw": G_s1 + G_s2})
         G1 = G_in1 - G_out1  # net flow into chamber 1 (Fig. 1 sign)
         G2 = G_out2 - G_in2  # net flow out of chamber 2 (Fig. 1 sign)
 
@@ -400,17 +450,24 @@ class Plant:
             return ca.vertcat(*col)
         return np.array([float(v) for v in col])
 
-    def state_vector(self, values: dict) -> np.ndarray:
+    def state_vector(self, values: dict, bench: Bench | None = None) -> np.ndarray:
         """A state vector [SI] from named values, the rest filled in as at rest: a line's node pressures at its
-        chamber's pressure, its flows 0, every other state missing from ``values`` 0."""
+        chamber's pressure and its flows 0; with ``bench``, the supply at its set pressure (regulator outlet and
+        supply line at ``P_s``, the reservoir at ``P_res``) and thermal chambers at the walls' ``T_w``; every
+        other state missing from ``values`` 0."""
+        rest = {}
+        if bench is not None:
+            rest = {"P_sup": bench.P_s, "P_res": bench.P_res, "T1": bench.T_w, "T2": bench.T_w}
         out = []
         for k in self.state_names:
             if k in values:
                 out.append(float(values[k]))
             elif k[:4] in ("P1_l", "P2_l") and k[:2] in values:
                 out.append(float(values[k[:2]]))
+            elif k[:4] == "Ps_l" and bench is not None:
+                out.append(float(values.get("P_sup", bench.P_s)))
             else:
-                out.append(0.0)
+                out.append(float(rest.get(k, 0.0)))
         return np.array(out)
 
     def index(self, name: str) -> tuple[str, int]:
@@ -436,7 +493,8 @@ class Plant:
         o = self.options
         return (f"Plant(loop={o.loop!r}, orifice_law={o.orifice_law!r}, regularise={o.regularise}, "
                 f"pade_order={o.pade_order}, compliant={o.compliant}, anti_windup={o.anti_windup!r}, "
-                f"chamber={o.chamber!r}, line_segments={o.line_segments}, "
+                f"chamber={o.chamber!r}, line_segments={o.line_segments}, regulated={o.regulated}, "
+                f"reservoir={o.reservoir}, supply_segments={o.supply_segments}, "
                 f"states={list(self.state_names)})")
 
 
@@ -466,5 +524,8 @@ def plant_for(bench: Bench, loop: str = "closed", orifice_law: str = "iso6358", 
             anti_windup=bench.anti_windup,
             chamber=bench.chamber,
             line_segments=bench.line_segments,
+            regulated=bench.supply_kind[0],
+            reservoir=bench.supply_kind[1],
+            supply_segments=bench.supply_kind[2],
         )
     )

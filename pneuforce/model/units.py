@@ -17,6 +17,7 @@ import difflib
 import functools
 import math
 import re
+import tokenize
 
 __all__ = ["parse_quantity", "unit_registry", "EXAMPLES", "header_columns", "column_to_si"]
 
@@ -112,7 +113,7 @@ def parse_quantity(value: object, si_unit: str) -> float:
     try:
         q = ureg.Quantity(number, unit)
     except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, AttributeError, TypeError,
-            ValueError, AssertionError) as exc:
+            ValueError, AssertionError, tokenize.TokenError, SyntaxError) as exc:  # pint's parser: "0)" -> TokenError
         close = difflib.get_close_matches(unit, [s for v in EXAMPLES.values() for s in v], n=3, cutoff=0.6)
         hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
         raise ValueError(f"unknown unit {unit!r}{hint} (a unit of {si_unit} is e.g. {_known(si_unit)})") from (
