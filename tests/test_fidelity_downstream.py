@@ -82,3 +82,37 @@ def test_the_exported_plant_holds_its_equilibrium(option, tmp_path):
     pl = pf.plant_for(b)
     x0 = pf.trim(b, 1000.0, plant=pl).x
     assert np.max(np.abs(x - x0) / pl.x_scale) < 1e-6
+
+
+@pytest.mark.parametrize("option", ["lines", "supply"])
+def test_the_exported_mpc_gives_the_python_commands(option, tmp_path):
+    """The MPC of synthesis/mpc_sine.toml on the option's plant (for the supply: its observable part, the supply
+    states dropped) exported as C, compiled and fed the measurements of 0.1 s of the Python MPC in the loop: the
+    same commands to 1e-9 V (as for the paper's plant, tests/test_export_mpc.py)."""
+    try:
+        compiler()
+    except CompilerMissing as exc:  # CI installs gcc, so this never skips there
+        pytest.skip(str(exc))
+    from pneuforce.control.export import export_mpc
+    from pneuforce.control.mpc_runner import _MPCController, mpc_model, run_controller, sampled_loop
+    from pneuforce.control.sil import ExportedMPC
+
+    sc = dataclasses.replace(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), bench=OPTIONS[option], duration=0.1)
+    export_mpc(sc, tmp_path)
+    build(tmp_path)
+    loop = sampled_loop(sc)
+    model, settings = mpc_model(sc)
+    inner = _MPCController(model, settings, sc.bench, True, (), loop["v_rod"], check_deadline=False)
+    seen, sent = [], []
+
+    class Recorder:
+        def step(self, k, y, F_ref):
+            V, info = inner.step(k, y, F_ref)
+            seen.append(np.array(y, float))
+            sent.append(V)
+            return V, info
+
+    run_controller(sc, Recorder())
+    c = ExportedMPC(tmp_path / "libpneuforce_mpc.so", True, loop["v_rod"], ())
+    got = [c.step(k, y, loop["F_ref"])[0] for k, y in enumerate(seen)]
+    np.testing.assert_allclose(got, sent, rtol=0, atol=1e-9)

@@ -151,3 +151,16 @@ def test_a_short_line_is_the_valve_on_the_cylinder_and_the_margins_settle_in_N()
     assert all(abs(gm[N] - gm[40]) < 0.1 for N in (5, 10, 20))
     assert abs(gm[10] - gm[40]) < 0.05 and abs(gm[20] - gm[40]) < 0.05
     assert gm[40] < base["gain_margin_db"] - 5.0  # the line costs margin: the effect the report shows
+
+
+def test_the_line_damping_grows_with_the_amplitude():
+    """1 m lines, the closed loop's response at 387 rad/s (near its line resonance): a 200 N setpoint sine follows
+    the exact Jacobian to 0.1 dB (measured 0.001 dB); a 1000 N sine comes out more than 2 dB lower (measured
+    3.9 dB): the lines' turbulent friction, growing with the flow, damps the resonance."""
+    from pneuforce.analysis.sinestream import frequency_response
+
+    b = B.replace(L_line=1.0)
+    small = frequency_response(b, [387.038], 200.0, progress=False, workers=1).frame
+    large = frequency_response(b, [387.038], 1000.0, progress=False, workers=1).frame
+    assert small["nonlinear_mag_db"][0] == pytest.approx(small["jacobian_mag_db"][0], abs=0.1)
+    assert large["nonlinear_mag_db"][0] < large["jacobian_mag_db"][0] - 2.0

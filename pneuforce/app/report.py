@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.check import secant_check
-from ..analysis.freqresp import peak_sensitivity
+from ..analysis.freqresp import bode_data, peak_sensitivity
 from ..analysis.loop import loop_model
 from ..analysis.margins import PAPER_BENCH, PAPER_FIGURES, compare_to_paper, loop_figures, paper_scaled_force
 from ..analysis.operating import stall_force
@@ -124,8 +124,6 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
                                                                L_sup=2.0)
     R["fidelity"] = {"segments": bench.n_seg, "d_line_m": bench.d_line,
                      "figures": {k: loop_figures(b, "jacobian") for k, b in variants.items()}}
-    save(bode_overlay({k: loop_model(b, "jacobian").T for k, b in variants.items()},
-                      title="closed loop F_set -> F_e, exact Jacobian"), "fidelity_closed_loop")
     bar.update(1)
 
     # 3. Fig. 6 (1000 N on the paper's bench: about 7 % of its stall force)
@@ -137,6 +135,26 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     R["fig6"] = {"amplitude_N": amp, "summary": fr.summary(bw),
                  "points": fr.frame.drop(columns=["error"]).to_dict(orient="records")}
     save(fr.plot(), "fig6_frequency_response")
+    # Fig. 6 with 1 m lines: the nonlinear sine-stream where the line acts (above 20 rad/s), on the fidelity plot
+    line_bench = variants["1 m lines"]
+    fr_line = frequency_response(line_bench, np.logspace(np.log10(20.0), np.log10(700.0), 3 if quick else 7), amp,
+                                 workers=workers, progress=False)
+    fl = fr_line.frame
+    R["fidelity"]["sine_stream_1m"] = {
+        "points": fl[["omega_rad_s", "nonlinear_mag_db", "nonlinear_phase_deg", "jacobian_mag_db",
+                      "jacobian_phase_deg"]].to_dict(orient="records"),
+        "max_mag_diff_db": float(np.nanmax(np.abs(fl["nonlinear_mag_db"] - fl["jacobian_mag_db"]))),
+        "max_phase_diff_deg": float(np.nanmax(np.abs(fl["nonlinear_phase_deg"] - fl["jacobian_phase_deg"])))}
+    fig = bode_overlay({k: loop_model(b, "jacobian").T for k, b in variants.items()},
+                       title="closed loop F_set -> F_e: exact Jacobian (lines), nonlinear sine-stream (dots)")
+    a1, a2 = fig.axes[:2]
+    a1.semilogx(fl["omega_rad_s"], fl["nonlinear_mag_db"], "ko", ms=4, label="1 m lines, nonlinear")
+    # the sine-stream's phase on the curve's branch (a multiple of 360 deg apart)
+    _, ph_lin = bode_data(loop_model(line_bench, "jacobian").T, fl["omega_rad_s"].to_numpy())
+    ph = fl["nonlinear_phase_deg"].to_numpy()
+    a2.semilogx(fl["omega_rad_s"], ph + 360.0 * np.round((ph_lin - ph) / 360.0), "ko", ms=4)
+    a1.legend(fontsize=7)
+    save(fig, "fidelity_closed_loop")
     bar.update(1)
 
     # 4. validity map
@@ -347,7 +365,7 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
 def _fidelity_markdown(fd: dict | None) -> list[str]:
     if not fd:
         return []
-    L = ["### Connecting lines and the thermal model", "",
+    L = ["### Plant fidelity: lines, chambers, supply", "",
          f"The Jacobian loop of the bench with hoses between valve and cylinder ({fd['d_line_m'] * 1e3:g} mm bore, "
          f"{fd['segments']} lumped segments each, docs/assumptions.md A11), with the thermal (A10) and "
          "charge-discharge (A13) chambers, and with a regulated supply (A14: a regulator of twice the valve's "
@@ -366,8 +384,17 @@ def _fidelity_markdown(fd: dict | None) -> list[str]:
         verdict += ", an unstable loop: with hoses that long the PI gains must come down"
     L += ["", verdict + ". The line's quarter-wave resonance (86 Hz for 1 m, lower for longer lines) sits near "
           "the loop's phase crossover and lifts the loop gain there; the phase margin and bandwidth, set at the "
-          "gain crossover near 30 rad/s, hardly move.", "",
-          "![closed loop with lines and thermal chambers](fidelity_closed_loop.png)", ""]
+          "gain crossover near 30 rad/s, hardly move."]
+    ss = fd.get("sine_stream_1m")
+    if ss:
+        worst_w = max(ss["points"], key=lambda q: abs(q["nonlinear_mag_db"] - q["jacobian_mag_db"]))["omega_rad_s"]
+        L[-1] += (f" Fig. 6 with 1 m lines: the nonlinear sine-stream at {len(ss['points'])} frequencies from "
+                  f"{ss['points'][0]['omega_rad_s']:.3g} to {ss['points'][-1]['omega_rad_s']:.3g} rad/s (dots) "
+                  f"against that plant's exact Jacobian differs by {ss['max_mag_diff_db']:.2g} dB and "
+                  f"{ss['max_phase_diff_deg']:.2g} deg at most, at {worst_w:.3g} rad/s: near the closed loop's line "
+                  "resonance the sine's own flows load the hoses with turbulent friction, which grows with the "
+                  "amplitude and which a linearisation does not see (docs/assumptions.md A11).")
+    L += ["", "![closed loop with lines, chambers and supply](fidelity_closed_loop.png)", ""]
     return L
 
 
