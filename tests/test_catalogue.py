@@ -54,3 +54,39 @@ def test_a_bench_file_with_qn(tmp_path):
     f.write_text(bench_text('Qn = "-5 Nl/min"'))
     with pytest.raises(ParameterError, match="Qn = .* m\\^3/s: outside"):
         pf.load_bench(f)
+
+
+def test_kv_gives_the_conductance_with_the_iec_choked_flow():
+    """Kv = 2 m^3/h, xT = 0.7: ISO 6358's choked flow with the derived C equals IEC 60534-2-1's choked flow,
+    evaluated separately at p1 = 7 bar and T1 = 300 K (not the conversion's own reference point), to 1e-12; b is
+    1 - xT. By hand: C = (3.16/3600)(2/3) Kv sqrt(xT/(1000 R)) / (rho_ANR sqrt(T_ANR)). The same valve as Cv =
+    1.156 Kv gives C within 0.2 % (the standard's constants 3.16 and 2.73 are rounded)."""
+    from pneuforce.model.flow import conductance_from_flow_coefficient, iec60534_choked_mass_flow
+
+    C, b = conductance_from_flow_coefficient(2.0, "Kv", 0.7, R=287.5, rho_ANR=1.2, T_ANR=293.15)
+    assert b == pytest.approx(0.3, rel=1e-15)
+    p1, T1 = 7e5, 300.0
+    G_iso = float(iso6358_mass_flow(p1, 1e5, C, b, T1, m=0.5, rho_ANR=1.2, T_ANR=293.15))
+    assert G_iso == pytest.approx(iec60534_choked_mass_flow(2.0, "Kv", 0.7, p1, T1, R=287.5), rel=1e-12)
+    hand = (3.16 / 3600) * (2 / 3) * 2.0 * math.sqrt(0.7 / (1000 * 287.5)) / (1.2 * math.sqrt(293.15))
+    assert C == pytest.approx(hand, rel=1e-12)
+    Cc, _ = conductance_from_flow_coefficient(2.0 * 1.156, "Cv", 0.7)
+    assert Cc == pytest.approx(C, rel=2e-3)
+
+
+def test_a_bench_file_with_kv_or_cv(tmp_path):
+    f = tmp_path / "kv.toml"
+    f.write_text(bench_text('Kv = { value = "2 m^3/h", provenance = "catalogue", note = "data sheet" }'))
+    b = pf.load_bench(f)
+    assert b.provenance["C_max"] == "derived" and "Kv = 2 m^3/h" in b.notes["C_max"] and b.b == 0.2
+    no_b = "\n".join(ln for ln in bench_text('Cv = "2.312 gal/min"').splitlines() if not ln.startswith("b "))
+    f.write_text("xT = 0.78\n" + no_b)
+    b = pf.load_bench(f)
+    assert b.b == pytest.approx(0.22) and b.provenance["b"] == "derived" and "Cv = 2.312 gal/min" in b.notes["C_max"]
+    for text, needle in (("xT = 0.7\n" + bench_text('Kv = "2 m^3/h"'), "xT and b are both given"),
+                         ('Kv = "2 m^3/h"\n' + bench_text(None), "Kv and C_max are both given"),
+                         ('Qn = "1500 Nl/min"\n' + bench_text('Kv = "2 m^3/h"'), "Qn and Kv are all given"),
+                         ("xT = 0.7\n" + bench_text(None), "xT is given without Kv or Cv")):
+        f.write_text(text)
+        with pytest.raises(ParameterError, match=needle):
+            pf.load_bench(f)

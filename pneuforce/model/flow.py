@@ -27,6 +27,8 @@ import numpy as np
 
 __all__ = [
     "conductance_from_nominal_flow",
+    "conductance_from_flow_coefficient",
+    "iec60534_choked_mass_flow",
     "NOMINAL_P1_GAUGE",
     "NOMINAL_P2_GAUGE",
     "iso6358_mass_flow",
@@ -77,6 +79,41 @@ def conductance_from_nominal_flow(Qn, b, m=0.5, *, p1, p2, T_up=293.15, T_ANR=29
         raise ValueError(f"Qn = {Qn!r} m^3/s (ANR): must be positive")
     psi = float(iso6358_psi((p1 - p2) / (p1 * (1.0 - b)), b, m))
     return Qn / (p1 * math.sqrt(T_ANR / T_up) * psi)
+
+
+#: IEC 60534-2-1 numerical constants N6 for the gas equation in mass flow (W [kg/h], p1 [kPa], rho1 [kg/m^3]):
+#: with the flow coefficient as Kv [m^3/h] or as Cv [US gal/min]
+IEC_N6 = {"Kv": 3.16, "Cv": 2.73}
+
+
+def iec60534_choked_mass_flow(coefficient, kind, xT, p1, T1, R=287.5, F_gamma=1.0):
+    """The choked mass flow [kg/s] of a valve of flow coefficient ``coefficient`` (``kind`` "Kv" in m^3/h or
+    "Cv" in US gal/min) by IEC 60534-2-1's gas equation ``W = N6 C Y sqrt(x p1 rho1)`` at the choked
+    ``x = F_gamma xT``, where the expansion factor ``Y = 1 - x/(3 F_gamma xT)`` is 2/3; ``p1`` [Pa],
+    ``T1`` [K], ``rho1 = p1/(R T1)``."""
+    x = F_gamma * xT
+    W_kg_h = IEC_N6[kind] * coefficient * (2.0 / 3.0) * math.sqrt(x * (p1 / 1e3) * p1 / (R * T1))
+    return W_kg_h / 3600.0
+
+
+def conductance_from_flow_coefficient(coefficient, kind, xT, *, R=287.5, rho_ANR=1.2, T_ANR=293.15,
+                                      F_gamma=1.0):
+    """The ISO 6358 sonic conductance ``C`` [m^3/(s Pa)] and critical ratio ``b`` of a valve given by its flow
+    coefficient (``kind`` "Kv" [m^3/h] or "Cv" [US gal/min]) and its pressure differential ratio factor ``xT``.
+
+    Both standards make the choked flow proportional to ``p1 / sqrt(T1)``; equating IEC 60534-2-1's
+    (:func:`iec60534_choked_mass_flow`) with ISO 6358's ``C rho_ANR p1 sqrt(T_ANR/T1)`` gives ``C`` for every
+    ``p1`` and ``T1``, and IEC's choking at ``x = F_gamma xT`` is ISO's ``b = 1 - F_gamma xT``. Below choking the
+    two laws' curves differ (docs/assumptions.md A12 gives by how much)."""
+    if kind not in IEC_N6:
+        raise ValueError(f"kind = {kind!r}: 'Kv' or 'Cv'")
+    if not coefficient > 0.0:
+        raise ValueError(f"{kind} = {coefficient!r}: must be positive")
+    if not 0.0 < F_gamma * xT < 1.0:
+        raise ValueError(f"xT = {xT!r}: F_gamma xT must lie in (0, 1)")
+    p1, T1 = 1e5, T_ANR  # any: both laws scale alike
+    G = iec60534_choked_mass_flow(coefficient, kind, xT, p1, T1, R, F_gamma)
+    return G / (rho_ANR * p1 * math.sqrt(T_ANR / T1)), 1.0 - F_gamma * xT
 
 
 def _check_inputs(**named) -> None:

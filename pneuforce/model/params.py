@@ -186,6 +186,12 @@ SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in PARAM_SPECS}
 CATALOGUE_SPECS: dict[str, tuple[ParamSpec, str]] = {
     "Qn": (ParamSpec("Qn", "m^3/s", 0.0, 1.0, "valve nominal flow at full stroke, 6 -> 5 bar gauge (ANR volume "
                      "flow; Nl/min in a catalogue)", True, False, False), "C_max"),
+    "Kv": (ParamSpec("Kv", "m^3/s", 0.0, 1.0, "valve flow coefficient Kv at full stroke (write it in m^3/h)", True,
+                     False, False), "C_max"),
+    "Cv": (ParamSpec("Cv", "m^3/s", 0.0, 1.0, "valve flow coefficient Cv at full stroke (write it in gal/min)",
+                     True, False, False), "C_max"),
+    "xT": (ParamSpec("xT", "-", 0.0, 1.0, "pressure differential ratio factor of the valve (IEC 60534; sets b)",
+                     True, True, False), "b"),
 }
 #: bench entries that are a choice among names, not a number
 CHOICE_KEYS = {"anti_windup": ANTI_WINDUP, "chamber": CHAMBERS}
@@ -631,7 +637,57 @@ def _from_catalogue(values: dict, prov: dict, notes: dict, source: str) -> None:
     """Replace catalogue values (``Qn``) by the parameters they set, derived by the ISO 6358 law (A12)."""
     from .flow import NOMINAL_P1_GAUGE, NOMINAL_P2_GAUGE, conductance_from_nominal_flow
 
-    for key, (spec, target) in CATALOGUE_SPECS.items():
+    given = [k for k in ("Qn", "Kv", "Cv") if k in values]
+    if len(given) > 1:
+        raise ParameterError(f"{' and '.join(given)} are all given: each sets C_max (docs/assumptions.md A12); "
+                             "give one", key=given[1], source=source)
+    if "xT" in values:
+        if not ("Kv" in values or "Cv" in values):
+            raise ParameterError("xT is given without Kv or Cv: it belongs to a valve given by its flow coefficient "
+                                 "(docs/assumptions.md A12)", key="xT", source=source)
+        if "b" in values:
+            raise ParameterError("xT and b are both given; xT sets b = 1 - xT (docs/assumptions.md A12): give one",
+                                 key="xT", source=source)
+    for key in ("Kv", "Cv"):
+        if key not in values:
+            continue
+        from .flow import conductance_from_flow_coefficient
+
+        spec = CATALOGUE_SPECS[key][0]
+        si = values.pop(key)
+        if not spec.contains(si):
+            raise ParameterError(f"{key} = {si!r} {spec.unit}: outside {spec.range_text()}", key=key, source=source)
+        if "C_max" in values:
+            raise ParameterError(f"{key} and C_max are both given; {key} sets C_max (docs/assumptions.md A12): "
+                                 "give one", key=key, source=source)
+        xT = values.pop("xT", None)
+        if xT is None:
+            if "b" not in values:
+                raise ParameterError(f"{key} needs xT or b", key=key, source=source)
+            xT = 1.0 - values["b"]
+            how = f"xT = 1 - b = {xT:g} (the bench's b)"
+        else:
+            how = f"xT = {xT:g}, which sets b = {1.0 - xT:g}"
+        coef = si * 3600.0 if key == "Kv" else si * 60.0 / 3.785411784e-3  # m^3/h, US gal/min
+        need = [k for k in ("R", "rho_ANR", "T_ANR") if k not in values]
+        if need:
+            raise ParameterError(f"{key} needs {', '.join(need)} to set C_max", key=key, source=source)
+        C, b = conductance_from_flow_coefficient(coef, key, xT, R=values["R"], rho_ANR=values["rho_ANR"],
+                                                 T_ANR=values["T_ANR"])
+        values["C_max"] = C
+        if "xT" in prov:  # xT given: it sets b (else b was the bench's own, left untouched)
+            values["b"] = b
+        unit = "m^3/h" if key == "Kv" else "gal/min"
+        prov["C_max"] = "derived"
+        notes["C_max"] = (f"from {key} = {coef:.6g} {unit} with {how}: IEC 60534-2-1's choked gas flow equated with "
+                          f"ISO 6358's (docs/assumptions.md A12)" + (f"; {notes[key]}" if notes.get(key) else ""))
+        if "xT" in prov:
+            prov["b"], notes["b"] = "derived", f"1 - xT, xT = {xT:g} (docs/assumptions.md A12)"
+        for k in (key, "xT"):
+            prov.pop(k, None)
+            notes.pop(k, None)
+    for key in ("Qn",):
+        spec, target = CATALOGUE_SPECS[key]
         if key not in values:
             continue
         Qn = values.pop(key)
