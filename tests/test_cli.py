@@ -22,6 +22,8 @@ def run(capsys, *args):
 def test_bench_list_and_show(capsys):
     rc, out, _ = run(capsys, "bench", "list")
     assert rc == 0 and "bertolino2025" in out
+    rc, out, _ = run(capsys, "bench", "show", "bertolino2025")  # the text table, numbers and choices alike
+    assert rc == 0 and "back-calculation" in out and "polytropic" in out and "L_line" in out
     rc, out, _ = run(capsys, "bench", "show", "bertolino2025", "--json")
     d = json.loads(out)
     assert rc == 0 and d["parameters"]["P_s"]["value"] == 8e5

@@ -46,8 +46,9 @@ def _cmd_bench_show(args) -> int:
         _print_json({"bench": b.name, "source": b.source, "title": b.title, "parameters": desc})
         return 0
     print(f"{b.name}: {b.title}\n  ({b.source})")
-    for k, d in desc.items():
-        print(f"  {k:<11} {d['value']:<14.6g} {d['unit']:<11} {d['provenance']:<8} {d['note']}")
+    for k, d in desc.items():  # numbers, and the choices (anti_windup, chamber) as their names
+        v = f"{d['value']:<14.6g}" if isinstance(d["value"], int | float) else f"{d['value']!s:<14}"
+        print(f"  {k:<11} {v} {d['unit']:<11} {d['provenance']:<8} {d['note']}")
     return 0
 
 

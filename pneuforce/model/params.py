@@ -354,8 +354,9 @@ class Bench:
             }
             for s in PARAM_SPECS
         }
-        out["anti_windup"] = {"value": self.anti_windup, "unit": "", "provenance": self.provenance.get(
-            "anti_windup", "unspecified"), "note": self.notes.get("anti_windup", "")}
+        for key in CHOICE_KEYS:  # the choices by name (anti_windup, chamber)
+            out[key] = {"value": getattr(self, key), "unit": "", "provenance": self.provenance.get(key, "unspecified"),
+                        "note": self.notes.get(key, "")}
         return out
 
     def replace(self, **changes: Any) -> Bench:
