@@ -25,3 +25,25 @@ def bench():
 def any_bench(request):
     """Every shipped bench file."""
     return load_bench(request.param)
+
+
+def _jacobian_matches_fd(plant, x, z, u, p, step=1e-6, tol=1e-5):
+    """The plant's exact state Jacobian at ``(x, z, u, p)`` against central differences: each state moved by
+    ``step`` of its scale, every column equal to ``tol`` of its largest entry."""
+    import casadi as ca
+    import numpy as np
+
+    J = np.asarray(ca.Function("j", [plant.x, plant.z, plant.u, plant.p], [ca.jacobian(plant.ode, plant.x)])(
+        x, z, u, p))
+    for k, s in enumerate(plant.x_scale):
+        e = np.zeros(plant.nx)
+        e[k] = step * s
+        fd = (plant.evaluate(x + e, z, u, p)["ode"] - plant.evaluate(x - e, z, u, p)["ode"]) / (2 * e[k])
+        np.testing.assert_allclose(J[:, k], fd, rtol=tol, atol=tol * (np.max(np.abs(fd)) + 1e-30),
+                                   err_msg=f"column {plant.state_names[k]}")
+
+
+@pytest.fixture(scope="session")
+def jacobian_matches_fd():
+    """The exact-Jacobian-against-central-differences check of a plant (one home for the option tests)."""
+    return _jacobian_matches_fd

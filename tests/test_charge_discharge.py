@@ -2,7 +2,6 @@
 
 import math
 
-import casadi as ca
 import numpy as np
 import pytest
 
@@ -62,18 +61,13 @@ def test_a_closed_chamber_follows_its_volume_exponent():
         assert np.ptp(np.asarray(P)) > 1e4
 
 
-def test_the_jacobian_against_finite_differences():
+def test_the_jacobian_against_finite_differences(jacobian_matches_fd):
     """The exact Jacobian of the closed-loop charge-discharge plant at a trimmed point against central differences
     (step 1e-6 of each state's scale; agreement to 1e-5 of each column's largest entry)."""
     pl = plant_for(CD)
     op = pf.trim(CD, 2000.0, plant=pl)
     p = pl.param_vector(CD)
-    J = np.asarray(ca.Function("j", [pl.x, pl.z, pl.u, pl.p], [ca.jacobian(pl.ode, pl.x)])(op.x, op.z, op.u, p))
-    for k, s in enumerate(pl.x_scale):
-        e = np.zeros(pl.nx)
-        e[k] = 1e-6 * s
-        fd = (pl.evaluate(op.x + e, op.z, op.u, p)["ode"] - pl.evaluate(op.x - e, op.z, op.u, p)["ode"]) / (2 * e[k])
-        np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-5 * (np.max(np.abs(fd)) + 1e-30))
+    jacobian_matches_fd(pl, op.x, op.z, op.u, p)
 
 
 def test_a_bench_file_chooses_it_and_its_exponents_are_checked(tmp_path):

@@ -111,19 +111,14 @@ def test_the_line_states_and_mass_balance_in_the_plant():
     assert y["Pv1"] == st["P1_l1"]
 
 
-def test_the_plant_with_lines_against_finite_differences():
+def test_the_plant_with_lines_against_finite_differences(jacobian_matches_fd):
     """The exact Jacobian of the closed-loop plant with 1 m lines at a trimmed point against central differences
     (step 1e-6 of each state's scale; agreement to 1e-5 of each column's largest entry)."""
     b = B.replace(L_line=1.0)
     pl = plant_for(b)
     op = pf.trim(b, 2000.0, plant=pl)
     p = pl.param_vector(b)
-    J = np.asarray(ca.Function("j", [pl.x, pl.z, pl.u, pl.p], [ca.jacobian(pl.ode, pl.x)])(op.x, op.z, op.u, p))
-    for k, s in enumerate(pl.x_scale):
-        e = np.zeros(pl.nx)
-        e[k] = 1e-6 * s
-        fd = (pl.evaluate(op.x + e, op.z, op.u, p)["ode"] - pl.evaluate(op.x - e, op.z, op.u, p)["ode"]) / (2 * e[k])
-        np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-5 * (np.max(np.abs(fd)) + 1e-30))
+    jacobian_matches_fd(pl, op.x, op.z, op.u, p)
 
 
 def test_the_plant_shows_the_line_resonance():

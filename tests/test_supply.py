@@ -1,6 +1,5 @@
 """The regulated supply (docs/assumptions.md A14): regulator, reservoir and supply line against closed forms."""
 
-import casadi as ca
 import numpy as np
 import pytest
 
@@ -70,18 +69,13 @@ def test_the_reservoir_loses_what_the_regulator_passes():
     assert r["P_res"][0] - r["P_res"][-1] > 1e3  # it does drain
 
 
-def test_the_supply_plant_against_finite_differences():
+def test_the_supply_plant_against_finite_differences(jacobian_matches_fd):
     """The exact Jacobian with regulator, reservoir and a 2 m supply line at the paper's point (the regulator
     part-open, away from its kinks) against central differences (step 1e-6 of each state's scale; 1e-5)."""
     b = SUP.replace(L_sup=2.0, n_seg=4, V_res=0.05)
     _, _, pl, op = outputs_at(b)
     p = pl.param_vector(b)
-    J = np.asarray(ca.Function("j", [pl.x, pl.z, pl.u, pl.p], [ca.jacobian(pl.ode, pl.x)])(op.x, op.z, op.u, p))
-    for k, s in enumerate(pl.x_scale):
-        e = np.zeros(pl.nx)
-        e[k] = 1e-6 * s
-        fd = (pl.evaluate(op.x + e, op.z, op.u, p)["ode"] - pl.evaluate(op.x - e, op.z, op.u, p)["ode"]) / (2 * e[k])
-        np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-5 * (np.max(np.abs(fd)) + 1e-30))
+    jacobian_matches_fd(pl, op.x, op.z, op.u, p)
 
 
 def test_a_stiff_regulator_is_the_ideal_supply_and_a_weak_one_costs_bandwidth():

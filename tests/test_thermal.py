@@ -61,22 +61,14 @@ def test_mass_balance_of_a_charging_chamber():
     assert np.max(r["T1"]) > b.T_w + 5.0  # charging heats the chamber: the model is not isothermal
 
 
-def test_the_jacobian_against_finite_differences():
+def test_the_jacobian_against_finite_differences(jacobian_matches_fd):
     """The exact Jacobian of the thermal plant at a trimmed point against central differences (step 1e-6 of each
     state's scale; agreement to 1e-5 of the largest entry of each column)."""
     b = B.replace(chamber="thermal")
     pl = plant_for(b)
     op = pf.trim(b, 2000.0, plant=pl)
-    import casadi as ca
 
-    J = np.asarray(ca.Function("j", [pl.x, pl.z, pl.u, pl.p], [ca.jacobian(pl.ode, pl.x)])(op.x, op.z, op.u,
-                                                                                               pl.param_vector(b)))
-    p = pl.param_vector(b)
-    for k, s in enumerate(pl.x_scale):
-        e = np.zeros(pl.nx)
-        e[k] = 1e-6 * s
-        fd = (pl.evaluate(op.x + e, op.z, op.u, p)["ode"] - pl.evaluate(op.x - e, op.z, op.u, p)["ode"]) / (2 * e[k])
-        np.testing.assert_allclose(J[:, k], fd, rtol=1e-5, atol=1e-5 * (np.max(np.abs(fd)) + 1e-30))
+    jacobian_matches_fd(pl, op.x, op.z, op.u, pl.param_vector(b))
 
 
 def test_the_margins_shift_by_the_adiabatic_stiffness():
