@@ -40,7 +40,8 @@ def friction_drop(G, rho, mu, d, dx):
     """
     A = math.pi * d**2 / 4.0
     Re = G * d / (A * mu)
-    return dx * mu**2 / (2.0 * rho * d**3) * Re * ca.sqrt(64.0**2 + BLASIUS**2 * ((Re**2 + 1.0) ** 0.75 - 1.0))
+    q = ca.sqrt(Re**2 + 1.0)  # (Re^2 + 1)^(3/4) as q sqrt(q): two square roots are cheaper than a power
+    return dx * mu**2 / (2.0 * rho * d**3) * Re * ca.sqrt(64.0**2 + BLASIUS**2 * (q * ca.sqrt(q) - 1.0))
 
 
 def line_rates(p, G, G_in, p_end, *, kappa, R, T, L, d, mu):
