@@ -116,3 +116,18 @@ def test_the_exported_mpc_gives_the_python_commands(option, tmp_path):
     c = ExportedMPC(tmp_path / "libpneuforce_mpc.so", True, loop["v_rod"], ())
     got = [c.step(k, y, loop["F_ref"])[0] for k, y in enumerate(seen)]
     np.testing.assert_allclose(got, sent, rtol=0, atol=1e-9)
+
+
+def test_the_line_length_sweep_spec():
+    """synthesis/pi_line_length.toml, its 0, 1 and 2 m cases run as the sweep runs them: each meets GM 10 dB, and
+    the best bandwidth falls as the hose grows (22, 7.9, 2.4 Hz measured)."""
+    from pneuforce.batch.sweep import _spec_dict, load_job, run_case
+
+    job = load_job(synthesis_dir() / "pi_line_length.toml")
+    spec = _spec_dict(job)
+    cases = [dict(c) for c in job.cases if c["L_line"] in ("0 m", "1 m", "2 m")]
+    rows = [run_case(spec, c) for c in cases]
+    assert [r["status"] for r in rows] == ["ok"] * 3
+    assert all(abs(r["gain_margin_db"] - 10.0) < 0.05 for r in rows)
+    bw = [r["bandwidth_hz"] for r in rows]
+    assert bw[0] > 2 * bw[1] > 4 * bw[2]
