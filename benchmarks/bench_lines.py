@@ -1,6 +1,6 @@
 """Benchmark: the plant with connecting lines (issue 16, docs/assumptions.md A11) -- IDAS against scipy.
 
-1 s of the closed loop's response to a 1000 N setpoint sine at 10 rad/s (the case of bench_simulate.py), output
+1 s (and 10 s for simulate() compiled, wall time per simulated second) of the closed loop's response to a 1000 N setpoint sine at 10 rad/s (the case of bench_simulate.py), output
 every 1 ms, for the valve on the cylinder and for 1 m lines of 10 segments (and 0.5 m). Every integrator sees the
 same CasADi right-hand side and exact Jacobian and rtol = 1e-6, atol = 1e-7 on the scaled states; the error is
 the largest difference of the scaled states from IDAS at 1e-10.
@@ -35,6 +35,10 @@ def run_plant(label: str, bench, scen, t) -> None:
                      np.max(np.abs(r["xf"].full() - xref))))
         tm, _ = median_time(lambda j=jit: simulate(bench, scen, 1.0, t=t, jit=j), repeat=7)
         rows.append((f"simulate(){' jit' if jit else ''}", tm, "", float("nan")))
+    t10 = np.linspace(0.0, 10.0, 10001)  # a longer run: simulate()'s fixed costs (trim, checks) spread out
+    simulate(bench, scen, 10.0, t=t10, jit=True)
+    tm, _ = median_time(lambda: simulate(bench, scen, 10.0, t=t10, jit=True), repeat=3)
+    rows.append(("simulate() jit 10s", tm / 10.0, "", float("nan")))
     rhs, jac = explicit_ode(plant, scen)
 
     def run_bdf():

@@ -9,10 +9,13 @@ instance per thread.
 
 from __future__ import annotations
 
+import threading
+import weakref
+
 import casadi as ca
 import numpy as np
 
-__all__ = ["FastFunction"]
+__all__ = ["FastFunction", "FastIntegrator", "fast_integrator"]
 
 
 class FastFunction:
@@ -39,3 +42,49 @@ class FastFunction:
             dst[:] = np.ravel(a, order="F")
         self._trigger()
         return [o.reshape(s, order="F").copy() for o, s in zip(self._out, self._shapes, strict=True)]
+
+
+class FastIntegrator:
+    """A CasADi integrator (or any Function with dense inputs and outputs) called on numpy buffers.
+
+    ``Function.__call__`` hands the result back as a ``DM`` whose conversion to numpy goes through a Python list
+    of floats: for the 53 states of a plant with lines over 10001 output points that is a third of the
+    integration's own time (measured 255 -> 179 ms). Here the outputs land in preallocated arrays. A failed
+    evaluation raises the integrator's own ``RuntimeError``. Not thread-safe: see :func:`fast_integrator`.
+    """
+
+    def __init__(self, f: ca.Function):
+        self._f = f
+        self._in = {f.name_in(i): np.zeros(f.nnz_in(i)) for i in range(f.n_in())}
+        self._out = {f.name_out(i): np.zeros(f.nnz_out(i)) for i in range(f.n_out())}
+        self._shape = {f.name_out(i): f.size_out(i) for i in range(f.n_out())}
+        self._buf, self._trigger = f.buffer()
+        for i, a in enumerate(self._in.values()):
+            self._buf.set_arg(i, memoryview(a))
+        for i, o in enumerate(self._out.values()):
+            self._buf.set_res(i, memoryview(o))
+
+    def __call__(self, **inputs) -> dict[str, np.ndarray]:
+        for name, a in self._in.items():
+            a[:] = np.ravel(inputs[name], order="F") if name in inputs else 0.0
+        self._trigger()
+        return {k: o.reshape(self._shape[k], order="F").copy() for k, o in self._out.items() if o.size}
+
+
+_LOCAL = threading.local()
+
+
+def fast_integrator(f: ca.Function) -> FastIntegrator:
+    """The :class:`FastIntegrator` of ``f`` for this thread (built on first use, kept while ``f`` lives)."""
+    cache = getattr(_LOCAL, "cache", None)
+    if cache is None:
+        cache = _LOCAL.cache = weakref.WeakKeyDictionary()
+    try:
+        return cache[f]
+    except (KeyError, TypeError):
+        fi = FastIntegrator(f)
+        try:
+            cache[f] = fi
+        except TypeError:  # a Function that cannot be weakly referenced: no cache
+            pass
+        return fi

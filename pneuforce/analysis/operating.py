@@ -188,7 +188,7 @@ def _settle_supply(plant: Plant, x, z, u, p) -> np.ndarray:
     ode = plant.f(xs * ca.DM(plant.x_scale), ca.DM(z), ca.DM(u), ca.DM(p))[0] / ca.DM(plant.x_scale)
     g = ca.Function("supply_res", [w], [ca.vertcat(*[ode[i] for i in idx])])
     solver = ca.rootfinder("supply", "newton", g, {"abstol": 1e-12, "max_iter": 60, "error_on_fail": False})
-    sol = np.asarray(solver(np.asarray(x, float)[idx] / plant.x_scale[idx])).ravel()
+    sol = solver(np.asarray(x, float)[idx] / plant.x_scale[idx]).full().ravel()
     out = np.array(x, float)
     out[idx] = sol * plant.x_scale[idx]
     return out
@@ -311,7 +311,7 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     w0 = np.concatenate([x_guess, np.full(plant.nz, force / 1e3),
                          np.zeros(1 if plant.options.loop == "open" else 0)])
     solver = _trim_solver(plant, leak_free, bench.K_i > 0)
-    w = np.asarray(solver(w0, np.concatenate([p, [force, x_rod, P_sum]]))).ravel()
+    w = solver(w0, np.concatenate([p, [force, x_rod, P_sum]])).full().ravel()
     stats = solver.stats()
     xs, zs = w[: plant.nx], w[plant.nx: plant.nx + plant.nz]
     x = xs * plant.x_scale

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import OperatingPointError, SimulationError
 from ..model.params import Bench
+from ..fastcall import fast_integrator
 from ..model.plant import Plant, plant_for
 from ..model.signals import Scenario
 from .capacity import valve_limits
@@ -234,7 +235,7 @@ def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, a
     sub["t"] = tau
     sub["p"] = ca.vertcat(dae["p"], tk)
     sub.pop("ff", None)
-    return ca.integrator("interval", "idas", sub, 0.0, h, _options(rtol, atol, 0.0))
+    return ca.integrator("interval", "idas", sub, 0.0, h, _options(rtol, atol, 0.0, nx=plant.nx))
 
 
 def _integrable(dae: dict) -> dict:
@@ -242,11 +243,19 @@ def _integrable(dae: dict) -> dict:
     return {k: v for k, v in dae.items() if k != "ff"}
 
 
-def _options(rtol, atol, max_step, max_num_steps=200000):
+#: from this many states on IDAS's Newton systems are solved by sparse LU (CasADi's csparse) instead of its
+#: default sparse QR: a plant with connecting lines (53 states) ran 12-30 % faster (BENCHMARKS.md), the
+#: 13-state plant 10 % slower
+SPARSE_LU_STATES = 30
+
+
+def _options(rtol, atol, max_step, max_num_steps=200000, nx: int = 0):
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_num_steps, "calc_ic": True,
             "show_eval_warnings": False}
     if max_step:
         opts["max_step_size"] = max_step
+    if nx >= SPARSE_LU_STATES:
+        opts["linear_solver"] = "csparse"
     return opts
 
 
@@ -279,7 +288,7 @@ def jit_available() -> bool:
 def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: float, max_step: float,
                max_num_steps: int, sens_err: bool = True, jit: bool = False):
     dae, _ = _dae_functions(plant, s)
-    opts = _options(rtol, atol, max_step, max_num_steps)
+    opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx)
     if jit:
         opts.update({"jit": True, "compiler": "shell", "jit_options": {"compiler": "gcc", "flags": ["-O2"]}})
     if not sens_err:
@@ -462,9 +471,9 @@ def simulate(
     integ = simulator(plant, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
     tic = time.perf_counter()
     try:
-        r = integ(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
-        xs = r["xf"].full()
-        zs = r["zf"].full() if plant.nz else np.zeros((0, t.size))
+        r = fast_integrator(integ)(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
+        xs = r["xf"]
+        zs = r["zf"] if plant.nz else np.zeros((0, t.size))
         if not np.all(np.isfinite(xs)):
             raise RuntimeError("non-finite state in the IDAS output")
     except RuntimeError as exc:
@@ -547,7 +556,7 @@ def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, e
         try:
             dae_c = _integrable(dae_functions(plant, scenario, compensator)[0])
             integ = ca.integrator("sim_prefix", "idas", dae_c, t[0],
-                                  list(t[: k + 1]), _options(*tols))
+                                  list(t[: k + 1]), _options(*tols, nx=plant.nx))
             r = integ(x0=x0s, z0=z0s, p=pf)
         except RuntimeError:
             return None

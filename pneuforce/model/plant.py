@@ -482,7 +482,7 @@ class Plant:
     def evaluate(self, x, z, u, p) -> dict[str, np.ndarray]:
         """Numeric ``ode``, ``alg`` and ``y`` at one point."""
         r = self.f(x=x, z=z, u=u, p=p)
-        return {k: np.asarray(r[k]).ravel() for k in ("ode", "alg", "y")}
+        return {k: r[k].full().ravel() for k in ("ode", "alg", "y")}  # full(): a copy at C speed
 
     def outputs_dict(self, x, z, u, p) -> dict[str, float]:
         """The outputs at one point, by name (SI)."""
