@@ -19,8 +19,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import OperatingPointError, SimulationError
-from ..model.params import Bench
 from ..fastcall import fast_integrator
+from ..model.params import Bench
 from ..model.plant import Plant, plant_for
 from ..model.signals import Scenario
 from .capacity import valve_limits
