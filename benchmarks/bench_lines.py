@@ -1,7 +1,8 @@
 """Benchmark: the plant with connecting lines (issue 16, docs/assumptions.md A11) -- IDAS against scipy.
 
-1 s (and 10 s for simulate() compiled, wall time per simulated second) of the closed loop's response to a 1000 N setpoint sine at 10 rad/s (the case of bench_simulate.py), output
-every 1 ms, for the valve on the cylinder and for 1 m lines of 10 segments (and 0.5 m). Every integrator sees the
+1 s (and 10 s for simulate() compiled, wall time per simulated second) of the closed loop's response to a 1000 N
+setpoint sine at 10 rad/s (the case of bench_simulate.py), output every 1 ms, for the valve on the cylinder and
+for 1 m lines of 10 segments (and 0.5 m). Every integrator sees the
 same CasADi right-hand side and exact Jacobian and rtol = 1e-6, atol = 1e-7 on the scaled states; the error is
 the largest difference of the scaled states from IDAS at 1e-10.
 
