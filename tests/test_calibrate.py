@@ -225,3 +225,15 @@ def test_an_open_loop_recording_with_its_initial_pressures_fitted(tmp_path):
     p0 = pd.read_csv(f).iloc[0]
     assert res.initial_states["ol.csv:P1(0)"]["value"] == pytest.approx(4.5e5, abs=1.0)  # the equilibrium
     assert res.to_json()["initial_states"]["ol.csv:P2(0)"]["value"] == pytest.approx(p0["P2 [Pa]"], abs=1.0)
+
+
+def test_an_open_loop_recording_of_a_plant_with_lines_and_thermal_chambers(tmp_path):
+    """The open-loop start for the fidelity options: the lines' nodes at their chamber's fitted initial pressure
+    and the thermal chambers' air at the walls' temperature (not 0 K). Noise-free, thermal chambers with 1 m lines
+    of 4 segments: xi_n back to 1e-5."""
+    b = B.replace(chamber="thermal", L_line=1.0, n_seg=4)
+    df = make_recording(b.replace(xi_n=0.4), pf.Scenario(pf.Sine(amplitude=0.3, omega=30.0)), 0.3, loop="open")
+    f = tmp_path / "ol.csv"
+    df.to_csv(f, index=False)
+    res = calibrate(b, [read_recording(f)], ["xi_n"], suggest=False)
+    assert res.values[0] == pytest.approx(0.4, rel=1e-5)
