@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterError
+from .catalogue import apply_catalogue
 from .pi import ANTI_WINDUP
 from .units import parse_quantity
 
@@ -614,7 +615,7 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
             raw = entry
             prov[key] = "unspecified"
         values[key] = _coerce(spec, raw, source)
-    _from_catalogue(values, prov, notes, source)
+    apply_catalogue(values, prov, notes, source, CATALOGUE_SPECS)
     for key, default in OPTIONAL_DEFAULTS.items():  # optional physics' values, stated as defaults
         if key not in values:
             values[key] = values.get(default, 293.15) if isinstance(default, str) else default
@@ -632,83 +633,6 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
         provenance=prov,
         notes=notes,
     )
-
-
-def _from_catalogue(values: dict, prov: dict, notes: dict, source: str) -> None:
-    """Replace catalogue values (``Qn``) by the parameters they set, derived by the ISO 6358 law (A12)."""
-    from .flow import NOMINAL_P1_GAUGE, NOMINAL_P2_GAUGE, conductance_from_nominal_flow
-
-    given = [k for k in ("Qn", "Kv", "Cv") if k in values]
-    if len(given) > 1:
-        raise ParameterError(f"{' and '.join(given)} are all given: each sets C_max (docs/assumptions.md A12); "
-                             "give one", key=given[1], source=source)
-    if "xT" in values:
-        if not ("Kv" in values or "Cv" in values):
-            raise ParameterError("xT is given without Kv or Cv: it belongs to a valve given by its flow coefficient "
-                                 "(docs/assumptions.md A12)", key="xT", source=source)
-        if "b" in values:
-            raise ParameterError("xT and b are both given; xT sets b = 1 - xT (docs/assumptions.md A12): give one",
-                                 key="xT", source=source)
-    for key in ("Kv", "Cv"):
-        if key not in values:
-            continue
-        from .flow import conductance_from_flow_coefficient
-
-        spec = CATALOGUE_SPECS[key][0]
-        si = values.pop(key)
-        if not spec.contains(si):
-            raise ParameterError(f"{key} = {si!r} {spec.unit}: outside {spec.range_text()}", key=key, source=source)
-        if "C_max" in values:
-            raise ParameterError(f"{key} and C_max are both given; {key} sets C_max (docs/assumptions.md A12): "
-                                 "give one", key=key, source=source)
-        xT = values.pop("xT", None)
-        if xT is None:
-            if "b" not in values:
-                raise ParameterError(f"{key} needs xT or b", key=key, source=source)
-            xT = 1.0 - values["b"]
-            how = f"xT = 1 - b = {xT:g} (the bench's b)"
-        else:
-            how = f"xT = {xT:g}, which sets b = {1.0 - xT:g}"
-        coef = si * 3600.0 if key == "Kv" else si * 60.0 / 3.785411784e-3  # m^3/h, US gal/min
-        need = [k for k in ("R", "rho_ANR", "T_ANR") if k not in values]
-        if need:
-            raise ParameterError(f"{key} needs {', '.join(need)} to set C_max", key=key, source=source)
-        C, b = conductance_from_flow_coefficient(coef, key, xT, R=values["R"], rho_ANR=values["rho_ANR"],
-                                                 T_ANR=values["T_ANR"])
-        values["C_max"] = C
-        if "xT" in prov:  # xT given: it sets b (else b was the bench's own, left untouched)
-            values["b"] = b
-        unit = "m^3/h" if key == "Kv" else "gal/min"
-        prov["C_max"] = "derived"
-        notes["C_max"] = (f"from {key} = {coef:.6g} {unit} with {how}: IEC 60534-2-1's choked gas flow equated with "
-                          f"ISO 6358's (docs/assumptions.md A12)" + (f"; {notes[key]}" if notes.get(key) else ""))
-        if "xT" in prov:
-            prov["b"], notes["b"] = "derived", f"1 - xT, xT = {xT:g} (docs/assumptions.md A12)"
-        for k in (key, "xT"):
-            prov.pop(k, None)
-            notes.pop(k, None)
-    for key in ("Qn",):
-        spec, target = CATALOGUE_SPECS[key]
-        if key not in values:
-            continue
-        Qn = values.pop(key)
-        if not spec.contains(Qn):
-            raise ParameterError(f"{key} = {Qn!r} {spec.unit}: outside {spec.range_text()}", key=key, source=source)
-        if target in values:
-            raise ParameterError(f"{key} and {target} are both given; {key} sets {target} (docs/assumptions.md A12): "
-                                 f"give one", key=key, source=source)
-        need = [k for k in ("b", "m_sub", "P_ANR", "T_ANR") if k not in values]
-        if need:
-            raise ParameterError(f"{key} needs {', '.join(need)} to set {target}", key=key, source=source)
-        p1, p2 = values["P_ANR"] + NOMINAL_P1_GAUGE, values["P_ANR"] + NOMINAL_P2_GAUGE
-        values[target] = conductance_from_nominal_flow(Qn, values["b"], values["m_sub"], p1=p1, p2=p2,
-                                                       T_up=values["T_ANR"], T_ANR=values["T_ANR"])
-        prov[target] = "derived"
-        notes[target] = (f"from {key} = {Qn * 60e3:.6g} Nl/min at {p1:.6g} -> {p2:.6g} Pa (6 -> 5 bar gauge) by the "
-                         f"ISO 6358 law with b = {values['b']:g}, m = {values['m_sub']:g} (docs/assumptions.md A12)"
-                         + (f"; {notes[key]}" if notes.get(key) else ""))
-        prov.pop(key, None)
-        notes.pop(key, None)
 
 
 def _check_specs_match_fields() -> None:
