@@ -228,10 +228,11 @@ def test_an_open_loop_recording_with_its_initial_pressures_fitted(tmp_path):
 
 
 def test_an_open_loop_recording_of_a_plant_with_lines_and_thermal_chambers(tmp_path):
-    """The open-loop start for the fidelity options: the lines' nodes at their chamber's fitted initial pressure
-    and the thermal chambers' air at the walls' temperature (not 0 K). Noise-free, thermal chambers with 1 m lines
-    of 4 segments: xi_n back to 1e-5."""
-    b = B.replace(chamber="thermal", L_line=1.0, n_seg=4)
+    """The open-loop start for the fidelity options, as the plant fills it in (Plant.state_vector): the lines' nodes
+    at their chamber's fitted initial pressure, the thermal chambers' air at the walls' temperature (not 0 K), the
+    regulated supply at its set pressure (not 0 Pa). Noise-free, thermal chambers with 1 m lines of 4 segments and a
+    regulator with 1 m of supply line: xi_n back to 1e-5."""
+    b = B.replace(chamber="thermal", L_line=1.0, n_seg=4, C_reg=2e-7, L_sup=1.0)
     df = make_recording(b.replace(xi_n=0.4), pf.Scenario(pf.Sine(amplitude=0.3, omega=30.0)), 0.3, loop="open")
     f = tmp_path / "ol.csv"
     df.to_csv(f, index=False)

@@ -89,21 +89,13 @@ class _Experiment:
         x_rod0 = float(rec.x_rod[0]) if rec.x_rod is not None else 0.0
         if rec.loop == "closed":
             xs0, zs0 = equilibrium_function(plant, bench, float(rec.command[0]), x_rod0)(p)
-        else:  # the open loop: the fitted initial pressures, the first measured force, the spool at rest
-            x0 = []
-            for k in plant.state_names:
-                if k == "Cv":
-                    x0.append(p[PARAM_NAMES.index("C_max")] / bench.V_max * float(rec.command[0]))
-                elif k[:2] in ("P1", "P2") and (len(k) == 2 or k[2:4] == "_l"):  # a chamber, or its line at rest
-                    x0.append(ex[("P1", "P2").index(k[:2])] * 1e5)
-                elif k in ("T1", "T2"):  # the thermal chambers' air at rest, at the walls' temperature
-                    x0.append(bench.T_w)
-                elif k in rec.channels:
-                    first = rec.channels[k][np.isfinite(rec.channels[k])][0]
-                    x0.append(float(first))
-                else:
-                    x0.append(0.0)
-            xs0 = ca.vertcat(*x0) / ca.DM(plant.x_scale)
+        else:  # the open loop: the fitted initial pressures, the first measured force, the spool at rest, the
+            # rest (lines, thermal chambers, supply) at rest as the plant fills it in
+            first = {k: float(rec.channels[k][np.isfinite(rec.channels[k])][0]) for k in plant.state_names
+                     if k in rec.channels}
+            first.update({"Cv": p[PARAM_NAMES.index("C_max")] / bench.V_max * float(rec.command[0]),
+                          "P1": ex[0] * 1e5, "P2": ex[1] * 1e5})
+            xs0 = plant.state_vector(first, bench) / ca.DM(plant.x_scale)
             zs0 = ca.DM(np.zeros(plant.nz))
         out = integ(x0=xs0, z0=zs0, p=ca.vertcat(p, scen.params()))
         X = out["xf"] * ca.DM(plant.x_scale)

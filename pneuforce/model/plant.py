@@ -454,21 +454,24 @@ class Plant:
         """A state vector [SI] from named values, the rest filled in as at rest: a line's node pressures at its
         chamber's pressure and its flows 0; with ``bench``, the supply at its set pressure (regulator outlet and
         supply line at ``P_s``, the reservoir at ``P_res``) and thermal chambers at the walls' ``T_w``; every
-        other state missing from ``values`` 0."""
+        other state missing from ``values`` 0. With CasADi symbols among the values the result is a CasADi column
+        (for a start that depends on fitted quantities)."""
         rest = {}
         if bench is not None:
             rest = {"P_sup": bench.P_s, "P_res": bench.P_res, "T1": bench.T_w, "T2": bench.T_w}
         out = []
         for k in self.state_names:
             if k in values:
-                out.append(float(values[k]))
+                out.append(values[k])
             elif k[:4] in ("P1_l", "P2_l") and k[:2] in values:
-                out.append(float(values[k[:2]]))
+                out.append(values[k[:2]])
             elif k[:4] == "Ps_l" and bench is not None:
-                out.append(float(values.get("P_sup", bench.P_s)))
+                out.append(values.get("P_sup", bench.P_s))
             else:
-                out.append(float(rest.get(k, 0.0)))
-        return np.array(out)
+                out.append(rest.get(k, 0.0))
+        if any(isinstance(v, ca.SX | ca.MX | ca.DM) for v in out):
+            return ca.vertcat(*out)
+        return np.array([float(v) for v in out])
 
     def index(self, name: str) -> tuple[str, int]:
         """``("x"|"z"|"u"|"y", position)`` of a named signal."""
