@@ -36,12 +36,13 @@ PAPER_TOLERANCES = {
     "bandwidth_hz": ("rel", 0.05),
 }
 
-def loop_figures(bench: Bench, model: str = "secant", *, ms: bool = False) -> dict[str, float]:
+def loop_figures(bench: Bench, model: str = "secant", *, ms: bool = False, loop=None) -> dict[str, float]:
     """Margins [dB, deg], crossovers [rad/s] and closed-loop bandwidth [Hz] of the bench's loop.
 
-    ``ms=True`` adds the peak sensitivity ``ms``.
+    ``ms=True`` adds the peak sensitivity ``ms``; ``loop``: the :class:`~pneuforce.analysis.loop.LoopModel` if the
+    caller has built it already (``bench`` and ``model`` are then not used).
     """
-    lm = loop_model(bench, model)
+    lm = loop if loop is not None else loop_model(bench, model)
     m = loop_margins(lm.L)
     out = m.to_dict()
     out["bandwidth_hz"] = bandwidth(lm.T)

@@ -28,6 +28,7 @@ from ..control.loadsim import check_followable, load_loadsim_spec, run_loadsim
 from ..control.mpc_runner import load_mpc_spec, run_mpc
 from ..control.tuning import tune_pi, verify_nonlinear
 from ..errors import JobSpecError
+from ..model.lines import quarter_wave_hz
 from ..model.params import CHAMBERS, Bench, synthesis_dir
 from ..model.signals import Constant, Sampled, Sine, Step
 from .figures import bode_overlay, fig2_charging, fig3_discharging
@@ -122,8 +123,10 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
         variants["regulated supply, 2 m line"] = bench.replace(C_reg=2 * bench.C_max, dP_reg=5e4,
                                                                P_res=max(bench.P_res, bench.P_s + 2e5), V_res=0.02,
                                                                L_sup=2.0)
+    fidelity_loops = {k: loop_model(b, "jacobian") for k, b in variants.items()}  # built once, used twice
     R["fidelity"] = {"segments": bench.n_seg, "d_line_m": bench.d_line,
-                     "figures": {k: loop_figures(b, "jacobian") for k, b in variants.items()}}
+                     "quarter_wave_1m_hz": quarter_wave_hz(1.0, bench.kappa, bench.R, bench.T),
+                     "figures": {k: loop_figures(b, loop=fidelity_loops[k]) for k, b in variants.items()}}
     bar.update(1)
 
     # 3. Fig. 6 (1000 N on the paper's bench: about 7 % of its stall force)
@@ -145,12 +148,12 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
                       "jacobian_phase_deg"]].to_dict(orient="records"),
         "max_mag_diff_db": float(np.nanmax(np.abs(fl["nonlinear_mag_db"] - fl["jacobian_mag_db"]))),
         "max_phase_diff_deg": float(np.nanmax(np.abs(fl["nonlinear_phase_deg"] - fl["jacobian_phase_deg"])))}
-    fig = bode_overlay({k: loop_model(b, "jacobian").T for k, b in variants.items()},
+    fig = bode_overlay({k: lm.T for k, lm in fidelity_loops.items()},
                        title="closed loop F_set -> F_e: exact Jacobian (lines), nonlinear sine-stream (dots)")
     a1, a2 = fig.axes[:2]
     a1.semilogx(fl["omega_rad_s"], fl["nonlinear_mag_db"], "ko", ms=4, label="1 m lines, nonlinear")
     # the sine-stream's phase on the curve's branch (a multiple of 360 deg apart)
-    _, ph_lin = bode_data(loop_model(line_bench, "jacobian").T, fl["omega_rad_s"].to_numpy())
+    _, ph_lin = bode_data(fidelity_loops["1 m lines"].T, fl["omega_rad_s"].to_numpy())
     ph = fl["nonlinear_phase_deg"].to_numpy()
     a2.semilogx(fl["omega_rad_s"], ph + 360.0 * np.round((ph_lin - ph) / 360.0), "ko", ms=4)
     a1.legend(fontsize=7)
@@ -378,22 +381,24 @@ def _fidelity_markdown(fd: dict | None) -> list[str]:
                  f"| {m['gain_crossover_rad_s']:.4g} | {m['bandwidth_hz']:.3f} |")
     base = next(iter(figs.values()))["gain_margin_db"]
     worst = min(figs, key=lambda k: figs[k]["gain_margin_db"])
-    verdict = (f"The line matters most: {worst} leave {figs[worst]['gain_margin_db']:.2f} dB of gain margin "
+    verdict = (f"Of these, {worst} cost the most: {figs[worst]['gain_margin_db']:.2f} dB of gain margin left "
                f"({base - figs[worst]['gain_margin_db']:.1f} dB less than the bench as written)")
     if figs[worst]["gain_margin_db"] < 0:
-        verdict += ", an unstable loop: with hoses that long the PI gains must come down"
-    L += ["", verdict + ". The line's quarter-wave resonance (86 Hz for 1 m, lower for longer lines) sits near "
+        verdict += ", an unstable loop: the PI gains must come down"
+    L += ["", verdict + f". A line's quarter-wave resonance ({fd['quarter_wave_1m_hz']:.3g} Hz for 1 m, lower for "
+          "longer lines) sits near "
           "the loop's phase crossover and lifts the loop gain there; the phase margin and bandwidth, set at the "
-          "gain crossover near 30 rad/s, hardly move."]
+          f"gain crossover near {next(iter(figs.values()))['gain_crossover_rad_s']:.3g} rad/s, move far less."]
     ss = fd.get("sine_stream_1m")
     if ss:
         worst_w = max(ss["points"], key=lambda q: abs(q["nonlinear_mag_db"] - q["jacobian_mag_db"]))["omega_rad_s"]
         L[-1] += (f" Fig. 6 with 1 m lines: the nonlinear sine-stream at {len(ss['points'])} frequencies from "
                   f"{ss['points'][0]['omega_rad_s']:.3g} to {ss['points'][-1]['omega_rad_s']:.3g} rad/s (dots) "
                   f"against that plant's exact Jacobian differs by {ss['max_mag_diff_db']:.2g} dB and "
-                  f"{ss['max_phase_diff_deg']:.2g} deg at most, at {worst_w:.3g} rad/s: near the closed loop's line "
-                  "resonance the sine's own flows load the hoses with turbulent friction, which grows with the "
-                  "amplitude and which a linearisation does not see (docs/assumptions.md A11).")
+                  f"{ss['max_phase_diff_deg']:.2g} deg at most, at {worst_w:.3g} rad/s"
+                  + (": near the closed loop's line resonance the sine's own flows load the hoses with turbulent "
+                     "friction, which grows with the amplitude and which a linearisation does not see "
+                     "(docs/assumptions.md A11)." if ss["max_mag_diff_db"] > 1.0 else "."))
     L += ["", "![closed loop with lines, chambers and supply](fidelity_closed_loop.png)", ""]
     return L
 
