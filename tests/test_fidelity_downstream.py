@@ -51,12 +51,16 @@ def test_linear_analyses_and_sine_stream(option):
 @pytest.mark.parametrize("option", sorted(OPTIONS))
 def test_mpc_and_calibration(option, tmp_path):
     """The MPC of synthesis/mpc_sine.toml for 0.1 s in closed loop against the option's nonlinear plant (its model
-    the option's own linearisation), and xi_n recovered from a noise-free step recording made with the option
+    the option's own linearisation): every solve optimal, the sine tracked to 1 % rms; and xi_n recovered from a noise-free step recording made with the option
     (to 1e-5: the recording integrated at 1e-10, the fit at 1e-8)."""
     b = OPTIONS[option]
     sc = dataclasses.replace(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), bench=b, duration=0.1)
     run = run_mpc(sc)
-    assert run is not None
+    c = run.summary["controllers"]
+    # every QP solved, and the MPC tracks the 1000 N sine to 1 % rms on the option's nonlinear plant (measured
+    # 1.0-2.8 N), where the bench's PI on the same plant and samples trails by about 310 N
+    assert run.summary["solver_failures"] == 0 and not run.summary["fallbacks"]
+    assert c["mpc"]["rms_error_N"] < 10.0 < c["pi"]["rms_error_N"]
     f = tmp_path / "step.csv"
     make_recording(b.replace(xi_n=0.4), pf.Scenario(pf.Step(final=2000.0, t_step=0.05)), 0.3,
                    rate=1000.0).to_csv(f, index=False)

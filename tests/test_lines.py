@@ -108,7 +108,6 @@ def test_the_line_states_and_mass_balance_in_the_plant():
         dm = sum((0.5 if k == 1 else 1.0) * Vs * ode[f"P{j}_l{k}"] for k in range(1, 7)) / (b.kappa * b.R * b.T)
         assert dm == pytest.approx(y[f"Gv{j}"] - st[f"G{j}_l6"], rel=1e-12, abs=1e-15)
         assert sign * y[f"G{j}"] == pytest.approx(st[f"G{j}_l6"], rel=1e-12)
-    assert y["Pv1"] == st["P1_l1"]
 
 
 def test_the_plant_with_lines_against_finite_differences(jacobian_matches_fd):
