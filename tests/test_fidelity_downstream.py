@@ -51,8 +51,8 @@ def test_linear_analyses_and_sine_stream(option):
 @pytest.mark.parametrize("option", sorted(OPTIONS))
 def test_mpc_and_calibration(option, tmp_path):
     """The MPC of synthesis/mpc_sine.toml for 0.1 s in closed loop against the option's nonlinear plant (its model
-    the option's own linearisation): every solve optimal, the sine tracked to 1 % rms; and xi_n recovered from a noise-free step recording made with the option
-    (to 1e-5: the recording integrated at 1e-10, the fit at 1e-8)."""
+    the option's own linearisation): every solve optimal, the sine tracked to 1 % rms; and xi_n recovered from a
+    noise-free step recording made with the option (to 1e-5: the recording integrated at 1e-10, the fit at 1e-8)."""
     b = OPTIONS[option]
     sc = dataclasses.replace(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), bench=b, duration=0.1)
     run = run_mpc(sc)
