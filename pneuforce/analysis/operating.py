@@ -175,20 +175,35 @@ def paper_point(bench: Bench, loop: str = "open", orifice_law: str = "iso6358",
                           "Section IV point: P10 = b_a P_s, P20 = P_d/b_s, C = C_0, rod still at mid-stroke")
 
 
+def _supply_index(plant: Plant) -> list[int]:
+    return [i for i, k in enumerate(plant.state_names) if k == "P_sup" or k[:4] in ("Ps_l", "Gs_l")]
+
+
+@functools.lru_cache(maxsize=32)
+def _supply_solver(plant: Plant):
+    """Rootfinder over the supply's scaled states with every other state, z, u and p held (built once per plant)."""
+    idx = _supply_index(plant)
+    w, xs = ca.SX.sym("w", len(idx)), ca.SX.sym("xs", plant.nx)
+    z, u = ca.SX.sym("z", plant.nz), ca.SX.sym("u", plant.nu)
+    xw = ca.vertcat(*[w[idx.index(i)] if i in idx else xs[i] for i in range(plant.nx)])
+    ode = plant.f(xw * ca.DM(plant.x_scale), z, u, plant.p)[0] / ca.DM(plant.x_scale)
+    g = ca.Function("supply_res", [w, ca.vertcat(xs, z, u, plant.p)], [ca.vertcat(*[ode[i] for i in idx])])
+    return ca.rootfinder("supply", "newton", g, {"abstol": 1e-12, "max_iter": 60, "error_on_fail": False})
+
+
 def _settle_supply(plant: Plant, x, z, u, p) -> np.ndarray:
     """``x`` with a regulated supply (docs/assumptions.md A14) in its steady state under the valve's draw at that
     point: the regulator's outlet drooped and the supply line's flows equal to the draw (the reservoir held)."""
-    idx = [i for i, k in enumerate(plant.state_names) if k == "P_sup" or k[:4] in ("Ps_l", "Gs_l")]
+    idx = _supply_index(plant)
     if not idx:
         return x
-    w = ca.SX.sym("w", len(idx))
-    xs = ca.SX(ca.DM(np.asarray(x, float) / plant.x_scale))
-    for j, i in enumerate(idx):
-        xs[i] = w[j]
-    ode = plant.f(xs * ca.DM(plant.x_scale), ca.DM(z), ca.DM(u), ca.DM(p))[0] / ca.DM(plant.x_scale)
-    g = ca.Function("supply_res", [w], [ca.vertcat(*[ode[i] for i in idx])])
-    solver = ca.rootfinder("supply", "newton", g, {"abstol": 1e-12, "max_iter": 60, "error_on_fail": False})
-    sol = solver(np.asarray(x, float)[idx] / plant.x_scale[idx]).full().ravel()
+    xs = np.asarray(x, float) / plant.x_scale
+    solver = _supply_solver(plant)
+    sol = solver(xs[idx], np.concatenate([xs, np.asarray(z, float).ravel(), np.asarray(u, float), p])).full().ravel()
+    if not solver.stats().get("success", False) or not np.all(np.isfinite(sol)):
+        raise OperatingPointError(
+            f"the supply does not settle under the valve's draw at this point ({solver.stats().get('return_status')})"
+            f": the regulator (C_reg = {p[plant.param_names.index('C_reg')]:g} m^3/(s Pa)) may be too small for it")
     out = np.array(x, float)
     out[idx] = sol * plant.x_scale[idx]
     return out
