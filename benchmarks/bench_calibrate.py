@@ -4,14 +4,16 @@ differences over simulate() on the same problem.
 Problem: 5 parameters (xi_n, x_m, C_max, F_C, sigma_R) of the paper's bench, moved from the truth by 10-50 %,
 on 3 recordings of 2 s at 1 kHz with F_m, P1, P2 and sensor noise (2 N, 300 Pa): a setpoint step, a setpoint
 chirp 5-100 rad/s and a rod sine (20 mm, 1 Hz, force held at 2 kN; the only one that sees friction).
-The peer: the same weighted residuals computed by ``simulate()`` (the same recorded inputs, rtol 1e-8) with
-scipy's ``least_squares`` (trf, 2-point finite differences), from the same start, twice: with scipy's default
-difference step (sqrt of machine epsilon, which the adaptive integration's noise swamps) and with a step of
-1e-4 (about the square root of the integration's tolerance, the textbook choice; the peer at its best).
+The peer: the same weighted residuals computed by ``simulate()`` (the same recorded inputs, rtol 1e-8, the three
+recordings on two threads as the toolkit runs them) with scipy's ``least_squares`` (trf, 2-point finite
+differences), from the same start, twice: with scipy's default difference step (sqrt of machine epsilon, which
+the adaptive integration's noise swamps) and with a step of 1e-4 (about the square root of the integration's
+tolerance, the textbook choice; the peer at its best).
 
-Reported: the whole wall time of each, and the time each takes to reach the noise floor, taken as a cost within
-1e-6 (relative) of the lowest final cost of the three -- here about 0.01, a ten-thousandth of the cost's own
-standard deviation sqrt(m/2) for m residuals, so any fit past it is as good as any other.
+Reported: the whole wall time of each; the time each takes to reach the same cost, the higher of the two final
+costs (what both reach); and the time to the noise floor, taken as a cost within 1e-6 (relative) of the lowest
+final cost of the three -- here about 0.01, a ten-thousandth of the cost's own standard deviation sqrt(m/2) for
+m residuals, so any fit past it is as good as any other. Every clock starts at the call, set-up included.
 
 Run: python benchmarks/bench_calibrate.py
 """
@@ -71,19 +73,22 @@ def main() -> None:
     sig = res.sigma
     peer_trace = []
 
+    from concurrent.futures import ThreadPoolExecutor
+
+    def one(r, bench):
+        t = r.t - r.t[0]
+        cmd = RecordedSignal(tuple(t.tolist()), tuple(r.command.tolist()))
+        rod = (RecordedRod(tuple(t.tolist()), tuple(r.x_rod.tolist()), tuple(r.v_rod.tolist()),
+                           tuple(r.a_rod.tolist())) if r.x_rod is not None else pf.RodStill())
+        sim = pf.simulate(bench, pf.Scenario(cmd, rod), float(t[-1]), t=t, rtol=1e-8, atol=1e-9,
+                          max_num_steps=10**6)
+        return [(np.asarray(sim[ch]) - r.channels[ch]) / sig[ch] for ch in ("F_m", "P1", "P2")]
+
+    pool = ThreadPoolExecutor(max_workers=2)
+
     def residuals(theta):
         bench = start.replace(**dict(zip(NAMES, theta * scale, strict=True)))
-        out = []
-        for r in recs:
-            t = r.t - r.t[0]
-            cmd = RecordedSignal(tuple(t.tolist()), tuple(r.command.tolist()))
-            rod = (RecordedRod(tuple(t.tolist()), tuple(r.x_rod.tolist()), tuple(r.v_rod.tolist()),
-                               tuple(r.a_rod.tolist())) if r.x_rod is not None else pf.RodStill())
-            sim = pf.simulate(bench, pf.Scenario(cmd, rod), float(t[-1]), t=t, rtol=1e-8, atol=1e-9,
-                              max_num_steps=10**6)
-            for ch in ("F_m", "P1", "P2"):
-                out.append((np.asarray(sim[ch]) - r.channels[ch]) / sig[ch])
-        rr = np.concatenate(out)
+        rr = np.concatenate([x for rows in pool.map(lambda r: one(r, bench), recs) for x in rows])
         peer_trace[-1].append((time.perf_counter() - t0, 0.5 * float(rr @ rr)))
         return rr
 
@@ -95,21 +100,24 @@ def main() -> None:
         sol = least_squares(residuals, np.ones(len(NAMES)), method="trf", jac="2-point", x_scale="jac",
                             max_nfev=100, diff_step=step)
         peers.append((label, time.perf_counter() - t0, sol, peer_trace[-1]))
+    pool.shutdown()
     floor = min([res.cost_final] + [p[2].cost for p in peers]) * (1 + 1e-6)
 
-    def reached(trace):
-        return next((t for t, c in trace if c <= floor), math.inf)
+    def reached(trace, level=floor):
+        return next((t for t, c in trace if c <= level), math.inf)
 
-    t_ours = reached(ours_trace)  # both clocks start at the call, set-up included
+    t_ours = reached(ours_trace)
     print(f"noise floor: cost <= {floor:.8g}")
     print(f"{'':<34} {'wall s':>8} {'to floor s':>11} {'final cost':>14} {'evaluations':>12}")
     print(f"{'pneuforce calibrate (exact sens.)':<34} {ours:>8.1f} {t_ours:>11.2f} {res.cost_final:>14.8g} "
           f"{res.iterations:>12d}")
     for label, wall, sol, trace in peers:
         print(f"{label:<34} {wall:>8.1f} {reached(trace):>11.2f} {sol.cost:>14.8g} {sol.nfev:>12d}")
-    for label, wall, _, trace in peers:
+    for label, wall, sol, trace in peers:
         tp = reached(trace)
-        print(f"against {label}: whole run {wall / ours:.2f}x, to the floor "
+        same = max(res.cost_final, sol.cost) * (1 + 1e-6)  # the cost both reach
+        print(f"against {label}: whole run {wall / ours:.2f}x; to the same cost ({same:.8g}) "
+              f"{reached(trace, same) / reached(ours_trace, same):.2f}x; to the floor "
               + (f"{tp / t_ours:.2f}x" if math.isfinite(tp) else "never reached"))
     # the error bars each Jacobian gives at its optimum: Gauss-Newton covariance s^2 (J^T J)^-1
     best = peers[1][2]

@@ -68,6 +68,37 @@ def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path
         assert np.linalg.norm(J[:, j] - fd) < 1e-5 * np.linalg.norm(fd), name
 
 
+def test_the_fit_stops_at_the_optimum_to_a_fraction_of_its_error_bars(tmp_path, monkeypatch):
+    """The fit stops on the relative-offset test (docs/calibration.md R3), not on scipy's tolerances. Checked
+    independently at the point it returns: the residuals integrated at rtol 1e-11 and their Jacobian by central
+    differences (step 1e-3 relative, as above) give a Gauss-Newton step that moves no parameter by more than
+    1 % of its standard error (the test stops at 0.1 % of the confidence radius; measured 0.003-0.02 %), and the
+    cost that step predicts to save is below 1e-4 (measured 3e-8; the cost's own standard deviation is sqrt(m/2)
+    ~ 55)."""
+    import pneuforce.analysis.calibrate as cal
+
+    names = ["xi_n", "C_max"]
+    truth = B.replace(xi_n=0.4, C_max=1.0e-7)
+    recs = [recording(tmp_path, "step", truth, STEP, noise={"F_m": 2.0, "P1": 300.0, "P2": 300.0}, seed=3),
+            recording(tmp_path, "chirp", truth, CHIRP, noise={"F_m": 2.0, "P1": 300.0, "P2": 300.0}, seed=4)]
+    res = calibrate(B, recs, names, suggest=False)
+    assert res.status.startswith("converged: the relative offset"), res.status
+    monkeypatch.setattr(cal, "RTOL", 1e-11)
+    monkeypatch.setattr(cal, "ATOL", 1e-12)
+    scale = np.asarray(res.values)
+    exps = [cal._Experiment(B, r, names, scale, res.sigma) for r in recs]
+
+    def resid(th):
+        return np.concatenate([e.residuals(th) for e in exps])
+
+    th = np.ones(len(names))
+    r = resid(th)
+    J = np.column_stack([(resid(th + 1e-3 * e) - resid(th - 1e-3 * e)) / 2e-3 for e in np.eye(len(names))])
+    step = np.linalg.lstsq(J, -r, rcond=None)[0]
+    assert np.all(np.abs(step * scale) < 0.01 * res.std_error), step * scale / res.std_error
+    assert 0.5 * float(np.sum((J @ step) ** 2)) < 1e-4
+
+
 def test_parameters_that_enter_only_together_are_flagged(tmp_path):
     """The loop sees the load-cell gain K_tf only through K_tf K_p and K_tf K_i: fitting all three, the
     direction (+1, +1, -1) in relative changes is invisible. It is found, its parameters flagged, and an

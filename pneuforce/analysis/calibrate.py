@@ -40,6 +40,10 @@ RTOL, ATOL = 1e-8, 1e-9
 WEAK_RATIO = 1e-5
 #: nor is one whose combination the data know no better than this (one standard deviation, relative)
 WEAK_STD = 0.5
+#: the fit has converged when the Gauss-Newton step left is this small a fraction of the confidence region's
+#: radius (Bates and Watts' relative offset, docs/calibration.md R3): the cost can then fall by no more than
+#: about ``0.5 p RELATIVE_OFFSET^2 s^2`` (2.5e-6 for five parameters at unit residual variance)
+RELATIVE_OFFSET = 1e-3
 
 
 class CalibrationError(ValueError):
@@ -125,18 +129,23 @@ class _Experiment:
         self.m = start
         w = ca.vertcat(th, ex)  # the experiment's unknowns: the bench's fitted parameters, then its own
         self.f_res = ca.Function("residuals", [w], [r])
-        self.f_jac = ca.Function("res_jac", [w], [r, ca.jacobian(r, w)])
-        self.f_model = ca.Function("model", [w], [ca.horzcat(*self.model_rows.values())])
+        M = ca.horzcat(*self.model_rows.values())
+        self.f_jac = ca.Function("res_jac", [w], [r, ca.jacobian(r, w), M])
+        self.f_model = ca.Function("model", [w], [M])
+        self._last = (None, None)  # the model channels of the last Jacobian run (the same integration)
 
     def residuals(self, theta):
         return np.asarray(self.f_res(theta)).ravel()
 
     def jacobian(self, theta):
-        r, J = self.f_jac(theta)
+        r, J, M = self.f_jac(theta)
+        self._last = (np.asarray(theta, float).tobytes(), np.asarray(M))
         return np.asarray(r).ravel(), np.asarray(J)
 
     def model(self, theta) -> dict:
-        M = np.asarray(self.f_model(theta))
+        key, M = self._last
+        if key != np.asarray(theta, float).tobytes():
+            M = np.asarray(self.f_model(theta))
         return {name: M[:, k] for k, name in enumerate(self.model_rows)}
 
 
@@ -372,51 +381,64 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     from concurrent.futures import ThreadPoolExecutor
 
     pool = ThreadPoolExecutor(max_workers=max(1, min(len(exps), os.cpu_count() or 1)))
-
-    def _each(method, th):
-        return list(pool.map(lambda ec: getattr(ec[0], method)(th[ec[1]]), zip(exps, cols, strict=True)))
+    P = np.zeros((len(prior_rows), N))
+    for k, (i, s) in enumerate(prior_rows):
+        P[k, i] = 1.0 / s
 
     def _prior(th):
         return np.array([(th[i] - all_th0[i]) / s for i, s in prior_rows])
 
-    def fun(th):
+    def evaluate(th):
+        """Residuals and Jacobian at ``th`` in one sensitivity run per experiment (the run integrates the states
+        too): trust-region steps are nearly always accepted here, and an accepted point needs both."""
         key = th.tobytes()
         if key not in cache:
+            rs, Js = [], []
+            for (r, Je), c in zip(pool.map(lambda ec: ec[0].jacobian(th[ec[1]]), zip(exps, cols, strict=True)),
+                                  cols, strict=True):
+                Jg = np.zeros((r.size, N))
+                Jg[:, c] = Je
+                rs.append(r)
+                Js.append(Jg)
             cache.clear()
-            cache[key] = (np.concatenate(_each("residuals", th) + [_prior(th)]), None)
-        return cache[key][0]
+            cache[key] = (np.concatenate(rs + [_prior(th)]), np.vstack(Js + [P]))
+            if progress:
+                print(f"calibrate: evaluation {len(trace) + 1}, cost {0.5 * float(np.sum(cache[key][0] ** 2)):.6g}",
+                      flush=True)
+            trace.append(0.5 * float(np.sum(cache[key][0] ** 2)))
+        return cache[key]
 
-    def jac(th):
-        rs, Js = [], []
-        for (r, Je), c in zip(_each("jacobian", th), cols, strict=True):
-            Jg = np.zeros((r.size, N))
-            Jg[:, c] = Je
-            rs.append(r)
-            Js.append(Jg)
-        P = np.zeros((len(prior_rows), N))
-        for k, (i, s) in enumerate(prior_rows):
-            P[k, i] = 1.0 / s
-        J = np.vstack(Js + [P])
-        cache.clear()
-        cache[th.tobytes()] = (np.concatenate(rs + [_prior(th)]), J)
-        if progress:
-            print(f"calibrate: iteration, cost {0.5 * float(np.sum(cache[th.tobytes()][0] ** 2)):.6g}", flush=True)
-        return J
+    trace = []
+    offsets = []
+
+    def converged(intermediate_result):  # the name scipy's callback introspection asks for
+        """Stop when the Gauss-Newton step left is RELATIVE_OFFSET of the confidence region (Bates and Watts'
+        relative offset ``sqrt(|Q1' r|^2 / p) / sqrt(|Q2' r|^2 / (m - p))``, ``Q1`` spanning the Jacobian's
+        columns): scipy's tolerances on the cost and the step would wait for changes below the adaptive
+        integration's own noise. Only for plain least squares away from the bounds, where it means that."""
+        x = intermediate_result.x
+        r, J = evaluate(x)
+        if loss != "linear" or np.any(x <= np.asarray(all_lo)) or np.any(x >= np.asarray(all_hi)):
+            return
+        Q, _ = np.linalg.qr(J)
+        q1 = Q.T @ r
+        rest = max(float(r @ r - q1 @ q1), 1e-300)
+        offsets.append(math.sqrt(float(q1 @ q1) / N) / math.sqrt(rest / max(r.size - N, 1)))
+        if offsets[-1] < RELATIVE_OFFSET:
+            raise StopIteration
 
     try:
-        r0 = fun(all_th0)
+        r0 = evaluate(all_th0)[0]
         cost0 = 0.5 * float(r0 @ r0)
-        sol = least_squares(fun, all_th0, jac=jac, bounds=(np.array(all_lo), np.array(all_hi)), method="trf",
-                            loss=loss, x_scale="jac", max_nfev=max_iter, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+        sol = least_squares(lambda th: evaluate(th)[0], all_th0, jac=lambda th: evaluate(th)[1],
+                            bounds=(np.array(all_lo), np.array(all_hi)), method="trf", loss=loss, x_scale="jac",
+                            max_nfev=max_iter, xtol=1e-10, ftol=1e-10, gtol=1e-10, callback=converged)
         th = sol.x
-        key = th.tobytes()
-        if key in cache and cache[key][1] is not None:
-            r, J = cache[key]
-        else:
-            J = jac(th)
-            r = cache[th.tobytes()][0]
+        r, J = evaluate(th)
     finally:
         pool.shutdown()
+    status = (f"converged: the relative offset {offsets[-1]:.2g} < {RELATIVE_OFFSET:g} (docs/calibration.md R3)"
+              if sol.status == -2 else str(sol.message))
     cost = 0.5 * float(r @ r)
     dof = max(m_data - N, 1)
     s2 = float(np.sum(r[:m_data] ** 2)) / dof
@@ -451,7 +473,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     fitted = bench.replace(**{k: float(v) for k, v in zip(names, values, strict=True)})
     models = {e.rec.name: e.model(th[c]) for e, c in zip(exps, cols, strict=True)}
     res = CalibrationResult(fitted, names, th0 * scale, values, se, ci, corr, cost0, cost, int(sol.nfev),
-                            0.0, identifiable, weak, sig, recordings, models, {}, str(sol.message))
+                            0.0, identifiable, weak, sig, recordings, models, {}, status)
     res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
                           for j, nm in enumerate(all_names) if j >= n}
     for rec in validation:
