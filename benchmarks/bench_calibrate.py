@@ -5,10 +5,10 @@ Problem: 5 parameters (xi_n, x_m, C_max, F_C, sigma_R) of the paper's bench, mov
 on 3 recordings of 2 s at 1 kHz with F_m, P1, P2 and sensor noise (2 N, 300 Pa): a setpoint step, a setpoint
 chirp 5-100 rad/s and a rod sine (20 mm, 1 Hz, force held at 2 kN; the only one that sees friction).
 The peer: the same weighted residuals computed by ``simulate()`` (the same recorded inputs, rtol 1e-8, the three
-recordings on two threads as the toolkit runs them) with scipy's ``least_squares`` (trf, 2-point finite
-differences), from the same start, twice: with scipy's default difference step (sqrt of machine epsilon, which
-the adaptive integration's noise swamps) and with a step of 1e-4 (about the square root of the integration's
-tolerance, the textbook choice; the peer at its best).
+recordings on two processes, as the toolkit runs them on two threads) with scipy's ``least_squares`` (trf,
+2-point finite differences), from the same start, twice: with scipy's default difference step (sqrt of
+machine epsilon, which the adaptive integration's noise swamps) and with a step of 1e-4 (about the square root
+of the integration's tolerance, the textbook choice; the peer at its best).
 
 Reported: the whole wall time of each; the time each takes to reach the same cost, the higher of the two final
 costs (what both reach); and the time to the noise floor, taken as a cost within 1e-6 (relative) of the lowest
@@ -31,9 +31,19 @@ from scipy.optimize import least_squares
 
 import pneuforce as pf
 from pneuforce.analysis.calibrate import calibrate
-from pneuforce.analysis.recordings import RecordedRod, RecordedSignal, make_recording, read_recording
+from pneuforce.analysis.recordings import make_recording, read_recording
 
 NAMES = ["xi_n", "x_m", "C_max", "F_C", "sigma_R"]
+_PEER: dict = {}  # the peer's recordings, weights and start, inherited by its forked worker processes
+
+
+def _peer_one(i: int, values: dict) -> list:
+    """The peer's weighted residuals of recording ``i`` by ``simulate()`` (rtol 1e-8, as the toolkit)."""
+    r, sig = _PEER["recs"][i], _PEER["sig"]
+    t = r.t - r.t[0]
+    sim = pf.simulate(_PEER["start"].replace(**values), r.scenario(), float(t[-1]), t=t, rtol=1e-8, atol=1e-9,
+                      max_num_steps=10**6)
+    return [(np.asarray(sim[ch]) - r.channels[ch]) / sig[ch] for ch in ("F_m", "P1", "P2")]
 
 
 def main() -> None:
@@ -73,22 +83,18 @@ def main() -> None:
     sig = res.sigma
     peer_trace = []
 
-    from concurrent.futures import ThreadPoolExecutor
+    # the peer's three recordings on two processes (simulate() shares CasADi Functions between calls, which
+    # CasADi does not let two threads evaluate at once)
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
 
-    def one(r, bench):
-        t = r.t - r.t[0]
-        cmd = RecordedSignal(tuple(t.tolist()), tuple(r.command.tolist()))
-        rod = (RecordedRod(tuple(t.tolist()), tuple(r.x_rod.tolist()), tuple(r.v_rod.tolist()),
-                           tuple(r.a_rod.tolist())) if r.x_rod is not None else pf.RodStill())
-        sim = pf.simulate(bench, pf.Scenario(cmd, rod), float(t[-1]), t=t, rtol=1e-8, atol=1e-9,
-                          max_num_steps=10**6)
-        return [(np.asarray(sim[ch]) - r.channels[ch]) / sig[ch] for ch in ("F_m", "P1", "P2")]
-
-    pool = ThreadPoolExecutor(max_workers=2)
+    _PEER.update(recs=recs, sig=sig, start=start)
+    pool = ProcessPoolExecutor(max_workers=2, mp_context=mp.get_context("fork"))
 
     def residuals(theta):
-        bench = start.replace(**dict(zip(NAMES, theta * scale, strict=True)))
-        rr = np.concatenate([x for rows in pool.map(lambda r: one(r, bench), recs) for x in rows])
+        values = dict(zip(NAMES, (theta * scale).tolist(), strict=True))
+        rr = np.concatenate([x for rows in pool.map(_peer_one, range(len(recs)), [values] * len(recs))
+                             for x in rows])
         peer_trace[-1].append((time.perf_counter() - t0, 0.5 * float(rr @ rr)))
         return rr
 

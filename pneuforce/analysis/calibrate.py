@@ -29,7 +29,7 @@ from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.signals import RodStill, Scenario
 from .operating import equilibrium_function
-from .recordings import CHANNELS, FrequencyResponseData, RecordedRod, RecordedSignal, Recording, noise_sigma
+from .recordings import CHANNELS, FrequencyResponseData, Recording, noise_sigma
 from .simulate import simulator
 
 __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
@@ -65,13 +65,7 @@ class _Experiment:
         self.rec = rec
         plant = plant_for(bench, loop=rec.loop)
         t = rec.t - rec.t[0]
-        cmd = RecordedSignal(tuple(t.tolist()), tuple(rec.command.tolist()))
-        if rec.x_rod is not None:
-            rod = RecordedRod(tuple(t.tolist()), tuple(rec.x_rod.tolist()), tuple(rec.v_rod.tolist()),
-                              tuple(rec.a_rod.tolist()))
-        else:
-            rod = RodStill(0.0)
-        scen = Scenario(cmd, rod)
+        scen = rec.scenario()
         integ = simulator(plant, scen, tuple(t), RTOL, ATOL, 0.0, 10**6, sensitivity_error_control=False,
                           jit=jit)
         p_nom = plant.param_vector(bench)

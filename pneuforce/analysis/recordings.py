@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model.signals import RodMotion, Signal
+from ..model.signals import RodMotion, RodStill, Scenario, Signal
 from ..model.units import column_to_si, header_columns
 
 __all__ = ["Recording", "RecordingError", "read_recording", "recording_from_table", "make_recording", "noise_sigma",
@@ -112,6 +112,14 @@ class Recording:
     @property
     def name(self) -> str:
         return Path(self.path).name
+
+    def scenario(self) -> Scenario:
+        """What drives the model (docs/calibration.md R2): the recorded input and rod motion on the recording's
+        time from zero (the rod still where none is recorded)."""
+        t = tuple((self.t - self.t[0]).tolist())
+        rod = (RecordedRod(t, tuple(self.x_rod.tolist()), tuple(self.v_rod.tolist()), tuple(self.a_rod.tolist()))
+               if self.x_rod is not None else RodStill(0.0))
+        return Scenario(RecordedSignal(t, tuple(self.command.tolist())), rod)
 
 
 def _to_si(values: np.ndarray, unit: str | None, si: str, where: str) -> np.ndarray:
@@ -339,6 +347,14 @@ class FrequencyResponseData:
     @property
     def name(self) -> str:
         return Path(self.path).name
+
+    def scenario(self) -> Scenario:
+        """What drives the model (docs/calibration.md R2): the recorded input and rod motion on the recording's
+        time from zero (the rod still where none is recorded)."""
+        t = tuple((self.t - self.t[0]).tolist())
+        rod = (RecordedRod(t, tuple(self.x_rod.tolist()), tuple(self.v_rod.tolist()), tuple(self.a_rod.tolist()))
+               if self.x_rod is not None else RodStill(0.0))
+        return Scenario(RecordedSignal(t, tuple(self.command.tolist())), rod)
 
     @property
     def channels(self) -> dict:
