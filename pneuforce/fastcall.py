@@ -5,6 +5,11 @@ of microseconds for a small Function); :class:`FastFunction` binds preallocated 
 buffers once (``Function.buffer``) so a call costs a few microseconds. Outputs are
 densified, so each result is a dense array in column-major order. Not thread-safe: one
 instance per thread.
+
+The same buffers make calls from several threads safe: a plain ``Function.__call__`` runs in the Function's
+one shared work memory, so two threads calling a rootfinder or an integrator at once corrupt each other's
+Newton or linear-solver state (a segfault, seen with ``simulate()`` on two threads); a buffer holds a memory
+of its own, and :func:`fast_integrator` keeps one per Function and thread.
 """
 
 from __future__ import annotations
@@ -64,11 +69,17 @@ class FastIntegrator:
         for i, o in enumerate(self._out.values()):
             self._buf.set_res(i, memoryview(o))
 
-    def __call__(self, **inputs) -> dict[str, np.ndarray]:
+    def __call__(self, *args, **inputs) -> dict[str, np.ndarray]:
+        """Inputs by position or by name (missing ones are zero); the outputs by name."""
+        inputs.update(zip(list(self._in)[:len(args)], args, strict=True))
         for name, a in self._in.items():
             a[:] = np.ravel(inputs[name], order="F") if name in inputs else 0.0
         self._trigger()
         return {k: o.reshape(self._shape[k], order="F").copy() for k, o in self._out.items() if o.size}
+
+    def stats(self) -> dict:
+        """The statistics of this buffer's last call (a rootfinder's ``success``, ``return_status``, ...)."""
+        return self._buf.stats()
 
 
 _LOCAL = threading.local()

@@ -8,12 +8,11 @@ faster than the valve can feed, and the load simulation refuses one.
 
 from __future__ import annotations
 
-import functools
-
 import casadi as ca
 
 from ..model.params import Bench, piston_areas
 from ..model.plant import Plant, plant_for
+from ..threads import built_once
 from .operating import trim
 
 __all__ = ["pressure_force_rate", "valve_limits", "plant_param"]
@@ -38,7 +37,7 @@ def pressure_force_rate(plant: Plant, x, z, u, C):
     return A1 * ode[plant.state_names.index("P1")] - A2 * ode[plant.state_names.index("P2")]
 
 
-@functools.lru_cache(maxsize=8)
+@built_once(maxsize=8)
 def _rates(plant: Plant) -> ca.Function:
     """``(x, z, x_rod, p) -> (rate at +C_max, at 0, at -C_max, d rate/d v at 0)`` for a still rod, built once."""
     v = ca.SX.sym("v")

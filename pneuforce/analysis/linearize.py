@@ -13,7 +13,6 @@ point of Section IV is not one).
 
 from __future__ import annotations
 
-import functools
 import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -24,6 +23,7 @@ import numpy as np
 
 from ..fastcall import FastFunction
 from ..model.plant import Plant
+from ..threads import built_once
 from .operating import OperatingPoint
 
 __all__ = ["LinearModel", "linearize", "jacobian_functions"]
@@ -72,7 +72,7 @@ class LinearModel:
         return control.ss2tf(control.ss(sys.A, sys.B[:, [j]], sys.C[[i], :], sys.D[[i]][:, [j]]))
 
 
-@functools.lru_cache(maxsize=128)
+@built_once(maxsize=128)
 def jacobian_functions(plant: Plant, inputs: tuple[str, ...] | None = None,
                        outputs: tuple[str, ...] | None = None) -> ca.Function:
     """``(x, z, u, p) -> (A, B, C, D, drift)`` with ``z`` eliminated exactly (SI).
@@ -114,7 +114,7 @@ def jacobian_functions(plant: Plant, inputs: tuple[str, ...] | None = None,
     return ca.Function("lin", [x, z, u, p], [A, B, C, D, f], ["x", "z", "u", "p"], ["A", "B", "C", "D", "drift"])
 
 
-@functools.lru_cache(maxsize=128)
+@built_once(maxsize=128)
 def _fast_jacobian(plant: Plant, inputs: tuple[str, ...], outputs: tuple[str, ...], thread: int) -> FastFunction:
     # one buffer set per thread: FastFunction is not thread-safe
     return FastFunction(jacobian_functions(plant, inputs, outputs))

@@ -15,16 +15,17 @@ areas). With leakage (``C_leak > 0``) the equilibrium is unique and ``P_sum`` is
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
 from ..errors import OperatingPointError
+from ..fastcall import fast_integrator
 from ..model.delay import pade_realization
 from ..model.params import Bench
 from ..model.plant import Plant, PlantOptions, build_plant, plant_for
+from ..threads import built_once
 
 __all__ = ["OperatingPoint", "paper_point", "trim", "consistent_z", "linear_model_bench", "blocked_force",
            "stall_force", "equilibrium_function"]
@@ -118,7 +119,7 @@ def stall_force(bench: Bench) -> float:
     return blocked_force(bench, bench.P_s, bench.P_d)
 
 
-@functools.lru_cache(maxsize=32)
+@built_once(maxsize=32)
 def _z_solver(plant: Plant):
     zs = ca.SX.sym("zs", plant.nz)
     res = ca.substitute(plant.alg, plant.z, zs * ca.DM(plant.z_scale))
@@ -131,9 +132,8 @@ def consistent_z(plant: Plant, x, u, p, z_guess=None) -> np.ndarray:
     if plant.nz == 0:
         return np.zeros(0)
     z0 = np.zeros(plant.nz) if z_guess is None else np.asarray(z_guess, float) / plant.z_scale
-    zs = plant_z = _z_solver(plant)(z0, np.concatenate([np.ravel(x), np.ravel(u), np.ravel(p)]))
-    del plant_z
-    return np.asarray(zs).ravel() * plant.z_scale
+    (zs,) = fast_integrator(_z_solver(plant))(z0, np.concatenate([np.ravel(x), np.ravel(u), np.ravel(p)])).values()
+    return zs.ravel() * plant.z_scale
 
 
 def linear_model_bench(bench: Bench) -> Bench:
@@ -179,7 +179,7 @@ def _supply_index(plant: Plant) -> list[int]:
     return [i for i, k in enumerate(plant.state_names) if k == "P_sup" or k[:4] in ("Ps_l", "Gs_l")]
 
 
-@functools.lru_cache(maxsize=32)
+@built_once(maxsize=32)
 def _supply_solver(plant: Plant):
     """Rootfinder over the supply's scaled states with every other state, z, u and p held (built once per plant)."""
     idx = _supply_index(plant)
@@ -198,8 +198,9 @@ def _settle_supply(plant: Plant, x, z, u, p) -> np.ndarray:
     if not idx:
         return x
     xs = np.asarray(x, float) / plant.x_scale
-    solver = _supply_solver(plant)
-    sol = solver(xs[idx], np.concatenate([xs, np.asarray(z, float).ravel(), np.asarray(u, float), p])).full().ravel()
+    solver = fast_integrator(_supply_solver(plant))  # this thread's own work memory (pneuforce.fastcall)
+    (sol,) = solver(xs[idx], np.concatenate([xs, np.asarray(z, float).ravel(), np.asarray(u, float), p])).values()
+    sol = sol.ravel()
     if not solver.stats().get("success", False) or not np.all(np.isfinite(sol)):
         raise OperatingPointError(
             f"the supply does not settle under the valve's draw at this point ({solver.stats().get('return_status')})"
@@ -209,7 +210,7 @@ def _settle_supply(plant: Plant, x, z, u, p) -> np.ndarray:
     return out
 
 
-@functools.lru_cache(maxsize=32)
+@built_once(maxsize=32)
 def _trim_solver(plant: Plant, leak_free: bool, integral: bool):
     """Rootfinder over the scaled states (and V_ref in open loop) for an equilibrium."""
     nx = plant.nx
@@ -325,8 +326,9 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     x_guess = plant.state_vector(guess, bench) / plant.x_scale
     w0 = np.concatenate([x_guess, np.full(plant.nz, force / 1e3),
                          np.zeros(1 if plant.options.loop == "open" else 0)])
-    solver = _trim_solver(plant, leak_free, bench.K_i > 0)
-    w = solver(w0, np.concatenate([p, [force, x_rod, P_sum]])).full().ravel()
+    solver = fast_integrator(_trim_solver(plant, leak_free, bench.K_i > 0))  # this thread's own work memory
+    (w,) = solver(w0, np.concatenate([p, [force, x_rod, P_sum]])).values()
+    w = w.ravel()
     stats = solver.stats()
     xs, zs = w[: plant.nx], w[plant.nx: plant.nx + plant.nz]
     x = xs * plant.x_scale

@@ -14,7 +14,6 @@ Normalised (relative) sensitivities are ``(p/y) dy/dp``: the percentage change o
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -22,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.params import PARAM_NAMES, Bench
+from ..threads import built_once
 from .fig4 import loop_blocks, loop_response_jw
 from .margins import loop_figures
 from .secant import secant_formulas
@@ -33,7 +33,7 @@ SENSITIVITY_OUTPUTS = ("K_f", "tau", "sigma_A", "xi_A", "gain_margin_db", "phase
 POINT_NAMES = PARAM_NAMES + ("x_rod",)
 
 
-@functools.lru_cache(maxsize=8)
+@built_once(maxsize=8)
 def _sensitivity_functions(pade_order: int):
     q = {k: ca.SX.sym(k) for k in PARAM_NAMES}
     x_rod = ca.SX.sym("x_rod")

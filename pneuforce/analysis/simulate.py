@@ -9,7 +9,6 @@ its values (:func:`simulator`).
 
 from __future__ import annotations
 
-import functools
 import math
 import time
 from collections.abc import Mapping
@@ -23,6 +22,7 @@ from ..fastcall import fast_integrator
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
 from ..model.signals import Scenario
+from ..threads import built_once
 from .capacity import valve_limits
 from .operating import blocked_force, consistent_z, trim
 
@@ -150,7 +150,7 @@ def dae_functions(plant: Plant, scenario: Scenario, compensator=None):
     return _dae_functions(plant, _ByStructure(scenario, compensator))
 
 
-@functools.lru_cache(maxsize=64)
+@built_once(maxsize=64)
 def _dae_functions(plant: Plant, s: _ByStructure):
     xs = ca.SX.sym("xs", plant.nx)
     zs = ca.SX.sym("zs", plant.nz)
@@ -204,7 +204,7 @@ def explicit_ode(plant: Plant, scenario: Scenario):
     return _explicit_ode(plant, _ByStructure(scenario))
 
 
-@functools.lru_cache(maxsize=32)
+@built_once(maxsize=32)
 def _explicit_ode(plant: Plant, s: _ByStructure):
     dae, _ = _dae_functions(plant, s)
     xs, zs, t, pf = dae["x"], dae["z"], dae["t"], dae["p"]
@@ -224,7 +224,7 @@ def interval_integrator(plant: Plant, scenario: Scenario, h: float, rtol: float 
     return _interval_integrator(plant, _ByStructure(scenario), float(h), float(rtol), float(atol))
 
 
-@functools.lru_cache(maxsize=32)
+@built_once(maxsize=32)
 def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, atol: float):
     dae, _ = _dae_functions(plant, s)
     tk = ca.SX.sym("t_k")
@@ -284,7 +284,7 @@ def jit_available() -> bool:
     return shutil.which("gcc") is not None
 
 
-@functools.lru_cache(maxsize=64)
+@built_once(maxsize=64)
 def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: float, max_step: float,
                max_num_steps: int, sens_err: bool = True, jit: bool = False):
     dae, _ = _dae_functions(plant, s)
@@ -297,7 +297,7 @@ def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: fl
     return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
 
 
-@functools.lru_cache(maxsize=64)
+@built_once(maxsize=64)
 def _grid_maps(plant: Plant, inputs_fun: ca.Function, N: int):
     """Output and input Functions mapped over N grid points (built once per plant, scenario and size)."""
     yfun = ca.Function("outputs", [plant.x, plant.z, plant.u, plant.p], [plant.y])

@@ -16,7 +16,6 @@ and its error text; the sweep goes on.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import itertools
 import json
@@ -33,6 +32,7 @@ from typing import Any
 from ..errors import JobSpecError, ParameterError
 from ..model.params import load_bench
 from ..specfile import check_keys
+from ..threads import built_once
 
 __all__ = ["JobSpec", "load_job", "expand_cases", "run_case", "run_sweep", "read_results", "plot_sweep"]
 
@@ -155,7 +155,7 @@ def expand_cases(grid: dict, listed: list) -> list[dict]:
     return [dict(zip(keys, combo, strict=True)) for combo in itertools.product(*(grid[k] for k in keys))]
 
 
-@functools.lru_cache(maxsize=8)
+@built_once(maxsize=8)
 def _base_bench(name: str):
     from ..model.params import load_bench
 

@@ -25,9 +25,9 @@ Discrete forms at the sample time ``Ts`` (the error held over each interval):
 
 from __future__ import annotations
 
-import functools
-
 import casadi as ca
+
+from ..threads import built_once
 
 __all__ = ["ANTI_WINDUP", "DISCRETISATIONS", "pi_law", "pi_tf_coefficients", "discrete_pi_function", "DiscretePI",
            "tracking_time"]
@@ -79,7 +79,7 @@ def pi_tf_coefficients(K_p, K_i) -> tuple[list, list]:
     return [K_i, K_p], [0.0, 1.0]
 
 
-@functools.lru_cache(maxsize=8)
+@built_once(maxsize=8)
 def discrete_pi_function(method: str = "zoh", anti_windup: str = "back-calculation") -> ca.Function:
     """``(e, q, ff, applied, track, K_p, K_i, V_max, T_aw, Ts) -> (u, q_next, v)``: one sample of the discrete PI.
 

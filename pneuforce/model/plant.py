@@ -33,7 +33,6 @@ Numerical methods see the states scaled to order one (:attr:`Plant.x_scale`).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -41,6 +40,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError
+from ..threads import built_once
 from .delay import pade_realization
 from .flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
 from .lines import line_rates
@@ -501,7 +501,7 @@ class Plant:
                 f"states={list(self.state_names)})")
 
 
-@functools.lru_cache(maxsize=64)
+@built_once(maxsize=64)
 def build_plant(options: PlantOptions = PlantOptions()) -> Plant:
     """The plant of one structure, built once per process."""
     return Plant(options)

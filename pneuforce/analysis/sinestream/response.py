@@ -9,7 +9,6 @@ Schroeder multisine per decade.
 
 from __future__ import annotations
 
-import functools
 import math
 import os
 import time
@@ -19,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...model.params import Bench
+from ...threads import built_once
 from ..freqresp import freq_eval
 from ..loop import loop_model
 from ..operating import stall_force
@@ -29,7 +29,7 @@ __all__ = ["FrequencyResponse", "frequency_response", "validity_map", "plot_vali
            "default_workers"]
 
 
-@functools.lru_cache(maxsize=8)
+@built_once(maxsize=8)
 def _plant_path(bench: Bench, path: str, offset):
     return PlantPath(bench, path, offset)
 

@@ -1,0 +1,44 @@
+"""The toolkit on several threads.
+
+Two things in CasADi are not safe to share between threads, and the toolkit keeps both apart:
+
+- *Numeric calls.* ``Function.__call__`` runs in the Function's one shared work memory: two threads in the same
+  rootfinder or integrator at once corrupt each other's Newton and linear-solver state (a segfault, seen with
+  ``simulate()`` on two threads). Rootfinders and integrators called from Python go through
+  :func:`pneuforce.fastcall.fast_integrator`, whose buffers hold a memory per Function and thread.
+- *Building.* The Functions built once and kept (the plant, the integrators, the rootfinders) are made under
+  one lock (:func:`built_once`): two threads asking for the same one at once get the same object, built once,
+  and CasADi's expression graphs are never built from two threads at the same time through these caches.
+
+Evaluations then run side by side: CasADi releases the GIL while it integrates. Built by hand rather than taken
+from a library: ``functools.lru_cache`` keeps its lock only around its dictionary, not around the call that
+fills it.
+"""
+
+from __future__ import annotations
+
+import functools
+import threading
+
+__all__ = ["built_once", "BUILD_LOCK"]
+
+#: held while a cached CasADi object is looked up or built (re-entrant: builders call builders)
+BUILD_LOCK = threading.RLock()
+
+
+def built_once(maxsize: int = 32):
+    """``functools.lru_cache(maxsize)`` whose misses are filled under :data:`BUILD_LOCK`."""
+
+    def decorate(fn):
+        cached = functools.lru_cache(maxsize=maxsize)(fn)
+
+        @functools.wraps(fn)
+        def wrapper(*args, **kwargs):
+            with BUILD_LOCK:
+                return cached(*args, **kwargs)
+
+        wrapper.cache_clear = cached.cache_clear
+        wrapper.cache_info = cached.cache_info
+        return wrapper
+
+    return decorate

@@ -1,0 +1,39 @@
+"""The toolkit called from several threads at once (pneuforce.threads)."""
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+import pneuforce as pf
+from pneuforce.analysis.operating import trim
+
+B = pf.load_bench("bertolino2025")
+SCENARIOS = [pf.Scenario(pf.Step(final=2000.0, t_step=0.1)),
+             pf.Scenario(pf.Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration=1.0)),
+             pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=0.02, omega=2 * math.pi))]
+
+
+def _task(k: int):
+    bench = B.replace(xi_n=0.3 + 0.01 * (k % 5))
+    sim = pf.simulate(bench, SCENARIOS[k % 3], 0.5, dt=1e-3)
+    ops = [trim(bench, 100.0 * j + k) for j in range(60)]  # many short calls: the threads meet in the rootfinders
+    return np.asarray(sim["F_m"]), np.array([op.x for op in ops])
+
+
+def test_simulate_and_trim_on_two_threads_give_what_one_thread_gives():
+    """18 simulations (a step, a chirp, a rod sine) and 1080 trims, run on two threads at once, from cold
+    caches, give exactly what one thread gives (IDAS and the Newton rootfinders are deterministic). Before the
+    rootfinders were called through per-thread buffers, two threads in the same trim rootfinder shared its work
+    memory: a trim reported a failure it did not have, from the other thread's statistics, or the interpreter
+    died (a segfault in CasADi's Newton solver); measured in 2 runs of 3 with half as many trims."""
+    from pneuforce.analysis import operating, simulate
+
+    for f in (simulate._simulator, simulate._dae_functions, operating._trim_solver, operating._z_solver):
+        f.cache_clear()  # the builders too run from both threads at once
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        parallel = list(pool.map(_task, range(18)))
+    serial = [_task(k) for k in range(18)]
+    for (f_p, x_p), (f_s, x_s) in zip(parallel, serial, strict=True):
+        np.testing.assert_array_equal(f_p, f_s)
+        np.testing.assert_array_equal(x_p, x_s)
