@@ -6,7 +6,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 import pneuforce as pf
+from pneuforce.analysis.linearize import linearize
 from pneuforce.analysis.operating import trim
+from pneuforce.model.plant import plant_for
 
 B = pf.load_bench("bertolino2025")
 SCENARIOS = [pf.Scenario(pf.Step(final=2000.0, t_step=0.1)),
@@ -18,11 +20,12 @@ def _task(k: int):
     bench = B.replace(xi_n=0.3 + 0.01 * (k % 5))
     sim = pf.simulate(bench, SCENARIOS[k % 3], 0.5, dt=1e-3)
     ops = [trim(bench, 100.0 * j + k) for j in range(60)]  # many short calls: the threads meet in the rootfinders
-    return np.asarray(sim["F_m"]), np.array([op.x for op in ops])
+    lin = linearize(plant_for(bench), ops[k % 60])
+    return np.asarray(sim["F_m"]), np.array([op.x for op in ops]), np.asarray(lin.sys.A)
 
 
 def test_simulate_and_trim_on_two_threads_give_what_one_thread_gives():
-    """18 simulations (a step, a chirp, a rod sine) and 1080 trims, run on two threads at once, from cold
+    """18 simulations (a step, a chirp, a rod sine), 1080 trims and 18 linearisations, run on two threads at once, from cold
     caches, give exactly what one thread gives (IDAS and the Newton rootfinders are deterministic). Before the
     rootfinders were called through per-thread buffers, two threads in the same trim rootfinder shared its work
     memory: a trim reported a failure it did not have, from the other thread's statistics, or the interpreter
@@ -34,6 +37,6 @@ def test_simulate_and_trim_on_two_threads_give_what_one_thread_gives():
     with ThreadPoolExecutor(max_workers=2) as pool:
         parallel = list(pool.map(_task, range(18)))
     serial = [_task(k) for k in range(18)]
-    for (f_p, x_p), (f_s, x_s) in zip(parallel, serial, strict=True):
-        np.testing.assert_array_equal(f_p, f_s)
-        np.testing.assert_array_equal(x_p, x_s)
+    for one, other in zip(parallel, serial, strict=True):
+        for a, b in zip(one, other, strict=True):
+            np.testing.assert_array_equal(a, b)
