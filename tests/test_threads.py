@@ -26,10 +26,11 @@ def _task(k: int):
 
 def test_simulate_and_trim_on_two_threads_give_what_one_thread_gives():
     """18 simulations (a step, a chirp, a rod sine), 1080 trims and 18 linearisations, run on two threads at
-    once, from cold caches, give exactly what one thread gives (IDAS and the Newton rootfinders are deterministic). Before the
-    rootfinders were called through per-thread buffers, two threads in the same trim rootfinder shared its work
-    memory: a trim reported a failure it did not have, from the other thread's statistics, or the interpreter
-    died (a segfault in CasADi's Newton solver); measured in 2 runs of 3 with half as many trims."""
+    once, from cold caches, give exactly what one thread gives (IDAS and the Newton rootfinders are
+    deterministic). Before the rootfinders were called through per-thread buffers, two threads in the same trim
+    rootfinder shared its work memory: a trim reported a failure it did not have, from the other thread's
+    statistics, or the interpreter died (a segfault in CasADi's Newton solver); measured in 2 runs of 3 with
+    half as many trims."""
     from pneuforce.analysis import operating, simulate
 
     for f in (simulate._simulator, simulate._dae_functions, operating._trim_solver, operating._z_solver):
