@@ -31,6 +31,7 @@ import numpy as np
 from ..analysis.operating import blocked_force, trim
 from ..analysis.simulate import dae_functions, interval_integrator
 from ..errors import JobSpecError, ParameterError
+from ..fastcall import fast_integrator
 from ..model.params import Bench, load_bench
 from ..model.pi import DiscretePI
 from ..model.plant import plant_for
@@ -365,12 +366,12 @@ def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
                      info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
                      info["d_force_N"], *x, *uk[i_rod], *yk))
         try:
-            res = integ(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]))
+            res = fast_integrator(integ)(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]))
         except RuntimeError as exc:
             raise RuntimeError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
                                f"state {dict(zip(plant.state_names, x.tolist(), strict=True))}") from exc
-        x = res["xf"].full().ravel() * plant.x_scale
-        z = res["zf"].full().ravel() * plant.z_scale
+        x = res["xf"].ravel() * plant.x_scale
+        z = res["zf"].ravel() * plant.z_scale
         bar.update(1)
     bar.close()
     cols = (["t_s", "F_set_N", "F_e_N", "P1_Pa", "P2_Pa", "F_m_N", "V_ref_V", "controller_time_s", "solver_status",
