@@ -18,12 +18,24 @@ fills it.
 from __future__ import annotations
 
 import functools
+import os
 import threading
 
 __all__ = ["built_once", "BUILD_LOCK"]
 
 #: held while a cached CasADi object is looked up or built (re-entrant: builders call builders)
 BUILD_LOCK = threading.RLock()
+
+
+def _fresh_lock_in_child() -> None:
+    # a process forked while another thread held the lock (the sine-stream's and the benchmarks' pools fork)
+    # would wait for it forever: the child starts with its own
+    global BUILD_LOCK
+    BUILD_LOCK = threading.RLock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_fresh_lock_in_child)
 
 
 def built_once(maxsize: int = 32):

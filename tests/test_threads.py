@@ -41,3 +41,33 @@ def test_simulate_and_trim_on_two_threads_give_what_one_thread_gives():
     for one, other in zip(parallel, serial, strict=True):
         for a, b in zip(one, other, strict=True):
             np.testing.assert_array_equal(a, b)
+
+
+def test_a_process_forked_while_another_thread_builds_can_build():
+    """A thread holds the build lock (as while building a plant) when the process forks: the child gets a lock
+    of its own and can build (with the parent's lock copied held, it would wait forever; the 10 s timeout
+    only bounds a failure)."""
+    import os
+    import threading
+
+    from pneuforce import threads
+
+    held, release = threading.Event(), threading.Event()
+
+    def builder():
+        with threads.BUILD_LOCK:
+            held.set()
+            release.wait()
+
+    t = threading.Thread(target=builder)
+    t.start()
+    held.wait()
+    try:
+        pid = os.fork()
+        if pid == 0:  # the child: exit 0 if it can take the lock
+            os._exit(0 if threads.BUILD_LOCK.acquire(timeout=10.0) else 1)
+        _, status = os.waitpid(pid, 0)
+    finally:
+        release.set()
+        t.join()
+    assert os.waitstatus_to_exitcode(status) == 0
