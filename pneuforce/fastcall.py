@@ -9,7 +9,7 @@ instance per thread.
 The same buffers make calls from several threads safe: a plain ``Function.__call__`` runs in the Function's
 one shared work memory, so two threads calling a rootfinder or an integrator at once corrupt each other's
 Newton or linear-solver state (a segfault, seen with ``simulate()`` on two threads); a buffer holds a memory
-of its own, and :func:`fast_integrator` keeps one per Function and thread.
+of its own, and :func:`buffered` keeps one per Function and thread.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import weakref
 import casadi as ca
 import numpy as np
 
-__all__ = ["FastFunction", "FastIntegrator", "fast_integrator"]
+__all__ = ["FastFunction", "BufferedCall", "buffered"]
 
 
 class FastFunction:
@@ -49,13 +49,13 @@ class FastFunction:
         return [o.reshape(s, order="F").copy() for o, s in zip(self._out, self._shapes, strict=True)]
 
 
-class FastIntegrator:
-    """A CasADi integrator (or any Function with dense inputs and outputs) called on numpy buffers.
+class BufferedCall:
+    """A CasADi integrator, rootfinder or any Function with dense inputs and outputs, called on numpy buffers.
 
     ``Function.__call__`` hands the result back as a ``DM`` whose conversion to numpy goes through a Python list
     of floats: for the 53 states of a plant with lines over 10001 output points that is a third of the
     integration's own time (measured 255 -> 179 ms). Here the outputs land in preallocated arrays. A failed
-    evaluation raises the integrator's own ``RuntimeError``. Not thread-safe: see :func:`fast_integrator`.
+    evaluation raises the integrator's own ``RuntimeError``. Not thread-safe: see :func:`buffered`.
     """
 
     def __init__(self, f: ca.Function):
@@ -85,15 +85,15 @@ class FastIntegrator:
 _LOCAL = threading.local()
 
 
-def fast_integrator(f: ca.Function) -> FastIntegrator:
-    """The :class:`FastIntegrator` of ``f`` for this thread (built on first use, kept while ``f`` lives)."""
+def buffered(f: ca.Function) -> BufferedCall:
+    """The :class:`BufferedCall` of ``f`` for this thread (built on first use, kept while ``f`` lives)."""
     cache = getattr(_LOCAL, "cache", None)
     if cache is None:
         cache = _LOCAL.cache = weakref.WeakKeyDictionary()
     try:
         return cache[f]
     except (KeyError, TypeError):
-        fi = FastIntegrator(f)
+        fi = BufferedCall(f)
         try:
             cache[f] = fi
         except TypeError:  # a Function that cannot be weakly referenced: no cache

@@ -5,7 +5,7 @@ Two things in CasADi are not safe to share between threads, and the toolkit keep
 - *Numeric calls.* ``Function.__call__`` runs in the Function's one shared work memory: two threads in the same
   rootfinder or integrator at once corrupt each other's Newton and linear-solver state (a segfault, seen with
   ``simulate()`` on two threads). Rootfinders and integrators called from Python go through
-  :func:`pneuforce.fastcall.fast_integrator`, whose buffers hold a memory per Function and thread.
+  :func:`pneuforce.fastcall.buffered`, whose buffers hold a memory per Function and thread.
 - *Building.* The Functions built once and kept (the plant, the integrators, the rootfinders) are made under
   one lock (:func:`built_once`): two threads asking for the same one at once get the same object, built once,
   and CasADi's expression graphs are never built from two threads at the same time through these caches.

@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import OperatingPointError
-from ..fastcall import fast_integrator
+from ..fastcall import buffered
 from ..model.delay import pade_realization
 from ..model.params import Bench
 from ..model.plant import Plant, PlantOptions, build_plant, plant_for
@@ -132,7 +132,7 @@ def consistent_z(plant: Plant, x, u, p, z_guess=None) -> np.ndarray:
     if plant.nz == 0:
         return np.zeros(0)
     z0 = np.zeros(plant.nz) if z_guess is None else np.asarray(z_guess, float) / plant.z_scale
-    (zs,) = fast_integrator(_z_solver(plant))(z0, np.concatenate([np.ravel(x), np.ravel(u), np.ravel(p)])).values()
+    (zs,) = buffered(_z_solver(plant))(z0, np.concatenate([np.ravel(x), np.ravel(u), np.ravel(p)])).values()
     return zs.ravel() * plant.z_scale
 
 
@@ -198,7 +198,7 @@ def _settle_supply(plant: Plant, x, z, u, p) -> np.ndarray:
     if not idx:
         return x
     xs = np.asarray(x, float) / plant.x_scale
-    solver = fast_integrator(_supply_solver(plant))  # this thread's own work memory (pneuforce.fastcall)
+    solver = buffered(_supply_solver(plant))  # this thread's own work memory (pneuforce.fastcall)
     (sol,) = solver(xs[idx], np.concatenate([xs, np.asarray(z, float).ravel(), np.asarray(u, float), p])).values()
     sol = sol.ravel()
     if not solver.stats().get("success", False) or not np.all(np.isfinite(sol)):
@@ -326,7 +326,7 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     x_guess = plant.state_vector(guess, bench) / plant.x_scale
     w0 = np.concatenate([x_guess, np.full(plant.nz, force / 1e3),
                          np.zeros(1 if plant.options.loop == "open" else 0)])
-    solver = fast_integrator(_trim_solver(plant, leak_free, bench.K_i > 0))  # this thread's own work memory
+    solver = buffered(_trim_solver(plant, leak_free, bench.K_i > 0))  # this thread's own work memory
     (w,) = solver(w0, np.concatenate([p, [force, x_rod, P_sum]])).values()
     w = w.ravel()
     stats = solver.stats()

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import OperatingPointError, SimulationError
-from ..fastcall import fast_integrator
+from ..fastcall import buffered
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
 from ..model.signals import Scenario
@@ -471,7 +471,7 @@ def simulate(
     integ = simulator(plant, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
     tic = time.perf_counter()
     try:
-        r = fast_integrator(integ)(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
+        r = buffered(integ)(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
         xs = r["xf"]
         zs = r["zf"] if plant.nz else np.zeros((0, t.size))
         if not np.all(np.isfinite(xs)):

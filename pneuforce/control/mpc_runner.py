@@ -31,7 +31,7 @@ import numpy as np
 from ..analysis.operating import blocked_force, trim
 from ..analysis.simulate import dae_functions, interval_integrator
 from ..errors import JobSpecError, ParameterError
-from ..fastcall import fast_integrator
+from ..fastcall import buffered
 from ..model.params import Bench, load_bench
 from ..model.pi import DiscretePI
 from ..model.plant import plant_for
@@ -366,7 +366,7 @@ def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
                      info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
                      info["d_force_N"], *x, *uk[i_rod], *yk))
         try:
-            res = fast_integrator(integ)(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]))
+            res = buffered(integ)(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]))
         except RuntimeError as exc:
             raise RuntimeError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
                                f"state {dict(zip(plant.state_names, x.tolist(), strict=True))}") from exc
