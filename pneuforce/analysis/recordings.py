@@ -348,14 +348,6 @@ class FrequencyResponseData:
     def name(self) -> str:
         return Path(self.path).name
 
-    def scenario(self) -> Scenario:
-        """What drives the model (docs/calibration.md R2): the recorded input and rod motion on the recording's
-        time from zero (the rod still where none is recorded)."""
-        t = tuple((self.t - self.t[0]).tolist())
-        rod = (RecordedRod(t, tuple(self.x_rod.tolist()), tuple(self.v_rod.tolist()), tuple(self.a_rod.tolist()))
-               if self.x_rod is not None else RodStill(0.0))
-        return Scenario(RecordedSignal(t, tuple(self.command.tolist())), rod)
-
     @property
     def channels(self) -> dict:
         return {"mag_db": self.mag_db, "phase_deg": self.phase_deg}
