@@ -40,21 +40,27 @@ def test_noise_free_data_give_back_the_truth(tmp_path):
     assert j["data"][0]["sha256"] and len(j["data"][0]["sha256"]) == 64
 
 
-def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path, monkeypatch):
+@pytest.mark.parametrize("jit", [False, True], ids=["interpreted", "compiled"])
+def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path, monkeypatch, jit):
     """The residuals' Jacobian comes from IDAS forward sensitivities with the Gauss-Newton settings (no
-    sensitivity error test, no second-order correction, rtol 1e-8). Against central differences of the same
-    residuals integrated at rtol 1e-11 with a step of 1e-3 relative, where the differences are best (their
-    truncation error ~h^2 ~1e-6; the integration's noise grows as 1e-11/h and wins below h ~1e-4, measured):
-    every column agrees to 1e-5 relative (measured 3e-7 to 8e-7; tight sensitivities differ from the fast
-    ones by 5e-7 at most)."""
+    sensitivity error test, no second-order correction, rtol 1e-8), the plant interpreted or compiled by gcc
+    (the default where gcc is, :func:`pneuforce.analysis.simulate.compiled_core`). Against central differences
+    of the same residuals, interpreted and integrated at rtol 1e-11 with a step of 1e-3 relative, where the
+    differences are best (their truncation error ~h^2 ~1e-6; the integration's noise grows as 1e-11/h and wins
+    below h ~1e-4, measured): every column agrees to 1e-5 relative (measured 3e-7 to 8e-7 either way; tight
+    sensitivities differ from the fast ones by 5e-7 at most)."""
     import pneuforce.analysis.calibrate as cal
+    from pneuforce.analysis.simulate import jit_available
+
+    if jit and not jit_available():
+        pytest.skip("no C compiler: the plant cannot be compiled here")
 
     names = ["xi_n", "x_m", "C_max", "F_C"]
     rec = recording(tmp_path, "chirp", B, CHIRP)
     sig = {k: 1.0 for k in ("F_m", "F_e", "P1", "P2", "x_rod", "v_rod")}
     scale = cal._scales(B, names)
     th = np.array([getattr(B, n) for n in names]) / scale * np.array([1.1, 0.9, 1.05, 1.2])
-    _, J = cal._Experiment(B, rec, names, scale, sig).jacobian(th)
+    _, J = cal._Experiment(B, rec, names, scale, sig, jit=jit).jacobian(th)
     monkeypatch.setattr(cal, "RTOL", 1e-11)
     monkeypatch.setattr(cal, "ATOL", 1e-12)
     tight = cal._Experiment(B, rec, names, scale, sig)
@@ -69,10 +75,11 @@ def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path
 
 
 def test_the_fit_stops_at_the_optimum_to_a_fraction_of_its_error_bars(tmp_path, monkeypatch):
-    """The fit stops on the relative-offset test (docs/calibration.md R3), not on scipy's tolerances. Checked
+    """The fit stops on the relative-offset tests (docs/calibration.md R3), not on scipy's tolerances. Checked
     independently at the point it returns: the residuals integrated at rtol 1e-11 and their Jacobian by central
     differences (step 1e-3 relative, as above) give a Gauss-Newton step that moves no parameter by more than
-    1 % of its standard error (the test stops at 0.1 % of the confidence radius; measured 0.003-0.02 %), and the
+    1 % of its standard error (the test stops at 0.1 % of the confidence radius; measured 0.003-0.02 %), or 3 %
+    where the fit stopped at the integration's noise (at most 2 % of the radius, times sqrt(p)), and the
     cost that step predicts to save is below 1e-4 (measured 3e-8; the cost's own standard deviation is sqrt(m/2)
     ~ 55)."""
     import pneuforce.analysis.calibrate as cal
@@ -82,7 +89,9 @@ def test_the_fit_stops_at_the_optimum_to_a_fraction_of_its_error_bars(tmp_path, 
     recs = [recording(tmp_path, "step", truth, STEP, noise={"F_m": 2.0, "P1": 300.0, "P2": 300.0}, seed=3),
             recording(tmp_path, "chirp", truth, CHIRP, noise={"F_m": 2.0, "P1": 300.0, "P2": 300.0}, seed=4)]
     res = calibrate(B, recs, names, suggest=False)
-    assert res.status.startswith("converged: the relative offset"), res.status
+    assert res.status.startswith("converged"), res.status
+    # the relative-offset rule leaves less than 1e-3 sqrt(p) of a standard error, the noise rule 0.02 sqrt(p)
+    bound = 0.01 if res.status.startswith("converged: the relative offset") else 0.03
     monkeypatch.setattr(cal, "RTOL", 1e-11)
     monkeypatch.setattr(cal, "ATOL", 1e-12)
     scale = np.asarray(res.values)
@@ -95,7 +104,7 @@ def test_the_fit_stops_at_the_optimum_to_a_fraction_of_its_error_bars(tmp_path, 
     r = resid(th)
     J = np.column_stack([(resid(th + 1e-3 * e) - resid(th - 1e-3 * e)) / 2e-3 for e in np.eye(len(names))])
     step = np.linalg.lstsq(J, -r, rcond=None)[0]
-    assert np.all(np.abs(step * scale) < 0.01 * res.std_error), step * scale / res.std_error
+    assert np.all(np.abs(step * scale) < bound * res.std_error), step * scale / res.std_error
     assert 0.5 * float(np.sum((J @ step) ** 2)) < 1e-4
 
 
@@ -269,3 +278,43 @@ def test_an_open_loop_recording_of_a_plant_with_lines_and_thermal_chambers(tmp_p
     df.to_csv(f, index=False)
     res = calibrate(b, [read_recording(f)], ["xi_n"], suggest=False)
     assert res.values[0] == pytest.approx(0.4, rel=1e-5)
+
+
+def test_the_fit_stops_at_a_noise_floor_after_one_rejected_step():
+    """docs/calibration.md R3, the noise rule, on a problem where it must act: a linear model (m = 2000, p = 3)
+    whose residuals carry a deterministic rough noise of 0.005 per residual, a function of the point (as an
+    adaptive integration's is). Near the optimum the relative offset stays at the noise's level (0.005 at the
+    noise-free optimum, 0.012 where the fit stops): above 1e-3, below 0.02, and the cost's noise (standard
+    deviation 0.3, measured) swamps the gain a step can bring (about 1e-4), so scipy alone rejects step after
+    step until its tolerance on the step stops it (measured: 19 evaluations). With the rule the fit stops at the
+    first rejected step (7 evaluations), at a point within 2 % of a standard error of the noise-free optimum
+    (measured 0.3 %)."""
+    import zlib
+
+    import pneuforce.analysis.calibrate as cal
+
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((2000, 3))
+    b = A @ np.array([1.0, -2.0, 0.5]) + rng.standard_normal(2000)
+    x_ls = np.linalg.lstsq(A, b, rcond=None)[0]
+    se = np.sqrt(np.diag(np.linalg.inv(A.T @ A)) * np.sum((A @ x_ls - b) ** 2) / (2000 - 3))
+    calls = []
+
+    def evaluate(x):
+        calls.append(x.copy())
+        rough = np.random.default_rng(zlib.crc32(np.round(x, 12).tobytes())).standard_normal(2000)
+        return A @ x - b + 0.005 * rough, A
+
+    lo, hi = np.full(3, -10.0), np.full(3, 10.0)
+    x, status, (r, J) = cal._solve(evaluate, np.zeros(3), lo, hi, "linear", 50)
+    assert status.startswith("converged to the integration's noise"), status
+    assert np.all(np.abs(x - x_ls) < 0.02 * se), (x - x_ls) / se
+    n_rule = len({c.tobytes() for c in calls})
+    calls.clear()
+    old = cal.NOISE_OFFSET
+    try:
+        cal.NOISE_OFFSET = 0.0  # the rule off: scipy's tolerances decide
+        cal._solve(evaluate, np.zeros(3), lo, hi, "linear", 50)
+    finally:
+        cal.NOISE_OFFSET = old
+    assert n_rule < len({c.tobytes() for c in calls}), (n_rule, len(calls))

@@ -1,6 +1,7 @@
 """Load simulation: compensators, profiles and the surplus force, against independent routes."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -236,23 +237,28 @@ def test_attenuation_map_records_what_cannot_be_followed():
 @pytest.mark.skipif(not __import__("pneuforce.analysis.simulate", fromlist=["x"]).jit_available(),
                     reason="no C compiler: the DAE cannot be compiled here")
 def test_the_compiled_dae_gives_the_interpreted_result(tmp_path, monkeypatch):
-    """jit=True compiles the same CasADi expressions with gcc -O2 (CasADi writes the generated C in the working
-    folder while the integrator lives: seen here, so the comparison is not interpreted against interpreted).
-    Measured on this machine: the same trajectory to the last bit (-O2 keeps IEEE order); the bound, 1e-6 of the
-    range (IDAS's rtol), leaves room for a compiler that fuses multiply-adds, after which IDAS's step choices
-    move by rounding."""
+    """jit=True compiles the whole DAE of the structure, feedforward included; jit="plant" the plant once
+    (simulate.compiled_core) and the feedforward apart; both with gcc (simulate.JIT_FLAGS) in the jit folder, and
+    nothing is left in the working folder (CasADi's stray copies of the whole-DAE code removed; both seen here,
+    so the comparison is not interpreted against interpreted). The compiled code evaluates the expressions in
+    another order, so IDAS's steps part by rounding and the trajectories differ by the integration error: at
+    rtol 1e-9 the bound is 1e-6 of each range (measured: 7e-11 to 1.1e-8)."""
     from pneuforce.analysis import simulate as S
 
-    S._simulator.cache_clear()  # built here, whatever ran before: its C file lands in this test's folder
+    for f in (S._simulator, S.compiled_core, S._compiled_feedforward):  # built here, whatever ran before
+        f.cache_clear()
     monkeypatch.chdir(tmp_path)
     b = pf.load_bench("bertolino2025")
     scen = pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=0.02, omega=2 * math.pi))
     comp = FlowFeedforward(friction=True)
-    a = pf.simulate(b, scen, 0.5, dt=1e-3, compensator=comp)
-    c = pf.simulate(b, scen, 0.5, dt=1e-3, compensator=comp, jit=True)
-    assert list(tmp_path.glob("*.c")), "jit=True compiled nothing"
-    for k in ("F_e", "P1", "V_ff"):
-        assert np.abs(np.asarray(a[k]) - np.asarray(c[k])).max() <= 1e-6 * np.ptp(a[k]) + 1e-9
+    a = pf.simulate(b, scen, 0.5, dt=1e-3, compensator=comp, rtol=1e-9, atol=1e-9)
+    for jit in (True, "plant"):
+        c = pf.simulate(b, scen, 0.5, dt=1e-3, compensator=comp, jit=jit, rtol=1e-9, atol=1e-9)
+        assert not list(tmp_path.iterdir()), f"jit={jit!r} left files in the working folder"
+        assert list(Path(S.jit_directory()).glob("*.c")), "jit=True compiled nothing"
+        for k in ("F_e", "P1", "V_ff"):
+            assert np.abs(np.asarray(a[k]) - np.asarray(c[k])).max() <= 1e-6 * np.ptp(a[k]) + 1e-9, (jit, k)
+    assert S.compiled_core.cache_info().misses == 1 and S._compiled_feedforward.cache_info().misses == 1
 
 
 def test_a_loadsim_spec_jit_must_be_a_boolean(tmp_path):

@@ -125,3 +125,28 @@ def test_bad_grid_and_x0(bench):
         simulate(bench, Scenario(), -1.0)
     with pytest.raises(ValueError, match="x0 has 3 entries"):
         simulate(bench, Scenario(), 0.1, x0=np.zeros(3))
+
+
+def test_the_compiled_plant_serves_every_scenario_and_gives_the_interpreted_result(bench):
+    """simulate(jit="plant") compiles the plant once (pneuforce.analysis.simulate.
+    compiled_core, the inputs an argument of the compiled code) and reuses it for scenarios of other structures,
+    a recorded (sampled) command among them. The two evaluate the same expressions in another order, so IDAS's
+    step choices part by rounding and the trajectories differ by the integration error: at rtol 1e-9 each is
+    within about 1e-7 of its range of the exact one, and the bound is 1e-6 of the range (measured: 3e-9 to 1e-8)."""
+    from pneuforce.analysis import simulate as S
+
+    if not S.jit_available():
+        pytest.skip("no C compiler: the plant cannot be compiled here")
+    S.compiled_core.cache_clear()
+    tt = np.linspace(0.0, 0.3, 31)
+    scens = [Scenario(Step(final=2000.0, t_step=0.05)),
+             Scenario(Sampled(tuple(tt), tuple(1500.0 + 500.0 * np.sin(20.0 * tt))), RodSine(0.005, 6.0))]
+    for scen in scens:
+        a = simulate(bench, scen, 0.3, dt=1e-3, rtol=1e-9, atol=1e-9)
+        c = simulate(bench, scen, 0.3, dt=1e-3, rtol=1e-9, atol=1e-9, jit="plant")
+        for k in ("F_e", "P1", "P2"):
+            assert np.abs(np.asarray(a[k]) - np.asarray(c[k])).max() <= 1e-6 * np.ptp(a[k]) + 1e-9, k
+    info = S.compiled_core.cache_info()
+    assert info.misses == 1 and info.hits >= 1, info
+    with pytest.raises(ValueError, match="jit = 'fast': False, True"):
+        simulate(bench, scens[0], 0.1, jit="fast")

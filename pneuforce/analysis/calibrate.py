@@ -30,10 +30,10 @@ from ..model.plant import plant_for
 from ..model.signals import RodStill, Scenario
 from .operating import equilibrium_function
 from .recordings import CHANNELS, FrequencyResponseData, Recording, noise_sigma
-from .simulate import simulator
+from .simulate import jit_available, simulator
 
 __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
-           "calibration_loop", "plot_calibration_loop", "closed_loop_response"]
+           "calibration_loop", "plot_calibration_loop", "closed_loop_response", "relative_offset"]
 
 RTOL, ATOL = 1e-8, 1e-9
 #: a direction of the scaled sensitivities this much weaker than the strongest is not identified
@@ -44,6 +44,13 @@ WEAK_STD = 0.5
 #: radius (Bates and Watts' relative offset, docs/calibration.md R3): the cost can then fall by no more than
 #: about ``0.5 p RELATIVE_OFFSET^2 s^2`` (2.5e-6 for five parameters at unit residual variance)
 RELATIVE_OFFSET = 1e-3
+#: or when it is this small and the step it asks for is rejected: the gain predicted, at most about
+#: ``0.5 p NOISE_OFFSET^2 s^2``, is then below the adaptive integration's own noise in the cost (R3)
+NOISE_OFFSET = 0.02
+
+
+class _AtNoiseFloor(Exception):
+    """A trial step from a point within NOISE_OFFSET of the optimum gained nothing: the integration's noise."""
 
 
 class CalibrationError(ValueError):
@@ -67,7 +74,7 @@ class _Experiment:
         t = rec.t - rec.t[0]
         scen = rec.scenario()
         integ = simulator(plant, scen, tuple(t), RTOL, ATOL, 0.0, 10**6, sensitivity_error_control=False,
-                          jit=jit)
+                          jit="plant" if jit else False)
         p_nom = plant.param_vector(bench)
         th = ca.MX.sym("theta", len(names))
         # the open loop has no equilibrium to start from: its initial chamber pressures are fitted with the rest
@@ -298,18 +305,18 @@ def _bounds(names, scale) -> tuple[np.ndarray, np.ndarray]:
 
 def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss: str = "linear",
               validation=(), sigma: dict | None = None, max_iter: int = 50, progress: bool = False,
-              suggest: bool = True, jit: bool = False) -> CalibrationResult:
+              suggest: bool = True, jit: bool | None = None) -> CalibrationResult:
     """Fit the parameters ``fit`` of ``bench`` to ``recordings`` (:class:`~.recordings.Recording`).
 
     ``priors``: name -> spread [SI] of a Gaussian prior at the bench's value; ``loss``: scipy's
     ``linear`` (least squares), ``soft_l1``, ``huber`` or ``cauchy`` (robust to outliers); ``validation``:
     recordings left out of the fit and scored; ``sigma``: channel -> noise standard deviation [SI]
-    (default: estimated from each recording's second differences, pooled per channel); ``jit``: compile each
-    experiment's DAE and its sensitivity equations with the C compiler (1.5-2x faster Jacobians after about
-    1 s of compiling per experiment: a net loss on the benchmark's 2 s recordings, a gain on long ones;
-    BENCHMARKS.md). Without a compiler it is ignored.
+    (default: estimated from each recording's second differences, pooled per channel); ``jit``: compile the plant
+    and the derivatives its sensitivity equations need with the C compiler, once per plant and process for every
+    recording (:func:`~pneuforce.analysis.simulate.compiled_core`; about 1 s, then 2x faster fits, BENCHMARKS.md
+    "Calibration"); unset: when a C compiler is on PATH. The results are those of the interpreted plant to the
+    integration's tolerance (tests/test_calibrate.py).
     """
-    from scipy.optimize import least_squares
     from scipy.stats import t as student
 
     names = list(fit)
@@ -341,6 +348,8 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     th0 = np.array([getattr(bench, n) for n in names], float) / scale
     lo, hi = _bounds(names, scale)
     th0 = np.clip(th0, lo, hi)
+    if jit is None:
+        jit = jit_available()
     exps = [_experiment(bench, r, names, scale, sig, bool(jit)) for r in recordings]
     n = len(names)
     # the global unknowns: the bench's parameters, then each experiment's own (an open loop's initial pressures)
@@ -403,36 +412,13 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         return cache[key]
 
     trace = []
-    offsets = []
-
-    def converged(intermediate_result):  # the name scipy's callback introspection asks for
-        """Stop when the Gauss-Newton step left is RELATIVE_OFFSET of the confidence region (Bates and Watts'
-        relative offset ``sqrt(|Q1' r|^2 / p) / sqrt(|Q2' r|^2 / (m - p))``, ``Q1`` spanning the Jacobian's
-        columns): scipy's tolerances on the cost and the step would wait for changes below the adaptive
-        integration's own noise. Only for plain least squares away from the bounds, where it means that."""
-        x = intermediate_result.x
-        r, J = evaluate(x)
-        if loss != "linear" or np.any(x <= np.asarray(all_lo)) or np.any(x >= np.asarray(all_hi)):
-            return
-        Q, _ = np.linalg.qr(J)
-        q1 = Q.T @ r
-        rest = max(float(r @ r - q1 @ q1), 1e-300)
-        offsets.append(math.sqrt(float(q1 @ q1) / N) / math.sqrt(rest / max(r.size - N, 1)))
-        if offsets[-1] < RELATIVE_OFFSET:
-            raise StopIteration
-
     try:
         r0 = evaluate(all_th0)[0]
         cost0 = 0.5 * float(r0 @ r0)
-        sol = least_squares(lambda th: evaluate(th)[0], all_th0, jac=lambda th: evaluate(th)[1],
-                            bounds=(np.array(all_lo), np.array(all_hi)), method="trf", loss=loss, x_scale="jac",
-                            max_nfev=max_iter, xtol=1e-10, ftol=1e-10, gtol=1e-10, callback=converged)
-        th = sol.x
-        r, J = evaluate(th)
+        th, status, (r, J) = _solve(evaluate, all_th0, np.array(all_lo), np.array(all_hi), loss, max_iter)
+        nfev = len(trace)
     finally:
         pool.shutdown()
-    status = (f"converged: the relative offset {offsets[-1]:.2g} < {RELATIVE_OFFSET:g} (docs/calibration.md R3)"
-              if sol.status == -2 else str(sol.message))
     cost = 0.5 * float(r @ r)
     dof = max(m_data - N, 1)
     s2 = float(np.sum(r[:m_data] ** 2)) / dof
@@ -466,7 +452,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     identifiable = {k: k not in flagged for k in names}
     fitted = bench.replace(**{k: float(v) for k, v in zip(names, values, strict=True)})
     models = {e.rec.name: e.model(th[c]) for e, c in zip(exps, cols, strict=True)}
-    res = CalibrationResult(fitted, names, th0 * scale, values, se, ci, corr, cost0, cost, int(sol.nfev),
+    res = CalibrationResult(fitted, names, th0 * scale, values, se, ci, corr, cost0, cost, int(nfev),
                             0.0, identifiable, weak, sig, recordings, models, {}, status)
     res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
                           for j, nm in enumerate(all_names) if j >= n}
@@ -479,6 +465,58 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         _suggest(res, bench, names, values, sig, Jrel[:, :n])
     res.wall_time_s = time.perf_counter() - tic
     return res
+
+
+def relative_offset(r: np.ndarray, J: np.ndarray) -> float:
+    """Bates and Watts' relative offset ``sqrt(|Q1' r|^2 / p) / sqrt(|Q2' r|^2 / (m - p))``, ``Q1`` spanning the
+    Jacobian's ``p`` columns: the Gauss-Newton step left over the radius of the confidence region."""
+    Q, _ = np.linalg.qr(J)
+    q1 = Q.T @ r
+    rest = max(float(r @ r - q1 @ q1), 1e-300)
+    p = J.shape[1]
+    return math.sqrt(float(q1 @ q1) / p) / math.sqrt(rest / max(r.size - p, 1))
+
+
+def _solve(evaluate, x0, lo, hi, loss: str, max_iter: int):
+    """scipy's trust-region reflective least squares on ``evaluate(x) -> (r, J)`` with the stopping rules of
+    docs/calibration.md R3. Returns the point, the status and its ``(r, J)``."""
+    from scipy.optimize import least_squares
+
+    offsets = []
+    near = {}  # the last accepted point, while its relative offset is below NOISE_OFFSET: x, cost, (r, J)
+
+    def converged(intermediate_result):  # the name scipy's callback introspection asks for
+        """Stop when the Gauss-Newton step left is RELATIVE_OFFSET of the confidence region: scipy's tolerances
+        on the cost and the step would wait for changes below the adaptive integration's own noise. Only for
+        plain least squares away from the bounds, where it means that."""
+        x = intermediate_result.x
+        r, J = evaluate(x)
+        near.clear()
+        if loss != "linear" or np.any(x <= lo) or np.any(x >= hi):
+            return
+        offsets.append(relative_offset(r, J))
+        if offsets[-1] < RELATIVE_OFFSET:
+            raise StopIteration
+        if offsets[-1] < NOISE_OFFSET:
+            near.update(x=x.copy(), cost=0.5 * float(r @ r), rJ=(r, J))
+
+    def residuals(x):
+        r = evaluate(x)[0]
+        if near and 0.5 * float(r @ r) >= near["cost"]:  # a step asked for by a point this near: rejected
+            raise _AtNoiseFloor
+        return r
+
+    try:
+        sol = least_squares(residuals, x0, jac=lambda x: evaluate(x)[1], bounds=(lo, hi), method="trf",
+                            loss=loss, x_scale="jac", max_nfev=max_iter, xtol=1e-10, ftol=1e-10, gtol=1e-10,
+                            callback=converged)
+    except _AtNoiseFloor:
+        return near["x"], (f"converged to the integration's noise: the relative offset {offsets[-1]:.2g} < "
+                           f"{NOISE_OFFSET:g} and the step it asks for gains nothing (docs/calibration.md R3)"), \
+            near["rJ"]
+    status = (f"converged: the relative offset {offsets[-1]:.2g} < {RELATIVE_OFFSET:g} (docs/calibration.md R3)"
+              if sol.status == -2 else str(sol.message))
+    return sol.x, status, evaluate(sol.x)
 
 
 def _describe(combo: dict) -> str:

@@ -27,7 +27,8 @@ from .capacity import valve_limits
 from .operating import blocked_force, consistent_z, trim
 
 __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator",
-           "eliminate_affine_z"]
+           "eliminate_affine_z", "compiled_core", "jit_available",
+           "jit_directory", "jit_options"]
 
 #: the largest output grid a simulation accepts: about 40 signals of 8 bytes each per point, 0.3 GB
 MAX_GRID_POINTS = 1_000_000
@@ -261,20 +262,33 @@ def _options(rtol, atol, max_step, max_num_steps=200000, nx: int = 0):
 
 def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
               max_step: float = 0.0, max_num_steps: int = 200000, compensator=None,
-              sensitivity_error_control: bool = True, jit: bool = False):
+              sensitivity_error_control: bool = True, jit: bool | str = False):
     """The IDAS integrator for one plant, scenario structure and output grid (built once, any signal values).
 
     ``sensitivity_error_control=False`` leaves forward sensitivities out of IDAS's error test (they then
     follow the states' steps) and solves their Newton systems with the states' Jacobian alone (CasADi's
     ``second_order_correction`` off): for a Gauss-Newton Jacobian. Measured on a 2 s chirp with five
     parameter directions: 4x faster, the sensitivities still within 3e-7 of a 1e-10-tolerance reference
-    (tests/test_calibrate.py). ``jit=True`` compiles the DAE's functions with the system C compiler (CasADi's
-    just-in-time option; about 0.5 s once per structure, then each evaluation runs as machine code: measured
-    1.4-1.5x faster on the load-simulation profiles, BENCHMARKS.md); without a compiler it is ignored.
+    (tests/test_calibrate.py). ``jit`` compiles with the system C compiler (CasADi's just-in-time option);
+    without a compiler it is ignored:
+
+    * ``True`` or ``"structure"``: the whole DAE of the scenario's structure, the signals' expressions
+      included, once per structure (about 0.5 s; measured 1.1-1.5x faster on the load-simulation profiles,
+      BENCHMARKS.md). A recording's samples are part of its structure: one compilation per recording.
+    * ``"plant"``: the plant once per plant and process (:func:`compiled_core`; a compensator's feedforward once
+      per structure), its inputs an argument evaluated by CasADi's virtual machine: every scenario and recording
+      shares the code. Each evaluation pays a call through the virtual machine, which the compiled derivatives of
+      forward sensitivities repay (calibration: Jacobians 1.6-1.9x faster than interpreted); in a plain
+      simulation it may or may not (a 10 s load-simulation profile, medians of 5 on a loaded machine: the PI
+      alone 0.43 s against 0.58 s compiled whole and 0.87 s interpreted, with the flow feedforward 1.33 s
+      against 0.97 s and 1.06 s).
     """
+    mode = {False: False, None: False, True: "structure", "structure": "structure", "plant": "plant"}.get(jit)
+    if mode is None:
+        raise ValueError(f"jit = {jit!r}: False, True ('structure') or 'plant'")
     return _simulator(plant, _ByStructure(scenario, compensator), tuple(float(v) for v in grid), float(rtol),
                       float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control),
-                      bool(jit) and jit_available())
+                      mode if jit_available() else False)
 
 
 def jit_available() -> bool:
@@ -284,17 +298,108 @@ def jit_available() -> bool:
     return shutil.which("gcc") is not None
 
 
+def jit_directory() -> str:
+    """The folder CasADi compiles in: ``pneuforce-jit-<uid>`` in the system's temporary folder, not the working
+    folder, which would otherwise collect the generated C and shared objects while they are in use (and keep
+    them if the process is killed). CasADi gives each file a unique name and removes it when its Function goes."""
+    import os
+    import tempfile
+
+    folder = os.path.join(tempfile.gettempdir(), f"pneuforce-jit-{os.getuid() if hasattr(os, 'getuid') else 0}")
+    os.makedirs(folder, mode=0o700, exist_ok=True)
+    return folder
+
+
+#: gcc's flags for the compiled plant: -O1 evaluates as fast as -O2 here and compiles in two thirds of the time
+#: (the rod-sine recording's sensitivity run: 0.94 s against 0.97 s, after 2.2 s of compiling against 3.5 s;
+#: -O0: 1.0 s after 1.5 s)
+JIT_FLAGS = ("-O1",)
+
+
+def jit_options() -> dict:
+    """CasADi's just-in-time options: the system C compiler through the shell plugin, in :func:`jit_directory`."""
+    import os
+
+    return {"jit": True, "compiler": "shell",
+            "jit_options": {"compiler": "gcc", "flags": list(JIT_FLAGS), "directory": jit_directory() + os.sep}}
+
+
+@built_once(maxsize=16)
+def compiled_core(plant: Plant) -> ca.Function:
+    """The plant's scaled DAE residual ``(xs, zs, u, p) -> (ode, alg)`` compiled to machine code, once per plant.
+
+    The inputs ``u`` (the command and the rod motion) are an argument, not expressions of time: one compiled
+    Function serves every scenario of the plant, whatever its signals -- a recording's samples included, which
+    would otherwise be baked into the code and cost a compilation per recording (BENCHMARKS.md "Calibration").
+    Its derivatives (the Jacobian IDAS's Newton iterations need and the forward directions of its sensitivity
+    equations) are compiled by CasADi the first time an integrator asks for them.
+    """
+    xs = ca.SX.sym("xs", plant.nx)
+    zs = ca.SX.sym("zs", plant.nz)
+    u = ca.SX.sym("u", plant.u.numel())
+    ode, alg, _ = plant.f(xs * ca.DM(plant.x_scale), zs * ca.DM(plant.z_scale), u, plant.p)
+    return ca.Function("dae_core", [xs, zs, u, plant.p], [ca.cse(ode / ca.DM(plant.x_scale)), ca.cse(alg)],
+                       ["xs", "zs", "u", "p"], ["ode", "alg"], jit_options())
+
+
+def _compiled_dae(plant: Plant, s: _ByStructure) -> dict:
+    """The DAE of :func:`dae_functions` (same variables, same parameter vector) as calls of compiled code: the
+    plant once per plant (:func:`compiled_core`), a feedforward compensator once per structure; the scenario's
+    inputs are evaluated by CasADi's virtual machine."""
+    _, inputs = _dae_functions(plant, s)
+    xs, zs, t = ca.MX.sym("xs", plant.nx), ca.MX.sym("zs", plant.nz), ca.MX.sym("t")
+    p, theta = ca.MX.sym("p", plant.p.numel()), ca.MX.sym("theta", s.n_theta)
+    u = inputs(t, theta)
+    if s.compensator is not None:  # V_ff, zero in the scenario's inputs, is the compensator's output
+        e = np.zeros(plant.u.numel())
+        e[plant.input_names.index("V_ff")] = 1.0
+        u = u + ca.DM(e) * _compiled_feedforward(plant, s)(t, theta, xs * ca.DM(plant.x_scale),
+                                                            zs * ca.DM(plant.z_scale), p)
+    ode, alg = compiled_core(plant)(xs, zs, u, p)
+    return {"x": xs, "z": zs, "t": t, "p": ca.vertcat(p, theta), "ode": ode, "alg": alg}
+
+
+@built_once(maxsize=32)
+def _compiled_feedforward(plant: Plant, s: _ByStructure) -> ca.Function:
+    """The compensator's ``ff(t, theta, x, z, p) -> V_ff`` of :func:`dae_functions`, compiled."""
+    ff = _dae_functions(plant, s)[0]["ff"]
+    ins = ff.sx_in()
+    return ca.Function("ff_compiled", ins, ff.call(ins), ff.name_in(), ff.name_out(), jit_options())
+
+
 @built_once(maxsize=64)
 def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: float, max_step: float,
-               max_num_steps: int, sens_err: bool = True, jit: bool = False):
+               max_num_steps: int, sens_err: bool = True, jit: bool | str = False):
     dae, _ = _dae_functions(plant, s)
     opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx)
-    if jit:
-        opts.update({"jit": True, "compiler": "shell", "jit_options": {"compiler": "gcc", "flags": ["-O2"]}})
+    if jit == "plant":  # the plant compiled once, the inputs an argument of it
+        dae = _compiled_dae(plant, s)
+    elif jit:
+        opts.update(jit_options())
     if not sens_err:
         opts["fsens_err_con"] = False
         opts["second_order_correction"] = False
-    return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
+    if jit != "structure":
+        return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
+    return _without_strays(lambda: ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts))
+
+
+def _without_strays(build):
+    """``build()``, then the copies of its generated C that CasADi 3.8 leaves in the working folder removed.
+
+    An integrator compiled as a whole writes each generated file into :func:`jit_directory` (and removes it with
+    the integrator) but also a copy of the same name into the working folder, which nothing removes (measured:
+    two files of a load simulation's DAE per build). The names are unique temporary names, so a file in the
+    working folder is removed only when the jit folder holds one of the same name made by this build."""
+    import os
+
+    folder = jit_directory()
+    before = set(os.listdir(folder))
+    out = build()
+    for name in set(os.listdir(folder)) - before:
+        if name.endswith(".c") and os.path.isfile(name):
+            os.remove(name)
+    return out
 
 
 @built_once(maxsize=64)
@@ -370,7 +475,7 @@ def simulate(
     max_step: float = 0.0,
     max_num_steps: int = 200000,
     compensator=None,
-    jit: bool = False,
+    jit: bool | str = False,
 ) -> SimulationResult:
     """Simulate the nonlinear plant over an output grid.
 
@@ -403,9 +508,10 @@ def simulate(
     compensator : optional
         A feedforward of the rod motion added to the PI's output (closed loop only), e.g.
         :class:`pneuforce.control.compensators.FlowFeedforward`; its signal is the output ``V_ff``.
-    jit : bool
-        Compile the DAE with the system C compiler (see :func:`simulator`): for long or repeated runs of one
-        structure; the results are the same to rounding.
+    jit : bool or str
+        Compile the DAE with the system C compiler (``True`` or ``"structure"``, or ``"plant"``; see
+        :func:`simulator`): for long or repeated runs of one structure; the results are those of the interpreted
+        DAE to the integration's tolerance (the operations run in another order).
 
     Returns
     -------
