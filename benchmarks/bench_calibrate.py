@@ -13,7 +13,9 @@ of the integration's tolerance, the textbook choice; the peer at its best).
 Reported: the whole wall time of each; the time each takes to reach the same cost, the higher of the two final
 costs (what both reach); and the time to the noise floor, taken as a cost within 1e-6 (relative) of the lowest
 final cost of the three -- here about 0.01, a ten-thousandth of the cost's own standard deviation sqrt(m/2) for
-m residuals, so any fit past it is as good as any other. Every clock starts at the call, set-up included.
+m residuals, so any fit past it is as good as any other. Every clock starts at the call, set-up included
+(for the toolkit: compiling the plant, once per process). The toolkit's fit is also timed with CasADi's
+interpreter (``jit=False``), as where no C compiler is found.
 
 Run: python benchmarks/bench_calibrate.py
 """
@@ -80,6 +82,9 @@ def main() -> None:
     finally:
         so.least_squares = plain
     ours = time.perf_counter() - t0
+    t1 = time.perf_counter()  # the same fit with CasADi's interpreter (no C compiler, or jit=False)
+    res_i = calibrate(start, recs, NAMES, suggest=False, jit=False)
+    interpreted = time.perf_counter() - t1
     sig = res.sigma
     peer_trace = []
 
@@ -117,6 +122,8 @@ def main() -> None:
     print(f"{'':<34} {'wall s':>8} {'to floor s':>11} {'final cost':>14} {'evaluations':>12}")
     print(f"{'pneuforce calibrate (exact sens.)':<34} {ours:>8.1f} {t_ours:>11.2f} {res.cost_final:>14.8g} "
           f"{res.iterations:>12d}")
+    print(f"{'  the same, interpreted (jit=False)':<34} {interpreted:>8.1f} {'':>11} {res_i.cost_final:>14.8g} "
+          f"{res_i.iterations:>12d}")
     for label, wall, sol, trace in peers:
         print(f"{label:<34} {wall:>8.1f} {reached(trace):>11.2f} {sol.cost:>14.8g} {sol.nfev:>12d}")
     for label, wall, sol, trace in peers:

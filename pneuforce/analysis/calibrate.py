@@ -411,11 +411,25 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
             trace.append(0.5 * float(np.sum(cache[key][0] ** 2)))
         return cache[key]
 
+    def evaluate_residuals(th):
+        """The residuals alone, states integrated without sensitivities (a sixth to a ninth of a sensitivity run
+        here): for trial points from near the optimum, where a step is as likely rejected as not."""
+        key = th.tobytes()
+        if key in cache:
+            return cache[key][0]
+        r = np.concatenate(list(pool.map(lambda ec: ec[0].residuals(th[ec[1]]), zip(exps, cols, strict=True)))
+                           + [_prior(th)])
+        if progress:
+            print(f"calibrate: evaluation {len(trace) + 1} (residuals), cost {0.5 * float(r @ r):.6g}", flush=True)
+        trace.append(0.5 * float(r @ r))
+        return r
+
     trace = []
     try:
         r0 = evaluate(all_th0)[0]
         cost0 = 0.5 * float(r0 @ r0)
-        th, status, (r, J) = _solve(evaluate, all_th0, np.array(all_lo), np.array(all_hi), loss, max_iter)
+        th, status, (r, J) = _solve(evaluate, all_th0, np.array(all_lo), np.array(all_hi), loss, max_iter,
+                                    evaluate_residuals)
         nfev = len(trace)
     finally:
         pool.shutdown()
@@ -477,9 +491,11 @@ def relative_offset(r: np.ndarray, J: np.ndarray) -> float:
     return math.sqrt(float(q1 @ q1) / p) / math.sqrt(rest / max(r.size - p, 1))
 
 
-def _solve(evaluate, x0, lo, hi, loss: str, max_iter: int):
+def _solve(evaluate, x0, lo, hi, loss: str, max_iter: int, residuals_only=None):
     """scipy's trust-region reflective least squares on ``evaluate(x) -> (r, J)`` with the stopping rules of
-    docs/calibration.md R3. Returns the point, the status and its ``(r, J)``."""
+    docs/calibration.md R3. Returns the point, the status and its ``(r, J)``. ``residuals_only(x) -> r``, where
+    given, serves the trial points from within NOISE_OFFSET of the optimum (the Jacobian is then asked for only
+    if the step is accepted)."""
     from scipy.optimize import least_squares
 
     offsets = []
@@ -501,7 +517,7 @@ def _solve(evaluate, x0, lo, hi, loss: str, max_iter: int):
             near.update(x=x.copy(), cost=0.5 * float(r @ r), rJ=(r, J))
 
     def residuals(x):
-        r = evaluate(x)[0]
+        r = residuals_only(x) if near and residuals_only is not None else evaluate(x)[0]
         if near and 0.5 * float(r @ r) >= near["cost"]:  # a step asked for by a point this near: rejected
             raise _AtNoiseFloor
         return r
