@@ -55,7 +55,7 @@ def test_mpc_and_calibration(option, tmp_path):
     noise-free step recording made with the option (to 1e-5: the recording integrated at 1e-10, the fit at 1e-8)."""
     b = OPTIONS[option]
     sc = dataclasses.replace(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), bench=b, duration=0.1)
-    run = run_mpc(sc)
+    run = run_mpc(sc, check_deadline=False)  # not a race against the clock
     c = run.summary["controllers"]
     # every QP solved, and the MPC tracks the 1000 N sine to 1 % rms on the option's nonlinear plant (measured
     # 1.0-2.8 N), where the bench's PI on the same plant and samples trails by about 310 N

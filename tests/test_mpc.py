@@ -65,7 +65,7 @@ def _scenario(bench, setpoint, duration, **kw):
 def test_constraints_hold_in_closed_loop(mpc_setup):
     bench, *_ = mpc_setup
     sp = Sampled(t=(0.0, 0.02, 0.022, 0.3), values=(0.0, 0.0, 12000.0, 12000.0))
-    run = run_mpc(_scenario(bench, sp, 0.3), controllers=("mpc",))
+    run = run_mpc(_scenario(bench, sp, 0.3), controllers=("mpc",), check_deadline=False)
     lg = run.log
     V = lg["V_ref_V"].to_numpy()
     assert np.all(np.abs(V) <= bench.V_max + 1e-9)
@@ -83,7 +83,7 @@ def test_offset_free_under_model_mismatch(mpc_setup):
     # the MPC model comes from a bench with 30 % more valve conductance and 20 % larger dead volume
     wrong = bench.replace(C_max=1.3 * bench.C_max, C_0=1.3 * bench.C_0, x_m=1.2 * bench.x_m)
     sc = _scenario(bench, Step(final=2000.0, t_step=0.01), 0.6, settings={"point_force": 0.0})
-    run = run_mpc(sc, model=discrete_model(wrong, sc.settings), controllers=("mpc",))
+    run = run_mpc(sc, model=discrete_model(wrong, sc.settings), controllers=("mpc",), check_deadline=False)
     late = run.log["t_s"] > 0.45
     err = run.log["F_set_N"][late] - run.log["F_e_N"][late]
     assert np.max(np.abs(err)) < 1.0  # N, of a 2000 N step: the disturbance estimate removes the offset
@@ -92,7 +92,8 @@ def test_offset_free_under_model_mismatch(mpc_setup):
 def test_fallback_on_injected_solver_failure(mpc_setup):
     bench, *_ = mpc_setup
     fails = tuple(range(100, 131))
-    run = run_mpc(_scenario(bench, Constant(1000.0), 0.3, inject_failures=fails), controllers=("mpc",))
+    run = run_mpc(_scenario(bench, Constant(1000.0), 0.3, inject_failures=fails), controllers=("mpc",),
+                  check_deadline=False)
     lg = run.log
     assert run.summary["solver_failures"] == len(fails)
     fb = lg["fallback"].to_numpy()
@@ -102,6 +103,21 @@ def test_fallback_on_injected_solver_failure(mpc_setup):
     assert fb[131] == "" and len(lg) == 300  # recovers, and the loop ran to the end
     assert {"x_Cv", "x_P1", "y_G1", "y_G2", "y_C", "u_v_rod"} <= set(lg.columns)  # every signal is logged
     assert abs(lg["F_e_N"].iloc[-1] - 1000.0) < 5.0
+
+
+def test_a_deadline_miss_applies_the_shifted_plan(mpc_setup, monkeypatch):
+    """A controller step longer than Ts is a deadline miss: counted, logged, and the loop applies the plan of
+    the last step instead of the late one. The clock is injected (every reading 1 s after the last), so every
+    step misses; the first has no plan yet and falls back to the PI."""
+    import pneuforce.control.mpc_runner as runner
+
+    bench, *_ = mpc_setup
+    clock = iter(range(10**6))
+    monkeypatch.setattr(runner.time, "perf_counter", lambda: float(next(clock)))
+    run = run_mpc(_scenario(bench, Constant(1000.0), 0.02), controllers=("mpc",))
+    lg = run.log
+    assert lg["deadline_miss"].all() and run.summary["deadline_misses"] == len(lg)
+    assert lg["fallback"].iloc[0] == "pi" and (lg["fallback"].iloc[1:] != "").all()
 
 
 def test_shipped_scenarios_parse():
@@ -114,7 +130,7 @@ def test_shipped_scenarios_parse():
 def test_shipped_sine_scenario_like_for_like():
     """Both comparisons on the 20 rad/s sine: each pair sees the reference equally far ahead."""
     sc = load_mpc_spec(ROOT / "synthesis" / "mpc_sine.toml")
-    run = run_mpc(replace(sc, duration=0.5))
+    run = run_mpc(replace(sc, duration=0.5), check_deadline=False)
     s = run.summary
     assert s["solver_failures"] == 0 and set(run.logs) == {"mpc", "mpc_no_preview", "pi", "pi_ff"}
     c = s["comparisons"]

@@ -322,7 +322,9 @@ def _mpc_frame(spec: LoadSimSpec, F0: float):
 
     settings = MPCSettings(Ts=1e-3, N=20, point_force=F0, rod_preview=True)
     sc = MPCScenario(spec.name, spec.bench, settings, spec.force, spec.motion, spec.duration)
-    lg = run_mpc(sc, controllers=("mpc",)).log
+    # an offline study: every optimal plan applied, so that the attenuation does not depend on the machine's speed
+    # (a Python MPC step here takes about Ts; the real-time path is the exported C, docs/controllers.md)
+    lg = run_mpc(sc, controllers=("mpc",), check_deadline=False).log
     return pd.DataFrame({"t_s": lg["t_s"], "F_set_N": lg["F_set_N"], "F_e_N": lg["F_e_N"],
                          "surplus_N": lg["F_e_N"] - lg["F_set_N"], "V_ref_V": lg["V_ref_V"], "V_ff_V": 0.0 * lg["t_s"],
                          "x_rod_m": lg["u_x_rod"], "v_rod_m_s": lg["u_v_rod"]})

@@ -381,13 +381,16 @@ def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
     return pd.DataFrame(rows, columns=cols)
 
 
-def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=CONTROLLERS) -> MPCRun:
+def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=CONTROLLERS,
+            check_deadline: bool = True) -> MPCRun:
     """Run the MPC and the bench's PI, each with and without preview, on the same scenario.
 
     ``model`` (a :class:`~pneuforce.control.mpc.DiscreteModel`) replaces the MPC's (and the feedforward's)
     linear model, e.g. one taken from another bench, to study model mismatch; by default the model is the
     bench's, linearised at the equilibrium holding the initial setpoint. ``controllers`` selects a subset
-    of :data:`CONTROLLERS` (a comparison is summarised when both its controllers ran).
+    of :data:`CONTROLLERS` (a comparison is summarised when both its controllers ran). ``check_deadline=False``
+    applies every optimal plan whatever the step took, so that the run does not depend on the machine's speed
+    (deadline misses are then neither counted nor acted on: for tests and offline studies).
     """
     b = sc.bench
     Ts = sc.settings.Ts
@@ -396,8 +399,10 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     loop = sampled_loop(sc)
     x_rod0 = loop["x_rod0"]
     make = {
-        "mpc": lambda: _MPCController(model, settings, b, True, sc.inject_failures, loop["v_rod"]),
-        "mpc_no_preview": lambda: _MPCController(model, settings, b, False, sc.inject_failures),
+        "mpc": lambda: _MPCController(model, settings, b, True, sc.inject_failures, loop["v_rod"],
+                                      check_deadline=check_deadline),
+        "mpc_no_preview": lambda: _MPCController(model, settings, b, False, sc.inject_failures,
+                                                 check_deadline=check_deadline),
         "pi": lambda: _PIController(b, Ts),
         "pi_ff": lambda: _PIController(b, Ts, PreviewFeedforward(model, settings)),
     }
