@@ -238,7 +238,7 @@ def test_attenuation_map_records_what_cannot_be_followed():
                     reason="no C compiler: the DAE cannot be compiled here")
 def test_the_compiled_dae_gives_the_interpreted_result(tmp_path, monkeypatch):
     """jit=True compiles the whole DAE of the structure, feedforward included; jit="plant" the plant once
-    (simulate.compiled_core) and the feedforward apart; both with gcc (simulate.JIT_FLAGS) in the jit folder, and
+    (simulate.compiled_core) and the feedforward apart; both with gcc (pneuforce.jit.JIT_FLAGS) in the jit folder, and
     nothing is left in the working folder (CasADi's stray copies of the whole-DAE code removed; both seen here,
     so the comparison is not interpreted against interpreted). The compiled code evaluates the expressions in
     another order, so IDAS's steps part by rounding and the trajectories differ by the integration error: at

@@ -33,7 +33,7 @@ from .recordings import CHANNELS, FrequencyResponseData, Recording, noise_sigma
 from .simulate import jit_available, simulator
 
 __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
-           "calibration_loop", "plot_calibration_loop", "closed_loop_response", "relative_offset"]
+           "closed_loop_response", "relative_offset"]
 
 RTOL, ATOL = 1e-8, 1e-9
 #: a direction of the scaled sensitivities this much weaker than the strongest is not identified
@@ -313,8 +313,9 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     recordings left out of the fit and scored; ``sigma``: channel -> noise standard deviation [SI]
     (default: estimated from each recording's second differences, pooled per channel); ``jit``: compile the plant
     and the derivatives its sensitivity equations need with the C compiler, once per plant and process for every
-    recording (:func:`~pneuforce.analysis.simulate.compiled_core`; about 1 s, then 2x faster fits, BENCHMARKS.md
-    "Calibration"); unset: when a C compiler is on PATH. The results are those of the interpreted plant to the
+    recording (:func:`~pneuforce.analysis.simulate.compiled_core`; about 2 s of gcc, then sensitivity runs 1.7-1.9x
+    faster: the benchmark's fit 8.9-9.5 s against 12.0-12.9 s interpreted, BENCHMARKS.md "Calibration"); unset:
+    when a C compiler is on PATH. The results are those of the interpreted plant to the
     integration's tolerance (tests/test_calibrate.py).
     """
     from scipy.stats import t as student
@@ -405,11 +406,13 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
                 Js.append(Jg)
             cache.clear()
             cache[key] = (np.concatenate(rs + [_prior(th)]), np.vstack(Js + [P]))
-            if progress:
-                print(f"calibrate: evaluation {len(trace) + 1}, cost {0.5 * float(np.sum(cache[key][0] ** 2)):.6g}",
-                      flush=True)
-            trace.append(0.5 * float(np.sum(cache[key][0] ** 2)))
+            _record(cache[key][0], "")
         return cache[key]
+
+    def _record(r, kind: str) -> None:
+        trace.append(0.5 * float(r @ r))
+        if progress:
+            print(f"calibrate: evaluation {len(trace)}{kind}, cost {trace[-1]:.6g}", flush=True)
 
     def evaluate_residuals(th):
         """The residuals alone, states integrated without sensitivities (a sixth to a ninth of a sensitivity run
@@ -419,9 +422,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
             return cache[key][0]
         r = np.concatenate(list(pool.map(lambda ec: ec[0].residuals(th[ec[1]]), zip(exps, cols, strict=True)))
                            + [_prior(th)])
-        if progress:
-            print(f"calibrate: evaluation {len(trace) + 1} (residuals), cost {0.5 * float(r @ r):.6g}", flush=True)
-        trace.append(0.5 * float(r @ r))
+        _record(r, " (residuals)")
         return r
 
     trace = []
@@ -592,59 +593,3 @@ def _suggest(res: CalibrationResult, bench: Bench, names, values, sig, Jrel) -> 
                 best, gain = desc, g
         w["suggestion"] = (f"add {best}: it raises the information on this direction from {before:.3g} to "
                            f"{before + gain:.3g}" if best else "no candidate experiment informs this direction")
-
-
-def calibration_loop(bench: Bench, truth_factors: dict | None = None, *, duration: float = 1.0,
-                     noise: dict | None = None, seed: int = 0, omega=None) -> dict:
-    """One full calibration loop on synthetic data (docs/calibration.md): a truth made from ``bench`` by
-    ``truth_factors`` (name -> factor), a setpoint step and a chirp recorded from it with sensor noise,
-    the fit started from ``bench``; the margins and the closed loop's frequency response ``F_m/F_set``
-    (:func:`closed_loop_response`, what a measured response is compared with) of the start, the fit and the
-    truth.
-    """
-    import tempfile
-    from pathlib import Path
-
-    from ..model.signals import Chirp, Step
-    from .margins import loop_figures
-    from .recordings import make_recording, read_recording
-
-    factors = truth_factors or {"xi_n": 1.25, "C_max": 1.1}
-    truth = bench.replace(**{k: float(getattr(bench, k)) * f for k, f in factors.items()})
-    noise = noise if noise is not None else {"F_m": 2.0, "P1": 300.0, "P2": 300.0}
-    scens = {"step": Scenario(Step(final=2000.0, t_step=0.1)),
-             "chirp": Scenario(Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration=duration))}
-    with tempfile.TemporaryDirectory() as tmp:
-        recs = []
-        for k, (name, sc) in enumerate(scens.items()):
-            f = Path(tmp) / f"{name}.csv"
-            make_recording(truth, sc, duration, noise=noise, seed=seed + k).to_csv(f, index=False)
-            recs.append(read_recording(f))
-    res = calibrate(bench, recs, list(factors), suggest=False)
-    w = np.logspace(0, 3, 200) if omega is None else np.asarray(omega, float)
-    benches = {"start": bench, "fitted": res.bench, "truth": truth}
-    margins, response = {}, {}
-    for key, b in benches.items():
-        margins[key] = loop_figures(b, "jacobian")
-        mag, phase = closed_loop_response(b, w)
-        response[key] = {"mag_db": mag, "phase_deg": phase}
-    return {"result": res, "truth": truth, "margins": margins, "omega": w, "response": response}
-
-
-def plot_calibration_loop(loop: dict):
-    """The closed loop's magnitude and phase for the start, the fit and the truth."""
-    import matplotlib.pyplot as plt
-
-    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-    w = loop["omega"]
-    for key, style in (("start", ":"), ("truth", "-"), ("fitted", "--")):
-        r = loop["response"][key]
-        a.semilogx(w, r["mag_db"], style, label=key)
-        b.semilogx(w, r["phase_deg"], style, label=key)
-    a.set_ylabel("|F_m/F_set| [dB]")
-    b.set_ylabel("phase [deg]")
-    b.set_xlabel("omega [rad/s]")
-    a.legend(fontsize=8)
-    a.set_title("closed loop F_m/F_set before and after calibration (exact Jacobian)", fontsize=9)
-    fig.tight_layout()
-    return fig

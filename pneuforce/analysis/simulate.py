@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import OperatingPointError, SimulationError
 from ..fastcall import buffered
+from ..jit import compiled_integrator, jit_available, jit_directory, jit_options
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
 from ..model.signals import Scenario
@@ -291,39 +292,6 @@ def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAU
                       mode if jit_available() else False)
 
 
-def jit_available() -> bool:
-    """Whether CasADi's just-in-time compilation can run here (a C compiler on PATH)."""
-    import shutil
-
-    return shutil.which("gcc") is not None
-
-
-def jit_directory() -> str:
-    """The folder CasADi compiles in: ``pneuforce-jit-<uid>`` in the system's temporary folder, not the working
-    folder, which would otherwise collect the generated C and shared objects while they are in use (and keep
-    them if the process is killed). CasADi gives each file a unique name and removes it when its Function goes."""
-    import os
-    import tempfile
-
-    folder = os.path.join(tempfile.gettempdir(), f"pneuforce-jit-{os.getuid() if hasattr(os, 'getuid') else 0}")
-    os.makedirs(folder, mode=0o700, exist_ok=True)
-    return folder
-
-
-#: gcc's flags for the compiled plant: -O1 evaluates as fast as -O2 here and compiles in two thirds of the time
-#: (the rod-sine recording's sensitivity run: 0.94 s against 0.97 s, after 2.2 s of compiling against 3.5 s;
-#: -O0: 1.0 s after 1.5 s)
-JIT_FLAGS = ("-O1",)
-
-
-def jit_options() -> dict:
-    """CasADi's just-in-time options: the system C compiler through the shell plugin, in :func:`jit_directory`."""
-    import os
-
-    return {"jit": True, "compiler": "shell",
-            "jit_options": {"compiler": "gcc", "flags": list(JIT_FLAGS), "directory": jit_directory() + os.sep}}
-
-
 @built_once(maxsize=16)
 def compiled_core(plant: Plant) -> ca.Function:
     """The plant's scaled DAE residual ``(xs, zs, u, p) -> (ode, alg)`` compiled to machine code, once per plant.
@@ -374,32 +342,12 @@ def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: fl
     opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx)
     if jit == "plant":  # the plant compiled once, the inputs an argument of it
         dae = _compiled_dae(plant, s)
-    elif jit:
-        opts.update(jit_options())
     if not sens_err:
         opts["fsens_err_con"] = False
         opts["second_order_correction"] = False
-    if jit != "structure":
-        return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
-    return _without_strays(lambda: ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts))
-
-
-def _without_strays(build):
-    """``build()``, then the copies of its generated C that CasADi 3.8 leaves in the working folder removed.
-
-    An integrator compiled as a whole writes each generated file into :func:`jit_directory` (and removes it with
-    the integrator) but also a copy of the same name into the working folder, which nothing removes (measured:
-    two files of a load simulation's DAE per build). The names are unique temporary names, so a file in the
-    working folder is removed only when the jit folder holds one of the same name made by this build."""
-    import os
-
-    folder = jit_directory()
-    before = set(os.listdir(folder))
-    out = build()
-    for name in set(os.listdir(folder)) - before:
-        if name.endswith(".c") and os.path.isfile(name):
-            os.remove(name)
-    return out
+    if jit == "structure":
+        return compiled_integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
+    return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
 
 
 @built_once(maxsize=64)

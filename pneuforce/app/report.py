@@ -218,7 +218,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
 
     # 8. calibration: one loop on synthetic data (a perturbed truth, recordings with noise, the fit, margins)
     bar.set_postfix_str(steps[7])
-    from ..analysis.calibrate import calibration_loop, plot_calibration_loop
+    from ..analysis.calibration_loop import calibration_loop, plot_calibration_loop
 
     cl = calibration_loop(bench, duration=0.6 if quick else 1.0)
     cres = cl["result"]
