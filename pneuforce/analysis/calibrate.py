@@ -27,6 +27,7 @@ import numpy as np
 
 from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
+from ..model.sampled import integration_grid
 from ..model.signals import RodStill, Scenario
 from .operating import equilibrium_function
 from .recordings import CHANNELS, FrequencyResponseData, Recording, noise_sigma
@@ -73,7 +74,8 @@ class _Experiment:
         plant = plant_for(bench, loop=rec.loop)
         t = rec.t - rec.t[0]
         scen = rec.scenario()
-        integ = simulator(plant, scen, tuple(t), RTOL, ATOL, 0.0, 10**6, sensitivity_error_control=False,
+        tg, out_idx = integration_grid(t, scen.knots())
+        integ = simulator(plant, scen, tuple(tg), RTOL, ATOL, 0.0, 10**6, sensitivity_error_control=False,
                           jit="plant" if jit else False)
         p_nom = plant.param_vector(bench)
         th = ca.MX.sym("theta", len(names))
@@ -102,9 +104,10 @@ class _Experiment:
                           "P1": ex[0] * 1e5, "P2": ex[1] * 1e5})
             xs0 = plant.state_vector(first, bench) / ca.DM(plant.x_scale)
             zs0 = ca.DM(np.zeros(plant.nz))
-        out = integ(x0=xs0, z0=zs0, p=ca.vertcat(p, scen.params()))
-        X = out["xf"] * ca.DM(plant.x_scale)
-        Z = out["zf"] * ca.DM(plant.z_scale) if plant.nz else None
+        out = integ(x0=xs0, z0=zs0, p=ca.vertcat(p, scen.params()), u=ca.DM(scen.integrator_u(tg)))
+        sel = out_idx.tolist()
+        X = out["xf"][:, sel] * ca.DM(plant.x_scale)
+        Z = out["zf"][:, sel] * ca.DM(plant.z_scale) if plant.nz else None
         rows, self.channel_rows, self.model_rows = [], {}, {}
         start = 0
         for name in CHANNELS:

@@ -24,16 +24,22 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model.signals import RodMotion, RodStill, Scenario, Signal
+from ..model.sampled import DEFAULT_INTERPOLATION, check_interpolation
+from ..model.signals import RodStill, Sampled, Scenario
 from ..model.units import column_to_si, header_columns
 
 __all__ = ["Recording", "RecordingError", "read_recording", "recording_from_table", "make_recording", "noise_sigma",
            "CHANNELS",
            "FrequencyResponseData", "read_frequency_response", "read_any", "is_frequency_response", "RecordedSignal",
-           "RecordedRod", "INTERPOLATION"]
+           "RecordedRod", "INTERPOLATION", "interpolation_spec", "write_recording", "file_interpolation"]
 
-#: how a recorded input drives the model between its samples (docs/calibration.md R2)
-INTERPOLATION = "bspline"
+#: how a recording's inputs are rebuilt between their samples when neither the file nor the caller says
+#: (docs/signals.md S2): the setpoint a digital controller held, the rod's motion a smooth physical one
+INTERPOLATION = {"command": DEFAULT_INTERPOLATION["setpoint"], "rod": DEFAULT_INTERPOLATION["motion"]}
+#: the column names of each input, as a recording's header line ``# interpolation: F_set=zoh, x_rod=spline`` names them
+_INPUT_OF = {"F_set": "command", "V_ref": "command", "x_rod": "rod"}
+#: the Parquet schema's metadata key for the same
+PARQUET_KEY = b"pneuforce.interpolation"
 
 #: measured channels and their SI units
 CHANNELS = {"F_m": "N", "F_e": "N", "P1": "Pa", "P2": "Pa"}
@@ -43,51 +49,39 @@ TIME = ("t", "time")
 MIN_SAMPLES = 20
 
 
-def _interpolant(name: str, t: tuple, values: tuple, kind: str):
-    import casadi as ca
+def interpolation_spec(text, where: str = "interpolation") -> dict:
+    """``{"command": ..., "rod": ...}`` (either may be missing) from ``"zoh"`` (the command's), ``"F_set=zoh,
+    x_rod=spline"`` or a mapping with those names; errors name ``where``."""
+    if text is None:
+        return {}
+    if isinstance(text, dict):
+        items = list(text.items())
+    else:
+        parts = [p.strip() for p in str(text).replace(";", ",").split(",") if p.strip()]
+        if len(parts) == 1 and "=" not in parts[0]:
+            items = [("command", parts[0])]
+        else:
+            items = []
+            for part in parts:
+                if "=" not in part:
+                    raise ValueError(f"{where} = {text!r}: expected NAME=KIND pairs (F_set=zoh, x_rod=spline) or "
+                                     "one KIND for the command")
+                k, v = (x.strip() for x in part.split("=", 1))
+                items.append((k, v))
+    out = {}
+    for k, v in items:
+        key = _INPUT_OF.get(k, k)
+        if key not in ("command", "rod"):
+            raise ValueError(f"{where}: {k!r} is not an input; name F_set, V_ref or x_rod (or command, rod)")
+        out[key] = check_interpolation(v, f"{where} for {k}")
+    return out
 
-    return ca.interpolant(name, kind, [list(t)], list(values))
 
-
-@dataclass(frozen=True)
-class RecordedSignal(Signal):
-    """A recorded input: its samples baked into the expression (not parameters: a recording is one structure),
-    through the interpolating cubic spline (``bspline``, C2: no kink at every sample for IDAS to step through)
-    or linearly (``linear``); held at the ends."""
-
-    t: tuple = ()
-    values: tuple = ()
-    interpolation: str = INTERPOLATION
-
-    def structure_key(self) -> tuple:
-        return ("RecordedSignal", self.interpolation, self.t, self.values)
-
-    def expr(self, t, theta):
-        import casadi as ca
-
-        f = _interpolant("recorded", self.t, self.values, self.interpolation)
-        return f(ca.fmin(ca.fmax(t, self.t[0]), self.t[-1]))
-
-
-@dataclass(frozen=True)
-class RecordedRod(RodMotion):
-    """A recorded rod motion (position, speed, acceleration), baked in as :class:`RecordedSignal`."""
-
-    t: tuple = ()
-    x: tuple = ()
-    v: tuple = ()
-    a: tuple = ()
-    interpolation: str = INTERPOLATION
-
-    def structure_key(self) -> tuple:
-        return ("RecordedRod", self.interpolation, self.t, self.x, self.v, self.a)
-
-    def exprs(self, t, theta):
-        import casadi as ca
-
-        tc = ca.fmin(ca.fmax(t, self.t[0]), self.t[-1])
-        return tuple(_interpolant(f"rod_{k}", self.t, getattr(self, k), self.interpolation)(tc)
-                     for k in ("x", "v", "a"))
+def interpolation_header(interp: dict, loop: str = "closed") -> str:
+    """The header line a recording file states its inputs' reconstruction in."""
+    cmd = "F_set" if loop == "closed" else "V_ref"
+    names = {"command": cmd, "rod": "x_rod"}
+    return "# interpolation: " + ", ".join(f"{names[k]}={v}" for k, v in interp.items() if k in names)
 
 
 class RecordingError(ValueError):
@@ -96,7 +90,8 @@ class RecordingError(ValueError):
 
 @dataclass(frozen=True)
 class Recording:
-    """One experiment in SI: time [s], the input, the rod motion and the measured channels (NaN = missing)."""
+    """One experiment in SI: time [s], the input, the rod motion and the measured channels (NaN = missing), and how
+    its inputs are rebuilt between samples (``interpolation``: ``command`` and ``rod``, docs/signals.md S2)."""
 
     path: str
     sha256: str
@@ -108,18 +103,52 @@ class Recording:
     v_rod: np.ndarray | None = None
     a_rod: np.ndarray | None = None
     notes: tuple = field(default_factory=tuple)  # what was found and handled (unknown columns, NaN, gaps)
+    interpolation: dict = field(default_factory=lambda: dict(INTERPOLATION))
 
     @property
     def name(self) -> str:
         return Path(self.path).name
 
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def with_interpolation(self, interp) -> Recording:
+        """The same recording rebuilt another way (``interp`` as :func:`interpolation_spec` takes it)."""
+        import dataclasses
+
+        return dataclasses.replace(self, interpolation={**self.interpolation, **interpolation_spec(interp)})
+
     def scenario(self) -> Scenario:
         """What drives the model (docs/calibration.md R2): the recorded input and rod motion on the recording's
-        time from zero (the rod still where none is recorded)."""
+        time from zero (the rod still where none is recorded), each rebuilt by its ``interpolation``."""
+        from ..model.profiles import RodSampled
+
         t = tuple((self.t - self.t[0]).tolist())
-        rod = (RecordedRod(t, tuple(self.x_rod.tolist()), tuple(self.v_rod.tolist()), tuple(self.a_rod.tolist()))
+        rod = (RodSampled(t, tuple(self.x_rod.tolist()), tuple(self.v_rod.tolist()), tuple(self.a_rod.tolist()),
+                          self.interpolation["rod"])
                if self.x_rod is not None else RodStill(0.0))
-        return Scenario(RecordedSignal(t, tuple(self.command.tolist())), rod)
+        return Scenario(Sampled(t, tuple(self.command.tolist()), self.interpolation["command"]), rod)
+
+
+def RecordedSignal(t, values, interpolation=INTERPOLATION["command"]):  # noqa: N802 - the old class's name
+    """Deprecated: :class:`~pneuforce.model.signals.Sampled` with the recordings' default reconstruction."""
+    import warnings
+
+    warnings.warn("RecordedSignal is deprecated: use pneuforce.Sampled(t, values, interpolation)",
+                  DeprecationWarning, stacklevel=2)
+    return Sampled(tuple(t), tuple(values), "spline" if interpolation == "bspline" else interpolation)
+
+
+def RecordedRod(t, x, v, a, interpolation=INTERPOLATION["rod"]):  # noqa: N802 - the old class's name
+    """Deprecated: :class:`~pneuforce.model.profiles.RodSampled` with the recordings' default reconstruction."""
+    import warnings
+
+    from ..model.profiles import RodSampled
+
+    warnings.warn("RecordedRod is deprecated: use pneuforce.RodSampled(t, x, v, a, interpolation)",
+                  DeprecationWarning, stacklevel=2)
+    return RodSampled(tuple(t), tuple(x), tuple(v), tuple(a), "spline" if interpolation == "bspline" else interpolation)
 
 
 def _to_si(values: np.ndarray, unit: str | None, si: str, where: str) -> np.ndarray:
@@ -162,10 +191,64 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def read_recording(path) -> Recording:
-    """Read and check one recording (see the module's docstring for the format)."""
+def file_interpolation(path) -> dict:
+    """The reconstruction a recording file states (a CSV's ``# interpolation: ...`` header line, a Parquet file's
+    schema metadata); empty when it states none."""
     path = Path(path)
-    return recording_from_table(_read_table(path), path, _sha256(path))
+    if path.suffix.lower() == ".parquet":
+        import pyarrow.parquet as pq
+
+        meta = pq.read_schema(path).metadata or {}
+        text = meta.get(PARQUET_KEY)
+        return interpolation_spec(text.decode(), f"{path}: interpolation") if text else {}
+    with open(path, encoding="utf-8", errors="replace") as f:
+        for line in f:
+            if not line.startswith("#"):
+                break
+            body = line[1:].strip()
+            if body.lower().startswith("interpolation:"):
+                return interpolation_spec(body.split(":", 1)[1].strip(), f"{path}: interpolation")
+    return {}
+
+
+def read_recording(path, interpolation=None) -> Recording:
+    """Read and check one recording (see the module's docstring for the format). The inputs' reconstruction:
+    ``interpolation`` if given (as :func:`interpolation_spec` takes it), else what the file states, else
+    :data:`INTERPOLATION`; a note says which."""
+    import dataclasses
+
+    path = Path(path)
+    rec = recording_from_table(_read_table(path), path, _sha256(path))
+    stated = file_interpolation(path)
+    given = interpolation_spec(interpolation, "--interpolation")
+    interp = {**INTERPOLATION, **stated, **given}
+    origin = {k: ("given" if k in given else "stated in the file" if k in stated else "the default")
+              for k in interp}
+    used = [k for k in interp if k == "command" or rec.x_rod is not None]
+    note = "inputs rebuilt as " + ", ".join(f"{k} {interp[k]} ({origin[k]})" for k in used)
+    return dataclasses.replace(rec, interpolation=interp, notes=rec.notes + (note,))
+
+
+def write_recording(df, path, interpolation: dict, loop: str = "closed", comment: str = "") -> None:
+    """Write a recording table as CSV (a ``# comment`` line, then the interpolation line, then the table) or
+    Parquet (the interpolation in the schema's metadata), so that :func:`read_recording` rebuilds the inputs as
+    the data were made."""
+    path = Path(path)
+    header = interpolation_header(interpolation, loop)
+    if path.suffix.lower() == ".parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(df, preserve_index=False)
+        meta = dict(table.schema.metadata or {})
+        meta[PARQUET_KEY] = header.split(":", 1)[1].strip().encode()
+        pq.write_table(table.replace_schema_metadata(meta), path)
+        return
+    with open(path, "w", encoding="utf-8") as f:
+        if comment:
+            f.write("# " + comment.replace("\n", " ") + "\n")
+        f.write(header + "\n")
+        df.to_csv(f, index=False)
 
 
 def recording_from_table(df, path="<table>", sha256: str = "") -> Recording:
@@ -272,12 +355,19 @@ def noise_sigma(y: np.ndarray) -> float:
 
 def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, loop: str = "closed",
                    noise: dict | None = None, quantisation: dict | None = None, channels=("F_m", "P1", "P2"),
-                   seed: int = 0, jitter: float = 0.0):
+                   seed: int = 0, jitter: float = 0.0, interpolation=None):
     """A recording of ``bench`` (perhaps perturbed: the truth) under ``scenario``, as a DataFrame with units.
 
     ``noise``: channel -> standard deviation [SI] of white Gaussian noise; ``quantisation``: channel -> step
     [SI] of the A/D converter; ``rate`` [Hz]; ``jitter``: the sampling instants moved by up to this fraction
     of a period (non-uniform sampling). The time column starts at 0.
+
+    ``interpolation`` says how the bench played its inputs between the samples (``command`` and ``rod``, a
+    mapping or one kind for the command; default :data:`INTERPOLATION`): ``zoh``, ``linear`` or ``spline`` drive
+    the model with the samples rebuilt that way, ``continuous`` with the scenario's own signal (an ideal
+    analogue input). The table's ``attrs["interpolation"]`` says what to read it back with
+    (:func:`write_recording` writes it into the file); a ``continuous`` input is stated as ``spline``, the
+    nearest reconstruction.
     """
     import pandas as pd
 
@@ -294,15 +384,25 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
     t = np.arange(n) / rate
     if jitter:
         t[1:-1] += rng.uniform(-jitter, jitter, n - 2) / rate
-    # the model is driven by the recorded input as a calibration will see it: the scenario sampled on the
-    # recording's instants and interpolated as every recording is (docs/calibration.md R2)
+    # the model is driven by the recorded input as the bench played it: the scenario sampled on the recording's
+    # instants and rebuilt as stated (docs/signals.md S2), or the scenario itself for a continuous input
+    from ..model.profiles import RodSampled
+
+    interp = dict(INTERPOLATION)
+    for k, v in (interpolation.items() if isinstance(interpolation, dict) else
+                 ([("command", interpolation)] if interpolation else [])):
+        key = _INPUT_OF.get(k, k)
+        if key not in ("command", "rod"):
+            raise ValueError(f"interpolation: {k!r} is not an input; name command or rod")
+        interp[key] = v if v == "continuous" else check_interpolation(v, f"interpolation for {k}")
     grid = scenario.evaluate(t)
     tt = tuple(t.tolist())
-    cmd_rec = RecordedSignal(tt, tuple(np.asarray(grid["command"], float).tolist()))
+    cmd_rec = (scenario.command if interp["command"] == "continuous"
+               else Sampled(tt, tuple(np.asarray(grid["command"], float).tolist()), interp["command"]))
     x, v, a = (np.asarray(grid[k], float) for k in ("x_rod", "v_rod", "a_rod"))
     moving = bool(np.any(x != x[0]) or x[0] != 0.0)
-    rod_rec = (RecordedRod(tt, tuple(x.tolist()), tuple(v.tolist()), tuple(a.tolist())) if moving
-               else scenario.rod)
+    rod_rec = (RodSampled(tt, tuple(x.tolist()), tuple(v.tolist()), tuple(a.tolist()), interp["rod"])
+               if moving and interp["rod"] != "continuous" else scenario.rod)
     # integrated well below any sensor's noise (rtol 1e-10), so that a fit to noise-free data tests the estimator
     res = simulate(bench, Scenario(cmd_rec, rod_rec), float(t[-1]), t=t, loop=loop, rtol=1e-10, atol=1e-10,
                    max_num_steps=10**6)
@@ -323,7 +423,10 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
     if np.any(x != x[0]) or x[0] != 0.0:
         data["x_rod [m]"] = x
         data["v_rod [m/s]"] = np.asarray(res["v_rod"], float)
-    return pd.DataFrame(data)
+    df = pd.DataFrame(data)
+    df.attrs["interpolation"] = {k: ("spline" if v == "continuous" else v) for k, v in interp.items()}
+    df.attrs["made_with"] = dict(interp)
+    return df
 
 
 @dataclass(frozen=True)

@@ -22,12 +22,14 @@ from ..fastcall import buffered
 from ..jit import compiled_integrator, jit_available, jit_directory, jit_options
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
+from ..model.sampled import SampledSpanError, check_span, integration_grid
 from ..model.signals import Scenario
 from ..threads import built_once
 from .capacity import valve_limits
 from .operating import blocked_force, consistent_z, trim
 
 __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator",
+           "stretch_integrator",
            "eliminate_affine_z", "compiled_core", "jit_available",
            "jit_directory", "jit_options"]
 
@@ -123,28 +125,31 @@ class _ByStructure:
     expressions are built from.
     """
 
-    __slots__ = ("scenario", "compensator", "key", "n_theta", "n_scenario")
+    __slots__ = ("scenario", "compensator", "key", "n_theta", "n_scenario", "n_u")
 
     def __init__(self, scenario: Scenario, compensator=None):
         self.scenario, self.compensator = scenario, compensator
         self.n_scenario = int(scenario.params().size)
+        self.n_u = int(scenario.n_u)
         n_c = int(compensator.params().size) if compensator is not None else 0
         self.key = (scenario.structure_key(), compensator.key if compensator is not None else None)
         self.n_theta = self.n_scenario + n_c
 
     def __hash__(self) -> int:
-        return hash((self.key, self.n_theta))
+        return hash((self.key, self.n_theta, self.n_u))
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, _ByStructure) and (self.key, self.n_theta) == (other.key, other.n_theta)
+        return isinstance(other, _ByStructure) and ((self.key, self.n_theta, self.n_u)
+                                                    == (other.key, other.n_theta, other.n_u))
 
 
 def dae_functions(plant: Plant, scenario: Scenario, compensator=None):
     """The scaled DAE of ``plant`` driven by a scenario of one structure (built once per structure).
 
-    Returns a dict of SX expressions (``x, z, p, t, ode, alg``) with ``p = [bench p, theta]``, and a
-    Function ``inputs(t, theta) -> u`` (the scenario's inputs, no feedforward). ``theta`` holds the
-    scenario's values, then the compensator's. With a ``compensator`` (an object with ``key``, ``params()``
+    Returns a dict of SX expressions (``x, z, p, t, u, ode, alg``) with ``p = [bench p, theta]`` and ``u`` the
+    sampled signals' piecewise input (:meth:`Scenario.integrator_u`, no entries for analytic signals), and a
+    Function ``inputs(t, theta, w) -> u_plant`` (the scenario's inputs, no feedforward; ``w`` the piecewise input at
+    that time). ``theta`` holds the scenario's values, then the compensator's. With a ``compensator`` (an object with ``key``, ``params()``
     and ``v_ff(plant, x, z, inputs, t, theta_c)``, see :mod:`pneuforce.control.compensators`) the
     closed loop's ``V_ff`` input is its feedforward, an expression of the states and the rod motion, and
     the dict has ``ff``, a Function ``(t, theta, x, z, p) -> V_ff`` in SI.
@@ -158,10 +163,11 @@ def _dae_functions(plant: Plant, s: _ByStructure):
     zs = ca.SX.sym("zs", plant.nz)
     t = ca.SX.sym("t")
     theta = ca.SX.sym("theta", s.n_theta)
-    d = s.scenario.input_exprs(t, theta[:s.n_scenario])
+    w = ca.SX.sym("w", s.n_u)
+    d = s.scenario.input_exprs(t, theta[:s.n_scenario], w)
     named = {plant.input_names[0]: d["command"], "x_rod": d["x_rod"], "v_rod": d["v_rod"], "a_rod": d["a_rod"]}
     u_plain = plant.input_vector(**named)
-    inputs = ca.Function("inputs", [t, theta], [u_plain])
+    inputs = ca.Function("inputs", [t, theta, w], [u_plain])
     x = xs * ca.DM(plant.x_scale)
     z = zs * ca.DM(plant.z_scale)
     dae = {}
@@ -171,13 +177,14 @@ def _dae_functions(plant: Plant, s: _ByStructure):
             raise ValueError("a feedforward compensator needs the closed-loop plant (its V_ff input)")
         # common subexpressions merged: a compensator evaluates the chamber equations at several trial points
         ff = ca.cse(s.compensator.v_ff(plant, plant.x, plant.z, {**d, "t": t}, t, theta[s.n_scenario:]))
-        ff_fun = ca.Function("ff", [t, theta, plant.x, plant.z, plant.p], [ff])
-        u = plant.input_vector(**named, V_ff=ff_fun(t, theta, x, z, plant.p))
+        ff_fun = ca.Function("ff", [t, theta, w, plant.x, plant.z, plant.p], [ff])
+        u = plant.input_vector(**named, V_ff=ff_fun(t, theta, w, x, z, plant.p))
         dae["ff"] = ff_fun
     ode, alg, _ = plant.f(x, z, u, plant.p)
     pf = ca.vertcat(plant.p, theta)
     # common subexpressions merged once here: fewer operations in every residual and Jacobian IDAS evaluates
-    dae.update({"x": xs, "z": zs, "p": pf, "t": t, "ode": ca.cse(ode / ca.DM(plant.x_scale)), "alg": ca.cse(alg)})
+    dae.update({"x": xs, "z": zs, "p": pf, "t": t, "u": w, "ode": ca.cse(ode / ca.DM(plant.x_scale)),
+                "alg": ca.cse(alg)})
     return dae, inputs
 
 
@@ -201,7 +208,8 @@ def explicit_ode(plant: Plant, scenario: Scenario):
 
     The algebraic residual of the rigid plant is affine in ``z`` (``z = F_e``), so one
     Newton step from ``z = 0`` eliminates it exactly. Returns Functions
-    ``rhs(t, xs, p) -> dxs/dt`` and ``jac(t, xs, p) -> d(dxs/dt)/dxs`` (scaled states).
+    ``rhs(t, xs, p, w) -> dxs/dt`` and ``jac(t, xs, p, w) -> d(dxs/dt)/dxs`` (scaled states; ``w`` the sampled
+    signals' piecewise input at ``t``, :meth:`Scenario.u_columns`, an empty argument for analytic signals).
     """
     return _explicit_ode(plant, _ByStructure(scenario))
 
@@ -209,10 +217,10 @@ def explicit_ode(plant: Plant, scenario: Scenario):
 @built_once(maxsize=32)
 def _explicit_ode(plant: Plant, s: _ByStructure):
     dae, _ = _dae_functions(plant, s)
-    xs, zs, t, pf = dae["x"], dae["z"], dae["t"], dae["p"]
+    xs, zs, t, pf, w = dae["x"], dae["z"], dae["t"], dae["p"], dae["u"]
     ode, _ = eliminate_affine_z(dae["ode"], dae["alg"], zs)
-    rhs = ca.Function("rhs", [t, xs, pf], [ode], ["t", "xs", "p"], ["xdot"])
-    jac = ca.Function("rhs_jac", [t, xs, pf], [ca.jacobian(ode, xs)], ["t", "xs", "p"], ["J"])
+    rhs = ca.Function("rhs", [t, xs, pf, w], [ode], ["t", "xs", "p", "w"], ["xdot"])
+    jac = ca.Function("rhs_jac", [t, xs, pf, w], [ca.jacobian(ode, xs)], ["t", "xs", "p", "w"], ["J"])
     return rhs, jac
 
 
@@ -221,7 +229,9 @@ def interval_integrator(plant: Plant, scenario: Scenario, h: float, rtol: float 
     """IDAS over one sample interval ``[t_k, t_k + h]`` for sampled-data loops (built once per structure).
 
     Parameters of the integrator: ``[p, theta, t_k]``; the scenario's signals (the command, e.g. a
-    held ``V_ref``, and the rod motion) are evaluated at absolute time ``t_k + tau``.
+    held ``V_ref``, and the rod motion) are evaluated at absolute time ``t_k + tau``. A sampled signal's piecewise
+    input ``u`` is one column for the interval: its samples must not fall inside it (the caller's sample times
+    include them, :func:`pneuforce.control.mpc_runner.sampled_loop` checks it).
     """
     return _interval_integrator(plant, _ByStructure(scenario), float(h), float(rtol), float(atol))
 
@@ -237,12 +247,37 @@ def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, a
     sub["t"] = tau
     sub["p"] = ca.vertcat(dae["p"], tk)
     sub.pop("ff", None)
+    if not s.n_u:
+        sub.pop("u", None)
     return ca.integrator("interval", "idas", sub, 0.0, h, _options(rtol, atol, 0.0, nx=plant.nx))
 
 
+def stretch_integrator(plant: Plant, scenario: Scenario, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL):
+    """IDAS over an interval ``[t_k, t_k + h]`` of any length: the DAE in the stretched time ``s = (t - t_k)/h``
+    over ``[0, 1]``, parameters ``[p, theta, t_k, h]`` (built once per structure). For the pieces of a sampled-data
+    loop's period that a sampled signal's knot splits (:mod:`pneuforce.control.mpc_runner`)."""
+    return _stretch_integrator(plant, _ByStructure(scenario), float(rtol), float(atol))
+
+
+@built_once(maxsize=16)
+def _stretch_integrator(plant: Plant, s: _ByStructure, rtol: float, atol: float):
+    dae, _ = _dae_functions(plant, s)
+    tk, h, tau = ca.SX.sym("t_k"), ca.SX.sym("h"), ca.SX.sym("s")
+    sub = dict(dae)
+    sub["ode"] = h * ca.substitute(dae["ode"], dae["t"], tk + h * tau)
+    sub["alg"] = ca.substitute(dae["alg"], dae["t"], tk + h * tau)
+    sub["t"] = tau
+    sub["p"] = ca.vertcat(dae["p"], tk, h)
+    sub.pop("ff", None)
+    if not s.n_u:
+        sub.pop("u", None)
+    return ca.integrator("stretch", "idas", sub, 0.0, 1.0, _options(rtol, atol, 0.0, nx=plant.nx))
+
+
 def _integrable(dae: dict) -> dict:
-    """The DAE dict as ``casadi.integrator`` takes it (without the feedforward Function)."""
-    return {k: v for k, v in dae.items() if k != "ff"}
+    """The DAE dict as ``casadi.integrator`` takes it (without the feedforward Function; ``u`` only when a signal
+    is sampled)."""
+    return {k: v for k, v in dae.items() if k != "ff" and not (k == "u" and v.numel() == 0)}
 
 
 #: from this many states on IDAS's Newton systems are solved by sparse LU (CasADi's csparse) instead of its
@@ -316,20 +351,20 @@ def _compiled_dae(plant: Plant, s: _ByStructure) -> dict:
     inputs are evaluated by CasADi's virtual machine."""
     _, inputs = _dae_functions(plant, s)
     xs, zs, t = ca.MX.sym("xs", plant.nx), ca.MX.sym("zs", plant.nz), ca.MX.sym("t")
-    p, theta = ca.MX.sym("p", plant.p.numel()), ca.MX.sym("theta", s.n_theta)
-    u = inputs(t, theta)
+    p, theta, w = ca.MX.sym("p", plant.p.numel()), ca.MX.sym("theta", s.n_theta), ca.MX.sym("w", s.n_u)
+    u = inputs(t, theta, w)
     if s.compensator is not None:  # V_ff, zero in the scenario's inputs, is the compensator's output
         e = np.zeros(plant.u.numel())
         e[plant.input_names.index("V_ff")] = 1.0
-        u = u + ca.DM(e) * _compiled_feedforward(plant, s)(t, theta, xs * ca.DM(plant.x_scale),
+        u = u + ca.DM(e) * _compiled_feedforward(plant, s)(t, theta, w, xs * ca.DM(plant.x_scale),
                                                             zs * ca.DM(plant.z_scale), p)
     ode, alg = compiled_core(plant)(xs, zs, u, p)
-    return {"x": xs, "z": zs, "t": t, "p": ca.vertcat(p, theta), "ode": ode, "alg": alg}
+    return {"x": xs, "z": zs, "t": t, "p": ca.vertcat(p, theta), "u": w, "ode": ode, "alg": alg}
 
 
 @built_once(maxsize=32)
 def _compiled_feedforward(plant: Plant, s: _ByStructure) -> ca.Function:
-    """The compensator's ``ff(t, theta, x, z, p) -> V_ff`` of :func:`dae_functions`, compiled."""
+    """The compensator's ``ff(t, theta, w, x, z, p) -> V_ff`` of :func:`dae_functions`, compiled."""
     ff = _dae_functions(plant, s)[0]["ff"]
     ins = ff.sx_in()
     return ca.Function("ff_compiled", ins, ff.call(ins), ff.name_in(), ff.name_out(), jit_options())
@@ -387,14 +422,15 @@ class _Signals(Mapping):
         return len(self._names)
 
 
-def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None):
+def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None, w=None):
     N = t.size
+    w = np.zeros((0, N)) if w is None else w
     ymap, umap = _grid_maps(plant, inputs_fun, N)
-    U = umap(t.reshape(1, -1), theta.reshape(-1, 1)).full()
+    U = umap(t.reshape(1, -1), theta.reshape(-1, 1), w).full()
     X = xs * plant.x_scale[:, None]
     Z = zs * plant.z_scale[:, None] if plant.nz else np.zeros((0, N))
     if ff_fun is not None:  # the feedforward is a function of the states: evaluated on the grid like an output
-        U[plant.input_names.index("V_ff")] = np.asarray(ff_fun.map(N)(t.reshape(1, -1), theta.reshape(-1, 1), X,
+        U[plant.input_names.index("V_ff")] = np.asarray(ff_fun.map(N)(t.reshape(1, -1), theta.reshape(-1, 1), w, X,
                                                                         Z, p.reshape(-1, 1))).ravel()
     eager: dict[str, np.ndarray] = {}
     for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U)):
@@ -503,8 +539,10 @@ def simulate(
     if not np.all(np.isfinite(theta)):
         raise ValueError(f"the scenario has a non-finite value: {scenario!r}")
     dae, inputs_fun = dae_functions(plant, scenario, compensator)
-    u0 = np.asarray(inputs_fun(t[0], theta)).ravel()
-    warnings = _check_scenario(bench, plant, inputs_fun, theta, t)
+    if scenario.n_u:
+        _check_sampled_span(scenario, t)
+    u0 = np.asarray(inputs_fun(t[0], theta, scenario.u_columns(t[:1]))).ravel()
+    warnings = _check_scenario(bench, plant, scenario, inputs_fun, theta, t)
 
     if x0 is None or isinstance(x0, dict):
         if plant.options.loop == "closed":
@@ -522,12 +560,15 @@ def simulate(
             raise ValueError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
     z_init = consistent_z(plant, x_init, u0, p)
     pf = np.concatenate([p, theta])
-    integ = simulator(plant, scenario, tuple(t.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
+    tg, out = integration_grid(t, scenario.knots())
+    integ = simulator(plant, scenario, tuple(tg.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
+    ug = scenario.integrator_u(tg)
     tic = time.perf_counter()
     try:
-        r = buffered(integ)(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf)
-        xs = r["xf"]
-        zs = r["zf"] if plant.nz else np.zeros((0, t.size))
+        args = {"u": ug} if scenario.n_u else {}
+        r = buffered(integ)(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf, **args)
+        xs = r["xf"][:, out]
+        zs = r["zf"][:, out] if plant.nz else np.zeros((0, t.size))
         if not np.all(np.isfinite(xs)):
             raise RuntimeError("non-finite state in the IDAS output")
     except RuntimeError as exc:
@@ -536,21 +577,38 @@ def simulate(
                         bench, exc, inputs_fun, wall, compensator)
         raise  # pragma: no cover - _locate_failure always raises
     wall = time.perf_counter() - tic
-    if xs.shape[1] == t.size - 1:  # older CasADi: grid output excludes t0
-        xs = np.hstack([(x_init / plant.x_scale)[:, None], xs])
-        zs = np.hstack([(z_init / plant.z_scale)[:, None], zs]) if plant.nz else zs
-    sig = _outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"))
-    return SimulationResult(t, sig, bench.name, scenario, wall, meta={"warnings": warnings})
+    sig = _outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
+    meta = {"warnings": warnings}
+    if scenario.n_u:
+        meta["interpolation"] = {name: part.interpolation for name, part in
+                                 (("command", scenario.command), ("rod", scenario.rod)) if part.n_u}
+    return SimulationResult(t, sig, bench.name, scenario, wall, meta=meta)
 
 
-def _check_scenario(bench: Bench, plant: Plant, inputs_fun, theta, t) -> list[str]:
+def _check_sampled_span(scenario: Scenario, t) -> None:
+    """A sampled rod motion must cover the run (held at its end it would freeze ``x`` while its speed stays); a
+    sampled command may be held at its ends (documented: a setpoint kept), except that it must not start late."""
+    if scenario.rod.n_u:
+        # a motion that ends at rest (a generated move) is itself when held; a sampled one must cover the run
+        end = float(t[-1]) if not getattr(scenario.rod, "holds_at_rest", False) else scenario.rod.span[0]
+        check_span(float(t[0]), end, scenario.rod.span, "the sampled rod motion")
+    if scenario.command.n_u:
+        s0 = scenario.command.span[0]
+        if s0 > t[0] + 1e-9 * max(1.0, abs(t[-1])):
+            raise SampledSpanError(f"the sampled command begins at {s0:.6g} s, after the run's start "
+                                   f"{t[0]:.6g} s: give a sample at the start")
+
+
+def _check_scenario(bench: Bench, plant: Plant, scenario: Scenario, inputs_fun, theta, t) -> list[str]:
     """Refuse a rod motion that leaves the stroke; warn of a setpoint the bench cannot hold.
 
-    The signals are evaluated on the output grid (and midway between its points) through the same
-    CasADi Function the integrator sees.
+    The signals are evaluated on the output grid (and midway between its points, and at the samples of a
+    sampled signal) through the same CasADi Function the integrator sees.
     """
-    tt = np.concatenate([t, 0.5 * (t[1:] + t[:-1])])
-    U = _grid_maps(plant, inputs_fun, tt.size)[1](tt.reshape(1, -1), np.asarray(theta).reshape(-1, 1)).full()
+    kn = scenario.knots()
+    tt = np.concatenate([t, 0.5 * (t[1:] + t[:-1])] + ([kn[(kn >= t[0]) & (kn <= t[-1])]] if kn is not None else []))
+    U = _grid_maps(plant, inputs_fun, tt.size)[1](tt.reshape(1, -1), np.asarray(theta).reshape(-1, 1),
+                                                   scenario.u_columns(tt)).full()
     x_rod = U[plant.input_names.index("x_rod")]
     half = bench.L / 2.0
     if np.max(np.abs(x_rod)) > half:
@@ -605,15 +663,19 @@ def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, e
     pf = np.concatenate([p, theta])
     x0s = x_init / plant.x_scale
     z0s = z_init / plant.z_scale if plant.nz else []
+    tg, out = integration_grid(t, scenario.knots())
+    ug = scenario.integrator_u(tg)
 
     def run(k):  # integrate over t[0..k]; None on failure
         try:
             dae_c = _integrable(dae_functions(plant, scenario, compensator)[0])
-            integ = ca.integrator("sim_prefix", "idas", dae_c, t[0],
-                                  list(t[: k + 1]), _options(*tols, nx=plant.nx))
-            r = integ(x0=x0s, z0=z0s, p=pf)
+            n = int(out[k]) + 1
+            integ = ca.integrator("sim_prefix", "idas", dae_c, t[0], list(tg[:n]), _options(*tols, nx=plant.nx))
+            r = integ(x0=x0s, z0=z0s, p=pf, **({"u": ug[:, :n]} if scenario.n_u else {}))
         except RuntimeError:
             return None
+        sel = np.searchsorted(tg[:n], t[: k + 1])
+        r = {"xf": np.asarray(r["xf"])[:, sel], "zf": np.asarray(r["zf"])[:, sel] if plant.nz else None}
         xs = np.asarray(r["xf"])
         if not np.all(np.isfinite(xs)):
             return None
@@ -633,7 +695,7 @@ def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, e
         xs, zs = best
     tp = t[: lo + 1]
     sig = _outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun,
-                           dae_functions(plant, scenario, compensator)[0].get("ff"))
+                           dae_functions(plant, scenario, compensator)[0].get("ff"), scenario.u_columns(tp))
     partial = SimulationResult(tp, sig, bench.name, scenario, wall, complete=False)
     state = {name: float(sig[name][-1]) for name in plant.state_names}
     shown = ", ".join(f"{k} = {v:.6g}" for k, v in state.items())

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.operating import blocked_force, trim
-from ..analysis.simulate import dae_functions, interval_integrator
+from ..analysis.simulate import dae_functions, interval_integrator, stretch_integrator
 from ..errors import JobSpecError, ParameterError
 from ..fastcall import buffered
 from ..model.params import Bench, load_bench
@@ -360,13 +360,24 @@ def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
         y_meas = np.array([x[iF], x[iP1], x[iP2]]) + rng.normal(0.0, 1.0, 3) * np.asarray(sc.noise)
         V, info = ctrl.step(k, y_meas, F_ref)
         th = np.concatenate([[V], theta_rod])
-        uk = np.asarray(inputs_fun(tk, th)).ravel()
+        wk = loop["held"].u_columns([tk])
+        uk = np.asarray(inputs_fun(tk, th, wk)).ravel()
         yk = plant.evaluate(x, z, uk, p)["y"]
         rows.append((tk, F_ref[k], float(yk[iFe]), x[iP1], x[iP2], x[iF], V, info["controller_time_s"],
                      info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
                      info["d_force_N"], *x, *uk[i_rod], *yk))
         try:
-            res = buffered(integ)(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]))
+            if k in loop["splits"]:  # a sampled motion's knot inside the period: one stretched piece per part
+                cuts = [tk, *loop["splits"][k], tk + Ts]
+                for a, bnd in zip(cuts[:-1], cuts[1:], strict=True):
+                    res = buffered(loop["stretch"])(x0=x / plant.x_scale, z0=z / plant.z_scale,
+                                                    p=np.concatenate([p, th, [a, bnd - a]]),
+                                                    u=loop["held"].u_columns([a]))
+                    x, z = res["xf"].ravel() * plant.x_scale, res["zf"].ravel() * plant.z_scale
+                res = {"xf": x / plant.x_scale, "zf": z / plant.z_scale}
+            else:
+                res = buffered(integ)(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]),
+                                      **({"u": wk} if wk.shape[0] else {}))
         except RuntimeError as exc:
             raise RuntimeError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
                                f"state {dict(zip(plant.state_names, x.tolist(), strict=True))}") from exc
@@ -450,16 +461,42 @@ def sampled_loop(sc: MPCScenario) -> dict:
     # the plant between samples: open loop, V_ref held, the rod motion of the scenario
     plant = plant_for(b, loop="open")
     held = Scenario(Constant(0.0), sc.rod)
+    splits = _splits(held, Ts, sc.duration)
     integ = interval_integrator(plant, held, Ts, 1e-7, 1e-8)
+    stretch = stretch_integrator(plant, held, 1e-7, 1e-8) if splits else None
     _, inputs_fun = dae_functions(plant, held)
     theta_rod = held.params()[1:]
     i_rod = [plant.input_names.index(k) for k in ("x_rod", "v_rod", "a_rod")]  # the imposed rod motion
-    x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]))).ravel()[i_rod[0]])
+    x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]), held.u_columns([0.0]))
+                              ).ravel()[i_rod[0]])
     op = trim(b, F_first, x_rod0, loop="open", plant=plant)
     grid = Scenario(sc.setpoint, sc.rod).evaluate(np.arange(n_steps + N + 1) * Ts)
-    return {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "p": plant.param_vector(b), "Ts": Ts,
+    return {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "held": held, "splits": splits,
+            "stretch": stretch, "p": plant.param_vector(b),
+            "Ts": Ts,
             "n_steps": n_steps, "F_ref": grid["command"], "v_rod": grid["v_rod"],
             "theta_rod": theta_rod, "i_rod": i_rod, "x0": op.x, "z0": op.z, "x_rod0": x_rod0}
+
+
+def _splits(held: Scenario, Ts: float, duration: float) -> dict:
+    """The periods a sampled rod motion's knots fall inside (the plant is integrated over a period with one
+    piecewise input, so such a period is integrated piece by piece, docs/signals.md S1): period index -> the knot
+    times inside it. A sampled motion must cover the run unless it ends at rest."""
+    kn = held.knots()
+    if kn is None:
+        return {}
+    from ..model.sampled import check_span
+
+    if not getattr(held.rod, "holds_at_rest", False):
+        check_span(0.0, duration, held.rod.span, "the sampled rod motion")
+    inside = kn[(kn > 0) & (kn < duration)]
+    k = np.floor(inside / Ts + 1e-9).astype(int)
+    off = inside - k * Ts
+    keep = (off > 1e-9 * Ts) & (off < Ts * (1 - 1e-9))
+    out: dict = {}
+    for kk, tt in zip(k[keep].tolist(), inside[keep].tolist(), strict=True):
+        out.setdefault(kk, []).append(tt)
+    return out
 
 
 def _summary(sc: MPCScenario, settings: MPCSettings, logs: dict) -> dict:

@@ -20,9 +20,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .signals import RodMotion, Sampled, Signal
+from .sampled import DEFAULT_INTERPOLATION, EXACT
+from .signals import RodMotion, Sampled, SampledMixin, Signal
 
-__all__ = ["RodSineSweep", "RodSampled", "RodCoupledForce", "scurve_moves", "read_trajectory", "read_force",
+__all__ = ["RodSineSweep", "RodSampled", "RodPieces", "RodCoupledForce", "scurve_moves", "read_trajectory", "read_force",
            "ProfileError"]
 
 
@@ -56,39 +57,88 @@ class RodSineSweep(RodMotion):
 
 
 @dataclass(frozen=True)
-class RodSampled(RodMotion):
-    """A sampled motion: position, speed and acceleration at times ``t`` (linear interpolation, held at the ends)."""
+class RodSampled(SampledMixin, RodMotion):
+    """A sampled motion: position, speed and acceleration at times ``t``, each rebuilt between the samples by
+    ``interpolation`` (docs/signals.md S2: ``linear`` by default, as the S-curve generator's exact samples want;
+    ``spline`` for a measured trajectory); the integrator's piecewise input, not parameters (S1)."""
 
     t: tuple = ()
     x: tuple = ()
     v: tuple = ()
     a: tuple = ()
+    interpolation: str = DEFAULT_INTERPOLATION["generated"]
 
     def __post_init__(self):
         arrs = [np.asarray(getattr(self, k), float) for k in ("t", "x", "v", "a")]
         if arrs[0].ndim != 1 or arrs[0].size < 2 or any(a.shape != arrs[0].shape for a in arrs):
-            raise ProfileError("a sampled motion needs t, x, v, a of one length >= 2")
+            sizes = ", ".join(f"{k} {a.size}" for k, a in zip(("t", "x", "v", "a"), arrs, strict=True))
+            raise ProfileError(f"a sampled motion needs t, x, v, a of one length >= 2 (got {sizes})")
         if np.any(np.diff(arrs[0]) <= 0) or not all(np.all(np.isfinite(a)) for a in arrs):
             raise ProfileError("a sampled motion needs strictly increasing times and finite values")
         for k, a in zip(("t", "x", "v", "a"), arrs, strict=True):
             object.__setattr__(self, k, tuple(a.tolist()))
+        try:
+            self.samples  # noqa: B018 - the interpolation checked now
+        except ValueError as exc:
+            raise ProfileError(f"sampled motion: {exc}") from None
 
-    @property
-    def param_names(self):
-        n = len(self.t)
-        return tuple(f"{k}{i}" for k in ("x", "v", "a") for i in range(n))
+    def _channels(self):
+        return [self.x, self.v, self.a]
 
-    def params(self) -> np.ndarray:
-        return np.concatenate([self.x, self.v, self.a])
-
-    def structure_key(self) -> tuple:
-        return ("RodSampled", self.t)
+    def sampled_exprs(self, t, w):
+        return tuple(self.samples.expressions(t, w))
 
     def exprs(self, t, theta):
-        n = len(self.t)
-        f = ca.interpolant("rod_sampled", "linear", [list(self.t)], 1)
-        tc = ca.fmin(ca.fmax(t, self.t[0]), self.t[-1])
-        return f(tc, theta[:n]), f(tc, theta[n:2 * n]), f(tc, theta[2 * n:])
+        raise TypeError("a sampled motion is an expression of the integrator's input too: use Scenario.input_exprs")
+
+    def evaluate(self, t) -> np.ndarray:
+        return self.samples.evaluate(t)
+
+
+@dataclass(frozen=True)
+class RodPieces(SampledMixin, RodMotion):
+    """A motion given as its own polynomial pieces between knots ``t`` (the S-curve generator's: a constant jerk on
+    each piece, so position, speed and acceleration are exact cubics, quadratics and lines): ``pieces[c][k][j]``
+    the coefficient of ``tau^k`` of channel ``c`` (x, v, a) on piece ``j``. The integrator sees the knots only,
+    not a sample every millisecond (docs/signals.md S1)."""
+
+    t: tuple = ()
+    pieces: tuple = ()
+    interpolation: str = EXACT
+
+    def __post_init__(self):
+        try:
+            self.samples  # noqa: B018
+        except ValueError as exc:
+            raise ProfileError(f"S-curve: {exc}") from None
+
+    def _channels(self):
+        return None
+
+    @property
+    def holds_at_rest(self) -> bool:
+        """Whether the motion ends at rest, so that holding its end after the last knot is the motion itself."""
+        end = self.samples.values[:, -1]
+        return bool(abs(end[1]) < 1e-12 and abs(end[2]) < 1e-9)
+
+    @property
+    def samples(self):
+        cached = self.__dict__.get("_samples")
+        if cached is None:
+            from .sampled import PiecewiseSamples
+
+            cached = PiecewiseSamples(self.t, None, EXACT, pieces=self.pieces)
+            object.__setattr__(self, "_samples", cached)
+        return cached
+
+    def sampled_exprs(self, t, w):
+        return tuple(self.samples.expressions(t, w))
+
+    def exprs(self, t, theta):
+        raise TypeError("a piecewise motion is an expression of the integrator's input too: use Scenario.input_exprs")
+
+    def evaluate(self, t) -> np.ndarray:
+        return self.samples.evaluate(t)
 
 
 @dataclass(frozen=True)
@@ -139,13 +189,16 @@ def _scurve(distance: float, v_max: float, a_max: float, j_max: float):
 
 def scurve_moves(points, v_max: float, a_max: float, j_max: float, dwell: float = 0.2, dt: float = 1e-3):
     """Point-to-point moves through ``points`` [m] with speed, acceleration and jerk limits, ``dwell`` [s]
-    at each point; returns a :class:`RodSampled` (samples every ``dt`` [s], the jerk integrated exactly)."""
+    at each point; returns a :class:`RodPieces` (the jerk integrated exactly, one polynomial piece per segment;
+    ``dt`` is no longer used)."""
     pts = [float(p) for p in points]
     for name, val in (("v_max", v_max), ("a_max", a_max), ("j_max", j_max), ("dt", dt)):
         if not (math.isfinite(val) and val > 0):
             raise ProfileError(f"S-curve {name} = {val!r}: must be a finite number > 0")
     if len(pts) < 2:
         raise ProfileError("an S-curve needs at least two points")
+    if not (math.isfinite(dwell) and dwell >= 0):
+        raise ProfileError(f"S-curve dwell = {dwell!r} s: must be a finite number >= 0")
     segs = [(0.0, dwell)]  # (jerk, duration)
     for p0, p1 in zip(pts[:-1], pts[1:], strict=True):
         d = abs(p1 - p0)
@@ -156,21 +209,18 @@ def scurve_moves(points, v_max: float, a_max: float, j_max: float, dwell: float 
         s = math.copysign(1.0, p1 - p0)
         segs += [(s * j_max, Tj), (0.0, Ta - 2 * Tj), (-s * j_max, Tj), (0.0, Tv), (-s * j_max, Tj),
                  (0.0, Ta - 2 * Tj), (s * j_max, Tj), (0.0, dwell)]
-    # integrate the piecewise-constant jerk exactly, then sample
+    # integrate the piecewise-constant jerk exactly: each segment is one exact cubic piece
+    segs = [(j, T) for j, T in segs if T > 0]
     knots_t, state = [0.0], [(pts[0], 0.0, 0.0)]
     for j, T in segs:
         x, v, a = state[-1]
         state.append((x + v * T + a * T**2 / 2 + j * T**3 / 6, v + a * T + j * T**2 / 2, a + j * T))
         knots_t.append(knots_t[-1] + T)
-    t = np.arange(0.0, knots_t[-1] + dt / 2, dt)
-    k = np.clip(np.searchsorted(knots_t, t, side="right") - 1, 0, len(segs) - 1)
-    tau = t - np.asarray(knots_t)[k]
-    jj = np.array([s[0] for s in segs])[k]
-    x0, v0, a0 = (np.array([st[i] for st in state])[k] for i in range(3))
-    x = x0 + v0 * tau + a0 * tau**2 / 2 + jj * tau**3 / 6
-    v = v0 + a0 * tau + jj * tau**2 / 2
-    a = a0 + jj * tau
-    return RodSampled(tuple(t), tuple(x), tuple(v), tuple(a))
+    jj = np.array([j for j, _ in segs])
+    x0, v0, a0 = (np.array([st[i] for st in state[:-1]]) for i in range(3))
+    z = np.zeros_like(jj)
+    pieces = np.array([[x0, v0, a0 / 2, jj / 6], [v0, a0, jj / 2, z], [a0, jj, z, z]])
+    return RodPieces(tuple(knots_t), tuple(map(lambda c: tuple(map(tuple, c)), pieces)))
 
 
 def _read_table(path, kind: str):
@@ -212,7 +262,8 @@ def _time(p, df, cols) -> np.ndarray:
     return t - t[0]
 
 
-def read_trajectory(path, dt: float | None = None, window: float = 0.02) -> RodSampled:
+def read_trajectory(path, dt: float | None = None, window: float = 0.02,
+                    interpolation: str = DEFAULT_INTERPOLATION["motion"]) -> RodSampled:
     """A measured rod trajectory: columns ``t``, ``x_rod``, optional ``v_rod``, ``a_rod``, units in the header
     (``x_rod [mm]``) or SI. Resampled uniformly at ``dt`` [s] (default: the median sample step); the speed and
     acceleration, when absent, by a Savitzky-Golay differentiator (cubic, ``window`` [s] wide)."""
@@ -235,11 +286,12 @@ def read_trajectory(path, dt: float | None = None, window: float = 0.02) -> RodS
          else savgol_filter(xu, n, 3, deriv=1, delta=step))
     a = (np.interp(tu, t, _column(p, df, cols, "a_rod", "m/s^2")) if "a_rod" in cols
          else savgol_filter(xu, n, 3, deriv=2, delta=step))
-    return RodSampled(tuple(tu), tuple(xu), tuple(v), tuple(a))
+    return RodSampled(tuple(tu), tuple(xu), tuple(v), tuple(a), interpolation)
 
 
-def read_force(path) -> Sampled:
-    """A force setpoint from a file: columns ``t`` and ``F_set`` (units in the header, SI by default)."""
+def read_force(path, interpolation: str = DEFAULT_INTERPOLATION["setpoint"]) -> Sampled:
+    """A force setpoint from a file: columns ``t`` and ``F_set`` (units in the header, SI by default), held between
+    samples by default as a digital controller plays it (``interpolation``, docs/signals.md S2)."""
     p, df, cols = _read_table(path, "force")
     t = _time(p, df, cols)
     if "F_set" not in cols:
@@ -247,4 +299,4 @@ def read_force(path) -> Sampled:
     F = _column(p, df, cols, "F_set", "N")
     if not np.all(np.isfinite(F)):
         raise ProfileError(f"{p}: F_set has missing or non-finite values")
-    return Sampled(t=tuple(t), values=tuple(F))
+    return Sampled(t=tuple(t), values=tuple(F), interpolation=interpolation)

@@ -13,19 +13,28 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .sampled import DEFAULT_INTERPOLATION, PiecewiseSamples
+
 __all__ = [
     "Signal", "Constant", "Step", "Sine", "Chirp", "Sampled",
-    "RodMotion", "RodStill", "RodSine", "RodConstantSpeed", "Scenario", "smoothstep", "evaluate_on",
+    "RodMotion", "RodStill", "RodSine", "RodConstantSpeed", "Scenario", "smoothstep", "evaluate_on", "SampledMixin",
 ]
 
 
-def evaluate_on(exprs, params, t) -> np.ndarray:
-    """``exprs(t, theta)`` (CasADi) evaluated at the times ``t`` [s] for the values ``params``: rows x times."""
+def evaluate_on(exprs, params, t, u_columns=None) -> np.ndarray:
+    """``exprs(t, theta[, u])`` (CasADi) evaluated at the times ``t`` [s] for the values ``params``: rows x times.
+
+    ``u_columns`` (entries x times): the sampled signals' input blocks at those times (:meth:`Scenario.u_columns`).
+    """
     t = np.atleast_1d(np.asarray(t, dtype=float))
     ts = ca.SX.sym("t")
     th = ca.SX.sym("theta", int(np.size(params)))
-    f = ca.Function("signal", [ts, th], [exprs(ts, th)])
-    return np.asarray(f.map(t.size)(t.reshape(1, -1), np.asarray(params, float)))
+    if u_columns is None or np.shape(u_columns)[0] == 0:
+        f = ca.Function("signal", [ts, th], [exprs(ts, th)])
+        return np.asarray(f.map(t.size)(t.reshape(1, -1), np.asarray(params, float)))
+    us = ca.SX.sym("u", int(np.shape(u_columns)[0]))
+    f = ca.Function("signal", [ts, th, us], [exprs(ts, th, us)])
+    return np.asarray(f.map(t.size)(t.reshape(1, -1), np.asarray(params, float), np.asarray(u_columns, float)))
 
 
 def smoothstep(t, t0, tr):
@@ -39,6 +48,8 @@ class Signal:
 
     #: names of the entries of ``theta``
     param_names: tuple[str, ...] = ()
+    #: entries of the integrator's piecewise input (0: an analytic signal; see :class:`Sampled`)
+    n_u: int = 0
 
     def params(self) -> np.ndarray:
         return np.array([float(getattr(self, k)) for k in self.param_names])
@@ -129,12 +140,44 @@ class Chirp(Signal):
         return off + amp * ca.sin(phase)
 
 
+class SampledMixin:
+    """What a sampled signal adds: its samples as a :class:`~pneuforce.model.sampled.PiecewiseSamples`, handed to
+    the integrator per interval (docs/signals.md S1); no parameters, and a structure that holds the
+    reconstruction and the number of channels, never the sample times or values."""
+
+    param_names: tuple = ()
+
+    def params(self) -> np.ndarray:
+        return np.zeros(0)
+
+    @property
+    def samples(self) -> PiecewiseSamples:
+        cached = self.__dict__.get("_samples")
+        if cached is None:
+            cached = PiecewiseSamples(self.t, self._channels(), self.interpolation)
+            object.__setattr__(self, "_samples", cached)
+        return cached
+
+    @property
+    def n_u(self) -> int:
+        return self.samples.width
+
+    def structure_key(self) -> tuple:
+        return (type(self).__name__, self.interpolation, self.samples.n_channels)
+
+    @property
+    def span(self) -> tuple[float, float]:
+        return self.samples.span
+
+
 @dataclass(frozen=True)
-class Sampled(Signal):
-    """Linear interpolation of samples ``values`` at times ``t`` (held at the ends)."""
+class Sampled(SampledMixin, Signal):
+    """Samples ``values`` at times ``t`` [s], rebuilt between them by ``interpolation`` (``zoh``, ``linear``, the
+    default for a profile given by breakpoints, or ``spline``; docs/signals.md S2); held at the ends."""
 
     t: tuple = ()
     values: tuple = ()
+    interpolation: str = DEFAULT_INTERPOLATION["breakpoints"]
 
     def __post_init__(self):
         t = np.asarray(self.t, dtype=float)
@@ -147,27 +190,26 @@ class Sampled(Signal):
             raise ValueError("Sampled values must be finite")
         object.__setattr__(self, "t", tuple(t.tolist()))
         object.__setattr__(self, "values", tuple(v.tolist()))
+        self.samples  # noqa: B018 - checks the interpolation now, not at the first simulation
 
-    @property
-    def param_names(self):  # one parameter per sample
-        return tuple(f"v{k}" for k in range(len(self.values)))
+    def _channels(self):
+        return [self.values]
 
-    def params(self) -> np.ndarray:
-        return np.asarray(self.values, dtype=float)
-
-    def structure_key(self) -> tuple:
-        return ("Sampled", self.t)
+    def sampled_expr(self, t, w):
+        return self.samples.expressions(t, w)[0]
 
     def expr(self, t, theta):
-        f = ca.interpolant("sampled", "linear", [list(self.t)], 1)
-        tc = ca.fmin(ca.fmax(t, self.t[0]), self.t[-1])
-        return f(tc, theta)
+        raise TypeError("a sampled signal is an expression of the integrator's input too: use Scenario.input_exprs")
+
+    def evaluate(self, t) -> np.ndarray:
+        return self.samples.evaluate(t)[0]
 
 
 class RodMotion:
     """Base class of imposed rod motions: ``exprs(t, theta) -> (x, v, a)``."""
 
     param_names: tuple[str, ...] = ()
+    n_u: int = 0
 
     def params(self) -> np.ndarray:
         return np.array([float(getattr(self, k)) for k in self.param_names])
@@ -240,24 +282,60 @@ class Scenario:
     def structure_key(self) -> tuple:
         return (self.command.structure_key(), len(self.command.param_names), self.rod.structure_key())
 
+    @property
+    def n_u(self) -> int:
+        """Entries of the integrator's piecewise input: the sampled signals' blocks, the command's first."""
+        return int(self.command.n_u + self.rod.n_u)
+
+    def sampled_parts(self) -> list:
+        return [s for s in (self.command, self.rod) if s.n_u]
+
+    def knots(self) -> np.ndarray | None:
+        """Every sample time of the sampled signals (None when all signals are analytic)."""
+        parts = self.sampled_parts()
+        return np.unique(np.concatenate([s.samples.t for s in parts])) if parts else None
+
+    def u_columns(self, t, right: bool = True) -> np.ndarray:
+        """The sampled signals' input blocks at the times ``t`` (entries x times; no rows when none is sampled)."""
+        t = np.atleast_1d(np.asarray(t, float))
+        parts = self.sampled_parts()
+        if not parts:
+            return np.zeros((0, t.size))
+        return np.vstack([s.samples.columns(t, right) for s in parts])
+
+    def integrator_u(self, grid) -> np.ndarray:
+        """The integrator's ``u`` over the output ``grid``: column ``k`` holds over ``(grid[k-1], grid[k]]``, so it is
+        the block of the interval that starts at ``grid[k-1]``; column 0 (no length) repeats column 1. The grid
+        must hold every sample time (:func:`~pneuforce.model.sampled.integration_grid`)."""
+        grid = np.asarray(grid, float)
+        cols = self.u_columns(grid[:-1])
+        return np.hstack([cols[:, :1], cols]) if cols.shape[0] else np.zeros((0, grid.size))
+
     def evaluate(self, t) -> dict:
         """The command and the rod motion at the times ``t`` [s], as numpy arrays by name."""
-        M = evaluate_on(self.exprs, self.params(), t)
+        M = evaluate_on(self.exprs, self.params(), t, self.u_columns(t) if self.n_u else None)
         return dict(zip(("command", "x_rod", "v_rod", "a_rod"), M, strict=True))
 
-    def exprs(self, t, theta):
+    def exprs(self, t, theta, u=None):
         """``(command, x_rod, v_rod, a_rod)`` as one CasADi column."""
-        d = self.input_exprs(t, theta)
+        d = self.input_exprs(t, theta, u)
         return ca.vertcat(d["command"], d["x_rod"], d["v_rod"], d["a_rod"])
 
-    def input_exprs(self, t, theta) -> dict:
-        """The loop command and the rod motion by name, as CasADi expressions of ``t`` and ``theta``.
+    def input_exprs(self, t, theta, u=None) -> dict:
+        """The loop command and the rod motion by name, as CasADi expressions of ``t``, ``theta`` and, for sampled
+        signals, the integrator's piecewise input ``u`` (:attr:`n_u` entries, the command's block first).
 
         A command that depends on the rod motion (force emulation, :class:`RodCoupledForce`) sees it here.
         """
         nc = len(self.command.param_names)
-        xr, vr, ar = self.rod.exprs(t, theta[nc:])
-        still = self.command.expr(t, theta[:nc])
+        n_uc = self.command.n_u
+        if self.n_u and (u is None or u.numel() != self.n_u):
+            raise ValueError(f"the scenario's sampled signals need an input u of {self.n_u} entries")
+        if self.rod.n_u:
+            xr, vr, ar = self.rod.sampled_exprs(t, u[n_uc:])
+        else:
+            xr, vr, ar = self.rod.exprs(t, theta[nc:])
+        still = self.command.sampled_expr(t, u[:n_uc]) if n_uc else self.command.expr(t, theta[:nc])
         if hasattr(self.command, "coupled_expr"):
             cmd = self.command.coupled_expr(t, theta[:nc], xr, vr, ar)
         else:
