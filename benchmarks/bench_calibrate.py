@@ -33,7 +33,7 @@ from scipy.optimize import least_squares
 
 import pneuforce as pf
 from pneuforce.analysis.calibrate import calibrate
-from pneuforce.analysis.recordings import make_recording, read_recording
+from pneuforce.analysis.recordings import make_recording, read_recording, write_recording
 
 NAMES = ["xi_n", "x_m", "C_max", "F_C", "sigma_R"]
 _PEER: dict = {}  # the peer's recordings, weights and start, inherited by its forked worker processes
@@ -61,7 +61,7 @@ def main() -> None:
         recs = []
         for i, sc in enumerate(scens):
             f = Path(tmp) / f"e{i}.csv"
-            make_recording(truth, sc, 2.0, rate=1000.0, noise=noise, seed=i).to_csv(f, index=False)
+            write_recording(make_recording(truth, sc, 2.0, rate=1000.0, noise=noise, seed=i, interpolation="spline"), f)
             recs.append(read_recording(f))
     import scipy.optimize as so
 

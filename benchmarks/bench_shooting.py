@@ -22,7 +22,7 @@ from _common import machine, median_time
 
 import pneuforce as pf
 from pneuforce.analysis.operating import trim
-from pneuforce.analysis.recordings import make_recording, read_recording
+from pneuforce.analysis.recordings import make_recording, read_recording, write_recording
 from pneuforce.analysis.simulate import simulator
 from pneuforce.model.params import PARAM_NAMES
 from pneuforce.model.plant import plant_for
@@ -36,8 +36,8 @@ def main() -> None:
     sc = pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=0.02, omega=2 * math.pi))
     with tempfile.TemporaryDirectory() as tmp:
         f = Path(tmp) / "rod_sine.csv"
-        make_recording(b, sc, 2.0, rate=1000.0, noise={"F_m": 2.0, "P1": 300.0, "P2": 300.0}, seed=2).to_csv(
-            f, index=False)
+        write_recording(make_recording(b, sc, 2.0, rate=1000.0, noise={"F_m": 2.0, "P1": 300.0, "P2": 300.0}, seed=2,
+                                       interpolation="spline"), f)
         rec = read_recording(f)
     plant = plant_for(b, loop="closed")
     scen = rec.scenario()

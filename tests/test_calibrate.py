@@ -9,7 +9,7 @@ import pytest
 
 import pneuforce as pf
 from pneuforce.analysis.calibrate import calibrate, fit_percent
-from pneuforce.analysis.recordings import RecordingError, make_recording, noise_sigma, read_recording
+from pneuforce.analysis.recordings import RecordingError, make_recording, noise_sigma, read_recording, write_recording
 
 B = pf.load_bench("bertolino2025")
 STEP = pf.Scenario(pf.Step(final=2000.0, t_step=0.1))
@@ -18,7 +18,7 @@ CHIRP = pf.Scenario(pf.Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration
 
 def recording(tmp_path, name, bench, scen, T=1.0, **kw):
     f = tmp_path / f"{name}.csv"
-    make_recording(bench, scen, T, **kw).to_csv(f, index=False)
+    write_recording(make_recording(bench, scen, T, **kw, interpolation="spline"), f)
     return read_recording(f)
 
 
@@ -254,10 +254,11 @@ def test_an_open_loop_recording_with_its_initial_pressures_fitted(tmp_path):
     import pandas as pd
 
     truth = B.replace(xi_n=0.4, C_max=1e-7)
-    df = make_recording(truth, pf.Scenario(pf.Sine(amplitude=0.3, omega=30.0)), 0.5, loop="open")
+    df = make_recording(truth, pf.Scenario(pf.Sine(amplitude=0.3, omega=30.0)), 0.5, loop="open",
+                        interpolation="spline")
     df.loc[0, "P1 [Pa]"] = float("nan")  # the first P1 sample missing: the start is the next one
     f = tmp_path / "ol.csv"
-    df.to_csv(f, index=False)
+    write_recording(df, f)
     rec = read_recording(f)
     assert rec.loop == "open"
     res = calibrate(B, [rec], ["xi_n", "C_max"], suggest=False)
@@ -273,9 +274,10 @@ def test_an_open_loop_recording_of_a_plant_with_lines_and_thermal_chambers(tmp_p
     regulated supply at its set pressure (not 0 Pa). Noise-free, thermal chambers with 1 m lines of 4 segments and a
     regulator with 1 m of supply line: xi_n back to 1e-5."""
     b = B.replace(chamber="thermal", L_line=1.0, n_seg=4, C_reg=2e-7, L_sup=1.0)
-    df = make_recording(b.replace(xi_n=0.4), pf.Scenario(pf.Sine(amplitude=0.3, omega=30.0)), 0.3, loop="open")
+    df = make_recording(b.replace(xi_n=0.4), pf.Scenario(pf.Sine(amplitude=0.3, omega=30.0)), 0.3, loop="open",
+                        interpolation="spline")
     f = tmp_path / "ol.csv"
-    df.to_csv(f, index=False)
+    write_recording(df, f)
     res = calibrate(b, [read_recording(f)], ["xi_n"], suggest=False)
     assert res.values[0] == pytest.approx(0.4, rel=1e-5)
 

@@ -10,7 +10,7 @@ import pneuforce as pf
 from pneuforce.analysis.calibrate import calibrate
 from pneuforce.analysis.check import secant_check
 from pneuforce.analysis.loop import loop_model
-from pneuforce.analysis.recordings import make_recording, read_recording
+from pneuforce.analysis.recordings import make_recording, read_recording, write_recording
 from pneuforce.analysis.sinestream import frequency_response
 from pneuforce.control.mpc_runner import load_mpc_spec, run_mpc
 from pneuforce.control.plant_export import export_plant
@@ -62,8 +62,8 @@ def test_mpc_and_calibration(option, tmp_path):
     assert run.summary["solver_failures"] == 0 and not run.summary["fallbacks"]
     assert c["mpc"]["rms_error_N"] < 10.0 < c["pi"]["rms_error_N"]
     f = tmp_path / "step.csv"
-    make_recording(b.replace(xi_n=0.4), pf.Scenario(pf.Step(final=2000.0, t_step=0.05)), 0.3,
-                   rate=1000.0).to_csv(f, index=False)
+    write_recording(make_recording(b.replace(xi_n=0.4), pf.Scenario(pf.Step(final=2000.0, t_step=0.05)), 0.3,
+                   rate=1000.0, interpolation="spline"), f)
     res = calibrate(b, [read_recording(f)], ["xi_n"], suggest=False)
     assert res.values[0] == pytest.approx(0.4, rel=1e-5)
 

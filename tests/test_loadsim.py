@@ -137,16 +137,20 @@ def test_valve_limits_against_the_choked_flow():
 
 
 def test_scurve_respects_its_limits_and_reaches_its_points():
-    m = scurve_moves([0.0, 0.1, -0.05], v_max=0.2, a_max=2.0, j_max=50.0, dwell=0.1, dt=1e-4)
-    x, v, a = (np.asarray(getattr(m, k)) for k in "xva")
+    m = scurve_moves([0.0, 0.1, -0.05], v_max=0.2, a_max=2.0, j_max=50.0, dwell=0.1)
+    t = np.arange(0.0, m.span[1], 1e-4)
+    x, v, a = m.evaluate(t)
     assert np.max(np.abs(v)) <= 0.2 * (1 + 1e-12) and np.max(np.abs(a)) <= 2.0 * (1 + 1e-12)
-    assert x[-1] == pytest.approx(-0.05, abs=1e-12) and np.max(x) == pytest.approx(0.1, abs=1e-12)
-    # the samples are consistent: v and a are the derivatives of x (central differences, 1e-4 s)
-    t = np.asarray(m.t)
-    assert np.allclose(np.gradient(x, t)[1:-1], v[1:-1], atol=2e-4)
+    assert m.evaluate([m.span[1]])[0, 0] == pytest.approx(-0.05, abs=1e-12)
+    assert np.max(x) == pytest.approx(0.1, abs=1e-12)
+    # the pieces are consistent: v and a are the derivatives of x (central differences at 1e-4 s: the truncation
+    # error of a cubic's central difference is j h^2 / 6 = 8e-8 m/s, the jerk steps at the knots add up to 5e-4)
+    assert np.allclose(np.gradient(x, t)[1:-1], v[1:-1], atol=5e-4)
+    assert np.allclose(np.gradient(v, t)[1:-1], a[1:-1], atol=5e-3 + 50.0 * 1e-4)
     # a short move does not reach v_max: the bisection lowers the peak speed
     short = scurve_moves([0.0, 0.002], v_max=0.2, a_max=2.0, j_max=50.0)
-    assert 0 < np.max(np.asarray(short.v)) < 0.2
+    vs = short.evaluate(np.linspace(*short.span, 2001))[1]
+    assert 0 < np.max(vs) < 0.2
 
 
 def test_measured_trajectory_derivatives(tmp_path):

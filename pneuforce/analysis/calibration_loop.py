@@ -26,7 +26,7 @@ def calibration_loop(bench: Bench, truth_factors: dict | None = None, *, duratio
 
     from ..model.signals import Chirp, Step
     from .margins import loop_figures
-    from .recordings import make_recording, read_recording
+    from .recordings import make_recording, read_recording, write_recording
 
     factors = truth_factors or {"xi_n": 1.25, "C_max": 1.1}
     truth = bench.replace(**{k: float(getattr(bench, k)) * f for k, f in factors.items()})
@@ -37,7 +37,7 @@ def calibration_loop(bench: Bench, truth_factors: dict | None = None, *, duratio
         recs = []
         for k, (name, sc) in enumerate(scens.items()):
             f = Path(tmp) / f"{name}.csv"
-            make_recording(truth, sc, duration, noise=noise, seed=seed + k).to_csv(f, index=False)
+            write_recording(make_recording(truth, sc, duration, noise=noise, seed=seed + k, interpolation="spline"), f)
             recs.append(read_recording(f))
     res = calibrate(bench, recs, list(factors), suggest=False)
     w = np.logspace(0, 3, 200) if omega is None else np.asarray(omega, float)

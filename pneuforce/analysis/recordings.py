@@ -229,11 +229,15 @@ def read_recording(path, interpolation=None) -> Recording:
     return dataclasses.replace(rec, interpolation=interp, notes=rec.notes + (note,))
 
 
-def write_recording(df, path, interpolation: dict, loop: str = "closed", comment: str = "") -> None:
+def write_recording(df, path, interpolation: dict | None = None, loop: str | None = None, comment: str = "") -> None:
     """Write a recording table as CSV (a ``# comment`` line, then the interpolation line, then the table) or
     Parquet (the interpolation in the schema's metadata), so that :func:`read_recording` rebuilds the inputs as
-    the data were made."""
+    the data were made (``interpolation``: default the table's ``attrs``, as :func:`make_recording` sets it, else
+    :data:`INTERPOLATION`; ``loop`` from the input column)."""
     path = Path(path)
+    interpolation = interpolation or df.attrs.get("interpolation") or dict(INTERPOLATION)
+    if loop is None:
+        loop = "open" if any(str(c).split("[")[0].strip() == "V_ref" for c in df.columns) else "closed"
     header = interpolation_header(interpolation, loop)
     if path.suffix.lower() == ".parquet":
         import pyarrow as pa
@@ -403,8 +407,10 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
     moving = bool(np.any(x != x[0]) or x[0] != 0.0)
     rod_rec = (RodSampled(tt, tuple(x.tolist()), tuple(v.tolist()), tuple(a.tolist()), interp["rod"])
                if moving and interp["rod"] != "continuous" else scenario.rod)
-    # integrated well below any sensor's noise (rtol 1e-10), so that a fit to noise-free data tests the estimator
-    res = simulate(bench, Scenario(cmd_rec, rod_rec), float(t[-1]), t=t, loop=loop, rtol=1e-10, atol=1e-10,
+    # integrated well below any sensor's noise (rtol 1e-10), so that a fit to noise-free data tests the estimator;
+    # 1e-9 for a held input, whose jumps IDAS cannot step past at 1e-10 (its error test fails down to h = 4e-9 s)
+    tol = 1e-9 if "zoh" in interp.values() else 1e-10
+    res = simulate(bench, Scenario(cmd_rec, rod_rec), float(t[-1]), t=t, loop=loop, rtol=tol, atol=tol,
                    max_num_steps=10**6)
     cmd = "F_set" if loop == "closed" else "V_ref"
     data = {"t [s]": t, f"{cmd} [{INPUTS[cmd]}]": np.asarray(res[cmd], float)}
@@ -496,6 +502,7 @@ def read_frequency_response(path) -> FrequencyResponseData:
                                  tuple(notes))
 
 
-def read_any(path):
-    """A recording, or a frequency response when the file has its columns."""
-    return read_frequency_response(path) if is_frequency_response(path) else read_recording(path)
+def read_any(path, interpolation=None):
+    """A recording (its inputs rebuilt by ``interpolation``, see :func:`read_recording`), or a frequency response
+    when the file has its columns."""
+    return read_frequency_response(path) if is_frequency_response(path) else read_recording(path, interpolation)

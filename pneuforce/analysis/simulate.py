@@ -149,7 +149,8 @@ def dae_functions(plant: Plant, scenario: Scenario, compensator=None):
     Returns a dict of SX expressions (``x, z, p, t, u, ode, alg``) with ``p = [bench p, theta]`` and ``u`` the
     sampled signals' piecewise input (:meth:`Scenario.integrator_u`, no entries for analytic signals), and a
     Function ``inputs(t, theta, w) -> u_plant`` (the scenario's inputs, no feedforward; ``w`` the piecewise input at
-    that time). ``theta`` holds the scenario's values, then the compensator's. With a ``compensator`` (an object with ``key``, ``params()``
+    that time). ``theta`` holds the scenario's values, then the compensator's.
+    With a ``compensator`` (an object with ``key``, ``params()``
     and ``v_ff(plant, x, z, inputs, t, theta_c)``, see :mod:`pneuforce.control.compensators`) the
     closed loop's ``V_ff`` input is its feedforward, an expression of the states and the rod motion, and
     the dict has ``ff``, a Function ``(t, theta, x, z, p) -> V_ff`` in SI.
@@ -208,8 +209,8 @@ def explicit_ode(plant: Plant, scenario: Scenario):
 
     The algebraic residual of the rigid plant is affine in ``z`` (``z = F_e``), so one
     Newton step from ``z = 0`` eliminates it exactly. Returns Functions
-    ``rhs(t, xs, p, w) -> dxs/dt`` and ``jac(t, xs, p, w) -> d(dxs/dt)/dxs`` (scaled states; ``w`` the sampled
-    signals' piecewise input at ``t``, :meth:`Scenario.u_columns`, an empty argument for analytic signals).
+    ``rhs(t, xs, p[, w]) -> dxs/dt`` and ``jac(t, xs, p[, w]) -> d(dxs/dt)/dxs`` (scaled states; ``w``, for a
+    scenario with sampled signals only, their piecewise input at ``t``, :meth:`Scenario.u_columns`).
     """
     return _explicit_ode(plant, _ByStructure(scenario))
 
@@ -219,8 +220,9 @@ def _explicit_ode(plant: Plant, s: _ByStructure):
     dae, _ = _dae_functions(plant, s)
     xs, zs, t, pf, w = dae["x"], dae["z"], dae["t"], dae["p"], dae["u"]
     ode, _ = eliminate_affine_z(dae["ode"], dae["alg"], zs)
-    rhs = ca.Function("rhs", [t, xs, pf, w], [ode], ["t", "xs", "p", "w"], ["xdot"])
-    jac = ca.Function("rhs_jac", [t, xs, pf, w], [ca.jacobian(ode, xs)], ["t", "xs", "p", "w"], ["J"])
+    ins, names = ([t, xs, pf, w], ["t", "xs", "p", "w"]) if s.n_u else ([t, xs, pf], ["t", "xs", "p"])
+    rhs = ca.Function("rhs", ins, [ode], names, ["xdot"])
+    jac = ca.Function("rhs_jac", ins, [ca.jacobian(ode, xs)], names, ["J"])
     return rhs, jac
 
 
@@ -663,13 +665,13 @@ def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, e
     pf = np.concatenate([p, theta])
     x0s = x_init / plant.x_scale
     z0s = z_init / plant.z_scale if plant.nz else []
-    tg, out = integration_grid(t, scenario.knots())
+    tg, on_grid = integration_grid(t, scenario.knots())
     ug = scenario.integrator_u(tg)
 
     def run(k):  # integrate over t[0..k]; None on failure
         try:
             dae_c = _integrable(dae_functions(plant, scenario, compensator)[0])
-            n = int(out[k]) + 1
+            n = int(on_grid[k]) + 1
             integ = ca.integrator("sim_prefix", "idas", dae_c, t[0], list(tg[:n]), _options(*tols, nx=plant.nx))
             r = integ(x0=x0s, z0=z0s, p=pf, **({"u": ug[:, :n]} if scenario.n_u else {}))
         except RuntimeError:

@@ -45,10 +45,31 @@ def _assignments(flag: str, units: dict | None = None):
     return conv
 
 
+def _interpolation(flag: str, continuous: bool = False):
+    """An argparse type: one reconstruction for the command, or NAME=KIND pairs (docs/signals.md S2)."""
+    def conv(text: str) -> dict:
+        from ..analysis.recordings import interpolation_spec
+
+        if continuous:  # make-data also plays an ideal continuous input
+            pairs = [p.strip() for p in text.split(",") if p.strip()]
+            out = {}
+            for part in pairs:
+                name, _, kind = part.rpartition("=")
+                key = {"": "command", "F_set": "command", "V_ref": "command", "x_rod": "rod"}.get(name.strip(), name)
+                if kind.strip() == "continuous" and key in ("command", "rod"):
+                    out[key] = "continuous"
+                else:
+                    out.update(interpolation_spec(part, flag))
+            return out
+        return interpolation_spec(text, flag)
+
+    return conv
+
+
 def _cmd_make_data(args) -> int:
     import math
 
-    from ..analysis.recordings import make_recording
+    from ..analysis.recordings import make_recording, write_recording
     from ..model.params import load_bench
     from ..model.signals import Chirp, Constant, RodSine, Scenario, Sine, Step
 
@@ -68,17 +89,15 @@ def _cmd_make_data(args) -> int:
         scen = Scenario(Constant(args.offset), RodSine(amplitude=args.rod_amplitude, omega=2 * math.pi * args.rod_hz))
     df = make_recording(truth, scen, args.duration, rate=args.rate, loop=args.loop, noise=args.noise,
                         quantisation=args.quantise, channels=tuple(args.channels.split(",")), seed=args.seed,
-                        jitter=args.jitter)
+                        jitter=args.jitter, interpolation=args.interpolation)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    if args.out.suffix.lower() == ".parquet":
-        df.to_parquet(args.out)
-    else:
-        with open(args.out, "w") as f:
-            f.write(f"# pneuforce make-data {args.bench} --scenario {args.scenario}; truth: "
+    made = ", ".join(f"{k} {v}" for k, v in df.attrs["made_with"].items())
+    write_recording(df, args.out, df.attrs["interpolation"], loop=args.loop,
+                    comment=f"pneuforce make-data {args.bench} --scenario {args.scenario}; truth: "
                     + (", ".join(f"{k}={v}" for k, v in args.set.items()) or "the bench as it is")
-                    + f"; noise {args.noise or 'none'}; seed {args.seed}\n")
-            df.to_csv(f, index=False)
-    print(f"{args.out}: {len(df)} samples at {args.rate:g} Hz, columns {', '.join(df.columns)}")
+                    + f"; noise {args.noise or 'none'}; seed {args.seed}; inputs played as {made}")
+    print(f"{args.out}: {len(df)} samples at {args.rate:g} Hz, columns {', '.join(df.columns)}; inputs played as "
+          f"{made}")
     return 0
 
 
@@ -115,8 +134,8 @@ def _cmd_calibrate(args) -> int:
     bench = load_bench(args.bench)
     if args.write is not None and Path(args.write).resolve() == Path(bench.source).resolve():
         raise ValueError(f"--write {args.write}: that is the bench file itself; name a new file")
-    recs = [read_any(p) for p in args.data]
-    held = [read_any(p) for p in args.validate]
+    recs = [read_any(p, args.interpolation) for p in args.data]
+    held = [read_any(p, args.interpolation) for p in args.validate]
     for r in recs + held:
         for note in r.notes:
             print(f"pneuforce calibrate: {r.name}: {note}", file=sys.stderr)
@@ -188,6 +207,10 @@ def register(sub) -> None:
     cp.add_argument("--write", type=output_file("--write", (".toml",)), help="a new bench file with the fitted values")
     cp.add_argument("--out", type=output_dir("--out"), help="folder for calibration_fit.png and calibration.json")
     cp.add_argument("--json", action="store_true")
+    cp.add_argument("--interpolation", type=_interpolation("--interpolation"), default=None,
+                    help="how the recorded inputs are rebuilt between samples: zoh, linear or spline for the "
+                         "command, or F_set=zoh,x_rod=spline (default: what each file states, else zoh for the "
+                         "command and spline for the rod; docs/signals.md S2)")
     cp.set_defaults(func=_cmd_calibrate)
 
     mp = sub.add_parser("make-data", help="a synthetic recording from a (perturbed) bench, with sensor noise")
@@ -218,5 +241,9 @@ def register(sub) -> None:
     mp.add_argument("--jitter", type=number("--jitter", "sample periods", 0.0, 0.45), default=0.0,
                     help="sampling instants moved by up to this fraction of a period")
     mp.add_argument("--seed", type=integer("--seed", 0, 2**31 - 1), default=0)
+    mp.add_argument("--interpolation", type=_interpolation("--interpolation", continuous=True), default=None,
+                    help="how the bench plays its inputs between samples: zoh (a digital setpoint, the default for "
+                         "the command), linear, spline (the default for the rod) or continuous (the ideal signal); "
+                         "or F_set=zoh,x_rod=continuous. Written into the file (docs/signals.md S2)")
     mp.add_argument("--out", required=True, type=output_file("--out", (".csv", ".parquet")))
     mp.set_defaults(func=_cmd_make_data)

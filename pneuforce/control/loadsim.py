@@ -45,6 +45,7 @@ from ..model.profiles import (
     read_trajectory,
     scurve_moves,
 )
+from ..model.sampled import DEFAULT_INTERPOLATION, SampledSpanError, check_interpolation, check_span
 from ..model.signals import Constant, RodMotion, RodSine, Scenario, Signal
 from ..model.units import parse_quantity
 from ..specfile import check_keys, read_toml
@@ -67,8 +68,9 @@ JIT_AUTO_DURATION = 5.0
 MOTION_KEYS = {"sine": {"amplitude": "m", "frequency": "Hz", "offset": "m"},
                "sweep": {"amplitude": "m", "f0": "Hz", "f1": "Hz", "offset": "m", "ramp": "s"},
                "scurve": {"points": "m", "v_max": "m/s", "a_max": "m/s^2", "j_max": "m/s^3", "dwell": "s"},
-               "file": {"path": "", "dt": "s"}}
-FORCE_KEYS = {"constant": {"value": "N"}, "file": {"path": ""}, "stiffness": {"F_0": "N", "k": "N/m"},
+               "file": {"path": "", "dt": "s", "interpolation": ""}}
+FORCE_KEYS = {"constant": {"value": "N"}, "file": {"path": "", "interpolation": ""},
+              "stiffness": {"F_0": "N", "k": "N/m"},
               "spring_damper": {"F_0": "N", "k": "N/m", "c": "N s/m"}}
 
 
@@ -121,6 +123,14 @@ def _kind(table, kinds, where, src):
     return kind
 
 
+def _interp(q: dict, where: str, kind: str, src) -> str:
+    """A sampled profile's reconstruction (docs/signals.md S2): the key, or the default for its kind."""
+    try:
+        return check_interpolation(q.get("interpolation", DEFAULT_INTERPOLATION[kind]), f"[{where}] interpolation")
+    except ValueError as exc:
+        raise _bad(src, str(exc)) from None
+
+
 def _motion(m, src, base: Path) -> RodMotion:
     kind = _kind(m, MOTION_KEYS, "motion", src)
     q = {k: v for k, v in m.items() if k != "kind"}
@@ -146,7 +156,7 @@ def _motion(m, src, base: Path) -> RodMotion:
         if not isinstance(path, str):
             raise _bad(src, f"[motion] path = {path!r}: the trajectory file (CSV or Parquet)")
         dt = _qty(q["dt"], "dt", "motion", "s", src, True) if "dt" in q else None
-        return read_trajectory(base / path, dt=dt)
+        return read_trajectory(base / path, dt=dt, interpolation=_interp(q, "motion", "motion", src))
     except KeyError as exc:
         raise _bad(src, f"[motion] kind = {kind!r} needs {exc.args[0]!r}") from None
     except ProfileError as exc:
@@ -163,7 +173,7 @@ def _force(f, src, base: Path) -> Signal:
             path = q.get("path")
             if not isinstance(path, str):
                 raise _bad(src, f"[force] path = {path!r}: the force file (CSV or Parquet)")
-            return read_force(base / path)
+            return read_force(base / path, interpolation=_interp(q, "force", "setpoint", src))
         k = _qty(q.get("k", 0.0), "k", "force", "N/m", src)
         c = _qty(q.get("c", 0.0), "c", "force", "N s/m", src) if kind == "spring_damper" else 0.0
         if k < 0 or c < 0:
@@ -237,7 +247,15 @@ def _initial_force(spec: LoadSimSpec) -> float:
 def check_followable(spec: LoadSimSpec) -> None:
     """Refuse a profile beyond the stroke or beyond the valve's flow for the rod speed (with the figure)."""
     b = spec.bench
+    for part, what in ((spec.motion, "[motion]"), (spec.force, "[force]")):
+        if part.n_u and not getattr(part, "holds_at_rest", False):
+            try:
+                check_span(0.0, spec.duration, part.span, f"{what} file")
+            except SampledSpanError as exc:
+                raise _bad(spec.source, f"{exc} ([loadsim] duration = {spec.duration:g} s)") from None
     t = np.linspace(0.0, spec.duration, 4001)
+    if spec.motion.n_u:  # every sample as well, not only a grid of 4001 points
+        t = np.union1d(t, spec.motion.samples.t[spec.motion.samples.t <= spec.duration])
     x, v, _ = spec.motion.evaluate(t)
     half = b.L / 2
     if np.max(np.abs(x)) > half:

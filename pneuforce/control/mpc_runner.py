@@ -35,6 +35,7 @@ from ..fastcall import buffered
 from ..model.params import Bench, load_bench
 from ..model.pi import DiscretePI
 from ..model.plant import plant_for
+from ..model.sampled import check_interpolation
 from ..model.signals import Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Scenario, Sine, Step
 from ..specfile import check_keys, read_toml, suggest
 from .feedforward import PreviewFeedforward
@@ -72,7 +73,7 @@ SETPOINT_KINDS = {
     "constant": (Constant, {"value": "N"}),
     "step": (Step, {"final": "N", "initial": "N", "t_step": "s", "t_rise": "s"}),
     "sine": (Sine, {"amplitude": "N", "omega": "rad/s", "offset": "N", "t_start": "s", "ramp": "s"}),
-    "sampled": (Sampled, {"t": "s", "values": "N"}),
+    "sampled": (Sampled, {"t": "s", "values": "N", "interpolation": "zoh, linear (default) or spline"}),
 }
 ROD_KINDS = {
     "still": (RodStill, {"x": "m"}),
@@ -110,6 +111,12 @@ def _signal(d, where: str, kinds: dict, default: str, src: str):
     args = {}
     for k, v in d.items():
         if k == "kind":
+            continue
+        if k == "interpolation":
+            try:
+                args[k] = check_interpolation(v, f"[{where}] interpolation")
+            except ValueError as exc:
+                raise JobSpecError(f"{src}: {exc}") from None
             continue
         if isinstance(v, list):
             args[k] = tuple(_num(x, k, where, src, units[k]) for x in v)

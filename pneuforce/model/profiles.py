@@ -23,8 +23,8 @@ import numpy as np
 from .sampled import DEFAULT_INTERPOLATION, EXACT
 from .signals import RodMotion, Sampled, SampledMixin, Signal
 
-__all__ = ["RodSineSweep", "RodSampled", "RodPieces", "RodCoupledForce", "scurve_moves", "read_trajectory", "read_force",
-           "ProfileError"]
+__all__ = ["RodSineSweep", "RodSampled", "RodPieces", "RodCoupledForce", "scurve_moves", "read_trajectory",
+           "read_force", "ProfileError"]
 
 
 class ProfileError(ValueError):

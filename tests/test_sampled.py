@@ -1,0 +1,192 @@
+"""Sampled signals as the integrator's piecewise input (docs/signals.md S1, S2).
+
+The reconstructions are checked against closed forms through the same machinery a simulation uses (the
+scenario's expressions of the integrator input, the integration grid with every sample time, the columns per
+interval): IDAS integrates ``x' = s(t)`` and ``x(t)`` is compared with the exact integral of the zero-order hold,
+the broken line or the spline, each computed here by hand or by scipy (tolerance 1e-9 absolute on integrals of
+order one: IDAS at rtol 1e-12, and the reconstruction is exact inside each interval, so only the integrator's
+error is left).
+"""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pandas as pd
+import pytest
+from scipy.interpolate import CubicSpline
+
+import pneuforce as pf
+from pneuforce.analysis import simulate as S
+from pneuforce.control.loadsim import load_loadsim_spec, run_loadsim
+from pneuforce.errors import JobSpecError
+from pneuforce.model.profiles import RodSampled, RodSineSweep, scurve_moves
+from pneuforce.model.sampled import PiecewiseSamples, SampledSpanError, integration_grid
+from pneuforce.model.signals import Constant, RodSine, Sampled, Scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def integral_of(scen: Scenario, t_out):
+    """``int_0^t command`` by IDAS through the scenario's piecewise input, on the output grid ``t_out``."""
+    t, x = ca.SX.sym("t"), ca.SX.sym("x")
+    w = ca.SX.sym("w", scen.n_u)
+    th = ca.SX.sym("theta", scen.params().size)
+    cmd = scen.input_exprs(t, th, w)["command"]
+    tg, out = integration_grid(np.asarray(t_out, float), scen.knots())
+    F = ca.integrator("F", "cvodes", {"x": x, "t": t, "p": th, "u": w, "ode": cmd}, tg[0], list(tg),
+                      {"abstol": 1e-13, "reltol": 1e-12})
+    return np.asarray(F(x0=0.0, p=scen.params(), u=scen.integrator_u(tg))["xf"]).ravel()[out]
+
+
+T_S = np.array([0.0, 0.1, 0.25, 0.3, 0.6, 1.0])
+V_S = np.array([0.0, 2.0, -1.0, 3.0, 3.0, 0.5])
+T_OUT = np.linspace(0.0, 1.2, 37)  # not on the samples, and past the last one (the end value held)
+
+
+def test_zoh_integral_is_the_held_steps():
+    got = integral_of(Scenario(Sampled(tuple(T_S), tuple(V_S), "zoh")), T_OUT)
+    # each sample held until the next; the last held after the end
+    edges = np.append(T_S, np.inf)
+    exact = np.array([sum(V_S[j] * max(0.0, min(t, edges[j + 1]) - T_S[j]) for j in range(T_S.size)) for t in T_OUT])
+    assert np.max(np.abs(got - exact)) < 1e-9
+
+
+def test_linear_integral_is_the_trapezoids():
+    got = integral_of(Scenario(Sampled(tuple(T_S), tuple(V_S), "linear")), T_OUT)
+    fine = np.linspace(0.0, 1.2, 1_200_001)
+    vals = np.interp(fine, T_S, V_S)  # held at the ends as np.interp does
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (vals[1:] + vals[:-1]) * np.diff(fine))])
+    # the trapezoids of a broken line on a grid that holds every break are exact to rounding
+    exact = np.interp(T_OUT, fine, cum)
+    assert np.max(np.abs(got - exact)) < 1e-9
+
+
+def test_spline_integral_is_scipys_not_a_knot_spline():
+    got = integral_of(Scenario(Sampled(tuple(T_S), tuple(V_S), "spline")), T_OUT)
+    cs = CubicSpline(T_S, V_S, bc_type="not-a-knot")
+    inside = T_OUT <= T_S[-1]
+    exact = np.where(inside, [cs.integrate(0.0, min(t, T_S[-1])) for t in T_OUT], 0.0)
+    exact = exact + np.where(inside, 0.0, cs.integrate(0.0, T_S[-1]) + (T_OUT - T_S[-1]) * V_S[-1])
+    assert np.max(np.abs(got - exact)) < 1e-9
+
+
+@pytest.mark.parametrize("kind", ["zoh", "linear", "spline"])
+def test_a_ramp_and_a_held_step(kind):
+    """A ramp is rebuilt exactly by linear and spline (its integral t^2/2), a held step exactly by zoh."""
+    t = np.linspace(0.0, 1.0, 11)
+    if kind == "zoh":
+        v = np.where(t >= 0.5, 1.0, 0.0)
+        exact = np.maximum(0.0, T_OUT - 0.5)
+    else:
+        v = t.copy()
+        exact = np.where(T_OUT <= 1.0, 0.5 * T_OUT**2, 0.5 + (T_OUT - 1.0))
+    got = integral_of(Scenario(Sampled(tuple(t), tuple(v), kind)), T_OUT)
+    assert np.max(np.abs(got - exact)) < 1e-9
+
+
+def test_the_dae_does_not_grow_with_the_samples():
+    """The structure of a sampled scenario names the reconstruction, never the samples: one DAE for any length."""
+    plant = pf.plant_for(pf.load_bench("bertolino2025"))
+    short = Scenario(Sampled(tuple(np.arange(11) * 1e-3), tuple(np.zeros(11)), "zoh"))
+    long = Scenario(Sampled(tuple(np.arange(60001) * 1e-3), tuple(np.zeros(60001)), "zoh"))
+    assert short.structure_key() == long.structure_key() and short.n_u == long.n_u == 2
+    d1, _ = S.dae_functions(plant, short)
+    d2, _ = S.dae_functions(plant, long)
+    assert d1["ode"] is d2["ode"]  # the very same cached build
+    assert d1["p"].numel() == plant.p.numel() + short.params().size == plant.p.numel() + 1  # the rod's x, no sample
+
+
+def test_a_sampled_sine_gives_the_analytic_sine_surplus():
+    """A 20 mm, 1 Hz rod sine sampled at 1 kHz and rebuilt by the spline against the analytic sine: the surplus force
+    of the PI agrees to 0.5 N RMS over the run (the spline's error on the motion is ~ x w^4 h^4 / 384 ~ 8e-15 m, on
+    the acceleration ~ 3e-7 m/s^2: far below the IDAS tolerance's ~0.1 N on the force, which dominates)."""
+    b = pf.load_bench("bertolino2025")
+    motion = RodSine(0.02, 2 * math.pi)
+    ts = np.arange(0.0, 1.0 + 1e-9, 1e-3)
+    x, v, a = motion.evaluate(ts)
+    sampled = RodSampled(tuple(ts), tuple(x), tuple(v), tuple(a), "spline")
+    t = np.linspace(0.0, 1.0, 2001)
+    ref = pf.simulate(b, Scenario(Constant(2000.0), motion), 1.0, t=t)
+    got = pf.simulate(b, Scenario(Constant(2000.0), sampled), 1.0, t=t)
+    d = got["F_e"] - ref["F_e"]
+    assert np.sqrt(np.mean(d**2)) < 0.5
+    assert np.sqrt(np.mean((ref["F_e"] - 2000.0) ** 2)) > 50.0  # the surplus itself is large: the check has teeth
+
+
+def test_a_trajectory_that_ends_early_is_refused(tmp_path):
+    t = np.arange(0.0, 1.0, 1e-3)
+    pd.DataFrame({"t [s]": t, "x_rod [mm]": 5.0 * np.sin(2 * math.pi * t)}).to_csv(tmp_path / "short.csv", index=False)
+    spec = (ROOT / "synthesis" / "loadsim_measured.toml").read_text().replace(
+        'path = "data/ema_trajectory.csv"', 'path = "short.csv"')
+    (tmp_path / "spec.toml").write_text(spec)
+    with pytest.raises(JobSpecError, match=r"covers \[0, 0.999\] s; the run asks for \[0, 2.5\] s"):
+        load_loadsim_spec(tmp_path / "spec.toml")
+    b = pf.load_bench("bertolino2025")
+    m = RodSampled(tuple(t), tuple(np.zeros_like(t)), tuple(np.zeros_like(t)), tuple(np.zeros_like(t)))
+    with pytest.raises(SampledSpanError, match="sampled rod motion covers"):
+        pf.simulate(b, Scenario(Constant(0.0), m), 1.5)
+
+
+def test_an_scurve_is_its_exact_pieces():
+    """The S-curve is a handful of exact pieces (constant jerk), not a sample per millisecond, and it holds at rest
+    after its end: the integrator sees only the knots."""
+    m = scurve_moves([0.0, 0.06, -0.04, 0.0], v_max=0.15, a_max=2.0, j_max=50.0, dwell=0.2)
+    assert len(m.t) < 40
+    tt = np.union1d(np.linspace(0.0, m.span[1] + 0.5, 5001), m.t)
+    x, v, a = m.evaluate(tt)
+    assert abs(x[-1]) < 1e-12 and abs(v[-1]) < 1e-12 and abs(a[-1]) < 1e-9 and m.holds_at_rest
+    # the speed is the integral of the acceleration: trapezoids are exact on a line, and the grid holds every knot
+    vi = np.concatenate([[0.0], np.cumsum(0.5 * (a[1:] + a[:-1]) * np.diff(tt))])
+    assert np.max(np.abs(vi - v)) < 1e-12
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "synthesis").glob("loadsim_*.toml")))
+def test_every_shipped_loadsim_spec_runs(name):
+    """Each shipped profile, shortened to 0.3 s (0.1 s settling), its controllers without the MPC (run by the
+    MPC specs' own test below and by the shipped sine profile's test): a finite surplus for every controller."""
+    spec = load_loadsim_spec(ROOT / "synthesis" / name)
+    ctrl = tuple(c for c in spec.controllers if c != "mpc")
+    short = dataclasses.replace(spec, duration=0.3, settle=0.1, controllers=ctrl, jit=False)
+    if isinstance(short.motion, RodSineSweep):
+        short = dataclasses.replace(short, motion=dataclasses.replace(short.motion, duration=0.3))
+    res = run_loadsim(short)
+    assert [r["name"] for r in res.summary["controllers"]] == list(ctrl)
+    assert all(np.isfinite(r["surplus_rms_N"]) for r in res.summary["controllers"])
+
+
+def test_the_mpc_runs_on_an_scurve_split_at_its_knots():
+    """The sampled loop integrates a period that a knot of the S-curve falls into piece by piece: the run against
+    the same loop with a motion rebuilt from samples every 1 ms (knots on the sample times, no split) agrees to
+    within the sampled motion's error (its speed's kinks: under 2 N on the force)."""
+    from pneuforce.control.mpc import MPCSettings
+    from pneuforce.control.mpc_runner import MPCScenario, run_controller, sampled_loop
+
+    b = pf.load_bench("bertolino2025")
+    m = scurve_moves([0.0, 0.01], v_max=0.1, a_max=1.9, j_max=37.0, dwell=0.0503)  # knots between the samples
+    sc = MPCScenario("s", b, MPCSettings(Ts=1e-3, N=10), Constant(2000.0), m, 0.2)
+    assert sampled_loop(sc)["splits"]
+    ts = np.arange(0.0, 0.2 + 1e-9, 1e-3)
+    x, v, a = m.evaluate(ts)
+    sc2 = dataclasses.replace(sc, rod=RodSampled(tuple(ts), tuple(x), tuple(v), tuple(a), "linear"))
+    assert not sampled_loop(sc2)["splits"]
+
+    class Hold:  # a fixed valve command: the difference is the plant's integration alone
+        def step(self, k, y, F):
+            return 0.5, {"controller_time_s": 0.0, "solver_status": "", "deadline_miss": False, "fallback": "",
+                         "d_valve": 0.0, "d_force_N": 0.0}
+
+    f1 = run_controller(sc, Hold())["F_e_N"].to_numpy()
+    f2 = run_controller(sc2, Hold())["F_e_N"].to_numpy()
+    assert np.max(np.abs(f1 - f2)) < 2.0
+
+
+def test_piecewise_samples_refuse_bad_input():
+    with pytest.raises(ValueError, match="interpolation = 'cubic'"):
+        PiecewiseSamples([0.0, 1.0], [0.0, 1.0], "cubic")
+    with pytest.raises(ValueError, match="strictly increasing"):
+        PiecewiseSamples([0.0, 0.0, 1.0], [0.0, 1.0, 2.0], "zoh")
+    with pytest.raises(ValueError, match="not finite at t = 1"):
+        PiecewiseSamples([0.0, 1.0], [0.0, float("nan")], "linear")
