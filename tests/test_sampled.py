@@ -190,3 +190,59 @@ def test_piecewise_samples_refuse_bad_input():
         PiecewiseSamples([0.0, 0.0, 1.0], [0.0, 1.0, 2.0], "zoh")
     with pytest.raises(ValueError, match="not finite at t = 1"):
         PiecewiseSamples([0.0, 1.0], [0.0, float("nan")], "linear")
+
+
+def _lsoda_recording(truth, command, duration: float, rate: float, noise: dict, seed: int) -> pd.DataFrame:
+    """A digital bench made by a second implementation: scipy's LSODA on the plant's equations (the toolkit's
+    compiled right-hand side, the algebraic force eliminated exactly), the setpoint held over each sample period
+    and integrated period by period, so neither IDAS nor the toolkit's piecewise input is involved."""
+    from scipy.integrate import solve_ivp
+
+    t = np.arange(int(round(duration * rate)) + 1) / rate
+    F = np.asarray([command(tk) for tk in t], float)
+    scen = Scenario(Sampled(tuple(t), tuple(F), "zoh"))
+    plant = pf.plant_for(truth)
+    rhs, jac = S.explicit_ode(plant, scen)
+    p = np.concatenate([plant.param_vector(truth), scen.params()])
+    x = pf.trim(truth, float(F[0]), 0.0, plant=plant).x / plant.x_scale
+    X = [x]
+    for k in range(t.size - 1):
+        w = scen.u_columns([t[k]])  # the held sample's block: its start time and value
+        sol = solve_ivp(lambda tt, xx: np.asarray(rhs(tt, xx, p, w)).ravel(), (t[k], t[k + 1]), x, method="LSODA",
+                        jac=lambda tt, xx: np.asarray(jac(tt, xx, p, w)), rtol=1e-10, atol=1e-11)
+        x = sol.y[:, -1]
+        X.append(x)
+    X = np.asarray(X).T * plant.x_scale[:, None]
+    rng = np.random.default_rng(seed)
+    out = {"t [s]": t, "F_set [N]": F}
+    for ch, unit in (("F_m", "N"), ("P1", "Pa"), ("P2", "Pa")):
+        out[f"{ch} [{unit}]"] = X[plant.state_names.index(ch)] + rng.normal(0.0, noise[ch], t.size)
+    return pd.DataFrame(out)
+
+
+@pytest.mark.slow
+def test_calibration_on_an_independent_digital_bench(tmp_path):
+    """Recordings of a digital bench (setpoint held at 1 kHz) made by LSODA, not by the toolkit: read back as held
+    (the header says so), the fit of xi_n and C_max lands within 2 % of the truth with every 95 % interval covering
+    it and no lack of fit; read back as a spline on purpose, the lack-of-fit test flags the fit."""
+    from pneuforce.analysis.calibrate import calibrate
+    from pneuforce.analysis.recordings import read_recording, write_recording
+
+    b = pf.load_bench("bertolino2025")
+    truth = b.replace(xi_n=0.4, C_max=1e-7)
+    noise = {"F_m": 2.0, "P1": 300.0, "P2": 300.0}
+    runs = {"step": lambda t: 2000.0 if t >= 0.05 else 0.0,
+            "chirp": lambda t: 500.0 * math.sin(5.0 * t + 0.5 * (150.0 - 5.0) / 0.6 * t**2)}
+    paths = []
+    for i, (name, cmd) in enumerate(runs.items()):
+        f = tmp_path / f"{name}.csv"
+        write_recording(_lsoda_recording(truth, cmd, 0.6, 1000.0, noise, seed=i), f, {"command": "zoh"})
+        paths.append(f)
+    good = calibrate(b, [read_recording(f) for f in paths], ["xi_n", "C_max"], suggest=False)
+    for name, v, (lo, hi) in zip(good.names, good.values, good.ci95, strict=True):
+        true = getattr(truth, name)
+        assert abs(v / true - 1) < 0.02, (name, v)
+        assert lo <= true <= hi, (name, lo, hi)
+    assert good.adequate, good.lack_of_fit
+    wrong = calibrate(b, [read_recording(f, "spline") for f in paths], ["xi_n", "C_max"], suggest=False)
+    assert not wrong.adequate and "lack of fit" in wrong.status

@@ -58,6 +58,36 @@ class CalibrationError(ValueError):
     """A calibration that cannot be set up (unknown parameter, no usable channel, ...)."""
 
 
+#: the lack-of-fit test (docs/calibration.md R7): lags of the Ljung-Box statistic, and the thresholds that flag a
+#: channel: whiteness rejected at this p-value, or a residual RMS this many times the channel's noise
+LJUNG_BOX_LAGS = 20
+LACK_OF_FIT_P = 1e-3
+LACK_OF_FIT_RMS = 1.2
+
+
+def lack_of_fit(residual, sigma: float, lags: int = LJUNG_BOX_LAGS) -> dict:
+    """How well one channel's residuals (data minus model, NaN left out) look like the noise the fit assumes:
+    their RMS over the channel's noise ``sigma``, and Ljung and Box's portmanteau statistic
+    ``Q = n (n + 2) sum_k rho_k^2 / (n - k)`` over ``lags`` autocorrelations, chi-square with ``lags`` degrees of
+    freedom for white residuals (its p-value by scipy). Flagged when white noise is rejected at
+    :data:`LACK_OF_FIT_P` or the RMS exceeds :data:`LACK_OF_FIT_RMS` times ``sigma``."""
+    from scipy.stats import chi2
+
+    r = np.asarray(residual, float)
+    r = r[np.isfinite(r)]
+    n = r.size
+    rms = float(np.sqrt(np.mean(r**2))) if n else float("nan")
+    e = r - r.mean()
+    den = float(np.dot(e, e))
+    lags = int(min(lags, max(n - 2, 1)))
+    rho = np.array([np.dot(e[:-k], e[k:]) / den for k in range(1, lags + 1)]) if den > 0 else np.zeros(lags)
+    Q = float(n * (n + 2) * np.sum(rho**2 / (n - np.arange(1, lags + 1))))
+    p = float(chi2.sf(Q, lags))
+    ratio = rms / sigma if sigma > 0 else float("inf")
+    return {"rms": rms, "rms_over_noise": float(ratio), "ljung_box_Q": Q, "lags": lags, "p_value": p,
+            "flagged": bool(p < LACK_OF_FIT_P or ratio > LACK_OF_FIT_RMS)}
+
+
 def fit_percent(y, yhat) -> float:
     """The normalised fit ``100 (1 - |y - yhat| / |y - mean y|)`` [%] (100: exact; 0: no better than the mean)."""
     y, yhat = np.asarray(y, float), np.asarray(yhat, float)
@@ -241,6 +271,8 @@ class CalibrationResult:
     validation: dict = field(default_factory=dict)    # recording name -> {channel: fit %, rms}
     status: str = ""
     initial_states: dict = field(default_factory=dict)  # fitted initial states of open-loop recordings [Pa]
+    lack_of_fit: dict = field(default_factory=dict)  # recording -> channel -> figures (:func:`lack_of_fit`)
+    adequate: bool = True  # no channel flagged by the lack-of-fit test: the intervals' assumptions hold
 
     def to_json(self) -> dict:
         params = {n: {"value": float(v), "std_error": float(se), "ci95_low": float(lo), "ci95_high": float(hi),
@@ -255,7 +287,8 @@ class CalibrationResult:
                 "weak_directions": self.weak_directions,
                 "noise_sigma": self.sigma, "data": [{"file": r.path, "sha256": r.sha256, "notes": list(r.notes)}
                                                     for r in self.recordings],
-                "validation": self.validation, "initial_states": self.initial_states, "status": self.status}
+                "validation": self.validation, "initial_states": self.initial_states, "status": self.status,
+                "lack_of_fit": self.lack_of_fit, "adequate": self.adequate}
 
     def plot(self):
         """Fit against data and the residuals, one row per recording and channel."""
@@ -474,6 +507,18 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
                             0.0, identifiable, weak, sig, recordings, models, {}, status)
     res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
                           for j, nm in enumerate(all_names) if j >= n}
+    for rec in recordings:
+        if isinstance(rec, FrequencyResponseData) or rec.name not in models:
+            continue
+        res.lack_of_fit[rec.name] = {ch: lack_of_fit(rec.channels[ch] - m, sig[ch])
+                                     for ch, m in models[rec.name].items() if ch in sig}
+    flagged = [f"{r}: {ch}" for r, chs in res.lack_of_fit.items() for ch, v in chs.items() if v["flagged"]]
+    res.adequate = not flagged
+    if flagged:
+        res.status = (res.status + "; " if res.status else "") + (
+            "lack of fit (" + ", ".join(flagged) + "): the residuals are not the white noise the intervals assume; "
+            "the model or the inputs' reconstruction does not match the data (docs/calibration.md R7), so the "
+            "standard errors and 95 % intervals are too narrow")
     for rec in validation:
         model = experiment_residuals(bench, rec, names, values, sig)
         res.validation[rec.name] = {ch: {"fit_percent": fit_percent(rec.channels[ch], model[ch]),

@@ -176,6 +176,12 @@ def _cmd_calibrate(args) -> int:
               + (f"; {w['suggestion']}" if "suggestion" in w else ""))
     for name, sc in res.validation.items():
         print(f"  validation {name}: " + ", ".join(f"{ch} fit {v['fit_percent']:.2f} %" for ch, v in sc.items()))
+    for rec_name, chs in res.lack_of_fit.items():
+        for ch, v in chs.items():
+            if v["flagged"]:
+                print(f"  LACK OF FIT {rec_name} {ch}: residual RMS {v['rms_over_noise']:.3g}x the noise, Ljung-Box "
+                      f"Q({v['lags']}) = {v['ljung_box_Q']:.4g} (p = {v['p_value']:.2g}): the intervals above are too "
+                      "narrow; check the model and the inputs' reconstruction (--interpolation, docs/signals.md S2)")
     if np.any(~np.isfinite(res.std_error)):
         print("  (an infinite standard error: the data do not inform that parameter at all)")
     return 0
