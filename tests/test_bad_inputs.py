@@ -212,8 +212,8 @@ ROWS = [
 ]
 
 
-def _run(row, base: Path):
-    name, args, files, needle = row
+def _files(row, base: Path) -> Path:
+    name, _, files, _ = row
     d = base / name
     d.mkdir()
     for fn, text in files.items():
@@ -221,30 +221,99 @@ def _run(row, base: Path):
         if fn.endswith("/keep"):
             continue
         (d / fn).write_text(text)
-    before = sorted(p.relative_to(d) for p in d.rglob("*"))
+    return d
+
+
+def _listing(d: Path) -> list:
+    return sorted(p.relative_to(d) for p in d.rglob("*"))
+
+
+def _run_in_process(row, base: Path):
+    """The command's ``main`` in this process, in the row's folder: what a subprocess would print to stderr (the
+    one error line, argparse's usage error, any warning) is collected the same way, without a Python start-up per
+    row (the table ran in 93-107 s as subprocesses, most of it importing)."""
+    import contextlib
+    import io
+    import os
+    import warnings
+
+    from pneuforce.app.cli import main
+
+    name, args, _, needle = row
+    d = _files(row, base)
+    before = _listing(d)
+    err = io.StringIO()
+    cwd = os.getcwd()
+    os.chdir(d)
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()), \
+                warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                rc = main(list(args))
+            except SystemExit as exc:  # argparse's usage errors
+                rc = exc.code if isinstance(exc.code, int) else 1
+            except Exception:  # a traceback, as a subprocess would print it
+                import traceback
+
+                err.write(traceback.format_exc())
+                rc = 1
+        text = err.getvalue() + "".join(f"{w.category.__name__}: {w.message}\n" for w in caught)
+    finally:
+        os.chdir(cwd)
+    return name, rc, text, needle, before, _listing(d)
+
+
+def _run(row, base: Path):
+    """The row as a user types it: ``python -m pneuforce ...`` in a subprocess (a sample of rows, for the entry
+    point itself)."""
+    name, args, _, needle = row
+    d = _files(row, base)
+    before = _listing(d)
     p = subprocess.run([sys.executable, "-m", "pneuforce", *args], cwd=d, capture_output=True, text=True, timeout=60,
                        stdin=subprocess.DEVNULL)
-    after = sorted(p_.relative_to(d) for p_ in d.rglob("*"))
-    return name, p.returncode, p.stderr, needle, before, after
+    return name, p.returncode, p.stderr, needle, before, _listing(d)
+
+
+#: rows also run as real subprocesses: one per command family
+SUBPROCESS_ROWS = ("bench-unknown-name",)
 
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     base = tmp_path_factory.mktemp("bad")
+    return {r[0]: _run_in_process(r, base) for r in ROWS}
+
+
+@pytest.fixture(scope="module")
+def subprocess_results(tmp_path_factory):
+    base = tmp_path_factory.mktemp("bad_sub")
+    rows = [r for r in ROWS if r[0] in SUBPROCESS_ROWS or r is ROWS[0] or r is ROWS[len(ROWS) // 2]]
     with ThreadPoolExecutor(max_workers=2) as ex:
-        return {r[0]: r for r in ex.map(lambda row: _run(row, base), ROWS)}
+        return {r[0]: r for r in ex.map(lambda row: _run(row, base), rows)}
 
 
 def test_the_table_is_large_enough():
     assert len(ROWS) >= 60 and len({r[0] for r in ROWS}) == len(ROWS)
 
 
-@pytest.mark.parametrize("name", [r[0] for r in ROWS])
-def test_bad_input_answers_with_one_line(results, name):
-    _, rc, err, needle, before, after = results[name]
+def _check(result):
+    _, rc, err, needle, before, after = result
     lines = err.strip().splitlines()
     assert rc == 2, err
     assert "Traceback" not in err
     assert len(lines) == 1, err
     assert needle in lines[0], lines[0]
     assert after == before, "a file was written"
+
+
+@pytest.mark.parametrize("name", [r[0] for r in ROWS])
+def test_bad_input_answers_with_one_line(results, name):
+    _check(results[name])
+
+
+def test_bad_input_through_the_real_entry_point(subprocess_results):
+    """A few rows as real subprocesses (``python -m pneuforce``), so the entry point itself is held to the rule."""
+    assert len(subprocess_results) >= 2
+    for result in subprocess_results.values():
+        _check(result)

@@ -263,7 +263,7 @@ def test_an_open_loop_recording_with_its_initial_pressures_fitted(tmp_path):
     assert rec.loop == "open"
     res = calibrate(B, [rec], ["xi_n", "C_max"], suggest=False)
     assert res.values[0] == pytest.approx(0.4, rel=1e-5) and res.values[1] == pytest.approx(1e-7, rel=1e-5)
-    p0 = pd.read_csv(f).iloc[0]
+    p0 = pd.read_csv(f, comment="#").iloc[0]
     assert res.initial_states["ol.csv:P1(0)"]["value"] == pytest.approx(4.5e5, abs=1.0)  # the equilibrium
     assert res.to_json()["initial_states"]["ol.csv:P2(0)"]["value"] == pytest.approx(p0["P2 [Pa]"], abs=1.0)
 

@@ -85,13 +85,17 @@ def test_the_c_mpc_gives_the_python_commands_on_the_same_measurements(built, nam
 
 @needs_cc
 def test_software_in_the_loop_on_the_nonlinear_plant(built):
-    """The C MPC against the IDAS plant on the shipped sine: the Python MPC's commands to 1e-9 relative."""
+    """The C MPC against the IDAS plant on the shipped sine: the Python MPC's commands to 1e-6 V of 10 V
+    (measured 2.6e-7 V). The two controllers agree to rounding on the same input (the replay test); in the loop,
+    IDAS's adaptive steps (rtol 1e-7) turn those rounding-level differences into differences at the integrator's
+    tolerance, as the saturation test below measures with a nudge of 1e-12 V (a 1e-9 bound held on one machine
+    and failed by 2.6e-7 V with CasADi 3.8.2 and numpy 2.4 on another, the code before this change as well)."""
     sc, d = built["mpc_sine"]
     sc = dataclasses.replace(sc, duration=0.4)
     loop = sampled_loop(sc)
     ref = run_controller(sc, python_mpc(sc, True, loop))
     log = run_controller(sc, ExportedMPC(d / "libpneuforce_mpc.so", True, loop["v_rod"]))
-    np.testing.assert_allclose(log["V_ref_V"], ref["V_ref_V"], rtol=1e-9, atol=1e-9 * sc.bench.V_max)
+    np.testing.assert_allclose(log["V_ref_V"], ref["V_ref_V"], rtol=0.0, atol=1e-6)
 
 
 @pytest.mark.slow

@@ -105,7 +105,7 @@ class _Experiment:
         t = rec.t - rec.t[0]
         scen = rec.scenario()
         tg, out_idx = integration_grid(t, scen.knots())
-        integ = simulator(plant, scen, tuple(tg), RTOL, ATOL, 0.0, 10**6, sensitivity_error_control=False,
+        integ = simulator(plant, scen, tuple(tg), RTOL, ATOL, scen.max_step(), 10**6, sensitivity_error_control=False,
                           jit="plant" if jit else False)
         p_nom = plant.param_vector(bench)
         th = ca.MX.sym("theta", len(names))

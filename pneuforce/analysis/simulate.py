@@ -563,6 +563,7 @@ def simulate(
     z_init = consistent_z(plant, x_init, u0, p)
     pf = np.concatenate([p, theta])
     tg, out = integration_grid(t, scenario.knots())
+    max_step = _sampled_max_step(max_step, scenario)
     integ = simulator(plant, scenario, tuple(tg.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
     ug = scenario.integrator_u(tg)
     tic = time.perf_counter()
@@ -587,6 +588,14 @@ def simulate(
     return SimulationResult(t, sig, bench.name, scenario, wall, meta=meta)
 
 
+def _sampled_max_step(max_step: float, scenario: Scenario) -> float:
+    """The caller's step limit, tightened to what the sampled signals allow (0: none), docs/signals.md S1."""
+    limit = scenario.max_step()
+    if not limit:
+        return max_step
+    return min(max_step, limit) if max_step else limit
+
+
 def _check_sampled_span(scenario: Scenario, t) -> None:
     """A sampled rod motion must cover the run (held at its end it would freeze ``x`` while its speed stays); a
     sampled command may be held at its ends (documented: a setpoint kept), except that it must not start late."""
@@ -607,7 +616,8 @@ def _check_scenario(bench: Bench, plant: Plant, scenario: Scenario, inputs_fun, 
     The signals are evaluated on the output grid (and midway between its points, and at the samples of a
     sampled signal) through the same CasADi Function the integrator sees.
     """
-    kn = scenario.knots()
+    parts = scenario.sampled_parts()
+    kn = np.concatenate([s.samples.t for s in parts]) if parts else None
     tt = np.concatenate([t, 0.5 * (t[1:] + t[:-1])] + ([kn[(kn >= t[0]) & (kn <= t[-1])]] if kn is not None else []))
     U = _grid_maps(plant, inputs_fun, tt.size)[1](tt.reshape(1, -1), np.asarray(theta).reshape(-1, 1),
                                                    scenario.u_columns(tt)).full()

@@ -266,7 +266,8 @@ def read_trajectory(path, dt: float | None = None, window: float = 0.02,
                     interpolation: str = DEFAULT_INTERPOLATION["motion"]) -> RodSampled:
     """A measured rod trajectory: columns ``t``, ``x_rod``, optional ``v_rod``, ``a_rod``, units in the header
     (``x_rod [mm]``) or SI. Resampled uniformly at ``dt`` [s] (default: the median sample step); the speed and
-    acceleration, when absent, by a Savitzky-Golay differentiator (cubic, ``window`` [s] wide)."""
+    acceleration, when absent, by a Savitzky-Golay differentiator (cubic, ``window`` [s] wide), and the position then
+    from the same fit; rebuilt between samples by ``interpolation`` (docs/signals.md S2)."""
     from scipy.signal import savgol_filter
 
     p, df, cols = _read_table(path, "trajectory")
@@ -286,6 +287,11 @@ def read_trajectory(path, dt: float | None = None, window: float = 0.02,
          else savgol_filter(xu, n, 3, deriv=1, delta=step))
     a = (np.interp(tu, t, _column(p, df, cols, "a_rod", "m/s^2")) if "a_rod" in cols
          else savgol_filter(xu, n, 3, deriv=2, delta=step))
+    if "v_rod" not in cols:
+        # the position from the same local cubic fit as its derivatives: one motion, not a smooth speed beside a
+        # position that keeps the sensor's noise (which the chambers' volumes would otherwise follow sample by
+        # sample, docs/signals.md S2)
+        xu = savgol_filter(xu, n, 3, deriv=0)
     return RodSampled(tuple(tu), tuple(xu), tuple(v), tuple(a), interpolation)
 
 

@@ -35,6 +35,15 @@ INTERPOLATIONS = {"zoh": 0, "linear": 1, "spline": 3}
 #: not a reconstruction but a signal given as its own polynomial pieces (the S-curve generator's): degree 3
 EXACT = "exact"
 
+#: sample intervals per integrator input column, per reconstruction (docs/signals.md S1): a reconstruction with a
+#: jump or a kink at every sample (zoh, linear) or at its knots (exact) stops the integrator at each of them; a C2
+#: spline hands IDAS blocks of this many pieces, so its steps cross the samples freely and its error test sees the
+#: signal between them (stopped at every sample, an implicit step that ends on each sample sees only the samples)
+SPLINE_BLOCK = 8
+BLOCK = {"zoh": 1, "linear": 1, "spline": SPLINE_BLOCK, EXACT: 1}
+#: the start time of padding pieces, never reached
+_NEVER = 1e300
+
 #: the default per kind of signal, with the reason in docs/signals.md S2
 DEFAULT_INTERPOLATION = {
     "setpoint": "zoh",        # a recorded F_set or V_ref: a digital controller holds it between samples
@@ -82,6 +91,7 @@ class PiecewiseSamples:
         self.interpolation = check_interpolation(interpolation)
         self.degree = INTERPOLATIONS[self.interpolation]
         self.coef = self._coefficients()
+        self._blocks()
 
     def _init_pieces(self, t, pieces):
         """Knots ``t`` (n) and ``pieces[c][k][j]``: channel ``c``'s coefficient of ``tau^k`` on ``[t_j, t_j+1)``
@@ -102,6 +112,23 @@ class PiecewiseSamples:
         coef[:, :, 1:t.size] = c
         coef[:, 0, t.size] = end
         self.coef = coef
+        self._blocks()
+
+    def _blocks(self):
+        """The intervals grouped in blocks of ``block`` (BLOCK), padded with pieces that are never reached."""
+        self.block = K = BLOCK[self.interpolation]
+        n = self.t.size
+        starts = np.concatenate([[self.t[0]], self.t])  # interval 0 (the hold before) starts at the first sample
+        pad = (-(n + 1)) % K
+        self._starts = np.concatenate([starts, np.full(pad, _NEVER)])
+        self._coef = np.concatenate([self.coef, np.zeros(self.coef.shape[:2] + (pad,))], axis=2)
+        #: where the integrator must stop: the start of every block after the first
+        self.stops = self.t[K - 1::K]
+        #: the longest step the integrator may take over this signal (docs/signals.md S1): half the shortest sample
+        #: interval for a spline, whose shape between the samples (it rings after a held step, and is zero at every
+        #: sample where the data are) an error test that evaluates only at the samples would never see; no limit
+        #: for the others, whose pieces are exact between the stops
+        self.max_step = 0.5 * float(np.min(np.diff(self.t))) if self.interpolation == "spline" else math.inf
 
     @property
     def n_channels(self) -> int:
@@ -109,8 +136,9 @@ class PiecewiseSamples:
 
     @property
     def width(self) -> int:
-        """Entries of the integrator input per interval: the interval's start time, then the coefficients."""
-        return 1 + self.n_channels * (self.degree + 1)
+        """Entries of the integrator input per column: the block's start times, then the coefficients of its
+        pieces, channel by channel."""
+        return self.block * (1 + self.n_channels * (self.degree + 1))
 
     @property
     def span(self) -> tuple[float, float]:
@@ -143,24 +171,36 @@ class PiecewiseSamples:
         return np.searchsorted(self.t, np.asarray(times, float), side="right" if right else "left")
 
     def columns(self, times, right: bool = True) -> np.ndarray:
-        """The integrator-input block at each time: ``width`` rows, the interval's start time then the
-        coefficients channel by channel (lowest power first)."""
+        """The integrator-input column at each time: ``width`` rows, the start times of the block's pieces, then
+        channel by channel each piece's coefficients (lowest power first)."""
+        K, d1 = self.block, self.degree + 1
         j = self.interval(times, right)
-        start = np.concatenate([[self.t[0]], self.t])[j]
-        blocks = [start[None, :]] + [self.coef[c][:, j] for c in range(self.n_channels)]
-        return np.vstack(blocks)
+        idx = (j // K) * K + np.arange(K)[:, None]  # pieces x times
+        rows = [self._starts[idx]]
+        for c in range(self.n_channels):
+            rows.append(self._coef[c][:, idx].transpose(1, 0, 2).reshape(K * d1, -1))
+        return np.vstack(rows)
 
     def expressions(self, t, w) -> list:
-        """Each channel as a CasADi expression of time ``t`` and of this signal's input block ``w``."""
-        tau = t - w[0]
-        out, k = [], 1
+        """Each channel as a CasADi expression of time ``t`` and of this signal's input column ``w``: the piece
+        whose start is the last one at or before ``t``, in Horner form."""
+        K, d1 = self.block, self.degree + 1
+        starts = [w[i] for i in range(K)]
+        out, k = [], K
         for _ in range(self.n_channels):
-            c = [w[k + i] for i in range(self.degree + 1)]
-            e = c[-1]
-            for ci in reversed(c[:-1]):  # Horner
-                e = ci + tau * e
-            out.append(e + 0.0 * tau)
-            k += self.degree + 1
+            pieces = []
+            for i in range(K):
+                c = [w[k + i * d1 + m] for m in range(d1)]
+                tau = t - starts[i]
+                e = c[-1]
+                for ci in reversed(c[:-1]):
+                    e = ci + tau * e
+                pieces.append(e + 0.0 * tau)
+            e = pieces[-1]
+            for i in range(K - 2, -1, -1):
+                e = ca.if_else(t < starts[i + 1], pieces[i], e)
+            out.append(e)
+            k += K * d1
         return out
 
     def evaluate(self, times) -> np.ndarray:
@@ -182,8 +222,9 @@ def check_span(t0: float, t1: float, span: tuple[float, float], what: str) -> No
 
 
 def integration_grid(t_out: np.ndarray, knots) -> tuple[np.ndarray, np.ndarray]:
-    """The integrator's grid: the output times and every sample time strictly inside them (a knot within 1e-9
-    of an output interval's length from an output time is that time); returns the grid and the output indices."""
+    """The integrator's grid: the output times and every stop of the sampled signals (``knots``: each block's
+    start, :attr:`PiecewiseSamples.stops`) strictly inside them (a knot within 1e-9 of an output interval's length
+    from an output time is that time); returns the grid and the output indices."""
     t_out = np.asarray(t_out, float)
     if knots is None or len(knots) == 0:
         return t_out, np.arange(t_out.size)

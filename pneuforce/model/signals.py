@@ -291,9 +291,16 @@ class Scenario:
         return [s for s in (self.command, self.rod) if s.n_u]
 
     def knots(self) -> np.ndarray | None:
-        """Every sample time of the sampled signals (None when all signals are analytic)."""
+        """Where the integrator must stop for the sampled signals (their blocks' starts, docs/signals.md S1; None
+        when all signals are analytic)."""
         parts = self.sampled_parts()
-        return np.unique(np.concatenate([s.samples.t for s in parts])) if parts else None
+        return np.unique(np.concatenate([s.samples.stops for s in parts])) if parts else None
+
+    def max_step(self) -> float:
+        """The longest integrator step the sampled signals allow (0: no limit), docs/signals.md S1."""
+        steps = [s.samples.max_step for s in self.sampled_parts()]
+        m = min(steps, default=float("inf"))
+        return 0.0 if m == float("inf") else float(m)
 
     def u_columns(self, t, right: bool = True) -> np.ndarray:
         """The sampled signals' input blocks at the times ``t`` (entries x times; no rows when none is sampled)."""

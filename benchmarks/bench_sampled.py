@@ -1,0 +1,195 @@
+"""Sampled signals at full speed (docs/signals.md S1): the load simulation of the shipped sampled profiles, a long
+measured trajectory against a short one, a calibration's cost per evaluation against its recordings' length, and
+the peers side by side.
+
+Each case runs in its own process so that its peak memory (``ru_maxrss``) is its own. Peers:
+
+* scipy's ``solve_ivp`` (BDF, the analytic Jacobian) on the same plant (the compiled right-hand side of
+  :func:`pneuforce.analysis.simulate.explicit_ode`) with the same sampled input looked up at each call.
+
+The previous mechanism (the samples as parameters of an interpolant baked into the DAE) is not kept to be run;
+its figures on the same profiles are in BENCHMARKS.md.
+
+    python benchmarks/bench_sampled.py            # every case, medians of --repeat runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def case_loadsim(name: str, controller: str, repeat: int) -> dict:
+    from pneuforce.control.loadsim import load_loadsim_spec, run_loadsim
+
+    load = []
+    for _ in range(repeat):
+        tic = time.perf_counter()
+        spec = load_loadsim_spec(ROOT / "synthesis" / f"{name}.toml")
+        load.append(time.perf_counter() - tic)
+    spec = dataclasses.replace(spec, controllers=(controller,))
+    walls = []
+    for _ in range(repeat + 1):  # the first run builds and (where it pays) compiles: reported apart
+        tic = time.perf_counter()
+        run_loadsim(spec)
+        walls.append(time.perf_counter() - tic)
+    warm = statistics.median(walls[1:])
+    return {"case": f"{name} {controller}", "duration_s": spec.duration, "first_run_s": walls[0],
+            "median_s": warm, "real_time_factor": spec.duration / warm, "spec_load_first_s": load[0],
+            "spec_load_median_s": statistics.median(load[1:]) if len(load) > 1 else load[0], "peak_mb": _peak_mb()}
+
+
+def _trajectory_file(folder: Path, duration: float) -> Path:
+    """A measured-looking trajectory: two tones and 2 um of encoder noise, at 1 kHz."""
+    t = np.arange(0.0, duration + 1e-9, 1e-3)
+    rng = np.random.default_rng(1)
+    x = 0.02 * np.sin(2 * math.pi * 0.7 * t) + 0.004 * np.sin(2 * math.pi * 3.1 * t) + rng.normal(0, 2e-6, t.size)
+    f = folder / f"traj_{duration:g}.csv"
+    import pandas as pd
+
+    pd.DataFrame({"t [s]": t, "x_rod [m]": x}).to_csv(f, index=False)
+    return f
+
+
+def case_long(duration: float, repeat: int) -> dict:
+    import pneuforce as pf
+    from pneuforce.model.profiles import read_trajectory
+    from pneuforce.model.signals import Constant, Scenario
+
+    with tempfile.TemporaryDirectory() as tmp:
+        motion = read_trajectory(_trajectory_file(Path(tmp), duration))
+    b = pf.load_bench("bertolino2025")
+    t = np.linspace(0.0, duration, int(round(duration / 1e-3)) + 1)
+    walls = []
+    for _ in range(repeat + 1):
+        tic = time.perf_counter()
+        pf.simulate(b, Scenario(Constant(1500.0), motion), duration, t=t)
+        walls.append(time.perf_counter() - tic)
+    warm = statistics.median(walls[1:])
+    return {"case": f"trajectory {duration:g} s at 1 kHz, PI", "duration_s": duration, "first_run_s": walls[0],
+            "median_s": warm, "real_time_factor": duration / warm, "peak_mb": _peak_mb()}
+
+
+def case_scipy(duration: float) -> dict:
+    """The peer: scipy BDF on the same compiled right-hand side, the sampled input looked up at each call."""
+    from scipy.integrate import solve_ivp
+
+    import pneuforce as pf
+    from pneuforce.analysis.simulate import explicit_ode
+    from pneuforce.model.profiles import read_trajectory
+    from pneuforce.model.signals import Constant, Scenario
+
+    with tempfile.TemporaryDirectory() as tmp:
+        motion = read_trajectory(_trajectory_file(Path(tmp), duration))
+    b = pf.load_bench("bertolino2025")
+    scen = Scenario(Constant(1500.0), motion)
+    plant = pf.plant_for(b)
+    rhs, jac = explicit_ode(plant, scen)
+    p = np.concatenate([plant.param_vector(b), scen.params()])
+    x0 = pf.trim(b, 1500.0, float(motion.evaluate([0.0])[0, 0]), plant=plant).x / plant.x_scale
+    tic = time.perf_counter()
+    sol = solve_ivp(lambda tt, xx: np.asarray(rhs(tt, xx, p, scen.u_columns([tt]))).ravel(), (0.0, duration), x0,
+                    method="BDF", jac=lambda tt, xx: np.asarray(jac(tt, xx, p, scen.u_columns([tt]))),
+                    rtol=1e-6, atol=1e-7, t_eval=np.linspace(0.0, duration, int(round(duration / 1e-3)) + 1))
+    wall = time.perf_counter() - tic
+    return {"case": f"scipy BDF, trajectory {duration:g} s, PI", "duration_s": duration, "median_s": wall,
+            "real_time_factor": duration / wall, "status": int(sol.status), "nfev": int(sol.nfev),
+            "peak_mb": _peak_mb()}
+
+
+def case_calibration_cost(total: float, pieces: int, repeat: int) -> dict:
+    """One residual-and-Jacobian evaluation of the calibration over ``pieces`` recordings of ``total/pieces`` s."""
+    import pneuforce as pf
+    import pneuforce.analysis.calibrate as cal
+    from pneuforce.analysis.recordings import make_recording, read_recording, write_recording
+
+    b = pf.load_bench("bertolino2025")
+    names = ["xi_n", "C_max"]
+    scale = cal._scales(b, names)
+    sig = {"F_m": 2.0, "P1": 300.0, "P2": 300.0}
+    T = total / pieces
+    exps = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(pieces):
+            sc = pf.Scenario(pf.Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration=T, offset=1000.0 * k % 3))
+            f = Path(tmp) / f"r{k}.csv"
+            write_recording(make_recording(b.replace(xi_n=0.4), sc, T, noise=sig, seed=k), f)
+            exps.append(cal._Experiment(b, read_recording(f), names, scale, sig))
+    th = np.array([getattr(b, n) for n in names]) / scale
+    walls = []
+    for _ in range(repeat):
+        tic = time.perf_counter()
+        for e in exps:
+            e.jacobian(th)
+        walls.append(time.perf_counter() - tic)
+    return {"case": f"calibration Jacobian, {pieces} x {T:g} s at 1 kHz", "median_s": statistics.median(walls),
+            "peak_mb": _peak_mb()}
+
+
+CASES = {
+    "measured_pi": lambda r: case_loadsim("loadsim_measured", "pi", r),
+    "measured_flow": lambda r: case_loadsim("loadsim_measured", "pi+ff_flow", r),
+    "scurve_pi": lambda r: case_loadsim("loadsim_scurve_stiffness", "pi", r),
+    "scurve_flow": lambda r: case_loadsim("loadsim_scurve_stiffness", "pi+ff_flow", r),
+    "long_6": lambda r: case_long(6.0, r),
+    "long_60": lambda r: case_long(60.0, max(1, r // 2)),
+    "scipy_6": lambda r: case_scipy(6.0),
+    "cal_1x20": lambda r: case_calibration_cost(20.0, 1, r),
+    "cal_10x2": lambda r: case_calibration_cost(20.0, 10, r),
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", choices=sorted(CASES))
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    if args.case:
+        print(json.dumps(CASES[args.case](args.repeat)))
+        return
+    rows = {}
+    for name in CASES:
+        out = subprocess.run([sys.executable, __file__, "--case", name, "--repeat", str(args.repeat)],
+                             capture_output=True, text=True, check=False)
+        if out.returncode:
+            print(f"{name}: failed\n{out.stderr[-2000:]}")
+            continue
+        rows[name] = json.loads(out.stdout.strip().splitlines()[-1])
+        r = rows[name]
+        rtf = f", {r['real_time_factor']:.1f}x real time" if "real_time_factor" in r else ""
+        print(f"{r['case']:<52} median {r['median_s']:.3f} s{rtf}, peak {r['peak_mb']:.0f} MB"
+              + (f" (first run {r['first_run_s']:.2f} s)" if "first_run_s" in r else "")
+              + (f", spec load {r['spec_load_median_s']:.3f} s (first {r['spec_load_first_s']:.2f} s)"
+                 if "spec_load_median_s" in r else "")
+              + (f", build {r['build_s']:.2f} s" if "build_s" in r else ""), flush=True)
+    if "long_6" in rows and "long_60" in rows:
+        a, b = rows["long_6"], rows["long_60"]
+        print(f"60 s against 6 s: wall {b['median_s'] / a['median_s']:.2f}x for 10x the duration, peak memory "
+              f"{b['peak_mb'] / a['peak_mb']:.2f}x")
+    if "scipy_6" in rows and "long_6" in rows:
+        ratio = rows["scipy_6"]["median_s"] / rows["long_6"]["median_s"]
+        print(f"toolkit against scipy BDF on the 6 s trajectory: {ratio:.1f}x")
+    if "cal_1x20" in rows and "cal_10x2" in rows:
+        print(f"calibration Jacobian, one 20 s recording against ten 2 s: "
+              f"{rows['cal_1x20']['median_s'] / rows['cal_10x2']['median_s']:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
