@@ -208,8 +208,8 @@ def _lsoda_recording(truth, command, duration: float, rate: float, noise: dict, 
     X = [x]
     for k in range(t.size - 1):
         w = scen.u_columns([t[k]])  # the held sample's block: its start time and value
-        sol = solve_ivp(lambda tt, xx: np.asarray(rhs(tt, xx, p, w)).ravel(), (t[k], t[k + 1]), x, method="LSODA",
-                        jac=lambda tt, xx: np.asarray(jac(tt, xx, p, w)), rtol=1e-10, atol=1e-11)
+        sol = solve_ivp(lambda tt, xx, w=w: np.asarray(rhs(tt, xx, p, w)).ravel(), (t[k], t[k + 1]), x,
+                        method="LSODA", jac=lambda tt, xx, w=w: np.asarray(jac(tt, xx, p, w)), rtol=1e-10, atol=1e-11)
         x = sol.y[:, -1]
         X.append(x)
     X = np.asarray(X).T * plant.x_scale[:, None]
