@@ -47,3 +47,10 @@ def _jacobian_matches_fd(plant, x, z, u, p, step=1e-6, tol=1e-5):
 def jacobian_matches_fd():
     """The exact-Jacobian-against-central-differences check of a plant (one home for the option tests)."""
     return _jacobian_matches_fd
+
+
+def pytest_collection_modifyitems(config, items):
+    """The notebooks (run by nbmake, 8-23 s each) belong to the full suite, not to the fast tier (-m "not slow")."""
+    for item in items:
+        if str(item.fspath).endswith(".ipynb"):
+            item.add_marker(pytest.mark.slow)

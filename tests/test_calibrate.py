@@ -22,6 +22,7 @@ def recording(tmp_path, name, bench, scen, T=1.0, **kw):
     return read_recording(f)
 
 
+@pytest.mark.slow
 def test_noise_free_data_give_back_the_truth(tmp_path):
     """xi_n and C_max moved by +20 % and +10 %, a step and a chirp of 1 s at 1 kHz without noise: the fit
     lands on the truth to 1e-6 relative (the data are integrated at rtol 1e-10, the fit at 1e-8)."""
@@ -40,6 +41,7 @@ def test_noise_free_data_give_back_the_truth(tmp_path):
     assert j["data"][0]["sha256"] and len(j["data"][0]["sha256"]) == 64
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("jit", [False, True], ids=["interpreted", "compiled"])
 def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path, monkeypatch, jit):
     """The residuals' Jacobian comes from IDAS forward sensitivities with the Gauss-Newton settings (no
@@ -74,6 +76,7 @@ def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path
         assert np.linalg.norm(J[:, j] - fd) < 1e-5 * np.linalg.norm(fd), name
 
 
+@pytest.mark.slow
 def test_the_fit_stops_at_the_optimum_to_a_fraction_of_its_error_bars(tmp_path, monkeypatch):
     """The fit stops on the relative-offset tests (docs/calibration.md R3), not on scipy's tolerances. Checked
     independently at the point it returns: the residuals integrated at rtol 1e-11 and their Jacobian by central
@@ -108,6 +111,7 @@ def test_the_fit_stops_at_the_optimum_to_a_fraction_of_its_error_bars(tmp_path, 
     assert 0.5 * float(np.sum((J @ step) ** 2)) < 1e-4
 
 
+@pytest.mark.slow
 def test_parameters_that_enter_only_together_are_flagged(tmp_path):
     """The loop sees the load-cell gain K_tf only through K_tf K_p and K_tf K_i: fitting all three, the
     direction (+1, +1, -1) in relative changes is invisible. It is found, its parameters flagged, and an
@@ -188,6 +192,7 @@ def test_bad_recordings_get_one_clear_error(tmp_path, table, needle):
     assert needle in str(exc.value) and "bad.csv" in str(exc.value)
 
 
+@pytest.mark.slow
 def test_the_command_line_round_trip(tmp_path):
     """make-data with a perturbed bench, calibrate --json --write: the written bench holds the fitted value,
     provenance fitted, and a note naming the data file and its SHA-256."""
@@ -219,6 +224,7 @@ def test_the_shipped_example_recordings_calibrate():
         assert res.ci95[i][0] <= truth <= res.ci95[i][1]
 
 
+@pytest.mark.slow
 def test_a_measured_frequency_response_as_an_experiment(tmp_path):
     """make-data --scenario frequency-response writes F_m/F_set of a perturbed closed loop; calibrate recovers
     xi_n and sigma_R from it noise-free to 1e-6 (its Jacobian: central differences of the closed form)."""
@@ -268,6 +274,7 @@ def test_an_open_loop_recording_with_its_initial_pressures_fitted(tmp_path):
     assert res.to_json()["initial_states"]["ol.csv:P2(0)"]["value"] == pytest.approx(p0["P2 [Pa]"], abs=1.0)
 
 
+@pytest.mark.slow
 def test_an_open_loop_recording_of_a_plant_with_lines_and_thermal_chambers(tmp_path):
     """The open-loop start for the fidelity options, as the plant fills it in (Plant.state_vector): the lines' nodes
     at their chamber's fitted initial pressure, the thermal chambers' air at the walls' temperature (not 0 K), the

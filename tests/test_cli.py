@@ -10,6 +10,7 @@ import pandas as pd
 import pytest
 
 from pneuforce import load_bench, loop_model
+from pneuforce.analysis.recordings import read_recording
 from pneuforce.app.cli import main
 
 
@@ -40,13 +41,15 @@ def test_simulate_json_and_files(capsys, tmp_path):
     # that test_simulate follows to the end), pressures in range
     assert d["final_force_N"] == pytest.approx(1000.0, abs=50.0)
     assert 1e5 <= d["min_pressure_Pa"] <= d["max_pressure_Pa"] <= 8e5 and d["sim_time_s"] == pytest.approx(0.3)
-    frame = pd.read_csv(csv)
-    assert len(frame) == 2001 and frame["F_e"].iloc[-1] == pytest.approx(d["final_force_N"], rel=1e-9)
-    assert frame["F_set"].iloc[0] == 0.0 and frame["F_set"].iloc[-1] == 1000.0
+    frame = pd.read_csv(csv, comment="#")  # the recording format: a provenance and an interpolation line first
+    assert len(frame) == 2001 and frame["F_e [N]"].iloc[-1] == pytest.approx(d["final_force_N"], rel=1e-9)
+    assert frame["F_set [N]"].iloc[0] == 0.0 and frame["F_set [N]"].iloc[-1] == 1000.0
     assert png.stat().st_size > 1000
     rc, out, _ = run(capsys, "simulate", "bertolino2025", "--scenario", "sine", "--frequency", "50",
                      "--duration", "0.2", "--out", str(tmp_path / "s.parquet"))
-    assert rc == 0 and (tmp_path / "s.parquet").exists()
+    assert rc == 0
+    rec = read_recording(tmp_path / "s.parquet")  # what simulate writes, the recordings reader takes
+    assert rec.loop == "closed" and rec.t.size == 2001 and rec.interpolation["command"] == "spline"
 
 
 @pytest.mark.parametrize(

@@ -19,6 +19,10 @@ needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler or make: the exp
 
 SPECS = ("mpc_sine", "mpc_steps", "mpc_rod_speed")
 
+#: each shipped MPC spec is exported and compiled once for the module (40 s): tests of the full suite's;
+#: the fast tier covers its parts (tests/test_export.py, the analysis tests)
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
@@ -58,6 +62,7 @@ def python_mpc(sc, preview, loop):
                           check_deadline=False)
 
 
+@pytest.mark.slow
 @needs_cc
 @pytest.mark.parametrize("name", SPECS)
 @pytest.mark.parametrize("preview", [True, False])
@@ -125,6 +130,7 @@ def test_in_the_loop_through_saturation_the_integrator_sets_the_tolerance(built)
     assert spread_c < 100 * max(spread_py, 1e-9)  # of the order of the integrator's own sensitivity
 
 
+@pytest.mark.slow
 @needs_cc
 def test_no_allocation_after_init_and_the_smoke_run(built, tmp_path):
     """malloc/calloc/realloc wrapped by the linker: none after pf_mpc_init, over 2000 steps with a step setpoint."""

@@ -36,6 +36,7 @@ def run_sine(plant, rate, T, amp, omega, input_index=0):
     return t, x, y
 
 
+@pytest.mark.slow
 @needs_cc
 def test_closed_loop_sine_against_idas_backward_euler_and_radau(tmp_path):
     """The paper's 1000 N sine at 100 rad/s for 1 s at 100 kHz. Backward Euler (the paper's ode1be) is first
@@ -56,6 +57,7 @@ def test_closed_loop_sine_against_idas_backward_euler_and_radau(tmp_path):
     assert np.ptp(ref["F_m"]) > 700.0
 
 
+@pytest.mark.slow
 @needs_cc
 def test_open_loop_plant_for_hil_against_idas(tmp_path):
     """The HIL plant (input V_ref): a 1 V, 20 rad/s valve command for 0.3 s, Radau IIA at 100 kHz; the pressures

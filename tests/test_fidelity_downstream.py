@@ -48,6 +48,7 @@ def test_linear_analyses_and_sine_stream(option):
     assert res.to_dict()["gain_margin_db"] == pytest.approx(10.0, abs=0.05)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("option", sorted(OPTIONS))
 def test_mpc_and_calibration(option, tmp_path):
     """The MPC of synthesis/mpc_sine.toml for 0.1 s in closed loop against the option's nonlinear plant (its model
@@ -68,6 +69,7 @@ def test_mpc_and_calibration(option, tmp_path):
     assert res.values[0] == pytest.approx(0.4, rel=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("option", sorted(OPTIONS))
 def test_the_exported_plant_holds_its_equilibrium(option, tmp_path):
     """The option's plant exported as C (backward Euler at 100 kHz), compiled and run for 10 ms at the equilibrium
@@ -88,6 +90,7 @@ def test_the_exported_plant_holds_its_equilibrium(option, tmp_path):
     assert np.max(np.abs(x - x0) / pl.x_scale) < 1e-6
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("option", ["lines", "supply"])
 def test_the_exported_mpc_gives_the_python_commands(option, tmp_path):
     """The MPC of synthesis/mpc_sine.toml on the option's plant (for the supply: its observable part, the supply

@@ -133,6 +133,7 @@ def test_the_plant_shows_the_line_resonance():
     assert near.size >= 2 and np.all(-near.real / np.abs(near) < 0.2)
 
 
+@pytest.mark.slow
 def test_a_short_line_is_the_valve_on_the_cylinder_and_the_margins_settle_in_N():
     """A 1 mm line changes the Jacobian loop's margins by < 0.01 dB / 0.01 deg. With a 1 m line the gain margin
     settles as the segments grow: from 5 segments on within 0.1 dB of 40, from 10 within 0.05 dB (measured 10.43,

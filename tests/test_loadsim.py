@@ -109,6 +109,7 @@ def test_measured_speed_noise_reaches_the_feedforward_as_stated(bench):
     assert np.std(r["V_ff"]) == pytest.approx(10.0 * 0.002, rel=0.1)
 
 
+@pytest.mark.slow
 def test_disturbance_path_against_the_linear_models():
     """Friction off, 5 mm/s: the nonlinear disturbance path with the PI alone within 0.2 dB of the Jacobian loop's
     at 30 and 100 rad/s (away from the valve's kink at C = 0, whose one-sided gains the Jacobian averages),

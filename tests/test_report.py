@@ -12,6 +12,10 @@ import pytest
 from pneuforce import load_bench, loop_model
 from pneuforce.app.report import build_report, render_markdown
 
+#: the report is built once for the module (35 s): a test of the full suite's;
+#: the fast tier covers its parts (tests/test_export.py, the analysis tests)
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
@@ -20,6 +24,7 @@ def report(tmp_path_factory):
     return out, R
 
 
+@pytest.mark.slow
 def test_report_files(report):
     out, R = report
     for name in ("report.md", "report.html", "report.json"):

@@ -246,3 +246,21 @@ def test_calibration_on_an_independent_digital_bench(tmp_path):
     assert good.adequate, good.lack_of_fit
     wrong = calibrate(b, [read_recording(f, "spline") for f in paths], ["xi_n", "C_max"], suggest=False)
     assert not wrong.adequate and "lack of fit" in wrong.status
+
+
+def test_a_simulation_written_out_is_read_back_by_the_calibration(tmp_path):
+    """``simulate --out`` writes the recording format (docs/calibration.md R1) with its reconstruction stated: read
+    back, the calibration of a bench started 10 % off recovers the simulated bench's xi_n (noise-free, to 1e-4:
+    the spline through 1 ms samples of the chirp and the two integrations' tolerances, measured 3e-6)."""
+    from pneuforce.analysis.calibrate import calibrate
+    from pneuforce.analysis.recordings import read_recording, write_recording
+
+    b = pf.load_bench("bertolino2025")
+    res = pf.simulate(b, Scenario(pf.Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration=0.4)), 0.4, dt=1e-3)
+    df = res.to_recording()
+    assert list(df.columns[:3]) == ["t [s]", "F_set [N]", "F_m [N]"] and "V_valve [V]" in df.columns
+    write_recording(df, tmp_path / "sim.csv", df.attrs["interpolation"], df.attrs["loop"])
+    rec = read_recording(tmp_path / "sim.csv")
+    assert rec.interpolation["command"] == "spline" and rec.loop == "closed"
+    fit = calibrate(b.replace(xi_n=1.1 * b.xi_n), [rec], ["xi_n"], suggest=False)
+    assert fit.values[0] == pytest.approx(b.xi_n, rel=1e-4)

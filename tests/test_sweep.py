@@ -62,6 +62,7 @@ def test_failed_case_is_recorded():
     assert row["status"] == "ok" and row["kp"] > 0 and row["in_P_s"] == 6e5
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_sweep(tmp_path):
     job = _write(tmp_path, JOB.format(verify="false"))
     df = run_sweep(job, tmp_path / "out", workers=2, progress=False, chunk_size=2)
@@ -144,6 +145,7 @@ def test_resume_after_kill_9(tmp_path):
     pd.testing.assert_frame_equal(resumed[cols], ref[cols])
 
 
+@pytest.mark.slow
 def test_unreadable_part_is_quarantined_and_recomputed(tmp_path):
     job = _write(tmp_path, JOB.format(verify="false"))
     out = tmp_path / "out"

@@ -63,6 +63,8 @@ class CalibrationError(ValueError):
 LJUNG_BOX_LAGS = 20
 LACK_OF_FIT_P = 1e-3
 LACK_OF_FIT_RMS = 1.2
+#: below this residual RMS over the noise, coloured residuals are not flagged (see :func:`lack_of_fit`)
+LACK_OF_FIT_QUIET = 0.5
 
 
 def lack_of_fit(residual, sigma: float, lags: int = LJUNG_BOX_LAGS) -> dict:
@@ -70,7 +72,8 @@ def lack_of_fit(residual, sigma: float, lags: int = LJUNG_BOX_LAGS) -> dict:
     their RMS over the channel's noise ``sigma``, and Ljung and Box's portmanteau statistic
     ``Q = n (n + 2) sum_k rho_k^2 / (n - k)`` over ``lags`` autocorrelations, chi-square with ``lags`` degrees of
     freedom for white residuals (its p-value by scipy). Flagged when white noise is rejected at
-    :data:`LACK_OF_FIT_P` or the RMS exceeds :data:`LACK_OF_FIT_RMS` times ``sigma``."""
+    :data:`LACK_OF_FIT_P` with an RMS above :data:`LACK_OF_FIT_QUIET` times ``sigma``, or the RMS exceeds
+    :data:`LACK_OF_FIT_RMS` times ``sigma``."""
     from scipy.stats import chi2
 
     r = np.asarray(residual, float)
@@ -84,8 +87,10 @@ def lack_of_fit(residual, sigma: float, lags: int = LJUNG_BOX_LAGS) -> dict:
     Q = float(n * (n + 2) * np.sum(rho**2 / (n - np.arange(1, lags + 1))))
     p = float(chi2.sf(Q, lags))
     ratio = rms / sigma if sigma > 0 else float("inf")
+    # residuals far below the noise the weights assume (noise-free data, an over-estimated noise) make the intervals
+    # wider than the data need, not narrower: their colour is then the integration's, and is not flagged
     return {"rms": rms, "rms_over_noise": float(ratio), "ljung_box_Q": Q, "lags": lags, "p_value": p,
-            "flagged": bool(p < LACK_OF_FIT_P or ratio > LACK_OF_FIT_RMS)}
+            "flagged": bool((p < LACK_OF_FIT_P and ratio > LACK_OF_FIT_QUIET) or ratio > LACK_OF_FIT_RMS)}
 
 
 def fit_percent(y, yhat) -> float:

@@ -75,6 +75,37 @@ class SimulationResult:
         df.attrs.update({"bench": self.bench, "wall_time_s": self.wall_time})
         return df
 
+    def to_recording(self):
+        """The result as a recording table (docs/calibration.md R1): ``t [s]``, the input, the measured channels and
+        the rod's motion under their recording names and SI units, then every other signal (its SI unit in the
+        header where the plant names one). ``attrs["interpolation"]`` says how to rebuild the inputs from these
+        samples: a sampled input's own reconstruction, the spline for an analytic one (the nearest to a continuous
+        signal, docs/signals.md S2). :func:`pneuforce.analysis.recordings.write_recording` writes it so that
+        ``calibrate`` and ``read_recording`` read it back."""
+        import pandas as pd
+
+        units = {"F_set": "N", "V_ref": "V", "F_m": "N", "F_e": "N", "P1": "Pa", "P2": "Pa", "x_rod": "m",
+                 "v_rod": "m/s", "a_rod": "m/s^2", "V_ff": "V", "F_fr": "N", "Cv": "m^3/(s Pa)"}
+        loop = "open" if "F_set" not in self.signals else "closed"
+        cmd = "F_set" if loop == "closed" else "V_ref"
+        first = [cmd, "F_m", "F_e", "P1", "P2", "x_rod", "v_rod"]
+        cols = {"t [s]": self.t}
+        for name in first + [n for n in self.signals if n not in first]:
+            if name not in self.signals:
+                continue
+            # in the closed loop the valve command is an output, not the recording's open-loop input V_ref
+            label = "V_valve" if name == "V_ref" and cmd == "F_set" else name
+            cols[f"{label} [{units[name]}]" if name in units else label] = np.asarray(self.signals[name], float)
+        df = pd.DataFrame(cols)
+        interp = {"command": "spline", "rod": "spline"}
+        if self.scenario is not None:
+            for key, part in (("command", self.scenario.command), ("rod", self.scenario.rod)):
+                if getattr(part, "n_u", 0):
+                    interp[key] = "spline" if part.interpolation == "exact" else part.interpolation
+        df.attrs["interpolation"] = interp
+        df.attrs["loop"] = loop
+        return df
+
     def summary(self) -> dict[str, float]:
         """Key figures (SI): final force, pressure extremes, simulated and wall time."""
         P = np.concatenate([self["P1"], self["P2"]])

@@ -104,11 +104,11 @@ def _cmd_simulate(args) -> int:
     if args.out:
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
-        df = res.to_frame()
-        if out.suffix.lower() == ".parquet":
-            df.to_parquet(out)
-        else:
-            df.to_csv(out)
+        from ..analysis.recordings import write_recording
+
+        df = res.to_recording()  # the recording format: calibrate and read_recording take it back (R1)
+        write_recording(df, out, df.attrs["interpolation"], df.attrs["loop"],
+                        comment=f"pneuforce simulate {args.bench} --loop {args.loop} --scenario {args.scenario}")
     if args.plot:
         save_figure(res.plot(), args.plot)
     summary = res.summary()
