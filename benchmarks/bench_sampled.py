@@ -130,7 +130,7 @@ def case_calibration_cost(total: float, pieces: int, repeat: int) -> dict:
         for k in range(pieces):
             sc = pf.Scenario(pf.Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration=T, offset=1000.0 * k % 3))
             f = Path(tmp) / f"r{k}.csv"
-            write_recording(make_recording(b.replace(xi_n=0.4), sc, T, noise=sig, seed=k), f)
+            write_recording(make_recording(b.replace(xi_n=0.4), sc, T, noise=sig, seed=k, interpolation="spline"), f)
             exps.append(cal._Experiment(b, read_recording(f), names, scale, sig))
     th = np.array([getattr(b, n) for n in names]) / scale
     walls = []

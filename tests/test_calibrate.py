@@ -35,7 +35,8 @@ def test_noise_free_data_give_back_the_truth(tmp_path):
         assert res.identifiable[name]
     assert res.cost_final < 1e-6 * res.cost_initial
     j = res.to_json()
-    assert set(j["parameters"]["xi_n"]) == {"value", "std_error", "ci95_low", "ci95_high", "initial"}
+    assert set(j["parameters"]["xi_n"]) == {"value", "std_error", "ci95_low", "ci95_high", "initial",
+                                            "std_error_robust", "ci95_robust_low", "ci95_robust_high"}
     assert j["parameters"]["xi_n"]["initial"] == B.xi_n
     assert j["correlation"]["xi_n"]["xi_n"] == pytest.approx(1.0)
     assert j["data"][0]["sha256"] and len(j["data"][0]["sha256"]) == 64

@@ -224,7 +224,8 @@ def _lsoda_recording(truth, command, duration: float, rate: float, noise: dict, 
 def test_calibration_on_an_independent_digital_bench(tmp_path):
     """Recordings of a digital bench (setpoint held at 1 kHz) made by LSODA, not by the toolkit: read back as held
     (the header says so), the fit of xi_n and C_max lands within 2 % of the truth with every 95 % interval covering
-    it and no lack of fit; read back as a spline on purpose, the lack-of-fit test flags the fit."""
+    it and no lack of fit; read back as a spline on purpose, the lack-of-fit test flags the fit and the robust
+    intervals widen (docs/calibration.md R7)."""
     from pneuforce.analysis.calibrate import calibrate
     from pneuforce.analysis.recordings import read_recording, write_recording
 
@@ -243,9 +244,13 @@ def test_calibration_on_an_independent_digital_bench(tmp_path):
         true = getattr(truth, name)
         assert abs(v / true - 1) < 0.02, (name, v)
         assert lo <= true <= hi, (name, lo, hi)
-    assert good.adequate, good.lack_of_fit
+    assert good.adequate and good.trusted == "gauss-newton", good.lack_of_fit
+    # white residuals: the robust (Newey-West) errors are the Gauss-Newton ones to sampling error (a factor 1.5)
+    assert np.all(np.abs(np.log(good.std_error_robust / good.std_error)) < math.log(1.5))
     wrong = calibrate(b, [read_recording(f, "spline") for f in paths], ["xi_n", "C_max"], suggest=False)
-    assert not wrong.adequate and "lack of fit" in wrong.status
+    assert not wrong.adequate and "lack of fit" in wrong.status and wrong.trusted == "robust"
+    # correlated residuals: the robust errors are wider than the Gauss-Newton ones
+    assert np.all(wrong.std_error_robust > 1.5 * wrong.std_error)
 
 
 def test_a_simulation_written_out_is_read_back_by_the_calibration(tmp_path):
@@ -264,3 +269,34 @@ def test_a_simulation_written_out_is_read_back_by_the_calibration(tmp_path):
     assert rec.interpolation["command"] == "spline" and rec.loop == "closed"
     fit = calibrate(b.replace(xi_n=1.1 * b.xi_n), [rec], ["xi_n"], suggest=False)
     assert fit.values[0] == pytest.approx(b.xi_n, rel=1e-4)
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "synthesis").glob("mpc_*.toml")))
+def test_every_shipped_mpc_spec_runs(name):
+    """Each shipped MPC scenario, shortened to 0.05 s (50 samples), the MPC and the bench's PI in its sampled loop:
+    every QP solved and both logs finite."""
+    from pneuforce.control.mpc_runner import load_mpc_spec, run_mpc
+
+    sc = load_mpc_spec(ROOT / "synthesis" / f"{name}.toml")
+    run = run_mpc(dataclasses.replace(sc, duration=0.05), controllers=("mpc", "pi"), check_deadline=False)
+    assert run.summary["solver_failures"] == 0
+    assert all(np.isfinite(lg["F_e_N"]).all() and len(lg) == 50 for lg in run.logs.values())
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "synthesis").glob("pi_*.toml"))
+                         + ["gain_schedule_force"])
+def test_every_shipped_sweep_spec_runs(name):
+    """Each shipped sweep job, its first, middle and last case run as a sweep runs them (the nonlinear check
+    included where the job asks for it): a case succeeds with positive gains, or is recorded as failed for a bench
+    the grid makes invalid (pi_supply_pressure's corner of 4 bar with b_s = 0.22 puts P_d/b_s above P_s, by
+    design of the grid); the middle case succeeds."""
+    from pneuforce.batch.sweep import _spec_dict, load_job, run_case
+
+    job = load_job(ROOT / "synthesis" / f"{name}.toml")
+    rows = [run_case(_spec_dict(job), job.cases[k]) for k in (0, job.n_cases // 2, job.n_cases - 1)]
+    for row in rows:
+        if row["status"] == "ok":
+            assert row["kp"] > 0 and row["ki"] > 0
+        else:
+            assert row["error"].startswith("ParameterError"), row["error"]
+    assert rows[1]["status"] == "ok", rows[1]["error"]

@@ -93,6 +93,38 @@ def lack_of_fit(residual, sigma: float, lags: int = LJUNG_BOX_LAGS) -> dict:
             "flagged": bool((p < LACK_OF_FIT_P and ratio > LACK_OF_FIT_QUIET) or ratio > LACK_OF_FIT_RMS)}
 
 
+#: lags of the Newey-West weight of the robust covariance (docs/calibration.md R7): 50 samples, about the
+#: closed loop's settling time at 1 kHz, over which a model error keeps its residuals correlated
+SANDWICH_LAGS = 50
+
+
+def sandwich_covariance(J, r, blocks, n_prior: int = 0, lags: int = SANDWICH_LAGS) -> np.ndarray:
+    """The covariance of least-squares estimates that stays honest when the residuals are correlated or not the
+    assumed noise: ``A+ B A+`` with ``A = J'J`` and ``B`` the Newey-West (Bartlett-weighted, ``lags``) long-run
+    covariance of the scores ``g_t = J_t r_t`` within each block of consecutive residuals of one channel of one
+    recording (``blocks``: row ranges), the last ``n_prior`` rows (Gaussian priors) counted as independent. For
+    white residuals of variance ``s^2`` it tends to the Gauss-Newton ``s^2 (J'J)^-1``."""
+    J = np.asarray(J, float)
+    r = np.asarray(r, float)
+    N = J.shape[1]
+    B = np.zeros((N, N))
+    for lo, hi in blocks:
+        g = J[lo:hi] * r[lo:hi, None]
+        B += g.T @ g
+        for lag in range(1, min(lags, hi - lo - 1) + 1):
+            w = 1.0 - lag / (lags + 1.0)
+            G = g[lag:].T @ g[:-lag]
+            B += w * (G + G.T)
+    if n_prior:
+        Jp = J[-n_prior:]
+        B += Jp.T @ Jp
+    _, S, Vt = np.linalg.svd(J, full_matrices=False)
+    with np.errstate(divide="ignore"):
+        inv = np.where(S > S[0] * 1e-14, 1.0 / S**2, 0.0)
+    A_inv = (Vt.T * inv) @ Vt
+    return A_inv @ B @ A_inv
+
+
 def fit_percent(y, yhat) -> float:
     """The normalised fit ``100 (1 - |y - yhat| / |y - mean y|)`` [%] (100: exact; 0: no better than the mean)."""
     y, yhat = np.asarray(y, float), np.asarray(yhat, float)
@@ -278,12 +310,24 @@ class CalibrationResult:
     initial_states: dict = field(default_factory=dict)  # fitted initial states of open-loop recordings [Pa]
     lack_of_fit: dict = field(default_factory=dict)  # recording -> channel -> figures (:func:`lack_of_fit`)
     adequate: bool = True  # no channel flagged by the lack-of-fit test: the intervals' assumptions hold
+    std_error_robust: np.ndarray | None = None  # from :func:`sandwich_covariance`
+    ci95_robust: np.ndarray | None = None
+
+    @property
+    def trusted(self) -> str:
+        """Which intervals to trust: ``gauss-newton`` for an adequate fit, else ``robust`` (docs/calibration.md R7)."""
+        return "gauss-newton" if self.adequate else "robust"
 
     def to_json(self) -> dict:
         params = {n: {"value": float(v), "std_error": float(se), "ci95_low": float(lo), "ci95_high": float(hi),
                       "initial": float(v0)}
                   for n, v, se, (lo, hi), v0 in zip(self.names, self.values, self.std_error, self.ci95,
                                                     self.initial, strict=True)}
+        if self.std_error_robust is not None:
+            for k, n in enumerate(self.names):
+                params[n].update({"std_error_robust": float(self.std_error_robust[k]),
+                                  "ci95_robust_low": float(self.ci95_robust[k, 0]),
+                                  "ci95_robust_high": float(self.ci95_robust[k, 1])})
         return {"bench": self.bench.name, "parameters": params,
                 "correlation": {a: {b: float(self.correlation[i, j]) for j, b in enumerate(self.names)}
                                 for i, a in enumerate(self.names)},
@@ -293,7 +337,7 @@ class CalibrationResult:
                 "noise_sigma": self.sigma, "data": [{"file": r.path, "sha256": r.sha256, "notes": list(r.notes)}
                                                     for r in self.recordings],
                 "validation": self.validation, "initial_states": self.initial_states, "status": self.status,
-                "lack_of_fit": self.lack_of_fit, "adequate": self.adequate}
+                "lack_of_fit": self.lack_of_fit, "adequate": self.adequate, "trusted_intervals": self.trusted}
 
     def plot(self):
         """Fit against data and the residuals, one row per recording and channel."""
@@ -490,6 +534,13 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     values_all = th * all_scale
     values, se = values_all[:n], se_all[:n]
     ci = np.column_stack([values - tq * se, values + tq * se])
+    blocks, offset = [], 0
+    for e in exps:
+        blocks += [(offset + lo, offset + hi) for lo, hi, *_ in e.channel_rows.values()]
+        offset += e.m
+    cov_rob = sandwich_covariance(J, r, blocks, n_prior=r.size - m_data)
+    se_rob = np.sqrt(np.maximum(np.diag(cov_rob), 0.0))[:n] * all_scale[:n]
+    ci_rob = np.column_stack([values - tq * se_rob, values + tq * se_rob])
     d = np.sqrt(np.maximum(np.diag(cov_th), 1e-300))
     corr = (cov_th / np.outer(d, d))[:n, :n]
     # identifiability: directions of the relative sensitivities (theta is value / initial) that are weak
@@ -512,6 +563,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
                             0.0, identifiable, weak, sig, recordings, models, {}, status)
     res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
                           for j, nm in enumerate(all_names) if j >= n}
+    res.std_error_robust, res.ci95_robust = se_rob, ci_rob
     for rec in recordings:
         if isinstance(rec, FrequencyResponseData) or rec.name not in models:
             continue
@@ -523,7 +575,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         res.status = (res.status + "; " if res.status else "") + (
             "lack of fit (" + ", ".join(flagged) + "): the residuals are not the white noise the intervals assume; "
             "the model or the inputs' reconstruction does not match the data (docs/calibration.md R7), so the "
-            "standard errors and 95 % intervals are too narrow")
+            "Gauss-Newton standard errors and 95 % intervals are too narrow: trust the robust ones")
     for rec in validation:
         model = experiment_residuals(bench, rec, names, values, sig)
         res.validation[rec.name] = {ch: {"fit_percent": fit_percent(rec.channels[ch], model[ch]),

@@ -418,11 +418,32 @@ def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: fl
     return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
 
 
+#: grid points per call of a mapped Function: evaluated over a whole long grid at once, CasADi's numeric map held
+#: about 9 kB per point (560 MB for 60,000 points of a sampled motion); in chunks the memory stays flat
+MAP_CHUNK = 4096
+
+
 @built_once(maxsize=64)
-def _grid_maps(plant: Plant, inputs_fun: ca.Function, N: int):
-    """Output and input Functions mapped over N grid points (built once per plant, scenario and size)."""
-    yfun = ca.Function("outputs", [plant.x, plant.z, plant.u, plant.p], [plant.y])
-    return yfun.map(N, "serial"), inputs_fun.map(N, "serial")
+def _mapped(fun: ca.Function, n: int) -> ca.Function:
+    return fun.map(n, "serial")
+
+
+@built_once(maxsize=16)
+def _output_function(plant: Plant) -> ca.Function:
+    return ca.Function("outputs", [plant.x, plant.z, plant.u, plant.p], [plant.y])
+
+
+def on_columns(fun: ca.Function, *args) -> np.ndarray:
+    """``fun`` evaluated column by column over a grid: each argument has one column per point, or a single column
+    shared by all; the outputs (one output Function) as rows x points. In chunks of :data:`MAP_CHUNK` points."""
+    args = [np.asarray(a, float).reshape(-1, 1) if np.ndim(a) < 2 else np.asarray(a, float) for a in args]
+    N = max(a.shape[1] for a in args)
+    out = np.empty((fun.sparsity_out(0).numel(), N))
+    for lo in range(0, N, MAP_CHUNK):
+        hi = min(lo + MAP_CHUNK, N)
+        f = _mapped(fun, hi - lo)
+        out[:, lo:hi] = np.asarray(f(*[a if a.shape[1] == 1 else a[:, lo:hi] for a in args]))
+    return out
 
 
 class _Signals(Mapping):
@@ -458,20 +479,19 @@ class _Signals(Mapping):
 def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None, w=None):
     N = t.size
     w = np.zeros((0, N)) if w is None else w
-    ymap, umap = _grid_maps(plant, inputs_fun, N)
-    U = umap(t.reshape(1, -1), theta.reshape(-1, 1), w).full()
+    U = on_columns(inputs_fun, t.reshape(1, -1), theta.reshape(-1, 1), w)
     X = xs * plant.x_scale[:, None]
     Z = zs * plant.z_scale[:, None] if plant.nz else np.zeros((0, N))
     if ff_fun is not None:  # the feedforward is a function of the states: evaluated on the grid like an output
-        U[plant.input_names.index("V_ff")] = np.asarray(ff_fun.map(N)(t.reshape(1, -1), theta.reshape(-1, 1), w, X,
-                                                                        Z, p.reshape(-1, 1))).ravel()
+        U[plant.input_names.index("V_ff")] = on_columns(ff_fun, t.reshape(1, -1), theta.reshape(-1, 1), w, X, Z,
+                                                        p.reshape(-1, 1)).ravel()
     eager: dict[str, np.ndarray] = {}
     for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U)):
         for k, name in enumerate(names):
             eager.setdefault(name, np.array(M[k], dtype=float))
 
     def outputs():
-        Y = ymap(X, Z, U, p.reshape(-1, 1)).full()
+        Y = on_columns(_output_function(plant), X, Z, U, p.reshape(-1, 1))
         return {name: np.array(Y[k], dtype=float) for k, name in enumerate(plant.output_names)}
 
     return _Signals(eager, outputs, plant.output_names)
@@ -650,8 +670,9 @@ def _check_scenario(bench: Bench, plant: Plant, scenario: Scenario, inputs_fun, 
     parts = scenario.sampled_parts()
     kn = np.concatenate([s.samples.t for s in parts]) if parts else None
     tt = np.concatenate([t, 0.5 * (t[1:] + t[:-1])] + ([kn[(kn >= t[0]) & (kn <= t[-1])]] if kn is not None else []))
-    U = _grid_maps(plant, inputs_fun, tt.size)[1](tt.reshape(1, -1), np.asarray(theta).reshape(-1, 1),
-                                                   scenario.u_columns(tt)).full()
+    th = np.asarray(theta).reshape(-1, 1)
+    U = np.hstack([on_columns(inputs_fun, tt[lo:lo + MAP_CHUNK].reshape(1, -1), th,
+                              scenario.u_columns(tt[lo:lo + MAP_CHUNK])) for lo in range(0, tt.size, MAP_CHUNK)])
     x_rod = U[plant.input_names.index("x_rod")]
     half = bench.L / 2.0
     if np.max(np.abs(x_rod)) > half:

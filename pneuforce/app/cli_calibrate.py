@@ -182,6 +182,9 @@ def _cmd_calibrate(args) -> int:
                 print(f"  LACK OF FIT {rec_name} {ch}: residual RMS {v['rms_over_noise']:.3g}x the noise, Ljung-Box "
                       f"Q({v['lags']}) = {v['ljung_box_Q']:.4g} (p = {v['p_value']:.2g}): the intervals above are too "
                       "narrow; check the model and the inputs' reconstruction (--interpolation, docs/signals.md S2)")
+    if not res.adequate:
+        for n, v, se, (lo, hi) in zip(res.names, res.values, res.std_error_robust, res.ci95_robust, strict=True):
+            print(f"  robust     {n:<10} {v:<14.7g} +- {se:<10.3g} (95 %: {lo:.6g} .. {hi:.6g}; Newey-West, R7)")
     if np.any(~np.isfinite(res.std_error)):
         print("  (an infinite standard error: the data do not inform that parameter at all)")
     return 0
