@@ -441,8 +441,9 @@ def on_columns(fun: ca.Function, *args) -> np.ndarray:
     out = np.empty((fun.sparsity_out(0).numel(), N))
     for lo in range(0, N, MAP_CHUNK):
         hi = min(lo + MAP_CHUNK, N)
-        f = _mapped(fun, hi - lo)
-        out[:, lo:hi] = np.asarray(f(*[a if a.shape[1] == 1 else a[:, lo:hi] for a in args]))
+        call = buffered(_mapped(fun, hi - lo))  # numpy buffers, no DM round trip (fastcall.py)
+        ins = [np.broadcast_to(a, (a.shape[0], hi - lo)) if a.shape[1] == 1 else a[:, lo:hi] for a in args]
+        out[:, lo:hi] = next(iter(call(*ins).values())) if out.shape[0] else 0.0
     return out
 
 
