@@ -277,8 +277,10 @@ def read_trajectory(path, dt: float | None = None, window: float = 0.02,
     x = _column(p, df, cols, "x_rod", "m")
     if not np.all(np.isfinite(x)):
         raise ProfileError(f"{p}: x_rod has {int((~np.isfinite(x)).sum())} missing or non-finite values")
-    step = float(np.median(np.diff(t))) if dt is None else float(dt)
-    tu = np.arange(0.0, t[-1] + step / 2, step)
+    # the median step to 12 digits (0.001, not 0.000999999999998), the grid as multiples of it: sample times that
+    # fall on an output grid of the same step instead of drifting off it by rounding
+    step = float(f"{np.median(np.diff(t)):.12g}") if dt is None else float(dt)
+    tu = np.arange(int(np.floor(t[-1] / step + 0.5)) + 1) * step
     xu = np.interp(tu, t, x)
     n = max(5, int(round(window / step)) | 1)
     if n > tu.size:

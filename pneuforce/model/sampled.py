@@ -35,15 +35,6 @@ INTERPOLATIONS = {"zoh": 0, "linear": 1, "spline": 3}
 #: not a reconstruction but a signal given as its own polynomial pieces (the S-curve generator's): degree 3
 EXACT = "exact"
 
-#: sample intervals per integrator input column, per reconstruction (docs/signals.md S1): a reconstruction with a
-#: jump or a kink at every sample (zoh, linear) or at its knots (exact) stops the integrator at each of them; a C2
-#: spline hands IDAS blocks of this many pieces, so its steps cross the samples freely and its error test sees the
-#: signal between them (stopped at every sample, an implicit step that ends on each sample sees only the samples)
-SPLINE_BLOCK = 8
-BLOCK = {"zoh": 1, "linear": 1, "spline": SPLINE_BLOCK, EXACT: 1}
-#: the start time of padding pieces, never reached
-_NEVER = 1e300
-
 #: the default per kind of signal, with the reason in docs/signals.md S2
 DEFAULT_INTERPOLATION = {
     "setpoint": "zoh",        # a recorded F_set or V_ref: a digital controller holds it between samples
@@ -91,7 +82,7 @@ class PiecewiseSamples:
         self.interpolation = check_interpolation(interpolation)
         self.degree = INTERPOLATIONS[self.interpolation]
         self.coef = self._coefficients()
-        self._blocks()
+        self._limits()
 
     def _init_pieces(self, t, pieces):
         """Knots ``t`` (n) and ``pieces[c][k][j]``: channel ``c``'s coefficient of ``tau^k`` on ``[t_j, t_j+1)``
@@ -112,18 +103,11 @@ class PiecewiseSamples:
         coef[:, :, 1:t.size] = c
         coef[:, 0, t.size] = end
         self.coef = coef
-        self._blocks()
+        self._limits()
 
-    def _blocks(self):
-        """The intervals grouped in blocks of ``block`` (BLOCK), padded with pieces that are never reached."""
-        self.block = K = BLOCK[self.interpolation]
-        n = self.t.size
-        starts = np.concatenate([[self.t[0]], self.t])  # interval 0 (the hold before) starts at the first sample
-        pad = (-(n + 1)) % K
-        self._starts = np.concatenate([starts, np.full(pad, _NEVER)])
-        self._coef = np.concatenate([self.coef, np.zeros(self.coef.shape[:2] + (pad,))], axis=2)
-        #: where the integrator must stop: the start of every block after the first
-        self.stops = self.t[K - 1::K]
+    def _limits(self):
+        #: where the integrator must stop: at every sample (a change of the input column)
+        self.stops = self.t
         #: the longest step the integrator may take over this signal (docs/signals.md S1): half the shortest sample
         #: interval for a spline, whose shape between the samples (it rings after a held step, and is zero at every
         #: sample where the data are) an error test that evaluates only at the samples would never see; no limit
@@ -136,9 +120,9 @@ class PiecewiseSamples:
 
     @property
     def width(self) -> int:
-        """Entries of the integrator input per column: the block's start times, then the coefficients of its
-        pieces, channel by channel."""
-        return self.block * (1 + self.n_channels * (self.degree + 1))
+        """Entries of the integrator input per column: the piece's start time, then its coefficients channel by
+        channel."""
+        return 1 + self.n_channels * (self.degree + 1)
 
     @property
     def span(self) -> tuple[float, float]:
@@ -171,36 +155,24 @@ class PiecewiseSamples:
         return np.searchsorted(self.t, np.asarray(times, float), side="right" if right else "left")
 
     def columns(self, times, right: bool = True) -> np.ndarray:
-        """The integrator-input column at each time: ``width`` rows, the start times of the block's pieces, then
-        channel by channel each piece's coefficients (lowest power first)."""
-        K, d1 = self.block, self.degree + 1
+        """The integrator-input column at each time: ``width`` rows, the start time of the piece that holds it,
+        then channel by channel the piece's coefficients (lowest power first)."""
         j = self.interval(times, right)
-        idx = (j // K) * K + np.arange(K)[:, None]  # pieces x times
-        rows = [self._starts[idx]]
-        for c in range(self.n_channels):
-            rows.append(self._coef[c][:, idx].transpose(1, 0, 2).reshape(K * d1, -1))
-        return np.vstack(rows)
+        start = np.concatenate([[self.t[0]], self.t])[j]  # interval 0 (the hold before) starts at the first sample
+        return np.vstack([start[None, :]] + [self.coef[c][:, j] for c in range(self.n_channels)])
 
     def expressions(self, t, w) -> list:
-        """Each channel as a CasADi expression of time ``t`` and of this signal's input column ``w``: the piece
-        whose start is the last one at or before ``t``, in Horner form."""
-        K, d1 = self.block, self.degree + 1
-        starts = [w[i] for i in range(K)]
-        out, k = [], K
+        """Each channel as a CasADi expression of time ``t`` and of this signal's input column ``w``: the piece's
+        polynomial in ``tau = t - w[0]``, in Horner form."""
+        tau = t - w[0]
+        out, k = [], 1
         for _ in range(self.n_channels):
-            pieces = []
-            for i in range(K):
-                c = [w[k + i * d1 + m] for m in range(d1)]
-                tau = t - starts[i]
-                e = c[-1]
-                for ci in reversed(c[:-1]):
-                    e = ci + tau * e
-                pieces.append(e + 0.0 * tau)
-            e = pieces[-1]
-            for i in range(K - 2, -1, -1):
-                e = ca.if_else(t < starts[i + 1], pieces[i], e)
-            out.append(e)
-            k += K * d1
+            c = [w[k + i] for i in range(self.degree + 1)]
+            e = c[-1]
+            for ci in reversed(c[:-1]):
+                e = ci + tau * e
+            out.append(e + 0.0 * tau)
+            k += self.degree + 1
         return out
 
     def evaluate(self, times) -> np.ndarray:
@@ -222,9 +194,10 @@ def check_span(t0: float, t1: float, span: tuple[float, float], what: str) -> No
 
 
 def integration_grid(t_out: np.ndarray, knots) -> tuple[np.ndarray, np.ndarray]:
-    """The integrator's grid: the output times and every stop of the sampled signals (``knots``: each block's
-    start, :attr:`PiecewiseSamples.stops`) strictly inside them (a knot within 1e-9 of an output interval's length
-    from an output time is that time); returns the grid and the output indices."""
+    """The integrator's grid: the output times and every stop of the sampled signals (``knots``: their samples,
+    :attr:`PiecewiseSamples.stops`) strictly inside them. A knot within 1e-6 of an output interval's length from
+    an output time is that time (the rounding of a resampled grid, never a sample of its own). Returns the grid
+    and the output indices."""
     t_out = np.asarray(t_out, float)
     if knots is None or len(knots) == 0:
         return t_out, np.arange(t_out.size)
@@ -235,7 +208,7 @@ def integration_grid(t_out: np.ndarray, knots) -> tuple[np.ndarray, np.ndarray]:
         near = np.searchsorted(t_out, kn)
         lo = np.abs(kn - t_out[np.clip(near - 1, 0, t_out.size - 1)])
         hi = np.abs(kn - t_out[np.clip(near, 0, t_out.size - 1)])
-        tol = 1e-9 * step[np.clip(near - 1, 0, step.size - 1)]
+        tol = 1e-6 * step[np.clip(near - 1, 0, step.size - 1)]  # float drift of a resampled grid, not a sample
         kn = kn[(np.minimum(lo, hi) > tol)]
     if not kn.size:
         return t_out, np.arange(t_out.size)

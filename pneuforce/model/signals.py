@@ -291,7 +291,7 @@ class Scenario:
         return [s for s in (self.command, self.rod) if s.n_u]
 
     def knots(self) -> np.ndarray | None:
-        """Where the integrator must stop for the sampled signals (their blocks' starts, docs/signals.md S1; None
+        """Where the integrator must stop for the sampled signals (their samples, docs/signals.md S1; None
         when all signals are analytic)."""
         parts = self.sampled_parts()
         return np.unique(np.concatenate([s.samples.stops for s in parts])) if parts else None
