@@ -114,6 +114,39 @@ def case_scipy(duration: float) -> dict:
             "peak_mb": _peak_mb()}
 
 
+def case_reconstructions(repeat: int) -> dict:
+    """A 2.5 s, 10 mm / 2 Hz rod sine against the same motion sampled at 1 kHz and rebuilt each way: IDAS's steps
+    and error-test failures (what a jump or a kink at every sample costs, docs/signals.md S1) and the wall time."""
+    import pneuforce as pf
+    from pneuforce.analysis import simulate as S
+    from pneuforce.fastcall import buffered
+    from pneuforce.model.profiles import RodSampled
+    from pneuforce.model.signals import Constant, RodSine, Scenario
+
+    b = pf.load_bench("bertolino2025")
+    T = 2.5
+    t = np.linspace(0.0, T, 12501)
+    rs = RodSine(0.01, 2 * math.pi * 2)
+    ts = np.arange(2501) * 1e-3
+    x, v, a = rs.evaluate(ts)
+    plant = pf.plant_for(b)
+    out = {}
+    for kind in ("analytic", "spline", "linear", "zoh"):
+        rod = rs if kind == "analytic" else RodSampled(tuple(ts), tuple(x), tuple(v), tuple(a), kind)
+        scen = Scenario(Constant(1500.0), rod)
+        walls = []
+        for _ in range(repeat):
+            r = pf.simulate(b, scen, T, t=t)
+            walls.append(r.wall_time)
+        tg, _ = S.integration_grid(t, scen.knots())
+        integ = S.simulator(plant, scen, tuple(tg.tolist()), max_step=scen.max_step())
+        st = buffered(integ).stats()
+        out[kind] = {"steps": int(st["nsteps"]), "error_test_failures": int(st["netfails"]),
+                     "integration_s": statistics.median(walls)}
+    return {"case": "reconstructions of a 1 kHz rod sine, 2.5 s", "median_s": out["spline"]["integration_s"],
+            "by_kind": out, "peak_mb": _peak_mb()}
+
+
 def case_calibration_cost(total: float, pieces: int, repeat: int) -> dict:
     """One residual-and-Jacobian evaluation of the calibration over ``pieces`` recordings of ``total/pieces`` s."""
     import pneuforce as pf
@@ -151,6 +184,7 @@ CASES = {
     "long_6": lambda r: case_long(6.0, r),
     "long_60": lambda r: case_long(60.0, max(1, r // 2)),
     "scipy_6": lambda r: case_scipy(6.0),
+    "reconstructions": lambda r: case_reconstructions(r),
     "cal_1x20": lambda r: case_calibration_cost(20.0, 1, r),
     "cal_10x2": lambda r: case_calibration_cost(20.0, 10, r),
 }
@@ -186,6 +220,10 @@ def main() -> None:
     if "scipy_6" in rows and "long_6" in rows:
         ratio = rows["scipy_6"]["median_s"] / rows["long_6"]["median_s"]
         print(f"toolkit against scipy BDF on the 6 s trajectory: {ratio:.1f}x")
+    if "reconstructions" in rows:
+        for kind, v in rows["reconstructions"]["by_kind"].items():
+            print(f"  {kind:<9} {v['steps']:>7} steps, {v['error_test_failures']:>6} error-test failures, "
+                  f"{v['integration_s']:.3f} s")
     if "cal_1x20" in rows and "cal_10x2" in rows:
         print(f"calibration Jacobian, one 20 s recording against ten 2 s: "
               f"{rows['cal_1x20']['median_s'] / rows['cal_10x2']['median_s']:.2f}x")
