@@ -100,10 +100,10 @@ def test_supply_values_are_checked():
 
 def test_the_mpc_model_keeps_what_its_measurements_see():
     """Behind the closed valve of a blocked-rod equilibrium the supply's states (regulator outlet, reservoir,
-    supply line) move nothing the load cell or the chamber gauges see: the MPC's model drops them (SLICOT's
-    observability staircase) and keeps its response from the valve command and the rod speed to the measured and
-    tracked outputs: the discrete transfer functions of the full and the kept model agree at 12 points of the
-    unit circle to 1e-9 of their size."""
+    supply line) move nothing the load cell or the chamber gauges see: the MPC's model drops them (the observable
+    subspace, grown by orthonormal Krylov steps in pneuforce.control.mpc.observable_part) and keeps its response
+    from the valve command and the rod speed to the measured and tracked outputs: the discrete transfer functions
+    of the full and the kept model agree at 12 points of the unit circle to 1e-9 of their size."""
     from pneuforce.control.mpc import MPCSettings, discrete_model, observable_part
 
     b = SUP.replace(V_res=0.05, L_sup=2.0, n_seg=4)

@@ -12,7 +12,9 @@
   pressures, the model augmented with an input disturbance (valve offset) and a force
   disturbance (friction of a moving rod): offset-free tracking of the force.
 * Fast path: the QP is extracted from cvxpy once; its vectors are affine in the parameters
-  (DPP), so they are probed once and then updated directly in OSQP, warm-started, each step.
+  (DPP), so they are probed once and then updated directly each step, and the small dense QP is solved
+  by DAQP (a dual active-set solver, the same one the exported C vendors); OSQP, warm-started, and
+  plain cvxpy remain as ``solve(backend=...)`` choices for comparison (BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -199,7 +201,8 @@ class KalmanEstimator:
 
 
 class LinearMPC:
-    """The MPC problem, built once in cvxpy; solved each step by OSQP through the extracted QP.
+    """The MPC problem, built once in cvxpy; solved each step through the extracted QP by DAQP (default), OSQP or
+    cvxpy itself (``solve(backend=...)``).
 
     ``solve(x, d, r, u_prev)`` takes scaled deviations: state ``x``, disturbances ``d`` (input
     ``V/V_max``, force kN), reference ``r`` (N values, kN deviation), previous input

@@ -4,8 +4,10 @@ The loop without the controller, ``G(j w) = D(j w) P_fb(j w)`` (delay and plant
 ``V_ref -> V_fb``), and the forward path to the force, ``D P_F``, are evaluated once on a
 frequency grid. Every candidate PI ``K_p (1 + 1/(T_i s))`` then costs one multiply per
 frequency, so margins, bandwidth and peak sensitivity are computed for whole arrays of
-candidates at once (:func:`batch_margins`). The final design's margins are confirmed with
-python-control's ``stability_margins``.
+candidates at once (:func:`batch_margins`). The final design's margins are confirmed on the loop's state
+space by :func:`~pneuforce.analysis.freqresp.loop_margins` (exact crossings by root finding; python-control's
+``stability_margins`` agrees with it on the paper's bench, tests/test_tuning.py, but goes through transfer
+function polynomials that overflow for plants with lines).
 """
 
 from __future__ import annotations
@@ -153,7 +155,7 @@ def batch_margins(resp: LoopResponse, kp, ki, closed_loop: bool = True) -> dict[
 
 @dataclass(frozen=True)
 class TuningResult:
-    """A PI design and what it achieves on the linear loop (margins confirmed by python-control)."""
+    """A PI design and what it achieves on the linear loop (margins confirmed on its state space)."""
 
     kp: float
     ki: float
@@ -201,8 +203,8 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
     * ``crossover = w`` [rad/s]: gain crossover at ``w`` with the strongest integral action
       (smallest ``T_i``) that keeps the margins.
 
-    ``confirm=True`` recomputes the final margins with python-control's ``stability_margins``
-    (exact crossings); ``False`` reports the grid figures (for batch sweeps).
+    ``confirm=True`` recomputes the final margins on the loop's state space (exact crossings, see
+    :func:`_finish`); ``False`` reports the grid figures (for batch sweeps).
 
     Raises
     ------
