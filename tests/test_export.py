@@ -59,3 +59,14 @@ def test_software_in_the_loop_on_the_nonlinear_plant(lib):
 
     log = run_controller(sc, ExportedPI(lib))
     np.testing.assert_allclose(log["V_ref_V"], ref["V_ref_V"], rtol=1e-9, atol=1e-12)
+
+
+def test_the_python_solver_is_the_vendored_one():
+    """The MPC's Python fast path calls the daqp wheel, the exported C compiles the vendored sources: one version
+    (pyproject pins the wheel to the vendored release; the vendored README names its sdist)."""
+    import importlib.metadata
+
+    from pneuforce.control.export import DAQP_VERSION, daqp_sources
+
+    assert importlib.metadata.version("daqp") == DAQP_VERSION
+    assert f"`daqp` {DAQP_VERSION} source distribution" in (daqp_sources() / "README.md").read_text()

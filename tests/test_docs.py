@@ -1,0 +1,67 @@
+"""The project's own documentation holds what the code, the tests and the README say it holds.
+
+Every ``docs/FILE.md LABEL`` cited in the repository's code, tests, benchmarks and Markdown names a section that
+exists (a heading ``## LABEL``), and every ``--flag`` the README's command table shows is a flag of that command.
+"""
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CITE = re.compile(r"docs/([a-z_]+)\.md\s+([A-Z]\d+)")
+SOURCES = [p for pattern in ("pneuforce/**/*.py", "tests/*.py", "benchmarks/*.py", "*.md", "docs/*.md")
+           for p in ROOT.glob(pattern) if "vendor" not in p.parts]
+
+
+def _citations():
+    found = {}
+    for p in SOURCES:
+        for m in CITE.finditer(p.read_text(encoding="utf-8")):
+            found.setdefault((m.group(1), m.group(2)), p.relative_to(ROOT))
+    return found
+
+
+def test_the_citations_are_many():
+    assert len(_citations()) >= 20  # the check has something to check
+
+
+@pytest.mark.parametrize("doc, label", sorted(_citations()))
+def test_every_cited_docs_section_exists(doc, label):
+    text = (ROOT / "docs" / f"{doc}.md").read_text(encoding="utf-8")
+    assert re.search(rf"^##\s+{label}\b", text, re.M), f"docs/{doc}.md has no section {label}"
+
+
+def _readme_commands():
+    rows = []
+    for line in (ROOT / "README.md").read_text(encoding="utf-8").splitlines():
+        m = re.match(r"\|\s*`pneuforce ([a-z-]+)(?: ([a-z-]+))?([^`]*)`", line)
+        if m:
+            rows.append((m.group(1), m.group(2) if m.group(2) in ("list", "show") else None,
+                         sorted(set(re.findall(r"--[a-z][a-z-]*", m.group(3))))))
+    return rows
+
+
+def _flags(command, sub):
+    import argparse
+
+    from pneuforce.app.cli import build_parser
+
+    def subparsers(p):
+        return next(a for a in p._actions if isinstance(a, argparse._SubParsersAction)).choices
+
+    p = subparsers(build_parser())[command]
+    if sub:
+        p = subparsers(p)[sub]
+    return {s for a in p._actions for s in a.option_strings}
+
+
+def test_the_readme_table_is_read():
+    assert len(_readme_commands()) >= 12
+
+
+@pytest.mark.parametrize("command, sub, flags", _readme_commands(), ids=lambda v: str(v))
+def test_every_readme_flag_exists(command, sub, flags):
+    missing = set(flags) - _flags(command, sub)
+    assert not missing, f"README shows pneuforce {command} {' '.join(sorted(missing))}, which it does not take"
