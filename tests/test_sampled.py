@@ -300,3 +300,20 @@ def test_every_shipped_sweep_spec_runs(name):
         else:
             assert row["error"].startswith("ParameterError"), row["error"]
     assert rows[1]["status"] == "ok", rows[1]["error"]
+
+
+@pytest.mark.slow
+def test_the_reconstruction_bias_study_runs():
+    """docs/studies/reconstruction_bias.py on 0.3 s recordings: the held reconstruction is adequate and within 2 % of
+    the truth, both wrong ones are flagged and biased by more than 5 % in xi_n (the study's 0.6 s figures in
+    docs/calibration.md R7: 0.19 % against 23 %)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("study", ROOT / "docs" / "studies" / "reconstruction_bias.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    rows = {r["reconstruction"]: r for r in study.run(0.3)["rows"]}
+    assert rows["zoh"]["adequate"] and abs(rows["zoh"]["xi_n error %"]) < 2.0
+    for kind in ("linear", "spline"):
+        assert not rows[kind]["adequate"] and rows[kind]["xi_n error %"] > 5.0
+    assert "| zoh |" in study.markdown(list(rows.values()))
