@@ -56,8 +56,22 @@ class RodSineSweep(RodMotion):
         return x, v, ca.jacobian(v, t)
 
 
+class _SampledMotion(SampledMixin, RodMotion):
+    """What a sampled rod motion is to the plant: its position, speed and acceleration from the integrator's
+    piecewise input (docs/signals.md S1), never from parameters."""
+
+    def sampled_exprs(self, t, w):
+        return tuple(self.samples.expressions(t, w))
+
+    def exprs(self, t, theta):
+        raise TypeError("a sampled motion is an expression of the integrator's input too: use Scenario.input_exprs")
+
+    def evaluate(self, t) -> np.ndarray:
+        return self.samples.evaluate(t)
+
+
 @dataclass(frozen=True)
-class RodSampled(SampledMixin, RodMotion):
+class RodSampled(_SampledMotion):
     """A sampled motion: position, speed and acceleration at times ``t``, each rebuilt between the samples by
     ``interpolation`` (docs/signals.md S2: ``linear`` by default, as the S-curve generator's exact samples want;
     ``spline`` for a measured trajectory); the integrator's piecewise input, not parameters (S1)."""
@@ -85,18 +99,9 @@ class RodSampled(SampledMixin, RodMotion):
     def _channels(self):
         return [self.x, self.v, self.a]
 
-    def sampled_exprs(self, t, w):
-        return tuple(self.samples.expressions(t, w))
-
-    def exprs(self, t, theta):
-        raise TypeError("a sampled motion is an expression of the integrator's input too: use Scenario.input_exprs")
-
-    def evaluate(self, t) -> np.ndarray:
-        return self.samples.evaluate(t)
-
 
 @dataclass(frozen=True)
-class RodPieces(SampledMixin, RodMotion):
+class RodPieces(_SampledMotion):
     """A motion given as its own polynomial pieces between knots ``t`` (the S-curve generator's: a constant jerk on
     each piece, so position, speed and acceleration are exact cubics, quadratics and lines): ``pieces[c][k][j]``
     the coefficient of ``tau^k`` of channel ``c`` (x, v, a) on piece ``j``. The integrator sees the knots only,
@@ -112,33 +117,16 @@ class RodPieces(SampledMixin, RodMotion):
         except ValueError as exc:
             raise ProfileError(f"S-curve: {exc}") from None
 
-    def _channels(self):
-        return None
+    def _make_samples(self):
+        from .sampled import PiecewiseSamples
+
+        return PiecewiseSamples(self.t, None, EXACT, pieces=self.pieces)
 
     @property
     def holds_at_rest(self) -> bool:
         """Whether the motion ends at rest, so that holding its end after the last knot is the motion itself."""
         end = self.samples.values[:, -1]
         return bool(abs(end[1]) < 1e-12 and abs(end[2]) < 1e-9)
-
-    @property
-    def samples(self):
-        cached = self.__dict__.get("_samples")
-        if cached is None:
-            from .sampled import PiecewiseSamples
-
-            cached = PiecewiseSamples(self.t, None, EXACT, pieces=self.pieces)
-            object.__setattr__(self, "_samples", cached)
-        return cached
-
-    def sampled_exprs(self, t, w):
-        return tuple(self.samples.expressions(t, w))
-
-    def exprs(self, t, theta):
-        raise TypeError("a piecewise motion is an expression of the integrator's input too: use Scenario.input_exprs")
-
-    def evaluate(self, t) -> np.ndarray:
-        return self.samples.evaluate(t)
 
 
 @dataclass(frozen=True)

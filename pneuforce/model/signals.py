@@ -150,11 +150,14 @@ class SampledMixin:
     def params(self) -> np.ndarray:
         return np.zeros(0)
 
+    def _make_samples(self) -> PiecewiseSamples:
+        return PiecewiseSamples(self.t, self._channels(), self.interpolation)
+
     @property
     def samples(self) -> PiecewiseSamples:
         cached = self.__dict__.get("_samples")
-        if cached is None:
-            cached = PiecewiseSamples(self.t, self._channels(), self.interpolation)
+        if cached is None:  # built once (a frozen dataclass: set past its guard)
+            cached = self._make_samples()
             object.__setattr__(self, "_samples", cached)
         return cached
 
