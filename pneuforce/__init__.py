@@ -8,7 +8,8 @@ The package is layered; data flows one way (bench file -> parameters -> plant ->
 * :mod:`pneuforce.analysis`: IDAS simulation, operating points, exact linearization, the paper's
   secant model and its three-way check, the Fig. 4 loop, margins, sensitivities, the margin fit and
   the nonlinear frequency response (sine-stream);
-* :mod:`pneuforce.control`: PI tuning, the linear MPC and its runner against the nonlinear plant;
+* :mod:`pneuforce.control`: PI tuning, the linear MPC and its runner against the nonlinear plant, the load
+  simulation and the C exports;
 * :mod:`pneuforce.batch`: tuning sweeps on dask.distributed;
 * :mod:`pneuforce.app`: the ``pneuforce`` command, the report and the figures.
 
@@ -37,6 +38,19 @@ _LAZY = {
     "Plant": "model.plant", "PlantOptions": "model.plant", "build_plant": "model.plant", "plant_for": "model.plant",
     **{k: "model.signals" for k in ("Chirp", "Constant", "RodConstantSpeed", "RodSine", "RodStill", "Sampled",
                                      "Scenario", "Sine", "Step")},
+    # sampled motions and load-simulation profiles (docs/signals.md)
+    **{k: "model.profiles" for k in ("RodSampled", "RodPieces", "RodSineSweep", "scurve_moves", "read_trajectory",
+                                     "read_force")},
+    # the workflows a notebook runs
+    "sensitivities": "analysis.sensitivity",
+    "read_recording": "analysis.recordings", "write_recording": "analysis.recordings",
+    "make_recording": "analysis.recordings",
+    "calibrate": "analysis.calibrate", "CalibrationResult": "analysis.calibrate",
+    "frequency_response": "analysis.sinestream",
+    "tune_pi": "control.tuning", "verify_nonlinear": "control.tuning", "TuningResult": "control.tuning",
+    "load_mpc_spec": "control.mpc_runner", "run_mpc": "control.mpc_runner",
+    "load_loadsim_spec": "control.loadsim", "run_loadsim": "control.loadsim",
+    "export_pi": "control.export", "export_mpc": "control.export", "export_plant": "control.plant_export",
 }
 
 
@@ -64,4 +78,8 @@ __all__ = [
     "LinearModel", "linearize", "LoopModel", "loop_model", "secant_coefficients", "SecantCheck", "secant_check",
     "loop_margins", "bandwidth", "peak_sensitivity", "loop_figures", "compare_to_paper",
     "PneuforceError", "ParameterError", "SimulationError", "OperatingPointError",
+    "RodSampled", "RodPieces", "RodSineSweep", "scurve_moves", "read_trajectory", "read_force",
+    "sensitivities", "read_recording", "write_recording", "make_recording", "calibrate", "CalibrationResult",
+    "frequency_response", "tune_pi", "verify_nonlinear", "TuningResult", "load_mpc_spec", "run_mpc",
+    "load_loadsim_spec", "run_loadsim", "export_pi", "export_mpc", "export_plant",
 ]

@@ -97,7 +97,14 @@ def test_no_import_cycles():
 
 
 def test_the_public_names_import_from_the_package():
+    """Each public name of the package is the object of the module the lazy table names (not another of the same
+    name), every name of ``__all__`` is in the table, and the table holds no name ``__all__`` leaves out."""
+    import importlib
+
     import pneuforce
 
+    assert set(pneuforce.__all__) == set(pneuforce._LAZY)
     for name in pneuforce.__all__:
-        assert getattr(pneuforce, name) is not None
+        module = importlib.import_module(f"pneuforce.{pneuforce._LAZY[name]}")
+        assert getattr(pneuforce, name) is getattr(module, name), name
+        assert name in getattr(module, "__all__", [name]), f"{name} is not public in pneuforce.{pneuforce._LAZY[name]}"
