@@ -217,15 +217,24 @@ def test_shipped_sine_profile_runs():
     res = run_loadsim(spec)
     rows = {r["name"]: r for r in res.summary["controllers"]}
     assert set(rows) == {"pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview", "mpc"}
-    assert rows["pi"]["attenuation_db"] == 0.0
+    # the summary's figures recomputed from each controller's own log: the RMS after the settling time, and the
+    # attenuation as 20 log10 of the PI's RMS over it (to rounding)
+    for name, df in res.frames.items():
+        late = df["surplus_N"][df["t_s"] >= spec.settle].to_numpy()
+        rms = float(np.sqrt(np.mean(late**2)))
+        assert rows[name]["surplus_rms_N"] == pytest.approx(rms, rel=1e-12)
+        pi = float(np.sqrt(np.mean(res.frames["pi"]["surplus_N"][res.frames["pi"]["t_s"] >= spec.settle] ** 2)))
+        assert rows[name]["attenuation_db"] == pytest.approx(20 * np.log10(pi / rms), abs=1e-9)
     # friction on: each reversal asks for 2 F_brk, which the valve delivers in >= 15 ms; without preview a
     # couple of dB at most, with the preview of the actuator's command the target, >= 6 dB (7.9 measured)
     assert res.summary["bounds"]["friction_reversal_time_s"] > 0.01
     assert 0 < rows["pi+ff_flow"]["attenuation_db"] < 6.0
     assert rows["pi+ff_flow_preview"]["attenuation_db"] >= 6.0
     assert rows["pi+ff_flow_preview"]["saturated_fraction"] < rows["pi+ff_flow"]["saturated_fraction"]
-    # the MPC with the actuator's speed over its horizon: sampled at 1 ms, a known disturbance in its model
-    assert rows["mpc"]["attenuation_db"] > 0.0
+    # the MPC with the actuator's speed over its horizon: sampled at 1 ms, a known disturbance in its model; better
+    # than the flow feedforward without preview, short of it with the preview (measured 4.5 dB, 1.9 and 7.9 dB)
+    assert rows["pi+ff_flow"]["attenuation_db"] + 1.0 < rows["mpc"]["attenuation_db"]
+    assert rows["mpc"]["attenuation_db"] < rows["pi+ff_flow_preview"]["attenuation_db"]
 
 
 def test_attenuation_map_records_what_cannot_be_followed():

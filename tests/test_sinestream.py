@@ -91,8 +91,12 @@ def test_paper_case_sweep(bench):
     df = fr.frame
     assert list(df["omega_rad_s"]) == pytest.approx(list(omegas))
     assert (df["error"] == "").all()
-    # 1000 N about the paper's point: the nonlinear response is within 1 dB/5 deg of the Jacobian model
-    assert (df["nonlinear_mag_db"] - df["jacobian_mag_db"]).abs().max() < 1.0
+    # 1000 N about the paper's point: the nonlinear response within 0.2 dB and 0.8 deg of the Jacobian model over
+    # 0.1-1000 rad/s, as the README states (measured 0.193 dB and 0.76 deg, both at the top of the band, where the
+    # valve's flow law is furthest from its tangent)
+    assert (df["nonlinear_mag_db"] - df["jacobian_mag_db"]).abs().max() < 0.2
+    dphase = (df["nonlinear_phase_deg"] - df["jacobian_phase_deg"] + 180.0) % 360.0 - 180.0
+    assert dphase.abs().max() < 0.8
     s = fr.summary(5.9)
     assert {"secant", "jacobian", "failed_points"} <= set(s)
     fig = fr.plot()

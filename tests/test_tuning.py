@@ -77,8 +77,14 @@ def test_infeasible_targets_name_the_binding_one(bench):
 def test_nonlinear_verification(bench):
     res = tune_pi(loop_model(bench, "secant"), gm=10.0, pm=60.0)
     nl = verify_nonlinear(bench, res.kp, res.ki)
-    # the widest-band design at PM 60 deg puts the PI zero low: about 22 % overshoot on the plant
-    assert 0.0 <= nl.overshoot_pct < 35.0
+    # the widest-band design at PM 60 deg puts the PI zero low and overshoots: on the nonlinear plant within 4 points
+    # of the exact-Jacobian loop's own step overshoot, taken by python-control's step_response with the same gains
+    # (measured 25.4 % against 23.1 %: the 1000 N step moves the valve off the point the Jacobian is taken at)
+    lm = loop_model(bench.replace(K_p=res.kp, K_i=res.ki), "jacobian")
+    y = np.squeeze(control.step_response(lm.T, np.linspace(0.0, 1.0, 20001)).outputs)
+    linear_overshoot = 100.0 * (y.max() / y[-1] - 1.0)
+    assert 15.0 < linear_overshoot < 35.0
+    assert abs(nl.overshoot_pct - linear_overshoot) < 4.0
     assert 0.0 < nl.settling_time_s < 1.0
     assert abs(nl.final_error_N) < 20.0
     assert nl.iae > 0 and nl.sine_rms_error_N > 0
