@@ -50,12 +50,16 @@ def test_subsonic_index_parameter():
 
 
 def test_arrays_and_symbols_agree():
-    p = np.linspace(1e5, 8e5, 11)
+    """The law on numpy arrays and as a CasADi expression against the closed form written from the standard, at 11
+    pressures from choked to nearly no drop (rtol 1e-13, rounding), the array's shape kept."""
+    p = np.linspace(1e5, 7.9e5, 11)
     arr = iso6358_mass_flow(8e5, p, C, B)
     x = ca.SX.sym("p")
     f = ca.Function("f", [x], [iso6358_mass_flow(8e5, x, C, B)])
     sym = np.array([float(f(v)) for v in p])
-    assert_allclose(arr, sym, rtol=0, atol=0)  # the same expression, evaluated twice
+    exact = np.array([closed_form(8e5, v, C, B, T0) for v in p])
+    assert_allclose(arr, exact, rtol=1e-13)
+    assert_allclose(sym, exact, rtol=1e-13)
     assert arr.shape == p.shape
 
 

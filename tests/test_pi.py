@@ -70,7 +70,10 @@ BENCH = pf.load_bench("bertolino2025")
        K_i=st.floats(0.01, 100.0, **finite), T_aw=st.floats(1e-3, 2.0, **finite),
        aw=st.sampled_from(["back-calculation", "clamping"]))
 def test_every_consumer_runs_the_same_pi(e, q, K_p, K_i, T_aw, aw):
-    """The plant's PI, the law itself and the sampled PI give the same output and integrator rate."""
+    """The plant's PI, the law and the sampled PI give the same output and integrator rate, and all three the PI
+    written out here from docs/controllers.md K1 in plain Python (not through :func:`pi_law`, which the plant and
+    the sampled PI both call): ``v = K_p e + q``, limited to ``V_max``; ``dq/dt = K_i e + (v_sat - v)/T_aw``
+    (back-calculation) or ``K_i e`` except while the limited output is driven further out (clamping)."""
     bench = BENCH.replace(K_p=K_p, K_i=K_i, T_aw=T_aw, anti_windup=aw, tau_d=0.0)
     plant = pf.plant_for(bench)
     x = np.zeros(plant.nx)
@@ -82,6 +85,14 @@ def test_every_consumer_runs_the_same_pi(e, q, K_p, K_i, T_aw, aw):
     y = dict(zip(plant.output_names, r["y"], strict=True))
     dq_plant = r["ode"][plant.state_names.index("q")]
     v, v_sat, dq = (float(a) for a in pi_law(e, q, K_p, K_i, bench.V_max, T_aw, aw))
+    v_hand = K_p * e + q
+    vs_hand = min(max(v_hand, -bench.V_max), bench.V_max)
+    if aw == "back-calculation":
+        dq_hand = K_i * e + (vs_hand - v_hand) / T_aw
+    else:
+        dq_hand = 0.0 if (abs(v_hand) > bench.V_max and e * v_hand > 0) else K_i * e
+    assert (v, v_sat) == (pytest.approx(v_hand, rel=1e-12, abs=1e-12), pytest.approx(vs_hand, rel=1e-12, abs=1e-12))
+    assert dq == pytest.approx(dq_hand, rel=1e-12, abs=1e-9)
     assert y["V_pi"] == pytest.approx(v, rel=1e-12, abs=1e-12)
     assert y["V_ref"] == pytest.approx(v_sat, rel=1e-12, abs=1e-12)  # no delay: the limited output
     assert dq_plant == pytest.approx(dq, rel=1e-12, abs=1e-9)
