@@ -28,7 +28,7 @@ import numpy as np
 from _common import machine
 
 from pneuforce.control.export import export_mpc
-from pneuforce.control.mpc_runner import _MPCController, load_mpc_spec, mpc_model, run_controller, sampled_loop
+from pneuforce.control.mpc_runner import MPCController, load_mpc_spec, mpc_model, run_controller, sampled_loop
 from pneuforce.control.sil import build, compiler
 from pneuforce.model.params import synthesis_dir
 
@@ -43,7 +43,7 @@ def main(quick: bool = False) -> None:
 
     class Rec:
         def __init__(self):
-            self.inner = _MPCController(model, settings, sc.bench, True, ())
+            self.inner = MPCController(model, settings, sc.bench, True, ())
 
         def step(self, k, y, F):
             ys.append(np.array(y, float))
@@ -64,14 +64,14 @@ def main(quick: bool = False) -> None:
     reps = 2 if quick else 10
     py = []
     for _ in range(reps):
-        ctrl = _MPCController(model, settings, sc.bench, True, ())
+        ctrl = MPCController(model, settings, sc.bench, True, ())
         for k, y in enumerate(ys):
             t0 = time.perf_counter()
             ctrl.step(k, y, F)
             py.append((time.perf_counter() - t0) * 1e6)
     qp = []
     for _ in range(reps):
-        ctrl = _MPCController(model, settings, sc.bench, True, ())
+        ctrl = MPCController(model, settings, sc.bench, True, ())
         for a, kw in qp_args:
             t0 = time.perf_counter()
             ctrl.mpc.solve(*a, **kw)
@@ -94,7 +94,7 @@ def main(quick: bool = False) -> None:
     print(f"{len(ys)} steps x {reps} repeats, N = {N}, {sc.name}")
     print(f"{'controller step':<44} {'median us':>10} {'p99 us':>8} {'max us':>8}")
     print(f"{'C export (pf_mpc_step, DAQP C, -O2)':<44} {c_med:>10.2f} {c_p99:>8.2f} {c_max:>8.1f}")
-    print(f"{'Python fast path (_MPCController.step)':<44} {p_med:>10.2f} {p_p99:>8.2f} {max(py):>8.1f}")
+    print(f"{'Python fast path (MPCController.step)':<44} {p_med:>10.2f} {p_p99:>8.2f} {max(py):>8.1f}")
     print(f"{'Python fast path, the QP solve alone':<44} {statistics.median(qp):>10.2f} "
           f"{float(np.percentile(qp, 99)):>8.2f} {max(qp):>8.1f}")
     print(f"ratio Python / C: median {p_med / c_med:.1f}x, p99 {p_p99 / c_p99:.1f}x")

@@ -155,7 +155,7 @@ def case_calibration_cost(total: float, pieces: int, repeat: int) -> dict:
 
     b = pf.load_bench("bertolino2025")
     names = ["xi_n", "C_max"]
-    scale = cal._scales(b, names)
+    scale = cal.parameter_scales(b, names)
     sig = {"F_m": 2.0, "P1": 300.0, "P2": 300.0}
     T = total / pieces
     exps = []
@@ -164,7 +164,7 @@ def case_calibration_cost(total: float, pieces: int, repeat: int) -> dict:
             sc = pf.Scenario(pf.Chirp(amplitude=500.0, omega0=5.0, omega1=100.0, duration=T, offset=1000.0 * k % 3))
             f = Path(tmp) / f"r{k}.csv"
             write_recording(make_recording(b.replace(xi_n=0.4), sc, T, noise=sig, seed=k, interpolation="spline"), f)
-            exps.append(cal._Experiment(b, read_recording(f), names, scale, sig))
+            exps.append(cal.Experiment(b, read_recording(f), names, scale, sig))
     th = np.array([getattr(b, n) for n in names]) / scale
     walls = []
     for _ in range(repeat):

@@ -44,7 +44,7 @@ def test_noise_free_data_give_back_the_truth(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("jit", [False, True], ids=["interpreted", "compiled"])
-def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path, monkeypatch, jit):
+def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path, jit):
     """The residuals' Jacobian comes from IDAS forward sensitivities with the Gauss-Newton settings (no
     sensitivity error test, no second-order correction, rtol 1e-8), the plant interpreted or compiled by gcc
     (the default where gcc is, :func:`pneuforce.analysis.simulate.compiled_core`). Against central differences
@@ -61,12 +61,10 @@ def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path
     names = ["xi_n", "x_m", "C_max", "F_C"]
     rec = recording(tmp_path, "chirp", B, CHIRP)
     sig = {k: 1.0 for k in ("F_m", "F_e", "P1", "P2", "x_rod", "v_rod")}
-    scale = cal._scales(B, names)
+    scale = cal.parameter_scales(B, names)
     th = np.array([getattr(B, n) for n in names]) / scale * np.array([1.1, 0.9, 1.05, 1.2])
-    _, J = cal._Experiment(B, rec, names, scale, sig, jit=jit).jacobian(th)
-    monkeypatch.setattr(cal, "RTOL", 1e-11)
-    monkeypatch.setattr(cal, "ATOL", 1e-12)
-    tight = cal._Experiment(B, rec, names, scale, sig)
+    _, J = cal.Experiment(B, rec, names, scale, sig, jit=jit).jacobian(th)
+    tight = cal.Experiment(B, rec, names, scale, sig, rtol=1e-11, atol=1e-12)
     for j, name in enumerate(names):
         e = np.zeros(th.size)
         e[j] = 1e-3 * th[j]
@@ -78,7 +76,7 @@ def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path
 
 
 @pytest.mark.slow
-def test_the_fit_stops_at_the_optimum_to_a_fraction_of_its_error_bars(tmp_path, monkeypatch):
+def test_the_fit_stops_at_the_optimum_to_a_fraction_of_its_error_bars(tmp_path):
     """The fit stops on the relative-offset tests (docs/calibration.md R3), not on scipy's tolerances. Checked
     independently at the point it returns: the residuals integrated at rtol 1e-11 and their Jacobian by central
     differences (step 1e-3 relative, as above) give a Gauss-Newton step that moves no parameter by more than
@@ -96,10 +94,8 @@ def test_the_fit_stops_at_the_optimum_to_a_fraction_of_its_error_bars(tmp_path, 
     assert res.status.startswith("converged"), res.status
     # the relative-offset rule leaves less than 1e-3 sqrt(p) of a standard error, the noise rule 0.02 sqrt(p)
     bound = 0.01 if res.status.startswith("converged: the relative offset") else 0.03
-    monkeypatch.setattr(cal, "RTOL", 1e-11)
-    monkeypatch.setattr(cal, "ATOL", 1e-12)
     scale = np.asarray(res.values)
-    exps = [cal._Experiment(B, r, names, scale, res.sigma) for r in recs]
+    exps = [cal.Experiment(B, r, names, scale, res.sigma, rtol=1e-11, atol=1e-12) for r in recs]
 
     def resid(th):
         return np.concatenate([e.residuals(th) for e in exps])
@@ -316,7 +312,7 @@ def test_the_fit_stops_at_a_noise_floor_after_one_rejected_step():
         return A @ x - b + 0.005 * rough, A
 
     lo, hi = np.full(3, -10.0), np.full(3, 10.0)
-    x, status, (r, J) = cal._solve(evaluate, np.zeros(3), lo, hi, "linear", 50)
+    x, status, (r, J) = cal.solve_least_squares(evaluate, np.zeros(3), lo, hi, "linear", 50)
     assert status.startswith("converged to the integration's noise"), status
     assert np.all(np.abs(x - x_ls) < 0.02 * se), (x - x_ls) / se
     n_rule = len({c.tobytes() for c in calls})
@@ -324,7 +320,7 @@ def test_the_fit_stops_at_a_noise_floor_after_one_rejected_step():
     old = cal.NOISE_OFFSET
     try:
         cal.NOISE_OFFSET = 0.0  # the rule off: scipy's tolerances decide
-        cal._solve(evaluate, np.zeros(3), lo, hi, "linear", 50)
+        cal.solve_least_squares(evaluate, np.zeros(3), lo, hi, "linear", 50)
     finally:
         cal.NOISE_OFFSET = old
     assert n_rule < len({c.tobytes() for c in calls}), (n_rule, len(calls))

@@ -54,11 +54,11 @@ class Recorder:
 
 
 def python_mpc(sc, preview, loop):
-    from pneuforce.control.mpc_runner import _MPCController  # the runner's own controller, as run_mpc builds it
+    from pneuforce.control.mpc_runner import MPCController  # the runner's own controller, as run_mpc builds it
 
     model, settings = mpc_model(sc)
     # no deadline check: a step that a busy machine makes late must not change the commands compared
-    return _MPCController(model, settings, sc.bench, preview, sc.inject_failures, loop["v_rod"] if preview else None,
+    return MPCController(model, settings, sc.bench, preview, sc.inject_failures, loop["v_rod"] if preview else None,
                           check_deadline=False)
 
 

@@ -101,7 +101,7 @@ def test_the_exported_mpc_gives_the_python_commands(option, tmp_path):
     except CompilerMissing as exc:  # CI installs gcc, so this never skips there
         pytest.skip(str(exc))
     from pneuforce.control.export import export_mpc
-    from pneuforce.control.mpc_runner import _MPCController, mpc_model, run_controller, sampled_loop
+    from pneuforce.control.mpc_runner import MPCController, mpc_model, run_controller, sampled_loop
     from pneuforce.control.sil import ExportedMPC
 
     sc = dataclasses.replace(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), bench=OPTIONS[option], duration=0.1)
@@ -109,7 +109,7 @@ def test_the_exported_mpc_gives_the_python_commands(option, tmp_path):
     build(tmp_path)
     loop = sampled_loop(sc)
     model, settings = mpc_model(sc)
-    inner = _MPCController(model, settings, sc.bench, True, (), loop["v_rod"], check_deadline=False)
+    inner = MPCController(model, settings, sc.bench, True, (), loop["v_rod"], check_deadline=False)
     seen, sent = [], []
 
     class Recorder:

@@ -34,7 +34,8 @@ from .recordings import CHANNELS, FrequencyResponseData, Recording, noise_sigma
 from .simulate import jit_available, simulator
 
 __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
-           "closed_loop_response", "relative_offset"]
+           "closed_loop_response", "relative_offset", "Experiment", "parameter_scales", "solve_least_squares",
+           "lack_of_fit", "sandwich_covariance"]
 
 RTOL, ATOL = 1e-8, 1e-9
 #: a direction of the scaled sensitivities this much weaker than the strongest is not identified
@@ -133,16 +134,20 @@ def fit_percent(y, yhat) -> float:
     return float(100.0 * (1.0 - np.linalg.norm(y[ok] - yhat[ok]) / den)) if den > 0 else float("nan")
 
 
-class _Experiment:
-    """One recording as CasADi Functions of the scaled fitted parameters: residuals and their Jacobian."""
+class Experiment:
+    """One recording as CasADi Functions of the scaled fitted parameters (``names``, divided by ``scale``, see
+    :func:`parameter_scales`): residuals and their Jacobian by IDAS forward sensitivities, integrated at ``rtol`` and
+    ``atol`` (the fit's, :data:`RTOL` and :data:`ATOL`; a check may ask for a tighter integration)."""
 
-    def __init__(self, bench: Bench, rec: Recording, names, scale, sigma: dict, jit: bool = False):
+    def __init__(self, bench: Bench, rec: Recording, names, scale, sigma: dict, jit: bool = False,
+                 rtol: float | None = None, atol: float | None = None):
         self.rec = rec
         plant = plant_for(bench, loop=rec.loop)
         t = rec.t - rec.t[0]
         scen = rec.scenario()
         tg, out_idx = integration_grid(t, scen.knots())
-        integ = simulator(plant, scen, tuple(tg), RTOL, ATOL, scen.max_step(), 10**6, sensitivity_error_control=False,
+        integ = simulator(plant, scen, tuple(tg), RTOL if rtol is None else rtol, ATOL if atol is None else atol,
+                          scen.max_step(), 10**6, sensitivity_error_control=False,
                           jit="plant" if jit else False)
         p_nom = plant.param_vector(bench)
         th = ca.MX.sym("theta", len(names))
@@ -274,7 +279,7 @@ class _FRExperiment:
 def _experiment(bench, rec, names, scale, sigma, jit=False):
     if isinstance(rec, FrequencyResponseData):
         return _FRExperiment(bench, rec, names, scale)
-    return _Experiment(bench, rec, names, scale, sigma, jit)
+    return Experiment(bench, rec, names, scale, sigma, jit)
 
 
 def experiment_residuals(bench: Bench, rec, names, values, sigma: dict | None = None) -> dict:
@@ -366,7 +371,7 @@ class CalibrationResult:
         return fig
 
 
-def _scales(bench: Bench, names) -> np.ndarray:
+def parameter_scales(bench: Bench, names) -> np.ndarray:
     out = []
     for n in names:
         v = float(getattr(bench, n))
@@ -430,7 +435,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
             rng = max(np.nanmax(r.channels[ch]) - np.nanmin(r.channels[ch]) for r in recordings if ch in r.channels)
             # pooled estimate, floored for noise-free (synthetic) data at 1e-6 of the channel's range
             sig[ch] = max(float(np.sqrt(np.mean(np.square(found)))), 1e-6 * max(rng, 1.0))
-    scale = _scales(bench, names)
+    scale = parameter_scales(bench, names)
     th0 = np.array([getattr(bench, n) for n in names], float) / scale
     lo, hi = _bounds(names, scale)
     th0 = np.clip(th0, lo, hi)
@@ -514,7 +519,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     try:
         r0 = evaluate(all_th0)[0]
         cost0 = 0.5 * float(r0 @ r0)
-        th, status, (r, J) = _solve(evaluate, all_th0, np.array(all_lo), np.array(all_hi), loss, max_iter,
+        th, status, (r, J) = solve_least_squares(evaluate, all_th0, np.array(all_lo), np.array(all_hi), loss, max_iter,
                                     evaluate_residuals)
         nfev = len(trace)
     finally:
@@ -597,7 +602,7 @@ def relative_offset(r: np.ndarray, J: np.ndarray) -> float:
     return math.sqrt(float(q1 @ q1) / p) / math.sqrt(rest / max(r.size - p, 1))
 
 
-def _solve(evaluate, x0, lo, hi, loss: str, max_iter: int, residuals_only=None):
+def solve_least_squares(evaluate, x0, lo, hi, loss: str, max_iter: int, residuals_only=None):
     """scipy's trust-region reflective least squares on ``evaluate(x) -> (r, J)`` with the stopping rules of
     docs/calibration.md R3. Returns the point, the status and its ``(r, J)``. ``residuals_only(x) -> r``, where
     given, serves the trial points from within NOISE_OFFSET of the optimum (the Jacobian is then asked for only
@@ -679,7 +684,7 @@ def _suggest(res: CalibrationResult, bench: Bench, names, values, sig, Jrel) -> 
             df = make_recording(fitted, Scenario(cmd, rod), 1.0, rate=1000.0, loop=loop)
             rec = recording_from_table(df, "candidate")
             scale = np.array([abs(v) if v else 1.0 for v in values])
-            ex = _Experiment(fitted, rec, names, scale, sig)
+            ex = Experiment(fitted, rec, names, scale, sig)
             _, J = ex.jacobian(np.asarray(values) / scale)
             infos.append((desc, J * (np.asarray(values) / scale)[None, :]))
         except Exception as exc:  # a candidate that cannot run here is skipped, and said so

@@ -42,7 +42,7 @@ from .feedforward import PreviewFeedforward
 from .mpc import F_SCALE, P_SCALE, DiscreteModel, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
 
 __all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metrics", "CONTROLLERS", "COMPARISONS",
-           "run_controller", "sampled_loop", "mpc_model"]
+           "run_controller", "sampled_loop", "mpc_model", "MPCController"]
 
 #: the controllers of a run, and the like-for-like pairs (MPC, PI) with their preview
 CONTROLLERS = ("mpc", "mpc_no_preview", "pi", "pi_ff")
@@ -281,7 +281,7 @@ class MPCRun:
         return fig
 
 
-class _MPCController:
+class MPCController:
     """The MPC with its Kalman filter and the fallback chain (shifted plan, then the tracking PI)."""
 
     def __init__(self, model, settings, bench: Bench, preview: bool, fails, v_rod=None, check_deadline: bool = True):
@@ -417,9 +417,9 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     loop = sampled_loop(sc)
     x_rod0 = loop["x_rod0"]
     make = {
-        "mpc": lambda: _MPCController(model, settings, b, True, sc.inject_failures, loop["v_rod"],
+        "mpc": lambda: MPCController(model, settings, b, True, sc.inject_failures, loop["v_rod"],
                                       check_deadline=check_deadline),
-        "mpc_no_preview": lambda: _MPCController(model, settings, b, False, sc.inject_failures,
+        "mpc_no_preview": lambda: MPCController(model, settings, b, False, sc.inject_failures,
                                                  check_deadline=check_deadline),
         "pi": lambda: _PIController(b, Ts),
         "pi_ff": lambda: _PIController(b, Ts, PreviewFeedforward(model, settings)),
