@@ -23,23 +23,8 @@ import numpy as np
 from ..model.delay import pade_tf_coefficients
 from ..model.pi import pi_tf_coefficients
 
-__all__ = ["FORWARD", "valve_block", "actuator_block", "sensor_block", "loop_blocks", "loop_polynomials",
-           "loop_response_jw", "block_jw", "polymul", "polyadd", "polyval_jw", "to_tf"]
-
-
-def polymul(a, b) -> list:
-    """Product of two polynomials given by ascending coefficients."""
-    out = [0.0] * (len(a) + len(b) - 1)
-    for i, ai in enumerate(a):
-        for j, bj in enumerate(b):
-            out[i + j] = out[i + j] + ai * bj
-    return out
-
-
-def polyadd(a, b) -> list:
-    """Sum of two polynomials given by ascending coefficients."""
-    n = max(len(a), len(b))
-    return [(a[k] if k < len(a) else 0.0) + (b[k] if k < len(b) else 0.0) for k in range(n)]
+__all__ = ["FORWARD", "valve_block", "actuator_block", "sensor_block", "loop_blocks",
+           "loop_response_jw", "block_jw", "polyval_jw", "to_tf"]
 
 
 def polyval_jw(coeffs, w):
@@ -92,13 +77,6 @@ def loop_blocks(q, coeffs, pade_order: int) -> dict:
 FORWARD = ("pi", "delay", "valve", "actuator")
 
 
-def _series(blocks, names):
-    num, den = [1.0], [1.0]
-    for n in names:
-        num, den = polymul(num, blocks[n][0]), polymul(den, blocks[n][1])
-    return num, den
-
-
 def _cmul(a, b):
     return a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]
 
@@ -116,8 +94,9 @@ def block_jw(block, w):
 def loop_response_jw(blocks: dict, K_tf, w) -> dict:
     """``{"L": (Re, Im), "T": (Re, Im)}`` of the loop at ``s = j w``, block by block.
 
-    The same structure as :func:`loop_polynomials`, evaluated as a product of the blocks' responses
-    (better conditioned than the expanded polynomials); floats, numpy arrays or CasADi expressions.
+    ``forward`` is ``PI D valve actuator`` (error [V] -> F_e [N]), ``L`` adds the sensor and
+    ``T = K_tf forward/(1 + L)``, evaluated as a product of the blocks' responses (better conditioned than the
+    expanded polynomials); floats, numpy arrays or CasADi expressions.
     """
     fwd = (1.0, 0.0)
     for n in FORWARD:
@@ -125,19 +104,6 @@ def loop_response_jw(blocks: dict, K_tf, w) -> dict:
     L = _cmul(fwd, block_jw(blocks["sensor"], w))
     T = _cdiv((K_tf * fwd[0], K_tf * fwd[1]), (1.0 + L[0], L[1]))
     return {"L": L, "T": T}
-
-
-def loop_polynomials(blocks: dict, K_tf) -> dict:
-    """``{"L": (num, den), "T": (num, den), "forward": (num, den)}`` of the loop (ascending coefficients).
-
-    ``forward`` is ``PI D valve actuator`` (error [V] -> F_e [N]), ``L`` adds the sensor and
-    ``T = K_tf forward/(1 + L)``.
-    """
-    fwd = _series(blocks, FORWARD)
-    Ln, Ld = polymul(fwd[0], blocks["sensor"][0]), polymul(fwd[1], blocks["sensor"][1])
-    Tn = [K_tf * c for c in polymul(fwd[0], blocks["sensor"][1])]
-    Td = polyadd(Ld, Ln)
-    return {"forward": fwd, "L": (Ln, Ld), "T": (Tn, Td)}
 
 
 def to_tf(block, **kw):
