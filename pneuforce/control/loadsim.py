@@ -35,6 +35,7 @@ import numpy as np
 from ..analysis.capacity import valve_limits
 from ..analysis.operating import stall_force, trim
 from ..analysis.simulate import MAX_GRID_POINTS, simulate
+from ..analysis.sinestream.estimator import fundamental
 from ..errors import JobSpecError, ParameterError
 from ..model.params import Bench, load_bench
 from ..model.profiles import (
@@ -456,8 +457,6 @@ def plot_attenuation_map(df):
     return fig
 
 
-def _fundamental(t, y, omega) -> complex:
-    return complex(2 * np.mean(y * np.exp(-1j * omega * t)))
 
 
 def disturbance_response(bench: Bench, omegas, *, speed: float = 0.01, force: float = 2000.0,
@@ -494,7 +493,7 @@ def disturbance_response(bench: Bench, omegas, *, speed: float = 0.01, force: fl
         row = {"omega_rad_s": float(w)}
         for name in controllers:
             r = simulate(bench, scen, T, t=t, compensator=comps[name])
-            H = _fundamental(t[late], (r["F_e"] - r["F_set"])[late], w) / _fundamental(t[late], r["v_rod"][late], w)
+            H = fundamental(t[late], (r["F_e"] - r["F_set"])[late], w) / fundamental(t[late], r["v_rod"][late], w)
             row[f"{name}_mag_db"], row[f"{name}_phase_deg"] = 20 * math.log10(abs(H)), math.degrees(np.angle(H))
         S = 1.0 / (1.0 + complex(freq_eval(lm.L, [w])[0]))
         Gd = complex(lm.disturbance(1j * w))

@@ -21,6 +21,7 @@ import numpy as np
 from ..analysis.fig4 import block_jw
 from ..analysis.freqresp import bandwidth, freq_eval, loop_margins, peak_sensitivity
 from ..analysis.loop import LoopModel
+from ..analysis.sinestream.estimator import fundamental
 from ..errors import PneuforceError
 from ..model.pi import pi_tf_coefficients, tracking_time
 
@@ -449,9 +450,7 @@ def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offse
     e = rs["F_set"][last] - rs["F_e"][last]
     y = rs["F_e"][last][:-1] - offset
     tt = ts[last][:-1]
-    Y = 2 * np.mean(y * np.exp(-1j * sine_omega * tt))
-    U = 2 * np.mean(sine_amplitude * np.sin(sine_omega * tt) * np.exp(-1j * sine_omega * tt))
-    H = Y / U
+    H = fundamental(tt, y, sine_omega) / fundamental(tt, sine_amplitude * np.sin(sine_omega * tt), sine_omega)
     return NonlinearMetrics(overshoot, settle, iae, sine_omega, float(np.sqrt(np.mean(e**2))),
                             float(20 * np.log10(abs(H))), float(np.degrees(np.angle(H))),
                             float(step - F[-1]))

@@ -10,6 +10,7 @@ from .estimator import (
     FRSystem,
     SineStreamOptions,
     estimate_fundamentals,
+    fundamental,
     multisine_point,
     schroeder_phases,
     sine_stream_dae,
@@ -28,7 +29,7 @@ from .response import (
 
 __all__ = [
     "FRSystem", "SineStreamOptions", "FRPoint", "sine_stream_point", "sine_stream_dae", "sine_stream_integrator",
-    "estimate_fundamentals", "schroeder_phases", "multisine_point",
+    "estimate_fundamentals", "fundamental", "schroeder_phases", "multisine_point",
     "PATHS", "PlantPath", "LinearPath", "StaticPath",
     "FrequencyResponse", "frequency_response", "validity_map", "plot_validity_map", "multisine_response",
     "default_workers",

@@ -171,6 +171,14 @@ def sine_stream_integrator(system: FRSystem, samples: int, chunk_periods: int, r
     return _CACHE.get(("chunk", system.key, samples, chunk_periods, rtol, atol), build)
 
 
+def fundamental(t, y, omega: float) -> complex:
+    """The complex amplitude ``c`` of the ``omega`` [rad/s] component of ``y`` sampled at ``t`` over whole periods
+    (uniform samples, the endpoint excluded): ``y ~ Re(c e^{j omega t})``, ``c = 2 mean(y e^{-j omega t})``. The one
+    home of the single-frequency DFT (the tuner's sine check, the load simulation's disturbance path)."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    return complex(2.0 * np.mean(y * np.exp(-1j * omega * t)))
+
+
 def estimate_fundamentals(y: np.ndarray, samples: int, harmonics: int = 10):
     """Per-period DFT coefficients of ``y`` at harmonics ``0..harmonics`` (rows: periods).
 
