@@ -29,6 +29,8 @@ from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.sampled import integration_grid
 from ..model.signals import RodStill, Scenario
+from .fitstats import fit_percent, lack_of_fit, relative_offset, sandwich_covariance
+from .frexperiment import FRExperiment, closed_loop_response
 from .operating import equilibrium_function
 from .recordings import CHANNELS, FrequencyResponseData, Recording, noise_sigma
 from .simulate import jit_available, simulator
@@ -57,81 +59,6 @@ class _AtNoiseFloor(Exception):
 
 class CalibrationError(ValueError):
     """A calibration that cannot be set up (unknown parameter, no usable channel, ...)."""
-
-
-#: the lack-of-fit test (docs/calibration.md R7): lags of the Ljung-Box statistic, and the thresholds that flag a
-#: channel: whiteness rejected at this p-value, or a residual RMS this many times the channel's noise
-LJUNG_BOX_LAGS = 20
-LACK_OF_FIT_P = 1e-3
-LACK_OF_FIT_RMS = 1.2
-#: below this residual RMS over the noise, coloured residuals are not flagged (see :func:`lack_of_fit`)
-LACK_OF_FIT_QUIET = 0.5
-
-
-def lack_of_fit(residual, sigma: float, lags: int = LJUNG_BOX_LAGS) -> dict:
-    """How well one channel's residuals (data minus model, NaN left out) look like the noise the fit assumes:
-    their RMS over the channel's noise ``sigma``, and Ljung and Box's portmanteau statistic
-    ``Q = n (n + 2) sum_k rho_k^2 / (n - k)`` over ``lags`` autocorrelations, chi-square with ``lags`` degrees of
-    freedom for white residuals (its p-value by scipy). Flagged when white noise is rejected at
-    :data:`LACK_OF_FIT_P` with an RMS above :data:`LACK_OF_FIT_QUIET` times ``sigma``, or the RMS exceeds
-    :data:`LACK_OF_FIT_RMS` times ``sigma``."""
-    from scipy.stats import chi2
-
-    r = np.asarray(residual, float)
-    r = r[np.isfinite(r)]
-    n = r.size
-    rms = float(np.sqrt(np.mean(r**2))) if n else float("nan")
-    e = r - r.mean()
-    den = float(np.dot(e, e))
-    lags = int(min(lags, max(n - 2, 1)))
-    rho = np.array([np.dot(e[:-k], e[k:]) / den for k in range(1, lags + 1)]) if den > 0 else np.zeros(lags)
-    Q = float(n * (n + 2) * np.sum(rho**2 / (n - np.arange(1, lags + 1))))
-    p = float(chi2.sf(Q, lags))
-    ratio = rms / sigma if sigma > 0 else float("inf")
-    # residuals far below the noise the weights assume (noise-free data, an over-estimated noise) make the intervals
-    # wider than the data need, not narrower: their colour is then the integration's, and is not flagged
-    return {"rms": rms, "rms_over_noise": float(ratio), "ljung_box_Q": Q, "lags": lags, "p_value": p,
-            "flagged": bool((p < LACK_OF_FIT_P and ratio > LACK_OF_FIT_QUIET) or ratio > LACK_OF_FIT_RMS)}
-
-
-#: lags of the Newey-West weight of the robust covariance (docs/calibration.md R7): 50 samples, about the
-#: closed loop's settling time at 1 kHz, over which a model error keeps its residuals correlated
-SANDWICH_LAGS = 50
-
-
-def sandwich_covariance(J, r, blocks, n_prior: int = 0, lags: int = SANDWICH_LAGS) -> np.ndarray:
-    """The covariance of least-squares estimates that stays honest when the residuals are correlated or not the
-    assumed noise: ``A+ B A+`` with ``A = J'J`` and ``B`` the Newey-West (Bartlett-weighted, ``lags``) long-run
-    covariance of the scores ``g_t = J_t r_t`` within each block of consecutive residuals of one channel of one
-    recording (``blocks``: row ranges), the last ``n_prior`` rows (Gaussian priors) counted as independent. For
-    white residuals of variance ``s^2`` it tends to the Gauss-Newton ``s^2 (J'J)^-1``."""
-    J = np.asarray(J, float)
-    r = np.asarray(r, float)
-    N = J.shape[1]
-    B = np.zeros((N, N))
-    for lo, hi in blocks:
-        g = J[lo:hi] * r[lo:hi, None]
-        B += g.T @ g
-        for lag in range(1, min(lags, hi - lo - 1) + 1):
-            w = 1.0 - lag / (lags + 1.0)
-            G = g[lag:].T @ g[:-lag]
-            B += w * (G + G.T)
-    if n_prior:
-        Jp = J[-n_prior:]
-        B += Jp.T @ Jp
-    _, S, Vt = np.linalg.svd(J, full_matrices=False)
-    with np.errstate(divide="ignore"):
-        inv = np.where(S > S[0] * 1e-14, 1.0 / S**2, 0.0)
-    A_inv = (Vt.T * inv) @ Vt
-    return A_inv @ B @ A_inv
-
-
-def fit_percent(y, yhat) -> float:
-    """The normalised fit ``100 (1 - |y - yhat| / |y - mean y|)`` [%] (100: exact; 0: no better than the mean)."""
-    y, yhat = np.asarray(y, float), np.asarray(yhat, float)
-    ok = np.isfinite(y) & np.isfinite(yhat)
-    den = np.linalg.norm(y[ok] - y[ok].mean())
-    return float(100.0 * (1.0 - np.linalg.norm(y[ok] - yhat[ok]) / den)) if den > 0 else float("nan")
 
 
 class Experiment:
@@ -225,60 +152,9 @@ class Experiment:
         return {name: M[:, k] for k, name in enumerate(self.model_rows)}
 
 
-def closed_loop_response(bench: Bench, omega, force: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """``F_m/F_set`` of the exact-Jacobian closed loop at the equilibrium holding ``force`` [N]: magnitude [dB]
-    and unwrapped phase [deg] at ``omega`` [rad/s]."""
-    from .freqresp import freq_eval
-    from .linearize import linearize
-    from .operating import trim
-
-    plant = plant_for(bench, loop="closed")
-    op = trim(bench, force, loop="closed", plant=plant)
-    H = freq_eval(linearize(plant, op, inputs=["F_set"], outputs=["F_m"]).sys, omega)
-    return 20 * np.log10(np.abs(H)), np.degrees(np.unwrap(np.angle(H)))
-
-
-class _FRExperiment:
-    """A measured closed-loop frequency response: the exact-Jacobian linearisation at the equilibrium holding the
-    response's force, ``F_m/F_set`` at the measured frequencies. Its Jacobian in the parameters is taken by
-    central differences of that closed form (step 1e-6 of each parameter, relative: truncation ~1e-12, the
-    linearisation's rounding ~1e-10), not by sensitivities of a simulation."""
-
-    def __init__(self, bench: Bench, rec: FrequencyResponseData, names, scale):
-        self.rec, self.bench, self.names, self.scale = rec, bench, list(names), np.asarray(scale, float)
-        self.extra_names, self.extra_init, self.extra_scale, self.extra_bounds = [], [], [], []
-        self.m = 2 * rec.omega.size
-        self.channel_rows = {"mag_db": (0, rec.omega.size, np.arange(rec.omega.size), None),
-                             "phase_deg": (rec.omega.size, self.m, np.arange(rec.omega.size), None)}
-
-    def model(self, theta) -> dict:
-        b = self.bench.replace(**{k: float(v) for k, v in zip(self.names, np.asarray(theta) * self.scale,
-                                                               strict=True)})
-        mag, phase = closed_loop_response(b, self.rec.omega, self.rec.force)
-        # the branch of the data: the difference wrapped into (-180, 180]
-        phase = self.rec.phase_deg + (phase - self.rec.phase_deg + 180.0) % 360.0 - 180.0
-        return {"mag_db": mag, "phase_deg": phase}
-
-    def residuals(self, theta):
-        m = self.model(theta)
-        r = self.rec
-        return np.concatenate([(m["mag_db"] - r.mag_db) / r.mag_std, (m["phase_deg"] - r.phase_deg) / r.phase_std])
-
-    def jacobian(self, theta):
-        theta = np.asarray(theta, float)
-        r0 = self.residuals(theta)
-        J = np.zeros((r0.size, theta.size))
-        for j in range(theta.size):
-            h = 1e-6 * max(abs(theta[j]), 1.0)
-            e = np.zeros(theta.size)
-            e[j] = h
-            J[:, j] = (self.residuals(theta + e) - self.residuals(theta - e)) / (2 * h)
-        return r0, J
-
-
 def _experiment(bench, rec, names, scale, sigma, jit=False):
     if isinstance(rec, FrequencyResponseData):
-        return _FRExperiment(bench, rec, names, scale)
+        return FRExperiment(bench, rec, names, scale)
     return Experiment(bench, rec, names, scale, sigma, jit)
 
 
@@ -592,16 +468,6 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     return res
 
 
-def relative_offset(r: np.ndarray, J: np.ndarray) -> float:
-    """Bates and Watts' relative offset ``sqrt(|Q1' r|^2 / p) / sqrt(|Q2' r|^2 / (m - p))``, ``Q1`` spanning the
-    Jacobian's ``p`` columns: the Gauss-Newton step left over the radius of the confidence region."""
-    Q, _ = np.linalg.qr(J)
-    q1 = Q.T @ r
-    rest = max(float(r @ r - q1 @ q1), 1e-300)
-    p = J.shape[1]
-    return math.sqrt(float(q1 @ q1) / p) / math.sqrt(rest / max(r.size - p, 1))
-
-
 def solve_least_squares(evaluate, x0, lo, hi, loss: str, max_iter: int, residuals_only=None):
     """scipy's trust-region reflective least squares on ``evaluate(x) -> (r, J)`` with the stopping rules of
     docs/calibration.md R3. Returns the point, the status and its ``(r, J)``. ``residuals_only(x) -> r``, where
@@ -681,7 +547,9 @@ def _suggest(res: CalibrationResult, bench: Bench, names, values, sig, Jrel) -> 
     infos = []
     for desc, loop, cmd, rod in _candidates():
         try:
-            df = make_recording(fitted, Scenario(cmd, rod), 1.0, rate=1000.0, loop=loop)
+            # a candidate's input as a spline: smooth for IDAS (a held one costs a step per jump), and the same
+            # information to first order
+            df = make_recording(fitted, Scenario(cmd, rod), 1.0, rate=1000.0, loop=loop, interpolation="spline")
             rec = recording_from_table(df, "candidate")
             scale = np.array([abs(v) if v else 1.0 for v in values])
             ex = Experiment(fitted, rec, names, scale, sig)

@@ -327,7 +327,9 @@ def recording_from_table(df, path="<table>", sha256: str = "") -> Recording:
     unknown = [str(cols[k][0]) for k in cols if k not in (*TIME, *INPUTS, *CHANNELS, *ROD)]
     if unknown:
         notes.append(f"ignored columns: {', '.join(unknown)}")
-    return Recording(str(path), sha256, t, loop, command, channels, x, v, a, tuple(notes))
+    # a table made in memory by make_recording says how its inputs were played (its attrs): read back the same way
+    interp = {**INTERPOLATION, **(getattr(df, "attrs", {}) or {}).get("interpolation", {})}
+    return Recording(str(path), sha256, t, loop, command, channels, x, v, a, tuple(notes), interp)
 
 
 def _differentiate(t: np.ndarray, y: np.ndarray, order: int, window: float = 0.02) -> np.ndarray:

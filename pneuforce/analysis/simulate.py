@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -27,6 +25,7 @@ from ..model.signals import Scenario
 from ..threads import built_once
 from .capacity import valve_limits
 from .operating import blocked_force, consistent_z, trim
+from .simresult import MAP_CHUNK, SimulationResult, on_columns, outputs_on_grid
 
 __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator",
            "stretch_integrator",
@@ -37,115 +36,6 @@ __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explic
 MAX_GRID_POINTS = 1_000_000
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
-
-
-@dataclass
-class SimulationResult:
-    """Named signals on the output grid (SI).
-
-    Attributes
-    ----------
-    t : ndarray
-        Output times [s].
-    signals : dict of ndarray
-        States, algebraic variables, inputs and outputs by name.
-    wall_time : float
-        Wall-clock time of the integration [s].
-    """
-
-    t: np.ndarray
-    signals: Mapping[str, np.ndarray]
-    bench: str = ""
-    scenario: Scenario | None = None
-    wall_time: float = 0.0
-    complete: bool = True
-    meta: dict = field(default_factory=dict)
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        try:
-            return self.signals[name]
-        except KeyError:
-            raise KeyError(f"no signal {name!r}; known: {', '.join(self.signals)}") from None
-
-    def to_frame(self):
-        """A pandas DataFrame indexed by time [s], one column per signal."""
-        import pandas as pd
-
-        df = pd.DataFrame({k: self.signals[k] for k in self.signals}, index=pd.Index(self.t, name="t_s"))
-        df.attrs.update({"bench": self.bench, "wall_time_s": self.wall_time})
-        return df
-
-    def to_recording(self):
-        """The result as a recording table (docs/calibration.md R1): ``t [s]``, the input, the measured channels and
-        the rod's motion under their recording names and SI units, then every other signal (its SI unit in the
-        header where the plant names one). ``attrs["interpolation"]`` says how to rebuild the inputs from these
-        samples: a sampled input's own reconstruction, the spline for an analytic one (the nearest to a continuous
-        signal, docs/signals.md S2). :func:`pneuforce.analysis.recordings.write_recording` writes it so that
-        ``calibrate`` and ``read_recording`` read it back."""
-        import pandas as pd
-
-        units = {"F_set": "N", "V_ref": "V", "F_m": "N", "F_e": "N", "P1": "Pa", "P2": "Pa", "x_rod": "m",
-                 "v_rod": "m/s", "a_rod": "m/s^2", "V_ff": "V", "F_fr": "N", "Cv": "m^3/(s Pa)"}
-        loop = "open" if "F_set" not in self.signals else "closed"
-        cmd = "F_set" if loop == "closed" else "V_ref"
-        first = [cmd, "F_m", "F_e", "P1", "P2", "x_rod", "v_rod"]
-        cols = {"t [s]": self.t}
-        for name in first + [n for n in self.signals if n not in first]:
-            if name not in self.signals:
-                continue
-            # in the closed loop the valve command is an output, not the recording's open-loop input V_ref
-            label = "V_valve" if name == "V_ref" and cmd == "F_set" else name
-            cols[f"{label} [{units[name]}]" if name in units else label] = np.asarray(self.signals[name], float)
-        df = pd.DataFrame(cols)
-        interp = {"command": "spline", "rod": "spline"}
-        if self.scenario is not None:
-            for key, part in (("command", self.scenario.command), ("rod", self.scenario.rod)):
-                if getattr(part, "n_u", 0):
-                    interp[key] = "spline" if part.interpolation == "exact" else part.interpolation
-        df.attrs["interpolation"] = interp
-        df.attrs["loop"] = loop
-        return df
-
-    def summary(self) -> dict[str, float]:
-        """Key figures (SI): final force, pressure extremes, simulated and wall time."""
-        P = np.concatenate([self["P1"], self["P2"]])
-        return {
-            "final_force_N": float(self["F_e"][-1]),
-            "min_pressure_Pa": float(P.min()),
-            "max_pressure_Pa": float(P.max()),
-            "sim_time_s": float(self.t[-1] - self.t[0]),
-            "wall_time_s": float(self.wall_time),
-            "real_time_factor": float((self.t[-1] - self.t[0]) / max(self.wall_time, 1e-12)),
-            "n_points": int(self.t.size),
-        }
-
-    def plot(self, signals=None, ax=None):
-        """Force, pressures and valve signals against time; returns the figure."""
-        import matplotlib.pyplot as plt
-
-        if ax is not None:
-            fig = ax.figure
-            axes = [ax]
-            groups = [signals or ["F_e"]]
-        else:
-            groups = [[s for s in ("F_set", "F_e", "F_m") if s in self.signals], ["P1", "P2"], ["V_ref"]]
-            if signals:
-                groups = [list(signals)]
-            fig, axes = plt.subplots(len(groups), 1, sharex=True, figsize=(8, 2.4 * len(groups)),
-                                     squeeze=False)
-            axes = list(axes[:, 0])
-        units = {"F_set": "N", "F_e": "N", "F_m": "N", "P1": "bar", "P2": "bar", "V_ref": "V"}
-        for a, group in zip(axes, groups, strict=False):
-            for s in group:
-                scale = 1e-5 if units.get(s) == "bar" else 1.0
-                a.plot(self.t, self[s] * scale, label=s)
-            a.set_ylabel(", ".join(sorted({units.get(s, '') for s in group})))
-            a.grid(True, alpha=0.3)
-            a.legend(loc="best", fontsize=8)
-        axes[-1].set_xlabel("t [s]")
-        fig.suptitle(f"pneuforce simulation: {self.bench}" + ("" if self.complete else " (incomplete)"))
-        fig.tight_layout()
-        return fig
 
 
 class _ByStructure:
@@ -418,86 +308,6 @@ def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: fl
     return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
 
 
-#: grid points per call of a mapped Function: evaluated over a whole long grid at once, CasADi's numeric map held
-#: about 9 kB per point (560 MB for 60,000 points of a sampled motion); in chunks the memory stays flat
-MAP_CHUNK = 4096
-
-
-@built_once(maxsize=64)
-def _mapped(fun: ca.Function, n: int) -> ca.Function:
-    return fun.map(n, "serial")
-
-
-@built_once(maxsize=16)
-def _output_function(plant: Plant) -> ca.Function:
-    return ca.Function("outputs", [plant.x, plant.z, plant.u, plant.p], [plant.y])
-
-
-def on_columns(fun: ca.Function, *args) -> np.ndarray:
-    """``fun`` evaluated column by column over a grid: each argument has one column per point, or a single column
-    shared by all; the outputs (one output Function) as rows x points. In chunks of :data:`MAP_CHUNK` points."""
-    args = [np.asarray(a, float).reshape(-1, 1) if np.ndim(a) < 2 else np.asarray(a, float) for a in args]
-    N = max(a.shape[1] for a in args)
-    out = np.empty((fun.sparsity_out(0).numel(), N))
-    for lo in range(0, N, MAP_CHUNK):
-        hi = min(lo + MAP_CHUNK, N)
-        call = buffered(_mapped(fun, hi - lo))  # numpy buffers, no DM round trip (fastcall.py)
-        ins = [np.broadcast_to(a, (a.shape[0], hi - lo)) if a.shape[1] == 1 else a[:, lo:hi] for a in args]
-        out[:, lo:hi] = next(iter(call(*ins).values())) if out.shape[0] else 0.0
-    return out
-
-
-class _Signals(Mapping):
-    """States, algebraic variables and inputs at once; the outputs computed on first use.
-
-    Evaluating every output on a long grid costs more than the integration itself, and a caller
-    that wants a summary or a few states does not need them.
-    """
-
-    def __init__(self, eager: dict, compute_outputs, output_names):
-        self._d = dict(eager)
-        self._compute = compute_outputs
-        self._names = list(eager) + [n for n in output_names if n not in eager]
-
-    def _fill(self):
-        if self._compute is not None:
-            for k, v in self._compute().items():
-                self._d.setdefault(k, v)
-            self._compute = None
-
-    def __getitem__(self, key):
-        if key not in self._d and key in self._names:
-            self._fill()
-        return self._d[key]
-
-    def __iter__(self):
-        return iter(self._names)
-
-    def __len__(self):
-        return len(self._names)
-
-
-def _outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None, w=None):
-    N = t.size
-    w = np.zeros((0, N)) if w is None else w
-    U = on_columns(inputs_fun, t.reshape(1, -1), theta.reshape(-1, 1), w)
-    X = xs * plant.x_scale[:, None]
-    Z = zs * plant.z_scale[:, None] if plant.nz else np.zeros((0, N))
-    if ff_fun is not None:  # the feedforward is a function of the states: evaluated on the grid like an output
-        U[plant.input_names.index("V_ff")] = on_columns(ff_fun, t.reshape(1, -1), theta.reshape(-1, 1), w, X, Z,
-                                                        p.reshape(-1, 1)).ravel()
-    eager: dict[str, np.ndarray] = {}
-    for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U)):
-        for k, name in enumerate(names):
-            eager.setdefault(name, np.array(M[k], dtype=float))
-
-    def outputs():
-        Y = on_columns(_output_function(plant), X, Z, U, p.reshape(-1, 1))
-        return {name: np.array(Y[k], dtype=float) for k, name in enumerate(plant.output_names)}
-
-    return _Signals(eager, outputs, plant.output_names)
-
-
 def simulate(
     bench: Bench,
     scenario: Scenario,
@@ -632,7 +442,7 @@ def simulate(
                         bench, exc, inputs_fun, wall, compensator)
         raise  # pragma: no cover - _locate_failure always raises
     wall = time.perf_counter() - tic
-    sig = _outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
+    sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
     meta = {"warnings": warnings}
     if scenario.n_u:
         meta["interpolation"] = {name: part.interpolation for name, part in
@@ -759,7 +569,7 @@ def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, e
     else:
         xs, zs = best
     tp = t[: lo + 1]
-    sig = _outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun,
+    sig = outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun,
                            dae_functions(plant, scenario, compensator)[0].get("ff"), scenario.u_columns(tp))
     partial = SimulationResult(tp, sig, bench.name, scenario, wall, complete=False)
     state = {name: float(sig[name][-1]) for name in plant.state_names}
