@@ -415,13 +415,6 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     values_all = th * all_scale
     values, se = values_all[:n], se_all[:n]
     ci = np.column_stack([values - tq * se, values + tq * se])
-    blocks, offset = [], 0
-    for e in exps:
-        blocks += [(offset + lo, offset + hi) for lo, hi, *_ in e.channel_rows.values()]
-        offset += e.m
-    cov_rob = sandwich_covariance(J, r, blocks, n_prior=r.size - m_data)
-    se_rob = np.sqrt(np.maximum(np.diag(cov_rob), 0.0))[:n] * all_scale[:n]
-    ci_rob = np.column_stack([values - tq * se_rob, values + tq * se_rob])
     d = np.sqrt(np.maximum(np.diag(cov_th), 1e-300))
     corr = (cov_th / np.outer(d, d))[:n, :n]
     # identifiability: directions of the relative sensitivities (theta is value / initial) that are weak
@@ -444,19 +437,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
                             0.0, identifiable, weak, sig, recordings, models, {}, status)
     res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
                           for j, nm in enumerate(all_names) if j >= n}
-    res.std_error_robust, res.ci95_robust = se_rob, ci_rob
-    for rec in recordings:
-        if isinstance(rec, FrequencyResponseData) or rec.name not in models:
-            continue
-        res.lack_of_fit[rec.name] = {ch: lack_of_fit(rec.channels[ch] - m, sig[ch])
-                                     for ch, m in models[rec.name].items() if ch in sig}
-    flagged = [f"{r}: {ch}" for r, chs in res.lack_of_fit.items() for ch, v in chs.items() if v["flagged"]]
-    res.adequate = not flagged
-    if flagged:
-        res.status = (res.status + "; " if res.status else "") + (
-            "lack of fit (" + ", ".join(flagged) + "): the residuals are not the white noise the intervals assume; "
-            "the model or the inputs' reconstruction does not match the data (docs/calibration.md R7), so the "
-            "Gauss-Newton standard errors and 95 % intervals are too narrow: trust the robust ones")
+    _judge(res, exps, recordings, J, r, m_data, all_scale[:n], tq, sig)
     for rec in validation:
         model = experiment_residuals(bench, rec, names, values, sig)
         res.validation[rec.name] = {ch: {"fit_percent": fit_percent(rec.channels[ch], model[ch]),
@@ -466,6 +447,32 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         _suggest(res, bench, names, values, sig, Jrel[:, :n])
     res.wall_time_s = time.perf_counter() - tic
     return res
+
+
+def _judge(res: CalibrationResult, exps, recordings, J, r, m_data: int, scale, tq: float, sig: dict) -> None:
+    """The fit's robust intervals and its lack-of-fit verdict (docs/calibration.md R7), into ``res``: the sandwich
+    covariance over the blocks of consecutive residuals (each channel of each recording), each recording's channels
+    tested, and the status saying which intervals to trust."""
+    blocks, offset = [], 0
+    for e in exps:
+        blocks += [(offset + lo, offset + hi) for lo, hi, *_ in e.channel_rows.values()]
+        offset += e.m
+    n = res.values.size
+    cov = sandwich_covariance(J, r, blocks, n_prior=r.size - m_data)
+    res.std_error_robust = np.sqrt(np.maximum(np.diag(cov), 0.0))[:n] * scale
+    res.ci95_robust = np.column_stack([res.values - tq * res.std_error_robust, res.values + tq * res.std_error_robust])
+    for rec in recordings:
+        if isinstance(rec, FrequencyResponseData) or rec.name not in res.models:
+            continue
+        res.lack_of_fit[rec.name] = {ch: lack_of_fit(rec.channels[ch] - m, sig[ch])
+                                     for ch, m in res.models[rec.name].items() if ch in sig}
+    flagged = [f"{name}: {ch}" for name, chs in res.lack_of_fit.items() for ch, v in chs.items() if v["flagged"]]
+    res.adequate = not flagged
+    if flagged:
+        res.status = (res.status + "; " if res.status else "") + (
+            "lack of fit (" + ", ".join(flagged) + "): the residuals are not the white noise the intervals assume; "
+            "the model or the inputs' reconstruction does not match the data (docs/calibration.md R7), so the "
+            "Gauss-Newton standard errors and 95 % intervals are too narrow: trust the robust ones")
 
 
 def solve_least_squares(evaluate, x0, lo, hi, loss: str, max_iter: int, residuals_only=None):
