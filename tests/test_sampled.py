@@ -317,3 +317,23 @@ def test_the_reconstruction_bias_study_runs():
     for kind in ("linear", "spline"):
         assert not rows[kind]["adequate"] and rows[kind]["xi_n error %"] > 5.0
     assert "| zoh |" in study.markdown(list(rows.values()))
+
+
+def test_a_trajectory_files_differentiator_window(tmp_path):
+    """``[motion] window`` sets the Savitzky-Golay window of a trajectory file's speed and acceleration: a wider one
+    gives a smoother acceleration of the shipped noisy trajectory (its second differences several times smaller);
+    a window outside [1 ms, 1 s] is refused by name."""
+    src = (ROOT / "synthesis" / "loadsim_measured.toml").read_text()
+    (tmp_path / "data").mkdir()
+    data = (ROOT / "synthesis" / "data" / "ema_trajectory.csv").read_text()
+    (tmp_path / "data" / "ema_trajectory.csv").write_text(data)
+    rough = []
+    for w in ("20 ms", "100 ms"):
+        (tmp_path / "s.toml").write_text(src.replace('path = "data/ema_trajectory.csv"',
+                                                     f'path = "data/ema_trajectory.csv"\nwindow = "{w}"'))
+        rough.append(np.std(np.diff(np.asarray(load_loadsim_spec(tmp_path / "s.toml").motion.a), 2)))
+    assert rough[1] < 0.2 * rough[0]
+    (tmp_path / "s.toml").write_text(src.replace('path = "data/ema_trajectory.csv"',
+                                                 'path = "data/ema_trajectory.csv"\nwindow = "2 s"'))
+    with pytest.raises(JobSpecError, match=r"window = '2 s'.*\[1 ms, 1 s\]"):
+        load_loadsim_spec(tmp_path / "s.toml")

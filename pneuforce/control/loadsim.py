@@ -13,7 +13,8 @@ Spec layout (values with units, as in bench files)::
                    ("command" or "measured"), delay (of a measured speed), jit (compile the DAE; unset: for
                    profiles of 5 s or more)
     [motion]       kind = "sine" (amplitude, frequency, offset) | "sweep" (amplitude, f0, f1, ramp)
-                   | "scurve" (points, v_max, a_max, j_max, dwell) | "file" (path: t, x_rod[, v_rod, a_rod])
+                   | "scurve" (points, v_max, a_max, j_max, dwell) | "file" (path: t, x_rod[, v_rod, a_rod];
+                   dt, window of the differentiator, interpolation)
     [force]        kind = "constant" (value) | "file" (path: t, F_set) | "stiffness" (F_0, k)
                    | "spring_damper" (F_0, k, c)
     [overrides]    bench values for this profile (e.g. friction off)
@@ -69,7 +70,7 @@ JIT_AUTO_DURATION = 5.0
 MOTION_KEYS = {"sine": {"amplitude": "m", "frequency": "Hz", "offset": "m"},
                "sweep": {"amplitude": "m", "f0": "Hz", "f1": "Hz", "offset": "m", "ramp": "s"},
                "scurve": {"points": "m", "v_max": "m/s", "a_max": "m/s^2", "j_max": "m/s^3", "dwell": "s"},
-               "file": {"path": "", "dt": "s", "interpolation": ""}}
+               "file": {"path": "", "dt": "s", "window": "s", "interpolation": ""}}
 FORCE_KEYS = {"constant": {"value": "N"}, "file": {"path": "", "interpolation": ""},
               "stiffness": {"F_0": "N", "k": "N/m"},
               "spring_damper": {"F_0": "N", "k": "N/m", "c": "N s/m"}}
@@ -157,7 +158,10 @@ def _motion(m, src, base: Path) -> RodMotion:
         if not isinstance(path, str):
             raise _bad(src, f"[motion] path = {path!r}: the trajectory file (CSV or Parquet)")
         dt = _qty(q["dt"], "dt", "motion", "s", src, True) if "dt" in q else None
-        return read_trajectory(base / path, dt=dt, interpolation=_interp(q, "motion", "motion", src))
+        window = _qty(q["window"], "window", "motion", "s", src, True) if "window" in q else 0.02
+        if not 1e-3 <= window <= 1.0:
+            raise _bad(src, f"[motion] window = {q['window']!r}: the differentiator's window, allowed [1 ms, 1 s]")
+        return read_trajectory(base / path, dt=dt, window=window, interpolation=_interp(q, "motion", "motion", src))
     except KeyError as exc:
         raise _bad(src, f"[motion] kind = {kind!r} needs {exc.args[0]!r}") from None
     except ProfileError as exc:
