@@ -20,7 +20,9 @@ import weakref
 import casadi as ca
 import numpy as np
 
-__all__ = ["FastFunction", "BufferedCall", "buffered"]
+from .threads import built_once
+
+__all__ = ["FastFunction", "BufferedCall", "buffered", "on_columns", "MAP_CHUNK"]
 
 
 class FastFunction:
@@ -99,3 +101,27 @@ def buffered(f: ca.Function) -> BufferedCall:
         except TypeError:  # a Function that cannot be weakly referenced: no cache
             pass
         return fi
+
+
+#: grid points per call of a mapped Function: evaluated over a whole long grid at once, CasADi's numeric map held
+#: about 9 kB per point (560 MB for 60,000 points of a sampled motion); in chunks the memory stays flat
+MAP_CHUNK = 4096
+
+
+@built_once(maxsize=64)
+def _mapped(fun: ca.Function, n: int) -> ca.Function:
+    return fun.map(n, "serial")
+
+
+def on_columns(fun: ca.Function, *args) -> np.ndarray:
+    """``fun`` evaluated column by column over a grid: each argument has one column per point, or a single column
+    shared by all; the outputs (one output Function) as rows x points. In chunks of :data:`MAP_CHUNK` points."""
+    args = [np.asarray(a, float).reshape(-1, 1) if np.ndim(a) < 2 else np.asarray(a, float) for a in args]
+    N = max(a.shape[1] for a in args)
+    out = np.empty((fun.sparsity_out(0).numel(), N))
+    for lo in range(0, N, MAP_CHUNK):
+        hi = min(lo + MAP_CHUNK, N)
+        call = buffered(_mapped(fun, hi - lo))  # numpy buffers, no DM round trip (fastcall.py)
+        ins = [np.broadcast_to(a, (a.shape[0], hi - lo)) if a.shape[1] == 1 else a[:, lo:hi] for a in args]
+        out[:, lo:hi] = next(iter(call(*ins).values())) if out.shape[0] else 0.0
+    return out

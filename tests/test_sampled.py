@@ -143,7 +143,15 @@ def test_an_scurve_is_its_exact_pieces():
     assert np.max(np.abs(vi - v)) < 1e-12
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "synthesis").glob("loadsim_*.toml")))
+LOADSIM_SPECS = sorted(p.name for p in (ROOT / "synthesis").glob("loadsim_*.toml"))
+
+
+def test_the_sampled_profiles_are_among_the_shipped_specs_run():
+    """The two sampled profiles (a measured trajectory, S-curve moves) are run below, by name."""
+    assert {"loadsim_measured.toml", "loadsim_scurve_stiffness.toml"} <= set(LOADSIM_SPECS)
+
+
+@pytest.mark.parametrize("name", LOADSIM_SPECS)
 def test_every_shipped_loadsim_spec_runs(name):
     """Each shipped profile, shortened to 0.3 s (0.1 s settling), its controllers without the MPC (run by the
     MPC specs' own test below and by the shipped sine profile's test): a finite surplus for every controller."""
@@ -337,3 +345,16 @@ def test_a_trajectory_files_differentiator_window(tmp_path):
                                                  'path = "data/ema_trajectory.csv"\nwindow = "2 s"'))
     with pytest.raises(JobSpecError, match=r"window = '2 s'.*\[1 ms, 1 s\]"):
         load_loadsim_spec(tmp_path / "s.toml")
+
+
+def test_samples_within_rounding_of_the_output_grid():
+    """Samples 1e-12 s after the output times (a resampled grid's rounding) are merged into them by the integration
+    grid; each output interval must still be integrated with the piece that holds it (looked up at its middle),
+    not the piece before: the held integral exact to 1e-9 (a wrong piece is off by a whole sample's value)."""
+    t_s = np.arange(11) * 0.1 + 1e-12
+    t_s[0] = 0.0
+    v = np.array([0.0, 5.0, -3.0, 2.0, 2.0, 7.0, -1.0, 0.0, 4.0, 1.0, 1.0])
+    t_out = np.arange(11) * 0.1
+    got = integral_of(Scenario(Sampled(tuple(t_s), tuple(v), "zoh")), t_out)
+    exact = np.concatenate([[0.0], np.cumsum(v[:-1] * 0.1)])
+    assert np.max(np.abs(got - exact)) < 1e-9

@@ -3,7 +3,8 @@
 :class:`SimulationResult` holds the named signals of one run (states, algebraic variables and inputs at once, the
 outputs computed on first use, :class:`_Signals`); :func:`on_columns` evaluates a CasADi Function point by point
 over a grid, in chunks through numpy buffers (the one home of that evaluation: the inputs, the feedforward, the
-outputs and the scenario's checks of :mod:`pneuforce.analysis.simulate` go through it).
+outputs and the scenario's checks of :mod:`pneuforce.analysis.simulate` go through it; it lives in
+:mod:`pneuforce.fastcall`, below the layers, so that the model's signals use it too).
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..fastcall import buffered
+from ..fastcall import MAP_CHUNK, on_columns
 from ..model.plant import Plant
 from ..model.signals import Scenario
 from ..threads import built_once
@@ -131,33 +132,9 @@ class SimulationResult:
         return fig
 
 
-#: grid points per call of a mapped Function: evaluated over a whole long grid at once, CasADi's numeric map held
-#: about 9 kB per point (560 MB for 60,000 points of a sampled motion); in chunks the memory stays flat
-MAP_CHUNK = 4096
-
-
-@built_once(maxsize=64)
-def _mapped(fun: ca.Function, n: int) -> ca.Function:
-    return fun.map(n, "serial")
-
-
 @built_once(maxsize=16)
 def _output_function(plant: Plant) -> ca.Function:
     return ca.Function("outputs", [plant.x, plant.z, plant.u, plant.p], [plant.y])
-
-
-def on_columns(fun: ca.Function, *args) -> np.ndarray:
-    """``fun`` evaluated column by column over a grid: each argument has one column per point, or a single column
-    shared by all; the outputs (one output Function) as rows x points. In chunks of :data:`MAP_CHUNK` points."""
-    args = [np.asarray(a, float).reshape(-1, 1) if np.ndim(a) < 2 else np.asarray(a, float) for a in args]
-    N = max(a.shape[1] for a in args)
-    out = np.empty((fun.sparsity_out(0).numel(), N))
-    for lo in range(0, N, MAP_CHUNK):
-        hi = min(lo + MAP_CHUNK, N)
-        call = buffered(_mapped(fun, hi - lo))  # numpy buffers, no DM round trip (fastcall.py)
-        ins = [np.broadcast_to(a, (a.shape[0], hi - lo)) if a.shape[1] == 1 else a[:, lo:hi] for a in args]
-        out[:, lo:hi] = next(iter(call(*ins).values())) if out.shape[0] else 0.0
-    return out
 
 
 class _Signals(Mapping):

@@ -20,7 +20,7 @@ from ..fastcall import buffered
 from ..jit import compiled_integrator, jit_available, jit_directory, jit_options
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
-from ..model.sampled import SampledSpanError, check_span, integration_grid
+from ..model.sampled import integration_grid
 from ..model.signals import Scenario
 from ..threads import built_once
 from .capacity import valve_limits
@@ -459,17 +459,12 @@ def _sampled_max_step(max_step: float, scenario: Scenario) -> float:
 
 
 def _check_sampled_span(scenario: Scenario, t) -> None:
-    """A sampled rod motion must cover the run (held at its end it would freeze ``x`` while its speed stays); a
-    sampled command may be held at its ends (documented: a setpoint kept), except that it must not start late."""
+    """A sampled rod motion must cover the run (unless it ends at rest); a sampled command may be held at its end
+    (a setpoint kept, documented) but must not begin late."""
     if scenario.rod.n_u:
-        # a motion that ends at rest (a generated move) is itself when held; a sampled one must cover the run
-        end = float(t[-1]) if not getattr(scenario.rod, "holds_at_rest", False) else scenario.rod.span[0]
-        check_span(float(t[0]), end, scenario.rod.span, "the sampled rod motion")
+        scenario.rod.check_covers(float(t[0]), float(t[-1]), "the sampled rod motion")
     if scenario.command.n_u:
-        s0 = scenario.command.span[0]
-        if s0 > t[0] + 1e-9 * max(1.0, abs(t[-1])):
-            raise SampledSpanError(f"the sampled command begins at {s0:.6g} s, after the run's start "
-                                   f"{t[0]:.6g} s: give a sample at the start")
+        scenario.command.check_covers(float(t[0]), float(t[-1]), "the sampled command", hold_end=True)
 
 
 def _check_scenario(bench: Bench, plant: Plant, scenario: Scenario, inputs_fun, theta, t) -> list[str]:

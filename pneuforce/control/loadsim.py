@@ -47,7 +47,7 @@ from ..model.profiles import (
     read_trajectory,
     scurve_moves,
 )
-from ..model.sampled import DEFAULT_INTERPOLATION, SampledSpanError, check_interpolation, check_span
+from ..model.sampled import DEFAULT_INTERPOLATION, SampledSpanError, check_interpolation
 from ..model.signals import Constant, RodMotion, RodSine, Scenario, Signal
 from ..model.units import parse_quantity
 from ..specfile import check_keys, read_toml
@@ -253,9 +253,9 @@ def check_followable(spec: LoadSimSpec) -> None:
     """Refuse a profile beyond the stroke or beyond the valve's flow for the rod speed (with the figure)."""
     b = spec.bench
     for part, what in ((spec.motion, "[motion]"), (spec.force, "[force]")):
-        if part.n_u and not getattr(part, "holds_at_rest", False):
+        if part.n_u:
             try:
-                check_span(0.0, spec.duration, part.span, f"{what} file")
+                part.check_covers(0.0, spec.duration, f"{what} file")
             except SampledSpanError as exc:
                 raise _bad(spec.source, f"{exc} ([loadsim] duration = {spec.duration:g} s)") from None
     t = np.linspace(0.0, spec.duration, 4001)

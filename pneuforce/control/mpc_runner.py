@@ -379,12 +379,14 @@ def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
                 for a, bnd in zip(cuts[:-1], cuts[1:], strict=True):
                     res = buffered(loop["stretch"])(x0=x / plant.x_scale, z0=z / plant.z_scale,
                                                     p=np.concatenate([p, th, [a, bnd - a]]),
-                                                    u=loop["held"].u_columns([a]))
+                                                    u=loop["held"].u_columns([0.5 * (a + bnd)]))
                     x, z = res["xf"].ravel() * plant.x_scale, res["zf"].ravel() * plant.z_scale
                 res = {"xf": x / plant.x_scale, "zf": z / plant.z_scale}
             else:
+                # the period's piece, looked up at its middle (a knot within rounding of t_k starts it)
+                w_mid = loop["held"].u_columns([tk + 0.5 * Ts]) if wk.shape[0] else None
                 res = buffered(integ)(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]),
-                                      **({"u": wk} if wk.shape[0] else {}))
+                                      **({"u": w_mid} if wk.shape[0] else {}))
         except RuntimeError as exc:
             raise RuntimeError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
                                f"state {dict(zip(plant.state_names, x.tolist(), strict=True))}") from exc
@@ -492,10 +494,7 @@ def _splits(held: Scenario, Ts: float, duration: float) -> dict:
     kn = held.knots()
     if kn is None:
         return {}
-    from ..model.sampled import check_span
-
-    if not getattr(held.rod, "holds_at_rest", False):
-        check_span(0.0, duration, held.rod.span, "the sampled rod motion")
+    held.rod.check_covers(0.0, duration, "the sampled rod motion")
     inside = kn[(kn > 0) & (kn < duration)]
     k = np.floor(inside / Ts + 1e-9).astype(int)
     off = inside - k * Ts

@@ -27,6 +27,9 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..fastcall import on_columns
+from ..threads import built_once
+
 __all__ = ["EXACT", "INTERPOLATIONS", "DEFAULT_INTERPOLATION", "check_interpolation", "PiecewiseSamples", "check_span",
            "integration_grid", "SampledSpanError"]
 
@@ -162,26 +165,36 @@ class PiecewiseSamples:
         return np.vstack([start[None, :]] + [self.coef[c][:, j] for c in range(self.n_channels)])
 
     def expressions(self, t, w) -> list:
-        """Each channel as a CasADi expression of time ``t`` and of this signal's input column ``w``: the piece's
-        polynomial in ``tau = t - w[0]``, in Horner form."""
-        tau = t - w[0]
-        out, k = [], 1
-        for _ in range(self.n_channels):
-            c = [w[k + i] for i in range(self.degree + 1)]
-            e = c[-1]
-            for ci in reversed(c[:-1]):
-                e = ci + tau * e
-            out.append(e + 0.0 * tau)
-            k += self.degree + 1
-        return out
+        """Each channel as a CasADi expression of time ``t`` and of this signal's input column ``w``."""
+        return piece_expressions(t, w, self.degree, self.n_channels)
 
     def evaluate(self, times) -> np.ndarray:
         """The channels at ``times`` [s] (channels x times), through the same CasADi expressions."""
         times = np.atleast_1d(np.asarray(times, float))
-        ts = ca.SX.sym("t")
-        w = ca.SX.sym("w", self.width)
-        f = ca.Function("sampled", [ts, w], [ca.vertcat(*self.expressions(ts, w))])
-        return np.asarray(f.map(times.size)(times.reshape(1, -1), self.columns(times)))
+        return on_columns(_channel_function(self.degree, self.n_channels), times.reshape(1, -1), self.columns(times))
+
+
+def piece_expressions(t, w, degree: int, n_channels: int) -> list:
+    """The channels of one input column ``w`` (the piece's start time, then each channel's ``degree + 1``
+    coefficients, lowest power first) as CasADi expressions of ``t``: the piece's polynomial in ``tau = t - w[0]``,
+    in Horner form. The one place a sampled signal becomes an expression (docs/signals.md S1)."""
+    tau = t - w[0]
+    out, k = [], 1
+    for _ in range(n_channels):
+        c = [w[k + i] for i in range(degree + 1)]
+        e = c[-1]
+        for ci in reversed(c[:-1]):
+            e = ci + tau * e
+        out.append(e + 0.0 * tau)
+        k += degree + 1
+    return out
+
+
+@built_once(maxsize=16)
+def _channel_function(degree: int, n_channels: int) -> ca.Function:
+    """``(t, w) -> channels`` of a piecewise signal of this degree and channel count (built once per shape)."""
+    ts, w = ca.SX.sym("t"), ca.SX.sym("w", 1 + n_channels * (degree + 1))
+    return ca.Function("sampled", [ts, w], [ca.vertcat(*piece_expressions(ts, w, degree, n_channels))])
 
 
 def check_span(t0: float, t1: float, span: tuple[float, float], what: str) -> None:
@@ -214,9 +227,3 @@ def integration_grid(t_out: np.ndarray, knots) -> tuple[np.ndarray, np.ndarray]:
         return t_out, np.arange(t_out.size)
     grid = np.union1d(t_out, kn)
     return grid, np.searchsorted(grid, t_out)
-
-
-def uniform_step(t) -> float:
-    """The sample step of uniformly sampled times (relative spread below 1e-6), else NaN."""
-    d = np.diff(np.asarray(t, float))
-    return float(np.median(d)) if d.size and np.ptp(d) <= 1e-6 * np.median(d) else math.nan

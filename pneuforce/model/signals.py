@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .sampled import DEFAULT_INTERPOLATION, PiecewiseSamples
+from ..fastcall import on_columns
+from .sampled import DEFAULT_INTERPOLATION, PiecewiseSamples, check_span
 
 __all__ = [
     "Signal", "Constant", "Step", "Sine", "Chirp", "Sampled",
@@ -29,12 +30,12 @@ def evaluate_on(exprs, params, t, u_columns=None) -> np.ndarray:
     t = np.atleast_1d(np.asarray(t, dtype=float))
     ts = ca.SX.sym("t")
     th = ca.SX.sym("theta", int(np.size(params)))
+    theta = np.asarray(params, float).reshape(-1, 1)
     if u_columns is None or np.shape(u_columns)[0] == 0:
-        f = ca.Function("signal", [ts, th], [exprs(ts, th)])
-        return np.asarray(f.map(t.size)(t.reshape(1, -1), np.asarray(params, float)))
+        return on_columns(ca.Function("signal", [ts, th], [exprs(ts, th)]), t.reshape(1, -1), theta)
     us = ca.SX.sym("u", int(np.shape(u_columns)[0]))
-    f = ca.Function("signal", [ts, th, us], [exprs(ts, th, us)])
-    return np.asarray(f.map(t.size)(t.reshape(1, -1), np.asarray(params, float), np.asarray(u_columns, float)))
+    return on_columns(ca.Function("signal", [ts, th, us], [exprs(ts, th, us)]), t.reshape(1, -1), theta,
+                      np.asarray(u_columns, float))
 
 
 def smoothstep(t, t0, tr):
@@ -171,6 +172,14 @@ class SampledMixin:
     @property
     def span(self) -> tuple[float, float]:
         return self.samples.span
+
+    def check_covers(self, t0: float, t1: float, what: str, hold_end: bool | None = None) -> None:
+        """Refuse samples that begin after ``t0`` or end before ``t1`` [s] (docs/signals.md S2), naming both spans.
+        ``hold_end``: the end may be held (default: only for a motion that ends at rest, which holding leaves
+        itself; a held sampled motion would freeze its position while its speed stays)."""
+        if hold_end is None:
+            hold_end = getattr(self, "holds_at_rest", False)
+        check_span(t0, min(t1, self.span[1]) if hold_end else t1, self.span, what)
 
 
 @dataclass(frozen=True)
@@ -315,10 +324,11 @@ class Scenario:
 
     def integrator_u(self, grid) -> np.ndarray:
         """The integrator's ``u`` over the output ``grid``: column ``k`` holds over ``(grid[k-1], grid[k]]``, so it is
-        the block of the interval that starts at ``grid[k-1]``; column 0 (no length) repeats column 1. The grid
-        must hold every sample time (:func:`~pneuforce.model.sampled.integration_grid`)."""
+        the column of the piece that holds that interval, looked up at its middle (a sample within rounding of a
+        grid point, which :func:`~pneuforce.model.sampled.integration_grid` merges into it, then still starts the
+        right piece); column 0 (no length) repeats column 1. The grid must hold every sample time."""
         grid = np.asarray(grid, float)
-        cols = self.u_columns(grid[:-1])
+        cols = self.u_columns(0.5 * (grid[:-1] + grid[1:]))
         return np.hstack([cols[:, :1], cols]) if cols.shape[0] else np.zeros((0, grid.size))
 
     def evaluate(self, t) -> dict:
