@@ -4,6 +4,7 @@ Each row runs ``python -m pneuforce ...`` as a subprocess in an empty folder hol
 files; the line must name what is wrong (the ``needle``). Rows run two at a time.
 """
 
+import math
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -26,6 +27,18 @@ enabled = false
 P_s = ["6 bar", "8 bar"]
 """
 MPC = (ROOT / "synthesis" / "mpc_sine.toml").read_text()
+#: a load-simulation spec on a trajectory file, and the file: 1 s of a 5 mm, 1 Hz sine at 1 kHz
+LOADSIM_FILE = """[loadsim]
+duration = "0.5 s"
+[motion]
+kind = "file"
+path = "t.csv"
+[force]
+kind = "constant"
+value = "1 kN"
+"""
+TRAJ = "t [s],x_rod [mm]\n" + "".join(f"{k / 1000},{5 * math.sin(2 * math.pi * k / 1000):.6f}\n"
+                                      for k in range(1001))
 
 
 def _bench(old, new):
@@ -209,6 +222,19 @@ ROWS = [
      "--noise: F_m = 'loud'"),
     ("make-data-unknown-channel-noise", ["make-data", "bertolino2025", "--noise", "F_x=2", "--out", "d.csv"], {},
      "'F_x' is not one of"),
+    ("make-data-bad-interpolation", ["make-data", "bertolino2025", "--interpolation", "cubic", "--out", "d.csv"], {},
+     "--interpolation for command = 'cubic': one of zoh, linear, spline, continuous"),
+    ("make-data-interpolation-of-no-input", ["make-data", "bertolino2025", "--interpolation", "P1=zoh", "--out",
+                                             "d.csv"], {}, "'P1' is not an input"),
+    ("calibrate-continuous-interpolation", ["calibrate", "bertolino2025", "d.csv", "--fit", "xi_n",
+                                            "--interpolation", "continuous"], {"d.csv": "t,F_set,F_m\n"},
+     "--interpolation for command = 'continuous': one of zoh, linear, spline"),
+    ("calibrate-file-states-a-bad-interpolation", ["calibrate", "bertolino2025", "d.csv", "--fit", "xi_n"],
+     {"d.csv": "# interpolation: F_set=cubic\nt,F_set,F_m\n" + "".join(f"{k / 1000},0,0\n" for k in range(30))},
+     "d.csv: interpolation for F_set = 'cubic'"),
+    ("loadsim-bad-window", ["loadsim", "s.toml"],
+     {"s.toml": LOADSIM_FILE.replace('path = "t.csv"', 'path = "t.csv"\nwindow = "5 s"'), "t.csv": TRAJ},
+     "[motion] window = '5 s'"),
 ]
 
 

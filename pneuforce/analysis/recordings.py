@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..model.sampled import DEFAULT_INTERPOLATION, check_interpolation
+from ..model.sampled import DEFAULT_INTERPOLATION, INTERPOLATIONS, check_interpolation
 from ..model.signals import RodStill, Sampled, Scenario
 from ..model.units import column_to_si, header_columns
 
@@ -49,9 +49,10 @@ TIME = ("t", "time")
 MIN_SAMPLES = 20
 
 
-def interpolation_spec(text, where: str = "interpolation") -> dict:
+def interpolation_spec(text, where: str = "interpolation", continuous: bool = False) -> dict:
     """``{"command": ..., "rod": ...}`` (either may be missing) from ``"zoh"`` (the command's), ``"F_set=zoh,
-    x_rod=spline"`` or a mapping with those names; errors name ``where``."""
+    x_rod=spline"`` or a mapping with those names; errors name ``where``. ``continuous``: the kind ``continuous``
+    (an ideal analogue input, for :func:`make_recording`) is allowed too."""
     if text is None:
         return {}
     if isinstance(text, dict):
@@ -73,7 +74,12 @@ def interpolation_spec(text, where: str = "interpolation") -> dict:
         key = _INPUT_OF.get(k, k)
         if key not in ("command", "rod"):
             raise ValueError(f"{where}: {k!r} is not an input; name F_set, V_ref or x_rod (or command, rod)")
-        out[key] = check_interpolation(v, f"{where} for {k}")
+        if continuous and v == "continuous":
+            out[key] = v
+        elif continuous and v not in INTERPOLATIONS:
+            raise ValueError(f"{where} for {k} = {v!r}: one of {', '.join(INTERPOLATIONS)}, continuous")
+        else:
+            out[key] = check_interpolation(v, f"{where} for {k}")
     return out
 
 
@@ -394,13 +400,7 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
     # instants and rebuilt as stated (docs/signals.md S2), or the scenario itself for a continuous input
     from ..model.profiles import RodSampled
 
-    interp = dict(INTERPOLATION)
-    for k, v in (interpolation.items() if isinstance(interpolation, dict) else
-                 ([("command", interpolation)] if interpolation else [])):
-        key = _INPUT_OF.get(k, k)
-        if key not in ("command", "rod"):
-            raise ValueError(f"interpolation: {k!r} is not an input; name command or rod")
-        interp[key] = v if v == "continuous" else check_interpolation(v, f"interpolation for {k}")
+    interp = {**INTERPOLATION, **interpolation_spec(interpolation, continuous=True)}
     grid = scenario.evaluate(t)
     tt = tuple(t.tolist())
     cmd_rec = (scenario.command if interp["command"] == "continuous"

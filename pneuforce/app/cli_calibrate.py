@@ -48,20 +48,14 @@ def _assignments(flag: str, units: dict | None = None):
 def _interpolation(flag: str, continuous: bool = False):
     """An argparse type: one reconstruction for the command, or NAME=KIND pairs (docs/signals.md S2)."""
     def conv(text: str) -> dict:
+        import argparse
+
         from ..analysis.recordings import interpolation_spec
 
-        if continuous:  # make-data also plays an ideal continuous input
-            pairs = [p.strip() for p in text.split(",") if p.strip()]
-            out = {}
-            for part in pairs:
-                name, _, kind = part.rpartition("=")
-                key = {"": "command", "F_set": "command", "V_ref": "command", "x_rod": "rod"}.get(name.strip(), name)
-                if kind.strip() == "continuous" and key in ("command", "rod"):
-                    out[key] = "continuous"
-                else:
-                    out.update(interpolation_spec(part, flag))
-            return out
-        return interpolation_spec(text, flag)
+        try:
+            return interpolation_spec(text, flag, continuous)  # make-data also plays an ideal continuous input
+        except ValueError as exc:  # argparse shows an ArgumentTypeError's own message, a ValueError's not
+            raise argparse.ArgumentTypeError(str(exc)) from None
 
     return conv
 
