@@ -6,11 +6,31 @@ the builtin one (the python-control convention).
 
 from __future__ import annotations
 
-__all__ = ["PneuforceError", "ParameterError", "SimulationError", "OperatingPointError", "JobSpecError"]
+import difflib
+
+__all__ = ["PneuforceError", "InputError", "ParameterError", "SimulationError", "OperatingPointError", "JobSpecError",
+           "suggest"]
 
 
 class PneuforceError(Exception):
     """Base class of every error raised on purpose by pneuforce."""
+
+
+def suggest(key, allowed, n: int = 1) -> str:
+    """``"; did you mean 'x'?"`` for the closest allowed spellings of ``key`` (difflib ratio >= 0.6), or ``""``.
+
+    The one close-match suggester of the toolkit's messages (spec keys, kinds, choices, units).
+    """
+    close = difflib.get_close_matches(str(key), [str(a) for a in allowed], n=n, cutoff=0.6)
+    return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+
+
+class InputError(PneuforceError, ValueError):
+    """A value given to a function or a command is malformed, of the wrong kind or out of its range.
+
+    The command line shows it as one line and exits with status 2; any other exception is a bug and is
+    shown with its traceback (docs/conventions.md U4).
+    """
 
 
 class ParameterError(PneuforceError, ValueError):

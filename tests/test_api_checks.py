@@ -35,12 +35,12 @@ def test_flow_law_opt_out_and_symbols_are_not_checked():
 def test_trim_and_linearize_refuse_bad_points(bench):
     with pytest.raises(OperatingPointError, match="force = nan N"):
         pf.trim(bench, float("nan"))
-    with pytest.raises(OperatingPointError, match="outside the stroke"):
+    with pytest.raises(OperatingPointError, match="leaves the stroke"):
         pf.trim(bench, 0.0, x_rod=0.3)
     op = pf.trim(bench, 1000.0, loop="open")
     u = op.u.copy()
     u[op.plant.input_names.index("x_rod")] = 0.3
-    with pytest.raises(ValueError, match="x_rod = 0.3 m: the operating point is outside the stroke"):
+    with pytest.raises(ValueError, match="x_rod = 0.3 m leaves the stroke"):
         linearize(op.plant, dataclasses.replace(op, u=u))
     x = op.x.copy()
     x[0] = np.nan
@@ -49,7 +49,7 @@ def test_trim_and_linearize_refuse_bad_points(bench):
 
 
 def test_simulate_checks_before_integrating(bench):
-    with pytest.raises(ValueError, match="leaves the stroke: x_rod"):
+    with pytest.raises(ValueError, match="x_rod = .* m at t = .* s leaves the stroke"):
         pf.simulate(bench, pf.Scenario(pf.Constant(0.0), pf.RodSine(amplitude=0.2, omega=5.0)), 1.0)
     with pytest.raises(ValueError, match="at most 1e\\+06"):
         pf.simulate(bench, pf.Scenario(), 10.0, dt=1e-6)

@@ -148,7 +148,7 @@ ROWS = [
     ("job-misspelt-grid-key", ["sweep", "job.toml", "--out", "o"], {"job.toml": JOB.replace("P_s =", "P_ss =")},
      "did you mean 'P_s'"),
     ("job-pm-200", ["sweep", "job.toml", "--out", "o"], {"job.toml": JOB.replace("pm = 60.0", "pm = 200.0")},
-     "target pm = 200"),
+     "[targets] pm = 200.0 deg: allowed (0, 180) deg"),
     ("job-verify-step-zero", ["sweep", "job.toml", "--out", "o"],
      {"job.toml": JOB.replace("enabled = false", "enabled = true\nstep = 0")}, "[verify] step"),
     ("job-unknown-bench", ["sweep", "job.toml", "--out", "o"],
@@ -208,7 +208,7 @@ ROWS = [
     ("export-rate-without-plant", ["export", "bertolino2025", "--rate", "1e5", "--out", "x"], {},
      "give --plant"),
     ("export-plant-rate-too-low", ["export", "bertolino2025", "--plant", "--rate", "10", "--out", "x"], {},
-     "--rate = '10' Hz: allowed [1000, 1e+07] Hz"),
+     "--rate = '10': allowed [1000, 1e+07] Hz"),
     ("export-plant-unknown-scheme", ["export", "bertolino2025", "--plant", "--scheme", "rk4", "--out", "x"], {},
      "invalid choice: 'rk4'"),
     # ---- calibrate and make-data

@@ -227,8 +227,9 @@ def test_a_measured_frequency_response_as_an_experiment(tmp_path):
     xi_n and sigma_R from it noise-free to 1e-6 (its Jacobian: central differences of the closed form)."""
     run = [sys.executable, "-m", "pneuforce"]
     f = tmp_path / "fr.csv"
-    p = subprocess.run(run + ["make-data", "bertolino2025", "--scenario", "frequency-response", "--frequency", "5",
-                              "--frequency-end", "500", "--points", "25", "--set", "xi_n=0.4,sigma_R=9000",
+    p = subprocess.run(run + ["make-data", "bertolino2025", "--scenario", "frequency-response",
+                              "--frequency", "5 rad/s",
+                              "--frequency-end", "500 rad/s", "--points", "25", "--set", "xi_n=0.4,sigma_R=9000",
                               "--out", str(f)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     from pneuforce.analysis.recordings import FrequencyResponseData, read_any

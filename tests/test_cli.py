@@ -45,7 +45,7 @@ def test_simulate_json_and_files(capsys, tmp_path):
     assert len(frame) == 2001 and frame["F_e [N]"].iloc[-1] == pytest.approx(d["final_force_N"], rel=1e-9)
     assert frame["F_set [N]"].iloc[0] == 0.0 and frame["F_set [N]"].iloc[-1] == 1000.0
     assert png.stat().st_size > 1000
-    rc, out, _ = run(capsys, "simulate", "bertolino2025", "--scenario", "sine", "--frequency", "50",
+    rc, out, _ = run(capsys, "simulate", "bertolino2025", "--scenario", "sine", "--frequency", "50 rad/s",
                      "--duration", "0.2", "--out", str(tmp_path / "s.parquet"))
     assert rc == 0
     rec = read_recording(tmp_path / "s.parquet")  # what simulate writes, the recordings reader takes

@@ -192,7 +192,7 @@ def test_trim_across_the_force_range(any_bench, fraction):
 def test_trim_errors(bench):
     with pytest.raises(OperatingPointError, match="cannot be held"):
         trim(bench, 2e4)
-    with pytest.raises(OperatingPointError, match="outside the stroke"):
+    with pytest.raises(OperatingPointError, match="leaves the stroke"):
         trim(bench, 0.0, x_rod=0.5)
     with pytest.raises(ValueError, match="leak-free"):
         trim(bench.replace(C_leak=1e-9), 0.0, P_sum=9e5)

@@ -281,7 +281,7 @@ def test_a_loadsim_spec_jit_must_be_a_boolean(tmp_path):
     text = (synthesis_dir() / "loadsim_sine_4mm_5Hz.toml").read_text().replace("[loadsim]", "[loadsim]\njit = 'yes'")
     f = tmp_path / "s.toml"
     f.write_text(text)
-    with pytest.raises(JobSpecError, match="jit = 'yes': true or false"):
+    with pytest.raises(JobSpecError, match="jit = 'yes': expected true or false"):
         load_loadsim_spec(f)
     assert load_loadsim_spec(synthesis_dir() / "loadsim_sweep_spring_damper.toml").compiled  # 8 s: compiled
     assert not load_loadsim_spec(synthesis_dir() / "loadsim_sine_4mm_5Hz.toml").compiled  # 2 s: interpreted

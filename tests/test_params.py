@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from pneuforce import stall_force
 from pneuforce.errors import ParameterError
 from pneuforce.model.params import PARAM_NAMES, PARAM_SPECS, bench_from_mapping, bench_path, list_benches, load_bench
-from pneuforce.model.units import parse_quantity
+from pneuforce.units import parse_quantity
 
 
 def test_shipped_benches_load(any_bench):

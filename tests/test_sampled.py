@@ -343,7 +343,7 @@ def test_a_trajectory_files_differentiator_window(tmp_path):
     assert rough[1] < 0.2 * rough[0]
     (tmp_path / "s.toml").write_text(src.replace('path = "data/ema_trajectory.csv"',
                                                  'path = "data/ema_trajectory.csv"\nwindow = "2 s"'))
-    with pytest.raises(JobSpecError, match=r"window = '2 s'.*\[1 ms, 1 s\]"):
+    with pytest.raises(JobSpecError, match=r"window = '2 s': allowed \[0.001, 1\] s"):
         load_loadsim_spec(tmp_path / "s.toml")
 
 

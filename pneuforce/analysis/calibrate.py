@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..errors import InputError
 from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.sampled import integration_grid
@@ -57,7 +58,7 @@ class _AtNoiseFloor(Exception):
     """A trial step from a point within NOISE_OFFSET of the optimum gained nothing: the integration's noise."""
 
 
-class CalibrationError(ValueError):
+class CalibrationError(InputError):
     """A calibration that cannot be set up (unknown parameter, no usable channel, ...)."""
 
 

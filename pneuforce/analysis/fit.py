@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from ..errors import InputError
 from ..model.params import Bench, load_bench
 from .margins import PAPER_FIGURES, PAPER_TOLERANCES, compare_to_paper, loop_figures
 
@@ -117,6 +118,6 @@ def write_fitted(path, values: dict[str, float], command) -> None:
         done.add(key)
     missing = set(values) - done
     if missing:
-        raise ValueError(f"{p}: no one-line entry for {sorted(missing)} to write the fitted values into")
+        raise InputError(f"{p}: no one-line entry for {sorted(missing)} to write the fitted values into")
     p.write_text("\n".join(lines) + "\n")
     load_bench(p)  # validates what was written

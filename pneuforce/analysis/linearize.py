@@ -21,6 +21,7 @@ import casadi as ca
 import control
 import numpy as np
 
+from ..errors import InputError
 from ..fastcall import FastFunction
 from ..model.plant import Plant
 from ..threads import built_once
@@ -155,14 +156,12 @@ def linearize(
     (1, 1)
     """
     if point.plant is not plant:
-        raise ValueError("the operating point belongs to another plant structure")
+        raise InputError("the operating point belongs to another plant structure")
     for name, v in (("x", point.x), ("z", point.z), ("u", point.u)):
         if not np.all(np.isfinite(v)):
-            raise ValueError(f"the operating point has a non-finite {name}: {v.tolist()}")
+            raise InputError(f"the operating point has a non-finite {name}: {v.tolist()}")
     x_rod = point.inputs["x_rod"]
-    if abs(x_rod) > point.bench.L / 2:
-        raise ValueError(f"x_rod = {x_rod!r} m: the operating point is outside the stroke; allowed "
-                         f"[-{point.bench.L / 2:g}, {point.bench.L / 2:g}] m")
+    point.bench.check_stroke(x_rod)  # the operating point
     in_names = tuple(inputs) if inputs is not None else plant.input_names
     out_names = tuple(outputs) if outputs is not None else plant.output_names
     fun = _fast_jacobian(plant, in_names, out_names, threading.get_ident())

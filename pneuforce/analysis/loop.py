@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from ..errors import InputError
 from ..model.delay import pade_realization
 from ..model.params import Bench
 from ..model.pi import pi_tf_coefficients
@@ -151,7 +152,7 @@ def jacobian_loop(bench: Bench, point: OperatingPoint | None = None, orifice_law
         point = paper_point(bench, loop="open", orifice_law=orifice_law)
     plant = point.plant
     if plant.options.loop != "open":
-        raise ValueError("jacobian_loop needs an operating point of the open-loop plant")
+        raise InputError("jacobian_loop needs an operating point of the open-loop plant")
     lin = linearize(plant, point, inputs=["V_ref", "x_rod", "v_rod", "a_rod"],
                     outputs=["F_e", "V_fb", "G1", "G2"])
     sys = lin.sys
@@ -178,4 +179,4 @@ def loop_model(bench: Bench, model: str = "secant", point: OperatingPoint | None
         return jacobian_loop(bench, point, "iso6358")
     if model == "secant_jacobian":
         return jacobian_loop(bench, point, "secant")
-    raise ValueError(f"model = {model!r}: must be one of {', '.join(MODELS)}")
+    raise InputError(f"model = {model!r}: must be one of {', '.join(MODELS)}")

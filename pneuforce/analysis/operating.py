@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..errors import OperatingPointError
+from ..errors import InputError, OperatingPointError
 from ..fastcall import buffered
 from ..model.delay import pade_realization
 from ..model.params import Bench
@@ -256,7 +256,7 @@ def equilibrium_function(plant: Plant, bench: Bench, force: float, x_rod: float 
     differentiates it by the implicit function theorem (a calibration's sensitivities of the initial state).
     """
     if plant.options.loop != "closed":
-        raise ValueError("equilibrium_function is the closed loop's (the setpoint fixes the equilibrium)")
+        raise InputError("equilibrium_function is the closed loop's (the setpoint fixes the equilibrium)")
     op = trim(bench, force, x_rod, loop="closed", plant=plant)
     solver = _trim_solver(plant, bench.C_leak == 0.0, bench.K_i > 0)
     w0 = np.concatenate([op.x / plant.x_scale, op.z / plant.z_scale])
@@ -301,10 +301,10 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     for name, v, unit in (("force", force, "N"), ("x_rod", x_rod, "m")):
         if not (isinstance(v, int | float | np.floating) and np.isfinite(v)):
             raise OperatingPointError(f"{name} = {v!r} {unit}: must be a finite number")
-    if abs(x_rod) > bench.L / 2:
-        raise OperatingPointError(
-            f"x_rod = {x_rod!r} m is outside the stroke; allowed [-{bench.L / 2:g}, {bench.L / 2:g}] m"
-        )
+    try:
+        bench.check_stroke(x_rod)
+    except InputError as exc:
+        raise OperatingPointError(str(exc)) from None
     F_lo = blocked_force(bench, bench.P_d, bench.P_s, x_rod)
     F_hi = blocked_force(bench, bench.P_s, bench.P_d, x_rod)
     if not F_lo < force < F_hi:
@@ -314,7 +314,7 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
         )
     leak_free = bench.C_leak == 0.0
     if not leak_free and P_sum is not None:
-        raise ValueError("P_sum applies to a leak-free valve only (C_leak = 0); with leakage the "
+        raise InputError("P_sum applies to a leak-free valve only (C_leak = 0); with leakage the "
                          "equilibrium pressures are unique")
     if P_sum is None:
         P_sum = bench.P_s + bench.P_d

@@ -24,9 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
 from ..model.sampled import DEFAULT_INTERPOLATION, INTERPOLATIONS, check_interpolation
 from ..model.signals import RodStill, Sampled, Scenario
-from ..model.units import column_to_si, header_columns
+from ..units import column_to_si, header_columns
 
 __all__ = ["Recording", "RecordingError", "read_recording", "recording_from_table", "make_recording", "noise_sigma",
            "CHANNELS",
@@ -65,7 +66,7 @@ def interpolation_spec(text, where: str = "interpolation", continuous: bool = Fa
             items = []
             for part in parts:
                 if "=" not in part:
-                    raise ValueError(f"{where} = {text!r}: expected NAME=KIND pairs (F_set=zoh, x_rod=spline) or "
+                    raise InputError(f"{where} = {text!r}: expected NAME=KIND pairs (F_set=zoh, x_rod=spline) or "
                                      "one KIND for the command")
                 k, v = (x.strip() for x in part.split("=", 1))
                 items.append((k, v))
@@ -73,11 +74,11 @@ def interpolation_spec(text, where: str = "interpolation", continuous: bool = Fa
     for k, v in items:
         key = _INPUT_OF.get(k, k)
         if key not in ("command", "rod"):
-            raise ValueError(f"{where}: {k!r} is not an input; name F_set, V_ref or x_rod (or command, rod)")
+            raise InputError(f"{where}: {k!r} is not an input; name F_set, V_ref or x_rod (or command, rod)")
         if continuous and v == "continuous":
             out[key] = v
         elif continuous and v not in INTERPOLATIONS:
-            raise ValueError(f"{where} for {k} = {v!r}: one of {', '.join(INTERPOLATIONS)}, continuous")
+            raise InputError(f"{where} for {k} = {v!r}: one of {', '.join(INTERPOLATIONS)}, continuous")
         else:
             out[key] = check_interpolation(v, f"{where} for {k}")
     return out
@@ -90,7 +91,7 @@ def interpolation_header(interp: dict, loop: str = "closed") -> str:
     return "# interpolation: " + ", ".join(f"{names[k]}={v}" for k, v in interp.items() if k in names)
 
 
-class RecordingError(ValueError):
+class RecordingError(InputError):
     """A recording that cannot be used; the message names the file, the column and what is wrong."""
 
 
@@ -386,9 +387,9 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
     from .simulate import simulate
 
     if not (math.isfinite(rate) and 1.0 <= rate <= 1e6):
-        raise ValueError(f"rate = {rate!r} Hz: allowed [1, 1e6] Hz")
+        raise InputError(f"rate = {rate!r} Hz: allowed [1, 1e6] Hz")
     if not (math.isfinite(duration) and 0.0 < duration <= 3600.0):
-        raise ValueError(f"duration = {duration!r} s: allowed (0, 3600] s")
+        raise InputError(f"duration = {duration!r} s: allowed (0, 3600] s")
     from ..model.signals import Scenario
 
     rng = np.random.default_rng(seed)
@@ -418,7 +419,7 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
     data = {"t [s]": t, f"{cmd} [{INPUTS[cmd]}]": np.asarray(res[cmd], float)}
     for ch in channels:
         if ch not in CHANNELS:
-            raise ValueError(f"channel {ch!r}: known are {', '.join(CHANNELS)}")
+            raise InputError(f"channel {ch!r}: known are {', '.join(CHANNELS)}")
         y = np.asarray(res[ch], float).copy()
         sd = (noise or {}).get(ch, 0.0)
         if sd:

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..errors import InputError
 from ..model.params import PARAM_NAMES, Bench
 from ..threads import built_once
 from .fig4 import loop_blocks, loop_response_jw
@@ -101,7 +102,7 @@ def sensitivities(bench: Bench, x_rod: float = 0.0) -> SensitivityTable:
         values[k] = float(cval[i, 0])
         absolute[k] = np.asarray(cjac[i]).ravel()
     if x_rod != 0.0:
-        raise ValueError(f"x_rod = {x_rod!r} m: the loop figures are taken at mid-stroke (x_rod = 0 m); the "
+        raise InputError(f"x_rod = {x_rod!r} m: the loop figures are taken at mid-stroke (x_rod = 0 m); the "
                          "derivatives with respect to x_rod are given there")
     figs = loop_figures(bench, "secant")
 

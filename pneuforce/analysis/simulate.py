@@ -15,7 +15,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..errors import OperatingPointError, SimulationError
+from ..errors import InputError, OperatingPointError, SimulationError
 from ..fastcall import buffered
 from ..jit import compiled_integrator, jit_available, jit_directory, jit_options
 from ..model.params import Bench
@@ -96,7 +96,7 @@ def _dae_functions(plant: Plant, s: _ByStructure):
     u = u_plain
     if s.compensator is not None:
         if "V_ff" not in plant.input_names:
-            raise ValueError("a feedforward compensator needs the closed-loop plant (its V_ff input)")
+            raise InputError("a feedforward compensator needs the closed-loop plant (its V_ff input)")
         # common subexpressions merged: a compensator evaluates the chamber equations at several trial points
         ff = ca.cse(s.compensator.v_ff(plant, plant.x, plant.z, {**d, "t": t}, t, theta[s.n_scenario:]))
         ff_fun = ca.Function("ff", [t, theta, w, plant.x, plant.z, plant.p], [ff])
@@ -119,7 +119,7 @@ def eliminate_affine_z(ode, alg, zs):
         return ode, None
     gz = ca.jacobian(alg, zs)
     if ca.depends_on(gz, zs):
-        raise ValueError("the algebraic equation is not affine in z; use IDAS")
+        raise InputError("the algebraic equation is not affine in z; use IDAS")
     z0 = ca.DM.zeros(zs.numel())
     zsol = z0 - ca.solve(ca.substitute(gz, zs, z0), ca.substitute(alg, zs, z0))
     return ca.substitute(ode, zs, zsol), zsol
@@ -244,7 +244,7 @@ def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAU
     """
     mode = {False: False, None: False, True: "structure", "structure": "structure", "plant": "plant"}.get(jit)
     if mode is None:
-        raise ValueError(f"jit = {jit!r}: False, True ('structure') or 'plant'")
+        raise InputError(f"jit = {jit!r}: False, True ('structure') or 'plant'")
     return _simulator(plant, _ByStructure(scenario, compensator), tuple(float(v) for v in grid), float(rtol),
                       float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control),
                       mode if jit_available() else False)
@@ -383,25 +383,25 @@ def simulate(
     p = plant.param_vector(bench)
     if t is None:
         if not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
-            raise ValueError(f"t_end = {t_end!r} s: must be a finite number > 0")
+            raise InputError(f"t_end = {t_end!r} s: must be a finite number > 0")
         if dt is not None and not (math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt = {dt!r} s: must be a finite number > 0")
+            raise InputError(f"dt = {dt!r} s: must be a finite number > 0")
         dt = dt or t_end / 2000.0
         n = int(round(t_end / dt))
         if n + 1 > MAX_GRID_POINTS:
-            raise ValueError(f"dt = {dt:g} s over t_end = {t_end:g} s gives {n + 1:.3g} output points; at most "
+            raise InputError(f"dt = {dt:g} s over t_end = {t_end:g} s gives {n + 1:.3g} output points; at most "
                              f"{MAX_GRID_POINTS:.0e} (dt >= {t_end / (MAX_GRID_POINTS - 1):.3g} s for this duration)")
         t = np.linspace(0.0, n * dt, n + 1)
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise ValueError("the output grid t must be 1-D, finite, strictly increasing, with >= 2 points")
+        raise InputError("the output grid t must be 1-D, finite, strictly increasing, with >= 2 points")
     if t.size > MAX_GRID_POINTS:
-        raise ValueError(f"the output grid has {t.size} points; at most {MAX_GRID_POINTS:.0e}")
+        raise InputError(f"the output grid has {t.size} points; at most {MAX_GRID_POINTS:.0e}")
     theta = scenario.params()
     if compensator is not None:
         theta = np.concatenate([theta, compensator.params()])
     if not np.all(np.isfinite(theta)):
-        raise ValueError(f"the scenario has a non-finite value: {scenario!r}")
+        raise InputError(f"the scenario has a non-finite value: {scenario!r}")
     dae, inputs_fun = dae_functions(plant, scenario, compensator)
     if scenario.n_u:
         _check_sampled_span(scenario, t)
@@ -421,7 +421,7 @@ def simulate(
     else:
         x_init = np.asarray(x0, dtype=float).ravel()
         if x_init.size != plant.nx:
-            raise ValueError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
+            raise InputError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
     z_init = consistent_z(plant, x_init, u0, p)
     pf = np.concatenate([p, theta])
     tg, out = integration_grid(t, scenario.knots())
@@ -480,11 +480,7 @@ def _check_scenario(bench: Bench, plant: Plant, scenario: Scenario, inputs_fun, 
     U = np.hstack([on_columns(inputs_fun, tt[lo:lo + MAP_CHUNK].reshape(1, -1), th,
                               scenario.u_columns(tt[lo:lo + MAP_CHUNK])) for lo in range(0, tt.size, MAP_CHUNK)])
     x_rod = U[plant.input_names.index("x_rod")]
-    half = bench.L / 2.0
-    if np.max(np.abs(x_rod)) > half:
-        k = int(np.argmax(np.abs(x_rod) > half))
-        raise ValueError(f"the rod motion leaves the stroke: x_rod = {x_rod[k]:.6g} m at t = {tt[k]:.6g} s; the "
-                         f"stroke allows [-{half:g}, {half:g}] m (L = {bench.L:g} m)")
+    bench.check_stroke(x_rod, tt)  # the one stroke check (Bench.check_stroke)
     warnings = []
     v_rod = U[plant.input_names.index("v_rod")]
     if np.max(np.abs(v_rod)) > 0 and not plant.options.compliant:
@@ -500,7 +496,7 @@ def _check_scenario(bench: Bench, plant: Plant, scenario: Scenario, inputs_fun, 
         V = U[plant.input_names.index("V_ref")]
         if np.max(np.abs(V)) > bench.V_max:
             k = int(np.argmax(np.abs(V) > bench.V_max))
-            raise ValueError(f"V_ref = {V[k]:.6g} V at t = {tt[k]:.6g} s is beyond the valve's input range "
+            raise InputError(f"V_ref = {V[k]:.6g} V at t = {tt[k]:.6g} s is beyond the valve's input range "
                              f"[-{bench.V_max:g}, {bench.V_max:g}] V (V_max)")
     if plant.options.loop == "closed":
         F = U[plant.input_names.index("F_set")]

@@ -10,10 +10,15 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 from pathlib import Path
 
-__all__ = ["OneLineParser", "number", "integer", "output_file", "output_dir", "fractions", "check_output_file",
-           "check_output_dir"]
+from ..errors import InputError
+from ..specfile import Field
+from ..units import range_text
+
+__all__ = ["OneLineParser", "Quantity", "number", "integer", "output_file", "output_dir", "fractions",
+           "check_output_file", "check_output_dir", "command_unit"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -23,34 +28,59 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _range_text(lo, hi, lo_open, hi_open, unit) -> str:
-    left = "(" if lo_open else "["
-    right = ")" if hi_open else "]"
-    u = f" {unit}" if unit else ""
-    return f"{left}{lo:g}, {hi:g}{right}{u}"
+class Quantity(float):
+    """A flag's value in its unit (SI, or Hz for a cycle frequency), remembering the unit it was typed in
+    (``typed_unit``; ``None`` for a bare number)."""
+
+    typed_unit: str | None = None
 
 
 def number(flag: str, unit: str = "", lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False,
            hi_open: bool = False):
-    """A converter for a finite float in a range."""
-    rng = _range_text(lo, hi, lo_open, hi_open, unit)
+    """A converter for a quantity flag: a bare number in ``unit`` or a unit string (``"2 Hz"``, ``"100 ms"``),
+    read through the one units module and checked against its range by the same :class:`~pneuforce.specfile.Field`
+    as a spec key (docs/conventions.md U1). ``unit`` may name alternatives (``"N or V"``: the loop decides which;
+    ``typed_unit`` says which one a unit string was of)."""
+    units = [u for u in re.split(r",\s*|\s+or\s+", unit) if u] or [""]
 
-    def conv(text: str) -> float:
+    def conv(text: str) -> Quantity:
+        given = text.strip()
         try:
-            v = float(text)
+            float(given)
+            bare = True
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} = {text!r}: expected a number in {rng}") from None
-        ok = math.isfinite(v) and (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
-        if not ok:
-            raise argparse.ArgumentTypeError(f"{flag} = {text!r}{' ' + unit if unit else ''}: allowed {rng}")
-        return v
+            bare = False
+        errors = []
+        for u in units:
+            try:
+                v = Field(flag, unit=u, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open).read(given, flag)
+            except InputError as exc:
+                errors.append(str(exc))
+                continue
+            q = Quantity(v)
+            q.typed_unit = None if bare else u
+            return q
+        if len(errors) > 1 and not bare and all("not a unit of" in e or "unknown unit" in e
+                                                                for e in errors):
+            raise argparse.ArgumentTypeError(f"{flag} = {text!r}: expected a value in {unit} (e.g. "
+                                             f"'1 {units[0]}'); allowed {range_text(lo, hi, lo_open, hi_open)}")
+        raise argparse.ArgumentTypeError(errors[0])
 
     return conv
 
 
+def command_unit(flag: str, value, loop: str) -> None:
+    """``InputError`` when a command flag typed with a unit does not match the loop: closed loop commands a
+    force [N], open loop a valve voltage [V]."""
+    want = "N" if loop == "closed" else "V"
+    typed = getattr(value, "typed_unit", None)
+    if typed is not None and typed != want:
+        raise InputError(f"{flag} is in {typed} but the {loop} loop's command is in {want} (--loop {loop})")
+
+
 def integer(flag: str, lo: int, hi: int, unit: str = ""):
     """A converter for a whole number in ``[lo, hi]``."""
-    rng = _range_text(lo, hi, False, False, unit)
+    rng = range_text(lo, hi, False, False, unit)
 
     def conv(text: str) -> int:
         try:
@@ -91,20 +121,20 @@ def _writable_parent(flag: str, path: Path) -> None:
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir():
-        raise ValueError(f"{flag} = {str(path)!r}: {str(probe)!r} is a file, not a folder")
+        raise InputError(f"{flag} = {str(path)!r}: {str(probe)!r} is a file, not a folder")
     if not os.access(probe, os.W_OK | os.X_OK):
-        raise ValueError(f"{flag} = {str(path)!r}: the folder {str(probe)!r} is not writable")
+        raise InputError(f"{flag} = {str(path)!r}: the folder {str(probe)!r} is not writable")
 
 
 def check_output_file(flag: str, path: str | os.PathLike, extensions: tuple[str, ...]) -> Path:
     """Raise ``ValueError`` unless ``path`` can be written as a file with one of ``extensions``."""
     p = Path(path)
     if p.suffix.lower() not in extensions:
-        raise ValueError(f"{flag} = {str(p)!r}: the extension must be one of {', '.join(extensions)}")
+        raise InputError(f"{flag} = {str(p)!r}: the extension must be one of {', '.join(extensions)}")
     if p.is_dir():
-        raise ValueError(f"{flag} = {str(p)!r} is a folder; give a file name ending in {', '.join(extensions)}")
+        raise InputError(f"{flag} = {str(p)!r} is a folder; give a file name ending in {', '.join(extensions)}")
     if p.exists() and not os.access(p, os.W_OK):
-        raise ValueError(f"{flag} = {str(p)!r} exists and is not writable")
+        raise InputError(f"{flag} = {str(p)!r} exists and is not writable")
     _writable_parent(flag, p)
     return p
 
@@ -113,9 +143,9 @@ def check_output_dir(flag: str, path: str | os.PathLike) -> Path:
     """Raise ``ValueError`` unless ``path`` is (or can be made) a writable folder."""
     p = Path(path)
     if p.exists() and not p.is_dir():
-        raise ValueError(f"{flag} = {str(p)!r} exists and is a file, not a folder")
+        raise InputError(f"{flag} = {str(p)!r} exists and is a file, not a folder")
     if p.exists() and not os.access(p, os.W_OK | os.X_OK):
-        raise ValueError(f"{flag} = {str(p)!r}: the folder is not writable")
+        raise InputError(f"{flag} = {str(p)!r}: the folder is not writable")
     _writable_parent(flag, p / "x")
     return p
 

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import PneuforceError
-from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim
-from .argtypes import OneLineParser, number, output_file
+from ..errors import InputError, PneuforceError
+from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim, cli_spec
+from .argtypes import OneLineParser, command_unit, number, output_file
 from .figures import save_figure
 from .jsonio import dumps
 
@@ -57,19 +57,19 @@ def _scenario_from_args(args, bench):
     from ..model.signals import Chirp, Constant, RodConstantSpeed, RodSine, RodStill, Scenario, Sine, Step
 
     amp, off = args.amplitude, args.offset
+    w, w_end = 2 * np.pi * args.frequency, 2 * np.pi * args.frequency_end  # the flags are in Hz (C1)
     if args.scenario == "step":
         cmd = Step(final=off + amp, initial=off, t_step=args.t_step)
     elif args.scenario == "sine":
-        cmd = Sine(amplitude=amp, omega=args.frequency, offset=off)
+        cmd = Sine(amplitude=amp, omega=w, offset=off)
     elif args.scenario == "chirp":
-        cmd = Chirp(amplitude=amp, omega0=args.frequency, omega1=args.frequency_end, duration=args.duration,
-                    offset=off)
+        cmd = Chirp(amplitude=amp, omega0=w, omega1=w_end, duration=args.duration, offset=off)
     else:
         cmd = Constant(off)
     if args.rod_speed:
         rod = RodConstantSpeed(speed=args.rod_speed, x_start=args.rod_position)
     elif args.rod_amplitude:
-        rod = RodSine(amplitude=args.rod_amplitude, omega=args.rod_frequency, offset=args.rod_position)
+        rod = RodSine(amplitude=args.rod_amplitude, omega=2 * np.pi * args.rod_frequency, offset=args.rod_position)
     else:
         rod = RodStill(args.rod_position)
     return Scenario(cmd, rod)
@@ -82,21 +82,23 @@ def _cmd_simulate(args) -> int:
     bench = load_bench(args.bench)
     # checks that need the values together, before any work
     if args.dt is not None and args.dt >= args.duration:
-        raise ValueError(f"--dt = {args.dt:g} s: must be shorter than --duration = {args.duration:g} s")
+        raise InputError(f"--dt = {args.dt:g} s: must be shorter than --duration = {args.duration:g} s")
+    for flag in ("--amplitude", "--offset"):
+        command_unit(flag, getattr(args, flag[2:]), args.loop)
     dt = args.dt or args.duration / 2000.0
-    nyquist = np.pi / dt
+    nyquist = 0.5 / dt
     for flag, w in (("--frequency", args.frequency), ("--frequency-end", args.frequency_end),
                     ("--rod-frequency", args.rod_frequency)):
         used = (flag != "--frequency-end" or args.scenario == "chirp") and (
             flag != "--frequency" or args.scenario in ("sine", "chirp")) and (
             flag != "--rod-frequency" or args.rod_amplitude)
         if used and w >= nyquist:
-            raise ValueError(f"{flag} = {w:g} rad/s is at or above the output grid's Nyquist frequency pi/dt = "
-                             f"{nyquist:.4g} rad/s (dt = {dt:g} s); use a smaller --dt")
+            raise InputError(f"{flag} = {w:g} Hz is at or above the output grid's Nyquist frequency 1/(2 dt) = "
+                             f"{nyquist:.4g} Hz (dt = {dt:g} s); use a smaller --dt")
     if args.scenario == "step" and not 0.0 <= args.t_step < args.duration:
-        raise ValueError(f"--t-step = {args.t_step:g} s: must lie in [0, {args.duration:g}) s (the --duration)")
+        raise InputError(f"--t-step = {args.t_step:g} s: must lie in [0, {args.duration:g}) s (the --duration)")
     if args.rod_speed and args.rod_amplitude:
-        raise ValueError("--rod-speed and --rod-amplitude are two rod motions; give one")
+        raise InputError("--rod-speed and --rod-amplitude are two rod motions; give one")
     scen = _scenario_from_args(args, bench)
     res = simulate(bench, scen, args.duration, dt=args.dt, loop=args.loop)
     for w in res.meta.get("warnings", []):
@@ -141,13 +143,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="closed: command is F_set [N]; open: command is V_ref [V]")
     sp.add_argument("--scenario", choices=["step", "sine", "chirp", "constant"], default="step")
     sp.add_argument("--amplitude", type=number("--amplitude", "N or V", -1e8, 1e8), default=1000.0,
-                    help="step size or sine amplitude [N closed loop, V open loop] (default 1000)")
+                    help="step size or sine amplitude [N closed loop, V open loop; or '1 kN'] (default 1000)")
     sp.add_argument("--offset", type=number("--offset", "N or V", -1e8, 1e8), default=0.0,
                     help="command offset [N or V]")
-    sp.add_argument("--frequency", type=number("--frequency", "rad/s", 0.0, 1e6, lo_open=True), default=10.0,
-                    help="sine/chirp start [rad/s]")
-    sp.add_argument("--frequency-end", type=number("--frequency-end", "rad/s", 0.0, 1e6, lo_open=True),
-                    default=300.0, help="chirp end [rad/s]")
+    sp.add_argument("--frequency", type=number("--frequency", "Hz", 0.0, 1e5, lo_open=True), default="10 rad/s",
+                    help="sine/chirp start [Hz, or with a unit: '10 rad/s'] (default 10 rad/s)")
+    sp.add_argument("--frequency-end", type=number("--frequency-end", "Hz", 0.0, 1e5, lo_open=True),
+                    default="300 rad/s", help="chirp end [Hz] (default 300 rad/s)")
     sp.add_argument("--t-step", type=number("--t-step", "s", 0.0, 3600.0), default=0.01, help="step time [s]")
     sp.add_argument("--duration", type=number("--duration", "s", 0.0, 3600.0, lo_open=True), default=1.0,
                     help="simulated time [s]")
@@ -158,8 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="constant rod speed [m/s]")
     sp.add_argument("--rod-amplitude", type=number("--rod-amplitude", "m", 0.0, 10.0), default=0.0,
                     help="rod sine amplitude [m]")
-    sp.add_argument("--rod-frequency", type=number("--rod-frequency", "rad/s", 0.0, 1e5, lo_open=True),
-                    default=1.0, help="rod sine [rad/s]")
+    sp.add_argument("--rod-frequency", type=number("--rod-frequency", "Hz", 0.0, 1e4, lo_open=True),
+                    default="1 rad/s", help="rod sine frequency [Hz] (default 1 rad/s)")
     sp.add_argument("--out", type=output_file("--out", (".csv", ".parquet")),
                     help="write all signals to CSV (or .parquet)")
     sp.add_argument("--plot", type=output_file("--plot", (".png", ".pdf", ".svg")), help="write a plot")
@@ -170,23 +172,36 @@ def build_parser() -> argparse.ArgumentParser:
     cli_loadsim.register(sub)
     cli_export.register(sub)
     cli_calibrate.register(sub)
+    cli_spec.register(sub)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``pneuforce``; returns the exit status (2 for a bad argument or bench file)."""
+    """Entry point of ``pneuforce``; returns the exit status.
+
+    The toolkit's own errors (a bad argument, spec, bench or recording; a failed simulation) are one line
+    and exit status 2; anything else is a bug in pneuforce and is shown with its traceback, a line saying
+    so, and exit status 1 (docs/conventions.md U4).
+    """
     os.environ.setdefault("MPLBACKEND", "Agg")  # the command line writes figures, it never shows them
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (PneuforceError, ValueError) as exc:
+    except PneuforceError as exc:
         print(f"pneuforce {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         again = "; run the same command again to resume" if args.command == "sweep" else ""
         print(f"pneuforce {args.command}: interrupted{again}", file=sys.stderr)
         return 130
+    except Exception:  # not one of the toolkit's errors: a bug, shown whole
+        import traceback
+
+        traceback.print_exc()
+        print(f"pneuforce {args.command}: internal error: the traceback above is a bug in pneuforce, not a "
+              "mistake in the command; please report it with the command line", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..errors import InputError
 from .argtypes import fractions, integer, number, output_dir, output_file
 from .figures import save_figure
 from .jsonio import dumps
@@ -154,16 +155,16 @@ def _cmd_freqresp(args) -> int:
 
     bench = load_bench(args.bench)
     if not args.omega_max > args.omega_min:
-        raise ValueError(f"--omega-max = {args.omega_max:g} rad/s: must exceed --omega-min = {args.omega_min:g} rad/s")
+        raise InputError(f"--omega-max = {args.omega_max:g} rad/s: must exceed --omega-min = {args.omega_min:g} rad/s")
     if args.map and args.multisine:
-        raise ValueError("--map and --multisine are two kinds of measurement; give one")
+        raise InputError("--map and --multisine are two kinds of measurement; give one")
     if args.path == "closed" and not args.map:
         hold = stall_force(bench)
         if args.amplitude >= hold:
-            raise ValueError(f"--amplitude = {args.amplitude:g} N on the closed path: at or beyond the stall force "
+            raise InputError(f"--amplitude = {args.amplitude:g} N on the closed path: at or beyond the stall force "
                              f"{hold:.6g} N, the force cannot follow; allowed (0, {hold:.6g}) N")
     if args.path == "open" and args.amplitude > bench.V_max:
-        raise ValueError(f"--amplitude = {args.amplitude:g} V on the open path: beyond the valve's input range "
+        raise InputError(f"--amplitude = {args.amplitude:g} V on the open path: beyond the valve's input range "
                          f"V_max = {bench.V_max:g} V; allowed (0, {bench.V_max:g}] V")
     omegas = np.logspace(np.log10(args.omega_min), np.log10(args.omega_max), args.points)
     if args.map:
@@ -253,14 +254,18 @@ def _cmd_tune(args) -> int:
 def register_tune(sub) -> None:
     tp = sub.add_parser("tune", help="PI design to margin and bandwidth targets, checked on the nonlinear plant")
     tp.add_argument("bench")
-    tp.add_argument("--gm", type=number("--gm", "dB", 0.0, 60.0, lo_open=True), default=10.0,
-                    help="gain margin >= [dB] (default 10)")
-    tp.add_argument("--pm", type=number("--pm", "deg", 0.0, 180.0, lo_open=True, hi_open=True), default=60.0,
-                    help="phase margin >= [deg] (default 60)")
-    tp.add_argument("--ms", type=number("--ms", "", 1.0, 100.0, lo_open=True), default=None,
+    from ..control.tuning import TARGET_FIELDS
+
+    def target(name):  # the flag reads like the sweep spec's [targets] key: one Field
+        f = TARGET_FIELDS[name]
+        return number(f"--{name}", f.unit, f.lo, f.hi, lo_open=f.lo_open, hi_open=f.hi_open)
+
+    tp.add_argument("--gm", type=target("gm"), default=10.0, help="gain margin >= [dB] (default 10)")
+    tp.add_argument("--pm", type=target("pm"), default=60.0, help="phase margin >= [deg] (default 60)")
+    tp.add_argument("--ms", type=target("ms"), default=None,
                     help="peak sensitivity <= (optional; Ms >= 1 for every loop)")
-    tp.add_argument("--crossover", type=number("--crossover", "rad/s", 0.0, 1e6, lo_open=True), default=None,
-                    help="gain crossover [rad/s] instead of max bandwidth")
+    tp.add_argument("--crossover", type=target("crossover"), default=None,
+                    help="gain crossover [rad/s, an angular frequency; or '5 Hz'] instead of max bandwidth")
     tp.add_argument("--model", choices=["secant", "jacobian"], default="secant")
     tp.add_argument("--step", type=number("--step", "N", -1e8, 1e8), default=None,
                     help="nonlinear check step and sine amplitude [N] (default: 1000 N on the paper's bench, the "

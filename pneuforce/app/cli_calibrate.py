@@ -7,7 +7,8 @@ import shutil
 import sys
 from pathlib import Path
 
-from .argtypes import integer, number, output_dir, output_file
+from ..errors import InputError
+from .argtypes import command_unit, integer, number, output_dir, output_file
 from .figures import save_figure
 from .jsonio import dumps
 
@@ -29,7 +30,7 @@ def _assignments(flag: str, units: dict | None = None):
             if units is not None and name not in units:
                 raise argparse.ArgumentTypeError(f"{flag}: {name!r} is not one of {', '.join(units)}")
             if units is not None:
-                from ..model.units import parse_quantity
+                from ..units import parse_quantity
 
                 try:
                     v = parse_quantity(value if any(c.isalpha() for c in value) else float(value), units[name])
@@ -69,7 +70,9 @@ def _cmd_make_data(args) -> int:
 
     bench = load_bench(args.bench)
     truth = bench.replace(**args.set) if args.set else bench
-    amp, w = args.amplitude, args.frequency
+    amp, w = args.amplitude, 2 * math.pi * args.frequency  # the flags are in Hz (docs/conventions.md U1)
+    for flag in ("--amplitude", "--offset"):
+        command_unit(flag, getattr(args, flag[2:]), args.loop)
     if args.scenario == "frequency-response":
         return _frequency_response_data(args, truth)
     if args.scenario == "step":
@@ -77,10 +80,11 @@ def _cmd_make_data(args) -> int:
     elif args.scenario == "sine":
         scen = Scenario(Sine(amplitude=amp, omega=w, offset=args.offset))
     elif args.scenario == "chirp":
-        scen = Scenario(Chirp(amplitude=amp, omega0=w, omega1=args.frequency_end, duration=args.duration,
+        scen = Scenario(Chirp(amplitude=amp, omega0=w, omega1=2 * math.pi * args.frequency_end, duration=args.duration,
                               offset=args.offset))
     else:  # rod-sine: the force held, the rod moved
-        scen = Scenario(Constant(args.offset), RodSine(amplitude=args.rod_amplitude, omega=2 * math.pi * args.rod_hz))
+        rod = RodSine(amplitude=args.rod_amplitude, omega=2 * math.pi * args.rod_frequency)
+        scen = Scenario(Constant(args.offset), rod)
     df = make_recording(truth, scen, args.duration, rate=args.rate, loop=args.loop, noise=args.noise,
                         quantisation=args.quantise, channels=tuple(args.channels.split(",")), seed=args.seed,
                         jitter=args.jitter, interpolation=args.interpolation)
@@ -102,8 +106,8 @@ def _frequency_response_data(args, truth) -> int:
     from ..analysis.calibrate import closed_loop_response
 
     if args.out.suffix.lower() != ".csv":
-        raise ValueError(f"--out {args.out}: a frequency response is written as .csv")
-    omega = np.logspace(np.log10(args.frequency), np.log10(args.frequency_end), args.points)
+        raise InputError(f"--out {args.out}: a frequency response is written as .csv")
+    omega = 2 * np.pi * np.logspace(np.log10(args.frequency), np.log10(args.frequency_end), args.points)
     mag, ph = closed_loop_response(truth, omega, args.offset)
     rng = np.random.default_rng(args.seed)
     sd_mag, sd_ph = args.noise.get("mag_db", 0.0), args.noise.get("phase_deg", 0.0)
@@ -127,7 +131,7 @@ def _cmd_calibrate(args) -> int:
 
     bench = load_bench(args.bench)
     if args.write is not None and Path(args.write).resolve() == Path(bench.source).resolve():
-        raise ValueError(f"--write {args.write}: that is the bench file itself; name a new file")
+        raise InputError(f"--write {args.write}: that is the bench file itself; name a new file")
     recs = [read_any(p, args.interpolation) for p in args.data]
     held = [read_any(p, args.interpolation) for p in args.validate]
     for r in recs + held:
@@ -140,7 +144,7 @@ def _cmd_calibrate(args) -> int:
         try:
             priors[name] = float(text[:-1]) / 100.0 * base if text.endswith("%") else float(text)
         except ValueError:
-            raise ValueError(f"--prior {name}={spread}: a spread in SI or a percentage of the bench value") from None
+            raise InputError(f"--prior {name}={spread}: a spread in SI or a percentage of the bench value") from None
     res = calibrate(bench, recs, args.fit, priors=priors, loss=args.loss, validation=held,
                     progress=not args.json)
     obj = res.to_json()
@@ -226,12 +230,14 @@ def register(sub) -> None:
     mp.add_argument("--amplitude", type=number("--amplitude", "N or V", -1e7, 1e7), default=1000.0,
                     help="step size or sine amplitude [N closed loop, V open loop]")
     mp.add_argument("--offset", type=number("--offset", "N or V", -1e7, 1e7), default=0.0)
-    mp.add_argument("--frequency", type=number("--frequency", "rad/s", 0.0, 1e5, lo_open=True), default=20.0,
-                    help="sine frequency or chirp start [rad/s]")
-    mp.add_argument("--frequency-end", type=number("--frequency-end", "rad/s", 0.0, 1e5, lo_open=True),
-                    default=100.0, help="chirp end [rad/s]")
+    mp.add_argument("--frequency", type=number("--frequency", "Hz", 0.0, 2e4, lo_open=True), default="20 rad/s",
+                    help="sine frequency or chirp start [Hz, or with a unit] (default 20 rad/s)")
+    mp.add_argument("--frequency-end", type=number("--frequency-end", "Hz", 0.0, 2e4, lo_open=True),
+                    default="100 rad/s", help="chirp end [Hz] (default 100 rad/s)")
     mp.add_argument("--rod-amplitude", type=number("--rod-amplitude", "m", 0.0, 1.0), default=0.02)
-    mp.add_argument("--rod-hz", type=number("--rod-hz", "Hz", 0.0, 100.0, lo_open=True), default=1.0)
+    mp.add_argument("--rod-frequency", "--rod-hz", dest="rod_frequency",
+                    type=number("--rod-frequency", "Hz", 0.0, 100.0, lo_open=True), default=1.0,
+                    help="rod sine frequency [Hz] (--rod-hz: its old name, deprecated)")
     mp.add_argument("--duration", type=number("--duration", "s", 0.0, 600.0, lo_open=True), default=2.0)
     mp.add_argument("--rate", type=number("--rate", "Hz", 10.0, 1e5), default=1000.0, help="sample rate [Hz]")
     mp.add_argument("--channels", default="F_m,P1,P2", help="measured channels (F_m, F_e, P1, P2)")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..errors import InputError
 from .argtypes import number, output_dir
 from .jsonio import dumps
 
@@ -18,7 +19,7 @@ def _cmd_export(args) -> int:
         from ..control.plant_export import export_plant
 
         if args.spec is not None or args.ts is not None or args.method is not None or args.controller is not None:
-            raise ValueError("--plant exports the plant: --controller, --spec, --ts and --method are the controllers'")
+            raise InputError("--plant exports the plant: --controller, --spec, --ts and --method are the controllers'")
         args.rate = 1e5 if args.rate is None else args.rate
         args.loop, args.scheme = args.loop or "open", args.scheme or "be"
         files = export_plant(bench, args.out, args.rate, args.loop, args.scheme, force=args.force)
@@ -28,15 +29,15 @@ def _cmd_export(args) -> int:
               f" in {args.out}: " + ", ".join(files) + "; build with make")
         return 0
     if args.rate is not None or args.loop is not None or args.scheme is not None:
-        raise ValueError("--rate, --loop and --scheme are the plant's: give --plant")
+        raise InputError("--rate, --loop and --scheme are the plant's: give --plant")
     if args.controller == "mpc":
         from ..control.export import export_mpc
         from ..control.mpc_runner import load_mpc_spec
 
         if args.spec is None:
-            raise ValueError("--controller mpc needs --spec (an MPC job spec, e.g. synthesis/mpc_sine.toml)")
+            raise InputError("--controller mpc needs --spec (an MPC job spec, e.g. synthesis/mpc_sine.toml)")
         if args.ts is not None or args.method is not None:
-            raise ValueError("--ts and --method are the PI's; the MPC's sample time is the spec's [mpc] Ts")
+            raise InputError("--ts and --method are the PI's; the MPC's sample time is the spec's [mpc] Ts")
         sc = load_mpc_spec(args.spec)
         sc = dataclasses.replace(sc, bench=bench)  # the spec's tuning on the named bench
         files = export_mpc(sc, args.out)
@@ -48,7 +49,7 @@ def _cmd_export(args) -> int:
         from ..control.export import export_pi
 
         if args.spec is not None:
-            raise ValueError("--spec is the MPC's; the PI's numbers are the bench file's")
+            raise InputError("--spec is the MPC's; the PI's numbers are the bench file's")
         ts = 1e-3 if args.ts is None else args.ts
         method = args.method or "zoh"
         files = export_pi(bench, args.out, ts, method)

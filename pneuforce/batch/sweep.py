@@ -23,24 +23,49 @@ import math
 import os
 import sys
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..errors import JobSpecError, ParameterError
+from ..control.tuning import TARGET_FIELDS, check_targets
+from ..errors import InputError, JobSpecError, ParameterError
 from ..model.params import load_bench
-from ..specfile import check_keys
+from ..specfile import Field, SpecKind, Table, check_keys, read_spec, read_toml
 from ..threads import built_once
 
 __all__ = ["JobSpec", "load_job", "expand_cases", "run_case", "run_sweep", "read_results", "plot_sweep"]
 
-JOB_KEYS = {"name", "kind", "bench", "model", "description", "chunk_size"}
 TARGET_KEYS = {"gm", "pm", "ms", "crossover"}
-VERIFY_KEYS = {"enabled", "step", "sine_omega", "t_end"}
 SPECIAL_CASE_KEYS = TARGET_KEYS | {"model", "force"}
 TOP_KEYS = {"job", "targets", "verify", "grid", "cases", "overrides", "plot"}
+#: the schema of a sweep job spec (docs/specs.md; ``pneuforce spec job``)
+SPEC = SpecKind("job", "job spec", "A batch of PI designs over bench values, targets and operating forces "
+                "(``pneuforce sweep SPEC --out DIR``); resumable, one Parquet part per chunk.", (), (
+                    Table("job", (
+                        Field("name", "string", doc="the job's name (default: the file's stem)"),
+                        Field("kind", "choice", choices=("pi_tuning",), default="pi_tuning", doc="what each case does"),
+                        Field("bench", "string", default="bertolino2025", doc="bench name or path"),
+                        Field("model", "choice", choices=("secant", "jacobian"), default="secant",
+                              doc="the linear model the PI is tuned on"),
+                        Field("description", "string", doc="free text"),
+                        Field("chunk_size", "integer", lo=1, hi=10**6, doc="cases per Parquet part (default: "
+                              "from the case count and the workers)")), "The job."),
+                    Table("targets", tuple(TARGET_FIELDS.values()), "The design targets of every case."),
+                    Table("verify", (
+                        Field("enabled", "bool", default=True, doc="check each design on the nonlinear plant"),
+                        Field("step", unit="N", lo=-1e8, hi=1e8, lo_open=True, hi_open=True, default=1000.0,
+                              doc="step of the nonlinear check (non-zero)"),
+                        Field("sine_omega", unit="rad/s", lo=0.0, hi=1e5, lo_open=True, default=10.0,
+                              doc="angular frequency of the sine check"),
+                        Field("t_end", unit="s", lo=0.0, hi=60.0, lo_open=True, default=1.5,
+                              doc="length of each check")), "The nonlinear check of each design."),
+                    Table("grid", (), "Lists of values, crossed: any bench key (with units), a target, model, "
+                          "force [N].", free=True),
+                    Table("cases", (), "Listed cases ([[cases]]), instead of a grid: the same keys.", free=True),
+                    Table("overrides", (), "Bench values for every case (the bench file's keys and units).",
+                          free=True),
+                    Table("plot", (), "Axes of the sweep's plot: x, ys.", free=True)))
 
 
 @dataclass(frozen=True)
@@ -68,27 +93,13 @@ def load_job(path: str | os.PathLike) -> JobSpec:
     """Read and check a job spec (cases are validated when they run, one by one)."""
     from ..model.params import PARAM_NAMES
 
-    p = Path(path)
-    if not p.is_file():
-        raise JobSpecError(f"job spec {str(p)!r} does not exist")
-    text = p.read_text()
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise JobSpecError(f"{p}: not valid TOML: {exc}") from None
+    p, data = read_toml(path, "job spec")
     src = str(p)
-    check_keys(data, TOP_KEYS, "top level", src)
-    job = data.get("job", {})
-    check_keys(job, JOB_KEYS, "job", src)
-    targets = {"gm": 10.0, "pm": 60.0, "ms": None, "crossover": None}
-    t_in = data.get("targets", {})
-    check_keys(t_in, TARGET_KEYS, "targets", src)
-    targets.update(t_in)
-    verify = {"enabled": True, "step": 1000.0, "sine_omega": 10.0, "t_end": 1.5}
-    v_in = data.get("verify", {})
-    check_keys(v_in, VERIFY_KEYS, "verify", src)
-    verify.update(v_in)
-    overrides = data.get("overrides", {})
+    _, v = read_spec(p, SPEC)
+    job, targets, verify = v["job"], {"ms": None, "crossover": None, **v["targets"]}, v["verify"]
+    if verify["step"] == 0:
+        raise JobSpecError(f"{src}: [verify] step = 0 N: allowed a non-zero force in (-1e8, 1e8) N")
+    overrides = v["overrides"]
     check_keys(overrides, set(PARAM_NAMES), "overrides", src)
     case_keys = set(PARAM_NAMES) | SPECIAL_CASE_KEYS
     grid = data.get("grid", {})
@@ -96,53 +107,33 @@ def load_job(path: str | os.PathLike) -> JobSpec:
     if grid and listed:
         raise JobSpecError(f"{src}: give either [grid] or [[cases]], not both")
     check_keys(grid, case_keys, "grid", src)
+    if not isinstance(listed, list):
+        raise JobSpecError(f"{src}: cases must be a list of tables ([[cases]]), got {listed!r}")
     for c in listed:
         check_keys(c, case_keys, "cases", src)
-    for k, v in grid.items():
-        if not isinstance(v, list) or not v:
-            raise JobSpecError(f"{src}: [grid] {k} must be a non-empty list, got {v!r}")
+    for k, vals in grid.items():
+        if not isinstance(vals, list) or not vals:
+            raise JobSpecError(f"{src}: [grid] {k} must be a non-empty list, got {vals!r}")
     cases = tuple(expand_cases(grid, listed))
     if not cases:
         cases = ({},)
-    model = job.get("model", "secant")
-    if model not in ("secant", "jacobian"):
-        raise JobSpecError(f"{src}: [job] model = {model!r}: must be 'secant' or 'jacobian'")
-    chunk = job.get("chunk_size")
-    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
-        raise JobSpecError(f"{src}: [job] chunk_size = {chunk!r}: must be a whole number >= 1")
-    from ..control.tuning import check_targets
-
     try:
-        check_targets(**targets)
         for k in TARGET_KEYS & set(grid):
-            for v in grid[k]:
-                check_targets(**{k: v})
+            for x in grid[k]:
+                check_targets(**{k: x})
         for c in listed:
             check_targets(**{k: c[k] for k in TARGET_KEYS & set(c)})
-    except ValueError as exc:
+    except InputError as exc:
         raise JobSpecError(f"{src}: [targets] {exc}") from None
-    _check_verify(verify, src)
-    bench_name = str(job.get("bench", "bertolino2025"))
+    bench_name = job["bench"]
     try:
         load_bench(bench_name, **overrides)
     except ParameterError as exc:
         raise JobSpecError(f"{src}: [job] bench = {bench_name!r} with the [overrides]: {exc}") from None
     canonical = json.dumps({k: data.get(k) for k in sorted(TOP_KEYS - {'plot'})}, sort_keys=True, default=str)
-    return JobSpec(str(job.get("name", p.stem)), str(job.get("bench", "bertolino2025")), model, targets, verify,
-                   overrides, cases, chunk, data.get("plot", {}), src,
-                   hashlib.sha256(canonical.encode()).hexdigest()[:16])
-
-
-def _check_verify(verify: dict, src: str) -> None:
-    rules = {"step": ("N", lambda v: v != 0 and abs(v) < 1e8, "a non-zero force below 1e8 N"),
-             "sine_omega": ("rad/s", lambda v: 0 < v <= 1e5, "(0, 1e5] rad/s"),
-             "t_end": ("s", lambda v: 0 < v <= 60, "(0, 60] s")}
-    if not isinstance(verify.get("enabled"), bool):
-        raise JobSpecError(f"{src}: [verify] enabled = {verify.get('enabled')!r}: must be true or false")
-    for k, (unit, ok, allowed) in rules.items():
-        v = verify.get(k)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not ok(v):
-            raise JobSpecError(f"{src}: [verify] {k} = {v!r} {unit}: allowed {allowed}")
+    digest = hashlib.sha256(canonical.encode()).hexdigest()[:16]
+    return JobSpec(str(job.get("name", p.stem)), bench_name, job["model"], targets, verify, overrides, cases,
+                   job.get("chunk_size"), data.get("plot", {}), src, digest)
 
 
 def expand_cases(grid: dict, listed: list) -> list[dict]:
@@ -165,7 +156,7 @@ def _base_bench(name: str):
 def _si(key: str, value: Any) -> Any:
     """SI value of a case entry (for the table)."""
     from ..model.params import SPEC_BY_NAME
-    from ..model.units import parse_quantity
+    from ..units import parse_quantity
 
     if key in SPEC_BY_NAME and isinstance(value, str):
         try:
@@ -196,7 +187,7 @@ def run_case(spec: dict, case: dict) -> dict:
         model = case.get("model", spec["model"])
         if "force" in case:
             if model != "jacobian":
-                raise ValueError("an operating force needs the jacobian model")
+                raise InputError("an operating force needs the jacobian model")
             op = trim(bench, float(case["force"]), loop="open")
             loop = jacobian_loop(bench, op)
         else:

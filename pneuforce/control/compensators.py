@@ -34,6 +34,7 @@ from ..analysis.capacity import pressure_force_rate
 from ..analysis.fig4 import block_jw
 from ..analysis.linearize import linearize
 from ..analysis.operating import trim
+from ..errors import InputError
 from ..model.delay import pade_tf_coefficients
 from ..model.params import PARAM_NAMES, Bench
 from ..model.plant import Plant, plant_for
@@ -225,7 +226,7 @@ def linear_feedforward_gains(bench: Bench, force: float = 0.0, x_rod: float = 0.
     dr, di = block_jw(pade_tf_coefficients(bench.tau_d, bench.effective_pade_order), omega0)
     R = -Gd / (complex(tf["V_ref"](s)) * complex(dr, di))
     if not (math.isfinite(R.real) and math.isfinite(R.imag)):
-        raise ValueError(f"the feedforward gains are not finite at force = {force!r} N, x_rod = {x_rod!r} m")
+        raise InputError(f"the feedforward gains are not finite at force = {force!r} N, x_rod = {x_rod!r} m")
     return float(R.real), float(R.imag / omega0)
 
 

@@ -27,6 +27,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..errors import InputError
 from ..model.params import Bench
 from ..model.pi import discrete_pi_function
 
@@ -105,7 +106,7 @@ def _bench_params_header(bench: Bench, Ts: float, method: str, extra: tuple = ()
 def export_pi(bench: Bench, out_dir, Ts: float, method: str = "zoh") -> dict:
     """Write the C library of the bench's PI sampled at ``Ts`` [s] into ``out_dir``; returns the file paths."""
     if not (Ts > 0 and Ts <= 0.1):
-        raise ValueError(f"Ts = {Ts!r} s: allowed (0, 0.1] s")
+        raise InputError(f"Ts = {Ts!r} s: allowed (0, 0.1] s")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     name = _write_pi_core(out, method, bench.anti_windup)

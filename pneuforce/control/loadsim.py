@@ -25,7 +25,6 @@ stroke, or a rod speed beyond what the valve can supply at the operating pressur
 
 from __future__ import annotations
 
-import difflib
 import math
 import time
 from dataclasses import dataclass, field
@@ -37,7 +36,7 @@ from ..analysis.capacity import valve_limits
 from ..analysis.operating import stall_force, trim
 from ..analysis.simulate import MAX_GRID_POINTS, simulate
 from ..analysis.sinestream.estimator import fundamental
-from ..errors import JobSpecError, ParameterError
+from ..errors import InputError, JobSpecError, ParameterError
 from ..model.params import Bench, load_bench
 from ..model.profiles import (
     ProfileError,
@@ -47,10 +46,9 @@ from ..model.profiles import (
     read_trajectory,
     scurve_moves,
 )
-from ..model.sampled import DEFAULT_INTERPOLATION, SampledSpanError, check_interpolation
+from ..model.sampled import DEFAULT_INTERPOLATION, SampledSpanError
 from ..model.signals import Constant, RodMotion, RodSine, Scenario, Signal
-from ..model.units import parse_quantity
-from ..specfile import check_keys, read_toml
+from ..specfile import REQUIRED, Field, SpecKind, Table, read_spec
 from .compensators import (
     FlowFeedforward,
     VelocityFeedforward,
@@ -63,17 +61,76 @@ __all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "Lo
            "plot_disturbance_response"]
 
 CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview", "mpc")
-TOP_KEYS = ("name", "description", "loadsim", "motion", "force", "overrides")
-LOADSIM_KEYS = ("bench", "duration", "dt", "settle", "controllers", "velocity", "delay", "noise", "jit")
 #: profiles at least this long [s] are compiled by default (``jit`` unset): the 0.5 s compile pays off
 JIT_AUTO_DURATION = 5.0
-MOTION_KEYS = {"sine": {"amplitude": "m", "frequency": "Hz", "offset": "m"},
-               "sweep": {"amplitude": "m", "f0": "Hz", "f1": "Hz", "offset": "m", "ramp": "s"},
-               "scurve": {"points": "m", "v_max": "m/s", "a_max": "m/s^2", "j_max": "m/s^3", "dwell": "s"},
-               "file": {"path": "", "dt": "s", "window": "s", "interpolation": ""}}
-FORCE_KEYS = {"constant": {"value": "N"}, "file": {"path": "", "interpolation": ""},
-              "stiffness": {"F_0": "N", "k": "N/m"},
-              "spring_damper": {"F_0": "N", "k": "N/m", "c": "N s/m"}}
+_F = 1e8   # |force| [N]
+_X = 10.0  # |position| [m] (the stroke is checked on its own)
+_T = 3600.0
+_INTERP = ("zoh", "linear", "spline")
+
+#: the schema of a load-simulation spec (docs/specs.md; ``pneuforce spec loadsim``)
+SPEC = SpecKind("loadsim", "load-simulation spec", "Hold a force while the actuator under test moves the rod; "
+                "measure the surplus force per controller (``pneuforce loadsim SPEC``).",
+                (Field("name", "string", doc="the profile's name (default: the file's stem)"),
+                 Field("description", "string", default="", doc="free text")),
+                (Table("loadsim", (
+                    Field("bench", "string", default="bertolino2025", doc="bench name or path"),
+                    Field("duration", unit="s", lo=0.0, hi=_T, lo_open=True, default=REQUIRED, doc="simulated time"),
+                    Field("dt", unit="s", lo=0.0, hi=1.0, lo_open=True, default=1e-4, doc="output step"),
+                    Field("settle", unit="s", lo=0.0, hi=_T, doc="metrics after this time (default: min(1 s, "
+                          "duration / 3))"),
+                    Field("controllers", "choices", choices=CONTROLLERS, length=(1, None), default=CONTROLLERS,
+                          doc="the controllers to run"),
+                    Field("velocity", "choice", choices=("command", "measured"), default="command",
+                          doc="the rod speed the feedforwards see: the actuator's command or a measured one"),
+                    Field("delay", unit="s", lo=0.0, hi=0.1, doc="delay of a measured speed (default 1 ms)"),
+                    Field("noise", unit="m/s", lo=0.0, hi=1.0, default=0.0,
+                          doc="standard deviation of the noise on a measured speed"),
+                    Field("jit", "bool", doc=f"compile the DAE (unset: when duration >= {JIT_AUTO_DURATION:g} s)")),
+                    "The run.", required=True),
+                 Table("motion", (), "The rod's motion, imposed by the actuator under test.", kinds={
+                     "sine": (Field("amplitude", unit="m", lo=0.0, hi=_X, default=0.0, doc="amplitude"),
+                              Field("frequency", unit="Hz", lo=0.0, hi=1e4, lo_open=True, default=1.0,
+                                    doc="frequency"),
+                              Field("offset", unit="m", lo=-_X, hi=_X, default=0.0, doc="mean position")),
+                     "sweep": (Field("amplitude", unit="m", lo=0.0, hi=_X, default=REQUIRED, doc="amplitude"),
+                               Field("f0", unit="Hz", lo=0.0, hi=1e4, lo_open=True, default=REQUIRED,
+                                     doc="start frequency"),
+                               Field("f1", unit="Hz", lo=0.0, hi=1e4, lo_open=True, default=REQUIRED,
+                                     doc="end frequency (reached at the end of the duration)"),
+                               Field("offset", unit="m", lo=-_X, hi=_X, default=0.0, doc="mean position"),
+                               Field("ramp", unit="s", lo=0.0, hi=_T, default=0.2, doc="fade-in of the amplitude")),
+                     "scurve": (Field("points", "numbers", unit="m", lo=-_X, hi=_X, length=(2, None), default=REQUIRED,
+                                      doc="positions to move between, in order"),
+                                Field("v_max", unit="m/s", lo=0.0, hi=10.0, lo_open=True, default=REQUIRED,
+                                      doc="speed limit"),
+                                Field("a_max", unit="m/s^2", lo=0.0, hi=1e4, lo_open=True, default=REQUIRED,
+                                      doc="acceleration limit"),
+                                Field("j_max", unit="m/s^3", lo=0.0, hi=1e7, lo_open=True, default=REQUIRED,
+                                      doc="jerk limit"),
+                                Field("dwell", unit="s", lo=0.0, hi=_T, default=0.2, doc="rest at each point")),
+                     "file": (Field("path", "path", default=REQUIRED, doc="trajectory file: t, x_rod[, v_rod, a_rod]"),
+                              Field("dt", unit="s", lo=0.0, hi=1.0, lo_open=True, doc="resample to this step"),
+                              Field("window", unit="s", lo=1e-3, hi=1.0, default=0.02,
+                                    doc="the differentiator's window (speed and acceleration from x_rod)"),
+                              Field("interpolation", "choice", choices=_INTERP, default=DEFAULT_INTERPOLATION["motion"],
+                                    doc="reconstruction between samples (docs/signals.md S2)"))},
+                       required=True),
+                 Table("force", (), "The force to hold.", kinds={
+                     "constant": (Field("value", unit="N", lo=-_F, hi=_F, default=0.0, doc="the force"),),
+                     "file": (Field("path", "path", default=REQUIRED, doc="force file: t, F_set"),
+                              Field("interpolation", "choice", choices=_INTERP,
+                                    default=DEFAULT_INTERPOLATION["setpoint"],
+                                    doc="reconstruction between samples (docs/signals.md S2)")),
+                     "stiffness": (Field("F_0", unit="N", lo=-_F, hi=_F, default=0.0, doc="force at x_rod = 0"),
+                                   Field("k", unit="N/m", lo=0.0, hi=1e12, default=0.0, doc="emulated stiffness")),
+                     "spring_damper": (Field("F_0", unit="N", lo=-_F, hi=_F, default=0.0, doc="force at x_rod = 0"),
+                                       Field("k", unit="N/m", lo=0.0, hi=1e12, default=0.0, doc="emulated stiffness"),
+                                       Field("c", unit="N s/m", lo=0.0, hi=1e12, default=0.0,
+                                             doc="emulated damping"))},
+                       required=True),
+                 Table("overrides", (), "Bench values for this profile (the bench file's keys and units).",
+                       free=True)))
 
 
 @dataclass(frozen=True)
@@ -104,140 +161,61 @@ def _bad(src, msg):
     return JobSpecError(f"{src}: {msg}")
 
 
-def _qty(v, key, where, unit, src, positive=False):
-    try:
-        x = parse_quantity(v, "1/s" if unit == "Hz" else unit)
-    except (TypeError, ValueError) as exc:
-        raise _bad(src, f"[{where}] {key} = {v!r}: {exc}") from None
-    if not math.isfinite(x) or (positive and not x > 0):
-        raise _bad(src, f"[{where}] {key} = {v!r}: must be a finite number{' > 0' if positive else ''} [{unit}]")
-    return x
-
-
-def _kind(table, kinds, where, src):
-    check_keys(table, ("kind",) + tuple(sorted({k for ks in kinds.values() for k in ks})), where, src)
-    kind = table.get("kind")
-    if kind not in kinds:
-        close = difflib.get_close_matches(str(kind), list(kinds), n=1, cutoff=0.5)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise _bad(src, f"[{where}] kind = {kind!r}{hint}: must be one of {', '.join(kinds)}")
-    check_keys({k: v for k, v in table.items() if k != "kind"}, tuple(kinds[kind]), f"{where}, kind = {kind}", src)
-    return kind
-
-
-def _interp(q: dict, where: str, kind: str, src) -> str:
-    """A sampled profile's reconstruction (docs/signals.md S2): the key, or the default for its kind."""
-    try:
-        return check_interpolation(q.get("interpolation", DEFAULT_INTERPOLATION[kind]), f"[{where}] interpolation")
-    except ValueError as exc:
-        raise _bad(src, str(exc)) from None
-
-
-def _motion(m, src, base: Path) -> RodMotion:
-    kind = _kind(m, MOTION_KEYS, "motion", src)
-    q = {k: v for k, v in m.items() if k != "kind"}
-    u = MOTION_KEYS[kind]
+def _motion(q: dict, src, base: Path, duration: float) -> RodMotion:
+    kind = q["kind"]
     try:
         if kind == "sine":
-            return RodSine(amplitude=_qty(q.get("amplitude", 0.0), "amplitude", "motion", "m", src),
-                           omega=2 * math.pi * _qty(q.get("frequency", 1.0), "frequency", "motion", "Hz", src, True),
-                           offset=_qty(q.get("offset", 0.0), "offset", "motion", "m", src))
+            return RodSine(amplitude=q["amplitude"], omega=2 * math.pi * q["frequency"], offset=q["offset"])
         if kind == "sweep":
-            return RodSineSweep(*(_qty(q[k], k, "motion", u[k], src, k in ("f0", "f1"))
-                                  for k in ("amplitude", "f0", "f1")), duration=0.0,
-                                offset=_qty(q.get("offset", 0.0), "offset", "motion", "m", src),
-                                ramp=_qty(q.get("ramp", 0.2), "ramp", "motion", "s", src))
+            return RodSineSweep(q["amplitude"], q["f0"], q["f1"], duration, q["offset"], q["ramp"])
         if kind == "scurve":
-            pts = q.get("points")
-            if not isinstance(pts, list) or len(pts) < 2:
-                raise _bad(src, f"[motion] points = {pts!r}: a list of at least two positions [m]")
-            return scurve_moves([_qty(p, "points", "motion", "m", src) for p in pts],
-                                *(_qty(q[k], k, "motion", u[k], src, True) for k in ("v_max", "a_max", "j_max")),
-                                dwell=_qty(q.get("dwell", 0.2), "dwell", "motion", "s", src))
-        path = q.get("path")
-        if not isinstance(path, str):
-            raise _bad(src, f"[motion] path = {path!r}: the trajectory file (CSV or Parquet)")
-        dt = _qty(q["dt"], "dt", "motion", "s", src, True) if "dt" in q else None
-        window = _qty(q["window"], "window", "motion", "s", src, True) if "window" in q else 0.02
-        if not 1e-3 <= window <= 1.0:
-            raise _bad(src, f"[motion] window = {q['window']!r}: the differentiator's window, allowed [1 ms, 1 s]")
-        return read_trajectory(base / path, dt=dt, window=window, interpolation=_interp(q, "motion", "motion", src))
-    except KeyError as exc:
-        raise _bad(src, f"[motion] kind = {kind!r} needs {exc.args[0]!r}") from None
+            return scurve_moves(list(q["points"]), q["v_max"], q["a_max"], q["j_max"], dwell=q["dwell"])
+        return read_trajectory(base / q["path"], dt=q.get("dt"), window=q["window"], interpolation=q["interpolation"])
     except ProfileError as exc:
         raise _bad(src, f"[motion] {exc}") from None
 
 
-def _force(f, src, base: Path) -> Signal:
-    kind = _kind(f, FORCE_KEYS, "force", src)
-    q = {k: v for k, v in f.items() if k != "kind"}
+def _force(q: dict, src, base: Path) -> Signal:
+    kind = q["kind"]
     try:
         if kind == "constant":
-            return Constant(_qty(q.get("value", 0.0), "value", "force", "N", src))
+            return Constant(q["value"])
         if kind == "file":
-            path = q.get("path")
-            if not isinstance(path, str):
-                raise _bad(src, f"[force] path = {path!r}: the force file (CSV or Parquet)")
-            return read_force(base / path, interpolation=_interp(q, "force", "setpoint", src))
-        k = _qty(q.get("k", 0.0), "k", "force", "N/m", src)
-        c = _qty(q.get("c", 0.0), "c", "force", "N s/m", src) if kind == "spring_damper" else 0.0
-        if k < 0 or c < 0:
-            raise _bad(src, f"[force] k = {k:g} N/m, c = {c:g} N s/m: an emulated spring and damper are >= 0")
-        return RodCoupledForce(_qty(q.get("F_0", 0.0), "F_0", "force", "N", src), k, c)
+            return read_force(base / q["path"], interpolation=q["interpolation"])
+        return RodCoupledForce(q["F_0"], q["k"], q.get("c", 0.0))
     except ProfileError as exc:
         raise _bad(src, f"[force] {exc}") from None
 
 
 def load_loadsim_spec(path) -> LoadSimSpec:
-    """Read and check a load-simulation spec; errors name the file, the table, the key and what is allowed."""
-    p, data = read_toml(path, "load-simulation spec")
+    """Read and check a load-simulation spec by its schema (:data:`SPEC`, docs/specs.md); errors name the file,
+    the table, the key and what is allowed. A profile the bench cannot follow is refused here."""
+    p, v = read_spec(path, SPEC)
     src = str(p)
-    check_keys(data, TOP_KEYS, "top level", src)
-    for t in ("loadsim", "motion", "force"):
-        if t not in data:
-            raise _bad(src, f"no [{t}] table; a load-simulation spec needs [loadsim], [motion] and [force]")
-    ls = data["loadsim"]
-    check_keys(ls, LOADSIM_KEYS, "loadsim", src)
+    ls = v["loadsim"]
     try:
-        bench = load_bench(ls.get("bench", "bertolino2025"), **data.get("overrides", {}))
+        bench = load_bench(ls["bench"], **v["overrides"])
     except ParameterError as exc:
         raise _bad(src, f"[loadsim] bench / [overrides]: {exc}") from None
-    duration = _qty(ls.get("duration", 0.0), "duration", "loadsim", "s", src, True)
-    dt = _qty(ls.get("dt", 1e-4), "dt", "loadsim", "s", src, True)
+    duration, dt = ls["duration"], ls["dt"]
     if duration / dt + 1 > MAX_GRID_POINTS:
         raise _bad(src, f"[loadsim] duration = {duration:g} s at dt = {dt:g} s: {duration / dt + 1:.3g} points, at "
                         f"most {MAX_GRID_POINTS:.0e}")
-    settle = _qty(ls.get("settle", min(1.0, duration / 3)), "settle", "loadsim", "s", src)
-    if not 0 <= settle < duration:
+    settle = ls.get("settle", min(1.0, duration / 3))
+    if not settle < duration:
         raise _bad(src, f"[loadsim] settle = {settle:g} s: must lie in [0, {duration:g}) s")
-    ctrl = ls.get("controllers", list(CONTROLLERS))
-    if not isinstance(ctrl, list) or not ctrl or any(c not in CONTROLLERS for c in ctrl):
-        raise _bad(src, f"[loadsim] controllers = {ctrl!r}: a list from {', '.join(CONTROLLERS)}")
-    velocity = ls.get("velocity", "command")
-    if velocity not in ("command", "measured"):
-        raise _bad(src, f"[loadsim] velocity = {velocity!r}: 'command' (the actuator's) or 'measured'")
+    ctrl, velocity = ls["controllers"], ls["velocity"]
     if velocity == "measured" and "pi+ff_flow_preview" in ctrl:
         raise _bad(src, "[loadsim] pi+ff_flow_preview needs the actuator's command (a measured speed has no preview)")
-    delay = _qty(ls.get("delay", 1e-3 if velocity == "measured" else 0.0), "delay", "loadsim", "s", src)
+    delay = ls.get("delay", 1e-3 if velocity == "measured" else 0.0)
     if velocity == "command" and delay:
         raise _bad(src, "[loadsim] delay applies to a measured velocity only (velocity = 'measured')")
-    if not 0 <= delay <= 0.1:
-        raise _bad(src, f"[loadsim] delay = {delay:g} s: allowed [0, 0.1] s")
-    noise = _qty(ls.get("noise", 0.0), "noise", "loadsim", "m/s", src)
-    if noise and velocity == "command":
+    if ls["noise"] and velocity == "command":
         raise _bad(src, "[loadsim] noise applies to a measured velocity only (velocity = 'measured')")
-    if not 0 <= noise <= 1.0:
-        raise _bad(src, f"[loadsim] noise = {noise:g} m/s: allowed [0, 1] m/s (a standard deviation)")
-    motion = _motion(data["motion"], src, p.parent)
-    if isinstance(motion, RodSineSweep):
-        motion = RodSineSweep(motion.amplitude, motion.f0, motion.f1, duration, motion.offset, motion.ramp)
-    force = _force(data["force"], src, p.parent)
-    jit = ls.get("jit")
-    if jit is not None and not isinstance(jit, bool):
-        raise _bad(src, f"[loadsim] jit = {jit!r}: true or false (unset: compiled when duration >= "
-                        f"{JIT_AUTO_DURATION:g} s)")
-    spec = LoadSimSpec(str(data.get("name", p.stem)), bench, motion, force, duration, dt, settle, tuple(ctrl),
-                       velocity, delay, noise, str(data.get("description", "")), src, jit)
+    motion = _motion(v["motion"], src, p.parent, duration)
+    force = _force(v["force"], src, p.parent)
+    spec = LoadSimSpec(str(v[""].get("name", p.stem)), bench, motion, force, duration, dt, settle, tuple(ctrl),
+                       velocity, delay, ls["noise"], v[""]["description"], src, ls.get("jit"))
     check_followable(spec)
     return spec
 
@@ -262,11 +240,10 @@ def check_followable(spec: LoadSimSpec) -> None:
     if spec.motion.n_u:  # every sample as well, not only a grid of 4001 points
         t = np.union1d(t, spec.motion.samples.t[spec.motion.samples.t <= spec.duration])
     x, v, _ = spec.motion.evaluate(t)
-    half = b.L / 2
-    if np.max(np.abs(x)) > half:
-        k = int(np.argmax(np.abs(x) > half))
-        raise _bad(spec.source, f"[motion] leaves the stroke: x_rod = {x[k]:.6g} m at t = {t[k]:.4g} s; the stroke "
-                                f"allows [-{half:g}, {half:g}] m")
+    try:
+        b.check_stroke(x, t)
+    except InputError as exc:
+        raise _bad(spec.source, f"[motion] {exc}") from None
     F0 = _initial_force(spec)
     hold = stall_force(b)
     if not abs(F0) < hold:

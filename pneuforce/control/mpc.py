@@ -30,6 +30,7 @@ import scipy.sparse as sp
 
 from ..analysis.linearize import linearize
 from ..analysis.operating import paper_point, trim
+from ..errors import InputError
 from ..model.params import Bench
 from ..model.plant import plant_for
 
@@ -184,7 +185,7 @@ class KalmanEstimator:
         R = np.diag(s.kf_r)
         obs = np.linalg.matrix_rank(control.obsv(self.Aa, self.Ca))
         if obs < n + nd:
-            raise ValueError(f"the disturbance-augmented model is not observable (rank {obs} < {n + nd})")
+            raise InputError(f"the disturbance-augmented model is not observable (rank {obs} < {n + nd})")
         P = scipy.linalg.solve_discrete_are(self.Aa.T, self.Ca.T, Q, R)
         self.L = P @ self.Ca.T @ np.linalg.inv(self.Ca @ P @ self.Ca.T + R)
         self.n, self.nd = n, nd

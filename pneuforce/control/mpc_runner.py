@@ -30,14 +30,13 @@ import numpy as np
 
 from ..analysis.operating import blocked_force, trim
 from ..analysis.simulate import dae_functions, interval_integrator, stretch_integrator
-from ..errors import JobSpecError, ParameterError
+from ..errors import InputError, JobSpecError, ParameterError
 from ..fastcall import buffered
 from ..model.params import Bench, load_bench
 from ..model.pi import DiscretePI
 from ..model.plant import plant_for
-from ..model.sampled import check_interpolation
 from ..model.signals import Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Scenario, Sine, Step
-from ..specfile import check_keys, read_toml, suggest
+from ..specfile import REQUIRED, Field, SpecKind, Table, read_spec
 from .feedforward import PreviewFeedforward
 from .mpc import F_SCALE, P_SCALE, DiscreteModel, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
 
@@ -68,161 +67,142 @@ class MPCScenario:
     inject_failures: tuple = ()     # step indices whose solve is declared failed (testing the fallback)
 
 
-#: signal kinds of a spec: the class, and the unit of each of its keys
-SETPOINT_KINDS = {
-    "constant": (Constant, {"value": "N"}),
-    "step": (Step, {"final": "N", "initial": "N", "t_step": "s", "t_rise": "s"}),
-    "sine": (Sine, {"amplitude": "N", "omega": "rad/s", "offset": "N", "t_start": "s", "ramp": "s"}),
-    "sampled": (Sampled, {"t": "s", "values": "N", "interpolation": "zoh, linear (default) or spline"}),
-}
-ROD_KINDS = {
-    "still": (RodStill, {"x": "m"}),
-    "constant_speed": (RodConstantSpeed, {"speed": "m/s", "x_start": "m", "t_start": "s", "t_rise": "s"}),
-    "rod_sine": (RodSine, {"amplitude": "m", "omega": "rad/s", "offset": "m"}),
-}
-TOP_KEYS = ("name", "description", "mpc", "scenario", "overrides")
-SCENARIO_KEYS = ("duration", "setpoint", "rod", "noise", "seed", "inject_failures")
-#: MPC settings: (unit, low, high, low open, high open); None: checked separately
-SETTING_RANGES = {
-    "Ts": ("s", 1e-5, 0.1, False, False), "N": ("samples", 1, 200, False, False),
-    "q_force": ("per kN^2", 0.0, 1e6, True, False), "r_du": ("", 0.0, 1e6, False, False),
-    "du_max": ("V/V_max per step", 0.0, 2.0, True, False), "rho": ("", 0.0, 1e9, False, False),
-    "rho1": ("", 0.0, 1e9, False, False), "point_force": ("N", -1e8, 1e8, False, False),
-    "kf_q_x": ("", 0.0, 1e6, True, False), "osqp_eps": ("", 0.0, 1e-2, True, False),
-    "osqp_max_iter": ("iterations", 1, 10**7, False, False),
-}
+_D = MPCSettings()
+_F = 1e8   # |force| [N] a spec may name (the bench's stall force is ~14 kN)
+_T = 3600.0  # times [s]
+#: signal kinds of a spec: the class of each kind
+SETPOINT_CLASSES = {"constant": Constant, "step": Step, "sine": Sine, "sampled": Sampled}
+ROD_CLASSES = {"still": RodStill, "constant_speed": RodConstantSpeed, "rod_sine": RodSine}
 MAX_STEPS = 200_000  # samples of one run (a 60 s scenario at 0.3 ms); the logs hold ~40 columns per sample
 
+#: the schema of an MPC spec (docs/specs.md; ``pneuforce spec mpc``)
+SPEC = SpecKind("mpc", "MPC spec", "A closed-loop MPC run against the nonlinear plant, compared like for like with "
+                "the bench's PI (``pneuforce mpc SPEC``).",
+                (Field("name", "string", doc="the run's name (default: the file's stem)"),
+                 Field("description", "string", doc="free text")),
+                (Table("mpc", (
+                    Field("bench", "string", default="bertolino2025", doc="bench name or path"),
+                    Field("model", "choice", choices=("jacobian", "secant"), default=_D.model,
+                          doc="the linear model the MPC predicts with"),
+                    Field("Ts", unit="s", lo=1e-5, hi=0.1, default=_D.Ts, doc="sample period"),
+                    Field("N", "integer", unit="samples", lo=1, hi=200, default=_D.N, doc="horizon"),
+                    Field("q_force", unit="-", lo=0.0, hi=1e6, lo_open=True, default=_D.q_force,
+                          doc="weight on the force error, per kN^2"),
+                    Field("r_du", unit="-", lo=0.0, hi=1e6, default=_D.r_du,
+                          doc="weight on the command's increment, per (V/V_max)^2"),
+                    Field("du_max", unit="-", lo=0.0, hi=2.0, lo_open=True, default=_D.du_max,
+                          doc="largest command increment per sample, V/V_max"),
+                    Field("rho", unit="-", lo=0.0, hi=1e9, default=_D.rho, doc="weight on the pressure "
+                          "softening squared, per bar^2"),
+                    Field("rho1", unit="-", lo=0.0, hi=1e9, default=_D.rho1, doc="exact penalty on the softening"),
+                    Field("point_force", unit="N", lo=-_F, hi=_F, doc="linearise at the trimmed equilibrium "
+                          "holding this force (unset: at the blocked-rod point)"),
+                    Field("kf_q_x", unit="-", lo=0.0, hi=1e6, lo_open=True, default=_D.kf_q_x,
+                          doc="Kalman process noise on the scaled states"),
+                    Field("kf_q_d", "numbers", unit="-", lo=0.0, hi=1e6, lo_open=True, length=(2, 2),
+                          default=_D.kf_q_d, doc="process noise on the input and force disturbances [kN^2]"),
+                    Field("kf_r", "numbers", unit="-", lo=0.0, hi=1e6, lo_open=True, length=(3, 3),
+                          default=_D.kf_r, doc="measurement noise of F_m [kN^2], P1, P2 [bar^2]"),
+                    Field("osqp_eps", unit="-", lo=0.0, hi=1e-2, lo_open=True, default=_D.osqp_eps,
+                          doc="OSQP's tolerance (the cross-check solver)"),
+                    Field("daqp_primal_tol", unit="-", lo=0.0, hi=1e-3, lo_open=True, default=_D.daqp_primal_tol,
+                          doc="DAQP's primal feasibility tolerance"),
+                    Field("osqp_max_iter", "integer", unit="iterations", lo=1, hi=10**7, default=_D.osqp_max_iter,
+                          doc="OSQP's iteration limit"),
+                    Field("rod_preview", "bool", default=_D.rod_preview,
+                          doc="the rod speed over the horizon as a known disturbance")),
+                    "The controller's settings (MPCSettings).", required=True),
+                 Table("scenario", (
+                     Field("duration", unit="s", lo=0.0, hi=_T, lo_open=True, default=REQUIRED, doc="simulated time"),
+                     Field("noise", "numbers", unit="N, Pa, Pa", lo=0.0, hi=1e7, length=(3, 3), default=(0.0, 0.0, 0.0),
+                           doc="standard deviations of the noise on F_m, P1, P2"),
+                     Field("seed", "integer", lo=0, hi=2**32 - 1, default=0, doc="seed of the noise"),
+                     Field("inject_failures", "integers", lo=0, hi=MAX_STEPS, default=(),
+                           doc="sample indices whose solve is declared failed (to exercise the fallback)")),
+                     "The run: its length, noise and failures.", required=True, subtables=("setpoint", "rod")),
+                 Table("scenario.setpoint", (), "The force setpoint F_set.", kinds={
+                     "constant": (Field("value", unit="N", lo=-_F, hi=_F, doc="the force"),),
+                     "step": (Field("final", unit="N", lo=-_F, hi=_F, doc="force after the step"),
+                              Field("initial", unit="N", lo=-_F, hi=_F, doc="force before the step"),
+                              Field("t_step", unit="s", lo=0.0, hi=_T, doc="time of the step"),
+                              Field("t_rise", unit="s", lo=0.0, hi=_T, doc="rise time (a smooth ramp)")),
+                     "sine": (Field("amplitude", unit="N", lo=-_F, hi=_F, doc="amplitude"),
+                              Field("omega", unit="rad/s", lo=0.0, hi=1e6, lo_open=True, doc="angular frequency"),
+                              Field("offset", unit="N", lo=-_F, hi=_F, doc="mean force"),
+                              Field("t_start", unit="s", lo=0.0, hi=_T, doc="start time"),
+                              Field("ramp", unit="s", lo=0.0, hi=_T, doc="fade-in time of the amplitude")),
+                     "sampled": (Field("t", "numbers", unit="s", lo=0.0, hi=_T, length=(2, None), default=REQUIRED,
+                                       doc="sample times, increasing"),
+                                 Field("values", "numbers", unit="N", lo=-_F, hi=_F, length=(2, None),
+                                       default=REQUIRED, doc="the force at each time"),
+                                 Field("interpolation", "choice", choices=("zoh", "linear", "spline"),
+                                       doc="reconstruction between samples (docs/signals.md S2; default linear)"))},
+                       default_kind="constant", required=True),
+                 Table("scenario.rod", (), "The rod's motion (the actuator under test).", kinds={
+                     "still": (Field("x", unit="m", lo=-10.0, hi=10.0, doc="position"),),
+                     "constant_speed": (Field("speed", unit="m/s", lo=-10.0, hi=10.0, doc="speed"),
+                                        Field("x_start", unit="m", lo=-10.0, hi=10.0, doc="start position"),
+                                        Field("t_start", unit="s", lo=0.0, hi=_T, doc="start time"),
+                                        Field("t_rise", unit="s", lo=0.0, hi=_T, doc="ramp-up time of the speed")),
+                     "rod_sine": (Field("amplitude", unit="m", lo=0.0, hi=10.0, doc="amplitude"),
+                                  Field("omega", unit="rad/s", lo=0.0, hi=1e6, lo_open=True, doc="angular frequency"),
+                                  Field("offset", unit="m", lo=-10.0, hi=10.0, doc="mean position"))},
+                       default_kind="still"),
+                 Table("overrides", (), "Bench values for this run (the bench file's keys and units).", free=True)))
 
-def _num(v, key: str, where: str, src: str, unit: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise JobSpecError(f"{src}: [{where}] {key} = {v!r}: expected a finite number [{unit}]")
-    return float(v)
 
-
-def _signal(d, where: str, kinds: dict, default: str, src: str):
-    check_keys(d, ("kind",) + tuple(k for _, keys in kinds.values() for k in keys), where, src)
-    kind = d.get("kind", default)
-    if kind not in kinds:
-        raise JobSpecError(f"{src}: [{where}] kind = {kind!r}{suggest(kind, kinds)}: must be one of "
-                           f"{', '.join(kinds)}")
-    cls, units = kinds[kind]
-    check_keys({k: v for k, v in d.items() if k != "kind"}, tuple(units), f"{where}, kind = {kind}", src)
-    args = {}
-    for k, v in d.items():
-        if k == "kind":
-            continue
-        if k == "interpolation":
-            try:
-                args[k] = check_interpolation(v, f"[{where}] interpolation")
-            except ValueError as exc:
-                raise JobSpecError(f"{src}: {exc}") from None
-            continue
-        if isinstance(v, list):
-            args[k] = tuple(_num(x, k, where, src, units[k]) for x in v)
-        else:
-            args[k] = _num(v, k, where, src, units[k])
+def _signal(values: dict, classes: dict, where: str, src: str):
+    kind = values.pop("kind")
     try:
-        return cls(**args)
+        return classes[kind](**values)
     except (TypeError, ValueError) as exc:
         raise JobSpecError(f"{src}: [{where}] kind = {kind!r}: {exc}") from None
-
-
-def _settings(m: dict, src: str) -> MPCSettings:
-    check_keys(m, ("bench",) + tuple(MPCSettings.__dataclass_fields__), "mpc", src)
-    out = {}
-    for k, v in m.items():
-        if k == "bench":
-            continue
-        if k == "model":
-            if v not in ("jacobian", "secant"):
-                raise JobSpecError(f"{src}: [mpc] model = {v!r}{suggest(v, ('jacobian', 'secant'))}: must be "
-                                   "'jacobian' or 'secant'")
-            out[k] = v
-        elif k in ("kf_q_d", "kf_r"):
-            n = 2 if k == "kf_q_d" else 3
-            if not isinstance(v, list) or len(v) != n:
-                raise JobSpecError(f"{src}: [mpc] {k} = {v!r}: expected a list of {n} positive numbers")
-            vals = tuple(_num(x, k, "mpc", src, "") for x in v)
-            if min(vals) <= 0:
-                raise JobSpecError(f"{src}: [mpc] {k} = {v!r}: every entry must be > 0")
-            out[k] = vals
-        else:
-            unit, lo, hi, lo_open, hi_open = SETTING_RANGES[k]
-            if k in ("N", "osqp_max_iter") and (isinstance(v, bool) or not isinstance(v, int)):
-                raise JobSpecError(f"{src}: [mpc] {k} = {v!r}: expected a whole number in [{lo}, {hi}] {unit}")
-            x = _num(v, k, "mpc", src, unit)
-            if not ((x > lo if lo_open else x >= lo) and (x < hi if hi_open else x <= hi)):
-                rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'} {unit}".rstrip()
-                raise JobSpecError(f"{src}: [mpc] {k} = {v!r}: allowed {rng}")
-            out[k] = int(v) if k in ("N", "osqp_max_iter") else x
-    return MPCSettings(**out)
 
 
 def load_mpc_spec(path: str | Path) -> MPCScenario:
     """Read and check an MPC scenario spec (``synthesis/mpc_*.toml``) before any work.
 
-    Unknown tables and keys are refused with a close-match suggestion, every value is checked for type,
-    finiteness and range, and the run is checked as a whole: the sample count against a budget, sine
-    frequencies against the sample rate, the rod motion against the stroke, the failure indices against
-    the run. Every error names the file, the table, the key, the value and what is allowed.
+    The file is read by its schema (:data:`SPEC`, docs/specs.md): unknown tables and keys are refused with a
+    close-match suggestion, every value is read with its unit and checked for type and range. Then the run
+    is checked as a whole: the sample count against a budget, sine frequencies against the sample rate,
+    the rod motion against the stroke, the failure indices against the run. Every error names the file,
+    the table, the key, the value and what is allowed.
     """
-    p, data = read_toml(path, "MPC spec")
+    p, v = read_spec(path, SPEC)
     src = str(p)
-    check_keys(data, TOP_KEYS, "top level", src)
-    if "scenario" not in data or "mpc" not in data:
-        missing = [t for t in ("mpc", "scenario") if t not in data]
-        raise JobSpecError(f"{src}: no [{'] or ['.join(missing)}] table; an MPC spec needs [mpc] (bench, model, Ts, "
-                           "N, ...) and [scenario] (duration, setpoint, rod)")
-    m = dict(data["mpc"]) if isinstance(data["mpc"], dict) else data["mpc"]
-    settings = _settings(m, src)
-    overrides = data.get("overrides", {})
-    check_keys(overrides, tuple(overrides), "overrides", src)
+    m = dict(v["mpc"])
+    bench_name = m.pop("bench")
+    settings = MPCSettings(**m)
     try:
-        bench = load_bench(m.get("bench", "bertolino2025"), **overrides)
+        bench = load_bench(bench_name, **v["overrides"])
     except ParameterError as exc:
         raise JobSpecError(f"{src}: [mpc] bench / [overrides]: {exc}") from None
-    sc = data["scenario"]
-    check_keys(sc, SCENARIO_KEYS, "scenario", src)
-    if "duration" not in sc or "setpoint" not in sc:
-        raise JobSpecError(f"{src}: [scenario] needs a duration [s] and a [scenario.setpoint]")
-    duration = _num(sc["duration"], "duration", "scenario", src, "s")
+    sc = v["scenario"]
+    duration = sc["duration"]
     steps = duration / settings.Ts
-    if not 0 < duration or steps > MAX_STEPS or steps < 1:
-        raise JobSpecError(f"{src}: [scenario] duration = {sc['duration']!r} s: with Ts = {settings.Ts:g} s it must "
+    if steps > MAX_STEPS or steps < 1:
+        raise JobSpecError(f"{src}: [scenario] duration = {duration:g} s: with Ts = {settings.Ts:g} s it must "
                            f"lie in [{settings.Ts:g}, {MAX_STEPS * settings.Ts:g}] s ({MAX_STEPS} samples at most)")
-    setpoint = _signal(sc["setpoint"], "scenario.setpoint", SETPOINT_KINDS, "constant", src)
-    rod = _signal(sc.get("rod", {"kind": "still"}), "scenario.rod", ROD_KINDS, "still", src)
+    setpoint = _signal(dict(v["scenario.setpoint"]), SETPOINT_CLASSES, "scenario.setpoint", src)
+    rod = _signal(dict(v["scenario.rod"]), ROD_CLASSES, "scenario.rod", src)
     nyquist = math.pi / settings.Ts
     for where, sig in (("scenario.setpoint", setpoint), ("scenario.rod", rod)):
         w = getattr(sig, "omega", None)
         if w is not None and not 0 < w < nyquist:
             raise JobSpecError(f"{src}: [{where}] omega = {w:g} rad/s: must lie in (0, {nyquist:.4g}) rad/s, below "
                                f"the Nyquist frequency pi/Ts of Ts = {settings.Ts:g} s")
-    noise = sc.get("noise", [0.0, 0.0, 0.0])
-    if not isinstance(noise, list) or len(noise) != 3:
-        raise JobSpecError(f"{src}: [scenario] noise = {noise!r}: expected [F_m in N, P1 in Pa, P2 in Pa]")
-    noise = tuple(_num(x, "noise", "scenario", src, "N, Pa, Pa") for x in noise)
-    if min(noise) < 0:
-        raise JobSpecError(f"{src}: [scenario] noise = {list(noise)!r}: standard deviations must be >= 0")
-    seed = sc.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise JobSpecError(f"{src}: [scenario] seed = {seed!r}: expected a whole number >= 0")
-    fails = sc.get("inject_failures", [])
+    fails = sc["inject_failures"]
     n_steps = int(round(steps))
-    if not isinstance(fails, list) or any(isinstance(k, bool) or not isinstance(k, int) or not 0 <= k < n_steps
-                                          for k in fails):
-        raise JobSpecError(f"{src}: [scenario] inject_failures = {fails!r}: expected sample indices in "
+    if any(k >= n_steps for k in fails):
+        raise JobSpecError(f"{src}: [scenario] inject_failures = {list(fails)!r}: expected sample indices in "
                            f"[0, {n_steps - 1}]")
     tt = np.linspace(0.0, duration, 2001)
-    half = bench.L / 2
-    xr = rod.evaluate(tt)[0]
-    if np.max(np.abs(xr)) > half:
-        k = int(np.argmax(np.abs(xr) > half))
-        raise JobSpecError(f"{src}: [scenario.rod] leaves the stroke: x_rod = {xr[k]:.6g} m at t = {tt[k]:.4g} s; "
-                           f"allowed [-{half:g}, {half:g}] m")
-    return MPCScenario(str(data.get("name", p.stem)), bench, settings, setpoint, rod, duration, noise, seed,
-                       tuple(fails))
+    try:
+        bench.check_stroke(rod.evaluate(tt)[0], tt)
+    except InputError as exc:
+        raise JobSpecError(f"{src}: [scenario.rod] {exc}") from None
+    return MPCScenario(str(v[""].get("name", p.stem)), bench, settings, setpoint, rod, duration, sc["noise"],
+                       sc["seed"], tuple(fails))
 
 
 def tracking_metrics(t, ref, F) -> dict:
@@ -428,7 +408,7 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     }
     unknown = set(controllers) - set(make)
     if unknown:
-        raise ValueError(f"controllers {sorted(unknown)}: known are {', '.join(CONTROLLERS)}")
+        raise InputError(f"controllers {sorted(unknown)}: known are {', '.join(CONTROLLERS)}")
     logs = {name: _closed_loop(sc, make[name](), loop, progress, name) for name in controllers}
     summary = _summary(sc, settings, logs)
     lo, hi = blocked_force(b, b.P_d, b.P_s, x_rod0), blocked_force(b, b.P_s, b.P_d, x_rod0)

@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 
 from ..analysis.operating import trim
+from ..errors import InputError
 from ..model.params import Bench
 from ..model.plant import plant_for
 from .export import PRAGMA, c_string, makefile
@@ -45,7 +46,7 @@ def step_equations(plant, p, method: str):
     ``xs`` is the scaled state at the start of the step. The last stage is the state at the end of the step.
     """
     if method not in METHODS:
-        raise ValueError(f"method = {method!r}: known are {', '.join(METHODS)}")
+        raise InputError(f"method = {method!r}: known are {', '.join(METHODS)}")
     A, _ = METHODS[method]
     s, nx, nz = A.shape[0], plant.nx, plant.nz
     nw = s * (nx + nz)
@@ -86,9 +87,9 @@ def export_plant(bench: Bench, out_dir, rate: float = 1e5, loop: str = "open", m
     ``F_set``). The initial state is the equilibrium holding ``force`` [N] with the rod at ``x_rod`` [m].
     """
     if not (np.isfinite(rate) and 1e3 <= rate <= 1e7):
-        raise ValueError(f"rate = {rate!r} Hz: allowed [1e3, 1e7] Hz")
+        raise InputError(f"rate = {rate!r} Hz: allowed [1e3, 1e7] Hz")
     if loop not in ("open", "closed"):
-        raise ValueError(f"loop = {loop!r}: open or closed")
+        raise InputError(f"loop = {loop!r}: open or closed")
     plant = plant_for(bench, loop=loop)
     p = plant.param_vector(bench)
     fres, fjinv, fout = step_equations(plant, p, method)

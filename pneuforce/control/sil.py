@@ -17,13 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError, PneuforceError
+
 __all__ = ["CompilerMissing", "compiler", "build", "ExportedPI", "ExportedMPC", "ExportedPlant"]
 
 #: the fallback codes of ``pf_mpc_info.fallback``, as the Python runner names them
 FALLBACKS = {0: "", 1: "shifted_plan", 2: "pi"}
 
 
-class CompilerMissing(RuntimeError):
+class CompilerMissing(PneuforceError, RuntimeError):
     """No C compiler (or no ``make``) on PATH."""
 
 
@@ -110,10 +112,10 @@ class ExportedMPC:
         y = np.ascontiguousarray(y, float)
         F = np.ascontiguousarray(F_window, float)
         if F.size < self.N + 1:
-            raise ValueError(f"the setpoint window has {F.size} values; the horizon needs N + 1 = {self.N + 1}")
+            raise InputError(f"the setpoint window has {F.size} values; the horizon needs N + 1 = {self.N + 1}")
         v = None if v_window is None else np.ascontiguousarray(v_window, float)
         if v is not None and v.size < self.N:
-            raise ValueError(f"the rod-speed window has {v.size} values; the horizon needs N = {self.N}")
+            raise InputError(f"the rod-speed window has {v.size} values; the horizon needs N = {self.N}")
         V = self.so.pf_mpc_step(self._buf, y.ctypes.data, F.ctypes.data, None if v is None else v.ctypes.data,
                                 int(reject), ctypes.byref(self._c_info))
         return V, self._c_info
@@ -173,7 +175,7 @@ class ExportedPlant:
         if u.ndim == 2:
             u = np.repeat(u[:, None, :], self.stages, axis=1)
         if u.ndim != 3 or u.shape[1:] != (self.stages, self.nu):
-            raise ValueError(f"u has shape {u.shape}: expected (n, {self.nu}) or (n, {self.stages}, {self.nu})")
+            raise InputError(f"u has shape {u.shape}: expected (n, {self.nu}) or (n, {self.stages}, {self.nu})")
         u = np.ascontiguousarray(u)
         n = u.shape[0]
         x, y = np.zeros((n, self.nx)), (np.zeros((n, self.ny)) if outputs else None)

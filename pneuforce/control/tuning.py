@@ -22,11 +22,12 @@ from ..analysis.fig4 import block_jw
 from ..analysis.freqresp import bandwidth, freq_eval, loop_margins, peak_sensitivity
 from ..analysis.loop import LoopModel
 from ..analysis.sinestream.estimator import fundamental
-from ..errors import PneuforceError
+from ..errors import InputError, PneuforceError
 from ..model.pi import pi_tf_coefficients, tracking_time
+from ..specfile import Field
 
 __all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
-           "check_targets", "TARGET_RANGES",
+           "check_targets", "TARGET_RANGES", "TARGET_FIELDS",
            "NonlinearMetrics"]
 
 
@@ -41,27 +42,26 @@ class TuningError(PneuforceError, ValueError):
 DEFAULT_OMEGA = np.logspace(-2, 4.5, 500)
 
 #: what a target may be: (unit, low, high, low open, high open); a PM is below 180 deg and Ms above 1 by definition
-TARGET_RANGES = {
-    "gm": ("dB", 0.0, 60.0, True, False),
-    "pm": ("deg", 0.0, 180.0, True, True),
-    "ms": ("", 1.0, 100.0, True, False),
-    "crossover": ("rad/s", 0.0, 1e6, True, False),
+#: the design targets: their units and ranges (the schema of a sweep's [targets], and tune_pi's checks)
+TARGET_FIELDS = {
+    "gm": Field("gm", unit="dB", lo=0.0, hi=60.0, lo_open=True, default=10.0, doc="least gain margin"),
+    "pm": Field("pm", unit="deg", lo=0.0, hi=180.0, lo_open=True, hi_open=True, default=60.0,
+                doc="least phase margin"),
+    "ms": Field("ms", unit="-", lo=1.0, hi=100.0, lo_open=True, doc="largest sensitivity peak (unset: none)"),
+    "crossover": Field("crossover", unit="rad/s", lo=0.0, hi=1e6, lo_open=True,
+                       doc="the gain crossover to place (an angular frequency; unset: the widest bandwidth)"),
 }
+#: deprecated: (unit, lo, hi, lo_open, hi_open) of each target; TARGET_FIELDS is the one home
+TARGET_RANGES = {k: (f.unit if f.unit != "-" else "", f.lo, f.hi, f.lo_open, f.hi_open)
+                 for k, f in TARGET_FIELDS.items()}
 #: how close the confirmed design must come to a target (the frequency grid's resolution)
 TARGET_SLACK = {"gm": 0.05, "pm": 0.2, "ms": 0.01, "crossover": 0.01}
 
 
-def check_targets(**targets) -> None:
-    """``ValueError`` naming the first target (``gm``, ``pm``, ``ms``, ``crossover``) that is not a finite number
-    in its range; ``None`` means no target."""
-    for name, v in targets.items():
-        if v is None:
-            continue
-        unit, lo, hi, lo_open, hi_open = TARGET_RANGES[name]
-        rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}{' ' + unit if unit else ''}"
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or not (
-                (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)):
-            raise ValueError(f"target {name} = {v!r}{' ' + unit if unit else ''}: allowed {rng}")
+def check_targets(**targets) -> dict:
+    """The targets (``gm`` [dB], ``pm`` [deg], ``ms``, ``crossover`` [rad/s]; numbers or unit strings) in their
+    units, or ``InputError`` naming the first that is out of its range; ``None`` means no target."""
+    return {name: None if v is None else TARGET_FIELDS[name].read(v, f"target {name}") for name, v in targets.items()}
 
 
 @dataclass(frozen=True)
@@ -220,10 +220,11 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
     >>> r.gain_margin_db >= 10 - 0.05 and r.phase_margin_deg >= 60 - 0.2
     True
     """
-    check_targets(gm=gm, pm=pm, ms=ms, crossover=crossover)
+    t = check_targets(gm=gm, pm=pm, ms=ms, crossover=crossover)
+    gm, pm, ms, crossover = t["gm"], t["pm"], t["ms"], t["crossover"]
     resp = LoopResponse.of(loop, omega)
     if crossover is not None and not resp.omega[0] < crossover < resp.omega[-1]:
-        raise ValueError(f"target crossover = {crossover:g} rad/s: outside the design grid "
+        raise InputError(f"target crossover = {crossover:g} rad/s: outside the design grid "
                          f"({resp.omega[0]:g}, {resp.omega[-1]:.6g}) rad/s")
     ti = np.logspace(np.log10(ti_range[0]), np.log10(ti_range[1]), n_ti)
     targets = {"gm_db": gm, "pm_deg": pm, "ms": ms, "crossover_rad_s": crossover}

@@ -8,8 +8,8 @@ Each sets ``C_max`` (``xT`` also ``b``) with provenance ``derived`` and a note q
 from __future__ import annotations
 
 from ..errors import ParameterError
+from ..units import unit_registry
 from .flow import NOMINAL_P1_GAUGE, NOMINAL_P2_GAUGE, conductance_from_flow_coefficient, conductance_from_nominal_flow
-from .units import unit_registry
 
 __all__ = ["apply_catalogue"]
 

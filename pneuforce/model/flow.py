@@ -25,6 +25,8 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = [
     "conductance_from_nominal_flow",
     "conductance_from_flow_coefficient",
@@ -74,9 +76,9 @@ def conductance_from_nominal_flow(Qn, b, m=0.5, *, p1, p2, T_up=293.15, T_ANR=29
     bench's (docs/assumptions.md A12).
     """
     if not (p1 > p2 > 0.0):
-        raise ValueError(f"the nominal flow needs p1 > p2 > 0 Pa, got p1 = {p1!r} Pa, p2 = {p2!r} Pa")
+        raise InputError(f"the nominal flow needs p1 > p2 > 0 Pa, got p1 = {p1!r} Pa, p2 = {p2!r} Pa")
     if not Qn > 0.0:
-        raise ValueError(f"Qn = {Qn!r} m^3/s (ANR): must be positive")
+        raise InputError(f"Qn = {Qn!r} m^3/s (ANR): must be positive")
     psi = float(iso6358_psi((p1 - p2) / (p1 * (1.0 - b)), b, m))
     return Qn / (p1 * math.sqrt(T_ANR / T_up) * psi)
 
@@ -106,11 +108,11 @@ def conductance_from_flow_coefficient(coefficient, kind, xT, *, R=287.5, rho_ANR
     ``p1`` and ``T1``, and IEC's choking at ``x = F_gamma xT`` is ISO's ``b = 1 - F_gamma xT``. Below choking the
     two laws' curves differ (docs/assumptions.md A12 gives by how much)."""
     if kind not in IEC_N6:
-        raise ValueError(f"kind = {kind!r}: 'Kv' or 'Cv'")
+        raise InputError(f"kind = {kind!r}: 'Kv' or 'Cv'")
     if not coefficient > 0.0:
-        raise ValueError(f"{kind} = {coefficient!r}: must be positive")
+        raise InputError(f"{kind} = {coefficient!r}: must be positive")
     if not 0.0 < F_gamma * xT < 1.0:
-        raise ValueError(f"xT = {xT!r}: F_gamma xT must lie in (0, 1)")
+        raise InputError(f"xT = {xT!r}: F_gamma xT must lie in (0, 1)")
     p1, T1 = 1e5, T_ANR  # any: both laws scale alike
     G = iec60534_choked_mass_flow(coefficient, kind, xT, p1, T1, R, F_gamma)
     return G / (rho_ANR * p1 * math.sqrt(T_ANR / T1)), 1.0 - F_gamma * xT
@@ -126,7 +128,7 @@ def _check_inputs(**named) -> None:
             v = float(a[bad].flat[0]) if a.ndim else float(a)
             left = "(" if lo_open else "["
             right = ")" if name == "b" or not np.isfinite(hi) else "]"
-            raise ValueError(f"{name} = {v!r}{u}: allowed {left}{lo:g}, {hi:g}{right}{u}")
+            raise InputError(f"{name} = {v!r}{u}: allowed {left}{lo:g}, {hi:g}{right}{u}")
 
 
 def _mass_flow_expr(p_up, p_down, C, b, T_up, T_down, m, rho_ANR, T_ANR, b_lam):
@@ -203,9 +205,9 @@ def iso6358_mass_flow(
                       m=(m, "", 0.0, 1.0, True), rho_ANR=(rho_ANR, "kg/m^3", 0.0, np.inf, True),
                       T_ANR=(T_ANR, "K", 0.0, np.inf, True))
         if np.any(np.maximum(np.asarray(p_up, float), np.asarray(p_down, float)) <= 0.0):
-            raise ValueError("p_up = p_down = 0 Pa: at least one side of the orifice needs a pressure > 0")
+            raise InputError("p_up = p_down = 0 Pa: at least one side of the orifice needs a pressure > 0")
         if b_lam is not None and not (b < b_lam < 1.0):
-            raise ValueError(f"b_lam = {b_lam!r}: must lie in (b, 1) = ({b!r}, 1)")
+            raise InputError(f"b_lam = {b_lam!r}: must lie in (b, 1) = ({b!r}, 1)")
     arrays = np.broadcast_arrays(*[np.asarray(a, dtype=float) for a in args])
     shape = arrays[0].shape
     flat = [ca.DM(a.reshape(-1)) for a in arrays]

@@ -17,7 +17,6 @@ allowed range.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import os
 import tomllib
@@ -26,10 +25,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..errors import ParameterError
+from ..errors import InputError, ParameterError, suggest
+from ..units import in_range, parse_quantity, range_text
 from .catalogue import apply_catalogue
 from .pi import ANTI_WINDUP
-from .units import parse_quantity
 
 __all__ = [
     "Bench",
@@ -68,16 +67,10 @@ class ParamSpec:
         return "" if self.unit == "-" else f" {self.unit}"
 
     def range_text(self) -> str:
-        left = "(" if self.lo_open else "["
-        right = ")" if self.hi_open else "]"
-        return f"{left}{self.lo:g}, {self.hi:g}{right}{self.unit_text}"
+        return range_text(self.lo, self.hi, self.lo_open, self.hi_open, self.unit)
 
     def contains(self, v: float) -> bool:
-        if not math.isfinite(v):
-            return False
-        above = v > self.lo if self.lo_open else v >= self.lo
-        below = v < self.hi if self.hi_open else v <= self.hi
-        return above and below
+        return in_range(v, self.lo, self.hi, self.lo_open, self.hi_open)
 
 
 def _s(name, unit, lo, hi, desc, lo_open=True, hi_open=False, integer=False):
@@ -360,6 +353,22 @@ class Bench:
                         "note": self.notes.get(key, "")}
         return out
 
+    def check_stroke(self, x_rod, t=None) -> None:
+        """``InputError`` naming the first rod position [m] (and its time [s]) outside the stroke [-L/2, L/2].
+
+        The one stroke check of the toolkit: simulations, MPC runs and load simulations call it.
+        """
+        import numpy as np
+
+        x = np.atleast_1d(np.asarray(x_rod, dtype=float))
+        half = self.L / 2.0
+        bad = ~(np.abs(x) <= half)
+        if bad.any():
+            k = int(np.argmax(bad))
+            at = f" at t = {np.atleast_1d(t)[k]:.6g} s" if t is not None else ""
+            raise InputError(f"x_rod = {x[k]:.6g} m{at} leaves the stroke; allowed [-{half:g}, {half:g}] m "
+                             f"(L = {self.L:g} m)")
+
     def replace(self, **changes: Any) -> Bench:
         """A validated copy with some values changed (SI, or ``"<number> <unit>"``)."""
         parsed = {}
@@ -386,9 +395,7 @@ def piston_areas(D, d_rod):
 
 def _unknown_key_message(key: str) -> str:
     known = PARAM_NAMES + tuple(CHOICE_KEYS) + tuple(CATALOGUE_SPECS)
-    close = difflib.get_close_matches(key, known, n=3, cutoff=0.6)
-    hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-    return f"unknown parameter {key!r}{hint} (known: {', '.join(known)})"
+    return f"unknown parameter {key!r}{suggest(key, known, n=3)} (known: {', '.join(known)})"
 
 
 def _check_value(spec: ParamSpec, v: Any, source: str) -> None:
@@ -513,8 +520,7 @@ def bench_path(name_or_path: str | os.PathLike) -> Path:
     cand = models_dir() / f"{name_or_path}.toml"
     if not cand.is_file():
         names = list_benches()
-        close = difflib.get_close_matches(str(name_or_path), names, n=3, cutoff=0.5)
-        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        hint = suggest(name_or_path, names, n=3)
         raise ParameterError(
             f"no bench named {str(name_or_path)!r}{hint} (shipped: {', '.join(names) or 'none'})"
         )
@@ -565,9 +571,8 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
                 f"{key} is written below the [bench] header, so TOML reads it as bench.{key} and it would be "
                 "ignored; move it above [bench] (or put [bench] last)", key=key, source=source)
         if key not in BENCH_META_KEYS:
-            close = difflib.get_close_matches(key, BENCH_META_KEYS, n=1, cutoff=0.6)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ParameterError(f"unknown key {key!r} in [bench]{hint} (allowed: {', '.join(BENCH_META_KEYS)})",
+            raise ParameterError(f"unknown key {key!r} in [bench]{suggest(key, BENCH_META_KEYS)} (allowed: "
+                                 f"{', '.join(BENCH_META_KEYS)})",
                                  key=key, source=source)
     values: dict[str, Any] = {}
     prov: dict[str, str] = {}
@@ -582,9 +587,7 @@ def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", nam
                 prov[key] = entry.get("provenance", "unspecified")
                 notes[key] = str(entry.get("note", ""))
             if raw not in CHOICE_KEYS[key]:
-                close = difflib.get_close_matches(str(raw), CHOICE_KEYS[key], n=1, cutoff=0.5)
-                hint = f"; did you mean {close[0]!r}?" if close else ""
-                raise ParameterError(f"{key} = {raw!r}{hint}: must be one of "
+                raise ParameterError(f"{key} = {raw!r}{suggest(raw, CHOICE_KEYS[key])}: must be one of "
                                      f"{', '.join(repr(c) for c in CHOICE_KEYS[key])}", key=key, source=source)
             choices[key] = raw
             continue

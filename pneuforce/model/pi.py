@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from ..errors import InputError
 from ..threads import built_once
 
 __all__ = ["ANTI_WINDUP", "DISCRETISATIONS", "pi_law", "pi_tf_coefficients", "discrete_pi_function", "DiscretePI",
@@ -44,13 +45,13 @@ def tracking_time(K_p: float, K_i: float) -> float:
     integrator is reset by measurement noise, much longer and it winds up (docs/controllers.md K1).
     """
     if not K_i > 0:
-        raise ValueError(f"K_i = {K_i!r} 1/s: the tracking time T_i = K_p/K_i needs K_i > 0")
+        raise InputError(f"K_i = {K_i!r} 1/s: the tracking time T_i = K_p/K_i needs K_i > 0")
     return float(K_p) / float(K_i)
 
 
 def _check(anti_windup: str) -> None:
     if anti_windup not in ANTI_WINDUP:
-        raise ValueError(f"anti_windup = {anti_windup!r}: must be one of {', '.join(ANTI_WINDUP)}")
+        raise InputError(f"anti_windup = {anti_windup!r}: must be one of {', '.join(ANTI_WINDUP)}")
 
 
 def pi_law(e, q, K_p, K_i, V_max, T_aw, anti_windup: str = "back-calculation", feedforward=0.0, applied=None):
@@ -89,7 +90,7 @@ def discrete_pi_function(method: str = "zoh", anti_windup: str = "back-calculati
     """
     _check(anti_windup)
     if method not in DISCRETISATIONS:
-        raise ValueError(f"method = {method!r}: must be one of {', '.join(DISCRETISATIONS)}")
+        raise InputError(f"method = {method!r}: must be one of {', '.join(DISCRETISATIONS)}")
     names = ("e", "q", "ff", "applied", "track", "K_p", "K_i", "V_max", "T_aw", "Ts")
     e, q, ff, applied, track, K_p, K_i, V_max, T_aw, Ts = (ca.SX.sym(k) for k in names)
     # Tustin: the proportional path carries half a sample of integral action on the current error

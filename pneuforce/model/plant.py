@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..errors import ParameterError
+from ..errors import InputError, ParameterError
 from ..threads import built_once
 from .delay import pade_realization
 from .flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
@@ -104,21 +104,21 @@ class PlantOptions:
 
     def __post_init__(self):
         if self.loop not in LOOPS:
-            raise ValueError(f"loop must be one of {LOOPS}, got {self.loop!r}")
+            raise InputError(f"loop must be one of {LOOPS}, got {self.loop!r}")
         if self.orifice_law not in ORIFICE_LAWS:
-            raise ValueError(f"orifice_law must be one of {ORIFICE_LAWS}, got {self.orifice_law!r}")
+            raise InputError(f"orifice_law must be one of {ORIFICE_LAWS}, got {self.orifice_law!r}")
         if self.anti_windup not in ANTI_WINDUP:
-            raise ValueError(f"anti_windup must be one of {ANTI_WINDUP}, got {self.anti_windup!r}")
+            raise InputError(f"anti_windup must be one of {ANTI_WINDUP}, got {self.anti_windup!r}")
         if self.chamber not in CHAMBERS:
-            raise ValueError(f"chamber must be one of {CHAMBERS}, got {self.chamber!r}")
+            raise InputError(f"chamber must be one of {CHAMBERS}, got {self.chamber!r}")
         if not (isinstance(self.pade_order, int) and 0 <= self.pade_order <= 10):
-            raise ValueError(f"pade_order must be a whole number in [0, 10], got {self.pade_order!r}")
+            raise InputError(f"pade_order must be a whole number in [0, 10], got {self.pade_order!r}")
         if not (isinstance(self.line_segments, int) and 0 <= self.line_segments <= 200):
-            raise ValueError(f"line_segments must be a whole number in [0, 200], got {self.line_segments!r}")
+            raise InputError(f"line_segments must be a whole number in [0, 200], got {self.line_segments!r}")
         if not (isinstance(self.supply_segments, int) and 0 <= self.supply_segments <= 200):
-            raise ValueError(f"supply_segments must be a whole number in [0, 200], got {self.supply_segments!r}")
+            raise InputError(f"supply_segments must be a whole number in [0, 200], got {self.supply_segments!r}")
         if (self.reservoir or self.supply_segments) and not self.regulated:
-            raise ValueError("a reservoir or a supply line needs the regulated supply (regulated=True)")
+            raise InputError("a reservoir or a supply line needs the regulated supply (regulated=True)")
 
 
 class Plant:

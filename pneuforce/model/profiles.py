@@ -20,6 +20,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..errors import InputError
 from .sampled import DEFAULT_INTERPOLATION, EXACT
 from .signals import RodMotion, Sampled, SampledMixin, Signal
 
@@ -27,7 +28,7 @@ __all__ = ["RodSineSweep", "RodSampled", "RodPieces", "RodCoupledForce", "scurve
            "read_force", "ProfileError"]
 
 
-class ProfileError(ValueError):
+class ProfileError(InputError):
     """A profile file or description is unusable; the message names the file and the field."""
 
 
@@ -214,7 +215,7 @@ def scurve_moves(points, v_max: float, a_max: float, j_max: float, dwell: float 
 def _read_table(path, kind: str):
     import pandas as pd
 
-    from .units import header_columns
+    from ..units import header_columns
 
     p = Path(path)
     if not p.is_file():
@@ -228,7 +229,7 @@ def _read_table(path, kind: str):
 
 
 def _column(p, df, cols, name: str, si: str) -> np.ndarray:
-    from .units import column_to_si
+    from ..units import column_to_si
 
     col, unit = cols[name]
     try:

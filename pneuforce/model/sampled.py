@@ -27,6 +27,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from ..errors import InputError
 from ..fastcall import on_columns
 from ..threads import built_once
 
@@ -47,14 +48,14 @@ DEFAULT_INTERPOLATION = {
 }
 
 
-class SampledSpanError(ValueError):
+class SampledSpanError(InputError):
     """A sampled signal does not cover the span asked of it."""
 
 
 def check_interpolation(kind, where: str = "interpolation") -> str:
     """``kind`` if it names a reconstruction, else a ValueError naming ``where`` and the choices."""
     if not isinstance(kind, str) or kind not in INTERPOLATIONS:
-        raise ValueError(f"{where} = {kind!r}: one of {', '.join(INTERPOLATIONS)}")
+        raise InputError(f"{where} = {kind!r}: one of {', '.join(INTERPOLATIONS)}")
     return str(kind)
 
 
@@ -72,15 +73,15 @@ class PiecewiseSamples:
         t = np.asarray(t, dtype=float)
         v = np.atleast_2d(np.asarray(values, dtype=float))
         if t.ndim != 1 or t.size < 2 or v.shape[1] != t.size:
-            raise ValueError(f"sampled signal: {t.size} times and values of shape {v.shape}; a sampled signal "
+            raise InputError(f"sampled signal: {t.size} times and values of shape {v.shape}; a sampled signal "
                              "needs one time per sample and at least two samples")
         if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
             k = int(np.argmax(~(np.diff(t) > 0))) if t.size > 1 else 0
-            raise ValueError(f"sampled signal: the times must be finite and strictly increasing (sample {k}: "
+            raise InputError(f"sampled signal: the times must be finite and strictly increasing (sample {k}: "
                              f"t = {t[k]!r} s, then {t[min(k + 1, t.size - 1)]!r} s)")
         if not np.all(np.isfinite(v)):
             c, k = np.argwhere(~np.isfinite(v))[0]
-            raise ValueError(f"sampled signal: channel {c} is not finite at t = {t[k]:.6g} s")
+            raise InputError(f"sampled signal: channel {c} is not finite at t = {t[k]:.6g} s")
         self.t, self.values = t, v
         self.interpolation = check_interpolation(interpolation)
         self.degree = INTERPOLATIONS[self.interpolation]
@@ -93,10 +94,10 @@ class PiecewiseSamples:
         t = np.asarray(t, float)
         c = np.asarray(pieces, float)
         if t.ndim != 1 or t.size < 2 or c.ndim != 3 or c.shape[1] != 4 or c.shape[2] != t.size - 1:
-            raise ValueError(f"exact pieces: {t.size} knots and coefficients of shape {c.shape}; expected "
+            raise InputError(f"exact pieces: {t.size} knots and coefficients of shape {c.shape}; expected "
                              f"(channels, 4, {t.size - 1})")
         if np.any(np.diff(t) <= 0) or not np.all(np.isfinite(c)):
-            raise ValueError("exact pieces: the knots must increase strictly and the coefficients be finite")
+            raise InputError("exact pieces: the knots must increase strictly and the coefficients be finite")
         self.t, self.interpolation, self.degree = t, EXACT, 3
         h = np.diff(t)[-1]
         end = c[:, 0, -1] + h * (c[:, 1, -1] + h * (c[:, 2, -1] + h * c[:, 3, -1]))

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..errors import InputError
 from ..fastcall import on_columns
 from .sampled import DEFAULT_INTERPOLATION, PiecewiseSamples, check_span
 
@@ -97,7 +98,7 @@ class Step(Signal):
 
     def __post_init__(self):
         if not self.t_rise > 0:
-            raise ValueError(f"t_rise = {self.t_rise!r} s: must be > 0")
+            raise InputError(f"t_rise = {self.t_rise!r} s: must be > 0")
 
     def expr(self, t, theta):
         return theta[0] + (theta[1] - theta[0]) * smoothstep(t, theta[2], theta[3])
@@ -195,11 +196,11 @@ class Sampled(SampledMixin, Signal):
         t = np.asarray(self.t, dtype=float)
         v = np.asarray(self.values, dtype=float)
         if t.ndim != 1 or t.size < 2 or v.shape != t.shape:
-            raise ValueError("Sampled needs 1-D t and values of the same length >= 2")
+            raise InputError("Sampled needs 1-D t and values of the same length >= 2")
         if np.any(np.diff(t) <= 0):
-            raise ValueError("Sampled t must be strictly increasing")
+            raise InputError("Sampled t must be strictly increasing")
         if not np.all(np.isfinite(v)):
-            raise ValueError("Sampled values must be finite")
+            raise InputError("Sampled values must be finite")
         object.__setattr__(self, "t", tuple(t.tolist()))
         object.__setattr__(self, "values", tuple(v.tolist()))
         self.samples  # noqa: B018 - checks the interpolation now, not at the first simulation
@@ -350,7 +351,7 @@ class Scenario:
         nc = len(self.command.param_names)
         n_uc = self.command.n_u
         if self.n_u and (u is None or u.numel() != self.n_u):
-            raise ValueError(f"the scenario's sampled signals need an input u of {self.n_u} entries")
+            raise InputError(f"the scenario's sampled signals need an input u of {self.n_u} entries")
         if self.rod.n_u:
             xr, vr, ar = self.rod.sampled_exprs(t, u[n_uc:])
         else:

@@ -1,158 +1,16 @@
-"""Values written with units in bench files and job specs (``"8 bar"``, ``"116 psi"``, ``"20 degC"``).
+"""Deprecated location of :mod:`pneuforce.units` (moved below the layers so that the spec reader can use it).
 
-Every parameter has one SI unit; a value may be a bare number (taken as SI) or a string
-``"<number> <unit>"``. The unit is parsed and converted by pint, the unit library of scientific
-Python, so the spellings of catalogues and bench sheets work: ``psi``, ``inch``/``in``, ``degC``,
-``l/min``, ``kN/mm``, ``dm^3/(s bar)``. Two conventions of the field are added on top:
-
-* a cycle frequency (``Hz``, ``kHz``) given for an angular frequency (``rad/s``) is converted with
-  ``2 pi`` (pint treats the radian as dimensionless and would not);
-* ``Nl`` (normal litre: a litre of air at the ANR reference conditions), so that catalogue flows
-  in ``Nl/min`` convert to ``m^3/s`` (ANR).
+Every name imported from here keeps working for one release and warns.
 """
 
-from __future__ import annotations
-
-import difflib
-import functools
-import math
-import re
-import tokenize
-
-__all__ = ["parse_quantity", "unit_registry", "EXAMPLES", "header_columns", "column_to_si"]
-
-#: spellings shown in error messages, per SI unit of a parameter (pint accepts many more)
-EXAMPLES: dict[str, tuple[str, ...]] = {
-    "Pa": ("Pa", "kPa", "MPa", "bar", "mbar", "psi"),
-    "m": ("m", "mm", "cm", "um", "in"),
-    "m^2": ("m^2", "mm^2", "cm^2"),
-    "N": ("N", "kN", "daN", "lbf"),
-    "V": ("V", "mV"),
-    "s": ("s", "ms", "us"),
-    "K": ("K", "degC", "degF"),
-    "kg": ("kg", "g", "lb"),
-    "rad/s": ("rad/s", "Hz", "rpm"),
-    "1/s": ("1/s", "Hz"),
-    "m/s": ("m/s", "mm/s"),
-    "m/s^2": ("m/s^2", "mm/s^2"),
-    "N s/m": ("N s/m", "kN s/m", "N/(m/s)"),
-    "N/m": ("N/m", "N/mm", "kN/mm"),
-    "m^3/(s Pa)": ("m^3/(s Pa)", "dm^3/(s bar)", "l/(s bar)"),
-    "m^3/s": ("m^3/s", "l/min", "Nl/min"),
-    "kg/m^3": ("kg/m^3", "g/l"),
-    "J/(kg K)": ("J/(kg K)",),
-    "V/N": ("V/N", "V/kN"),
-    "-": ("-", "%"),
-}
-
-_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|[-+]?(?:inf|nan)"
-_QTY = re.compile(rf"^\s*({_NUM})\s*(.*?)\s*$", re.IGNORECASE)
+import warnings
 
 
-@functools.cache
-def unit_registry():
-    """The toolkit's pint registry (built on first use): pint's defaults plus the normal litre."""
-    import pint
+def __getattr__(name: str):
+    from .. import units
 
-    ureg = pint.UnitRegistry()
-    ureg.define("normal_litre = liter = Nl = NL")
-    return ureg
-
-
-def _known(si_unit: str) -> str:
-    return ", ".join(repr(k) for k in EXAMPLES.get(si_unit, (si_unit,)))
-
-
-def parse_quantity(value: object, si_unit: str) -> float:
-    """Convert ``value`` to a float in ``si_unit``.
-
-    Parameters
-    ----------
-    value : float, int or str
-        A number (already SI) or ``"<number> <unit>"``.
-    si_unit : str
-        The SI unit of the parameter (``"Pa"``, ``"m^3/(s Pa)"``, ``"-"`` for a dimensionless one).
-
-    Raises
-    ------
-    TypeError
-        ``value`` is neither a number nor a string (booleans are refused).
-    ValueError
-        The string does not parse, its unit is unknown, or it is not a unit of ``si_unit``; the
-        message says which and gives spellings that work.
-
-    Examples
-    --------
-    >>> parse_quantity("8 bar", "Pa")
-    800000.0
-    >>> parse_quantity(0.16, "m")
-    0.16
-    >>> round(parse_quantity("20 degC", "K"), 2)
-    293.15
-    >>> round(parse_quantity("1 Hz", "rad/s"), 6)   # 2 pi rad/s
-    6.283185
-    """
-    if isinstance(value, bool):
-        raise TypeError(f"expected a number or a '<number> <unit>' string, got the boolean {value!r}")
-    if isinstance(value, int | float):
-        return float(value)
-    if not isinstance(value, str):
-        raise TypeError(
-            f"expected a number or a '<number> <unit>' string, got {type(value).__name__} {value!r}"
-        )
-    m = _QTY.match(value)
-    if not m:
-        raise ValueError(f"cannot read {value!r} as '<number> <unit>'")
-    number, unit = float(m.group(1)), m.group(2)
-    if unit == "" or (unit == "-" and si_unit == "-"):
-        return number
-    import pint
-
-    ureg = unit_registry()
-    target = "dimensionless" if si_unit == "-" else si_unit
-    try:
-        q = ureg.Quantity(number, unit)
-    except (pint.errors.UndefinedUnitError, pint.errors.DefinitionSyntaxError, AttributeError, TypeError,
-            ValueError, AssertionError, tokenize.TokenError, SyntaxError) as exc:  # pint's parser: "0)" -> TokenError
-        close = difflib.get_close_matches(unit, [s for v in EXAMPLES.values() for s in v], n=3, cutoff=0.6)
-        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        raise ValueError(f"unknown unit {unit!r}{hint} (a unit of {si_unit} is e.g. {_known(si_unit)})") from (
-            exc if not isinstance(exc, pint.errors.UndefinedUnitError) else None)
-    try:
-        if si_unit == "rad/s" and "radian" not in str(q.to_root_units().units):
-            # a cycle frequency for an angular one: 1 Hz = 2 pi rad/s
-            return float(q.to("1/s").magnitude) * 2.0 * math.pi
-        return float(q.to(target).magnitude)
-    except pint.errors.DimensionalityError:
-        raise ValueError(f"unit {unit!r} is not a unit of {si_unit}; e.g. {_known(si_unit)}") from None
-
-
-_HEADER = re.compile(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[(.*)\])?\s*")
-
-
-def header_columns(columns) -> dict[str, tuple[object, str | None]]:
-    """A table's columns by name, with the unit in their header: ``"P1 [bar]"`` -> ``{"P1": ("P1 [bar]",
-    "bar")}``; a column without ``[...]`` has unit ``None`` (SI). The one reader of unit headers of data files
-    (load-simulation profiles, recordings)."""
-    out: dict[str, tuple[object, str | None]] = {}
-    for col in columns:
-        m = _HEADER.fullmatch(str(col))
-        name, unit = (m.group(1), m.group(2).strip() if m.group(2) is not None else None) if m else (str(col).strip(),
-                                                                                                        None)
-        if name in out:
-            raise ValueError(f"column {name!r} appears twice")
-        out[name] = (col, unit or None)
-    return out
-
-
-def column_to_si(values, unit: str | None, si_unit: str):
-    """Samples in ``unit`` converted to ``si_unit`` (affine, for units with an offset such as ``degC``);
-    ``None`` or the SI unit itself: unchanged. Raises ``ValueError`` naming the unit when it is unknown or of
-    another quantity."""
-    import numpy as np
-
-    v = np.asarray(values, dtype=float)
-    if unit is None or unit == si_unit:
-        return v
-    one, zero = parse_quantity(f"1 {unit}", si_unit), parse_quantity(f"0 {unit}", si_unit)
-    return v * (one - zero) + zero
+    if name.startswith("__") or not hasattr(units, name):
+        raise AttributeError(f"module 'pneuforce.model.units' has no attribute {name!r}")
+    warnings.warn("pneuforce.model.units moved to pneuforce.units; import it from there", DeprecationWarning,
+                  stacklevel=2)
+    return getattr(units, name)

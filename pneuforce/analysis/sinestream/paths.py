@@ -11,6 +11,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ...errors import InputError
 from ...model.params import Bench
 from ...model.plant import plant_for
 from ..operating import paper_point, trim
@@ -32,7 +33,7 @@ class PlantPath:
 
     def __init__(self, bench: Bench, path: str = "closed", offset: float | None = None):
         if path not in PATHS:
-            raise ValueError(f"path = {path!r}: must be closed, open or disturbance")
+            raise InputError(f"path = {path!r}: must be closed, open or disturbance")
         self.bench, self.path = bench, path
         loop = "open" if path == "open" else "closed"
         self.plant = plant_for(bench, loop=loop)

@@ -1,0 +1,61 @@
+"""``pneuforce spec KIND``: the schema of every file kind a user writes (docs/specs.md is this output)."""
+
+from __future__ import annotations
+
+__all__ = ["register", "spec_kinds", "bench_markdown", "specs_markdown"]
+
+
+def spec_kinds() -> dict:
+    """Every spec kind's schema by name: ``job`` (sweeps), ``mpc``, ``loadsim``."""
+    from ..batch.sweep import SPEC as JOB
+    from ..control.loadsim import SPEC as LOADSIM
+    from ..control.mpc_runner import SPEC as MPC
+
+    return {s.name: s for s in (JOB, MPC, LOADSIM)}
+
+
+def bench_markdown() -> str:
+    """The bench file's parameters (the bench reader's own table) as a Markdown section."""
+    from ..model.params import CATALOGUE_SPECS, CHOICE_KEYS, PARAM_SPECS
+
+    lines = ["## `bench`: bench file", "",
+             "A bench's parameters (``models/*.toml``): each a bare number in its unit or a unit string, or a "
+             "table ``{ value, provenance, note }``.", "",
+             "| key | unit | allowed | meaning |", "|---|---|---|---|"]
+    for s in PARAM_SPECS:
+        lines.append(f"| `{s.name}` | {s.unit} | {'a whole number in ' if s.integer else ''}{s.range_text()} | "
+                     f"{s.description} |")
+    for name, choices in CHOICE_KEYS.items():
+        lines.append(f"| `{name}` | - | one of {', '.join(repr(c) for c in choices)} | a model choice |")
+    for name, (s, _) in CATALOGUE_SPECS.items():
+        lines.append(f"| `{name}` | {s.unit} | {s.range_text()} | {s.description} (a catalogue figure) |")
+    return "\n".join(lines) + "\n"
+
+
+def specs_markdown() -> str:
+    """docs/specs.md as the schemas print it (a test holds the file to this)."""
+    from ..specfile import schema_markdown
+
+    head = ("# Spec files: every key, its unit, range and default\n\n"
+            "Generated from the schemas the readers use (`pneuforce spec KIND`); a test holds this file to them. "
+            "A bare number is read in the unit of its row; any value may be a unit string instead "
+            "(docs/conventions.md U1).\n\n")
+    return head + "\n".join(schema_markdown(s) for s in spec_kinds().values()) + "\n" + bench_markdown()
+
+
+def _cmd_spec(args) -> int:
+    from ..specfile import schema_markdown
+
+    if args.kind == "all":
+        print(specs_markdown(), end="")
+    elif args.kind == "bench":
+        print(bench_markdown(), end="")
+    else:
+        print(schema_markdown(spec_kinds()[args.kind]), end="")
+    return 0
+
+
+def register(sub) -> None:
+    sp = sub.add_parser("spec", help="the schema of a spec file kind: every key, its unit, range and default")
+    sp.add_argument("kind", choices=["job", "mpc", "loadsim", "bench", "all"])
+    sp.set_defaults(func=_cmd_spec)

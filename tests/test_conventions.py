@@ -1,0 +1,193 @@
+"""One dialect (docs/conventions.md U1-U4): units on every flag and key, one schema per spec kind read by one
+reader, the toolkit's own errors as one line and anything else as a bug."""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pneuforce.app import cli
+from pneuforce.app.cli_spec import spec_kinds, specs_markdown
+from pneuforce.control.loadsim import LoadSimSpec, load_loadsim_spec
+from pneuforce.control.mpc import MPCSettings
+from pneuforce.control.mpc_runner import load_mpc_spec
+from pneuforce.errors import InputError, JobSpecError, suggest
+from pneuforce.model.params import synthesis_dir
+from pneuforce.specfile import REQUIRED, Field
+from pneuforce.units import parse_quantity, range_text
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+# ---------------------------------------------------------------- U1: quantities
+@pytest.mark.parametrize("text, unit, expected", [
+    ("2 Hz", "Hz", 2.0), (2, "Hz", 2.0), (f"{4 * math.pi!r} rad/s", "Hz", 2.0), ("120 rpm", "Hz", 2.0),
+    ("1 kHz", "Hz", 1000.0), ("1 Hz", "rad/s", 2 * math.pi), (3.0, "rad/s", 3.0), ("100 ms", "s", 0.1),
+    ("5 bar", "Pa", 5e5), ("1 kN", "N", 1000.0), ("10 dB", "dB", 10.0), ("1 rad", "deg", 180 / math.pi),
+])
+def test_a_quantity_reads_in_its_unit_and_a_bare_number_in_the_kinds_unit(text, unit, expected):
+    # closed forms: 1 Hz = 2 pi rad/s, 1 rpm = 1/60 Hz; rounding of the decimal text only (rel 1e-12)
+    assert parse_quantity(text, unit) == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_unit_of_the_wrong_kind_is_refused_with_spellings_that_work():
+    with pytest.raises(InputError, match="'m' is not a unit of Hz; e.g. 'Hz', 'kHz', 'rad/s'"):
+        parse_quantity("2 m", "Hz")
+    assert range_text(0, 1e6, True, False, "Hz") == "(0, 1e+06] Hz" and range_text(1, 200) == "[1, 200]"
+
+
+def _sim_args(*flags):
+    return cli.build_parser().parse_args(["simulate", "bertolino2025", "--scenario", "sine", *flags])
+
+
+def test_a_frequency_flag_is_in_hz_and_takes_a_unit_string_alike():
+    """--frequency 2, "2 Hz" and "4 pi rad/s" make the same sine: omega = 2 pi 2 rad/s (U1)."""
+    omegas = [cli._scenario_from_args(_sim_args("--frequency", f), None).command.omega
+              for f in ("2", "2 Hz", f"{4 * math.pi!r} rad/s", "2000 mHz")]
+    assert omegas == pytest.approx([4 * math.pi] * 4, rel=1e-12)
+    # the defaults are the old rad/s values, written with their unit: a command without the flag is unchanged
+    d = _sim_args()
+    assert 2 * math.pi * d.frequency == pytest.approx(10.0, rel=1e-12)
+    assert 2 * math.pi * d.rod_frequency == pytest.approx(1.0, rel=1e-12)
+    assert _sim_args("--duration", "100 ms").duration == pytest.approx(0.1)
+
+
+def test_a_command_in_the_wrong_unit_for_the_loop_is_refused(capsys):
+    assert cli.main(["simulate", "bertolino2025", "--amplitude", "5 V"]) == 2
+    assert "--amplitude is in V but the closed loop's command is in N" in capsys.readouterr().err
+
+
+def test_a_flag_and_a_spec_key_of_one_target_read_alike(capsys):
+    from pneuforce.control.tuning import TARGET_FIELDS
+
+    args = cli.build_parser().parse_args(["tune", "bertolino2025", "--crossover", "5 Hz", "--pm", "1 rad"])
+    assert args.crossover == pytest.approx(TARGET_FIELDS["crossover"].read("5 Hz")) == pytest.approx(10 * math.pi)
+    assert args.pm == pytest.approx(180 / math.pi)
+
+
+# ---------------------------------------------------------------- U3: one schema, one reader
+def test_the_spec_docs_are_the_schemas():
+    assert (ROOT / "docs" / "specs.md").read_text(encoding="utf-8") == specs_markdown(), (
+        "docs/specs.md is stale: regenerate it with `pneuforce spec all > docs/specs.md`")
+
+
+def test_every_mpc_setting_has_a_ranged_key_with_its_default():
+    f = {x.name: x for x in spec_kinds()["mpc"].table("mpc").fields}
+    for fld in dataclasses.fields(MPCSettings):
+        assert fld.name in f, f"[mpc] {fld.name} has no schema field"
+        key = f[fld.name]
+        assert key.default == getattr(MPCSettings(), fld.name)
+        if key.type in ("number", "integer", "numbers"):
+            assert math.isfinite(key.lo) and math.isfinite(key.hi), fld.name
+
+
+def test_every_loadsim_value_comes_from_a_ranged_key():
+    keys = {x.name for x in spec_kinds()["loadsim"].table("loadsim").fields}
+    filled_by_other = {"name", "bench", "motion", "force", "description", "source"}
+    for fld in dataclasses.fields(LoadSimSpec):
+        assert fld.name in keys or fld.name in filled_by_other, fld.name
+    for t in spec_kinds()["loadsim"].tables:
+        for fs in (t.fields, *t.kinds.values()):
+            for x in fs:
+                if x.type in ("number", "integer", "numbers"):
+                    assert math.isfinite(x.lo) and math.isfinite(x.hi), (t.name, x.name)
+
+
+def test_a_key_with_units_means_the_same_as_its_bare_number(tmp_path):
+    src = (synthesis_dir() / "mpc_sine.toml").read_text()
+    base = load_mpc_spec(synthesis_dir() / "mpc_sine.toml")
+    f = tmp_path / "u.toml"
+    f.write_text(src.replace("Ts = 0.001", 'Ts = "1 ms"').replace("duration = ", "duration = ", 1))
+    assert "Ts = \"1 ms\"" in f.read_text()
+    assert load_mpc_spec(f).settings == base.settings
+
+
+def test_the_mpc_keys_that_had_no_range_are_checked(tmp_path):
+    """daqp_primal_tol and rod_preview crashed with a KeyError; now they are read like every key."""
+    src = (synthesis_dir() / "mpc_sine.toml").read_text()
+    f = tmp_path / "m.toml"
+    f.write_text(src.replace("[mpc]", "[mpc]\ndaqp_primal_tol = -1"))
+    with pytest.raises(JobSpecError, match=r"\[mpc\] daqp_primal_tol = -1: allowed \(0, 0.001\]"):
+        load_mpc_spec(f)
+    f.write_text(src.replace("[mpc]", "[mpc]\nrod_preview = 1"))
+    with pytest.raises(JobSpecError, match=r"\[mpc\] rod_preview = 1: expected true or false"):
+        load_mpc_spec(f)
+    f.write_text(src.replace("[mpc]", "[mpc]\nrod_preview = true"))
+    assert load_mpc_spec(f).settings.rod_preview is True
+
+
+def test_a_required_key_is_named_with_what_it_takes(tmp_path):
+    f = tmp_path / "l.toml"
+    f.write_text('[loadsim]\nduration = 1\n[motion]\nkind = "sweep"\namplitude = 0.001\nf0 = 1\nf1 = 2\n'
+                 '[force]\nvalue = 1\n')
+    with pytest.raises(JobSpecError, match=r"\[force\] kind = None: must be one of constant"):
+        load_loadsim_spec(f)
+    f.write_text('[loadsim]\nduration = 1\n[motion]\nkind = "sweep"\namplitude = 0.001\nf0 = 1\n'
+                 '[force]\nkind = "constant"\n')
+    with pytest.raises(JobSpecError, match=r"\[motion\] kind = 'sweep' needs 'f1' \(end frequency.*Hz\)"):
+        load_loadsim_spec(f)
+
+
+def test_every_shipped_spec_reads_by_its_schema():
+    from pneuforce.batch.sweep import load_job
+
+    readers = {"loadsim_": load_loadsim_spec, "mpc_": load_mpc_spec}
+    n = 0
+    for p in sorted(synthesis_dir().glob("*.toml")):
+        reader = next((r for pre, r in readers.items() if p.name.startswith(pre)), load_job)
+        reader(p)
+        n += 1
+    assert n >= 10
+
+
+def test_one_suggester():
+    assert suggest("amplitde", ["amplitude", "offset"]) == "; did you mean 'amplitude'?"
+    assert suggest("zzz", ["amplitude"]) == ""
+    fld = Field("kind", "choice", choices=("sine", "sweep"))
+    with pytest.raises(InputError, match="'swep'; did you mean 'sweep'"):
+        fld.read("swep")
+    assert Field("x", default=REQUIRED).required
+
+
+# ---------------------------------------------------------------- U4: errors
+_BUILD = cli.build_parser
+
+
+def _parser_with(func):
+    ap = _BUILD()
+    real = ap.parse_args
+
+    def parse(argv):
+        a = real(["bench", "list"])
+        a.func, a.command = func, "bench"
+        return a
+
+    ap.parse_args = parse
+    return ap
+
+
+def test_the_toolkits_errors_are_one_line_and_a_bug_shows_its_traceback(monkeypatch, capsys):
+    def mistake(args):
+        raise InputError("x = 3 m: allowed [0, 1] m")
+
+    def bug(args):
+        return np.zeros(2)[5]
+
+    monkeypatch.setattr(cli, "build_parser", lambda: _parser_with(mistake))
+    assert cli.main([]) == 2
+    err = capsys.readouterr().err
+    assert err == "pneuforce bench: error: x = 3 m: allowed [0, 1] m\n"
+    monkeypatch.setattr(cli, "build_parser", lambda: _parser_with(bug))
+    assert cli.main([]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "IndexError" in err and "is a bug in pneuforce" in err.splitlines()[-1]
+
+
+def test_a_plain_value_error_is_a_bug_not_a_usage_error(monkeypatch, capsys):
+    def bug(args):
+        raise ValueError("an internal slip")
+
+    monkeypatch.setattr(cli, "build_parser", lambda: _parser_with(bug))
+    assert cli.main([]) == 1 and "is a bug in pneuforce" in capsys.readouterr().err
