@@ -191,3 +191,58 @@ def test_a_plain_value_error_is_a_bug_not_a_usage_error(monkeypatch, capsys):
 
     monkeypatch.setattr(cli, "build_parser", lambda: _parser_with(bug))
     assert cli.main([]) == 1 and "is a bug in pneuforce" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- U5: files that flow between commands
+LOADSIM = """name = "{name}"
+[loadsim]
+duration = "0.5 s"
+dt = "0.1 ms"
+settle = "0.2 s"
+controllers = ["pi"]
+[motion]
+{motion}
+[force]
+kind = "constant"
+value = "2 kN"
+"""
+
+
+def test_a_load_simulations_rod_motion_replayed_as_a_motion_file_gives_the_same_surplus(tmp_path, capsys):
+    """``loadsim --out`` writes each controller's log as a recording (R1); its x_rod, v_rod read back as a
+    ``[motion] kind = "file"`` give the same surplus force: RMS and peak within 0.5 % (measured 0.04 %: the
+    replay's acceleration is differentiated from the logged speed, the position smoothed by the same fit)."""
+    (tmp_path / "a.toml").write_text(LOADSIM.format(name="a", motion='kind = "sine"\namplitude = "4 mm"\n'
+                                                                      'frequency = "5 Hz"'))
+    (tmp_path / "b.toml").write_text(LOADSIM.format(name="b", motion='kind = "file"\npath = "out/a_pi.parquet"'))
+    assert cli.main(["loadsim", str(tmp_path / "a.toml"), "--out", str(tmp_path / "out"), "--json"]) == 0
+    import json
+
+    a = json.loads(capsys.readouterr().out)["controllers"][0]
+    from pneuforce.analysis.recordings import read_recording
+
+    rec = read_recording(tmp_path / "out" / "a_pi.parquet")
+    assert rec.loop == "closed" and rec.interpolation == {"command": "spline", "rod": "spline"}
+    assert cli.main(["loadsim", str(tmp_path / "b.toml"), "--json"]) == 0
+    b = json.loads(capsys.readouterr().out)["controllers"][0]
+    assert b["surplus_rms_N"] == pytest.approx(a["surplus_rms_N"], rel=5e-3)
+    assert b["surplus_peak_N"] == pytest.approx(a["surplus_peak_N"], rel=5e-3)
+
+
+@pytest.mark.slow
+def test_an_mpc_runs_log_is_a_recording_the_calibration_reads_back(tmp_path):
+    """``mpc --out`` writes each log as an open-loop recording (the held valve command V_ref, zoh, as the loop
+    applied it): the calibration of a bench started 10 % off recovers the bench's xi_n from the sampled PI's log
+    (noise-free, to 1e-4: the two integrations' tolerances; measured 9e-7)."""
+    from pneuforce.analysis.calibrate import calibrate
+    from pneuforce.analysis.recordings import read_recording, write_recording
+    from pneuforce.control.mpc_runner import run_mpc
+
+    sc = load_mpc_spec(synthesis_dir() / "mpc_sine.toml")
+    run = run_mpc(dataclasses.replace(sc, duration=0.3), controllers=("pi",), check_deadline=False)
+    write_recording(run.to_recordings()["pi"], tmp_path / "pi_log.parquet")
+    rec = read_recording(tmp_path / "pi_log.parquet")
+    assert rec.loop == "open" and rec.interpolation["command"] == "zoh"
+    b = sc.bench
+    fit = calibrate(b.replace(xi_n=1.1 * b.xi_n), [rec], ["xi_n"], suggest=False)
+    assert fit.values[0] == pytest.approx(b.xi_n, rel=1e-4)

@@ -243,6 +243,7 @@ def write_recording(df, path, interpolation: dict | None = None, loop: str | Non
     :data:`INTERPOLATION`; ``loop`` from the input column)."""
     path = Path(path)
     interpolation = interpolation or df.attrs.get("interpolation") or dict(INTERPOLATION)
+    loop = loop or df.attrs.get("loop")
     if loop is None:
         loop = "open" if any(str(c).split("[")[0].strip() == "V_ref" for c in df.columns) else "closed"
     header = interpolation_header(interpolation, loop)
@@ -260,6 +261,40 @@ def write_recording(df, path, interpolation: dict | None = None, loop: str | Non
             f.write("# " + comment.replace("\n", " ") + "\n")
         f.write(header + "\n")
         df.to_csv(f, index=False)
+
+
+#: a controller log's columns (``name_unit``, as the MPC and load-simulation logs hold them in memory) under their
+#: recording names and units; the rod's inputs of an MPC log (``u_x_rod``) are the recording's rod motion
+LOG_COLUMNS = {"t_s": ("t", "s"), "F_set_N": ("F_set", "N"), "F_e_N": ("F_e", "N"), "F_m_N": ("F_m", "N"),
+               "P1_Pa": ("P1", "Pa"), "P2_Pa": ("P2", "Pa"), "V_ref_V": ("V_ref", "V"), "V_ff_V": ("V_ff", "V"),
+               "x_rod_m": ("x_rod", "m"), "v_rod_m_s": ("v_rod", "m/s"), "surplus_N": ("surplus", "N"),
+               "controller_time_s": ("controller_time", "s"), "d_force_N": ("d_force", "N"),
+               "u_x_rod": ("x_rod", "m"), "u_v_rod": ("v_rod", "m/s"), "u_a_rod": ("a_rod", "m/s^2")}
+
+
+def log_recording(df, *, loop: str, interpolation: dict, rename: dict | None = None):
+    """A controller's log as a recording table (docs/calibration.md R1), for :func:`write_recording`.
+
+    The log's unit-suffixed columns (:data:`LOG_COLUMNS`) get their recording names and unit headers, every
+    other column is kept as it is; ``rename`` changes a recording name for its role (a closed loop's valve
+    command is ``V_valve``, not the open-loop input ``V_ref``; the reference an MPC tracked is ``F_ref``, not
+    the closed-loop input ``F_set``). ``attrs`` hold the loop and the inputs' reconstruction.
+    """
+    import pandas as pd
+
+    rename = rename or {}
+    cols = {}
+    for c in df.columns:
+        if c in LOG_COLUMNS:
+            name, unit = LOG_COLUMNS[c]
+            name = rename.get(name, name)
+            cols[f"{name} [{unit}]"] = df[c].to_numpy()
+        else:
+            cols[c] = df[c].to_numpy()
+    out = pd.DataFrame(cols)
+    out.attrs["interpolation"] = dict(interpolation)
+    out.attrs["loop"] = loop
+    return out
 
 
 def recording_from_table(df, path="<table>", sha256: str = "") -> Recording:

@@ -318,8 +318,10 @@ def _cmd_mpc(args) -> int:
     out = Path(args.out) if args.out else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        for name, lg in run.logs.items():
-            lg.to_parquet(out / f"{name}_log.parquet", index=False)
+        from ..analysis.recordings import write_recording
+
+        for name, lg in run.to_recordings().items():  # the recording format (docs/conventions.md U5)
+            write_recording(lg, out / f"{name}_log.parquet")
         save_figure(run.plot(), out / f"{sc.name}.png")
     s = run.summary
     cmp = s["comparisons"]

@@ -50,8 +50,10 @@ def _cmd_loadsim(args) -> int:
         print(f"pneuforce loadsim: warning: {w}", file=sys.stderr)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        for name, df in res.frames.items():
-            df.to_parquet(args.out / f"{spec.name}_{name.replace('+', '_')}.parquet", index=False)
+        from ..analysis.recordings import write_recording
+
+        for name, df in res.to_recordings().items():  # the recording format (docs/conventions.md U5)
+            write_recording(df, args.out / f"{spec.name}_{name.replace('+', '_')}.parquet")
         save_figure(res.plot(), args.out / f"{spec.name}.png")
     s = res.summary
     if args.json:

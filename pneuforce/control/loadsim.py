@@ -265,6 +265,20 @@ class LoadSimResult:
     frames: dict
     summary: dict = field(default_factory=dict)
 
+    def to_recordings(self) -> dict:
+        """Every controller's log as a recording table (docs/calibration.md R1), as ``loadsim --out`` writes them:
+        the closed loop's input ``F_set``, the valve command as ``V_valve``, the rod's motion ``x_rod``, ``v_rod``;
+        the inputs rebuilt as the spec gives them (a sampled signal's own reconstruction, the spline for an
+        analytic one). A log's rod motion is a load-simulation motion file (``[motion] kind = "file"``)."""
+        from ..analysis.recordings import log_recording
+
+        def rebuilt(part):
+            return part.interpolation if getattr(part, "n_u", 0) and part.interpolation != "exact" else "spline"
+
+        interp = {"command": rebuilt(self.spec.force), "rod": rebuilt(self.spec.motion)}
+        return {name: log_recording(df, loop="closed", interpolation=interp, rename={"V_ref": "V_valve"})
+                for name, df in self.frames.items()}
+
     def plot(self):
         """Surplus force against time, and its spectrum, per controller; returns the figure."""
         import matplotlib.pyplot as plt

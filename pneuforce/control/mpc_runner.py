@@ -30,7 +30,7 @@ import numpy as np
 
 from ..analysis.operating import blocked_force, trim
 from ..analysis.simulate import dae_functions, interval_integrator, stretch_integrator
-from ..errors import InputError, JobSpecError, ParameterError
+from ..errors import InputError, JobSpecError, ParameterError, SimulationError
 from ..fastcall import buffered
 from ..model.params import Bench, load_bench
 from ..model.pi import DiscretePI
@@ -230,6 +230,21 @@ class MPCRun:
         """The bench PI's log (sampled, no feedforward)."""
         return self.logs["pi"]
 
+    def to_recordings(self) -> dict:
+        """Every controller's log as a recording table (docs/calibration.md R1), as ``mpc --out`` writes them.
+
+        Between samples the plant was driven open loop by the held valve command: the recording's input is
+        ``V_ref`` rebuilt ``zoh``; the reference tracked is the channel ``F_ref``; the rod's motion is rebuilt
+        as it was given (its own reconstruction, the spline for an analytic one). ``calibrate`` reads them.
+        """
+        from ..analysis.recordings import log_recording
+
+        rod = self.scenario.rod
+        interp = {"command": "zoh",
+                  "rod": rod.interpolation if getattr(rod, "n_u", 0) and rod.interpolation != "exact" else "spline"}
+        return {name: log_recording(lg, loop="open", interpolation=interp, rename={"F_set": "F_ref"})
+                for name, lg in self.logs.items()}
+
     def plot(self):
         """Force, valve voltage and pressures of every controller; returns the figure."""
         import matplotlib.pyplot as plt
@@ -368,8 +383,9 @@ def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
                 res = buffered(integ)(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]),
                                       **({"u": w_mid} if wk.shape[0] else {}))
         except RuntimeError as exc:
-            raise RuntimeError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
-                               f"state {dict(zip(plant.state_names, x.tolist(), strict=True))}") from exc
+            state = dict(zip(plant.state_names, x.tolist(), strict=True))
+            raise SimulationError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
+                                  f"state {state}", t_fail=tk, state=state) from exc
         x = res["xf"].ravel() * plant.x_scale
         z = res["zf"].ravel() * plant.z_scale
         bar.update(1)

@@ -221,7 +221,7 @@ def _read_table(path, kind: str):
     if not p.is_file():
         raise ProfileError(f"{kind} file {str(p)!r} does not exist")
     try:
-        df = pd.read_parquet(p) if p.suffix.lower() == ".parquet" else pd.read_csv(p)
+        df = pd.read_parquet(p) if p.suffix.lower() == ".parquet" else pd.read_csv(p, comment="#")  # R1 headers
         cols = header_columns(df.columns)
     except Exception as exc:  # pandas raises many kinds for a malformed file; the message says which
         raise ProfileError(f"{p}: cannot read the {kind} table: {exc}") from None
