@@ -9,7 +9,7 @@ from __future__ import annotations
 import difflib
 
 __all__ = ["PneuforceError", "InputError", "ParameterError", "SimulationError", "OperatingPointError", "JobSpecError",
-           "suggest"]
+           "suggest", "renamed"]
 
 
 class PneuforceError(Exception):
@@ -23,6 +23,20 @@ def suggest(key, allowed, n: int = 1) -> str:
     """
     close = difflib.get_close_matches(str(key), [str(a) for a in allowed], n=n, cutoff=0.6)
     return f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+
+
+def renamed(old: str, new: str, old_value, new_value, where: str, stacklevel: int = 3):
+    """The value of an argument given under its new name ``new`` or, for one release, its old name ``old``
+    (with a ``DeprecationWarning``; docs/conventions.md U2). Both given: ``InputError``."""
+    import warnings
+
+    if old_value is None:
+        return new_value
+    if new_value is not None:
+        raise InputError(f"{where}: give {new} (or its old name {old}), not both")
+    warnings.warn(f"{where}: {old} is now called {new}; the old name goes in the next release", DeprecationWarning,
+                  stacklevel=stacklevel)
+    return old_value
 
 
 class InputError(PneuforceError, ValueError):

@@ -53,7 +53,7 @@ def test_simulate_checks_before_integrating(bench):
         pf.simulate(bench, pf.Scenario(pf.Constant(0.0), pf.RodSine(amplitude=0.2, omega=5.0)), 1.0)
     with pytest.raises(ValueError, match="at most 1e\\+06"):
         pf.simulate(bench, pf.Scenario(), 10.0, dt=1e-6)
-    with pytest.raises(ValueError, match="t_end = inf"):
+    with pytest.raises(ValueError, match="duration = inf"):
         pf.simulate(bench, pf.Scenario(), float("inf"))
     with pytest.raises(ValueError, match="non-finite"):
         pf.simulate(bench, pf.Scenario(pf.Sine(amplitude=float("nan"))), 0.1)

@@ -246,3 +246,30 @@ def test_an_mpc_runs_log_is_a_recording_the_calibration_reads_back(tmp_path):
     b = sc.bench
     fit = calibrate(b.replace(xi_n=1.1 * b.xi_n), [rec], ["xi_n"], suggest=False)
     assert fit.values[0] == pytest.approx(b.xi_n, rel=1e-4)
+
+
+# ---------------------------------------------------------------- U2: old names keep working for one release
+def test_old_names_work_and_warn(tmp_path):
+    import pneuforce as pf
+    from pneuforce.batch.sweep import load_job
+    from pneuforce.model.signals import Constant, Scenario
+
+    b = pf.load_bench("bertolino2025")
+    new = pf.simulate(b, Scenario(Constant(100.0)), 0.01, dt=1e-3)
+    with pytest.warns(DeprecationWarning, match="t_end is now called duration"):
+        old = pf.simulate(b, Scenario(Constant(100.0)), t_end=0.01, dt=1e-3)
+    assert np.array_equal(old["F_e"], new["F_e"])
+    with pytest.raises(InputError, match="not both"):
+        pf.simulate(b, Scenario(Constant(100.0)), 0.01, t_end=0.01)
+    src = (synthesis_dir() / "pi_line_length.toml").read_text()
+    f = tmp_path / "j.toml"
+    f.write_text(src.replace("[verify]\nenabled = false", "[verify]\nenabled = false\nt_end = 0.7"))
+    with pytest.warns(FutureWarning, match=r"\[verify\] t_end is now called duration"):
+        assert load_job(f).verify["duration"] == 0.7
+    with pytest.warns(DeprecationWarning, match="pneuforce.units"):
+        from pneuforce.model.units import parse_quantity as old_parse
+    assert old_parse is parse_quantity
+    with pytest.warns(FutureWarning, match="--rod-hz is now called --rod-frequency"):
+        a = cli.build_parser().parse_args(["make-data", "bertolino2025", "--rod-hz", "2", "--out",
+                                           str(tmp_path / "x.csv")])
+    assert a.rod_frequency == 2.0

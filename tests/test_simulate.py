@@ -121,7 +121,7 @@ def test_open_loop_voltage_step(bench):
 
 
 def test_bad_grid_and_x0(bench):
-    with pytest.raises(ValueError, match="t_end"):
+    with pytest.raises(ValueError, match="duration"):
         simulate(bench, Scenario(), -1.0)
     with pytest.raises(ValueError, match="x0 has 3 entries"):
         simulate(bench, Scenario(), 0.1, x0=np.zeros(3))

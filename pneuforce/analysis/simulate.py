@@ -15,7 +15,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..errors import InputError, OperatingPointError, SimulationError
+from ..errors import InputError, OperatingPointError, SimulationError, renamed
 from ..fastcall import buffered
 from ..jit import compiled_integrator, jit_available, jit_directory, jit_options
 from ..model.params import Bench
@@ -311,7 +311,7 @@ def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: fl
 def simulate(
     bench: Bench,
     scenario: Scenario,
-    t_end: float,
+    duration: float | None = None,
     *,
     dt: float | None = None,
     t: np.ndarray | None = None,
@@ -324,6 +324,7 @@ def simulate(
     max_num_steps: int = 200000,
     compensator=None,
     jit: bool | str = False,
+    t_end: float | None = None,
 ) -> SimulationResult:
     """Simulate the nonlinear plant over an output grid.
 
@@ -333,10 +334,10 @@ def simulate(
     scenario : Scenario
         The loop input (``F_set`` [N] in closed loop, ``V_ref`` [V] in open loop) and
         the rod motion.
-    t_end : float
-        Final time [s].
+    duration : float
+        Simulated time [s] from 0 (``t_end``: its old name, deprecated for one release).
     dt : float, optional
-        Output step [s] (default: ``t_end/2000``). Ignored when ``t`` is given.
+        Output step [s] (default: ``duration/2000``). Ignored when ``t`` is given.
     t : array, optional
         Explicit output grid [s], starting at 0.
     loop : {"closed", "open"}
@@ -379,17 +380,18 @@ def simulate(
     >>> bool(abs(res["F_e"][-1] - 1000.0) < 1.0)
     True
     """
+    t_end = renamed("t_end", "duration", t_end, duration, "simulate")
     plant = plant or plant_for(bench, loop=loop)
     p = plant.param_vector(bench)
     if t is None:
         if not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
-            raise InputError(f"t_end = {t_end!r} s: must be a finite number > 0")
+            raise InputError(f"duration = {t_end!r} s: must be a finite number > 0")
         if dt is not None and not (math.isfinite(dt) and dt > 0):
             raise InputError(f"dt = {dt!r} s: must be a finite number > 0")
         dt = dt or t_end / 2000.0
         n = int(round(t_end / dt))
         if n + 1 > MAX_GRID_POINTS:
-            raise InputError(f"dt = {dt:g} s over t_end = {t_end:g} s gives {n + 1:.3g} output points; at most "
+            raise InputError(f"dt = {dt:g} s over duration = {t_end:g} s gives {n + 1:.3g} output points; at most "
                              f"{MAX_GRID_POINTS:.0e} (dt >= {t_end / (MAX_GRID_POINTS - 1):.3g} s for this duration)")
         t = np.linspace(0.0, n * dt, n + 1)
     t = np.asarray(t, dtype=float)

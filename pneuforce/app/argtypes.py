@@ -18,7 +18,7 @@ from ..specfile import Field
 from ..units import range_text
 
 __all__ = ["OneLineParser", "Quantity", "number", "integer", "output_file", "output_dir", "fractions",
-           "check_output_file", "check_output_dir", "command_unit"]
+           "check_output_file", "check_output_dir", "command_unit", "renamed_flag"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -67,6 +67,21 @@ def number(flag: str, unit: str = "", lo: float = -math.inf, hi: float = math.in
         raise argparse.ArgumentTypeError(errors[0])
 
     return conv
+
+
+def renamed_flag(new: str):
+    """An argparse action for a flag's old name: it sets the new flag's value and warns (a ``FutureWarning``, which
+    a command line shows) that the old name goes in the next release (docs/conventions.md U2)."""
+
+    class Renamed(argparse.Action):
+        def __call__(self, parser, namespace, values, option_string=None):
+            import warnings
+
+            warnings.warn(f"{option_string} is now called {new}; the old name goes in the next release",
+                          FutureWarning, stacklevel=2)
+            setattr(namespace, self.dest, values)
+
+    return Renamed
 
 
 def command_unit(flag: str, value, loop: str) -> None:

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from .argtypes import command_unit, integer, number, output_dir, output_file
+from .argtypes import command_unit, integer, number, output_dir, output_file, renamed_flag
 from .figures import save_figure
 from .jsonio import dumps
 
@@ -235,9 +235,10 @@ def register(sub) -> None:
     mp.add_argument("--frequency-end", type=number("--frequency-end", "Hz", 0.0, 2e4, lo_open=True),
                     default="100 rad/s", help="chirp end [Hz] (default 100 rad/s)")
     mp.add_argument("--rod-amplitude", type=number("--rod-amplitude", "m", 0.0, 1.0), default=0.02)
-    mp.add_argument("--rod-frequency", "--rod-hz", dest="rod_frequency",
-                    type=number("--rod-frequency", "Hz", 0.0, 100.0, lo_open=True), default=1.0,
-                    help="rod sine frequency [Hz] (--rod-hz: its old name, deprecated)")
+    mp.add_argument("--rod-frequency", type=number("--rod-frequency", "Hz", 0.0, 100.0, lo_open=True), default=1.0,
+                    help="rod sine frequency [Hz]")
+    mp.add_argument("--rod-hz", dest="rod_frequency", action=renamed_flag("--rod-frequency"),
+                    type=number("--rod-hz", "Hz", 0.0, 100.0, lo_open=True), help=argparse.SUPPRESS)
     mp.add_argument("--duration", type=number("--duration", "s", 0.0, 600.0, lo_open=True), default=2.0)
     mp.add_argument("--rate", type=number("--rate", "Hz", 10.0, 1e5), default=1000.0, help="sample rate [Hz]")
     mp.add_argument("--channels", default="F_m,P1,P2", help="measured channels (F_m, F_e, P1, P2)")

@@ -182,7 +182,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     for name, (kp, ki) in designs.items():
         fig = loop_figures(bench.replace(K_p=kp, K_i=ki), "secant")
         fig["ms"] = peak_sensitivity(lm.with_gains(kp, ki).L)
-        nl = verify_nonlinear(bench, kp, ki, step=amp, sine_amplitude=amp, t_end=0.8 if quick else 1.5)
+        nl = verify_nonlinear(bench, kp, ki, step=amp, sine_amplitude=amp, duration=0.8 if quick else 1.5)
         pi_rows[name] = {"kp": kp, "ki": ki, **fig, **nl.to_dict()}
     R["pi"] = pi_rows
     bar.update(1)

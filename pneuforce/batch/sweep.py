@@ -58,8 +58,10 @@ SPEC = SpecKind("job", "job spec", "A batch of PI designs over bench values, tar
                               doc="step of the nonlinear check (non-zero)"),
                         Field("sine_omega", unit="rad/s", lo=0.0, hi=1e5, lo_open=True, default=10.0,
                               doc="angular frequency of the sine check"),
-                        Field("t_end", unit="s", lo=0.0, hi=60.0, lo_open=True, default=1.5,
-                              doc="length of each check")), "The nonlinear check of each design."),
+                        Field("duration", unit="s", lo=0.0, hi=60.0, lo_open=True, default=1.5,
+                              doc="length of each check"),
+                        Field("t_end", unit="s", lo=0.0, hi=60.0, lo_open=True,
+                              doc="the old name of duration (deprecated)")), "The nonlinear check of each design."),
                     Table("grid", (), "Lists of values, crossed: any bench key (with units), a target, model, "
                           "force [N].", free=True),
                     Table("cases", (), "Listed cases ([[cases]]), instead of a grid: the same keys.", free=True),
@@ -97,6 +99,14 @@ def load_job(path: str | os.PathLike) -> JobSpec:
     src = str(p)
     _, v = read_spec(p, SPEC)
     job, targets, verify = v["job"], {"ms": None, "crossover": None, **v["targets"]}, v["verify"]
+    if "t_end" in verify:  # docs/conventions.md U2: the old name, for one release
+        import warnings
+
+        if "duration" in data.get("verify", {}):
+            raise JobSpecError(f"{src}: [verify] give duration (or its old name t_end), not both")
+        warnings.warn(f"{src}: [verify] t_end is now called duration; the old name goes in the next release",
+                      FutureWarning, stacklevel=2)
+        verify["duration"] = verify.pop("t_end")
     if verify["step"] == 0:
         raise JobSpecError(f"{src}: [verify] step = 0 N: allowed a non-zero force in (-1e8, 1e8) N")
     overrides = v["overrides"]
@@ -197,7 +207,7 @@ def run_case(spec: dict, case: dict) -> dict:
         row.update({k: getattr(res, k) for k in RESULT_KEYS})
         if spec["verify"]["enabled"]:
             nl = verify_nonlinear(bench, res.kp, res.ki, step=spec["verify"]["step"],
-                                  offset=float(case.get("force", 0.0)), t_end=spec["verify"]["t_end"],
+                                  offset=float(case.get("force", 0.0)), duration=spec["verify"]["duration"],
                                   sine_omega=spec["verify"]["sine_omega"])
             row.update({k: getattr(nl, k) for k in NL_KEYS})
         row["status"], row["error"] = "ok", ""

@@ -22,7 +22,7 @@ from ..analysis.fig4 import block_jw
 from ..analysis.freqresp import bandwidth, freq_eval, loop_margins, peak_sensitivity
 from ..analysis.loop import LoopModel
 from ..analysis.sinestream.estimator import fundamental
-from ..errors import InputError, PneuforceError
+from ..errors import InputError, PneuforceError, renamed
 from ..model.pi import pi_tf_coefficients, tracking_time
 from ..specfile import Field
 
@@ -415,20 +415,23 @@ class NonlinearMetrics:
 
 
 def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offset: float = 0.0,
-                     t_end: float = 1.5, sine_omega: float = 10.0, sine_amplitude: float = 1000.0,
-                     band: float = 0.02, t_aw: float | None = None) -> NonlinearMetrics:
+                     duration: float | None = None, sine_omega: float = 10.0, sine_amplitude: float = 1000.0,
+                     band: float = 0.02, t_aw: float | None = None, t_end: float | None = None) -> NonlinearMetrics:
     """Run a tuned PI on the nonlinear plant: a step and a sine, both about ``offset`` [N].
 
     The anti-windup tracking time is ``t_aw`` [s], by default the one designed with the gains
     (:func:`~pneuforce.model.pi.tracking_time`; the bench's own ``T_aw`` when the gains are the bench's).
 
     Overshoot [%] and settling time [s] (into +-``band`` of the step) of a ``step`` [N] at
-    ``t = 0.01 s``; IAE [N s] over the run; for the sine, RMS tracking error [N] and the
+    ``t = 0.01 s`` over ``duration`` [s] (default 1.5 s; ``t_end``: its old name, deprecated); IAE [N s] over
+    the run; for the sine, RMS tracking error [N] and the
     gain [dB] and phase [deg] of the fundamental over the last two periods.
     """
     from ..analysis.simulate import simulate
     from ..model.signals import Scenario, Sine, Step
 
+    t_end = renamed("t_end", "duration", t_end, duration, "verify_nonlinear")
+    t_end = 1.5 if t_end is None else t_end
     if t_aw is None:
         same = (kp, ki) == (bench.K_p, bench.K_i)
         t_aw = bench.T_aw if same or not ki > 0 else tracking_time(kp, ki)
