@@ -111,5 +111,8 @@ def test_the_step_equations_hold_at_an_equilibrium_and_the_inverse_is_the_jacobi
 def test_bad_arguments_are_refused(tmp_path):
     with pytest.raises(ValueError, match=r"rate = 10.0 Hz: allowed \[1e3, 1e7\] Hz"):
         export_plant(B, tmp_path, 10.0)
-    with pytest.raises(ValueError, match="method = 'rk4'"):
+    with pytest.raises(ValueError, match="scheme = 'rk4'"):
+        export_plant(B, tmp_path, 1e5, scheme="rk4")
+    with pytest.warns(DeprecationWarning, match="method is now called scheme"), pytest.raises(
+            ValueError, match="scheme = 'rk4'"):  # the old keyword still reaches the same check, and warns
         export_plant(B, tmp_path, 1e5, method="rk4")

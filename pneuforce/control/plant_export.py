@@ -1,6 +1,6 @@
 """The plant out of Python: a fixed-step implicit integrator step in C99, for HIL and as a virtual bench.
 
-``export_plant(bench, out_dir, rate, loop, method)`` writes the nonlinear plant (the one CasADi plant,
+``export_plant(bench, out_dir, rate, loop, scheme)`` writes the nonlinear plant (the one CasADi plant,
 :func:`pneuforce.model.plant.plant_for`, with the bench's numbers folded in) as a C library that advances
 the semi-explicit DAE ``x' = f(x, z, u)``, ``0 = g(x, z, u)`` by one step ``h = 1/rate`` with the input held
 over the step (docs/controllers.md K6):
@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from ..analysis.operating import trim
-from ..errors import InputError
+from ..errors import InputError, renamed
 from ..model.params import Bench
 from ..model.plant import plant_for
 from .export import PRAGMA, c_string, makefile
@@ -46,7 +46,7 @@ def step_equations(plant, p, method: str):
     ``xs`` is the scaled state at the start of the step. The last stage is the state at the end of the step.
     """
     if method not in METHODS:
-        raise InputError(f"method = {method!r}: known are {', '.join(METHODS)}")
+        raise InputError(f"scheme = {method!r}: known are {', '.join(METHODS)}")
     A, _ = METHODS[method]
     s, nx, nz = A.shape[0], plant.nx, plant.nz
     nw = s * (nx + nz)
@@ -78,14 +78,17 @@ def _vec(values) -> str:
     return "{" + ", ".join(repr(float(v)) for v in np.ravel(values)) + "}"
 
 
-def export_plant(bench: Bench, out_dir, rate: float = 1e5, loop: str = "open", method: str = "be",
-                 force: float = 0.0, x_rod: float = 0.0) -> dict:
+def export_plant(bench: Bench, out_dir, rate: float = 1e5, loop: str = "open", scheme: str | None = None,
+                 force: float = 0.0, x_rod: float = 0.0, *, method: str | None = None) -> dict:
     """Write the C step of the bench's plant at ``rate`` [Hz] into ``out_dir``; returns the written files.
 
     ``loop="open"`` (HIL: the input is the valve command ``V_ref`` and the rod motion; the outputs include the
     measured force and pressures) or ``"closed"`` (the virtual bench with its PI and delays: the input is
     ``F_set``). The initial state is the equilibrium holding ``force`` [N] with the rod at ``x_rod`` [m].
+    ``scheme`` is the integration scheme, ``"be"`` (default) or ``"radau2"`` (``method``: its old name, deprecated;
+    the PI export's ``method`` is its discretisation, docs/conventions.md U2).
     """
+    method = renamed("method", "scheme", method, scheme, "export_plant") or "be"
     if not (np.isfinite(rate) and 1e3 <= rate <= 1e7):
         raise InputError(f"rate = {rate!r} Hz: allowed [1e3, 1e7] Hz")
     if loop not in ("open", "closed"):
