@@ -34,7 +34,7 @@ def test_noise_free_data_give_back_the_truth(tmp_path):
         assert res.values[i] == pytest.approx(getattr(truth, name), rel=1e-6)
         assert res.identifiable[name]
     assert res.cost_final < 1e-6 * res.cost_initial
-    j = res.to_json()
+    j = res.summary()
     assert set(j["parameters"]["xi_n"]) == {"value", "std_error", "ci95_low", "ci95_high", "initial",
                                             "std_error_robust", "ci95_robust_low", "ci95_robust_high"}
     assert j["parameters"]["xi_n"]["initial"] == B.xi_n
@@ -269,7 +269,7 @@ def test_an_open_loop_recording_with_its_initial_pressures_fitted(tmp_path):
     assert res.values[0] == pytest.approx(0.4, rel=1e-5) and res.values[1] == pytest.approx(1e-7, rel=1e-5)
     p0 = pd.read_csv(f, comment="#").iloc[0]
     assert res.initial_states["ol.csv:P1(0)"]["value"] == pytest.approx(4.5e5, abs=1.0)  # the equilibrium
-    assert res.to_json()["initial_states"]["ol.csv:P2(0)"]["value"] == pytest.approx(p0["P2 [Pa]"], abs=1.0)
+    assert res.summary()["initial_states"]["ol.csv:P2(0)"]["value"] == pytest.approx(p0["P2 [Pa]"], abs=1.0)
 
 
 @pytest.mark.slow

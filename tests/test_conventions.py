@@ -273,3 +273,55 @@ def test_old_names_work_and_warn(tmp_path):
         a = cli.build_parser().parse_args(["make-data", "bertolino2025", "--rod-hz", "2", "--out",
                                            str(tmp_path / "x.csv")])
     assert a.rod_frequency == 2.0
+
+
+# ---------------------------------------------------------------- U6: one result protocol
+def _results():
+    """One small result of every kind (each a fraction of a second to a few seconds)."""
+    import pneuforce as pf
+    from pneuforce.analysis.check import secant_check
+    from pneuforce.analysis.recordings import make_recording, recording_from_table
+    from pneuforce.control.loadsim import run_loadsim
+    from pneuforce.control.mpc_runner import run_mpc
+    from pneuforce.model.signals import Scenario, Sine, Step
+
+    b = pf.load_bench("bertolino2025")
+    out = {"simulation": pf.simulate(b, Scenario(Step(final=500.0, t_step=0.01)), 0.05, dt=1e-3),
+           "secant_check": secant_check(b)}
+    sc = load_mpc_spec(synthesis_dir() / "mpc_sine.toml")
+    out["mpc"] = run_mpc(dataclasses.replace(sc, duration=0.02), controllers=("mpc", "mpc_no_preview", "pi", "pi_ff"),
+                         check_deadline=False)
+    ls = load_loadsim_spec(synthesis_dir() / "loadsim_sine_4mm_5Hz.toml")
+    out["loadsim"] = run_loadsim(dataclasses.replace(ls, duration=0.05, settle=0.01, controllers=("pi",)))
+    rec = recording_from_table(make_recording(b, Scenario(Sine(amplitude=500.0, omega=30.0)), 0.2))
+    out["calibration"] = pf.calibrate(b.replace(xi_n=1.05 * b.xi_n), [rec], ["xi_n"], suggest=False)
+    out["frequency_response"] = pf.frequency_response(b, [10.0, 100.0], workers=1, progress=False)
+    return out
+
+
+@pytest.mark.slow
+def test_every_result_answers_the_same_five_questions():
+    """summary() a dict, to_json() its strict JSON, to_frame() a table, plot() a figure, .bench a Bench (U6)."""
+    import json
+
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from pneuforce.jsonio import plain
+    from pneuforce.model.params import Bench
+
+    results = _results()
+    for name, res in results.items():
+        s = res.summary()
+        assert type(s) is dict and s, name
+        assert json.loads(res.to_json()) == plain(s), name
+        df = res.to_frame()
+        assert isinstance(df, pd.DataFrame) and len(df) > 0, name
+        fig = res.plot()
+        assert isinstance(fig, plt.Figure) and fig.axes, name
+        plt.close(fig)
+        assert isinstance(res.bench, Bench) and res.bench.name == "bertolino2025", name
+    # the runs' summaries stay readable as the dicts they were (one release)
+    res = results
+    assert res["mpc"].summary["steps"] == res["mpc"].summary()["steps"] == 20
+    assert set(res["mpc"].to_frame()["controller"]) == {"mpc", "mpc_no_preview", "pi", "pi_ff"}

@@ -33,6 +33,7 @@ from ..model.signals import RodStill, Scenario
 from .fitstats import fit_percent, lack_of_fit, relative_offset, sandwich_covariance
 from .frexperiment import FRExperiment, closed_loop_response
 from .operating import equilibrium_function
+from .protocol import Result
 from .recordings import CHANNELS, FrequencyResponseData, Recording, noise_sigma
 from .simulate import jit_available, simulator
 
@@ -168,8 +169,10 @@ def experiment_residuals(bench: Bench, rec, names, values, sigma: dict | None = 
 
 
 @dataclass
-class CalibrationResult:
-    """What a calibration found; :meth:`to_json` is the command's ``--json``."""
+class CalibrationResult(Result):
+    """What a calibration found (the result protocol, docs/conventions.md U6); :meth:`summary` is the command's
+    ``--json``, :meth:`to_frame` the parameter table. *Changed in 0.3*: ``to_json()`` is JSON text, as on every
+    result; the dict it returned before is ``summary()``."""
 
     bench: Bench
     names: list
@@ -200,7 +203,15 @@ class CalibrationResult:
         """Which intervals to trust: ``gauss-newton`` for an adequate fit, else ``robust`` (docs/calibration.md R7)."""
         return "gauss-newton" if self.adequate else "robust"
 
-    def to_json(self) -> dict:
+    def to_frame(self):
+        """One row per fitted parameter: start value, estimate, standard error, 95 % interval (and the robust
+        ones when computed)."""
+        import pandas as pd
+
+        return pd.DataFrame([{"parameter": n, **p} for n, p in self.summary()["parameters"].items()])
+
+    def summary(self) -> dict:
+        """Estimates, intervals, correlation, identifiability, lack of fit and the data's provenance."""
         params = {n: {"value": float(v), "std_error": float(se), "ci95_low": float(lo), "ci95_high": float(hi),
                       "initial": float(v0)}
                   for n, v, se, (lo, hi), v0 in zip(self.names, self.values, self.std_error, self.ci95,

@@ -22,6 +22,7 @@ from .freqresp import bode_data
 from .linearize import linearize
 from .loop import LoopModel, loop_model
 from .operating import linear_model_bench
+from .protocol import Result
 from .secant import COEFFICIENT_NAMES
 
 __all__ = ["SecantCheck", "secant_check", "AGREEMENT_RTOL"]
@@ -73,8 +74,8 @@ def _describe(sys) -> dict:
 
 
 @dataclass(frozen=True)
-class SecantCheck:
-    """The three-way check at one point.
+class SecantCheck(Result):
+    """The three-way check at one point (the result protocol, docs/conventions.md U6).
 
     ``coefficients[model][name]`` for ``model`` in ``secant_formula``, ``secant_jacobian``,
     ``iso_jacobian`` (SI units, see :class:`~pneuforce.analysis.secant.SecantCoefficients`);
@@ -89,7 +90,7 @@ class SecantCheck:
     max_differences: dict[str, dict[str, float]]
     findings: list[str]
     operating_point: dict
-    bench: dict[str, float]
+    bench: Bench
     loops: dict[str, LoopModel]
     disturbance: dict | None = None
 
@@ -102,9 +103,45 @@ class SecantCheck:
             "findings": self.findings,
             "disturbance": self.disturbance,
             "operating_point": self.operating_point,
-            "bench": self.bench,
+            "bench": self.bench.to_dict(),
         })
         return out
+
+    def summary(self) -> dict:
+        """The check as a dict (what ``linearize --json`` prints): :meth:`to_dict`."""
+        return self.to_dict()
+
+    def to_frame(self):
+        """One row per coefficient: the formula's value, both Jacobians' and their relative differences."""
+        import pandas as pd
+
+        rd = self.relative_differences
+        return pd.DataFrame([{"coefficient": k, **{m: self.coefficients[m][k] for m in MODEL_KEYS},
+                              "secant_jacobian_rel": rd["secant_jacobian"][k],
+                              "iso_jacobian_rel": rd["iso_jacobian"][k]}
+                             for k in COEFFICIENT_NAMES])
+
+    def plot(self):
+        """Bode magnitude and phase of ``V_ref -> F_e`` for the three models (Figs. 2-3's overlay)."""
+        import matplotlib.pyplot as plt
+
+        from .freqresp import freq_eval
+
+        w = np.logspace(-1, 3, 400)
+        fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+        for name, lm in self.loops.items():
+            H = freq_eval(lm.plant[0, 0], w)  # the plant's V_ref -> F_e (LoopModel.plant: V_ref -> (F_e, V_fb))
+            a1.semilogx(w, 20 * np.log10(np.abs(H)), label=name)
+            a2.semilogx(w, np.degrees(np.unwrap(np.angle(H))), label=name)
+        a1.set_ylabel("|V_ref -> F_e| [dB]")
+        a2.set_ylabel("phase [deg]")
+        a2.set_xlabel("omega [rad/s]")
+        for a in (a1, a2):
+            a.grid(True, which="both", alpha=0.3)
+            a.legend(fontsize=8)
+        fig.suptitle(f"{self.bench.name}: the secant model's three forms")
+        fig.tight_layout()
+        return fig
 
     def table(self) -> str:
         lines = [f"{'coefficient':<10} {'(a) formula':>14} {'(b) secant Jac':>14} {'(c) ISO Jac':>14} "
@@ -172,7 +209,7 @@ def secant_check(bench: Bench, omega=None) -> SecantCheck:
     op = pt.to_dict()
     op.update({"P10_Pa": bench.P_10, "P20_Pa": bench.P_20, "C0_m3_per_s_Pa": bench.C_0, "x_rod_m": 0.0,
                "n_linear_model": 1.0, "friction": "off"})
-    return SecantCheck(coeffs, rel, models, maxd, findings, op, pt.bench.to_dict(), loops, disturbance)
+    return SecantCheck(coeffs, rel, models, maxd, findings, op, pt.bench, loops, disturbance)
 
 
 def _disturbance_check(secant: LoopModel, secant_jac: LoopModel, w) -> dict:

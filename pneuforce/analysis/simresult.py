@@ -16,15 +16,17 @@ import casadi as ca
 import numpy as np
 
 from ..fastcall import MAP_CHUNK, on_columns
+from ..model.params import Bench
 from ..model.plant import Plant
 from ..model.signals import Scenario
 from ..threads import built_once
+from .protocol import Result
 
 __all__ = ["SimulationResult", "on_columns", "MAP_CHUNK", "outputs_on_grid"]
 
 
 @dataclass
-class SimulationResult:
+class SimulationResult(Result):
     """Named signals on the output grid (SI).
 
     Attributes
@@ -33,13 +35,15 @@ class SimulationResult:
         Output times [s].
     signals : dict of ndarray
         States, algebraic variables, inputs and outputs by name.
+    bench : Bench
+        The bench simulated.
     wall_time : float
         Wall-clock time of the integration [s].
     """
 
     t: np.ndarray
     signals: Mapping[str, np.ndarray]
-    bench: str = ""
+    bench: Bench | None = None
     scenario: Scenario | None = None
     wall_time: float = 0.0
     complete: bool = True
@@ -56,7 +60,7 @@ class SimulationResult:
         import pandas as pd
 
         df = pd.DataFrame({k: self.signals[k] for k in self.signals}, index=pd.Index(self.t, name="t_s"))
-        df.attrs.update({"bench": self.bench, "wall_time_s": self.wall_time})
+        df.attrs.update({"bench": getattr(self.bench, "name", ""), "wall_time_s": self.wall_time})
         return df
 
     def to_recording(self):
@@ -127,7 +131,8 @@ class SimulationResult:
             a.grid(True, alpha=0.3)
             a.legend(loc="best", fontsize=8)
         axes[-1].set_xlabel("t [s]")
-        fig.suptitle(f"pneuforce simulation: {self.bench}" + ("" if self.complete else " (incomplete)"))
+        name = getattr(self.bench, "name", "")
+        fig.suptitle(f"pneuforce simulation: {name}" + ("" if self.complete else " (incomplete)"))
         fig.tight_layout()
         return fig
 

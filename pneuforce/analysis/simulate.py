@@ -449,7 +449,7 @@ def simulate(
     if scenario.n_u:
         meta["interpolation"] = {name: part.interpolation for name, part in
                                  (("command", scenario.command), ("rod", scenario.rod)) if part.n_u}
-    return SimulationResult(t, sig, bench.name, scenario, wall, meta=meta)
+    return SimulationResult(t, sig, bench, scenario, wall, meta=meta)
 
 
 def _sampled_max_step(max_step: float, scenario: Scenario) -> float:
@@ -564,7 +564,7 @@ def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, e
     tp = t[: lo + 1]
     sig = outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun,
                            dae_functions(plant, scenario, compensator)[0].get("ff"), scenario.u_columns(tp))
-    partial = SimulationResult(tp, sig, bench.name, scenario, wall, complete=False)
+    partial = SimulationResult(tp, sig, bench, scenario, wall, complete=False)
     state = {name: float(sig[name][-1]) for name in plant.state_names}
     shown = ", ".join(f"{k} = {v:.6g}" for k, v in state.items())
     raise SimulationError(

@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, PneuforceError
+from ..jsonio import dumps
 from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim, cli_spec
 from .argtypes import OneLineParser, command_unit, number, output_file
 from .figures import save_figure
-from .jsonio import dumps
 
 __all__ = ["main", "build_parser"]
 

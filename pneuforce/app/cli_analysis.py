@@ -6,9 +6,9 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from ..jsonio import dumps
 from .argtypes import fractions, integer, number, output_dir, output_file
 from .figures import save_figure
-from .jsonio import dumps
 
 __all__ = ["register"]
 
@@ -313,7 +313,7 @@ def _cmd_mpc(args) -> int:
 
     sc = load_mpc_spec(args.spec)
     run = run_mpc(sc, progress=not args.json)
-    for w in run.summary["warnings"]:
+    for w in run.summary()["warnings"]:
         print(f"pneuforce mpc: warning: {w}", file=sys.stderr)
     out = Path(args.out) if args.out else None
     if out is not None:
@@ -323,7 +323,7 @@ def _cmd_mpc(args) -> int:
         for name, lg in run.to_recordings().items():  # the recording format (docs/conventions.md U5)
             write_recording(lg, out / f"{name}_log.parquet")
         save_figure(run.plot(), out / f"{sc.name}.png")
-    s = run.summary
+    s = run.summary()
     cmp = s["comparisons"]
     text = "\n".join([
         f"{sc.name}: {s['steps']} steps of {s['Ts_s'] * 1e3:g} ms, horizon {s['N']}, {s['model']} model",

@@ -8,9 +8,9 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from ..jsonio import dumps
 from .argtypes import command_unit, integer, number, output_dir, output_file, renamed_flag
 from .figures import save_figure
-from .jsonio import dumps
 
 __all__ = ["register"]
 
@@ -147,7 +147,7 @@ def _cmd_calibrate(args) -> int:
             raise InputError(f"--prior {name}={spread}: a spread in SI or a percentage of the bench value") from None
     res = calibrate(bench, recs, args.fit, priors=priors, loss=args.loss, validation=held,
                     progress=not args.json)
-    obj = res.to_json()
+    obj = res.summary()
     if args.write is not None:
         out = Path(args.write)
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from ..errors import InputError
+from ..jsonio import dumps
 from .argtypes import number, output_dir
-from .jsonio import dumps
 
 __all__ = ["register"]
 

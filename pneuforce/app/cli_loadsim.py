@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from ..jsonio import dumps
 from .argtypes import fractions, integer, number, output_dir
 from .figures import save_figure
-from .jsonio import dumps
 
 __all__ = ["register"]
 
@@ -46,7 +46,7 @@ def _cmd_loadsim(args) -> int:
     res = run_loadsim(spec, progress=not args.json)
     import sys
 
-    for w in res.summary["warnings"]:
+    for w in res.summary()["warnings"]:
         print(f"pneuforce loadsim: warning: {w}", file=sys.stderr)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
@@ -55,7 +55,7 @@ def _cmd_loadsim(args) -> int:
         for name, df in res.to_recordings().items():  # the recording format (docs/conventions.md U5)
             write_recording(df, args.out / f"{spec.name}_{name.replace('+', '_')}.parquet")
         save_figure(res.plot(), args.out / f"{spec.name}.png")
-    s = res.summary
+    s = res.summary()
     if args.json:
         print(dumps(s))
         return 0

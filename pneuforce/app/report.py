@@ -28,11 +28,11 @@ from ..control.loadsim import check_followable, load_loadsim_spec, run_loadsim
 from ..control.mpc_runner import load_mpc_spec, run_mpc
 from ..control.tuning import tune_pi, verify_nonlinear
 from ..errors import JobSpecError
+from ..jsonio import write_json
 from ..model.lines import quarter_wave_hz
 from ..model.params import CHAMBERS, Bench, synthesis_dir
 from ..model.signals import Constant, Sampled, Sine, Step
 from .figures import bode_overlay, fig2_charging, fig3_discharging
-from .jsonio import write_json
 
 #: connecting-line lengths [m] of the report's fidelity study (docs/assumptions.md A11)
 FIDELITY_LINES = (0.5, 1.0, 2.0)
@@ -197,7 +197,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
         if quick:
             sc = replace(sc, duration=min(sc.duration, 0.3))
         run = run_mpc(sc)
-        R["mpc"][name] = run.summary
+        R["mpc"][name] = run.summary()
         save(run.plot(), f"mpc_{name}")
     bar.update(1)
 
@@ -210,7 +210,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     try:
         check_followable(spec)
         ls = run_loadsim(spec)
-        R["loadsim"] = ls.summary
+        R["loadsim"] = ls.summary()
         save(ls.plot(), "loadsim")
     except JobSpecError as exc:  # another bench may not follow the paper bench's profile: say so
         R["loadsim"] = {"profile": spec.name, "refused": str(exc)}
@@ -223,7 +223,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     cl = calibration_loop(bench, duration=0.6 if quick else 1.0)
     cres = cl["result"]
     R["calibration"] = {"truth": {k: float(getattr(cl["truth"], k)) for k in cres.names},
-                        "fit": cres.to_json()["parameters"], "margins": cl["margins"],
+                        "fit": cres.summary()["parameters"], "margins": cl["margins"],
                         "cost_initial": cres.cost_initial, "cost_final": cres.cost_final,
                         "wall_time_s": cres.wall_time_s}
     save(plot_calibration_loop(cl), "calibration_loop")

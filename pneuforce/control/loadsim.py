@@ -34,6 +34,7 @@ import numpy as np
 
 from ..analysis.capacity import valve_limits
 from ..analysis.operating import stall_force, trim
+from ..analysis.protocol import Result, Summary
 from ..analysis.simulate import MAX_GRID_POINTS, simulate
 from ..analysis.sinestream.estimator import fundamental
 from ..errors import InputError, JobSpecError, ParameterError
@@ -257,13 +258,28 @@ def check_followable(spec: LoadSimSpec) -> None:
 
 
 @dataclass
-class LoadSimResult:
+class LoadSimResult(Result):
     """Per controller a DataFrame (``t_s``, ``F_set_N``, ``F_e_N``, ``surplus_N``, ``V_ref_V``, ``V_ff_V``,
-    ``x_rod_m``, ``v_rod_m_s``), and the summary."""
+    ``x_rod_m``, ``v_rod_m_s``), and the summary (the result protocol, docs/conventions.md U6)."""
 
     spec: LoadSimSpec
     frames: dict
     summary: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.summary = Summary(self.summary)  # summary() as on every result; reading it as a dict still works
+
+    @property
+    def bench(self) -> Bench:
+        """The bench of the run."""
+        return self.spec.bench
+
+    def to_frame(self):
+        """Every controller's frame in one table, a ``controller`` column first."""
+        import pandas as pd
+
+        return pd.concat([df.assign(controller=name)[["controller", *df.columns]] for name, df in self.frames.items()],
+                         ignore_index=True)
 
     def to_recordings(self) -> dict:
         """Every controller's log as a recording table (docs/calibration.md R1), as ``loadsim --out`` writes them:
@@ -306,7 +322,7 @@ class LoadSimResult:
         for a in (a1, a2, a3):
             a.grid(True, which="both", alpha=0.3)
             a.legend(fontsize=8, loc="upper right")
-        rows = ", ".join(f"{c['name']} {c['surplus_rms_N']:.3g} N" for c in self.summary["controllers"])
+        rows = ", ".join(f"{c['name']} {c['surplus_rms_N']:.3g} N" for c in self.summary()["controllers"])
         fig.suptitle(f"{self.spec.name}: surplus force RMS {rows}", fontsize=9)
         fig.tight_layout()
         return fig
@@ -417,7 +433,7 @@ def attenuation_map(bench: Bench, amplitudes, frequencies, *, force: float = 200
         spec = LoadSimSpec("map", bench, RodSine(amplitude=A, omega=w), Constant(force), T,
                            dt=min(1e-4, 1 / (200 * f)), settle=T / 2, controllers=("pi",) + tuple(controllers))
         res = run_loadsim(spec)
-        for r in res.summary["controllers"]:
+        for r in res.summary()["controllers"]:
             if r["name"] == "pi":
                 row["pi_rms_N"] = r["surplus_rms_N"]
             else:

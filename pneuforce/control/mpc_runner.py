@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.operating import blocked_force, trim
+from ..analysis.protocol import Result, Summary
 from ..analysis.simulate import dae_functions, interval_integrator, stretch_integrator
 from ..errors import InputError, JobSpecError, ParameterError, SimulationError
 from ..fastcall import buffered
@@ -213,12 +214,28 @@ def tracking_metrics(t, ref, F) -> dict:
 
 
 @dataclass
-class MPCRun:
-    """Logs and figures of one scenario: every controller's log, and the summary with the comparisons."""
+class MPCRun(Result):
+    """Logs and figures of one scenario: every controller's log, and the summary with the comparisons
+    (the result protocol, docs/conventions.md U6)."""
 
     scenario: MPCScenario
     logs: dict           # controller name -> DataFrame, one row per sample
     summary: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.summary = Summary(self.summary)  # summary() as on every result; reading it as a dict still works
+
+    @property
+    def bench(self) -> Bench:
+        """The bench of the run."""
+        return self.scenario.bench
+
+    def to_frame(self):
+        """Every controller's log in one table, a ``controller`` column first."""
+        import pandas as pd
+
+        return pd.concat([df.assign(controller=name)[["controller", *df.columns]] for name, df in self.logs.items()],
+                         ignore_index=True)
 
     @property
     def log(self):
@@ -267,7 +284,7 @@ class MPCRun:
         for a in ax:
             a.grid(True, alpha=0.3)
             a.legend(fontsize=7, loc="best", ncol=2)
-        c = self.summary["comparisons"]
+        c = self.summary()["comparisons"]
         npv, pv = c["no_preview"], c["preview"]
         fig.suptitle(f"{self.scenario.name}: RMS error, no preview: MPC {npv['mpc']['rms_error_N']:.1f} N, PI "
                      f"{npv['pi']['rms_error_N']:.1f} N; preview {pv['preview_samples']}: MPC "

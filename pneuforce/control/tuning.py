@@ -21,6 +21,7 @@ import numpy as np
 from ..analysis.fig4 import block_jw
 from ..analysis.freqresp import bandwidth, freq_eval, loop_margins, peak_sensitivity
 from ..analysis.loop import LoopModel
+from ..analysis.protocol import Result
 from ..analysis.sinestream.estimator import fundamental
 from ..errors import InputError, PneuforceError, renamed
 from ..model.pi import pi_tf_coefficients, tracking_time
@@ -155,8 +156,12 @@ def batch_margins(resp: LoopResponse, kp, ki, closed_loop: bool = True) -> dict[
 
 
 @dataclass(frozen=True)
-class TuningResult:
-    """A PI design and what it achieves on the linear loop (margins confirmed on its state space)."""
+class TuningResult(Result):
+    """A PI design and what it achieves on the linear loop (margins confirmed on its state space).
+
+    A design, not a run: it answers ``summary()``, ``to_frame()`` (one row) and ``to_json()`` of the result
+    protocol (docs/conventions.md U6); its loop's plots are :func:`~pneuforce.analysis.freqresp.bode_data`'s.
+    """
 
     kp: float
     ki: float
@@ -178,6 +183,16 @@ class TuningResult:
         out = asdict(self)
         out["T_aw"] = self.t_aw
         return out
+
+    def summary(self) -> dict:
+        """The gains, the margins, the bandwidth and the targets: :meth:`to_dict`."""
+        return self.to_dict()
+
+    def to_frame(self):
+        """The design as a one-row table (the targets left out)."""
+        import pandas as pd
+
+        return pd.DataFrame([{k: v for k, v in self.to_dict().items() if k != "targets"}])
 
 
 def _feasible(mg, gm_min, pm_min, ms_max):

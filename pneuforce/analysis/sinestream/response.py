@@ -22,6 +22,7 @@ from ...threads import built_once
 from ..freqresp import freq_eval
 from ..loop import loop_model
 from ..operating import stall_force
+from ..protocol import Result
 from .estimator import SineStreamOptions, multisine_point, sine_stream_integrator, sine_stream_point
 from .paths import PlantPath
 
@@ -59,7 +60,7 @@ def _linear_responses(bench: Bench, path: str, omegas) -> dict[str, np.ndarray]:
 
 
 @dataclass
-class FrequencyResponse:
+class FrequencyResponse(Result):
     """A nonlinear frequency response with the linear models alongside.
 
     ``frame`` has one row per frequency: ``omega_rad_s``, ``nonlinear_mag_db``,
@@ -67,13 +68,17 @@ class FrequencyResponse:
     ``jacobian_phase_deg``, ``thd``, ``settle_periods``, ``convergence``, ``settled``, ``error``.
     """
 
-    bench: str
+    bench: Bench
     path: str
     amplitude: float
     points: list
     frame: object
     wall_time: float
     workers: int
+
+    def to_frame(self):
+        """The table: one row per frequency (the columns above)."""
+        return self.frame
 
     def summary(self, bandwidth_hz: float | None = None) -> dict:
         """Largest |magnitude| [dB] and |phase| [deg] differences, within the bandwidth and overall."""
@@ -111,7 +116,7 @@ class FrequencyResponse:
         for a in (a1, a2):
             a.grid(True, which="both", alpha=0.3)
         a1.legend(fontsize=8)
-        fig.suptitle(f"{self.bench}: {self.path} loop, {self.amplitude:g} amplitude")
+        fig.suptitle(f"{self.bench.name}: {self.path} loop, {self.amplitude:g} amplitude")
         fig.tight_layout()
         return fig
 
@@ -184,7 +189,7 @@ def frequency_response(bench: Bench, omegas=None, amplitude: float = 1000.0, *, 
         m = np.isfinite(v)
         v[m] = np.degrees(np.unwrap(np.radians(v[m])))
         df[c] = v
-    return FrequencyResponse(bench.name, path, amplitude, points, df, time.perf_counter() - tic, workers)
+    return FrequencyResponse(bench, path, amplitude, points, df, time.perf_counter() - tic, workers)
 
 
 # ------------------------------------------------------------------------------------------ validity map
