@@ -325,3 +325,23 @@ def test_every_result_answers_the_same_five_questions():
     res = results
     assert res["mpc"].summary["steps"] == res["mpc"].summary()["steps"] == 20
     assert set(res["mpc"].to_frame()["controller"]) == {"mpc", "mpc_no_preview", "pi", "pi_ff"}
+
+
+def test_the_gains_are_named_as_in_the_bench_file(tmp_path):
+    """TuningResult's K_p, K_i, T_aw (kp, ki, t_aw answer and warn); a sweep part written with the old column
+    names reads under the new ones."""
+    import pandas as pd
+
+    from pneuforce.batch.sweep import read_results
+    from pneuforce.control.tuning import TuningResult
+
+    r = TuningResult(2.0, 40.0, 10.0, 60.0, 30.0, 300.0, 5.0, 1.3, "secant", {})
+    assert r.summary()["K_p"] == 2.0 and r.summary()["T_aw"] == r.T_aw and "kp" not in r.summary()
+    with pytest.warns(DeprecationWarning, match="kp is now called K_p"):
+        assert r.kp == 2.0
+    with pytest.warns(DeprecationWarning, match="t_aw is now called T_aw"):
+        assert r.t_aw == r.T_aw
+    pd.DataFrame({"case_index": [1], "kp": [2.0], "ki": [40.0]}).to_parquet(tmp_path / "part-000001-000002.parquet")
+    pd.DataFrame({"case_index": [0], "K_p": [3.0], "K_i": [50.0]}).to_parquet(tmp_path / "part-000000-000001.parquet")
+    df = read_results(tmp_path)
+    assert df["K_p"].tolist() == [3.0, 2.0] and "kp" not in df.columns

@@ -53,10 +53,10 @@ def test_report_margins_against_python_control(report, bench):
 
 def test_report_pi_designs_meet_their_targets(report, bench):
     _, R = report
-    assert (R["pi"]["bench"]["kp"], R["pi"]["bench"]["ki"]) == (bench.K_p, bench.K_i)
+    assert (R["pi"]["bench"]["K_p"], R["pi"]["bench"]["K_i"]) == (bench.K_p, bench.K_i)
     for name in ("tuned_gm10_pm60", "tuned_gm10_pm60_ms1.4"):
         r = R["pi"][name]
-        gm, pm, _, _, _, _ = control.stability_margins(loop_model(bench.replace(K_p=r["kp"], K_i=r["ki"])).L)
+        gm, pm, _, _, _, _ = control.stability_margins(loop_model(bench.replace(K_p=r["K_p"], K_i=r["K_i"])).L)
         # the tuner's targets, within the grid's resolution (0.05 dB, 0.2 deg)
         assert 20 * math.log10(gm) >= 10 - 0.05 and pm >= 60 - 0.2
 

@@ -304,7 +304,7 @@ def test_every_shipped_sweep_spec_runs(name):
     rows = [run_case(_spec_dict(job), job.cases[k]) for k in (0, job.n_cases // 2, job.n_cases - 1)]
     for row in rows:
         if row["status"] == "ok":
-            assert row["kp"] > 0 and row["ki"] > 0
+            assert row["K_p"] > 0 and row["K_i"] > 0
         else:
             assert row["error"].startswith("ParameterError"), row["error"]
     assert rows[1]["status"] == "ok", rows[1]["error"]

@@ -59,7 +59,7 @@ def test_failed_case_is_recorded():
     row = run_case(spec, {"P_s": "0.5 bar"})  # below the exhaust pressure: invalid bench
     assert row["status"] == "failed" and "P_s" in row["error"] and "P_d" in row["error"]
     row = run_case(spec, {"P_s": "6 bar"})
-    assert row["status"] == "ok" and row["kp"] > 0 and row["in_P_s"] == 6e5
+    assert row["status"] == "ok" and row["K_p"] > 0 and row["in_P_s"] == 6e5
 
 
 @pytest.mark.slow

@@ -15,7 +15,7 @@ def test_tuner_meets_targets(bench, model, variant):
     b = bench.replace(**variant)
     loop = loop_model(b, model)
     res = tune_pi(loop, gm=10.0, pm=60.0, ms=1.6)
-    gm, pm, _, _, _, _ = control.stability_margins(loop.with_gains(res.kp, res.ki).L)
+    gm, pm, _, _, _, _ = control.stability_margins(loop.with_gains(res.K_p, res.K_i).L)
     # python-control's exact crossings against the targets; the grid search sits on the boundary, so
     # allow the grid's interpolation error (0.05 dB, 0.2 deg)
     assert 20 * np.log10(gm) >= 10.0 - 0.05
@@ -24,7 +24,7 @@ def test_tuner_meets_targets(bench, model, variant):
     assert res.gain_margin_db == pytest.approx(20 * np.log10(gm), abs=1e-4)
     assert res.phase_margin_deg == pytest.approx(pm, abs=1e-4)
     assert res.ms <= 1.6 + 0.01
-    assert res.kp > 0 and res.ki > 0 and res.bandwidth_hz > 0
+    assert res.K_p > 0 and res.K_i > 0 and res.bandwidth_hz > 0
     # at least one target binds: the design is on the boundary (maximal bandwidth)
     assert min(res.gain_margin_db - 10.0, res.phase_margin_deg - 60.0, 100 * (1.6 - res.ms)) < 0.1
 
@@ -76,11 +76,11 @@ def test_infeasible_targets_name_the_binding_one(bench):
 
 def test_nonlinear_verification(bench):
     res = tune_pi(loop_model(bench, "secant"), gm=10.0, pm=60.0)
-    nl = verify_nonlinear(bench, res.kp, res.ki)
+    nl = verify_nonlinear(bench, res.K_p, res.K_i)
     # the widest-band design at PM 60 deg puts the PI zero low and overshoots: on the nonlinear plant within 4 points
     # of the exact-Jacobian loop's own step overshoot, taken by python-control's step_response with the same gains
     # (measured 25.4 % against 23.1 %: the 1000 N step moves the valve off the point the Jacobian is taken at)
-    lm = loop_model(bench.replace(K_p=res.kp, K_i=res.ki), "jacobian")
+    lm = loop_model(bench.replace(K_p=res.K_p, K_i=res.K_i), "jacobian")
     y = np.squeeze(control.step_response(lm.T, np.linspace(0.0, 1.0, 20001)).outputs)
     linear_overshoot = 100.0 * (y.max() / y[-1] - 1.0)
     assert 15.0 < linear_overshoot < 35.0

@@ -237,9 +237,9 @@ def _cmd_tune(args) -> int:
     # the paper's 1000 N, scaled to the bench's stall force (1000 N exactly on the paper's bench)
     step = args.step if args.step is not None else paper_scaled_force(bench)
     if not args.no_verify:
-        nl = verify_nonlinear(bench, res.kp, res.ki, step=step, sine_amplitude=step, sine_omega=args.sine_omega)
+        nl = verify_nonlinear(bench, res.K_p, res.K_i, step=step, sine_amplitude=step, sine_omega=args.sine_omega)
         obj.update(nl.to_dict())
-    lines = [f"{bench.name}, {args.model} model: K_p = {res.kp:.5g} [V/V], K_i = {res.ki:.5g} [1/s]",
+    lines = [f"{bench.name}, {args.model} model: K_p = {res.K_p:.5g} [V/V], K_i = {res.K_i:.5g} [1/s]",
              f"  GM {res.gain_margin_db:.3g} dB at {res.phase_crossover_rad_s:.4g} rad/s, "
              f"PM {res.phase_margin_deg:.3g} deg at {res.gain_crossover_rad_s:.4g} rad/s, "
              f"bandwidth {res.bandwidth_hz:.3g} Hz, Ms {res.ms:.3g}"]

@@ -177,13 +177,13 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     for name, kw in (("tuned_gm10_pm60", {"gm": 10.0, "pm": 60.0}),
                      ("tuned_gm10_pm60_ms1.4", {"gm": 10.0, "pm": 60.0, "ms": 1.4})):
         r = tune_pi(lm, **kw)
-        designs[name] = (r.kp, r.ki)
+        designs[name] = (r.K_p, r.K_i)
     pi_rows = {}
     for name, (kp, ki) in designs.items():
         fig = loop_figures(bench.replace(K_p=kp, K_i=ki), "secant")
         fig["ms"] = peak_sensitivity(lm.with_gains(kp, ki).L)
         nl = verify_nonlinear(bench, kp, ki, step=amp, sine_amplitude=amp, duration=0.8 if quick else 1.5)
-        pi_rows[name] = {"kp": kp, "ki": ki, **fig, **nl.to_dict()}
+        pi_rows[name] = {"K_p": kp, "K_i": ki, **fig, **nl.to_dict()}
     R["pi"] = pi_rows
     bar.update(1)
 
@@ -330,7 +330,7 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
           "| design | K_p | K_i [1/s] | GM [dB] | PM [deg] | bandwidth [Hz] | Ms | overshoot [%] | settling [s] | "
           "IAE [N s] |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in R["pi"].items():
-        L.append(f"| {name} | {_fmt(r['kp'])} | {_fmt(r['ki'])} | {_fmt(r['gain_margin_db'])} | "
+        L.append(f"| {name} | {_fmt(r['K_p'])} | {_fmt(r['K_i'])} | {_fmt(r['gain_margin_db'])} | "
                  f"{_fmt(r['phase_margin_deg'])} | {_fmt(r['bandwidth_hz'])} | {_fmt(r['ms'])} | "
                  f"{_fmt(r['overshoot_pct'])} | {_fmt(r['settling_time_s'])} | {_fmt(r['iae'])} |")
     L += ["", _pi_prose(R["pi"], R["fig6"]["amplitude_N"]), ""]

@@ -176,7 +176,7 @@ def _si(key: str, value: Any) -> Any:
     return value
 
 
-RESULT_KEYS = ("kp", "ki", "gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s", "phase_crossover_rad_s",
+RESULT_KEYS = ("K_p", "K_i", "gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s", "phase_crossover_rad_s",
                "bandwidth_hz", "ms")
 NL_KEYS = ("overshoot_pct", "settling_time_s", "iae", "sine_rms_error_N", "final_error_N")
 
@@ -206,7 +206,7 @@ def run_case(spec: dict, case: dict) -> dict:
                       confirm=False)
         row.update({k: getattr(res, k) for k in RESULT_KEYS})
         if spec["verify"]["enabled"]:
-            nl = verify_nonlinear(bench, res.kp, res.ki, step=spec["verify"]["step"],
+            nl = verify_nonlinear(bench, res.K_p, res.K_i, step=spec["verify"]["step"],
                                   offset=float(case.get("force", 0.0)), duration=spec["verify"]["duration"],
                                   sine_omega=spec["verify"]["sine_omega"])
             row.update({k: getattr(nl, k) for k in NL_KEYS})
@@ -274,7 +274,8 @@ def read_results(out_dir: str | os.PathLike):
     parts = sorted(out.glob("part-*.parquet"))
     if not parts:
         return pd.DataFrame()
-    df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
+    # parts written before 0.3 name the gains kp, ki (docs/conventions.md U2): read under their names now
+    df = pd.concat([pd.read_parquet(p).rename(columns={"kp": "K_p", "ki": "K_i"}) for p in parts], ignore_index=True)
     return df.sort_values("case_index").reset_index(drop=True)
 
 
@@ -365,7 +366,7 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
     return df
 
 
-def plot_sweep(df, x: str | None = None, ys=("kp", "ki", "bandwidth_hz", "phase_margin_deg"), title: str = ""):
+def plot_sweep(df, x: str | None = None, ys=("K_p", "K_i", "bandwidth_hz", "phase_margin_deg"), title: str = ""):
     """Gains and figures against the first swept input, one line per combination of the others."""
     import matplotlib.pyplot as plt
 

@@ -155,6 +155,14 @@ def batch_margins(resp: LoopResponse, kp, ki, closed_loop: bool = True) -> dict[
     return {k: v.reshape(shape) for k, v in out.items()}
 
 
+def _old_name(old: str, new: str, value):
+    import warnings
+
+    warnings.warn(f"TuningResult.{old} is now called {new}; the old name goes in the next release", DeprecationWarning,
+                  stacklevel=3)
+    return value
+
+
 @dataclass(frozen=True)
 class TuningResult(Result):
     """A PI design and what it achieves on the linear loop (margins confirmed on its state space).
@@ -163,8 +171,8 @@ class TuningResult(Result):
     protocol (docs/conventions.md U6); its loop's plots are :func:`~pneuforce.analysis.freqresp.bode_data`'s.
     """
 
-    kp: float
-    ki: float
+    K_p: float
+    K_i: float
     gain_margin_db: float
     phase_margin_deg: float
     gain_crossover_rad_s: float
@@ -175,13 +183,28 @@ class TuningResult(Result):
     targets: dict
 
     @property
-    def t_aw(self) -> float:
+    def T_aw(self) -> float:
         """The anti-windup tracking time designed with the gains [s] (:func:`~pneuforce.model.pi.tracking_time`)."""
-        return tracking_time(self.kp, self.ki) if self.ki > 0 else math.inf
+        return tracking_time(self.K_p, self.K_i) if self.K_i > 0 else math.inf
+
+    @property
+    def kp(self) -> float:
+        """Deprecated: ``K_p`` (docs/conventions.md U2)."""
+        return _old_name("kp", "K_p", self.K_p)
+
+    @property
+    def ki(self) -> float:
+        """Deprecated: ``K_i`` (docs/conventions.md U2)."""
+        return _old_name("ki", "K_i", self.K_i)
+
+    @property
+    def t_aw(self) -> float:
+        """Deprecated: ``T_aw`` (docs/conventions.md U2)."""
+        return _old_name("t_aw", "T_aw", self.T_aw)
 
     def to_dict(self) -> dict:
         out = asdict(self)
-        out["T_aw"] = self.t_aw
+        out["T_aw"] = self.T_aw
         return out
 
     def summary(self) -> dict:
