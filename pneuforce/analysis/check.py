@@ -123,25 +123,11 @@ class SecantCheck(Result):
 
     def plot(self):
         """Bode magnitude and phase of ``V_ref -> F_e`` for the three models (Figs. 2-3's overlay)."""
-        import matplotlib.pyplot as plt
+        from .freqresp import bode_overlay
 
-        from .freqresp import freq_eval
-
-        w = np.logspace(-1, 3, 400)
-        fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-        for name, lm in self.loops.items():
-            H = freq_eval(lm.plant[0, 0], w)  # the plant's V_ref -> F_e (LoopModel.plant: V_ref -> (F_e, V_fb))
-            a1.semilogx(w, 20 * np.log10(np.abs(H)), label=name)
-            a2.semilogx(w, np.degrees(np.unwrap(np.angle(H))), label=name)
-        a1.set_ylabel("|V_ref -> F_e| [dB]")
-        a2.set_ylabel("phase [deg]")
-        a2.set_xlabel("omega [rad/s]")
-        for a in (a1, a2):
-            a.grid(True, which="both", alpha=0.3)
-            a.legend(fontsize=8)
-        fig.suptitle(f"{self.bench.name}: the secant model's three forms")
-        fig.tight_layout()
-        return fig
+        # the plant's V_ref -> F_e (LoopModel.plant: V_ref -> (F_e, V_fb))
+        return bode_overlay({name: lm.plant[0, 0] for name, lm in self.loops.items()},
+                            title=f"{self.bench.name}: V_ref -> F_e, the secant model's three forms")
 
     def table(self) -> str:
         lines = [f"{'coefficient':<10} {'(a) formula':>14} {'(b) secant Jac':>14} {'(c) ISO Jac':>14} "

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["Margins", "freq_eval", "loop_margins", "bandwidth", "bode_data", "peak_sensitivity"]
+__all__ = ["Margins", "freq_eval", "loop_margins", "bandwidth", "bode_data", "bode_overlay", "peak_sensitivity"]
 
 
 def _abcd(sys):
@@ -136,3 +136,25 @@ def bode_data(sys, omega) -> tuple[np.ndarray, np.ndarray]:
     """Magnitude [dB] and unwrapped phase [deg] of a SISO system on ``omega``."""
     H = freq_eval(sys, omega)
     return 20 * np.log10(np.abs(H)), np.degrees(np.unwrap(np.angle(H)))
+
+
+def bode_overlay(systems: dict, omega=None, title: str = ""):
+    """Bode magnitude and phase of several SISO systems on one figure."""
+    import matplotlib.pyplot as plt
+
+    w = np.logspace(-1, 3, 500) if omega is None else np.asarray(omega)
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5.5))
+    styles = ["-", "--", ":", "-."]
+    for k, (name, sys) in enumerate(systems.items()):
+        mag, ph = bode_data(sys, w)
+        a1.semilogx(w, mag, styles[k % 4], label=name)
+        a2.semilogx(w, ph, styles[k % 4], label=name)
+    a1.set_ylabel("magnitude [dB]")
+    a2.set_ylabel("phase [deg]")
+    a2.set_xlabel("omega [rad/s]")
+    for a in (a1, a2):
+        a.grid(True, which="both", alpha=0.3)
+    a1.legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from ..jsonio import dumps
 
-__all__ = ["Result", "Summary"]
+__all__ = ["Result", "Summary", "ControllerRuns"]
 
 
 class Summary(dict):
@@ -31,3 +31,27 @@ class Result:
     def to_json(self) -> str:
         """Strict JSON text of :meth:`summary` (non-finite numbers as ``null``)."""
         return dumps(self.summary())
+
+
+class ControllerRuns(Result):
+    """A result of several controllers on one scenario (an MPC comparison, a load simulation): a subclass names
+    its tables (``_tables``: controller -> DataFrame) and the setup that holds the bench (``_setup``)."""
+
+    _tables = "logs"
+    _setup = "scenario"
+
+    def __post_init__(self):
+        self.summary = Summary(self.summary)  # summary() as on every result; reading it as a dict still works
+
+    @property
+    def bench(self):
+        """The bench of the run."""
+        return getattr(self, self._setup).bench
+
+    def to_frame(self):
+        """Every controller's table in one, a ``controller`` column first."""
+        import pandas as pd
+
+        tables = getattr(self, self._tables)
+        return pd.concat([df.assign(controller=name)[["controller", *df.columns]] for name, df in tables.items()],
+                         ignore_index=True)

@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.freqresp import bode_data
+from ..analysis.freqresp import bode_overlay
 from ..model.flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
 from ..model.params import Bench
 
-__all__ = ["fig2_charging", "fig3_discharging", "bode_overlay", "save_figure"]
+__all__ = ["fig2_charging", "fig3_discharging", "bode_overlay", "save_figure"]  # bode_overlay: freqresp's
 
 
 def save_figure(fig, path) -> None:
@@ -85,27 +85,5 @@ def fig3_discharging(bench: Bench, tangent_slope: float | None = None):
     ax.grid(True, alpha=0.3)
     ax.legend()
     ax.set_ylim(0, max(G.max(), 1e-12) * 1e3 * 1.3)
-    fig.tight_layout()
-    return fig
-
-
-def bode_overlay(systems: dict, omega=None, title: str = ""):
-    """Bode magnitude and phase of several SISO systems on one figure."""
-    import matplotlib.pyplot as plt
-
-    w = np.logspace(-1, 3, 500) if omega is None else np.asarray(omega)
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5.5))
-    styles = ["-", "--", ":", "-."]
-    for k, (name, sys) in enumerate(systems.items()):
-        mag, ph = bode_data(sys, w)
-        a1.semilogx(w, mag, styles[k % 4], label=name)
-        a2.semilogx(w, ph, styles[k % 4], label=name)
-    a1.set_ylabel("magnitude [dB]")
-    a2.set_ylabel("phase [deg]")
-    a2.set_xlabel("omega [rad/s]")
-    for a in (a1, a2):
-        a.grid(True, which="both", alpha=0.3)
-    a1.legend()
-    fig.suptitle(title)
     fig.tight_layout()
     return fig

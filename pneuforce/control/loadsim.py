@@ -34,7 +34,7 @@ import numpy as np
 
 from ..analysis.capacity import valve_limits
 from ..analysis.operating import stall_force, trim
-from ..analysis.protocol import Result, Summary
+from ..analysis.protocol import ControllerRuns
 from ..analysis.simulate import MAX_GRID_POINTS, simulate
 from ..analysis.sinestream.estimator import fundamental
 from ..errors import InputError, JobSpecError, ParameterError
@@ -258,7 +258,7 @@ def check_followable(spec: LoadSimSpec) -> None:
 
 
 @dataclass
-class LoadSimResult(Result):
+class LoadSimResult(ControllerRuns):
     """Per controller a DataFrame (``t_s``, ``F_set_N``, ``F_e_N``, ``surplus_N``, ``V_ref_V``, ``V_ff_V``,
     ``x_rod_m``, ``v_rod_m_s``), and the summary (the result protocol, docs/conventions.md U6)."""
 
@@ -266,20 +266,7 @@ class LoadSimResult(Result):
     frames: dict
     summary: dict = field(default_factory=dict)
 
-    def __post_init__(self):
-        self.summary = Summary(self.summary)  # summary() as on every result; reading it as a dict still works
-
-    @property
-    def bench(self) -> Bench:
-        """The bench of the run."""
-        return self.spec.bench
-
-    def to_frame(self):
-        """Every controller's frame in one table, a ``controller`` column first."""
-        import pandas as pd
-
-        return pd.concat([df.assign(controller=name)[["controller", *df.columns]] for name, df in self.frames.items()],
-                         ignore_index=True)
+    _tables, _setup = "frames", "spec"
 
     def to_recordings(self) -> dict:
         """Every controller's log as a recording table (docs/calibration.md R1), as ``loadsim --out`` writes them:

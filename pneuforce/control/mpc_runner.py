@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.operating import blocked_force, trim
-from ..analysis.protocol import Result, Summary
+from ..analysis.protocol import ControllerRuns
 from ..analysis.simulate import dae_functions, interval_integrator, stretch_integrator
 from ..errors import InputError, JobSpecError, ParameterError, SimulationError
 from ..fastcall import buffered
@@ -214,7 +214,7 @@ def tracking_metrics(t, ref, F) -> dict:
 
 
 @dataclass
-class MPCRun(Result):
+class MPCRun(ControllerRuns):
     """Logs and figures of one scenario: every controller's log, and the summary with the comparisons
     (the result protocol, docs/conventions.md U6)."""
 
@@ -222,20 +222,7 @@ class MPCRun(Result):
     logs: dict           # controller name -> DataFrame, one row per sample
     summary: dict = field(default_factory=dict)
 
-    def __post_init__(self):
-        self.summary = Summary(self.summary)  # summary() as on every result; reading it as a dict still works
-
-    @property
-    def bench(self) -> Bench:
-        """The bench of the run."""
-        return self.scenario.bench
-
-    def to_frame(self):
-        """Every controller's log in one table, a ``controller`` column first."""
-        import pandas as pd
-
-        return pd.concat([df.assign(controller=name)[["controller", *df.columns]] for name, df in self.logs.items()],
-                         ignore_index=True)
+    _tables, _setup = "logs", "scenario"
 
     @property
     def log(self):
