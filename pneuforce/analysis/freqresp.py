@@ -13,7 +13,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["Margins", "freq_eval", "loop_margins", "bandwidth", "bode_data", "bode_overlay", "peak_sensitivity"]
+__all__ = ["Margins", "freq_eval", "first_crossings", "loop_margins", "bandwidth", "bode_data", "bode_overlay",
+           "peak_sensitivity"]
 
 
 def _abcd(sys):
@@ -60,6 +61,24 @@ def _grid(wmin=1e-2, wmax=1e5, n=4000):
     return np.logspace(np.log10(wmin), np.log10(wmax), n)
 
 
+def first_crossings(lmag, ph):
+    """The margins' crossing rule, one home for the scalar and the vectorised search: per row of a loop's
+    log-magnitude ``lmag`` and unwrapped phase ``ph`` [rad] on a frequency grid, the grid interval of the first
+    downward crossing of ``|L| = 1`` (``k``, found ``has``) and of the first crossing of -180 deg mod 360
+    (``kq``, found ``hasp``, with the phase ``target`` [rad] crossed there)."""
+    lmag, ph = np.atleast_2d(lmag), np.atleast_2d(ph)
+    rows = np.arange(lmag.shape[0])
+    down = (lmag[:, :-1] > 0) & (lmag[:, 1:] <= 0)
+    has = down.any(axis=1)
+    k = np.where(has, down.argmax(axis=1), 0)
+    sh = np.floor((ph + np.pi) / (2 * np.pi))
+    cr = sh[:, :-1] != sh[:, 1:]
+    hasp = cr.any(axis=1)
+    kq = np.where(hasp, cr.argmax(axis=1), 0)
+    target = np.maximum(sh[rows, kq], sh[rows, kq + 1]) * 2 * np.pi - np.pi
+    return k, has, kq, hasp, target
+
+
 def loop_margins(L, omega=None) -> Margins:
     """Gain margin at the lowest phase crossover (-180 deg) and phase margin at the
     lowest gain crossover (|L| = 1) of a SISO loop transfer ``L``.
@@ -72,11 +91,9 @@ def loop_margins(L, omega=None) -> Margins:
     mag = np.abs(H)
     ph = np.unwrap(np.angle(H))
     # gain crossover: first downward crossing of |L| = 1
-    lm = np.log(mag)
+    (k,), (has,), (kq,), (hasp,), (target,) = first_crossings(np.log(mag), ph)
     wgc, pm = np.nan, np.inf
-    idx = np.nonzero((lm[:-1] > 0) & (lm[1:] <= 0))[0]
-    if idx.size:
-        k = idx[0]
+    if has:
         f = lambda lw: np.log(np.abs(freq_eval(L, [np.exp(lw)])[0]))  # noqa: E731
         lw = brentq(f, np.log(w[k]), np.log(w[k + 1]), xtol=1e-12)
         wgc = float(np.exp(lw))
@@ -84,17 +101,12 @@ def loop_margins(L, omega=None) -> Margins:
         pm = float(np.degrees(phase) + 180.0)
         pm = (pm + 180.0) % 360.0 - 180.0
     # phase crossover: phase passes -180 (mod 360)
-    shifted = (ph + np.pi) / (2 * np.pi)
-    cross = np.nonzero(np.floor(shifted[:-1]) != np.floor(shifted[1:]))[0]
     wpc, gm = np.nan, np.inf
-    if cross.size:
-        k = cross[0]
-        target = np.floor(max(shifted[k], shifted[k + 1])) * 2 * np.pi - np.pi
-
+    if hasp:
         def g(lw):
             return _phase_at(L, np.exp(lw), w, ph) - target
 
-        lw = brentq(g, np.log(w[k]), np.log(w[k + 1]), xtol=1e-12)
+        lw = brentq(g, np.log(w[kq]), np.log(w[kq + 1]), xtol=1e-12)
         wpc = float(np.exp(lw))
         gm = float(-20.0 * np.log10(np.abs(freq_eval(L, [wpc])[0])))
     return Margins(gm, wpc, pm, wgc)

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..analysis.fig4 import block_jw
-from ..analysis.freqresp import bandwidth, freq_eval, loop_margins, peak_sensitivity
+from ..analysis.freqresp import bandwidth, first_crossings, freq_eval, loop_margins, peak_sensitivity
 from ..analysis.loop import LoopModel
 from ..analysis.protocol import Result
 from ..analysis.sinestream.estimator import fundamental
@@ -118,21 +118,14 @@ def batch_margins(resp: LoopResponse, kp, ki, closed_loop: bool = True) -> dict[
     ph = resp.phase_G[None, :] + np.angle(C)
     n, m = L.shape
     rows = np.arange(n)
+    k, has, kq, hasp, target = first_crossings(lmag, ph)  # the crossing rule of loop_margins
     # gain crossover: first downward crossing of |L| = 1
-    down = (lmag[:, :-1] > 0) & (lmag[:, 1:] <= 0)
-    has = down.any(axis=1)
-    k = np.where(has, down.argmax(axis=1), 0)
     wgc = np.where(has, _interp_log(w, k, k + 1, lmag[rows, k], lmag[rows, k + 1], 0.0), np.nan)
     t = np.where(has, -lmag[rows, k] / (lmag[rows, k + 1] - lmag[rows, k]), 0.0)
     ph_gc = ph[rows, k] + t * (ph[rows, k + 1] - ph[rows, k])
     pm = np.full(n, np.inf)
     pm[has] = (np.degrees(ph_gc[has]) + 360.0) % 360.0 - 180.0
     # phase crossover: first crossing of -180 deg (mod 360)
-    sh = np.floor((ph + np.pi) / (2 * np.pi))
-    cr = sh[:, :-1] != sh[:, 1:]
-    hasp = cr.any(axis=1)
-    kq = np.where(hasp, cr.argmax(axis=1), 0)
-    target = np.maximum(sh[rows, kq], sh[rows, kq + 1]) * 2 * np.pi - np.pi
     wpc = np.where(hasp, _interp_log(w, kq, kq + 1, ph[rows, kq], ph[rows, kq + 1], target), np.nan)
     tq = np.where(hasp, (target - ph[rows, kq]) / (ph[rows, kq + 1] - ph[rows, kq]), 0.0)
     lm_pc = lmag[rows, kq] + tq * (lmag[rows, kq + 1] - lmag[rows, kq])
