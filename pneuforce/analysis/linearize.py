@@ -72,6 +72,17 @@ class LinearModel:
         i, j = outs.index(output), ins.index(input)
         return control.ss2tf(control.ss(sys.A, sys.B[:, [j]], sys.C[[i], :], sys.D[[i]][:, [j]]))
 
+    def rod_motion_path(self, output: str = "F_e", s=None):
+        """The rod's motion as one input, its speed: ``G_v + G_x/s + G_a s`` (the position ``v/s`` and the
+        acceleration ``s v`` folded into the speed's path). The one home of this path: the transfer function
+        (``s`` unset), or its complex value at a complex ``s`` (each path evaluated there, then combined)."""
+        G = {k: self.transfer_function(output, k) for k in ("v_rod", "x_rod", "a_rod")}
+        if s is None:
+            s = control.tf("s")
+        else:
+            G = {k: complex(g(s)) for k, g in G.items()}
+        return G["v_rod"] + G["x_rod"] / s + G["a_rod"] * s
+
 
 @built_once(maxsize=128)
 def jacobian_functions(plant: Plant, inputs: tuple[str, ...] | None = None,

@@ -160,9 +160,7 @@ def jacobian_loop(bench: Bench, point: OperatingPoint | None = None, orifice_law
                     states=list(sys.state_labels), name=f"jacobian_{plant.options.orifice_law}")
 
     def disturbance():
-        s = control.tf("s")
-        return (lin.transfer_function("F_e", "v_rod") + lin.transfer_function("F_e", "x_rod") / s
-                + lin.transfer_function("F_e", "a_rod") * s)
+        return lin.rod_motion_path("F_e")
 
     name = "jacobian" if plant.options.orifice_law == "iso6358" else "secant_jacobian"
     coeffs = coefficients_from_linear(lin, point.bench)

@@ -220,11 +220,10 @@ def linear_feedforward_gains(bench: Bench, force: float = 0.0, x_rod: float = 0.
     op = trim(bench, force, x_rod, loop="open", plant=plant)
     lin = linearize(plant, op, inputs=["V_ref", "x_rod", "v_rod", "a_rod"], outputs=["F_e"])
     s = 1j * omega0
-    tf = {k: lin.transfer_function("F_e", k) for k in ("V_ref", "x_rod", "v_rod", "a_rod")}
-    Gd = complex(tf["v_rod"](s)) + complex(tf["x_rod"](s)) / s + complex(tf["a_rod"](s)) * s
+    Gd = lin.rod_motion_path("F_e", s)
     # the feedforward joins the PI's output, so it passes the loop delay as well (the same Pade approximant)
     dr, di = block_jw(pade_tf_coefficients(bench.tau_d, bench.effective_pade_order), omega0)
-    R = -Gd / (complex(tf["V_ref"](s)) * complex(dr, di))
+    R = -Gd / (complex(lin.transfer_function("F_e", "V_ref")(s)) * complex(dr, di))
     if not (math.isfinite(R.real) and math.isfinite(R.imag)):
         raise InputError(f"the feedforward gains are not finite at force = {force!r} N, x_rod = {x_rod!r} m")
     return float(R.real), float(R.imag / omega0)
