@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mpc import F_SCALE, DiscreteModel, MPCSettings, lq_tracking_matrices
+from .mpc import F_SCALE, DiscreteModel, MPCSettings, horizon_difference, lq_tracking_matrices
 
 __all__ = ["PreviewFeedforward"]
 
@@ -29,9 +29,7 @@ class PreviewFeedforward:
     def __init__(self, m: DiscreteModel, s: MPCSettings):
         Phi, Gam, H = lq_tracking_matrices(m, s)
         N = s.N
-        Dm = np.eye(N) - np.eye(N, k=-1)
-        e = np.zeros(N)
-        e[0] = 1.0
+        Dm, e = horizon_difference(N)
         Hinv = np.linalg.inv(H)
         # first move of -H^-1 [q Gam^T (Phi x - r) - r_du Dm^T e u_prev]: a linear law in (x, r, u_prev)
         self.K_x = -(s.q_force * Hinv @ Gam.T @ Phi)[0]

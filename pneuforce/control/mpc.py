@@ -35,7 +35,7 @@ from ..model.params import Bench
 from ..model.plant import plant_for
 
 __all__ = ["MPCSettings", "DiscreteModel", "discrete_model", "LinearMPC", "KalmanEstimator", "lq_first_move",
-           "lq_tracking_matrices"]
+           "lq_tracking_matrices", "horizon_difference"]
 
 F_SCALE = 1e3  # N per model force unit (kN)
 P_SCALE = 1e5  # Pa per model pressure unit (bar)
@@ -224,27 +224,22 @@ class LinearMPC:
         Phi, Gam = _prediction_matrices(m.A, m.B, N)
         _, Gam_v = _prediction_matrices(m.A, m.Bv if m.Bv is not None else np.zeros(n), N)
         self.Phi, self.Gam = Phi, Gam
-        Phi_f = np.array([m.Cf @ Phi[k] for k in range(N)])
-        Gam_f = np.array([m.Cf @ Gam[k] for k in range(N)])
-        Gam_fv = np.array([m.Cf @ Gam_v[k] for k in range(N)])
+        Phi_f, Gam_f = _output_rows(m.Cf, Phi), _output_rows(m.Cf, Gam)
+        Gam_fv = _output_rows(m.Cf, Gam_v)
         ones = np.ones(N)
         u_abs0 = m.u0 / m.V_max
         P0 = m.P0 / P_SCALE
-        D = np.eye(N) - np.eye(N, k=-1)
-        e0 = np.zeros(N)
-        e0[0] = 1.0
+        D, e0 = horizon_difference(N)
         du = D @ self.u - e0 * self.u_prev
         # two-sided linear limits (cp.abs would add an auxiliary variable per entry)
         cons = [du <= s.du_max, du >= -s.du_max, self.u + u_abs0 <= 1.0, self.u + u_abs0 >= -1.0]
         for j in range(2):
-            Phi_p = np.array([m.Cp[j] @ Phi[k] for k in range(N)])
-            Gam_p = np.array([m.Cp[j] @ Gam[k] for k in range(N)])
-            Gam_pv = np.array([m.Cp[j] @ Gam_v[k] for k in range(N)])
+            Phi_p, Gam_p, Gam_pv = (_output_rows(m.Cp[j], M) for M in (Phi, Gam, Gam_v))
             Pj = Phi_p @ self.x0 + Gam_p @ (self.u + self.d[0] * ones) + Gam_pv @ self.w + P0[j]
             cons += [Pj <= m.bench.P_s / P_SCALE + self.eps, Pj >= m.bench.P_d / P_SCALE - self.eps]
         # q |F - r|^2 + r_du |du|^2 with F = Phi_f x0 + Gam_f (u + d_u 1), expanded so that the QP's
         # Hessian is the constant H and the parameters enter the linear term only (DPP)
-        H = s.q_force * Gam_f.T @ Gam_f + s.r_du * D.T @ D
+        H = _tracking_hessian(Gam_f, D, s)
         H = 0.5 * (H + H.T)
         free = Phi_f @ self.x0 + (Gam_f @ ones) * self.d[0] + self.d[1] + Gam_fv @ self.w - self.r
         lin = 2.0 * (s.q_force * (Gam_f.T @ free) - s.r_du * (D.T @ e0) * self.u_prev)
@@ -354,6 +349,23 @@ class LinearMPC:
         return res.x[self._u_cols].copy(), ("optimal" if st == "solved" else st)
 
 
+def horizon_difference(N: int):
+    """``(D, e0)``: the command's increments over the horizon are ``D u - e0 u_prev``."""
+    e0 = np.zeros(N)
+    e0[0] = 1.0
+    return np.eye(N) - np.eye(N, k=-1), e0
+
+
+def _output_rows(c, M) -> np.ndarray:
+    """One output's row of each predicted state's matrix: ``c @ M[k]`` for k = 1..N."""
+    return np.array([c @ M[k] for k in range(M.shape[0])])
+
+
+def _tracking_hessian(Gam_f, D, s: MPCSettings) -> np.ndarray:
+    """The Hessian of ``q |F - r|^2 + r_du |D u - e0 u_prev|^2`` in the plan ``u``."""
+    return s.q_force * Gam_f.T @ Gam_f + s.r_du * D.T @ D
+
+
 def _prediction_matrices(A, B, N):
     """``Phi[k] = A^(k+1)`` and ``Gam[k][:, j] = A^(k-j) B`` (j <= k), for the states x_1..x_N."""
     n = A.shape[0]
@@ -390,19 +402,9 @@ def lq_tracking_matrices(m: DiscreteModel, s: MPCSettings):
     Predictions ``F = Phi x + Gam (u + d_u)`` over the horizon; cost
     ``q |F - r|^2 + r_du |D u - e u_prev|^2`` with the Hessian ``H`` (the MPC's cost without its limits).
     """
-    n, N = m.A.shape[0], s.N
-    Phi = np.zeros((N, n))
-    Gam = np.zeros((N, N))
-    powers = [np.eye(n)]
-    for _ in range(N):
-        powers.append(m.A @ powers[-1])
-    for k in range(N):
-        Phi[k] = m.Cf @ powers[k + 1]
-        for j in range(k + 1):
-            Gam[k, j] = m.Cf @ powers[k - j] @ m.B
-    Dm = np.eye(N) - np.eye(N, k=-1)
-    H = s.q_force * Gam.T @ Gam + s.r_du * Dm.T @ Dm
-    return Phi, Gam, H
+    Phi, Gam = _prediction_matrices(m.A, m.B, s.N)  # the MPC's own predictions and Hessian
+    Phi_f, Gam_f = _output_rows(m.Cf, Phi), _output_rows(m.Cf, Gam)
+    return Phi_f, Gam_f, _tracking_hessian(Gam_f, horizon_difference(s.N)[0], s)
 
 
 def lq_first_move(m: DiscreteModel, s: MPCSettings, x, d, r, u_prev) -> np.ndarray:
@@ -412,9 +414,7 @@ def lq_first_move(m: DiscreteModel, s: MPCSettings, x, d, r, u_prev) -> np.ndarr
     """
     Phi, Gam, H = lq_tracking_matrices(m, s)
     N = s.N
-    Dm = np.eye(N) - np.eye(N, k=-1)
-    e = np.zeros(N)
-    e[0] = 1.0
+    Dm, e = horizon_difference(N)
     free = Phi @ x + Gam @ np.full(N, d[0]) + d[1]
     g = s.q_force * Gam.T @ (free - r) - s.r_du * Dm.T @ e * u_prev
     return np.linalg.solve(H, -g)
