@@ -30,7 +30,7 @@ from _common import machine
 from pneuforce.control.export import export_mpc
 from pneuforce.control.mpc_runner import MPCController, load_mpc_spec, mpc_model, run_controller, sampled_loop
 from pneuforce.control.sil import build, compiler
-from pneuforce.model.params import synthesis_dir
+from pneuforce.model.benchfile import synthesis_dir
 
 
 def main(quick: bool = False) -> None:

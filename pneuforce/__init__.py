@@ -33,7 +33,7 @@ _LAZY = {
     "OperatingPointError": "errors", "ParameterError": "errors", "PneuforceError": "errors",
     "SimulationError": "errors",
     "iso6358_mass_flow": "model.flow",
-    "Bench": "model.params", "list_benches": "model.params", "load_bench": "model.params",
+    "Bench": "model.params", "list_benches": "model.benchfile", "load_bench": "model.benchfile",
     "DiscretePI": "model.pi",
     "Plant": "model.plant", "PlantOptions": "model.plant", "build_plant": "model.plant", "plant_for": "model.plant",
     **{k: "model.signals" for k in ("Chirp", "Constant", "RodConstantSpeed", "RodSine", "RodStill", "Sampled",

@@ -10,7 +10,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 settings.register_profile("deterministic", derandomize=True, database=None)
 settings.load_profile("deterministic")
 
-from pneuforce.model.params import list_benches, load_bench  # noqa: E402
+from pneuforce.model.benchfile import list_benches, load_bench  # noqa: E402
 
 BENCHES = [pytest.param(name, id=name) for name in list_benches()]
 

@@ -213,7 +213,7 @@ def test_the_command_line_round_trip(tmp_path):
 def test_the_shipped_example_recordings_calibrate():
     """The README's example: the two shipped recordings (truth xi_n = 0.4, C_max = 1e-7) give intervals
     holding the truth."""
-    from pneuforce.model.params import synthesis_dir
+    from pneuforce.model.benchfile import synthesis_dir
 
     recs = [read_recording(synthesis_dir() / "data" / f"calibration_{k}.csv") for k in ("step", "chirp")]
     res = calibrate(B, recs, ["xi_n", "C_max"], suggest=False)

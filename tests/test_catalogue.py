@@ -6,8 +6,8 @@ import pytest
 
 import pneuforce as pf
 from pneuforce.errors import ParameterError
+from pneuforce.model.benchfile import models_dir
 from pneuforce.model.flow import conductance_from_nominal_flow, iso6358_mass_flow
-from pneuforce.model.params import models_dir
 
 
 def bench_text(replace_c_max: str | None) -> str:

@@ -72,7 +72,7 @@ def test_the_jacobian_against_finite_differences(jacobian_matches_fd):
 
 def test_a_bench_file_chooses_it_and_its_exponents_are_checked(tmp_path):
     from pneuforce.errors import ParameterError
-    from pneuforce.model.params import models_dir
+    from pneuforce.model.benchfile import models_dir
 
     text = (models_dir() / "bertolino2025.toml").read_text()
     f = tmp_path / "b.toml"

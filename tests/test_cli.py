@@ -111,7 +111,7 @@ def test_sensitivity_and_fit(capsys):
 def test_fit_margins_write(tmp_path, capsys):
     import shutil
 
-    from pneuforce.model.params import bench_path, load_bench
+    from pneuforce.model.benchfile import bench_path, load_bench
 
     p = tmp_path / "bench.toml"
     shutil.copy(bench_path("bertolino2025"), p)

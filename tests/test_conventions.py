@@ -14,7 +14,7 @@ from pneuforce.control.loadsim import LoadSimSpec, load_loadsim_spec
 from pneuforce.control.mpc import MPCSettings
 from pneuforce.control.mpc_runner import load_mpc_spec
 from pneuforce.errors import InputError, JobSpecError, suggest
-from pneuforce.model.params import synthesis_dir
+from pneuforce.model.benchfile import synthesis_dir
 from pneuforce.specfile import REQUIRED, Field
 from pneuforce.units import parse_quantity, range_text
 
@@ -345,3 +345,12 @@ def test_the_gains_are_named_as_in_the_bench_file(tmp_path):
     pd.DataFrame({"case_index": [0], "K_p": [3.0], "K_i": [50.0]}).to_parquet(tmp_path / "part-000000-000001.parquet")
     df = read_results(tmp_path)
     assert df["K_p"].tolist() == [3.0, 2.0] and "kp" not in df.columns
+
+
+def test_the_bench_file_reader_moved_and_its_old_path_still_answers():
+    from pneuforce.model import benchfile, params
+
+    with pytest.warns(DeprecationWarning, match="moved to pneuforce.model.benchfile"):
+        assert params.load_bench is benchfile.load_bench
+    with pytest.raises(AttributeError):
+        params.no_such_name  # noqa: B018

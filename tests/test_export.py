@@ -10,7 +10,7 @@ import pneuforce as pf
 from pneuforce.control.export import export_pi
 from pneuforce.control.mpc_runner import load_mpc_spec, run_controller, run_mpc
 from pneuforce.control.sil import ExportedPI, build
-from pneuforce.model.params import synthesis_dir
+from pneuforce.model.benchfile import synthesis_dir
 from pneuforce.model.pi import DiscretePI
 
 CC = shutil.which("gcc") or shutil.which("cc")

@@ -9,7 +9,7 @@ import pytest
 from pneuforce.control.export import daqp_sources, export_mpc
 from pneuforce.control.mpc_runner import load_mpc_spec, mpc_model, run_controller, sampled_loop
 from pneuforce.control.sil import CompilerMissing, ExportedMPC, build, compiler
-from pneuforce.model.params import synthesis_dir
+from pneuforce.model.benchfile import synthesis_dir
 
 try:
     CC = compiler()

@@ -16,7 +16,7 @@ from pneuforce.control.mpc_runner import load_mpc_spec, run_mpc
 from pneuforce.control.plant_export import export_plant
 from pneuforce.control.sil import CompilerMissing, ExportedPlant, build, compiler
 from pneuforce.control.tuning import tune_pi
-from pneuforce.model.params import synthesis_dir
+from pneuforce.model.benchfile import synthesis_dir
 
 B = pf.load_bench("bertolino2025")
 OPTIONS = {"lines": B.replace(L_line=1.0, n_seg=4), "thermal": B.replace(chamber="thermal"),

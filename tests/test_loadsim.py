@@ -276,7 +276,7 @@ def test_the_compiled_dae_gives_the_interpreted_result(tmp_path, monkeypatch):
 
 
 def test_a_loadsim_spec_jit_must_be_a_boolean(tmp_path):
-    from pneuforce.model.params import synthesis_dir
+    from pneuforce.model.benchfile import synthesis_dir
 
     text = (synthesis_dir() / "loadsim_sine_4mm_5Hz.toml").read_text().replace("[loadsim]", "[loadsim]\njit = 'yes'")
     f = tmp_path / "s.toml"

@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 from pneuforce import stall_force
 from pneuforce.errors import ParameterError
-from pneuforce.model.params import PARAM_NAMES, PARAM_SPECS, bench_from_mapping, bench_path, list_benches, load_bench
+from pneuforce.model.benchfile import bench_from_mapping, bench_path, list_benches, load_bench
+from pneuforce.model.params import PARAM_NAMES, PARAM_SPECS
 from pneuforce.units import parse_quantity
 
 

@@ -83,7 +83,7 @@ def test_the_margins_shift_by_the_adiabatic_stiffness():
 
 def test_a_bench_file_chooses_the_chamber_model(tmp_path):
     from pneuforce.errors import ParameterError
-    from pneuforce.model.params import models_dir
+    from pneuforce.model.benchfile import models_dir
 
     text = (models_dir() / "bertolino2025.toml").read_text()
     f = tmp_path / "b.toml"

@@ -17,7 +17,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import InputError
-from ..model.params import Bench, load_bench
+from ..model.benchfile import load_bench
+from ..model.params import Bench
 from .margins import PAPER_FIGURES, PAPER_TOLERANCES, compare_to_paper, loop_figures
 
 __all__ = ["FitResult", "fit_paper_margins", "write_fitted"]

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model.params import Bench, load_bench
+from ..model.benchfile import load_bench
+from ..model.params import Bench
 from .freqresp import bandwidth, loop_margins, peak_sensitivity
 from .loop import loop_model
 from .operating import stall_force

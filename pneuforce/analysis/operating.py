@@ -112,7 +112,7 @@ def stall_force(bench: Bench) -> float:
 
     Examples
     --------
-    >>> from pneuforce.model.params import load_bench
+    >>> from pneuforce.model.benchfile import load_bench
     >>> round(stall_force(load_bench("bertolino2025")))
     14074
     """
@@ -292,7 +292,7 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
 
     Examples
     --------
-    >>> from pneuforce.model.params import load_bench
+    >>> from pneuforce.model.benchfile import load_bench
     >>> op = trim(load_bench("bertolino2025"), force=1000.0)
     >>> op.is_equilibrium
     True

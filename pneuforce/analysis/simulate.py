@@ -374,7 +374,7 @@ def simulate(
 
     Examples
     --------
-    >>> from pneuforce.model.params import load_bench
+    >>> from pneuforce.model.benchfile import load_bench
     >>> from pneuforce.model.signals import Scenario, Step
     >>> res = simulate(load_bench("bertolino2025"), Scenario(Step(final=1000.0, t_step=0.01)), 3.0)
     >>> bool(abs(res["F_e"][-1] - 1000.0) < 1.0)

@@ -29,7 +29,7 @@ def _print_json(obj) -> None:
 
 # ----------------------------------------------------------------------------- bench
 def _cmd_bench_list(args) -> int:
-    from ..model.params import list_benches, load_bench
+    from ..model.benchfile import list_benches, load_bench
 
     for name in list_benches():
         b = load_bench(name)
@@ -38,7 +38,7 @@ def _cmd_bench_list(args) -> int:
 
 
 def _cmd_bench_show(args) -> int:
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     b = load_bench(args.bench)
     desc = b.describe()
@@ -77,7 +77,7 @@ def _scenario_from_args(args, bench):
 
 def _cmd_simulate(args) -> int:
     from ..analysis.simulate import simulate
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
     # checks that need the values together, before any work

@@ -22,7 +22,7 @@ def _out(args, obj, text):
 
 def _cmd_linearize(args) -> int:
     from ..analysis.check import secant_check
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
     chk = secant_check(bench)
@@ -45,7 +45,7 @@ def _cmd_linearize(args) -> int:
 
 def _cmd_margins(args) -> int:
     from ..analysis.margins import compare_to_paper, loop_figures
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
     model = {"secant": "secant", "jacobian": "jacobian"}[args.model]
@@ -67,7 +67,7 @@ def _cmd_margins(args) -> int:
 
 def _cmd_sensitivity(args) -> int:
     from ..analysis.sensitivity import sensitivities
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
     tab = sensitivities(bench)
@@ -85,7 +85,7 @@ def _cmd_sensitivity(args) -> int:
 
 def _cmd_fit(args) -> int:
     from ..analysis.fit import fit_paper_margins
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
     from ..model.pi import tracking_time
 
     bench = load_bench(args.bench)
@@ -151,7 +151,7 @@ def _cmd_freqresp(args) -> int:
     from ..analysis.margins import loop_figures
     from ..analysis.operating import stall_force
     from ..analysis.sinestream import frequency_response, multisine_response, plot_validity_map, validity_map
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
     if not args.omega_max > args.omega_min:
@@ -228,7 +228,7 @@ def _cmd_tune(args) -> int:
     from ..analysis.loop import loop_model
     from ..analysis.margins import paper_scaled_force
     from ..control.tuning import tune_pi, verify_nonlinear
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
 
@@ -348,7 +348,7 @@ def register_mpc(sub) -> None:
 
 
 def _cmd_report(args) -> int:
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
     from .report import build_report
 
     bench = load_bench(args.bench)

@@ -65,7 +65,7 @@ def _cmd_make_data(args) -> int:
     import math
 
     from ..analysis.recordings import make_recording, write_recording
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
     from ..model.signals import Chirp, Constant, RodSine, Scenario, Sine, Step
 
     bench = load_bench(args.bench)
@@ -127,7 +127,7 @@ def _cmd_calibrate(args) -> int:
     from ..analysis.calibrate import calibrate
     from ..analysis.fit import write_fitted
     from ..analysis.recordings import read_any
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
     if args.write is not None and Path(args.write).resolve() == Path(bench.source).resolve():

@@ -12,7 +12,7 @@ __all__ = ["register"]
 def _cmd_export(args) -> int:
     import dataclasses
 
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
     if args.plant:

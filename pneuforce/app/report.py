@@ -29,8 +29,9 @@ from ..control.mpc_runner import load_mpc_spec, run_mpc
 from ..control.tuning import tune_pi, verify_nonlinear
 from ..errors import JobSpecError
 from ..jsonio import write_json
+from ..model.benchfile import synthesis_dir
 from ..model.lines import quarter_wave_hz
-from ..model.params import CHAMBERS, Bench, synthesis_dir
+from ..model.params import CHAMBERS, Bench
 from ..model.signals import Constant, Sampled, Sine, Step
 from .figures import bode_overlay, fig2_charging, fig3_discharging
 

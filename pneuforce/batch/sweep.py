@@ -30,7 +30,7 @@ from typing import Any
 
 from ..control.tuning import TARGET_FIELDS, check_targets
 from ..errors import InputError, JobSpecError, ParameterError
-from ..model.params import load_bench
+from ..model.benchfile import load_bench
 from ..specfile import Field, SpecKind, Table, check_keys, read_spec, read_toml
 from ..threads import built_once
 
@@ -158,7 +158,7 @@ def expand_cases(grid: dict, listed: list) -> list[dict]:
 
 @built_once(maxsize=8)
 def _base_bench(name: str):
-    from ..model.params import load_bench
+    from ..model.benchfile import load_bench
 
     return load_bench(name)
 

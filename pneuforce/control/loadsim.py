@@ -38,7 +38,8 @@ from ..analysis.protocol import ControllerRuns
 from ..analysis.simulate import MAX_GRID_POINTS, simulate
 from ..analysis.sinestream.estimator import fundamental
 from ..errors import InputError, JobSpecError, ParameterError
-from ..model.params import Bench, load_bench
+from ..model.benchfile import load_bench
+from ..model.params import Bench
 from ..model.profiles import (
     ProfileError,
     RodCoupledForce,

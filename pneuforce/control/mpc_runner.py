@@ -33,7 +33,8 @@ from ..analysis.protocol import ControllerRuns
 from ..analysis.simulate import dae_functions, interval_integrator, stretch_integrator
 from ..errors import InputError, JobSpecError, ParameterError, SimulationError
 from ..fastcall import buffered
-from ..model.params import Bench, load_bench
+from ..model.benchfile import load_bench
+from ..model.params import Bench
 from ..model.pi import DiscretePI
 from ..model.plant import plant_for
 from ..model.signals import Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Scenario, Sine, Step

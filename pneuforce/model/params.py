@@ -18,16 +18,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from ..errors import InputError, ParameterError, suggest
 from ..units import in_range, parse_quantity, range_text
-from .catalogue import apply_catalogue
 from .pi import ANTI_WINDUP
 
 __all__ = [
@@ -36,12 +32,23 @@ __all__ = [
     "piston_areas",
     "PARAM_SPECS",
     "PROVENANCES",
-    "load_bench",
-    "list_benches",
-    "bench_path",
-    "models_dir",
-    "synthesis_dir",
 ]
+
+#: the bench-file reader's names, now in :mod:`pneuforce.model.benchfile`; importing them from here keeps working
+#: for one release (docs/conventions.md U2)
+_MOVED = ("models_dir", "synthesis_dir", "list_benches", "bench_path", "load_bench", "bench_from_mapping")
+
+
+def __getattr__(name: str):
+    if name in _MOVED:
+        import importlib
+        import warnings
+
+        benchfile = importlib.import_module("pneuforce.model.benchfile")  # at first use: no import-time cycle
+        warnings.warn(f"pneuforce.model.params.{name} moved to pneuforce.model.benchfile", DeprecationWarning,
+                      stacklevel=2)
+        return getattr(benchfile, name)
+    raise AttributeError(f"module 'pneuforce.model.params' has no attribute {name!r}")
 
 #: where a value comes from; "catalogue": a component data sheet
 PROVENANCES = ("table-1", "paper", "catalogue", "derived", "assumed", "fitted")
@@ -190,7 +197,7 @@ CATALOGUE_SPECS: dict[str, tuple[ParamSpec, str]] = {
 #: bench entries that are a choice among names, not a number
 CHOICE_KEYS = {"anti_windup": ANTI_WINDUP, "chamber": CHAMBERS}
 PARAM_NAMES: tuple[str, ...] = tuple(s.name for s in PARAM_SPECS)
-_META_KEYS = ("bench",)
+META_KEYS = ("bench",)
 BENCH_META_KEYS = ("name", "title", "citation", "description")
 
 
@@ -204,6 +211,7 @@ class Bench:
 
     Examples
     --------
+    >>> from pneuforce.model.benchfile import load_bench
     >>> bench = load_bench("bertolino2025")
     >>> round(bench.A_1 * (bench.P_s - bench.P_d))   # stall force [N]
     14074
@@ -377,8 +385,8 @@ class Bench:
                 parsed[key] = value
                 continue
             if key not in SPEC_BY_NAME:
-                raise ParameterError(_unknown_key_message(key), key=key, source=self.source)
-            parsed[key] = _coerce(SPEC_BY_NAME[key], value, self.source)
+                raise ParameterError(unknown_key_message(key), key=key, source=self.source)
+            parsed[key] = coerce_value(SPEC_BY_NAME[key], value, self.source)
         prov = dict(self.provenance)
         for key in parsed:
             prov.setdefault(key, "assumed")
@@ -393,7 +401,7 @@ def piston_areas(D, d_rod):
     return math.pi * D**2 / 4.0, math.pi * (D**2 - d_rod**2) / 4.0
 
 
-def _unknown_key_message(key: str) -> str:
+def unknown_key_message(key: str) -> str:
     known = PARAM_NAMES + tuple(CHOICE_KEYS) + tuple(CATALOGUE_SPECS)
     return f"unknown parameter {key!r}{suggest(key, known, n=3)} (known: {', '.join(known)})"
 
@@ -459,7 +467,7 @@ def _check_cross(b: Bench) -> None:
                                        "supply has none)")
 
 
-def _coerce(spec: ParamSpec, raw: Any, source: str) -> float | int:
+def coerce_value(spec: ParamSpec, raw: Any, source: str) -> float | int:
     if spec.integer:
         if isinstance(raw, bool) or not isinstance(raw, int):
             if isinstance(raw, float) and raw.is_integer():
@@ -477,165 +485,6 @@ def _coerce(spec: ParamSpec, raw: Any, source: str) -> float | int:
             key=spec.name, source=source,
         ) from None
     return v
-
-
-def models_dir() -> Path:
-    """The folder of the shipped bench files."""
-    env = os.environ.get("PNEUFORCE_MODELS")
-    if env:
-        return Path(env)
-    pkg = Path(__file__).resolve().parent.parent  # the pneuforce package
-    for cand in (pkg.parent / "models", pkg / "_models"):
-        if cand.is_dir():
-            return cand
-    return pkg.parent / "models"
-
-
-def synthesis_dir() -> Path:
-    """The folder of the shipped job specs (tuning sweeps, MPC scenarios)."""
-    pkg = Path(__file__).resolve().parent.parent
-    for cand in (pkg.parent / "synthesis", pkg / "_synthesis"):
-        if cand.is_dir():
-            return cand
-    return pkg.parent / "synthesis"
-
-
-def list_benches() -> list[str]:
-    """Names of the shipped bench files."""
-    return sorted(p.stem for p in models_dir().glob("*.toml"))
-
-
-def bench_path(name_or_path: str | os.PathLike) -> Path:
-    """Resolve a bench name (``"bertolino2025"``) or a path to a TOML file."""
-    if not str(name_or_path).strip():
-        raise ParameterError(f"the bench name is empty; shipped benches: {', '.join(list_benches())}")
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists() or os.sep in str(name_or_path):
-        if p.is_dir():
-            raise ParameterError(f"bench {str(p)!r} is a folder; give a bench file (.toml) or a shipped name",
-                                 source=str(p))
-        if not p.is_file():
-            raise ParameterError(f"bench file {str(p)!r} does not exist", source=str(p))
-        return p
-    cand = models_dir() / f"{name_or_path}.toml"
-    if not cand.is_file():
-        names = list_benches()
-        hint = suggest(name_or_path, names, n=3)
-        raise ParameterError(
-            f"no bench named {str(name_or_path)!r}{hint} (shipped: {', '.join(names) or 'none'})"
-        )
-    return cand
-
-
-def load_bench(name_or_path: str | os.PathLike, **overrides: Any) -> Bench:
-    """Read and validate a bench file.
-
-    Parameters
-    ----------
-    name_or_path : str or path
-        A shipped bench name (see :func:`list_benches`) or the path of a TOML file.
-    **overrides
-        Values to change after reading (SI numbers or ``"<number> <unit>"``).
-
-    Raises
-    ------
-    ParameterError
-        Anything missing, unknown, mistyped or out of range; the message names the
-        file, the key, the value, the unit and the allowed range.
-
-    Examples
-    --------
-    >>> b = load_bench("bertolino2025")
-    >>> b.P_s
-    800000.0
-    """
-    path = bench_path(name_or_path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"not valid TOML: {exc}", source=str(path)) from None
-    bench = bench_from_mapping(data, source=str(path), name=path.stem)
-    return bench.replace(**overrides) if overrides else bench
-
-
-def bench_from_mapping(data: Mapping[str, Any], *, source: str = "<memory>", name: str = "unnamed") -> Bench:
-    """Build a :class:`Bench` from the parsed content of a bench file."""
-    if not isinstance(data, Mapping):
-        raise ParameterError("a bench file must be a table of parameters", source=source)
-    meta = data.get("bench", {})
-    if not isinstance(meta, Mapping):
-        raise ParameterError("[bench] must be a table (name, title, citation)", key="bench", source=source)
-    for key in meta:
-        if key in SPEC_BY_NAME or key in CHOICE_KEYS:
-            raise ParameterError(
-                f"{key} is written below the [bench] header, so TOML reads it as bench.{key} and it would be "
-                "ignored; move it above [bench] (or put [bench] last)", key=key, source=source)
-        if key not in BENCH_META_KEYS:
-            raise ParameterError(f"unknown key {key!r} in [bench]{suggest(key, BENCH_META_KEYS)} (allowed: "
-                                 f"{', '.join(BENCH_META_KEYS)})",
-                                 key=key, source=source)
-    values: dict[str, Any] = {}
-    prov: dict[str, str] = {}
-    notes: dict[str, str] = {}
-    choices: dict[str, str] = {}
-    for key, entry in data.items():
-        if key in _META_KEYS:
-            continue
-        if key in CHOICE_KEYS:
-            raw = entry.get("value") if isinstance(entry, Mapping) else entry
-            if isinstance(entry, Mapping):
-                prov[key] = entry.get("provenance", "unspecified")
-                notes[key] = str(entry.get("note", ""))
-            if raw not in CHOICE_KEYS[key]:
-                raise ParameterError(f"{key} = {raw!r}{suggest(raw, CHOICE_KEYS[key])}: must be one of "
-                                     f"{', '.join(repr(c) for c in CHOICE_KEYS[key])}", key=key, source=source)
-            choices[key] = raw
-            continue
-        if key not in SPEC_BY_NAME and key not in CATALOGUE_SPECS:
-            raise ParameterError(_unknown_key_message(key), key=key, source=source)
-        spec = SPEC_BY_NAME[key] if key in SPEC_BY_NAME else CATALOGUE_SPECS[key][0]
-        if isinstance(entry, Mapping):
-            extra = set(entry) - {"value", "provenance", "note", "source"}
-            if extra:
-                raise ParameterError(
-                    f"{key}: unknown field(s) {sorted(extra)}; allowed: value, provenance, note, source",
-                    key=key, source=source,
-                )
-            if "value" not in entry:
-                raise ParameterError(f"{key}: the table has no 'value'", key=key, source=source)
-            raw = entry["value"]
-            p = entry.get("provenance", "unspecified")
-            if p not in PROVENANCES and p != "unspecified":
-                raise ParameterError(
-                    f"{key}: provenance {p!r} is not one of {', '.join(PROVENANCES)}", key=key, source=source
-                )
-            prov[key] = p
-            note = entry.get("note", "")
-            if not isinstance(note, str):
-                raise ParameterError(f"{key}: note must be a string", key=key, source=source)
-            notes[key] = note
-        else:
-            raw = entry
-            prov[key] = "unspecified"
-        values[key] = _coerce(spec, raw, source)
-    apply_catalogue(values, prov, notes, source, CATALOGUE_SPECS)
-    for key, default in OPTIONAL_DEFAULTS.items():  # optional physics' values, stated as defaults
-        if key not in values:
-            values[key] = values.get(default, 293.15) if isinstance(default, str) else default
-            prov[key] = "assumed"
-            notes[key] = f"not in the bench file: the toolkit's default (docs/assumptions.md {OPTIONAL_DOCS[key]})"
-    missing = [k for k in PARAM_NAMES if k not in values]
-    if missing:
-        raise ParameterError(f"missing parameter(s): {', '.join(missing)}", key=missing[0], source=source)
-    return Bench(
-        **values,
-        **choices,
-        name=str(meta.get("name", name)),
-        source=source,
-        title=str(meta.get("title", "")),
-        provenance=prov,
-        notes=notes,
-    )
 
 
 def _check_specs_match_fields() -> None:

@@ -286,7 +286,7 @@ def plant_for(bench: Bench, loop: str = "closed", orifice_law: str = "iso6358", 
 
     Examples
     --------
-    >>> from pneuforce.model.params import load_bench
+    >>> from pneuforce.model.benchfile import load_bench
     >>> plant = plant_for(load_bench("bertolino2025"))
     >>> plant.input_names
     ('F_set', 'x_rod', 'v_rod', 'a_rod', 'V_ff')
