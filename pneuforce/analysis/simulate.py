@@ -383,22 +383,7 @@ def simulate(
     t_end = renamed("t_end", "duration", t_end, duration, "simulate")
     plant = plant or plant_for(bench, loop=loop)
     p = plant.param_vector(bench)
-    if t is None:
-        if not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
-            raise InputError(f"duration = {t_end!r} s: must be a finite number > 0")
-        if dt is not None and not (math.isfinite(dt) and dt > 0):
-            raise InputError(f"dt = {dt!r} s: must be a finite number > 0")
-        dt = dt or t_end / 2000.0
-        n = int(round(t_end / dt))
-        if n + 1 > MAX_GRID_POINTS:
-            raise InputError(f"dt = {dt:g} s over duration = {t_end:g} s gives {n + 1:.3g} output points; at most "
-                             f"{MAX_GRID_POINTS:.0e} (dt >= {t_end / (MAX_GRID_POINTS - 1):.3g} s for this duration)")
-        t = np.linspace(0.0, n * dt, n + 1)
-    t = np.asarray(t, dtype=float)
-    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
-        raise InputError("the output grid t must be 1-D, finite, strictly increasing, with >= 2 points")
-    if t.size > MAX_GRID_POINTS:
-        raise InputError(f"the output grid has {t.size} points; at most {MAX_GRID_POINTS:.0e}")
+    t = _output_grid(t, t_end, dt)
     theta = scenario.params()
     if compensator is not None:
         theta = np.concatenate([theta, compensator.params()])
@@ -409,30 +394,15 @@ def simulate(
         _check_sampled_span(scenario, t)
     u0 = np.asarray(inputs_fun(t[0], theta, scenario.u_columns(t[:1]))).ravel()
     warnings = _check_scenario(bench, plant, scenario, inputs_fun, theta, t)
-
-    if x0 is None or isinstance(x0, dict):
-        if plant.options.loop == "closed":
-            u_named = dict(zip(plant.input_names, u0.tolist(), strict=True))
-            op = trim(bench, u_named["F_set"], u_named["x_rod"], plant=plant)
-        else:
-            op = trim(bench, 0.0, float(u0[plant.input_names.index("x_rod")]), loop="open", plant=plant)
-        x_init = op.x.copy()
-        if isinstance(x0, dict):
-            for k, v in x0.items():
-                x_init[plant.state_names.index(k)] = v
-    else:
-        x_init = np.asarray(x0, dtype=float).ravel()
-        if x_init.size != plant.nx:
-            raise InputError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
+    x_init = _initial_state(bench, plant, x0, u0)
     z_init = consistent_z(plant, x_init, u0, p)
     pf = np.concatenate([p, theta])
     tg, out = integration_grid(t, scenario.knots())
     max_step = _sampled_max_step(max_step, scenario)
     integ = simulator(plant, scenario, tuple(tg.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
-    ug = scenario.integrator_u(tg)
     tic = time.perf_counter()
     try:
-        args = {"u": ug} if scenario.n_u else {}
+        args = {"u": scenario.integrator_u(tg)} if scenario.n_u else {}
         r = buffered(integ)(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf, **args)
         xs = r["xf"][:, out]
         zs = r["zf"][:, out] if plant.nz else np.zeros((0, t.size))
@@ -450,6 +420,48 @@ def simulate(
         meta["interpolation"] = {name: part.interpolation for name, part in
                                  (("command", scenario.command), ("rod", scenario.rod)) if part.n_u}
     return SimulationResult(t, sig, bench, scenario, wall, meta=meta)
+
+
+def _output_grid(t, t_end, dt) -> np.ndarray:
+    """The output grid: ``t`` as given, or ``0, dt, ..`` up to ``t_end`` [s] (``dt`` default ``t_end/2000``);
+    checked: 1-D, finite, increasing, within :data:`MAX_GRID_POINTS`."""
+    if t is None:
+        if not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
+            raise InputError(f"duration = {t_end!r} s: must be a finite number > 0")
+        if dt is not None and not (math.isfinite(dt) and dt > 0):
+            raise InputError(f"dt = {dt!r} s: must be a finite number > 0")
+        dt = dt or t_end / 2000.0
+        n = int(round(t_end / dt))
+        if n + 1 > MAX_GRID_POINTS:
+            raise InputError(f"dt = {dt:g} s over duration = {t_end:g} s gives {n + 1:.3g} output points; at most "
+                             f"{MAX_GRID_POINTS:.0e} (dt >= {t_end / (MAX_GRID_POINTS - 1):.3g} s for this duration)")
+        t = np.linspace(0.0, n * dt, n + 1)
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise InputError("the output grid t must be 1-D, finite, strictly increasing, with >= 2 points")
+    if t.size > MAX_GRID_POINTS:
+        raise InputError(f"the output grid has {t.size} points; at most {MAX_GRID_POINTS:.0e}")
+    return t
+
+
+def _initial_state(bench: Bench, plant: Plant, x0, u0) -> np.ndarray:
+    """``x0`` as given (an array in the plant's order), or the blocked-rod equilibrium holding the initial
+    command with the states of a dict ``x0`` on top (closed loop: ``F_set(0)``; open loop: the valve closed)."""
+    if x0 is None or isinstance(x0, dict):
+        if plant.options.loop == "closed":
+            u_named = dict(zip(plant.input_names, u0.tolist(), strict=True))
+            op = trim(bench, u_named["F_set"], u_named["x_rod"], plant=plant)
+        else:
+            op = trim(bench, 0.0, float(u0[plant.input_names.index("x_rod")]), loop="open", plant=plant)
+        x_init = op.x.copy()
+        if isinstance(x0, dict):
+            for k, v in x0.items():
+                x_init[plant.state_names.index(k)] = v
+        return x_init
+    x_init = np.asarray(x0, dtype=float).ravel()
+    if x_init.size != plant.nx:
+        raise InputError(f"x0 has {x_init.size} entries; expected {plant.nx} ({', '.join(plant.state_names)})")
+    return x_init
 
 
 def _sampled_max_step(max_step: float, scenario: Scenario) -> float:
