@@ -65,179 +65,194 @@ def _scale_signal(sig, k: float):
     return sig
 
 
+class _Parts:
+    """What the report's parts share: the bench, the options, the result dict ``R`` and the figure writer."""
+
+    def __init__(self, bench: Bench, out: Path, quick: bool, workers):
+        import matplotlib.pyplot as plt
+
+        self.bench, self.out, self.quick, self.workers = bench, out, quick, workers
+        self.R: dict = {"bench": bench.name, "quick": quick}
+        self.figs: dict[str, str] = {}
+        self._plt = plt
+        self.amp = paper_scaled_force(bench)
+
+    def save(self, fig, name):
+        path = self.out / f"{name}.png"
+        fig.savefig(path, dpi=110)
+        self._plt.close(fig)
+        self.figs[name] = path.name
+
+    # 1. the three-way check, Figs. 2-3, Bode overlay
+    def secant(self):
+        bench, R = self.bench, self.R
+        chk = secant_check(bench)
+        R["secant_check"] = chk.to_dict()
+        iso = chk.coefficients["iso_jacobian"]
+        self.save(fig2_charging(bench, iso["G_PQ1"]), "fig2_charging")
+        self.save(fig3_discharging(bench, iso["G_PQ2"]), "fig3_discharging")
+        labels = {"secant_formula": "(a) secant formulas", "secant_jacobian": "(b) secant Jacobian",
+                  "iso_jacobian": "(c) ISO 6358 Jacobian"}
+        self.save(bode_overlay({labels[k]: lm.T for k, lm in chk.loops.items()}, title="closed loop F_set -> F_e"),
+                  "bode_closed_loop")
+
+    # 2. margins against the paper, the chamber models and the plant's fidelity options
+    def margins(self):
+        bench, R = self.bench, self.R
+        R["margins"] = {m: compare_to_paper(loop_figures(bench, m)) for m in ("secant", "jacobian")}
+        # the chamber model: the paper's polytropic chambers against the energy balance (docs/assumptions.md A10)
+        R["kappa"] = bench.kappa
+        R["chamber_models"] = {c: loop_figures(bench.replace(chamber=c), "jacobian") for c in CHAMBERS}
+        # the plant's fidelity options: connecting lines of 0.5, 1 and 2 m, and the thermal chambers (A10, A11)
+        variants = {"as the bench file": bench}
+        for length in FIDELITY_LINES:
+            variants[f"{length:g} m lines"] = bench.replace(L_line=length)
+        variants["thermal chambers"] = bench.replace(chamber="thermal")
+        variants["charge-discharge chambers"] = bench.replace(chamber="charge-discharge")
+        if not bench.C_reg > 0:  # a regulator twice the valve's size, 0.5 bar band, a 20 l tank, 2 m of supply line
+            variants["regulated supply, 2 m line"] = bench.replace(C_reg=2 * bench.C_max, dP_reg=5e4,
+                                                                   P_res=max(bench.P_res, bench.P_s + 2e5),
+                                                                   V_res=0.02, L_sup=2.0)
+        self.variants = variants
+        self.fidelity_loops = {k: loop_model(b, "jacobian") for k, b in variants.items()}  # built once, used twice
+        R["fidelity"] = {"segments": bench.n_seg, "d_line_m": bench.d_line,
+                         "quarter_wave_1m_hz": quarter_wave_hz(1.0, bench.kappa, bench.R, bench.T),
+                         "figures": {k: loop_figures(b, loop=self.fidelity_loops[k]) for k, b in variants.items()}}
+
+    # 3. Fig. 6 (1000 N on the paper's bench: about 7 % of its stall force), and with 1 m lines
+    def fig6(self):
+        bench, R, amp = self.bench, self.R, self.amp
+        omegas = np.logspace(-1, 3, 10 if self.quick else 40)
+        fr = frequency_response(bench, omegas, amp, workers=self.workers, progress=False)
+        bw = loop_figures(bench, "secant")["bandwidth_hz"]
+        R["fig6"] = {"amplitude_N": amp, "summary": fr.summary(bw),
+                     "points": fr.frame.drop(columns=["error"]).to_dict(orient="records")}
+        self.save(fr.plot(), "fig6_frequency_response")
+        # the nonlinear sine-stream where the line acts (above 20 rad/s), on the fidelity plot
+        fr_line = frequency_response(self.variants["1 m lines"],
+                                     np.logspace(np.log10(20.0), np.log10(700.0), 3 if self.quick else 7), amp,
+                                     workers=self.workers, progress=False)
+        fl = fr_line.frame
+        R["fidelity"]["sine_stream_1m"] = {
+            "points": fl[["omega_rad_s", "nonlinear_mag_db", "nonlinear_phase_deg", "jacobian_mag_db",
+                          "jacobian_phase_deg"]].to_dict(orient="records"),
+            "max_mag_diff_db": float(np.nanmax(np.abs(fl["nonlinear_mag_db"] - fl["jacobian_mag_db"]))),
+            "max_phase_diff_deg": float(np.nanmax(np.abs(fl["nonlinear_phase_deg"] - fl["jacobian_phase_deg"])))}
+        fig = bode_overlay({k: lm.T for k, lm in self.fidelity_loops.items()},
+                           title="closed loop F_set -> F_e: exact Jacobian (lines), nonlinear sine-stream (dots)")
+        a1, a2 = fig.axes[:2]
+        a1.semilogx(fl["omega_rad_s"], fl["nonlinear_mag_db"], "ko", ms=4, label="1 m lines, nonlinear")
+        # the sine-stream's phase on the curve's branch (a multiple of 360 deg apart)
+        _, ph_lin = bode_data(self.fidelity_loops["1 m lines"].T, fl["omega_rad_s"].to_numpy())
+        ph = fl["nonlinear_phase_deg"].to_numpy()
+        a2.semilogx(fl["omega_rad_s"], ph + 360.0 * np.round((ph_lin - ph) / 360.0), "ko", ms=4)
+        a1.legend(fontsize=7)
+        self.save(fig, "fidelity_closed_loop")
+
+    # 4. validity map
+    def validity(self):
+        fractions = (0.01, 0.2, 0.6) if self.quick else (0.01, 0.05, 0.1, 0.2, 0.4, 0.6)
+        vm = validity_map(self.bench, fractions, np.logspace(-1, 3, 8 if self.quick else 24), workers=self.workers,
+                          progress=False)
+        share = (vm.groupby("fraction_of_stall")[["secant_valid", "jacobian_valid"]].mean() * 100).round(1)
+        self.R["validity_map"] = {"mag_tol_db": 1.0, "phase_tol_deg": 5.0,
+                                  "valid_percent": {f"{k:g}": v for k, v in share.to_dict(orient="index").items()}}
+        self.save(plot_validity_map(vm), "validity_map")
+
+    # 5. PI: the bench's (fitted to the paper's margins) against designs of the toolkit
+    def pi(self):
+        bench, amp = self.bench, self.amp
+        lm = loop_model(bench, "secant")
+        designs = {"bench": (bench.K_p, bench.K_i)}
+        for name, kw in (("tuned_gm10_pm60", {"gm": 10.0, "pm": 60.0}),
+                         ("tuned_gm10_pm60_ms1.4", {"gm": 10.0, "pm": 60.0, "ms": 1.4})):
+            r = tune_pi(lm, **kw)
+            designs[name] = (r.K_p, r.K_i)
+        pi_rows = {}
+        for name, (kp, ki) in designs.items():
+            fig = loop_figures(bench.replace(K_p=kp, K_i=ki), "secant")
+            fig["ms"] = peak_sensitivity(lm.with_gains(kp, ki).L)
+            nl = verify_nonlinear(bench, kp, ki, step=amp, sine_amplitude=amp, duration=0.8 if self.quick else 1.5)
+            pi_rows[name] = {"K_p": kp, "K_i": ki, **fig, **nl.to_dict()}
+        self.R["pi"] = pi_rows
+
+    # 6. MPC against the PI
+    def mpc(self):
+        self.R["mpc"] = {}
+        for name in SCENARIOS:
+            sc = load_mpc_spec(synthesis_dir() / f"{name}.toml")
+            k = stall_force(self.bench) / stall_force(sc.bench)
+            sc = replace(sc, bench=self.bench, setpoint=_scale_signal(sc.setpoint, k))
+            if self.quick:
+                sc = replace(sc, duration=min(sc.duration, 0.3))
+            run = run_mpc(sc)
+            self.R["mpc"][name] = run.summary()
+            self.save(run.plot(), f"mpc_{name}")
+
+    # 7. load simulation: the shipped 20 mm / 1 Hz profile, the force scaled like the other scenarios
+    def loadsim(self):
+        spec = load_loadsim_spec(synthesis_dir() / f"{LOADSIM_PROFILE}.toml")
+        k = stall_force(self.bench) / stall_force(spec.bench)
+        spec = replace(spec, bench=self.bench, force=_scale_signal(spec.force, k),
+                       **({"duration": 1.5, "settle": 0.5} if self.quick else {}))
+        try:
+            check_followable(spec)
+            ls = run_loadsim(spec)
+            self.R["loadsim"] = ls.summary()
+            self.save(ls.plot(), "loadsim")
+        except JobSpecError as exc:  # another bench may not follow the paper bench's profile: say so
+            self.R["loadsim"] = {"profile": spec.name, "refused": str(exc)}
+
+    # 8. calibration: one loop on synthetic data (a perturbed truth, recordings with noise, the fit, margins)
+    def calibration(self):
+        from ..analysis.calibration_loop import calibration_loop, plot_calibration_loop
+
+        cl = calibration_loop(self.bench, duration=0.6 if self.quick else 1.0)
+        cres = cl["result"]
+        self.R["calibration"] = {"truth": {k: float(getattr(cl["truth"], k)) for k in cres.names},
+                                 "fit": cres.summary()["parameters"], "margins": cl["margins"],
+                                 "cost_initial": cres.cost_initial, "cost_final": cres.cost_final,
+                                 "wall_time_s": cres.wall_time_s}
+        self.save(plot_calibration_loop(cl), "calibration_loop")
+        self.save(cres.plot(), "calibration_fit")
+
+
+#: the report's parts in order: (progress label, _Parts method)
+PARTS = (("secant check and Figs. 2-3", "secant"), ("margins", "margins"), ("Fig. 6 (sine-stream)", "fig6"),
+         ("validity map", "validity"), ("PI tuning", "pi"), ("MPC scenarios", "mpc"), ("load simulation", "loadsim"),
+         ("calibration", "calibration"))
+
+
 def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, progress: bool = True,
                  workers: int | None = None) -> dict:
     """Build the report; returns the dictionary written to ``report.json``.
 
     Forces are the paper's (1000 N excitation and step, the scenarios' setpoints) scaled by the
     ratio of the bench's stall force to the scenario bench's, so that another bench is driven as
-    hard as the paper drives its own.
+    hard as the paper drives its own. The parts (:data:`PARTS`) run in order, with a progress bar.
     """
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from tqdm.auto import tqdm
-
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     tic = time.perf_counter()
-    steps = ["secant check and Figs. 2-3", "margins", "Fig. 6 (sine-stream)", "validity map", "PI tuning",
-             "MPC scenarios", "load simulation", "calibration", "writing"]
-    bar = tqdm(total=len(steps), desc="report", disable=not progress, unit="part")
-    R: dict = {"bench": bench.name, "quick": quick}
-    figs: dict[str, str] = {}
-
-    def save(fig, name):
-        path = out / f"{name}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        figs[name] = path.name
-
-    # 1. the three-way check, Figs. 2-3, Bode overlay
-    bar.set_postfix_str(steps[0])
-    chk = secant_check(bench)
-    R["secant_check"] = chk.to_dict()
-    iso = chk.coefficients["iso_jacobian"]
-    save(fig2_charging(bench, iso["G_PQ1"]), "fig2_charging")
-    save(fig3_discharging(bench, iso["G_PQ2"]), "fig3_discharging")
-    labels = {"secant_formula": "(a) secant formulas", "secant_jacobian": "(b) secant Jacobian",
-              "iso_jacobian": "(c) ISO 6358 Jacobian"}
-    save(bode_overlay({labels[k]: lm.T for k, lm in chk.loops.items()}, title="closed loop F_set -> F_e"),
-         "bode_closed_loop")
-    bar.update(1)
-
-    # 2. margins against the paper
-    bar.set_postfix_str(steps[1])
-    R["margins"] = {m: compare_to_paper(loop_figures(bench, m)) for m in ("secant", "jacobian")}
-    # the chamber model: the paper's polytropic chambers against the energy balance (docs/assumptions.md A10)
-    R["kappa"] = bench.kappa
-    R["chamber_models"] = {c: loop_figures(bench.replace(chamber=c), "jacobian") for c in CHAMBERS}
-    # the plant's fidelity options: connecting lines of 0.5, 1 and 2 m, and the thermal chambers (A10, A11)
-    variants = {"as the bench file": bench}
-    for length in FIDELITY_LINES:
-        variants[f"{length:g} m lines"] = bench.replace(L_line=length)
-    variants["thermal chambers"] = bench.replace(chamber="thermal")
-    variants["charge-discharge chambers"] = bench.replace(chamber="charge-discharge")
-    if not bench.C_reg > 0:  # a regulator twice the valve's size, 0.5 bar band, a 20 l tank and 2 m of supply line
-        variants["regulated supply, 2 m line"] = bench.replace(C_reg=2 * bench.C_max, dP_reg=5e4,
-                                                               P_res=max(bench.P_res, bench.P_s + 2e5), V_res=0.02,
-                                                               L_sup=2.0)
-    fidelity_loops = {k: loop_model(b, "jacobian") for k, b in variants.items()}  # built once, used twice
-    R["fidelity"] = {"segments": bench.n_seg, "d_line_m": bench.d_line,
-                     "quarter_wave_1m_hz": quarter_wave_hz(1.0, bench.kappa, bench.R, bench.T),
-                     "figures": {k: loop_figures(b, loop=fidelity_loops[k]) for k, b in variants.items()}}
-    bar.update(1)
-
-    # 3. Fig. 6 (1000 N on the paper's bench: about 7 % of its stall force)
-    bar.set_postfix_str(steps[2])
-    amp = paper_scaled_force(bench)
-    omegas = np.logspace(-1, 3, 10 if quick else 40)
-    fr = frequency_response(bench, omegas, amp, workers=workers, progress=False)
-    bw = loop_figures(bench, "secant")["bandwidth_hz"]
-    R["fig6"] = {"amplitude_N": amp, "summary": fr.summary(bw),
-                 "points": fr.frame.drop(columns=["error"]).to_dict(orient="records")}
-    save(fr.plot(), "fig6_frequency_response")
-    # Fig. 6 with 1 m lines: the nonlinear sine-stream where the line acts (above 20 rad/s), on the fidelity plot
-    line_bench = variants["1 m lines"]
-    fr_line = frequency_response(line_bench, np.logspace(np.log10(20.0), np.log10(700.0), 3 if quick else 7), amp,
-                                 workers=workers, progress=False)
-    fl = fr_line.frame
-    R["fidelity"]["sine_stream_1m"] = {
-        "points": fl[["omega_rad_s", "nonlinear_mag_db", "nonlinear_phase_deg", "jacobian_mag_db",
-                      "jacobian_phase_deg"]].to_dict(orient="records"),
-        "max_mag_diff_db": float(np.nanmax(np.abs(fl["nonlinear_mag_db"] - fl["jacobian_mag_db"]))),
-        "max_phase_diff_deg": float(np.nanmax(np.abs(fl["nonlinear_phase_deg"] - fl["jacobian_phase_deg"])))}
-    fig = bode_overlay({k: lm.T for k, lm in fidelity_loops.items()},
-                       title="closed loop F_set -> F_e: exact Jacobian (lines), nonlinear sine-stream (dots)")
-    a1, a2 = fig.axes[:2]
-    a1.semilogx(fl["omega_rad_s"], fl["nonlinear_mag_db"], "ko", ms=4, label="1 m lines, nonlinear")
-    # the sine-stream's phase on the curve's branch (a multiple of 360 deg apart)
-    _, ph_lin = bode_data(fidelity_loops["1 m lines"].T, fl["omega_rad_s"].to_numpy())
-    ph = fl["nonlinear_phase_deg"].to_numpy()
-    a2.semilogx(fl["omega_rad_s"], ph + 360.0 * np.round((ph_lin - ph) / 360.0), "ko", ms=4)
-    a1.legend(fontsize=7)
-    save(fig, "fidelity_closed_loop")
-    bar.update(1)
-
-    # 4. validity map
-    bar.set_postfix_str(steps[3])
-    fractions = (0.01, 0.2, 0.6) if quick else (0.01, 0.05, 0.1, 0.2, 0.4, 0.6)
-    vm = validity_map(bench, fractions, np.logspace(-1, 3, 8 if quick else 24), workers=workers, progress=False)
-    share = (vm.groupby("fraction_of_stall")[["secant_valid", "jacobian_valid"]].mean() * 100).round(1)
-    R["validity_map"] = {"mag_tol_db": 1.0, "phase_tol_deg": 5.0,
-                         "valid_percent": {f"{k:g}": v for k, v in share.to_dict(orient="index").items()}}
-    save(plot_validity_map(vm), "validity_map")
-    bar.update(1)
-
-    # 5. PI: the bench's (fitted to the paper's margins) against designs of the toolkit
-    bar.set_postfix_str(steps[4])
-    lm = loop_model(bench, "secant")
-    designs = {"bench": (bench.K_p, bench.K_i)}
-    for name, kw in (("tuned_gm10_pm60", {"gm": 10.0, "pm": 60.0}),
-                     ("tuned_gm10_pm60_ms1.4", {"gm": 10.0, "pm": 60.0, "ms": 1.4})):
-        r = tune_pi(lm, **kw)
-        designs[name] = (r.K_p, r.K_i)
-    pi_rows = {}
-    for name, (kp, ki) in designs.items():
-        fig = loop_figures(bench.replace(K_p=kp, K_i=ki), "secant")
-        fig["ms"] = peak_sensitivity(lm.with_gains(kp, ki).L)
-        nl = verify_nonlinear(bench, kp, ki, step=amp, sine_amplitude=amp, duration=0.8 if quick else 1.5)
-        pi_rows[name] = {"K_p": kp, "K_i": ki, **fig, **nl.to_dict()}
-    R["pi"] = pi_rows
-    bar.update(1)
-
-    # 6. MPC against the PI
-    bar.set_postfix_str(steps[5])
-    R["mpc"] = {}
-    for name in SCENARIOS:
-        sc = load_mpc_spec(synthesis_dir() / f"{name}.toml")
-        k = stall_force(bench) / stall_force(sc.bench)
-        sc = replace(sc, bench=bench, setpoint=_scale_signal(sc.setpoint, k))
-        if quick:
-            sc = replace(sc, duration=min(sc.duration, 0.3))
-        run = run_mpc(sc)
-        R["mpc"][name] = run.summary()
-        save(run.plot(), f"mpc_{name}")
-    bar.update(1)
-
-    # 7. load simulation: the shipped 20 mm / 1 Hz profile, the force scaled like the other scenarios
-    bar.set_postfix_str(steps[6])
-    spec = load_loadsim_spec(synthesis_dir() / f"{LOADSIM_PROFILE}.toml")
-    k = stall_force(bench) / stall_force(spec.bench)
-    spec = replace(spec, bench=bench, force=_scale_signal(spec.force, k),
-                   **({"duration": 1.5, "settle": 0.5} if quick else {}))
-    try:
-        check_followable(spec)
-        ls = run_loadsim(spec)
-        R["loadsim"] = ls.summary()
-        save(ls.plot(), "loadsim")
-    except JobSpecError as exc:  # another bench may not follow the paper bench's profile: say so
-        R["loadsim"] = {"profile": spec.name, "refused": str(exc)}
-    bar.update(1)
-
-    # 8. calibration: one loop on synthetic data (a perturbed truth, recordings with noise, the fit, margins)
-    bar.set_postfix_str(steps[7])
-    from ..analysis.calibration_loop import calibration_loop, plot_calibration_loop
-
-    cl = calibration_loop(bench, duration=0.6 if quick else 1.0)
-    cres = cl["result"]
-    R["calibration"] = {"truth": {k: float(getattr(cl["truth"], k)) for k in cres.names},
-                        "fit": cres.summary()["parameters"], "margins": cl["margins"],
-                        "cost_initial": cres.cost_initial, "cost_final": cres.cost_final,
-                        "wall_time_s": cres.wall_time_s}
-    save(plot_calibration_loop(cl), "calibration_loop")
-    save(cres.plot(), "calibration_fit")
-    bar.update(1)
-
-    bar.set_postfix_str(steps[8])
+    parts = _Parts(bench, out, quick, workers)
+    bar = tqdm(total=len(PARTS) + 1, desc="report", disable=not progress, unit="part")
+    for label, method in PARTS:
+        bar.set_postfix_str(label)
+        getattr(parts, method)()
+        bar.update(1)
+    bar.set_postfix_str("writing")
+    R = parts.R
     R["wall_time_s"] = time.perf_counter() - tic
-    R["figures"] = figs
+    R["figures"] = parts.figs
     write_json(out / "report.json", R)
     md = render_markdown(R)
     (out / "report.md").write_text(md)
-    (out / "report.html").write_text(render_html(md, out, figs))
+    (out / "report.html").write_text(render_html(md, out, parts.figs))
     bar.update(1)
     bar.close()
     return R
