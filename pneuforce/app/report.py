@@ -259,8 +259,20 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
 
 
 def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
-    """The report as Markdown, every sentence built from the numbers in ``R`` (the report.json content)."""
-    L = [f"# pneuforce report: {R['bench']}", ""]
+    """The report as Markdown, every sentence built from the numbers in ``R`` (the report.json content): its
+    sections in order, each from its own function."""
+    L = _head_markdown(R) + _margins_markdown(R, paper) + _fidelity_markdown(R.get("fidelity"))
+    L += _secant_markdown(R) + _fig6_markdown(R) + _validity_markdown(R) + _pi_markdown(R) + _mpc_markdown(R)
+    L += _loadsim_markdown(R.get("loadsim"))
+    L += _calibration_markdown(R.get("calibration"))
+    L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
+    return "\n".join(L)
+
+
+def _head_markdown(R: dict) -> list[str]:
+    """The title, the quick-run warning and what the status means."""
+    L: list[str] = []
+    L += [f"# pneuforce report: {R['bench']}", ""]
     if R["quick"]:
         L += ["*Quick version (fewer frequencies and amplitudes, shortened MPC runs): a smoke test, not the "
               "figures to quote.*", ""]
@@ -270,7 +282,12 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     if R["bench"] != PAPER_BENCH:
         L += [f"*The paper's figures belong to the `{PAPER_BENCH}` bench; for `{R['bench']}` they are shown for "
               "reference only.*", ""]
-    # margins
+    return L
+
+
+def _margins_markdown(R: dict, paper: dict) -> list[str]:
+    """Margins and bandwidth against the paper's figures, and the chamber models."""
+    L: list[str] = []
     L += ["## Margins and bandwidth against the paper", "",
           "| figure | paper | secant model | status | Jacobian model | status |", "|---|---|---|---|---|---|"]
     for k in paper:
@@ -297,8 +314,12 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
         d = cm["polytropic"]["gain_margin_db"] - cm["thermal"]["gain_margin_db"]
         L += ["", f"Near the phase crossover the air is compressed faster than it exchanges heat with the walls: the "
               f"thermal model is stiffer there and its gain margin is {d:.3g} dB lower.", ""]
-    L += _fidelity_markdown(R.get("fidelity"))
-    # secant check
+    return L
+
+
+def _secant_markdown(R: dict) -> list[str]:
+    """The three-way check of the secant model, the disturbance path, Figs. 2-3."""
+    L: list[str] = []
     sc = R["secant_check"]
     L += ["## The paper's secant model checked three ways", "",
           "(a) the paper's formulas, (b) the exact Jacobian of the plant with the secant laws, (c) the exact "
@@ -323,7 +344,12 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
                  f"{v['closed_loop_phase_deg']:.3g} deg over 0.1-1000 rad/s")
     L += ["", "![Fig. 2](fig2_charging.png)", "", "![Fig. 3](fig3_discharging.png)", "",
           "![Bode](bode_closed_loop.png)", ""]
-    # fig 6
+    return L
+
+
+def _fig6_markdown(R: dict) -> list[str]:
+    """Fig. 6: the nonlinear frequency response against both linear models."""
+    L: list[str] = []
     s6 = R["fig6"]["summary"]
     L += [f"## Fig. 6: nonlinear frequency response at {R['fig6']['amplitude_N']:.4g} N", "",
           f"Sine-stream on the nonlinear IDAS plant, {len(R['fig6']['points'])} frequencies. Largest difference "
@@ -333,7 +359,12 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
           f"from the Jacobian model: {s6['jacobian']['max_mag_diff_db']:.3g} dB and "
           f"{s6['jacobian']['max_phase_diff_deg']:.3g} deg. " + _fig6_verdict(s6, R["validity_map"]), "",
           "![Fig. 6](fig6_frequency_response.png)", ""]
-    # validity
+    return L
+
+
+def _validity_markdown(R: dict) -> list[str]:
+    """Where the linear models hold, per amplitude."""
+    L: list[str] = []
     vm = R["validity_map"]["valid_percent"]
     L += ["## Where the linear models hold", "",
           "Share of frequencies (0.1-1000 rad/s) where each model is within 1 dB and 5 deg of the nonlinear "
@@ -341,7 +372,12 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     for k, v in vm.items():
         L.append(f"| {k} | {v['secant_valid']:g} | {v['jacobian_valid']:g} |")
     L += ["", "![validity map](validity_map.png)", ""]
-    # PI
+    return L
+
+
+def _pi_markdown(R: dict) -> list[str]:
+    """The bench's PI against the toolkit's designs, linear and nonlinear figures."""
+    L: list[str] = []
     L += ["## PI: the bench's gains against the toolkit's designs", "",
           "| design | K_p | K_i [1/s] | GM [dB] | PM [deg] | bandwidth [Hz] | Ms | overshoot [%] | settling [s] | "
           "IAE [N s] |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -350,7 +386,12 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
                  f"{_fmt(r['phase_margin_deg'])} | {_fmt(r['bandwidth_hz'])} | {_fmt(r['ms'])} | "
                  f"{_fmt(r['overshoot_pct'])} | {_fmt(r['settling_time_s'])} | {_fmt(r['iae'])} |")
     L += ["", _pi_prose(R["pi"], R["fig6"]["amplitude_N"]), ""]
-    # MPC
+    return L
+
+
+def _mpc_markdown(R: dict) -> list[str]:
+    """The MPC against the PI, like for like, and the controller's timing."""
+    L: list[str] = []
     L += ["## MPC against the PI on the shipped scenarios, like for like", "",
           "Every controller runs in the same sampled loop against the nonlinear plant: the same sample time, "
           "measurements and D/A limit. Each comparison states how far ahead both controllers see the reference: "
@@ -375,10 +416,7 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     L += ["", _mpc_prose(R["mpc"]), ""]
     for name in R["mpc"]:
         L += [f"![{name}](mpc_{name}.png)", ""]
-    L += _loadsim_markdown(R.get("loadsim"))
-    L += _calibration_markdown(R.get("calibration"))
-    L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
-    return "\n".join(L)
+    return L
 
 
 def _fidelity_markdown(fd: dict | None) -> list[str]:
