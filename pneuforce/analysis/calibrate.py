@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError
+from ..errors import suggest as near
 from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.sampled import integration_grid
@@ -296,33 +297,11 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     when a C compiler is on PATH. The results are those of the interpreted plant to the
     integration's tolerance (tests/test_calibrate.py).
     """
-    from scipy.stats import t as student
-
     names = list(fit)
-    if not names:
-        raise CalibrationError("nothing to fit: name at least one parameter")
-    for n in names:
-        if n not in SPEC_BY_NAME:
-            from ..specfile import suggest as near
-
-            raise CalibrationError(f"cannot fit {n!r}: not a bench parameter{near(n, PARAM_NAMES)}")
-    if len(set(names)) != len(names):
-        raise CalibrationError(f"a parameter is named twice in {names}")
-    if loss not in ("linear", "soft_l1", "huber", "cauchy", "arctan"):
-        raise CalibrationError(f"loss = {loss!r}: linear, soft_l1, huber, cauchy or arctan")
     recordings = list(recordings)
-    if not recordings:
-        raise CalibrationError("no recording to fit")
+    _check_request(names, loss, recordings, priors or {})
     tic = time.perf_counter()
-    sig = dict(sigma or {})
-    for ch in CHANNELS:
-        if ch in sig:
-            continue
-        found = [noise_sigma(r.channels[ch]) for r in recordings if ch in r.channels]
-        if found:
-            rng = max(np.nanmax(r.channels[ch]) - np.nanmin(r.channels[ch]) for r in recordings if ch in r.channels)
-            # pooled estimate, floored for noise-free (synthetic) data at 1e-6 of the channel's range
-            sig[ch] = max(float(np.sqrt(np.mean(np.square(found)))), 1e-6 * max(rng, 1.0))
+    sig = _noise_sigmas(recordings, sigma)
     scale = parameter_scales(bench, names)
     th0 = np.array([getattr(bench, n) for n in names], float) / scale
     lo, hi = _bounds(names, scale)
@@ -331,12 +310,75 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         jit = jit_available()
     exps = [_experiment(bench, r, names, scale, sig, bool(jit)) for r in recordings]
     n = len(names)
-    # the global unknowns: the bench's parameters, then each experiment's own (an open loop's initial pressures)
+    u = _unknowns(exps, names, scale, th0, lo, hi)
+    prior_rows = [(names.index(k), float(v) / scale[names.index(k)]) for k, v in (priors or {}).items()]
+    th, status, r, J, cost0, nfev = _fit(exps, u, prior_rows, loss, max_iter, progress)
+    m_data = sum(e.m for e in exps)
+    st = _statistics(J, r, th, m_data, u["scale"])
+    values_all, se_all = th * u["scale"], st["se"]
+    values, se = values_all[:n], se_all[:n]
+    ci = np.column_stack([values - st["tq"] * se, values + st["tq"] * se])
+    weak, identifiable, Jrel = _identifiability(J, th, st["s2"], u["names"], names)
+    fitted = bench.replace(**{k: float(v) for k, v in zip(names, values, strict=True)})
+    models = {e.rec.name: e.model(th[c]) for e, c in zip(exps, u["cols"], strict=True)}
+    res = CalibrationResult(fitted, names, th0 * scale, values, se, ci, st["corr"][:n, :n], cost0,
+                            0.5 * float(r @ r), int(nfev), 0.0, identifiable, weak, sig, recordings, models, {}, status)
+    res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
+                          for j, nm in enumerate(u["names"]) if j >= n}
+    _judge(res, exps, recordings, J, r, m_data, u["scale"][:n], st["tq"], sig)
+    for rec in validation:
+        model = experiment_residuals(bench, rec, names, values, sig)
+        res.validation[rec.name] = {ch: {"fit_percent": fit_percent(rec.channels[ch], model[ch]),
+                                         "rms": float(np.sqrt(np.nanmean((rec.channels[ch] - model[ch]) ** 2)))}
+                                    for ch in model}
+    if weak and suggest:
+        _suggest(res, bench, names, values, sig, Jrel[:, :n])
+    res.wall_time_s = time.perf_counter() - tic
+    return res
+
+
+def _check_request(names: list, loss: str, recordings: list, priors: dict) -> None:
+    """``CalibrationError`` for a request that cannot be fitted: the names, the loss, the data, the priors."""
+    if not names:
+        raise CalibrationError("nothing to fit: name at least one parameter")
+    for n in names:
+        if n not in SPEC_BY_NAME:
+            raise CalibrationError(f"cannot fit {n!r}: not a bench parameter{near(n, PARAM_NAMES)}")
+    if len(set(names)) != len(names):
+        raise CalibrationError(f"a parameter is named twice in {names}")
+    if loss not in ("linear", "soft_l1", "huber", "cauchy", "arctan"):
+        raise CalibrationError(f"loss = {loss!r}: linear, soft_l1, huber, cauchy or arctan")
+    if not recordings:
+        raise CalibrationError("no recording to fit")
+    for k, v in priors.items():
+        if k not in names:
+            raise CalibrationError(f"a prior on {k!r}, which is not fitted")
+        if not v > 0:
+            raise CalibrationError(f"the prior spread of {k} must be positive, not {v!r}")
+
+
+def _noise_sigmas(recordings: list, sigma: dict | None) -> dict:
+    """Each channel's noise standard deviation [SI]: as given, else pooled over the recordings from their second
+    differences, floored for noise-free (synthetic) data at 1e-6 of the channel's range."""
+    sig = dict(sigma or {})
+    for ch in CHANNELS:
+        if ch in sig:
+            continue
+        found = [noise_sigma(r.channels[ch]) for r in recordings if ch in r.channels]
+        if found:
+            rng = max(np.nanmax(r.channels[ch]) - np.nanmin(r.channels[ch]) for r in recordings if ch in r.channels)
+            sig[ch] = max(float(np.sqrt(np.mean(np.square(found)))), 1e-6 * max(rng, 1.0))
+    return sig
+
+
+def _unknowns(exps, names, scale, th0, lo, hi) -> dict:
+    """The global unknowns: the bench's parameters, then each experiment's own (an open loop's initial pressures),
+    with their scales, starts and bounds, and each experiment's columns among them."""
     all_names, all_scale = list(names), list(scale)
     all_th0, all_lo, all_hi = list(th0), list(lo), list(hi)
     cols = []
     for e in exps:
-        c = list(range(n))
+        c = list(range(len(names)))
         for nm, init, sc, (a_, b_) in zip(e.extra_names, e.extra_init, e.extra_scale, e.extra_bounds, strict=True):
             c.append(len(all_names))
             all_names.append(nm)
@@ -345,23 +387,21 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
             all_lo.append(a_)
             all_hi.append(b_)
         cols.append(np.array(c))
-    N = len(all_names)
-    all_scale, all_th0 = np.array(all_scale), np.clip(np.array(all_th0), all_lo, all_hi)
-    m_data = sum(e.m for e in exps)
-    pri = priors or {}
-    for k, v in pri.items():
-        if k not in names:
-            raise CalibrationError(f"a prior on {k!r}, which is not fitted")
-        if not v > 0:
-            raise CalibrationError(f"the prior spread of {k} must be positive, not {v!r}")
-    prior_rows = [(names.index(k), float(v) / scale[names.index(k)]) for k, v in pri.items()]
+    return {"names": all_names, "scale": np.array(all_scale), "th0": np.clip(np.array(all_th0), all_lo, all_hi),
+            "lo": np.array(all_lo), "hi": np.array(all_hi), "cols": cols}
 
-    cache = {}
-    # the experiments' simulations are independent: CasADi releases the GIL while it evaluates, so threads run
-    # them side by side on the machine's cores
+
+def _fit(exps, u: dict, prior_rows: list, loss: str, max_iter: int, progress: bool):
+    """The trust-region fit over every experiment: ``(theta, status, residuals, Jacobian, initial cost, evaluations)``.
+
+    The experiments' simulations are independent: CasADi releases the GIL while it evaluates, so threads run them
+    side by side on the machine's cores.
+    """
     import os
     from concurrent.futures import ThreadPoolExecutor
 
+    N, cols, all_th0 = len(u["names"]), u["cols"], u["th0"]
+    cache, trace = {}, []
     pool = ThreadPoolExecutor(max_workers=max(1, min(len(exps), os.cpu_count() or 1)))
     P = np.zeros((len(prior_rows), N))
     for k, (i, s) in enumerate(prior_rows):
@@ -369,6 +409,11 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
 
     def _prior(th):
         return np.array([(th[i] - all_th0[i]) / s for i, s in prior_rows])
+
+    def _record(r, kind: str) -> None:
+        trace.append(0.5 * float(r @ r))
+        if progress:
+            print(f"calibrate: evaluation {len(trace)}{kind}, cost {trace[-1]:.6g}", flush=True)
 
     def evaluate(th):
         """Residuals and Jacobian at ``th`` in one sensitivity run per experiment (the run integrates the states
@@ -387,11 +432,6 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
             _record(cache[key][0], "")
         return cache[key]
 
-    def _record(r, kind: str) -> None:
-        trace.append(0.5 * float(r @ r))
-        if progress:
-            print(f"calibrate: evaluation {len(trace)}{kind}, cost {trace[-1]:.6g}", flush=True)
-
     def evaluate_residuals(th):
         """The residuals alone, states integrated without sensitivities (a sixth to a ninth of a sensitivity run
         here): for trial points from near the optimum, where a step is as likely rejected as not."""
@@ -403,62 +443,51 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         _record(r, " (residuals)")
         return r
 
-    trace = []
     try:
         r0 = evaluate(all_th0)[0]
         cost0 = 0.5 * float(r0 @ r0)
-        th, status, (r, J) = solve_least_squares(evaluate, all_th0, np.array(all_lo), np.array(all_hi), loss, max_iter,
-                                    evaluate_residuals)
-        nfev = len(trace)
+        th, status, (r, J) = solve_least_squares(evaluate, all_th0, u["lo"], u["hi"], loss, max_iter,
+                                                 evaluate_residuals)
+        return th, status, r, J, cost0, len(trace)
     finally:
         pool.shutdown()
-    cost = 0.5 * float(r @ r)
+
+
+def _statistics(J, r, th, m_data: int, scale) -> dict:
+    """Gauss-Newton statistics at the fit: the noise variance ``s2`` from the data's residuals, standard errors
+    [SI] (``inf`` where the Jacobian is rank deficient), the correlation, Student's 97.5 % quantile ``tq``."""
+    from scipy.stats import t as student
+
+    N = th.size
     dof = max(m_data - N, 1)
     s2 = float(np.sum(r[:m_data] ** 2)) / dof
     _, S, Vt = np.linalg.svd(J, full_matrices=False)
     with np.errstate(divide="ignore"):
         inv = np.where(S > S[0] * 1e-14, 1.0 / S**2, 0.0)
     cov_th = s2 * (Vt.T * inv) @ Vt
-    se_all = np.sqrt(np.maximum(np.diag(cov_th), 0.0)) * all_scale
+    se_all = np.sqrt(np.maximum(np.diag(cov_th), 0.0)) * scale
     se_all = np.where(np.isfinite(se_all), se_all, np.inf)
     if S.size < N:
         se_all[:] = np.inf
-    tq = float(student.ppf(0.975, dof))
-    values_all = th * all_scale
-    values, se = values_all[:n], se_all[:n]
-    ci = np.column_stack([values - tq * se, values + tq * se])
     d = np.sqrt(np.maximum(np.diag(cov_th), 1e-300))
-    corr = (cov_th / np.outer(d, d))[:n, :n]
-    # identifiability: directions of the relative sensitivities (theta is value / initial) that are weak
+    return {"s2": s2, "se": se_all, "corr": cov_th / np.outer(d, d), "tq": float(student.ppf(0.975, dof))}
+
+
+def _identifiability(J, th, s2: float, all_names: list, names: list):
+    """The weak directions of the relative sensitivities (theta is value / initial): ``(weak, identifiable,
+    Jrel)``, a parameter unidentifiable when it weighs more than 0.3 in a weak direction."""
     Jrel = J * th[None, :]
     _, Sr, Vr = np.linalg.svd(Jrel, full_matrices=False)
-    weak = []
-    flagged = set()
+    weak, flagged = [], set()
     for i, sv in enumerate(Sr):
         rel_std = math.sqrt(s2) / sv if sv > 0 else math.inf
         if sv < WEAK_RATIO * Sr[0] or rel_std > WEAK_STD:
             v = Vr[i] / np.max(np.abs(Vr[i])) * np.sign(Vr[i][np.argmax(np.abs(Vr[i]))])
-            combo = {all_names[j]: round(float(v[j]), 4) for j in range(N) if abs(v[j]) > 0.05}
+            combo = {all_names[j]: round(float(v[j]), 4) for j in range(len(all_names)) if abs(v[j]) > 0.05}
             flagged.update(k for k, c in combo.items() if abs(c) > 0.3)
             weak.append({"singular_value_ratio": float(sv / Sr[0]), "relative_std": rel_std, "combination": combo,
                          "meaning": _describe(combo)})
-    identifiable = {k: k not in flagged for k in names}
-    fitted = bench.replace(**{k: float(v) for k, v in zip(names, values, strict=True)})
-    models = {e.rec.name: e.model(th[c]) for e, c in zip(exps, cols, strict=True)}
-    res = CalibrationResult(fitted, names, th0 * scale, values, se, ci, corr, cost0, cost, int(nfev),
-                            0.0, identifiable, weak, sig, recordings, models, {}, status)
-    res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
-                          for j, nm in enumerate(all_names) if j >= n}
-    _judge(res, exps, recordings, J, r, m_data, all_scale[:n], tq, sig)
-    for rec in validation:
-        model = experiment_residuals(bench, rec, names, values, sig)
-        res.validation[rec.name] = {ch: {"fit_percent": fit_percent(rec.channels[ch], model[ch]),
-                                         "rms": float(np.sqrt(np.nanmean((rec.channels[ch] - model[ch]) ** 2)))}
-                                    for ch in model}
-    if weak and suggest:
-        _suggest(res, bench, names, values, sig, Jrel[:, :n])
-    res.wall_time_s = time.perf_counter() - tic
-    return res
+    return weak, {k: k not in flagged for k in names}, Jrel
 
 
 def _judge(res: CalibrationResult, exps, recordings, J, r, m_data: int, scale, tq: float, sig: dict) -> None:
