@@ -109,3 +109,26 @@ def test_the_public_names_import_from_the_package():
         module = importlib.import_module(f"pneuforce.{pneuforce._LAZY[name]}")
         assert getattr(pneuforce, name) is getattr(module, name), name
         assert name in getattr(module, "__all__", [name]), f"{name} is not public in pneuforce.{pneuforce._LAZY[name]}"
+
+
+def test_functions_and_modules_stay_readable():
+    """No function over 80 lines of code (its docstring not counted) and no module over 600 lines, unless its
+    docstring gives the reason (a line starting "Long because"): issue 25's rule for the next maintainers."""
+    import ast as _ast
+
+    long_functions, long_modules = [], []
+    for path in PKG.rglob("*.py"):
+        if "vendor" in path.parts:
+            continue
+        text = path.read_text(encoding="utf-8")
+        tree = _ast.parse(text)
+        if len(text.splitlines()) > 600 and "Long because" not in (_ast.get_docstring(tree) or ""):
+            long_modules.append(str(path.relative_to(PKG)))
+        for node in _ast.walk(tree):
+            if isinstance(node, _ast.FunctionDef | _ast.AsyncFunctionDef):
+                doc = _ast.get_docstring(node) or ""
+                body = node.body[1:] if doc else node.body
+                code = (body[-1].end_lineno - body[0].lineno + 1) if body else 0
+                if code > 80 and "Long because" not in doc:
+                    long_functions.append(f"{path.relative_to(PKG)}:{node.name} ({code} lines)")
+    assert not long_functions and not long_modules, (long_functions, long_modules)

@@ -31,7 +31,14 @@ from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.sampled import integration_grid
 from ..model.signals import RodStill, Scenario
-from .fitstats import fit_percent, lack_of_fit, relative_offset, sandwich_covariance
+from .fitstats import (
+    fit_percent,
+    gauss_newton_statistics,
+    identifiability,
+    lack_of_fit,
+    relative_offset,
+    sandwich_covariance,
+)
 from .frexperiment import FRExperiment, closed_loop_response
 from .operating import equilibrium_function
 from .protocol import Result
@@ -43,10 +50,6 @@ __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_res
            "lack_of_fit", "sandwich_covariance"]
 
 RTOL, ATOL = 1e-8, 1e-9
-#: a direction of the scaled sensitivities this much weaker than the strongest is not identified
-WEAK_RATIO = 1e-5
-#: nor is one whose combination the data know no better than this (one standard deviation, relative)
-WEAK_STD = 0.5
 #: the fit has converged when the Gauss-Newton step left is this small a fraction of the confidence region's
 #: radius (Bates and Watts' relative offset, docs/calibration.md R3): the cost can then fall by no more than
 #: about ``0.5 p RELATIVE_OFFSET^2 s^2`` (2.5e-6 for five parameters at unit residual variance)
@@ -314,11 +317,11 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     prior_rows = [(names.index(k), float(v) / scale[names.index(k)]) for k, v in (priors or {}).items()]
     th, status, r, J, cost0, nfev = _fit(exps, u, prior_rows, loss, max_iter, progress)
     m_data = sum(e.m for e in exps)
-    st = _statistics(J, r, th, m_data, u["scale"])
+    st = gauss_newton_statistics(J, r, th, m_data, u["scale"])
     values_all, se_all = th * u["scale"], st["se"]
     values, se = values_all[:n], se_all[:n]
     ci = np.column_stack([values - st["tq"] * se, values + st["tq"] * se])
-    weak, identifiable, Jrel = _identifiability(J, th, st["s2"], u["names"], names)
+    weak, identifiable, Jrel = identifiability(J, th, st["s2"], u["names"], names)
     fitted = bench.replace(**{k: float(v) for k, v in zip(names, values, strict=True)})
     models = {e.rec.name: e.model(th[c]) for e, c in zip(exps, u["cols"], strict=True)}
     res = CalibrationResult(fitted, names, th0 * scale, values, se, ci, st["corr"][:n, :n], cost0,
@@ -453,43 +456,6 @@ def _fit(exps, u: dict, prior_rows: list, loss: str, max_iter: int, progress: bo
         pool.shutdown()
 
 
-def _statistics(J, r, th, m_data: int, scale) -> dict:
-    """Gauss-Newton statistics at the fit: the noise variance ``s2`` from the data's residuals, standard errors
-    [SI] (``inf`` where the Jacobian is rank deficient), the correlation, Student's 97.5 % quantile ``tq``."""
-    from scipy.stats import t as student
-
-    N = th.size
-    dof = max(m_data - N, 1)
-    s2 = float(np.sum(r[:m_data] ** 2)) / dof
-    _, S, Vt = np.linalg.svd(J, full_matrices=False)
-    with np.errstate(divide="ignore"):
-        inv = np.where(S > S[0] * 1e-14, 1.0 / S**2, 0.0)
-    cov_th = s2 * (Vt.T * inv) @ Vt
-    se_all = np.sqrt(np.maximum(np.diag(cov_th), 0.0)) * scale
-    se_all = np.where(np.isfinite(se_all), se_all, np.inf)
-    if S.size < N:
-        se_all[:] = np.inf
-    d = np.sqrt(np.maximum(np.diag(cov_th), 1e-300))
-    return {"s2": s2, "se": se_all, "corr": cov_th / np.outer(d, d), "tq": float(student.ppf(0.975, dof))}
-
-
-def _identifiability(J, th, s2: float, all_names: list, names: list):
-    """The weak directions of the relative sensitivities (theta is value / initial): ``(weak, identifiable,
-    Jrel)``, a parameter unidentifiable when it weighs more than 0.3 in a weak direction."""
-    Jrel = J * th[None, :]
-    _, Sr, Vr = np.linalg.svd(Jrel, full_matrices=False)
-    weak, flagged = [], set()
-    for i, sv in enumerate(Sr):
-        rel_std = math.sqrt(s2) / sv if sv > 0 else math.inf
-        if sv < WEAK_RATIO * Sr[0] or rel_std > WEAK_STD:
-            v = Vr[i] / np.max(np.abs(Vr[i])) * np.sign(Vr[i][np.argmax(np.abs(Vr[i]))])
-            combo = {all_names[j]: round(float(v[j]), 4) for j in range(len(all_names)) if abs(v[j]) > 0.05}
-            flagged.update(k for k, c in combo.items() if abs(c) > 0.3)
-            weak.append({"singular_value_ratio": float(sv / Sr[0]), "relative_std": rel_std, "combination": combo,
-                         "meaning": _describe(combo)})
-    return weak, {k: k not in flagged for k in names}, Jrel
-
-
 def _judge(res: CalibrationResult, exps, recordings, J, r, m_data: int, scale, tq: float, sig: dict) -> None:
     """The fit's robust intervals and its lack-of-fit verdict (docs/calibration.md R7), into ``res``: the sandwich
     covariance over the blocks of consecutive residuals (each channel of each recording), each recording's channels
@@ -558,20 +524,6 @@ def solve_least_squares(evaluate, x0, lo, hi, loss: str, max_iter: int, residual
     status = (f"converged: the relative offset {offsets[-1]:.2g} < {RELATIVE_OFFSET:g} (docs/calibration.md R3)"
               if sol.status == -2 else str(sol.message))
     return sol.x, status, evaluate(sol.x)
-
-
-def _describe(combo: dict) -> str:
-    keys = list(combo)
-    if len(keys) == 1:
-        return f"{keys[0]} has no effect on the recorded channels"
-    if len(keys) == 2:
-        a, b = keys
-        ca_, cb = combo[a], combo[b]
-        if abs(abs(ca_) - abs(cb)) < 0.1:
-            return (f"only {a}*{b} is seen (they enter as a product)" if ca_ * cb < 0
-                    else f"only {a}/{b} is seen (they enter as a ratio)")
-    terms = " ".join(f"{c:+.2f} d{k}/{k}" for k, c in combo.items())
-    return f"the data cannot tell {terms} from zero"
 
 
 #: candidate experiments for the suggestion: (description, loop, setpoint or command, rod)

@@ -12,8 +12,15 @@ import math
 
 import numpy as np
 
-__all__ = ["fit_percent", "relative_offset", "lack_of_fit", "sandwich_covariance", "LJUNG_BOX_LAGS", "LACK_OF_FIT_P",
+__all__ = ["gauss_newton_statistics", "identifiability", "describe_direction", "WEAK_RATIO", "WEAK_STD",
+           "fit_percent", "relative_offset", "lack_of_fit", "sandwich_covariance", "LJUNG_BOX_LAGS", "LACK_OF_FIT_P",
            "LACK_OF_FIT_RMS", "LACK_OF_FIT_QUIET", "SANDWICH_LAGS"]
+
+#: a direction of the scaled sensitivities this much weaker than the strongest is not identified
+WEAK_RATIO = 1e-5
+#: nor is one whose combination the data know no better than this (one standard deviation, relative)
+WEAK_STD = 0.5
+
 
 
 #: the lack-of-fit test (docs/calibration.md R7): lags of the Ljung-Box statistic, and the thresholds that flag a
@@ -99,3 +106,55 @@ def relative_offset(r: np.ndarray, J: np.ndarray) -> float:
     rest = max(float(r @ r - q1 @ q1), 1e-300)
     p = J.shape[1]
     return math.sqrt(float(q1 @ q1) / p) / math.sqrt(rest / max(r.size - p, 1))
+
+
+def gauss_newton_statistics(J, r, th, m_data: int, scale) -> dict:
+    """Gauss-Newton statistics at the fit: the noise variance ``s2`` from the data's residuals, standard errors
+    [SI] (``inf`` where the Jacobian is rank deficient), the correlation, Student's 97.5 % quantile ``tq``."""
+    from scipy.stats import t as student
+
+    N = th.size
+    dof = max(m_data - N, 1)
+    s2 = float(np.sum(r[:m_data] ** 2)) / dof
+    _, S, Vt = np.linalg.svd(J, full_matrices=False)
+    with np.errstate(divide="ignore"):
+        inv = np.where(S > S[0] * 1e-14, 1.0 / S**2, 0.0)
+    cov_th = s2 * (Vt.T * inv) @ Vt
+    se_all = np.sqrt(np.maximum(np.diag(cov_th), 0.0)) * scale
+    se_all = np.where(np.isfinite(se_all), se_all, np.inf)
+    if S.size < N:
+        se_all[:] = np.inf
+    d = np.sqrt(np.maximum(np.diag(cov_th), 1e-300))
+    return {"s2": s2, "se": se_all, "corr": cov_th / np.outer(d, d), "tq": float(student.ppf(0.975, dof))}
+
+
+def identifiability(J, th, s2: float, all_names: list, names: list):
+    """The weak directions of the relative sensitivities (theta is value / initial): ``(weak, identifiable,
+    Jrel)``, a parameter unidentifiable when it weighs more than 0.3 in a weak direction."""
+    Jrel = J * th[None, :]
+    _, Sr, Vr = np.linalg.svd(Jrel, full_matrices=False)
+    weak, flagged = [], set()
+    for i, sv in enumerate(Sr):
+        rel_std = math.sqrt(s2) / sv if sv > 0 else math.inf
+        if sv < WEAK_RATIO * Sr[0] or rel_std > WEAK_STD:
+            v = Vr[i] / np.max(np.abs(Vr[i])) * np.sign(Vr[i][np.argmax(np.abs(Vr[i]))])
+            combo = {all_names[j]: round(float(v[j]), 4) for j in range(len(all_names)) if abs(v[j]) > 0.05}
+            flagged.update(k for k, c in combo.items() if abs(c) > 0.3)
+            weak.append({"singular_value_ratio": float(sv / Sr[0]), "relative_std": rel_std, "combination": combo,
+                         "meaning": describe_direction(combo)})
+    return weak, {k: k not in flagged for k in names}, Jrel
+
+
+def describe_direction(combo: dict) -> str:
+    """A weak direction in words: a parameter without effect, a product or a ratio, or the combination."""
+    keys = list(combo)
+    if len(keys) == 1:
+        return f"{keys[0]} has no effect on the recorded channels"
+    if len(keys) == 2:
+        a, b = keys
+        ca_, cb = combo[a], combo[b]
+        if abs(abs(ca_) - abs(cb)) < 0.1:
+            return (f"only {a}*{b} is seen (they enter as a product)" if ca_ * cb < 0
+                    else f"only {a}/{b} is seen (they enter as a ratio)")
+    terms = " ".join(f"{c:+.2f} d{k}/{k}" for k, c in combo.items())
+    return f"the data cannot tell {terms} from zero"
