@@ -44,7 +44,7 @@ def _sim_args(*flags):
 
 def test_a_frequency_flag_is_in_hz_and_takes_a_unit_string_alike():
     """--frequency 2, "2 Hz" and "4 pi rad/s" make the same sine: omega = 2 pi 2 rad/s (U1)."""
-    omegas = [cli._scenario_from_args(_sim_args("--frequency", f), None).command.omega
+    omegas = [cli.scenario_from_args(_sim_args("--frequency", f), None).command.omega
               for f in ("2", "2 Hz", f"{4 * math.pi!r} rad/s", "2000 mHz")]
     assert omegas == pytest.approx([4 * math.pi] * 4, rel=1e-12)
     # the defaults are the old rad/s values, written with their unit: a command without the flag is unchanged

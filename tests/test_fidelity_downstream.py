@@ -128,10 +128,10 @@ def test_the_exported_mpc_gives_the_python_commands(option, tmp_path):
 def test_the_line_length_sweep_spec():
     """synthesis/pi_line_length.toml, its 0, 1 and 2 m cases run as the sweep runs them: each meets GM 10 dB, and
     the best bandwidth falls as the hose grows (22, 7.9, 2.4 Hz measured)."""
-    from pneuforce.batch.sweep import _spec_dict, load_job, run_case
+    from pneuforce.batch.sweep import case_spec, load_job, run_case
 
     job = load_job(synthesis_dir() / "pi_line_length.toml")
-    spec = _spec_dict(job)
+    spec = case_spec(job)
     cases = [dict(c) for c in job.cases if c["L_line"] in ("0 m", "1 m", "2 m")]
     rows = [run_case(spec, c) for c in cases]
     assert [r["status"] for r in rows] == ["ok"] * 3

@@ -298,10 +298,10 @@ def test_every_shipped_sweep_spec_runs(name):
     included where the job asks for it): a case succeeds with positive gains, or is recorded as failed for a bench
     the grid makes invalid (pi_supply_pressure's corner of 4 bar with b_s = 0.22 puts P_d/b_s above P_s, by
     design of the grid); the middle case succeeds."""
-    from pneuforce.batch.sweep import _spec_dict, load_job, run_case
+    from pneuforce.batch.sweep import case_spec, load_job, run_case
 
     job = load_job(ROOT / "synthesis" / f"{name}.toml")
-    rows = [run_case(_spec_dict(job), job.cases[k]) for k in (0, job.n_cases // 2, job.n_cases - 1)]
+    rows = [run_case(case_spec(job), job.cases[k]) for k in (0, job.n_cases // 2, job.n_cases - 1)]
     for row in rows:
         if row["status"] == "ok":
             assert row["K_p"] > 0 and row["K_i"] > 0

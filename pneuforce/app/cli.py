@@ -20,7 +20,7 @@ from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim, cli_spec
 from .argtypes import OneLineParser, command_unit, number, output_file
 from .figures import save_figure
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "scenario_from_args"]
 
 
 def _print_json(obj) -> None:
@@ -53,7 +53,8 @@ def _cmd_bench_show(args) -> int:
 
 
 # ----------------------------------------------------------------------------- simulate
-def _scenario_from_args(args, bench):
+def scenario_from_args(args, bench):
+    """The :class:`~pneuforce.model.signals.Scenario` that ``pneuforce simulate``'s parsed flags ask for."""
     from ..model.signals import Chirp, Constant, RodConstantSpeed, RodSine, RodStill, Scenario, Sine, Step
 
     amp, off = args.amplitude, args.offset
@@ -99,7 +100,7 @@ def _cmd_simulate(args) -> int:
         raise InputError(f"--t-step = {args.t_step:g} s: must lie in [0, {args.duration:g}) s (the --duration)")
     if args.rod_speed and args.rod_amplitude:
         raise InputError("--rod-speed and --rod-amplitude are two rod motions; give one")
-    scen = _scenario_from_args(args, bench)
+    scen = scenario_from_args(args, bench)
     res = simulate(bench, scen, args.duration, dt=args.dt, loop=args.loop)
     for w in res.meta.get("warnings", []):
         print(f"pneuforce simulate: warning: {w}", file=sys.stderr)

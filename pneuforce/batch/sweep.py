@@ -34,7 +34,7 @@ from ..model.benchfile import load_bench
 from ..specfile import Field, SpecKind, Table, check_keys, read_spec, read_toml
 from ..threads import built_once
 
-__all__ = ["JobSpec", "load_job", "expand_cases", "run_case", "run_sweep", "read_results", "plot_sweep"]
+__all__ = ["JobSpec", "load_job", "expand_cases", "case_spec", "run_case", "run_sweep", "read_results", "plot_sweep"]
 
 TARGET_KEYS = {"gm", "pm", "ms", "crossover"}
 SPECIAL_CASE_KEYS = TARGET_KEYS | {"model", "force"}
@@ -226,7 +226,8 @@ def _run_chunk(spec: dict, indexed_cases: list) -> list[dict]:
     return rows
 
 
-def _spec_dict(job: JobSpec) -> dict:
+def case_spec(job: JobSpec) -> dict:
+    """What every case of ``job`` needs, as :func:`run_case` takes it (plain data, sent to the workers)."""
     return {"bench": job.bench, "model": job.model, "targets": job.targets, "verify": job.verify,
             "overrides": job.overrides}
 
@@ -330,7 +331,7 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
     done = {p.name for p in out.glob("part-*.parquet")}
     todo = [(a, b) for a, b in chunks if _part_name(a, b) not in done]
     n_done = sum(b - a for a, b in chunks if _part_name(a, b) in done)
-    spec = _spec_dict(job)
+    spec = case_spec(job)
     bar = tqdm(total=n, initial=n_done, desc=f"sweep {job.name}", unit="case", disable=not progress, smoothing=0.1)
     if todo:
         from dask.distributed import Client, LocalCluster, as_completed
