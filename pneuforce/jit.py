@@ -15,9 +15,8 @@ import casadi as ca
 
 __all__ = ["jit_available", "jit_directory", "jit_options", "compiled_integrator", "JIT_FLAGS"]
 
-#: gcc's flags: -O1 evaluates the compiled plant as fast as -O2 and compiles in two thirds of the time (the
-#: calibration benchmark's rod-sine sensitivity run: 0.94 s against 0.97 s, after 2.2 s of compiling against
-#: 3.5 s; -O0: 1.0 s after 1.5 s)
+#: gcc's flags: -O1 evaluates the compiled plant as fast as -O2 and compiles in less time (the figures:
+#: BENCHMARKS.md, "Calibration")
 JIT_FLAGS = ("-O1",)
 
 

@@ -295,8 +295,8 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     recordings left out of the fit and scored; ``sigma``: channel -> noise standard deviation [SI]
     (default: estimated from each recording's second differences, pooled per channel); ``jit``: compile the plant
     and the derivatives its sensitivity equations need with the C compiler, once per plant and process for every
-    recording (:func:`~pneuforce.analysis.simulate.compiled_core`; about 2 s of gcc, then sensitivity runs 1.7-1.9x
-    faster: the benchmark's fit 8.9-9.5 s against 12.0-12.9 s interpreted, BENCHMARKS.md "Calibration"); unset:
+    recording (:func:`~pneuforce.analysis.simulate.compiled_core`; a few seconds of gcc, then faster sensitivity
+    runs: BENCHMARKS.md, "Calibration"); unset:
     when a C compiler is on PATH. The results are those of the interpreted plant to the
     integration's tolerance (tests/test_calibrate.py).
     """

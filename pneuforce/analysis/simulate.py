@@ -226,21 +226,18 @@ def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAU
 
     ``sensitivity_error_control=False`` leaves forward sensitivities out of IDAS's error test (they then
     follow the states' steps) and solves their Newton systems with the states' Jacobian alone (CasADi's
-    ``second_order_correction`` off): for a Gauss-Newton Jacobian. Measured on a 2 s chirp with five
-    parameter directions: 4x faster, the sensitivities still within 3e-7 of a 1e-10-tolerance reference
-    (tests/test_calibrate.py). ``jit`` compiles with the system C compiler (CasADi's just-in-time option);
+    ``second_order_correction`` off): for a Gauss-Newton Jacobian, several times faster with the
+    sensitivities still close to a tight-tolerance reference (tests/test_calibrate.py holds the accuracy,
+    BENCHMARKS.md "Calibration" the speed). ``jit`` compiles with the system C compiler (CasADi's just-in-time option);
     without a compiler it is ignored:
 
     * ``True`` or ``"structure"``: the whole DAE of the scenario's structure, the signals' expressions
-      included, once per structure (about 0.5 s; measured 1.1-1.5x faster on the load-simulation profiles,
-      BENCHMARKS.md). A recording's samples are part of its structure: one compilation per recording.
+      included, once per structure (its cost and gain: BENCHMARKS.md, "Load simulation"). A recording's samples are part of its structure: one compilation per recording.
     * ``"plant"``: the plant once per plant and process (:func:`compiled_core`; a compensator's feedforward once
       per structure), its inputs an argument evaluated by CasADi's virtual machine: every scenario and recording
       shares the code. Each evaluation pays a call through the virtual machine, which the compiled derivatives of
-      forward sensitivities repay (calibration: Jacobians 1.6-1.9x faster than interpreted); in a plain
-      simulation it may or may not (a 10 s load-simulation profile, medians of 5 on a loaded machine: the PI
-      alone 0.43 s against 0.58 s compiled whole and 0.87 s interpreted, with the flow feedforward 1.33 s
-      against 0.97 s and 1.06 s).
+      forward sensitivities repay; in a plain simulation it may or may not (BENCHMARKS.md, "Calibration" and
+      "Load simulation").
     """
     mode = {False: False, None: False, True: "structure", "structure": "structure", "plant": "plant"}.get(jit)
     if mode is None:
