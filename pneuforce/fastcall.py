@@ -56,8 +56,8 @@ class BufferedCall:
 
     ``Function.__call__`` hands the result back as a ``DM`` whose conversion to numpy goes through a Python list
     of floats: for the 53 states of a plant with lines over 10001 output points that is a third of the
-    integration's own time (BENCHMARKS.md, "Plant with connecting lines"). Here the outputs land in preallocated arrays. A failed
-    evaluation raises the integrator's own ``RuntimeError``. Not thread-safe: see :func:`buffered`.
+    integration's own time (BENCHMARKS.md, "Plant with connecting lines"). Here the outputs land in preallocated
+    arrays. A failed evaluation raises the integrator's own ``RuntimeError``. Not thread-safe: see :func:`buffered`.
     """
 
     def __init__(self, f: ca.Function):
