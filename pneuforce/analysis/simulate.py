@@ -232,8 +232,9 @@ def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAU
     without a compiler it is ignored:
 
     * ``True`` or ``"structure"``: the whole DAE of the scenario's structure, the signals' expressions
-      included, once per structure (its cost and gain: BENCHMARKS.md, "Load simulation"). A recording's samples
-      are part of its structure: one compilation per recording.
+      included, once per structure (its cost and gain: BENCHMARKS.md, "Load simulation"). A sampled signal's
+      samples are the integrator's input, not part of the structure (docs/signals.md S1): recordings of one
+      shape share the compiled code.
     * ``"plant"``: the plant once per plant and process (:func:`compiled_core`; a compensator's feedforward once
       per structure), its inputs an argument evaluated by CasADi's virtual machine: every scenario and recording
       shares the code. Each evaluation pays a call through the virtual machine, which the compiled derivatives of
