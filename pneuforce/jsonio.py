@@ -51,4 +51,6 @@ def dumps(obj) -> str:
 
 def write_json(path: str | Path, obj) -> None:
     """Write ``obj`` as strict JSON to ``path``."""
-    Path(path).write_text(dumps(obj) + "\n")
+    from .outputs import write_text
+
+    write_text(path, dumps(obj) + "\n")  # atomically (docs/conventions.md U7)

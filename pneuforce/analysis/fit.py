@@ -90,19 +90,21 @@ def fit_paper_margins(bench: Bench, free=FREE, include_bandwidth: bool = False, 
     return FitResult(fitted, values, figs, compare_to_paper(figs), float(sol.cost))
 
 
-def write_fitted(path, values: dict[str, float], command) -> None:
-    """Write fitted values into a bench file in place, marking them ``fitted`` with the command.
+def write_fitted(path, values: dict[str, float], command, *, source=None) -> None:
+    """Write fitted values into a bench file (in place, or into ``path`` from the bench file ``source``), marking
+    them ``fitted`` with the command.
 
     Only the ``value`` and ``provenance`` of the one-line inline tables of those keys change; the
-    rest of the file (comments, order, notes of other keys) is kept. The file is re-read and
-    validated afterwards.
+    rest of the file (comments, order, notes of other keys) is kept. The new file is validated before it
+    replaces the old one (docs/conventions.md U7): an invalid result leaves the old file as it was.
     """
     import re
     from pathlib import Path
 
+    from ..outputs import atomic_path
 
     p = Path(path)
-    lines = p.read_text().splitlines()
+    lines = Path(source or path).read_text().splitlines()
     done = set()
     for i, line in enumerate(lines):
         m = re.match(r"^(\s*)([A-Za-z_][A-Za-z0-9_]*)(\s*=\s*)\{(.*)\}\s*$", line)
@@ -120,5 +122,6 @@ def write_fitted(path, values: dict[str, float], command) -> None:
     missing = set(values) - done
     if missing:
         raise InputError(f"{p}: no one-line entry for {sorted(missing)} to write the fitted values into")
-    p.write_text("\n".join(lines) + "\n")
-    load_bench(p)  # validates what was written
+    with atomic_path(p) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+        load_bench(tmp)  # validates what was written, before it replaces the old file

@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.sampled import DEFAULT_INTERPOLATION, INTERPOLATIONS, check_interpolation
 from ..model.signals import RodStill, Sampled, Scenario
+from ..outputs import atomic_path
 from ..units import column_to_si, header_columns
 
 __all__ = ["Recording", "RecordingError", "read_recording", "recording_from_table", "make_recording", "noise_sigma",
@@ -254,9 +255,10 @@ def write_recording(df, path, interpolation: dict | None = None, loop: str | Non
         table = pa.Table.from_pandas(df, preserve_index=False)
         meta = dict(table.schema.metadata or {})
         meta[PARQUET_KEY] = header.split(":", 1)[1].strip().encode()
-        pq.write_table(table.replace_schema_metadata(meta), path)
+        with atomic_path(path) as tmp:  # written whole or not at all (docs/conventions.md U7)
+            pq.write_table(table.replace_schema_metadata(meta), tmp)
         return
-    with open(path, "w", encoding="utf-8") as f:
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as f:
         if comment:
             f.write("# " + comment.replace("\n", " ") + "\n")
         f.write(header + "\n")

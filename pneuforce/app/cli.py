@@ -180,9 +180,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``pneuforce``; returns the exit status.
 
-    The toolkit's own errors (a bad argument, spec, bench or recording; a failed simulation) are one line
-    and exit status 2; anything else is a bug in pneuforce and is shown with its traceback, a line saying
-    so, and exit status 1 (docs/conventions.md U4).
+    The toolkit's own errors (a bad argument, spec, bench or recording; a failed simulation; a file it may not
+    write) are one line and exit status 2; an operating-system error (a file that cannot be read, a full disk) is
+    one line and exit status 1; anything else is a bug in pneuforce and is shown with its traceback, a line
+    saying so, and exit status 1 (docs/conventions.md U4).
     """
     os.environ.setdefault("MPLBACKEND", "Agg")  # the command line writes figures, it never shows them
     parser = build_parser()
@@ -192,6 +193,10 @@ def main(argv: list[str] | None = None) -> int:
     except PneuforceError as exc:
         print(f"pneuforce {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the machine's answer (a file that cannot be read, a full disk), not a bug
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        print(f"pneuforce {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         again = "; run the same command again to resume" if args.command == "sweep" else ""
         print(f"pneuforce {args.command}: interrupted{again}", file=sys.stderr)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..jsonio import dumps
+from ..outputs import write_csv
 from .argtypes import fractions, integer, number, output_dir, output_file
 from .figures import save_figure
 
@@ -172,7 +173,7 @@ def _cmd_freqresp(args) -> int:
         if args.plot:
             save_figure(plot_validity_map(df), args.plot)
         if args.out:
-            df.to_csv(args.out, index=False)
+            write_csv(df, args.out)
         table = (df.groupby("fraction_of_stall")[["secant_valid", "jacobian_valid"]].mean() * 100).round(1)
         obj = {"bench": bench.name, "path": args.path, "mag_tol_db": 1.0, "phase_tol_deg": 5.0,
                "valid_percent": {str(k): v for k, v in table.to_dict(orient="index").items()},
@@ -190,7 +191,7 @@ def _cmd_freqresp(args) -> int:
     if args.plot:
         save_figure(fr.plot(), args.plot)
     if args.out:
-        fr.frame.to_csv(args.out, index=False)
+        write_csv(fr.frame, args.out)
     cols = ["omega_rad_s", "nonlinear_mag_db", "nonlinear_phase_deg", "secant_mag_db", "secant_phase_deg",
             "jacobian_mag_db", "jacobian_phase_deg", "thd"]
     obj = {"bench": bench.name, "path": args.path, "amplitude": args.amplitude, "wall_time_s": fr.wall_time,
@@ -352,7 +353,8 @@ def _cmd_report(args) -> int:
     from .report import build_report
 
     bench = load_bench(args.bench)
-    R = build_report(bench, args.out, quick=args.quick, progress=not args.json, workers=args.workers)
+    R = build_report(bench, args.out, quick=args.quick, progress=not args.json, workers=args.workers,
+                     overwrite=args.overwrite)
     obj = {"out": str(args.out), "report": str(Path(args.out) / "report.md"), "wall_time_s": R["wall_time_s"],
            "figures": R["figures"]}
     _out(args, obj, f"report written to {Path(args.out) / 'report.md'} and report.html in {R['wall_time_s']:.0f} s")
@@ -367,5 +369,7 @@ def register_report(sub) -> None:
     rp.add_argument("--quick", action="store_true", help="smoke version (fewer points, short MPC runs)")
     rp.add_argument("--workers", type=integer("--workers", 1, 256), default=None,
                     help="processes for the sine-stream (default: cores)")
+    rp.add_argument("--overwrite", action="store_true",
+                    help="replace files in --out that pneuforce did not write, or that were edited since")
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=_cmd_report)

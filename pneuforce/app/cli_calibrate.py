@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
 from pathlib import Path
 
 from ..errors import InputError
-from ..jsonio import dumps
+from ..jsonio import dumps, write_json
+from ..outputs import OutputError, write_csv
 from .argtypes import command_unit, integer, number, output_dir, output_file, renamed_flag
 from .figures import save_figure
 
@@ -116,7 +116,7 @@ def _frequency_response_data(args, truth) -> int:
                        "mag_std": np.full(omega.size, sd_mag or 0.1), "phase_std": np.full(omega.size, sd_ph or 1.0),
                        "force [N]": np.full(omega.size, args.offset)})
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    df.to_csv(args.out, index=False)
+    write_csv(df, args.out)
     print(f"{args.out}: {omega.size} frequencies from {omega[0]:g} to {omega[-1]:g} rad/s")
     return 0
 
@@ -150,17 +150,18 @@ def _cmd_calibrate(args) -> int:
     obj = res.summary()
     if args.write is not None:
         out = Path(args.write)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(bench.source, out)
+        if out.exists() and not args.overwrite:
+            raise OutputError(f"--write {out}: the file exists; give --overwrite to replace it")
         files = "; ".join(f"{Path(r.path).name} (sha256 {r.sha256})" for r in recs)
         notes = {n: f"pneuforce calibrate on {files}; std error {se:.3g}"
                  for n, se in zip(res.names, res.std_error, strict=True)}
-        write_fitted(out, {n: float(v) for n, v in zip(res.names, res.values, strict=True)}, notes)
+        write_fitted(out, {n: float(v) for n, v in zip(res.names, res.values, strict=True)}, notes,
+                     source=bench.source)
         obj["written_to"] = str(out)
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         save_figure(res.plot(), args.out / "calibration_fit.png")
-        (args.out / "calibration.json").write_text(dumps(obj) + "\n")
+        write_json(args.out / "calibration.json", obj)
     if args.json:
         print(dumps(obj))
         return 0
@@ -212,6 +213,7 @@ def register(sub) -> None:
     cp.add_argument("--loss", choices=["linear", "soft_l1", "huber", "cauchy"], default="linear",
                     help="least squares (linear) or a robust loss")
     cp.add_argument("--write", type=output_file("--write", (".toml",)), help="a new bench file with the fitted values")
+    cp.add_argument("--overwrite", action="store_true", help="let --write replace an existing file")
     cp.add_argument("--out", type=output_dir("--out"), help="folder for calibration_fit.png and calibration.json")
     cp.add_argument("--json", action="store_true")
     cp.add_argument("--interpolation", type=_interpolation("--interpolation"), default=None,

@@ -22,7 +22,8 @@ def _cmd_export(args) -> int:
             raise InputError("--plant exports the plant: --controller, --spec, --ts and --method are the controllers'")
         args.rate = 1e5 if args.rate is None else args.rate
         args.loop, args.scheme = args.loop or "open", args.scheme or "be"
-        files = export_plant(bench, args.out, args.rate, args.loop, args.scheme, force=args.force)
+        files = export_plant(bench, args.out, args.rate, args.loop, args.scheme, force=args.force,
+                             overwrite=args.overwrite)
         obj = {"bench": bench.name, "plant": args.loop, "scheme": args.scheme, "rate_Hz": args.rate,
                "force_N": args.force, "files": [str(p) for p in files.values()]}
         print(dumps(obj) if args.json else f"{bench.name}: the {args.loop}-loop plant ({args.scheme}, {args.rate:g} Hz)"
@@ -40,7 +41,7 @@ def _cmd_export(args) -> int:
             raise InputError("--ts and --method are the PI's; the MPC's sample time is the spec's [mpc] Ts")
         sc = load_mpc_spec(args.spec)
         sc = dataclasses.replace(sc, bench=bench)  # the spec's tuning on the named bench
-        files = export_mpc(sc, args.out)
+        files = export_mpc(sc, args.out, overwrite=args.overwrite)
         obj = {"bench": bench.name, "controller": "mpc", "spec": str(args.spec), "Ts_s": sc.settings.Ts,
                "N": sc.settings.N, "files": [str(p) for p in files.values()]}
         text = (f"{bench.name}: the MPC of {sc.name} (Ts = {sc.settings.Ts:g} s, N = {sc.settings.N}) in "
@@ -52,7 +53,7 @@ def _cmd_export(args) -> int:
             raise InputError("--spec is the MPC's; the PI's numbers are the bench file's")
         ts = 1e-3 if args.ts is None else args.ts
         method = args.method or "zoh"
-        files = export_pi(bench, args.out, ts, method)
+        files = export_pi(bench, args.out, ts, method, overwrite=args.overwrite)
         obj = {"bench": bench.name, "controller": "pi", "Ts_s": ts, "method": method,
                "files": [str(p) for p in files.values()]}
         text = (f"{bench.name}: the PI ({method}, Ts = {ts:g} s) in {args.out}: " + ", ".join(files)
@@ -80,5 +81,7 @@ def register(sub) -> None:
                     help="with --plant: backward Euler (the paper's ode1be; the default) or 2-stage Radau IIA")
     ep.add_argument("--force", type=number("--force", "N", -1e7, 1e7), default=0.0,
                     help="with --plant: the initial equilibrium's force [N] (default 0)")
+    ep.add_argument("--overwrite", action="store_true",
+                    help="replace files in --out that pneuforce did not write, or that were edited since")
     ep.add_argument("--json", action="store_true")
     ep.set_defaults(func=_cmd_export)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from ..jsonio import dumps
+from ..outputs import write_csv
 from .argtypes import fractions, integer, number, output_dir
 from .figures import save_figure
 
@@ -27,8 +28,7 @@ def _cmd_loadsim(args) -> int:
         df = disturbance_response(spec.bench, np.logspace(0, 2.5, args.points), speed=args.speed, force=F0,
                                   progress=not args.json)
         if args.out is not None:
-            args.out.mkdir(parents=True, exist_ok=True)
-            df.to_csv(args.out / "disturbance_response.csv", index=False)
+            write_csv(df, args.out / "disturbance_response.csv")
             save_figure(plot_disturbance_response(df), args.out / "disturbance_response.png")
         print(dumps({"bench": spec.bench.name, "force_N": F0, "speed_m_per_s": args.speed,
                      "points": df.to_dict(orient="records")}) if args.json else df.round(3).to_string(index=False))
@@ -37,8 +37,7 @@ def _cmd_loadsim(args) -> int:
         F0 = float(spec.force.evaluate([0.0])[0])
         df = attenuation_map(spec.bench, args.amplitudes, args.frequencies, force=F0, progress=not args.json)
         if args.out is not None:
-            args.out.mkdir(parents=True, exist_ok=True)
-            df.to_csv(args.out / "attenuation_map.csv", index=False)
+            write_csv(df, args.out / "attenuation_map.csv")
             save_figure(plot_attenuation_map(df), args.out / "attenuation_map.png")
         print(dumps({"bench": spec.bench.name, "force_N": F0, "points": df.to_dict(orient="records")}) if args.json
               else df.to_string(index=False))

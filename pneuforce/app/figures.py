@@ -20,10 +20,13 @@ def save_figure(fig, path) -> None:
 
     import matplotlib.pyplot as plt
 
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
+    from ..outputs import atomic_path
+
+    try:
+        with atomic_path(Path(path)) as tmp:  # written whole or not at all (docs/conventions.md U7)
+            fig.savefig(tmp, dpi=110)
+    finally:
+        plt.close(fig)
 
 
 def _flow(bench: Bench, p_up, p_down):

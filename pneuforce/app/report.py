@@ -31,6 +31,7 @@ from ..model.benchfile import synthesis_dir
 from ..model.lines import quarter_wave_hz
 from ..model.params import CHAMBERS, Bench
 from ..model.signals import Constant, Sampled, Sine, Step
+from ..outputs import staged_folder, write_text
 from .figures import bode_overlay, fig2_charging, fig3_discharging
 from .report_text import render_html, render_markdown
 
@@ -215,35 +216,36 @@ PARTS = (("secant check and Figs. 2-3", "secant"), ("margins", "margins"), ("Fig
 
 
 def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, progress: bool = True,
-                 workers: int | None = None) -> dict:
+                 workers: int | None = None, overwrite: bool = False) -> dict:
     """Build the report; returns the dictionary written to ``report.json``.
 
     Forces are the paper's (1000 N excitation and step, the scenarios' setpoints) scaled by the
     ratio of the bench's stall force to the scenario bench's, so that another bench is driven as
-    hard as the paper drives its own. The parts (:data:`PARTS`) run in order, with a progress bar.
+    hard as the paper drives its own. The parts (:data:`PARTS`) run in order, with a progress bar, into a
+    staging folder published when the report is complete (docs/conventions.md U7): a report stopped midway
+    leaves the earlier one as it was.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     from tqdm.auto import tqdm
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     tic = time.perf_counter()
-    parts = _Parts(bench, out, quick, workers)
-    bar = tqdm(total=len(PARTS) + 1, desc="report", disable=not progress, unit="part")
-    for label, method in PARTS:
-        bar.set_postfix_str(label)
-        getattr(parts, method)()
+    with staged_folder(out_dir, overwrite) as out:
+        parts = _Parts(bench, out, quick, workers)
+        bar = tqdm(total=len(PARTS) + 1, desc="report", disable=not progress, unit="part")
+        for label, method in PARTS:
+            bar.set_postfix_str(label)
+            getattr(parts, method)()
+            bar.update(1)
+        bar.set_postfix_str("writing")
+        R = parts.R
+        R["wall_time_s"] = time.perf_counter() - tic
+        R["figures"] = parts.figs
+        write_json(out / "report.json", R)
+        md = render_markdown(R)
+        write_text(out / "report.md", md)
+        write_text(out / "report.html", render_html(md, out, parts.figs))
         bar.update(1)
-    bar.set_postfix_str("writing")
-    R = parts.R
-    R["wall_time_s"] = time.perf_counter() - tic
-    R["figures"] = parts.figs
-    write_json(out / "report.json", R)
-    md = render_markdown(R)
-    (out / "report.md").write_text(md)
-    (out / "report.html").write_text(render_html(md, out, parts.figs))
-    bar.update(1)
-    bar.close()
+        bar.close()
     return R

@@ -31,6 +31,7 @@ from typing import Any
 from ..control.tuning import TARGET_FIELDS, check_targets
 from ..errors import InputError, JobSpecError, ParameterError
 from ..model.benchfile import load_bench
+from ..outputs import atomic_path, write_text
 from ..specfile import Field, SpecKind, Table, check_keys, read_spec, read_toml
 from ..threads import built_once
 
@@ -244,9 +245,8 @@ def _write_part(out: Path, a: int, b: int, rows: list[dict]) -> None:
     import pandas as pd
 
     df = pd.DataFrame(rows).sort_values("case_index")
-    tmp = out / f".{_part_name(a, b)}.tmp-{os.getpid()}"
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, out / _part_name(a, b))
+    with atomic_path(out / _part_name(a, b)) as tmp:
+        df.to_parquet(tmp, index=False)
 
 
 def _readable(path: Path) -> bool:
@@ -319,7 +319,7 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
         if old.get("spec_hash") != job.raw_hash or old.get("chunk_size") != size:
             raise JobSpecError(f"{out} holds results of another job spec (or chunk size); use a new --out folder")
     else:
-        mpath.write_text(json.dumps(manifest, indent=2))
+        write_text(mpath, json.dumps(manifest, indent=2))
     for tmp in out.glob(".part-*.tmp-*"):
         tmp.unlink(missing_ok=True)  # half-written chunks of an interrupted run
     chunks = _chunks(n, size)
@@ -363,7 +363,8 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
                 cluster.close()
     bar.close()
     df = read_results(out)
-    df.to_parquet(out / "results.parquet", index=False)
+    with atomic_path(out / "results.parquet") as tmp:
+        df.to_parquet(tmp, index=False)
     return df
 
 

@@ -30,6 +30,7 @@ import numpy as np
 from ..errors import InputError
 from ..model.params import Bench
 from ..model.pi import discrete_pi_function
+from ..outputs import staged_folder
 
 __all__ = ["export_pi", "export_mpc", "DAQP_VERSION", "daqp_sources", "makefile", "c_string", "PRAGMA"]
 
@@ -103,12 +104,18 @@ def _bench_params_header(bench: Bench, Ts: float, method: str, extra: tuple = ()
     return "\n".join(lines)
 
 
-def export_pi(bench: Bench, out_dir, Ts: float, method: str = "zoh") -> dict:
+def export_pi(bench: Bench, out_dir, Ts: float, method: str = "zoh", *, overwrite: bool = False) -> dict:
     """Write the C library of the bench's PI sampled at ``Ts`` [s] into ``out_dir``; returns the file paths."""
     if not (Ts > 0 and Ts <= 0.1):
         raise InputError(f"Ts = {Ts!r} s: allowed (0, 0.1] s")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    with staged_folder(out_dir, overwrite) as out:
+        _write_export_pi(bench, Ts, method, out)
+        names = sorted(p.name for p in out.iterdir())
+    return {n: Path(out_dir) / n for n in names}
+
+
+def _write_export_pi(bench, Ts, method, out: Path) -> None:
+    """The files of :func:`export_pi`, written into ``out`` (a staging folder)."""
     name = _write_pi_core(out, method, bench.anti_windup)
     (out / "bench_params.h").write_text(_bench_params_header(bench, Ts, method))
 
@@ -179,7 +186,7 @@ int main(void) {
 ''')
     (out / "Makefile").write_text(makefile("PI", "pneuforce_pi", "pneuforce_pi.c pf_pi_core.c",
                                            "pneuforce_pi.h pf_pi_core.h bench_params.h"))
-    return {p.name: p for p in sorted(out.iterdir())}
+
 
 
 # ---------------------------------------------------------------------------------------------- the MPC
@@ -198,7 +205,7 @@ def _c_array(ctype: str, name: str, values, comment: str) -> str:
     return f"/* {comment} */\nconst {ctype} {name}[{max(flat.size, 1)}] = {{{body or '0'}}};\n"
 
 
-def export_mpc(scenario, out_dir) -> dict:
+def export_mpc(scenario, out_dir, *, overwrite: bool = False) -> dict:
     """Write the C library of the MPC of an MPC job spec (:func:`~pneuforce.control.mpc_runner.load_mpc_spec`).
 
     The same controller as the runner's ``mpc``/``mpc_no_preview`` (docs/controllers.md K3, K6): the scaled
@@ -208,14 +215,20 @@ def export_mpc(scenario, out_dir) -> dict:
     (the previous plan shifted, then the PI that runs alongside tracking the applied command), the D/A limit.
     The solver's C is DAQP's own (vendored, :data:`DAQP_VERSION`). Returns the written file paths.
     """
+    with staged_folder(out_dir, overwrite) as out:
+        _write_export_mpc(scenario, out)
+        names = sorted(p.name for p in out.iterdir())
+    return {n: Path(out_dir) / n for n in names}
+
+
+def _write_export_mpc(scenario, out: Path) -> None:
+    """The files of :func:`export_mpc`, written into ``out`` (a staging folder)."""
     from .mpc import F_SCALE, P_SCALE, KalmanEstimator, LinearMPC
     from .mpc_runner import mpc_model
 
     model, settings = mpc_model(scenario)
     bench = scenario.bench
     mpc, kf = LinearMPC(model, settings), KalmanEstimator(model, settings)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     for sub in ("src", "include"):
         shutil.copytree(daqp_sources() / sub, out / "daqp" / sub, dirs_exist_ok=True)
     shutil.copy2(daqp_sources() / "LICENSE", out / "daqp" / "LICENSE")
@@ -266,7 +279,7 @@ def export_mpc(scenario, out_dir) -> dict:
         "MPC (DAQP built with the same flags)", "pneuforce_mpc",
         "pneuforce_mpc.c pf_mpc_data.c pf_pi_core.c $(wildcard daqp/src/*.c)",
         "pneuforce_mpc.h pf_mpc_data.h pf_pi_core.h bench_params.h $(wildcard daqp/include/*.h)", "-I. -Idaqp/include"))
-    return {p.name: p for p in sorted(out.iterdir())}
+
 
 
 _MPC_DATA_H = """/* pneuforce: the MPC's matrices, generated; do not edit. */

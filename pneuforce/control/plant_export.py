@@ -28,6 +28,7 @@ from ..analysis.operating import trim
 from ..errors import InputError, renamed
 from ..model.params import Bench
 from ..model.plant import plant_for
+from ..outputs import staged_folder
 from .export import PRAGMA, c_string, makefile
 
 __all__ = ["export_plant", "step_equations", "METHODS"]
@@ -79,7 +80,7 @@ def _vec(values) -> str:
 
 
 def export_plant(bench: Bench, out_dir, rate: float = 1e5, loop: str = "open", scheme: str | None = None,
-                 force: float = 0.0, x_rod: float = 0.0, *, method: str | None = None) -> dict:
+                 force: float = 0.0, x_rod: float = 0.0, *, method: str | None = None, overwrite: bool = False) -> dict:
     """Write the C step of the bench's plant at ``rate`` [Hz] into ``out_dir``; returns the written files.
 
     ``loop="open"`` (HIL: the input is the valve command ``V_ref`` and the rod motion; the outputs include the
@@ -93,12 +94,19 @@ def export_plant(bench: Bench, out_dir, rate: float = 1e5, loop: str = "open", s
         raise InputError(f"rate = {rate!r} Hz: allowed [1e3, 1e7] Hz")
     if loop not in ("open", "closed"):
         raise InputError(f"loop = {loop!r}: open or closed")
+    with staged_folder(out_dir, overwrite) as out:
+        _write_export_plant(bench, rate, loop, method, force, x_rod, out)
+        names = sorted(q.name for q in out.iterdir())
+    return {n: Path(out_dir) / n for n in names}
+
+
+def _write_export_plant(bench: Bench, rate: float, loop: str, method: str, force: float, x_rod: float,
+                        out: Path) -> None:
+    """The files of :func:`export_plant`, written into ``out`` (a staging folder)."""
     plant = plant_for(bench, loop=loop)
     p = plant.param_vector(bench)
     fres, fjinv, fout = step_equations(plant, p, method)
     op = trim(bench, force, x_rod, loop=loop, plant=plant)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     cg = ca.CodeGenerator("pf_plant_core", {"with_header": True, "casadi_real": "double", "casadi_int": "int"})
     for f in (fres, fjinv, fout):
         cg.add(f)
@@ -139,7 +147,6 @@ def export_plant(bench: Bench, out_dir, rate: float = 1e5, loop: str = "open", s
     (out / "main.c").write_text(_PLANT_MAIN.replace("@IN@", str(sine_input)).replace("@AMP@", repr(amp)))
     (out / "Makefile").write_text(makefile("plant", "pneuforce_plant", "pneuforce_plant.c pf_plant_core.c",
                                            "pneuforce_plant.h pf_plant_core.h plant_params.h"))
-    return {q.name: q for q in sorted(out.iterdir())}
 
 
 _PLANT_H = """/* pneuforce: the bench's plant as a fixed-step implicit integrator step (generated). */
