@@ -201,6 +201,7 @@ class CalibrationResult(Result):
     adequate: bool = True  # no channel flagged by the lack-of-fit test: the intervals' assumptions hold
     std_error_robust: np.ndarray | None = None  # from :func:`sandwich_covariance`
     ci95_robust: np.ndarray | None = None
+    notes: list = field(default_factory=list)  # what the user should know of the data (validation on training data)
 
     @property
     def trusted(self) -> str:
@@ -234,7 +235,8 @@ class CalibrationResult(Result):
                 "noise_sigma": self.sigma, "data": [{"file": r.path, "sha256": r.sha256, "notes": list(r.notes)}
                                                     for r in self.recordings],
                 "validation": self.validation, "initial_states": self.initial_states, "status": self.status,
-                "lack_of_fit": self.lack_of_fit, "adequate": self.adequate, "trusted_intervals": self.trusted}
+                "lack_of_fit": self.lack_of_fit, "adequate": self.adequate, "trusted_intervals": self.trusted,
+                "notes": list(self.notes)}
 
     def plot(self):
         """Fit against data and the residuals, one row per recording and channel."""
@@ -329,7 +331,11 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
                           for j, nm in enumerate(u["names"]) if j >= n}
     _judge(res, exps, recordings, J, r, m_data, u["scale"][:n], st["tq"], sig)
+    trained = {getattr(r, "sha256", "") for r in recordings} - {""}
     for rec in validation:
+        if getattr(rec, "sha256", "") in trained:
+            res.notes.append(f"validation on {rec.path}: the same data as a training recording, so its score says "
+                             "nothing about prediction")
         model = experiment_residuals(bench, rec, names, values, sig)
         res.validation[rec.name] = {ch: {"fit_percent": fit_percent(rec.channels[ch], model[ch]),
                                          "rms": float(np.sqrt(np.nanmean((rec.channels[ch] - model[ch]) ** 2)))}
@@ -353,6 +359,14 @@ def _check_request(names: list, loss: str, recordings: list, priors: dict) -> No
         raise CalibrationError(f"loss = {loss!r}: linear, soft_l1, huber, cauchy or arctan")
     if not recordings:
         raise CalibrationError("no recording to fit")
+    seen: dict = {}
+    for r in recordings:  # the same data twice would count as two experiments and shrink the errors by sqrt 2
+        sha = getattr(r, "sha256", "")
+        if sha and sha in seen:
+            raise CalibrationError(f"{r.path} and {seen[sha]} hold the same data (sha256 {sha[:12]}...): give each "
+                                   "recording once")
+        if sha:
+            seen[sha] = r.path
     for k, v in priors.items():
         if k not in names:
             raise CalibrationError(f"a prior on {k!r}, which is not fitted")

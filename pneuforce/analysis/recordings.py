@@ -311,6 +311,12 @@ def recording_from_table(df, path="<table>", sha256: str = "") -> Recording:
 
     def column(name, si):
         col, unit = cols[name]
+        kind = getattr(df[col], "dtype", None)
+        kind = getattr(kind, "kind", "")
+        if kind in "bMm" and kind:  # booleans, datetimes, durations: numbers only by accident (0/1, nanoseconds)
+            what = {"b": "true/false values", "M": "dates and times", "m": "durations"}[kind]
+            raise RecordingError(f"{path}: column {col!r} holds {what}, not numbers in {si}; write it as numbers "
+                                 f"(a time as seconds from the start)")
         try:
             v = np.asarray(df[col], dtype=float)
         except (TypeError, ValueError):

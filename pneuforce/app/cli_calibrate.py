@@ -148,6 +148,8 @@ def _cmd_calibrate(args) -> int:
     res = calibrate(bench, recs, args.fit, priors=priors, loss=args.loss, validation=held,
                     progress=not args.json)
     obj = res.summary()
+    for note in res.notes:
+        print(f"pneuforce calibrate: warning: {note}", file=sys.stderr)
     if args.write is not None:
         out = Path(args.write)
         if out.exists() and not args.overwrite:

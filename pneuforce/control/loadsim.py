@@ -35,7 +35,8 @@ import numpy as np
 from ..analysis.capacity import valve_limits
 from ..analysis.operating import stall_force, trim
 from ..analysis.protocol import ControllerRuns
-from ..analysis.simulate import MAX_GRID_POINTS, simulate
+from ..analysis.simcheck import MAX_GRID_POINTS
+from ..analysis.simulate import simulate
 from ..analysis.sinestream.estimator import fundamental
 from ..errors import InputError, JobSpecError, ParameterError
 from ..model.benchfile import load_bench
