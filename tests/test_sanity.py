@@ -56,3 +56,41 @@ def test_the_same_recording_twice_is_refused_and_validation_on_training_data_is_
         pf.calibrate(B, [a, b], ["xi_n"], suggest=False)
     res = pf.calibrate(B, [a], ["xi_n"], validation=[b], suggest=False)
     assert any("the same data as a training recording" in n for n in res.summary()["notes"])
+
+
+SWEEP = """[job]
+bench = "bertolino2025"
+[verify]
+enabled = false
+[grid]
+{grid}
+"""
+
+
+def test_a_sweep_value_that_would_fail_every_case_is_refused_before_it_starts(tmp_path):
+    from pneuforce.batch.sweep import load_job
+    from pneuforce.errors import JobSpecError
+
+    f = tmp_path / "j.toml"
+    for grid, needle in (('P_s = ["6 bar", "6 s"]', r"\[grid\] P_s = '6 s': unit 's' is not a unit of Pa"),
+                         ('model = ["secant", "jacobain"]', r"\[grid\] model = 'jacobain': 'secant' or 'jacobian'"),
+                         ('b = [0.2, 2.0]', r"\[grid\] b = 2.0 is out of range")):
+        f.write_text(SWEEP.format(grid=grid))
+        with pytest.raises(JobSpecError, match=needle):
+            load_job(f)
+
+
+def test_a_sweep_whose_every_case_fails_says_why_and_exits_non_zero(tmp_path, capsys):
+    """Each value passes alone, every combination with the bench breaks a cross rule (b <= b_a): the run fails."""
+    from pneuforce.app import cli
+
+    f = tmp_path / "j.toml"
+    f.write_text(SWEEP.format(grid="b = [0.9, 0.95]"))
+    rc = cli.main(["sweep", str(f), "--out", str(tmp_path / "out"), "--workers", "1", "--json"])
+    captured = capsys.readouterr()
+    assert rc == 1
+    assert "case failed: ParameterError" in captured.err and "violates b <= b_a < 1" in captured.err
+    import json
+
+    obj = json.loads(captured.out)
+    assert obj["ok"] == 0 and obj["failed"] == 2 and len(obj["failure_reasons"]) == 2

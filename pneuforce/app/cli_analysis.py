@@ -287,10 +287,15 @@ def _cmd_sweep(args) -> int:
     ok = int((df["status"] == "ok").sum())
     if args.plot:
         save_figure(plot_sweep(df, title=job.name), args.plot)
+    # the failures' reasons, most frequent first: a user should not have to open the Parquet to learn them
+    reasons = df.loc[df["status"] != "ok", "error"].value_counts().head(3)
     obj = {"job": job.name, "out": str(args.out), "cases": len(df), "ok": ok, "failed": len(df) - ok,
+           "failure_reasons": {str(k): int(v) for k, v in reasons.items()},
            "results": str(Path(args.out) / "results.parquet")}
+    for reason, count in reasons.items():
+        print(f"pneuforce sweep: {count} case{'s' if count > 1 else ''} failed: {reason}", file=sys.stderr)
     _out(args, obj, f"{job.name}: {len(df)} cases, {ok} ok, {len(df) - ok} failed -> {obj['results']}")
-    return 0
+    return 1 if len(df) and not ok else 0  # every case failed: the run failed
 
 
 def register_sweep(sub) -> None:

@@ -128,6 +128,7 @@ def load_job(path: str | os.PathLike) -> JobSpec:
     cases = tuple(expand_cases(grid, listed))
     if not cases:
         cases = ({},)
+    _check_case_values(grid, listed, src)
     try:
         for k in TARGET_KEYS & set(grid):
             for x in grid[k]:
@@ -145,6 +146,27 @@ def load_job(path: str | os.PathLike) -> JobSpec:
     digest = hashlib.sha256(canonical.encode()).hexdigest()[:16]
     return JobSpec(str(job.get("name", p.stem)), bench_name, job["model"], targets, verify, overrides, cases,
                    job.get("chunk_size"), data.get("plot", {}), src, digest)
+
+
+def _check_case_values(grid: dict, listed: list, src: str) -> None:
+    """Each value a case gives, checked alone before any case runs (a bad value would fail every case it is in):
+    a bench value's unit and range, the model's name, the operating force. Combinations are the cases' own."""
+    from ..model.params import SPEC_BY_NAME, check_value, coerce_value
+    from ..specfile import Field
+
+    force = Field("force", unit="N", lo=-1e8, hi=1e8)
+    where = [("grid", k, v) for k, vals in grid.items() for v in vals] + [
+        (f"cases][{i}", k, v) for i, c in enumerate(listed) for k, v in c.items()]
+    for table, k, v in where:
+        try:
+            if k in SPEC_BY_NAME:
+                check_value(SPEC_BY_NAME[k], coerce_value(SPEC_BY_NAME[k], v, ""), "")
+            elif k == "model" and v not in ("secant", "jacobian"):
+                raise InputError(f"model = {v!r}: 'secant' or 'jacobian'")
+            elif k == "force":
+                force.read(v)
+        except (InputError, ParameterError) as exc:
+            raise JobSpecError(f"{src}: [{table}] {exc}") from None
 
 
 def expand_cases(grid: dict, listed: list) -> list[dict]:

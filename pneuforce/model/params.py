@@ -287,7 +287,7 @@ class Bench:
     def __post_init__(self):
         for spec in PARAM_SPECS:
             v = getattr(self, spec.name)
-            _check_value(spec, v, self.source)
+            check_value(spec, v, self.source)
         if self.anti_windup not in ANTI_WINDUP:
             raise ParameterError(
                 f"anti_windup = {self.anti_windup!r}: must be one of {', '.join(repr(a) for a in ANTI_WINDUP)}",
@@ -406,7 +406,8 @@ def unknown_key_message(key: str) -> str:
     return f"unknown parameter {key!r}{suggest(key, known, n=3)} (known: {', '.join(known)})"
 
 
-def _check_value(spec: ParamSpec, v: Any, source: str) -> None:
+def check_value(spec: ParamSpec, v: Any, source: str) -> None:
+    """``ParameterError`` unless ``v`` (SI) is of the parameter's type and within its range."""
     if spec.integer:
         if isinstance(v, bool) or not isinstance(v, int):
             raise ParameterError(
