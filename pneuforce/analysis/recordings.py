@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..budget import MAX_SAMPLES, check_count
 from ..errors import InputError
 from ..model.sampled import DEFAULT_INTERPOLATION, INTERPOLATIONS, check_interpolation
 from ..model.signals import RodStill, Sampled, Scenario
@@ -299,6 +300,27 @@ def log_recording(df, *, loop: str, interpolation: dict, rename: dict | None = N
     return out
 
 
+def _time_notes(t, path) -> list[str]:
+    """``RecordingError`` for a time column a recording cannot have (too short, not finite, not increasing);
+    else the notes on its sampling (gaps, non-uniform steps)."""
+    if t.size < MIN_SAMPLES:
+        raise RecordingError(f"{path}: {t.size} samples; a recording needs at least {MIN_SAMPLES}")
+    if not np.all(np.isfinite(t)):
+        raise RecordingError(f"{path}: the time column has {int(np.sum(~np.isfinite(t)))} missing or infinite values")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        k = int(np.argmax(dt <= 0))
+        raise RecordingError(f"{path}: time is not strictly increasing at row {k + 2} "
+                             f"(t = {t[k]:.9g} s, then {t[k + 1]:.9g} s)")
+    notes = []
+    gaps = int(np.sum(dt > 5 * float(np.median(dt))))
+    if gaps:
+        notes.append(f"{gaps} gaps longer than 5 sample periods (the model runs through them)")
+    if np.max(dt) > 1.5 * np.min(dt):
+        notes.append(f"non-uniform sampling: steps from {np.min(dt):.3g} to {np.max(dt):.3g} s")
+    return notes
+
+
 def recording_from_table(df, path="<table>", sha256: str = "") -> Recording:
     """A recording from a table already in memory (a DataFrame with the columns of a recording file)."""
     path = Path(path)
@@ -323,22 +345,10 @@ def recording_from_table(df, path="<table>", sha256: str = "") -> Recording:
             raise RecordingError(f"{path}: column {col!r} holds values that are not numbers") from None
         return _to_si(v, unit, si, f"{path}: column {col!r}")
 
+    check_count("rows", len(df), MAX_SAMPLES, f"the recording {path.name}",
+                "decimate it, or cut it into experiments")
     t = column(tname, "s")
-    if t.size < MIN_SAMPLES:
-        raise RecordingError(f"{path}: {t.size} samples; a recording needs at least {MIN_SAMPLES}")
-    if not np.all(np.isfinite(t)):
-        raise RecordingError(f"{path}: the time column has {int(np.sum(~np.isfinite(t)))} missing or infinite values")
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        k = int(np.argmax(dt <= 0))
-        raise RecordingError(f"{path}: time is not strictly increasing at row {k + 2} "
-                             f"(t = {t[k]:.9g} s, then {t[k + 1]:.9g} s)")
-    med = float(np.median(dt))
-    gaps = int(np.sum(dt > 5 * med))
-    if gaps:
-        notes.append(f"{gaps} gaps longer than 5 sample periods (the model runs through them)")
-    if np.max(dt) > 1.5 * np.min(dt):
-        notes.append(f"non-uniform sampling: steps from {np.min(dt):.3g} to {np.max(dt):.3g} s")
+    notes += _time_notes(t, path)
     found = [k for k in INPUTS if k in cols]
     if len(found) != 1:
         raise RecordingError(f"{path}: needs one input column, F_set (closed loop) or V_ref (open loop); "
@@ -437,6 +447,8 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
 
     rng = np.random.default_rng(seed)
     n = int(round(duration * rate)) + 1
+    check_count("samples", n, MAX_SAMPLES, f"duration {duration:g} s x rate {rate:g} Hz",
+                f"a rate of {MAX_SAMPLES / duration:.3g} Hz or less fits this duration")
     t = np.arange(n) / rate
     if jitter:
         t[1:-1] += rng.uniform(-jitter, jitter, n - 2) / rate

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from ..budget import MAX_SAMPLES
 from ..errors import InputError, OperatingPointError, suggest
 from ..model.params import Bench
 from ..model.plant import Plant
@@ -20,7 +21,7 @@ __all__ = ["MAX_GRID_POINTS", "output_grid", "initial_state", "check_physical", 
            "check_scenario"]
 
 #: the largest output grid a simulation accepts: about 40 signals of 8 bytes each per point, 0.3 GB
-MAX_GRID_POINTS = 1_000_000
+MAX_GRID_POINTS = MAX_SAMPLES
 
 
 def output_grid(t, t_end, dt) -> np.ndarray:

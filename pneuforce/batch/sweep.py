@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..budget import MAX_CASES, BudgetError, check_count
 from ..control.tuning import TARGET_FIELDS, check_targets
 from ..errors import InputError, JobSpecError, ParameterError
 from ..model.benchfile import load_bench
@@ -125,6 +126,8 @@ def load_job(path: str | os.PathLike) -> JobSpec:
     for k, vals in grid.items():
         if not isinstance(vals, list) or not vals:
             raise JobSpecError(f"{src}: [grid] {k} must be a non-empty list, got {vals!r}")
+    n_cases = math.prod(len(v) for v in grid.values()) if grid else len(listed)
+    _check_case_count(src, n_cases, grid)
     cases = tuple(expand_cases(grid, listed))
     if not cases:
         cases = ({},)
@@ -146,6 +149,15 @@ def load_job(path: str | os.PathLike) -> JobSpec:
     digest = hashlib.sha256(canonical.encode()).hexdigest()[:16]
     return JobSpec(str(job.get("name", p.stem)), bench_name, job["model"], targets, verify, overrides, cases,
                    job.get("chunk_size"), data.get("plot", {}), src, digest)
+
+
+def _check_case_count(src: str, n_cases: int, grid: dict) -> None:
+    """``JobSpecError`` when the grid's product is beyond :data:`~pneuforce.budget.MAX_CASES`, naming its factors."""
+    try:
+        factors = " x ".join(f"{k} {len(v)} values" for k, v in grid.items()) or "listed"
+        check_count("cases", n_cases, MAX_CASES, factors, "sweep fewer values, or split the job")
+    except BudgetError as exc:
+        raise JobSpecError(f"{src}: [grid] {exc}") from None
 
 
 def _check_case_values(grid: dict, listed: list, src: str) -> None:

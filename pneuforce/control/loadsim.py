@@ -215,7 +215,13 @@ def load_loadsim_spec(path) -> LoadSimSpec:
         raise _bad(src, "[loadsim] delay applies to a measured velocity only (velocity = 'measured')")
     if ls["noise"] and velocity == "command":
         raise _bad(src, "[loadsim] noise applies to a measured velocity only (velocity = 'measured')")
-    motion = _motion(v["motion"], src, p.parent, duration)
+    m = v["motion"]
+    top = {"sine": "frequency", "sweep": "f1"}.get(m["kind"])
+    for key in (k for k in (top, "f0" if m["kind"] == "sweep" else None) if k):
+        if not m[key] < 0.5 / dt:  # the output grid must resolve the motion, and IDAS must follow it
+            raise _bad(src, f"[motion] {key} = {m[key]:g} Hz is at or above the Nyquist frequency 1/(2 dt) = "
+                            f"{0.5 / dt:g} Hz of [loadsim] dt = {dt:g} s; use a smaller dt or a lower frequency")
+    motion = _motion(m, src, p.parent, duration)
     force = _force(v["force"], src, p.parent)
     spec = LoadSimSpec(str(v[""].get("name", p.stem)), bench, motion, force, duration, dt, settle, tuple(ctrl),
                        velocity, delay, ls["noise"], v[""]["description"], src, ls.get("jit"))

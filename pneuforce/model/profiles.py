@@ -20,6 +20,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..budget import MAX_SAMPLES
 from ..errors import InputError
 from .sampled import DEFAULT_INTERPOLATION, EXACT
 from .signals import RodMotion, Sampled, SampledMixin, Signal
@@ -225,6 +226,9 @@ def _read_table(path, kind: str):
         cols = header_columns(df.columns)
     except Exception as exc:  # pandas raises many kinds for a malformed file; the message says which
         raise ProfileError(f"{p}: cannot read the {kind} table: {exc}") from None
+    if len(df) > MAX_SAMPLES:
+        raise ProfileError(f"{p}: {len(df):,} rows of a {kind} file are beyond the {MAX_SAMPLES:,} a run holds; "
+                           "decimate it (the motion needs no more than a few samples per ms)")
     return p, df, cols
 
 

@@ -1,0 +1,66 @@
+"""Size budgets (issue 26 item 1): a run whose product of inputs is beyond the toolkit's limits is refused before
+any work, with the product, its factors and a change that fits (pneuforce.budget)."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pneuforce.app import cli
+from pneuforce.batch.sweep import load_job
+from pneuforce.budget import MAX_CASES, MAX_SAMPLES
+from pneuforce.control.loadsim import load_loadsim_spec
+from pneuforce.errors import JobSpecError
+
+
+def test_a_recording_too_long_to_hold_is_refused_with_its_factors(tmp_path, capsys):
+    rc = cli.main(["make-data", "bertolino2025", "--duration", "600", "--rate", "1e5",
+                   "--out", str(tmp_path / "r.csv")])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.splitlines()) == 1
+    assert "60,000,001 samples (duration 600 s x rate 100000 Hz) is beyond the 1,000,000 a run holds" in err
+    assert "a rate of 1.67e+03 Hz or less fits this duration" in err
+
+
+@pytest.mark.parametrize("keys, values, cases", [(3, 100, 10**6), (8, 10, 10**8)])
+def test_a_sweep_grid_beyond_the_case_limit_is_refused_without_expanding_it(tmp_path, keys, values, cases):
+    """The product is computed from the lengths: 1e8 cases are refused at once, not after a MemoryError."""
+    names = ["P_s", "P_d", "b", "C_max", "xi_n", "sigma_n", "K_p", "K_i"][:keys]
+    grid = "\n".join(f"{k} = {[float(x) for x in np.linspace(1, 2, values) * (1e5 if k.startswith('P_') else 1)]}"
+                     for k in names)
+    f = tmp_path / "j.toml"
+    f.write_text(f"[job]\nbench = \"bertolino2025\"\n[grid]\n{grid}\n")
+    with pytest.raises(JobSpecError, match=rf"\[grid\] {cases:,} cases \({names[0]} {values} values x .*"
+                                           rf"is beyond the {MAX_CASES:,} a run holds"):
+        load_job(f)
+
+
+LOADSIM = """[loadsim]
+duration = "0.2 s"
+dt = "0.1 ms"
+[motion]
+{motion}
+[force]
+kind = "constant"
+value = "1 kN"
+"""
+
+
+def test_a_rod_sine_above_the_output_grids_nyquist_frequency_is_refused(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(LOADSIM.format(motion='kind = "sine"\namplitude = "0.01 mm"\nfrequency = "9 kHz"'))
+    with pytest.raises(JobSpecError, match=r"\[motion\] frequency = 9000 Hz is at or above the Nyquist frequency "
+                                           r"1/\(2 dt\) = 5000 Hz of \[loadsim\] dt = 0.0001 s"):
+        load_loadsim_spec(f)
+
+
+def test_files_with_more_rows_than_a_run_holds_are_refused_by_name(tmp_path, capsys):
+    n = MAX_SAMPLES + 1
+    t = np.arange(n) * 1e-5
+    pd.DataFrame({"t": t, "x_rod": 1e-3 * np.sin(t)}).to_parquet(tmp_path / "traj.parquet")
+    f = tmp_path / "s.toml"
+    f.write_text(LOADSIM.format(motion='kind = "file"\npath = "traj.parquet"'))
+    with pytest.raises(JobSpecError, match=r"1,000,001 rows of a trajectory file are beyond the 1,000,000"):
+        load_loadsim_spec(f)
+    pd.DataFrame({"t": t, "F_set": np.zeros(n), "F_m": np.zeros(n)}).to_parquet(tmp_path / "rec.parquet")
+    assert cli.main(["calibrate", "bertolino2025", str(tmp_path / "rec.parquet"), "--fit", "xi_n"]) == 2
+    assert "1,000,001 rows (the recording rec.parquet) is beyond the 1,000,000" in capsys.readouterr().err
