@@ -231,7 +231,7 @@ def read_toml(path, kind: str) -> tuple[Path, dict]:
     if not p.is_file():
         raise JobSpecError(f"{kind} {str(p)!r} does not exist")
     try:
-        return p, tomllib.loads(p.read_text())
+        return p, tomllib.loads(p.read_text(encoding="utf-8-sig"))  # a byte-order mark dropped
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise JobSpecError(f"{p}: not valid TOML: {exc}") from None
 

@@ -235,6 +235,26 @@ ROWS = [
     ("loadsim-bad-window", ["loadsim", "s.toml"],
      {"s.toml": LOADSIM_FILE.replace('path = "t.csv"', 'path = "t.csv"\nwindow = "5 s"'), "t.csv": TRAJ},
      "[motion] window = '5 s'"),
+    # ---- issue 26: budgets, batch failures, weak answers made clear
+    ("make-data-too-many-samples", ["make-data", "bertolino2025", "--duration", "600", "--rate", "1e5", "--out",
+                                    "r.csv"], {}, "60,000,001 samples (duration 600 s x rate 100000 Hz)"),
+    ("sweep-grid-too-large", ["sweep", "j.toml", "--out", "o"],
+     {"j.toml": JOB.replace('P_s = ["6 bar", "8 bar"]', "\n".join(
+         f"{k} = [{', '.join(str(1.0 + i / 1000) for i in range(100))}]" for k in ("xi_n", "sigma_n", "K_p")))},
+     "1,000,000 cases (xi_n 100 values x sigma_n 100 values x K_p 100 values)"),
+    ("sweep-bad-grid-value", ["sweep", "j.toml", "--out", "o"],
+     {"j.toml": JOB.replace('"8 bar"', '"6 s"')}, "[grid] P_s = '6 s': unit 's' is not a unit of Pa"),
+    ("loadsim-above-nyquist", ["loadsim", "s.toml"],
+     {"s.toml": LOADSIM_FILE.replace('kind = "file"\npath = "t.csv"', 'kind = "sine"\namplitude = "0.01 mm"\n'
+                                     'frequency = "9 kHz"').replace('duration = "0.5 s"',
+                                                                    'duration = "0.5 s"\ndt = "0.1 ms"')},
+     "frequency = 9000 Hz is at or above the Nyquist frequency"),
+    ("export-negative-ts", ["export", "bertolino2025", "--ts", "-1e-3", "--out", "x"], {},
+     "--ts = '-1e-3': allowed (0, 0.1] s"),
+    ("bench-not-utf8", ["bench", "show", "lat.toml"], {"lat.toml": b'title = "caf\xe9"\n'},
+     "not UTF-8 text (byte 12"),
+    ("simulate-amplitude-in-volts-closed-loop", ["simulate", "bertolino2025", "--amplitude", "5 V"], {},
+     "--amplitude is in V but the closed loop's command is in N"),
 ]
 
 
@@ -246,7 +266,10 @@ def _files(row, base: Path) -> Path:
         (d / fn).parent.mkdir(parents=True, exist_ok=True)
         if fn.endswith("/keep"):
             continue
-        (d / fn).write_text(text)
+        if isinstance(text, bytes):  # a file in another encoding
+            (d / fn).write_bytes(text)
+        else:
+            (d / fn).write_text(text)
     return d
 
 

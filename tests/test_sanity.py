@@ -94,3 +94,26 @@ def test_a_sweep_whose_every_case_fails_says_why_and_exits_non_zero(tmp_path, ca
 
     obj = json.loads(captured.out)
     assert obj["ok"] == 0 and obj["failed"] == 2 and len(obj["failure_reasons"]) == 2
+
+
+def test_a_name_where_an_object_belongs_is_said_plainly():
+    """Weak answers made clear (issue 26 item 6): a bench name for a Bench, a word for a Scenario, a single
+    parameter name for the list of names to fit."""
+    with pytest.raises(InputError, match=r"stall_force: bench = 'bertolino2025' is a str, not a Bench; load it "
+                                         r"with load_bench\('bertolino2025'\)"):
+        pf.stall_force("bertolino2025")
+    with pytest.raises(InputError, match=r"simulate: scenario = 'step' is a str, not a Scenario"):
+        pf.simulate(B, "step", 1.0)
+    rec = make_recording(B, Scenario(Sine(amplitude=300.0, omega=30.0)), 0.2)
+    from pneuforce.analysis.recordings import recording_from_table
+
+    res = pf.calibrate(B.replace(xi_n=1.05 * B.xi_n), [recording_from_table(rec)], "xi_n", suggest=False)
+    assert res.names == ["xi_n"] and res.values[0] == pytest.approx(B.xi_n, rel=1e-3)
+
+
+def test_a_bench_file_with_a_byte_order_mark_reads_as_without(tmp_path):
+    from pneuforce.model.benchfile import load_bench, models_dir
+
+    text = (models_dir() / "bertolino2025.toml").read_bytes()
+    (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + text)
+    assert load_bench(tmp_path / "bom.toml").to_dict() == B.to_dict()

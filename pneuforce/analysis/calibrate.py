@@ -302,7 +302,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     when a C compiler is on PATH. The results are those of the interpreted plant to the
     integration's tolerance (tests/test_calibrate.py).
     """
-    names = list(fit)
+    names = [n.strip() for n in fit.split(",")] if isinstance(fit, str) else list(fit)  # "xi_n" is one name
     recordings = list(recordings)
     _check_request(names, loss, recordings, priors or {})
     tic = time.perf_counter()

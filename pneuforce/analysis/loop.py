@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..model.delay import pade_realization
-from ..model.params import Bench
+from ..model.params import Bench, require_bench
 from ..model.pi import pi_tf_coefficients
 from .linearize import linearize
 from .operating import OperatingPoint, paper_point
@@ -171,6 +171,7 @@ def jacobian_loop(bench: Bench, point: OperatingPoint | None = None, orifice_law
 
 def loop_model(bench: Bench, model: str = "secant", point: OperatingPoint | None = None) -> LoopModel:
     """``secant`` (formulas), ``jacobian`` (ISO 6358 plant) or ``secant_jacobian`` (secant plant)."""
+    require_bench(bench, "loop_model")
     if model == "secant":
         return secant_loop(bench)
     if model == "jacobian":

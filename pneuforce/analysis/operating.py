@@ -23,7 +23,7 @@ import numpy as np
 from ..errors import InputError, OperatingPointError
 from ..fastcall import buffered
 from ..model.delay import pade_realization
-from ..model.params import Bench
+from ..model.params import Bench, require_bench
 from ..model.plant import Plant, PlantOptions, build_plant, plant_for
 from ..threads import built_once
 
@@ -116,6 +116,7 @@ def stall_force(bench: Bench) -> float:
     >>> round(stall_force(load_bench("bertolino2025")))
     14074
     """
+    require_bench(bench, "stall_force")
     return blocked_force(bench, bench.P_s, bench.P_d)
 
 
@@ -297,6 +298,7 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     >>> op.is_equilibrium
     True
     """
+    require_bench(bench, "trim")
     plant = plant or plant_for(bench, loop=loop)
     for name, v, unit in (("force", force, "N"), ("x_rod", x_rod, "m")):
         if not (isinstance(v, int | float | np.floating) and np.isfinite(v)):

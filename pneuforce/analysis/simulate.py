@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import InputError, SimulationError, renamed
 from ..fastcall import buffered
 from ..jit import compiled_integrator, jit_available, jit_directory, jit_options
-from ..model.params import Bench
+from ..model.params import Bench, require_bench
 from ..model.plant import Plant, plant_for
 from ..model.sampled import integration_grid
 from ..model.signals import Scenario
@@ -378,6 +378,10 @@ def simulate(
     True
     """
     t_end = renamed("t_end", "duration", t_end, duration, "simulate")
+    require_bench(bench, "simulate")
+    if not isinstance(scenario, Scenario):
+        raise InputError(f"simulate: scenario = {scenario!r} is a {type(scenario).__name__}, not a Scenario; e.g. "
+                         "Scenario(Step(final=1000.0, t_step=0.01))")
     plant = plant or plant_for(bench, loop=loop)
     p = plant.param_vector(bench)
     t = output_grid(t, t_end, dt)

@@ -106,9 +106,12 @@ def load_bench(name_or_path: str | os.PathLike, **overrides: Any) -> Bench:
     """
     path = bench_path(name_or_path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8-sig"))  # a byte-order mark is not TOML's: dropped
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"not valid TOML: {exc}", source=str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"not UTF-8 text (byte {exc.start}: {exc.object[exc.start:exc.start + 1]!r}); save the "
+                             "bench file as UTF-8", source=str(path)) from None
     bench = bench_from_mapping(data, source=str(path), name=path.stem)
     return bench.replace(**overrides) if overrides else bench
 

@@ -393,6 +393,13 @@ class Bench:
         return dataclasses.replace(self, provenance=prov, **parsed)
 
 
+def require_bench(bench, where: str) -> None:
+    """``InputError`` unless ``bench`` is a :class:`Bench` (a name or a path is not one: load it first)."""
+    if not isinstance(bench, Bench):
+        hint = f"; load it with load_bench({bench!r})" if isinstance(bench, str) else ""
+        raise InputError(f"{where}: bench = {bench!r} is a {type(bench).__name__}, not a Bench{hint}")
+
+
 def piston_areas(D, d_rod):
     """Active areas ``(A_1, A_2)`` [m^2] of a bore ``D`` with a rod ``d_rod`` on the chamber-2 side [m].
 
