@@ -249,6 +249,8 @@ ROWS = [
                                      'frequency = "9 kHz"').replace('duration = "0.5 s"',
                                                                     'duration = "0.5 s"\ndt = "0.1 ms"')},
      "frequency = 9000 Hz is at or above the Nyquist frequency"),
+    ("export-unstable-rate", ["export", "bertolino2025", "--ts", "0.1", "--out", "x"], {},
+     "Ts = 0.1 s: the bench's PI sampled at this rate does not stabilise the loop"),
     ("export-negative-ts", ["export", "bertolino2025", "--ts", "-1e-3", "--out", "x"], {},
      "--ts = '-1e-3': allowed (0, 0.1] s"),
     ("bench-not-utf8", ["bench", "show", "lat.toml"], {"lat.toml": b'title = "caf\xe9"\n'},

@@ -23,12 +23,15 @@ def _abcd(sys):
 
 
 def freq_eval(sys, omega) -> np.ndarray:
-    """SISO response ``H(j omega)`` of a state-space system, vectorised over ``omega`` [rad/s].
+    """SISO response ``H(j omega)`` of a state-space system, vectorised over ``omega`` [rad/s]; of a discrete one
+    (``dt > 0``), ``H(exp(j omega dt))``.
 
     Uses the eigendecomposition of ``A`` when it is well conditioned, else batched solves.
     """
     A, B, C, D = _abcd(sys)
     w = np.atleast_1d(np.asarray(omega, float))
+    dt = getattr(sys, "dt", 0)
+    s = np.exp(1j * w * dt) if dt not in (0, None, True) and dt > 0 else 1j * w
     n = A.shape[0]
     if n == 0:
         return np.full(w.shape, D[0, 0], dtype=complex)
@@ -36,8 +39,8 @@ def freq_eval(sys, omega) -> np.ndarray:
     if np.linalg.cond(V) < 1e8:
         cb = (C @ V)[0]
         vb = np.linalg.solve(V, B)[:, 0]
-        return np.sum(cb * vb / (1j * w[:, None] - lam[None, :]), axis=1) + D[0, 0]
-    M = 1j * w[:, None, None] * np.eye(n)[None] - A[None]
+        return np.sum(cb * vb / (s[:, None] - lam[None, :]), axis=1) + D[0, 0]
+    M = s[:, None, None] * np.eye(n)[None] - A[None]
     x = np.linalg.solve(M, np.broadcast_to(B[:, :1], (w.size, n, 1)))
     return (C[:1] @ x)[:, 0, 0] + D[0, 0]
 

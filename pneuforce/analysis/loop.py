@@ -13,6 +13,7 @@ approximant the nonlinear plant uses:
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -33,7 +34,8 @@ from .secant import (
     secant_plant_tf,
 )
 
-__all__ = ["LoopModel", "pi_controller", "delay_model", "secant_loop", "jacobian_loop", "loop_model"]
+__all__ = ["sampled_loop", "sampled_margins", "LoopModel", "pi_controller", "delay_model", "secant_loop",
+           "jacobian_loop", "loop_model"]
 
 MODELS = ("secant", "jacobian", "secant_jacobian")
 
@@ -179,3 +181,37 @@ def loop_model(bench: Bench, model: str = "secant", point: OperatingPoint | None
     if model == "secant_jacobian":
         return jacobian_loop(bench, point, "secant")
     raise InputError(f"model = {model!r}: must be one of {', '.join(MODELS)}")
+
+
+def sampled_loop(loop: LoopModel, Ts: float, method: str = "zoh") -> control.StateSpace:
+    """The loop with the bench's PI sampled at ``Ts`` [s], broken at the valve input (docs/controllers.md K2).
+
+    ``C(z)`` is the discrete PI of :mod:`pneuforce.model.pi` (``zoh``: ``K_p + K_i Ts/(z - 1)``; ``tustin``:
+    ``K_p + K_i (Ts/2)(z + 1)/(z - 1)``); the valve, the plant and the loop delay ``tau_d`` are seen through the
+    D/A converter's zero-order hold (``c2d``, which adds the half-sample lag). ``tau_d`` stands for the
+    acquisition, computation and output delays, as in the continuous loop.
+    """
+    if not (Ts > 0 and math.isfinite(Ts)):
+        raise InputError(f"Ts = {Ts!r} s: must be a finite number > 0")
+    b = loop.bench
+    if method == "zoh":  # (K_p z + K_i Ts - K_p) / (z - 1)
+        C = control.tf([b.K_p, b.K_i * Ts - b.K_p], [1.0, -1.0], Ts)
+    elif method == "tustin":  # ((K_p + K_i Ts/2) z + (K_i Ts/2 - K_p)) / (z - 1)
+        C = control.tf([b.K_p + b.K_i * Ts / 2, b.K_i * Ts / 2 - b.K_p], [1.0, -1.0], Ts)
+    else:
+        raise InputError(f"method = {method!r}: 'zoh' or 'tustin'")
+    Gd = control.c2d(control.series(loop.delay, loop.plant[1, 0]), Ts, "zoh")
+    return control.series(control.tf2ss(C), Gd)
+
+
+def sampled_margins(loop: LoopModel, Ts: float, method: str = "zoh") -> dict:
+    """The margins of :func:`sampled_loop` (on a grid to just below the Nyquist frequency ``pi/Ts``) and whether
+    its closed loop is stable (every pole inside the unit circle; ``max_pole_modulus``)."""
+    from .freqresp import loop_margins
+
+    L = sampled_loop(loop, Ts, method)
+    w = np.logspace(-2, np.log10(0.999 * math.pi / Ts), 4000)
+    m = loop_margins(L, w).to_dict()
+    poles = np.linalg.eigvals(np.asarray(control.feedback(L, 1).A, float))
+    rho = float(np.max(np.abs(poles))) if poles.size else 0.0
+    return {**m, "Ts_s": Ts, "method": method, "max_pole_modulus": rho, "stable": rho < 1.0}

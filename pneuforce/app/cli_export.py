@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from ..errors import InputError
 from ..jsonio import dumps
 from .argtypes import number, output_dir
@@ -51,11 +53,18 @@ def _cmd_export(args) -> int:
 
         if args.spec is not None:
             raise InputError("--spec is the MPC's; the PI's numbers are the bench file's")
+        from ..control.tuning import sampled_pi_check
+
         ts = 1e-3 if args.ts is None else args.ts
         method = args.method or "zoh"
+        margins, warnings = sampled_pi_check(bench, ts, method)  # refuses a PI unstable at this rate
+        for w in warnings:
+            print(f"pneuforce export: warning: {w}", file=sys.stderr)
         files = export_pi(bench, args.out, ts, method, overwrite=args.overwrite)
         obj = {"bench": bench.name, "controller": "pi", "Ts_s": ts, "method": method,
-               "files": [str(p) for p in files.values()]}
+               "sampled_margins": {k: margins[k] for k in ("gain_margin_db", "phase_margin_deg",
+                                                           "gain_crossover_rad_s", "max_pole_modulus")},
+               "warnings": warnings, "files": [str(p) for p in files.values()]}
         text = (f"{bench.name}: the PI ({method}, Ts = {ts:g} s) in {args.out}: " + ", ".join(files)
                 + "; build with make")
     print(dumps(obj) if args.json else text)

@@ -437,6 +437,13 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     summary["warnings"] = ([f"the setpoint reaches {F.max() if F.max() >= hi else F.min():.6g} N, beyond the force "
                             f"the bench can hold, ({lo:.6g}, {hi:.6g}) N: no controller can follow it there"]
                            if F.max() >= hi or F.min() <= lo else [])
+    if any(c.startswith("pi") for c in controllers):  # the PI compared is sampled at the MPC's Ts
+        from .tuning import sampled_pi_check
+
+        try:
+            summary["warnings"] += sampled_pi_check(b, settings.Ts)[1]
+        except InputError as exc:
+            summary["warnings"].append(f"the PI compared: {exc}")
     return MPCRun(sc, logs, summary)
 
 

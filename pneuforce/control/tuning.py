@@ -28,7 +28,7 @@ from ..model.pi import pi_tf_coefficients, tracking_time
 from ..specfile import Field
 
 __all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
-           "check_targets", "TARGET_RANGES", "TARGET_FIELDS",
+           "check_targets", "TARGET_RANGES", "TARGET_FIELDS", "sampled_pi_check",
            "NonlinearMetrics"]
 
 
@@ -489,3 +489,26 @@ def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offse
     return NonlinearMetrics(overshoot, settle, iae, sine_omega, float(np.sqrt(np.mean(e**2))),
                             float(20 * np.log10(abs(H))), float(np.degrees(np.angle(H))),
                             float(step - F[-1]))
+
+
+def sampled_pi_check(bench, Ts: float, method: str = "zoh") -> tuple[dict, list[str]]:
+    """The bench's PI sampled at ``Ts`` [s] on the exact Jacobian loop (:func:`~pneuforce.analysis.loop.
+    sampled_margins`): ``(margins, warnings)``; ``InputError`` when the sampled loop is unstable, a warning for
+    each margin below its design target (``gm`` 10 dB, ``pm`` 60 deg, :data:`TARGET_FIELDS`)."""
+    from ..analysis.loop import loop_model, sampled_margins
+
+    loop = loop_model(bench, "jacobian")
+    m = sampled_margins(loop, Ts, method)
+    if not m["stable"]:
+        wc = loop_margins(loop.L).gain_crossover_rad_s
+        raise InputError(f"Ts = {Ts:g} s: the bench's PI sampled at this rate does not stabilise the loop (a "
+                         f"closed-loop pole at |z| = {m['max_pole_modulus']:.3g} > 1; the continuous loop crosses over "
+                         f"at {wc:.3g} rad/s, the Nyquist frequency pi/Ts is {math.pi / Ts:.3g} rad/s); use a shorter "
+                         "sample time")
+    warnings = []
+    for key, name, unit, target in (("gain_margin_db", "gain margin", "dB", TARGET_FIELDS["gm"].default),
+                                    ("phase_margin_deg", "phase margin", "deg", TARGET_FIELDS["pm"].default)):
+        if m[key] < target:
+            warnings.append(f"sampled at Ts = {Ts:g} s the PI's {name} is {m[key]:.3g} {unit}, below the design "
+                            f"target {target:g} {unit}")
+    return m, warnings
