@@ -301,6 +301,17 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     runs: BENCHMARKS.md, "Calibration"); unset:
     when a C compiler is on PATH. The results are those of the interpreted plant to the
     integration's tolerance (tests/test_calibrate.py).
+
+    Examples
+    --------
+    >>> from pneuforce.model.benchfile import load_bench
+    >>> from pneuforce.model.signals import Scenario, Sine
+    >>> from pneuforce.analysis.recordings import make_recording, recording_from_table
+    >>> b = load_bench("bertolino2025")
+    >>> rec = recording_from_table(make_recording(b, Scenario(Sine(amplitude=300.0, omega=30.0)), 0.2))
+    >>> fit = calibrate(b.replace(xi_n=1.05 * b.xi_n), [rec], ["xi_n"], suggest=False)
+    >>> bool(abs(fit.values[0] / b.xi_n - 1) < 1e-3)
+    True
     """
     names = [n.strip() for n in fit.split(",")] if isinstance(fit, str) else list(fit)  # "xi_n" is one name
     recordings = list(recordings)

@@ -163,6 +163,12 @@ def secant_check(bench: Bench, omega=None) -> SecantCheck:
     All three models are taken under the assumptions of Section IV (``n = 1``, friction off, a
     leak-free valve: :func:`~pneuforce.analysis.operating.linear_model_bench`), so that a difference
     between (a) and (b) can only be the hand algebra's.
+
+    Examples
+    --------
+    >>> from pneuforce.model.benchfile import load_bench
+    >>> secant_check(load_bench("bertolino2025")).findings
+    []
     """
     w = np.logspace(-1, 3, 400) if omega is None else np.asarray(omega, float)
     # all three under Section IV's assumptions (n = 1, no friction, no leakage): like with like

@@ -172,7 +172,15 @@ def jacobian_loop(bench: Bench, point: OperatingPoint | None = None, orifice_law
 
 
 def loop_model(bench: Bench, model: str = "secant", point: OperatingPoint | None = None) -> LoopModel:
-    """``secant`` (formulas), ``jacobian`` (ISO 6358 plant) or ``secant_jacobian`` (secant plant)."""
+    """``secant`` (formulas), ``jacobian`` (ISO 6358 plant) or ``secant_jacobian`` (secant plant).
+
+    Examples
+    --------
+    >>> from pneuforce.analysis.freqresp import loop_margins
+    >>> from pneuforce.model.benchfile import load_bench
+    >>> round(loop_margins(loop_model(load_bench("bertolino2025"), "secant").L).phase_margin_deg, 1)
+    87.5
+    """
     require_bench(bench, "loop_model")
     if model == "secant":
         return secant_loop(bench)

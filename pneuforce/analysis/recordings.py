@@ -242,7 +242,20 @@ def write_recording(df, path, interpolation: dict | None = None, loop: str | Non
     """Write a recording table as CSV (a ``# comment`` line, then the interpolation line, then the table) or
     Parquet (the interpolation in the schema's metadata), so that :func:`read_recording` rebuilds the inputs as
     the data were made (``interpolation``: default the table's ``attrs``, as :func:`make_recording` sets it, else
-    :data:`INTERPOLATION`; ``loop`` from the input column)."""
+    :data:`INTERPOLATION`; ``loop`` from the input column).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from pneuforce.model.benchfile import load_bench
+    >>> from pneuforce.model.signals import Scenario, Sine
+    >>> df = make_recording(load_bench("bertolino2025"), Scenario(Sine(amplitude=300.0, omega=30.0)), 0.1)
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "r.csv"
+    >>> write_recording(df, path)
+    >>> rec = read_recording(path)
+    >>> rec.loop, rec.t.size
+    ('closed', 101)
+    """
     path = Path(path)
     interpolation = interpolation or df.attrs.get("interpolation") or dict(INTERPOLATION)
     loop = loop or df.attrs.get("loop")
@@ -434,6 +447,14 @@ def make_recording(bench, scenario, duration: float, *, rate: float = 1000.0, lo
     analogue input). The table's ``attrs["interpolation"]`` says what to read it back with
     (:func:`write_recording` writes it into the file); a ``continuous`` input is stated as ``spline``, the
     nearest reconstruction.
+
+    Examples
+    --------
+    >>> from pneuforce.model.benchfile import load_bench
+    >>> from pneuforce.model.signals import Scenario, Sine
+    >>> df = make_recording(load_bench("bertolino2025"), Scenario(Sine(amplitude=300.0, omega=30.0)), 0.1)
+    >>> len(df), list(df.columns[:2])
+    (101, ['t [s]', 'F_set [N]'])
     """
     import pandas as pd
 

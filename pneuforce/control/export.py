@@ -105,7 +105,16 @@ def _bench_params_header(bench: Bench, Ts: float, method: str, extra: tuple = ()
 
 
 def export_pi(bench: Bench, out_dir, Ts: float, method: str = "zoh", *, overwrite: bool = False) -> dict:
-    """Write the C library of the bench's PI sampled at ``Ts`` [s] into ``out_dir``; returns the file paths."""
+    """Write the C library of the bench's PI sampled at ``Ts`` [s] into ``out_dir``; returns the file paths.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pneuforce.model.benchfile import load_bench
+    >>> files = export_pi(load_bench("bertolino2025"), tempfile.mkdtemp() + "/pi", 1e-3)
+    >>> sorted(files)[:3]
+    ['Makefile', 'bench_params.h', 'main.c']
+    """
     if not (Ts > 0 and Ts <= 0.1):
         raise InputError(f"Ts = {Ts!r} s: allowed (0, 0.1] s")
     with staged_folder(out_dir, overwrite) as out:
@@ -214,6 +223,15 @@ def export_mpc(scenario, out_dir, *, overwrite: bool = False) -> dict:
     Python fast path), DAQP warm-started from the previous active set and retried cold, the fallback chain
     (the previous plan shifted, then the PI that runs alongside tracking the applied command), the D/A limit.
     The solver's C is DAQP's own (vendored, :data:`DAQP_VERSION`). Returns the written file paths.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pneuforce.control.mpc_runner import load_mpc_spec
+    >>> from pneuforce.model.benchfile import synthesis_dir
+    >>> files = export_mpc(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), tempfile.mkdtemp() + "/mpc")
+    >>> "pneuforce_mpc.c" in files
+    True
     """
     with staged_folder(out_dir, overwrite) as out:
         _write_export_mpc(scenario, out)

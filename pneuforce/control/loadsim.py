@@ -192,7 +192,15 @@ def _force(q: dict, src, base: Path) -> Signal:
 
 def load_loadsim_spec(path) -> LoadSimSpec:
     """Read and check a load-simulation spec by its schema (:data:`SPEC`, docs/specs.md); errors name the file,
-    the table, the key and what is allowed. A profile the bench cannot follow is refused here."""
+    the table, the key and what is allowed. A profile the bench cannot follow is refused here.
+
+    Examples
+    --------
+    >>> from pneuforce.model.benchfile import synthesis_dir
+    >>> spec = load_loadsim_spec(synthesis_dir() / "loadsim_sine_4mm_5Hz.toml")
+    >>> spec.duration, round(spec.motion.omega / (2 * 3.141592653589793), 9)
+    (2.0, 5.0)
+    """
     p, v = read_spec(path, SPEC)
     src = str(p)
     ls = v["loadsim"]
@@ -356,7 +364,17 @@ def _mpc_frame(spec: LoadSimSpec, F0: float):
 
 
 def run_loadsim(spec: LoadSimSpec, *, progress: bool = False) -> LoadSimResult:
-    """Run every controller of ``spec`` on the nonlinear plant; the surplus force of each."""
+    """Run every controller of ``spec`` on the nonlinear plant; the surplus force of each.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> from pneuforce.model.benchfile import synthesis_dir
+    >>> spec = load_loadsim_spec(synthesis_dir() / "loadsim_sine_4mm_5Hz.toml")
+    >>> res = run_loadsim(dataclasses.replace(spec, duration=0.05, settle=0.01, controllers=("pi",)))
+    >>> [c["name"] for c in res.summary()["controllers"]]
+    ['pi']
+    """
     import pandas as pd
     from tqdm.auto import tqdm
 

@@ -169,6 +169,13 @@ def load_mpc_spec(path: str | Path) -> MPCScenario:
     is checked as a whole: the sample count against a budget, sine frequencies against the sample rate,
     the rod motion against the stroke, the failure indices against the run. Every error names the file,
     the table, the key, the value and what is allowed.
+
+    Examples
+    --------
+    >>> from pneuforce.model.benchfile import synthesis_dir
+    >>> sc = load_mpc_spec(synthesis_dir() / "mpc_sine.toml")
+    >>> sc.settings.Ts, sc.settings.N
+    (0.001, 20)
     """
     p, v = read_spec(path, SPEC)
     src = str(p)
@@ -412,6 +419,15 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     of :data:`CONTROLLERS` (a comparison is summarised when both its controllers ran). ``check_deadline=False``
     applies every optimal plan whatever the step took, so that the run does not depend on the machine's speed
     (deadline misses are then neither counted nor acted on: for tests and offline studies).
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> from pneuforce.model.benchfile import synthesis_dir
+    >>> sc = load_mpc_spec(synthesis_dir() / "mpc_sine.toml")
+    >>> run = run_mpc(dataclasses.replace(sc, duration=0.01), controllers=("mpc", "pi"), check_deadline=False)
+    >>> run.summary()["steps"], sorted(run.logs)
+    (10, ['mpc', 'pi'])
     """
     b = sc.bench
     Ts = sc.settings.Ts

@@ -88,6 +88,14 @@ def export_plant(bench: Bench, out_dir, rate: float = 1e5, loop: str = "open", s
     ``F_set``). The initial state is the equilibrium holding ``force`` [N] with the rod at ``x_rod`` [m].
     ``scheme`` is the integration scheme, ``"be"`` (default) or ``"radau2"`` (``method``: its old name, deprecated;
     the PI export's ``method`` is its discretisation, docs/conventions.md U2).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pneuforce.model.benchfile import load_bench
+    >>> files = export_plant(load_bench("bertolino2025"), tempfile.mkdtemp() + "/plant")
+    >>> "pneuforce_plant.c" in files
+    True
     """
     method = renamed("method", "scheme", method, scheme, "export_plant") or "be"
     if not (np.isfinite(rate) and 1e3 <= rate <= 1e7):

@@ -457,6 +457,14 @@ def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offse
     ``t = 0.01 s`` over ``duration`` [s] (default 1.5 s; ``t_end``: its old name, deprecated); IAE [N s] over
     the run; for the sine, RMS tracking error [N] and the
     gain [dB] and phase [deg] of the fundamental over the last two periods.
+
+    Examples
+    --------
+    >>> from pneuforce.model.benchfile import load_bench
+    >>> b = load_bench("bertolino2025")
+    >>> m = verify_nonlinear(b, b.K_p, b.K_i, duration=0.5)
+    >>> bool(0 <= m.overshoot_pct < 50 and m.sine_rms_error_N > 0)
+    True
     """
     from ..analysis.simulate import simulate
     from ..model.signals import Scenario, Sine, Step

@@ -144,6 +144,13 @@ def frequency_response(bench: Bench, omegas=None, amplitude: float = 1000.0, *, 
         Processes (default: the cores); 1 runs serially in this process.
     progress : bool
         Show a progress bar.
+
+    Examples
+    --------
+    >>> from pneuforce.model.benchfile import load_bench
+    >>> fr = frequency_response(load_bench("bertolino2025"), [10.0, 100.0], workers=1, progress=False)
+    >>> len(fr.to_frame()), fr.summary()["failed_points"]
+    (2, 0)
     """
     import pandas as pd
     from tqdm.auto import tqdm
