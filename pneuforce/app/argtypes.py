@@ -114,23 +114,21 @@ def integer(flag: str, lo: int, hi: int, unit: str = ""):
     return conv
 
 
-def fractions(flag: str, lo: float = 0.0, hi: float = 1.0):
-    """A comma-separated list of numbers in ``(lo, hi]``."""
+def fractions(flag: str, lo: float = 0.0, hi: float = 1.0, unit: str = ""):
+    """A comma-separated list of values in ``(lo, hi]``, each a bare number in ``unit`` or a unit string
+    (``"2 mm, 5 mm"``), read by the same :class:`~pneuforce.specfile.Field` as one value (docs/conventions.md U1)."""
+    field = Field(flag, unit=unit, lo=lo, hi=hi, lo_open=True)
 
     def conv(text: str) -> list[float]:
-        parts = [p for p in text.split(",") if p.strip()]
+        parts = [p.strip() for p in text.split(",") if p.strip()]
         if not parts:
-            raise argparse.ArgumentTypeError(f"{flag} = {text!r}: expected comma-separated numbers in ({lo:g}, {hi:g}]")
-        out = []
-        for p in parts:
-            try:
-                v = float(p)
-            except ValueError:
-                raise argparse.ArgumentTypeError(f"{flag} = {text!r}: {p.strip()!r} is not a number") from None
-            if not (math.isfinite(v) and lo < v <= hi):
-                raise argparse.ArgumentTypeError(f"{flag} = {text!r}: {p.strip()} is outside ({lo:g}, {hi:g}]")
-            out.append(v)
-        return out
+            raise argparse.ArgumentTypeError(f"{flag} = {text!r}: expected comma-separated values in "
+                                             f"{field.allowed()}")
+        try:
+            return [field.read(p, flag) for p in parts]
+        except InputError as exc:
+            raise argparse.ArgumentTypeError(f"{exc}" + (f" (in {flag} = {text!r})" if len(parts) > 1 else "")) \
+                from None
 
     return conv
 

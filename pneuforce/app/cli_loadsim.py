@@ -83,9 +83,10 @@ def register(sub) -> None:
     lp.add_argument("--out", type=output_dir("--out"), help="folder for the Parquet logs and the plot")
     lp.add_argument("--map", action="store_true",
                     help="attenuation map over rod amplitude x frequency (sines) at the profile's bench and force")
-    lp.add_argument("--amplitudes", type=fractions("--amplitudes", 0.0, 0.5), default=[0.002, 0.005, 0.01, 0.02],
-                    help="map amplitudes [m], comma-separated (default 0.002,0.005,0.01,0.02)")
-    lp.add_argument("--frequencies", type=fractions("--frequencies", 0.0, 100.0), default=[0.5, 1.0, 2.0, 5.0, 10.0],
+    lp.add_argument("--amplitudes", type=fractions("--amplitudes", 0.0, 0.5, "m"), default=[0.002, 0.005, 0.01, 0.02],
+                    help="map amplitudes [m, or with units: '2 mm, 5 mm'], comma-separated (default 2, 5, 10, 20 mm)")
+    lp.add_argument("--frequencies", type=fractions("--frequencies", 0.0, 100.0, "Hz"),
+                    default=[0.5, 1.0, 2.0, 5.0, 10.0],
                     help="map frequencies [Hz], comma-separated (default 0.5,1,2,5,10)")
     lp.add_argument("--disturbance", action="store_true",
                     help="the disturbance path (rod speed -> surplus force) per controller against the linear models")
