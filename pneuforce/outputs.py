@@ -2,11 +2,11 @@
 
 A file is written under a temporary name in its own folder and renamed over the target when complete
 (:func:`atomic_path`; ``os.replace`` is atomic on POSIX), so a process killed midway -- SIGTERM, ``kill -9``, a
-full disk -- leaves the old file or the new one, never a part. A folder of outputs (a report) is built beside the
-old one and swapped in (:func:`atomic_folder`). A folder the toolkit writes into keeps a manifest of the files it
-wrote and their SHA-256 (:class:`OutputFolder`): a file there that the toolkit did not write, or that was edited
-since, is not overwritten unless the caller says so (``--overwrite``). A failed write is an :class:`OutputError`
-naming the path and the operating system's reason.
+full disk -- leaves the old file or the new one, never a part. A folder of outputs (a report, an export) is built
+beside the old one and published when complete (:func:`staged_folder`). A folder the toolkit writes into keeps a
+manifest of the files it wrote and their SHA-256 (:class:`OutputFolder`): a file there that the toolkit did not
+write, or that was edited since, is not overwritten unless the caller says so (``--overwrite``). A failed write is
+an :class:`OutputError` naming the path and the operating system's reason.
 
 Written by hand rather than taken from a library: the standard library's ``os.replace`` is the whole mechanism, and
 the manifest is the toolkit's own rule.
@@ -23,7 +23,7 @@ from pathlib import Path
 
 from .errors import PneuforceError
 
-__all__ = ["OutputError", "atomic_path", "write_text", "write_csv", "atomic_folder", "staged_folder", "OutputFolder",
+__all__ = ["OutputError", "atomic_path", "write_text", "write_csv", "staged_folder", "OutputFolder",
            "MANIFEST"]
 
 #: the manifest of a folder the toolkit writes into
@@ -63,32 +63,6 @@ def write_text(path, text: str) -> Path:
     return Path(path)
 
 
-@contextlib.contextmanager
-def atomic_folder(path):
-    """A fresh folder beside ``path`` to build a set of outputs in; swapped in for ``path`` (the old folder
-    removed) when the block ends without an error, removed when it does not. Killed midway, the old folder is
-    left as it was (and the half-built one under a hidden name)."""
-    path = Path(path)
-    new = path.with_name(f".{path.name}.new-{os.getpid()}")
-    old = path.with_name(f".{path.name}.old-{os.getpid()}")
-    try:
-        shutil.rmtree(new, ignore_errors=True)
-        new.mkdir(parents=True)
-        yield new
-        if path.exists():
-            os.replace(path, old)
-        os.replace(new, path)
-        shutil.rmtree(old, ignore_errors=True)
-    except OSError as exc:
-        shutil.rmtree(new, ignore_errors=True)
-        if old.exists() and not path.exists():
-            os.replace(old, path)
-        raise OutputError(f"cannot write {path}: {_reason(exc)}") from None
-    except BaseException:
-        shutil.rmtree(new, ignore_errors=True)
-        raise
-
-
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -96,9 +70,8 @@ def _sha256(path: Path) -> str:
 class OutputFolder:
     """A folder the toolkit writes files into, with the manifest of what it wrote.
 
-    :meth:`check` (before any work) refuses to overwrite a file the toolkit did not write or that was edited
-    since, unless ``overwrite``; :meth:`write_text` and :meth:`copy` write atomically and record the file;
-    :meth:`close` writes the manifest.
+    :meth:`check` (before any change) refuses to overwrite a file the toolkit did not write or that was edited
+    since, unless ``overwrite``; :meth:`close` writes the manifest.
     """
 
     def __init__(self, path, overwrite: bool = False):
@@ -122,23 +95,6 @@ class OutputFolder:
                 why = ("was edited since the toolkit wrote it" if name in self.manifest
                        else "was not written by pneuforce")
                 raise OutputError(f"{p} exists and {why}; give --overwrite to replace it")
-
-    def write_text(self, name: str, text: str) -> Path:
-        self.check([name])
-        p = write_text(self.path / name, text)
-        self.manifest[name] = _sha256(p)
-        return p
-
-    def copy(self, source, name: str) -> Path:
-        self.check([name])
-        with atomic_path(self.path / name) as tmp:
-            shutil.copyfile(source, tmp)
-        self.manifest[name] = _sha256(self.path / name)
-        return self.path / name
-
-    def record(self, name: str) -> None:
-        """Record a file written into the folder by other means (atomically, by the caller)."""
-        self.manifest[name] = _sha256(self.path / name)
 
     def close(self) -> None:
         write_text(self.path / MANIFEST, json.dumps({"written_by": "pneuforce", "files": self.manifest}, indent=2,

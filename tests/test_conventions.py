@@ -99,9 +99,10 @@ def test_a_key_with_units_means_the_same_as_its_bare_number(tmp_path):
     src = (synthesis_dir() / "mpc_sine.toml").read_text()
     base = load_mpc_spec(synthesis_dir() / "mpc_sine.toml")
     f = tmp_path / "u.toml"
-    f.write_text(src.replace("Ts = 0.001", 'Ts = "1 ms"').replace("duration = ", "duration = ", 1))
-    assert "Ts = \"1 ms\"" in f.read_text()
-    assert load_mpc_spec(f).settings == base.settings
+    f.write_text(src.replace("Ts = 0.001", 'Ts = "1 ms"').replace("duration = 1.0", 'duration = "1000 ms"'))
+    assert 'Ts = "1 ms"' in f.read_text() and 'duration = "1000 ms"' in f.read_text()
+    sc = load_mpc_spec(f)
+    assert sc.settings == base.settings and sc.duration == base.duration == 1.0
 
 
 def test_the_mpc_keys_that_had_no_range_are_checked(tmp_path):

@@ -300,6 +300,36 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     """
     require_bench(bench, "trim")
     plant = plant or plant_for(bench, loop=loop)
+    P_sum = _check_trim_request(bench, force, x_rod, P_sum)
+    leak_free = bench.C_leak == 0.0
+    p = plant.param_vector(bench)
+    # initial guess: valve closed, pressures splitting the force about P_sum / 2
+    A = 0.5 * (bench.A_1 + bench.A_2)
+    guess = {"P1": 0.5 * P_sum + 0.5 * force / A, "P2": 0.5 * P_sum - 0.5 * force / A, "F_m": force,
+             "T1": bench.T_w, "T2": bench.T_w}
+    x_guess = plant.state_vector(guess, bench) / plant.x_scale
+    w0 = np.concatenate([x_guess, np.full(plant.nz, force / 1e3),
+                         np.zeros(1 if plant.options.loop == "open" else 0)])
+    solver = buffered(_trim_solver(plant, leak_free, bench.K_i > 0))  # this thread's own work memory
+    (w,) = solver(w0, np.concatenate([p, [force, x_rod, P_sum]])).values()
+    w = w.ravel()
+    x = w[: plant.nx] * plant.x_scale
+    z = w[plant.nx: plant.nx + plant.nz] * plant.z_scale
+    if plant.options.loop == "open":
+        u = plant.input_vector(V_ref=w[-1] * bench.V_max, x_rod=x_rod)
+    else:
+        u = plant.input_vector(F_set=force, x_rod=x_rod)
+    _check_trim_solution(bench, plant, w, x, solver.stats(), force, x_rod, P_sum)
+    desc = f"blocked-rod equilibrium at F = {force:g} N, x = {x_rod:g} m"
+    if leak_free:
+        desc += f", P1 + P2 = {P_sum:g} Pa"
+    return OperatingPoint(plant, bench, x, z, u, plant.evaluate(x, z, u, p)["ode"], "trim", desc,
+                          {"P_sum": P_sum if leak_free else None})
+
+
+def _check_trim_request(bench: Bench, force, x_rod, P_sum) -> float:
+    """``OperatingPointError`` for a request no equilibrium can meet (not finite, beyond the stroke, beyond the
+    blocked-rod force range); returns the pressure sum (``P_s + P_d`` unless given, leak-free valves only)."""
     for name, v, unit in (("force", force, "N"), ("x_rod", x_rod, "m")):
         if not (isinstance(v, int | float | np.floating) and np.isfinite(v)):
             raise OperatingPointError(f"{name} = {v!r} {unit}: must be a finite number")
@@ -318,28 +348,12 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     if not leak_free and P_sum is not None:
         raise InputError("P_sum applies to a leak-free valve only (C_leak = 0); with leakage the "
                          "equilibrium pressures are unique")
-    if P_sum is None:
-        P_sum = bench.P_s + bench.P_d
-    p = plant.param_vector(bench)
-    # initial guess: valve closed, pressures splitting the force about P_sum / 2
-    A = 0.5 * (bench.A_1 + bench.A_2)
-    guess = {"P1": 0.5 * P_sum + 0.5 * force / A, "P2": 0.5 * P_sum - 0.5 * force / A, "F_m": force,
-             "T1": bench.T_w, "T2": bench.T_w}
-    x_guess = plant.state_vector(guess, bench) / plant.x_scale
-    w0 = np.concatenate([x_guess, np.full(plant.nz, force / 1e3),
-                         np.zeros(1 if plant.options.loop == "open" else 0)])
-    solver = buffered(_trim_solver(plant, leak_free, bench.K_i > 0))  # this thread's own work memory
-    (w,) = solver(w0, np.concatenate([p, [force, x_rod, P_sum]])).values()
-    w = w.ravel()
-    stats = solver.stats()
-    xs, zs = w[: plant.nx], w[plant.nx: plant.nx + plant.nz]
-    x = xs * plant.x_scale
-    z = zs * plant.z_scale
-    if plant.options.loop == "open":
-        u = plant.input_vector(V_ref=w[-1] * bench.V_max, x_rod=x_rod)
-    else:
-        u = plant.input_vector(F_set=force, x_rod=x_rod)
-    drift = plant.evaluate(x, z, u, p)["ode"]
+    return bench.P_s + bench.P_d if P_sum is None else P_sum
+
+
+def _check_trim_solution(bench: Bench, plant: Plant, w, x, stats: dict, force, x_rod, P_sum) -> None:
+    """``OperatingPointError`` unless the rootfinder converged to a physical equilibrium: pressures within
+    [P_d, P_s] (to 1e-6 P_s) and the conductance within the valve's stroke."""
     st = dict(zip(plant.state_names, x, strict=True))
     tol = 1e-6 * bench.P_s
     if not stats.get("success", False) or not np.all(np.isfinite(w)):
@@ -355,7 +369,3 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
         )
     if abs(st["Cv"]) > bench.C_max:
         raise OperatingPointError(f"no equilibrium for force = {force!r} N: it needs |C| > C_max")
-    desc = f"blocked-rod equilibrium at F = {force:g} N, x = {x_rod:g} m"
-    if leak_free:
-        desc += f", P1 + P2 = {P_sum:g} Pa"
-    return OperatingPoint(plant, bench, x, z, u, drift, "trim", desc, {"P_sum": P_sum if leak_free else None})

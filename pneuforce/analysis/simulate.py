@@ -403,16 +403,10 @@ def simulate(
     integ = simulator(plant, scenario, tuple(tg.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
     tic = time.perf_counter()
     try:
-        args = {"u": scenario.integrator_u(tg)} if scenario.n_u else {}
-        r = buffered(integ)(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf, **args)
-        xs = r["xf"][:, out]
-        zs = r["zf"][:, out] if plant.nz else np.zeros((0, t.size))
-        if not np.all(np.isfinite(xs)):
-            raise RuntimeError("non-finite state in the IDAS output")
+        xs, zs = _integrate(integ, plant, scenario, tg, out, x_init, z_init, pf)
     except RuntimeError as exc:
-        wall = time.perf_counter() - tic
         _locate_failure(plant, scenario, theta, t, x_init, z_init, p, (rtol, atol, max_step, max_num_steps),
-                        bench, exc, inputs_fun, wall, compensator)
+                        bench, exc, inputs_fun, time.perf_counter() - tic, compensator)
         raise  # pragma: no cover - _locate_failure always raises
     wall = time.perf_counter() - tic
     sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
@@ -421,6 +415,18 @@ def simulate(
         meta["interpolation"] = {name: part.interpolation for name, part in
                                  (("command", scenario.command), ("rod", scenario.rod)) if part.n_u}
     return SimulationResult(t, sig, bench, scenario, wall, meta=meta)
+
+
+def _integrate(integ, plant: Plant, scenario: Scenario, tg, out, x_init, z_init, pf):
+    """One IDAS run over the integration grid ``tg``: the scaled states and algebraic variables at the output
+    points ``out`` (scaled, as IDAS holds them); ``RuntimeError`` when IDAS fails or returns a non-finite state."""
+    args = {"u": scenario.integrator_u(tg)} if scenario.n_u else {}
+    r = buffered(integ)(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf, **args)
+    xs = r["xf"][:, out]
+    zs = r["zf"][:, out] if plant.nz else np.zeros((0, len(out)))
+    if not np.all(np.isfinite(xs)):
+        raise RuntimeError("non-finite state in the IDAS output")
+    return xs, zs
 
 
 def _sampled_max_step(max_step: float, scenario: Scenario) -> float:

@@ -314,6 +314,66 @@ def read_results(out_dir: str | os.PathLike):
     return df.sort_values("case_index").reset_index(drop=True)
 
 
+def _resume_state(out: Path, job: JobSpec, size: int) -> tuple[list, int]:
+    """Prepare the output folder for ``job``: made, claimed by its manifest (or refused when it holds another
+    job), half-written and unreadable parts cleared away. Returns the chunks still to run and the cases done."""
+    if out.exists() and not out.is_dir():
+        raise JobSpecError(f"--out {str(out)!r} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = {"job": job.name, "source": job.source, "spec_hash": job.raw_hash, "n_cases": job.n_cases,
+                "chunk_size": size}
+    mpath = out / "job.json"
+    if mpath.exists():
+        old = json.loads(mpath.read_text())
+        if old.get("spec_hash") != job.raw_hash or old.get("chunk_size") != size:
+            raise JobSpecError(f"{out} holds results of another job spec (or chunk size); use a new --out folder")
+    else:
+        write_text(mpath, json.dumps(manifest, indent=2))
+    for tmp in out.glob(".part-*.tmp-*"):
+        tmp.unlink(missing_ok=True)  # half-written chunks of an interrupted run
+    for part in out.glob("part-*.parquet"):
+        if not _readable(part):
+            dest = _quarantine(part)
+            print(f"pneuforce sweep: {part.name} could not be read; moved to {dest.name}, its chunk runs again",
+                  file=sys.stderr)
+    chunks = _chunks(job.n_cases, size)
+    done = {p.name for p in out.glob("part-*.parquet")}
+    todo = [(a, b) for a, b in chunks if _part_name(a, b) not in done]
+    return todo, sum(b - a for a, b in chunks if _part_name(a, b) in done)
+
+
+def _run_on_dask(job: JobSpec, out: Path, todo: list, scheduler, workers: int, bar, on_part) -> None:
+    """The chunks ``todo`` as dask tasks, each part written as soon as its chunk is back."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    spec = case_spec(job)
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        # ":0": the scheduler's HTTP server (dashboard, /metrics) on a free port, never a clash with another
+        # cluster on the default 8787 (dask then warns and moves, and a warning-strict caller fails)
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
+        client = Client(cluster)
+    try:
+        futs = {}
+        for a, b in todo:
+            f = client.submit(_run_chunk, spec, [(i, job.cases[i]) for i in range(a, b)], pure=False)
+            futs[f] = (a, b)
+        written = 0
+        for f in as_completed(futs):
+            a, b = futs[f]
+            _write_part(out, a, b, f.result())
+            written += 1
+            bar.update(b - a)
+            if on_part is not None:
+                on_part(written)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, scheduler: str | None = None,
               workers: int = 2, progress: bool = True, chunk_size: int | None = None,
               on_part: Callable[[int], None] | None = None):
@@ -341,60 +401,12 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
     if chunk_size is not None and (isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size < 1):
         raise JobSpecError(f"chunk_size = {chunk_size!r}: must be a whole number of cases >= 1")
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise JobSpecError(f"--out {str(out)!r} exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
     n = job.n_cases
     size = chunk_size or job.chunk_size or max(1, min(50, math.ceil(n / (8 * max(workers, 1)))))
-    manifest = {"job": job.name, "source": job.source, "spec_hash": job.raw_hash, "n_cases": n, "chunk_size": size}
-    mpath = out / "job.json"
-    if mpath.exists():
-        old = json.loads(mpath.read_text())
-        if old.get("spec_hash") != job.raw_hash or old.get("chunk_size") != size:
-            raise JobSpecError(f"{out} holds results of another job spec (or chunk size); use a new --out folder")
-    else:
-        write_text(mpath, json.dumps(manifest, indent=2))
-    for tmp in out.glob(".part-*.tmp-*"):
-        tmp.unlink(missing_ok=True)  # half-written chunks of an interrupted run
-    chunks = _chunks(n, size)
-    for part in out.glob("part-*.parquet"):
-        if not _readable(part):
-            dest = _quarantine(part)
-            print(f"pneuforce sweep: {part.name} could not be read; moved to {dest.name}, its chunk runs again",
-                  file=sys.stderr)
-    done = {p.name for p in out.glob("part-*.parquet")}
-    todo = [(a, b) for a, b in chunks if _part_name(a, b) not in done]
-    n_done = sum(b - a for a, b in chunks if _part_name(a, b) in done)
-    spec = case_spec(job)
+    todo, n_done = _resume_state(out, job, size)
     bar = tqdm(total=n, initial=n_done, desc=f"sweep {job.name}", unit="case", disable=not progress, smoothing=0.1)
     if todo:
-        from dask.distributed import Client, LocalCluster, as_completed
-
-        cluster = None
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            # ":0": the scheduler's HTTP server (dashboard, /metrics) on a free port, never a clash with another
-            # cluster on the default 8787 (dask then warns and moves, and a warning-strict caller fails)
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
-            client = Client(cluster)
-        try:
-            futs = {}
-            for a, b in todo:
-                f = client.submit(_run_chunk, spec, [(i, job.cases[i]) for i in range(a, b)], pure=False)
-                futs[f] = (a, b)
-            written = 0
-            for f in as_completed(futs):
-                a, b = futs[f]
-                _write_part(out, a, b, f.result())
-                written += 1
-                bar.update(b - a)
-                if on_part is not None:
-                    on_part(written)
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+        _run_on_dask(job, out, todo, scheduler, workers, bar, on_part)
     bar.close()
     df = read_results(out)
     with atomic_path(out / "results.parquet") as tmp:
