@@ -2,6 +2,7 @@
 
 import control
 import numpy as np
+from numpy.testing import assert_allclose
 import pytest
 
 from pneuforce.analysis.loop import loop_model
@@ -51,6 +52,27 @@ def test_batch_margins_match_python_control(bench):
         assert abs(mg["phase_margin_deg"][i] - pm) < 0.05
         assert mg["gain_crossover_rad_s"][i] == pytest.approx(wgc, rel=2e-3)
         assert mg["phase_crossover_rad_s"][i] == pytest.approx(wpc, rel=2e-3)
+
+
+def test_the_closed_loop_rule_is_the_state_space_loop(bench):
+    """``closed_loop_jw`` (the one ``T = K_tf forward/(1 + L)``) against python-control's ``feedback`` of the
+    same loop: complex arrays and (Re, Im) pairs to 1e-12 relative (both are exact evaluations of one rational
+    function; the difference is rounding); the tuner's bandwidth at the bench's own gains against
+    ``freqresp.bandwidth`` of the state-space ``T`` within the tuner's grid accuracy (0.2 %, its docstring)."""
+    from pneuforce.analysis.fig4 import closed_loop_jw
+    from pneuforce.analysis.freqresp import bandwidth, freq_eval
+
+    loop = loop_model(bench, "secant")
+    w = np.logspace(-1, 3.5, 200)
+    fwd = freq_eval(control.series(loop.forward, loop.plant[0, 0]), w)  # error -> F_e
+    L = freq_eval(loop.L, w)
+    T_ref = freq_eval(loop.T, w)
+    assert_allclose(closed_loop_jw(loop.K_tf, fwd, L), T_ref, rtol=1e-12)
+    re, im = closed_loop_jw(loop.K_tf, (fwd.real, fwd.imag), (L.real, L.imag))
+    assert_allclose(re + 1j * im, T_ref, rtol=1e-12)
+    K_p, K_i = bench.K_p, bench.K_i
+    mg = batch_margins(LoopResponse.of(loop), K_p, K_i)
+    assert float(mg["bandwidth_hz"]) == pytest.approx(bandwidth(loop.T), rel=2e-3)
 
 
 def test_crossover_objective(bench):

@@ -102,8 +102,20 @@ def loop_response_jw(blocks: dict, K_tf, w) -> dict:
     for n in FORWARD:
         fwd = _cmul(fwd, block_jw(blocks[n], w))
     L = _cmul(fwd, block_jw(blocks["sensor"], w))
-    T = _cdiv((K_tf * fwd[0], K_tf * fwd[1]), (1.0 + L[0], L[1]))
-    return {"L": L, "T": T}
+    return {"L": L, "T": closed_loop_jw(K_tf, fwd, L)}
+
+
+def closed_loop_jw(K_tf, forward, L):
+    """The closed loop ``T = K_tf forward/(1 + L)`` at one or more frequencies: the one home of this rule.
+
+    ``forward`` (error [V] -> F_e [N]) and ``L`` are either complex numpy arrays (broadcast together, as the
+    tuner's grid of gains uses them) or ``(Re, Im)`` pairs of floats, arrays or CasADi expressions (the
+    symbolic Fig. 4 check). ``LoopModel.T`` is the same loop as a python-control state space; a test holds
+    the two to 1e-12 (docs/controllers.md K1).
+    """
+    if isinstance(forward, tuple):
+        return _cdiv((K_tf * forward[0], K_tf * forward[1]), (1.0 + L[0], L[1]))
+    return K_tf * forward / (1.0 + L)
 
 
 def to_tf(block, **kw):

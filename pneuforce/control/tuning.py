@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..analysis.fig4 import block_jw
+from ..analysis.fig4 import block_jw, closed_loop_jw
 from ..analysis.freqresp import bandwidth, first_crossings, freq_eval, loop_margins, peak_sensitivity
 from ..analysis.loop import LoopModel
 from ..analysis.protocol import Result
@@ -137,7 +137,7 @@ def batch_margins(resp: LoopResponse, kp, ki, closed_loop: bool = True) -> dict[
         out["bandwidth_hz"] = np.full(n, np.nan)
         return {k: v.reshape(shape) for k, v in out.items()}
     # closed loop F_set -> F_e and its -3 dB point relative to the low-frequency gain
-    T = resp.K_tf * C * resp.F[None, :] / (1.0 + L)
+    T = closed_loop_jw(resp.K_tf, C * resp.F[None, :], L)
     tdb = 20 * np.log10(np.abs(T))
     d = tdb - tdb[:, :1] + 3.0
     below = (d[:, :-1] > 0) & (d[:, 1:] <= 0)
