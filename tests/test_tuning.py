@@ -2,8 +2,8 @@
 
 import control
 import numpy as np
-from numpy.testing import assert_allclose
 import pytest
+from numpy.testing import assert_allclose
 
 from pneuforce.analysis.loop import loop_model
 from pneuforce.control.tuning import LoopResponse, TuningError, batch_margins, tune_pi, verify_nonlinear
