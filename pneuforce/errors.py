@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import difflib
 
-__all__ = ["PneuforceError", "InputError", "ParameterError", "SimulationError", "OperatingPointError", "JobSpecError",
-           "suggest", "renamed"]
+__all__ = ["PneuforceError", "Terminated", "InputError", "ParameterError", "SimulationError", "OperatingPointError",
+           "JobSpecError", "suggest", "renamed"]
 
 
 class PneuforceError(Exception):
@@ -87,3 +87,12 @@ class OperatingPointError(PneuforceError, ValueError):
 
 class JobSpecError(PneuforceError, ValueError):
     """A job spec in ``synthesis/`` is malformed."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM received by the command line: raised where the process stands, so that every write in progress
+    is abandoned as an interrupt's is (the temporary files removed, the old outputs left whole; docs U7)."""
+
+    def __init__(self, signum: int = 15):
+        super().__init__(f"stopped by signal {signum}")
+        self.signum = signum

@@ -84,6 +84,8 @@ def test_the_users_files_are_not_overwritten_without_overwrite(tmp_path):
     assert (out / "Makefile").read_text() == "all:\n" and (out / "notes.txt").read_text() == "mine\n"
     with staged_folder(out) as stage:  # the toolkit's own files: replaced without asking
         write_text(stage / "Makefile", "all: main\n")
+        write_text(stage / "main.c", "int main(void) { return 2; }\n")
+    assert (out / "notes.txt").read_text() == "mine\n"  # the user's file, linked into the new folder
     (out / "main.c").write_text("/* edited by hand */\n")
     with pytest.raises(OutputError, match="main.c exists and was edited since the toolkit wrote it"):
         with staged_folder(out) as stage:

@@ -8,13 +8,14 @@ no traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError, PneuforceError
+from ..errors import InputError, PneuforceError, Terminated
 from ..jsonio import dumps
 from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim, cli_spec
 from .argtypes import OneLineParser, command_unit, number, output_file
@@ -188,6 +189,33 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")  # the command line writes figures, it never shows them
     parser = build_parser()
     args = parser.parse_args(argv)
+    with _sigterm_as_interrupt():
+        return _run(args)
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM raises :class:`~pneuforce.errors.Terminated` (a KeyboardInterrupt) in the main thread while a
+    command runs, so a stopped command cleans up as Ctrl-C does: the outputs it was writing are left as they were
+    (docs/conventions.md U7). Elsewhere (a thread, an embedding program's own handler) nothing is changed."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum, frame):
+        raise Terminated(signum)
+
+    previous = signal.signal(signal.SIGTERM, _raise)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args) -> int:
     try:
         return int(args.func(args) or 0)
     except PneuforceError as exc:
@@ -197,10 +225,12 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"pneuforce {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         again = "; run the same command again to resume" if args.command == "sweep" else ""
-        print(f"pneuforce {args.command}: interrupted{again}", file=sys.stderr)
-        return 130
+        how = "stopped (SIGTERM)" if isinstance(exc, Terminated) else "interrupted"
+        print(f"pneuforce {args.command}: {how}; outputs being written were left as they were{again}",
+              file=sys.stderr)
+        return 143 if isinstance(exc, Terminated) else 130
     except Exception:  # not one of the toolkit's errors: a bug, shown whole
         import traceback
 

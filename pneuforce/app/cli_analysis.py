@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..jsonio import dumps
-from ..outputs import write_csv
+from ..outputs import staged_folder, write_csv
 from .argtypes import fractions, integer, number, output_dir, output_file
 from .figures import save_figure
 
@@ -30,16 +30,16 @@ def _cmd_linearize(args) -> int:
     if args.plot:
         from .figures import bode_overlay, fig2_charging, fig3_discharging
 
-        d = Path(args.plot)
         iso = chk.coefficients["iso_jacobian"]
-        save_figure(fig2_charging(bench, iso["G_PQ1"]), d / "fig2_charging.png")
-        save_figure(fig3_discharging(bench, iso["G_PQ2"]), d / "fig3_discharging.png")
         names = {"secant_formula": "(a) secant formulas", "secant_jacobian": "(b) secant Jacobian",
                  "iso_jacobian": "(c) ISO 6358 Jacobian"}
-        save_figure(bode_overlay({names[k]: lm.plant[0, 0] for k, lm in chk.loops.items()},
-                                 title="V_ref -> F_e at the paper's point"), d / "bode_plant.png")
-        save_figure(bode_overlay({names[k]: lm.T for k, lm in chk.loops.items()},
-                                 title="closed loop F_set -> F_e"), d / "bode_closed_loop.png")
+        with staged_folder(args.plot, args.overwrite, collect=True) as d:  # the four figures, all or none (U7)
+            save_figure(fig2_charging(bench, iso["G_PQ1"]), d / "fig2_charging.png")
+            save_figure(fig3_discharging(bench, iso["G_PQ2"]), d / "fig3_discharging.png")
+            save_figure(bode_overlay({names[k]: lm.plant[0, 0] for k, lm in chk.loops.items()},
+                                     title="V_ref -> F_e at the paper's point"), d / "bode_plant.png")
+            save_figure(bode_overlay({names[k]: lm.T for k, lm in chk.loops.items()},
+                                     title="closed loop F_set -> F_e"), d / "bode_closed_loop.png")
     _out(args, chk.to_dict(), chk.table())
     return 0
 
@@ -118,6 +118,8 @@ def register(sub) -> None:
     lp.add_argument("--json", action="store_true")
     lp.add_argument("--plot", metavar="DIR", type=output_dir("--plot"),
                     help="write Fig. 2, Fig. 3 and Bode overlays as PNG into DIR")
+    lp.add_argument("--overwrite", action="store_true",
+                    help="replace files in --plot that pneuforce did not write, or that were edited since")
     lp.set_defaults(func=_cmd_linearize)
 
     mp = sub.add_parser("margins", help="gain/phase margins and bandwidth of the bench's loop")
@@ -321,14 +323,13 @@ def _cmd_mpc(args) -> int:
     run = run_mpc(sc, progress=not args.json)
     for w in run.summary()["warnings"]:
         print(f"pneuforce mpc: warning: {w}", file=sys.stderr)
-    out = Path(args.out) if args.out else None
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
+    if args.out:
         from ..analysis.recordings import write_recording
 
-        for name, lg in run.to_recordings().items():  # the recording format (docs/conventions.md U5)
-            write_recording(lg, out / f"{name}_log.parquet")
-        save_figure(run.plot(), out / f"{sc.name}.png")
+        with staged_folder(args.out, args.overwrite, collect=True) as out:  # this run's files, all or none (U7)
+            for name, lg in run.to_recordings().items():  # the recording format (docs/conventions.md U5)
+                write_recording(lg, out / f"{name}_log.parquet")
+            save_figure(run.plot(), out / f"{sc.name}.png")
     s = run.summary()
     cmp = s["comparisons"]
     text = "\n".join([
@@ -349,6 +350,8 @@ def register_mpc(sub) -> None:
     mp = sub.add_parser("mpc", help="run the linear MPC in closed loop against the nonlinear plant")
     mp.add_argument("spec", help="scenario spec, e.g. synthesis/mpc_sine.toml")
     mp.add_argument("--out", type=output_dir("--out"), help="folder for the Parquet logs and the plot")
+    mp.add_argument("--overwrite", action="store_true",
+                    help="replace files in --out that pneuforce did not write, or that were edited since")
     mp.add_argument("--json", action="store_true")
     mp.set_defaults(func=_cmd_mpc)
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..errors import InputError
 from ..jsonio import dumps, write_json
-from ..outputs import OutputError, write_csv
+from ..outputs import OutputError, staged_folder, write_csv
 from .argtypes import command_unit, integer, number, output_dir, output_file, renamed_flag
 from .figures import save_figure
 
@@ -161,9 +161,9 @@ def _cmd_calibrate(args) -> int:
                      source=bench.source)
         obj["written_to"] = str(out)
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
-        save_figure(res.plot(), args.out / "calibration_fit.png")
-        write_json(args.out / "calibration.json", obj)
+        with staged_folder(args.out, args.overwrite, collect=True) as d:  # the figure and the JSON, both or none
+            save_figure(res.plot(), d / "calibration_fit.png")
+            write_json(d / "calibration.json", obj)
     if args.json:
         print(dumps(obj))
         return 0
@@ -215,7 +215,8 @@ def register(sub) -> None:
     cp.add_argument("--loss", choices=["linear", "soft_l1", "huber", "cauchy"], default="linear",
                     help="least squares (linear) or a robust loss")
     cp.add_argument("--write", type=output_file("--write", (".toml",)), help="a new bench file with the fitted values")
-    cp.add_argument("--overwrite", action="store_true", help="let --write replace an existing file")
+    cp.add_argument("--overwrite", action="store_true",
+                    help="let --write replace an existing file, and --out files pneuforce did not write")
     cp.add_argument("--out", type=output_dir("--out"), help="folder for calibration_fit.png and calibration.json")
     cp.add_argument("--json", action="store_true")
     cp.add_argument("--interpolation", type=_interpolation("--interpolation"), default=None,

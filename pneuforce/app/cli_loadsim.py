@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ..jsonio import dumps
-from ..outputs import write_csv
+from ..outputs import staged_folder, write_csv
 from .argtypes import fractions, integer, number, output_dir
 from .figures import save_figure
 
@@ -28,8 +28,9 @@ def _cmd_loadsim(args) -> int:
         df = disturbance_response(spec.bench, np.logspace(0, 2.5, args.points), speed=args.speed, force=F0,
                                   progress=not args.json)
         if args.out is not None:
-            write_csv(df, args.out / "disturbance_response.csv")
-            save_figure(plot_disturbance_response(df), args.out / "disturbance_response.png")
+            with staged_folder(args.out, args.overwrite, collect=True) as d:  # the table and its figure (U7)
+                write_csv(df, d / "disturbance_response.csv")
+                save_figure(plot_disturbance_response(df), d / "disturbance_response.png")
         print(dumps({"bench": spec.bench.name, "force_N": F0, "speed_m_per_s": args.speed,
                      "points": df.to_dict(orient="records")}) if args.json else df.round(3).to_string(index=False))
         return 0
@@ -37,8 +38,9 @@ def _cmd_loadsim(args) -> int:
         F0 = float(spec.force.evaluate([0.0])[0])
         df = attenuation_map(spec.bench, args.amplitudes, args.frequencies, force=F0, progress=not args.json)
         if args.out is not None:
-            write_csv(df, args.out / "attenuation_map.csv")
-            save_figure(plot_attenuation_map(df), args.out / "attenuation_map.png")
+            with staged_folder(args.out, args.overwrite, collect=True) as d:  # the table and its figure (U7)
+                write_csv(df, d / "attenuation_map.csv")
+                save_figure(plot_attenuation_map(df), d / "attenuation_map.png")
         print(dumps({"bench": spec.bench.name, "force_N": F0, "points": df.to_dict(orient="records")}) if args.json
               else df.to_string(index=False))
         return 0
@@ -48,12 +50,12 @@ def _cmd_loadsim(args) -> int:
     for w in res.summary()["warnings"]:
         print(f"pneuforce loadsim: warning: {w}", file=sys.stderr)
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
         from ..analysis.recordings import write_recording
 
-        for name, df in res.to_recordings().items():  # the recording format (docs/conventions.md U5)
-            write_recording(df, args.out / f"{spec.name}_{name.replace('+', '_')}.parquet")
-        save_figure(res.plot(), args.out / f"{spec.name}.png")
+        with staged_folder(args.out, args.overwrite, collect=True) as d:  # this run's files, all or none (U7)
+            for name, df in res.to_recordings().items():  # the recording format (docs/conventions.md U5)
+                write_recording(df, d / f"{spec.name}_{name.replace('+', '_')}.parquet")
+            save_figure(res.plot(), d / f"{spec.name}.png")
     s = res.summary()
     if args.json:
         print(dumps(s))
@@ -81,6 +83,8 @@ def register(sub) -> None:
     lp = sub.add_parser("loadsim", help="load simulation: the surplus force of each controller on a moving rod")
     lp.add_argument("spec", help="profile spec, e.g. synthesis/loadsim_sine_20mm_1Hz.toml")
     lp.add_argument("--out", type=output_dir("--out"), help="folder for the Parquet logs and the plot")
+    lp.add_argument("--overwrite", action="store_true",
+                    help="replace files in --out that pneuforce did not write, or that were edited since")
     lp.add_argument("--map", action="store_true",
                     help="attenuation map over rod amplitude x frequency (sines) at the profile's bench and force")
     lp.add_argument("--amplitudes", type=fractions("--amplitudes", 0.0, 0.5, "m"), default=[0.002, 0.005, 0.01, 0.02],

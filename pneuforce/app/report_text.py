@@ -405,4 +405,4 @@ def render_html(md: str, out: Path, figs: dict) -> str:
     style = ("body{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}"
              "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 6px;font-size:90%}")
     return f"<!doctype html><html><head><meta charset='utf-8'><title>pneuforce report</title><style>{style}</style>" \
-           f"</head><body>{''.join(body)}</body></html>"
+           f"</head><body>{''.join(body)}</body></html>\n"
