@@ -144,3 +144,23 @@ def test_shipped_sine_scenario_like_for_like():
     # the same measurement noise sequence and sampling: the logs share their grid and setpoint
     for lg in run.logs.values():
         assert_allclose(lg["F_set_N"], run.log["F_set_N"], rtol=0, atol=0)
+
+
+def test_the_kalman_filter_is_built_on_a_bench_with_lines_and_refuses_an_undetectable_model(bench):
+    """A bench with 1 m lines in 10 segments (48 augmented states) was refused as "not observable (rank 47 <
+    48)": the observability matrix's powers lose rank numerically. The PBH test at the modes on the unit circle
+    accepts it (the DARE then exists: the filter is built, its gain finite); a model whose force output is cut
+    (C = 0: the disturbances cannot be seen) is refused, naming the bench and the mode."""
+    from types import SimpleNamespace
+
+    from pneuforce.control.mpc import KalmanEstimator
+
+    s = MPCSettings()
+    lined = bench.replace(L_line=1.0, n_seg=10)
+    kf = KalmanEstimator(discrete_model(lined, s), s)
+    assert np.all(np.isfinite(kf.L)) and kf.Aa.shape[0] > 40
+    m = discrete_model(bench, s)
+    blind = SimpleNamespace(A=m.A, B=m.B, Bv=m.Bv, Cy=np.zeros_like(m.Cy), bench=bench)
+    with pytest.raises(ValueError, match=r"Kalman filter cannot be built for bench 'bertolino2025': the mode "
+                                         r"z = 1 .*PBH"):
+        KalmanEstimator(blind, s)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-import control
 import cvxpy as cp
 import numpy as np
 import scipy.linalg
@@ -160,6 +159,10 @@ def observable_part(A, Bs, Cs, tol: float = 1e-10):
     return T.T @ A @ T, [T.T @ np.asarray(b, float).reshape(n) for b in Bs], out_c, T.shape[1]
 
 
+def _ztext(z) -> str:
+    return f"{z.real:.6g}" if abs(z.imag) < 1e-12 else f"{z.real:.6g}{z.imag:+.6g}j"
+
+
 class KalmanEstimator:
     """Steady-state Kalman filter on (F_m, P1, P2), augmented with two constant disturbances.
 
@@ -183,13 +186,30 @@ class KalmanEstimator:
         self.Ca = np.hstack([m.Cy, Cd])
         Q = np.diag([s.kf_q_x] * n + list(s.kf_q_d))
         R = np.diag(s.kf_r)
-        obs = np.linalg.matrix_rank(control.obsv(self.Aa, self.Ca))
-        if obs < n + nd:
-            raise InputError(f"the disturbance-augmented model is not observable (rank {obs} < {n + nd})")
+        self._check_detectable(m)
         P = scipy.linalg.solve_discrete_are(self.Aa.T, self.Ca.T, Q, R)
         self.L = P @ self.Ca.T @ np.linalg.inv(self.Ca @ P @ self.Ca.T + R)
         self.n, self.nd = n, nd
         self.xa = np.zeros(n + nd)  # prior estimate (deviation, scaled)
+
+    def _check_detectable(self, m) -> None:
+        """``InputError`` unless every mode on or outside the unit circle (the two constant disturbances at
+        ``z = 1`` among them) is seen by the measurements: the PBH test ``rank [z I - A; C] = n`` at each such
+        ``z``, the condition for the steady-state filter to exist. (The rank of the observability matrix is not
+        used: its powers of ``A`` lose rank numerically on the larger models with lines, 47 of 48 on a bench with
+        1 m lines in 10 segments, that are in fact detectable.)"""
+        na = self.Aa.shape[0]
+        lam = np.linalg.eigvals(self.Aa)
+        for z in np.unique(np.round(np.append(lam[np.abs(lam) >= 1.0 - 1e-9], 1.0), 12)):
+            sv = np.linalg.svd(np.vstack([z * np.eye(na) - self.Aa, self.Ca]), compute_uv=False)
+            if sv[-1] <= 1e-10 * sv[0]:
+                b = m.bench
+                lines = (f"; its lines (L_line = {b.L_line:g} m in n_seg = {b.n_seg} segments) add "
+                         f"{na - self.nd} states in all: try fewer segments or L_line = 0" if b.L_line > 0 else "")
+                raise InputError(
+                    f"the MPC's Kalman filter cannot be built for bench {b.name!r}: the mode z = {_ztext(z)} of the "
+                    f"disturbance-augmented model is not seen by F_m, P1, P2 (PBH rank test, smallest singular "
+                    f"value {sv[-1]:.2e} of {sv[0]:.2e}){lines}")
 
     def update(self, y: np.ndarray) -> np.ndarray:
         """Measurement update with scaled deviations ``y``; returns the posterior [x; d]."""
