@@ -64,3 +64,36 @@ def test_files_with_more_rows_than_a_run_holds_are_refused_by_name(tmp_path, cap
     pd.DataFrame({"t": t, "F_set": np.zeros(n), "F_m": np.zeros(n)}).to_parquet(tmp_path / "rec.parquet")
     assert cli.main(["calibrate", "bertolino2025", str(tmp_path / "rec.parquet"), "--fit", "xi_n"]) == 2
     assert "1,000,001 rows (the recording rec.parquet) is beyond the 1,000,000" in capsys.readouterr().err
+
+
+def test_a_sweep_beyond_its_time_budget_is_refused_before_any_part(tmp_path, capsys):
+    """Two cases timed first (any case of this job takes well over 1 ms: a trim and a tuning), 63 cases on one
+    worker: refused against a 1 ms budget before a part is written, with the estimate's factors and the flag
+    that raises it; ``--force`` lifts it (the run itself is the sweep tests' business)."""
+    from pneuforce.batch.sweep import run_sweep
+    from pneuforce.budget import BudgetError
+
+    out = tmp_path / "sweep"
+    with pytest.raises(BudgetError, match=r"sweep 'pi_supply_pressure' would take about .* \(63 cases x .* s a case "
+                                          r"\(timed\) / 1 workers, .*beyond the budget of 0.001 s; give --budget"):
+        run_sweep("synthesis/pi_supply_pressure.toml", out, workers=1, progress=False, budget=1e-3)
+    assert not list(out.glob("*.parquet")) if out.exists() else True
+    rc = cli.main(["sweep", "synthesis/pi_supply_pressure.toml", "--out", str(out), "--workers", "1",
+                   "--budget", "1 ms", "--json"])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.splitlines()) == 1 and "--budget" in err
+
+
+def test_memory_and_time_budgets_name_their_factors():
+    """The two machine budgets against stated figures: half of the memory available, the time given."""
+    from pneuforce.budget import BudgetError, check_memory, check_time, format_bytes, format_duration
+
+    check_memory("a run", 7.9e9, "x", available=16e9)  # under half: passes
+    with pytest.raises(BudgetError, match=r"a run would hold about 8.1 GB \(1e6 points x 40 signals\), beyond 50% "
+                                          r"of the 16 GB this machine has free; a larger dt"):
+        check_memory("a run", 8.1e9, "1e6 points x 40 signals", "a larger dt", available=16e9)
+    check_time("a sweep", 10.0, None, "x")  # no budget (--force): passes
+    with pytest.raises(BudgetError, match=r'about 1.39 h \(x\), beyond the budget of 1 h; give --budget "2 h"'):
+        check_time("a sweep", 5000.0, 3600.0, "x")
+    assert (format_bytes(1.5e9), format_bytes(2.5e6), format_duration(90.0), format_duration(2 * 86400.0)) == \
+        ("1.5 GB", "2.5 MB", "1.5 min", "2 d")

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from ..budget import MAX_SAMPLES
+from ..budget import MAX_SAMPLES, check_count, check_memory
 from ..errors import InputError, OperatingPointError, suggest
 from ..model.params import Bench
 from ..model.plant import Plant
@@ -17,7 +17,7 @@ from .capacity import valve_limits
 from .operating import blocked_force, trim
 from .simresult import MAP_CHUNK, on_columns
 
-__all__ = ["MAX_GRID_POINTS", "output_grid", "initial_state", "check_physical", "check_sampled_span",
+__all__ = ["MAX_GRID_POINTS", "output_grid", "check_run_memory", "initial_state", "check_physical", "check_sampled_span",
            "check_scenario"]
 
 #: the largest output grid a simulation accepts: about 40 signals of 8 bytes each per point, 0.3 GB
@@ -33,10 +33,12 @@ def output_grid(t, t_end, dt) -> np.ndarray:
         if dt is not None and not (math.isfinite(dt) and dt > 0):
             raise InputError(f"dt = {dt!r} s: must be a finite number > 0")
         dt = dt or t_end / 2000.0
+        if dt > t_end:
+            raise InputError(f"dt = {dt:g} s is longer than duration = {t_end:g} s: the output grid needs two points "
+                             f"or more; allowed dt in (0, {t_end:g}] s")
         n = int(round(t_end / dt))
-        if n + 1 > MAX_GRID_POINTS:
-            raise InputError(f"dt = {dt:g} s over duration = {t_end:g} s gives {n + 1:.3g} output points; at most "
-                             f"{MAX_GRID_POINTS:.0e} (dt >= {t_end / (MAX_GRID_POINTS - 1):.3g} s for this duration)")
+        check_count("output points", n + 1, MAX_GRID_POINTS, f"duration {t_end:g} s / dt {dt:g} s",
+                    f"dt >= {t_end / (MAX_GRID_POINTS - 1):.3g} s fits this duration")
         t = np.linspace(0.0, n * dt, n + 1)
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size < 2 or not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
@@ -44,6 +46,22 @@ def output_grid(t, t_end, dt) -> np.ndarray:
     if t.size > MAX_GRID_POINTS:
         raise InputError(f"the output grid has {t.size} points; at most {MAX_GRID_POINTS:.0e}")
     return t
+
+
+#: arrays a simulation holds per point and signal on the way (the integrator's output, the signals evaluated in
+#: chunks, the result's columns), a rounded-up count
+COPIES = 3
+
+
+def check_run_memory(plant: Plant, n_integration: int, n_output: int) -> None:
+    """Refuse a simulation whose arrays would not fit the memory budget (docs/conventions.md U8): the states
+    over the integration grid, the signals over the output grid, :data:`COPIES` copies of each."""
+    n_x = len(plant.state_names) + len(plant.alg_names)
+    n_sig = len(plant.output_names) + len(plant.input_names)
+    nbytes = 8.0 * COPIES * (n_integration * n_x + n_output * (n_sig + n_x))
+    check_memory("the simulation", nbytes, f"{n_integration:,} integration points x {n_x} states and "
+                 f"{n_output:,} output points x {n_sig + n_x} signals, 8 B each, {COPIES} copies",
+                 "a larger dt or a shorter duration")
 
 
 def initial_state(bench: Bench, plant: Plant, x0, u0) -> np.ndarray:

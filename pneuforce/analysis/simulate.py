@@ -23,7 +23,7 @@ from ..model.sampled import integration_grid
 from ..model.signals import Scenario
 from ..threads import built_once
 from .operating import consistent_z
-from .simcheck import check_sampled_span, check_scenario, initial_state, output_grid
+from .simcheck import check_run_memory, check_sampled_span, check_scenario, initial_state, output_grid
 from .simresult import SimulationResult, outputs_on_grid
 
 __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator",
@@ -399,6 +399,7 @@ def simulate(
     z_init = consistent_z(plant, x_init, u0, p)
     pf = np.concatenate([p, theta])
     tg, out = integration_grid(t, scenario.knots())
+    check_run_memory(plant, tg.size, t.size)
     max_step = _sampled_max_step(max_step, scenario)
     integ = simulator(plant, scenario, tuple(tg.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
     tic = time.perf_counter()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..budget import TIME_BUDGET
 from ..errors import InputError
 from ..jsonio import dumps
 from ..outputs import staged_folder, write_csv
@@ -285,7 +286,7 @@ def _cmd_sweep(args) -> int:
 
     job = load_job(args.job)
     df = run_sweep(args.job, args.out, scheduler=args.scheduler, workers=args.workers, progress=not args.json,
-                   chunk_size=args.chunk_size)
+                   chunk_size=args.chunk_size, budget=None if args.force else args.budget)
     ok = int((df["status"] == "ok").sum())
     if args.plot:
         save_figure(plot_sweep(df, title=job.name), args.plot)
@@ -312,6 +313,10 @@ def register_sweep(sub) -> None:
                     help="cases per task and per Parquet part")
     sp.add_argument("--plot", type=output_file("--plot", (".png", ".pdf", ".svg")),
                     help="the gains and figures against the first swept input")
+    sp.add_argument("--budget", type=number("--budget", "s", 0.0, 1e7, lo_open=True), default=TIME_BUDGET,
+                    help=f"the time the sweep may be estimated to take, e.g. '3 h' (default {TIME_BUDGET / 3600:g} h; "
+                    "estimated from two cases timed first)")
+    sp.add_argument("--force", action="store_true", help="run whatever the time estimate")
     sp.add_argument("--json", action="store_true")
     sp.set_defaults(func=_cmd_sweep)
 

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..budget import MAX_CASES, BudgetError, check_count
+from ..budget import MAX_CASES, TIME_BUDGET, BudgetError, check_count, check_time
 from ..control.tuning import TARGET_FIELDS, check_targets
 from ..errors import InputError, JobSpecError, ParameterError
 from ..model.benchfile import load_bench
@@ -342,6 +342,25 @@ def _resume_state(out: Path, job: JobSpec, size: int) -> tuple[list, int]:
     return todo, sum(b - a for a, b in chunks if _part_name(a, b) in done)
 
 
+def _check_time(job: JobSpec, todo: list, workers: int, budget: float | None) -> None:
+    """Time two of the cases left (in this process) and refuse the run if its estimate is beyond ``budget``."""
+    left = [i for a, b in todo for i in range(a, b)]
+    if budget is None or len(left) <= 2 * workers:
+        return
+    spec = case_spec(job)
+    times = []
+    for i in left[:2]:
+        tic = time.perf_counter()
+        run_case(spec, job.cases[i])
+        times.append(time.perf_counter() - tic)
+    per_case = times[1]
+    estimate = max(times[0] - per_case, 0.0) + len(left) * per_case / workers
+    check_time(f"sweep {job.name!r}", estimate, budget,
+               f"{len(left):,} cases x {per_case:.3g} s a case (timed) / {workers} workers, and "
+               f"{max(times[0] - per_case, 0.0):.2g} s to build the plant",
+               "sweep fewer values or run it on more workers (--scheduler)")
+
+
 def _run_on_dask(job: JobSpec, out: Path, todo: list, scheduler, workers: int, bar, on_part) -> None:
     """The chunks ``todo`` as dask tasks, each part written as soon as its chunk is back."""
     from dask.distributed import Client, LocalCluster, as_completed
@@ -376,7 +395,7 @@ def _run_on_dask(job: JobSpec, out: Path, todo: list, scheduler, workers: int, b
 
 def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, scheduler: str | None = None,
               workers: int = 2, progress: bool = True, chunk_size: int | None = None,
-              on_part: Callable[[int], None] | None = None):
+              on_part: Callable[[int], None] | None = None, budget: float | None = TIME_BUDGET):
     """Run (or resume) a sweep; returns the final table (a pandas DataFrame).
 
     Parameters
@@ -388,6 +407,10 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
     chunk_size : cases per task and per Parquet part, >= 1 (default: from the job, or about 8 chunks per worker)
     on_part : called with the number of parts written so far in this run, after each one is on disk
         (progress reporting, and the fault-injection hook of the interruption tests)
+    budget : the time the run may be estimated to take [s] (default :data:`~pneuforce.budget.TIME_BUDGET`; None:
+        no limit). A job of more than two cases per worker times two of its cases here first (the first pays the
+        plant's build, the second is the cost of a case) and is refused before any part is written when
+        ``build + cases x case / workers`` is beyond it (docs/conventions.md U8).
 
     A part file that cannot be read (truncated by a crash of the disk or the machine, emptied) is renamed
     ``*.unreadable-<time>`` and its chunk computed again. Nothing is written before the job spec and the
@@ -404,6 +427,7 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
     n = job.n_cases
     size = chunk_size or job.chunk_size or max(1, min(50, math.ceil(n / (8 * max(workers, 1)))))
     todo, n_done = _resume_state(out, job, size)
+    _check_time(job, todo, workers, budget)
     bar = tqdm(total=n, initial=n_done, desc=f"sweep {job.name}", unit="case", disable=not progress, smoothing=0.1)
     if todo:
         _run_on_dask(job, out, todo, scheduler, workers, bar, on_part)

@@ -29,6 +29,7 @@ import scipy.sparse as sp
 
 from ..analysis.linearize import linearize
 from ..analysis.operating import paper_point, trim
+from ..budget import check_memory
 from ..errors import InputError
 from ..model.params import Bench
 from ..model.plant import plant_for
@@ -233,6 +234,10 @@ class LinearMPC:
     def __init__(self, m: DiscreteModel, s: MPCSettings = MPCSettings()):
         self.m, self.s = m, s
         n, N = m.A.shape[0], s.N
+        # the condensed predictions (three N n x (N + n) blocks) and cvxpy's canonical copies of them, about ten
+        check_memory("the MPC's QP", 8.0 * 10 * 3 * N * n * (N + n), f"horizon N = {N} x {n} model states, three "
+                     f"prediction blocks of {N * n:,} x {N + n} entries, 8 B each, ten copies",
+                     "a shorter horizon N, or a model without lines")
         self.x0 = cp.Parameter(n, name="x0")
         self.d = cp.Parameter(2, name="d")
         self.r = cp.Parameter(N, name="r")
