@@ -260,6 +260,15 @@ ROWS = [
      "not UTF-8 text (byte 12"),
     ("simulate-amplitude-in-volts-closed-loop", ["simulate", "bertolino2025", "--amplitude", "5 V"], {},
      "--amplitude is in V but the closed loop's command is in N"),
+    ("simulate-dt-longer-than-duration", ["simulate", "bertolino2025", "--duration", "10 ms", "--t-step", "1 ms",
+                                          "--dt", "0.1"], {},
+     "--dt = 0.1 s: must be shorter than --duration = 0.01 s"),
+    ("calibrate-fit-a-whole-number", ["calibrate", "bertolino2025", "d.csv", "--fit", "n_seg"],
+     {"d.csv": "t,F_set,F_m\n" + "".join(f"{k / 1000},0,0\n" for k in range(30))},
+     "cannot fit 'n_seg': a whole number"),
+    ("sweep-beyond-time-budget", ["sweep", "j.toml", "--out", "o", "--workers", "1", "--budget", "1 ms"],
+     {"j.toml": JOB.replace('P_s = ["6 bar", "8 bar"]', 'P_s = ["5 bar", "6 bar", "7 bar", "8 bar", "9 bar"]')},
+     "beyond the budget of 0.001 s; give --budget"),
 ]
 
 

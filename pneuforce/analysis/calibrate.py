@@ -25,12 +25,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..errors import InputError
-from ..errors import suggest as near
 from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.sampled import integration_grid
 from ..model.signals import RodStill, Scenario
+from .fitcheck import CalibrationError, check_fittable, check_request
 from .fitstats import (
     fit_percent,
     gauss_newton_statistics,
@@ -47,7 +46,7 @@ from .simulate import jit_available, simulator
 
 __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
            "closed_loop_response", "relative_offset", "Experiment", "parameter_scales", "solve_least_squares",
-           "lack_of_fit", "sandwich_covariance"]
+           "lack_of_fit", "sandwich_covariance", "check_fittable"]
 
 RTOL, ATOL = 1e-8, 1e-9
 #: the fit has converged when the Gauss-Newton step left is this small a fraction of the confidence region's
@@ -61,10 +60,6 @@ NOISE_OFFSET = 0.02
 
 class _AtNoiseFloor(Exception):
     """A trial step from a point within NOISE_OFFSET of the optimum gained nothing: the integration's noise."""
-
-
-class CalibrationError(InputError):
-    """A calibration that cannot be set up (unknown parameter, no usable channel, ...)."""
 
 
 class Experiment:
@@ -315,7 +310,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     """
     names = [n.strip() for n in fit.split(",")] if isinstance(fit, str) else list(fit)  # "xi_n" is one name
     recordings = list(recordings)
-    _check_request(names, loss, recordings, priors or {})
+    check_request(names, loss, recordings, priors or {})
     tic = time.perf_counter()
     sig = _noise_sigmas(recordings, sigma)
     scale = parameter_scales(bench, names)
@@ -355,34 +350,6 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
         _suggest(res, bench, names, values, sig, Jrel[:, :n])
     res.wall_time_s = time.perf_counter() - tic
     return res
-
-
-def _check_request(names: list, loss: str, recordings: list, priors: dict) -> None:
-    """``CalibrationError`` for a request that cannot be fitted: the names, the loss, the data, the priors."""
-    if not names:
-        raise CalibrationError("nothing to fit: name at least one parameter")
-    for n in names:
-        if n not in SPEC_BY_NAME:
-            raise CalibrationError(f"cannot fit {n!r}: not a bench parameter{near(n, PARAM_NAMES)}")
-    if len(set(names)) != len(names):
-        raise CalibrationError(f"a parameter is named twice in {names}")
-    if loss not in ("linear", "soft_l1", "huber", "cauchy", "arctan"):
-        raise CalibrationError(f"loss = {loss!r}: linear, soft_l1, huber, cauchy or arctan")
-    if not recordings:
-        raise CalibrationError("no recording to fit")
-    seen: dict = {}
-    for r in recordings:  # the same data twice would count as two experiments and shrink the errors by sqrt 2
-        sha = getattr(r, "sha256", "")
-        if sha and sha in seen:
-            raise CalibrationError(f"{r.path} and {seen[sha]} hold the same data (sha256 {sha[:12]}...): give each "
-                                   "recording once")
-        if sha:
-            seen[sha] = r.path
-    for k, v in priors.items():
-        if k not in names:
-            raise CalibrationError(f"a prior on {k!r}, which is not fitted")
-        if not v > 0:
-            raise CalibrationError(f"the prior spread of {k} must be positive, not {v!r}")
 
 
 def _noise_sigmas(recordings: list, sigma: dict | None) -> dict:

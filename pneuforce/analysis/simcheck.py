@@ -17,8 +17,8 @@ from .capacity import valve_limits
 from .operating import blocked_force, trim
 from .simresult import MAP_CHUNK, on_columns
 
-__all__ = ["MAX_GRID_POINTS", "output_grid", "check_run_memory", "initial_state", "check_physical", "check_sampled_span",
-           "check_scenario"]
+__all__ = ["MAX_GRID_POINTS", "output_grid", "check_run_memory", "initial_state", "check_physical",
+           "check_sampled_span", "check_scenario"]
 
 #: the largest output grid a simulation accepts: about 40 signals of 8 bytes each per point, 0.3 GB
 MAX_GRID_POINTS = MAX_SAMPLES

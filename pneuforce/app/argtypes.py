@@ -168,14 +168,16 @@ def check_output_dir(flag: str, path: str | os.PathLike) -> Path:
     return p
 
 
-def output_file(flag: str, extensions: tuple[str, ...]):
-    """An argparse converter that checks an output file path up front."""
+def output_file(flag: str, extensions: tuple[str, ...], as_typed: bool = False):
+    """An argparse converter that checks an output file path up front; returns a Path, or with ``as_typed`` the
+    text as the user typed it (for a command that echoes the path back: ``./fit.toml`` stays ``./fit.toml``)."""
 
-    def conv(text: str) -> Path:
+    def conv(text: str) -> Path | str:
         try:
-            return check_output_file(flag, text, extensions)
+            path = check_output_file(flag, text, extensions)
         except ValueError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
+        return text if as_typed else path
 
     return conv
 

@@ -153,13 +153,13 @@ def _cmd_calibrate(args) -> int:
     if args.write is not None:
         out = Path(args.write)
         if out.exists() and not args.overwrite:
-            raise OutputError(f"--write {out}: the file exists; give --overwrite to replace it")
+            raise OutputError(f"--write {args.write}: the file exists; give --overwrite to replace it")
         files = "; ".join(f"{Path(r.path).name} (sha256 {r.sha256})" for r in recs)
         notes = {n: f"pneuforce calibrate on {files}; std error {se:.3g}"
                  for n, se in zip(res.names, res.std_error, strict=True)}
         write_fitted(out, {n: float(v) for n, v in zip(res.names, res.values, strict=True)}, notes,
                      source=bench.source)
-        obj["written_to"] = str(out)
+        obj["written_to"] = args.write  # as typed
     if args.out is not None:
         with staged_folder(args.out, args.overwrite, collect=True) as d:  # the figure and the JSON, both or none
             save_figure(res.plot(), d / "calibration_fit.png")
@@ -196,11 +196,16 @@ def register(sub) -> None:
 
     def fit_list(text: str) -> list[str]:
         names = [p.strip() for p in text.split(",") if p.strip()]
+        from ..analysis.calibrate import check_fittable
         from ..specfile import suggest
 
         for n in names:
             if n not in PARAM_NAMES:
                 raise argparse.ArgumentTypeError(f"--fit: {n!r} is not a bench parameter{suggest(n, PARAM_NAMES)}")
+            try:
+                check_fittable(n)
+            except ValueError as exc:
+                raise argparse.ArgumentTypeError(f"--fit: {exc}") from None
         if not names:
             raise argparse.ArgumentTypeError("--fit: name at least one parameter")
         return names
@@ -214,7 +219,8 @@ def register(sub) -> None:
                     help="Gaussian priors at the bench value: NAME=SPREAD (SI) or NAME=10%%")
     cp.add_argument("--loss", choices=["linear", "soft_l1", "huber", "cauchy"], default="linear",
                     help="least squares (linear) or a robust loss")
-    cp.add_argument("--write", type=output_file("--write", (".toml",)), help="a new bench file with the fitted values")
+    cp.add_argument("--write", type=output_file("--write", (".toml",), as_typed=True),
+                    help="a new bench file with the fitted values")
     cp.add_argument("--overwrite", action="store_true",
                     help="let --write replace an existing file, and --out files pneuforce did not write")
     cp.add_argument("--out", type=output_dir("--out"), help="folder for calibration_fit.png and calibration.json")

@@ -315,20 +315,16 @@ def read_results(out_dir: str | os.PathLike):
 
 
 def _resume_state(out: Path, job: JobSpec, size: int) -> tuple[list, int]:
-    """Prepare the output folder for ``job``: made, claimed by its manifest (or refused when it holds another
-    job), half-written and unreadable parts cleared away. Returns the chunks still to run and the cases done."""
+    """The output folder's state for ``job`` (refused when it holds another job; half-written and unreadable
+    parts of this one cleared away; nothing made yet, see :func:`_claim`). Returns the chunks still to run and the
+    cases done."""
     if out.exists() and not out.is_dir():
         raise JobSpecError(f"--out {str(out)!r} exists and is not a folder")
-    out.mkdir(parents=True, exist_ok=True)
-    manifest = {"job": job.name, "source": job.source, "spec_hash": job.raw_hash, "n_cases": job.n_cases,
-                "chunk_size": size}
     mpath = out / "job.json"
     if mpath.exists():
         old = json.loads(mpath.read_text())
         if old.get("spec_hash") != job.raw_hash or old.get("chunk_size") != size:
             raise JobSpecError(f"{out} holds results of another job spec (or chunk size); use a new --out folder")
-    else:
-        write_text(mpath, json.dumps(manifest, indent=2))
     for tmp in out.glob(".part-*.tmp-*"):
         tmp.unlink(missing_ok=True)  # half-written chunks of an interrupted run
     for part in out.glob("part-*.parquet"):
@@ -340,6 +336,14 @@ def _resume_state(out: Path, job: JobSpec, size: int) -> tuple[list, int]:
     done = {p.name for p in out.glob("part-*.parquet")}
     todo = [(a, b) for a, b in chunks if _part_name(a, b) not in done]
     return todo, sum(b - a for a, b in chunks if _part_name(a, b) in done)
+
+
+def _claim(out: Path, job: JobSpec, size: int) -> None:
+    """Make the output folder and write its manifest (once the run is known to go ahead)."""
+    out.mkdir(parents=True, exist_ok=True)
+    if not (out / "job.json").exists():
+        write_text(out / "job.json", json.dumps({"job": job.name, "source": job.source, "spec_hash": job.raw_hash,
+                                                 "n_cases": job.n_cases, "chunk_size": size}, indent=2))
 
 
 def _check_time(job: JobSpec, todo: list, workers: int, budget: float | None) -> None:
@@ -428,6 +432,7 @@ def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, schedu
     size = chunk_size or job.chunk_size or max(1, min(50, math.ceil(n / (8 * max(workers, 1)))))
     todo, n_done = _resume_state(out, job, size)
     _check_time(job, todo, workers, budget)
+    _claim(out, job, size)
     bar = tqdm(total=n, initial=n_done, desc=f"sweep {job.name}", unit="case", disable=not progress, smoothing=0.1)
     if todo:
         _run_on_dask(job, out, todo, scheduler, workers, bar, on_part)
