@@ -7,6 +7,7 @@ import pytest
 
 import pneuforce as pf
 from pneuforce.analysis.recordings import RecordingError, make_recording, read_recording, write_recording
+from pneuforce.app import cli
 from pneuforce.errors import InputError
 from pneuforce.model.signals import Constant, Scenario, Sine
 
@@ -117,3 +118,37 @@ def test_a_bench_file_with_a_byte_order_mark_reads_as_without(tmp_path):
     text = (models_dir() / "bertolino2025.toml").read_bytes()
     (tmp_path / "bom.toml").write_bytes(b"\xef\xbb\xbf" + text)
     assert load_bench(tmp_path / "bom.toml").to_dict() == B.to_dict()
+
+
+def test_a_recording_beyond_the_benchs_capacity_is_noted_and_not_written_without_force(tmp_path, capsys):
+    """F_set and F_m scaled to 25x the stall force (14.07 kN, the plant's own blocked-rod equilibrium, which
+    test_linearize holds against the closed form): the fit warns per channel, --write refuses before the fit,
+    --force writes and says so in the file (docs/calibration.md R8)."""
+    import pandas as pd
+
+    from pneuforce import stall_force
+    from pneuforce.analysis.fitcheck import beyond_capacity
+    from pneuforce.analysis.recordings import read_recording
+    from pneuforce.model.benchfile import load_bench
+
+    rec = tmp_path / "r.csv"
+    assert cli.main(["make-data", "bertolino2025", "--duration", "0.1", "--out", str(rec)]) == 0
+    bench = load_bench("bertolino2025")
+    assert beyond_capacity(bench, [read_recording(rec)]) == []  # the toolkit's own data are within it
+    df = pd.read_csv(rec, comment="#")
+    k = 25 * stall_force(bench) / df["F_set [N]"].abs().max()
+    df["F_set [N]"] *= k
+    df["F_m [N]"] *= k
+    big = tmp_path / "big.csv"
+    df.to_csv(big, index=False)
+    notes = beyond_capacity(bench, [read_recording(big)])
+    assert len(notes) == 2 and "F_set reaches" in notes[0] and "25x what bench 'bertolino2025'" in notes[0]
+    capsys.readouterr()
+    out = tmp_path / "fit.toml"
+    rc = cli.main(["calibrate", "bertolino2025", str(big), "--fit", "xi_n", "--write", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and not out.exists() and "not written" in err and "--force" in err
+    rc = cli.main(["calibrate", "bertolino2025", str(big), "--fit", "xi_n", "--write", str(out), "--force", "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0 and "25x what bench" in captured.err
+    assert "beyond the bench's capacity" in out.read_text()

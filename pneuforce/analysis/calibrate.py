@@ -29,7 +29,7 @@ from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.sampled import integration_grid
 from ..model.signals import RodStill, Scenario
-from .fitcheck import CalibrationError, check_fittable, check_request
+from .fitcheck import CalibrationError, beyond_capacity, check_fittable, check_request
 from .fitstats import (
     fit_percent,
     gauss_newton_statistics,
@@ -197,6 +197,7 @@ class CalibrationResult(Result):
     std_error_robust: np.ndarray | None = None  # from :func:`sandwich_covariance`
     ci95_robust: np.ndarray | None = None
     notes: list = field(default_factory=list)  # what the user should know of the data (validation on training data)
+    beyond_capacity: list = field(default_factory=list)  # recordings whose forces this bench cannot produce
 
     @property
     def trusted(self) -> str:
@@ -337,6 +338,8 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     res.initial_states = {nm: {"value": float(values_all[j]), "std_error": float(se_all[j])}
                           for j, nm in enumerate(u["names"]) if j >= n}
     _judge(res, exps, recordings, J, r, m_data, u["scale"][:n], st["tq"], sig)
+    res.beyond_capacity = beyond_capacity(bench, recordings)
+    res.notes.extend(res.beyond_capacity)
     trained = {getattr(r, "sha256", "") for r in recordings} - {""}
     for rec in validation:
         if getattr(rec, "sha256", "") in trained:

@@ -10,7 +10,7 @@ from ..errors import InputError
 from ..errors import suggest as near
 from ..model.params import PARAM_NAMES, SPEC_BY_NAME
 
-__all__ = ["CalibrationError", "check_fittable", "check_request"]
+__all__ = ["CalibrationError", "check_fittable", "check_request", "beyond_capacity"]
 
 
 class CalibrationError(InputError):
@@ -53,3 +53,31 @@ def check_request(names: list, loss: str, recordings: list, priors: dict) -> Non
             raise CalibrationError(f"a prior on {k!r}, which is not fitted")
         if not v > 0:
             raise CalibrationError(f"the prior spread of {k} must be positive, not {v!r}")
+
+
+def beyond_capacity(bench, recordings, margin: float = 1.05) -> list[str]:
+    """One line per recording whose force (the closed loop's ``F_set``, or the measured ``F_m``) lies beyond what
+    the bench can produce at its stated parameters: the blocked-rod force with one chamber at ``P_s`` and the other
+    at ``P_d``, each way, with ``margin`` for the load cell's noise and a stiff rod's dynamics. A fit to such data
+    moves the parameters wherever the model best imitates an impossible force (``xi_n`` to 1e-9 was seen), so its
+    values are not written as ``fitted`` without ``--force`` (docs/calibration.md R8)."""
+    import numpy as np
+
+    from .operating import blocked_force
+
+    push = blocked_force(bench, bench.P_s, bench.P_d)
+    pull = blocked_force(bench, bench.P_d, bench.P_s)
+    lo, hi = min(push, pull), max(push, pull)
+    out = []
+    for r in recordings:
+        for name, data in (("F_set", r.command if r.loop == "closed" else None), ("F_m", r.channels.get("F_m"))):
+            if data is None or not np.any(np.isfinite(data)):
+                continue
+            f_max, f_min = float(np.nanmax(data)), float(np.nanmin(data))
+            if f_max > margin * hi or f_min < margin * lo:
+                worst = f_max if f_max / hi >= f_min / lo else f_min
+                ratio = worst / (hi if worst > 0 else lo)
+                out.append(f"{r.path}: {name} reaches {worst:.4g} N, {ratio:.3g}x what bench {bench.name!r} can "
+                           f"produce (its stall forces {lo:.4g} .. {hi:.4g} N at P_s = {bench.P_s:g} Pa); the data are "
+                           "not of this bench, or its supply or areas are wrong")
+    return out

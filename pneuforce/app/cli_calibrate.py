@@ -145,6 +145,13 @@ def _cmd_calibrate(args) -> int:
             priors[name] = float(text[:-1]) / 100.0 * base if text.endswith("%") else float(text)
         except ValueError:
             raise InputError(f"--prior {name}={spread}: a spread in SI or a percentage of the bench value") from None
+    if args.write is not None and not args.force:  # before the fit: it would be refused after it anyway
+        from ..analysis.fitcheck import beyond_capacity
+
+        over = beyond_capacity(bench, recs)
+        if over:
+            raise InputError(f"--write {args.write}: not written, {over[0]}; a fit to such data is not a "
+                             "measurement of this bench (give --force to write it all the same)")
     res = calibrate(bench, recs, args.fit, priors=priors, loss=args.loss, validation=held,
                     progress=not args.json)
     obj = res.summary()
@@ -155,7 +162,9 @@ def _cmd_calibrate(args) -> int:
         if out.exists() and not args.overwrite:
             raise OutputError(f"--write {args.write}: the file exists; give --overwrite to replace it")
         files = "; ".join(f"{Path(r.path).name} (sha256 {r.sha256})" for r in recs)
-        notes = {n: f"pneuforce calibrate on {files}; std error {se:.3g}"
+        forced = "; written with --force although the data lie beyond the bench's capacity" \
+            if res.beyond_capacity else ""
+        notes = {n: f"pneuforce calibrate on {files}; std error {se:.3g}{forced}"
                  for n, se in zip(res.names, res.std_error, strict=True)}
         write_fitted(out, {n: float(v) for n, v in zip(res.names, res.values, strict=True)}, notes,
                      source=bench.source)
@@ -221,6 +230,8 @@ def register(sub) -> None:
                     help="least squares (linear) or a robust loss")
     cp.add_argument("--write", type=output_file("--write", (".toml",), as_typed=True),
                     help="a new bench file with the fitted values")
+    cp.add_argument("--force", action="store_true",
+                    help="let --write store a fit to recordings beyond the bench's capacity (noted in the file)")
     cp.add_argument("--overwrite", action="store_true",
                     help="let --write replace an existing file, and --out files pneuforce did not write")
     cp.add_argument("--out", type=output_dir("--out"), help="folder for calibration_fit.png and calibration.json")
