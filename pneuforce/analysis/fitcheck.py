@@ -70,7 +70,7 @@ def beyond_capacity(bench, recordings, margin: float = 1.05) -> list[str]:
     lo, hi = min(push, pull), max(push, pull)
     out = []
     for r in recordings:
-        if not hasattr(r, "channels"):  # a measured frequency response: no forces to hold against the capacity
+        if not hasattr(r, "loop"):  # a measured frequency response: no force samples to hold against the capacity
             continue
         for name, data in (("F_set", r.command if r.loop == "closed" else None), ("F_m", r.channels.get("F_m"))):
             if data is None or not np.any(np.isfinite(data)):
