@@ -164,3 +164,15 @@ def test_the_kalman_filter_is_built_on_a_bench_with_lines_and_refuses_an_undetec
     with pytest.raises(ValueError, match=r"Kalman filter cannot be built for bench 'bertolino2025': the mode "
                                          r"z = 1 .*PBH"):
         KalmanEstimator(blind, s)
+
+
+def test_the_step_times_are_counted_whether_or_not_the_deadline_is_enforced(bench):
+    """With the deadline not enforced (the report's run) no miss is counted or acted on, the steps over Ts are
+    counted as timing only; the figures then do not depend on the machine's load, and the summary says which."""
+    sc = load_mpc_spec(Path(__file__).parents[1] / "synthesis" / "mpc_sine.toml")
+    run = run_mpc(replace(sc, duration=0.02), controllers=("mpc", "pi"), check_deadline=False, progress=False)
+    s = run.summary()
+    ct = run.logs["mpc"]["controller_time_s"].to_numpy()
+    assert s["deadline_checked"] is False and s["deadline_misses"] == 0
+    assert s["steps_over_Ts"] == int((ct > sc.settings.Ts).sum())
+    assert s["fallbacks"] == {}  # no miss acted on, no injected failure in this spec

@@ -177,7 +177,9 @@ class _Parts:
             sc = replace(sc, bench=self.bench, setpoint=_scale_signal(sc.setpoint, k))
             if self.quick:
                 sc = replace(sc, duration=min(sc.duration, 0.3))
-            run = run_mpc(sc)
+            # the deadline is not checked: on a shared machine a slow step would change the figures (a miss
+            # makes the loop fall back); the step times are reported beside them as timing only
+            run = run_mpc(sc, check_deadline=False)
             self.R["mpc"][name] = run.summary()
             self.save(run.plot(), f"mpc_{name}")
 

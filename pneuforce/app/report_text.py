@@ -178,11 +178,15 @@ def _mpc_markdown(R: dict) -> list[str]:
                      f"{fmt(c['mpc']['rms_error_N'])} | {fmt(c['pi']['rms_error_N'])} | "
                      f"{fmt(c['mpc']['max_error_N'])} | {fmt(c['pi']['max_error_N'])} | "
                      f"{c['pi']['saturated_fraction'] * 100:.3g} |")
-    L += ["", "| scenario | MPC step median [us] | step p99 [us] | deadline misses | solver failures |",
+    L += ["", "The MPC's steps are timed on this machine but its deadline is not enforced here: on a shared "
+          "machine a slow step would make the loop fall back and change the figures above, which are the "
+          "controller's own. The steps that took longer than Ts are counted as timing only (`pneuforce mpc` "
+          "enforces the deadline; docs/controllers.md K3).", "",
+          "| scenario | MPC step median [us] | step p99 [us] | steps over Ts (timing only) | solver failures |",
           "|---|---|---|---|---|"]
     for name, s in R["mpc"].items():
         L.append(f"| {name} | {s['step_time_median_s'] * 1e6:.0f} | {s['step_time_p99_s'] * 1e6:.0f} | "
-                 f"{s['deadline_misses']} | {s['solver_failures']} |")
+                 f"{s.get('steps_over_Ts', s['deadline_misses'])} | {s['solver_failures']} |")
     L += ["", _mpc_prose(R["mpc"]), ""]
     for name in R["mpc"]:
         L += [f"![{name}](mpc_{name}.png)", ""]

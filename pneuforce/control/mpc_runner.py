@@ -448,6 +448,8 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
         raise InputError(f"controllers {sorted(unknown)}: known are {', '.join(CONTROLLERS)}")
     logs = {name: _closed_loop(sc, make[name](), loop, progress, name) for name in controllers}
     summary = _summary(sc, settings, logs)
+    if "mpc" in logs:
+        summary["deadline_checked"] = check_deadline
     lo, hi = blocked_force(b, b.P_d, b.P_s, x_rod0), blocked_force(b, b.P_s, b.P_d, x_rod0)
     F = loop["F_ref"]
     summary["warnings"] = ([f"the setpoint reaches {F.max() if F.max() >= hi else F.min():.6g} N, beyond the force "
@@ -553,6 +555,7 @@ def _summary(sc: MPCScenario, settings: MPCSettings, logs: dict) -> dict:
             "step_time_median_s": float(np.median(ct)), "step_time_p99_s": float(np.percentile(ct, 99)),
             "step_time_max_s": float(np.max(ct)),
             "deadline_misses": int(lg["deadline_miss"].sum()),
+            "steps_over_Ts": int((ct > settings.Ts).sum()),  # timing only: counted whether or not acted on
             "solver_failures": int((lg["solver_status"] != "optimal").sum()),
             "solver_status_counts": {str(k): int(v) for k, v in lg["solver_status"].value_counts().items()},
             "fallbacks": {str(k): int(v) for k, v in lg["fallback"][lg["fallback"] != ""].value_counts().items()},
