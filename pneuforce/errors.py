@@ -9,7 +9,7 @@ from __future__ import annotations
 import difflib
 
 __all__ = ["PneuforceError", "Terminated", "InputError", "ParameterError", "SimulationError", "OperatingPointError",
-           "JobSpecError", "suggest", "renamed"]
+           "JobSpecError", "suggest", "renamed", "why_not_a_file"]
 
 
 class PneuforceError(Exception):
@@ -96,3 +96,24 @@ class Terminated(KeyboardInterrupt):
     def __init__(self, signum: int = 15):
         super().__init__(f"stopped by signal {signum}")
         self.signum = signum
+
+
+def why_not_a_file(path) -> str | None:
+    """Why ``path`` cannot be read as an input file ("does not exist", "is a folder", "is not a regular file
+    (a device or a pipe)"), or None when it can: the one wording of every reader's refusal."""
+    import os
+    import stat
+
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return "does not exist"
+    except NotADirectoryError:
+        return "does not exist (a part of its path is a file)"
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror})"
+    if stat.S_ISDIR(mode):
+        return "is a folder, not a file"
+    if not stat.S_ISREG(mode):
+        return "is not a regular file (a device or a pipe)"
+    return None

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import InputError, JobSpecError, suggest
+from .errors import InputError, JobSpecError, suggest, why_not_a_file
 from .units import in_range, parse_quantity, range_text
 
 __all__ = ["suggest", "check_keys", "read_toml", "Field", "Table", "SpecKind", "read_table", "read_spec", "REQUIRED",
@@ -228,8 +228,9 @@ def read_table(data, table: Table, source: str, where: str | None = None, *, fil
 def read_toml(path, kind: str) -> tuple[Path, dict]:
     """The parsed file, or ``JobSpecError`` saying that it is missing or not TOML."""
     p = Path(path)
-    if not p.is_file():
-        raise JobSpecError(f"{kind} {str(p)!r} does not exist")
+    why = why_not_a_file(p)
+    if why:
+        raise JobSpecError(f"{kind} {str(p)!r} {why}")
     try:
         return p, tomllib.loads(p.read_text(encoding="utf-8-sig"))  # a byte-order mark dropped
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

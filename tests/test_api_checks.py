@@ -51,7 +51,7 @@ def test_trim_and_linearize_refuse_bad_points(bench):
 def test_simulate_checks_before_integrating(bench):
     with pytest.raises(ValueError, match="x_rod = .* m at t = .* s leaves the stroke"):
         pf.simulate(bench, pf.Scenario(pf.Constant(0.0), pf.RodSine(amplitude=0.2, omega=5.0)), 1.0)
-    with pytest.raises(ValueError, match="at most 1e\\+06"):
+    with pytest.raises(ValueError, match="is beyond the 1,000,000 a run holds"):
         pf.simulate(bench, pf.Scenario(), 10.0, dt=1e-6)
     with pytest.raises(ValueError, match="duration = inf"):
         pf.simulate(bench, pf.Scenario(), float("inf"))

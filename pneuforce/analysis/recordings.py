@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..budget import MAX_SAMPLES, check_count
-from ..errors import InputError
+from ..errors import InputError, why_not_a_file
 from ..model.sampled import DEFAULT_INTERPOLATION, INTERPOLATIONS, check_interpolation
 from ..model.signals import RodStill, Sampled, Scenario
 from ..outputs import atomic_path
@@ -177,10 +177,9 @@ def _columns(df, path) -> dict:
 def _read_table(path: Path):
     import pandas as pd
 
-    if not path.exists():
-        raise RecordingError(f"recording {str(path)!r} does not exist")
-    if path.is_dir():
-        raise RecordingError(f"recording {str(path)!r} is a folder; give a .csv or .parquet file")
+    why = why_not_a_file(path)
+    if why:
+        raise RecordingError(f"recording {str(path)!r} {why}; give a .csv or .parquet file")
     suffix = path.suffix.lower()
     try:
         if suffix == ".csv":

@@ -145,9 +145,11 @@ def check_scenario(bench: Bench, plant: Plant, scenario: Scenario, inputs_fun, t
     if plant.options.loop == "open":
         V = U[plant.input_names.index("V_ref")]
         if np.max(np.abs(V)) > bench.V_max:
-            k = int(np.argmax(np.abs(V) > bench.V_max))
-            raise InputError(f"V_ref = {V[k]:.6g} V at t = {tt[k]:.6g} s is beyond the valve's input range "
-                             f"[-{bench.V_max:g}, {bench.V_max:g}] V (V_max)")
+            order = np.argsort(tt)  # tt holds the grid, then its midpoints: the first crossing in time
+            k = order[int(np.argmax(np.abs(V[order]) > bench.V_max))]
+            peak = int(np.argmax(np.abs(V)))
+            raise InputError(f"V_ref reaches {V[peak]:.6g} V (first beyond at t = {tt[k]:.6g} s), outside the "
+                             f"valve's input range [-{bench.V_max:g}, {bench.V_max:g}] V (V_max)")
     if plant.options.loop == "closed":
         F = U[plant.input_names.index("F_set")]
         lo = blocked_force(bench, bench.P_d, bench.P_s)

@@ -133,15 +133,18 @@ def fractions(flag: str, lo: float = 0.0, hi: float = 1.0, unit: str = ""):
     return conv
 
 
-def _writable_parent(flag: str, path: Path) -> None:
+def _writable_parent(flag: str, path: Path, shown: Path | None = None) -> None:
+    """``InputError`` unless the nearest existing folder above ``path`` is a writable folder; the message shows
+    ``shown`` (what the user typed) when given."""
+    shown = path if shown is None else shown
     parent = path.parent if str(path.parent) else Path(".")
     probe = parent
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir():
-        raise InputError(f"{flag} = {str(path)!r}: {str(probe)!r} is a file, not a folder")
+        raise InputError(f"{flag} = {str(shown)!r}: {str(probe)!r} is a file, not a folder")
     if not os.access(probe, os.W_OK | os.X_OK):
-        raise InputError(f"{flag} = {str(path)!r}: the folder {str(probe)!r} is not writable")
+        raise InputError(f"{flag} = {str(shown)!r}: the folder {str(probe)!r} is not writable")
 
 
 def check_output_file(flag: str, path: str | os.PathLike, extensions: tuple[str, ...]) -> Path:
@@ -164,7 +167,7 @@ def check_output_dir(flag: str, path: str | os.PathLike) -> Path:
         raise InputError(f"{flag} = {str(p)!r} exists and is a file, not a folder")
     if p.exists() and not os.access(p, os.W_OK | os.X_OK):
         raise InputError(f"{flag} = {str(p)!r}: the folder is not writable")
-    _writable_parent(flag, p / "x")
+    _writable_parent(flag, p / "x", shown=p)
     return p
 
 

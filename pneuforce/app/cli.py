@@ -61,7 +61,7 @@ def scenario_from_args(args, bench):
     amp, off = args.amplitude, args.offset
     w, w_end = 2 * np.pi * args.frequency, 2 * np.pi * args.frequency_end  # the flags are in Hz (C1)
     if args.scenario == "step":
-        cmd = Step(final=off + amp, initial=off, t_step=args.t_step)
+        cmd = Step(final=off + amp, initial=off, t_step=STEP_TIME if args.t_step is None else args.t_step)
     elif args.scenario == "sine":
         cmd = Sine(amplitude=amp, omega=w, offset=off)
     elif args.scenario == "chirp":
@@ -82,6 +82,8 @@ def _cmd_simulate(args) -> int:
     from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
+    args.t_step_given = args.t_step is not None
+    args.t_step = STEP_TIME if args.t_step is None else args.t_step
     # checks that need the values together, before any work
     if args.dt is not None and args.dt >= args.duration:
         raise InputError(f"--dt = {args.dt:g} s: must be shorter than --duration = {args.duration:g} s")
@@ -98,7 +100,9 @@ def _cmd_simulate(args) -> int:
             raise InputError(f"{flag} = {w:g} Hz is at or above the output grid's Nyquist frequency 1/(2 dt) = "
                              f"{nyquist:.4g} Hz (dt = {dt:g} s); use a smaller --dt")
     if args.scenario == "step" and not 0.0 <= args.t_step < args.duration:
-        raise InputError(f"--t-step = {args.t_step:g} s: must lie in [0, {args.duration:g}) s (the --duration)")
+        given = "" if args.t_step_given else " (the default)"
+        raise InputError(f"--t-step = {args.t_step:g} s{given}: must lie in [0, {args.duration:g}) s (the --duration);"
+                         " give a --t-step inside the run, or a longer --duration")
     if args.rod_speed and args.rod_amplitude:
         raise InputError("--rod-speed and --rod-amplitude are two rod motions; give one")
     scen = scenario_from_args(args, bench)
@@ -152,7 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="sine/chirp start [Hz, or with a unit: '10 rad/s'] (default 10 rad/s)")
     sp.add_argument("--frequency-end", type=number("--frequency-end", "Hz", 0.0, 1e5, lo_open=True),
                     default="300 rad/s", help="chirp end [Hz] (default 300 rad/s)")
-    sp.add_argument("--t-step", type=number("--t-step", "s", 0.0, 3600.0), default=0.01, help="step time [s]")
+    sp.add_argument("--t-step", type=number("--t-step", "s", 0.0, 3600.0), default=None,
+                    help=f"step time (default {STEP_TIME:g} s)")
     sp.add_argument("--duration", type=number("--duration", "s", 0.0, 3600.0, lo_open=True), default=1.0,
                     help="simulated time [s]")
     sp.add_argument("--dt", type=number("--dt", "s", 1e-7, 10.0), default=None, help="output step [s]")
@@ -176,6 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     cli_calibrate.register(sub)
     cli_spec.register(sub)
     return ap
+
+
+#: the step scenario's default step time [s]
+STEP_TIME = 0.01
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..errors import ParameterError, suggest
+from ..errors import ParameterError, suggest, why_not_a_file
 from .catalogue import apply_catalogue
 from .params import (
     BENCH_META_KEYS,
@@ -69,8 +69,9 @@ def bench_path(name_or_path: str | os.PathLike) -> Path:
         if p.is_dir():
             raise ParameterError(f"bench {str(p)!r} is a folder; give a bench file (.toml) or a shipped name",
                                  source=str(p))
-        if not p.is_file():
-            raise ParameterError(f"bench file {str(p)!r} does not exist", source=str(p))
+        why = why_not_a_file(p)
+        if why:
+            raise ParameterError(f"bench file {str(p)!r} {why}", source=str(p))
         return p
     cand = models_dir() / f"{name_or_path}.toml"
     if not cand.is_file():

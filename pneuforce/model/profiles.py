@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from ..budget import MAX_SAMPLES
-from ..errors import InputError
+from ..errors import InputError, why_not_a_file
 from .sampled import DEFAULT_INTERPOLATION, EXACT
 from .signals import RodMotion, Sampled, SampledMixin, Signal
 
@@ -219,8 +219,9 @@ def _read_table(path, kind: str):
     from ..units import header_columns
 
     p = Path(path)
-    if not p.is_file():
-        raise ProfileError(f"{kind} file {str(p)!r} does not exist")
+    why = why_not_a_file(p)
+    if why:
+        raise ProfileError(f"{kind} file {str(p)!r} {why}")
     try:
         df = pd.read_parquet(p) if p.suffix.lower() == ".parquet" else pd.read_csv(p, comment="#")  # R1 headers
         cols = header_columns(df.columns)
