@@ -43,9 +43,17 @@ def _cmd_export(args) -> int:
             raise InputError("--ts and --method are the PI's; the MPC's sample time is the spec's [mpc] Ts")
         sc = load_mpc_spec(args.spec)
         sc = dataclasses.replace(sc, bench=bench)  # the spec's tuning on the named bench
+        from ..control.mpc_margins import mpc_loop_check
+        from ..control.mpc_runner import mpc_model
+
+        margins, warnings = mpc_loop_check(*mpc_model(sc))  # refuses an MPC that is unstable away from its limits
+        for w in warnings:
+            print(f"pneuforce export: warning: {w}", file=sys.stderr)
         files = export_mpc(sc, args.out, overwrite=args.overwrite)
         obj = {"bench": bench.name, "controller": "mpc", "spec": str(args.spec), "Ts_s": sc.settings.Ts,
-               "N": sc.settings.N, "files": [str(p) for p in files.values()]}
+               "N": sc.settings.N, "unconstrained_margins": {k: margins[k] for k in (
+                   "gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s", "max_pole_modulus")},
+               "warnings": warnings, "files": [str(p) for p in files.values()]}
         text = (f"{bench.name}: the MPC of {sc.name} (Ts = {sc.settings.Ts:g} s, N = {sc.settings.N}) in "
                 f"{args.out}: " + ", ".join(files) + "; build with make")
     else:

@@ -455,6 +455,13 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     summary["warnings"] = ([f"the setpoint reaches {F.max() if F.max() >= hi else F.min():.6g} N, beyond the force "
                             f"the bench can hold, ({lo:.6g}, {hi:.6g}) N: no controller can follow it there"]
                            if F.max() >= hi or F.min() <= lo else [])
+    if any(c.startswith("mpc") for c in controllers):  # the MPC's own loop away from its limits (K2)
+        from .mpc_margins import mpc_loop_check
+
+        mg, warn = mpc_loop_check(model, settings)
+        summary["mpc_margins"] = {k: mg[k] for k in ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
+                                                      "max_pole_modulus", "stable")}
+        summary["warnings"] += warn
     if any(c.startswith("pi") for c in controllers):  # the PI compared is sampled at the MPC's Ts
         from .tuning import sampled_pi_check
 
