@@ -164,6 +164,11 @@ CASES = {
 }
 
 
+#: the report (the slowest command: about 20 s a run) is stopped once, by kill -9 at the swap of its folder, its
+#: one publishing step; SIGTERM and the clean-up after a kill are the same code for every command, held above
+STOPS = {"report": (("KILL", 1),)}
+
+
 def _prepare(tmp: Path, name: str) -> None:
     if name == "calibrate":
         for i, d in enumerate(("0.05", "0.08")):
@@ -214,7 +219,7 @@ def test_a_stopped_command_leaves_the_old_output_or_the_new(name, tmp_path, caps
     assert n_steps >= len(outputs)
     old = {o: _snapshot(work / o) for o in outputs}
     assert all(old.values()), "the earlier run wrote every output"
-    for sig, k in dict.fromkeys((("TERM", 1), ("KILL", 1), ("KILL", n_steps))):
+    for sig, k in dict.fromkeys(STOPS.get(name, (("TERM", 1), ("KILL", 1), ("KILL", n_steps)))):
         capsys.readouterr()
         r = _run(work, sig, k, new_argv(work))
         assert r.returncode == (-signal.SIGKILL if sig == "KILL" else 143), (sig, k, r.returncode, r.stderr[-2000:])
@@ -230,6 +235,8 @@ def test_a_stopped_command_leaves_the_old_output_or_the_new(name, tmp_path, caps
             assert states == ["old"] * len(outputs) and _leftovers(work) == []
         if "new" in states:  # the next stop starts from the earlier run's outputs again
             old = _reset(work, name, outputs, old_argv)
+    if name in STOPS:
+        return
     # after a kill -9 a complete run publishes, and clears what the killed run left
     assert _in(work, new_argv(work)) == 0, capsys.readouterr().err
     assert all(_is_new(work / o, ref / o) for o in outputs), outputs
