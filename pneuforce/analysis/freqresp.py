@@ -13,8 +13,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["Margins", "freq_eval", "first_crossings", "loop_margins", "bandwidth", "bode_data", "bode_overlay",
-           "peak_sensitivity"]
+__all__ = ["Margins", "freq_eval", "batch_freq_eval", "first_crossings", "margins_on_grid", "loop_margins",
+           "bandwidth", "bode_data", "bode_overlay", "peak_sensitivity"]
 
 
 def _abcd(sys):
@@ -80,6 +80,80 @@ def first_crossings(lmag, ph):
     kq = np.where(hasp, cr.argmax(axis=1), 0)
     target = np.maximum(sh[rows, kq], sh[rows, kq + 1]) * 2 * np.pi - np.pi
     return k, has, kq, hasp, target
+
+
+def _interp_log(w, a, b, ya, yb, target):
+    """log-frequency interpolation of the crossing of y = target between grid points a and b."""
+    t = (target - ya) / (yb - ya)
+    return np.exp(np.log(w[a]) + t * (np.log(w[b]) - np.log(w[a])))
+
+
+def margins_on_grid(w, L, ph=None, T=None) -> dict[str, np.ndarray]:
+    """Margins of many loops at once from their responses on one grid (the vectorised form of
+    :func:`loop_margins`, the same crossing rule :func:`first_crossings`): rows of ``L`` (complex, cases x
+    frequencies), their unwrapped phase ``ph`` [rad] if already known, and the closed loops ``T`` for the -3 dB
+    bandwidth (NaN without). Crossings are interpolated in log frequency: the grid's accuracy (0.2 % in frequency
+    on 500 points over 6.5 decades near smooth crossings). Returns arrays ``gain_margin_db,
+    phase_crossover_rad_s, phase_margin_deg, gain_crossover_rad_s, ms, bandwidth_hz``."""
+    L = np.atleast_2d(L)
+    lmag = np.log(np.abs(L))
+    ph = np.unwrap(np.angle(L), axis=1) if ph is None else np.atleast_2d(ph)
+    n = L.shape[0]
+    rows = np.arange(n)
+    k, has, kq, hasp, target = first_crossings(lmag, ph)
+    wgc = np.where(has, _interp_log(w, k, k + 1, lmag[rows, k], lmag[rows, k + 1], 0.0), np.nan)
+    t = np.where(has, -lmag[rows, k] / (lmag[rows, k + 1] - lmag[rows, k]), 0.0)
+    ph_gc = ph[rows, k] + t * (ph[rows, k + 1] - ph[rows, k])
+    pm = np.full(n, np.inf)
+    pm[has] = (np.degrees(ph_gc[has]) + 360.0) % 360.0 - 180.0
+    wpc = np.where(hasp, _interp_log(w, kq, kq + 1, ph[rows, kq], ph[rows, kq + 1], target), np.nan)
+    tq = np.where(hasp, (target - ph[rows, kq]) / (ph[rows, kq + 1] - ph[rows, kq]), 0.0)
+    lm_pc = lmag[rows, kq] + tq * (lmag[rows, kq + 1] - lmag[rows, kq])
+    gm = np.where(hasp, -20.0 / np.log(10.0) * lm_pc, np.inf)
+    out = {"gain_margin_db": gm, "phase_crossover_rad_s": wpc, "phase_margin_deg": pm, "gain_crossover_rad_s": wgc,
+           "ms": np.max(1.0 / np.abs(1.0 + L), axis=1), "bandwidth_hz": np.full(n, np.nan)}
+    if T is not None:  # the -3 dB point relative to the low-frequency gain
+        tdb = 20 * np.log10(np.abs(np.atleast_2d(T)))
+        d = tdb - tdb[:, :1] + 3.0
+        below = (d[:, :-1] > 0) & (d[:, 1:] <= 0)
+        hasb = below.any(axis=1)
+        kb = np.where(hasb, below.argmax(axis=1), 0)
+        out["bandwidth_hz"] = np.where(hasb, _interp_log(w, kb, kb + 1, d[rows, kb], d[rows, kb + 1], 0.0),
+                                       np.nan) / (2 * np.pi)
+    return out
+
+
+def batch_freq_eval(A, B, C, D, omega) -> np.ndarray:
+    """Responses of many single-input state spaces of one size at ``s = j omega``: ``A`` (cases, n, n), ``B``
+    (cases, n), ``C`` (cases, n) or, for several outputs, (cases, outputs, n), ``D`` (cases,) or (cases, outputs);
+    returns (cases, frequencies) or (cases, outputs, frequencies). Through each ``A``'s eigenvectors, ``C V
+    diag(1/(j w - lambda)) V^-1 B + D``, one eigen-decomposition a case for all its outputs, after a diagonal
+    balancing of each ``A`` (scipy's ``matrix_balance``: the response is unchanged, the eigenvectors well
+    conditioned); a case whose eigenvectors are still ill-conditioned (a near-defective ``A``, condition above
+    1e10) is evaluated by direct solves instead."""
+    from scipy.linalg import matrix_balance
+
+    A, B, C, D = (np.array(x, float) for x in (A, B, C, D))
+    single = C.ndim == 2
+    if single:
+        C, D = C[:, None, :], D[:, None]
+    for i in range(A.shape[0]):  # a diagonal similarity per case (states of Pa beside states of m^3/(s Pa))
+        A[i], (s, _) = matrix_balance(A[i], permute=False, separate=True)
+        B[i], C[i] = B[i] / s, C[i] * s
+    jw = 1j * np.asarray(omega, float)
+    lam, V = np.linalg.eig(A)
+    good = np.linalg.cond(V) < 1e10
+    out = np.empty((A.shape[0], C.shape[1], jw.size), complex)
+    if good.any():
+        right = np.linalg.solve(V[good], B[good][..., None].astype(complex))[..., 0]
+        residues = np.einsum("kpi,kij->kpj", C[good], V[good]) * right[:, None, :]
+        poles = 1.0 / (jw[None, :, None] - lam[good][:, None, :])
+        out[good] = np.einsum("kpj,kwj->kpw", residues, poles) + D[good][:, :, None]
+    for i in np.flatnonzero(~good):
+        M = jw[:, None, None] * np.eye(A.shape[1])[None] - A[i][None]
+        X = np.linalg.solve(M, np.broadcast_to(B[i], (jw.size, B.shape[1]))[..., None])[..., 0]
+        out[i] = (X @ C[i].T).T + D[i][:, None]
+    return out[:, 0] if single else out
 
 
 def loop_margins(L, omega=None) -> Margins:

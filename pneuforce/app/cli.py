@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import InputError, PneuforceError, Terminated
 from ..jsonio import dumps
-from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim, cli_spec
+from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim, cli_robust, cli_spec
 from .argtypes import OneLineParser, command_unit, number, output_file
 from .figures import save_figure
 
@@ -180,6 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_export.register(sub)
     cli_calibrate.register(sub)
     cli_spec.register(sub)
+    cli_robust.register(sub)
     return ap
 
 

@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..analysis.fig4 import block_jw, closed_loop_jw
-from ..analysis.freqresp import bandwidth, first_crossings, freq_eval, loop_margins, peak_sensitivity
+from ..analysis.freqresp import bandwidth, freq_eval, loop_margins, margins_on_grid, peak_sensitivity
 from ..analysis.loop import LoopModel
 from ..analysis.protocol import Result
 from ..analysis.sinestream.estimator import fundamental
@@ -92,12 +92,6 @@ def pi_response(kp, ki, w) -> np.ndarray:
     return re + 1j * im
 
 
-def _interp_log(w, a, b, ya, yb, target):
-    """log-frequency interpolation of the crossing of y = target between grid points a and b."""
-    t = (target - ya) / (yb - ya)
-    return np.exp(np.log(w[a]) + t * (np.log(w[b]) - np.log(w[a])))
-
-
 def batch_margins(resp: LoopResponse, kp, ki, closed_loop: bool = True) -> dict[str, np.ndarray]:
     """Margins, crossovers, -3 dB bandwidth and Ms for arrays of PI gains (vectorised).
 
@@ -113,38 +107,10 @@ def batch_margins(resp: LoopResponse, kp, ki, closed_loop: bool = True) -> dict[
     w = resp.omega
     C = pi_response(kp, ki, w[None, :])
     L = C * resp.G[None, :]
-    lmag = np.log(np.abs(L))
     # the PI's phase lies in (-90, 0] deg, so the loop phase unwraps with G's (computed once)
     ph = resp.phase_G[None, :] + np.angle(C)
-    n, m = L.shape
-    rows = np.arange(n)
-    k, has, kq, hasp, target = first_crossings(lmag, ph)  # the crossing rule of loop_margins
-    # gain crossover: first downward crossing of |L| = 1
-    wgc = np.where(has, _interp_log(w, k, k + 1, lmag[rows, k], lmag[rows, k + 1], 0.0), np.nan)
-    t = np.where(has, -lmag[rows, k] / (lmag[rows, k + 1] - lmag[rows, k]), 0.0)
-    ph_gc = ph[rows, k] + t * (ph[rows, k + 1] - ph[rows, k])
-    pm = np.full(n, np.inf)
-    pm[has] = (np.degrees(ph_gc[has]) + 360.0) % 360.0 - 180.0
-    # phase crossover: first crossing of -180 deg (mod 360)
-    wpc = np.where(hasp, _interp_log(w, kq, kq + 1, ph[rows, kq], ph[rows, kq + 1], target), np.nan)
-    tq = np.where(hasp, (target - ph[rows, kq]) / (ph[rows, kq + 1] - ph[rows, kq]), 0.0)
-    lm_pc = lmag[rows, kq] + tq * (lmag[rows, kq + 1] - lmag[rows, kq])
-    gm = np.where(hasp, -20.0 / math.log(10.0) * lm_pc, np.inf)
-    ms = np.max(1.0 / np.abs(1.0 + L), axis=1)
-    out = {"gain_margin_db": gm, "phase_crossover_rad_s": wpc, "phase_margin_deg": pm, "gain_crossover_rad_s": wgc,
-           "ms": ms}
-    if not closed_loop:
-        out["bandwidth_hz"] = np.full(n, np.nan)
-        return {k: v.reshape(shape) for k, v in out.items()}
-    # closed loop F_set -> F_e and its -3 dB point relative to the low-frequency gain
-    T = closed_loop_jw(resp.K_tf, C * resp.F[None, :], L)
-    tdb = 20 * np.log10(np.abs(T))
-    d = tdb - tdb[:, :1] + 3.0
-    below = (d[:, :-1] > 0) & (d[:, 1:] <= 0)
-    hasb = below.any(axis=1)
-    kb = np.where(hasb, below.argmax(axis=1), 0)
-    wbw = np.where(hasb, _interp_log(w, kb, kb + 1, d[rows, kb], d[rows, kb + 1], 0.0), np.nan)
-    out["bandwidth_hz"] = wbw / (2 * np.pi)
+    T = closed_loop_jw(resp.K_tf, C * resp.F[None, :], L) if closed_loop else None
+    out = margins_on_grid(w, L, ph, T)
     return {k: v.reshape(shape) for k, v in out.items()}
 
 

@@ -55,9 +55,13 @@ def synthesis_dir() -> Path:
     return pkg.parent / "synthesis"
 
 
+#: the ending of an uncertainty set's file beside its bench (docs/robustness.md RB1): not a bench
+UNCERTAINTY_SUFFIX = "_uncertainty"
+
+
 def list_benches() -> list[str]:
-    """Names of the shipped bench files."""
-    return sorted(p.stem for p in models_dir().glob("*.toml"))
+    """Names of the shipped bench files (the uncertainty sets beside them left out)."""
+    return sorted(p.stem for p in models_dir().glob("*.toml") if not p.stem.endswith(UNCERTAINTY_SUFFIX))
 
 
 def bench_path(name_or_path: str | os.PathLike) -> Path:

@@ -1,0 +1,60 @@
+"""Benchmark: Monte Carlo of the loop's margins over the shipped uncertainty set (docs/robustness.md RB2).
+
+1. ``monte_carlo`` of 10,000 samples of ``models/bertolino2025_uncertainty.toml`` with the trims (two worker
+   processes), cold: the wall time from the call to the result, median of 3.
+2. The margins alone, side by side on the same linearised samples (2,000 of them): pneuforce's batched
+   evaluation against a loop of python-control's ``stability_margins`` on each sample's ``LoopModel.L`` (which
+   also builds the loop as python-control connects it). Agreement on the first 200: the largest difference.
+
+Run: python benchmarks/bench_robust.py
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+import control
+import numpy as np
+from _common import machine
+
+from pneuforce.analysis.loop import jacobian_loop
+from pneuforce.analysis.operating import trim
+from pneuforce.analysis.robust import _one, batch_margins, monte_carlo
+from pneuforce.model.uncertainty import load_uncertainty
+
+UNC = Path(__file__).parents[1] / "models" / "bertolino2025_uncertainty.toml"
+
+
+def main() -> None:
+    print(machine())
+    unc = load_uncertainty(UNC)
+    times = []
+    for seed in range(3):
+        t0 = time.perf_counter()
+        res = monte_carlo(unc, 10_000, seed=seed, workers=2)
+        times.append(time.perf_counter() - t0)
+    print(f"monte_carlo 10,000 samples with trims, 2 processes: median {statistics.median(times):.1f} s "
+          f"(runs {', '.join(f'{t:.1f}' for t in times)}); failed {res.summary()['failed']}")
+
+    samples = unc.sample(2000, seed=7)
+    mats = [_one(unc, v)[0] for v in samples]
+    stacked = {k: np.array([m[k] for m in mats]) for k in mats[0]}
+    t0 = time.perf_counter()
+    ours = batch_margins(stacked)
+    t_ours = time.perf_counter() - t0
+    benches = [unc.bench.replace(**v) for v in samples]
+    loops = [jacobian_loop(b, trim(b, unc.force, loop="open")) for b in benches[:200]]
+    t0 = time.perf_counter()
+    peer = [control.stability_margins(lm.L) for lm in loops]
+    t_peer = (time.perf_counter() - t0) / len(loops) * len(samples)
+    dgm = max(abs(ours["gain_margin_db"][i] - 20 * np.log10(p[0])) for i, p in enumerate(peer))
+    dpm = max(abs(ours["phase_margin_deg"][i] - p[1]) for i, p in enumerate(peer))
+    print(f"margins of 2,000 linearised samples: pneuforce batched {t_ours:.2f} s, python-control "
+          f"stability_margins loop {t_peer:.1f} s (extrapolated from 200) -> ratio {t_peer / t_ours:.0f}x; "
+          f"largest difference on 200: {dgm:.2e} dB, {dpm:.2e} deg")
+
+
+if __name__ == "__main__":
+    main()

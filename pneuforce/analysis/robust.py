@@ -1,0 +1,327 @@
+"""How robust is the loop? Margins over what the bench may really be (docs/robustness.md RB2-RB4).
+
+Each sample of an :class:`~pneuforce.model.uncertainty.UncertaintySet` is a bench; its loop is the exact
+Jacobian of the open-loop plant at that bench's own blocked-rod equilibrium holding the set's force, closed by the
+bench's PI and delay (:func:`~pneuforce.analysis.loop.jacobian_loop`: the same loop every other margin of the
+toolkit comes from). The trims and linearisations run on threads (CasADi's rootfinder through the toolkit's
+per-thread buffers); the loops' frequency responses and margins are then evaluated for all samples at once
+(:func:`~pneuforce.analysis.freqresp.batch_freq_eval`, :func:`~pneuforce.analysis.freqresp.margins_on_grid`)
+and each crossing is refined by secant steps on the exact response, so that the figures agree with
+python-control's ``stability_margins`` on the same loop to 0.01 dB and 0.01 deg (tests/test_robust.py).
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError, PneuforceError
+from ..model.uncertainty import UncertaintySet
+from .freqresp import batch_freq_eval, margins_on_grid
+from .protocol import Result
+
+__all__ = ["RobustResult", "loop_matrices", "batch_margins", "monte_carlo", "worst_case", "TARGETS",
+           "MARGIN_COLUMNS"]
+
+#: the targets whose probability is reported (GM, PM as the PI is designed to; a bandwidth only when given)
+TARGETS = {"gain_margin_db": 10.0, "phase_margin_deg": 60.0}
+MARGIN_COLUMNS = ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s", "phase_crossover_rad_s", "ms",
+                  "disk_margin", "disk_gain_margin_db", "disk_phase_margin_deg", "bandwidth_hz")
+GRID = np.logspace(-1, 4.5, 700)  # rad/s: below the integral's corner to beyond the valve's resonance
+
+
+def loop_matrices(bench, force: float) -> dict:
+    """The pieces of the bench's exact Jacobian loop at its blocked-rod equilibrium holding ``force`` [N]: the
+    open-loop plant ``V_ref -> (F_e, V_fb)`` as arrays ``A`` (n, n), ``B`` (n,), ``C`` (2, n), ``D`` (2,), and the
+    PI, delay and sensor scalars; the loop is ``L = C_PI D_delay G_fb``, the closed loop ``T = K_tf C_PI D_delay
+    G_F / (1 + L)`` (:func:`~pneuforce.analysis.fig4.closed_loop_jw`), as :class:`~pneuforce.analysis.loop.
+    LoopModel` connects them (a test holds the two to python-control's margins of ``LoopModel.L``)."""
+    from .linearize import linearize
+    from .operating import trim
+
+    op = trim(bench, force, loop="open")
+    sys = linearize(op.plant, op, inputs=["V_ref"], outputs=["F_e", "V_fb"]).sys
+    return {"A": np.asarray(sys.A, float), "B": np.asarray(sys.B, float)[:, 0], "C": np.asarray(sys.C, float),
+            "D": np.asarray(sys.D, float)[:, 0], "K_p": bench.K_p, "K_i": bench.K_i, "tau_d": bench.tau_d,
+            "pade": bench.effective_pade_order, "K_tf": bench.K_tf}
+
+
+def _factors(m: dict, w) -> np.ndarray:
+    """``C_PI(j w) D_delay(j w)`` per case: on a grid for all cases (cases x frequencies), or at one frequency
+    per case (``w`` of the cases' length, 1-D result); the PI's and the delay's own coefficients (model.pi,
+    model.delay) evaluated by :func:`~pneuforce.analysis.fig4.block_jw`, cases of one Pade order together."""
+    from ..model.delay import pade_tf_coefficients
+    from ..model.pi import pi_tf_coefficients
+    from .fig4 import block_jw
+
+    per_row = np.ndim(w) == 1 and np.size(w) == m["K_p"].size and w is not GRID
+    ww = np.asarray(w, float)[:, None] if per_row else np.asarray(w, float)[None, :]
+    c = block_jw(pi_tf_coefficients(m["K_p"][:, None], m["K_i"][:, None]), ww)
+    out = (c[0] + 1j * c[1]) * np.ones((m["K_p"].size, ww.shape[1]))
+    for order in np.unique(m["pade"]):
+        sel = m["pade"] == order
+        d = block_jw(pade_tf_coefficients(m["tau_d"][sel][:, None], int(order)), ww[sel] if per_row else ww)
+        out[sel] *= d[0] + 1j * d[1]
+    return out[:, 0] if per_row else out
+
+
+def _loop_at(m: dict, w):
+    """``(L, T)`` of every case at one frequency per case ``w`` (exact, by direct solves)."""
+    from .fig4 import closed_loop_jw
+
+    n = m["A"].shape[1]
+    M = 1j * w[:, None, None] * np.eye(n)[None] - m["A"]
+    X = np.linalg.solve(M, m["B"][..., None].astype(complex))[..., 0]
+    G = np.einsum("kon,kn->ko", m["C"], X) + m["D"]
+    f = _factors(m, w)
+    L = f * G[:, 1]
+    return L, closed_loop_jw(m["K_tf"], f * G[:, 0], L)
+
+
+def _refine(m: dict, w0, w1, f, iters: int = 6):
+    """Secant steps in log frequency on ``f(L) = 0`` between the grid points ``w0 < w1``: the crossing to a
+    small fraction of the grid's spacing (each step one solve per case)."""
+    a, b = np.log(w0), np.log(w1)
+    fa, fb = f(_loop_at(m, w0)[0]), f(_loop_at(m, w1)[0])
+    for _ in range(iters):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            c = np.where(np.abs(fb - fa) > 0, b - fb * (b - a) / (fb - fa), b)
+        c = np.clip(c, np.minimum(a, b) - 1.0, np.maximum(a, b) + 1.0)
+        fc = f(_loop_at(m, np.exp(c))[0])
+        a, fa, b, fb = b, fb, c, fc
+    return np.exp(b)
+
+
+def _take(m: dict, sel) -> dict:
+    return {k: v[sel] for k, v in m.items()}
+
+
+def batch_margins(m: dict, w=GRID) -> dict:
+    """Margins of many loops of one plant size (``m``: :func:`loop_matrices`' entries stacked over the cases),
+    each crossing refined on the exact response; returns arrays of :data:`MARGIN_COLUMNS` and ``T_db``."""
+    from .fig4 import closed_loop_jw
+
+    G = batch_freq_eval(m["A"], m["B"], m["C"], m["D"], w)  # (cases, [F_e, V_fb], frequencies)
+    f = _factors(m, w)
+    HL = f * G[:, 1]
+    HT = closed_loop_jw(m["K_tf"][:, None], f * G[:, 0], HL)
+    out = margins_on_grid(w, HL, None, HT)
+    ph = np.unwrap(np.angle(HL), axis=1)
+    rows = np.arange(HL.shape[0])
+    has = np.isfinite(out["gain_crossover_rad_s"])
+    if has.any():  # |L| = 1
+        k = np.clip(np.searchsorted(w, out["gain_crossover_rad_s"][has]) - 1, 0, w.size - 2)
+        sub = _take(m, has)
+        wc = _refine(sub, w[k], w[k + 1], lambda h: np.log(np.abs(h)))
+        h = _loop_at(sub, wc)[0]
+        ref = ph[rows[has], k]  # the phase on the branch the grid's unwrapping put it
+        phc = np.angle(h) + 2 * np.pi * np.round((ref - np.angle(h)) / (2 * np.pi))
+        out["gain_crossover_rad_s"][has] = wc
+        out["phase_margin_deg"][has] = (np.degrees(phc) + 360.0) % 360.0 - 180.0
+    hasp = np.isfinite(out["phase_crossover_rad_s"])
+    if hasp.any():  # Im L = 0 with Re L < 0
+        k = np.clip(np.searchsorted(w, out["phase_crossover_rad_s"][hasp]) - 1, 0, w.size - 2)
+        sub = _take(m, hasp)
+        wp = _refine(sub, w[k], w[k + 1], lambda h: np.imag(h) / np.abs(h))
+        out["phase_crossover_rad_s"][hasp] = wp
+        out["gain_margin_db"][hasp] = -20.0 * np.log10(np.abs(_loop_at(sub, wp)[0]))
+    # the balanced disk margin (skew 0): alpha = 1 / max |S - 1/2|, S = 1/(1 + L)
+    alpha = 1.0 / np.max(np.abs(1.0 / (1.0 + HL) - 0.5), axis=1)
+    out["disk_margin"] = alpha
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out["disk_gain_margin_db"] = np.where(alpha < 2, 20 * np.log10((1 + alpha / 2) / (1 - alpha / 2)), np.inf)
+    out["disk_phase_margin_deg"] = np.degrees(2 * np.arctan(alpha / 2))
+    out["T_db"] = 20 * np.log10(np.abs(HT))
+    return out
+
+
+def _one(unc: UncertaintySet, values: dict):
+    try:
+        b = unc.bench.replace(**values)
+        return loop_matrices(b, unc.force), ""
+    except PneuforceError as exc:
+        return None, str(exc).splitlines()[0]
+    except (ValueError, np.linalg.LinAlgError) as exc:  # a sample the bench or the trim cannot take
+        return None, f"{type(exc).__name__}: {exc}"
+
+
+def _chunk(unc: UncertaintySet, samples: list[dict]) -> list:
+    return [_one(unc, v) for v in samples]
+
+
+@dataclass
+class RobustResult(Result):
+    """Margins over the samples of an uncertainty set, beside the nominal bench's."""
+
+    uncertainty: UncertaintySet
+    frame: object  # pandas DataFrame: a row per sample, its values, its margins, status and reason
+    nominal: dict
+    targets: dict
+    band: dict = field(default_factory=dict)  # |T| percentiles [dB] on the grid, for the Bode band
+    worst: dict | None = None
+
+    @property
+    def bench(self):
+        return self.uncertainty.bench
+
+    def to_frame(self):
+        return self.frame
+
+    def summary(self) -> dict:
+        df = self.frame
+        ok = df[df["status"] == "ok"]
+        pct = {c: {f"p{q}": float(np.percentile(ok[c], q)) for q in (0, 5, 50, 95, 100)}
+               for c in MARGIN_COLUMNS if c in ok and len(ok) and np.isfinite(ok[c]).any()}
+        prob = {f"{c} >= {v:g}": float(np.mean(ok[c] >= v)) if len(ok) else float("nan")
+                for c, v in self.targets.items()}
+        if self.targets:
+            meets = np.all([ok[c].to_numpy() >= v for c, v in self.targets.items()], axis=0)
+            prob["all targets"] = float(np.mean(meets)) if len(ok) else float("nan")
+        reasons = df.loc[df["status"] != "ok", "reason"].str.replace(r"[-+]?\d[\d.]*(e[-+]?\d+)?", "#",
+                                                                      regex=True).value_counts().head(3)
+        return {"bench": self.bench.name, "uncertainty": self.uncertainty.source, "force_N": self.uncertainty.force,
+                "samples": int(len(df)), "failed": int((df["status"] != "ok").sum()),
+                "failure_reasons": {str(k): int(v) for k, v in reasons.items()},
+                "nominal": self.nominal, "percentiles": pct, "probability": prob, "targets": self.targets,
+                "worst_case": self.worst}
+
+    def plot(self):
+        """Histograms of the margins, the nominal value marked, and the band of the closed loop's magnitude."""
+        import matplotlib.pyplot as plt
+
+        ok = self.frame[self.frame["status"] == "ok"]
+        fig, ax = plt.subplots(2, 3, figsize=(13, 7))
+        for a, (c, label) in zip(ax.flat[:5], (("gain_margin_db", "gain margin [dB]"),
+                                                ("phase_margin_deg", "phase margin [deg]"),
+                                                ("disk_margin", "disk margin alpha"),
+                                                ("ms", "Ms"), ("bandwidth_hz", "bandwidth [Hz]")), strict=True):
+            x = ok[c][np.isfinite(ok[c])]
+            a.hist(x, bins=40, color="0.6")
+            a.axvline(self.nominal[c], color="C3", label="nominal")
+            if c in self.targets:
+                a.axvline(self.targets[c], color="C0", ls="--", label="target")
+            a.set_xlabel(label)
+            a.legend(fontsize=7)
+        a = ax.flat[5]
+        if self.band:
+            w = np.asarray(self.band["omega"])
+            a.fill_between(w, self.band["p5"], self.band["p95"], color="0.8", label="5-95 %")
+            a.semilogx(w, self.band["p50"], "k", label="median")
+            a.semilogx(w, self.band["nominal"], "C3--", label="nominal")
+            a.set_xlabel("omega [rad/s]")
+            a.set_ylabel("|T| [dB]")
+            a.set_ylim(-40, 10)
+            a.legend(fontsize=7)
+        fig.suptitle(f"{self.bench.name}: {len(ok)} samples of {self.uncertainty.source or 'the uncertainty set'} "
+                     f"at {self.uncertainty.force:g} N")
+        fig.tight_layout()
+        return fig
+
+
+def evaluate(unc: UncertaintySet, samples: list[dict], workers: int = 2, progress: bool = False):
+    """``(margins per sample, statuses, reasons, |T| dB rows)`` for a list of parameter dicts."""
+    from tqdm.auto import tqdm
+
+    if workers <= 1 or len(samples) < 400:
+        done = [_one(unc, v) for v in tqdm(samples, disable=not progress, desc="robust: trims", unit="sample")]
+    else:  # processes: the trims are Python-bound between CasADi calls, so threads would share one core
+        import multiprocessing as mp
+
+        size = math.ceil(len(samples) / (4 * workers))
+        chunks = [samples[i:i + size] for i in range(0, len(samples), size)]
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+            parts = list(tqdm(pool.map(_chunk, [unc] * len(chunks), chunks), total=len(chunks),
+                              disable=not progress, desc="robust: trims", unit="chunk"))
+        done = [r for part in parts for r in part]
+    n = len(samples)
+    cols = {c: np.full(n, np.nan) for c in MARGIN_COLUMNS}
+    tdb = np.full((n, GRID.size), np.nan)
+    status = np.array(["ok" if m is not None else "failed" for m, _ in done], dtype=object)
+    reasons = [r for _, r in done]
+    by_size: dict = {}
+    for i, (m, _) in enumerate(done):
+        if m is not None:
+            by_size.setdefault(m["A"].shape[0], []).append(i)
+    for idx in by_size.values():
+        for lo in range(0, len(idx), 2000):  # in chunks: the responses of 2000 cases on the grid, 45 MB
+            part = idx[lo:lo + 2000]
+            res = batch_margins({k: np.array([done[i][0][k] for i in part]) for k in done[part[0]][0]})
+            for c in MARGIN_COLUMNS:
+                cols[c][part] = res[c]
+            tdb[part] = res["T_db"]
+    return cols, status, reasons, tdb
+
+
+def monte_carlo(unc: UncertaintySet, n: int = 1000, *, seed: int = 0, workers: int = 2, targets=None,
+                progress: bool = False) -> RobustResult:
+    """Margins of ``n`` samples of ``unc`` and of its nominal bench (docs/robustness.md RB2)."""
+    import pandas as pd
+
+    targets = dict(TARGETS if targets is None else targets)
+    unknown = set(targets) - set(MARGIN_COLUMNS)
+    if unknown:
+        raise InputError(f"targets: {sorted(unknown)[0]!r} is not one of {', '.join(MARGIN_COLUMNS)}")
+    samples = unc.sample(n, seed)
+    cols, status, reasons, tdb = evaluate(unc, [{}] + samples, workers, progress)
+    if status[0] != "ok":
+        raise InputError(f"the nominal bench {unc.bench.name!r} has no loop at {unc.force:g} N: {reasons[0]}")
+    nominal = {c: float(cols[c][0]) for c in MARGIN_COLUMNS}
+    frame = pd.DataFrame(samples)
+    for c in MARGIN_COLUMNS:
+        frame[c] = cols[c][1:]
+    frame["status"], frame["reason"] = status[1:], reasons[1:]
+    good = tdb[1:][status[1:] == "ok"]
+    band = {"omega": GRID.tolist(), "nominal": tdb[0].tolist()}
+    if len(good):
+        band.update({f"p{q}": np.percentile(good, q, axis=0).tolist() for q in (5, 50, 95)})
+    return RobustResult(unc, frame, nominal, targets, band)
+
+
+def worst_case(unc: UncertaintySet, what: str = "gain_margin_db", *, workers: int = 2, starts: int = 3,
+               max_evaluations: int = 300) -> dict:
+    """The smallest ``what`` (largest for ``ms``) over the box of :meth:`UncertaintySet.box` (RB3): every corner
+    when there are at most 2^10 of them, then a bounded derivative-free local search (scipy's Powell) from the
+    ``starts`` best corners. Returns the value, the parameters where it is reached, and the evaluations made."""
+    from itertools import product
+
+    from scipy.optimize import minimize
+
+    if what not in MARGIN_COLUMNS:
+        raise InputError(f"worst case of {what!r}: one of {', '.join(MARGIN_COLUMNS)}")
+    box = unc.box()
+    names = list(box)
+    lo, hi = (np.array([box[k][i] for k in names]) for i in (0, 1))
+    sign = -1.0 if what == "ms" else 1.0
+    corners = [dict(zip(names, c, strict=True)) for c in product(*[(a, b) for a, b in zip(lo, hi, strict=True)])] \
+        if len(names) <= 10 else []
+    cols, status, *_ = evaluate(unc, corners, workers) if corners else ({what: np.array([])}, np.array([]))
+    vals = np.where(status == "ok", sign * cols[what], np.inf) if corners else np.array([])
+    n_eval = len(corners)
+    best = sorted(range(len(corners)), key=lambda i: vals[i])[:starts] if corners else []
+    x0s = [np.array([corners[i][k] for k in names]) for i in best] or [0.5 * (lo + hi)]
+    scale = np.where(hi > lo, hi - lo, 1.0)
+
+    def f(z):
+        nonlocal n_eval
+        n_eval += 1
+        c, s, *_ = evaluate(unc, [dict(zip(names, lo + np.clip(z, 0, 1) * scale, strict=True))], 1)
+        v = sign * c[what][0]
+        return float(v) if s[0] == "ok" and np.isfinite(v) else 1e6
+
+    found = []
+    for x0 in x0s:
+        r = minimize(f, (x0 - lo) / scale, method="Powell", bounds=[(0.0, 1.0)] * len(names),
+                     options={"maxfev": max(1, max_evaluations // max(1, len(x0s))), "xtol": 1e-3, "ftol": 1e-6})
+        found.append((r.fun, lo + np.clip(r.x, 0, 1) * scale))
+    v, x = min(found, key=lambda t: t[0])
+    if corners and vals.size and np.min(vals) < v:
+        i = int(np.argmin(vals))
+        v, x = float(vals[i]), np.array([corners[i][k] for k in names])
+    at = {k: float(xk) for k, xk in zip(names, x, strict=True)}
+    on_edge = {k: ("low" if math.isclose(at[k], box[k][0], rel_tol=1e-6) else
+                   "high" if math.isclose(at[k], box[k][1], rel_tol=1e-6) else "inside") for k in names}
+    return {"what": what, "value": sign * v, "at": at, "where": on_edge, "evaluations": n_eval,
+            "method": "corners, then bounded Powell from the best corners"}

@@ -1,0 +1,77 @@
+"""``pneuforce robust``: the loop's margins over the bench's uncertainty (docs/robustness.md)."""
+
+from __future__ import annotations
+
+import sys
+
+from ..jsonio import dumps
+from ..outputs import staged_folder
+from .argtypes import integer, number, output_dir
+from .figures import save_figure
+
+__all__ = ["register"]
+
+
+def _cmd_robust(args) -> int:
+    from ..analysis.robust import TARGETS, monte_carlo, worst_case
+    from ..model.benchfile import load_bench
+    from ..model.uncertainty import load_uncertainty
+
+    unc = load_uncertainty(args.uncertainty, load_bench(args.bench))
+    if args.force is not None:
+        unc.force = args.force
+    targets = dict(TARGETS, **({"gain_margin_db": args.gm} if args.gm is not None else {}),
+                   **({"phase_margin_deg": args.pm} if args.pm is not None else {}),
+                   **({"bandwidth_hz": args.bandwidth} if args.bandwidth is not None else {}))
+    res = monte_carlo(unc, args.samples, seed=args.seed, workers=args.workers, targets=targets,
+                      progress=not args.json)
+    if args.worst_case:
+        res.worst = {w: worst_case(unc, w, workers=args.workers) for w in ("gain_margin_db", "phase_margin_deg")}
+    s = res.summary()
+    if s["failed"]:
+        print(f"pneuforce robust: warning: {s['failed']} of {s['samples']} samples have no loop; first reasons: "
+              + "; ".join(s["failure_reasons"]), file=sys.stderr)
+    if args.out is not None:
+        from ..jsonio import write_json
+
+        with staged_folder(args.out, args.overwrite, collect=True) as d:
+            res.frame.to_parquet(d / "robust_samples.parquet", index=False)
+            write_json(d / "robust.json", s)
+            save_figure(res.plot(), d / "robust.png")
+    if args.json:
+        print(dumps(s))
+        return 0
+    lines = [f"{unc.bench.name}: {s['samples']} samples of {unc.source} at {unc.force:g} N ({s['failed']} failed)",
+             f"{'':<24}{'nominal':>10}{'p0':>10}{'p5':>10}{'p50':>10}{'p95':>10}"]
+    for c, p in s["percentiles"].items():
+        lines.append(f"{c:<24}{s['nominal'][c]:>10.4g}" + "".join(f"{p[q]:>10.4g}" for q in ("p0", "p5", "p50", "p95")))
+    lines += [f"P({k}) = {v:.4f}" for k, v in s["probability"].items()]
+    for w, r in (s["worst_case"] or {}).items():
+        lines.append(f"worst {w}: {r['value']:.4g} at " + ", ".join(f"{k}={v:.4g} ({r['where'][k]})"
+                                                                  for k, v in r["at"].items()))
+    print("\n".join(lines))
+    return 0
+
+
+def register(sub) -> None:
+    rp = sub.add_parser("robust", help="margins over the bench's uncertainty: Monte Carlo and worst case")
+    rp.add_argument("bench")
+    rp.add_argument("--uncertainty", required=True, help="uncertainty file, e.g. "
+                    "models/bertolino2025_uncertainty.toml (docs/robustness.md RB1)")
+    rp.add_argument("--samples", type=integer("--samples", 1, 1_000_000), default=1000)
+    rp.add_argument("--seed", type=integer("--seed", 0, 2**31 - 1), default=0)
+    rp.add_argument("--workers", type=integer("--workers", 1, 256), default=2, help="processes (default 2)")
+    rp.add_argument("--force", type=number("--force", "N", -1e6, 1e6), default=None,
+                    help="the operating force the loops are linearised at (default: the file's)")
+    rp.add_argument("--gm", type=number("--gm", "dB", 0.0, 60.0, lo_open=True), default=None,
+                    help="gain-margin target (default 10 dB)")
+    rp.add_argument("--pm", type=number("--pm", "deg", 0.0, 180.0, lo_open=True, hi_open=True), default=None,
+                    help="phase-margin target (default 60 deg)")
+    rp.add_argument("--bandwidth", type=number("--bandwidth", "Hz", 0.0, 1e4, lo_open=True), default=None,
+                    help="bandwidth target (none by default)")
+    rp.add_argument("--worst-case", action="store_true", help="also the smallest margins over the box")
+    rp.add_argument("--out", type=output_dir("--out"), help="folder for the samples (Parquet), JSON and figure")
+    rp.add_argument("--overwrite", action="store_true",
+                    help="replace files in --out that pneuforce did not write, or that were edited since")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=_cmd_robust)

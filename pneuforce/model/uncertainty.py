@@ -1,0 +1,234 @@
+"""What the bench may really be: an uncertainty set over its parameters, as data (docs/robustness.md RB1).
+
+A TOML file names a bench and, per parameter, a distribution in the bench file's units:
+
+- ``normal`` (``std``), ``lognormal`` (``std``: the standard deviation of the logarithm, e.g. ``"30 %"``; the
+  nominal value is the median), ``uniform`` (``low``, ``high``), ``interval`` (``spread``, e.g. ``"20 %"`` or
+  ``"2 K"``: the nominal value plus or minus it, sampled uniformly and taken as a box by the worst case);
+- a ``[correlated]`` block (``names``, ``std``, ``correlation``): a joint normal, as a calibration's covariance
+  gives it, correlations kept;
+- ``[choices]``: parameters that change the plant's structure (``chamber``, ``L_line``...), each a list of the
+  values allowed, drawn with equal probability.
+
+Every value passes through the one units module and the bench's own parameter ranges; a sample whose values the
+bench refuses (outside a range, or a cross-check such as ``P_d < P_s``) is kept as a failed sample with its reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError, suggest
+from ..units import parse_quantity
+from .benchfile import load_bench
+from .params import CHOICE_KEYS, SPEC_BY_NAME, Bench
+
+__all__ = ["Uncertain", "Correlated", "UncertaintySet", "load_uncertainty", "DISTRIBUTIONS"]
+
+DISTRIBUTIONS = ("normal", "lognormal", "uniform", "interval")
+
+
+class UncertaintyError(InputError):
+    """An uncertainty file that cannot be read: the message names the file, the key, the value and the rule."""
+
+
+@dataclass(frozen=True)
+class Uncertain:
+    """One parameter's distribution, in SI: ``normal``/``lognormal`` use ``a`` (std; of the log for lognormal),
+    ``uniform``/``interval`` the bounds ``a`` to ``b``."""
+
+    name: str
+    dist: str
+    a: float
+    b: float = 0.0
+    note: str = ""
+
+    def bounds(self, nominal: float, k: float = 3.0) -> tuple[float, float]:
+        """The box the worst case searches: the bounds, or ``k`` standard deviations about the nominal value."""
+        if self.dist in ("uniform", "interval"):
+            return self.a, self.b
+        if self.dist == "normal":
+            return nominal - k * self.a, nominal + k * self.a
+        return nominal * np.exp(-k * self.a), nominal * np.exp(k * self.a)
+
+    def draw(self, nominal: float, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Samples from standard normals ``z`` (normal, lognormal) or uniforms ``u`` on [0, 1)."""
+        if self.dist == "normal":
+            return nominal + self.a * z
+        if self.dist == "lognormal":
+            return nominal * np.exp(self.a * z)
+        return self.a + (self.b - self.a) * u
+
+
+@dataclass(frozen=True)
+class Correlated:
+    """A joint normal over ``names`` with standard deviations ``std`` and correlation matrix ``corr`` (SI)."""
+
+    names: tuple
+    std: np.ndarray
+    corr: np.ndarray
+
+    @property
+    def cov(self) -> np.ndarray:
+        return self.corr * np.outer(self.std, self.std)
+
+
+@dataclass
+class UncertaintySet:
+    """A bench and what is uncertain about it."""
+
+    bench: Bench
+    params: tuple = ()
+    correlated: Correlated | None = None
+    choices: dict = field(default_factory=dict)
+    force: float = 1000.0
+    source: str = ""
+
+    @property
+    def names(self) -> tuple:
+        return tuple(p.name for p in self.params) + (self.correlated.names if self.correlated else ()) + \
+            tuple(self.choices)
+
+    def sample(self, n: int, seed: int = 0) -> list[dict]:
+        """``n`` draws (a dict of SI values per sample), reproducible from ``seed``."""
+        if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= 10_000_000:
+            raise UncertaintyError(f"samples = {n!r}: a whole number in [1, 1e7]")
+        rng = np.random.default_rng(seed)
+        cols: dict = {}
+        for p in self.params:
+            cols[p.name] = p.draw(float(getattr(self.bench, p.name)), rng.standard_normal(n), rng.random(n))
+        if self.correlated is not None:
+            c = self.correlated
+            mean = np.array([float(getattr(self.bench, k)) for k in c.names])
+            x = rng.multivariate_normal(mean, c.cov, size=n, method="cholesky")
+            for j, k in enumerate(c.names):
+                cols[k] = x[:, j]
+        for k, values in self.choices.items():
+            cols[k] = [values[i] for i in rng.integers(0, len(values), n)]
+        return [{k: (v[i].item() if isinstance(v, np.ndarray) else v[i]) for k, v in cols.items()} for i in range(n)]
+
+    def box(self) -> dict:
+        """``{name: (low, high)}`` of the continuous parameters (three standard deviations for the normal ones)."""
+        out = {p.name: p.bounds(float(getattr(self.bench, p.name))) for p in self.params}
+        if self.correlated is not None:
+            for k, s in zip(self.correlated.names, self.correlated.std, strict=True):
+                v = float(getattr(self.bench, k))
+                out[k] = (v - 3 * s, v + 3 * s)
+        return out
+
+
+def _unit(name: str) -> str:
+    spec = SPEC_BY_NAME[name]
+    return "" if spec.unit == "-" else spec.unit
+
+
+def _q(src: str, where: str, value, unit: str, nominal: float | None = None) -> float:
+    """A quantity in SI; ``"20 %"`` is relative to ``nominal``."""
+    if isinstance(value, str) and value.strip().endswith("%"):
+        if nominal is None:
+            raise UncertaintyError(f"{src}: {where} = {value!r}: a percentage is allowed for a spread only")
+        try:
+            return abs(nominal) * float(value.strip()[:-1]) / 100.0
+        except ValueError:
+            raise UncertaintyError(f"{src}: {where} = {value!r}: expected a number before '%'") from None
+    try:
+        return float(parse_quantity(value, unit)) if unit else float(value)
+    except (ValueError, TypeError) as exc:
+        raise UncertaintyError(f"{src}: {where} = {value!r}: {exc}") from None
+
+
+def _parameter(src: str, bench: Bench, name: str, entry) -> Uncertain:
+    if name not in SPEC_BY_NAME:
+        raise UncertaintyError(f"{src}: [parameters] {name!r} is not a bench parameter{suggest(name, SPEC_BY_NAME)}")
+    if SPEC_BY_NAME[name].integer:
+        raise UncertaintyError(f"{src}: [parameters] {name}: a whole number; give its values under [choices]")
+    if not isinstance(entry, dict) or "dist" not in entry:
+        raise UncertaintyError(f"{src}: [parameters] {name} needs a table with 'dist' (one of "
+                               f"{', '.join(DISTRIBUTIONS)})")
+    dist = entry["dist"]
+    if dist not in DISTRIBUTIONS:
+        raise UncertaintyError(f"{src}: [parameters] {name}.dist = {dist!r}{suggest(dist, DISTRIBUTIONS)}: one of "
+                               f"{', '.join(DISTRIBUTIONS)}")
+    need = {"normal": ("std",), "lognormal": ("std",), "uniform": ("low", "high"), "interval": ("spread",)}[dist]
+    extra = set(entry) - {"dist", "note", *need}
+    missing = [k for k in need if k not in entry]
+    if extra or missing:
+        raise UncertaintyError(f"{src}: [parameters] {name} ({dist}) takes {', '.join(need)} (and note); "
+                               + (f"unknown {sorted(extra)}" if extra else f"missing {missing}"))
+    nominal, unit = float(getattr(bench, name)), _unit(name)
+    note = str(entry.get("note", ""))
+    if dist in ("normal", "lognormal"):
+        std = _q(src, f"{name}.std", entry["std"], "" if dist == "lognormal" else unit, nominal)
+        if dist == "lognormal" and isinstance(entry["std"], str) and entry["std"].strip().endswith("%"):
+            std = float(entry["std"].strip()[:-1]) / 100.0  # the log's standard deviation, as a fraction
+        if not std > 0:
+            raise UncertaintyError(f"{src}: [parameters] {name}.std = {entry['std']!r}: must be > 0")
+        return Uncertain(name, dist, std, note=note)
+    if dist == "interval":
+        s = _q(src, f"{name}.spread", entry["spread"], unit, nominal)
+        if not s > 0:
+            raise UncertaintyError(f"{src}: [parameters] {name}.spread = {entry['spread']!r}: must be > 0")
+        return Uncertain(name, dist, nominal - s, nominal + s, note)
+    lo, hi = (_q(src, f"{name}.{k}", entry[k], unit) for k in ("low", "high"))
+    if not lo < hi:
+        raise UncertaintyError(f"{src}: [parameters] {name}: low = {entry['low']!r} must be below high = "
+                               f"{entry['high']!r}")
+    return Uncertain(name, dist, lo, hi, note)
+
+
+def _correlated(src: str, bench: Bench, block: dict) -> Correlated:
+    names = tuple(block.get("names", ()))
+    for k in names:
+        if k not in SPEC_BY_NAME:
+            raise UncertaintyError(f"{src}: [correlated] names: {k!r} is not a bench parameter"
+                                   f"{suggest(k, SPEC_BY_NAME)}")
+    std = np.array([_q(src, f"[correlated] std of {k}", v, _unit(k), float(getattr(bench, k)))
+                    for k, v in zip(names, block.get("std", ()), strict=False)])
+    corr = np.asarray(block.get("correlation", np.eye(len(names))), float)
+    if len(names) < 2 or std.shape != (len(names),) or corr.shape != (len(names), len(names)):
+        raise UncertaintyError(f"{src}: [correlated] needs names (two or more), a std for each and a "
+                               f"{len(names)} x {len(names)} correlation matrix")
+    if not np.allclose(corr, corr.T) or not np.allclose(np.diag(corr), 1.0) or np.any(std <= 0):
+        raise UncertaintyError(f"{src}: [correlated] the correlation matrix must be symmetric with ones on its "
+                               "diagonal, every std > 0")
+    if np.min(np.linalg.eigvalsh(corr)) < -1e-12:
+        raise UncertaintyError(f"{src}: [correlated] the correlation matrix is not positive semi-definite "
+                               f"(smallest eigenvalue {np.min(np.linalg.eigvalsh(corr)):.3g})")
+    return Correlated(names, std, corr)
+
+
+def load_uncertainty(path, bench: Bench | str | None = None) -> UncertaintySet:
+    """Read an uncertainty file (docs/robustness.md RB1); ``bench`` overrides the file's ``bench``."""
+    from ..specfile import read_toml
+
+    p, data = read_toml(path, "uncertainty file")
+    src = str(p)
+    known = {"bench", "force", "parameters", "correlated", "choices", "note"}
+    extra = set(data) - known
+    if extra:
+        k = sorted(extra)[0]
+        raise UncertaintyError(f"{src}: unknown key {k!r}{suggest(k, known)}; known: {', '.join(sorted(known))}")
+    b = bench if isinstance(bench, Bench) else load_bench(bench or data.get("bench", "bertolino2025"))
+    force = _q(src, "force", data.get("force", 1000.0), "N")
+    params = tuple(_parameter(src, b, k, v) for k, v in data.get("parameters", {}).items())
+    corr = _correlated(src, b, data["correlated"]) if "correlated" in data else None
+    twice = set(p.name for p in params) & set(corr.names if corr else ())
+    if twice:
+        raise UncertaintyError(f"{src}: {sorted(twice)[0]!r} is both in [parameters] and in [correlated]")
+    choices = {}
+    for k, values in data.get("choices", {}).items():
+        if not isinstance(values, list) or not values:
+            raise UncertaintyError(f"{src}: [choices] {k} = {values!r}: a non-empty list of allowed values")
+        if k in CHOICE_KEYS:
+            bad = [v for v in values if v not in CHOICE_KEYS[k]]
+            if bad:
+                raise UncertaintyError(f"{src}: [choices] {k}: {bad[0]!r} is not one of "
+                                       f"{', '.join(map(repr, CHOICE_KEYS[k]))}")
+            choices[k] = list(values)
+        elif k in SPEC_BY_NAME:
+            choices[k] = [_q(src, f"[choices] {k}", v, _unit(k)) for v in values]
+        else:
+            raise UncertaintyError(f"{src}: [choices] {k!r} is not a bench parameter or choice")
+    return UncertaintySet(b, params, corr, choices, force, src)

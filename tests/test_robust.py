@@ -1,0 +1,136 @@
+"""Robustness over the bench's uncertainty (docs/robustness.md): sampling, the batched margins against
+python-control and a closed form, the worst case, bad files."""
+
+import json
+from pathlib import Path
+
+import control
+import numpy as np
+import pytest
+
+from pneuforce.analysis.loop import jacobian_loop
+from pneuforce.analysis.operating import trim
+from pneuforce.analysis.robust import monte_carlo, worst_case
+from pneuforce.app import cli
+from pneuforce.model.uncertainty import load_uncertainty
+
+SHIPPED = str(Path(__file__).parents[1] / "models" / "bertolino2025_uncertainty.toml")
+
+
+def _file(tmp_path, text, name="u.toml"):
+    p = tmp_path / name
+    p.write_text('bench = "bertolino2025"\nforce = "1 kN"\n' + text)
+    return p
+
+
+def test_the_batched_margins_are_python_controls_on_the_same_loops():
+    """Five samples of the shipped set: the batched, refined margins against python-control's
+    ``stability_margins`` of ``LoopModel.L`` (0.01 dB, 0.01 deg: the issue's bar; measured 1e-9), the disk margin
+    against ``control.disk_margins`` on a 4000-point grid (0.5 %: that grid's own resolution), the bandwidth against
+    ``freqresp.bandwidth`` of ``LoopModel.T`` (0.2 %: the 700-point grid's interpolation)."""
+    from pneuforce.analysis.freqresp import bandwidth
+
+    unc = load_uncertainty(SHIPPED)
+    res = monte_carlo(unc, 5, seed=3, workers=1)
+    df = res.frame
+    assert (df["status"] == "ok").all()
+    for i in range(5):
+        b = unc.bench.replace(**{k: df[k][i] for k in unc.names})
+        lm = jacobian_loop(b, trim(b, unc.force, loop="open"))
+        gm, pm, _, wpc, wgc, _ = control.stability_margins(lm.L)
+        assert df["gain_margin_db"][i] == pytest.approx(20 * np.log10(gm), abs=0.01)
+        assert df["phase_margin_deg"][i] == pytest.approx(pm, abs=0.01)
+        assert df["gain_crossover_rad_s"][i] == pytest.approx(wgc, rel=1e-6)
+        assert df["phase_crossover_rad_s"][i] == pytest.approx(wpc, rel=1e-6)
+        dm = control.disk_margins(lm.L, np.logspace(-1, 4.5, 4000))
+        assert df["disk_margin"][i] == pytest.approx(dm[0], rel=5e-3)
+        assert df["bandwidth_hz"][i] == pytest.approx(bandwidth(lm.T), rel=2e-3)
+
+
+def test_a_gain_only_uncertainty_shifts_the_gain_margin_by_its_decibels(tmp_path):
+    """K_tf scales the loop and nothing else (the equilibrium holds the force whatever the sensor gain): every
+    sample's gain margin is the nominal one minus 20 log10(K_tf / K_tf0), to 1e-6 dB, its phase crossover
+    unchanged; the worst case over the box is at its upper edge with exactly that value, and no larger than the
+    Monte Carlo minimum."""
+    unc = load_uncertainty(_file(tmp_path, '[parameters]\nK_tf = { dist = "interval", spread = "40 %" }\n'))
+    res = monte_carlo(unc, 40, seed=1, workers=1)
+    k = res.frame["K_tf"] / unc.bench.K_tf
+    expect = res.nominal["gain_margin_db"] - 20 * np.log10(k)
+    assert np.max(np.abs(res.frame["gain_margin_db"] - expect)) < 1e-6
+    assert np.allclose(res.frame["phase_crossover_rad_s"], res.nominal["phase_crossover_rad_s"], rtol=1e-7)
+    wc = worst_case(unc, "gain_margin_db", workers=1)
+    assert wc["where"]["K_tf"] == "high"
+    assert wc["value"] == pytest.approx(res.nominal["gain_margin_db"] - 20 * np.log10(1.4), abs=1e-6)
+    assert wc["value"] <= res.frame["gain_margin_db"].min() + 1e-9
+
+
+def test_a_correlated_block_keeps_its_correlations(tmp_path):
+    """20,000 draws of a two-parameter block with correlation 0.6: the sample correlation within 0.025 (five
+    standard errors, (1 - 0.6^2)/sqrt(n) = 0.0045), the standard deviations within 2 %."""
+    unc = load_uncertainty(_file(tmp_path, '[correlated]\nnames = ["xi_n", "C_max"]\nstd = [0.02, "5 %"]\n'
+                                           'correlation = [[1.0, 0.6], [0.6, 1.0]]\n'))
+    s = unc.sample(20_000, seed=4)
+    x = np.array([[d["xi_n"], d["C_max"]] for d in s])
+    assert np.corrcoef(x.T)[0, 1] == pytest.approx(0.6, abs=0.025)
+    assert np.std(x[:, 0]) == pytest.approx(0.02, rel=0.02)
+    assert np.std(x[:, 1]) == pytest.approx(0.05 * unc.bench.C_max, rel=0.02)
+
+
+def test_samples_the_bench_refuses_are_recorded_and_the_rest_go_on(tmp_path):
+    """b beyond the paper's b_s = 0.24 breaks the bench's own cross-check (the secant point must stay subsonic):
+    those samples are failed with that reason, the others are evaluated."""
+    unc = load_uncertainty(_file(tmp_path, '[parameters]\nb = { dist = "uniform", low = 0.15, high = 0.30 }\n'))
+    res = monte_carlo(unc, 30, seed=2, workers=1)
+    s = res.summary()
+    bad = res.frame["b"] > 0.24
+    assert (res.frame.loc[bad, "status"] == "failed").all() and (res.frame.loc[~bad, "status"] == "ok").all()
+    assert s["failed"] == int(bad.sum()) > 0 and any("b <= b_s" in r for r in s["failure_reasons"])
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[parameters]\nxi_m = { dist = "normal", std = 0.1 }\n', "'xi_m' is not a bench parameter"),
+    ('[parameters]\nxi_n = { dist = "gauss", std = 0.1 }\n', "xi_n.dist = 'gauss'"),
+    ('[parameters]\nxi_n = { dist = "normal" }\n', "missing ['std']"),
+    ('[parameters]\nb = { dist = "uniform", low = 0.3, high = 0.2 }\n', "low = 0.3 must be below high = 0.2"),
+    ('[parameters]\nT = { dist = "normal", std = "10 bar" }\n', "T.std = '10 bar'"),
+    ('[parameters]\nn_seg = { dist = "normal", std = 1 }\n', "a whole number; give its values under [choices]"),
+    ('[correlated]\nnames = ["xi_n", "C_max"]\nstd = [0.02, 0.1]\ncorrelation = [[1, 2], [2, 1]]\n',
+     "not positive semi-definite"),
+    ('[choices]\nchamber = ["polytropic", "steam"]\n', "'steam' is not one of"),
+    ('samples = 5\n', "unknown key 'samples'"),
+])
+def test_bad_uncertainty_files_get_one_clear_error(tmp_path, text, message):
+    with pytest.raises(ValueError, match=None) as ei:
+        load_uncertainty(_file(tmp_path, text))
+    assert message in str(ei.value) and "u.toml" in str(ei.value)
+
+
+def test_the_command_line_writes_the_samples_and_says_the_probabilities(tmp_path, capsys):
+    out = tmp_path / "rob"
+    rc = cli.main(["robust", "bertolino2025", "--uncertainty", SHIPPED, "--samples", "40", "--workers", "1",
+                   "--out", str(out), "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and s["samples"] == 40 and s["failed"] == 0
+    assert 0.0 <= s["probability"]["all targets"] <= 1.0
+    assert s["percentiles"]["gain_margin_db"]["p0"] <= s["nominal"]["gain_margin_db"] <= \
+        s["percentiles"]["gain_margin_db"]["p100"]
+    import pandas as pd
+
+    df = pd.read_parquet(out / "robust_samples.parquet")
+    assert len(df) == 40 and {"xi_n", "gain_margin_db", "status"} <= set(df.columns)
+    assert (out / "robust.png").stat().st_size > 0
+
+
+def test_the_shipped_uncertainty_set_reads_and_is_not_a_bench():
+    """Every entry of the shipped set says why it is uncertain; the file sits beside the benches without being
+    listed as one."""
+    import tomllib
+
+    from pneuforce.model.benchfile import list_benches
+
+    unc = load_uncertainty(SHIPPED)
+    from pathlib import Path
+
+    raw = tomllib.loads(Path(SHIPPED).read_text())["parameters"]
+    assert len(unc.params) == len(raw) >= 6 and all(v.get("note") for v in raw.values())
+    assert "bertolino2025_uncertainty" not in list_benches()
