@@ -21,7 +21,7 @@ from _common import machine
 
 from pneuforce.analysis.loop import jacobian_loop
 from pneuforce.analysis.operating import trim
-from pneuforce.analysis.robust import _one, batch_margins, monte_carlo
+from pneuforce.analysis.robust import batch_margins, monte_carlo, sample_loop
 from pneuforce.model.uncertainty import load_uncertainty
 
 UNC = Path(__file__).parents[1] / "models" / "bertolino2025_uncertainty.toml"
@@ -39,7 +39,7 @@ def main() -> None:
           f"(runs {', '.join(f'{t:.1f}' for t in times)}); failed {res.summary()['failed']}")
 
     samples = unc.sample(2000, seed=7)
-    mats = [_one(unc, v)[0] for v in samples]
+    mats = [sample_loop(unc, v)[0] for v in samples]
     stacked = {k: np.array([m[k] for m in mats]) for k in mats[0]}
     t0 = time.perf_counter()
     ours = batch_margins(stacked)

@@ -134,3 +134,28 @@ def test_the_shipped_uncertainty_set_reads_and_is_not_a_bench():
     raw = tomllib.loads(Path(SHIPPED).read_text())["parameters"]
     assert len(unc.params) == len(raw) >= 6 and all(v.get("note") for v in raw.values())
     assert "bertolino2025_uncertainty" not in list_benches()
+
+
+def test_the_robust_pi_holds_its_targets_at_every_corner_by_python_control(tmp_path):
+    """Three uncertain parameters (8 corners): the robust design's gains, put into each corner's bench and its
+    exact Jacobian loop, meet GM >= 10 dB and PM >= 60 deg by python-control's ``stability_margins`` (less 0.1 dB
+    / 0.3 deg: the design's 360-point grid); the nominal design's worst margins are reported as they are, and the
+    robust design pays for its margins with bandwidth (docs/robustness.md RB4)."""
+    from pneuforce.control.robust_tuning import robust_pi
+
+    unc = load_uncertainty(_file(tmp_path, '[parameters]\nC_max = { dist = "interval", spread = "20 %" }\n'
+                                           'xi_n = { dist = "lognormal", std = "30 %" }\n'
+                                           'tau_d = { dist = "interval", spread = "50 %" }\n'))
+    d = robust_pi(unc, 10.0, 60.0)
+    r, nom = d.robust, d.nominal
+    assert d.plants == 9 and r["gm_worst_db"] >= 10.0 and r["pm_worst_deg"] >= 60.0
+    assert r["bandwidth_hz"] <= nom["bandwidth_hz"] + 1e-9
+    assert nom["gm_nominal_db"] >= 10.0 and nom["pm_nominal_deg"] >= 60.0
+    from itertools import product
+
+    box = unc.box()
+    for corner in product(*box.values()):
+        b = unc.bench.replace(**dict(zip(box, corner, strict=True)), K_p=r["K_p"], K_i=r["K_i"])
+        gm, pm, *_ = control.stability_margins(jacobian_loop(b, trim(b, unc.force, loop="open")).L)
+        assert 20 * np.log10(gm) >= 10.0 - 0.1 and pm >= 60.0 - 0.3, (corner, 20 * np.log10(gm), pm)
+    json.loads(d.to_json())

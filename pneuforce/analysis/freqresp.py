@@ -83,9 +83,11 @@ def first_crossings(lmag, ph):
 
 
 def _interp_log(w, a, b, ya, yb, target):
-    """log-frequency interpolation of the crossing of y = target between grid points a and b."""
-    t = (target - ya) / (yb - ya)
-    return np.exp(np.log(w[a]) + t * (np.log(w[b]) - np.log(w[a])))
+    """log-frequency interpolation of the crossing of y = target between grid points a and b (rows without a
+    crossing, where ``ya == yb``, give NaN and are masked by the caller)."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t = (target - ya) / (yb - ya)
+        return np.exp(np.log(w[a]) + t * (np.log(w[b]) - np.log(w[a])))
 
 
 def margins_on_grid(w, L, ph=None, T=None) -> dict[str, np.ndarray]:
@@ -102,12 +104,13 @@ def margins_on_grid(w, L, ph=None, T=None) -> dict[str, np.ndarray]:
     rows = np.arange(n)
     k, has, kq, hasp, target = first_crossings(lmag, ph)
     wgc = np.where(has, _interp_log(w, k, k + 1, lmag[rows, k], lmag[rows, k + 1], 0.0), np.nan)
-    t = np.where(has, -lmag[rows, k] / (lmag[rows, k + 1] - lmag[rows, k]), 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(has, -lmag[rows, k] / (lmag[rows, k + 1] - lmag[rows, k]), 0.0)
+        tq = np.where(hasp, (target - ph[rows, kq]) / (ph[rows, kq + 1] - ph[rows, kq]), 0.0)
     ph_gc = ph[rows, k] + t * (ph[rows, k + 1] - ph[rows, k])
     pm = np.full(n, np.inf)
     pm[has] = (np.degrees(ph_gc[has]) + 360.0) % 360.0 - 180.0
     wpc = np.where(hasp, _interp_log(w, kq, kq + 1, ph[rows, kq], ph[rows, kq + 1], target), np.nan)
-    tq = np.where(hasp, (target - ph[rows, kq]) / (ph[rows, kq + 1] - ph[rows, kq]), 0.0)
     lm_pc = lmag[rows, kq] + tq * (lmag[rows, kq + 1] - lmag[rows, kq])
     gm = np.where(hasp, -20.0 / np.log(10.0) * lm_pc, np.inf)
     out = {"gain_margin_db": gm, "phase_crossover_rad_s": wpc, "phase_margin_deg": pm, "gain_crossover_rad_s": wgc,

@@ -1,4 +1,4 @@
-"""How robust is the loop? Margins over what the bench may really be (docs/robustness.md RB2-RB4).
+"""How robust is the loop? Margins over what the bench may really be (docs/robustness.md RB2-RB3).
 
 Each sample of an :class:`~pneuforce.model.uncertainty.UncertaintySet` is a bench; its loop is the exact
 Jacobian of the open-loop plant at that bench's own blocked-rod equilibrium holding the set's force, closed by the
@@ -23,7 +23,7 @@ from ..model.uncertainty import UncertaintySet
 from .freqresp import batch_freq_eval, margins_on_grid
 from .protocol import Result
 
-__all__ = ["RobustResult", "loop_matrices", "batch_margins", "monte_carlo", "worst_case", "TARGETS",
+__all__ = ["RobustResult", "loop_matrices", "sample_loop", "batch_margins", "monte_carlo", "worst_case", "TARGETS",
            "MARGIN_COLUMNS"]
 
 #: the targets whose probability is reported (GM, PM as the PI is designed to; a bandwidth only when given)
@@ -138,7 +138,9 @@ def batch_margins(m: dict, w=GRID) -> dict:
     return out
 
 
-def _one(unc: UncertaintySet, values: dict):
+def sample_loop(unc: UncertaintySet, values: dict):
+    """``(loop_matrices of the bench with values, "")``, or ``(None, reason)`` for a sample the bench refuses or
+    cannot trim (recorded, never raised: a batch goes on)."""
     try:
         b = unc.bench.replace(**values)
         return loop_matrices(b, unc.force), ""
@@ -149,7 +151,7 @@ def _one(unc: UncertaintySet, values: dict):
 
 
 def _chunk(unc: UncertaintySet, samples: list[dict]) -> list:
-    return [_one(unc, v) for v in samples]
+    return [sample_loop(unc, v) for v in samples]
 
 
 @dataclass
@@ -226,7 +228,7 @@ def evaluate(unc: UncertaintySet, samples: list[dict], workers: int = 2, progres
     from tqdm.auto import tqdm
 
     if workers <= 1 or len(samples) < 400:
-        done = [_one(unc, v) for v in tqdm(samples, disable=not progress, desc="robust: trims", unit="sample")]
+        done = [sample_loop(unc, v) for v in tqdm(samples, disable=not progress, desc="robust: trims", unit="sample")]
     else:  # processes: the trims are Python-bound between CasADi calls, so threads would share one core
         import multiprocessing as mp
 

@@ -235,7 +235,8 @@ def _cmd_tune(args) -> int:
     from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
-
+    if args.robust is not None:
+        return _tune_robust(args, bench)
     res = tune_pi(loop_model(bench, args.model), gm=args.gm, pm=args.pm, ms=args.ms, crossover=args.crossover)
     obj = res.to_dict()
     # the paper's 1000 N, scaled to the bench's stall force (1000 N exactly on the paper's bench)
@@ -255,6 +256,26 @@ def _cmd_tune(args) -> int:
     return 0
 
 
+def _tune_robust(args, bench) -> int:
+    """``tune --robust UNC.toml``: the targets held at every plant of the set's box (docs/robustness.md RB4)."""
+    from ..control.robust_tuning import robust_pi
+    from ..model.uncertainty import load_uncertainty
+
+    if args.ms is not None or args.crossover is not None:
+        raise InputError("--robust designs to --gm and --pm; --ms and --crossover are the nominal design's")
+    d = robust_pi(load_uncertainty(args.robust, bench), args.gm, args.pm, samples=args.robust_samples)
+    s = d.summary()
+    lines = [f"{bench.name}: a PI for every plant of {args.robust} ({s['plants']} plants: the box's corners, the "
+             f"nominal{', samples' if args.robust_samples else ''})"]
+    for name in ("robust", "nominal"):
+        r = s[name]
+        lines.append(f"  {name:<8} K_p = {r['K_p']:.4g}, K_i = {r['K_i']:.4g}: bandwidth {r['bandwidth_hz']:.3g} Hz; "
+                     f"GM {r['gm_nominal_db']:.3g} dB nominal, {r['gm_worst_db']:.3g} dB worst; PM "
+                     f"{r['pm_nominal_deg']:.3g} deg nominal, {r['pm_worst_deg']:.3g} deg worst")
+    _out(args, s, "\n".join(lines))
+    return 0
+
+
 def register_tune(sub) -> None:
     tp = sub.add_parser("tune", help="PI design to margin and bandwidth targets, checked on the nonlinear plant")
     tp.add_argument("bench")
@@ -268,6 +289,10 @@ def register_tune(sub) -> None:
     tp.add_argument("--pm", type=target("pm"), default=60.0, help="phase margin >= [deg] (default 60)")
     tp.add_argument("--ms", type=target("ms"), default=None,
                     help="peak sensitivity <= (optional; Ms >= 1 for every loop)")
+    tp.add_argument("--robust", metavar="UNC.toml", default=None,
+                    help="hold --gm and --pm at every plant of an uncertainty set's box (docs/robustness.md RB4)")
+    tp.add_argument("--robust-samples", type=integer("--robust-samples", 0, 10000), default=0,
+                    help="with --robust: Monte Carlo samples added to the box's corners")
     tp.add_argument("--crossover", type=target("crossover"), default=None,
                     help="gain crossover [rad/s, an angular frequency; or '5 Hz'] instead of max bandwidth")
     tp.add_argument("--model", choices=["secant", "jacobian"], default="secant")
