@@ -159,3 +159,15 @@ def test_the_robust_pi_holds_its_targets_at_every_corner_by_python_control(tmp_p
         gm, pm, *_ = control.stability_margins(jacobian_loop(b, trim(b, unc.force, loop="open")).L)
         assert 20 * np.log10(gm) >= 10.0 - 0.1 and pm >= 60.0 - 0.3, (corner, 20 * np.log10(gm), pm)
     json.loads(d.to_json())
+
+
+def test_the_linear_verdict_is_confirmed_on_the_nonlinear_plant(capsys):
+    """The samples at the lowest and the median gain margin: the sine-stream on IDAS at their crossovers, 200 N
+    about 1 kN, against each sample's own linear closed loop, within 1.5 dB (measured 0.1-0.8 dB: at the phase
+    crossover the valve's resonance is where the amplitude shows first)."""
+    rc = cli.main(["robust", "bertolino2025", "--uncertainty", SHIPPED, "--samples", "60", "--workers", "1",
+                   "--nonlinear", "2", "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and len(s["nonlinear"]) == 2
+    for r in s["nonlinear"]:
+        assert len(r["omega_rad_s"]) == 2 and r["max_difference_db"] < 1.5, r

@@ -23,7 +23,8 @@ from ..model.uncertainty import UncertaintySet
 from .freqresp import batch_freq_eval, margins_on_grid
 from .protocol import Result
 
-__all__ = ["RobustResult", "loop_matrices", "sample_loop", "batch_margins", "monte_carlo", "worst_case", "TARGETS",
+__all__ = ["RobustResult", "loop_matrices", "sample_loop", "batch_margins", "monte_carlo", "worst_case",
+           "confirm_nonlinear", "TARGETS",
            "MARGIN_COLUMNS"]
 
 #: the targets whose probability is reported (GM, PM as the PI is designed to; a bandwidth only when given)
@@ -164,6 +165,7 @@ class RobustResult(Result):
     targets: dict
     band: dict = field(default_factory=dict)  # |T| percentiles [dB] on the grid, for the Bode band
     worst: dict | None = None
+    nonlinear: list | None = None
 
     @property
     def bench(self):
@@ -188,7 +190,7 @@ class RobustResult(Result):
                 "samples": int(len(df)), "failed": int((df["status"] != "ok").sum()),
                 "failure_reasons": {str(k): int(v) for k, v in reasons.items()},
                 "nominal": self.nominal, "percentiles": pct, "probability": prob, "targets": self.targets,
-                "worst_case": self.worst}
+                "worst_case": self.worst, "nonlinear": self.nonlinear}
 
     def plot(self):
         """Histograms of the margins, the nominal value marked, and the band of the closed loop's magnitude."""
@@ -327,3 +329,39 @@ def worst_case(unc: UncertaintySet, what: str = "gain_margin_db", *, workers: in
                    "high" if math.isclose(at[k], box[k][1], rel_tol=1e-6) else "inside") for k in names}
     return {"what": what, "value": sign * v, "at": at, "where": on_edge, "evaluations": n_eval,
             "method": "corners, then bounded Powell from the best corners"}
+
+
+def confirm_nonlinear(res: RobustResult, k: int = 3, amplitude: float = 200.0, workers: int = 1) -> list[dict]:
+    """The linear verdict checked on the nonlinear plant (RB3): for the worst case's corner (when computed) and
+    the samples nearest the 0th, 5th and 50th percentiles of the gain margin (``k`` in all), the sine-stream of
+    the closed loop on IDAS at the sample's gain and phase crossovers, about the set's force with ``amplitude``
+    [N], against that sample's own linear closed loop at the same frequencies."""
+    from .sinestream import frequency_response
+
+    unc, df = res.uncertainty, res.frame[res.frame["status"] == "ok"]
+    picks = []
+    if res.worst and "gain_margin_db" in res.worst:
+        picks.append(("worst-case corner", dict(res.worst["gain_margin_db"]["at"])))
+    for q in (0, 5, 50):
+        if len(df):
+            target = np.percentile(df["gain_margin_db"], q)
+            i = int(np.argmin(np.abs(df["gain_margin_db"].to_numpy() - target)))
+            picks.append((f"sample at the p{q} gain margin", {n: df[n].iloc[i] for n in unc.names}))
+    out = []
+    for which, values in picks[:k]:
+        b = unc.bench.replace(**values)
+        m = {key: np.array([v]) for key, v in loop_matrices(b, unc.force).items()}
+        lin = batch_margins(m)
+        w = np.array([x for x in (lin["gain_crossover_rad_s"][0], lin["phase_crossover_rad_s"][0])
+                      if np.isfinite(x)])
+        T = _loop_at({key: np.repeat(v, w.size, axis=0) for key, v in m.items()}, w)[1]
+        fr = frequency_response(b, w, amplitude, offset=unc.force, workers=workers, progress=False).frame
+        nl = fr["nonlinear_mag_db"].to_numpy()
+        ld = 20 * np.log10(np.abs(T))
+        out.append({"which": which, "values": {n: float(v) if isinstance(v, float | int | np.floating) else v
+                                               for n, v in values.items()},
+                    "gain_margin_db": float(lin["gain_margin_db"][0]), "omega_rad_s": w.tolist(),
+                    "nonlinear_mag_db": nl.tolist(), "linear_mag_db": ld.tolist(),
+                    "max_difference_db": float(np.max(np.abs(nl - ld)))})
+    res.nonlinear = out
+    return out

@@ -13,7 +13,7 @@ __all__ = ["register"]
 
 
 def _cmd_robust(args) -> int:
-    from ..analysis.robust import TARGETS, monte_carlo, worst_case
+    from ..analysis.robust import TARGETS, confirm_nonlinear, monte_carlo, worst_case
     from ..model.benchfile import load_bench
     from ..model.uncertainty import load_uncertainty
 
@@ -27,6 +27,8 @@ def _cmd_robust(args) -> int:
                       progress=not args.json)
     if args.worst_case:
         res.worst = {w: worst_case(unc, w, workers=args.workers) for w in ("gain_margin_db", "phase_margin_deg")}
+    if args.nonlinear:
+        confirm_nonlinear(res, args.nonlinear, workers=1)
     s = res.summary()
     if s["failed"]:
         print(f"pneuforce robust: warning: {s['failed']} of {s['samples']} samples have no loop; first reasons: "
@@ -49,6 +51,10 @@ def _cmd_robust(args) -> int:
     for w, r in (s["worst_case"] or {}).items():
         lines.append(f"worst {w}: {r['value']:.4g} at " + ", ".join(f"{k}={v:.4g} ({r['where'][k]})"
                                                                   for k, v in r["at"].items()))
+    for r in s["nonlinear"] or []:
+        lines.append(f"nonlinear, {r['which']} (GM {r['gain_margin_db']:.3g} dB): |T| at "
+                     + ", ".join(f"{w:.4g} rad/s {a:.3g} dB (linear {b:.3g})" for w, a, b in
+                                 zip(r["omega_rad_s"], r["nonlinear_mag_db"], r["linear_mag_db"], strict=True)))
     print("\n".join(lines))
     return 0
 
@@ -70,6 +76,8 @@ def register(sub) -> None:
     rp.add_argument("--bandwidth", type=number("--bandwidth", "Hz", 0.0, 1e4, lo_open=True), default=None,
                     help="bandwidth target (none by default)")
     rp.add_argument("--worst-case", action="store_true", help="also the smallest margins over the box")
+    rp.add_argument("--nonlinear", type=integer("--nonlinear", 0, 10), default=0, metavar="K",
+                    help="confirm K of the loops on the nonlinear plant (the worst corner, low percentiles)")
     rp.add_argument("--out", type=output_dir("--out"), help="folder for the samples (Parquet), JSON and figure")
     rp.add_argument("--overwrite", action="store_true",
                     help="replace files in --out that pneuforce did not write, or that were edited since")
