@@ -1,5 +1,6 @@
 """Every command that writes, stopped while it publishes: SIGTERM and kill -9 leave the old output or the new one,
-never a mix (docs/conventions.md U7; issue 26).
+never a mix (docs/conventions.md U7; issue 26). Each command is stopped by SIGTERM at its first publishing step and
+by kill -9 at its last (after every other output of the run is published).
 
 Deterministic, no race against a timer: the command runs in a subprocess whose ``os.replace`` and
 ``pneuforce.outputs.exchange`` -- the only two ways the toolkit publishes a file or a folder -- are wrapped to send
@@ -165,13 +166,15 @@ CASES = {
 
 
 #: the report (the slowest command: about 20 s a run) is stopped once, by kill -9 at the swap of its folder, its
-#: one publishing step; SIGTERM and the clean-up after a kill are the same code for every command, held above
+#: one publishing step; SIGTERM and the clean-up after a kill are the same code for every command
 STOPS = {"report": (("KILL", 1),)}
+#: the commands whose clean-up after a kill -9 is checked by a complete run (a file, a folder, a collecting folder)
+FINAL = {"simulate", "export", "mpc"}
 
 
 def _prepare(tmp: Path, name: str) -> None:
     if name == "calibrate":
-        for i, d in enumerate(("0.05", "0.08")):
+        for i, d in enumerate(("0.03", "0.04")):
             assert cli.main(["make-data", "bertolino2025", "--scenario", "sine", "--duration", d,
                              "--out", str(tmp / f"rec{i}.csv")]) == 0
 
@@ -215,11 +218,14 @@ def test_a_stopped_command_leaves_the_old_output_or_the_new(name, tmp_path, caps
     _prepare(ref, name)
     _reset(ref, name, outputs, old_argv)
     shutil.copytree(ref, work)  # the earlier run's outputs, in the folder the stops happen in
-    n_steps = _count_steps(ref, new_argv(ref))  # also the complete new output, for comparison
-    assert n_steps >= len(outputs)
+    if name in STOPS:  # stopped before its one publishing step: the old output is what must be there
+        n_steps = 1
+    else:
+        n_steps = _count_steps(ref, new_argv(ref))  # also the complete new output, for comparison
+        assert n_steps >= len(outputs)
     old = {o: _snapshot(work / o) for o in outputs}
     assert all(old.values()), "the earlier run wrote every output"
-    for sig, k in dict.fromkeys(STOPS.get(name, (("TERM", 1), ("KILL", 1), ("KILL", n_steps)))):
+    for sig, k in dict.fromkeys(STOPS.get(name, (("TERM", 1), ("KILL", n_steps)))):
         capsys.readouterr()
         r = _run(work, sig, k, new_argv(work))
         assert r.returncode == (-signal.SIGKILL if sig == "KILL" else 143), (sig, k, r.returncode, r.stderr[-2000:])
@@ -235,9 +241,10 @@ def test_a_stopped_command_leaves_the_old_output_or_the_new(name, tmp_path, caps
             assert states == ["old"] * len(outputs) and _leftovers(work) == []
         if "new" in states:  # the next stop starts from the earlier run's outputs again
             old = _reset(work, name, outputs, old_argv)
-    if name in STOPS:
+    if name not in FINAL:
         return
-    # after a kill -9 a complete run publishes, and clears what the killed run left
+    # after a kill -9 a complete run publishes, and clears what the killed run left (the same code for every
+    # command: checked on a file output, a folder output and a folder that collects)
     assert _in(work, new_argv(work)) == 0, capsys.readouterr().err
     assert all(_is_new(work / o, ref / o) for o in outputs), outputs
     assert _leftovers(work) == [], _leftovers(work)

@@ -89,16 +89,11 @@ def mpc_loop_check(m: DiscreteModel, s: MPCSettings) -> tuple[dict, list[str]]:
     unstable at ``Ts``, a warning for each margin below the design targets the PI is tuned to (gain 10 dB, phase
     60 deg), which an MPC tuned for tracking may well be below on purpose: stated, not refused."""
     from ..errors import InputError
-    from .tuning import TARGET_FIELDS
+    from .tuning import below_targets
 
     mg = mpc_margins(m, s)
     if not mg["stable"]:
         raise InputError(f"Ts = {m.Ts:g} s, N = {s.N}: away from its limits the MPC does not stabilise the loop (a "
                          f"closed-loop pole at |z| = {mg['max_pole_modulus']:.3g} > 1); raise r_du or shorten Ts")
-    warnings = []
-    for key, name, unit, target in (("gain_margin_db", "gain margin", "dB", TARGET_FIELDS["gm"].default),
-                                    ("phase_margin_deg", "phase margin", "deg", TARGET_FIELDS["pm"].default)):
-        if mg[key] < target:
-            warnings.append(f"away from its limits the MPC's loop (Ts = {m.Ts:g} s, N = {s.N}) has a {name} of "
-                            f"{mg[key]:.3g} {unit}, below the {target:g} {unit} the PI is designed to")
-    return mg, warnings
+    return mg, below_targets(mg, f"away from its limits the MPC's loop (Ts = {m.Ts:g} s, N = {s.N}) has a {{name}} "
+                                 "of {value}, below the {target} the PI is designed to")

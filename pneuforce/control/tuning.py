@@ -28,7 +28,7 @@ from ..model.pi import pi_tf_coefficients, tracking_time
 from ..specfile import Field
 
 __all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
-           "check_targets", "TARGET_RANGES", "TARGET_FIELDS", "sampled_pi_check",
+           "check_targets", "TARGET_RANGES", "TARGET_FIELDS", "sampled_pi_check", "below_targets",
            "NonlinearMetrics"]
 
 
@@ -479,10 +479,16 @@ def sampled_pi_check(bench, Ts: float, method: str = "zoh") -> tuple[dict, list[
                          f"closed-loop pole at |z| = {m['max_pole_modulus']:.3g} > 1; the continuous loop crosses over "
                          f"at {wc:.3g} rad/s, the Nyquist frequency pi/Ts is {math.pi / Ts:.3g} rad/s); use a shorter "
                          "sample time")
-    warnings = []
+    return m, below_targets(m, f"sampled at Ts = {Ts:g} s the PI's {{name}} is {{value}}, below the design target "
+                               "{target}")
+
+
+def below_targets(margins: dict, sentence: str) -> list[str]:
+    """One warning per margin under its design target (gain 10 dB, phase 60 deg: :data:`TARGET_FIELDS`), worded by
+    ``sentence`` with ``{name}``, ``{value}`` and ``{target}`` (the PI's sampled loop, the MPC's loop)."""
+    out = []
     for key, name, unit, target in (("gain_margin_db", "gain margin", "dB", TARGET_FIELDS["gm"].default),
                                     ("phase_margin_deg", "phase margin", "deg", TARGET_FIELDS["pm"].default)):
-        if m[key] < target:
-            warnings.append(f"sampled at Ts = {Ts:g} s the PI's {name} is {m[key]:.3g} {unit}, below the design "
-                            f"target {target:g} {unit}")
-    return m, warnings
+        if margins[key] < target:
+            out.append(sentence.format(name=name, value=f"{margins[key]:.3g} {unit}", target=f"{target:g} {unit}"))
+    return out
