@@ -161,6 +161,7 @@ def test_the_robust_pi_holds_its_targets_at_every_corner_by_python_control(tmp_p
     json.loads(d.to_json())
 
 
+@pytest.mark.slow  # the sine-stream on IDAS at four points
 def test_the_linear_verdict_is_confirmed_on_the_nonlinear_plant(capsys):
     """The samples at the lowest and the median gain margin: the sine-stream on IDAS at their crossovers, 200 N
     about 1 kN, against each sample's own linear closed loop, within 1.5 dB (measured 0.1-0.8 dB: at the phase

@@ -120,6 +120,7 @@ def test_a_bench_file_with_a_byte_order_mark_reads_as_without(tmp_path):
     assert load_bench(tmp_path / "bom.toml").to_dict() == B.to_dict()
 
 
+@pytest.mark.slow  # two calibrations through the command line, 13 s
 def test_a_recording_beyond_the_benchs_capacity_is_noted_and_not_written_without_force(tmp_path, capsys):
     """F_set and F_m scaled to 25x the stall force (14.07 kN, the plant's own blocked-rod equilibrium, which
     test_linearize holds against the closed form): the fit warns per channel, --write refuses before the fit,
