@@ -160,7 +160,7 @@ CASES = {
                 lambda t: ["loadsim", _loadsim_spec(t, 0.1), "--out", "ls"],
                 lambda t: ["loadsim", _loadsim_spec(t, 0.15), "--out", "ls"]),
     "report": (["report"],
-               lambda t: ["report", "bertolino2025", "--quick", "--out", "report", "--json"],
+               None,  # an earlier report made by the toolkit's publisher (a real one costs 20 s: see _reset)
                lambda t: ["report", "d63_rod", "--quick", "--out", "report", "--json"]),
 }
 
@@ -196,7 +196,14 @@ def _reset(tmp: Path, name: str, outputs, old_argv) -> dict:
             shutil.rmtree(p)
         elif p.exists():
             p.unlink()
-    assert _in(tmp, old_argv(tmp)) == 0
+    if old_argv is None:  # the report: its folder as the toolkit publishes one, with a report and a figure
+        from pneuforce.outputs import staged_folder, write_text
+
+        with staged_folder(tmp / outputs[0]) as stage:
+            write_text(stage / "report.md", "# the earlier report\n")
+            write_text(stage / "report.json", "{}\n")
+    else:
+        assert _in(tmp, old_argv(tmp)) == 0
     return {o: _snapshot(tmp / o) for o in outputs}
 
 
