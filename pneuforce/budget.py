@@ -89,12 +89,15 @@ def check_memory(what: str, nbytes: float, factors: str, hint: str = "", availab
                           + (f"; {hint}" if hint else ""))
 
 
-def check_time(what: str, seconds: float, budget: float | None, factors: str, hint: str = "") -> None:
-    """``BudgetError`` when the estimate ``seconds`` exceeds ``budget`` [s] (None: no limit, ``--force``)."""
+def check_time(what: str, seconds: float, budget: float | None, factors: str, hint: str = "",
+               force_flag: str | None = "--force") -> None:
+    """``BudgetError`` when the estimate ``seconds`` exceeds ``budget`` [s] (None: no limit); the message names
+    the ``--budget`` that fits and ``force_flag`` where the command has one that lifts the limit."""
     if budget is not None and seconds > budget:
+        force = f" (or {force_flag})" if force_flag else ""
         raise BudgetError(f"{what} would take about {format_duration(seconds)} ({factors}), beyond the budget of "
-                          f"{format_duration(budget)}; give --budget {_ceil_duration(seconds)} (or --force) to run "
-                          "it" + (f", or {hint}" if hint else ""))
+                          f"{format_duration(budget)}; give --budget {_ceil_duration(seconds)}{force} to run it"
+                          + (f", or {hint}" if hint else ""))
 
 
 def _ceil_duration(s: float) -> str:

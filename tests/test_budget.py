@@ -97,3 +97,28 @@ def test_memory_and_time_budgets_name_their_factors():
         check_time("a sweep", 5000.0, 3600.0, "x")
     assert (format_bytes(1.5e9), format_bytes(2.5e6), format_duration(90.0), format_duration(2 * 86400.0)) == \
         ("1.5 GB", "2.5 MB", "1.5 min", "2 d")
+
+
+def test_a_calibration_and_a_load_simulation_beyond_their_time_budget_are_refused():
+    """Each times a pilot (the fit its first evaluation, the load simulation its first controller over 2 % of a
+    motion longer than 10 s) and refuses when the estimate is beyond the budget: a 1 ms budget, which any real
+    evaluation or simulation exceeds; the message names the pilot and the factors."""
+    import dataclasses
+
+    from pneuforce.analysis.calibrate import calibrate
+    from pneuforce.analysis.recordings import make_recording, recording_from_table
+    from pneuforce.budget import BudgetError
+    from pneuforce.control.loadsim import run_loadsim
+    from pneuforce.model.benchfile import load_bench, synthesis_dir
+    from pneuforce.model.signals import Scenario, Sine
+
+    b = load_bench("bertolino2025")
+    rec = recording_from_table(make_recording(b, Scenario(Sine(amplitude=300.0, omega=30.0)), 0.1))
+    with pytest.raises(BudgetError, match=r"the calibration would take about .* \(one evaluation of 1 recording\(s\) "
+                                          r"took .* s, at most 51 evaluations\), beyond the budget of 0.001 s"):
+        calibrate(b, [rec], ["xi_n"], suggest=False, budget=1e-3)
+    spec = load_loadsim_spec(synthesis_dir() / "loadsim_sine_20mm_1Hz.toml")
+    long = dataclasses.replace(spec, duration=12.0, settle=1.0, dt=1e-3, controllers=("pi",))
+    with pytest.raises(BudgetError, match=r"load simulation .* \(the pi run over 2 % of the 12 s took .* x 50, x 1 "
+                                          r"controllers\), beyond the budget of 0.001 s"):
+        run_loadsim(long, budget=1e-3)

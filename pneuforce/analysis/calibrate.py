@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..budget import TIME_BUDGET, check_time
 from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.sampled import integration_grid
@@ -285,7 +286,8 @@ def _bounds(names, scale) -> tuple[np.ndarray, np.ndarray]:
 
 def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss: str = "linear",
               validation=(), sigma: dict | None = None, max_iter: int = 50, progress: bool = False,
-              suggest: bool = True, jit: bool | None = None) -> CalibrationResult:
+              suggest: bool = True, jit: bool | None = None,
+              budget: float | None = TIME_BUDGET) -> CalibrationResult:
     """Fit the parameters ``fit`` of ``bench`` to ``recordings`` (:class:`~.recordings.Recording`).
 
     ``priors``: name -> spread [SI] of a Gaussian prior at the bench's value; ``loss``: scipy's
@@ -296,7 +298,8 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     recording (:func:`~pneuforce.analysis.simulate.compiled_core`; a few seconds of gcc, then faster sensitivity
     runs: BENCHMARKS.md, "Calibration"); unset:
     when a C compiler is on PATH. The results are those of the interpreted plant to the
-    integration's tolerance (tests/test_calibrate.py).
+    integration's tolerance (tests/test_calibrate.py). ``budget`` [s]: the first evaluation is timed and the fit
+    refused when that times ``max_iter + 1`` is beyond it (None: no limit; docs/conventions.md U8).
 
     Examples
     --------
@@ -324,7 +327,7 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     n = len(names)
     u = _unknowns(exps, names, scale, th0, lo, hi)
     prior_rows = [(names.index(k), float(v) / scale[names.index(k)]) for k, v in (priors or {}).items()]
-    th, status, r, J, cost0, nfev = _fit(exps, u, prior_rows, loss, max_iter, progress)
+    th, status, r, J, cost0, nfev = _fit(exps, u, prior_rows, loss, max_iter, progress, budget)
     m_data = sum(e.m for e in exps)
     st = gauss_newton_statistics(J, r, th, m_data, u["scale"])
     values_all, se_all = th * u["scale"], st["se"]
@@ -389,7 +392,7 @@ def _unknowns(exps, names, scale, th0, lo, hi) -> dict:
             "lo": np.array(all_lo), "hi": np.array(all_hi), "cols": cols}
 
 
-def _fit(exps, u: dict, prior_rows: list, loss: str, max_iter: int, progress: bool):
+def _fit(exps, u: dict, prior_rows: list, loss: str, max_iter: int, progress: bool, budget: float | None = None):
     """The trust-region fit over every experiment: ``(theta, status, residuals, Jacobian, initial cost, evaluations)``.
 
     The experiments' simulations are independent: CasADi releases the GIL while it evaluates, so threads run them
@@ -442,7 +445,12 @@ def _fit(exps, u: dict, prior_rows: list, loss: str, max_iter: int, progress: bo
         return r
 
     try:
-        r0 = evaluate(all_th0)[0]
+        tic = time.perf_counter()
+        r0 = evaluate(all_th0)[0]  # the first evaluation is the time budget's pilot (docs/conventions.md U8)
+        t1 = time.perf_counter() - tic
+        check_time("the calibration", t1 * (max_iter + 1), budget, f"one evaluation of {len(exps)} recording(s) "
+                   f"took {t1:.3g} s, at most {max_iter + 1} evaluations", "fewer or shorter recordings",
+                   force_flag=None)  # calibrate's --force is the capacity's (R8)
         cost0 = 0.5 * float(r0 @ r0)
         th, status, (r, J) = solve_least_squares(evaluate, all_th0, u["lo"], u["hi"], loss, max_iter,
                                                  evaluate_residuals)

@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..budget import TIME_BUDGET
 from ..errors import InputError
 from ..jsonio import dumps, write_json
 from ..outputs import OutputError, staged_folder, write_csv
@@ -153,7 +154,7 @@ def _cmd_calibrate(args) -> int:
             raise InputError(f"--write {args.write}: not written, {over[0]}; a fit to such data is not a "
                              "measurement of this bench (give --force to write it all the same)")
     res = calibrate(bench, recs, args.fit, priors=priors, loss=args.loss, validation=held,
-                    progress=not args.json)
+                    progress=not args.json, budget=args.budget)
     obj = res.summary()
     for note in res.notes:
         print(f"pneuforce calibrate: warning: {note}", file=sys.stderr)
@@ -224,6 +225,9 @@ def register(sub) -> None:
     cp.add_argument("data", nargs="+", help="recordings, one experiment each (docs/calibration.md)")
     cp.add_argument("--fit", required=True, type=fit_list, help="parameters to fit, e.g. xi_n,C_max,F_C")
     cp.add_argument("--validate", nargs="*", default=[], help="recordings left out of the fit and scored")
+    cp.add_argument("--budget", type=number("--budget", "s", 0.0, 1e7, lo_open=True), default=TIME_BUDGET,
+                    help=f"the time the fit may be estimated to take, e.g. '3 h' (default {TIME_BUDGET / 3600:g} h; "
+                    "from its first evaluation)")
     cp.add_argument("--prior", type=_assignments("--prior"), default={},
                     help="Gaussian priors at the bench value: NAME=SPREAD (SI) or NAME=10%%")
     cp.add_argument("--loss", choices=["linear", "soft_l1", "huber", "cauchy"], default="linear",
@@ -242,6 +246,10 @@ def register(sub) -> None:
                          "command and spline for the rod; docs/signals.md S2)")
     cp.set_defaults(func=_cmd_calibrate)
 
+    _register_make_data(sub)
+
+
+def _register_make_data(sub) -> None:
     mp = sub.add_parser("make-data", help="a synthetic recording from a (perturbed) bench, with sensor noise")
     mp.add_argument("bench")
     mp.add_argument("--scenario", choices=["step", "sine", "chirp", "rod-sine", "frequency-response"],

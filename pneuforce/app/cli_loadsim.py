@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..budget import TIME_BUDGET
 from ..jsonio import dumps
 from ..outputs import staged_folder, write_csv
 from .argtypes import fractions, integer, number, output_dir
@@ -44,7 +45,7 @@ def _cmd_loadsim(args) -> int:
         print(dumps({"bench": spec.bench.name, "force_N": F0, "points": df.to_dict(orient="records")}) if args.json
               else df.to_string(index=False))
         return 0
-    res = run_loadsim(spec, progress=not args.json)
+    res = run_loadsim(spec, progress=not args.json, budget=None if args.force else args.budget)
     import sys
 
     for w in res.summary()["warnings"]:
@@ -83,6 +84,10 @@ def register(sub) -> None:
     lp = sub.add_parser("loadsim", help="load simulation: the surplus force of each controller on a moving rod")
     lp.add_argument("spec", help="profile spec, e.g. synthesis/loadsim_sine_20mm_1Hz.toml")
     lp.add_argument("--out", type=output_dir("--out"), help="folder for the Parquet logs and the plot")
+    lp.add_argument("--budget", type=number("--budget", "s", 0.0, 1e7, lo_open=True), default=TIME_BUDGET,
+                    help=f"the time the run may be estimated to take, e.g. '3 h' (default {TIME_BUDGET / 3600:g} h; "
+                    "from a pilot over 2 %% of a motion longer than 10 s)")
+    lp.add_argument("--force", action="store_true", help="run whatever the time estimate")
     lp.add_argument("--overwrite", action="store_true",
                     help="replace files in --out that pneuforce did not write, or that were edited since")
     lp.add_argument("--map", action="store_true",

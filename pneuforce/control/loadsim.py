@@ -25,6 +25,7 @@ stroke, or a rod speed beyond what the valve can supply at the operating pressur
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -38,6 +39,7 @@ from ..analysis.protocol import ControllerRuns
 from ..analysis.simcheck import MAX_GRID_POINTS
 from ..analysis.simulate import simulate
 from ..analysis.sinestream.estimator import fundamental
+from ..budget import TIME_BUDGET, check_time
 from ..errors import InputError, JobSpecError, ParameterError
 from ..model.benchfile import load_bench
 from ..model.params import Bench
@@ -363,8 +365,34 @@ def _mpc_frame(spec: LoadSimSpec, F0: float):
                          "x_rod_m": lg["u_x_rod"], "v_rod_m_s": lg["u_v_rod"]})
 
 
-def run_loadsim(spec: LoadSimSpec, *, progress: bool = False) -> LoadSimResult:
+#: motions longer than this [s] are timed on a pilot before the run
+PILOT_ABOVE = 10.0
+
+
+def _check_time(spec: LoadSimSpec, scen, t, F0, budget: float | None) -> None:
+    """The first controller over the first 2 % of the motion, timed: the run's estimate against ``budget``."""
+    if budget is None or spec.duration <= PILOT_ABOVE:
+        return
+    name = spec.controllers[0]
+    span = 0.02 * spec.duration
+    tp = t[t <= span]
+    tic = time.perf_counter()
+    if name != "mpc":
+        simulate(spec.bench, scen, span, t=tp, compensator=_compensator(name, spec, F0), jit=spec.compiled)
+    else:
+        _mpc_frame(dataclasses.replace(spec, duration=span), F0)
+    pilot = time.perf_counter() - tic
+    check_time(f"load simulation {spec.name!r}", pilot * 50 * len(spec.controllers), budget,
+               f"the {name} run over 2 % of the {spec.duration:g} s took {pilot:.3g} s, x 50, x "
+               f"{len(spec.controllers)} controllers", "a shorter duration, fewer controllers or a larger dt")
+
+
+def run_loadsim(spec: LoadSimSpec, *, progress: bool = False, budget: float | None = TIME_BUDGET) -> LoadSimResult:
     """Run every controller of ``spec`` on the nonlinear plant; the surplus force of each.
+
+    A run of more than :data:`PILOT_ABOVE` seconds of motion first times its first controller over 2 % of it and is
+    refused when that, scaled to the run and the controllers, is beyond ``budget`` [s] (None: no limit;
+    docs/conventions.md U8).
 
     Examples
     --------
@@ -382,6 +410,7 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False) -> LoadSimResult:
     scen = Scenario(spec.force, spec.motion)
     t = np.linspace(0.0, spec.duration, int(round(spec.duration / spec.dt)) + 1)
     F0 = _initial_force(spec)
+    _check_time(spec, scen, t, F0, budget)
     frames, rows, warnings = {}, [], []
     for name in tqdm(spec.controllers, disable=not progress, desc=f"loadsim {spec.name}", unit="controller"):
         tic = time.perf_counter()
