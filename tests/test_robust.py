@@ -172,3 +172,22 @@ def test_the_linear_verdict_is_confirmed_on_the_nonlinear_plant(capsys):
     assert rc == 0 and len(s["nonlinear"]) == 2
     for r in s["nonlinear"]:
         assert len(r["omega_rad_s"]) == 2 and r["max_difference_db"] < 1.5, r
+
+
+def test_the_pi_and_the_delay_on_the_frequency_axis_are_their_closed_forms():
+    """The batched PI and Pade factors (from model.pi's and model.delay's own coefficients) against K_p + K_i/(jw)
+    and the first- and second-order Pade forms written out, to 1e-12; on a grid and one frequency per case."""
+    from pneuforce.analysis.robust import delay_jw, pi_jw
+
+    w = np.logspace(-1, 4, 50)
+    kp, ki, tau = np.array([2.0, 7.76]), np.array([1.0, 12.95]), np.array([1e-4, 3e-4])
+    assert np.allclose(pi_jw(kp[:, None], ki[:, None], w[None, :]), kp[:, None] + ki[:, None] / (1j * w[None, :]),
+                       rtol=1e-12, atol=0)
+    s = 1j * w[None, :]
+    pade1 = (1 - s * tau[:, None] / 2) / (1 + s * tau[:, None] / 2)
+    pade2 = (1 - s * tau[:, None] / 2 + (s * tau[:, None]) ** 2 / 12) / (1 + s * tau[:, None] / 2
+                                                                        + (s * tau[:, None]) ** 2 / 12)
+    got = delay_jw(tau, np.array([1, 2]), w)
+    assert np.allclose(got[0], pade1[0], rtol=1e-12, atol=0) and np.allclose(got[1], pade2[1], rtol=1e-12, atol=0)
+    assert np.allclose(delay_jw(tau, np.array([1, 2]), w[:2], per_case=True), [pade1[0, 0], pade2[1, 1]],
+                       rtol=1e-12, atol=0)

@@ -24,7 +24,7 @@ from .freqresp import batch_freq_eval, margins_on_grid
 from .protocol import Result
 
 __all__ = ["RobustResult", "loop_matrices", "sample_loop", "batch_margins", "monte_carlo", "worst_case",
-           "confirm_nonlinear", "TARGETS",
+           "confirm_nonlinear", "pi_jw", "delay_jw", "TARGETS",
            "MARGIN_COLUMNS"]
 
 #: the targets whose probability is reported (GM, PM as the PI is designed to; a bandwidth only when given)
@@ -50,23 +50,39 @@ def loop_matrices(bench, force: float) -> dict:
             "pade": bench.effective_pade_order, "K_tf": bench.K_tf}
 
 
-def _factors(m: dict, w) -> np.ndarray:
-    """``C_PI(j w) D_delay(j w)`` per case: on a grid for all cases (cases x frequencies), or at one frequency
-    per case (``w`` of the cases' length, 1-D result); the PI's and the delay's own coefficients (model.pi,
-    model.delay) evaluated by :func:`~pneuforce.analysis.fig4.block_jw`, cases of one Pade order together."""
-    from ..model.delay import pade_tf_coefficients
+def pi_jw(K_p, K_i, w) -> np.ndarray:
+    """The PI ``C(j w)`` of :func:`~pneuforce.model.pi.pi_tf_coefficients` for arrays of gains (cases) at the
+    frequencies ``w`` (broadcast: ``K_p[:, None]`` against a grid, or one frequency per case)."""
     from ..model.pi import pi_tf_coefficients
     from .fig4 import block_jw
 
-    per_row = np.ndim(w) == 1 and np.size(w) == m["K_p"].size and w is not GRID
-    ww = np.asarray(w, float)[:, None] if per_row else np.asarray(w, float)[None, :]
-    c = block_jw(pi_tf_coefficients(m["K_p"][:, None], m["K_i"][:, None]), ww)
-    out = (c[0] + 1j * c[1]) * np.ones((m["K_p"].size, ww.shape[1]))
-    for order in np.unique(m["pade"]):
-        sel = m["pade"] == order
-        d = block_jw(pade_tf_coefficients(m["tau_d"][sel][:, None], int(order)), ww[sel] if per_row else ww)
-        out[sel] *= d[0] + 1j * d[1]
-    return out[:, 0] if per_row else out
+    re, im = block_jw(pi_tf_coefficients(np.asarray(K_p, float), np.asarray(K_i, float)), np.asarray(w, float))
+    return re + 1j * im
+
+
+def delay_jw(tau, pade, w, per_case: bool = False) -> np.ndarray:
+    """The loop delay's Pade approximant (:func:`~pneuforce.model.delay.pade_tf_coefficients`) per case at ``w``:
+    ``tau``, ``pade`` (cases,) and ``w`` a grid (the result cases x frequencies), or with ``per_case`` one
+    frequency per case (cases,); cases of one order evaluated together."""
+    from ..model.delay import pade_tf_coefficients
+    from .fig4 import block_jw
+
+    tau, pade, w = np.asarray(tau, float), np.asarray(pade), np.asarray(w, float)
+    out = np.empty(tau.shape if per_case else (tau.size, w.size), complex)
+    for order in np.unique(pade):
+        sel = pade == order
+        re, im = block_jw(pade_tf_coefficients(tau[sel] if per_case else tau[sel][:, None], int(order)),
+                          w[sel] if per_case else w[None, :])
+        out[sel] = re + 1j * im
+    return out
+
+
+def _factors(m: dict, w, per_case: bool) -> np.ndarray:
+    """``C_PI(j w) D_delay(j w)`` of every case: on the grid ``w`` (cases x frequencies), or with ``per_case`` at
+    one frequency per case."""
+    if per_case:
+        return pi_jw(m["K_p"], m["K_i"], w) * delay_jw(m["tau_d"], m["pade"], w, per_case=True)
+    return pi_jw(m["K_p"][:, None], m["K_i"][:, None], w[None, :]) * delay_jw(m["tau_d"], m["pade"], w)
 
 
 def _loop_at(m: dict, w):
@@ -77,7 +93,7 @@ def _loop_at(m: dict, w):
     M = 1j * w[:, None, None] * np.eye(n)[None] - m["A"]
     X = np.linalg.solve(M, m["B"][..., None].astype(complex))[..., 0]
     G = np.einsum("kon,kn->ko", m["C"], X) + m["D"]
-    f = _factors(m, w)
+    f = _factors(m, w, per_case=True)
     L = f * G[:, 1]
     return L, closed_loop_jw(m["K_tf"], f * G[:, 0], L)
 
@@ -106,7 +122,7 @@ def batch_margins(m: dict, w=GRID) -> dict:
     from .fig4 import closed_loop_jw
 
     G = batch_freq_eval(m["A"], m["B"], m["C"], m["D"], w)  # (cases, [F_e, V_fb], frequencies)
-    f = _factors(m, w)
+    f = _factors(m, w, per_case=False)
     HL = f * G[:, 1]
     HT = closed_loop_jw(m["K_tf"][:, None], f * G[:, 0], HL)
     out = margins_on_grid(w, HL, None, HT)

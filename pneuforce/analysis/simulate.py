@@ -305,6 +305,24 @@ def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: fl
     return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
 
 
+def _start(bench: Bench, plant: Plant, scenario: Scenario, compensator, t, x0, p):
+    """What a run starts from, checked: the scenario's (and the compensator's) parameters, the DAE and its inputs'
+    Function, the scenario against the bench (spans, stroke, capacity: its warnings), the initial state and its
+    consistent algebraic variables."""
+    theta = scenario.params()
+    if compensator is not None:
+        theta = np.concatenate([theta, compensator.params()])
+    if not np.all(np.isfinite(theta)):
+        raise InputError(f"the scenario has a non-finite value: {scenario!r}")
+    dae, inputs_fun = dae_functions(plant, scenario, compensator)
+    if scenario.n_u:
+        check_sampled_span(scenario, t)
+    u0 = np.asarray(inputs_fun(t[0], theta, scenario.u_columns(t[:1]))).ravel()
+    warnings = check_scenario(bench, plant, scenario, inputs_fun, theta, t)
+    x_init = initial_state(bench, plant, x0, u0)
+    return theta, dae, inputs_fun, warnings, x_init, consistent_z(plant, x_init, u0, p)
+
+
 def simulate(
     bench: Bench,
     scenario: Scenario,
@@ -385,18 +403,7 @@ def simulate(
     plant = plant or plant_for(bench, loop=loop)
     p = plant.param_vector(bench)
     t = output_grid(t, t_end, dt)
-    theta = scenario.params()
-    if compensator is not None:
-        theta = np.concatenate([theta, compensator.params()])
-    if not np.all(np.isfinite(theta)):
-        raise InputError(f"the scenario has a non-finite value: {scenario!r}")
-    dae, inputs_fun = dae_functions(plant, scenario, compensator)
-    if scenario.n_u:
-        check_sampled_span(scenario, t)
-    u0 = np.asarray(inputs_fun(t[0], theta, scenario.u_columns(t[:1]))).ravel()
-    warnings = check_scenario(bench, plant, scenario, inputs_fun, theta, t)
-    x_init = initial_state(bench, plant, x0, u0)
-    z_init = consistent_z(plant, x_init, u0, p)
+    theta, dae, inputs_fun, warnings, x_init, z_init = _start(bench, plant, scenario, compensator, t, x0, p)
     pf = np.concatenate([p, theta])
     tg, out = integration_grid(t, scenario.knots())
     check_run_memory(plant, tg.size, t.size)

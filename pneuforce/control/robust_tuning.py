@@ -22,7 +22,7 @@ import numpy as np
 from ..analysis.fig4 import closed_loop_jw
 from ..analysis.freqresp import batch_freq_eval, margins_on_grid
 from ..analysis.protocol import Result
-from ..analysis.robust import sample_loop
+from ..analysis.robust import delay_jw, pi_jw, sample_loop
 from ..errors import InputError
 from ..model.uncertainty import UncertaintySet
 
@@ -78,30 +78,17 @@ def _plants(unc: UncertaintySet, samples: int, seed: int):
         raise InputError(f"the nominal bench has no loop at {unc.force:g} N: {done[0][1]}")
     keep = [i for i, (m, _) in enumerate(done) if m is not None and m["A"].shape == done[0][0]["A"].shape]
     ok = [done[i][0] for i in keep]
-    G = np.concatenate([batch_freq_eval(np.array([m["A"]]), np.array([m["B"]]), np.array([m["C"]]),
-                                        np.array([m["D"]]), GRID) for m in ok])
+    G = batch_freq_eval(*(np.array([m[k] for m in ok]) for k in ("A", "B", "C", "D")), GRID)
     tau = np.array([m["tau_d"] for m in ok])
     pade = np.array([m["pade"] for m in ok])
     K_tf = np.array([m["K_tf"] for m in ok])
     return G, tau, pade, K_tf, len(cases) - len(ok), [cases[i] for i in keep]
 
 
-def _delay(tau, pade):
-    from ..analysis.fig4 import block_jw
-    from ..model.delay import pade_tf_coefficients
-
-    out = np.empty((tau.size, GRID.size), complex)
-    for order in np.unique(pade):
-        sel = pade == order
-        d = block_jw(pade_tf_coefficients(tau[sel][:, None], int(order)), GRID[None, :])
-        out[sel] = d[0] + 1j * d[1]
-    return out
-
-
 def _evaluate(G, D, K_tf, kp, ki):
     """Margins of every plant (rows of ``G``) under each gain pair: arrays (gains, plants)."""
     n_g, n_p = kp.size, G.shape[0]
-    C = kp[:, None] + ki[:, None] / (1j * GRID[None, :])  # the PI of model.pi: K_p + K_i/s
+    C = pi_jw(kp[:, None], ki[:, None], GRID[None, :])
     L = (C[:, None, :] * (D * G[:, 1])[None]).reshape(n_g * n_p, -1)
     T = closed_loop_jw(np.tile(K_tf, n_g)[:, None], (C[:, None, :] * (D * G[:, 0])[None]).reshape(n_g * n_p, -1), L)
     m = margins_on_grid(GRID, L, None, T)
@@ -173,7 +160,7 @@ def robust_pi(unc: UncertaintySet, gm: float = 10.0, pm: float = 60.0, *, sample
     if not (0 < gm <= 60 and 0 < pm < 180):
         raise InputError(f"targets gm = {gm!r} dB, pm = {pm!r} deg: allowed (0, 60] dB and (0, 180) deg")
     G, tau, pade, K_tf, failed, cases = _plants(unc, samples, seed)
-    D = _delay(tau, pade)
+    D = delay_jw(tau, pade, GRID)
     every = np.arange(G.shape[0])
     robust = _describe(G, D, K_tf, *_search(G, D, K_tf, gm, pm, every))
     nominal = _describe(G, D, K_tf, *_search(G, D, K_tf, gm, pm, np.array([0])))
