@@ -18,7 +18,7 @@ from ..specfile import Field
 from ..units import range_text
 
 __all__ = ["OneLineParser", "Quantity", "number", "integer", "output_file", "output_dir", "fractions",
-           "check_output_file", "check_output_dir", "command_unit", "renamed_flag"]
+           "check_output_file", "check_output_dir", "command_unit", "renamed_flag", "choices"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -110,6 +110,25 @@ def integer(flag: str, lo: int, hi: int, unit: str = ""):
         if not lo <= v <= hi:
             raise argparse.ArgumentTypeError(f"{flag} = {text!r}: allowed {rng}")
         return v
+
+    return conv
+
+
+def choices(flag: str, known: tuple):
+    """A converter for a comma-separated list of names out of ``known`` (``--controllers pi,smc``); an unknown name
+    is refused with the close match and the list of known ones."""
+    import difflib
+
+    def conv(text: str) -> tuple:
+        names = tuple(n.strip() for n in text.split(",") if n.strip())
+        if not names:
+            raise argparse.ArgumentTypeError(f"{flag} {text!r}: give one or more of {', '.join(known)}")
+        for n in names:
+            if n not in known:
+                close = difflib.get_close_matches(n, known, 1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise argparse.ArgumentTypeError(f"{flag} {n!r}: not a known name{hint}; known are {', '.join(known)}")
+        return names
 
     return conv
 

@@ -9,7 +9,7 @@ from ..budget import TIME_BUDGET
 from ..errors import InputError
 from ..jsonio import dumps
 from ..outputs import staged_folder, write_csv
-from .argtypes import fractions, integer, number, output_dir, output_file
+from .argtypes import choices, fractions, integer, number, output_dir, output_file
 from .figures import save_figure
 
 __all__ = ["register"]
@@ -350,7 +350,7 @@ def _cmd_mpc(args) -> int:
     from ..control.mpc_runner import load_mpc_spec, run_mpc
 
     sc = load_mpc_spec(args.spec)
-    run = run_mpc(sc, progress=not args.json)
+    run = run_mpc(sc, progress=not args.json, controllers=args.controllers)
     for w in run.summary()["warnings"]:
         print(f"pneuforce mpc: warning: {w}", file=sys.stderr)
     if args.out:
@@ -368,20 +368,39 @@ def _cmd_mpc(args) -> int:
           f"{c['mpc']['rms_error_N']:.4g} N, "
           f"{'PI + feedforward' if label == 'preview' else 'PI'} {c['pi']['rms_error_N']:.4g} N; max: MPC "
           f"{c['mpc']['max_error_N']:.4g} N, PI {c['pi']['max_error_N']:.4g} N" for label, c in cmp.items()],
-        f"  controller time per step: median {s['step_time_median_s'] * 1e6:.0f} us, p99 "
-        f"{s['step_time_p99_s'] * 1e6:.0f} us, max {s['step_time_max_s'] * 1e6:.0f} us; deadline misses "
-        f"{s['deadline_misses']}; solver failures {s['solver_failures']}; fallbacks {s['fallbacks']}",
+        *([f"  controller time per step: median {s['step_time_median_s'] * 1e6:.0f} us, p99 "
+           f"{s['step_time_p99_s'] * 1e6:.0f} us, max {s['step_time_max_s'] * 1e6:.0f} us; deadline misses "
+           f"{s['deadline_misses']}; solver failures {s['solver_failures']}; fallbacks {s['fallbacks']}"]
+          if "step_time_median_s" in s else []),
+        *[f"  {name} ({d['variant']}, no preview): RMS error {s['controllers'][name]['rms_error_N']:.4g} N, max "
+          f"{s['controllers'][name]['max_error_N']:.4g} N; layer {d['phi_N']:.4g} N, loop gain "
+          f"{d['omega_s_rad_s']:.4g} 1/s, inside the layer {100 * d['inside_layer_fraction']:.0f} % of the time; "
+          f"command power above {d['hf_hz']:g} Hz {100 * d['hf_power_fraction']:.3g} %"
+          for name, d in s.get("sliding_mode", {}).items()],
+        *[f"  {name}: RMS error {m['rms_error_N']:.4g} N, max {m['max_error_N']:.4g} N"
+          for name, m in s["controllers"].items() if name not in _compared(s)],
     ])
     _out(args, s, text)
     return 0
 
 
+def _compared(s: dict) -> set:
+    """The controllers a summary's lines already name (its comparisons and sliding-mode laws)."""
+    named = {c[side]["controller"] for c in s["comparisons"].values() for side in ("mpc", "pi")}
+    return named | set(s.get("sliding_mode", {}))
+
+
 def register_mpc(sub) -> None:
+    from ..control.mpc_runner import KNOWN_CONTROLLERS
+
     mp = sub.add_parser("mpc", help="run the linear MPC in closed loop against the nonlinear plant")
     mp.add_argument("spec", help="scenario spec, e.g. synthesis/mpc_sine.toml")
     mp.add_argument("--out", type=output_dir("--out"), help="folder for the Parquet logs and the plot")
     mp.add_argument("--overwrite", action="store_true",
                     help="replace files in --out that pneuforce did not write, or that were edited since")
+    mp.add_argument("--controllers", type=choices("--controllers", KNOWN_CONTROLLERS), default=None,
+                    help="comma-separated controllers to run, instead of the spec's: "
+                    f"{', '.join(KNOWN_CONTROLLERS)}")
     mp.add_argument("--json", action="store_true")
     mp.set_defaults(func=_cmd_mpc)
 

@@ -40,7 +40,7 @@ from ..model.params import PARAM_NAMES, Bench
 from ..model.plant import Plant, plant_for
 
 __all__ = ["FlowFeedforward", "VelocityFeedforward", "linear_feedforward_gains", "pressure_force_rate",
-           "preview_flow_feedforward"]
+           "preview_flow_feedforward", "motion_force_rate", "valve_rate_slopes", "rate_inverse"]
 
 
 #: sinusoids of the measurement noise (a random-phase multisine: smooth, stationary, reproducible by its seed)
@@ -139,19 +139,14 @@ class FlowFeedforward:
         if self.setpoint_rate:  # the part of the setpoint's rate that the motion causes (emulated spring, damper)
             rate = ca.jacobian(inputs["command"], t) - ca.jacobian(inputs.get("command_still", inputs["command"]), t)
             need = need + (ca.substitute(rate, t, t - delay) if delay is not None else rate)
-        if self.inertia:
-            need = need + _param(plant, "M") * jerk
-        need = need + _param(plant, "gamma") * a
+        friction = None
         if self.friction:
-            us = ca.SX.sym("us", plant.nu)
-            F_fr = plant.f(x, z, us, plant.p)[2][plant.output_names.index("F_fr")]
-            dfr = ca.substitute(ca.jacobian(F_fr, us[plant.input_names.index("v_rod")]), us, u)
-            term = dfr * a
+            friction = {}
             if v_brk is not None:  # the compensator's friction model, its step spread over a wider speed band
-                term = ca.substitute(term, plant.p[plant.param_names.index("v_brk")], v_brk)
+                friction["v_brk"] = v_brk
             if lead is not None:  # preview: the friction jump of a reversal asked for `lead` early
-                term = ca.substitute(term, t, t + lead)
-            need = need + term
+                friction["lead"] = (t, lead)
+        need = need + motion_force_rate(plant, x, z, u, a, jerk, inertia=self.inertia, friction=friction)
         C_max = _param(plant, "C_max")
 
         # The chamber equations are affine in the rod speed, with a coefficient that does not depend on the
@@ -162,14 +157,50 @@ class FlowFeedforward:
         r0_s = pressure_force_rate(plant, x, z, u_s, 0.0)
         r0 = ca.substitute(r0_s, vs, v)
         r0_still = r0 - ca.substitute(ca.jacobian(r0_s, vs), vs, v) * v
-        pos = (pressure_force_rate(plant, x, z, u, C_max) - r0) / C_max
-        neg = (r0 - pressure_force_rate(plant, x, z, u, -C_max)) / C_max
-
-        def inverse(gap):
-            return ca.fmin(ca.fmax(ca.if_else(gap >= 0, gap / pos, gap / neg), -C_max), C_max)
-
-        C_ff = inverse(need - r0) - inverse(-r0_still)  # only what the motion asks for: zero when still
+        pos, neg = valve_rate_slopes(plant, x, z, u, r0)
+        # only what the motion asks for: zero when still
+        C_ff = rate_inverse(need - r0, pos, neg, C_max) - rate_inverse(-r0_still, pos, neg, C_max)
         return C_ff / (C_max / _param(plant, "V_max"))
+
+
+def motion_force_rate(plant: Plant, x, z, u, a, jerk, *, inertia: bool = True, friction: dict | None = None):
+    """The rate of pressure force [N/s] that the rod's motion takes from the load cell: ``M j + gamma a`` plus the
+    seal friction's rate ``(dF_fr/dv) a`` (Eq. 6 differentiated), from the plant's own friction output.
+
+    ``friction``: None leaves the friction out; a dict may hold ``v_brk`` (a symbol or value replacing the
+    bench's breakaway speed in the compensator's copy of the law) and ``lead = (t, dt)`` (the friction term asked
+    for ``dt`` early). The flow feedforward and the sliding-mode law both add this to the force rate they ask of
+    the valve (docs/controllers.md K5, K7)."""
+    need = _param(plant, "gamma") * a
+    if inertia:
+        need = need + _param(plant, "M") * jerk
+    if friction is not None:
+        us = ca.SX.sym("us", plant.nu)
+        F_fr = plant.f(x, z, us, plant.p)[2][plant.output_names.index("F_fr")]
+        term = ca.substitute(ca.jacobian(F_fr, us[plant.input_names.index("v_rod")]), us, u) * a
+        if "v_brk" in friction:
+            term = ca.substitute(term, plant.p[plant.param_names.index("v_brk")], friction["v_brk"])
+        if "lead" in friction:
+            t, dt = friction["lead"]
+            term = ca.substitute(term, t, t + dt)
+        need = need + term
+    return need
+
+
+def valve_rate_slopes(plant: Plant, x, z, u, r0):
+    """``(pos, neg)``: the pressure force rate per unit conductance [N/s per m^3/(s Pa)] on each side of the port
+    switch, at the state ``x, z`` and inputs ``u``, ``r0`` being the rate at a closed valve. The orifice flows are
+    linear in the conductance on each side, so one evaluation of the plant per side gives the slope exactly."""
+    C_max = _param(plant, "C_max")
+    return ((pressure_force_rate(plant, x, z, u, C_max) - r0) / C_max,
+            (r0 - pressure_force_rate(plant, x, z, u, -C_max)) / C_max)
+
+
+def rate_inverse(gap, pos, neg, C_max):
+    """The conductance [m^3/(s Pa)] that adds ``gap`` [N/s] to the closed valve's pressure force rate, on the side
+    of the port switch that ``gap``'s sign calls for, limited to ``+-C_max``: the inverse of the chamber equations
+    that the flow feedforward and the sliding-mode law share (docs/controllers.md K5, K7)."""
+    return ca.fmin(ca.fmax(ca.if_else(gap >= 0, gap / pos, gap / neg), -C_max), C_max)
 
 
 @dataclass(frozen=True)

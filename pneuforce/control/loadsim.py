@@ -66,6 +66,10 @@ __all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "Lo
            "plot_disturbance_response"]
 
 CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview", "mpc")
+#: every controller a profile can name: the default ones and the sliding-mode laws (docs/controllers.md K7)
+KNOWN_CONTROLLERS = CONTROLLERS + ("smc", "smc_st")
+#: the controllers that run in the MPC runner's sampled loop at 1 ms instead of the bench's continuous PI loop
+SAMPLED = ("mpc", "smc", "smc_st")
 #: profiles at least this long [s] are compiled by default (``jit`` unset): the 0.5 s compile pays off
 JIT_AUTO_DURATION = 5.0
 _F = 1e8   # |force| [N]
@@ -84,7 +88,7 @@ SPEC = SpecKind("loadsim", "load-simulation spec", "Hold a force while the actua
                     Field("dt", unit="s", lo=0.0, hi=1.0, lo_open=True, default=1e-4, doc="output step"),
                     Field("settle", unit="s", lo=0.0, hi=_T, doc="metrics after this time (default: min(1 s, "
                           "duration / 3))"),
-                    Field("controllers", "choices", choices=CONTROLLERS, length=(1, None), default=CONTROLLERS,
+                    Field("controllers", "choices", choices=KNOWN_CONTROLLERS, length=(1, None), default=CONTROLLERS,
                           doc="the controllers to run"),
                     Field("velocity", "choice", choices=("command", "measured"), default="command",
                           doc="the rod speed the feedforwards see: the actuator's command or a measured one"),
@@ -348,8 +352,10 @@ def _compensator(name: str, spec: LoadSimSpec, F0: float):
     return FlowFeedforward(friction=has_friction, delay=spec.delay, noise=spec.noise)
 
 
-def _mpc_frame(spec: LoadSimSpec, F0: float):
-    """The linear MPC at 1 ms with the actuator's speed over its 20-sample horizon as a known disturbance."""
+def _sampled_frame(spec: LoadSimSpec, F0: float, name: str = "mpc"):
+    """A controller of the MPC runner at 1 ms: the linear MPC with the actuator's speed over its 20-sample horizon as
+    a known disturbance, or a sliding-mode law with the actuator's present motion (designed for the profile's
+    largest speed, the speed as the spec's velocity says: the command, or late and noisy)."""
     import pandas as pd
 
     from .mpc import MPCSettings
@@ -357,9 +363,21 @@ def _mpc_frame(spec: LoadSimSpec, F0: float):
 
     settings = MPCSettings(Ts=1e-3, N=20, point_force=F0, rod_preview=True)
     sc = MPCScenario(spec.name, spec.bench, settings, spec.force, spec.motion, spec.duration)
+    designs, options = {}, {}
+    if name != "mpc":
+        from .smc_design import design_smc
+
+        tt = np.linspace(0.0, spec.duration, 4001)
+        _, v, a = spec.motion.evaluate(tt)[:3]
+        late = spec.velocity == "measured"
+        err = (spec.delay * float(np.max(np.abs(a))) + 3 * spec.noise) if late else 0.0
+        designs[name] = design_smc(spec.bench, settings.Ts, variant=name, point_force=F0,
+                                   speed=float(np.max(np.abs(v))), speed_error=err)
+        if late:
+            options = {"rod_delay": int(round(spec.delay / settings.Ts)), "rod_noise": spec.noise}
     # an offline study: every optimal plan applied, so that the attenuation does not depend on the machine's speed
     # (a Python MPC step here takes about Ts; the real-time path is the exported C, docs/controllers.md)
-    lg = run_mpc(sc, controllers=("mpc",), check_deadline=False).log
+    lg = run_mpc(sc, controllers=(name,), check_deadline=False, smc_designs=designs, smc_options=options).logs[name]
     return pd.DataFrame({"t_s": lg["t_s"], "F_set_N": lg["F_set_N"], "F_e_N": lg["F_e_N"],
                          "surplus_N": lg["F_e_N"] - lg["F_set_N"], "V_ref_V": lg["V_ref_V"], "V_ff_V": 0.0 * lg["t_s"],
                          "x_rod_m": lg["u_x_rod"], "v_rod_m_s": lg["u_v_rod"]})
@@ -377,10 +395,10 @@ def _check_time(spec: LoadSimSpec, scen, t, F0, budget: float | None) -> None:
     span = 0.02 * spec.duration
     tp = t[t <= span]
     tic = time.perf_counter()
-    if name != "mpc":
+    if name not in SAMPLED:
         simulate(spec.bench, scen, span, t=tp, compensator=_compensator(name, spec, F0), jit=spec.compiled)
     else:
-        _mpc_frame(dataclasses.replace(spec, duration=span), F0)
+        _sampled_frame(dataclasses.replace(spec, duration=span), F0, name)
     pilot = time.perf_counter() - tic
     check_time(f"load simulation {spec.name!r}", pilot * 50 * len(spec.controllers), budget,
                f"the {name} run over 2 % of the {spec.duration:g} s took {pilot:.3g} s, x 50, x "
@@ -414,8 +432,8 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False, budget: float | No
     frames, rows, warnings = {}, [], []
     for name in tqdm(spec.controllers, disable=not progress, desc=f"loadsim {spec.name}", unit="controller"):
         tic = time.perf_counter()
-        if name == "mpc":
-            df = _mpc_frame(spec, F0)
+        if name in SAMPLED:
+            df = _sampled_frame(spec, F0, name)
         else:
             res = simulate(b, scen, spec.duration, t=t, compensator=_compensator(name, spec, F0), jit=spec.compiled)
             warnings += [w for w in res.meta.get("warnings", []) if w not in warnings]

@@ -21,7 +21,7 @@ import numpy as np
 from ..analysis.freqresp import loop_margins
 from .mpc import DiscreteModel, KalmanEstimator, MPCSettings, lq_first_move
 
-__all__ = ["unconstrained_controller", "mpc_loop", "mpc_margins", "mpc_loop_check"]
+__all__ = ["unconstrained_controller", "mpc_loop", "mpc_margins", "mpc_loop_check", "moved_pole_modulus"]
 
 
 def _first_move_gains(m: DiscreteModel, s: MPCSettings):
@@ -72,16 +72,22 @@ def mpc_margins(m: DiscreteModel, s: MPCSettings, plant: DiscreteModel | None = 
     L = mpc_loop(m, s, plant)
     w = np.logspace(-2, np.log10(0.999 * math.pi / m.Ts), 4000)
     out = loop_margins(L, w).to_dict()
-    poles = np.linalg.eigvals(np.asarray(control.feedback(L, 1).A, float))
     g = plant if plant is not None else m
-    open_poles = np.linalg.eigvals(g.A)
-    # a mode of the plant on the unit circle that the loop leaves where it is (the chambers' common pressure of a
-    # blocked rod: the force does not see it, the valve's leakage sets it) is not the controller's to move
+    rho, fixed = moved_pole_modulus(L, g.A)
+    return {**out, "Ts_s": m.Ts, "N": s.N, "max_pole_modulus": rho, "stable": rho < 1.0,
+            "fixed_modes_on_unit_circle": fixed}
+
+
+def moved_pole_modulus(L, A_plant) -> tuple[float, int]:
+    """``(rho, fixed)``: the largest modulus of the closed loop ``L/(1 + L)``'s poles that the loop moves, and how
+    many it leaves on the unit circle. A mode of the plant (state matrix ``A_plant``) on the unit circle that the
+    loop leaves where it is (the chambers' common pressure of a blocked rod: the force does not see it, the valve's
+    leakage sets it) is not the controller's to move, so it does not count against stability."""
+    poles = np.linalg.eigvals(np.asarray(control.feedback(L, 1).A, float))
+    open_poles = np.linalg.eigvals(A_plant)
     fixed = np.array([abs(p) >= 1.0 - 1e-6 and np.min(np.abs(open_poles - p)) < 1e-6 for p in poles], bool)
     moved = poles[~fixed]
-    rho = float(np.max(np.abs(moved))) if moved.size else 0.0
-    return {**out, "Ts_s": m.Ts, "N": s.N, "max_pole_modulus": rho, "stable": rho < 1.0,
-            "fixed_modes_on_unit_circle": int(fixed.sum())}
+    return (float(np.max(np.abs(moved))) if moved.size else 0.0), int(fixed.sum())
 
 
 def mpc_loop_check(m: DiscreteModel, s: MPCSettings) -> tuple[dict, list[str]]:

@@ -41,13 +41,18 @@ from ..model.signals import Constant, RodConstantSpeed, RodSine, RodStill, Sampl
 from ..specfile import REQUIRED, Field, SpecKind, Table, read_spec
 from .feedforward import PreviewFeedforward
 from .mpc import F_SCALE, P_SCALE, DiscreteModel, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
+from .smc import SlidingModeController
+from .smc_design import designs_for_run, run_summary
 
 __all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metrics", "CONTROLLERS", "COMPARISONS",
+           "KNOWN_CONTROLLERS",
            "run_controller", "sampled_loop", "mpc_model", "MPCController"]
 
-#: the controllers of a run, and the like-for-like pairs (MPC, PI) with their preview
+#: the controllers of a run by default, and the like-for-like pairs (MPC, PI) with their preview
 CONTROLLERS = ("mpc", "mpc_no_preview", "pi", "pi_ff")
 COMPARISONS = {"no_preview": ("mpc_no_preview", "pi"), "preview": ("mpc", "pi_ff")}
+#: every controller a run can take: the default ones and the sliding-mode laws (no preview, docs/controllers.md K7)
+KNOWN_CONTROLLERS = CONTROLLERS + ("smc", "smc_st")
 
 
 @dataclass(frozen=True)
@@ -67,6 +72,7 @@ class MPCScenario:
     noise: tuple = (0.0, 0.0, 0.0)  # std of F_m [N], P1, P2 [Pa]
     seed: int = 0
     inject_failures: tuple = ()     # step indices whose solve is declared failed (testing the fallback)
+    controllers: tuple = CONTROLLERS  # the controllers the spec asks for
 
 
 _D = MPCSettings()
@@ -120,7 +126,9 @@ SPEC = SpecKind("mpc", "MPC spec", "A closed-loop MPC run against the nonlinear 
                            doc="standard deviations of the noise on F_m, P1, P2"),
                      Field("seed", "integer", lo=0, hi=2**32 - 1, default=0, doc="seed of the noise"),
                      Field("inject_failures", "integers", lo=0, hi=MAX_STEPS, default=(),
-                           doc="sample indices whose solve is declared failed (to exercise the fallback)")),
+                           doc="sample indices whose solve is declared failed (to exercise the fallback)"),
+                     Field("controllers", "choices", choices=KNOWN_CONTROLLERS, length=(1, None), default=CONTROLLERS,
+                           doc="the controllers to run in the same loop (smc, smc_st: the sliding-mode laws)")),
                      "The run: its length, noise and failures.", required=True, subtables=("setpoint", "rod")),
                  Table("scenario.setpoint", (), "The force setpoint F_set.", kinds={
                      "constant": (Field("value", unit="N", lo=-_F, hi=_F, doc="the force"),),
@@ -211,7 +219,7 @@ def load_mpc_spec(path: str | Path) -> MPCScenario:
     except InputError as exc:
         raise JobSpecError(f"{src}: [scenario.rod] {exc}") from None
     return MPCScenario(str(v[""].get("name", p.stem)), bench, settings, setpoint, rod, duration, sc["noise"],
-                       sc["seed"], tuple(fails))
+                       sc["seed"], tuple(fails), tuple(sc["controllers"]))
 
 
 def tracking_metrics(t, ref, F) -> dict:
@@ -262,16 +270,16 @@ class MPCRun(ControllerRuns):
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(3, 1, sharex=True, figsize=(8, 7.5))
-        ref = self.logs["mpc"]
+        ref = next(iter(self.logs.values()))
         ax[0].plot(ref["t_s"], ref["F_set_N"], "k--", lw=1, label="F_set")
         styles = {"mpc": "-", "mpc_no_preview": "-", "pi": ":", "pi_ff": "--"}
         for name, lg in self.logs.items():
             ax[0].plot(lg["t_s"], lg["F_e_N"], styles.get(name, "-"), label=name)
             ax[1].plot(lg["t_s"], lg["V_ref_V"], styles.get(name, "-"), label=name)
-        for name in ("mpc", "pi"):
+        for name in [n for n in ("mpc", "pi", "smc") if n in self.logs]:
             lg = self.logs[name]
-            ax[2].plot(lg["t_s"], lg["P1_Pa"] / 1e5, styles[name], label=f"P1 {name}")
-            ax[2].plot(lg["t_s"], lg["P2_Pa"] / 1e5, styles[name], label=f"P2 {name}")
+            ax[2].plot(lg["t_s"], lg["P1_Pa"] / 1e5, styles.get(name, "-."), label=f"P1 {name}")
+            ax[2].plot(lg["t_s"], lg["P2_Pa"] / 1e5, styles.get(name, "-."), label=f"P2 {name}")
         ax[0].set_ylabel("F_e [N]")
         ax[1].set_ylabel("V_ref [V]")
         ax[2].set_ylabel("pressure [bar]")
@@ -279,11 +287,9 @@ class MPCRun(ControllerRuns):
         for a in ax:
             a.grid(True, alpha=0.3)
             a.legend(fontsize=7, loc="best", ncol=2)
-        c = self.summary()["comparisons"]
-        npv, pv = c["no_preview"], c["preview"]
-        fig.suptitle(f"{self.scenario.name}: RMS error, no preview: MPC {npv['mpc']['rms_error_N']:.1f} N, PI "
-                     f"{npv['pi']['rms_error_N']:.1f} N; preview {pv['preview_samples']}: MPC "
-                     f"{pv['mpc']['rms_error_N']:.1f} N, PI+FF {pv['pi']['rms_error_N']:.1f} N", fontsize=9)
+        rms = ", ".join(f"{n} {m['rms_error_N']:.1f} N" for n, m in self.summary()["controllers"].items())
+        fig.suptitle(f"{self.scenario.name}: RMS error {rms} (preview: mpc and pi_ff see {self.scenario.settings.N} "
+                     "samples ahead, the others none)", fontsize=9)
         fig.tight_layout()
         return fig
 
@@ -377,9 +383,10 @@ def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
         wk = loop["held"].u_columns([tk])
         uk = np.asarray(inputs_fun(tk, th, wk)).ravel()
         yk = plant.evaluate(x, z, uk, p)["y"]
+        extra = info.get("extra", {})
         rows.append((tk, F_ref[k], float(yk[iFe]), x[iP1], x[iP2], x[iF], V, info["controller_time_s"],
                      info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
-                     info["d_force_N"], *x, *uk[i_rod], *yk))
+                     info["d_force_N"], *x, *uk[i_rod], *yk, *extra.values()))
         try:
             if k in loop["splits"]:  # a sampled motion's knot inside the period: one stretched piece per part
                 cuts = [tk, *loop["splits"][k], tk + Ts]
@@ -405,18 +412,21 @@ def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
     cols = (["t_s", "F_set_N", "F_e_N", "P1_Pa", "P2_Pa", "F_m_N", "V_ref_V", "controller_time_s", "solver_status",
              "deadline_miss", "fallback", "d_valve", "d_force_N"]
             + [f"x_{n}" for n in plant.state_names] + [f"u_{plant.input_names[i]}" for i in i_rod]
-            + [f"y_{n}" for n in plant.output_names])
+            + [f"y_{n}" for n in plant.output_names] + list(extra))
     return pd.DataFrame(rows, columns=cols)
 
 
-def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=CONTROLLERS,
-            check_deadline: bool = True) -> MPCRun:
+def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=None,
+            check_deadline: bool = True, smc_designs: dict | None = None, smc_options: dict | None = None) -> MPCRun:
     """Run the MPC and the bench's PI, each with and without preview, on the same scenario.
 
     ``model`` (a :class:`~pneuforce.control.mpc.DiscreteModel`) replaces the MPC's (and the feedforward's)
     linear model, e.g. one taken from another bench, to study model mismatch; by default the model is the
     bench's, linearised at the equilibrium holding the initial setpoint. ``controllers`` selects a subset
-    of :data:`CONTROLLERS` (a comparison is summarised when both its controllers ran). ``check_deadline=False``
+    of :data:`KNOWN_CONTROLLERS` (default: the spec's; a comparison is summarised when both its controllers ran).
+    ``smc_designs`` maps ``smc``/``smc_st`` to a :class:`~pneuforce.control.smc.SMCDesign` (default: designed from the
+    bench at ``Ts`` by :func:`~pneuforce.control.smc_design.design_smc`), ``smc_options`` the keywords of their
+    :class:`~pneuforce.control.smc.SlidingModeController` (a late or noisy speed). ``check_deadline=False``
     applies every optimal plan whatever the step took, so that the run does not depend on the machine's speed
     (deadline misses are then neither counted nor acted on: for tests and offline studies).
 
@@ -443,11 +453,18 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
         "pi": lambda: _PIController(b, Ts),
         "pi_ff": lambda: _PIController(b, Ts, PreviewFeedforward(model, settings)),
     }
-    unknown = set(controllers) - set(make)
+    controllers = tuple(sc.controllers if controllers is None else controllers)
+    unknown = set(controllers) - set(KNOWN_CONTROLLERS)
     if unknown:
-        raise InputError(f"controllers {sorted(unknown)}: known are {', '.join(CONTROLLERS)}")
+        raise InputError(f"controllers {sorted(unknown)}: known are {', '.join(KNOWN_CONTROLLERS)}")
+    designs = designs_for_run(sc.bench, settings, controllers, smc_designs or {})
+    rod = {k: loop[k] for k in ("x_rod", "v_rod", "a_rod")} if settings.rod_preview else None
+    for name, d in designs.items():
+        make[name] = lambda d=d: SlidingModeController(d, b, loop["x0"], rod=rod, **(smc_options or {}))
     logs = {name: _closed_loop(sc, make[name](), loop, progress, name) for name in controllers}
     summary = _summary(sc, settings, logs)
+    if designs:
+        summary["sliding_mode"] = {name: run_summary(d, logs[name], b) for name, d in designs.items()}
     if "mpc" in logs:
         summary["deadline_checked"] = check_deadline
     lo, hi = blocked_force(b, b.P_d, b.P_s, x_rod0), blocked_force(b, b.P_s, b.P_d, x_rod0)
@@ -516,7 +533,8 @@ def sampled_loop(sc: MPCScenario) -> dict:
     return {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "held": held, "splits": splits,
             "stretch": stretch, "p": plant.param_vector(b),
             "Ts": Ts,
-            "n_steps": n_steps, "F_ref": grid["command"], "v_rod": grid["v_rod"],
+            "n_steps": n_steps, "F_ref": grid["command"], "v_rod": grid["v_rod"], "x_rod": grid["x_rod"],
+            "a_rod": grid["a_rod"],
             "theta_rod": theta_rod, "i_rod": i_rod, "x0": op.x, "z0": op.z, "x_rod0": x_rod0}
 
 
