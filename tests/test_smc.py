@@ -14,7 +14,7 @@ import pytest
 from pneuforce.analysis.operating import trim
 from pneuforce.control.mpc import MPCSettings
 from pneuforce.control.mpc_runner import MPCScenario, load_mpc_spec, run_mpc
-from pneuforce.control.smc import GAIN_NAMES, SMCDesign, SlidingModeController, smc_law
+from pneuforce.control.smc import GAIN_NAMES, SlidingModeController, SMCDesign, smc_law
 from pneuforce.control.smc_design import (
     ETA,
     design_smc,
@@ -69,9 +69,10 @@ def test_the_equivalent_control_cancels_the_nominal_force_dynamics(bench, design
         u = plant.input_vector(V_ref=float(V[0]), x_rod=rod[0], v_rod=rod[1], a_rod=rod[2])
         got = _pressure_force_rate(plant, bench, xs, y[:1], u, p)
         v = rod[1]
-        F_fr = lambda vv: float(plant.f(x, y[:1], plant.input_vector(x_rod=rod[0], v_rod=vv), p)[2][  # noqa: E731
-            plant.output_names.index("F_fr")])
-        dfr = (F_fr(v + 1e-7) - F_fr(v - 1e-7)) / 2e-7  # finite difference: the friction's slope, apart
+        i_fr = plant.output_names.index("F_fr")
+        F_fr = [float(plant.f(x, y[:1], plant.input_vector(x_rod=rod[0], v_rod=v + h), p)[2][i_fr])
+                for h in (1e-7, -1e-7)]
+        dfr = (F_fr[0] - F_fr[1]) / 2e-7  # finite difference: the friction's slope, apart
         takes = bench.gamma * rod[2] + dfr * rod[2]
         assert got - takes == pytest.approx(rate[0], rel=1e-6, abs=1e-6 * abs(rate[0]) + 1.0)
         checked += 1
@@ -199,6 +200,7 @@ def test_the_sliding_variable_reaches_the_layer_in_the_predicted_time(bench, des
     assert np.all(s[inside[0]:] <= design.phi)
 
 
+@pytest.mark.slow
 def test_smc_on_the_sine_meets_the_target_without_chattering(bench):
     """The 1000 N sine at 20 rad/s (the MPC's spec), no preview: RMS error under 40 N (issue target; the PI gives
     391 N, the MPC without preview 77.6 N), the command's power above 100 Hz under 1 % of its total."""
@@ -258,3 +260,48 @@ def test_the_law_is_symbolic_in_the_bench(bench):
     V2 = float(f(*args, plant.param_vector(bench.replace(C_max=0.8 * bench.C_max)))[0])
     assert V2 == pytest.approx(V1 / 0.8, rel=1e-9)
     assert isinstance(f, ca.Function)
+
+
+@pytest.mark.slow
+def test_over_the_mismatch_set_the_smc_stays_below_the_feedforwards_worst(bench):
+    """The sine (0.4 s) on the nominal plant and the two C_max ends, the controllers' model kept nominal: the SMC's
+    worst RMS is below the worst of the PI with feedforward (issue target), and the plant's change shows (the worst
+    is at a C_max end; docs/controllers.md K8 gives the 40 N the layer's linear loop leaves at C_max -20 %)."""
+    from pneuforce.control.mismatch import mismatch_cases, mismatch_study
+
+    cases = mismatch_cases(bench)
+    assert [c[0] for c in cases][:3] == ["nominal", "dead volume -50 %", "dead volume +50 %"]
+    assert all(b.F_brk >= b.F_C for _, b in cases)
+    sc = dataclasses.replace(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), duration=0.4)
+    _, s = mismatch_study(sc, ("pi_ff", "smc"), cases=[c for c in cases if c[0] == "nominal" or "C_max" in c[0]])
+    assert s["smc"]["worst_rms_N"] < s["pi_ff"]["worst_rms_N"]
+    assert s["smc"]["worst_case"].startswith("C_max")
+
+
+def test_the_cli_designs_and_runs_the_law(tmp_path, capsys):
+    """``tune --controller smc --json`` prints the design and its margins; ``mpc --controllers`` runs it and an
+    unknown name is one line naming the close match."""
+    from pneuforce.app.cli import main
+
+    assert main(["tune", "bertolino2025", "--controller", "smc", "--no-verify", "--json"]) == 0
+    import json
+
+    obj = json.loads(capsys.readouterr().out)
+    assert obj["design"]["variant"] == "smc" and obj["design"]["derivation"]["margins"]["gain_margin_db"] >= 10 - 1e-6
+    with pytest.raises(SystemExit) as exc:
+        main(["mpc", str(synthesis_dir() / "mpc_sine.toml"), "--controllers", "pi,smcc"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "'smcc'" in err and "did you mean 'smc'" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_a_load_simulation_runs_the_laws_in_the_sampled_loop():
+    """``loadsim`` with ``smc``: the law designed for the profile's largest speed runs at 1 ms with the actuator's
+    motion, and beats the PI alone on the 20 mm / 1 Hz sine with friction (0.6 s, settled after 0.2 s)."""
+    from pneuforce.control.loadsim import load_loadsim_spec, run_loadsim
+
+    spec = load_loadsim_spec(synthesis_dir() / "loadsim_sine_20mm_1Hz.toml")
+    res = run_loadsim(dataclasses.replace(spec, duration=0.6, settle=0.2, controllers=("pi", "smc")))
+    rows = {r["name"]: r for r in res.summary()["controllers"]}
+    assert rows["smc"]["attenuation_db"] > 6.0

@@ -235,6 +235,13 @@ def _cmd_tune(args) -> int:
     from ..model.benchfile import load_bench
 
     bench = load_bench(args.bench)
+    if args.controller != "pi":
+        from .cli_smc import tune_smc
+
+        return tune_smc(args, bench, _out)
+    if args.uncertainty is not None or args.adaptive:
+        raise InputError("--uncertainty and --adaptive are the sliding-mode design's (--controller smc or smc_st); "
+                         "the PI's robust design is --robust")
     if args.robust is not None:
         return _tune_robust(args, bench)
     res = tune_pi(loop_model(bench, args.model), gm=args.gm, pm=args.pm, ms=args.ms, crossover=args.crossover)
@@ -277,8 +284,17 @@ def _tune_robust(args, bench) -> int:
 
 
 def register_tune(sub) -> None:
-    tp = sub.add_parser("tune", help="PI design to margin and bandwidth targets, checked on the nonlinear plant")
+    tp = sub.add_parser("tune", help="PI design to margin and bandwidth targets, checked on the nonlinear plant; "
+                        "or a sliding-mode law from the bench's bounds")
     tp.add_argument("bench")
+    tp.add_argument("--controller", choices=["pi", "smc", "smc_st"], default="pi",
+                    help="the PI (default) or a sliding-mode law (docs/controllers.md K7-K8)")
+    tp.add_argument("--uncertainty", metavar="UNC.toml", default=None,
+                    help="with --controller smc/smc_st: the box the switching gain must cover (default: the mismatch "
+                    "set of docs/controllers.md K8)")
+    tp.add_argument("--ts", type=number("--ts", "s", 1e-5, 0.1), default=1e-3,
+                    help="with --controller smc/smc_st: the sample period (default 1 ms)")
+    tp.add_argument("--adaptive", action="store_true", help="with --controller smc_st: the adaptive-gain form")
     from ..control.tuning import TARGET_FIELDS
 
     def target(name):  # the flag reads like the sweep spec's [targets] key: one Field

@@ -21,6 +21,7 @@ the time, tracking the applied command.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -417,7 +418,8 @@ def _closed_loop(sc: MPCScenario, ctrl, loop: dict, progress: bool, label: str):
 
 
 def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=None,
-            check_deadline: bool = True, smc_designs: dict | None = None, smc_options: dict | None = None) -> MPCRun:
+            check_deadline: bool = True, smc_designs: dict | None = None, smc_options: dict | None = None,
+            plant_bench: Bench | None = None) -> MPCRun:
     """Run the MPC and the bench's PI, each with and without preview, on the same scenario.
 
     ``model`` (a :class:`~pneuforce.control.mpc.DiscreteModel`) replaces the MPC's (and the feedforward's)
@@ -428,7 +430,9 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     bench at ``Ts`` by :func:`~pneuforce.control.smc_design.design_smc`), ``smc_options`` the keywords of their
     :class:`~pneuforce.control.smc.SlidingModeController` (a late or noisy speed). ``check_deadline=False``
     applies every optimal plan whatever the step took, so that the run does not depend on the machine's speed
-    (deadline misses are then neither counted nor acted on: for tests and offline studies).
+    (deadline misses are then neither counted nor acted on: for tests and offline studies). ``plant_bench``: the
+    bench the nonlinear plant is made of when it is not the controllers' (a mismatch study: every controller keeps
+    the scenario's bench as its model).
 
     Examples
     --------
@@ -443,7 +447,7 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     Ts = sc.settings.Ts
     own, settings = mpc_model(sc)
     model = model if model is not None else own
-    loop = sampled_loop(sc)
+    loop = sampled_loop(sc if plant_bench is None else dataclasses.replace(sc, bench=plant_bench))
     x_rod0 = loop["x_rod0"]
     make = {
         "mpc": lambda: MPCController(model, settings, b, True, sc.inject_failures, loop["v_rod"],

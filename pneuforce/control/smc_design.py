@@ -75,7 +75,8 @@ def smc_loop(design: SMCDesign, bench: Bench, point_force: float = 0.0):
     integ = d.Ts / (z - 1)
     w_s = d.omega_s
     if d.variant == "smc_st":
-        w_s = w_s + integ * d.beta_ratio * d.alpha / d.phi  # the twisting integral, linear inside the layer
+        # the twisting integral, linear inside the layer, at the largest gain an adaptive law may reach
+        w_s = w_s + integ * d.beta_ratio * max(d.alpha, d.alpha_max) / d.phi
     rate = d.lam + w_s * (1 + d.lam * integ)
     K = control.ss(kr * rate)
     G = control.ss(m.A, m.B[:, None], m.Cy[:1], np.zeros((1, 1)), d.Ts)
@@ -125,10 +126,26 @@ def _meets(mg, gm, pm) -> bool:
     return mg["stable"] and mg["gain_margin_db"] >= gm and mg["phase_margin_deg"] >= pm
 
 
-def _largest_gain(bench: Bench, Ts: float, gm: float, pm: float, point_force: float) -> float:
+def _gains(Ts: float, variant: str, w_s: float, dmax: float, adaptive: bool, derivation=None) -> SMCDesign:
+    """The law of the module's rule for a loop gain ``w_s`` and a bound ``dmax`` (the layer's linear loop does not
+    depend on ``dmax``: ``phi`` and the twisting gains scale with it together)."""
+    k = (1 + ETA) * dmax
+    phi = k / w_s
+    extra = {}
+    if variant == "smc_st":
+        L = dmax * w_s / LAM_RATIO
+        alpha, beta = 1.5 * math.sqrt(L), 1.1 * L
+        extra = {"alpha": 0.5 * alpha if adaptive else alpha, "beta_ratio": beta / alpha,
+                 "alpha_max": 2 * alpha if adaptive else alpha, "mu": 0.5 * phi if adaptive else 0.0,
+                 "adapt_rate": alpha * w_s / 10 if adaptive else 0.0}
+    return SMCDesign(Ts, w_s / LAM_RATIO, k, phi, variant, **extra, derivation=derivation or {})
+
+
+def _largest_gain(bench: Bench, Ts: float, gm: float, pm: float, point_force: float, variant: str = "smc",
+                  adaptive: bool = False) -> float:
     """The largest ``omega_s`` [1/s] whose loop keeps ``gm`` [dB] and ``pm`` [deg]: a scan, then bisection."""
     def ok(w):
-        return _meets(smc_margins(SMCDesign(Ts, w / LAM_RATIO, w, 1.0), bench, point_force), gm, pm)
+        return _meets(smc_margins(_gains(Ts, variant, w, 1.0, adaptive), bench, point_force), gm, pm)
 
     grid = np.geomspace(5.0, 0.5 * math.pi / Ts, 24)
     good = [w for w in grid if ok(w)]
@@ -254,30 +271,21 @@ def design_smc(bench: Bench, Ts: float = 1e-3, *, variant: str = "smc", box: dic
     """The sliding-mode law for ``bench`` at ``Ts`` [s] (the module's rule). ``box``: the uncertain bench values
     ``{name: (low, high)}`` (default :func:`mismatch_box`); the envelope's ``force`` [N], ``rate`` [N/s], ``speed``
     [m/s], ``speed_error`` [m/s] as :func:`rate_error_bound` takes them."""
-    w_s = _largest_gain(bench, Ts, gm, pm, point_force)
+    w_s = _largest_gain(bench, Ts, gm, pm, point_force, variant, adaptive)
     bound = rate_error_bound(bench, mismatch_box(bench) if box is None else box, force=force, rate=rate,
                              speed=speed, speed_error=speed_error, samples=samples, seed=seed)
     dmax = bound["delta_max_N_s"]
     if not dmax > 0:
         raise InputError("the uncertainty set changes nothing the law sees (Delta_max = 0): give a box of bench values")
-    k = (1 + ETA) * dmax
-    phi = k / w_s
-    extra = {}
-    if variant == "smc_st":
-        L = dmax * w_s / LAM_RATIO
-        alpha, beta = 1.5 * math.sqrt(L), 1.1 * L
-        extra = {"alpha": alpha, "beta_ratio": beta / alpha, "alpha_max": 2 * alpha if adaptive else alpha,
-                 "mu": 0.5 * phi if adaptive else 0.0, "adapt_rate": alpha * w_s / 10 if adaptive else 0.0}
-        if adaptive:
-            extra["alpha"] = 0.5 * alpha
-    d = SMCDesign(Ts, w_s / LAM_RATIO, k, phi, variant, **extra)
+    d = _gains(Ts, variant, w_s, dmax, adaptive)
     mg = smc_margins(d, bench, point_force)
     why = {"omega_s_rad_s": w_s, "lam_rule": f"omega_s / {LAM_RATIO:g}", "k_rule": f"(1 + {ETA:g}) Delta_max",
            "phi_rule": "k / omega_s", "targets": {"gm_db": gm, "pm_deg": pm}, "margins": mg, "bound": bound,
            "reach_rate_N_s": ETA * dmax}
     if variant == "smc_st":
-        why["st_rule"] = "alpha = 1.5 sqrt(L), beta = 1.1 L, L = Delta_max omega_s (Levant 1998)"
-    return SMCDesign(Ts, d.lam, k, phi, variant, **extra, derivation=why)
+        why["st_rule"] = (f"alpha = 1.5 sqrt(L), beta = 1.1 L (Levant 1998), L = Delta_max omega_s / {LAM_RATIO:g}"
+                          + ("; adaptive: alpha from alpha/2 to 2 alpha, band mu = phi/2" if adaptive else ""))
+    return _gains(Ts, variant, w_s, dmax, adaptive, why)
 
 
 def designs_for_run(bench: Bench, settings: MPCSettings, controllers, given: dict) -> dict:
