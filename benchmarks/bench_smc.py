@@ -3,7 +3,8 @@
 * the 1000 N sine at 20 rad/s (``synthesis/mpc_sine.toml``), every controller of the MPC runner in the same
   sampled loop, over the mismatch set of docs/controllers.md K9 (the controllers keep the nominal model);
 * the chattering figures of the two sliding-mode laws on the nominal sine;
-* the law's step time in Python (the compiled CasADi Function through the controller) against the bench's PI.
+* the law's step time: the exported C (``pf_smc_step``, timed by ``benchmarks/smc_step_timing.c`` on the run's
+  recorded inputs) beside the Python controller (the CasADi Function through ``FastFunction``).
 
 Run: python benchmarks/bench_smc.py [--quick]
 """
@@ -12,7 +13,10 @@ from __future__ import annotations
 
 import dataclasses
 import statistics
+import subprocess
 import sys
+import tempfile
+from pathlib import Path
 
 import numpy as np
 from _common import machine
@@ -42,6 +46,7 @@ def main(quick: bool = False) -> None:
               f"{100 * c['inside_layer_fraction']:.0f} %, power above {c['hf_hz']:g} Hz "
               f"{100 * c['hf_power_fraction']:.2g} %, spool {c['spool_travel_per_s']:.3g} strokes/s, command TV "
               f"{c['command_tv_V_per_s']:.3g} V/s")
+    _c_timing(sc, run)
     if quick:
         return
     df, summ = mismatch_study(sc, CONTROLLERS)
@@ -57,6 +62,39 @@ def main(quick: bool = False) -> None:
         print(f"  {name}: worst {summ[name]['worst_rms_N']:.1f} N vs the worst of PI + feedforward {pf:.1f} N: "
               f"{'below' if summ[name]['worst_rms_N'] < pf else 'not below'}")
     print(f"\nmedian over the set: {', '.join(f'{c} {np.median(table[c]):.1f} N' for c in CONTROLLERS)}")
+
+
+def _c_timing(sc, run, reps: int = 20) -> None:
+    """The exported law's step on the run's own inputs (measurements, a still rod, the reference)."""
+    from pneuforce.control.export_smc import export_smc
+    from pneuforce.control.mpc_runner import sampled_loop
+    from pneuforce.control.sil import build, compiler
+
+    d = run.summary()["sliding_mode"]["smc"]
+    lg = run.logs["smc"]
+    rows = np.column_stack([lg["F_m_N"], lg["P1_Pa"], lg["P2_Pa"], np.zeros((len(lg), 4)), lg["F_set_N"]])
+    from pneuforce.control.mpc_runner import mpc_model
+    from pneuforce.control.smc_design import designs_for_run
+
+    _, settings = mpc_model(sc)
+    design = designs_for_run(sc.bench, settings, ("smc",), {})["smc"]
+    assert abs(design.phi - d["phi_N"]) < 1e-9 * d["phi_N"]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        export_smc(design, sc.bench, out, x_fix=sampled_loop(sc)["x0"])
+        build(out, "libpneuforce_smc.so")
+        (out / "inputs.bin").write_bytes(rows.astype("<f8").tobytes())
+        exe = out / "timing"
+        subprocess.run([compiler(), "-std=c99", "-O2", f"-I{out}", "-o", str(exe),
+                        str(Path(__file__).with_name("smc_step_timing.c")), str(out / "pneuforce_smc.c"),
+                        str(out / "pf_smc_core.c"), "-lm"], check=True)
+        res = subprocess.run([str(exe), str(out / "inputs.bin"), str(reps)], capture_output=True, text=True,
+                             check=True).stdout.split()
+    c_med, c_p99, c_max = (float(v) for v in res[:3])
+    py = lg["controller_time_s"].to_numpy() * 1e6
+    print(f"\nsmc step, {len(lg)} samples x {reps} repeats: C median {c_med:.3f} us, p99 {c_p99:.3f} us, max "
+          f"{c_max:.1f} us; Python median {statistics.median(py):.1f} us (ratio {statistics.median(py) / c_med:.0f}x); "
+          f"target median <= 2 us {'met' if c_med <= 2 else 'MISSED'}")
 
 
 if __name__ == "__main__":

@@ -33,7 +33,9 @@ def _cmd_export(args) -> int:
         return 0
     if args.rate is not None or args.loop is not None or args.scheme is not None:
         raise InputError("--rate, --loop and --scheme are the plant's: give --plant")
-    if args.controller == "mpc":
+    if args.controller in ("smc", "smc_st"):
+        obj, text = _export_smc(args, bench)
+    elif args.controller == "mpc":
         from ..control.export import export_mpc
         from ..control.mpc_runner import load_mpc_spec
 
@@ -79,15 +81,37 @@ def _cmd_export(args) -> int:
     return 0
 
 
+def _export_smc(args, bench) -> tuple[dict, str]:
+    """``export --controller smc|smc_st``: the law designed from the bench's bounds (as ``tune --controller`` designs
+    it, at ``--ts``) as C99 (docs/controllers.md K6-K8)."""
+    from ..control.export_smc import export_smc
+    from ..control.smc_design import design_smc
+
+    if args.spec is not None or args.method is not None:
+        raise InputError(f"--spec and --method are the MPC's and the PI's; --controller {args.controller} is designed "
+                         "from the bench at --ts")
+    ts = 1e-3 if args.ts is None else args.ts
+    d = design_smc(bench, ts, variant=args.controller)
+    mg = d.derivation["margins"]
+    files = export_smc(d, bench, args.out, overwrite=args.overwrite)
+    obj = {"bench": bench.name, "controller": args.controller, "Ts_s": ts, "design": d.to_dict(),
+           "files": [str(p) for p in files.values()]}
+    text = (f"{bench.name}: the {args.controller} law (Ts = {ts:g} s; lam {d.lam:.4g} 1/s, k {d.k:.4g} N/s, phi "
+            f"{d.phi:.4g} N; inside the layer GM {mg['gain_margin_db']:.3g} dB, PM {mg['phase_margin_deg']:.3g} deg) "
+            f"in {args.out}: " + ", ".join(files) + "; build with make")
+    return obj, text
+
+
 def register(sub) -> None:
     ep = sub.add_parser("export", help="the bench's controller as a self-contained C99 library")
     ep.add_argument("bench")
-    ep.add_argument("--controller", choices=["pi", "mpc"], default=None,
-                    help="the controller to export (pi, the default, or mpc)")
+    ep.add_argument("--controller", choices=["pi", "mpc", "smc", "smc_st"], default=None,
+                    help="the controller to export (pi, the default; mpc; or a sliding-mode law, designed as tune "
+                    "--controller designs it)")
     ep.add_argument("--spec", type=str, default=None, help="with --controller mpc: the MPC job spec (TOML)")
     ep.add_argument("--out", required=True, type=output_dir("--out"), help="output folder")
     ep.add_argument("--ts", type=number("--ts", "s", 0.0, 0.1, lo_open=True), default=None,
-                    help="the PI's sample time [s] (default 1e-3)")
+                    help="the PI's or the sliding-mode law's sample time [s] (default 1e-3)")
     ep.add_argument("--method", choices=["zoh", "tustin"], default=None, help="the PI's discretisation (docs K2)")
     ep.add_argument("--plant", action="store_true", help="export the nonlinear plant as a fixed-step C step (HIL)")
     ep.add_argument("--rate", type=number("--rate", "Hz", 1e3, 1e7), default=None,

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InputError, PneuforceError
 
-__all__ = ["CompilerMissing", "compiler", "build", "ExportedPI", "ExportedMPC", "ExportedPlant"]
+__all__ = ["CompilerMissing", "compiler", "build", "ExportedPI", "ExportedMPC", "ExportedPlant", "ExportedSMC"]
 
 #: the fallback codes of ``pf_mpc_info.fallback``, as the Python runner names them
 FALLBACKS = {0: "", 1: "shifted_plan", 2: "pi"}
@@ -73,6 +73,41 @@ class ExportedPI:
         tic = time.perf_counter()
         V = self.law(float(F_ref[k]), float(y_meas[0]))
         return V, _info(t=time.perf_counter() - tic)
+
+
+class _SMCState(ctypes.Structure):
+    _fields_ = [("q", ctypes.c_double * 4), ("started", ctypes.c_int)]
+
+
+class ExportedSMC:
+    """The exported sliding-mode law (``libpneuforce_smc.so``) as a sampled-loop controller; ``rod_at(k)`` gives the
+    rod's ``(x, v, a, jerk)`` as the controller sees it at sample ``k`` (e.g. a Python
+    :class:`~pneuforce.control.smc.SlidingModeController`'s ``rod_at``; default: a still rod)."""
+
+    def __init__(self, lib, rod_at=None):
+        so = ctypes.CDLL(str(lib))
+        dp = ctypes.POINTER(ctypes.c_double)
+        so.pf_smc_step.restype = ctypes.c_double
+        so.pf_smc_step.argtypes = [ctypes.c_void_p, dp, dp, ctypes.c_double, dp]
+        so.pf_smc_sample_time.restype = ctypes.c_double
+        self.so, self.state = so, _SMCState()
+        so.pf_smc_init(ctypes.byref(self.state))
+        self.Ts = so.pf_smc_sample_time()
+        self.rod_at = rod_at or (lambda k: np.zeros(4))
+        self._out = (ctypes.c_double * 3)()
+
+    def law(self, y, rod, F_ref: float) -> tuple[float, tuple]:
+        """One sample of the C law: the command [V] and ``(s, rate, C)``."""
+        ya, ra = (ctypes.c_double * 3)(*map(float, y)), (ctypes.c_double * 4)(*map(float, rod))
+        V = self.so.pf_smc_step(ctypes.byref(self.state), ya, ra, float(F_ref), self._out)
+        return V, tuple(self._out)
+
+    def step(self, k, y_meas, F_ref):
+        tic = time.perf_counter()
+        V, (s, rate, C) = self.law(y_meas, self.rod_at(k), F_ref[k])
+        info = _info(t=time.perf_counter() - tic)
+        info["extra"] = {"s_N": s, "rate_N_s": rate, "C_ask": C}
+        return V, info
 
 
 class _Info(ctypes.Structure):
