@@ -143,7 +143,7 @@ double pf_smc_step(pf_smc_state *s, const double *y, const double *rod, double F
     return V;
 }}
 ''')
-    (out / "main.c").write_text('''/* pneuforce: a smoke run of the exported sliding-mode law: 100 N asked above a measured 1 kN. */
+    (out / "main.c").write_text('''/* pneuforce: a smoke run of the exported law: 100 N asked above a measured 1 kN. */
 #include <stdio.h>
 #include "pneuforce_smc.h"
 
