@@ -23,7 +23,7 @@ from ..analysis.margins import compare_to_paper, loop_figures, paper_scaled_forc
 from ..analysis.operating import stall_force
 from ..analysis.sinestream import frequency_response, plot_validity_map, validity_map
 from ..control.loadsim import check_followable, load_loadsim_spec, run_loadsim
-from ..control.mpc_runner import load_mpc_spec, run_mpc
+from ..control.mpc_runner import CONTROLLERS, load_mpc_spec, run_mpc
 from ..control.tuning import tune_pi, verify_nonlinear
 from ..errors import JobSpecError
 from ..jsonio import write_json
@@ -179,7 +179,7 @@ class _Parts:
                 sc = replace(sc, duration=min(sc.duration, 0.3))
             # the deadline is not checked: on a shared machine a slow step would change the figures (a miss
             # makes the loop fall back); the step times are reported beside them as timing only
-            run = run_mpc(sc, check_deadline=False)
+            run = run_mpc(sc, check_deadline=False, controllers=CONTROLLERS + ("smc",))  # + the SMC (K7)
             self.R["mpc"][name] = run.summary()
             self.save(run.plot(), f"mpc_{name}")
 

@@ -33,7 +33,7 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     sections in order, each from its own function."""
     L = _head_markdown(R) + _margins_markdown(R, paper) + _fidelity_markdown(R.get("fidelity"))
     L += _secant_markdown(R) + _fig6_markdown(R) + _validity_markdown(R) + _pi_markdown(R) + _mpc_markdown(R)
-    L += _loadsim_markdown(R.get("loadsim"))
+    L += _smc_markdown(R.get("mpc", {})) + _loadsim_markdown(R.get("loadsim"))
     L += _calibration_markdown(R.get("calibration"))
     L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
     return "\n".join(L)
@@ -190,6 +190,32 @@ def _mpc_markdown(R: dict) -> list[str]:
     L += ["", _mpc_prose(R["mpc"]), ""]
     for name in R["mpc"]:
         L += [f"![{name}](mpc_{name}.png)", ""]
+    return L
+
+
+def _smc_markdown(mpc: dict) -> list[str]:
+    """The sliding-mode law beside the MPC and the PI without preview, on the same scenarios."""
+    runs = {name: s for name, s in mpc.items() if "smc" in s.get("sliding_mode", {})}
+    if not runs:
+        return []
+    L = ["## Sliding-mode control, the paper's other named strategy", "",
+         "The boundary-layer law on the force error and its integral (docs/controllers.md K7), its valve command from "
+         "the plant's own chamber equations, designed from the bench's bounds (docs/controllers.md K8: the loop gain "
+         "inside the layer from the sampled loop's margins, the switching gain over the mismatch set, the layer "
+         "between them), in the same sampled loop as the MPC and the PI. It sees no preview: its partners are the "
+         "PI and the MPC holding the current reference.", "",
+         "| scenario | RMS error SMC [N] | MPC, no preview [N] | PI [N] | max error SMC [N] | layer phi [N] | "
+         "loop gain [1/s] | GM / PM in the layer | inside the layer [%] | command power > 100 Hz [%] |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, s in runs.items():
+        c, d = s["controllers"], s["sliding_mode"]["smc"]
+        L.append(f"| {name} | {fmt(c['smc']['rms_error_N'])} | {fmt(c['mpc_no_preview']['rms_error_N'])} | "
+                 f"{fmt(c['pi']['rms_error_N'])} | {fmt(c['smc']['max_error_N'])} | {fmt(d['phi_N'])} | "
+                 f"{fmt(d['omega_s_rad_s'])} | {fmt(d['gain_margin_db'])} dB / {fmt(d['phase_margin_deg'])} deg | "
+                 f"{100 * d['inside_layer_fraction']:.3g} | {100 * d['hf_power_fraction']:.2g} |")
+    L += ["", "Inside its layer the law is a linear controller whose loop gain the valve's resonance limits; a plant "
+          "that departs from the model in the valve's conductance shows through it in proportion "
+          "(docs/controllers.md K8; the mismatch table of every controller: `python benchmarks/bench_smc.py`).", ""]
     return L
 
 
