@@ -72,7 +72,7 @@ def _c_timing(sc, run, reps: int = 20) -> None:
 
     d = run.summary()["sliding_mode"]["smc"]
     lg = run.logs["smc"]
-    rows = np.column_stack([lg["F_m_N"], lg["P1_Pa"], lg["P2_Pa"], np.zeros((len(lg), 4)), lg["F_set_N"]])
+    rows = np.column_stack([lg["F_m_N"], lg["P1_Pa"], lg["P2_Pa"], np.zeros((len(lg), 6)), lg["F_set_N"]])
     from pneuforce.control.mpc_runner import mpc_model
     from pneuforce.control.smc_design import designs_for_run
 

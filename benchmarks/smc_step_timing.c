@@ -1,5 +1,5 @@
 /* pneuforce benchmark harness: time pf_smc_step of an exported sliding-mode law on recorded inputs.
-   Reads binary doubles from argv[1]: per sample the three measurements, the four rod values and the reference.
+   Reads binary doubles from argv[1]: per sample the three measurements, the six rod values and the reference.
    Prints the median, p99 and maximum step time [us] over the file's samples, repeated argv[2] times. */
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
@@ -14,7 +14,7 @@ static int cmp(const void *a, const void *b) {
 
 int main(int argc, char **argv) {
     pf_smc_state s;
-    const int rec = 8;
+    const int rec = 10;
     FILE *f;
     double *in, *t, V = 0.0;
     long n, k, r, reps = argc > 2 ? atol(argv[2]) : 5;
@@ -31,7 +31,7 @@ int main(int argc, char **argv) {
         pf_smc_init(&s);
         for (k = 0; k < n; ++k) {
             clock_gettime(CLOCK_MONOTONIC, &a);
-            V += pf_smc_step(&s, in + k * rec, in + k * rec + 3, in[k * rec + 7], NULL);
+            V += pf_smc_step(&s, in + k * rec, in + k * rec + 3, in[k * rec + 9], NULL);
             clock_gettime(CLOCK_MONOTONIC, &b);
             t[r * n + k] = (b.tv_sec - a.tv_sec) * 1e6 + (b.tv_nsec - a.tv_nsec) * 1e-3;
         }

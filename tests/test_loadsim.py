@@ -285,3 +285,24 @@ def test_a_loadsim_spec_jit_must_be_a_boolean(tmp_path):
         load_loadsim_spec(f)
     assert load_loadsim_spec(synthesis_dir() / "loadsim_sweep_spring_damper.toml").compiled  # 8 s: compiled
     assert not load_loadsim_spec(synthesis_dir() / "loadsim_sine_4mm_5Hz.toml").compiled  # 2 s: interpreted
+
+
+def test_the_reversal_surplus_follows_the_friction_at_the_slew_rate(bench):
+    """The no-preview bound's follower (docs/controllers.md K5) on a sine's reversals, against what it must be at
+    its limits: an unbounded slew leaves nothing (to 1e-9 N), a zero slew leaves the friction's whole change from the
+    start (exactly), and the surplus RMS falls as the slew rises; the friction is the plant's own output (its range
+    over the sine is twice the Stribeck peak, F_brk + f_v v_brk at v = v_brk, to 0.1 %)."""
+    import numpy as np
+
+    from pneuforce.analysis.capacity import reversal_surplus
+
+    t = np.arange(0.0, 1.0, 2e-5)
+    v = 0.126 * np.cos(2 * np.pi * t)
+    assert np.max(np.abs(reversal_surplus(bench, t, v, 1e15))) < 1e-9
+    e0 = reversal_surplus(bench, t, v, 0.0)
+    f = e0 + 0.0  # with no slew the follower stays at the first value
+    assert f.max() - f.min() == pytest.approx(2 * (bench.F_brk + bench.f_v * bench.v_brk), rel=1e-3)
+    rms = [float(np.sqrt(np.mean(reversal_surplus(bench, t, v, s) ** 2))) for s in (2e4, 5e4, 1e5, 3e5)]
+    assert all(a > b for a, b in zip(rms, rms[1:], strict=False))
+    late = reversal_surplus(bench, t, v, 5e4, lag=2e-3)
+    assert float(np.sqrt(np.mean(late ** 2))) > rms[1]

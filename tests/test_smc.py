@@ -57,7 +57,9 @@ def test_the_equivalent_control_cancels_the_nominal_force_dynamics(bench, design
         x = trim(bench, float(rng.uniform(-8e3, 8e3)), loop="open", plant=plant).x.copy()
         x[names.index("P1")] *= rng.uniform(0.9, 1.1)
         x[names.index("P2")] *= rng.uniform(0.9, 1.1)
-        rod = np.array([rng.uniform(-0.05, 0.05), rng.choice([0.0, rng.uniform(-0.1, 0.1)]), rng.uniform(-1, 1), 0.0])
+        rod = np.array([rng.uniform(-0.05, 0.05), rng.choice([0.0, rng.uniform(-0.1, 0.1)]), rng.uniform(-1, 1), 0.0,
+                        0.0, 0.0])
+        rod[4:] = rod[1:3]  # the friction term at the present motion (no preview)
         y = np.array([x[names.index("F_m")], x[names.index("P1")], x[names.index("P2")]])
         r = y[0] + rng.uniform(-200, 200)
         q = np.array([rng.uniform(-5, 5), 0.0, 0.0, r])
@@ -159,7 +161,7 @@ def test_the_gain_bound_holds_on_a_dense_sample(bench):
         gg = g.copy()
         gg[GAIN_NAMES.index("lam")] = 0.0
         gg[GAIN_NAMES.index("k")] = 0.0
-        V, _, _, asked, C = (np.asarray(o).ravel() for o in f(y, np.zeros(4), y[0], q, gg, op.x, p_nom))
+        V, _, _, asked, C = (np.asarray(o).ravel() for o in f(y, np.zeros(6), y[0], q, gg, op.x, p_nom))
         assert asked[0] == pytest.approx(want)
         x = op.x.copy()
         x[plant.state_names.index("Cv")], x[plant.state_names.index("Cv_dot")] = C[0], 0.0
@@ -226,7 +228,7 @@ def test_the_python_controller_is_the_law(bench, design):
     for k in range(20):
         y = np.array([1000.0 + rng.normal(0, 20), op.x[2] + rng.normal(0, 1e3), op.x[3] + rng.normal(0, 1e3)])
         V, info = ctrl.step(k, y, F_ref)
-        V2, q2, s2, _, _ = f(y, np.zeros(4), F_ref[k], q, design.gains(), op.x, plant.param_vector(bench))
+        V2, q2, s2, _, _ = f(y, np.zeros(6), F_ref[k], q, design.gains(), op.x, plant.param_vector(bench))
         q = np.asarray(q2).ravel()
         assert V == float(V2) and info["extra"]["s_N"] == float(s2)
 
@@ -255,7 +257,7 @@ def test_the_law_is_symbolic_in_the_bench(bench):
     op = trim(bench, 0.0, loop="open", plant=plant)
     y = np.array([op.x[4], op.x[2], op.x[3]])
     g = SMCDesign(1e-3, 0.0 + 1e-9, 1e3, 1e6).gains()
-    args = (y, np.zeros(4), y[0] + 50.0, np.array([0.0, 0.0, 0.0, y[0] + 49.5]), g, op.x)  # 500 N/s asked
+    args = (y, np.zeros(6), y[0] + 50.0, np.array([0.0, 0.0, 0.0, y[0] + 49.5]), g, op.x)  # 500 N/s asked
     V1 = float(f(*args, plant.param_vector(bench))[0])
     V2 = float(f(*args, plant.param_vector(bench.replace(C_max=0.8 * bench.C_max)))[0])
     assert V2 == pytest.approx(V1 / 0.8, rel=1e-9)

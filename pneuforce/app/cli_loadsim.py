@@ -76,6 +76,10 @@ def _cmd_loadsim(args) -> int:
     lines.append(f"  valve: slew {b['slew_up_N_per_s'] / 1e3:.3g}/{b['slew_down_N_per_s'] / 1e3:.3g} kN/s up/down, "
                  f"speed capacity {b['speed_capacity_m_per_s']:.3g} m/s; a friction reversal "
                  f"({b['friction_jump_N']:.4g} N) takes at least {b['friction_reversal_time_s'] * 1e3:.3g} ms")
+    if b.get("no_preview_attenuation_db") is not None:
+        lines.append(f"  no-preview bound: {b['no_preview_surplus_rms_N']:.4g} N RMS, "
+                     f"{b['no_preview_attenuation_db']:.1f} dB ({b['no_preview_with_valve_lag_attenuation_db']:.1f} "
+                     f"dB with the spool's {b['valve_lag_s'] * 1e3:.2g} ms lag; docs/controllers.md K5)")
     print("\n".join(lines))
     return 0
 

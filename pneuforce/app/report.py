@@ -188,6 +188,7 @@ class _Parts:
         spec = load_loadsim_spec(synthesis_dir() / f"{LOADSIM_PROFILE}.toml")
         k = stall_force(self.bench) / stall_force(spec.bench)
         spec = replace(spec, bench=self.bench, force=_scale_signal(spec.force, k),
+                       controllers=spec.controllers + ("smc",),
                        **({"duration": 1.5, "settle": 0.5} if self.quick else {}))
         try:
             check_followable(spec)

@@ -309,8 +309,16 @@ def _loadsim_markdown(ls: dict | None) -> list[str]:
           f"reversal asks the pressure force for a jump of about {b['friction_jump_N']:.4g} N (twice the breakaway "
           f"friction), which the valve delivers at most at {slew / 1e3:.3g} kN/s, so each reversal leaves a surplus "
           f"for at least {b['friction_reversal_time_s'] * 1e3:.3g} ms. The "
-          f"valve can feed the piston up to {b['speed_capacity_m_per_s']:.3g} m/s at these pressures.", "",
-          "![load simulation](loadsim.png)", ""]
+          f"valve can feed the piston up to {b['speed_capacity_m_per_s']:.3g} m/s at these pressures.", ""]
+    if b.get("no_preview_attenuation_db") is not None:
+        L += [f"No controller without preview that acts when the friction starts to change can pass "
+              f"{b['no_preview_attenuation_db']:.3g} dB here ({b['no_preview_surplus_rms_N']:.4g} N RMS: the "
+              f"friction's change followed at the slew rate from its start; "
+              f"{b['no_preview_with_valve_lag_attenuation_db']:.3g} dB with the spool's {b['valve_lag_s'] * 1e3:.2g} "
+              "ms lag; docs/controllers.md K5). Below that bound: "
+              + ", ".join(f"`{c['name']}` {c['below_no_preview_bound_db']:.2g} dB" for c in ls["controllers"]
+                          if c.get("below_no_preview_bound_db") is not None and c["name"] != "pi") + ".", ""]
+    L += ["![load simulation](loadsim.png)", ""]
     return L
 
 

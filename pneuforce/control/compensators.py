@@ -40,7 +40,8 @@ from ..model.params import PARAM_NAMES, Bench
 from ..model.plant import Plant, plant_for
 
 __all__ = ["FlowFeedforward", "VelocityFeedforward", "linear_feedforward_gains", "pressure_force_rate",
-           "preview_flow_feedforward", "motion_force_rate", "valve_rate_slopes", "rate_inverse"]
+           "preview_flow_feedforward", "motion_force_rate", "friction_force_rate", "valve_rate_slopes", "rate_inverse",
+           "preview_friction"]
 
 
 #: sinusoids of the measurement noise (a random-phase multisine: smooth, stationary, reproducible by its seed)
@@ -165,26 +166,42 @@ class FlowFeedforward:
 
 def motion_force_rate(plant: Plant, x, z, u, a, jerk, *, inertia: bool = True, friction: dict | None = None):
     """The rate of pressure force [N/s] that the rod's motion takes from the load cell: ``M j + gamma a`` plus the
-    seal friction's rate ``(dF_fr/dv) a`` (Eq. 6 differentiated), from the plant's own friction output.
+    seal friction's rate (:func:`friction_force_rate`; Eq. 6 differentiated).
 
-    ``friction``: None leaves the friction out; a dict may hold ``v_brk`` (a symbol or value replacing the
-    bench's breakaway speed in the compensator's copy of the law) and ``lead = (t, dt)`` (the friction term asked
-    for ``dt`` early). The flow feedforward and the sliding-mode law both add this to the force rate they ask of
-    the valve (docs/controllers.md K5, K7)."""
+    ``friction``: None leaves the friction out; a dict holds :func:`friction_force_rate`'s options. The flow
+    feedforward and the sliding-mode law both add this to the force rate they ask of the valve (docs/controllers.md
+    K5, K7)."""
     need = _param(plant, "gamma") * a
     if inertia:
         need = need + _param(plant, "M") * jerk
     if friction is not None:
-        us = ca.SX.sym("us", plant.nu)
-        F_fr = plant.f(x, z, us, plant.p)[2][plant.output_names.index("F_fr")]
-        term = ca.substitute(ca.jacobian(F_fr, us[plant.input_names.index("v_rod")]), us, u) * a
-        if "v_brk" in friction:
-            term = ca.substitute(term, plant.p[plant.param_names.index("v_brk")], friction["v_brk"])
-        if "lead" in friction:
-            t, dt = friction["lead"]
-            term = ca.substitute(term, t, t + dt)
-        need = need + term
+        need = need + friction_force_rate(plant, x, z, u, a, **friction)
     return need
+
+
+def friction_force_rate(plant: Plant, x, z, u, a, v_brk=None, lead=None):
+    """``(dF_fr/dv) a`` [N/s], the seal friction's rate from the plant's own friction output at the inputs ``u``.
+
+    ``v_brk`` (a symbol or value) replaces the bench's breakaway speed in this copy of the law (a step spread over a
+    wider speed band); ``lead = (t, dt)`` asks for the term ``dt`` early (preview of the actuator's command)."""
+    us = ca.SX.sym("us", plant.nu)
+    F_fr = plant.f(x, z, us, plant.p)[2][plant.output_names.index("F_fr")]
+    term = ca.substitute(ca.jacobian(F_fr, us[plant.input_names.index("v_rod")]), us, u) * a
+    if v_brk is not None:
+        term = ca.substitute(term, plant.p[plant.param_names.index("v_brk")], v_brk)
+    if lead is not None:
+        t, dt = lead
+        term = ca.substitute(term, t, t + dt)
+    return term
+
+
+def preview_friction(bench: Bench, reversal_time: float) -> tuple[float, float]:
+    """``(lead [s], v_brk [m/s])`` of a friction term with preview for a bench whose valve needs ``reversal_time``
+    [s] to deliver a reversal's friction jump: ``reversal_time/4`` and ``5 v_brk``, chosen on the shipped 20 mm / 1 Hz
+    and 4 mm / 5 Hz sines (BENCHMARKS.md, load simulation), not derived; a lead of the whole reversal time, or a band
+    much wider, asks for the force change too early and loses again. The preview flow feedforward and the
+    sliding-mode law with preview both take it."""
+    return reversal_time / 4.0, 5.0 * bench.v_brk
 
 
 def valve_rate_slopes(plant: Plant, x, z, u, r0):
@@ -262,11 +279,7 @@ def linear_feedforward_gains(bench: Bench, force: float = 0.0, x_rod: float = 0.
 
 def preview_flow_feedforward(bench: Bench, reversal_time: float) -> FlowFeedforward:
     """The flow feedforward with preview of the actuator's command, for a bench whose valve needs
-    ``reversal_time`` [s] to deliver a reversal's friction jump.
-
-    ``lead = reversal_time/4`` and ``friction_v_brk = 5 v_brk``: chosen on the shipped 20 mm / 1 Hz and
-    4 mm / 5 Hz sines (BENCHMARKS.md, load simulation), not derived; a lead of the whole reversal time, or
-    a band much wider, asks for the force change too early and loses again.
-    """
+    ``reversal_time`` [s] to deliver a reversal's friction jump (the lead and band of :func:`preview_friction`)."""
     has_friction = bench.F_C > 0 or bench.F_brk > 0 or bench.f_v > 0
-    return FlowFeedforward(friction=has_friction, lead=reversal_time / 4.0, friction_v_brk=5.0 * bench.v_brk)
+    lead, v_brk = preview_friction(bench, reversal_time)
+    return FlowFeedforward(friction=has_friction, lead=lead, friction_v_brk=v_brk)

@@ -5,7 +5,9 @@ the bench's parameters and the model's fixed states put in as constants, emitted
 wrapper keeps the law's state ``[I, w, alpha, r_prev]`` in a caller-owned struct, with no allocation:
 
 * ``pneuforce_smc.h`` / ``.c``: ``pf_smc_init``, ``pf_smc_reset(state, F_ref0)``, ``pf_smc_step(state, y, rod,
-  F_ref, out) -> V_ref`` with ``y = (F_m, P1, P2)`` [N, Pa, Pa], ``rod = (x_rod, v_rod, a_rod, jerk)`` [SI] and
+  F_ref, out) -> V_ref`` with ``y = (F_m, P1, P2)`` [N, Pa, Pa], ``rod = (x_rod, v_rod, a_rod, jerk, v_fr, a_fr)``
+  [SI] (the last two: the speed and acceleration the friction term is asked for, the actuator's command ahead with
+  preview) and
   ``out`` (may be NULL) receiving ``(s, asked rate, asked conductance)``;
 * ``pf_smc_core.c`` / ``.h``: the CasADi-generated law;
 * ``bench_params.h``: the design's numbers and the bench's, each with its provenance;
@@ -24,7 +26,7 @@ from ..model.params import Bench
 from ..model.plant import plant_for
 from ..outputs import staged_folder
 from .export import PRAGMA, _define, c_string, makefile
-from .smc import GAIN_NAMES, SMCDesign, smc_law
+from .smc import GAIN_NAMES, ROD_NAMES, SMCDesign, smc_law
 
 __all__ = ["export_smc", "smc_core_function"]
 
@@ -34,7 +36,7 @@ def smc_core_function(design: SMCDesign, bench: Bench, x_fix) -> ca.Function:
     fixed states as constants (the function the C library carries)."""
     plant = plant_for(bench, loop="open")
     f = smc_law(plant)
-    y, rod, r, q = ca.SX.sym("y", 3), ca.SX.sym("rod", 4), ca.SX.sym("r"), ca.SX.sym("q", 4)
+    y, rod, r, q = ca.SX.sym("y", 3), ca.SX.sym("rod", len(ROD_NAMES)), ca.SX.sym("r"), ca.SX.sym("q", 4)
     outs = f(y, rod, r, q, design.gains(), np.asarray(x_fix, float), plant.param_vector(bench))
     return ca.Function("pf_smc_law", [y, rod, r, q], list(outs), ["y", "rod", "r", "q"],
                        ["V", "q_next", "s", "rate", "C"])
@@ -70,7 +72,8 @@ def _params_header(design: SMCDesign, bench: Bench, f: ca.Function) -> str:
              f"/* law: {design.variant} (docs/controllers.md K7), designed as docs/controllers.md K8 states; the "
              "numbers below are built into pf_smc_core.c, listed here for the reader */"]
     units = {"Ts": "s", "lam": "1/s", "k": "N/s", "phi": "N", "st": "-", "alpha_min": "N^0.5/s",
-             "alpha_max": "N^0.5/s", "beta_ratio": "1/s", "mu": "N", "adapt_rate": "N^0.5/s^2", "friction": "-"}
+             "alpha_max": "N^0.5/s", "beta_ratio": "1/s", "mu": "N", "adapt_rate": "N^0.5/s^2", "friction": "-",
+             "v_brk_ff": "m/s"}
     lines += [f"#define PF_SMC_{k.upper()} {float(v)!r} /* {k} [{units[k]}] */" for k, v in g.items()]
     lines += [_define("PF_V_MAX", bench, "V_max", bench.V_max, "V"), _define("PF_C_MAX", bench, "C_max", bench.C_max,
                                                                              "m^3/(s Pa)"),
@@ -102,8 +105,9 @@ typedef struct {
 
 void pf_smc_init(pf_smc_state *s);                  /* the first step takes its reference as r_prev */
 void pf_smc_reset(pf_smc_state *s, double F_ref0);  /* no integral, the starting gain, r_prev = F_ref0 */
-/* One sample: y = (F_m [N], P1 [Pa], P2 [Pa]) measured, rod = (x_rod [m], v_rod [m/s], a_rod [m/s^2], jerk [m/s^3]),
-   F_ref [N]; out (NULL or 3 doubles) gets s [N], the asked force rate [N/s], the asked conductance [m^3/(s Pa)].
+/* One sample: y = (F_m [N], P1 [Pa], P2 [Pa]) measured, rod = (x_rod [m], v_rod [m/s], a_rod [m/s^2], jerk [m/s^3],
+   v_fr [m/s], a_fr [m/s^2]: the motion the friction term is asked for), F_ref [N]; out (NULL or 3 doubles) gets
+   s [N], the asked force rate [N/s], the asked conductance [m^3/(s Pa)].
    Returns the valve command V_ref [V], within +-V_max. */
 double pf_smc_step(pf_smc_state *s, const double *y, const double *rod, double F_ref, double *out);
 double pf_smc_sample_time(void);
@@ -149,7 +153,7 @@ double pf_smc_step(pf_smc_state *s, const double *y, const double *rod, double F
 
 int main(void) {
     pf_smc_state s;
-    double y[3] = {1000.0, 4.75e5, 4.25e5}, rod[4] = {0.0, 0.0, 0.0, 0.0};
+    double y[3] = {1000.0, 4.75e5, 4.25e5}, rod[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
     int k;
     pf_smc_init(&s);
     pf_smc_step(&s, y, rod, 1000.0, 0);

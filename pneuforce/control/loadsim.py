@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.capacity import valve_limits
+from ..analysis.capacity import load_bounds, valve_limits
 from ..analysis.operating import stall_force, trim
 from ..analysis.protocol import ControllerRuns
 from ..analysis.simcheck import MAX_GRID_POINTS
@@ -67,9 +67,9 @@ __all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "Lo
 
 CONTROLLERS = ("pi", "pi+ff_linear", "pi+ff_flow", "pi+ff_flow_preview", "mpc")
 #: every controller a profile can name: the default ones and the sliding-mode laws (docs/controllers.md K7)
-KNOWN_CONTROLLERS = CONTROLLERS + ("smc", "smc_st")
+KNOWN_CONTROLLERS = CONTROLLERS + ("smc", "smc_st", "smc_preview")
 #: the controllers that run in the MPC runner's sampled loop at 1 ms instead of the bench's continuous PI loop
-SAMPLED = ("mpc", "smc", "smc_st")
+SAMPLED = ("mpc", "smc", "smc_st", "smc_preview")
 #: profiles at least this long [s] are compiled by default (``jit`` unset): the 0.5 s compile pays off
 JIT_AUTO_DURATION = 5.0
 _F = 1e8   # |force| [N]
@@ -363,21 +363,25 @@ def _sampled_frame(spec: LoadSimSpec, F0: float, name: str = "mpc"):
 
     settings = MPCSettings(Ts=1e-3, N=20, point_force=F0, rod_preview=True)
     sc = MPCScenario(spec.name, spec.bench, settings, spec.force, spec.motion, spec.duration)
-    designs, options = {}, {}
+    designs, options, law = {}, {}, name
     if name != "mpc":
-        from .smc_design import design_smc
+        from .smc_design import design_smc, with_friction_band
 
         tt = np.linspace(0.0, spec.duration, 4001)
         _, v, a = spec.motion.evaluate(tt)[:3]
         late = spec.velocity == "measured"
         err = (spec.delay * float(np.max(np.abs(a))) + 3 * spec.noise) if late else 0.0
-        designs[name] = design_smc(spec.bench, settings.Ts, variant=name, point_force=F0,
-                                   speed=float(np.max(np.abs(v))), speed_error=err)
+        law = "smc" if name == "smc_preview" else name
+        designs[law] = design_smc(spec.bench, settings.Ts, variant=law, point_force=F0,
+                                  speed=float(np.max(np.abs(v))), speed_error=err)
+        # the friction's change asked from a wider speed band (docs/controllers.md K7); with preview also ahead, as
+        # the preview flow feedforward asks it
+        designs[law] = with_friction_band(designs[law], spec.bench, F0, preview=name == "smc_preview")
         if late:
             options = {"rod_delay": int(round(spec.delay / settings.Ts)), "rod_noise": spec.noise}
     # an offline study: every optimal plan applied, so that the attenuation does not depend on the machine's speed
     # (a Python MPC step here takes about Ts; the real-time path is the exported C, docs/controllers.md)
-    lg = run_mpc(sc, controllers=(name,), check_deadline=False, smc_designs=designs, smc_options=options).logs[name]
+    lg = run_mpc(sc, controllers=(law,), check_deadline=False, smc_designs=designs, smc_options=options).logs[law]
     return pd.DataFrame({"t_s": lg["t_s"], "F_set_N": lg["F_set_N"], "F_e_N": lg["F_e_N"],
                          "surplus_N": lg["F_e_N"] - lg["F_set_N"], "V_ref_V": lg["V_ref_V"], "V_ff_V": 0.0 * lg["t_s"],
                          "x_rod_m": lg["u_x_rod"], "v_rod_m_s": lg["u_v_rod"]})
@@ -453,13 +457,12 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False, budget: float | No
     for r in rows:
         r["attenuation_db"] = (20 * math.log10(base / r["surplus_rms_N"]) if base and r["surplus_rms_N"] > 0
                                else None)
-    lim = valve_limits(b, F0)
-    jump = 2.0 * b.F_brk
-    bounds = {**lim, "friction_jump_N": jump,
-              "friction_reversal_time_s": jump / min(lim["slew_up_N_per_s"], lim["slew_down_N_per_s"]),
-              "note": "each velocity reversal asks the pressure force for a jump of about 2 F_brk; the valve "
-                      "delivers it at most at the slew rate, so a reversal leaves a surplus for about "
-                      "friction_reversal_time_s unless the change starts before it (preview)"}
+    tb = np.arange(0.0, spec.duration, 2e-5)
+    bounds = load_bounds(b, F0, tb, spec.motion.evaluate(tb)[1], spec.settle, base)
+    for r in rows:  # how far each controller is from what no controller without preview can pass
+        r["below_no_preview_bound_db"] = (bounds["no_preview_attenuation_db"] - r["attenuation_db"]
+                                          if r["attenuation_db"] is not None and bounds["no_preview_attenuation_db"]
+                                          is not None else None)
     summary = {"bench": b.name, "profile": spec.name, "duration_s": spec.duration, "settle_s": spec.settle,
                "velocity": spec.velocity, "delay_s": spec.delay, "noise_m_per_s": spec.noise,
                "controllers": rows, "bounds": bounds,

@@ -93,12 +93,12 @@ class ExportedSMC:
         self.so, self.state = so, _SMCState()
         so.pf_smc_init(ctypes.byref(self.state))
         self.Ts = so.pf_smc_sample_time()
-        self.rod_at = rod_at or (lambda k: np.zeros(4))
+        self.rod_at = rod_at or (lambda k: np.zeros(6))
         self._out = (ctypes.c_double * 3)()
 
     def law(self, y, rod, F_ref: float) -> tuple[float, tuple]:
         """One sample of the C law: the command [V] and ``(s, rate, C)``."""
-        ya, ra = (ctypes.c_double * 3)(*map(float, y)), (ctypes.c_double * 4)(*map(float, rod))
+        ya, ra = (ctypes.c_double * 3)(*map(float, y)), (ctypes.c_double * 6)(*map(float, rod))
         V = self.so.pf_smc_step(ctypes.byref(self.state), ya, ra, float(F_ref), self._out)
         return V, tuple(self._out)
 

@@ -41,15 +41,18 @@ from ..fastcall import FastFunction
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
 from ..threads import built_once
-from .compensators import motion_force_rate, rate_inverse, valve_rate_slopes
+from .compensators import friction_force_rate, motion_force_rate, rate_inverse, valve_rate_slopes
 
-__all__ = ["SMCDesign", "GAIN_NAMES", "STATE_NAMES", "smc_law", "SlidingModeController", "VARIANTS"]
+__all__ = ["SMCDesign", "GAIN_NAMES", "STATE_NAMES", "ROD_NAMES", "smc_law", "SlidingModeController", "VARIANTS"]
 
 #: the controller names of the two laws
 VARIANTS = {"smc": "boundary layer", "smc_st": "super-twisting"}
 #: the law's gains, in the order of the Function's ``g`` input
 GAIN_NAMES = ("Ts", "lam", "k", "phi", "st", "alpha_min", "alpha_max", "beta_ratio", "mu", "adapt_rate",
-              "friction")
+              "friction", "v_brk_ff")
+#: the rod's entries the law takes: the motion now, and the speed and acceleration its friction term is asked for
+#: (the same, or the actuator's command ``lead`` ahead: preview)
+ROD_NAMES = ("x_rod", "v_rod", "a_rod", "jerk", "v_fr", "a_fr")
 #: the law's state, in the order of its ``q`` input and output
 STATE_NAMES = ("I", "w", "alpha", "r_prev")
 
@@ -62,7 +65,9 @@ class SMCDesign:
     layer; ``variant``: ``smc`` or ``smc_st``; ``alpha`` [N^0.5/s] the super-twisting gain (its lower bound when
     adaptive), ``alpha_max``, ``beta_ratio`` [1/s] (``beta = beta_ratio alpha``), ``mu`` [N] the adaptation's
     band, ``adapt_rate`` [N^0.5/s^2] (0: a fixed gain); ``friction``: the friction's rate in the equivalent
-    control; ``Ts`` [s] the sample period the law runs at."""
+    control; ``lead`` [samples] its preview of the actuator's command (0: none) and ``v_brk_ff`` [m/s] the breakaway
+    speed of its friction model (0: the bench's; a wider band with preview, docs/controllers.md K7); ``Ts`` [s] the
+    sample period the law runs at."""
 
     Ts: float
     lam: float
@@ -75,6 +80,8 @@ class SMCDesign:
     mu: float = 0.0
     adapt_rate: float = 0.0
     friction: bool = True
+    lead: int = 0
+    v_brk_ff: float = 0.0
     derivation: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
@@ -84,7 +91,7 @@ class SMCDesign:
             v = getattr(self, name)
             if not (np.isfinite(v) and v > lo):
                 raise InputError(f"{name} = {v!r}: must be a finite number > {lo:g}")
-        for name in ("alpha", "alpha_max", "beta_ratio", "mu", "adapt_rate"):
+        for name in ("alpha", "alpha_max", "beta_ratio", "mu", "adapt_rate", "v_brk_ff", "lead"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v >= 0):
                 raise InputError(f"{name} = {v!r}: must be a finite number >= 0")
@@ -100,7 +107,7 @@ class SMCDesign:
         a = self.alpha if st else 0.0
         return np.array([self.Ts, self.lam, self.k, self.phi, float(st), a,
                          max(self.alpha_max, a) if st else 0.0, self.beta_ratio if st else 0.0, self.mu,
-                         self.adapt_rate if st else 0.0, float(self.friction)])
+                         self.adapt_rate if st else 0.0, float(self.friction), self.v_brk_ff])
 
     def initial_state(self, F_ref0: float) -> np.ndarray:
         """``[I, w, alpha, r_prev]`` at the start: no integral, the fixed (or lowest) gain, the first reference."""
@@ -119,14 +126,14 @@ def smc_law(plant: Plant) -> ca.Function:
     """The sliding-mode law of ``plant`` (an open-loop plant): ``(y, rod, r, q, g, x_fix, p) -> (V, q_next, s,
     rate, C)``.
 
-    ``y = (F_m, P1, P2)`` measured [N, Pa, Pa]; ``rod = (x_rod, v_rod, a_rod, jerk)`` [SI]; ``r`` the reference now
+    ``y = (F_m, P1, P2)`` measured [N, Pa, Pa]; ``rod`` the motion (:data:`ROD_NAMES`) [SI]; ``r`` the reference now
     [N]; ``q`` the state (:data:`STATE_NAMES`); ``g`` the gains (:data:`GAIN_NAMES`); ``x_fix`` the model's state
     vector whose unmeasured entries (spool, sensor rate, wall temperatures, lines) the law takes as given (a trim's);
     ``p`` the bench's parameters. ``V`` [V] within ``+-V_max``, ``s`` [N], ``rate`` the asked force rate [N/s],
     ``C`` the asked conductance [m^3/(s Pa)]."""
     if plant.options.loop != "open":
         raise InputError("the sliding-mode law drives the valve: it needs the open-loop plant (loop = 'open')")
-    y, rod = ca.SX.sym("y", 3), ca.SX.sym("rod", 4)
+    y, rod = ca.SX.sym("y", 3), ca.SX.sym("rod", len(ROD_NAMES))
     r, q, g = ca.SX.sym("r"), ca.SX.sym("q", len(STATE_NAMES)), ca.SX.sym("g", len(GAIN_NAMES))
     x_fix = ca.SX.sym("x_fix", plant.nx)
     G = dict(zip(GAIN_NAMES, ca.vertsplit(g), strict=True))
@@ -146,9 +153,10 @@ def smc_law(plant: Plant) -> ca.Function:
     st = G["k"] / G["phi"] * s + alpha * ca.sqrt(ca.fabs(s)) * sat_s + w
     u_sw = ca.if_else(G["st"] > 0.5, st, bl)
     rate = (r - r_prev) / G["Ts"] + G["lam"] * e + u_sw
-    moving = motion_force_rate(plant, x, z, u, rod[2], rod[3], friction={})
-    still = motion_force_rate(plant, x, z, u, rod[2], rod[3], friction=None)
-    need = rate + ca.if_else(G["friction"] > 0.5, moving, still)
+    u_fr = plant.input_vector(x_rod=rod[0], v_rod=rod[4], a_rod=rod[5])
+    v_brk = ca.if_else(G["v_brk_ff"] > 0, G["v_brk_ff"], plant_param(plant, "v_brk"))
+    fr = friction_force_rate(plant, x, z, u_fr, rod[5], v_brk=v_brk)
+    need = rate + motion_force_rate(plant, x, z, u, rod[2], rod[3]) + ca.if_else(G["friction"] > 0.5, fr, 0.0)
     r0 = pressure_force_rate(plant, x, z, u, 0.0)
     pos, neg = valve_rate_slopes(plant, x, z, u, r0)
     C_max, V_max = plant_param(plant, "C_max"), plant_param(plant, "V_max")
@@ -188,15 +196,22 @@ class SlidingModeController:
         self.q = None
 
     def rod_at(self, k: int) -> np.ndarray:
-        """``(x_rod, v_rod, a_rod, jerk)`` as the controller sees them at sample ``k`` (zeros without a rod)."""
+        """The rod's entries (:data:`ROD_NAMES`) as the controller sees them at sample ``k`` (zeros without a rod):
+        the motion ``rod_delay`` late (and the speed noisy), and for the friction term the actuator's command
+        ``lead`` samples ahead when the design previews it."""
         if self.rod is None:
-            return np.zeros(4)
+            return np.zeros(len(ROD_NAMES))
         j = max(k - self.delay, 0)
         x, v, a = (float(self.rod[n][j]) for n in ("x_rod", "v_rod", "a_rod"))
         if self._noise is not None:
             v += float(self._noise[k])
         a_prev = float(self.rod["a_rod"][max(j - 1, 0)])
-        return np.array([x, v, a, (a - a_prev) / self.d.Ts])
+        if self.d.lead:
+            i = min(k + self.d.lead, len(self.rod["v_rod"]) - 1)
+            v_fr, a_fr = float(self.rod["v_rod"][i]), float(self.rod["a_rod"][i])
+        else:
+            v_fr, a_fr = v, a
+        return np.array([x, v, a, (a - a_prev) / self.d.Ts, v_fr, a_fr])
 
     def step(self, k, y_meas, F_ref):
         tic = time.perf_counter()

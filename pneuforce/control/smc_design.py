@@ -22,6 +22,7 @@ faster than the loop's own bandwidth (an assumption, stated in the design).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -36,13 +37,13 @@ from ..errors import InputError
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
 from .chattering import chattering
-from .compensators import motion_force_rate, rate_inverse, valve_rate_slopes
+from .compensators import motion_force_rate, preview_friction, rate_inverse, valve_rate_slopes
 from .mpc import F_SCALE, MPCSettings, discrete_model
 from .mpc_margins import moved_pole_modulus
 from .smc import VARIANTS, SMCDesign
 
 __all__ = ["design_smc", "smc_loop", "smc_margins", "rate_error_bound", "rate_error_function", "LAM_RATIO", "ETA",
-           "MISMATCH", "mismatch_box", "designs_for_run", "run_summary"]
+           "MISMATCH", "mismatch_box", "designs_for_run", "run_summary", "with_friction_band"]
 
 #: the integral's corner below the loop gain inside the layer
 LAM_RATIO = 5.0
@@ -306,3 +307,18 @@ def run_summary(d: SMCDesign, log, bench: Bench) -> dict:
             "gain_margin_db": mg.get("gain_margin_db"), "phase_margin_deg": mg.get("phase_margin_deg"),
             "delta_max_N_s": d.derivation.get("bound", {}).get("delta_max_N_s"),
             **chattering(log["t_s"].to_numpy(), log["V_ref_V"].to_numpy(), bench, log["x_Cv"].to_numpy())}
+
+
+def with_friction_band(d: SMCDesign, bench: Bench, force: float = 0.0, preview: bool = False) -> SMCDesign:
+    """The law ``d`` with the wider friction band of :func:`~pneuforce.control.compensators.preview_friction`
+    (``5 v_brk``): its equivalent control starts asking for a reversal's friction change while the present speed is
+    still well away from zero, from the present speed and acceleration alone (no preview). With ``preview`` the
+    friction term also reads the actuator's command the rule's lead ahead (the preview flow feedforward's rule, for
+    the valve's reversal time at ``force`` [N]), rounded to whole samples (at least one)."""
+    lim = valve_limits(bench, force)
+    t_rev = 2.0 * bench.F_brk / min(lim["slew_up_N_per_s"], lim["slew_down_N_per_s"])
+    lead, v_brk = preview_friction(bench, t_rev)
+    n = max(1, int(round(lead / d.Ts))) if preview else 0
+    return dataclasses.replace(d, lead=n, v_brk_ff=v_brk,
+                               derivation={**d.derivation, "friction_band": {
+                                   "lead_s": n * d.Ts, "v_brk_ff_m_s": v_brk, "reversal_time_s": t_rev}})
