@@ -44,9 +44,10 @@ def _pressure_force_rate(plant, bench, x, z, u, p):
 
 def test_the_equivalent_control_cancels_the_nominal_force_dynamics(bench, design):
     """With the spool at the conductance the law asks for, the plant's own right-hand side gives the pressure force
-    the asked rate plus what the rod's motion takes (damping, inertia, the friction's rate): at 40 states on both
-    sides of the port, a moving and a still rod, to 1e-9 of the rate (rounding; the law and the check evaluate the
-    same chamber equations, one through the inverse, one forward)."""
+    the asked rate plus what the rod's motion takes (damping, the friction's rate): at 40 states on both sides of the
+    port, a moving and a still rod, to 1e-6 of the rate plus 1 N/s. The law and the check evaluate the same chamber
+    equations, one through the inverse, one forward, which alone agree to rounding; the tolerance is the check's
+    own friction slope, taken apart by a central difference (1e-7 m/s) on the steep Coulomb and Stribeck law."""
     plant = plant_for(bench, loop="open")
     f, p = smc_law(plant), plant.param_vector(bench)
     names = plant.state_names

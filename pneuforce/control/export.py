@@ -32,7 +32,7 @@ from ..model.params import Bench
 from ..model.pi import discrete_pi_function
 from ..outputs import staged_folder
 
-__all__ = ["export_pi", "export_mpc", "DAQP_VERSION", "daqp_sources", "makefile", "c_string", "PRAGMA"]
+__all__ = ["export_pi", "export_mpc", "DAQP_VERSION", "daqp_sources", "makefile", "c_string", "PRAGMA", "define_macro"]
 
 #: the DAQP release whose C sources are vendored in ``pneuforce/control/vendor/daqp`` (see its README)
 DAQP_VERSION = "0.11.0"
@@ -82,7 +82,7 @@ def _write_pi_core(out: Path, method: str, anti_windup: str) -> str:
     return f.name()
 
 
-def _define(macro: str, bench: Bench, key: str, value: float, unit: str) -> str:
+def define_macro(macro: str, bench: Bench, key: str, value: float, unit: str) -> str:
     prov = bench.provenance.get(key, "unspecified")
     note = c_string(bench.notes.get(key, ""))
     return f"#define {macro} {float(value)!r} /* {key} [{unit}], {prov}: {note} */"
@@ -97,7 +97,7 @@ def _bench_params_header(bench: Bench, Ts: float, method: str, extra: tuple = ()
     lines = ["/* pneuforce: the bench's numbers, generated; do not edit. */", "#ifndef PF_BENCH_PARAMS_H",
              "#define PF_BENCH_PARAMS_H", f"/* bench: {c_string(bench.name)} ({c_string(bench.source)}) */",
              f"/* PI: {method} discretisation, {bench.anti_windup} anti-windup (docs/controllers.md K1-K2) */"]
-    lines += [_define(macro, bench, key, value, unit) for macro, key, value, unit in rows]
+    lines += [define_macro(macro, bench, key, value, unit) for macro, key, value, unit in rows]
     lines += [f"#define PF_TS {float(Ts)!r} /* sample time [s] */",
               f"#define PF_SZ_ARG {f.sz_arg()}", f"#define PF_SZ_RES {f.sz_res()}",
               f"#define PF_SZ_IW {max(f.sz_iw(), 1)}", f"#define PF_SZ_W {max(f.sz_w(), 1)}", *extra, "#endif", ""]

@@ -25,7 +25,7 @@ from ..analysis.operating import trim
 from ..model.params import Bench
 from ..model.plant import plant_for
 from ..outputs import staged_folder
-from .export import PRAGMA, _define, c_string, makefile
+from .export import PRAGMA, c_string, define_macro, makefile
 from .smc import GAIN_NAMES, ROD_NAMES, SMCDesign, smc_law
 
 __all__ = ["export_smc", "smc_core_function"]
@@ -75,8 +75,8 @@ def _params_header(design: SMCDesign, bench: Bench, f: ca.Function) -> str:
              "alpha_max": "N^0.5/s", "beta_ratio": "1/s", "mu": "N", "adapt_rate": "N^0.5/s^2", "friction": "-",
              "v_brk_ff": "m/s"}
     lines += [f"#define PF_SMC_{k.upper()} {float(v)!r} /* {k} [{units[k]}] */" for k, v in g.items()]
-    lines += [_define("PF_V_MAX", bench, "V_max", bench.V_max, "V"), _define("PF_C_MAX", bench, "C_max", bench.C_max,
-                                                                             "m^3/(s Pa)"),
+    lines += [define_macro("PF_V_MAX", bench, "V_max", bench.V_max, "V"),
+              define_macro("PF_C_MAX", bench, "C_max", bench.C_max, "m^3/(s Pa)"),
               f"#define PF_SMC_ALPHA0 {float(design.initial_state(0.0)[2])!r} /* the gain at the start */",
               f"#define PF_SZ_ARG {f.sz_arg()}", f"#define PF_SZ_RES {f.sz_res()}",
               f"#define PF_SZ_IW {max(f.sz_iw(), 1)}", f"#define PF_SZ_W {max(f.sz_w(), 1)}", "#endif", ""]
@@ -91,6 +91,13 @@ def _write(design: SMCDesign, bench: Bench, x_fix: np.ndarray, out: Path) -> Non
     core = out / "pf_smc_core.c"
     core.write_text(PRAGMA + core.read_text())
     (out / "bench_params.h").write_text(_params_header(design, bench, f))
+    _write_api(f.name(), out)
+    (out / "Makefile").write_text(makefile("sliding-mode law", "pneuforce_smc", "pneuforce_smc.c pf_smc_core.c",
+                                           "pneuforce_smc.h pf_smc_core.h bench_params.h"))
+
+
+def _write_api(core_name: str, out: Path) -> None:
+    """The wrapper around the generated law (its header and source) and the smoke run."""
     (out / "pneuforce_smc.h").write_text('''/* pneuforce: a sliding-mode force law as a C99 library (generated). */
 #ifndef PNEUFORCE_SMC_H
 #define PNEUFORCE_SMC_H
@@ -141,7 +148,7 @@ double pf_smc_step(pf_smc_state *s, const double *y, const double *rod, double F
     if (!s->started) pf_smc_reset(s, F_ref);
     arg[0] = y; arg[1] = rod; arg[2] = &F_ref; arg[3] = s->q;
     res[0] = &V; res[1] = q_next; res[2] = &sv; res[3] = &rate; res[4] = &C;
-    {f.name()}(arg, res, iw, w, 0);
+    {core_name}(arg, res, iw, w, 0);
     for (i = 0; i < 4; ++i) s->q[i] = q_next[i];
     if (out) {{ out[0] = sv; out[1] = rate; out[2] = C; }}
     return V;
@@ -163,5 +170,3 @@ int main(void) {
     return 0;
 }
 ''')
-    (out / "Makefile").write_text(makefile("sliding-mode law", "pneuforce_smc", "pneuforce_smc.c pf_smc_core.c",
-                                           "pneuforce_smc.h pf_smc_core.h bench_params.h"))

@@ -1,0 +1,123 @@
+"""The sampled loop of the MPC runner: a controller every ``Ts`` against the nonlinear plant held over the sample.
+
+:func:`sampled_loop` sets the loop up (the open-loop plant with the scenario's rod motion, its interval integrator,
+the trim at the initial setpoint, the setpoint and the rod's motion on the sample grid); :func:`closed_loop` runs one
+controller in it (``step(k, y_meas, F_ref) -> (V_ref, info)``) and logs every sample. The runner
+(:mod:`pneuforce.control.mpc_runner`), the load simulation's sampled controllers and the software-in-the-loop runs
+of the exported C all go through these two.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..analysis.operating import trim
+from ..analysis.simulate import dae_functions, interval_integrator, stretch_integrator
+from ..errors import SimulationError
+from ..fastcall import buffered
+from ..model.plant import plant_for
+from ..model.signals import Constant, Scenario
+
+__all__ = ["sampled_loop", "closed_loop"]
+
+
+def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
+    """One controller on the scenario, sampled at ``Ts`` against the nonlinear plant; the log as a DataFrame."""
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    plant, integ, inputs_fun, p = loop["plant"], loop["integ"], loop["inputs_fun"], loop["p"]
+    Ts, n_steps, F_ref = loop["Ts"], loop["n_steps"], loop["F_ref"]
+    theta_rod, i_rod = loop["theta_rod"], loop["i_rod"]
+    iF, iP1, iP2 = (plant.state_names.index(k) for k in ("F_m", "P1", "P2"))
+    iFe = plant.output_names.index("F_e")
+    x, z = loop["x0"].copy(), loop["z0"].copy()
+    rng = np.random.default_rng(sc.seed)  # the same noise sequence for every controller
+    rows = []
+    bar = tqdm(total=n_steps, disable=not progress, desc=f"{label} {sc.name}", unit="step")
+    for k in range(n_steps):
+        tk = k * Ts
+        y_meas = np.array([x[iF], x[iP1], x[iP2]]) + rng.normal(0.0, 1.0, 3) * np.asarray(sc.noise)
+        V, info = ctrl.step(k, y_meas, F_ref)
+        th = np.concatenate([[V], theta_rod])
+        wk = loop["held"].u_columns([tk])
+        uk = np.asarray(inputs_fun(tk, th, wk)).ravel()
+        yk = plant.evaluate(x, z, uk, p)["y"]
+        extra = info.get("extra", {})
+        rows.append((tk, F_ref[k], float(yk[iFe]), x[iP1], x[iP2], x[iF], V, info["controller_time_s"],
+                     info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
+                     info["d_force_N"], *x, *uk[i_rod], *yk, *extra.values()))
+        try:
+            if k in loop["splits"]:  # a sampled motion's knot inside the period: one stretched piece per part
+                cuts = [tk, *loop["splits"][k], tk + Ts]
+                for a, bnd in zip(cuts[:-1], cuts[1:], strict=True):
+                    res = buffered(loop["stretch"])(x0=x / plant.x_scale, z0=z / plant.z_scale,
+                                                    p=np.concatenate([p, th, [a, bnd - a]]),
+                                                    u=loop["held"].u_columns([0.5 * (a + bnd)]))
+                    x, z = res["xf"].ravel() * plant.x_scale, res["zf"].ravel() * plant.z_scale
+                res = {"xf": x / plant.x_scale, "zf": z / plant.z_scale}
+            else:
+                # the period's piece, looked up at its middle (a knot within rounding of t_k starts it)
+                w_mid = loop["held"].u_columns([tk + 0.5 * Ts]) if wk.shape[0] else None
+                res = buffered(integ)(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]),
+                                      **({"u": w_mid} if wk.shape[0] else {}))
+        except RuntimeError as exc:
+            state = dict(zip(plant.state_names, x.tolist(), strict=True))
+            raise SimulationError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
+                                  f"state {state}", t_fail=tk, state=state) from exc
+        x = res["xf"].ravel() * plant.x_scale
+        z = res["zf"].ravel() * plant.z_scale
+        bar.update(1)
+    bar.close()
+    cols = (["t_s", "F_set_N", "F_e_N", "P1_Pa", "P2_Pa", "F_m_N", "V_ref_V", "controller_time_s", "solver_status",
+             "deadline_miss", "fallback", "d_valve", "d_force_N"]
+            + [f"x_{n}" for n in plant.state_names] + [f"u_{plant.input_names[i]}" for i in i_rod]
+            + [f"y_{n}" for n in plant.output_names] + list(extra))
+    return pd.DataFrame(rows, columns=cols)
+
+
+
+def sampled_loop(sc) -> dict:
+    """The sampled loop's set-up: the open-loop plant held over each sample, its integrator, the trim at the
+    initial setpoint, the setpoint and the rod speed on the sample grid (plus the horizon)."""
+    b, s = sc.bench, sc.settings
+    Ts, N = s.Ts, s.N
+    n_steps = int(round(sc.duration / Ts))
+    F_first = float(sc.setpoint.evaluate([0.0])[0])
+    # the plant between samples: open loop, V_ref held, the rod motion of the scenario
+    plant = plant_for(b, loop="open")
+    held = Scenario(Constant(0.0), sc.rod)
+    splits = _splits(held, Ts, sc.duration)
+    integ = interval_integrator(plant, held, Ts, 1e-7, 1e-8)
+    stretch = stretch_integrator(plant, held, 1e-7, 1e-8) if splits else None
+    _, inputs_fun = dae_functions(plant, held)
+    theta_rod = held.params()[1:]
+    i_rod = [plant.input_names.index(k) for k in ("x_rod", "v_rod", "a_rod")]  # the imposed rod motion
+    x_rod0 = float(np.asarray(inputs_fun(0.0, np.concatenate([[0.0], theta_rod]), held.u_columns([0.0]))
+                              ).ravel()[i_rod[0]])
+    op = trim(b, F_first, x_rod0, loop="open", plant=plant)
+    grid = Scenario(sc.setpoint, sc.rod).evaluate(np.arange(n_steps + N + 1) * Ts)
+    return {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "held": held, "splits": splits,
+            "stretch": stretch, "p": plant.param_vector(b),
+            "Ts": Ts,
+            "n_steps": n_steps, "F_ref": grid["command"], "v_rod": grid["v_rod"], "x_rod": grid["x_rod"],
+            "a_rod": grid["a_rod"],
+            "theta_rod": theta_rod, "i_rod": i_rod, "x0": op.x, "z0": op.z, "x_rod0": x_rod0}
+
+
+def _splits(held: Scenario, Ts: float, duration: float) -> dict:
+    """The periods a sampled rod motion's knots fall inside (the plant is integrated over a period with one
+    piecewise input, so such a period is integrated piece by piece, docs/signals.md S1): period index -> the knot
+    times inside it. A sampled motion must cover the run unless it ends at rest."""
+    kn = held.knots()
+    if kn is None:
+        return {}
+    held.rod.check_covers(0.0, duration, "the sampled rod motion")
+    inside = kn[(kn > 0) & (kn < duration)]
+    k = np.floor(inside / Ts + 1e-9).astype(int)
+    off = inside - k * Ts
+    keep = (off > 1e-9 * Ts) & (off < Ts * (1 - 1e-9))
+    out: dict = {}
+    for kk, tt in zip(k[keep].tolist(), inside[keep].tolist(), strict=True):
+        out.setdefault(kk, []).append(tt)
+    return out
