@@ -36,8 +36,9 @@ DRIVER = textwrap.dedent("""
     from pneuforce.app import cli
     sig, k = {"TERM": signal.SIGTERM, "KILL": signal.SIGKILL}[sys.argv[1]], int(sys.argv[2])
     steps = [0]
+    parent = os.getpid()
     def hit(target):
-        if ".stage-" in str(target):  # inside a staging folder: nothing is published yet
+        if ".stage-" in str(target) or os.getpid() != parent:  # a staging folder, or a worker's own temporary
             return
         steps[0] += 1
         if steps[0] == k:
@@ -255,3 +256,30 @@ def test_a_stopped_command_leaves_the_old_output_or_the_new(name, tmp_path, caps
     assert _in(work, new_argv(work)) == 0, capsys.readouterr().err
     assert all(_is_new(work / o, ref / o) for o in outputs), outputs
     assert _leftovers(work) == [], _leftovers(work)
+
+
+def test_a_report_worker_that_dies_is_one_line_and_nothing_is_published(tmp_path):
+    """A worker of the report killed mid-task (as the OOM killer would): the report ends with one line naming what
+    happened and how to go on, status 2 (one of the toolkit's errors, docs/conventions.md U4), the earlier report as it
+    was, no staging folder left."""
+    _reset(tmp_path, "report", ["report"], None)
+    before = _snapshot(tmp_path / "report")
+    code = textwrap.dedent("""
+        import os, signal, sys
+        import pneuforce.app.report_parts as rp
+        from pneuforce.app import cli
+        real = rp.run_task
+        def run_task(bench, out, quick, workers, steps):
+            if steps[0][0] == "loadsim":  # the first task
+                os.kill(os.getpid(), signal.SIGKILL)
+            return real(bench, out, quick, workers, steps)
+        rp.run_task = run_task
+        sys.exit(cli.main(["report", "d63_rod", "--quick", "--out", "report", "--jobs", "2", "--json"]))
+    """)
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "MPLBACKEND": "Agg"})
+    assert r.returncode == 2, r.stderr[-2000:]
+    err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and "worker of the report died" in err[0] and "--jobs 1" in err[0], r.stderr[-2000:]
+    assert _snapshot(tmp_path / "report") == before
+    assert not [p for p in tmp_path.iterdir() if ".stage-" in p.name or ".tmp-" in p.name]

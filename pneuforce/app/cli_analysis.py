@@ -427,7 +427,7 @@ def _cmd_report(args) -> int:
 
     bench = load_bench(args.bench)
     R = build_report(bench, args.out, quick=args.quick, progress=not args.json, workers=args.workers,
-                     overwrite=args.overwrite)
+                     overwrite=args.overwrite, jobs=args.jobs)
     obj = {"out": str(args.out), "report": str(Path(args.out) / "report.md"), "wall_time_s": R["wall_time_s"],
            "figures": R["figures"]}
     _out(args, obj, f"report written to {Path(args.out) / 'report.md'} and report.html in {R['wall_time_s']:.0f} s")
@@ -442,6 +442,8 @@ def register_report(sub) -> None:
     rp.add_argument("--quick", action="store_true", help="smoke version (fewer points, short MPC runs)")
     rp.add_argument("--workers", type=integer("--workers", 1, 256), default=None,
                     help="processes for the sine-stream (default: cores)")
+    rp.add_argument("--jobs", type=integer("--jobs", 1, 256), default=None,
+                    help="report parts run side by side (default: cores; 1: in order; docs/conventions.md U9)")
     rp.add_argument("--overwrite", action="store_true",
                     help="replace files in --out that pneuforce did not write, or that were edited since")
     rp.add_argument("--json", action="store_true")

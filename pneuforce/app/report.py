@@ -10,6 +10,7 @@ numbers for machines.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -169,9 +170,9 @@ class _Parts:
         self.R["pi"] = pi_rows
 
     # 6. MPC against the PI
-    def mpc(self):
+    def mpc(self, only: str | None = None):
         self.R["mpc"] = {}
-        for name in SCENARIOS:
+        for name in SCENARIOS if only is None else (only,):
             sc = load_mpc_spec(synthesis_dir() / f"{name}.toml")
             k = stall_force(self.bench) / stall_force(sc.bench)
             sc = replace(sc, bench=self.bench, setpoint=_scale_signal(sc.setpoint, k))
@@ -219,36 +220,50 @@ PARTS = (("secant check and Figs. 2-3", "secant"), ("margins", "margins"), ("Fig
 
 
 def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, progress: bool = True,
-                 workers: int | None = None, overwrite: bool = False) -> dict:
+                 workers: int | None = None, overwrite: bool = False, jobs: int | None = None) -> dict:
     """Build the report; returns the dictionary written to ``report.json``.
 
     Forces are the paper's (1000 N excitation and step, the scenarios' setpoints) scaled by the
     ratio of the bench's stall force to the scenario bench's, so that another bench is driven as
-    hard as the paper drives its own. The parts (:data:`PARTS`) run in order, with a progress bar, into a
-    staging folder published when the report is complete (docs/conventions.md U7): a report stopped midway
-    leaves the earlier one as it was.
+    hard as the paper drives its own. The parts run side by side on ``jobs`` processes (default: the machine's
+    cores; :mod:`pneuforce.app.report_parts`), or with ``jobs = 1`` in order (:data:`PARTS`), with a progress bar,
+    into a staging folder published when the report is complete (docs/conventions.md U7): a report stopped midway
+    leaves the earlier one as it was. The figures do not depend on ``jobs``.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     from tqdm.auto import tqdm
 
+    from .report_parts import TASKS, merge, run_parallel
+
     tic = time.perf_counter()
+    jobs = min(os.cpu_count() or 1, len(TASKS)) if jobs is None else int(jobs)
     with staged_folder(out_dir, overwrite) as out:
         parts = _Parts(bench, out, quick, workers)
-        bar = tqdm(total=len(PARTS) + 1, desc="report", disable=not progress, unit="part")
-        for label, method in PARTS:
-            bar.set_postfix_str(label)
-            getattr(parts, method)()
-            bar.update(1)
+        R, figs = parts.R, parts.figs
+        if jobs > 1:
+            bar = tqdm(total=len(TASKS) + 1, desc="report", disable=not progress, unit="part")
+            part, fg, times = run_parallel(bench, out, quick, workers, jobs, bar)
+            merge(R, part)
+            figs.update(fg)
+        else:
+            bar = tqdm(total=len(PARTS) + 1, desc="report", disable=not progress, unit="part")
+            times = {}
+            for label, method in PARTS:
+                bar.set_postfix_str(label)
+                t0 = time.perf_counter()
+                getattr(parts, method)()
+                times[label] = time.perf_counter() - t0
+                bar.update(1)
         bar.set_postfix_str("writing")
-        R = parts.R
+        R["jobs"], R["part_times_s"] = jobs, times
         R["wall_time_s"] = time.perf_counter() - tic
-        R["figures"] = parts.figs
+        R["figures"] = figs
         write_json(out / "report.json", R)
         md = render_markdown(R)
         write_text(out / "report.md", md)
-        write_text(out / "report.html", render_html(md, out, parts.figs))
+        write_text(out / "report.html", render_html(md, out, figs))
         bar.update(1)
         bar.close()
     return R

@@ -36,6 +36,7 @@ from ..analysis.operating import trim
 from ..errors import InputError
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
+from ..threads import built_once
 from .chattering import chattering
 from .compensators import motion_force_rate, preview_friction, rate_inverse, valve_rate_slopes
 from .mpc import F_SCALE, MPCSettings, discrete_model
@@ -61,6 +62,18 @@ def _slope(plant: Plant, op) -> float:
     return float(ca.Function("g", [C, plant.p], [d])(0.0, plant.param_vector(op.bench)))
 
 
+@built_once(maxsize=16)
+def _plant_part(bench: Bench, Ts: float, point_force: float):
+    """``(G, kr)``: the ZOH model from ``V/V_max`` to ``F_m`` [kN] at the trim holding ``point_force``, and the law's
+    gain per unit rate there (built once per bench, sample time and point: the design's search evaluates many loop
+    gains on the same plant)."""
+    m = discrete_model(bench, MPCSettings(Ts=Ts, point_force=point_force))
+    plant = plant_for(bench, loop="open")
+    g = _slope(plant, trim(bench, point_force, loop="open", plant=plant))
+    G = control.ss(m.A, m.B[:, None], m.Cy[:1], np.zeros((1, 1)), Ts)
+    return G, F_SCALE / (bench.C_max * g)  # V/V_max per (N/s) times N per kN
+
+
 def smc_loop(design: SMCDesign, bench: Bench, point_force: float = 0.0):
     """``(L, G, K)``: the sampled loop broken at the valve input inside the layer, ``L = K G`` (negative feedback),
     ``G`` the ZOH model from ``V/V_max`` to ``F_m`` [kN], ``K`` the law's linear part from the force error [kN].
@@ -68,10 +81,7 @@ def smc_loop(design: SMCDesign, bench: Bench, point_force: float = 0.0):
     At the trim the law's inverse and the plant's Jacobian use the same slope, so the law's gain per unit rate is
     ``V_max/(C_max g)``; the pressures do not enter (the asked rate is zero there)."""
     d = design
-    m = discrete_model(bench, MPCSettings(Ts=d.Ts, point_force=point_force))
-    plant = plant_for(bench, loop="open")
-    g = _slope(plant, trim(bench, point_force, loop="open", plant=plant))
-    kr = F_SCALE / (bench.C_max * g)  # V/V_max per (N/s) times N per kN
+    G, kr = _plant_part(bench, float(d.Ts), float(point_force))
     z = control.tf([1.0, 0.0], [1.0], d.Ts)
     integ = d.Ts / (z - 1)
     w_s = d.omega_s
@@ -80,7 +90,6 @@ def smc_loop(design: SMCDesign, bench: Bench, point_force: float = 0.0):
         w_s = w_s + integ * d.beta_ratio * max(d.alpha, d.alpha_max) / d.phi
     rate = d.lam + w_s * (1 + d.lam * integ)
     K = control.ss(kr * rate)
-    G = control.ss(m.A, m.B[:, None], m.Cy[:1], np.zeros((1, 1)), d.Ts)
     return control.series(G, K), G, K
 
 
