@@ -49,6 +49,13 @@ def test_report_files(report):
     assert html.count("data:image/png;base64,") == len(R["figures"])  # figures inline
     # the HTML renders the Markdown it carries: code spans, not raw backticks
     assert "<code>pneuforce fit-margins</code>" in html and "`" not in re.sub(r"<[^>]+>", "", html)
+    # every heading level rendered (the level-3 ones came out as raw text from the old converter), tables as tables
+    text = re.sub(r"<[^>]+>", "", html)
+    assert "<h3>" in html and "###" not in text and "|---" not in text and html.count("<table>") >= 8
+    # the paper's own method first, then what the toolkit adds
+    order = [html.index(h) for h in ("three ways", "Margins and bandwidth against the paper", "Fig. 6:",
+                                      "Beyond the paper", "MPC against the PI", "Sliding-mode control")]
+    assert order == sorted(order)
     js = json.loads((out / "report.json").read_text())
     assert js["bench"] == "bertolino2025" and js["quick"] is True
 

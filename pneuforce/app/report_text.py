@@ -31,9 +31,11 @@ def fmt(v, nd=4):
 def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     """The report as Markdown, every sentence built from the numbers in ``R`` (the report.json content): its
     sections in order, each from its own function."""
-    L = _head_markdown(R) + _margins_markdown(R, paper) + _fidelity_markdown(R.get("fidelity"))
-    L += _secant_markdown(R) + _fig6_markdown(R) + _validity_markdown(R) + _pi_markdown(R) + _mpc_markdown(R)
-    L += _smc_markdown(R.get("mpc", {})) + _loadsim_markdown(R.get("loadsim"))
+    # the paper's own method first, in its order (the flow curves and the secant check, the margins, Fig. 6), then
+    # what the toolkit adds on top of it
+    L = _head_markdown(R) + _secant_markdown(R) + _margins_markdown(R, paper) + _fig6_markdown(R)
+    L += ["# Beyond the paper", ""] + _fidelity_markdown(R.get("fidelity")) + _validity_markdown(R) + _pi_markdown(R)
+    L += _mpc_markdown(R) + _smc_markdown(R.get("mpc", {})) + _loadsim_markdown(R.get("loadsim"))
     L += _calibration_markdown(R.get("calibration"))
     L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
     return "\n".join(L)
@@ -394,53 +396,21 @@ _INLINE = (
 )
 
 
-def _inline(text: str) -> str:
-    """The Markdown inline marks the report uses (code spans, bold, italics), escaped and rendered."""
-    import html
-
-    out = html.escape(text, quote=False)
-    for pattern, repl in _INLINE:
-        out = pattern.sub(repl, out)
-    return out
-
-
 def render_html(md: str, out: Path, figs: dict) -> str:
-    """A self-contained HTML page: the Markdown rendered simply, figures embedded as base64."""
-    import html
+    """A self-contained HTML page of the report's Markdown, rendered by markdown-it-py (CommonMark with tables: every
+    heading level, code spans, lists), the figures embedded as base64 data."""
+    from markdown_it import MarkdownIt
 
-    body = []
-    in_table = False
-    for line in md.splitlines():
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip("|").split("|")]
-            if set("".join(cells)) <= set("-: "):
-                continue
-            if not in_table:
-                body.append("<table>")
-                in_table = True
-                body.append("<tr>" + "".join(f"<th>{_inline(c)}</th>" for c in cells) + "</tr>")
-            else:
-                body.append("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in cells) + "</tr>")
-            continue
-        if in_table:
-            body.append("</table>")
-            in_table = False
-        if line.startswith("!["):
-            name = line[line.index("(") + 1:line.index(")")]
-            data = base64.b64encode((out / name).read_bytes()).decode()
-            body.append(f'<p><img alt="{html.escape(name)}" src="data:image/png;base64,{data}" '
-                        'style="max-width:100%"></p>')
-        elif line.startswith("# "):
-            body.append(f"<h1>{_inline(line[2:])}</h1>")
-        elif line.startswith("## "):
-            body.append(f"<h2>{_inline(line[3:])}</h2>")
-        elif line.startswith("- "):
-            body.append(f"<ul><li>{_inline(line[2:])}</li></ul>")
-        elif line.strip():
-            body.append(f"<p>{_inline(line)}</p>")
-    if in_table:
-        body.append("</table>")
+    parser = MarkdownIt("commonmark", {"html": False}).enable("table")
+    tokens = parser.parse(md)
+    for tok in tokens:
+        for child in tok.children or ():
+            src = child.attrGet("src") if child.type == "image" else None
+            if src and (out / src).is_file():
+                child.attrSet("src", "data:image/png;base64," + base64.b64encode((out / src).read_bytes()).decode())
+                child.attrSet("style", "max-width:100%")
+    body = parser.renderer.render(tokens, parser.options, {})
     style = ("body{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}"
              "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 6px;font-size:90%}")
     return f"<!doctype html><html><head><meta charset='utf-8'><title>pneuforce report</title><style>{style}</style>" \
-           f"</head><body>{''.join(body)}</body></html>\n"
+           f"</head><body>{body}</body></html>\n"
