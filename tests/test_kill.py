@@ -269,10 +269,10 @@ def test_a_report_worker_that_dies_is_one_line_and_nothing_is_published(tmp_path
         import pneuforce.app.report_parts as rp
         from pneuforce.app import cli
         real = rp.run_task
-        def run_task(bench, out, quick, workers, steps):
+        def run_task(parts, bench, out, quick, workers, steps):
             if steps[0][0] == "loadsim":  # the first task
                 os.kill(os.getpid(), signal.SIGKILL)
-            return real(bench, out, quick, workers, steps)
+            return real(parts, bench, out, quick, workers, steps)
         rp.run_task = run_task
         sys.exit(cli.main(["report", "d63_rod", "--quick", "--out", "report", "--jobs", "2", "--json"]))
     """)

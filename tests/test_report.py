@@ -27,12 +27,13 @@ def report(tmp_path_factory):
 def test_the_parts_in_parallel_are_the_parts_in_order(report, tmp_path):
     """The report above ran its parts side by side (jobs = the cores); two of its tasks run again in this process, in
     order, give the same numbers (exactly: the same computation, forked or not) and the same figure names."""
+    from pneuforce.app.report import ReportParts
     from pneuforce.app.report_parts import TASKS, run_task
 
     out, R = report
     assert R["jobs"] >= 2 or (R["jobs"] == 1 and len(R["part_times_s"]) == 8)
     steps = dict(TASKS)["secant check and PI tuning"]
-    part, figs, _ = run_task(load_bench("bertolino2025"), str(tmp_path), True, 1, steps)
+    part, figs, _ = run_task(ReportParts, load_bench("bertolino2025"), str(tmp_path), True, 1, steps)
     assert json.dumps(part["pi"], sort_keys=True) == json.dumps(R["pi"], sort_keys=True)
     assert json.dumps(part["secant_check"], sort_keys=True) == json.dumps(R["secant_check"], sort_keys=True)
     assert set(figs) <= set(R["figures"])

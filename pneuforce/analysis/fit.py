@@ -21,7 +21,7 @@ from ..model.benchfile import load_bench
 from ..model.params import Bench
 from .margins import PAPER_FIGURES, PAPER_TOLERANCES, compare_to_paper, loop_figures
 
-__all__ = ["FitResult", "fit_paper_margins", "write_fitted"]
+__all__ = ["FitResult", "fit_paper_margins", "write_fitted", "write_values"]
 
 FREE = ("xi_n", "sigma_R", "K_p", "K_i", "tau_d")
 BOUNDS = {  # plausible ranges for this class of valve, sensor and digital loop
@@ -92,9 +92,16 @@ def fit_paper_margins(bench: Bench, free=FREE, include_bandwidth: bool = False, 
 
 def write_fitted(path, values: dict[str, float], command, *, source=None) -> None:
     """Write fitted values into a bench file (in place, or into ``path`` from the bench file ``source``), marking
-    them ``fitted`` with the command.
+    them ``fitted`` with the command (:func:`write_values`)."""
+    write_values(path, values, command, source=source, provenance="fitted", label="fitted")
 
-    Only the ``value`` and ``provenance`` of the one-line inline tables of those keys change; the
+
+def write_values(path, values: dict[str, float], command, *, source=None, provenance="fitted", label=None) -> None:
+    """Write values into a bench file (in place, or into ``path`` from the bench file ``source``) with their
+    ``provenance`` (one for all, or one per key) and a note (``command``: one for all, or one per key; after
+    ``label: `` when a label is given, replacing an earlier note of that label).
+
+    Only the ``value``, ``provenance`` and ``note`` of the one-line inline tables of those keys change; the
     rest of the file (comments, order, notes of other keys) is kept. The new file is validated before it
     replaces the old one (docs/conventions.md U7): an invalid result leaves the old file as it was.
     """
@@ -111,17 +118,21 @@ def write_fitted(path, values: dict[str, float], command, *, source=None) -> Non
         if not m or m.group(2) not in values:
             continue
         key = m.group(2)
-        note = re.search(r'note\s*=\s*"([^"]*)"', m.group(4))
-        text = note.group(1) if note else ""
-        text = re.sub(r";?\s*fitted:.*$", "", text).strip()
         how = command[key] if isinstance(command, dict) else command  # one note for all, or one per key
-        text = (text + "; " if text else "") + f"fitted: {how}"
-        lines[i] = (f'{m.group(1)}{key}{m.group(3)}{{ value = {values[key]!r}, provenance = "fitted", '
+        prov = provenance[key] if isinstance(provenance, dict) else provenance
+        if label is not None:
+            note = re.search(r'note\s*=\s*"([^"]*)"', m.group(4))
+            text = note.group(1) if note else ""
+            text = re.sub(rf";?\s*{label}:.*$", "", text).strip()
+            text = (text + "; " if text else "") + f"{label}: {how}"
+        else:
+            text = how
+        lines[i] = (f'{m.group(1)}{key}{m.group(3)}{{ value = {values[key]!r}, provenance = "{prov}", '
                     f'note = "{text}" }}')
         done.add(key)
     missing = set(values) - done
     if missing:
-        raise InputError(f"{p}: no one-line entry for {sorted(missing)} to write the fitted values into")
+        raise InputError(f"{p}: no one-line entry for {sorted(missing)} to write the values into")
     with atomic_path(p) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
         load_bench(tmp)  # validates what was written, before it replaces the old file

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import InputError, PneuforceError, Terminated
 from ..jsonio import dumps
-from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim, cli_robust, cli_spec
+from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim, cli_robust, cli_spec, cli_studio
 from .argtypes import OneLineParser, command_unit, number, output_file
 from .figures import save_figure
 
@@ -181,6 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_calibrate.register(sub)
     cli_spec.register(sub)
     cli_robust.register(sub)
+    cli_studio.register(sub)
     return ap
 
 

@@ -39,7 +39,7 @@ from .report_text import render_html, render_markdown
 #: connecting-line lengths [m] of the report's fidelity study (docs/assumptions.md A11)
 FIDELITY_LINES = (0.5, 1.0, 2.0)
 
-__all__ = ["build_report", "render_markdown", "render_html"]
+__all__ = ["build_report", "render_markdown", "render_html", "ReportParts"]
 
 SCENARIOS = ("mpc_sine", "mpc_steps", "mpc_rod_speed")
 LOADSIM_PROFILE = "loadsim_sine_20mm_1Hz"
@@ -58,7 +58,7 @@ def _scale_signal(sig, k: float):
     return sig
 
 
-class _Parts:
+class ReportParts:
     """What the report's parts share: the bench, the options, the result dict ``R`` and the figure writer."""
 
     def __init__(self, bench: Bench, out: Path, quick: bool, workers):
@@ -213,7 +213,7 @@ class _Parts:
         self.save(cres.plot(), "calibration_fit")
 
 
-#: the report's parts in order: (progress label, _Parts method)
+#: the report's parts in order: (progress label, ReportParts method)
 PARTS = (("secant check and Figs. 2-3", "secant"), ("margins", "margins"), ("Fig. 6 (sine-stream)", "fig6"),
          ("validity map", "validity"), ("PI tuning", "pi"), ("MPC scenarios", "mpc"), ("load simulation", "loadsim"),
          ("calibration", "calibration"))
@@ -240,11 +240,11 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     tic = time.perf_counter()
     jobs = min(os.cpu_count() or 1, len(TASKS)) if jobs is None else int(jobs)
     with staged_folder(out_dir, overwrite) as out:
-        parts = _Parts(bench, out, quick, workers)
+        parts = ReportParts(bench, out, quick, workers)
         R, figs = parts.R, parts.figs
         if jobs > 1:
             bar = tqdm(total=len(TASKS) + 1, desc="report", disable=not progress, unit="part")
-            part, fg, times = run_parallel(bench, out, quick, workers, jobs, bar)
+            part, fg, times = run_parallel(ReportParts, bench, out, quick, workers, jobs, bar)
             merge(R, part)
             figs.update(fg)
         else:

@@ -1,8 +1,8 @@
 """The report's parts run side by side: independent tasks on a pool of processes (docs/conventions.md U9).
 
-Each task is one or more of :class:`~pneuforce.app.report._Parts`' methods (in order, where one builds on the
+Each task is one or more of :class:`~pneuforce.app.report.ReportParts`' methods (in order, where one builds on the
 other: the margins' fidelity loops feed Fig. 6's overlay), run in a forked process of its own on a fresh
-``_Parts``; it writes its figures into the staging folder and returns its share of the results, merged in the
+``ReportParts``; it writes its figures into the staging folder and returns its share of the results, merged in the
 parent (nested dictionaries, e.g. the MPC's scenarios, key by key). The longest tasks go first. A worker dies with
 the parent (``PR_SET_PDEATHSIG`` on Linux), and a report stopped midway terminates its workers before the staging
 folder goes (docs/conventions.md U7).
@@ -41,12 +41,11 @@ def _die_with_parent() -> None:
             pass
 
 
-def run_task(bench, out: str, quick: bool, workers, steps) -> tuple[dict, dict, float]:
-    """One task's methods on a fresh ``_Parts``: ``(its results, its figures, its wall time)``."""
-    from .report import _Parts
-
+def run_task(parts, bench, out: str, quick: bool, workers, steps) -> tuple[dict, dict, float]:
+    """One task's methods on a fresh ``parts`` (the report's :class:`~pneuforce.app.report.ReportParts`): ``(its
+    results, its figures, its wall time)``."""
     tic = time.perf_counter()
-    p = _Parts(bench, Path(out), quick, workers)
+    p = parts(bench, Path(out), quick, workers)
     base = set(p.R)
     for method, arg in steps:
         getattr(p, method)(*(() if arg is None else (arg,)))
@@ -76,7 +75,7 @@ def _stop(ex) -> None:
     ex.shutdown(wait=False, cancel_futures=True)
 
 
-def run_parallel(bench, out: Path, quick: bool, workers, jobs: int, bar) -> tuple[dict, dict, dict]:
+def run_parallel(parts, bench, out: Path, quick: bool, workers, jobs: int, bar) -> tuple[dict, dict, dict]:
     """Every task of :data:`TASKS` on ``jobs`` forked processes; ``(results, figures, wall time per task)``."""
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -85,7 +84,7 @@ def run_parallel(bench, out: Path, quick: bool, workers, jobs: int, bar) -> tupl
     R, figs, times = {}, {}, {}
     ex = ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("fork"), initializer=_die_with_parent)
     try:
-        pending = {ex.submit(run_task, bench, str(out), quick, workers, steps): label for label, steps in TASKS}
+        pending = {ex.submit(run_task, parts, bench, str(out), quick, workers, steps): label for label, steps in TASKS}
         results = {}
         while pending:
             done, _ = wait(pending, return_when=FIRST_COMPLETED)

@@ -51,7 +51,7 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'pneuforce.model.params' has no attribute {name!r}")
 
 #: where a value comes from; "catalogue": a component data sheet
-PROVENANCES = ("table-1", "paper", "catalogue", "derived", "assumed", "fitted")
+PROVENANCES = ("table-1", "paper", "catalogue", "derived", "assumed", "fitted", "tuned")
 INF = math.inf
 
 

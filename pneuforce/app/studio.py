@@ -1,0 +1,301 @@
+"""``pneuforce studio``: the design page, a Panel application on the local machine (docs/studio.md).
+
+Panel (on Bokeh) is the page's library: the scientific-Python stack's own way to put widgets and live plots on a
+server-side Python session, so every view is a call of the toolkit's API in the same process (no second
+implementation in JavaScript, nothing fetched from the internet: Panel and Bokeh serve their own scripts).
+What the page computes is :class:`~pneuforce.app.studio_state.Design`'s; this module lays it out and wires it:
+
+* the bench's parameters in the bench file's groups, each with its unit and provenance, and the PI's gains;
+* a design panel (GM, PM, Ms, crossover targets) that calls the tuner;
+* live: the Bode plots of the loop and the closed loop (secant and Jacobian) and their margins, redrawn on every
+  change;
+* on request, with a progress bar and a stop button: the nonlinear step on IDAS, Fig. 6 by sine-stream at a few
+  frequencies;
+* the bench file with the new gains, the exported C as a zip, and a permalink (the gains and targets in the URL);
+* a value the bench refuses is answered in place with the command line's one-line message.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+
+import numpy as np
+
+from ..analysis.margins import PAPER_FIGURES
+from ..errors import PneuforceError
+from ..model.benchfile import load_bench
+from ..model.params import SPEC_BY_NAME
+from .studio_state import OMEGA, Design, bench_groups
+
+__all__ = ["make_app", "serve", "SINE_OMEGAS"]
+
+#: the sine-stream's frequencies on request [rad/s]
+SINE_OMEGAS = (5.0, 20.0, 50.0, 150.0)
+_COLORS = {"secant": "#1f77b4", "jacobian": "#d62728"}
+
+
+def _label(key: str, bench) -> str:
+    spec = SPEC_BY_NAME.get(key)
+    unit = f" [{spec.unit_text.strip()}]" if spec is not None and spec.unit_text.strip() else ""
+    return f"{key}{unit} ({bench.provenance.get(key, 'unspecified')})"
+
+
+def _bode_figure(title: str, y_label: str):
+    from bokeh.plotting import figure
+
+    f = figure(title=title, x_axis_type="log", height=260, sizing_mode="stretch_width", x_axis_label="omega [rad/s]",
+               y_axis_label=y_label, tools="pan,wheel_zoom,box_zoom,reset,save")
+    return f
+
+
+class Studio:
+    """One page's widgets and its design state (one per browser session)."""
+
+    def __init__(self, bench_name: str):
+        import panel as pn
+        from bokeh.models import ColumnDataSource
+
+        self.pn = pn
+        self.state = Design.of(load_bench(bench_name))
+        b = self.state.bench
+        self.message = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["pf-message"])
+        self.gains = {k: pn.widgets.FloatInput(name=_label(k, b), value=float(getattr(b, k)), start=0.0,
+                                               css_classes=[f"pf-{k.lower()}"]) for k in ("K_p", "K_i")}
+        self.params = {}
+        groups = []
+        for group, keys in bench_groups(b).items():
+            ws = []
+            for k in keys:
+                if k in ("K_p", "K_i") or SPEC_BY_NAME.get(k) is None or SPEC_BY_NAME[k].integer:
+                    continue
+                w = pn.widgets.FloatInput(name=_label(k, b), value=float(getattr(b, k)), css_classes=[f"pf-p-{k}"])
+                w.param.watch(lambda ev, key=k: self._set(key, ev.new, ev), "value")
+                self.params[k] = w
+                ws.append(w)
+            if ws:
+                groups.append((group, pn.Column(*ws)))
+        for k, w in self.gains.items():
+            w.param.watch(lambda ev, key=k: self._set(key, ev.new, ev), "value")
+        self.targets = {"gm": pn.widgets.FloatInput(name="GM >= [dB]", value=10.0, css_classes=["pf-gm"]),
+                        "pm": pn.widgets.FloatInput(name="PM >= [deg]", value=60.0, css_classes=["pf-pm"]),
+                        "ms": pn.widgets.FloatInput(name="Ms <= (optional)", value=None, css_classes=["pf-ms"]),
+                        "crossover": pn.widgets.FloatInput(name="crossover [rad/s] (optional)", value=None,
+                                                           css_classes=["pf-crossover"])}
+        self.design_button = pn.widgets.Button(name="Design the PI", button_type="primary", css_classes=["pf-design"])
+        self.design_button.on_click(self._design)
+        self.margins = pn.pane.HTML("", css_classes=["pf-margins"], sizing_mode="stretch_width")
+        self.sources = {(m, part): ColumnDataSource({"w": OMEGA, "mag": OMEGA * 0, "ph": OMEGA * 0},
+                                                    name=f"bode-{m}-{part}")
+                        for m in ("secant", "jacobian") for part in ("L", "T")}
+        figs = []
+        for part, title in (("L", "loop L = C D P"), ("T", "closed loop F_e/F_set")):
+            fm, fp = _bode_figure(f"{title}: gain", "dB"), _bode_figure(f"{title}: phase", "deg")
+            for m in ("secant", "jacobian"):
+                src = self.sources[(m, part)]
+                fm.line("w", "mag", source=src, color=_COLORS[m], legend_label=m)
+                fp.line("w", "ph", source=src, color=_COLORS[m], legend_label=m)
+            figs += [pn.pane.Bokeh(fm, sizing_mode="stretch_width"), pn.pane.Bokeh(fp, sizing_mode="stretch_width")]
+        self.bode = pn.Column(*figs, sizing_mode="stretch_width")
+        self._build_runs(ColumnDataSource)
+        self.download_bench = pn.widgets.FileDownload(callback=self._bench_file, filename=f"{b.name}_tuned.toml",
+                                                      label="Save bench (TOML)", css_classes=["pf-save"])
+        self.download_c = pn.widgets.FileDownload(callback=self._c_zip, filename=f"{b.name}_pi_c.zip",
+                                                  label="Export C (zip)", css_classes=["pf-export"])
+        self.permalink = pn.pane.HTML("", css_classes=["pf-permalink"])
+        self.sidebar = [pn.pane.Markdown(f"**{b.name}**: {b.title}" if getattr(b, "title", "") else f"**{b.name}**"),
+                        pn.pane.Markdown("### PI gains"), *self.gains.values(),
+                        pn.pane.Markdown("### Design to targets"), *self.targets.values(), self.design_button,
+                        pn.pane.Markdown("### Bench parameters"), pn.Accordion(*groups, sizing_mode="stretch_width"),
+                        self.download_bench, self.download_c, self.permalink]
+        self.main = [self.message, self.margins, self.bode, self.runs]
+        self.refresh()
+
+    # ------------------------------------------------------------------------------------------ changes
+    def _set(self, key, value, ev=None):
+        if value is None:
+            return
+        try:
+            self.state.set_value(key, float(value))
+        except (PneuforceError, ValueError) as exc:
+            self._say(f"{key}: {exc}")
+            return
+        self.refresh()
+
+    def _say(self, text: str) -> None:
+        self.message.object = text
+        self.message.visible = bool(text)
+
+    def _design(self, _event=None):
+        t = {k: w.value for k, w in self.targets.items()}
+        try:
+            self.state.design(**t)
+        except (PneuforceError, ValueError) as exc:
+            self._say(f"design: {exc}")
+            return
+        for k in ("K_p", "K_i"):  # the widgets follow without a second computation
+            w = self.gains[k]
+            w.param.update(value=float(getattr(self.state, k)))
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Every linear view from :meth:`Design.linear` (the API's margins and Bode data)."""
+        try:
+            views = self.state.linear()
+        except (PneuforceError, ValueError) as exc:
+            self._say(str(exc))
+            return
+        self._say("")
+        for m, v in views.items():
+            self.sources[(m, "L")].data = {"w": OMEGA, "mag": v["L_mag_db"], "ph": v["L_phase_deg"]}
+            self.sources[(m, "T")].data = {"w": OMEGA, "mag": v["T_mag_db"], "ph": v["T_phase_deg"]}
+        data = {m: {k: float(x) for k, x in v["figures"].items()} for m, v in views.items()}
+        data["K_p"], data["K_i"] = self.state.K_p, self.state.K_i
+        rows = "".join(
+            f"<tr><td>{m}</td><td>{f['gain_margin_db']:.3f}</td><td>{f['phase_margin_deg']:.3f}</td>"
+            f"<td>{f['gain_crossover_rad_s']:.4g}</td><td>{f['phase_crossover_rad_s']:.4g}</td>"
+            f"<td>{f['bandwidth_hz']:.3f}</td><td>{f['ms']:.3f}</td></tr>" for m, f in data.items() if m != "K_p"
+            and m != "K_i")
+        P = PAPER_FIGURES  # the paper's own figures for its gains (Section V), beside the page's
+        rows += (f"<tr><td>paper (its gains)</td><td>{P['gain_margin_db']:g}</td><td>{P['phase_margin_deg']:g}</td>"
+                 f"<td>{P['gain_crossover_rad_s']:g}</td><td>{P['phase_crossover_rad_s']:g}</td>"
+                 f"<td>{P['bandwidth_hz']:g}</td><td></td></tr>")
+        self.margins.object = (
+            f"<div id='pf-margins' data-design='{json.dumps(data)}'><table><tr><th>model</th><th>GM [dB]</th>"
+            "<th>PM [deg]</th><th>gain crossover [rad/s]</th><th>phase crossover [rad/s]</th><th>bandwidth [Hz]</th>"
+            f"<th>Ms</th></tr>{rows}</table><p>K_p = {self.state.K_p:.6g} V/V, K_i = {self.state.K_i:.6g} 1/s</p>"
+            "</div>")
+        q = "&".join(f"{k}={getattr(self.state, k)!r}" for k in ("K_p", "K_i"))
+        self.permalink.object = f"<a class='pf-link' href='?{q}'>permalink of this design</a>"
+
+    # ------------------------------------------------------------------------------------------ runs
+    def _build_runs(self, ColumnDataSource):
+        pn = self.pn
+        from bokeh.plotting import figure
+
+        self.step_source = ColumnDataSource({"t": [], "F_set": [], "F_e": []}, name="step")
+        f = figure(title="nonlinear step (IDAS)", height=260, sizing_mode="stretch_width", x_axis_label="t [s]",
+                   y_axis_label="force [N]")
+        f.line("t", "F_set", source=self.step_source, color="black", line_dash="dashed", legend_label="F_set")
+        f.line("t", "F_e", source=self.step_source, color="#d62728", legend_label="F_e")
+        self.sine_source = ColumnDataSource({"w": [], "mag": [], "jac": []}, name="sine")
+        g = figure(title="Fig. 6: sine-stream (dots) against the Jacobian (line)", x_axis_type="log", height=260,
+                   sizing_mode="stretch_width", x_axis_label="omega [rad/s]", y_axis_label="dB")
+        g.scatter("w", "mag", source=self.sine_source, size=8, color="black")
+        g.line("w", "jac", source=self.sine_source, color="#d62728")
+        self.step_size = pn.widgets.FloatInput(name="step [N]", value=1000.0, css_classes=["pf-step-size"])
+        self.run_step = pn.widgets.Button(name="Run the nonlinear step", css_classes=["pf-run-step"])
+        self.run_sine = pn.widgets.Button(name="Run Fig. 6 (sine-stream)", css_classes=["pf-run-sine"])
+        self.stop = pn.widgets.Button(name="Stop", button_type="warning", disabled=True, css_classes=["pf-stop"])
+        self.progress = pn.indicators.Progress(value=0, max=100, visible=False, sizing_mode="stretch_width")
+        self.run_status = pn.pane.HTML("", css_classes=["pf-run-status"])
+        self._cancel = threading.Event()
+        self.run_step.on_click(lambda e: self._start(self._do_step))
+        self.run_sine.on_click(lambda e: self._start(self._do_sine))
+        self.stop.on_click(lambda e: self._cancel.set())
+        self.runs = pn.Column(pn.Row(self.step_size, self.run_step, self.run_sine, self.stop), self.progress,
+                              self.run_status, pn.pane.Bokeh(f, sizing_mode="stretch_width"),
+                              pn.pane.Bokeh(g, sizing_mode="stretch_width"), sizing_mode="stretch_width")
+
+    def _start(self, job):
+        self._cancel.clear()
+        self.run_step.disabled = self.run_sine.disabled = True
+        self.stop.disabled = False
+        self.progress.visible, self.progress.value = True, 0
+        doc = self._doc = self.pn.state.curdoc  # the session's document: the worker thread changes it through it
+
+        def work():
+            try:
+                result = job()
+                msg = result
+            except (PneuforceError, ValueError, RuntimeError) as exc:
+                msg = f"stopped: {exc}"
+            self._finish(doc, msg)
+
+        threading.Thread(target=work, daemon=True).start()
+
+    def _finish(self, doc, msg):
+        def done():
+            self.run_status.object = f"<span id='pf-run-done'>{msg}</span>"
+            self.run_step.disabled = self.run_sine.disabled = False
+            self.stop.disabled = True
+            self.progress.visible = False
+
+        if doc is not None and getattr(doc, "session_context", None) is not None:
+            doc.add_next_tick_callback(done)
+        else:
+            done()
+
+    def _do_step(self) -> str:
+        import time
+
+        tic = time.perf_counter()
+        r = self.state.step(float(self.step_size.value or 1000.0))
+        self._push(lambda: setattr(self.step_source, "data", {k: v.tolist() for k, v in r.items()}))
+        return f"step of {self.step_size.value:g} N: F_e at 1 s {r['F_e'][-1]:.5g} N, computed in " \
+               f"{time.perf_counter() - tic:.2f} s"
+
+    def _do_sine(self) -> str:
+        rows = []
+
+        def progress(k, n):
+            self._push(lambda: setattr(self.progress, "value", int(100 * k / n)))
+
+        rows = self.state.sine_stream(SINE_OMEGAS, amplitude=1000.0, cancelled=self._cancel.is_set, progress=progress)
+        a = np.array(rows) if rows else np.zeros((0, 5))
+        self._push(lambda: setattr(self.sine_source, "data", {"w": a[:, 0].tolist(), "mag": a[:, 1].tolist(),
+                                                               "jac": a[:, 3].tolist()}))
+        stopped = len(rows) < len(SINE_OMEGAS)
+        return f"sine-stream: {len(rows)} of {len(SINE_OMEGAS)} frequencies" + (" (stopped)" if stopped else "")
+
+    def _push(self, fn):
+        doc = getattr(self, "_doc", None)
+        if doc is not None and getattr(doc, "session_context", None) is not None:
+            doc.add_next_tick_callback(fn)
+        else:
+            fn()
+
+    # ------------------------------------------------------------------------------------------ files
+    def _bench_file(self):
+        import io
+
+        return io.BytesIO(self.state.bench_toml())
+
+    def _c_zip(self):
+        import io
+
+        return io.BytesIO(self.state.export_zip())
+
+    def layout(self):
+        """A plain two-column page: no template, whose themes fetch web fonts (the page loads nothing from the
+        internet)."""
+        pn = self.pn
+        head = pn.pane.HTML("<h2 id='pf-title'>pneuforce studio</h2>")
+        return pn.Row(pn.Column(*self.sidebar, width=380), pn.Column(head, *self.main, sizing_mode="stretch_width"),
+                      sizing_mode="stretch_width")
+
+
+def make_app(bench_name: str):
+    """One session's page; the gains of a permalink (``?K_p=...&K_i=...``) are taken from the URL."""
+    import panel as pn
+
+    pn.extension(notifications=False)
+    s = Studio(bench_name)
+    args = pn.state.session_args or {}
+    for key in ("K_p", "K_i"):
+        if key in args:
+            try:
+                s.gains[key].value = float(args[key][0].decode())
+            except ValueError:
+                s._say(f"{key} in the link: {args[key][0].decode()!r} is not a number")
+    return s.layout()
+
+
+def serve(bench_name: str, port: int = 5006, show: bool = True):
+    """Serve the page on 127.0.0.1 until stopped."""
+    import panel as pn
+
+    load_bench(bench_name)  # a bad name is refused before the server starts
+    pn.serve({"/": lambda: make_app(bench_name)}, port=port, address="127.0.0.1", show=show, threaded=False,
+             websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"], title="pneuforce studio",
+             print_url=True)

@@ -1,0 +1,176 @@
+"""What the design page computes, without the page: every figure through the API the command line uses.
+
+:class:`Design` holds a bench and the PI's gains; its methods are the page's views and actions, each one call of the
+toolkit's own functions (nothing here restates physics or control maths): the linear views
+(:func:`~pneuforce.analysis.loop.loop_model`, :func:`~pneuforce.analysis.margins.loop_figures`,
+:func:`~pneuforce.analysis.freqresp.bode_data`), the design (:func:`~pneuforce.control.tuning.tune_pi`), the
+nonlinear step (:func:`~pneuforce.analysis.simulate.simulate`), Fig. 6 by sine-stream
+(:func:`~pneuforce.analysis.sinestream.frequency_response`, one frequency at a time so that it can stop between
+them), the bench file with the new gains and the exported C (:func:`~pneuforce.control.export.export_pi`). The page
+(:mod:`pneuforce.app.studio`) only shows them; the tests compare the two.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError, ParameterError
+from ..model.params import PARAM_NAMES, Bench
+
+__all__ = ["Design", "GROUPS", "bench_groups", "OMEGA"]
+
+#: the frequency grid of the page's Bode plots [rad/s]
+OMEGA = np.logspace(-1, 4, 400)
+#: the bench file's groups when it has none of its own (``# ---- name ----`` comment lines)
+GROUPS = {"parameters": ()}
+
+
+def bench_groups(bench: Bench) -> dict[str, list[str]]:
+    """``{group: [key, ...]}`` of the bench's numeric parameters in the order and groups of its file (the
+    ``# ---- name ----`` comment lines), the keys the file does not name under "other"."""
+    import re
+
+    groups: dict[str, list[str]] = {}
+    current = "parameters"
+    names = set(PARAM_NAMES)
+    seen = set()
+    try:
+        lines = Path(bench.source).read_text(encoding="utf-8").splitlines()
+    except OSError:
+        lines = []
+    for line in lines:
+        m = re.match(r"^#\s*-+\s*(.*?)\s*-+\s*$", line)
+        if m:
+            current = m.group(1)
+            continue
+        k = re.match(r"^([A-Za-z_][A-Za-z0-9_]*)\s*=", line)
+        if k and k.group(1) in names and k.group(1) not in seen:
+            groups.setdefault(current, []).append(k.group(1))
+            seen.add(k.group(1))
+    rest = sorted(names - seen)
+    if rest:
+        groups["other"] = rest
+    return groups
+
+
+@dataclass
+class Design:
+    """A bench and the PI's gains under design; ``targets`` the design panel's (``gm``, ``pm``, ``ms``,
+    ``crossover``)."""
+
+    bench: Bench
+    K_p: float
+    K_i: float
+    targets: dict = field(default_factory=lambda: {"gm": 10.0, "pm": 60.0, "ms": None, "crossover": None})
+
+    @classmethod
+    def of(cls, bench: Bench) -> Design:
+        return cls(bench, float(bench.K_p), float(bench.K_i))
+
+    def set_value(self, key: str, value: float) -> None:
+        """One bench value [SI] or gain; a value the bench refuses raises the bench's own error (the CLI's
+        message) and changes nothing."""
+        if key in ("K_p", "K_i"):
+            if not (math.isfinite(value) and value >= 0):
+                raise InputError(f"{key} = {value!r}: must be a finite number >= 0")
+            if key == "K_p" and value == 0 and self.K_i == 0:
+                raise InputError("K_p = 0 with K_i = 0: the loop has no controller")
+        self.bench = self.bench.replace(**{key: value})  # ParameterError with the key, the unit and the range
+        if key in ("K_p", "K_i"):
+            setattr(self, key, float(value))
+
+    def current(self) -> Bench:
+        return self.bench.replace(K_p=self.K_p, K_i=self.K_i)
+
+    def linear(self) -> dict:
+        """The live views: per model (secant, Jacobian) its margins, crossovers, bandwidth, Ms and the Bode data of
+        the loop and the closed loop on :data:`OMEGA`."""
+        from ..analysis.freqresp import bode_data
+        from ..analysis.loop import loop_model
+        from ..analysis.margins import loop_figures
+
+        out = {}
+        for model in ("secant", "jacobian"):
+            lm = loop_model(self.bench, model).with_gains(self.K_p, self.K_i)
+            fig = loop_figures(self.bench, loop=lm, ms=True)
+            magL, phL = bode_data(lm.L, OMEGA)
+            magT, phT = bode_data(lm.T, OMEGA)
+            out[model] = {"figures": fig, "L_mag_db": magL, "L_phase_deg": phL, "T_mag_db": magT,
+                          "T_phase_deg": phT}
+        return out
+
+    def design(self, gm=None, pm=None, ms=None, crossover=None, model: str = "secant") -> dict:
+        """The tuner's gains for the targets (``tune`` on the command line); they become the design's."""
+        from ..analysis.loop import loop_model
+        from ..control.tuning import tune_pi
+
+        self.targets = {"gm": gm, "pm": pm, "ms": ms, "crossover": crossover}
+        res = tune_pi(loop_model(self.bench, model), gm=gm, pm=pm, ms=ms, crossover=crossover)
+        self.K_p, self.K_i = float(res.K_p), float(res.K_i)
+        return res.to_dict()
+
+    def step(self, size: float = 1000.0, duration: float = 1.0) -> dict:
+        """The nonlinear step of ``size`` [N] on IDAS: times, setpoint and load-cell force."""
+        from ..analysis.simulate import simulate
+        from ..model.signals import RodStill, Scenario, Step
+
+        res = simulate(self.current(), Scenario(Step(size, 0.0, 0.01, 1e-3), RodStill()), duration)
+        return {"t": np.asarray(res.t), "F_set": np.asarray(res["F_set"]), "F_e": np.asarray(res["F_e"])}
+
+    def sine_stream(self, omegas, amplitude: float = 1000.0, cancelled=lambda: False, progress=lambda k, n: None):
+        """Fig. 6 at ``omegas`` [rad/s], one frequency at a time (stopping between them when ``cancelled()``):
+        rows ``(omega, nonlinear gain [dB], phase [deg], Jacobian gain [dB], phase [deg])``."""
+        from ..analysis.sinestream import frequency_response
+
+        rows = []
+        for k, w in enumerate(omegas):
+            if cancelled():
+                break
+            df = frequency_response(self.current(), [float(w)], amplitude, workers=1, progress=False).frame
+            r = df.iloc[0]
+            rows.append((float(w), float(r["nonlinear_mag_db"]), float(r["nonlinear_phase_deg"]),
+                         float(r["jacobian_mag_db"]), float(r["jacobian_phase_deg"])))
+            progress(k + 1, len(omegas))
+        return rows
+
+    def bench_toml(self) -> bytes:
+        """The bench file with the design's gains (provenance ``tuned``, the targets in the note) and the tracking
+        time that follows them (docs/controllers.md K4), checked by loading it back."""
+        from ..analysis.fit import write_values
+
+        targets = ", ".join(f"{k} {v:g}" for k, v in self.targets.items() if v is not None) or "none"
+        note = f"tuned in pneuforce studio (targets: {targets})"
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "bench.toml"
+            write_values(out, {"K_p": self.K_p, "K_i": self.K_i, "T_aw": self.K_p / self.K_i if self.K_i > 0
+                               else self.bench.T_aw}, {"K_p": note, "K_i": note, "T_aw": "derived: K_p/K_i"},
+                         source=self.bench.source, provenance={"K_p": "tuned", "K_i": "tuned", "T_aw": "derived"})
+            return out.read_bytes()
+
+    def export_zip(self, Ts: float = 1e-3) -> bytes:
+        """The PI as ``pneuforce export`` writes it, zipped."""
+        from ..control.export import export_pi
+
+        with tempfile.TemporaryDirectory() as tmp:
+            files = export_pi(self.current(), Path(tmp) / "pi", Ts)
+            buf = io.BytesIO()
+            with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+                for name, path in sorted(files.items()):
+                    z.write(path, f"pi/{name}")
+            return buf.getvalue()
+
+
+def check_value(bench: Bench, key: str, value) -> str | None:
+    """The one-line message the bench gives for ``key = value`` (None when it takes it)."""
+    try:
+        bench.replace(**{key: value})
+    except (ParameterError, InputError, ValueError, TypeError) as exc:
+        return str(exc)
+    return None

@@ -1,0 +1,60 @@
+"""What the design page computes, without a browser (docs/studio.md D2): the same API calls as the command line."""
+
+import io
+import zipfile
+
+import pytest
+
+from pneuforce.analysis.loop import loop_model
+from pneuforce.analysis.margins import loop_figures
+from pneuforce.app.studio_state import Design, bench_groups, check_value
+from pneuforce.control.tuning import tune_pi
+from pneuforce.errors import PneuforceError
+from pneuforce.model.benchfile import load_bench
+
+
+def test_the_views_are_the_apis(bench):
+    d = Design.of(bench)
+    d.set_value("K_p", 12.0)
+    v = d.linear()
+    ref = loop_figures(bench, loop=loop_model(bench, "jacobian").with_gains(12.0, bench.K_i), ms=True)
+    assert v["jacobian"]["figures"] == ref
+
+
+def test_the_design_saves_a_bench_that_loads_back(bench, tmp_path):
+    """The tuner's gains (as ``tune`` gives them), written into the bench file with provenance ``tuned``, the
+    targets in the note and the tracking time rewritten by K4's rule; the rest of the file kept."""
+    d = Design.of(bench)
+    d.design(gm=10.0, pm=60.0)
+    r = tune_pi(loop_model(bench, "secant"), gm=10.0, pm=60.0)
+    assert (d.K_p, d.K_i) == (r.K_p, r.K_i)
+    p = tmp_path / "tuned.toml"
+    p.write_bytes(d.bench_toml())
+    b = load_bench(p)
+    assert (b.K_p, b.K_i, b.T_aw) == (d.K_p, d.K_i, d.K_p / d.K_i)
+    assert b.provenance["K_p"] == "tuned" and "gm 10, pm 60" in b.notes["K_p"]
+    assert b.C_max == bench.C_max and b.provenance["C_max"] == bench.provenance["C_max"]
+
+
+def test_a_bad_value_changes_nothing_and_says_why(bench):
+    d = Design.of(bench)
+    with pytest.raises(PneuforceError, match="C_max"):
+        d.set_value("C_max", -1.0)
+    assert d.bench.C_max == bench.C_max
+    assert "C_max" in check_value(bench, "C_max", -1.0) and check_value(bench, "C_max", 8e-8) is None
+    with pytest.raises(PneuforceError, match="K_p"):
+        d.set_value("K_p", float("nan"))
+
+
+def test_the_export_and_the_groups(bench):
+    names = zipfile.ZipFile(io.BytesIO(Design.of(bench).export_zip())).namelist()
+    assert "pi/pneuforce_pi.c" in names and "pi/bench_params.h" in names
+    g = bench_groups(bench)
+    assert "valve" in g and "C_max" in g["valve"] and "K_p" in g["controller"]
+
+
+def test_the_sine_stream_stops_between_frequencies(bench):
+    calls = []
+    rows = Design.of(bench).sine_stream([10.0, 20.0, 30.0], cancelled=lambda: len(calls) >= 1,
+                                        progress=lambda k, n: calls.append(k))
+    assert len(rows) == 1 and calls == [1]
