@@ -139,12 +139,17 @@ class Studio:
         self.refresh()
 
     def refresh(self) -> None:
-        """Every linear view from :meth:`Design.linear` (the API's margins and Bode data)."""
+        """Every linear view from :meth:`Design.linear` (the API's margins and Bode data), sent to the browser as one
+        batch of changes."""
         try:
             views = self.state.linear()
         except (PneuforceError, ValueError) as exc:
             self._say(str(exc))
             return
+        with self.pn.io.hold():
+            self._show(views)
+
+    def _show(self, views: dict) -> None:
         self._say("")
         for m, v in views.items():
             self.sources[(m, "L")].data = {"w": OMEGA, "mag": v["L_mag_db"], "ph": v["L_phase_deg"]}
@@ -295,7 +300,9 @@ def serve(bench_name: str, port: int = 5006, show: bool = True):
     """Serve the page on 127.0.0.1 until stopped."""
     import panel as pn
 
-    load_bench(bench_name)  # a bad name is refused before the server starts
+    # a bad name is refused before the server starts, and the bench's linear models are built once before it
+    # listens (they are cached), so that the first page does not wait for them
+    Design.of(load_bench(bench_name)).linear()
     pn.serve({"/": lambda: make_app(bench_name)}, port=port, address="127.0.0.1", show=show, threaded=False,
              websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"], title="pneuforce studio",
              print_url=True)

@@ -27,7 +27,7 @@ from ..model.params import PARAM_NAMES, Bench
 __all__ = ["Design", "GROUPS", "bench_groups", "OMEGA"]
 
 #: the frequency grid of the page's Bode plots [rad/s]
-OMEGA = np.logspace(-1, 4, 400)
+OMEGA = np.logspace(-1, 4, 200)
 #: the bench file's groups when it has none of its own (``# ---- name ----`` comment lines)
 GROUPS = {"parameters": ()}
 
