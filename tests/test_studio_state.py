@@ -58,3 +58,21 @@ def test_the_sine_stream_stops_between_frequencies(bench):
     rows = Design.of(bench).sine_stream([10.0, 20.0, 30.0], cancelled=lambda: len(calls) >= 1,
                                         progress=lambda k, n: calls.append(k))
     assert len(rows) == 1 and calls == [1]
+
+
+@pytest.mark.slow
+def test_the_load_simulation_on_request_is_loadsims_and_stops_between_controllers(bench):
+    """The page's load simulation is ``run_loadsim`` on the shipped profile with the design's bench (the same RMS),
+    and a stop after the first controller leaves the second unrun."""
+    import dataclasses
+
+    from pneuforce.control.loadsim import load_loadsim_spec, run_loadsim
+    from pneuforce.model.benchfile import synthesis_dir
+
+    done = []
+    r = Design.of(bench).loadsim(duration=0.6, settle=0.2, cancelled=lambda: bool(done),
+                                 progress=lambda k, n: done.append(k))
+    assert list(r) == ["pi"] and done == [1]
+    spec = load_loadsim_spec(synthesis_dir() / "loadsim_sine_20mm_1Hz.toml")
+    ref = run_loadsim(dataclasses.replace(spec, bench=bench, duration=0.6, settle=0.2, controllers=("pi",)))
+    assert r["pi"]["rms_N"] == ref.summary()["controllers"][0]["surplus_rms_N"]

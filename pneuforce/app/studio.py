@@ -10,7 +10,7 @@ What the page computes is :class:`~pneuforce.app.studio_state.Design`'s; this mo
 * live: the Bode plots of the loop and the closed loop (secant and Jacobian) and their margins, redrawn on every
   change;
 * on request, with a progress bar and a stop button: the nonlinear step on IDAS, Fig. 6 by sine-stream at a few
-  frequencies;
+  frequencies, the 20 mm / 1 Hz load simulation with and without the flow feedforward;
 * the bench file with the new gains, the exported C as a zip, and a permalink (the gains and targets in the URL);
 * a value the bench refuses is answered in place with the command line's one-line message.
 """
@@ -188,23 +188,31 @@ class Studio:
                    sizing_mode="stretch_width", x_axis_label="omega [rad/s]", y_axis_label="dB")
         g.scatter("w", "mag", source=self.sine_source, size=8, color="black")
         g.line("w", "jac", source=self.sine_source, color="#d62728")
+        self.ls_source = ColumnDataSource({"t": [], "pi": [], "ff": []}, name="loadsim")
+        h = figure(title="load simulation, 20 mm / 1 Hz: surplus force F_e - F_set", height=260,
+                   sizing_mode="stretch_width", x_axis_label="t [s]", y_axis_label="N")
+        h.line("t", "pi", source=self.ls_source, color="#7f7f7f", legend_label="PI")
+        h.line("t", "ff", source=self.ls_source, color="#2ca02c", legend_label="PI + flow feedforward")
         self.step_size = pn.widgets.FloatInput(name="step [N]", value=1000.0, css_classes=["pf-step-size"])
         self.run_step = pn.widgets.Button(name="Run the nonlinear step", css_classes=["pf-run-step"])
         self.run_sine = pn.widgets.Button(name="Run Fig. 6 (sine-stream)", css_classes=["pf-run-sine"])
+        self.run_ls = pn.widgets.Button(name="Run the load simulation", css_classes=["pf-run-loadsim"])
         self.stop = pn.widgets.Button(name="Stop", button_type="warning", disabled=True, css_classes=["pf-stop"])
         self.progress = pn.indicators.Progress(value=0, max=100, visible=False, sizing_mode="stretch_width")
         self.run_status = pn.pane.HTML("", css_classes=["pf-run-status"])
         self._cancel = threading.Event()
         self.run_step.on_click(lambda e: self._start(self._do_step))
         self.run_sine.on_click(lambda e: self._start(self._do_sine))
+        self.run_ls.on_click(lambda e: self._start(self._do_loadsim))
         self.stop.on_click(lambda e: self._cancel.set())
-        self.runs = pn.Column(pn.Row(self.step_size, self.run_step, self.run_sine, self.stop), self.progress,
-                              self.run_status, pn.pane.Bokeh(f, sizing_mode="stretch_width"),
-                              pn.pane.Bokeh(g, sizing_mode="stretch_width"), sizing_mode="stretch_width")
+        self.runs = pn.Column(pn.Row(self.step_size, self.run_step, self.run_sine, self.run_ls, self.stop),
+                              self.progress, self.run_status, pn.pane.Bokeh(f, sizing_mode="stretch_width"),
+                              pn.pane.Bokeh(g, sizing_mode="stretch_width"),
+                              pn.pane.Bokeh(h, sizing_mode="stretch_width"), sizing_mode="stretch_width")
 
     def _start(self, job):
         self._cancel.clear()
-        self.run_step.disabled = self.run_sine.disabled = True
+        self.run_step.disabled = self.run_sine.disabled = self.run_ls.disabled = True
         self.stop.disabled = False
         self.progress.visible, self.progress.value = True, 0
         doc = self._doc = self.pn.state.curdoc  # the session's document: the worker thread changes it through it
@@ -222,7 +230,7 @@ class Studio:
     def _finish(self, doc, msg):
         def done():
             self.run_status.object = f"<span id='pf-run-done'>{msg}</span>"
-            self.run_step.disabled = self.run_sine.disabled = False
+            self.run_step.disabled = self.run_sine.disabled = self.run_ls.disabled = False
             self.stop.disabled = True
             self.progress.visible = False
 
@@ -252,6 +260,19 @@ class Studio:
                                                                "jac": a[:, 3].tolist()}))
         stopped = len(rows) < len(SINE_OMEGAS)
         return f"sine-stream: {len(rows)} of {len(SINE_OMEGAS)} frequencies" + (" (stopped)" if stopped else "")
+
+    def _do_loadsim(self) -> str:
+        def progress(k, n):
+            self._push(lambda: setattr(self.progress, "value", int(100 * k / n)))
+
+        r = self.state.loadsim(cancelled=self._cancel.is_set, progress=progress)
+        if "pi" in r:
+            data = {"t": r["pi"]["t"].tolist(), "pi": r["pi"]["surplus_N"].tolist(),
+                    "ff": (r["pi+ff_flow"]["surplus_N"] if "pi+ff_flow" in r else np.full(len(r["pi"]["t"]),
+                                                                                        np.nan)).tolist()}
+            self._push(lambda: setattr(self.ls_source, "data", data))
+        rms = ", ".join(f"{k} {v['rms_N']:.4g} N" for k, v in r.items())
+        return f"load simulation: surplus RMS after 0.5 s {rms}" + ("" if len(r) == 2 else " (stopped)")
 
     def _push(self, fn):
         doc = getattr(self, "_doc", None)

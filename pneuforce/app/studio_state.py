@@ -140,6 +140,29 @@ class Design:
             progress(k + 1, len(omegas))
         return rows
 
+    def loadsim(self, profile: str = "loadsim_sine_20mm_1Hz", duration: float = 1.5, settle: float = 0.5,
+                controllers=("pi", "pi+ff_flow"), cancelled=lambda: False, progress=lambda k, n: None) -> dict:
+        """A shipped load-simulation profile on the design's bench (``pneuforce loadsim``), one controller at a time
+        (stopping between them when ``cancelled()``): per controller its times, surplus force and RMS after
+        ``settle`` [s]."""
+        import dataclasses
+
+        from ..control.loadsim import load_loadsim_spec, run_loadsim
+        from ..model.benchfile import synthesis_dir
+
+        spec = load_loadsim_spec(synthesis_dir() / f"{profile}.toml")
+        spec = dataclasses.replace(spec, bench=self.current(), duration=duration, settle=settle)
+        out = {}
+        for k, name in enumerate(controllers):
+            if cancelled():
+                break
+            res = run_loadsim(dataclasses.replace(spec, controllers=(name,)), budget=None)
+            df = res.frames[name]
+            out[name] = {"t": df["t_s"].to_numpy(), "surplus_N": df["surplus_N"].to_numpy(),
+                         "rms_N": res.summary()["controllers"][0]["surplus_rms_N"]}
+            progress(k + 1, len(controllers))
+        return out
+
     def bench_toml(self) -> bytes:
         """The bench file with the design's gains (provenance ``tuned``, the targets in the note) and the tracking
         time that follows them (docs/controllers.md K4), checked by loading it back."""
