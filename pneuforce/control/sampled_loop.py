@@ -14,7 +14,7 @@ import numpy as np
 from ..analysis.operating import trim
 from ..analysis.simulate import dae_functions, interval_integrator, stretch_integrator
 from ..errors import SimulationError
-from ..fastcall import buffered
+from ..fastcall import FastFunction, buffered
 from ..model.plant import plant_for
 from ..model.signals import Constant, Scenario
 
@@ -34,6 +34,11 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
     x, z = loop["x0"].copy(), loop["z0"].copy()
     rng = np.random.default_rng(sc.seed)  # the same noise sequence for every controller
     rows = []
+    # the plant's outputs and the inputs at each sample through numpy buffers (a plain Function call converts every
+    # argument through DM: a third of a sample's time, BENCHMARKS.md "Sampled signals")
+    outputs = FastFunction(plant.f)
+    i_y = [plant.f.name_out(i) for i in range(plant.f.n_out())].index("y")
+    inputs = FastFunction(inputs_fun)
     bar = tqdm(total=n_steps, disable=not progress, desc=f"{label} {sc.name}", unit="step")
     for k in range(n_steps):
         tk = k * Ts
@@ -41,8 +46,8 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
         V, info = ctrl.step(k, y_meas, F_ref)
         th = np.concatenate([[V], theta_rod])
         wk = loop["held"].u_columns([tk])
-        uk = np.asarray(inputs_fun(tk, th, wk)).ravel()
-        yk = plant.evaluate(x, z, uk, p)["y"]
+        uk = inputs(tk, th, wk)[0].ravel()
+        yk = outputs(x, z, uk, p)[i_y].ravel()
         extra = info.get("extra", {})
         rows.append((tk, F_ref[k], float(yk[iFe]), x[iP1], x[iP2], x[iF], V, info["controller_time_s"],
                      info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
