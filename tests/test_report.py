@@ -39,6 +39,22 @@ def test_the_parts_in_parallel_are_the_parts_in_order(report, tmp_path):
     assert set(figs) <= set(R["figures"])
 
 
+def test_the_robustness_section_holds_its_own_checks(report):
+    """The report's robustness part (docs/robustness.md RB2-RB3): every sample has a loop, the percentiles are
+    ordered and hold the nominal loop's margin, and the worst case of the box is at or below the smallest margin of
+    the Monte Carlo samples (the box holds them all: three standard deviations of a normal entry, the bounds of the
+    others)."""
+    out, R = report
+    rb = R["robustness"]
+    assert rb["failed"] == 0 and rb["samples"] == 100
+    p = rb["percentiles"]["gain_margin_db"]
+    assert p["p0"] <= p["p5"] <= p["p50"] <= p["p95"] <= p["p100"]
+    assert p["p0"] <= rb["nominal"]["gain_margin_db"] <= p["p100"]
+    assert rb["worst_case"]["value"] <= p["p0"] + 1e-9
+    assert (out / "robustness.png").stat().st_size > 5000
+    assert "How robust is the paper's loop?" in (out / "report.md").read_text()
+
+
 @pytest.mark.slow
 def test_report_files(report):
     out, R = report

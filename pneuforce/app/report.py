@@ -199,6 +199,22 @@ class ReportParts:
         except JobSpecError as exc:  # another bench may not follow the paper bench's profile: say so
             self.R["loadsim"] = {"profile": spec.name, "refused": str(exc)}
 
+    # 9. robustness over the bench's uncertainty file, when it has one (docs/robustness.md RB2-RB3)
+    def robustness(self):
+        from ..analysis.robust import monte_carlo, worst_case
+        from ..model.benchfile import UNCERTAINTY_SUFFIX, models_dir
+        from ..model.uncertainty import load_uncertainty
+
+        path = models_dir() / f"{self.bench.name}{UNCERTAINTY_SUFFIX}.toml"
+        if not path.is_file():
+            self.R["robustness"] = {"skipped": f"no uncertainty file {path.name} beside the bench"}
+            return
+        unc = load_uncertainty(path, self.bench)
+        res = monte_carlo(unc, 100 if self.quick else 400, seed=0, workers=1)
+        res.worst = worst_case(unc, workers=1, starts=1 if self.quick else 3)
+        self.R["robustness"] = {**res.summary(), "file": path.name}
+        self.save(res.plot(), "robustness")
+
     # 8. calibration: one loop on synthetic data (a perturbed truth, recordings with noise, the fit, margins)
     def calibration(self):
         from ..analysis.calibration_loop import calibration_loop, plot_calibration_loop
@@ -216,7 +232,7 @@ class ReportParts:
 #: the report's parts in order: (progress label, ReportParts method)
 PARTS = (("secant check and Figs. 2-3", "secant"), ("margins", "margins"), ("Fig. 6 (sine-stream)", "fig6"),
          ("validity map", "validity"), ("PI tuning", "pi"), ("MPC scenarios", "mpc"), ("load simulation", "loadsim"),
-         ("calibration", "calibration"))
+         ("calibration", "calibration"), ("robustness", "robustness"))
 
 
 def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, progress: bool = True,

@@ -25,7 +25,8 @@ __all__ = ["TASKS", "run_parallel", "run_task", "merge", "ReportWorkerDied"]
 TASKS = (("load simulation", [("loadsim", None)]), ("validity map", [("validity", None)]),
          ("margins and Fig. 6", [("margins", None), ("fig6", None)]),
          ("MPC mpc_sine", [("mpc", "mpc_sine")]), ("MPC mpc_rod_speed", [("mpc", "mpc_rod_speed")]),
-         ("MPC mpc_steps", [("mpc", "mpc_steps")]), ("calibration", [("calibration", None)]),
+         ("MPC mpc_steps", [("mpc", "mpc_steps")]), ("robustness", [("robustness", None)]),
+         ("calibration", [("calibration", None)]),
          ("secant check and PI tuning", [("secant", None), ("pi", None)]))
 
 

@@ -36,7 +36,7 @@ def render_markdown(R: dict, paper: dict = PAPER_FIGURES) -> str:
     L = _head_markdown(R) + _secant_markdown(R) + _margins_markdown(R, paper) + _fig6_markdown(R)
     L += ["# Beyond the paper", ""] + _fidelity_markdown(R.get("fidelity")) + _validity_markdown(R) + _pi_markdown(R)
     L += _mpc_markdown(R) + _smc_markdown(R.get("mpc", {})) + _loadsim_markdown(R.get("loadsim"))
-    L += _calibration_markdown(R.get("calibration"))
+    L += _robust_markdown(R.get("robustness")) + _calibration_markdown(R.get("calibration"))
     L += [f"*Built in {R['wall_time_s']:.0f} s.*", ""]
     return "\n".join(L)
 
@@ -261,6 +261,36 @@ def _fidelity_markdown(fd: dict | None) -> list[str]:
 
 def _kappa_text(R: dict) -> str:
     return str(R.get("kappa", 1.4))
+
+
+def _robust_markdown(rb: dict | None) -> list[str]:
+    """How robust the bench's loop is over its uncertainty file: percentiles, the targets' probability, the worst
+    case of the box (docs/robustness.md RB2-RB3)."""
+    if not rb:
+        return []
+    L = ["## How robust is the paper's loop?", ""]
+    if "skipped" in rb:
+        return L + [f"Not computed: {rb['skipped']}.", ""]
+    names = {"gain_margin_db": "GM [dB]", "phase_margin_deg": "PM [deg]", "gain_crossover_rad_s": "gain crossover "
+             "[rad/s]", "disk_margin": "disk margin", "ms": "Ms", "bandwidth_hz": "bandwidth [Hz]"}
+    L += [f"The exact Jacobian loop at each of {rb['samples']} samples of `models/{rb['file']}` (each entry with its "
+          f"reason), linearised at its own equilibrium holding {rb['force_N']:g} N (docs/robustness.md RB2); "
+          f"{rb['failed']} samples without a loop.", "",
+          "| figure | nominal | 5 % | median | 95 % | lowest sample (Ms: highest) |", "|---|---|---|---|---|---|"]
+    for k, label in names.items():
+        p = rb["percentiles"][k]
+        worst = p["p100"] if k == "ms" else p["p0"]
+        L.append(f"| {label} | {fmt(rb['nominal'][k])} | {fmt(p['p5'])} | {fmt(p['p50'])} | {fmt(p['p95'])} | "
+                 f"{fmt(worst)} |")
+    prob = ", ".join(f"{k}: {100 * v:.3g} %" for k, v in rb["probability"].items())
+    L += ["", f"Probability of meeting the design targets over the samples: {prob}."]
+    w = rb.get("worst_case")
+    if w:
+        corner = ", ".join(f"{k} {v}" for k, v in w["where"].items())
+        L += ["", f"The smallest gain margin over the file's box (its corners, then a bounded local search; "
+              f"docs/robustness.md RB3): {fmt(w['value'])} dB, at {corner} ({w['evaluations']} evaluations)."]
+    L += ["", "![robustness](robustness.png)", ""]
+    return L
 
 
 def _calibration_markdown(c: dict | None) -> list[str]:
