@@ -8,13 +8,9 @@ int main(int argc, char **argv) {
     pf_smc_state s;
     const int rec = 10;
     double *in, *t, V = 0.0;
-    long n, k, r, reps = argc > 2 ? atol(argv[2]) : 5;
+    long n, k, r, reps;
     struct timespec a, b;
-    if (argc < 2 || !(in = pf_read_inputs(argv[1], rec, &n))) {
-        fprintf(stderr, "usage: %s inputs.bin [repeats]\n", argv[0]);
-        return 2;
-    }
-    t = malloc(sizeof(double) * n * reps);
+    if (!(in = pf_start(argc, argv, rec, &n, &reps, &t))) return 2;
     for (r = 0; r < reps; ++r) {
         pf_smc_init(&s);
         for (k = 0; k < n; ++k) {

@@ -26,6 +26,19 @@ static double *pf_read_inputs(const char *path, int rec, long *n) {
     return in;
 }
 
+/* The command line's inputs (argv[1]: the file, argv[2]: repeats, default 5) and a buffer for every step's time;
+   NULL, after the usage line, when they cannot be read. */
+static double *pf_start(int argc, char **argv, int rec, long *n, long *reps, double **t) {
+    double *in;
+    *reps = argc > 2 ? atol(argv[2]) : 5;
+    if (argc < 2 || !(in = pf_read_inputs(argv[1], rec, n))) {
+        fprintf(stderr, "usage: %s inputs.bin [repeats]\n", argv[0]);
+        return NULL;
+    }
+    *t = malloc(sizeof(double) * *n * *reps);
+    return in;
+}
+
 static double pf_us(const struct timespec *a, const struct timespec *b) {
     return (b->tv_sec - a->tv_sec) * 1e6 + (b->tv_nsec - a->tv_nsec) * 1e-3;
 }

@@ -83,13 +83,13 @@ def test_the_equivalent_control_cancels_the_nominal_force_dynamics(bench, design
 
 
 def test_inside_the_layer_the_loop_is_its_linear_part(bench, design):
-    """A 40 N step about the trim at 1 kN (``|s|`` stays two decades inside the layer) in the sampled loop against
+    """A 5 N step about the trim at 1 kN (``|s|`` stays within a twentieth of the layer) in the sampled loop against
     the nonlinear plant, and the same sampled reference through the linear loop of :func:`smc_loop` with the law's
     reference-rate term: the load-cell force agrees to 5 % of the step at every sample and to 0.1 % at the end (seen:
-    3.4 % and 0.04 %). The gap is the port switch: the law inverts the side its asked conductance is on, but the
+    3.2 % and 0.07 %). The gap is the port switch: the law inverts the side its asked conductance is on, but the
     lightly damped spool (xi_n = 0.32) swings through the closed position after the ramp, where the other side's
     slope (7 % different at 1 kN) acts; the Jacobian holds the mean of the two.)"""
-    sc = MPCScenario("small_step", bench, MPCSettings(Ts=1e-3, point_force=1000.0), Step(1040.0, 1000.0, 0.01, 0.005),
+    sc = MPCScenario("small_step", bench, MPCSettings(Ts=1e-3, point_force=1000.0), Step(1005.0, 1000.0, 0.01, 0.005),
                      RodStill(), 0.25, controllers=("smc",))
     run = run_mpc(sc, smc_designs={"smc": design})
     lg = run.logs["smc"]
@@ -106,7 +106,7 @@ def test_inside_the_layer_the_loop_is_its_linear_part(bench, design):
     _, y = control.forced_response(T, U=r / 1e3)
     F_lin = 1000.0 + 1e3 * np.asarray(y).ravel()
     gap = np.abs(lg["F_m_N"].to_numpy() - F_lin)
-    assert np.max(gap) < 0.05 * 40.0 and gap[-1] < 1e-3 * 40.0
+    assert np.max(gap) < 0.05 * 5.0 and gap[-1] < 1e-3 * 5.0
 
 
 def test_the_margins_are_python_controls(bench, design):
@@ -164,6 +164,8 @@ def test_the_gain_bound_holds_on_a_dense_sample(bench):
         gg[GAIN_NAMES.index("k")] = 0.0
         V, _, _, asked, C = (np.asarray(o).ravel() for o in f(y, np.zeros(6), y[0], q, gg, op.x, p_nom))
         assert asked[0] == pytest.approx(want)
+        if abs(C[0]) >= bench.C_max * (1 - 1e-12):
+            continue  # beyond the nominal valve there: the bound leaves such points out (the valve's, not the model's)
         x = op.x.copy()
         x[plant.state_names.index("Cv")], x[plant.state_names.index("Cv_dot")] = C[0], 0.0
         p_true = plant.param_vector(bench.replace(**vals))
@@ -179,11 +181,12 @@ def test_the_sliding_variable_reaches_the_layer_in_the_predicted_time(bench, des
     asked for 3.5 kN (``s0 = 2.5 kN``, outside the layer, no reference-rate spike): ``|s|`` enters the layer before
     ``(|s0| - phi)/eta`` (eta = ETA Delta_max, the design's bound, which assumes the spool where the law asks) plus
     the spool's own settling, ``4/(xi_n sigma_n)`` (the valve is the one part the law does not invert), and stays
-    inside after."""
+    inside after (seen: 0.32 s against 1.13 s predicted; the bound takes the model error at its largest over the
+    whole box and envelope, this plant's is smaller)."""
     from pneuforce.control.mpc_runner import run_controller, sampled_loop
 
     wrong = bench.replace(C_max=0.8 * bench.C_max, T=bench.T - 20.0, x_m=1.5 * bench.x_m)
-    sc = MPCScenario("reach", wrong, MPCSettings(Ts=1e-3), Constant(1000.0), RodStill(), 0.3)
+    sc = MPCScenario("reach", wrong, MPCSettings(Ts=1e-3), Constant(1000.0), RodStill(), 1.5)
     x_fix = trim(bench, 1000.0, loop="open").x
     inner = SlidingModeController(design, bench, x_fix)
 
@@ -216,22 +219,45 @@ def test_smc_on_the_sine_meets_the_target_without_chattering(bench):
         assert s["sliding_mode"][name]["inside_layer_fraction"] == 1.0
 
 
-def test_the_python_controller_is_the_law(bench, design):
-    """The controller's step is one call of the law with its state carried: replayed by hand over 20 samples, the
-    commands and states agree exactly."""
+def test_the_python_controller_carries_the_laws_state(bench, design):
+    """The controller's state after 20 samples against its closed form, computed apart: inside the layer and away from
+    the valve's limit the integral is ``Ts * sum(e)`` and the last reference is the last sample's; the commands are
+    the law's at each sample's own state (exactly)."""
     plant = plant_for(bench, loop="open")
     op = trim(bench, 1000.0, loop="open", plant=plant)
     ctrl = SlidingModeController(design, bench, op.x)
     f = smc_law(plant)
     rng = np.random.default_rng(0)
-    F_ref = 1000.0 + 100 * np.sin(np.arange(30) * 0.1)
-    q = design.initial_state(F_ref[0])
+    F_ref = 1000.0 + 20 * np.sin(np.arange(30) * 0.1)
+    e_sum = 0.0
     for k in range(20):
-        y = np.array([1000.0 + rng.normal(0, 20), op.x[2] + rng.normal(0, 1e3), op.x[3] + rng.normal(0, 1e3)])
+        y = np.array([1000.0 + rng.normal(0, 5), op.x[2] + rng.normal(0, 1e2), op.x[3] + rng.normal(0, 1e2)])
+        q = ctrl.q.copy() if ctrl.q is not None else design.initial_state(F_ref[0])
         V, info = ctrl.step(k, y, F_ref)
-        V2, q2, s2, _, _ = f(y, np.zeros(6), F_ref[k], q, design.gains(), op.x, plant.param_vector(bench))
-        q = np.asarray(q2).ravel()
-        assert V == float(V2) and info["extra"]["s_N"] == float(s2)
+        assert V == float(f(y, np.zeros(6), F_ref[k], q, design.gains(), op.x, plant.param_vector(bench))[0])
+        assert abs(info["extra"]["s_N"]) < design.phi and abs(V) < bench.V_max
+        e_sum += F_ref[k] - y[0]
+    assert ctrl.q[0] == pytest.approx(design.Ts * e_sum, rel=1e-12, abs=1e-12)
+    assert ctrl.q[3] == F_ref[19] and ctrl.q[1] == 0.0
+
+
+def test_the_shipped_chirp_spec_sweeps_to_30_hz_and_a_faster_one_is_refused(tmp_path):
+    """``synthesis/mpc_chirp.toml`` reads as a 1000 N chirp from 1 to 30 Hz over 2 s (units through the spec's
+    reader) with the sliding-mode law among its controllers; its first 50 ms run for those; a chirp above the
+    Nyquist frequency is refused naming ``omega1``."""
+    from pneuforce.errors import JobSpecError
+    from pneuforce.model.signals import Chirp
+
+    sc = load_mpc_spec(synthesis_dir() / "mpc_chirp.toml")
+    assert isinstance(sc.setpoint, Chirp) and "smc" in sc.controllers
+    assert (sc.setpoint.omega0, sc.setpoint.omega1) == pytest.approx((2 * math.pi, 60 * math.pi))
+    assert sc.setpoint.amplitude == 1000.0 and sc.setpoint.duration == 2.0
+    run = run_mpc(dataclasses.replace(sc, duration=0.05), controllers=("pi", "smc"))
+    assert all(np.isfinite(lg["F_e_N"]).all() and len(lg) == 50 for lg in run.logs.values())
+    bad = tmp_path / "fast.toml"
+    bad.write_text((synthesis_dir() / "mpc_chirp.toml").read_text().replace('omega1 = "30 Hz"', 'omega1 = "600 Hz"'))
+    with pytest.raises(JobSpecError, match=r"\[scenario.setpoint\] omega1 = 3769.91 rad/s: must lie in \(0, 3142\)"):
+        load_mpc_spec(bad)
 
 
 @pytest.mark.parametrize("field,value", [("k", -1.0), ("phi", 0.0), ("lam", float("nan")), ("alpha", -2.0)])

@@ -154,13 +154,12 @@ class Studio:
         for m, v in views.items():
             self.sources[(m, "L")].data = {"w": OMEGA, "mag": v["L_mag_db"], "ph": v["L_phase_deg"]}
             self.sources[(m, "T")].data = {"w": OMEGA, "mag": v["T_mag_db"], "ph": v["T_phase_deg"]}
-        data = {m: {k: float(x) for k, x in v["figures"].items()} for m, v in views.items()}
-        data["K_p"], data["K_i"] = self.state.K_p, self.state.K_i
+        figures = {m: {k: float(x) for k, x in v["figures"].items()} for m, v in views.items()}
+        data = {**figures, "K_p": self.state.K_p, "K_i": self.state.K_i}
         rows = "".join(
             f"<tr><td>{m}</td><td>{f['gain_margin_db']:.3f}</td><td>{f['phase_margin_deg']:.3f}</td>"
             f"<td>{f['gain_crossover_rad_s']:.4g}</td><td>{f['phase_crossover_rad_s']:.4g}</td>"
-            f"<td>{f['bandwidth_hz']:.3f}</td><td>{f['ms']:.3f}</td></tr>" for m, f in data.items() if m != "K_p"
-            and m != "K_i")
+            f"<td>{f['bandwidth_hz']:.3f}</td><td>{f['ms']:.3f}</td></tr>" for m, f in figures.items())
         P = PAPER_FIGURES  # the paper's own figures for its gains (Section V), beside the page's
         rows += (f"<tr><td>paper (its gains)</td><td>{P['gain_margin_db']:g}</td><td>{P['phase_margin_deg']:g}</td>"
                  f"<td>{P['gain_crossover_rad_s']:g}</td><td>{P['phase_crossover_rad_s']:g}</td>"
@@ -215,29 +214,22 @@ class Studio:
         self.run_step.disabled = self.run_sine.disabled = self.run_ls.disabled = True
         self.stop.disabled = False
         self.progress.visible, self.progress.value = True, 0
-        doc = self._doc = self.pn.state.curdoc  # the session's document: the worker thread changes it through it
+        self._doc = self.pn.state.curdoc  # the session's document: the worker thread changes it through it
 
         def work():
             try:
-                result = job()
-                msg = result
+                msg = job()
             except (PneuforceError, ValueError, RuntimeError) as exc:
                 msg = f"stopped: {exc}"
-            self._finish(doc, msg)
+            self._push(lambda: self._finish(msg))
 
         threading.Thread(target=work, daemon=True).start()
 
-    def _finish(self, doc, msg):
-        def done():
-            self.run_status.object = f"<span id='pf-run-done'>{msg}</span>"
-            self.run_step.disabled = self.run_sine.disabled = self.run_ls.disabled = False
-            self.stop.disabled = True
-            self.progress.visible = False
-
-        if doc is not None and getattr(doc, "session_context", None) is not None:
-            doc.add_next_tick_callback(done)
-        else:
-            done()
+    def _finish(self, msg):
+        self.run_status.object = f"<span id='pf-run-done'>{msg}</span>"
+        self.run_step.disabled = self.run_sine.disabled = self.run_ls.disabled = False
+        self.stop.disabled = True
+        self.progress.visible = False
 
     def _do_step(self) -> str:
         import time
@@ -249,8 +241,6 @@ class Studio:
                f"{time.perf_counter() - tic:.2f} s"
 
     def _do_sine(self) -> str:
-        rows = []
-
         def progress(k, n):
             self._push(lambda: setattr(self.progress, "value", int(100 * k / n)))
 
@@ -275,6 +265,7 @@ class Studio:
         return f"load simulation: surplus RMS after 0.5 s {rms}" + ("" if len(r) == 2 else " (stopped)")
 
     def _push(self, fn):
+        """``fn`` run on the session's document (from a worker thread: at its next tick, under its lock)."""
         doc = getattr(self, "_doc", None)
         if doc is not None and getattr(doc, "session_context", None) is not None:
             doc.add_next_tick_callback(fn)

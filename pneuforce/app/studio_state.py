@@ -24,12 +24,10 @@ import numpy as np
 from ..errors import InputError, ParameterError
 from ..model.params import PARAM_NAMES, Bench
 
-__all__ = ["Design", "GROUPS", "bench_groups", "OMEGA"]
+__all__ = ["Design", "bench_groups", "check_value", "OMEGA"]
 
 #: the frequency grid of the page's Bode plots [rad/s]
 OMEGA = np.logspace(-1, 4, 200)
-#: the bench file's groups when it has none of its own (``# ---- name ----`` comment lines)
-GROUPS = {"parameters": ()}
 
 
 def bench_groups(bench: Bench) -> dict[str, list[str]]:

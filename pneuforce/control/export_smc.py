@@ -52,7 +52,7 @@ def export_smc(design: SMCDesign, bench: Bench, out_dir, *, point_force: float =
     >>> import tempfile
     >>> from pneuforce.model.benchfile import load_bench
     >>> from pneuforce.control.smc import SMCDesign
-    >>> d = SMCDesign(1e-3, 12.7, 5.4e4, 850.0)
+    >>> d = SMCDesign(1e-3, 12.7, 1.06e4, 166.0)
     >>> files = export_smc(d, load_bench("bertolino2025"), tempfile.mkdtemp() + "/smc")
     >>> "pneuforce_smc.c" in files
     True

@@ -14,27 +14,20 @@ import numpy as np
 
 from ..model.params import Bench
 from .mpc_runner import MPCScenario, run_mpc
+from .smc_design import MISMATCH, mismatch_ends
 
-__all__ = ["mismatch_cases", "mismatch_study", "GROUPS"]
-
-#: the mismatch set: label -> (bench values scaled together, relative spread; or "T": absolute [K])
-GROUPS = {"dead volume": (("x_m",), 0.5), "friction": (("F_C", "F_brk", "f_v"), 0.5), "C_max": (("C_max",), 0.2),
-          "temperature": (("T",), 20.0)}
+__all__ = ["mismatch_cases", "mismatch_study"]
 
 
 def mismatch_cases(bench: Bench, worst: dict | None = None) -> list[tuple[str, Bench]]:
-    """``[(label, plant bench)]``: the nominal bench, each group of :data:`GROUPS` at its two ends, and ``worst`` (a
-    dict of bench values, e.g. the design's worst corner) when given."""
+    """``[(label, plant bench)]``: the nominal bench, each group of the mismatch set
+    (:data:`~pneuforce.control.smc_design.MISMATCH`) at its two ends, and ``worst`` (a dict of bench values, e.g. the
+    design's worst corner) when given."""
     out = [("nominal", bench)]
-    for label, (names, spread) in GROUPS.items():
+    for label, (names, spread) in MISMATCH.items():
         for sign, end in ((-1, "-"), (1, "+")):
-            if names == ("T",):
-                vals = {"T": bench.T + sign * spread}
-                tag = f"{label} {end}{spread:g} K"
-            else:
-                vals = {k: float(getattr(bench, k)) * (1 + sign * spread) for k in names}
-                tag = f"{label} {end}{100 * spread:g} %"
-            out.append((tag, bench.replace(**vals)))
+            tag = f"{label} {end}{spread:g} K" if names == ("T",) else f"{label} {end}{100 * spread:g} %"
+            out.append((tag, bench.replace(**mismatch_ends(bench, label, sign))))
     if worst:
         ok = {k: v for k, v in worst.items() if not (k == "F_C" and v > worst.get("F_brk", bench.F_brk))}
         out.append(("design's worst corner", bench.replace(**ok)))

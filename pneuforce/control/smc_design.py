@@ -44,14 +44,16 @@ from .mpc_margins import moved_pole_modulus
 from .smc import VARIANTS, SMCDesign
 
 __all__ = ["design_smc", "smc_loop", "smc_margins", "rate_error_bound", "rate_error_function", "LAM_RATIO", "ETA",
-           "MISMATCH", "mismatch_box", "designs_for_run", "run_summary", "with_friction_band"]
+           "MISMATCH", "mismatch_box", "mismatch_ends", "designs_for_run", "run_summary", "with_friction_band"]
 
 #: the integral's corner below the loop gain inside the layer
 LAM_RATIO = 5.0
 #: the reaching margin: k = (1 + ETA) Delta_max
 ETA = 0.25
-#: the mismatch set of the comparisons when no uncertainty file is given: name -> (relative spread or absolute K)
-MISMATCH = {"x_m": 0.5, "F_C": 0.5, "F_brk": 0.5, "f_v": 0.5, "C_max": 0.2, "T": 20.0}
+#: the mismatch set of the comparisons (docs/controllers.md K9), and the design's box when no uncertainty file is
+#: given: label -> (bench values scaled together, relative spread; for the temperature an absolute one [K])
+MISMATCH = {"dead volume": (("x_m",), 0.5), "friction": (("F_C", "F_brk", "f_v"), 0.5), "C_max": (("C_max",), 0.2),
+            "temperature": (("T",), 20.0)}
 
 
 def _slope(plant: Plant, op) -> float:
@@ -171,12 +173,14 @@ def _largest_gain(bench: Bench, Ts: float, gm: float, pm: float, point_force: fl
 
 
 def rate_error_function(plant: Plant) -> ca.Function:
-    """``(P, rod, rate, v_err, p_nom, p_true) -> Delta`` [N/s]: the load-cell force rate that the nominal law's
-    conductance gives on the plant of ``p_true``, less the rate asked (``P = (P1, P2)``, ``rod = (x_rod, v_rod,
-    a_rod)``, ``v_err`` the error of the measured speed the law uses). The law's inverse and the plant's chamber
-    equations are the ones of :mod:`pneuforce.control.compensators` and the plant."""
+    """``(P, rod, rate, v_err, p_nom, p_true) -> (Delta, at_limit)``: ``Delta`` [N/s] the load-cell force rate that
+    the nominal law's conductance (the bench values ``p_nom``) gives on the plant of ``p_true``, less the rate asked
+    (``P = (P1, P2)``, ``rod = (x_rod, v_rod, a_rod)``, ``v_err`` the error of the measured speed the law uses);
+    ``at_limit`` 1 where that conductance is the valve's limit (the rate asked is beyond the nominal valve there, so
+    the shortfall is the valve's, not the model's). The law's inverse and the plant's chamber equations are the ones
+    of :mod:`pneuforce.control.compensators` and the plant; only the plant side takes ``p_true``."""
     P, rod, rate, v_err = ca.SX.sym("P", 2), ca.SX.sym("rod", 3), ca.SX.sym("rate"), ca.SX.sym("v_err")
-    p_true = ca.SX.sym("p_true", plant.p.numel())
+    p_true, Cs = ca.SX.sym("p_true", plant.p.numel()), ca.SX.sym("C")
     rows = [0.0] * plant.nx
     names = plant.state_names
     rows[names.index("P1")], rows[names.index("P2")] = P[0], P[1]
@@ -186,11 +190,14 @@ def rate_error_function(plant: Plant) -> ca.Function:
     r0 = pressure_force_rate(plant, x, z, u_law, 0.0)
     pos, neg = valve_rate_slopes(plant, x, z, u_law, r0)
     need = rate + motion_force_rate(plant, x, z, u_law, rod[2], 0.0, friction={})
-    C = rate_inverse(need - r0, pos, neg, plant_param(plant, "C_max"))
-    got = (pressure_force_rate(plant, x, z, u_true, C)
-           - motion_force_rate(plant, x, z, u_true, rod[2], 0.0, friction={}))
-    got = ca.substitute(got, plant.p, p_true)
-    return ca.Function("rate_error", [P, rod, rate, v_err, plant.p, p_true], [got - rate])
+    C_max = plant_param(plant, "C_max")
+    C = rate_inverse(need - r0, pos, neg, C_max)  # the nominal law: the bench's own values
+    at_limit = ca.fabs(C) >= C_max * (1 - 1e-12)
+    # the plant that answers: its chamber equations and friction with the sample's values, at the law's conductance
+    plant_rate = (pressure_force_rate(plant, x, z, u_true, Cs)
+                  - motion_force_rate(plant, x, z, u_true, rod[2], 0.0, friction={}))
+    got = ca.substitute(ca.substitute(plant_rate, plant.p, p_true), Cs, C)
+    return ca.Function("rate_error", [P, rod, rate, v_err, plant.p, p_true], [got - rate, at_limit])
 
 
 def _envelope(bench: Bench, plant: Plant, force: float, rate: float, speed: float, speed_error: float) -> np.ndarray:
@@ -201,7 +208,8 @@ def _envelope(bench: Bench, plant: Plant, force: float, rate: float, speed: floa
     for F in forces:
         op = trim(bench, float(F), loop="open", plant=plant)
         P1, P2 = (float(op.x[plant.state_names.index(k)]) for k in ("P1", "P2"))
-        for v, r, ve in itertools.product(speeds, (-rate, 0.0, rate), sorted({-speed_error, 0.0, speed_error})):
+        rates = (-rate, -0.5 * rate, 0.0, 0.5 * rate, rate)
+        for v, r, ve in itertools.product(speeds, rates, sorted({-speed_error, 0.0, speed_error})):
             pts.append((P1, P2, 0.0, v, 0.0, r, ve))
     return np.array(pts).T
 
@@ -216,25 +224,32 @@ def _box_points(box: dict, n: int, seed: int) -> tuple[list, np.ndarray]:
     return names, np.vstack([corners, rand, (lo + hi)[None] / 2])
 
 
+def mismatch_ends(bench: Bench, name: str, sign: int) -> dict:
+    """One end (``sign`` -1 or +1) of a group of :data:`MISMATCH`: its bench values [SI]."""
+    names, spread = MISMATCH[name]
+    return {k: float(getattr(bench, k)) + sign * spread if k == "T" else float(getattr(bench, k)) * (1 + sign * spread)
+            for k in names}
+
+
 def mismatch_box(bench: Bench) -> dict:
-    """The comparisons' mismatch set (:data:`MISMATCH`) as an interval box of bench values [SI]."""
-    out = {}
-    for k, spread in MISMATCH.items():
-        v = float(getattr(bench, k))
-        out[k] = (v - spread, v + spread) if k == "T" else (v * (1 - spread), v * (1 + spread))
-    return out
+    """The comparisons' mismatch set (:data:`MISMATCH`) as an interval box of bench values [SI] (each value on its
+    own: the box's corners include a breakaway below the Coulomb friction, which only widens the bound)."""
+    lo = {k: v for g in MISMATCH for k, v in mismatch_ends(bench, g, -1).items()}
+    hi = {k: v for g in MISMATCH for k, v in mismatch_ends(bench, g, +1).items()}
+    return {k: (lo[k], hi[k]) for k in lo}
 
 
 def rate_error_bound(bench: Bench, box: dict, *, force: float = 12e3, rate: float | None = None, speed: float = 0.0,
                      speed_error: float = 0.0, samples: int = 400, seed: int = 0) -> dict:
     """The largest ``|Delta|`` [N/s] over the box of bench values ``{name: (low, high)}`` and the envelope: sampled
     on a mapped Function (the box's corners, ``samples`` random points, its centre), the worst refined with
-    ``nlpsol`` (IPOPT) over the box from the three worst starts. ``rate`` defaults to the valve's slew rate at zero
-    force (the fastest the valve can change the force). Returns ``{delta_max_N_s, worst: {name: value}, ...}``."""
+    ``nlpsol`` (IPOPT) over the box from the three worst starts. ``rate`` defaults to 90 % of the valve's slew rate at
+    zero force (the fastest the valve can change the force, short of its limit), taken at five levels between
+    ``-rate`` and ``rate``. Returns ``{delta_max_N_s, worst: {name: value}, ...}``."""
     plant = plant_for(bench, loop="open")
     if rate is None:
         lim = valve_limits(bench, 0.0)
-        rate = float(min(lim["slew_up_N_per_s"], lim["slew_down_N_per_s"]))
+        rate = 0.9 * float(min(lim["slew_up_N_per_s"], lim["slew_down_N_per_s"]))
     unknown = [k for k in box if k not in plant.param_names]
     if unknown:
         raise InputError(f"{unknown[0]!r}: not a parameter of the bench's plant, so not one the bound can vary")
@@ -248,9 +263,10 @@ def rate_error_bound(bench: Bench, box: dict, *, force: float = 12e3, rate: floa
     P_true[idx, :] = pts.T
     fm = f.map(n_env * pts.shape[0], "serial")
     reps = lambda a: np.tile(a, (1, pts.shape[0]))  # noqa: E731
-    D = np.asarray(fm(reps(env[0:2]), reps(env[2:5]), reps(env[5:6]), reps(env[6:7]), p_nom,
-                      np.repeat(P_true, n_env, axis=1))).reshape(pts.shape[0], n_env)
-    A = np.abs(D)
+    D, lim = (np.asarray(o).reshape(pts.shape[0], n_env) for o in fm(
+        reps(env[0:2]), reps(env[2:5]), reps(env[5:6]), reps(env[6:7]), p_nom, np.repeat(P_true, n_env, axis=1)))
+    # where the nominal law asks the valve's limit, the rate is beyond the valve, not a model error: not counted
+    A = np.where(lim > 0.5, 0.0, np.abs(D))
     order = np.argsort(A.max(axis=1))[::-1]
     best, worst = float(A.max()), pts[order[0]]
     lo, hi = np.array([box[k][0] for k in names]), np.array([box[k][1] for k in names])
@@ -262,7 +278,7 @@ def rate_error_bound(bench: Bench, box: dict, *, force: float = 12e3, rate: floa
         j_env = int(np.argmax(A[i_s]))
         e = env[:, j_env]
         sgn = 1.0 if D[i_s, j_env] >= 0 else -1.0
-        obj = -sgn * f(e[0:2], e[2:5], e[5], e[6], p_nom, pt)
+        obj = -sgn * f(e[0:2], e[2:5], e[5], e[6], p_nom, pt)[0]  # the nominal law's limit does not move with pt
         solver = ca.nlpsol("worst", "ipopt", {"x": th, "f": obj},
                            {"ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 50, "ipopt.sb": "yes"})
         sol = solver(x0=pts[i_s], lbx=lo, ubx=hi)
@@ -271,7 +287,9 @@ def rate_error_bound(bench: Bench, box: dict, *, force: float = 12e3, rate: floa
             best, worst = val, np.clip(np.asarray(sol["x"]).ravel(), lo, hi)
     return {"delta_max_N_s": best, "worst": dict(zip(names, worst.tolist(), strict=True)), "rate_N_s": rate,
             "speed_m_s": speed, "speed_error_m_s": speed_error, "force_N": force, "points": int(A.size),
-            "rule": "max |Delta| over the box's corners, random points and centre times the envelope, refined by IPOPT"}
+            "limited_points": int((lim > 0.5).sum()),
+            "rule": "max |Delta| over the box's corners, random points and centre times the envelope (where the "
+                    "nominal law is within the valve's limit), refined by IPOPT"}
 
 
 def design_smc(bench: Bench, Ts: float = 1e-3, *, variant: str = "smc", box: dict | None = None, gm: float = 10.0,
