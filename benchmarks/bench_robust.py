@@ -33,7 +33,7 @@ def main() -> None:
     times = []
     for seed in range(3):
         t0 = time.perf_counter()
-        res = monte_carlo(unc, 10_000, seed=seed, workers=2)
+        res = monte_carlo(unc, 10_000, seed=seed)
         times.append(time.perf_counter() - t0)
     print(f"monte_carlo 10,000 samples with trims, 2 processes: median {statistics.median(times):.1f} s "
           f"(runs {', '.join(f'{t:.1f}' for t in times)}); failed {res.summary()['failed']}")

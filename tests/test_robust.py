@@ -10,7 +10,8 @@ import pytest
 
 from pneuforce.analysis.loop import jacobian_loop
 from pneuforce.analysis.operating import trim
-from pneuforce.analysis.robust import monte_carlo, worst_case
+from pneuforce.analysis.robust import monte_carlo
+from pneuforce.analysis.worstcase import worst_case
 from pneuforce.app import cli
 from pneuforce.model.uncertainty import load_uncertainty
 
@@ -31,7 +32,7 @@ def test_the_batched_margins_are_python_controls_on_the_same_loops():
     from pneuforce.analysis.freqresp import bandwidth
 
     unc = load_uncertainty(SHIPPED)
-    res = monte_carlo(unc, 5, seed=3, workers=1)
+    res = monte_carlo(unc, 5, seed=3)
     df = res.frame
     assert (df["status"] == "ok").all()
     for i in range(5):
@@ -53,15 +54,81 @@ def test_a_gain_only_uncertainty_shifts_the_gain_margin_by_its_decibels(tmp_path
     unchanged; the worst case over the box is at its upper edge with exactly that value, and no larger than the
     Monte Carlo minimum."""
     unc = load_uncertainty(_file(tmp_path, '[parameters]\nK_tf = { dist = "interval", spread = "40 %" }\n'))
-    res = monte_carlo(unc, 40, seed=1, workers=1)
+    res = monte_carlo(unc, 40, seed=1)
     k = res.frame["K_tf"] / unc.bench.K_tf
     expect = res.nominal["gain_margin_db"] - 20 * np.log10(k)
     assert np.max(np.abs(res.frame["gain_margin_db"] - expect)) < 1e-6
     assert np.allclose(res.frame["phase_crossover_rad_s"], res.nominal["phase_crossover_rad_s"], rtol=1e-7)
-    wc = worst_case(unc, "gain_margin_db", workers=1)
+    wc = worst_case(unc, "gain_margin_db")
     assert wc["where"]["K_tf"] == "high"
     assert wc["value"] == pytest.approx(res.nominal["gain_margin_db"] - 20 * np.log10(1.4), abs=1e-6)
     assert wc["value"] <= res.frame["gain_margin_db"].min() + 1e-9
+
+
+def test_the_mapped_trims_and_jacobians_are_the_one_bench_ones():
+    """The batch's one mapped CasADi Function of trim and Jacobian against ``loop_matrices`` of each sample's own
+    bench (``trim`` + ``linearize``, one at a time): the same rootfinder and expressions, so the same matrices to
+    1e-9 of each matrix's largest entry (the two rootfinders start from different guesses); a sample whose
+    structure differs (a chamber choice) goes the one-bench way and agrees too."""
+    from pneuforce.analysis.robust import _batched_loops, sample_loop
+
+    unc = load_uncertainty(SHIPPED)
+    samples = unc.sample(60, seed=11) + [{"chamber": "thermal"}]
+    for (m, r), v in zip(_batched_loops(unc, samples), samples, strict=True):
+        ref, rr = sample_loop(unc, v)
+        assert r == rr == "" and m["A"].shape == ref["A"].shape
+        for k in "ABCD":
+            assert np.max(np.abs(m[k] - ref[k])) <= 1e-9 * np.max(np.abs(ref[k]))
+        assert all(m[k] == ref[k] for k in ("K_p", "K_i", "tau_d", "pade", "K_tf"))
+
+
+def test_the_optimiser_walks_to_the_worst_corner_on_its_gradients():
+    """From the nominal bench alone (no corner given), IPOPT on the margins' AD gradients reaches the box's worst
+    corner, found independently by evaluating all 256 corners the margin rule's way: the same value to 1e-6
+    (dB, deg, Ms, alpha) for each measure."""
+    unc = load_uncertainty(SHIPPED)
+    for what in ("gain_margin_db", "phase_margin_deg", "ms", "disk_margin"):
+        full = worst_case(unc, what, starts=0)
+        alone = worst_case(unc, what, corners=False)
+        assert alone["optimiser"] is not None and full["worst_corner"] is not None
+        assert alone["value"] == pytest.approx(full["worst_corner"], abs=1e-6), what
+        assert full["value"] <= full["worst_corner"] + 1e-12
+
+
+def test_the_loop_response_gradient_is_its_finite_difference():
+    """The AD gradient of ``|L(j w)|^2`` with respect to the box's scaled parameters and the frequency against
+    central differences of the same Function (step 1e-5 of the box: the difference's truncation error is below
+    1e-6 of the gradient's norm)."""
+    import casadi as ca
+
+    from pneuforce.analysis.worstcase import loop_response_function
+
+    F, names, lo, hi = loop_response_function(load_uncertainty(SHIPPED))
+    z = ca.MX.sym("z", len(names) + 1)
+    re, im = F(z[:-1], ca.exp(z[-1]))
+    f = ca.Function("f", [z], [re**2 + im**2])
+    g = ca.Function("g", [z], [ca.gradient(re**2 + im**2, z)])
+    z0 = np.append(np.full(len(names), 0.4), np.log(300.0))
+    fd = np.array([(float(f(z0 + h)) - float(f(z0 - h))) / 2e-5 for h in 1e-5 * np.eye(z0.size)])
+    ad = np.asarray(g(z0)).ravel()
+    assert np.max(np.abs(ad - fd)) <= 1e-6 * np.linalg.norm(ad)
+
+
+def test_the_worst_case_of_two_parameters_is_at_or_below_a_dense_grid(tmp_path):
+    """A two-parameter box (valve damping and natural frequency) searched without its corners: the optimiser's
+    worst gain margin against a 31 x 31 grid of the box evaluated the margin rule's way -- at or below the grid's
+    minimum (1e-6 dB), and no more than the grid's resolution below it (0.05 dB)."""
+    unc = load_uncertainty(_file(tmp_path, '[parameters]\nxi_n = { dist = "interval", spread = "50 %" }\n'
+                                           'sigma_n = { dist = "interval", spread = "30 %" }\n'))
+    from pneuforce.analysis.robust import evaluate
+
+    box = unc.box()
+    grid = [{"xi_n": a, "sigma_n": b} for a in np.linspace(*box["xi_n"], 31) for b in np.linspace(*box["sigma_n"], 31)]
+    cols, status, *_ = evaluate(unc, grid)
+    assert (status == "ok").all()
+    wc = worst_case(unc, "gain_margin_db", corners=False)
+    assert wc["value"] <= np.min(cols["gain_margin_db"]) + 1e-6
+    assert wc["value"] >= np.min(cols["gain_margin_db"]) - 0.05
 
 
 def test_a_correlated_block_keeps_its_correlations(tmp_path):
@@ -80,7 +147,7 @@ def test_samples_the_bench_refuses_are_recorded_and_the_rest_go_on(tmp_path):
     """b beyond the paper's b_s = 0.24 breaks the bench's own cross-check (the secant point must stay subsonic):
     those samples are failed with that reason, the others are evaluated."""
     unc = load_uncertainty(_file(tmp_path, '[parameters]\nb = { dist = "uniform", low = 0.15, high = 0.30 }\n'))
-    res = monte_carlo(unc, 30, seed=2, workers=1)
+    res = monte_carlo(unc, 30, seed=2)
     s = res.summary()
     bad = res.frame["b"] > 0.24
     assert (res.frame.loc[bad, "status"] == "failed").all() and (res.frame.loc[~bad, "status"] == "ok").all()

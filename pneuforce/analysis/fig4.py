@@ -24,7 +24,7 @@ from ..model.delay import pade_tf_coefficients
 from ..model.pi import pi_tf_coefficients
 
 __all__ = ["FORWARD", "valve_block", "actuator_block", "sensor_block", "loop_blocks",
-           "loop_response_jw", "block_jw", "polyval_jw", "to_tf"]
+           "loop_response_jw", "block_jw", "polyval_jw", "to_tf", "cmul", "cdiv"]
 
 
 def polyval_jw(coeffs, w):
@@ -77,18 +77,20 @@ def loop_blocks(q, coeffs, pade_order: int) -> dict:
 FORWARD = ("pi", "delay", "valve", "actuator")
 
 
-def _cmul(a, b):
+def cmul(a, b):
+    """``a b`` of two ``(Re, Im)`` pairs (floats, arrays or CasADi expressions: CasADi has no complex type)."""
     return a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0]
 
 
-def _cdiv(a, b):
+def cdiv(a, b):
+    """``a / b`` of two ``(Re, Im)`` pairs."""
     d = b[0] ** 2 + b[1] ** 2
     return (a[0] * b[0] + a[1] * b[1]) / d, (a[1] * b[0] - a[0] * b[1]) / d
 
 
 def block_jw(block, w):
     """``(Re, Im)`` of one block at ``s = j w`` (numpy arrays or CasADi expressions)."""
-    return _cdiv(polyval_jw(block[0], w), polyval_jw(block[1], w))
+    return cdiv(polyval_jw(block[0], w), polyval_jw(block[1], w))
 
 
 def loop_response_jw(blocks: dict, K_tf, w) -> dict:
@@ -100,8 +102,8 @@ def loop_response_jw(blocks: dict, K_tf, w) -> dict:
     """
     fwd = (1.0, 0.0)
     for n in FORWARD:
-        fwd = _cmul(fwd, block_jw(blocks[n], w))
-    L = _cmul(fwd, block_jw(blocks["sensor"], w))
+        fwd = cmul(fwd, block_jw(blocks[n], w))
+    L = cmul(fwd, block_jw(blocks["sensor"], w))
     return {"L": L, "T": closed_loop_jw(K_tf, fwd, L)}
 
 
@@ -114,7 +116,7 @@ def closed_loop_jw(K_tf, forward, L):
     the two to 1e-12 (docs/controllers.md K1).
     """
     if isinstance(forward, tuple):
-        return _cdiv((K_tf * forward[0], K_tf * forward[1]), (1.0 + L[0], L[1]))
+        return cdiv((K_tf * forward[0], K_tf * forward[1]), (1.0 + L[0], L[1]))
     return K_tf * forward / (1.0 + L)
 
 

@@ -28,7 +28,7 @@ from ..model.plant import Plant, PlantOptions, build_plant, plant_for
 from ..threads import built_once
 
 __all__ = ["OperatingPoint", "paper_point", "trim", "consistent_z", "linear_model_bench", "blocked_force",
-           "stall_force", "equilibrium_function"]
+           "stall_force", "equilibrium_function", "trim_function"]
 
 
 @dataclass(frozen=True)
@@ -212,8 +212,9 @@ def _settle_supply(plant: Plant, x, z, u, p) -> np.ndarray:
 
 
 @built_once(maxsize=32)
-def _trim_solver(plant: Plant, leak_free: bool, integral: bool):
-    """Rootfinder over the scaled states (and V_ref in open loop) for an equilibrium."""
+def _trim_equations(plant: Plant, leak_free: bool, integral: bool):
+    """``(w, [p, force, x_rod, P_sum]) -> residuals``: the equilibrium's equations in the scaled states (and
+    V_ref in open loop)."""
     nx = plant.nx
     open_loop = plant.options.loop == "open"
     xs = ca.SX.sym("xs", nx)
@@ -245,7 +246,13 @@ def _trim_solver(plant: Plant, leak_free: bool, integral: bool):
         iF = plant.output_names.index("F_e")
         eqs = ca.vertcat(eqs, (y[iF] - force) / 1e3)
     w = ca.vertcat(xs, zs, vs)
-    g = ca.Function("trim_res", [w, ca.vertcat(plant.p, force, x_rod, P_sum)], [eqs])
+    return ca.Function("trim_res", [w, ca.vertcat(plant.p, force, x_rod, P_sum)], [eqs])
+
+
+@built_once(maxsize=32)
+def _trim_solver(plant: Plant, leak_free: bool, integral: bool):
+    """Rootfinder over the scaled states (and V_ref in open loop) for an equilibrium."""
+    g = _trim_equations(plant, leak_free, integral)
     return ca.rootfinder("trim", "newton", g, {"abstol": 1e-11, "max_iter": 60, "error_on_fail": False})
 
 
@@ -265,6 +272,36 @@ def equilibrium_function(plant: Plant, bench: Bench, force: float, x_rod: float 
     P_sum = float(op.extra.get("P_sum") or (bench.P_s + bench.P_d))
     w = solver(ca.DM(w0), ca.vertcat(p, force, x_rod, P_sum))
     return ca.Function("equilibrium", [p], [w[:plant.nx], w[plant.nx:plant.nx + plant.nz]])
+
+
+def trim_function(plant: Plant, bench: Bench, force: float, x_rod: float = 0.0):
+    """The blocked-rod equilibrium holding ``force`` as a CasADi Function of the parameter vector, for batches and
+    optimisers (docs/robustness.md RB2-RB3).
+
+    Returns ``f(p) -> (x, z, u, residual)`` (SI; ``residual`` the largest scaled residual of the trim's equations at
+    the returned point, so that a caller can refuse a point the rootfinder did not reach) on the same rootfinder and
+    equations as :func:`trim`, started from ``bench``'s own equilibrium; with a leak-free valve the pressure sum is
+    ``P_s + P_d`` of ``p``. It can be mapped over many parameter vectors and is differentiated by the implicit
+    function theorem. The request's checks of :func:`trim` (the stroke, the force range) are the caller's.
+    """
+    op = trim(bench, force, x_rod, loop=plant.options.loop, plant=plant)
+    leak_free = bench.C_leak == 0.0
+    solver = _trim_solver(plant, leak_free, bench.K_i > 0)
+    open_loop = plant.options.loop == "open"
+    w0 = np.concatenate([op.x / plant.x_scale, op.z / plant.z_scale,
+                         [op.u[plant.input_names.index("V_ref")] / bench.V_max] if open_loop else []])
+    p = ca.MX.sym("p", plant.p.numel())
+    names = plant.param_names
+    pars = ca.vertcat(p, force, x_rod, p[names.index("P_s")] + p[names.index("P_d")])
+    w = solver(ca.DM(w0), pars)
+    residual = ca.mmax(ca.fabs(_trim_equations(plant, leak_free, bench.K_i > 0)(w, pars)))
+    x = w[:plant.nx] * ca.DM(plant.x_scale)
+    z = w[plant.nx:plant.nx + plant.nz] * ca.DM(plant.z_scale)
+    if open_loop:
+        u = plant.input_vector(V_ref=w[-1] * p[names.index("V_max")], x_rod=x_rod)
+    else:
+        u = plant.input_vector(F_set=force, x_rod=x_rod)
+    return ca.Function("trim_at", [p], [x, z, u, residual], ["p"], ["x", "z", "u", "residual"])
 
 
 def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "closed",

@@ -12,19 +12,18 @@ python-control's ``stability_margins`` on the same loop to 0.01 dB and 0.01 deg 
 
 from __future__ import annotations
 
-import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InputError, PneuforceError
 from ..model.uncertainty import UncertaintySet
+from ..threads import built_once
 from .freqresp import batch_freq_eval, margins_on_grid
 from .protocol import Result
 
-__all__ = ["RobustResult", "loop_matrices", "sample_loop", "batch_margins", "monte_carlo", "worst_case",
-           "confirm_nonlinear", "pi_jw", "delay_jw", "TARGETS",
+__all__ = ["RobustResult", "loop_matrices", "sample_loop", "batch_margins", "monte_carlo",
+           "confirm_nonlinear", "pi_jw", "delay_jw", "TARGETS", "loop_function",
            "MARGIN_COLUMNS"]
 
 #: the targets whose probability is reported (GM, PM as the PI is designed to; a bandwidth only when given)
@@ -171,6 +170,88 @@ def _chunk(unc: UncertaintySet, samples: list[dict]) -> list:
     return [sample_loop(unc, v) for v in samples]
 
 
+MAP_CHUNK = 1000  # parameter vectors per call of the mapped trim-and-Jacobian Function
+
+
+@built_once(maxsize=16)
+def loop_function(plant, bench, force: float):
+    """``p -> (A, B, C, D, residual, P1, P2, Cv)``: the trim of :func:`~pneuforce.analysis.operating.trim_function`
+    (started from ``bench``'s equilibrium holding ``force``) and the exact Jacobian of
+    :func:`~pneuforce.analysis.linearize.jacobian_functions` at it, as one CasADi Function of the parameter
+    vector: what :func:`loop_matrices` computes for one bench, for many at a time (mapped) and for the worst
+    case's optimiser (differentiated)."""
+    import casadi as ca
+
+    from .linearize import jacobian_functions
+    from .operating import trim_function
+
+    p = ca.MX.sym("p", plant.p.numel())
+    x, z, u, residual = trim_function(plant, bench, force)(p)
+    A, B, C, D, _ = jacobian_functions(plant, ("V_ref",), ("F_e", "V_fb"))(x, z, u, p)
+    s = plant.state_names
+    return ca.Function("loop_at_trim", [p], [A, B, C, D, residual, x[s.index("P1")], x[s.index("P2")],
+                                             x[s.index("Cv")]],
+                       ["p"], ["A", "B", "C", "D", "residual", "P1", "P2", "Cv"])
+
+
+@built_once(maxsize=16)
+def _mapped(plant, bench, force: float):
+    return loop_function(plant, bench, force).map(MAP_CHUNK)
+
+
+def _batched_loops(unc: UncertaintySet, samples: list[dict], progress: bool = False) -> list:
+    """:func:`sample_loop` of every sample, the trims and Jacobians of all samples of the nominal bench's plant
+    structure in one mapped CasADi Function (:func:`loop_function`). Each sample is still its own validated
+    bench (its ranges and cross-checks, its message when it is refused); a sample whose structure differs (a
+    choice, a parameter that changes the plant), or whose mapped trim fails the checks of
+    :func:`~pneuforce.analysis.operating.trim` (converged, pressures within [P_d, P_s], ``|Cv| <= C_max``), goes
+    the one-bench way, which names the reason."""
+    from tqdm.auto import tqdm
+
+    from ..model.plant import plant_for
+
+    nominal = unc.bench
+    plant = plant_for(nominal, loop="open")
+    flags = (nominal.C_leak == 0.0, nominal.K_i > 0)
+    done: list = [None] * len(samples)
+    fast, benches = [], []
+    for i, v in enumerate(tqdm(samples, disable=not progress, desc="robust: benches", unit="sample")):
+        try:
+            b = nominal.replace(**v)
+        except PneuforceError as exc:
+            done[i] = (None, str(exc).splitlines()[0])
+            continue
+        if plant_for(b, loop="open") is plant and (b.C_leak == 0.0, b.K_i > 0) == flags:
+            fast.append(i)
+            benches.append(b)
+        else:
+            done[i] = sample_loop(unc, v)
+    if fast:
+        fn = _mapped(plant, nominal, float(unc.force))
+        P = np.array([plant.param_vector(b) for b in benches]).T
+        n = P.shape[1]
+        pad = (-n) % MAP_CHUNK
+        P = np.hstack([P, np.repeat(P[:, :1], pad, axis=1)])
+        outs = [fn(P[:, k:k + MAP_CHUNK]) for k in range(0, P.shape[1], MAP_CHUNK)]
+        # a mapped (r, c) output is the cases' blocks side by side: (r, c N) -> (N, r, c), the padding cut off
+        A, B, C, D, res, P1, P2, Cv = (np.hstack([np.asarray(o[j]) for o in outs]) for j in range(8))
+        A, B, C, D = (M.reshape(M.shape[0], -1, M.shape[1] // P.shape[1]).transpose(1, 0, 2)[:n] for M in (A, B, C, D))
+        B, D = B[:, :, 0], D[:, :, 0]
+        res, P1, P2, Cv = (v.ravel()[:n] for v in (res, P1, P2, Cv))
+        Ps = np.array([b.P_s for b in benches])
+        Pd = np.array([b.P_d for b in benches])
+        tol = 1e-6 * Ps
+        good = ((res <= 1e-9) & np.isfinite(A).all(axis=(1, 2)) & (P1 >= Pd - tol) & (P1 <= Ps + tol)
+                & (P2 >= Pd - tol) & (P2 <= Ps + tol) & (np.abs(Cv) <= np.array([b.C_max for b in benches])))
+        for j, (i, b) in enumerate(zip(fast, benches, strict=True)):
+            if good[j]:
+                done[i] = ({"A": A[j], "B": B[j], "C": C[j], "D": D[j], "K_p": b.K_p, "K_i": b.K_i,
+                            "tau_d": b.tau_d, "pade": b.effective_pade_order, "K_tf": b.K_tf}, "")
+            else:
+                done[i] = sample_loop(unc, samples[i])
+    return done
+
+
 @dataclass
 class RobustResult(Result):
     """Margins over the samples of an uncertainty set, beside the nominal bench's."""
@@ -241,21 +322,9 @@ class RobustResult(Result):
         return fig
 
 
-def evaluate(unc: UncertaintySet, samples: list[dict], workers: int = 2, progress: bool = False):
+def evaluate(unc: UncertaintySet, samples: list[dict], progress: bool = False):
     """``(margins per sample, statuses, reasons, |T| dB rows)`` for a list of parameter dicts."""
-    from tqdm.auto import tqdm
-
-    if workers <= 1 or len(samples) < 400:
-        done = [sample_loop(unc, v) for v in tqdm(samples, disable=not progress, desc="robust: trims", unit="sample")]
-    else:  # processes: the trims are Python-bound between CasADi calls, so threads would share one core
-        import multiprocessing as mp
-
-        size = math.ceil(len(samples) / (4 * workers))
-        chunks = [samples[i:i + size] for i in range(0, len(samples), size)]
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
-            parts = list(tqdm(pool.map(_chunk, [unc] * len(chunks), chunks), total=len(chunks),
-                              disable=not progress, desc="robust: trims", unit="chunk"))
-        done = [r for part in parts for r in part]
+    done = _batched_loops(unc, samples, progress)
     n = len(samples)
     cols = {c: np.full(n, np.nan) for c in MARGIN_COLUMNS}
     tdb = np.full((n, GRID.size), np.nan)
@@ -275,7 +344,7 @@ def evaluate(unc: UncertaintySet, samples: list[dict], workers: int = 2, progres
     return cols, status, reasons, tdb
 
 
-def monte_carlo(unc: UncertaintySet, n: int = 1000, *, seed: int = 0, workers: int = 2, targets=None,
+def monte_carlo(unc: UncertaintySet, n: int = 1000, *, seed: int = 0, targets=None,
                 progress: bool = False) -> RobustResult:
     """Margins of ``n`` samples of ``unc`` and of its nominal bench (docs/robustness.md RB2)."""
     import pandas as pd
@@ -285,7 +354,7 @@ def monte_carlo(unc: UncertaintySet, n: int = 1000, *, seed: int = 0, workers: i
     if unknown:
         raise InputError(f"targets: {sorted(unknown)[0]!r} is not one of {', '.join(MARGIN_COLUMNS)}")
     samples = unc.sample(n, seed)
-    cols, status, reasons, tdb = evaluate(unc, [{}] + samples, workers, progress)
+    cols, status, reasons, tdb = evaluate(unc, [{}] + samples, progress)
     if status[0] != "ok":
         raise InputError(f"the nominal bench {unc.bench.name!r} has no loop at {unc.force:g} N: {reasons[0]}")
     nominal = {c: float(cols[c][0]) for c in MARGIN_COLUMNS}
@@ -298,53 +367,6 @@ def monte_carlo(unc: UncertaintySet, n: int = 1000, *, seed: int = 0, workers: i
     if len(good):
         band.update({f"p{q}": np.percentile(good, q, axis=0).tolist() for q in (5, 50, 95)})
     return RobustResult(unc, frame, nominal, targets, band)
-
-
-def worst_case(unc: UncertaintySet, what: str = "gain_margin_db", *, workers: int = 2, starts: int = 3,
-               max_evaluations: int = 300) -> dict:
-    """The smallest ``what`` (largest for ``ms``) over the box of :meth:`UncertaintySet.box` (RB3): every corner
-    when there are at most 2^10 of them, then a bounded derivative-free local search (scipy's Powell) from the
-    ``starts`` best corners. Returns the value, the parameters where it is reached, and the evaluations made."""
-    from itertools import product
-
-    from scipy.optimize import minimize
-
-    if what not in MARGIN_COLUMNS:
-        raise InputError(f"worst case of {what!r}: one of {', '.join(MARGIN_COLUMNS)}")
-    box = unc.box()
-    names = list(box)
-    lo, hi = (np.array([box[k][i] for k in names]) for i in (0, 1))
-    sign = -1.0 if what == "ms" else 1.0
-    corners = [dict(zip(names, c, strict=True)) for c in product(*[(a, b) for a, b in zip(lo, hi, strict=True)])] \
-        if len(names) <= 10 else []
-    cols, status, *_ = evaluate(unc, corners, workers) if corners else ({what: np.array([])}, np.array([]))
-    vals = np.where(status == "ok", sign * cols[what], np.inf) if corners else np.array([])
-    n_eval = len(corners)
-    best = sorted(range(len(corners)), key=lambda i: vals[i])[:starts] if corners else []
-    x0s = [np.array([corners[i][k] for k in names]) for i in best] or [0.5 * (lo + hi)]
-    scale = np.where(hi > lo, hi - lo, 1.0)
-
-    def f(z):
-        nonlocal n_eval
-        n_eval += 1
-        c, s, *_ = evaluate(unc, [dict(zip(names, lo + np.clip(z, 0, 1) * scale, strict=True))], 1)
-        v = sign * c[what][0]
-        return float(v) if s[0] == "ok" and np.isfinite(v) else 1e6
-
-    found = []
-    for x0 in x0s:
-        r = minimize(f, (x0 - lo) / scale, method="Powell", bounds=[(0.0, 1.0)] * len(names),
-                     options={"maxfev": max(1, max_evaluations // max(1, len(x0s))), "xtol": 1e-3, "ftol": 1e-6})
-        found.append((r.fun, lo + np.clip(r.x, 0, 1) * scale))
-    v, x = min(found, key=lambda t: t[0])
-    if corners and vals.size and np.min(vals) < v:
-        i = int(np.argmin(vals))
-        v, x = float(vals[i]), np.array([corners[i][k] for k in names])
-    at = {k: float(xk) for k, xk in zip(names, x, strict=True)}
-    on_edge = {k: ("low" if math.isclose(at[k], box[k][0], rel_tol=1e-6) else
-                   "high" if math.isclose(at[k], box[k][1], rel_tol=1e-6) else "inside") for k in names}
-    return {"what": what, "value": sign * v, "at": at, "where": on_edge, "evaluations": n_eval,
-            "method": "corners, then bounded Powell from the best corners"}
 
 
 def confirm_nonlinear(res: RobustResult, k: int = 3, amplitude: float = 200.0, workers: int = 1) -> list[dict]:

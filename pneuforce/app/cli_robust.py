@@ -13,7 +13,8 @@ __all__ = ["register"]
 
 
 def _cmd_robust(args) -> int:
-    from ..analysis.robust import TARGETS, confirm_nonlinear, monte_carlo, worst_case
+    from ..analysis.robust import TARGETS, confirm_nonlinear, monte_carlo
+    from ..analysis.worstcase import worst_case
     from ..model.benchfile import load_bench
     from ..model.uncertainty import load_uncertainty
 
@@ -23,10 +24,10 @@ def _cmd_robust(args) -> int:
     targets = dict(TARGETS, **({"gain_margin_db": args.gm} if args.gm is not None else {}),
                    **({"phase_margin_deg": args.pm} if args.pm is not None else {}),
                    **({"bandwidth_hz": args.bandwidth} if args.bandwidth is not None else {}))
-    res = monte_carlo(unc, args.samples, seed=args.seed, workers=args.workers, targets=targets,
+    res = monte_carlo(unc, args.samples, seed=args.seed, targets=targets,
                       progress=not args.json)
     if args.worst_case:
-        res.worst = {w: worst_case(unc, w, workers=args.workers) for w in ("gain_margin_db", "phase_margin_deg")}
+        res.worst = {w: worst_case(unc, w) for w in ("gain_margin_db", "phase_margin_deg")}
     if args.nonlinear:
         confirm_nonlinear(res, args.nonlinear, workers=1)
     s = res.summary()

@@ -201,7 +201,8 @@ class ReportParts:
 
     # 9. robustness over the bench's uncertainty file, when it has one (docs/robustness.md RB2-RB3)
     def robustness(self):
-        from ..analysis.robust import monte_carlo, worst_case
+        from ..analysis.robust import monte_carlo
+        from ..analysis.worstcase import worst_case
         from ..model.benchfile import UNCERTAINTY_SUFFIX, models_dir
         from ..model.uncertainty import load_uncertainty
 
@@ -210,8 +211,8 @@ class ReportParts:
             self.R["robustness"] = {"skipped": f"no uncertainty file {path.name} beside the bench"}
             return
         unc = load_uncertainty(path, self.bench)
-        res = monte_carlo(unc, 100 if self.quick else 400, seed=0, workers=1)
-        res.worst = worst_case(unc, workers=1, starts=1 if self.quick else 3)
+        res = monte_carlo(unc, 100 if self.quick else 400, seed=0)
+        res.worst = worst_case(unc, starts=1 if self.quick else 3)
         self.R["robustness"] = {**res.summary(), "file": path.name}
         self.save(res.plot(), "robustness")
 

@@ -16,6 +16,7 @@ allowed range.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -288,6 +289,10 @@ class Bench:
         for spec in PARAM_SPECS:
             v = getattr(self, spec.name)
             check_value(spec, v, self.source)
+        self._check_choices()
+        _check_cross(self)
+
+    def _check_choices(self) -> None:
         if self.anti_windup not in ANTI_WINDUP:
             raise ParameterError(
                 f"anti_windup = {self.anti_windup!r}: must be one of {', '.join(repr(a) for a in ANTI_WINDUP)}",
@@ -296,7 +301,6 @@ class Bench:
         if self.chamber not in CHAMBERS:
             raise ParameterError(f"chamber = {self.chamber!r}: must be one of {', '.join(repr(c) for c in CHAMBERS)}",
                                  key="chamber", source=self.source)
-        _check_cross(self)
 
     # ----- derived quantities (SI) -------------------------------------------------
     @property
@@ -390,7 +394,19 @@ class Bench:
         prov = dict(self.provenance)
         for key in parsed:
             prov.setdefault(key, "assumed")
-        return dataclasses.replace(self, provenance=prov, **parsed)
+        # This bench is already valid, so only the changed values and the rules between values are checked again
+        # (what __post_init__ would find; a Monte Carlo makes ten thousand copies and the full check was most of
+        # their cost). The copy is a shallow one: a Bench holds numbers, strings and two read-only mappings.
+        new = copy.copy(self)
+        for key, value in parsed.items():
+            object.__setattr__(new, key, value)
+        object.__setattr__(new, "provenance", prov)
+        for key, value in parsed.items():
+            if key in SPEC_BY_NAME:
+                check_value(SPEC_BY_NAME[key], value, self.source)
+        new._check_choices()
+        _check_cross(new)
+        return new
 
 
 def require_bench(bench, where: str) -> None:
