@@ -2,7 +2,10 @@
 
 1. ``monte_carlo`` of 10,000 samples of ``models/bertolino2025_uncertainty.toml`` with the trims (two worker
    processes), cold: the wall time from the call to the result, median of 3.
-2. The margins alone, side by side on the same linearised samples (2,000 of them): pneuforce's batched
+2. The worst gain margin over a 6-parameter box (the shipped set without ``n`` and ``K_tf``) by
+   ``worstcase.worst_case`` (IPOPT on the AD gradients from the worst corners), cold and warm, against the minimum
+   of 100,000 Monte Carlo samples of the same box's parameters drawn uniformly over it.
+3. The margins alone, side by side on the same linearised samples (2,000 of them): pneuforce's batched
    evaluation against a loop of python-control's ``stability_margins`` on each sample's ``LoopModel.L`` (which
    also builds the loop as python-control connects it). Agreement on the first 200: the largest difference.
 
@@ -35,8 +38,10 @@ def main() -> None:
         t0 = time.perf_counter()
         res = monte_carlo(unc, 10_000, seed=seed)
         times.append(time.perf_counter() - t0)
-    print(f"monte_carlo 10,000 samples with trims, 2 processes: median {statistics.median(times):.1f} s "
+    print(f"monte_carlo 10,000 samples with trims (one mapped CasADi Function): median {statistics.median(times):.1f} s "
           f"(runs {', '.join(f'{t:.1f}' for t in times)}); failed {res.summary()['failed']}")
+
+    worst_six(unc)
 
     samples = unc.sample(2000, seed=7)
     mats = [sample_loop(unc, v)[0] for v in samples]
@@ -54,6 +59,37 @@ def main() -> None:
     print(f"margins of 2,000 linearised samples: pneuforce batched {t_ours:.2f} s, python-control "
           f"stability_margins loop {t_peer:.1f} s (extrapolated from 200) -> ratio {t_peer / t_ours:.0f}x; "
           f"largest difference on 200: {dgm:.2e} dB, {dpm:.2e} deg")
+
+
+def worst_six(unc) -> None:
+    import tempfile
+
+    from pneuforce.analysis.robust import evaluate
+    from pneuforce.analysis.worstcase import worst_case
+
+    text = UNC.read_text().split("[parameters]")[0] + "[parameters]\n" + "\n".join(
+        line for line in UNC.read_text().split("[parameters]")[1].splitlines()
+        if line.split("=")[0].strip() in ("C_max", "b", "xi_n", "sigma_n", "T", "tau_d"))
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "six.toml"
+        path.write_text(text)
+        six = load_uncertainty(path)
+    box = six.box()
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        wc = worst_case(six, "gain_margin_db")
+        times.append(time.perf_counter() - t0)
+    rng = np.random.default_rng(0)
+    draws = [{k: float(rng.uniform(*box[k])) for k in box} for _ in range(100_000)]
+    t0 = time.perf_counter()
+    cols, status, *_ = evaluate(six, draws)
+    t_mc = time.perf_counter() - t0
+    mc = float(np.min(cols["gain_margin_db"][status == "ok"]))
+    print(f"worst gain margin over the 6-parameter box: {wc['value']:.4f} dB (optimiser {wc['optimiser']['value']:.4f}, "
+          f"worst corner {wc['worst_corner']:.4f}) in {times[0]:.2f} s cold, {statistics.median(times[1:]):.2f} s warm; "
+          f"Monte Carlo minimum of 100,000 uniform draws {mc:.4f} dB ({t_mc:.1f} s) -> "
+          f"{'at or below' if wc['value'] <= mc + 1e-9 else 'ABOVE'} it by {mc - wc['value']:.3f} dB")
 
 
 if __name__ == "__main__":

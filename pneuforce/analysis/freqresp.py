@@ -126,22 +126,26 @@ def margins_on_grid(w, L, ph=None, T=None) -> dict[str, np.ndarray]:
     return out
 
 
-def batch_freq_eval(A, B, C, D, omega) -> np.ndarray:
+def batch_freq_eval(A, B, C, D, omega, shared_balance: bool = False) -> np.ndarray:
     """Responses of many single-input state spaces of one size at ``s = j omega``: ``A`` (cases, n, n), ``B``
     (cases, n), ``C`` (cases, n) or, for several outputs, (cases, outputs, n), ``D`` (cases,) or (cases, outputs);
     returns (cases, frequencies) or (cases, outputs, frequencies). Through each ``A``'s eigenvectors, ``C V
     diag(1/(j w - lambda)) V^-1 B + D``, one eigen-decomposition a case for all its outputs, after a diagonal
     balancing of each ``A`` (scipy's ``matrix_balance``: the response is unchanged, the eigenvectors well
     conditioned); a case whose eigenvectors are still ill-conditioned (a near-defective ``A``, condition above
-    1e10) is evaluated by direct solves instead."""
+    1e10) is evaluated by direct solves instead. With ``shared_balance`` the first case's balancing serves all (a
+    batch of samples about one bench: one scaling fits them, and the per-case balancing was a Python loop)."""
     from scipy.linalg import matrix_balance
 
     A, B, C, D = (np.array(x, float) for x in (A, B, C, D))
     single = C.ndim == 2
     if single:
         C, D = C[:, None, :], D[:, None]
-    for i in range(A.shape[0]):  # a diagonal similarity per case (states of Pa beside states of m^3/(s Pa))
-        A[i], (s, _) = matrix_balance(A[i], permute=False, separate=True)
+    if shared_balance:
+        _, (s, _) = matrix_balance(A[0], permute=False, separate=True)
+        A, B, C = A * (s[None, None, :] / s[None, :, None]), B / s, C * s
+    for i in range(0 if shared_balance else A.shape[0]):  # a diagonal similarity per case (states of Pa beside
+        A[i], (s, _) = matrix_balance(A[i], permute=False, separate=True)  # states of m^3/(s Pa))
         B[i], C[i] = B[i] / s, C[i] * s
     jw = 1j * np.asarray(omega, float)
     lam, V = np.linalg.eig(A)

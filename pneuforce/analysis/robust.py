@@ -30,7 +30,7 @@ __all__ = ["RobustResult", "loop_matrices", "sample_loop", "batch_margins", "mon
 TARGETS = {"gain_margin_db": 10.0, "phase_margin_deg": 60.0}
 MARGIN_COLUMNS = ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s", "phase_crossover_rad_s", "ms",
                   "disk_margin", "disk_gain_margin_db", "disk_phase_margin_deg", "bandwidth_hz")
-GRID = np.logspace(-1, 4.5, 700)  # rad/s: below the integral's corner to beyond the valve's resonance
+GRID = np.logspace(-1, 4.5, 300)  # rad/s: below the integral's corner to beyond the valve's resonance
 
 
 def loop_matrices(bench, force: float) -> dict:
@@ -97,18 +97,41 @@ def _loop_at(m: dict, w):
     return L, closed_loop_jw(m["K_tf"], f * G[:, 0], L)
 
 
-def _refine(m: dict, w0, w1, f, iters: int = 6):
-    """Secant steps in log frequency on ``f(L) = 0`` between the grid points ``w0 < w1``: the crossing to a
-    small fraction of the grid's spacing (each step one solve per case)."""
+def _refine(m: dict, w0, w1, f, iters: int = 4, part: int = 0):
+    """Secant steps in log frequency on ``f(L) = 0`` (``f(T)`` with ``part=1``) between the grid points ``w0 <
+    w1``: the crossing to a small fraction of the grid's spacing (each step one solve per case)."""
     a, b = np.log(w0), np.log(w1)
-    fa, fb = f(_loop_at(m, w0)[0]), f(_loop_at(m, w1)[0])
+    fa, fb = f(_loop_at(m, w0)[part]), f(_loop_at(m, w1)[part])
     for _ in range(iters):
         with np.errstate(divide="ignore", invalid="ignore"):
             c = np.where(np.abs(fb - fa) > 0, b - fb * (b - a) / (fb - fa), b)
         c = np.clip(c, np.minimum(a, b) - 1.0, np.maximum(a, b) + 1.0)
-        fc = f(_loop_at(m, np.exp(c))[0])
+        fc = f(_loop_at(m, np.exp(c))[part])
         a, fa, b, fb = b, fb, c, fc
     return np.exp(b)
+
+
+def _vertex(x, y):
+    """The abscissa of the parabola through three points per case (the middle one where it is flat)."""
+    d = (x[1] - x[0]) * (y[1] - y[2]) - (x[1] - x[2]) * (y[1] - y[0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = x[1] - 0.5 * ((x[1] - x[0]) ** 2 * (y[1] - y[2]) - (x[1] - x[2]) ** 2 * (y[1] - y[0])) / d
+    return np.where(np.isfinite(v), np.clip(v, x[0], x[2]), x[1])
+
+
+def _peak(m: dict, w, y, f):
+    """The largest ``f(L)`` per case: the grid's largest ``y`` (cases x frequencies), then two parabolas in log
+    frequency on the exact response (the grid's triple about the peak, then a triple a third as wide about its
+    vertex); never below the grid's figure."""
+    k = np.clip(np.argmax(y, axis=1), 1, w.size - 2)
+    rows = np.arange(y.shape[0])
+    x = [np.log(w[k + j]) for j in (-1, 0, 1)]
+    v = _vertex(x, [y[rows, k + j] for j in (-1, 0, 1)])
+    h = (x[2] - x[0]) / 6.0
+    xs = [v - h, v, v + h]
+    ys = [f(_loop_at(m, np.exp(xi))[0]) for xi in xs]
+    v2 = _vertex(xs, ys)
+    return np.maximum.reduce([np.max(y, axis=1), *ys, f(_loop_at(m, np.exp(v2))[0])])
 
 
 def _take(m: dict, sel) -> dict:
@@ -120,12 +143,12 @@ def batch_margins(m: dict, w=GRID) -> dict:
     each crossing refined on the exact response; returns arrays of :data:`MARGIN_COLUMNS` and ``T_db``."""
     from .fig4 import closed_loop_jw
 
-    G = batch_freq_eval(m["A"], m["B"], m["C"], m["D"], w)  # (cases, [F_e, V_fb], frequencies)
+    G = batch_freq_eval(m["A"], m["B"], m["C"], m["D"], w, shared_balance=True)  # (cases, [F_e, V_fb], freqs)
     f = _factors(m, w, per_case=False)
     HL = f * G[:, 1]
     HT = closed_loop_jw(m["K_tf"][:, None], f * G[:, 0], HL)
-    out = margins_on_grid(w, HL, None, HT)
     ph = np.unwrap(np.angle(HL), axis=1)
+    out = margins_on_grid(w, HL, ph, HT)
     rows = np.arange(HL.shape[0])
     has = np.isfinite(out["gain_crossover_rad_s"])
     if has.any():  # |L| = 1
@@ -144,13 +167,22 @@ def batch_margins(m: dict, w=GRID) -> dict:
         wp = _refine(sub, w[k], w[k + 1], lambda h: np.imag(h) / np.abs(h))
         out["phase_crossover_rad_s"][hasp] = wp
         out["gain_margin_db"][hasp] = -20.0 * np.log10(np.abs(_loop_at(sub, wp)[0]))
-    # the balanced disk margin (skew 0): alpha = 1 / max |S - 1/2|, S = 1/(1 + L)
-    alpha = 1.0 / np.max(np.abs(1.0 / (1.0 + HL) - 0.5), axis=1)
+    tdb = 20 * np.log10(np.abs(HT))
+    hasb = np.isfinite(out["bandwidth_hz"])
+    if hasb.any():  # |T| 3 dB below its value at the grid's first frequency, as the margin rule defines it
+        k = np.clip(np.searchsorted(w, 2 * np.pi * out["bandwidth_hz"][hasb]) - 1, 0, w.size - 2)
+        ref = tdb[hasb, 0] - 3.0
+        wb = _refine(_take(m, hasb), w[k], w[k + 1], lambda t: 20 * np.log10(np.abs(t)) - ref, part=1)
+        out["bandwidth_hz"][hasb] = wb / (2 * np.pi)
+    S = 1.0 / (1.0 + HL)
+    out["ms"] = _peak(m, w, np.abs(S), lambda h: np.abs(1.0 / (1.0 + h)))
+    # the balanced disk margin (skew 0): alpha = 1 / max |S - 1/2|
+    alpha = 1.0 / _peak(m, w, np.abs(S - 0.5), lambda h: np.abs(1.0 / (1.0 + h) - 0.5))
     out["disk_margin"] = alpha
     with np.errstate(divide="ignore", invalid="ignore"):
         out["disk_gain_margin_db"] = np.where(alpha < 2, 20 * np.log10((1 + alpha / 2) / (1 - alpha / 2)), np.inf)
     out["disk_phase_margin_deg"] = np.degrees(2 * np.arctan(alpha / 2))
-    out["T_db"] = 20 * np.log10(np.abs(HT))
+    out["T_db"] = tdb
     return out
 
 
