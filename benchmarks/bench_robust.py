@@ -38,7 +38,8 @@ def main() -> None:
         t0 = time.perf_counter()
         res = monte_carlo(unc, 10_000, seed=seed)
         times.append(time.perf_counter() - t0)
-    print(f"monte_carlo 10,000 samples with trims (one mapped CasADi Function): median {statistics.median(times):.1f} s "
+    print(f"monte_carlo 10,000 samples with trims (one mapped CasADi Function): "
+          f"median {statistics.median(times):.1f} s "
           f"(runs {', '.join(f'{t:.1f}' for t in times)}); failed {res.summary()['failed']}")
 
     worst_six(unc)
@@ -86,8 +87,9 @@ def worst_six(unc) -> None:
     cols, status, *_ = evaluate(six, draws)
     t_mc = time.perf_counter() - t0
     mc = float(np.min(cols["gain_margin_db"][status == "ok"]))
-    print(f"worst gain margin over the 6-parameter box: {wc['value']:.4f} dB (optimiser {wc['optimiser']['value']:.4f}, "
-          f"worst corner {wc['worst_corner']:.4f}) in {times[0]:.2f} s cold, {statistics.median(times[1:]):.2f} s warm; "
+    print(f"worst gain margin over the 6-parameter box: {wc['value']:.4f} dB "
+          f"(optimiser {wc['optimiser']['value']:.4f}, worst corner {wc['worst_corner']:.4f}) in {times[0]:.2f} s "
+          f"cold, {statistics.median(times[1:]):.2f} s warm; "
           f"Monte Carlo minimum of 100,000 uniform draws {mc:.4f} dB ({t_mc:.1f} s) -> "
           f"{'at or below' if wc['value'] <= mc + 1e-9 else 'ABOVE'} it by {mc - wc['value']:.3f} dB")
 

@@ -70,11 +70,11 @@ def test_the_mapped_trims_and_jacobians_are_the_one_bench_ones():
     bench (``trim`` + ``linearize``, one at a time): the same rootfinder and expressions, so the same matrices to
     1e-9 of each matrix's largest entry (the two rootfinders start from different guesses); a sample whose
     structure differs (a chamber choice) goes the one-bench way and agrees too."""
-    from pneuforce.analysis.robust import _batched_loops, sample_loop
+    from pneuforce.analysis.robust import sample_loop, sample_loops
 
     unc = load_uncertainty(SHIPPED)
     samples = unc.sample(60, seed=11) + [{"chamber": "thermal"}]
-    for (m, r), v in zip(_batched_loops(unc, samples), samples, strict=True):
+    for (m, r), v in zip(sample_loops(unc, samples), samples, strict=True):
         ref, rr = sample_loop(unc, v)
         assert r == rr == "" and m["A"].shape == ref["A"].shape
         for k in "ABCD":
@@ -226,6 +226,35 @@ def test_the_robust_pi_holds_its_targets_at_every_corner_by_python_control(tmp_p
         gm, pm, *_ = control.stability_margins(jacobian_loop(b, trim(b, unc.force, loop="open")).L)
         assert 20 * np.log10(gm) >= 10.0 - 0.1 and pm >= 60.0 - 0.3, (corner, 20 * np.log10(gm), pm)
     json.loads(d.to_json())
+
+
+@pytest.mark.slow  # two designs and 200 python-control margins: 12 s
+def test_the_design_by_probability_meets_its_share_by_python_control(tmp_path):
+    """The same three parameters, the targets held with probability 0.9 over 200 draws: the design's gains, put
+    into each draw's bench and exact Jacobian loop, meet GM >= 10 dB and PM >= 60 deg by python-control's
+    ``stability_margins`` at 180 draws or more (less 0.1 dB / 0.3 deg, the design's grid), and fail at more than
+    none (a chance constraint, not a worst case); its bandwidth lies between the worst-case design's and the
+    nominal one's; the 95 % lower bound is Clopper-Pearson's, held to its closed form where every draw succeeds,
+    ``0.05 ** (1/n)``."""
+    from pneuforce.control.robust_tuning import _lower_bound, robust_pi
+
+    unc = load_uncertainty(_file(tmp_path, '[parameters]\nC_max = { dist = "interval", spread = "20 %" }\n'
+                                           'xi_n = { dist = "lognormal", std = "30 %" }\n'
+                                           'tau_d = { dist = "interval", spread = "50 %" }\n'))
+    d = robust_pi(unc, 10.0, 60.0, samples=200, probability=0.9)
+    worst = robust_pi(unc, 10.0, 60.0)
+    r = d.robust
+    assert r["share_meeting_targets"] >= 0.9 and r["share_lower_95"] < r["share_meeting_targets"]
+    assert worst.robust["bandwidth_hz"] <= r["bandwidth_hz"] <= d.nominal["bandwidth_hz"] + 1e-9
+    met = 0
+    for v in unc.sample(200, 0):
+        b = unc.bench.replace(**v, K_p=r["K_p"], K_i=r["K_i"])
+        gm, pm, *_ = control.stability_margins(jacobian_loop(b, trim(b, unc.force, loop="open")).L)
+        met += 20 * np.log10(gm) >= 10.0 - 0.1 and pm >= 60.0 - 0.3
+    assert 180 <= met < 200
+    assert _lower_bound(50, 50) == pytest.approx(0.05 ** (1 / 50), rel=1e-10)
+    with pytest.raises(ValueError, match="needs samples >= 100"):
+        robust_pi(unc, 10.0, 60.0, samples=20, probability=0.9)
 
 
 @pytest.mark.slow  # the sine-stream on IDAS at four points

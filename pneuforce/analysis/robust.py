@@ -23,7 +23,7 @@ from .freqresp import batch_freq_eval, margins_on_grid
 from .protocol import Result
 
 __all__ = ["RobustResult", "loop_matrices", "sample_loop", "batch_margins", "monte_carlo",
-           "confirm_nonlinear", "pi_jw", "delay_jw", "TARGETS", "loop_function",
+           "confirm_nonlinear", "pi_jw", "delay_jw", "TARGETS", "loop_function", "sample_loops",
            "MARGIN_COLUMNS"]
 
 #: the targets whose probability is reported (GM, PM as the PI is designed to; a bandwidth only when given)
@@ -231,7 +231,7 @@ def _mapped(plant, bench, force: float):
     return loop_function(plant, bench, force).map(MAP_CHUNK)
 
 
-def _batched_loops(unc: UncertaintySet, samples: list[dict], progress: bool = False) -> list:
+def sample_loops(unc: UncertaintySet, samples: list[dict], progress: bool = False) -> list:
     """:func:`sample_loop` of every sample, the trims and Jacobians of all samples of the nominal bench's plant
     structure in one mapped CasADi Function (:func:`loop_function`). Each sample is still its own validated
     bench (its ranges and cross-checks, its message when it is refused); a sample whose structure differs (a
@@ -356,7 +356,7 @@ class RobustResult(Result):
 
 def evaluate(unc: UncertaintySet, samples: list[dict], progress: bool = False):
     """``(margins per sample, statuses, reasons, |T| dB rows)`` for a list of parameter dicts."""
-    done = _batched_loops(unc, samples, progress)
+    done = sample_loops(unc, samples, progress)
     n = len(samples)
     cols = {c: np.full(n, np.nan) for c in MARGIN_COLUMNS}
     tdb = np.full((n, GRID.size), np.nan)

@@ -270,15 +270,23 @@ def _tune_robust(args, bench) -> int:
 
     if args.ms is not None or args.crossover is not None:
         raise InputError("--robust designs to --gm and --pm; --ms and --crossover are the nominal design's")
-    d = robust_pi(load_uncertainty(args.robust, bench), args.gm, args.pm, samples=args.robust_samples)
+    if args.probability is not None and args.robust_samples == 0:
+        args.robust_samples = 400
+    d = robust_pi(load_uncertainty(args.robust, bench), args.gm, args.pm, samples=args.robust_samples,
+                  probability=args.probability)
     s = d.summary()
-    lines = [f"{bench.name}: a PI for every plant of {args.robust} ({s['plants']} plants: the box's corners, the "
-             f"nominal{', samples' if args.robust_samples else ''})"]
+    if args.probability is None:
+        lines = [f"{bench.name}: a PI for every plant of {args.robust} ({s['plants']} plants: the box's corners, the "
+                 f"nominal{', samples' if args.robust_samples else ''})"]
+    else:
+        lines = [f"{bench.name}: a PI meeting the targets with probability >= {args.probability:g} over "
+                 f"{args.robust} ({args.robust_samples} draws of its distribution)"]
     for name in ("robust", "nominal"):
         r = s[name]
         lines.append(f"  {name:<8} K_p = {r['K_p']:.4g}, K_i = {r['K_i']:.4g}: bandwidth {r['bandwidth_hz']:.3g} Hz; "
                      f"GM {r['gm_nominal_db']:.3g} dB nominal, {r['gm_worst_db']:.3g} dB worst; PM "
-                     f"{r['pm_nominal_deg']:.3g} deg nominal, {r['pm_worst_deg']:.3g} deg worst")
+                     f"{r['pm_nominal_deg']:.3g} deg nominal, {r['pm_worst_deg']:.3g} deg worst; targets met at "
+                     f"{r['share_meeting_targets']:.1%} of the draws (95 % lower bound {r['share_lower_95']:.1%})")
     _out(args, s, "\n".join(lines))
     return 0
 
@@ -308,7 +316,11 @@ def register_tune(sub) -> None:
     tp.add_argument("--robust", metavar="UNC.toml", default=None,
                     help="hold --gm and --pm at every plant of an uncertainty set's box (docs/robustness.md RB4)")
     tp.add_argument("--robust-samples", type=integer("--robust-samples", 0, 10000), default=0,
-                    help="with --robust: Monte Carlo samples added to the box's corners")
+                    help="with --robust: Monte Carlo samples added to the box's corners (with --probability: the "
+                    "draws the share is counted on; default 400)")
+    tp.add_argument("--probability", type=number("--probability", "", 0.5, 1.0, hi_open=True), default=None,
+                    help="with --robust: hold the targets with this probability over the set's distribution instead "
+                    "of at every corner (a share of --robust-samples draws; docs/robustness.md RB4)")
     tp.add_argument("--crossover", type=target("crossover"), default=None,
                     help="gain crossover [rad/s, an angular frequency; or '5 Hz'] instead of max bandwidth")
     tp.add_argument("--model", choices=["secant", "jacobian"], default="secant")

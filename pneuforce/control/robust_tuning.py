@@ -14,6 +14,7 @@ is returned beside it with its own worst margins over the set, so the price of r
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from itertools import product
 
@@ -22,7 +23,7 @@ import numpy as np
 from ..analysis.fig4 import closed_loop_jw
 from ..analysis.freqresp import batch_freq_eval, margins_on_grid
 from ..analysis.protocol import Result
-from ..analysis.robust import delay_jw, pi_jw, sample_loop
+from ..analysis.robust import delay_jw, pi_jw, sample_loops
 from ..errors import InputError
 from ..model.uncertainty import UncertaintySet
 
@@ -67,13 +68,13 @@ class RobustDesign(Result):
         return fig
 
 
-def _plants(unc: UncertaintySet, samples: int, seed: int):
+def _plants(unc: UncertaintySet, samples: int, seed: int, corners: bool = True):
     box = unc.box()
-    if len(box) > 8:
+    if corners and len(box) > 8:
         raise InputError(f"robust design: {len(box)} uncertain parameters make {2 ** len(box)} corners; at most 8")
-    corners = [dict(zip(box, c, strict=True)) for c in product(*box.values())]
-    cases = [{}] + corners + (unc.sample(samples, seed) if samples else [])
-    done = [sample_loop(unc, v) for v in cases]
+    edge = [dict(zip(box, c, strict=True)) for c in product(*box.values())] if corners else []
+    cases = [{}] + edge + (unc.sample(samples, seed) if samples else [])
+    done = sample_loops(unc, cases)
     if done[0][0] is None:
         raise InputError(f"the nominal bench has no loop at {unc.force:g} N: {done[0][1]}")
     keep = [i for i, (m, _) in enumerate(done) if m is not None and m["A"].shape == done[0][0]["A"].shape]
@@ -95,11 +96,41 @@ def _evaluate(G, D, K_tf, kp, ki):
     return {k: v.reshape(n_g, n_p) for k, v in m.items()}
 
 
-def _search(G, D, K_tf, gm, pm, rows):
-    """The gains of the largest nominal bandwidth with GM >= gm and PM >= pm at every plant of ``rows``: a log
-    grid of gains refined twice around the best; after the first pass only the plants that were ever the worst of
-    a candidate are kept (the binding ones), and the result is checked on all of ``rows`` again, a violating plant
-    added and the search repeated until it holds."""
+def _meets(m: dict, gm: float, pm: float, pos, probability: float | None) -> np.ndarray:
+    """Per gain pair: the targets held at every plant of ``pos`` or, with ``probability``, at that share of them."""
+    ok = (m["gain_margin_db"][:, pos] >= gm) & (m["phase_margin_deg"][:, pos] >= pm)
+    return ok.all(axis=1) if probability is None else ok.mean(axis=1) >= probability
+
+
+def _share_meets(G, D, K_tf, gm, pm, rows, kp, ki, probability: float):
+    """``(ok, nominal bandwidth)`` per gain pair, the targets held at a share ``probability`` of the plants
+    ``rows``: the plants taken in blocks of 50, a gain pair dropped as soon as its failures exceed what the share
+    allows (the high gains fail on most plants of the first block), so that only the close calls see every plant."""
+    nom = _evaluate(G[:1], D[:1], K_tf[:1], kp, ki)
+    bw = np.nan_to_num(nom["bandwidth_hz"][:, 0], nan=-np.inf)
+    allowed = math.floor((1.0 - probability) * rows.size + 1e-9)
+    fails = np.zeros(kp.size, int)
+    alive = np.ones(kp.size, bool)
+    for a in range(0, rows.size, 50):
+        idx = np.flatnonzero(alive)
+        if idx.size == 0:
+            break
+        blk = rows[a:a + 50]
+        for c in range(0, idx.size, max(1, 24000 // blk.size)):
+            sel = idx[c:c + max(1, 24000 // blk.size)]
+            m = _evaluate(G[blk], D[blk], K_tf[blk], kp[sel], ki[sel])
+            fails[sel] += np.sum((m["gain_margin_db"] < gm) | (m["phase_margin_deg"] < pm), axis=1)
+        alive &= fails <= allowed
+    return alive, np.where(alive, bw, -np.inf)
+
+
+def _search(G, D, K_tf, gm, pm, rows, probability: float | None = None):
+    """The gains of the largest nominal bandwidth with GM >= gm and PM >= pm at every plant of ``rows`` (or at a
+    share ``probability`` of them): a log grid of gains refined twice around the best; for the worst case, after
+    the first pass only the plants that were ever the worst of a candidate are kept (the binding ones), and the
+    result is checked on all of ``rows`` again, a violating plant added and the search repeated until it holds."""
+    if probability is not None:  # every plant counts towards the share: no shrinking
+        return _search_on(G, D, K_tf, gm, pm, rows, shrink=False, probability=probability)[0]
     active = np.asarray(rows)
     for _ in range(10):
         best, binding = _search_on(G, D, K_tf, gm, pm, active, shrink=active.size > 16)
@@ -111,7 +142,7 @@ def _search(G, D, K_tf, gm, pm, rows):
     raise InputError("robust design: the search did not settle on gains that hold the targets at every plant")
 
 
-def _search_on(G, D, K_tf, gm, pm, rows, shrink: bool):
+def _search_on(G, D, K_tf, gm, pm, rows, shrink: bool, probability: float | None = None):
     lo, hi = np.log10([0.2, 0.05]), np.log10([200.0, 5000.0])
     best = None
     binding = np.asarray(rows)
@@ -120,16 +151,18 @@ def _search_on(G, D, K_tf, gm, pm, rows, shrink: bool):
         ok_all, bw = np.zeros(kp.size, bool), np.full(kp.size, -np.inf)
         worst = []
         sub = np.unique(np.concatenate([[0], binding]))  # the nominal plant first: its bandwidth is the objective
-        for a in range(0, kp.size, 48):
-            m = _evaluate(G[sub], D[sub], K_tf[sub], kp[a:a + 48], ki[a:a + 48])
+        step = max(1, 24000 // sub.size)  # gain pairs per evaluation: about 24,000 loops on the grid at a time
+        if probability is not None:
+            ok_all, bw = _share_meets(G, D, K_tf, gm, pm, rows, kp, ki, probability)
+        for a in range(0, kp.size if probability is None else 0, step):
+            m = _evaluate(G[sub], D[sub], K_tf[sub], kp[a:a + step], ki[a:a + step])
             pos = np.searchsorted(sub, rows)
-            ok = (np.min(m["gain_margin_db"][:, pos], axis=1) >= gm) & \
-                (np.min(m["phase_margin_deg"][:, pos], axis=1) >= pm)
-            ok_all[a:a + 48] = ok
-            bw[a:a + 48] = np.where(ok, np.nan_to_num(m["bandwidth_hz"][:, 0], nan=-np.inf), -np.inf)
+            ok = _meets(m, gm, pm, pos, probability)
+            ok_all[a:a + step] = ok
+            bw[a:a + step] = np.where(ok, np.nan_to_num(m["bandwidth_hz"][:, 0], nan=-np.inf), -np.inf)
             worst += [sub[pos][np.argmin(m["gain_margin_db"][:, pos], axis=1)],
                       sub[pos][np.argmin(m["phase_margin_deg"][:, pos], axis=1)]]
-        if shrink:
+        if shrink and worst:
             binding = rows = np.unique(np.concatenate(worst))
         if not ok_all.any():
             break
@@ -139,32 +172,53 @@ def _search_on(G, D, K_tf, gm, pm, rows, shrink: bool):
         c = np.log10(best)
         lo, hi = c - step, c + step
     if best is None:
-        raise InputError(f"no PI gains hold GM >= {gm:g} dB and PM >= {pm:g} deg at every plant of the set: "
+        share = "every plant" if probability is None else f"{probability:.1%} of the plants"
+        raise InputError(f"no PI gains hold GM >= {gm:g} dB and PM >= {pm:g} deg at {share} of the set: "
                          "the set is too wide for these targets")
     return best, binding
 
 
-def _describe(G, D, K_tf, kp, ki) -> dict:
+def _describe(G, D, K_tf, kp, ki, gm: float, pm: float, rows) -> dict:
     m = _evaluate(G, D, K_tf, np.array([kp]), np.array([ki]))
     w = int(np.argmin(m["gain_margin_db"][0]))
+    ok = (m["gain_margin_db"][0, rows] >= gm) & (m["phase_margin_deg"][0, rows] >= pm)
     return {"K_p": float(kp), "K_i": float(ki), "bandwidth_hz": float(m["bandwidth_hz"][0, 0]),
             "gm_nominal_db": float(m["gain_margin_db"][0, 0]), "pm_nominal_deg": float(m["phase_margin_deg"][0, 0]),
             "gm_worst_db": float(np.min(m["gain_margin_db"][0])),
-            "pm_worst_deg": float(np.min(m["phase_margin_deg"][0])), "worst_plant": w}
+            "pm_worst_deg": float(np.min(m["phase_margin_deg"][0])), "worst_plant": w,
+            "share_meeting_targets": float(np.mean(ok)), "share_lower_95": _lower_bound(int(ok.sum()), ok.size)}
+
+
+def _lower_bound(k: int, n: int, level: float = 0.95) -> float:
+    """The one-sided Clopper-Pearson lower confidence bound of a probability seen ``k`` times in ``n`` draws."""
+    from scipy.stats import beta
+
+    return 0.0 if k == 0 else float(beta.ppf(1.0 - level, k, n - k + 1))
 
 
 def robust_pi(unc: UncertaintySet, gm: float = 10.0, pm: float = 60.0, *, samples: int = 0,
-              seed: int = 0) -> RobustDesign:
+              seed: int = 0, probability: float | None = None) -> RobustDesign:
     """The PI of the largest nominal bandwidth whose gain and phase margins meet ``gm`` [dB] and ``pm`` [deg] at
-    every plant of ``unc`` (its box's corners, and ``samples`` Monte Carlo draws), beside the nominal design."""
+    every plant of ``unc`` (its box's corners, and ``samples`` Monte Carlo draws), beside the nominal design.
+
+    With ``probability`` the targets are held at that share of ``samples`` draws of the set's distribution instead
+    (the corners left out: a chance constraint, not a worst case); each design reports the share of the draws at
+    which it meets the targets and the one-sided 95 % Clopper-Pearson lower bound of that probability."""
     if not (0 < gm <= 60 and 0 < pm < 180):
         raise InputError(f"targets gm = {gm!r} dB, pm = {pm!r} deg: allowed (0, 60] dB and (0, 180) deg")
-    G, tau, pade, K_tf, failed, cases = _plants(unc, samples, seed)
+    if probability is not None:
+        if not 0.5 <= probability < 1.0:
+            raise InputError(f"probability = {probability!r}: allowed [0.5, 1); for 1, the worst case, leave it out")
+        if samples < 100:
+            raise InputError(f"probability = {probability:g} needs samples >= 100 draws to stand on (got {samples})")
+    G, tau, pade, K_tf, failed, cases = _plants(unc, samples, seed, corners=probability is None)
     D = delay_jw(tau, pade, GRID)
     every = np.arange(G.shape[0])
-    robust = _describe(G, D, K_tf, *_search(G, D, K_tf, gm, pm, every))
-    nominal = _describe(G, D, K_tf, *_search(G, D, K_tf, gm, pm, np.array([0])))
+    draws = every[1:] if probability is not None else every  # the share is over the draws, not the nominal
+    robust = _describe(G, D, K_tf, *_search(G, D, K_tf, gm, pm, draws, probability), gm, pm, draws)
+    nominal = _describe(G, D, K_tf, *_search(G, D, K_tf, gm, pm, np.array([0])), gm, pm, draws)
     for d in (robust, nominal):
         d["plants_without_loop"] = failed
         d["worst_at"] = {k: float(v) if isinstance(v, float | int) else v for k, v in cases[d["worst_plant"]].items()}
-    return RobustDesign(unc, robust, nominal, int(G.shape[0]), {"gm": gm, "pm": pm})
+    targets = {"gm": gm, "pm": pm, **({"probability": probability} if probability is not None else {})}
+    return RobustDesign(unc, robust, nominal, int(G.shape[0]), targets)
