@@ -208,6 +208,13 @@ def test_the_command_line_round_trip(tmp_path):
     fitted = pf.load_bench(tmp_path / "fitted.toml")
     assert fitted.xi_n == pytest.approx(0.4, rel=1e-5) and fitted.provenance["xi_n"] == "fitted"
     assert obj["data"][0]["sha256"] in fitted.notes["xi_n"]
+    # beside it, the fit's covariance as an uncertainty set naming the fitted bench (docs/robustness.md RB1)
+    from pneuforce.model.uncertainty import load_uncertainty
+
+    unc = load_uncertainty(tmp_path / "fitted_uncertainty.toml")
+    se = obj["parameters"]["xi_n"]["std_error" if obj["trusted_intervals"] == "gauss-newton" else "std_error_robust"]
+    assert unc.bench.xi_n == fitted.xi_n and unc.names == ("xi_n",)
+    assert unc.params[0].dist == "normal" and unc.params[0].a == pytest.approx(se, rel=1e-12)
 
 
 def test_the_shipped_example_recordings_calibrate():

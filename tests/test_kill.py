@@ -135,7 +135,7 @@ CASES = {
                              "--out", "rec.csv"],
                   lambda t: ["make-data", "bertolino2025", "--scenario", "sine", "--duration", "0.2",
                              "--out", "rec.csv"]),
-    "calibrate": (["fitted.toml", "cal"],
+    "calibrate": (["fitted.toml", "fitted_uncertainty.toml", "cal"],
                   lambda t: ["calibrate", "bertolino2025", "rec0.csv", "--fit", "xi_n", "--write", "fitted.toml",
                              "--out", "cal"],
                   lambda t: ["calibrate", "bertolino2025", "rec1.csv", "--fit", "xi_n", "--write", "fitted.toml",

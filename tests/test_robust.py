@@ -143,6 +143,29 @@ def test_a_correlated_block_keeps_its_correlations(tmp_path):
     assert np.std(x[:, 1]) == pytest.approx(0.05 * unc.bench.C_max, rel=0.02)
 
 
+def test_a_calibrations_covariance_written_as_a_set_reads_back_and_samples_it(tmp_path):
+    """``write_uncertainty`` (what ``calibrate --write`` puts beside the fitted bench): a fitted bench file named by
+    a path relative to the set, two parameters with correlation -0.7; read back, the block's std and correlation
+    are the ones written (to the 12 digits written), and 20,000 draws keep the correlation within 0.02 (five
+    standard errors); a matrix that is not a correlation is refused and nothing is left behind."""
+    import shutil
+
+    from pneuforce.model.uncertainty import write_uncertainty
+
+    shutil.copy(Path(__file__).parents[1] / "models" / "bertolino2025.toml", tmp_path / "fitted.toml")
+    out = tmp_path / "fitted_uncertainty.toml"
+    write_uncertainty(out, "fitted.toml", ["xi_n", "C_max"], [0.01, 2e-9], [[1.0, -0.7], [-0.7, 1.0]], note="test")
+    unc = load_uncertainty(out)
+    assert unc.bench.source.endswith("fitted.toml") and unc.correlated.names == ("xi_n", "C_max")
+    assert np.allclose(unc.correlated.std, [0.01, 2e-9], rtol=1e-12)
+    assert np.allclose(unc.correlated.corr, [[1.0, -0.7], [-0.7, 1.0]], atol=1e-12)
+    x = np.array([[d["xi_n"], d["C_max"]] for d in unc.sample(20_000, seed=5)])
+    assert np.corrcoef(x.T)[0, 1] == pytest.approx(-0.7, abs=0.02)
+    with pytest.raises(ValueError, match="correlation"):
+        write_uncertainty(tmp_path / "bad.toml", "fitted.toml", ["xi_n", "C_max"], [0.01, 2e-9], [[1, 2], [2, 1]])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fitted.toml", "fitted_uncertainty.toml"]
+
+
 def test_samples_the_bench_refuses_are_recorded_and_the_rest_go_on(tmp_path):
     """b beyond the paper's b_s = 0.24 breaks the bench's own cross-check (the secant point must stay subsonic):
     those samples are failed with that reason, the others are evaluated."""

@@ -196,6 +196,7 @@ class CalibrationResult(Result):
     lack_of_fit: dict = field(default_factory=dict)  # recording -> channel -> figures (:func:`lack_of_fit`)
     adequate: bool = True  # no channel flagged by the lack-of-fit test: the intervals' assumptions hold
     std_error_robust: np.ndarray | None = None  # from :func:`sandwich_covariance`
+    correlation_robust: np.ndarray | None = None
     ci95_robust: np.ndarray | None = None
     notes: list = field(default_factory=list)  # what the user should know of the data (validation on training data)
     beyond_capacity: list = field(default_factory=list)  # recordings whose forces this bench cannot produce
@@ -204,6 +205,13 @@ class CalibrationResult(Result):
     def trusted(self) -> str:
         """Which intervals to trust: ``gauss-newton`` for an adequate fit, else ``robust`` (docs/calibration.md R7)."""
         return "gauss-newton" if self.adequate else "robust"
+
+    def uncertainty(self) -> tuple[list, np.ndarray, np.ndarray]:
+        """``(names, std, correlation)`` of the intervals to trust (:attr:`trusted`): what an uncertainty set's
+        ``[correlated]`` block takes from this fit (docs/robustness.md RB1)."""
+        if self.trusted == "robust" and self.std_error_robust is not None:
+            return list(self.names), np.asarray(self.std_error_robust), np.asarray(self.correlation_robust)
+        return list(self.names), np.asarray(self.std_error), np.asarray(self.correlation)
 
     def to_frame(self):
         """One row per fitted parameter: start value, estimate, standard error, 95 % interval (and the robust
@@ -469,7 +477,11 @@ def _judge(res: CalibrationResult, exps, recordings, J, r, m_data: int, scale, t
         offset += e.m
     n = res.values.size
     cov = sandwich_covariance(J, r, blocks, n_prior=r.size - m_data)
-    res.std_error_robust = np.sqrt(np.maximum(np.diag(cov), 0.0))[:n] * scale
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))[:n]
+    res.std_error_robust = sd * scale
+    with np.errstate(divide="ignore", invalid="ignore"):
+        res.correlation_robust = np.clip(np.nan_to_num(cov[:n, :n] / np.outer(sd, sd)), -1.0, 1.0)
+    np.fill_diagonal(res.correlation_robust, 1.0)
     res.ci95_robust = np.column_stack([res.values - tq * res.std_error_robust, res.values + tq * res.std_error_robust])
     for rec in recordings:
         if isinstance(rec, FrequencyResponseData) or rec.name not in res.models:

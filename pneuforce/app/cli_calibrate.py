@@ -122,6 +122,12 @@ def _frequency_response_data(args, truth) -> int:
     return 0
 
 
+def _sidecar(bench_file) -> Path:
+    """The uncertainty file written beside a fitted bench file: ``<stem>_uncertainty.toml``."""
+    p = Path(bench_file)
+    return p.with_name(f"{p.stem}_uncertainty.toml")
+
+
 def _cmd_calibrate(args) -> int:
     import numpy as np
 
@@ -129,6 +135,7 @@ def _cmd_calibrate(args) -> int:
     from ..analysis.fit import write_fitted
     from ..analysis.recordings import read_any
     from ..model.benchfile import load_bench
+    from ..model.uncertainty import write_uncertainty
 
     bench = load_bench(args.bench)
     if args.write is not None and Path(args.write).resolve() == Path(bench.source).resolve():
@@ -146,6 +153,10 @@ def _cmd_calibrate(args) -> int:
             priors[name] = float(text[:-1]) / 100.0 * base if text.endswith("%") else float(text)
         except ValueError:
             raise InputError(f"--prior {name}={spread}: a spread in SI or a percentage of the bench value") from None
+    if args.write is not None and not args.overwrite:  # before the fit: it would be refused after it anyway
+        for f in (Path(args.write), _sidecar(args.write)):
+            if f.exists():
+                raise OutputError(f"--write {args.write}: {f} exists; give --overwrite to replace it")
     if args.write is not None and not args.force:  # before the fit: it would be refused after it anyway
         from ..analysis.fitcheck import beyond_capacity
 
@@ -169,7 +180,12 @@ def _cmd_calibrate(args) -> int:
                  for n, se in zip(res.names, res.std_error, strict=True)}
         write_fitted(out, {n: float(v) for n, v in zip(res.names, res.values, strict=True)}, notes,
                      source=bench.source)
+        names, std, corr = res.uncertainty()
+        write_uncertainty(_sidecar(out), out.name, names, std, corr,
+                          note=f"the fitted parameters of {out.name} as pneuforce calibrate found them on {files}: "
+                               f"the {res.trusted} covariance (docs/robustness.md RB1)")
         obj["written_to"] = args.write  # as typed
+        obj["uncertainty_written_to"] = str(_sidecar(args.write))
     if args.out is not None:
         with staged_folder(args.out, args.overwrite, collect=True) as d:  # the figure and the JSON, both or none
             save_figure(res.plot(), d / "calibration_fit.png")
@@ -198,6 +214,9 @@ def _cmd_calibrate(args) -> int:
             print(f"  robust     {n:<10} {v:<14.7g} +- {se:<10.3g} (95 %: {lo:.6g} .. {hi:.6g}; Newey-West, R7)")
     if np.any(~np.isfinite(res.std_error)):
         print("  (an infinite standard error: the data do not inform that parameter at all)")
+    if args.write is not None:
+        print(f"  written: {args.write}, and its {res.trusted} covariance as the uncertainty set "
+              f"{_sidecar(args.write)} (pneuforce robust {args.write} --uncertainty {_sidecar(args.write)})")
     return 0
 
 
@@ -233,7 +252,8 @@ def register(sub) -> None:
     cp.add_argument("--loss", choices=["linear", "soft_l1", "huber", "cauchy"], default="linear",
                     help="least squares (linear) or a robust loss")
     cp.add_argument("--write", type=output_file("--write", (".toml",), as_typed=True),
-                    help="a new bench file with the fitted values")
+                    help="a new bench file with the fitted values, and beside it <stem>_uncertainty.toml: their "
+                    "covariance as an uncertainty set for pneuforce robust (docs/robustness.md RB1)")
     cp.add_argument("--force", action="store_true",
                     help="let --write store a fit to recordings beyond the bench's capacity (noted in the file)")
     cp.add_argument("--overwrite", action="store_true",

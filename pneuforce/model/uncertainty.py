@@ -25,7 +25,7 @@ from ..units import parse_quantity
 from .benchfile import load_bench
 from .params import CHOICE_KEYS, SPEC_BY_NAME, Bench
 
-__all__ = ["Uncertain", "Correlated", "UncertaintySet", "load_uncertainty", "DISTRIBUTIONS"]
+__all__ = ["Uncertain", "Correlated", "UncertaintySet", "load_uncertainty", "write_uncertainty", "DISTRIBUTIONS"]
 
 DISTRIBUTIONS = ("normal", "lognormal", "uniform", "interval")
 
@@ -210,7 +210,12 @@ def load_uncertainty(path, bench: Bench | str | None = None) -> UncertaintySet:
     if extra:
         k = sorted(extra)[0]
         raise UncertaintyError(f"{src}: unknown key {k!r}{suggest(k, known)}; known: {', '.join(sorted(known))}")
-    b = bench if isinstance(bench, Bench) else load_bench(bench or data.get("bench", "bertolino2025"))
+    if isinstance(bench, Bench):
+        b = bench
+    else:
+        ref = bench or data.get("bench", "bertolino2025")
+        beside = p.parent / str(ref)  # a bench file named by a path is found beside the uncertainty file first
+        b = load_bench(beside if bench is None and str(ref).endswith(".toml") and beside.is_file() else ref)
     force = _q(src, "force", data.get("force", 1000.0), "N")
     params = tuple(_parameter(src, b, k, v) for k, v in data.get("parameters", {}).items())
     corr = _correlated(src, b, data["correlated"]) if "correlated" in data else None
@@ -232,3 +237,27 @@ def load_uncertainty(path, bench: Bench | str | None = None) -> UncertaintySet:
         else:
             raise UncertaintyError(f"{src}: [choices] {k!r} is not a bench parameter or choice")
     return UncertaintySet(b, params, corr, choices, force, src)
+
+
+def write_uncertainty(path, bench_ref: str, names, std, correlation, *, force: float = 1000.0, note: str = "") -> None:
+    """Write an uncertainty file whose ``[correlated]`` block is a joint normal over ``names`` (SI standard
+    deviations ``std``, ``correlation``), as a calibration's covariance gives it (one name: a normal entry under
+    ``[parameters]``); ``bench_ref`` is written as the file's ``bench`` (a shipped name, or a bench file's path
+    relative to this file). Read back and checked by :func:`load_uncertainty` before it replaces any old file."""
+    import json
+    from pathlib import Path
+
+    from ..outputs import atomic_path
+
+    names, std, corr = list(names), np.asarray(std, float), np.atleast_2d(np.asarray(correlation, float))
+    head = " ".join(note.split()) or "an uncertainty set (docs/robustness.md RB1)"
+    lines = [f"# {head}", f"bench = {json.dumps(str(bench_ref))}", f'force = "{float(force):g} N"', ""]
+    if len(names) == 1:
+        lines += ["[parameters]", f'{names[0]} = {{ dist = "normal", std = {float(std[0])!r} }}']
+    else:
+        rows = ",\n  ".join("[" + ", ".join(f"{c:.12g}" for c in row) + "]" for row in corr)
+        lines += ["[correlated]", "names = [" + ", ".join(f'"{n}"' for n in names) + "]",
+                  "std = [" + ", ".join(repr(float(v)) for v in std) + "]", f"correlation = [\n  {rows},\n]"]
+    with atomic_path(Path(path)) as tmp:  # staged beside it, so a relative bench reference resolves the same
+        tmp.write_text("\n".join(lines) + "\n")
+        load_uncertainty(tmp)
