@@ -293,6 +293,32 @@ def test_the_linear_verdict_is_confirmed_on_the_nonlinear_plant(capsys):
         assert len(r["omega_rad_s"]) == 2 and r["max_difference_db"] < 1.5, r
 
 
+@pytest.mark.slow  # a local Dask cluster and five sine-streams on IDAS
+def test_more_than_a_handful_of_nonlinear_checks_go_to_dask_with_the_same_numbers(capsys):
+    """``--nonlinear 5`` (more than the handful) runs on a local Dask cluster of two processes; each loop's
+    figures are the ones the same check gives in this process (1e-9 dB: the same IDAS runs, elsewhere)."""
+    from pneuforce.analysis.robust import confirm_one
+    from pneuforce.app.cli_robust import HANDFUL
+
+    assert HANDFUL < 5
+    rc = cli.main(["robust", "bertolino2025", "--uncertainty", SHIPPED, "--samples", "60", "--workers", "2",
+                   "--nonlinear", "5", "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0 and len(s["nonlinear"]) == 5 and all("error" not in r for r in s["nonlinear"])
+    unc = load_uncertainty(SHIPPED)
+    for r in s["nonlinear"][:2]:
+        here = confirm_one(unc, r["which"], r["values"])
+        assert np.allclose(here["nonlinear_mag_db"], r["nonlinear_mag_db"], rtol=0, atol=1e-9)
+
+
+def test_a_failed_nonlinear_check_is_recorded_and_not_raised():
+    """A loop the bench refuses (b above b_s) comes back as a row naming why; the others go on."""
+    from pneuforce.analysis.robust import confirm_one
+
+    r = confirm_one(load_uncertainty(SHIPPED), "injected", {"b": 0.5})
+    assert r["which"] == "injected" and "b <= b_s" in r["error"] and "omega_rad_s" not in r
+
+
 def test_the_pi_and_the_delay_on_the_frequency_axis_are_their_closed_forms():
     """The batched PI and Pade factors (from model.pi's and model.delay's own coefficients) against K_p + K_i/(jw)
     and the first- and second-order Pade forms written out, to 1e-12; on a grid and one frequency per case."""

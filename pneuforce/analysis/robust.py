@@ -22,9 +22,9 @@ from ..threads import built_once
 from .freqresp import batch_freq_eval, margins_on_grid
 from .protocol import Result
 
-__all__ = ["RobustResult", "loop_matrices", "sample_loop", "batch_margins", "monte_carlo",
-           "confirm_nonlinear", "pi_jw", "delay_jw", "TARGETS", "loop_function", "sample_loops",
-           "MARGIN_COLUMNS"]
+__all__ = ["RobustResult", "loop_matrices", "sample_loop", "sample_loops", "loop_function", "batch_margins",
+           "monte_carlo", "evaluate", "confirm_nonlinear", "confirm_one", "nonlinear_picks", "PICK_PERCENTILES",
+           "pi_jw", "delay_jw", "TARGETS", "MARGIN_COLUMNS", "GRID"]
 
 #: the targets whose probability is reported (GM, PM as the PI is designed to; a bandwidth only when given)
 TARGETS = {"gain_margin_db": 10.0, "phase_margin_deg": 60.0}
@@ -401,24 +401,33 @@ def monte_carlo(unc: UncertaintySet, n: int = 1000, *, seed: int = 0, targets=No
     return RobustResult(unc, frame, nominal, targets, band)
 
 
-def confirm_nonlinear(res: RobustResult, k: int = 3, amplitude: float = 200.0, workers: int = 1) -> list[dict]:
-    """The linear verdict checked on the nonlinear plant (RB3): for the worst case's corner (when computed) and
-    the samples nearest the 0th, 5th and 50th percentiles of the gain margin (``k`` in all), the sine-stream of
-    the closed loop on IDAS at the sample's gain and phase crossovers, about the set's force with ``amplitude``
-    [N], against that sample's own linear closed loop at the same frequencies."""
-    from .sinestream import frequency_response
+#: the gain-margin percentiles whose nearest samples are confirmed, in the order they are taken
+PICK_PERCENTILES = (0, 5, 50, 25, 1, 10, 75, 95, 99)
 
+
+def nonlinear_picks(res: RobustResult, k: int) -> list[tuple[str, dict]]:
+    """The ``k`` loops to confirm on the nonlinear plant: the worst case's corner (when computed), then the samples
+    nearest the gain margin's percentiles of :data:`PICK_PERCENTILES`."""
     unc, df = res.uncertainty, res.frame[res.frame["status"] == "ok"]
     picks = []
     if res.worst and "gain_margin_db" in res.worst:
         picks.append(("worst-case corner", dict(res.worst["gain_margin_db"]["at"])))
-    for q in (0, 5, 50):
-        if len(df):
-            target = np.percentile(df["gain_margin_db"], q)
-            i = int(np.argmin(np.abs(df["gain_margin_db"].to_numpy() - target)))
-            picks.append((f"sample at the p{q} gain margin", {n: df[n].iloc[i] for n in unc.names}))
-    out = []
-    for which, values in picks[:k]:
+    for q in PICK_PERCENTILES if len(df) else ():
+        target = np.percentile(df["gain_margin_db"], q)
+        i = int(np.argmin(np.abs(df["gain_margin_db"].to_numpy() - target)))
+        picks.append((f"sample at the p{q} gain margin", {n: df[n].iloc[i] for n in unc.names}))
+    return picks[:k]
+
+
+def confirm_one(unc: UncertaintySet, which: str, values: dict, amplitude: float = 200.0, workers: int = 1) -> dict:
+    """One loop of :func:`confirm_nonlinear`: the sine-stream of the sample's closed loop on IDAS at its gain and
+    phase crossovers against its own linear closed loop; a failure is recorded in the result (``error``), not
+    raised, so that the other loops go on."""
+    from .sinestream import frequency_response
+
+    row = {"which": which, "values": {n: float(v) if isinstance(v, float | int | np.floating) else v
+                                      for n, v in values.items()}}
+    try:
         b = unc.bench.replace(**values)
         m = {key: np.array([v]) for key, v in loop_matrices(b, unc.force).items()}
         lin = batch_margins(m)
@@ -426,12 +435,24 @@ def confirm_nonlinear(res: RobustResult, k: int = 3, amplitude: float = 200.0, w
                       if np.isfinite(x)])
         T = _loop_at({key: np.repeat(v, w.size, axis=0) for key, v in m.items()}, w)[1]
         fr = frequency_response(b, w, amplitude, offset=unc.force, workers=workers, progress=False).frame
-        nl = fr["nonlinear_mag_db"].to_numpy()
-        ld = 20 * np.log10(np.abs(T))
-        out.append({"which": which, "values": {n: float(v) if isinstance(v, float | int | np.floating) else v
-                                               for n, v in values.items()},
-                    "gain_margin_db": float(lin["gain_margin_db"][0]), "omega_rad_s": w.tolist(),
-                    "nonlinear_mag_db": nl.tolist(), "linear_mag_db": ld.tolist(),
-                    "max_difference_db": float(np.max(np.abs(nl - ld)))})
+    except PneuforceError as exc:
+        return {**row, "error": str(exc).splitlines()[0]}
+    nl = fr["nonlinear_mag_db"].to_numpy()
+    ld = 20 * np.log10(np.abs(T))
+    return {**row, "gain_margin_db": float(lin["gain_margin_db"][0]), "omega_rad_s": w.tolist(),
+            "nonlinear_mag_db": nl.tolist(), "linear_mag_db": ld.tolist(),
+            "max_difference_db": float(np.max(np.abs(nl - ld)))}
+
+
+def confirm_nonlinear(res: RobustResult, k: int = 3, amplitude: float = 200.0, workers: int = 1,
+                      mapper=None) -> list[dict]:
+    """The linear verdict checked on the nonlinear plant (RB3): for the loops of :func:`nonlinear_picks`, the
+    sine-stream of the closed loop on IDAS at each sample's gain and phase crossovers, about the set's force with
+    ``amplitude`` [N], against that sample's own linear closed loop at the same frequencies (:func:`confirm_one`).
+    ``mapper(fn, args_list)`` runs the loops elsewhere (the CLI passes the Dask cluster's map for more than a
+    handful, ``pneuforce.batch.cluster.map_on_dask``); by default they run here, one after the other."""
+    unc = res.uncertainty
+    args = [(unc, which, values, amplitude) for which, values in nonlinear_picks(res, k)]
+    out = [confirm_one(*a, workers=workers) for a in args] if mapper is None else mapper(confirm_one, args)
     res.nonlinear = out
     return out

@@ -9,7 +9,10 @@ from ..outputs import staged_folder
 from .argtypes import integer, number, output_dir
 from .figures import save_figure
 
-__all__ = ["register"]
+__all__ = ["register", "HANDFUL"]
+
+#: nonlinear confirmations run here up to this many, on a Dask cluster beyond (or with --scheduler)
+HANDFUL = 4
 
 
 def _cmd_robust(args) -> int:
@@ -29,7 +32,15 @@ def _cmd_robust(args) -> int:
     if args.worst_case:
         res.worst = {w: worst_case(unc, w) for w in ("gain_margin_db", "phase_margin_deg")}
     if args.nonlinear:
-        confirm_nonlinear(res, args.nonlinear, workers=1)
+        mapper = None
+        if args.nonlinear > HANDFUL or args.scheduler:  # more than a handful: on the Dask cluster
+            from functools import partial
+
+            from ..batch.cluster import map_on_dask
+
+            mapper = partial(map_on_dask, scheduler=args.scheduler, workers=args.workers, progress=not args.json,
+                             desc="robust: nonlinear")
+        confirm_nonlinear(res, args.nonlinear, workers=1, mapper=mapper)
     s = res.summary()
     if s["failed"]:
         print(f"pneuforce robust: warning: {s['failed']} of {s['samples']} samples have no loop; first reasons: "
@@ -53,6 +64,9 @@ def _cmd_robust(args) -> int:
         lines.append(f"worst {w}: {r['value']:.4g} at " + ", ".join(f"{k}={v:.4g} ({r['where'][k]})"
                                                                   for k, v in r["at"].items()))
     for r in s["nonlinear"] or []:
+        if "error" in r:
+            lines.append(f"nonlinear, {r['which']}: failed: {r['error']}")
+            continue
         lines.append(f"nonlinear, {r['which']} (GM {r['gain_margin_db']:.3g} dB): |T| at "
                      + ", ".join(f"{w:.4g} rad/s {a:.3g} dB (linear {b:.3g})" for w, a, b in
                                  zip(r["omega_rad_s"], r["nonlinear_mag_db"], r["linear_mag_db"], strict=True)))
@@ -67,7 +81,8 @@ def register(sub) -> None:
                     "models/bertolino2025_uncertainty.toml (docs/robustness.md RB1)")
     rp.add_argument("--samples", type=integer("--samples", 1, 1_000_000), default=1000)
     rp.add_argument("--seed", type=integer("--seed", 0, 2**31 - 1), default=0)
-    rp.add_argument("--workers", type=integer("--workers", 1, 256), default=2, help="processes (default 2)")
+    rp.add_argument("--workers", type=integer("--workers", 1, 256), default=2,
+                    help="the local Dask cluster's worker processes for --nonlinear (default 2)")
     rp.add_argument("--force", type=number("--force", "N", -1e6, 1e6), default=None,
                     help="the operating force the loops are linearised at (default: the file's)")
     rp.add_argument("--gm", type=number("--gm", "dB", 0.0, 60.0, lo_open=True), default=None,
@@ -78,7 +93,10 @@ def register(sub) -> None:
                     help="bandwidth target (none by default)")
     rp.add_argument("--worst-case", action="store_true", help="also the smallest margins over the box")
     rp.add_argument("--nonlinear", type=integer("--nonlinear", 0, 10), default=0, metavar="K",
-                    help="confirm K of the loops on the nonlinear plant (the worst corner, low percentiles)")
+                    help="confirm K of the loops on the nonlinear plant (the worst corner, then samples at the "
+                    f"gain margin's percentiles); more than {HANDFUL} run on a Dask cluster of --workers processes")
+    rp.add_argument("--scheduler", default=None, metavar="ADDR",
+                    help="with --nonlinear: a running Dask scheduler's address (default: a local cluster)")
     rp.add_argument("--out", type=output_dir("--out"), help="folder for the samples (Parquet), JSON and figure")
     rp.add_argument("--overwrite", action="store_true",
                     help="replace files in --out that pneuforce did not write, or that were edited since")

@@ -367,18 +367,12 @@ def _check_time(job: JobSpec, todo: list, workers: int, budget: float | None) ->
 
 def _run_on_dask(job: JobSpec, out: Path, todo: list, scheduler, workers: int, bar, on_part) -> None:
     """The chunks ``todo`` as dask tasks, each part written as soon as its chunk is back."""
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import as_completed
+
+    from .cluster import dask_client
 
     spec = case_spec(job)
-    cluster = None
-    if scheduler:
-        client = Client(scheduler)
-    else:
-        # ":0": the scheduler's HTTP server (dashboard, /metrics) on a free port, never a clash with another
-        # cluster on the default 8787 (dask then warns and moves, and a warning-strict caller fails)
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
-        client = Client(cluster)
-    try:
+    with dask_client(scheduler, workers) as client:
         futs = {}
         for a, b in todo:
             f = client.submit(_run_chunk, spec, [(i, job.cases[i]) for i in range(a, b)], pure=False)
@@ -391,10 +385,6 @@ def _run_on_dask(job: JobSpec, out: Path, todo: list, scheduler, workers: int, b
             bar.update(b - a)
             if on_part is not None:
                 on_part(written)
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
 
 
 def run_sweep(job_path: str | os.PathLike, out_dir: str | os.PathLike, *, scheduler: str | None = None,
