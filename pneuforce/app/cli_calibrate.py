@@ -128,14 +128,35 @@ def _sidecar(bench_file) -> Path:
     return p.with_name(f"{p.stem}_uncertainty.toml")
 
 
+def _write_fitted_bench(args, bench, recs, res, obj) -> None:
+    """``--write``: the fitted bench file and, beside it, the fit's covariance as an uncertainty set."""
+    from ..analysis.fit import write_fitted
+    from ..model.uncertainty import write_uncertainty
+
+    out = Path(args.write)
+    if out.exists() and not args.overwrite:
+        raise OutputError(f"--write {args.write}: the file exists; give --overwrite to replace it")
+    files = "; ".join(f"{Path(r.path).name} (sha256 {r.sha256})" for r in recs)
+    forced = "; written with --force although the data lie beyond the bench's capacity" \
+        if res.beyond_capacity else ""
+    notes = {n: f"pneuforce calibrate on {files}; std error {se:.3g}{forced}"
+             for n, se in zip(res.names, res.std_error, strict=True)}
+    write_fitted(out, {n: float(v) for n, v in zip(res.names, res.values, strict=True)}, notes,
+                 source=bench.source)
+    names, std, corr = res.uncertainty()
+    write_uncertainty(_sidecar(out), out.name, names, std, corr,
+                      note=f"the fitted parameters of {out.name} as pneuforce calibrate found them on {files}: "
+                           f"the {res.trusted} covariance (docs/robustness.md RB1)")
+    obj["written_to"] = args.write  # as typed
+    obj["uncertainty_written_to"] = str(_sidecar(args.write))
+
+
 def _cmd_calibrate(args) -> int:
     import numpy as np
 
     from ..analysis.calibrate import calibrate
-    from ..analysis.fit import write_fitted
     from ..analysis.recordings import read_any
     from ..model.benchfile import load_bench
-    from ..model.uncertainty import write_uncertainty
 
     bench = load_bench(args.bench)
     if args.write is not None and Path(args.write).resolve() == Path(bench.source).resolve():
@@ -170,22 +191,7 @@ def _cmd_calibrate(args) -> int:
     for note in res.notes:
         print(f"pneuforce calibrate: warning: {note}", file=sys.stderr)
     if args.write is not None:
-        out = Path(args.write)
-        if out.exists() and not args.overwrite:
-            raise OutputError(f"--write {args.write}: the file exists; give --overwrite to replace it")
-        files = "; ".join(f"{Path(r.path).name} (sha256 {r.sha256})" for r in recs)
-        forced = "; written with --force although the data lie beyond the bench's capacity" \
-            if res.beyond_capacity else ""
-        notes = {n: f"pneuforce calibrate on {files}; std error {se:.3g}{forced}"
-                 for n, se in zip(res.names, res.std_error, strict=True)}
-        write_fitted(out, {n: float(v) for n, v in zip(res.names, res.values, strict=True)}, notes,
-                     source=bench.source)
-        names, std, corr = res.uncertainty()
-        write_uncertainty(_sidecar(out), out.name, names, std, corr,
-                          note=f"the fitted parameters of {out.name} as pneuforce calibrate found them on {files}: "
-                               f"the {res.trusted} covariance (docs/robustness.md RB1)")
-        obj["written_to"] = args.write  # as typed
-        obj["uncertainty_written_to"] = str(_sidecar(args.write))
+        _write_fitted_bench(args, bench, recs, res, obj)
     if args.out is not None:
         with staged_folder(args.out, args.overwrite, collect=True) as d:  # the figure and the JSON, both or none
             save_figure(res.plot(), d / "calibration_fit.png")
