@@ -123,9 +123,12 @@ def _frequency_response_data(args, truth) -> int:
 
 
 def _sidecar(bench_file) -> Path:
-    """The uncertainty file written beside a fitted bench file: ``<stem>_uncertainty.toml``."""
+    """The uncertainty file written beside a fitted bench file: ``<stem>_uncertainty.toml``, the name the report
+    looks for beside a bench."""
+    from ..model.benchfile import UNCERTAINTY_SUFFIX
+
     p = Path(bench_file)
-    return p.with_name(f"{p.stem}_uncertainty.toml")
+    return p.with_name(f"{p.stem}{UNCERTAINTY_SUFFIX}.toml")
 
 
 def _write_fitted_bench(args, bench, recs, res, obj) -> None:

@@ -211,7 +211,7 @@ class ReportParts:
             self.R["robustness"] = {"skipped": f"no uncertainty file {path.name} beside the bench"}
             return
         unc = load_uncertainty(path, self.bench)
-        res = monte_carlo(unc, 100 if self.quick else 400, seed=0)
+        res = monte_carlo(unc, 200 if self.quick else 2000, seed=0)
         res.worst = worst_case(unc, starts=1 if self.quick else 3)
         self.R["robustness"] = {**res.summary(), "file": path.name}
         self.save(res.plot(), "robustness")
