@@ -46,7 +46,7 @@ def test_the_robustness_section_holds_its_own_checks(report):
     others)."""
     out, R = report
     rb = R["robustness"]
-    assert rb["failed"] == 0 and rb["samples"] == 100
+    assert rb["failed"] == 0 and rb["samples"] == 200
     p = rb["percentiles"]["gain_margin_db"]
     assert p["p0"] <= p["p5"] <= p["p50"] <= p["p95"] <= p["p100"]
     assert p["p0"] <= rb["nominal"]["gain_margin_db"] <= p["p100"]
