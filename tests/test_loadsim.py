@@ -287,6 +287,33 @@ def test_a_loadsim_spec_jit_must_be_a_boolean(tmp_path):
     assert not load_loadsim_spec(synthesis_dir() / "loadsim_sine_4mm_5Hz.toml").compiled  # 2 s: interpreted
 
 
+def test_the_rate_limited_follower_is_the_sample_by_sample_loop():
+    """``capacity.rate_limited`` (by segments) against the rule written as its plain loop, on 300 random signals
+    with jumps, with uniform and varying steps, of 1 to 400 samples, and on a friction-like square wave of 150,000
+    samples: the same to 1e-9 (the segments add the steps as a cumulative sum, the loop one by one)."""
+    import numpy as np
+
+    from pneuforce.analysis.capacity import rate_limited
+
+    def loop(g, step):
+        p = np.empty_like(g)
+        p[0] = g[0]
+        for i in range(1, g.size):
+            p[i] = p[i - 1] + min(max(g[i] - p[i - 1], -step[i - 1]), step[i - 1])
+        return p
+
+    rng = np.random.default_rng(0)
+    for trial in range(300):
+        n = int(rng.integers(1, 400))
+        g = np.cumsum(rng.normal(size=n)) * rng.uniform(0.1, 5) + np.where(rng.random(n) < 0.05,
+                                                                           20 * rng.normal(size=n), 0.0)
+        step = rng.uniform(0.05, 2, n - 1) if trial % 2 else np.full(n - 1, rng.uniform(0.05, 2))
+        assert np.max(np.abs(rate_limited(g, step) - loop(g, step))) < 1e-9
+    t = np.arange(0.0, 3.0, 2e-5)
+    g = 300.0 * np.tanh(np.sin(2 * np.pi * t) / 1e-3)
+    assert np.max(np.abs(rate_limited(g, np.full(t.size - 1, 4.0)) - loop(g, np.full(t.size - 1, 4.0)))) < 1e-9
+
+
 def test_the_reversal_surplus_follows_the_friction_at_the_slew_rate(bench):
     """The no-preview bound's follower (docs/controllers.md K5) on a sine's reversals, against what it must be at
     its limits: an unbounded slew leaves nothing (to 1e-9 N), a zero slew leaves the friction's whole change from the

@@ -18,7 +18,8 @@ from ..model.plant import Plant, plant_for
 from ..threads import built_once
 from .operating import trim
 
-__all__ = ["reversal_surplus", "load_bounds", "pressure_force_rate", "valve_limits", "plant_param"]
+__all__ = ["reversal_surplus", "rate_limited", "seal_friction", "load_bounds", "pressure_force_rate", "valve_limits",
+           "plant_param"]
 
 
 def plant_param(plant: Plant, name: str):
@@ -77,7 +78,69 @@ def _friction(plant: Plant) -> ca.Function:
     return ca.Function("friction", [v, plant.p], [F])
 
 
-def reversal_surplus(bench: Bench, t, v, slew: float, lag: float = 0.0) -> np.ndarray:
+def rate_limited(g: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """The rate-limited follower of ``g``: ``p[0] = g[0]``, ``p[i] = p[i-1] + clip(g[i] - p[i-1], -step[i-1],
+    step[i-1])``. Sequential by definition, evaluated by segments: where the follower holds ``g`` it is ``g``; a
+    departure (``g`` moving faster than the step allows) is a ramp of cumulative steps until ``g`` is back within
+    one step of it. numpy has no such filter and the loop over every sample cost 0.3 s on 150,000 points; the
+    segments are as many as the departures (a test holds this to the loop)."""
+    g, step = np.asarray(g, float), np.asarray(step, float)
+    n = g.size
+    p = np.empty(n)
+    if n == 0:
+        return p
+    c = np.concatenate([[0.0], np.cumsum(step)])  # c[i]: the steps' budget from sample 0 to sample i
+    p[0] = g[0]
+    i = 1  # p[i - 1] is known; the follower holds g there unless a ramp is under way
+    ramp = 0.0  # 0 while holding g, else the ramp's direction (+1, -1)
+    while i < n:
+        if ramp == 0.0:  # holding: the next sample where g jumps by more than a step
+            j = _first(lambda a, b: np.abs(g[a:b] - g[a - 1:b - 1]) > step[a - 1:b - 1], i, n)  # noqa: B023
+            p[i:j] = g[i:j]
+            if j >= n:
+                break
+            ramp, i0, p0 = np.sign(g[j] - g[j - 1]), j - 1, g[j - 1]
+            i = j
+        # ramping from p0 at sample i0: p[m] = p0 + ramp (c[m] - c[i0]) while ramp (g[m] - that) > 0
+        j = _first(lambda a, b, r=ramp, q=p0, k=i0: r * (g[a:b] - (q + r * (c[a:b] - c[k]))) <= 0.0, i, n)
+        p[i:j] = p0 + ramp * (c[i:j] - c[i0])
+        if j >= n:
+            break
+        prev = p[j - 1]
+        if abs(g[j] - prev) <= step[j - 1]:
+            p[j], ramp = g[j], 0.0  # caught up: holding again from the next sample
+        else:  # g has turned past the follower by more than a step: a ramp the other way from here
+            ramp = np.sign(g[j] - prev)
+            p[j] = prev + ramp * step[j - 1]
+            i0, p0 = j, p[j]
+        i = j + 1
+    return p
+
+
+def _first(mask, start: int, n: int, block: int = 4096) -> int:
+    """The first index ``>= start`` where ``mask(a, b)`` (a boolean array for the indices ``a`` to ``b - 1``) holds,
+    or ``n``; searched in growing blocks, so a short wait costs little and a long one few calls."""
+    a = start
+    while a < n:
+        b = min(n, a + block)
+        hit = np.flatnonzero(mask(a, b))
+        if hit.size:
+            return a + int(hit[0])
+        a, block = b, block * 2
+    return n
+
+
+def seal_friction(bench: Bench, v) -> np.ndarray:
+    """The plant's own seal friction [N] at the rod speeds ``v`` [m/s] (the friction output of the plant's
+    equations; it depends on the speed and the bench alone)."""
+    from ..fastcall import on_columns
+
+    plant = plant_for(bench, loop="open")
+    v = np.asarray(v, float)
+    return on_columns(_friction(plant), v[None, :], plant.param_vector(bench)).ravel()
+
+
+def reversal_surplus(bench: Bench, t, v, slew: float, lag: float = 0.0, friction=None) -> np.ndarray:
     """The surplus force [N] that the seal friction leaves along the rod speed ``v(t)`` [m/s] on the times ``t`` [s]
     for a controller without preview whose valve changes the pressure force at most at ``slew`` [N/s].
 
@@ -87,17 +150,11 @@ def reversal_surplus(bench: Bench, t, v, slew: float, lag: float = 0.0) -> np.nd
     away from a reversal), a peak at each reversal where the friction's step is faster than the valve. Its RMS is a
     lower bound of what any no-preview controller leaves, and sets the load simulation's no-preview bound
     (docs/controllers.md K5). ``lag`` [s]: the follower sees the friction that late (the spool's own response time,
-    which the plain bound leaves out)."""
-    plant = plant_for(bench, loop="open")
-    t, v = np.asarray(t, float), np.asarray(v, float)
-    f = np.asarray(_friction(plant).map(v.size)(v[None, :], plant.param_vector(bench))).ravel()
-    step = slew * np.diff(t)
+    which the plain bound leaves out). ``friction``: :func:`seal_friction` along ``v`` if already evaluated."""
+    t = np.asarray(t, float)
+    f = seal_friction(bench, v) if friction is None else np.asarray(friction, float)
     g = np.interp(t - lag, t, f) if lag > 0 else f
-    p = np.empty_like(f)
-    p[0] = g[0]
-    for i in range(1, f.size):  # a rate-limited follower: sequential by nature (each sample starts from the last)
-        p[i] = p[i - 1] + min(max(g[i] - p[i - 1], -step[i - 1]), step[i - 1])
-    return f - p
+    return f - rate_limited(g, slew * np.diff(t))
 
 
 def load_bounds(bench: Bench, force: float, t, v, settle: float, pi_rms: float | None = None) -> dict:
@@ -111,8 +168,10 @@ def load_bounds(bench: Bench, force: float, t, v, settle: float, pi_rms: float |
     late = np.asarray(t) >= settle
     lag = 2.0 * bench.xi_n / bench.sigma_n  # the spool's group delay at low frequency
 
+    friction = seal_friction(bench, v)
+
     def rms_att(lag_s):
-        e = reversal_surplus(bench, t, v, slew, lag_s)
+        e = reversal_surplus(bench, t, v, slew, lag_s, friction)
         rms = float(np.sqrt(np.mean(e[late] ** 2))) if late.any() else float("nan")
         return rms, (20 * math.log10(pi_rms / rms) if pi_rms and rms > 0 else None)
 
