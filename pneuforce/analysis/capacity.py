@@ -95,7 +95,7 @@ def rate_limited(g: np.ndarray, step: np.ndarray) -> np.ndarray:
     ramp = 0.0  # 0 while holding g, else the ramp's direction (+1, -1)
     while i < n:
         if ramp == 0.0:  # holding: the next sample where g jumps by more than a step
-            j = _first(lambda a, b: np.abs(g[a:b] - g[a - 1:b - 1]) > step[a - 1:b - 1], i, n)  # noqa: B023
+            j = _first(lambda a, b: np.abs(g[a:b] - g[a - 1:b - 1]) > step[a - 1:b - 1], i, n)
             p[i:j] = g[i:j]
             if j >= n:
                 break
