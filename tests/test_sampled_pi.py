@@ -18,12 +18,13 @@ LOOP = loop_model(B, "secant")
 
 
 def test_a_discrete_systems_response_is_evaluated_on_the_unit_circle():
-    """freq_eval of a discrete system against python-control's own evaluation at z = exp(j w Ts) (to 1e-12)."""
+    """freq_eval of a discrete system against python-control's own evaluation at z = exp(j w Ts) (to 1e-9: the
+    modal sum's accuracy that freq_eval checks against direct solves; where it falls short, the solves)."""
     L = sampled_loop(LOOP, 1e-3)
     w = np.logspace(-1, 3, 50)
     ours = freq_eval(L, w)
     theirs = np.array([complex(L(np.exp(1j * wk * 1e-3))) for wk in w])
-    np.testing.assert_allclose(ours, theirs, rtol=1e-12)
+    np.testing.assert_allclose(ours, theirs, rtol=1e-9)
 
 
 def test_sampling_lags_the_phase_margin_by_half_a_sample():

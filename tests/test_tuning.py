@@ -56,9 +56,10 @@ def test_batch_margins_match_python_control(bench):
 
 def test_the_closed_loop_rule_is_the_state_space_loop(bench):
     """``closed_loop_jw`` (the one ``T = K_tf forward/(1 + L)``) against python-control's ``feedback`` of the
-    same loop: complex arrays and (Re, Im) pairs to 1e-12 relative (both are exact evaluations of one rational
-    function; the difference is rounding); the tuner's bandwidth at the bench's own gains against
-    ``freqresp.bandwidth`` of the state-space ``T`` within the tuner's grid accuracy (0.2 %, its docstring)."""
+    same loop: complex arrays and (Re, Im) pairs to 1e-9 relative (both evaluate one rational function; each
+    response by ``freq_eval``'s modal sum, whose own accuracy it checks to 1e-9 against direct solves); the tuner's
+    bandwidth at the bench's own gains against ``freqresp.bandwidth`` of the state-space ``T`` within the tuner's
+    grid accuracy (0.2 %, its docstring)."""
     from pneuforce.analysis.fig4 import closed_loop_jw
     from pneuforce.analysis.freqresp import bandwidth, freq_eval
 
@@ -67,9 +68,9 @@ def test_the_closed_loop_rule_is_the_state_space_loop(bench):
     fwd = freq_eval(control.series(loop.forward, loop.plant[0, 0]), w)  # error -> F_e
     L = freq_eval(loop.L, w)
     T_ref = freq_eval(loop.T, w)
-    assert_allclose(closed_loop_jw(loop.K_tf, fwd, L), T_ref, rtol=1e-12)
+    assert_allclose(closed_loop_jw(loop.K_tf, fwd, L), T_ref, rtol=1e-9)
     re, im = closed_loop_jw(loop.K_tf, (fwd.real, fwd.imag), (L.real, L.imag))
-    assert_allclose(re + 1j * im, T_ref, rtol=1e-12)
+    assert_allclose(re + 1j * im, T_ref, rtol=1e-9)
     K_p, K_i = bench.K_p, bench.K_i
     mg = batch_margins(LoopResponse.of(loop), K_p, K_i)
     assert float(mg["bandwidth_hz"]) == pytest.approx(bandwidth(loop.T), rel=2e-3)

@@ -22,11 +22,26 @@ def _abcd(sys):
             np.asarray(sys.D, float))
 
 
+def _balance(A):
+    """``(S^-1 A S, s)``: scipy's diagonal balancing (``matrix_balance``) with ``S = diag(s)``. Its permutation output
+    is not used here, and for some matrices scipy casts a NaN into it with a RuntimeWarning: silenced for that."""
+    from scipy.linalg import matrix_balance
+
+    with np.errstate(invalid="ignore"):
+        Ab, (s, _) = matrix_balance(A, permute=False, separate=True)
+    return Ab, s
+
+
 def freq_eval(sys, omega) -> np.ndarray:
     """SISO response ``H(j omega)`` of a state-space system, vectorised over ``omega`` [rad/s]; of a discrete one
     (``dt > 0``), ``H(exp(j omega dt))``.
 
-    Uses the eigendecomposition of ``A`` when it is well conditioned, else batched solves.
+    On a grid (more than 16 points) through the eigendecomposition of ``A`` after a diagonal balancing (scipy's
+    ``matrix_balance``: the response is unchanged; the loops' states in Pa beside states in m^3/(s Pa) left every
+    eigenvector basis ill-conditioned, and every call took the slow path), checked against direct solves at eight
+    of its points: where the modal sum loses digits (clustered poles, as a sampled loop's near z = 1) to more than
+    1e-9 of the response (plus 1e-12 of its largest value: far down the roll-off the sum's rounding is relative to
+    the terms, not to the tiny response), and at a few points, by direct solves.
     """
     A, B, C, D = _abcd(sys)
     w = np.atleast_1d(np.asarray(omega, float))
@@ -35,14 +50,26 @@ def freq_eval(sys, omega) -> np.ndarray:
     n = A.shape[0]
     if n == 0:
         return np.full(w.shape, D[0, 0], dtype=complex)
+    A, sc = _balance(A)
+    B, C = B / sc[:, None], C * sc[None, :]
+
+    def direct(z):
+        M = z[:, None, None] * np.eye(n)[None] - A[None]
+        x = np.linalg.solve(M, np.broadcast_to(B[:, :1], (z.size, n, 1)))
+        return (C[:1] @ x)[:, 0, 0] + D[0, 0]
+
+    if w.size <= 16:
+        return direct(s)
     lam, V = np.linalg.eig(A)
     if np.linalg.cond(V) < 1e8:
         cb = (C @ V)[0]
         vb = np.linalg.solve(V, B)[:, 0]
-        return np.sum(cb * vb / (s[:, None] - lam[None, :]), axis=1) + D[0, 0]
-    M = s[:, None, None] * np.eye(n)[None] - A[None]
-    x = np.linalg.solve(M, np.broadcast_to(B[:, :1], (w.size, n, 1)))
-    return (C[:1] @ x)[:, 0, 0] + D[0, 0]
+        H = np.sum(cb * vb / (s[:, None] - lam[None, :]), axis=1) + D[0, 0]
+        k = np.unique(np.linspace(0, w.size - 1, 8).astype(int))
+        ref = direct(s[k])
+        if np.all(np.abs(H[k] - ref) <= 1e-9 * np.abs(ref) + 1e-12 * np.max(np.abs(ref))):
+            return H
+    return direct(s)
 
 
 @dataclass(frozen=True)
@@ -135,17 +162,15 @@ def batch_freq_eval(A, B, C, D, omega, shared_balance: bool = False) -> np.ndarr
     conditioned); a case whose eigenvectors are still ill-conditioned (a near-defective ``A``, condition above
     1e10) is evaluated by direct solves instead. With ``shared_balance`` the first case's balancing serves all (a
     batch of samples about one bench: one scaling fits them, and the per-case balancing was a Python loop)."""
-    from scipy.linalg import matrix_balance
-
     A, B, C, D = (np.array(x, float) for x in (A, B, C, D))
     single = C.ndim == 2
     if single:
         C, D = C[:, None, :], D[:, None]
     if shared_balance:
-        _, (s, _) = matrix_balance(A[0], permute=False, separate=True)
+        s = _balance(A[0])[1]
         A, B, C = A * (s[None, None, :] / s[None, :, None]), B / s, C * s
     for i in range(0 if shared_balance else A.shape[0]):  # a diagonal similarity per case (states of Pa beside
-        A[i], (s, _) = matrix_balance(A[i], permute=False, separate=True)  # states of m^3/(s Pa))
+        A[i], s = _balance(A[i])  # states of m^3/(s Pa))
         B[i], C[i] = B[i] / s, C[i] * s
     jw = 1j * np.asarray(omega, float)
     lam, V = np.linalg.eig(A)
