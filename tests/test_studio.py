@@ -33,6 +33,16 @@ function find(root, cls) {
   }
   return null;
 }
+function findAll(root, cls) {
+  const out = [], stack = [root];
+  while (stack.length) {
+    const n = stack.pop();
+    if (n.classList && n.classList.contains(cls)) out.push(n);
+    if (n.shadowRoot) stack.push(n.shadowRoot);
+    for (const c of Array.from(n.children || []).reverse()) stack.push(c);
+  }
+  return out;
+}
 function inner(cls, sel) { const e = find(document.body, cls); if (!e) return null;
   return (e.shadowRoot && e.shadowRoot.querySelector(sel)) || e.querySelector(sel); }
 """
@@ -168,6 +178,12 @@ def test_a_saved_bench_loads_back_and_a_bad_value_is_answered_in_place(server, b
     shutil.copy(saved[0], out)
     b = load_bench(out)
     assert (b.K_p, b.K_i) == (page["K_p"], page["K_i"]) and b.provenance["K_p"] == "tuned"
+    # the bench's parameters are built when their group is opened: open the one that holds C_max
+    from pneuforce.app.studio_state import page_groups
+
+    i = next(j for j, (_, keys) in enumerate(page_groups(load_bench("bertolino2025"))) if "C_max" in keys)
+    d.execute_script(FIND + f"findAll(document.body, 'accordion-header')[{i}].click();")
+    _until(lambda: d.execute_script(FIND + "return find(document.body, 'pf-p-C_max') !== null;"))
     d.execute_script(FIND + "const e = find(document.body, 'pf-p-C_max'); if (e) e.scrollIntoView();")
     _type(d, "pf-p-C_max", "-1")
     want = check_value(load_bench("bertolino2025"), "C_max", -1.0)

@@ -51,6 +51,29 @@ def test_the_export_and_the_groups(bench):
     assert "pi/pneuforce_pi.c" in names and "pi/bench_params.h" in names
     g = bench_groups(bench)
     assert "valve" in g and "C_max" in g["valve"] and "K_p" in g["controller"]
+    # the page's groups: every real-valued parameter but the gains, once, in the file's groups and order
+    from pneuforce.app.studio_state import page_groups
+    from pneuforce.model.params import PARAM_SPECS
+
+    shown = [k for _, keys in page_groups(bench) for k in keys]
+    assert sorted(shown) == sorted(s.name for s in PARAM_SPECS if not s.integer and s.name not in ("K_p", "K_i"))
+    assert [gr for gr, _ in page_groups(bench)] == [gr for gr in g if any(k in shown for k in g[gr])]
+
+
+@pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")  # Panel 1.9 renames name and button_type;
+def test_a_group_of_the_page_is_built_when_opened_with_the_designs_values(bench):  # the floor (1.5) has only these
+    """The bench's parameters on the page are built when their group opens (docs/studio.md D3), from the design's
+    current values, and a change there goes to the design as an input built at the start would."""
+    from pneuforce.app.studio import Studio
+
+    s = Studio("bertolino2025")
+    assert s.params == {}
+    s.state.set_value("C_max", 1.1e-7)
+    i = next(j for j, (_, keys) in enumerate(s._groups) if "C_max" in keys)
+    s.accordion.active = [i]
+    assert s.params["C_max"].value == 1.1e-7 and set(s._groups[i][1]) <= set(s.params)
+    s.params["C_max"].value = 1.2e-7
+    assert s.state.bench.C_max == 1.2e-7
 
 
 def test_the_sine_stream_stops_between_frequencies(bench):

@@ -26,7 +26,7 @@ from ..analysis.margins import PAPER_FIGURES
 from ..errors import PneuforceError
 from ..model.benchfile import load_bench
 from ..model.params import SPEC_BY_NAME
-from .studio_state import OMEGA, Design, bench_groups
+from .studio_state import OMEGA, Design, page_groups
 
 __all__ = ["make_app", "serve", "SINE_OMEGAS"]
 
@@ -63,18 +63,11 @@ class Studio:
         self.gains = {k: pn.widgets.FloatInput(name=_label(k, b), value=float(getattr(b, k)), start=0.0,
                                                css_classes=[f"pf-{k.lower()}"]) for k in ("K_p", "K_i")}
         self.params = {}
-        groups = []
-        for group, keys in bench_groups(b).items():
-            ws = []
-            for k in keys:
-                if k in ("K_p", "K_i") or SPEC_BY_NAME.get(k) is None or SPEC_BY_NAME[k].integer:
-                    continue
-                w = pn.widgets.FloatInput(name=_label(k, b), value=float(getattr(b, k)), css_classes=[f"pf-p-{k}"])
-                w.param.watch(lambda ev, key=k: self._set(key, ev.new, ev), "value")
-                self.params[k] = w
-                ws.append(w)
-            if ws:
-                groups.append((group, pn.Column(*ws)))
+        # the bench's parameters: each group's inputs built when its card is first opened (sixty inputs were most of
+        # the page's first paint; docs/studio.md D3)
+        self._groups = page_groups(b)
+        groups = [(g, pn.Column(pn.pane.Markdown(f"{len(keys)} parameters: {', '.join(keys)}", css_classes=["pf-lazy"]),
+                                sizing_mode="stretch_width")) for g, keys in self._groups]
         for k, w in self.gains.items():
             w.param.watch(lambda ev, key=k: self._set(key, ev.new, ev), "value")
         self.targets = {"gm": pn.widgets.FloatInput(name="GM >= [dB]", value=10.0, css_classes=["pf-gm"]),
@@ -95,9 +88,15 @@ class Studio:
                 src = self.sources[(m, part)]
                 fm.line("w", "mag", source=src, color=_COLORS[m], legend_label=m)
                 fp.line("w", "ph", source=src, color=_COLORS[m], legend_label=m)
-            figs += [pn.pane.Bokeh(fm, sizing_mode="stretch_width"), pn.pane.Bokeh(fp, sizing_mode="stretch_width")]
-        self.bode = pn.Column(*figs, sizing_mode="stretch_width")
+            figs += [fm, fp]
+        from bokeh.layouts import gridplot
+
+        # one grid, one toolbar for the four: a toolbar a figure was a fifth of the page's first paint
+        grid = gridplot([[f] for f in figs], merge_tools=True, toolbar_location="right", sizing_mode="stretch_width")
+        self.bode = pn.Column(pn.pane.Bokeh(grid, sizing_mode="stretch_width"), sizing_mode="stretch_width")
         self._build_runs(ColumnDataSource)
+        self.accordion = pn.Accordion(*groups, sizing_mode="stretch_width", css_classes=["pf-groups"])
+        self.accordion.param.watch(self._open_groups, "active")
         self.download_bench = pn.widgets.FileDownload(callback=self._bench_file, filename=f"{b.name}_tuned.toml",
                                                       label="Save bench (TOML)", css_classes=["pf-save"])
         self.download_c = pn.widgets.FileDownload(callback=self._c_zip, filename=f"{b.name}_pi_c.zip",
@@ -106,10 +105,25 @@ class Studio:
         self.sidebar = [pn.pane.Markdown(f"**{b.name}**: {b.title}" if getattr(b, "title", "") else f"**{b.name}**"),
                         pn.pane.Markdown("### PI gains"), *self.gains.values(),
                         pn.pane.Markdown("### Design to targets"), *self.targets.values(), self.design_button,
-                        pn.pane.Markdown("### Bench parameters"), pn.Accordion(*groups, sizing_mode="stretch_width"),
+                        pn.pane.Markdown("### Bench parameters"), self.accordion,
                         self.download_bench, self.download_c, self.permalink]
         self.main = [self.message, self.margins, self.bode, self.runs]
         self.refresh()
+
+    def _open_groups(self, ev) -> None:
+        """Build the inputs of the groups just opened (once), with the design's current values."""
+        pn, b = self.pn, self.state.bench
+        for i in ev.new:
+            keys = self._groups[i][1]
+            if keys[0] in self.params:
+                continue
+            ws = []
+            for k in keys:
+                w = pn.widgets.FloatInput(name=_label(k, b), value=float(getattr(b, k)), css_classes=[f"pf-p-{k}"])
+                w.param.watch(lambda e, key=k: self._set(key, e.new, e), "value")
+                self.params[k] = w
+                ws.append(w)
+            self.accordion[i].objects = ws
 
     # ------------------------------------------------------------------------------------------ changes
     def _set(self, key, value, ev=None):
@@ -175,23 +189,9 @@ class Studio:
     # ------------------------------------------------------------------------------------------ runs
     def _build_runs(self, ColumnDataSource):
         pn = self.pn
-        from bokeh.plotting import figure
-
         self.step_source = ColumnDataSource({"t": [], "F_set": [], "F_e": []}, name="step")
-        f = figure(title="nonlinear step (IDAS)", height=260, sizing_mode="stretch_width", x_axis_label="t [s]",
-                   y_axis_label="force [N]")
-        f.line("t", "F_set", source=self.step_source, color="black", line_dash="dashed", legend_label="F_set")
-        f.line("t", "F_e", source=self.step_source, color="#d62728", legend_label="F_e")
         self.sine_source = ColumnDataSource({"w": [], "mag": [], "jac": []}, name="sine")
-        g = figure(title="Fig. 6: sine-stream (dots) against the Jacobian (line)", x_axis_type="log", height=260,
-                   sizing_mode="stretch_width", x_axis_label="omega [rad/s]", y_axis_label="dB")
-        g.scatter("w", "mag", source=self.sine_source, size=8, color="black")
-        g.line("w", "jac", source=self.sine_source, color="#d62728")
         self.ls_source = ColumnDataSource({"t": [], "pi": [], "ff": []}, name="loadsim")
-        h = figure(title="load simulation, 20 mm / 1 Hz: surplus force F_e - F_set", height=260,
-                   sizing_mode="stretch_width", x_axis_label="t [s]", y_axis_label="N")
-        h.line("t", "pi", source=self.ls_source, color="#7f7f7f", legend_label="PI")
-        h.line("t", "ff", source=self.ls_source, color="#2ca02c", legend_label="PI + flow feedforward")
         self.step_size = pn.widgets.FloatInput(name="step [N]", value=1000.0, css_classes=["pf-step-size"])
         self.run_step = pn.widgets.Button(name="Run the nonlinear step", css_classes=["pf-run-step"])
         self.run_sine = pn.widgets.Button(name="Run Fig. 6 (sine-stream)", css_classes=["pf-run-sine"])
@@ -204,10 +204,39 @@ class Studio:
         self.run_sine.on_click(lambda e: self._start(self._do_sine))
         self.run_ls.on_click(lambda e: self._start(self._do_loadsim))
         self.stop.on_click(lambda e: self._cancel.set())
+        self.run_plots = pn.Column(sizing_mode="stretch_width")  # each run's figure added at its first run
+        self._plotted: set = set()
         self.runs = pn.Column(pn.Row(self.step_size, self.run_step, self.run_sine, self.run_ls, self.stop),
-                              self.progress, self.run_status, pn.pane.Bokeh(f, sizing_mode="stretch_width"),
-                              pn.pane.Bokeh(g, sizing_mode="stretch_width"),
-                              pn.pane.Bokeh(h, sizing_mode="stretch_width"), sizing_mode="stretch_width")
+                              self.progress, self.run_status, self.run_plots, sizing_mode="stretch_width")
+
+    def _plot(self, kind: str) -> None:
+        """The figure of one kind of run, made and shown the first time that run has results (three figures
+        the page does not need at first were a third of its first paint)."""
+        if kind in self._plotted:
+            return
+        from bokeh.plotting import figure
+
+        self._plotted.add(kind)
+        if kind == "step":
+            f = figure(title="nonlinear step (IDAS)", height=260, sizing_mode="stretch_width", x_axis_label="t [s]",
+                       y_axis_label="force [N]")
+            f.line("t", "F_set", source=self.step_source, color="black", line_dash="dashed", legend_label="F_set")
+            f.line("t", "F_e", source=self.step_source, color="#d62728", legend_label="F_e")
+        elif kind == "sine":
+            f = figure(title="Fig. 6: sine-stream (dots) against the Jacobian (line)", x_axis_type="log", height=260,
+                       sizing_mode="stretch_width", x_axis_label="omega [rad/s]", y_axis_label="dB")
+            f.scatter("w", "mag", source=self.sine_source, size=8, color="black")
+            f.line("w", "jac", source=self.sine_source, color="#d62728")
+        else:
+            f = figure(title="load simulation, 20 mm / 1 Hz: surplus force F_e - F_set", height=260,
+                       sizing_mode="stretch_width", x_axis_label="t [s]", y_axis_label="N")
+            f.line("t", "pi", source=self.ls_source, color="#7f7f7f", legend_label="PI")
+            f.line("t", "ff", source=self.ls_source, color="#2ca02c", legend_label="PI + flow feedforward")
+        self.run_plots.append(self.pn.pane.Bokeh(f, sizing_mode="stretch_width"))
+
+    def _show_run(self, kind: str, source, data: dict) -> None:
+        self._plot(kind)
+        source.data = data
 
     def _start(self, job):
         self._cancel.clear()
@@ -236,7 +265,7 @@ class Studio:
 
         tic = time.perf_counter()
         r = self.state.step(float(self.step_size.value or 1000.0))
-        self._push(lambda: setattr(self.step_source, "data", {k: v.tolist() for k, v in r.items()}))
+        self._push(lambda: self._show_run("step", self.step_source, {k: v.tolist() for k, v in r.items()}))
         return f"step of {self.step_size.value:g} N: F_e at 1 s {r['F_e'][-1]:.5g} N, computed in " \
                f"{time.perf_counter() - tic:.2f} s"
 
@@ -246,8 +275,8 @@ class Studio:
 
         rows = self.state.sine_stream(SINE_OMEGAS, amplitude=1000.0, cancelled=self._cancel.is_set, progress=progress)
         a = np.array(rows) if rows else np.zeros((0, 5))
-        self._push(lambda: setattr(self.sine_source, "data", {"w": a[:, 0].tolist(), "mag": a[:, 1].tolist(),
-                                                               "jac": a[:, 3].tolist()}))
+        self._push(lambda: self._show_run("sine", self.sine_source, {"w": a[:, 0].tolist(), "mag": a[:, 1].tolist(),
+                                                                      "jac": a[:, 3].tolist()}))
         stopped = len(rows) < len(SINE_OMEGAS)
         return f"sine-stream: {len(rows)} of {len(SINE_OMEGAS)} frequencies" + (" (stopped)" if stopped else "")
 
@@ -260,7 +289,7 @@ class Studio:
             data = {"t": r["pi"]["t"].tolist(), "pi": r["pi"]["surplus_N"].tolist(),
                     "ff": (r["pi+ff_flow"]["surplus_N"] if "pi+ff_flow" in r else np.full(len(r["pi"]["t"]),
                                                                                         np.nan)).tolist()}
-            self._push(lambda: setattr(self.ls_source, "data", data))
+            self._push(lambda: self._show_run("loadsim", self.ls_source, data))
         rms = ", ".join(f"{k} {v['rms_N']:.4g} N" for k, v in r.items())
         return f"load simulation: surplus RMS after 0.5 s {rms}" + ("" if len(r) == 2 else " (stopped)")
 
@@ -315,6 +344,8 @@ def serve(bench_name: str, port: int = 5006, show: bool = True):
     # a bad name is refused before the server starts, and the bench's linear models are built once before it
     # listens (they are cached), so that the first page does not wait for them
     Design.of(load_bench(bench_name)).linear()
+    pn.extension(notifications=False)
+    Studio(bench_name).layout().get_root()  # and one page built and thrown away: Panel's and Bokeh's first-use work
     pn.serve({"/": lambda: make_app(bench_name)}, port=port, address="127.0.0.1", show=show, threaded=False,
              websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"], title="pneuforce studio",
              print_url=True)

@@ -24,7 +24,7 @@ import numpy as np
 from ..errors import InputError, ParameterError
 from ..model.params import PARAM_NAMES, Bench
 
-__all__ = ["Design", "bench_groups", "check_value", "OMEGA"]
+__all__ = ["Design", "bench_groups", "page_groups", "check_value", "OMEGA"]
 
 #: the frequency grid of the page's Bode plots [rad/s]
 OMEGA = np.logspace(-1, 4, 200)
@@ -56,6 +56,20 @@ def bench_groups(bench: Bench) -> dict[str, list[str]]:
     if rest:
         groups["other"] = rest
     return groups
+
+
+def page_groups(bench: Bench) -> list[tuple[str, list[str]]]:
+    """The groups of :func:`bench_groups` as the page shows them: the numeric, non-integer parameters other than
+    the PI's gains (those have inputs of their own), empty groups left out."""
+    from ..model.params import SPEC_BY_NAME
+
+    out = []
+    for group, keys in bench_groups(bench).items():
+        ks = [k for k in keys if k not in ("K_p", "K_i") and SPEC_BY_NAME.get(k) is not None
+              and not SPEC_BY_NAME[k].integer]
+        if ks:
+            out.append((group, ks))
+    return out
 
 
 @dataclass
