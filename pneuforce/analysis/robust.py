@@ -198,10 +198,6 @@ def sample_loop(unc: UncertaintySet, values: dict):
         return None, f"{type(exc).__name__}: {exc}"
 
 
-def _chunk(unc: UncertaintySet, samples: list[dict]) -> list:
-    return [sample_loop(unc, v) for v in samples]
-
-
 MAP_CHUNK = 1000  # parameter vectors per call of the mapped trim-and-Jacobian Function
 
 
