@@ -48,6 +48,28 @@ def test_the_batched_margins_are_python_controls_on_the_same_loops():
         assert df["bandwidth_hz"][i] == pytest.approx(bandwidth(lm.T), rel=2e-3)
 
 
+def test_the_modal_sums_are_the_direct_solves():
+    """``freqresp.modal_form`` / ``modal_grid`` / ``modal_at`` (the batch's responses and its refinements' single
+    points) against ``C (s I - A)^-1 B + D`` solved directly, on 40 sampled loops and on a case forced to the
+    solves' path (marked ill-conditioned): 1e-9 relative (the modal sum's rounding with eigenvector bases of
+    condition up to about 1e7 after the balancing)."""
+    from pneuforce.analysis.freqresp import modal_at, modal_form, modal_grid
+    from pneuforce.analysis.robust import sample_loops
+
+    unc = load_uncertainty(SHIPPED)
+    ms = [m for m, _ in sample_loops(unc, unc.sample(40, seed=2))]
+    A, B, C, D = (np.array([m[k] for m in ms]) for k in "ABCD")
+    form = modal_form(A, B, C, D, shared_balance=True)
+    form["good"][3] = False  # this one by direct solves
+    w = np.logspace(-1, 4, 50)
+    grid = modal_grid(form, 1j * w)
+    at = modal_at(form, 1j * w[np.arange(40) % 50])
+    for k in range(40):
+        ref = np.array([C[k] @ np.linalg.solve(1j * wi * np.eye(A.shape[1]) - A[k], B[k]) + D[k] for wi in w]).T
+        np.testing.assert_allclose(grid[k], ref, rtol=1e-9)
+        np.testing.assert_allclose(at[k], ref[:, k % 50], rtol=1e-9)
+
+
 def test_a_gain_only_uncertainty_shifts_the_gain_margin_by_its_decibels(tmp_path):
     """K_tf scales the loop and nothing else (the equilibrium holds the force whatever the sensor gain): every
     sample's gain margin is the nominal one minus 20 log10(K_tf / K_tf0), to 1e-6 dB, its phase crossover

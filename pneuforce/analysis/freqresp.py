@@ -13,8 +13,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["Margins", "freq_eval", "batch_freq_eval", "first_crossings", "margins_on_grid", "loop_margins",
-           "bandwidth", "bode_data", "bode_overlay", "peak_sensitivity"]
+__all__ = ["Margins", "freq_eval", "batch_freq_eval", "modal_form", "modal_grid", "modal_at", "first_crossings",
+           "margins_on_grid", "loop_margins", "bandwidth", "bode_data", "bode_overlay", "peak_sensitivity"]
 
 
 def _abcd(sys):
@@ -153,18 +153,15 @@ def margins_on_grid(w, L, ph=None, T=None) -> dict[str, np.ndarray]:
     return out
 
 
-def batch_freq_eval(A, B, C, D, omega, shared_balance: bool = False) -> np.ndarray:
-    """Responses of many single-input state spaces of one size at ``s = j omega``: ``A`` (cases, n, n), ``B``
-    (cases, n), ``C`` (cases, n) or, for several outputs, (cases, outputs, n), ``D`` (cases,) or (cases, outputs);
-    returns (cases, frequencies) or (cases, outputs, frequencies). Through each ``A``'s eigenvectors, ``C V
-    diag(1/(j w - lambda)) V^-1 B + D``, one eigen-decomposition a case for all its outputs, after a diagonal
-    balancing of each ``A`` (scipy's ``matrix_balance``: the response is unchanged, the eigenvectors well
-    conditioned); a case whose eigenvectors are still ill-conditioned (a near-defective ``A``, condition above
-    1e10) is evaluated by direct solves instead. With ``shared_balance`` the first case's balancing serves all (a
-    batch of samples about one bench: one scaling fits them, and the per-case balancing was a Python loop)."""
+def modal_form(A, B, C, D, shared_balance: bool = False) -> dict:
+    """The pieces :func:`batch_freq_eval` evaluates many single-input state spaces of one size from: after a
+    diagonal balancing of each ``A`` (one for all with ``shared_balance``), its eigenvalues ``lam`` (cases, n), the
+    residues ``res`` (cases, outputs, n) of ``C V diag(1/(s - lambda)) V^-1 B`` and ``D`` (cases, outputs); ``good``
+    marks the cases whose eigenvectors are well conditioned (condition below 1e10), the balanced ``A, B, C`` are
+    kept for the others' direct solves. Every entry has the cases first, so a selection of cases is a selection
+    of rows."""
     A, B, C, D = (np.array(x, float) for x in (A, B, C, D))
-    single = C.ndim == 2
-    if single:
+    if C.ndim == 2:
         C, D = C[:, None, :], D[:, None]
     if shared_balance:
         s = _balance(A[0])[1]
@@ -172,20 +169,56 @@ def batch_freq_eval(A, B, C, D, omega, shared_balance: bool = False) -> np.ndarr
     for i in range(0 if shared_balance else A.shape[0]):  # a diagonal similarity per case (states of Pa beside
         A[i], s = _balance(A[i])  # states of m^3/(s Pa))
         B[i], C[i] = B[i] / s, C[i] * s
-    jw = 1j * np.asarray(omega, float)
     lam, V = np.linalg.eig(A)
     good = np.linalg.cond(V) < 1e10
-    out = np.empty((A.shape[0], C.shape[1], jw.size), complex)
+    res = np.zeros(C.shape, complex)
     if good.any():
         right = np.linalg.solve(V[good], B[good][..., None].astype(complex))[..., 0]
-        residues = np.einsum("kpi,kij->kpj", C[good], V[good]) * right[:, None, :]
-        poles = 1.0 / (jw[None, :, None] - lam[good][:, None, :])
-        out[good] = np.einsum("kpj,kwj->kpw", residues, poles) + D[good][:, :, None]
+        res[good] = np.matmul(C[good], V[good]) * right[:, None, :]
+    return {"lam": lam, "res": res, "D": D, "good": good, "A": A, "B": B, "C": C}
+
+
+def modal_grid(form: dict, s) -> np.ndarray:
+    """The responses of :func:`modal_form`'s cases on one grid of points ``s`` (``j w``): (cases, outputs, points)."""
+    lam, res, D, good = form["lam"], form["res"], form["D"], form["good"]
+    out = np.empty((lam.shape[0], res.shape[1], s.size), complex)
+    if good.any():
+        poles = 1.0 / (s[None, :, None] - lam[good][:, None, :])  # (cases, points, n)
+        out[good] = np.einsum("kpj,kwj->kpw", res[good], poles) + D[good][:, :, None]
     for i in np.flatnonzero(~good):
-        M = jw[:, None, None] * np.eye(A.shape[1])[None] - A[i][None]
-        X = np.linalg.solve(M, np.broadcast_to(B[i], (jw.size, B.shape[1]))[..., None])[..., 0]
-        out[i] = (X @ C[i].T).T + D[i][:, None]
-    return out[:, 0] if single else out
+        A, B, C = form["A"][i], form["B"][i], form["C"][i]
+        M = s[:, None, None] * np.eye(A.shape[0])[None] - A[None]
+        X = np.linalg.solve(M, np.broadcast_to(B, (s.size, B.size))[..., None])[..., 0]
+        out[i] = (X @ C.T).T + D[i][:, None]
+    return out
+
+
+def modal_at(form: dict, s) -> np.ndarray:
+    """The response of each of :func:`modal_form`'s cases at its own point ``s`` (cases,): (cases, outputs)."""
+    s = np.asarray(s, complex)
+    lam, res, D, good = form["lam"], form["res"], form["D"], form["good"]
+    out = np.einsum("kpj,kj->kp", res, 1.0 / (s[:, None] - lam)) + D
+    bad = np.flatnonzero(~good)
+    if bad.size:
+        A, B, C = form["A"][bad], form["B"][bad], form["C"][bad]
+        M = s[bad, None, None] * np.eye(A.shape[1])[None] - A
+        X = np.linalg.solve(M, B[..., None].astype(complex))[..., 0]
+        out[bad] = np.einsum("kpn,kn->kp", C, X) + D[bad]
+    return out
+
+
+def batch_freq_eval(A, B, C, D, omega, shared_balance: bool = False) -> np.ndarray:
+    """Responses of many single-input state spaces of one size at ``s = j omega``: ``A`` (cases, n, n), ``B``
+    (cases, n), ``C`` (cases, n) or, for several outputs, (cases, outputs, n), ``D`` (cases,) or (cases, outputs);
+    returns (cases, frequencies) or (cases, outputs, frequencies). Through each ``A``'s eigenvectors, ``C V
+    diag(1/(j w - lambda)) V^-1 B + D``, one eigen-decomposition a case for all its outputs, after a diagonal
+    balancing of each ``A`` (scipy's ``matrix_balance``: the response is unchanged, the eigenvectors well
+    conditioned); a case whose eigenvectors are still ill-conditioned (a near-defective ``A``, condition above
+    1e10) is evaluated by direct solves instead (:func:`modal_form`, :func:`modal_at` for one point a case). With
+    ``shared_balance`` the first case's balancing serves all (a batch of samples about one bench: one scaling fits
+    them, and the per-case balancing was a Python loop)."""
+    out = modal_grid(modal_form(A, B, C, D, shared_balance), 1j * np.asarray(omega, float))
+    return out[:, 0] if np.ndim(C) == 2 else out
 
 
 def loop_margins(L, omega=None) -> Margins:

@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import InputError, PneuforceError
 from ..model.uncertainty import UncertaintySet
 from ..threads import built_once
-from .freqresp import batch_freq_eval, margins_on_grid
+from .freqresp import margins_on_grid, modal_at, modal_form, modal_grid
 from .protocol import Result
 
 __all__ = ["RobustResult", "loop_matrices", "sample_loop", "sample_loops", "loop_function", "batch_margins",
@@ -81,17 +81,26 @@ def _factors(m: dict, w, per_case: bool) -> np.ndarray:
     one frequency per case."""
     if per_case:
         return pi_jw(m["K_p"], m["K_i"], w) * delay_jw(m["tau_d"], m["pade"], w, per_case=True)
-    return pi_jw(m["K_p"][:, None], m["K_i"][:, None], w[None, :]) * delay_jw(m["tau_d"], m["pade"], w)
+    kp, ki = np.asarray(m["K_p"], float), np.asarray(m["K_i"], float)
+    if kp.size and np.all(kp == kp[0]) and np.all(ki == ki[0]):  # one PI for all (its gains not uncertain)
+        pi = pi_jw(kp[:1, None], ki[:1, None], w[None, :])
+    else:
+        pi = pi_jw(kp[:, None], ki[:, None], w[None, :])
+    return pi * delay_jw(m["tau_d"], m["pade"], w)
 
 
 def _loop_at(m: dict, w):
-    """``(L, T)`` of every case at one frequency per case ``w`` (exact, by direct solves)."""
+    """``(L, T)`` of every case at one frequency per case ``w`` (exact: the modal sum of :func:`batch_margins`'s
+    modal form when ``m`` carries it, else direct solves)."""
     from .fig4 import closed_loop_jw
 
-    n = m["A"].shape[1]
-    M = 1j * w[:, None, None] * np.eye(n)[None] - m["A"]
-    X = np.linalg.solve(M, m["B"][..., None].astype(complex))[..., 0]
-    G = np.einsum("kon,kn->ko", m["C"], X) + m["D"]
+    if "modal" in m:
+        G = modal_at(m["modal"], 1j * w)
+    else:
+        n = m["A"].shape[1]
+        M = 1j * w[:, None, None] * np.eye(n)[None] - m["A"]
+        X = np.linalg.solve(M, m["B"][..., None].astype(complex))[..., 0]
+        G = np.einsum("kon,kn->ko", m["C"], X) + m["D"]
     f = _factors(m, w, per_case=True)
     L = f * G[:, 1]
     return L, closed_loop_jw(m["K_tf"], f * G[:, 0], L)
@@ -135,7 +144,7 @@ def _peak(m: dict, w, y, f):
 
 
 def _take(m: dict, sel) -> dict:
-    return {k: v[sel] for k, v in m.items()}
+    return {k: (_take(v, sel) if isinstance(v, dict) else v[sel]) for k, v in m.items()}
 
 
 def batch_margins(m: dict, w=GRID) -> dict:
@@ -143,7 +152,9 @@ def batch_margins(m: dict, w=GRID) -> dict:
     each crossing refined on the exact response; returns arrays of :data:`MARGIN_COLUMNS` and ``T_db``."""
     from .fig4 import closed_loop_jw
 
-    G = batch_freq_eval(m["A"], m["B"], m["C"], m["D"], w, shared_balance=True)  # (cases, [F_e, V_fb], freqs)
+    form = modal_form(m["A"], m["B"], m["C"], m["D"], shared_balance=True)
+    m = {**m, "modal": form}  # the refinements below evaluate the same modal sums at single frequencies
+    G = modal_grid(form, 1j * w)  # (cases, [F_e, V_fb], frequencies)
     f = _factors(m, w, per_case=False)
     HL = f * G[:, 1]
     HT = closed_loop_jw(m["K_tf"][:, None], f * G[:, 0], HL)
