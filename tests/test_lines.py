@@ -133,6 +133,22 @@ def test_the_plant_shows_the_line_resonance():
     assert near.size >= 2 and np.all(-near.real / np.abs(near) < 0.2)
 
 
+def test_a_high_order_roll_off_is_evaluated_where_the_modal_sum_cancels():
+    """The Jacobian loop of a 1 m line in 10 segments (49 states) rolls off by 13 decades over the margins' grid;
+    there the modal sum's terms cancel to nothing (it returned exact zeros at 26 points, and the margins took the
+    log of them): ``freq_eval`` solves those points directly. Against direct solves at every 20th point: 1e-6."""
+    from pneuforce.analysis.freqresp import _grid, freq_eval
+    from pneuforce.analysis.loop import loop_model
+
+    L = loop_model(B.replace(L_line=1.0, n_seg=10), "jacobian").L
+    w = _grid()
+    H = freq_eval(L, w)
+    A, Bm, C, D = (np.asarray(x, float) for x in (L.A, L.B, L.C, L.D))
+    ref = np.array([(C @ np.linalg.solve(1j * wi * np.eye(A.shape[0]) - A, Bm))[0, 0] + D[0, 0] for wi in w[::20]])
+    assert np.all(np.abs(H) > 0)
+    np.testing.assert_allclose(H[::20], ref, rtol=1e-6)
+
+
 @pytest.mark.slow
 def test_a_short_line_is_the_valve_on_the_cylinder_and_the_margins_settle_in_N():
     """A 1 mm line changes the Jacobian loop's margins by < 0.01 dB / 0.01 deg. With a 1 m line the gain margin

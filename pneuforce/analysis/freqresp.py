@@ -40,8 +40,8 @@ def freq_eval(sys, omega) -> np.ndarray:
     ``matrix_balance``: the response is unchanged; the loops' states in Pa beside states in m^3/(s Pa) left every
     eigenvector basis ill-conditioned, and every call took the slow path), checked against direct solves at eight
     of its points: where the modal sum loses digits (clustered poles, as a sampled loop's near z = 1) to more than
-    1e-9 of the response (plus 1e-12 of its largest value: far down the roll-off the sum's rounding is relative to
-    the terms, not to the tiny response), and at a few points, by direct solves.
+    1e-9 of the response (plus 1e-12 of its largest value), and at a few points, by direct solves; so are the
+    points where the sum's terms cancel beyond what its rounding leaves 1e-9 of (far down a high-order roll-off).
     """
     A, B, C, D = _abcd(sys)
     w = np.atleast_1d(np.asarray(omega, float))
@@ -64,10 +64,15 @@ def freq_eval(sys, omega) -> np.ndarray:
     if np.linalg.cond(V) < 1e8:
         cb = (C @ V)[0]
         vb = np.linalg.solve(V, B)[:, 0]
-        H = np.sum(cb * vb / (s[:, None] - lam[None, :]), axis=1) + D[0, 0]
+        terms = cb * vb / (s[:, None] - lam[None, :])
+        H = np.sum(terms, axis=1) + D[0, 0]
         k = np.unique(np.linspace(0, w.size - 1, 8).astype(int))
         ref = direct(s[k])
         if np.all(np.abs(H[k] - ref) <= 1e-9 * np.abs(ref) + 1e-12 * np.max(np.abs(ref))):
+            # where the terms cancel to more than 3.5 of the 15.7 digits (a high-order roll-off), solved directly
+            lost = np.abs(H) * 1e-9 < 1e3 * np.finfo(float).eps * (np.sum(np.abs(terms), axis=1) + abs(D[0, 0]))
+            if lost.any():
+                H[lost] = direct(s[lost])
             return H
     return direct(s)
 
