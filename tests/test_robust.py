@@ -153,6 +153,31 @@ def test_the_worst_case_of_two_parameters_is_at_or_below_a_dense_grid(tmp_path):
     assert wc["value"] >= np.min(cols["gain_margin_db"]) - 0.05
 
 
+@pytest.mark.slow  # the box searched on two plants, twice, and the command: 6 s
+def test_the_worst_case_covers_the_choices_of_structure(tmp_path, capsys):
+    """A set with a structural choice (the line's length) and a box (the delay): the worst case searches the box
+    on each choice's own plant and reports the worst with its choice; each choice's figure is the worst case of
+    the set without the choice on that bench, and the reported point evaluated the margin rule's way gives the
+    reported value (1e-9 dB). The command line names the choice."""
+    import dataclasses
+
+    from pneuforce.analysis.robust import evaluate
+
+    unc = load_uncertainty(_file(tmp_path, '[parameters]\ntau_d = { dist = "interval", spread = "50 %" }\n'
+                                           '[choices]\nL_line = [0.0, 1.0]\n'))
+    wc = worst_case(unc, "gain_margin_db")
+    per = {c["choices"]["L_line"]: c["value"] for c in wc["per_choice"]}
+    assert wc["value"] == min(per.values()) and wc["choices"] == {"L_line": 1.0} == {"L_line": wc["at"]["L_line"]}
+    for L_line, v in per.items():
+        alone = dataclasses.replace(unc, bench=unc.bench.replace(L_line=L_line), choices={})
+        assert worst_case(alone, "gain_margin_db")["value"] == pytest.approx(v, abs=1e-12)
+    cols, status, *_ = evaluate(unc, [wc["at"]])
+    assert status[0] == "ok" and cols["gain_margin_db"][0] == pytest.approx(wc["value"], abs=1e-9)
+    path = str(tmp_path / "u.toml")
+    assert cli.main(["robust", "bertolino2025", "--uncertainty", path, "--samples", "20", "--worst-case"]) == 0
+    assert "L_line=1.0 (choice)" in capsys.readouterr().out
+
+
 def test_a_correlated_block_keeps_its_correlations(tmp_path):
     """20,000 draws of a two-parameter block with correlation 0.6: the sample correlation within 0.025 (five
     standard errors, (1 - 0.6^2)/sqrt(n) = 0.0045), the standard deviations within 2 %."""

@@ -131,9 +131,40 @@ def worst_case(unc: UncertaintySet, what: str = "gain_margin_db", *, starts: int
     the margins' AD gradients from the ``starts`` worst corners (every corner evaluated, up to 2^10; none with
     ``corners=False``) and from the nominal bench. Returns the value (as the margin rule evaluates it at the
     optimum), the parameters where it is reached and each one's place in the box (low, high, inside), the
-    optimiser's own best and the corners' worst beside it, and the evaluations and time spent."""
+    optimiser's own best and the corners' worst beside it, and the evaluations and time spent.
+
+    With ``[choices]`` (parameters that change the plant's structure) the box is searched for every combination
+    of them, each on its own plant, and the worst is reported with its choices among the parameters (``choices``;
+    each combination's value under ``per_choice``)."""
     if what not in MEASURES:
         raise InputError(f"worst case of {what!r}: one of {', '.join(MEASURES)}")
+    if not unc.choices:
+        return _worst_on_box(unc, what, starts, corners)
+    import dataclasses
+
+    t0 = time.perf_counter()
+    combos = [dict(zip(unc.choices, c, strict=True)) for c in product(*unc.choices.values())]
+    found = []
+    for combo in combos:
+        sub = dataclasses.replace(unc, bench=unc.bench.replace(**combo), choices={})
+        found.append((combo, _worst_on_box(sub, what, starts, corners) if unc.box() else _nominal(sub, what)))
+    sign = MEASURES[what][0]
+    combo, best = min(found, key=lambda cr: sign * cr[1]["value"])
+    return {**best, "at": {**best["at"], **combo}, "choices": combo, "seconds": time.perf_counter() - t0,
+            "per_choice": [{"choices": c, "value": r["value"]} for c, r in found]}
+
+
+def _nominal(unc: UncertaintySet, what: str) -> dict:
+    """The measure of the set's nominal bench (a set of choices alone has no box to search)."""
+    cols, status, reasons, _ = evaluate(unc, [{}])
+    if status[0] != "ok":
+        raise InputError(f"worst case: the bench has no loop at {unc.force:g} N: {reasons[0]}")
+    return {"what": what, "value": float(cols[what][0]), "at": {}, "where": {}, "optimiser": None,
+            "worst_corner": None, "starts": 0, "evaluations": 1, "method": "the nominal bench of each choice"}
+
+
+def _worst_on_box(unc: UncertaintySet, what: str, starts: int, corners: bool) -> dict:
+    """:func:`worst_case` on one plant structure."""
     t0 = time.perf_counter()
     F, names, lo, hi = loop_response_function(unc)
     sign = MEASURES[what][0]

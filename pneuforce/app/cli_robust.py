@@ -61,8 +61,8 @@ def _cmd_robust(args) -> int:
         lines.append(f"{c:<24}{s['nominal'][c]:>10.4g}" + "".join(f"{p[q]:>10.4g}" for q in ("p0", "p5", "p50", "p95")))
     lines += [f"P({k}) = {v:.4f}" for k, v in s["probability"].items()]
     for w, r in (s["worst_case"] or {}).items():
-        lines.append(f"worst {w}: {r['value']:.4g} at " + ", ".join(f"{k}={v:.4g} ({r['where'][k]})"
-                                                                  for k, v in r["at"].items()))
+        lines.append(f"worst {w}: {r['value']:.4g} at " + ", ".join(
+            f"{k}={v:.4g} ({r['where'][k]})" if k in r["where"] else f"{k}={v} (choice)" for k, v in r["at"].items()))
     for r in s["nonlinear"] or []:
         if "error" in r:
             lines.append(f"nonlinear, {r['which']}: failed: {r['error']}")
