@@ -14,12 +14,12 @@ __all__ = ["calibration_loop", "plot_calibration_loop"]
 
 
 def calibration_loop(bench: Bench, truth_factors: dict | None = None, *, duration: float = 1.0,
-                     noise: dict | None = None, seed: int = 0, omega=None) -> dict:
+                     noise: dict | None = None, seed: int = 0, omega=None, jit: bool | None = None) -> dict:
     """One full calibration loop on synthetic data (docs/calibration.md): a truth made from ``bench`` by
     ``truth_factors`` (name -> factor), a setpoint step and a chirp recorded from it with sensor noise,
     the fit started from ``bench``; the margins and the closed loop's frequency response ``F_m/F_set``
     (:func:`closed_loop_response`, what a measured response is compared with) of the start, the fit and the
-    truth.
+    truth. ``jit`` is :func:`~pneuforce.analysis.calibrate.calibrate`'s (unset: compiled where gcc is).
     """
     import tempfile
     from pathlib import Path
@@ -39,7 +39,7 @@ def calibration_loop(bench: Bench, truth_factors: dict | None = None, *, duratio
             f = Path(tmp) / f"{name}.csv"
             write_recording(make_recording(truth, sc, duration, noise=noise, seed=seed + k, interpolation="spline"), f)
             recs.append(read_recording(f))
-    res = calibrate(bench, recs, list(factors), suggest=False)
+    res = calibrate(bench, recs, list(factors), suggest=False, jit=jit)
     w = np.logspace(0, 3, 200) if omega is None else np.asarray(omega, float)
     benches = {"start": bench, "fitted": res.bench, "truth": truth}
     margins, response = {}, {}

@@ -220,7 +220,9 @@ class ReportParts:
     def calibration(self):
         from ..analysis.calibration_loop import calibration_loop, plot_calibration_loop
 
-        cl = calibration_loop(self.bench, duration=0.6 if self.quick else 1.0)
+        # interpreted: on two 1 s recordings the fit is over before compiling the plant would pay (3.6 s against
+        # 4.3 s with the 2 s of gcc; the same estimates to 8 digits)
+        cl = calibration_loop(self.bench, duration=0.6 if self.quick else 1.0, jit=False)
         cres = cl["result"]
         self.R["calibration"] = {"truth": {k: float(getattr(cl["truth"], k)) for k in cres.names},
                                  "fit": cres.summary()["parameters"], "margins": cl["margins"],
