@@ -287,8 +287,11 @@ def _robust_markdown(rb: dict | None) -> list[str]:
     w = rb.get("worst_case")
     if w:
         corner = ", ".join(f"{k} {v}" for k, v in w["where"].items())
-        L += ["", f"The smallest gain margin over the file's box (its corners, then a bounded local search; "
-              f"docs/robustness.md RB3): {fmt(w['value'])} dB, at {corner} ({w['evaluations']} evaluations)."]
+        opt = w.get("optimiser")
+        alone = f"; IPOPT's own best {fmt(opt['value'])} dB" if opt else ""
+        L += ["", f"The smallest gain margin over the file's box (IPOPT on the margins' AD gradients from the worst "
+              f"corners and the nominal bench, each optimum evaluated by the margin rule; docs/robustness.md RB3): "
+              f"{fmt(w['value'])} dB, at {corner} ({w['evaluations']} evaluations{alone})."]
     L += ["", "![robustness](robustness.png)", ""]
     return L
 
