@@ -141,6 +141,10 @@ ROWS = [
     ("tune-gm-negative", ["tune", "bertolino2025", "--gm", "-5"], {}, "--gm"),
     ("tune-crossover-negative", ["tune", "bertolino2025", "--crossover", "-50"], {}, "--crossover"),
     ("tune-ms-below-one", ["tune", "bertolino2025", "--ms", "0.5"], {}, "--ms"),
+    ("tune-probability-without-robust", ["tune", "bertolino2025", "--probability", "0.9"], {},
+     "--probability and --robust-samples are the robust design's"),
+    ("tune-probability-one", ["tune", "bertolino2025", "--robust", "u.toml", "--probability", "1"], {},
+     "--probability = '1': allowed [0.5, 1)"),
     ("tune-unreachable-pm", ["tune", "bertolino2025", "--pm", "179", "--no-verify"], {}, "cannot all be met"),
     ("tune-sine-omega-zero", ["tune", "bertolino2025", "--sine-omega", "0"], {}, "--sine-omega"),
     # ---- sweep and job specs

@@ -244,6 +244,8 @@ def _cmd_tune(args) -> int:
                          "the PI's robust design is --robust")
     if args.robust is not None:
         return _tune_robust(args, bench)
+    if args.probability is not None or args.robust_samples:
+        raise InputError("--probability and --robust-samples are the robust design's: give --robust UNC.toml")
     res = tune_pi(loop_model(bench, args.model), gm=args.gm, pm=args.pm, ms=args.ms, crossover=args.crossover)
     obj = res.to_dict()
     # the paper's 1000 N, scaled to the bench's stall force (1000 N exactly on the paper's bench)
