@@ -104,6 +104,33 @@ def test_the_mapped_trims_and_jacobians_are_the_one_bench_ones():
         assert all(m[k] == ref[k] for k in ("K_p", "K_i", "tau_d", "pade", "K_tf"))
 
 
+def test_a_chunk_casadi_cannot_evaluate_goes_one_bench_at_a_time(monkeypatch):
+    """An evaluation error of the mapped Function on a chunk (injected: as a singular Newton step would raise) does
+    not stop the batch: that chunk's samples take the one-bench way and come out as it gives them."""
+    import pneuforce.analysis.robust as R
+
+    unc = load_uncertainty(SHIPPED)
+    samples = unc.sample(5, seed=4)
+    from pneuforce.model.plant import plant_for
+
+    real = R._mapped(plant_for(unc.bench, loop="open"), unc.bench, float(unc.force))
+    calls = []
+
+    class Flaky:
+        def __call__(self, P):
+            calls.append(P.shape)
+            if len(calls) == 1:
+                raise RuntimeError("Evaluation failed (injected)")
+            return real(P)
+
+    monkeypatch.setattr(R, "_mapped", lambda *a: Flaky())
+    done = R.sample_loops(unc, samples)
+    assert len(calls) >= 2
+    for (m, r), v in zip(done, samples, strict=True):
+        ref, _ = R.sample_loop(unc, v)
+        assert r == "" and np.array_equal(m["A"], ref["A"])
+
+
 def test_the_optimiser_walks_to_the_worst_corner_on_its_gradients():
     """From the nominal bench alone (no corner given), IPOPT on the margins' AD gradients reaches the box's worst
     corner, found independently by evaluating all 256 corners the margin rule's way: the same value to 1e-6

@@ -271,7 +271,12 @@ def sample_loops(unc: UncertaintySet, samples: list[dict], progress: bool = Fals
         n = P.shape[1]
         pad = (-n) % MAP_CHUNK
         P = np.hstack([P, np.repeat(P[:, :1], pad, axis=1)])
-        outs = [fn(P[:, k:k + MAP_CHUNK]) for k in range(0, P.shape[1], MAP_CHUNK)]
+        outs = []
+        for k in range(0, P.shape[1], MAP_CHUNK):
+            try:
+                outs.append(fn(P[:, k:k + MAP_CHUNK]))
+            except RuntimeError:  # CasADi could not evaluate a case of this chunk: NaNs, so its cases go one by one
+                outs.append([np.full(np.asarray(x).shape, np.nan) for x in fn(P[:, :1].repeat(MAP_CHUNK, 1))])
         # a mapped (r, c) output is the cases' blocks side by side: (r, c N) -> (N, r, c), the padding cut off
         A, B, C, D, res, P1, P2, Cv = (np.hstack([np.asarray(o[j]) for o in outs]) for j in range(8))
         A, B, C, D = (M.reshape(M.shape[0], -1, M.shape[1] // P.shape[1]).transpose(1, 0, 2)[:n] for M in (A, B, C, D))

@@ -118,8 +118,11 @@ def _solve_from(F, theta0, w0: float, what: str) -> tuple[np.ndarray, float]:
     solver = ca.nlpsol("worst", "ipopt", {"x": z, "f": f, "g": g},
                        {"print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 80, "tol": 1e-8,
                                                        "hessian_approximation": "limited-memory"}})
-    sol = solver(x0=np.append(theta0, lw), lbx=np.append(np.zeros(theta0.size), lw - 1.0),
-                 ubx=np.append(np.ones(theta0.size), lw + 1.0), lbg=lbg, ubg=ubg)
+    try:
+        sol = solver(x0=np.append(theta0, lw), lbx=np.append(np.zeros(theta0.size), lw - 1.0),
+                     ubx=np.append(np.ones(theta0.size), lw + 1.0), lbg=lbg, ubg=ubg)
+    except RuntimeError:  # an iterate CasADi could not evaluate (a trim that does not converge there)
+        return theta0, w0
     x = np.asarray(sol["x"]).ravel()
     if not solver.stats()["success"]:
         return theta0, w0
