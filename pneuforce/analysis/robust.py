@@ -360,8 +360,10 @@ class RobustResult(Result):
             a.set_ylabel("|T| [dB]")
             a.set_ylim(-40, 10)
             a.legend(fontsize=7)
-        fig.suptitle(f"{self.bench.name}: {len(ok)} samples of {self.uncertainty.source or 'the uncertainty set'} "
-                     f"at {self.uncertainty.force:g} N")
+        from pathlib import Path
+
+        src = Path(self.uncertainty.source).name if self.uncertainty.source else "the uncertainty set"
+        fig.suptitle(f"{self.bench.name}: {len(ok)} samples of {src} at {self.uncertainty.force:g} N")
         fig.tight_layout()
         return fig
 
