@@ -268,3 +268,24 @@ def test_linearize_names_and_errors(bench):
         linearize(pt.plant, pt, inputs=["F_set"])
     with pytest.raises(ValueError, match="another plant"):
         linearize(plant_for(bench), pt)
+
+
+def test_the_equilibriums_derivative_follows_each_parameter_through_the_trim(bench):
+    """``equilibrium_function`` (a calibration's initial state, differentiated by the implicit function theorem)
+    against central differences of ``trim`` itself on benches with one parameter moved: the supply pressure (the
+    leak-free trim's pressure sum P_s + P_d moves with it), the valve's conductance and the friction. 1e-5 of the
+    largest state sensitivity (the differences' truncation at a step of 1e-4 relative)."""
+    import casadi as ca
+
+    from pneuforce.analysis.operating import equilibrium_function
+
+    plant = plant_for(bench)
+    f = equilibrium_function(plant, bench, 800.0)
+    p = ca.MX.sym("p", plant.p.numel())
+    J = ca.Function("J", [p], [ca.jacobian(f(p)[0], p)])(plant.param_vector(bench)).full()
+    for name in ("P_s", "C_max", "F_C"):
+        k = plant.param_names.index(name)
+        h = 1e-4 * getattr(bench, name)
+        xp, xm = (trim(bench.replace(**{name: getattr(bench, name) + d}), 800.0).x / plant.x_scale for d in (h, -h))
+        fd = (xp - xm) / (2 * h)
+        assert np.max(np.abs(J[:, k] - fd)) <= 1e-5 * max(np.max(np.abs(fd)), 1e-12), name

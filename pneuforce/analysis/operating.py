@@ -260,18 +260,14 @@ def equilibrium_function(plant: Plant, bench: Bench, force: float, x_rod: float 
     """The closed-loop blocked-rod equilibrium as a function of the plant's parameters, for derivatives.
 
     Returns ``f(p) -> (xs, zs)`` (a CasADi Function of the parameter vector, scaled states and algebraic
-    variables) built on the same rootfinder as :func:`trim`, started from ``bench``'s own equilibrium; CasADi
-    differentiates it by the implicit function theorem (a calibration's sensitivities of the initial state).
+    variables): :func:`trim_function`'s equilibrium in the scales IDAS holds the states in; CasADi differentiates
+    it by the implicit function theorem (a calibration's sensitivities of the initial state).
     """
     if plant.options.loop != "closed":
         raise InputError("equilibrium_function is the closed loop's (the setpoint fixes the equilibrium)")
-    op = trim(bench, force, x_rod, loop="closed", plant=plant)
-    solver = _trim_solver(plant, bench.C_leak == 0.0, bench.K_i > 0)
-    w0 = np.concatenate([op.x / plant.x_scale, op.z / plant.z_scale])
     p = ca.MX.sym("p", plant.p.numel())
-    P_sum = float(op.extra.get("P_sum") or (bench.P_s + bench.P_d))
-    w = solver(ca.DM(w0), ca.vertcat(p, force, x_rod, P_sum))
-    return ca.Function("equilibrium", [p], [w[:plant.nx], w[plant.nx:plant.nx + plant.nz]])
+    x, z, _, _ = trim_function(plant, bench, force, x_rod)(p)
+    return ca.Function("equilibrium", [p], [x / ca.DM(plant.x_scale), z / ca.DM(plant.z_scale)])
 
 
 def trim_function(plant: Plant, bench: Bench, force: float, x_rod: float = 0.0):

@@ -136,9 +136,7 @@ def _write_fitted_bench(args, bench, recs, res, obj) -> None:
     from ..analysis.fit import write_fitted
     from ..model.uncertainty import write_uncertainty
 
-    out = Path(args.write)
-    if out.exists() and not args.overwrite:
-        raise OutputError(f"--write {args.write}: the file exists; give --overwrite to replace it")
+    out = Path(args.write)  # that it and its sidecar may be written was checked before the fit
     files = "; ".join(f"{Path(r.path).name} (sha256 {r.sha256})" for r in recs)
     forced = "; written with --force although the data lie beyond the bench's capacity" \
         if res.beyond_capacity else ""

@@ -249,6 +249,8 @@ def write_uncertainty(path, bench_ref: str, names, std, correlation, *, force: f
 
     from ..outputs import atomic_path
 
+    # Written line by line: the project reads TOML with the standard library's tomllib and has no writer; the
+    # file is a few fixed lines, and it is read back by load_uncertainty before it is published.
     names, std, corr = list(names), np.asarray(std, float), np.atleast_2d(np.asarray(correlation, float))
     head = " ".join(note.split()) or "an uncertainty set (docs/robustness.md RB1)"
     lines = [f"# {head}", f"bench = {json.dumps(str(bench_ref))}", f'force = "{float(force):g} N"', ""]
