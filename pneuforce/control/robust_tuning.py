@@ -79,7 +79,7 @@ def _plants(unc: UncertaintySet, samples: int, seed: int, corners: bool = True):
         raise InputError(f"the nominal bench has no loop at {unc.force:g} N: {done[0][1]}")
     keep = [i for i, (m, _) in enumerate(done) if m is not None and m["A"].shape == done[0][0]["A"].shape]
     ok = [done[i][0] for i in keep]
-    G = batch_freq_eval(*(np.array([m[k] for m in ok]) for k in ("A", "B", "C", "D")), GRID)
+    G = batch_freq_eval(*(np.array([m[k] for m in ok]) for k in ("A", "B", "C", "D")), GRID, shared_balance=True)
     tau = np.array([m["tau_d"] for m in ok])
     pade = np.array([m["pade"] for m in ok])
     K_tf = np.array([m["K_tf"] for m in ok])
@@ -94,12 +94,6 @@ def _evaluate(G, D, K_tf, kp, ki):
     T = closed_loop_jw(np.tile(K_tf, n_g)[:, None], (C[:, None, :] * (D * G[:, 0])[None]).reshape(n_g * n_p, -1), L)
     m = margins_on_grid(GRID, L, None, T)
     return {k: v.reshape(n_g, n_p) for k, v in m.items()}
-
-
-def _meets(m: dict, gm: float, pm: float, pos, probability: float | None) -> np.ndarray:
-    """Per gain pair: the targets held at every plant of ``pos`` or, with ``probability``, at that share of them."""
-    ok = (m["gain_margin_db"][:, pos] >= gm) & (m["phase_margin_deg"][:, pos] >= pm)
-    return ok.all(axis=1) if probability is None else ok.mean(axis=1) >= probability
 
 
 def _share_meets(G, D, K_tf, gm, pm, rows, kp, ki, probability: float):
@@ -142,35 +136,42 @@ def _search(G, D, K_tf, gm, pm, rows, probability: float | None = None):
     raise InputError("robust design: the search did not settle on gains that hold the targets at every plant")
 
 
+def _all_meet(G, D, K_tf, gm, pm, rows, binding, kp, ki):
+    """``(ok, nominal bandwidth, the worst plants)`` per gain pair, the targets held at every plant of ``rows``
+    (evaluated on the nominal plant and ``binding``, about 24,000 loops on the grid at a time)."""
+    ok_all, bw, worst = np.zeros(kp.size, bool), np.full(kp.size, -np.inf), []
+    sub = np.unique(np.concatenate([[0], binding]))  # the nominal plant first: its bandwidth is the objective
+    pos = np.searchsorted(sub, rows)
+    per = max(1, 24000 // sub.size)
+    for a in range(0, kp.size, per):
+        m = _evaluate(G[sub], D[sub], K_tf[sub], kp[a:a + per], ki[a:a + per])
+        ok = (np.min(m["gain_margin_db"][:, pos], axis=1) >= gm) & (np.min(m["phase_margin_deg"][:, pos], axis=1) >= pm)
+        ok_all[a:a + per] = ok
+        bw[a:a + per] = np.where(ok, np.nan_to_num(m["bandwidth_hz"][:, 0], nan=-np.inf), -np.inf)
+        worst += [sub[pos][np.argmin(m["gain_margin_db"][:, pos], axis=1)],
+                  sub[pos][np.argmin(m["phase_margin_deg"][:, pos], axis=1)]]
+    return ok_all, bw, worst
+
+
 def _search_on(G, D, K_tf, gm, pm, rows, shrink: bool, probability: float | None = None):
     lo, hi = np.log10([0.2, 0.05]), np.log10([200.0, 5000.0])
     best = None
     binding = np.asarray(rows)
     for _ in range(3):
         kp, ki = (10 ** g.ravel() for g in np.meshgrid(np.linspace(lo[0], hi[0], 24), np.linspace(lo[1], hi[1], 24)))
-        ok_all, bw = np.zeros(kp.size, bool), np.full(kp.size, -np.inf)
-        worst = []
-        sub = np.unique(np.concatenate([[0], binding]))  # the nominal plant first: its bandwidth is the objective
-        step = max(1, 24000 // sub.size)  # gain pairs per evaluation: about 24,000 loops on the grid at a time
-        if probability is not None:
+        if probability is None:
+            ok_all, bw, worst = _all_meet(G, D, K_tf, gm, pm, rows, binding, kp, ki)
+            if shrink:
+                binding = rows = np.unique(np.concatenate(worst))
+        else:
             ok_all, bw = _share_meets(G, D, K_tf, gm, pm, rows, kp, ki, probability)
-        for a in range(0, kp.size if probability is None else 0, step):
-            m = _evaluate(G[sub], D[sub], K_tf[sub], kp[a:a + step], ki[a:a + step])
-            pos = np.searchsorted(sub, rows)
-            ok = _meets(m, gm, pm, pos, probability)
-            ok_all[a:a + step] = ok
-            bw[a:a + step] = np.where(ok, np.nan_to_num(m["bandwidth_hz"][:, 0], nan=-np.inf), -np.inf)
-            worst += [sub[pos][np.argmin(m["gain_margin_db"][:, pos], axis=1)],
-                      sub[pos][np.argmin(m["phase_margin_deg"][:, pos], axis=1)]]
-        if shrink and worst:
-            binding = rows = np.unique(np.concatenate(worst))
         if not ok_all.any():
             break
         i = int(np.argmax(bw))
         best = (kp[i], ki[i])
-        step = (hi - lo) / 23 * 2.0
+        half = (hi - lo) / 23 * 2.0  # two grid steps either side of the best
         c = np.log10(best)
-        lo, hi = c - step, c + step
+        lo, hi = c - half, c + half
     if best is None:
         share = "every plant" if probability is None else f"{probability:.1%} of the plants"
         raise InputError(f"no PI gains hold GM >= {gm:g} dB and PM >= {pm:g} deg at {share} of the set: "
