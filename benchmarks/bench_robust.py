@@ -1,13 +1,14 @@
 """Benchmark: Monte Carlo of the loop's margins over the shipped uncertainty set (docs/robustness.md RB2).
 
-1. ``monte_carlo`` of 10,000 samples of ``models/bertolino2025_uncertainty.toml`` with the trims (two worker
-   processes), cold: the wall time from the call to the result, median of 3.
+1. ``monte_carlo`` of 10,000 samples of ``models/bertolino2025_uncertainty.toml`` with the trims (one process,
+   the mapped CasADi Function), cold: the wall time from the call to the result, median of 3.
 2. The worst gain margin over a 6-parameter box (the shipped set without ``n`` and ``K_tf``) by
    ``worstcase.worst_case`` (IPOPT on the AD gradients from the worst corners), cold and warm, against the minimum
    of 100,000 Monte Carlo samples of the same box's parameters drawn uniformly over it.
 3. The margins alone, side by side on the same linearised samples (2,000 of them): pneuforce's batched
-   evaluation against a loop of python-control's ``stability_margins`` on each sample's ``LoopModel.L`` (which
-   also builds the loop as python-control connects it). Agreement on the first 200: the largest difference.
+   evaluation (median of 7, on its two threads and on one) against a loop of python-control's
+   ``stability_margins`` on each sample's ``LoopModel.L`` (the loops built beforehand, not timed; timed on 200,
+   scaled to 2,000). Agreement on the first 200: the largest difference.
 
 Run: python benchmarks/bench_robust.py
 """
@@ -22,6 +23,7 @@ import control
 import numpy as np
 from _common import machine
 
+from pneuforce.analysis import loopgrid
 from pneuforce.analysis.loop import jacobian_loop
 from pneuforce.analysis.operating import trim
 from pneuforce.analysis.robust import batch_margins, monte_carlo, sample_loop
@@ -44,12 +46,15 @@ def main() -> None:
 
     worst_six(unc)
 
+    threads = loopgrid._THREAD_MIN
     samples = unc.sample(2000, seed=7)
     mats = [sample_loop(unc, v)[0] for v in samples]
     stacked = {k: np.array([m[k] for m in mats]) for k in mats[0]}
-    t0 = time.perf_counter()
-    ours = batch_margins(stacked)
-    t_ours = time.perf_counter() - t0
+    ours = batch_margins(stacked)  # the compiled pass loaded (or compiled, on a first run) before timing
+    t_ours = median_time(lambda: batch_margins(stacked))
+    loopgrid._THREAD_MIN = 10**9  # the same on one thread
+    t_one = median_time(lambda: batch_margins(stacked))
+    loopgrid._THREAD_MIN = threads
     benches = [unc.bench.replace(**v) for v in samples]
     loops = [jacobian_loop(b, trim(b, unc.force, loop="open")) for b in benches[:200]]
     t0 = time.perf_counter()
@@ -57,9 +62,19 @@ def main() -> None:
     t_peer = (time.perf_counter() - t0) / len(loops) * len(samples)
     dgm = max(abs(ours["gain_margin_db"][i] - 20 * np.log10(p[0])) for i, p in enumerate(peer))
     dpm = max(abs(ours["phase_margin_deg"][i] - p[1]) for i, p in enumerate(peer))
-    print(f"margins of 2,000 linearised samples: pneuforce batched {t_ours:.2f} s, python-control "
-          f"stability_margins loop {t_peer:.1f} s (extrapolated from 200) -> ratio {t_peer / t_ours:.0f}x; "
-          f"largest difference on 200: {dgm:.2e} dB, {dpm:.2e} deg")
+    print(f"margins of 2,000 linearised samples: pneuforce batched {t_ours:.3f} s (median of 7; one thread "
+          f"{t_one:.3f} s), python-control stability_margins loop {t_peer:.1f} s (extrapolated from 200) -> ratio "
+          f"{t_peer / t_ours:.0f}x (one thread {t_peer / t_one:.0f}x); largest difference on 200: {dgm:.2e} dB, "
+          f"{dpm:.2e} deg")
+
+
+def median_time(run, repeat: int = 7) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
 def worst_six(unc) -> None:

@@ -70,6 +70,37 @@ def test_the_modal_sums_are_the_direct_solves():
         np.testing.assert_allclose(at[k], ref[:, k % 50], rtol=1e-9)
 
 
+def test_the_compiled_pass_is_the_numpy_evaluation_of_the_same_loops():
+    """``loopgrid.loop_curves`` (one compiled pass, on two threads) against the loop built in numpy from its homes
+    (``modal_grid``, ``robust.pi_jw``/``delay_jw``, ``fig4.closed_loop_jw``, ``np.unwrap``) on 300 sampled loops,
+    with Pade orders 0-3 mixed, uncertain PI gains and two cases forced to the direct solves: 1e-12 relative (both
+    are double-precision evaluations of the same sums; measured about 1e-14), the phase exactly on numpy's branch."""
+    from pneuforce.analysis import loopgrid
+    from pneuforce.analysis.fig4 import closed_loop_jw
+    from pneuforce.analysis.freqresp import modal_form, modal_grid
+    from pneuforce.analysis.robust import GRID, delay_jw, pi_jw, sample_loops
+
+    unc = load_uncertainty(SHIPPED)
+    ms = [m for m, _ in sample_loops(unc, unc.sample(300, seed=4))]
+    m = {k: np.array([x[k] for x in ms]) for k in ms[0]}
+    rng = np.random.default_rng(0)
+    m["pade"] = np.arange(300) % 4
+    m["K_p"] = m["K_p"] * rng.uniform(0.5, 2.0, 300)
+    form = modal_form(m["A"], m["B"], m["C"], m["D"], shared_balance=True)
+    form["good"][[5, 200]] = False
+    assert 300 >= loopgrid._THREAD_MIN  # the threaded split is the one under test
+    got = loopgrid.loop_curves(form, m, GRID)
+    G = modal_grid(form, 1j * GRID)
+    f = pi_jw(m["K_p"][:, None], m["K_i"][:, None], GRID[None, :]) * delay_jw(m["tau_d"], m["pade"], GRID)
+    L = f * G[:, 1]
+    T = closed_loop_jw(m["K_tf"][:, None], f * G[:, 0], L)
+    S = 1.0 / (1.0 + L)
+    ref = {"lmag": np.log(np.abs(L)), "ph": np.unwrap(np.angle(L), axis=1), "tdb": 20 * np.log10(np.abs(T)),
+           "s_abs": np.abs(S), "sh_abs": np.abs(S - 0.5)}
+    for k, v in ref.items():
+        np.testing.assert_allclose(got[k], v, rtol=1e-12, atol=1e-12 * np.abs(v).max(), err_msg=k)
+
+
 def test_a_gain_only_uncertainty_shifts_the_gain_margin_by_its_decibels(tmp_path):
     """K_tf scales the loop and nothing else (the equilibrium holds the force whatever the sensor gain): every
     sample's gain margin is the nominal one minus 20 log10(K_tf / K_tf0), to 1e-6 dB, its phase crossover

@@ -24,7 +24,8 @@ from ..model.delay import pade_tf_coefficients
 from ..model.pi import pi_tf_coefficients
 
 __all__ = ["FORWARD", "valve_block", "actuator_block", "sensor_block", "loop_blocks",
-           "loop_response_jw", "block_jw", "polyval_jw", "to_tf", "cmul", "cdiv"]
+           "loop_response_jw", "closed_loop_jw", "closed_loop_complex", "block_jw", "polyval_jw", "to_tf", "cmul",
+           "cdiv"]
 
 
 def polyval_jw(coeffs, w):
@@ -117,6 +118,12 @@ def closed_loop_jw(K_tf, forward, L):
     """
     if isinstance(forward, tuple):
         return cdiv((K_tf * forward[0], K_tf * forward[1]), (1.0 + L[0], L[1]))
+    return closed_loop_complex(K_tf, forward, L)
+
+
+def closed_loop_complex(K_tf, forward, L):
+    """:func:`closed_loop_jw` on complex numbers or arrays (also compiled as it is by
+    :mod:`pneuforce.analysis.loopgrid`)."""
     return K_tf * forward / (1.0 + L)
 
 

@@ -14,7 +14,8 @@ import numpy as np
 from scipy.optimize import brentq
 
 __all__ = ["Margins", "freq_eval", "batch_freq_eval", "modal_form", "modal_grid", "modal_at", "first_crossings",
-           "margins_on_grid", "loop_margins", "bandwidth", "bode_data", "bode_overlay", "peak_sensitivity"]
+           "margins_on_grid", "margins_from_curves", "loop_margins", "bandwidth", "bode_data", "bode_overlay",
+           "peak_sensitivity"]
 
 
 def _abcd(sys):
@@ -130,9 +131,16 @@ def margins_on_grid(w, L, ph=None, T=None) -> dict[str, np.ndarray]:
     on 500 points over 6.5 decades near smooth crossings). Returns arrays ``gain_margin_db,
     phase_crossover_rad_s, phase_margin_deg, gain_crossover_rad_s, ms, bandwidth_hz``."""
     L = np.atleast_2d(L)
-    lmag = np.log(np.abs(L))
     ph = np.unwrap(np.angle(L), axis=1) if ph is None else np.atleast_2d(ph)
-    n = L.shape[0]
+    tdb = None if T is None else 20 * np.log10(np.abs(np.atleast_2d(T)))
+    return margins_from_curves(w, np.log(np.abs(L)), ph, tdb, np.max(1.0 / np.abs(1.0 + L), axis=1))
+
+
+def margins_from_curves(w, lmag, ph, tdb, ms) -> dict[str, np.ndarray]:
+    """:func:`margins_on_grid` from the curves it reads: ``lmag = ln|L|``, the unwrapped phase ``ph`` [rad], the
+    closed loops' ``tdb = 20 log10|T|`` (None: no bandwidth) on the grid ``w``, and the peaks ``ms`` of ``|S|``
+    (per case); :func:`~pneuforce.analysis.loopgrid.loop_curves` gives all of them in one compiled pass."""
+    n = lmag.shape[0]
     rows = np.arange(n)
     k, has, kq, hasp, target = first_crossings(lmag, ph)
     wgc = np.where(has, _interp_log(w, k, k + 1, lmag[rows, k], lmag[rows, k + 1], 0.0), np.nan)
@@ -146,9 +154,8 @@ def margins_on_grid(w, L, ph=None, T=None) -> dict[str, np.ndarray]:
     lm_pc = lmag[rows, kq] + tq * (lmag[rows, kq + 1] - lmag[rows, kq])
     gm = np.where(hasp, -20.0 / np.log(10.0) * lm_pc, np.inf)
     out = {"gain_margin_db": gm, "phase_crossover_rad_s": wpc, "phase_margin_deg": pm, "gain_crossover_rad_s": wgc,
-           "ms": np.max(1.0 / np.abs(1.0 + L), axis=1), "bandwidth_hz": np.full(n, np.nan)}
-    if T is not None:  # the -3 dB point relative to the low-frequency gain
-        tdb = 20 * np.log10(np.abs(np.atleast_2d(T)))
+           "ms": ms, "bandwidth_hz": np.full(n, np.nan)}
+    if tdb is not None:  # the -3 dB point relative to the low-frequency gain
         d = tdb - tdb[:, :1] + 3.0
         below = (d[:, :-1] > 0) & (d[:, 1:] <= 0)
         hasb = below.any(axis=1)
@@ -175,10 +182,18 @@ def modal_form(A, B, C, D, shared_balance: bool = False) -> dict:
         A[i], s = _balance(A[i])  # states of m^3/(s Pa))
         B[i], C[i] = B[i] / s, C[i] * s
     lam, V = np.linalg.eig(A)
-    good = np.linalg.cond(V) < 1e10
+    try:  # the condition number in the 1-norm from the inverse the residues need anyway (within a factor n of
+        Vi = np.linalg.inv(V)  # the 2-norm's, which an SVD a case costs half the eigendecomposition's time for)
+        with np.errstate(invalid="ignore", over="ignore"):
+            good = np.abs(V).sum(axis=1).max(axis=1) * np.abs(Vi).sum(axis=1).max(axis=1) < 1e10
+    except np.linalg.LinAlgError:  # an exactly singular basis in the batch: the slower path for all
+        good, Vi = np.linalg.cond(V) < 1e10, None
     res = np.zeros(C.shape, complex)
     if good.any():
-        right = np.linalg.solve(V[good], B[good][..., None].astype(complex))[..., 0]
+        if Vi is None:
+            right = np.linalg.solve(V[good], B[good][..., None].astype(complex))[..., 0]
+        else:
+            right = np.einsum("kij,kj->ki", Vi[good], B[good])
         res[good] = np.matmul(C[good], V[good]) * right[:, None, :]
     return {"lam": lam, "res": res, "D": D, "good": good, "A": A, "B": B, "C": C}
 

@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import InputError, PneuforceError
 from ..model.uncertainty import UncertaintySet
 from ..threads import built_once
-from .freqresp import margins_on_grid, modal_at, modal_form, modal_grid
+from .freqresp import margins_from_curves, modal_at, modal_form
 from .protocol import Result
 
 __all__ = ["RobustResult", "loop_matrices", "sample_loop", "sample_loops", "loop_function", "batch_margins",
@@ -150,17 +150,14 @@ def _take(m: dict, sel) -> dict:
 def batch_margins(m: dict, w=GRID) -> dict:
     """Margins of many loops of one plant size (``m``: :func:`loop_matrices`' entries stacked over the cases),
     each crossing refined on the exact response; returns arrays of :data:`MARGIN_COLUMNS` and ``T_db``."""
-    from .fig4 import closed_loop_jw
+    from .loopgrid import loop_curves
 
     form = modal_form(m["A"], m["B"], m["C"], m["D"], shared_balance=True)
     m = {**m, "modal": form}  # the refinements below evaluate the same modal sums at single frequencies
-    G = modal_grid(form, 1j * w)  # (cases, [F_e, V_fb], frequencies)
-    f = _factors(m, w, per_case=False)
-    HL = f * G[:, 1]
-    HT = closed_loop_jw(m["K_tf"][:, None], f * G[:, 0], HL)
-    ph = np.unwrap(np.angle(HL), axis=1)
-    out = margins_on_grid(w, HL, ph, HT)
-    rows = np.arange(HL.shape[0])
+    curves = loop_curves(form, m, w)  # ln|L|, its unwrapped phase, |T| in dB, |S|, |S - 1/2| on the grid
+    ph, tdb = curves["ph"], curves["tdb"]
+    out = margins_from_curves(w, curves["lmag"], ph, tdb, None)  # the peaks of |S| are refined below
+    rows = np.arange(ph.shape[0])
     has = np.isfinite(out["gain_crossover_rad_s"])
     if has.any():  # |L| = 1
         k = np.clip(np.searchsorted(w, out["gain_crossover_rad_s"][has]) - 1, 0, w.size - 2)
@@ -178,17 +175,15 @@ def batch_margins(m: dict, w=GRID) -> dict:
         wp = _refine(sub, w[k], w[k + 1], lambda h: np.imag(h) / np.abs(h))
         out["phase_crossover_rad_s"][hasp] = wp
         out["gain_margin_db"][hasp] = -20.0 * np.log10(np.abs(_loop_at(sub, wp)[0]))
-    tdb = 20 * np.log10(np.abs(HT))
     hasb = np.isfinite(out["bandwidth_hz"])
     if hasb.any():  # |T| 3 dB below its value at the grid's first frequency, as the margin rule defines it
         k = np.clip(np.searchsorted(w, 2 * np.pi * out["bandwidth_hz"][hasb]) - 1, 0, w.size - 2)
         ref = tdb[hasb, 0] - 3.0
         wb = _refine(_take(m, hasb), w[k], w[k + 1], lambda t: 20 * np.log10(np.abs(t)) - ref, part=1)
         out["bandwidth_hz"][hasb] = wb / (2 * np.pi)
-    S = 1.0 / (1.0 + HL)
-    out["ms"] = _peak(m, w, np.abs(S), lambda h: np.abs(1.0 / (1.0 + h)))
+    out["ms"] = _peak(m, w, curves["s_abs"], lambda h: np.abs(1.0 / (1.0 + h)))
     # the balanced disk margin (skew 0): alpha = 1 / max |S - 1/2|
-    alpha = 1.0 / _peak(m, w, np.abs(S - 0.5), lambda h: np.abs(1.0 / (1.0 + h) - 0.5))
+    alpha = 1.0 / _peak(m, w, curves["sh_abs"], lambda h: np.abs(1.0 / (1.0 + h) - 0.5))
     out["disk_margin"] = alpha
     with np.errstate(divide="ignore", invalid="ignore"):
         out["disk_gain_margin_db"] = np.where(alpha < 2, 20 * np.log10((1 + alpha / 2) / (1 - alpha / 2)), np.inf)
