@@ -163,7 +163,14 @@ class Studio:
         with self.pn.io.hold():
             self._show(views)
 
+    def rehearse(self) -> None:
+        """Once the page is on screen, the linear views sent again as they are (the same values, a new revision
+        number): the first change of a session made Bokeh walk every model of the document on the server and ran
+        the browser's update path for the first time, twice the time of every later change (docs/studio.md D3)."""
+        self._show(self.state.linear())
+
     def _show(self, views: dict) -> None:
+        self._revision = getattr(self, "_revision", 0) + 1
         self._say("")
         for m, v in views.items():
             self.sources[(m, "L")].data = {"w": OMEGA, "mag": v["L_mag_db"], "ph": v["L_phase_deg"]}
@@ -179,12 +186,13 @@ class Studio:
                  f"<td>{P['gain_crossover_rad_s']:g}</td><td>{P['phase_crossover_rad_s']:g}</td>"
                  f"<td>{P['bandwidth_hz']:g}</td><td></td></tr>")
         self.margins.object = (
-            f"<div id='pf-margins' data-design='{json.dumps(data)}'><table><tr><th>model</th><th>GM [dB]</th>"
+            f"<div id='pf-margins' data-revision='{self._revision}' data-design='{json.dumps(data)}'><table><tr><th>model</th><th>GM [dB]</th>"
             "<th>PM [deg]</th><th>gain crossover [rad/s]</th><th>phase crossover [rad/s]</th><th>bandwidth [Hz]</th>"
             f"<th>Ms</th></tr>{rows}</table><p>K_p = {self.state.K_p:.6g} V/V, K_i = {self.state.K_i:.6g} 1/s</p>"
             "</div>")
         q = "&".join(f"{k}={getattr(self.state, k)!r}" for k in ("K_p", "K_i"))
-        self.permalink.object = f"<a class='pf-link' href='?{q}'>permalink of this design</a>"
+        self.permalink.object = (f"<a class='pf-link' data-revision='{self._revision}' href='?{q}'>permalink of this "
+                                 "design</a>")
 
     # ------------------------------------------------------------------------------------------ runs
     def _build_runs(self, ColumnDataSource):
@@ -334,6 +342,7 @@ def make_app(bench_name: str):
                 s.gains[key].value = float(args[key][0].decode())
             except ValueError:
                 s._say(f"{key} in the link: {args[key][0].decode()!r} is not a number")
+    pn.state.onload(s.rehearse)
     return s.layout()
 
 
