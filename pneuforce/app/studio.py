@@ -186,7 +186,8 @@ class Studio:
                  f"<td>{P['gain_crossover_rad_s']:g}</td><td>{P['phase_crossover_rad_s']:g}</td>"
                  f"<td>{P['bandwidth_hz']:g}</td><td></td></tr>")
         self.margins.object = (
-            f"<div id='pf-margins' data-revision='{self._revision}' data-design='{json.dumps(data)}'><table><tr><th>model</th><th>GM [dB]</th>"
+            f"<div id='pf-margins' data-revision='{self._revision}' data-design='{json.dumps(data)}'><table>"
+            "<tr><th>model</th><th>GM [dB]</th>"
             "<th>PM [deg]</th><th>gain crossover [rad/s]</th><th>phase crossover [rad/s]</th><th>bandwidth [Hz]</th>"
             f"<th>Ms</th></tr>{rows}</table><p>K_p = {self.state.K_p:.6g} V/V, K_i = {self.state.K_i:.6g} 1/s</p>"
             "</div>")

@@ -76,6 +76,16 @@ def _plant_part(bench: Bench, Ts: float, point_force: float):
     return G, F_SCALE / (bench.C_max * g)  # V/V_max per (N/s) times N per kN
 
 
+@built_once(maxsize=16)
+def _plant_response(bench: Bench, Ts: float, point_force: float):
+    """``(w, G(e^{j w Ts}))`` of :func:`_plant_part`'s ZOH model on the margins' grid (1 rad/s to just below
+    ``pi/Ts``): the design's search evaluates many gains of the law on the same plant, whose response is the costly
+    part (its poles near ``z = 1`` take direct solves)."""
+    G, _ = _plant_part(bench, Ts, point_force)
+    w = np.logspace(0, np.log10(0.999 * math.pi / Ts), 3000)
+    return w, freq_eval(G, w)
+
+
 def smc_loop(design: SMCDesign, bench: Bench, point_force: float = 0.0):
     """``(L, G, K)``: the sampled loop broken at the valve input inside the layer, ``L = K G`` (negative feedback),
     ``G`` the ZOH model from ``V/V_max`` to ``F_m`` [kN], ``K`` the law's linear part from the force error [kN].
@@ -98,9 +108,9 @@ def smc_loop(design: SMCDesign, bench: Bench, point_force: float = 0.0):
 def smc_margins(design: SMCDesign, bench: Bench, point_force: float = 0.0) -> dict:
     """Margins of :func:`smc_loop` with the loop delay ``tau_d`` on the frequency axis (to just below ``pi/Ts``) and
     the closed loop's largest pole modulus without it (``stable`` below 1)."""
-    L, G, _ = smc_loop(design, bench, point_force)
-    w = np.logspace(0, np.log10(0.999 * math.pi / design.Ts), 3000)
-    Lw = freq_eval(L, w) * np.exp(-1j * w * bench.tau_d)
+    L, G, K = smc_loop(design, bench, point_force)
+    w, Gw = _plant_response(bench, float(design.Ts), float(point_force))
+    Lw = freq_eval(K, w) * Gw * np.exp(-1j * w * bench.tau_d)  # L = K G: the plant's part once per plant
     mg = {k: float(v[0]) for k, v in margins_on_grid(w, Lw[None]).items() if k != "bandwidth_hz"}
     mg.update(_gain_margins(Lw))
     if "phase_crossover_index" in mg:
