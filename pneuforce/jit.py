@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 import tempfile
 
 import casadi as ca
 
-__all__ = ["jit_available", "jit_directory", "jit_options", "compiled_integrator", "JIT_FLAGS"]
+__all__ = ["jit_available", "jit_directory", "jit_cache_directory", "jit_options", "compiled_integrator", "JIT_FLAGS"]
 
 #: gcc's flags: -O1 evaluates the compiled plant as fast as -O2 and compiles in less time (the figures:
 #: BENCHMARKS.md, "Calibration")
@@ -34,10 +35,40 @@ def jit_directory() -> str:
     return folder
 
 
+def jit_cache_directory() -> str | None:
+    """Where compiled objects are kept between processes (docs/conventions.md U10): ``PNEUFORCE_JIT_CACHE`` if set
+    (``0`` or ``off``: no cache), else ``pneuforce/jit`` in the user's cache folder (``XDG_CACHE_HOME`` or
+    ``~/.cache``); None when caching is off or the folder cannot be made."""
+    env = os.environ.get("PNEUFORCE_JIT_CACHE")
+    if env is not None and env.strip().lower() in ("0", "off", "no", "false", ""):
+        return None
+    folder = env or os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+                                 "pneuforce", "jit")
+    try:
+        os.makedirs(folder, mode=0o700, exist_ok=True)
+    except OSError:
+        return None
+    return folder
+
+
+def _compiler_command() -> str:
+    """The command CasADi's shell plugin runs to compile: gcc through the caching script :mod:`pneuforce._jitcc`
+    (the same object for the same source, flags and compiler), or gcc itself without a cache or where a path holds
+    a space (the plugin joins the command line with spaces)."""
+    folder = jit_cache_directory()
+    script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_jitcc.py")
+    parts = [sys.executable, script, folder or ""]
+    if folder is None or any(" " in p for p in parts):
+        return "gcc"
+    return f"{sys.executable} -I -S {script} {folder} gcc"
+
+
 def jit_options() -> dict:
-    """CasADi's just-in-time options: the system C compiler through the shell plugin, in :func:`jit_directory`."""
+    """CasADi's just-in-time options: the system C compiler through the shell plugin, in :func:`jit_directory`, its
+    objects cached on disk (:func:`jit_cache_directory`)."""
     return {"jit": True, "compiler": "shell",
-            "jit_options": {"compiler": "gcc", "flags": list(JIT_FLAGS), "directory": jit_directory() + os.sep}}
+            "jit_options": {"compiler": _compiler_command(), "flags": list(JIT_FLAGS),
+                            "directory": jit_directory() + os.sep}}
 
 
 def compiled_integrator(name: str, plugin: str, dae: dict, t0: float, grid: list, opts: dict) -> ca.Function:

@@ -1,0 +1,90 @@
+"""The C compiler CasADi's just-in-time option calls, with compiled objects kept on disk (docs/conventions.md U10).
+
+CasADi compiles the plant (and each derivative of it an integrator asks for) with the shell compiler plugin, which
+runs ``<compiler> <flags> -c <source.c> -o <object.o>`` and then links the object. The generated source of a
+plant is the same text in every process (its file name carries a random suffix, its content does not), so this
+script, given to CasADi as the compiler, looks the object up by a SHA-256 of the source, the flags and the
+compiler's identity (its path, size and modification time) in the cache folder and copies it instead of compiling;
+on a miss it runs the compiler and stores the object (written under a temporary name and renamed, so that another
+process never sees half a file). ccache would do the same, but it is not on every machine, and CasADi's one-shot
+command lines are what it handles least well; this needs nothing beyond Python's standard library (it is run as a
+script, without the package, to start quickly).
+
+Any argument it does not recognise, or any failure of the cache itself, falls through to the compiler as called.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+
+#: the cache keeps at most this many objects (the oldest go first)
+MAX_ENTRIES = 400
+
+
+def _compiler_identity(cc: str) -> str:
+    path = shutil.which(cc) or cc
+    try:
+        st = os.stat(path)
+        return f"{os.path.realpath(path)}:{st.st_size}:{int(st.st_mtime)}"
+    except OSError:
+        return path
+
+
+def _prune(folder: str) -> None:
+    entries = [e for e in os.scandir(folder) if e.name.endswith(".o")]
+    if len(entries) <= MAX_ENTRIES:
+        return
+    entries.sort(key=lambda e: e.stat().st_mtime)
+    for e in entries[: len(entries) - MAX_ENTRIES]:
+        try:
+            os.remove(e.path)
+        except OSError:
+            pass
+
+
+def main(argv: list[str]) -> int:
+    folder, cc, args = argv[0], argv[1], argv[2:]
+    run = [cc, *args]
+    try:
+        i_c, i_o = args.index("-c"), args.index("-o")
+        source, obj = args[i_c + 1], args[i_o + 1]
+        with open(source, "rb") as f:
+            text = f.read()
+    except (ValueError, IndexError, OSError):
+        return subprocess.call(run)
+    flags = [a for k, a in enumerate(args) if k not in (i_c, i_c + 1, i_o, i_o + 1)]
+    key = hashlib.sha256("\0".join([_compiler_identity(cc), *flags]).encode() + b"\0" + text).hexdigest()
+    cached = os.path.join(folder, key + ".o")
+    if os.path.isfile(cached):
+        try:
+            shutil.copyfile(cached, obj)
+            os.utime(cached)  # recently used: kept by the pruning
+            return 0
+        except OSError:
+            pass
+    code = subprocess.call(run)
+    if code == 0:
+        tmp = None
+        try:
+            os.makedirs(folder, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".part")
+            os.close(fd)
+            shutil.copyfile(obj, tmp)
+            os.replace(tmp, cached)
+            tmp = None
+            _prune(folder)
+        except OSError:
+            pass
+        finally:
+            if tmp is not None and os.path.exists(tmp):
+                os.remove(tmp)
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

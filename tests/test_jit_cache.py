@@ -1,0 +1,105 @@
+"""The compiled objects kept between processes (docs/conventions.md U10)."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pneuforce import _jitcc, jit
+
+needs_gcc = pytest.mark.skipif(not jit.jit_available(), reason="no C compiler")
+
+
+def _stub_compiler(tmp_path) -> Path:
+    """A compiler that counts its calls and writes an 'object' holding the source."""
+    cc = tmp_path / "cc.sh"
+    cc.write_text('#!/bin/sh\necho x >> "$(dirname "$0")/calls"\nsrc=""; out=""\n'
+                  'while [ $# -gt 0 ]; do case "$1" in -c) src="$2"; shift;; -o) out="$2"; shift;; esac; shift; done\n'
+                  'cp "$src" "$out"\n')
+    cc.chmod(0o755)
+    return cc
+
+
+def _calls(tmp_path) -> int:
+    f = tmp_path / "calls"
+    return len(f.read_text().split()) if f.exists() else 0
+
+
+def test_the_same_source_is_compiled_once_and_another_source_again(tmp_path):
+    """The script on a stub compiler: the second call with the same source and flags copies the stored object (the
+    compiler is not called again) and gives the same bytes; a changed source or flag is a miss."""
+    cc, cache = _stub_compiler(tmp_path), tmp_path / "cache"
+    src = tmp_path / "a.c"
+    src.write_text("int f(void) { return 1; }\n")
+
+    def run(out, *flags):
+        return _jitcc.main([str(cache), str(cc), *flags, "-fPIC", "-c", str(src), "-o", str(tmp_path / out)])
+
+    assert run("1.o", "-O1") == 0 and _calls(tmp_path) == 1
+    assert run("2.o", "-O1") == 0 and _calls(tmp_path) == 1
+    assert (tmp_path / "2.o").read_bytes() == src.read_bytes()
+    assert run("3.o", "-O2") == 0 and _calls(tmp_path) == 2
+    src.write_text("int f(void) { return 2; }\n")
+    assert run("4.o", "-O1") == 0 and _calls(tmp_path) == 3
+    assert (tmp_path / "4.o").read_bytes() == src.read_bytes()
+    assert len(list(cache.glob("*.o"))) == 3 and not list(cache.glob("*.part"))
+
+
+def test_a_failed_compilation_stores_nothing_and_passes_its_code_on(tmp_path):
+    cc = tmp_path / "fail.sh"
+    cc.write_text("#!/bin/sh\nexit 3\n")
+    cc.chmod(0o755)
+    src = tmp_path / "a.c"
+    src.write_text("int f(void);\n")
+    code = _jitcc.main([str(tmp_path / "cache"), str(cc), "-c", str(src), "-o", str(tmp_path / "a.o")])
+    assert code == 3
+    assert not (tmp_path / "cache").exists() or not list((tmp_path / "cache").iterdir())
+
+
+def test_the_cache_keeps_the_most_recently_used(tmp_path, monkeypatch):
+    monkeypatch.setattr(_jitcc, "MAX_ENTRIES", 2)
+    cc, cache = _stub_compiler(tmp_path), tmp_path / "cache"
+    for k in range(4):
+        src = tmp_path / f"s{k}.c"
+        src.write_text(f"int f{k};\n")
+        os.utime(cc)  # the compiler's identity unchanged: its size and mtime in whole seconds
+        assert _jitcc.main([str(cache), str(cc), "-c", str(src), "-o", str(tmp_path / f"s{k}.o")]) == 0
+    assert len(list(cache.glob("*.o"))) == 2
+
+
+def test_the_cache_can_be_turned_off_and_moved(tmp_path, monkeypatch):
+    monkeypatch.setenv("PNEUFORCE_JIT_CACHE", "off")
+    assert jit.jit_cache_directory() is None
+    assert jit.jit_options()["jit_options"]["compiler"] == "gcc"
+    monkeypatch.setenv("PNEUFORCE_JIT_CACHE", str(tmp_path / "c"))
+    assert jit.jit_cache_directory() == str(tmp_path / "c")
+    assert jit.jit_options()["jit_options"]["compiler"].endswith(f"{tmp_path / 'c'} gcc")
+
+
+PROGRAM = """
+import casadi as ca
+from pneuforce.jit import jit_options
+x = ca.SX.sym("x", 3)
+f = ca.Function("f", [x], [ca.sin(x) * x[0] + ca.exp(x[1])], jit_options())
+J = f.jacobian()
+print(repr(float(f([0.3, 0.2, 0.1])[2])), repr(float(J([0.3, 0.2, 0.1], 0)[2, 0])))
+"""
+
+
+@needs_gcc
+def test_a_second_process_loads_what_the_first_compiled(tmp_path):
+    """Two processes compile the same Function through CasADi's jit with one cache folder and evaluate it and its
+    Jacobian: the second finds the objects (the same files: a miss would replace them by new ones) and prints the
+    same numbers to the last digit."""
+    env = {**os.environ, "PNEUFORCE_JIT_CACHE": str(tmp_path / "cache")}
+
+    def objects():
+        return {p.name: p.stat().st_ino for p in (tmp_path / "cache").glob("*.o")}
+
+    out1 = subprocess.run([sys.executable, "-c", PROGRAM], env=env, capture_output=True, text=True, check=True)
+    first = objects()
+    out2 = subprocess.run([sys.executable, "-c", PROGRAM], env=env, capture_output=True, text=True, check=True)
+    assert first and objects() == first
+    assert out1.stdout == out2.stdout and out1.stdout.strip()
