@@ -123,3 +123,15 @@ def test_fit_margins_write(tmp_path, capsys):
         assert getattr(b, k) == pytest.approx(v, rel=1e-12)
         assert b.provenance[k] == "fitted" and "pneuforce fit-margins" in b.notes[k]
     assert "# Bench of Bertolino" in p.read_text()  # comments kept
+
+
+def test_the_command_line_answers_help_before_the_heavy_libraries_load():
+    """Building the parser (what ``--help`` and every bad flag need) imports none of python-control, scipy's
+    optimisers and signal tools, cvxpy, pandas, matplotlib, Dask, Panel or numba: in a fresh interpreter, so that
+    what other tests imported does not count (``pneuforce --help`` took 2 s when the parser reached python-control
+    for the targets' ranges, 0.4 s now)."""
+    heavy = ("control", "scipy.optimize", "scipy.signal", "cvxpy", "pandas", "matplotlib", "dask", "panel", "numba")
+    code = ("import sys\nfrom pneuforce.app.cli import build_parser\nbuild_parser()\n"
+            f"print(','.join(m for m in {heavy!r} if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""

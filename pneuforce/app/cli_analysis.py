@@ -29,7 +29,8 @@ def _cmd_linearize(args) -> int:
     bench = load_bench(args.bench)
     chk = secant_check(bench)
     if args.plot:
-        from .figures import bode_overlay, fig2_charging, fig3_discharging
+        from ..analysis.freqresp import bode_overlay
+        from .figures import fig2_charging, fig3_discharging
 
         iso = chk.coefficients["iso_jacobian"]
         names = {"secant_formula": "(a) secant formulas", "secant_jacobian": "(b) secant Jacobian",
@@ -305,7 +306,7 @@ def register_tune(sub) -> None:
     tp.add_argument("--ts", type=number("--ts", "s", 1e-5, 0.1), default=1e-3,
                     help="with --controller smc/smc_st: the sample period (default 1 ms)")
     tp.add_argument("--adaptive", action="store_true", help="with --controller smc_st: the adaptive-gain form")
-    from ..control.tuning import TARGET_FIELDS
+    from ..control.schema import TARGET_FIELDS
 
     def target(name):  # the flag reads like the sweep spec's [targets] key: one Field
         f = TARGET_FIELDS[name]
@@ -421,7 +422,7 @@ def _compared(s: dict) -> set:
 
 
 def register_mpc(sub) -> None:
-    from ..control.mpc_runner import KNOWN_CONTROLLERS
+    from ..control.schema import KNOWN_CONTROLLERS
 
     mp = sub.add_parser("mpc", help="run the linear MPC in closed loop against the nonlinear plant")
     mp.add_argument("spec", help="scenario spec, e.g. synthesis/mpc_sine.toml")

@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.freqresp import bode_overlay
 from ..model.flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
 from ..model.params import Bench
 
-__all__ = ["fig2_charging", "fig3_discharging", "bode_overlay", "save_figure"]  # bode_overlay: freqresp's
+__all__ = ["fig2_charging", "fig3_discharging", "save_figure"]  # the Bode overlay: analysis.freqresp's
 
 
 def save_figure(fig, path) -> None:

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.check import secant_check
-from ..analysis.freqresp import bode_data, peak_sensitivity
+from ..analysis.freqresp import bode_data, bode_overlay, peak_sensitivity
 from ..analysis.loop import loop_model
 from ..analysis.margins import compare_to_paper, loop_figures, paper_scaled_force
 from ..analysis.operating import stall_force
@@ -33,7 +33,7 @@ from ..model.lines import quarter_wave_hz
 from ..model.params import CHAMBERS, Bench
 from ..model.signals import Constant, Sampled, Sine, Step
 from ..outputs import staged_folder, write_text
-from .figures import bode_overlay, fig2_charging, fig3_discharging
+from .figures import fig2_charging, fig3_discharging
 from .report_text import render_html, render_markdown
 
 #: connecting-line lengths [m] of the report's fidelity study (docs/assumptions.md A11)

@@ -40,6 +40,7 @@ from ..specfile import REQUIRED, Field, SpecKind, Table, read_spec
 from .feedforward import PreviewFeedforward
 from .mpc import F_SCALE, P_SCALE, DiscreteModel, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
 from .sampled_loop import closed_loop, sampled_loop
+from .schema import COMPARISONS, CONTROLLERS, KNOWN_CONTROLLERS
 from .smc import SlidingModeController
 from .smc_design import designs_for_run, run_summary
 
@@ -47,11 +48,6 @@ __all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metric
            "KNOWN_CONTROLLERS",
            "run_controller", "sampled_loop", "mpc_model", "MPCController"]
 
-#: the controllers of a run by default, and the like-for-like pairs (MPC, PI) with their preview
-CONTROLLERS = ("mpc", "mpc_no_preview", "pi", "pi_ff")
-COMPARISONS = {"no_preview": ("mpc_no_preview", "pi"), "preview": ("mpc", "pi_ff")}
-#: every controller a run can take: the default ones and the sliding-mode laws (no preview, docs/controllers.md K7)
-KNOWN_CONTROLLERS = CONTROLLERS + ("smc", "smc_st")
 
 
 @dataclass(frozen=True)

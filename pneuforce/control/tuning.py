@@ -25,7 +25,7 @@ from ..analysis.protocol import Result
 from ..analysis.sinestream.estimator import fundamental
 from ..errors import InputError, PneuforceError, renamed
 from ..model.pi import pi_tf_coefficients, tracking_time
-from ..specfile import Field
+from .schema import TARGET_FIELDS
 
 __all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
            "check_targets", "TARGET_RANGES", "TARGET_FIELDS", "sampled_pi_check", "below_targets",
@@ -42,16 +42,6 @@ class TuningError(PneuforceError, ValueError):
 
 DEFAULT_OMEGA = np.logspace(-2, 4.5, 500)
 
-#: what a target may be: (unit, low, high, low open, high open); a PM is below 180 deg and Ms above 1 by definition
-#: the design targets: their units and ranges (the schema of a sweep's [targets], and tune_pi's checks)
-TARGET_FIELDS = {
-    "gm": Field("gm", unit="dB", lo=0.0, hi=60.0, lo_open=True, default=10.0, doc="least gain margin"),
-    "pm": Field("pm", unit="deg", lo=0.0, hi=180.0, lo_open=True, hi_open=True, default=60.0,
-                doc="least phase margin"),
-    "ms": Field("ms", unit="-", lo=1.0, hi=100.0, lo_open=True, doc="largest sensitivity peak (unset: none)"),
-    "crossover": Field("crossover", unit="rad/s", lo=0.0, hi=1e6, lo_open=True,
-                       doc="the gain crossover to place (an angular frequency; unset: the widest bandwidth)"),
-}
 #: deprecated: (unit, lo, hi, lo_open, hi_open) of each target; TARGET_FIELDS is the one home
 TARGET_RANGES = {k: (f.unit if f.unit != "-" else "", f.lo, f.hi, f.lo_open, f.hi_open)
                  for k, f in TARGET_FIELDS.items()}
