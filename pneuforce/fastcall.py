@@ -71,13 +71,15 @@ class BufferedCall:
         for i, o in enumerate(self._out.values()):
             self._buf.set_res(i, memoryview(o))
 
-    def __call__(self, *args, **inputs) -> dict[str, np.ndarray]:
-        """Inputs by position or by name (missing ones are zero); the outputs by name."""
+    def __call__(self, *args, copy: bool = True, **inputs) -> dict[str, np.ndarray]:
+        """Inputs by position or by name (missing ones are zero); the outputs by name. ``copy=False`` hands back
+        views of the buffers, which the next call overwrites: for a caller that takes what it keeps at once."""
         inputs.update(zip(list(self._in)[:len(args)], args, strict=True))
         for name, a in self._in.items():
             a[:] = np.ravel(inputs[name], order="F") if name in inputs else 0.0
         self._trigger()
-        return {k: o.reshape(self._shape[k], order="F").copy() for k, o in self._out.items() if o.size}
+        return {k: (o.reshape(self._shape[k], order="F").copy() if copy else o.reshape(self._shape[k], order="F"))
+                for k, o in self._out.items() if o.size}
 
     def stats(self) -> dict:
         """The statistics of this buffer's last call (a rootfinder's ``success``, ``return_status``, ...)."""

@@ -150,3 +150,20 @@ def test_the_compiled_plant_serves_every_scenario_and_gives_the_interpreted_resu
     assert info.misses == 1 and info.hits >= 1, info
     with pytest.raises(ValueError, match="jit = 'fast': False, True"):
         simulate(bench, scens[0], 0.1, jit="fast")
+
+
+def test_a_long_grid_integrates_on_its_own_buffers_with_the_same_result(monkeypatch):
+    """Above ``LONG_GRID`` points the integration runs on buffers of its own, freed with the call (the memory of a
+    long recording, BENCHMARKS.md "Sampled signals"), instead of the kept per-thread ones: the same numbers to the
+    last bit (the same integrator, the same inputs)."""
+    import pneuforce.analysis.simulate as S
+    from pneuforce.model.benchfile import load_bench
+    from pneuforce.model.signals import RodSine, Scenario, Step
+
+    b = load_bench("bertolino2025")
+    sc = Scenario(Step(final=1000.0, t_step=0.01), RodSine(amplitude=0.005, omega=6.0))
+    kept = S.simulate(b, sc, 0.3)
+    monkeypatch.setattr(S, "LONG_GRID", 0)
+    own = S.simulate(b, sc, 0.3)
+    for k in ("F_e", "P1", "P2", "Cv", "q"):
+        assert np.array_equal(kept[k], own[k]), k

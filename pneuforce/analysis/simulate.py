@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import InputError, SimulationError, renamed
-from ..fastcall import buffered
+from ..fastcall import BufferedCall, buffered
 from ..jit import compiled_integrator, jit_available, jit_directory, jit_options
 from ..model.params import Bench, require_bench
 from ..model.plant import Plant, plant_for
@@ -33,6 +33,8 @@ __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explic
 
 #: the largest output grid a simulation accepts: about 40 signals of 8 bytes each per point, 0.3 GB
 DEFAULT_RTOL = 1e-6
+#: output grids longer than this many points integrate on buffers of their own, freed after the run
+LONG_GRID = 20_000
 DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
 
 
@@ -429,9 +431,14 @@ def _integrate(integ, plant: Plant, scenario: Scenario, tg, out, x_init, z_init,
     """One IDAS run over the integration grid ``tg``: the scaled states and algebraic variables at the output
     points ``out`` (scaled, as IDAS holds them); ``RuntimeError`` when IDAS fails or returns a non-finite state."""
     args = {"u": scenario.integrator_u(tg)} if scenario.n_u else {}
-    r = buffered(integ)(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf, **args)
-    xs = r["xf"][:, out]
+    # a long grid's buffers (the inputs and every state at every point) are this call's alone and go with it; a
+    # short one's are kept for the next run of the same integrator (pneuforce.fastcall)
+    call = buffered(integ) if tg.size <= LONG_GRID else BufferedCall(integ)
+    r = call(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf, copy=False, **args)
+    del args
+    xs = r["xf"][:, out]  # copies: the views in r are the buffers'
     zs = r["zf"][:, out] if plant.nz else np.zeros((0, len(out)))
+    del r, call
     if not np.all(np.isfinite(xs)):
         raise RuntimeError("non-finite state in the IDAS output")
     return xs, zs
