@@ -135,3 +135,10 @@ def test_the_command_line_answers_help_before_the_heavy_libraries_load():
             f"print(','.join(m for m in {heavy!r} if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_the_bode_overlay_is_still_importable_from_the_figures_module():
+    from pneuforce.analysis.freqresp import bode_overlay as home
+    from pneuforce.app.figures import bode_overlay
+
+    assert bode_overlay is home

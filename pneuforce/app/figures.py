@@ -13,6 +13,16 @@ from ..model.params import Bench
 __all__ = ["fig2_charging", "fig3_discharging", "save_figure"]  # the Bode overlay: analysis.freqresp's
 
 
+def __getattr__(name: str):
+    """``bode_overlay``, still importable from here as before: :mod:`~pneuforce.analysis.freqresp`'s, imported on
+    first use (the command line imports this module for ``save_figure`` before scipy's optimisers are needed)."""
+    if name == "bode_overlay":
+        from ..analysis.freqresp import bode_overlay
+
+        return bode_overlay
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def save_figure(fig, path) -> None:
     """Write ``fig`` to ``path`` (the folder made if needed) at the toolkit's resolution, then close it."""
     from pathlib import Path
