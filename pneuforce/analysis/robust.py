@@ -3,11 +3,12 @@
 Each sample of an :class:`~pneuforce.model.uncertainty.UncertaintySet` is a bench; its loop is the exact
 Jacobian of the open-loop plant at that bench's own blocked-rod equilibrium holding the set's force, closed by the
 bench's PI and delay (:func:`~pneuforce.analysis.loop.jacobian_loop`: the same loop every other margin of the
-toolkit comes from). The trims and linearisations run on threads (CasADi's rootfinder through the toolkit's
-per-thread buffers); the loops' frequency responses and margins are then evaluated for all samples at once
-(:func:`~pneuforce.analysis.freqresp.batch_freq_eval`, :func:`~pneuforce.analysis.freqresp.margins_on_grid`)
-and each crossing is refined by secant steps on the exact response, so that the figures agree with
-python-control's ``stability_margins`` on the same loop to 0.01 dB and 0.01 deg (tests/test_robust.py).
+toolkit comes from). The trims and linearisations of all samples of the nominal structure are one mapped CasADi
+Function (:func:`loop_function`); the loops on the margins' grid are then evaluated for all samples in one compiled
+pass (:func:`~pneuforce.analysis.loopgrid.loop_curves`), their crossings located by the margins' one rule
+(:func:`~pneuforce.analysis.freqresp.margins_from_curves`) and each refined by secant steps on the exact response,
+so that the figures agree with python-control's ``stability_margins`` on the same loop to 0.01 dB and 0.01 deg
+(tests/test_robust.py).
 """
 
 from __future__ import annotations
@@ -76,17 +77,10 @@ def delay_jw(tau, pade, w, per_case: bool = False) -> np.ndarray:
     return out
 
 
-def _factors(m: dict, w, per_case: bool) -> np.ndarray:
-    """``C_PI(j w) D_delay(j w)`` of every case: on the grid ``w`` (cases x frequencies), or with ``per_case`` at
-    one frequency per case."""
-    if per_case:
-        return pi_jw(m["K_p"], m["K_i"], w) * delay_jw(m["tau_d"], m["pade"], w, per_case=True)
-    kp, ki = np.asarray(m["K_p"], float), np.asarray(m["K_i"], float)
-    if kp.size and np.all(kp == kp[0]) and np.all(ki == ki[0]):  # one PI for all (its gains not uncertain)
-        pi = pi_jw(kp[:1, None], ki[:1, None], w[None, :])
-    else:
-        pi = pi_jw(kp[:, None], ki[:, None], w[None, :])
-    return pi * delay_jw(m["tau_d"], m["pade"], w)
+def _factors(m: dict, w) -> np.ndarray:
+    """``C_PI(j w) D_delay(j w)`` of every case at its own frequency ``w`` (cases,): the refinements' single points
+    (on the grid the compiled pass evaluates the same blocks, :mod:`pneuforce.analysis.loopgrid`)."""
+    return pi_jw(m["K_p"], m["K_i"], w) * delay_jw(m["tau_d"], m["pade"], w, per_case=True)
 
 
 def _loop_at(m: dict, w):
@@ -101,7 +95,7 @@ def _loop_at(m: dict, w):
         M = 1j * w[:, None, None] * np.eye(n)[None] - m["A"]
         X = np.linalg.solve(M, m["B"][..., None].astype(complex))[..., 0]
         G = np.einsum("kon,kn->ko", m["C"], X) + m["D"]
-    f = _factors(m, w, per_case=True)
+    f = _factors(m, w)
     L = f * G[:, 1]
     return L, closed_loop_jw(m["K_tf"], f * G[:, 0], L)
 

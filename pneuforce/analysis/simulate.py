@@ -31,11 +31,11 @@ __all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explic
            "eliminate_affine_z", "compiled_core", "jit_available",
            "jit_directory", "jit_options"]
 
-#: the largest output grid a simulation accepts: about 40 signals of 8 bytes each per point, 0.3 GB
+#: IDAS's default tolerances: relative, and absolute on the scaled states
 DEFAULT_RTOL = 1e-6
+DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
 #: output grids longer than this many points integrate on buffers of their own, freed after the run
 LONG_GRID = 20_000
-DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
 
 
 class _ByStructure:

@@ -165,8 +165,8 @@ class Studio:
 
     def rehearse(self) -> None:
         """Once the page is on screen, the linear views sent again as they are (the same values, a new revision
-        number): the first change of a session made Bokeh walk every model of the document on the server and ran
-        the browser's update path for the first time, twice the time of every later change (docs/studio.md D3)."""
+        number): the first update of a pane's text in a session makes Bokeh walk every model of the document on
+        the server (about 50 ms), which the user's first gain change then no longer pays (docs/studio.md D3)."""
         self._show(self.state.linear())
 
     def _show(self, views: dict) -> None:

@@ -49,7 +49,6 @@ __all__ = ["MPCScenario", "load_mpc_spec", "run_mpc", "MPCRun", "tracking_metric
            "run_controller", "sampled_loop", "mpc_model", "MPCController"]
 
 
-
 @dataclass(frozen=True)
 class MPCScenario:
     """One closed-loop MPC run: bench, MPC settings, setpoint [N] and rod motion signals, duration [s].
