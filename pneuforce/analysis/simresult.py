@@ -183,10 +183,12 @@ def outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None, 
     if ff_fun is not None:  # the feedforward is a function of the states: evaluated on the grid like an output
         U[plant.input_names.index("V_ff")] = on_columns(ff_fun, t.reshape(1, -1), theta.reshape(-1, 1), w, X, Z,
                                                         p.reshape(-1, 1)).ravel()
+    # each signal a row of its matrix (a view: the outputs below are computed from the same matrices, which the
+    # result keeps for them; copies doubled a long run's memory)
     eager: dict[str, np.ndarray] = {}
     for names, M in ((plant.state_names, X), (plant.alg_names, Z), (plant.input_names, U)):
         for k, name in enumerate(names):
-            eager.setdefault(name, np.array(M[k], dtype=float))
+            eager.setdefault(name, M[k])
 
     def outputs():
         Y = on_columns(_output_function(plant), X, Z, U, p.reshape(-1, 1))

@@ -219,7 +219,7 @@ def _options(rtol, atol, max_step, max_num_steps=200000, nx: int = 0):
     return opts
 
 
-def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+def simulator(plant: Plant, scenario: Scenario, grid, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
               max_step: float = 0.0, max_num_steps: int = 200000, compensator=None,
               sensitivity_error_control: bool = True, jit: bool | str = False):
     """The IDAS integrator for one plant, scenario structure and output grid (built once, any signal values).
@@ -244,9 +244,26 @@ def simulator(plant: Plant, scenario: Scenario, grid: tuple, rtol: float = DEFAU
     mode = {False: False, None: False, True: "structure", "structure": "structure", "plant": "plant"}.get(jit)
     if mode is None:
         raise InputError(f"jit = {jit!r}: False, True ('structure') or 'plant'")
-    return _simulator(plant, _ByStructure(scenario, compensator), tuple(float(v) for v in grid), float(rtol),
+    return _simulator(plant, _ByStructure(scenario, compensator), _Grid(grid), float(rtol),
                       float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control),
                       mode if jit_available() else False)
+
+
+class _Grid:
+    """An output grid as a cache key: its float64 bytes (8 bytes a point; a tuple of Python floats took 32 and is
+    what the cache kept for each long recording's grid)."""
+
+    __slots__ = ("values", "_key")
+
+    def __init__(self, grid):
+        self.values = np.array(grid, dtype=float).ravel()
+        self._key = self.values.tobytes()
+
+    def __hash__(self) -> int:
+        return hash(self._key)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _Grid) and self._key == other._key
 
 
 @built_once(maxsize=16)
@@ -293,8 +310,9 @@ def _compiled_feedforward(plant: Plant, s: _ByStructure) -> ca.Function:
 
 
 @built_once(maxsize=64)
-def _simulator(plant: Plant, s: _ByStructure, grid: tuple, rtol: float, atol: float, max_step: float,
+def _simulator(plant: Plant, s: _ByStructure, g: _Grid, rtol: float, atol: float, max_step: float,
                max_num_steps: int, sens_err: bool = True, jit: bool | str = False):
+    grid = g.values.tolist()
     dae, _ = _dae_functions(plant, s)
     opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx)
     if jit == "plant":  # the plant compiled once, the inputs an argument of it
@@ -410,7 +428,7 @@ def simulate(
     tg, out = integration_grid(t, scenario.knots())
     check_run_memory(plant, tg.size, t.size)
     max_step = _sampled_max_step(max_step, scenario)
-    integ = simulator(plant, scenario, tuple(tg.tolist()), rtol, atol, max_step, max_num_steps, compensator, jit=jit)
+    integ = simulator(plant, scenario, tg, rtol, atol, max_step, max_num_steps, compensator, jit=jit)
     tic = time.perf_counter()
     try:
         xs, zs = _integrate(integ, plant, scenario, tg, out, x_init, z_init, pf)
