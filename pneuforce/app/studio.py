@@ -355,7 +355,9 @@ def serve(bench_name: str, port: int = 5006, show: bool = True):
     # listens (they are cached), so that the first page does not wait for them
     Design.of(load_bench(bench_name)).linear()
     pn.extension(notifications=False)
-    Studio(bench_name).layout().get_root()  # and one page built and thrown away: Panel's and Bokeh's first-use work
+    page = Studio(bench_name)  # and one page built and thrown away: Panel's and Bokeh's first-use work, and that of a
+    page.layout().get_root()  # gain change (a new bench's loops, margins and Bode data through the same calls)
+    page._set("K_p", page.state.K_p * 1.01)
     pn.serve({"/": lambda: make_app(bench_name)}, port=port, address="127.0.0.1", show=show, threaded=False,
              websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"], title="pneuforce studio",
              print_url=True)
