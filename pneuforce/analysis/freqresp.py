@@ -169,9 +169,9 @@ def modal_form(A, B, C, D, shared_balance: bool = False) -> dict:
     """The pieces :func:`batch_freq_eval` evaluates many single-input state spaces of one size from: after a
     diagonal balancing of each ``A`` (one for all with ``shared_balance``), its eigenvalues ``lam`` (cases, n), the
     residues ``res`` (cases, outputs, n) of ``C V diag(1/(s - lambda)) V^-1 B`` and ``D`` (cases, outputs); ``good``
-    marks the cases whose eigenvectors are well conditioned (condition below 1e10), the balanced ``A, B, C`` are
-    kept for the others' direct solves. Every entry has the cases first, so a selection of cases is a selection
-    of rows."""
+    marks the cases whose eigenvectors are well conditioned (their condition number in the 1-norm below 1e10), the
+    balanced ``A, B, C`` are kept for the others' direct solves. Every entry has the cases first, so a selection of
+    cases is a selection of rows."""
     A, B, C, D = (np.array(x, float) for x in (A, B, C, D))
     if C.ndim == 2:
         C, D = C[:, None, :], D[:, None]

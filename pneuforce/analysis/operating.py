@@ -28,7 +28,7 @@ from ..model.plant import Plant, PlantOptions, build_plant, plant_for
 from ..threads import built_once
 
 __all__ = ["OperatingPoint", "paper_point", "trim", "consistent_z", "linear_model_bench", "blocked_force",
-           "stall_force", "equilibrium_function", "trim_function"]
+           "stall_force", "equilibrium_function", "trim_function", "physical_equilibrium", "PRESSURE_SLACK"]
 
 
 @dataclass(frozen=True)
@@ -384,21 +384,33 @@ def _check_trim_request(bench: Bench, force, x_rod, P_sum) -> float:
     return bench.P_s + bench.P_d if P_sum is None else P_sum
 
 
+#: how far past the supply or the exhaust a trimmed pressure may lie, as a share of ``P_s`` (the rootfinder's rounding)
+PRESSURE_SLACK = 1e-6
+
+
+def physical_equilibrium(P1, P2, Cv, P_s, P_d, C_max):
+    """``(pressures inside [P_d, P_s], conductance within the stroke)`` of trimmed points: floats, or arrays of many
+    (the one rule :func:`trim` and the robustness batch's mapped trims are held to)."""
+    tol = PRESSURE_SLACK * np.asarray(P_s, float)
+    inside = (P1 >= P_d - tol) & (P1 <= P_s + tol) & (P2 >= P_d - tol) & (P2 <= P_s + tol)
+    return inside, np.abs(Cv) <= C_max
+
+
 def _check_trim_solution(bench: Bench, plant: Plant, w, x, stats: dict, force, x_rod, P_sum) -> None:
-    """``OperatingPointError`` unless the rootfinder converged to a physical equilibrium: pressures within
-    [P_d, P_s] (to 1e-6 P_s) and the conductance within the valve's stroke."""
+    """``OperatingPointError`` unless the rootfinder converged to a physical equilibrium
+    (:func:`physical_equilibrium`)."""
     st = dict(zip(plant.state_names, x, strict=True))
-    tol = 1e-6 * bench.P_s
     if not stats.get("success", False) or not np.all(np.isfinite(w)):
         raise OperatingPointError(
             f"the trim for force = {force!r} N at x_rod = {x_rod!r} m did not converge "
             f"({stats.get('return_status', 'unknown')}); last iterate P1 = {st['P1']:.6g} Pa, "
             f"P2 = {st['P2']:.6g} Pa, Cv = {st['Cv']:.6g} m^3/(s Pa)"
         )
-    if not (bench.P_d - tol <= st["P1"] <= bench.P_s + tol and bench.P_d - tol <= st["P2"] <= bench.P_s + tol):
+    inside, within = physical_equilibrium(st["P1"], st["P2"], st["Cv"], bench.P_s, bench.P_d, bench.C_max)
+    if not inside:
         raise OperatingPointError(
             f"no equilibrium for force = {force!r} N with P1 + P2 = {P_sum:g} Pa: it needs P1 = {st['P1']:.6g} Pa "
             f"and P2 = {st['P2']:.6g} Pa, outside [P_d, P_s] = [{bench.P_d:g}, {bench.P_s:g}] Pa"
         )
-    if abs(st["Cv"]) > bench.C_max:
+    if not within:
         raise OperatingPointError(f"no equilibrium for force = {force!r} N: it needs |C| > C_max")

@@ -237,6 +237,7 @@ def sample_loops(unc: UncertaintySet, samples: list[dict], progress: bool = Fals
     from tqdm.auto import tqdm
 
     from ..model.plant import plant_for
+    from .operating import physical_equilibrium
 
     nominal = unc.bench
     plant = plant_for(nominal, loop="open")
@@ -271,11 +272,9 @@ def sample_loops(unc: UncertaintySet, samples: list[dict], progress: bool = Fals
         A, B, C, D = (M.reshape(M.shape[0], -1, M.shape[1] // P.shape[1]).transpose(1, 0, 2)[:n] for M in (A, B, C, D))
         B, D = B[:, :, 0], D[:, :, 0]
         res, P1, P2, Cv = (v.ravel()[:n] for v in (res, P1, P2, Cv))
-        Ps = np.array([b.P_s for b in benches])
-        Pd = np.array([b.P_d for b in benches])
-        tol = 1e-6 * Ps
-        good = ((res <= 1e-9) & np.isfinite(A).all(axis=(1, 2)) & (P1 >= Pd - tol) & (P1 <= Ps + tol)
-                & (P2 >= Pd - tol) & (P2 <= Ps + tol) & (np.abs(Cv) <= np.array([b.C_max for b in benches])))
+        inside, within = physical_equilibrium(P1, P2, Cv, *(np.array([getattr(b, k) for b in benches])
+                                                           for k in ("P_s", "P_d", "C_max")))
+        good = (res <= 1e-9) & np.isfinite(A).all(axis=(1, 2)) & inside & within
         for j, (i, b) in enumerate(zip(fast, benches, strict=True)):
             if good[j]:
                 done[i] = ({"A": A[j], "B": B[j], "C": C[j], "D": D[j], "K_p": b.K_p, "K_i": b.K_i,

@@ -438,11 +438,17 @@ def simulate(
         raise  # pragma: no cover - _locate_failure always raises
     wall = time.perf_counter() - tic
     sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
+    return SimulationResult(t, sig, bench, scenario, wall, meta=_result_meta(scenario, warnings))
+
+
+def _result_meta(scenario: Scenario, warnings: list) -> dict:
+    """What a result records beside its signals: the scenario's warnings and, for sampled signals, how each was
+    rebuilt between its samples (docs/signals.md S2)."""
     meta = {"warnings": warnings}
     if scenario.n_u:
         meta["interpolation"] = {name: part.interpolation for name, part in
                                  (("command", scenario.command), ("rod", scenario.rod)) if part.n_u}
-    return SimulationResult(t, sig, bench, scenario, wall, meta=meta)
+    return meta
 
 
 def _integrate(integ, plant: Plant, scenario: Scenario, tg, out, x_init, z_init, pf):

@@ -98,7 +98,7 @@ def _start_frequency(F, theta0, what: str) -> float:
     HL = (re + 1j * im)[None]
     key = MEASURES[what][1]
     if key != "peak":
-        wk = float(margins_on_grid(GRID, HL, None, np.ones_like(HL))[key][0])
+        wk = float(margins_on_grid(GRID, HL)[key][0])
         return wk if np.isfinite(wk) else float("nan")
     S = 1.0 / (1.0 + HL[0])
     return float(GRID[np.argmax(np.abs(S if what == "ms" else S - 0.5))])

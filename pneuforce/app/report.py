@@ -220,8 +220,9 @@ class ReportParts:
     def calibration(self):
         from ..analysis.calibration_loop import calibration_loop, plot_calibration_loop
 
-        # interpreted: on two 1 s recordings the fit is over before compiling the plant would pay (3.6 s against
-        # 4.3 s with the 2 s of gcc; the same estimates to 8 digits)
+        # interpreted: on two 1 s recordings compiling the plant does not pay even from the disk cache (3.2 s against
+        # 3.0-3.4 s linked from it, 4.3 s with gcc on a machine that has not compiled it yet; the same estimates to 8
+        # digits)
         cl = calibration_loop(self.bench, duration=0.6 if self.quick else 1.0, jit=False)
         cres = cl["result"]
         self.R["calibration"] = {"truth": {k: float(getattr(cl["truth"], k)) for k in cres.names},

@@ -351,12 +351,12 @@ def serve(bench_name: str, port: int = 5006, show: bool = True):
     """Serve the page on 127.0.0.1 until stopped."""
     import panel as pn
 
-    # a bad name is refused before the server starts, and the bench's linear models are built once before it
-    # listens (they are cached), so that the first page does not wait for them
-    Design.of(load_bench(bench_name)).linear()
+    # one page built and thrown away before the server listens: a bad name is refused here, the bench's linear
+    # models are built (and cached) so that the first page does not wait for them, and Panel's and Bokeh's
+    # first-use work is done, with that of a gain change (a new bench's loops, margins and Bode data)
     pn.extension(notifications=False)
-    page = Studio(bench_name)  # and one page built and thrown away: Panel's and Bokeh's first-use work, and that of a
-    page.layout().get_root()  # gain change (a new bench's loops, margins and Bode data through the same calls)
+    page = Studio(bench_name)
+    page.layout().get_root()
     page._set("K_p", page.state.K_p * 1.01)
     pn.serve({"/": lambda: make_app(bench_name)}, port=port, address="127.0.0.1", show=show, threaded=False,
              websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"], title="pneuforce studio",
