@@ -6,9 +6,14 @@ plant is the same text in every process (its file name carries a random suffix, 
 script, given to CasADi as the compiler, looks the object up by a SHA-256 of the source, the flags and the
 compiler's identity (its path, size and modification time) in the cache folder and copies it instead of compiling;
 on a miss it runs the compiler and stores the object (written under a temporary name and renamed, so that another
-process never sees half a file). ccache would do the same, but it is not on every machine, and CasADi's one-shot
-command lines are what it handles least well; this needs nothing beyond Python's standard library (it is run as a
-script, without the package, to start quickly).
+process never sees half a file). The code CasADi generates for an integrator's functions (a structure's whole DAE,
+the sine-stream's driven DAE) is named after its temporary file: the random stem is the prefix of its static
+functions' names and of three exported functions nothing calls by name (``<stem>_casadi_version``, ``_int_size``,
+``_real_size``; CasADi loads the functions by their own names). The key is therefore taken with the source's own
+stem written out of it: sources that differ in nothing else share one object, whose code is the same. ccache would
+do the same, but it is not on every machine, and CasADi's one-shot command lines are what it handles least well;
+this needs nothing beyond Python's standard library (it is run as a script, without the package, to start
+quickly).
 
 Any argument it does not recognise, or any failure of the cache itself, falls through to the compiler as called.
 """
@@ -47,6 +52,13 @@ def _prune(folder: str) -> None:
             pass
 
 
+def _keyed_text(text: bytes, source: str) -> bytes:
+    """The source as the key sees it: its file's stem, where it prefixes names (``<stem>_``), replaced by a token
+    no C identifier holds."""
+    stem = os.path.splitext(os.path.basename(source))[0].encode()
+    return text.replace(stem + b"_", b"@stem@_") if len(stem) >= 6 else text
+
+
 def main(argv: list[str]) -> int:
     folder, cc, args = argv[0], argv[1], argv[2:]
     run = [cc, *args]
@@ -58,7 +70,8 @@ def main(argv: list[str]) -> int:
     except (ValueError, IndexError, OSError):
         return subprocess.call(run)
     flags = [a for k, a in enumerate(args) if k not in (i_c, i_c + 1, i_o, i_o + 1)]
-    key = hashlib.sha256("\0".join([_compiler_identity(cc), *flags]).encode() + b"\0" + text).hexdigest()
+    key = hashlib.sha256("\0".join([_compiler_identity(cc), *flags]).encode() + b"\0"
+                         + _keyed_text(text, source)).hexdigest()
     cached = os.path.join(folder, key + ".o")
     if os.path.isfile(cached):
         try:

@@ -103,3 +103,51 @@ def test_a_second_process_loads_what_the_first_compiled(tmp_path):
     out2 = subprocess.run([sys.executable, "-c", PROGRAM], env=env, capture_output=True, text=True, check=True)
     assert first and objects() == first
     assert out1.stdout == out2.stdout and out1.stdout.strip()
+
+
+def test_sources_that_differ_only_by_their_file_stem_share_an_object(tmp_path):
+    """CasADi names an integrator's generated code after its random temporary file (the prefix of its static names
+    and of three exported version functions): two such sources that differ in nothing else are one object; a
+    source that differs elsewhere, or whose stem is a name it calls, is another."""
+    cc, cache = _stub_compiler(tmp_path), tmp_path / "cache"
+
+    def source(stem, body="return 1;"):
+        src = tmp_path / f"{stem}.c"
+        src.write_text(f"#define CASADI_PREFIX(ID) {stem}_ ## ID\nint {stem}_casadi_int_size(void) {{ {body} }}\n"
+                       f"int dae(void) {{ {body} }}\n")
+        return src
+
+    def run(src):
+        return _jitcc.main([str(cache), str(cc), "-O1", "-c", str(src), "-o", str(src.with_suffix(".o"))])
+
+    assert run(source("jit_tmpAbC123")) == 0 and _calls(tmp_path) == 1
+    assert run(source("jit_tmpXyZ789")) == 0 and _calls(tmp_path) == 1  # only the stem differs: a hit
+    assert (tmp_path / "jit_tmpXyZ789.o").read_bytes() == (tmp_path / "jit_tmpAbC123.o").read_bytes()
+    assert run(source("jit_tmpQqQ000", "return 2;")) == 0 and _calls(tmp_path) == 2  # the code differs: a miss
+
+
+DAE_PROGRAM = """
+import casadi as ca
+from pneuforce.jit import compiled_integrator
+x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
+dae = {"x": x, "p": p, "ode": ca.vertcat(x[1], -p * ca.sin(x[0]) - 0.1 * x[1])}
+F = compiled_integrator("pend", "idas", dae, 0.0, [0.5, 1.0], {"abstol": 1e-10, "reltol": 1e-10})
+r = F(x0=[1.0, 0.0], p=9.81)["xf"].full()
+print(repr(float(r[0, 1])), repr(float(r[1, 1])))
+"""
+
+
+@needs_gcc
+def test_an_integrator_compiled_as_a_whole_is_found_by_the_next_process(tmp_path):
+    """A whole integrator compiled in two processes (each names its generated file at random): the second links the
+    objects the first stored (the same files) and integrates to the same numbers to the last digit."""
+    env = {**os.environ, "PNEUFORCE_JIT_CACHE": str(tmp_path / "cache")}
+
+    def objects():
+        return {p.name: p.stat().st_ino for p in (tmp_path / "cache").glob("*.o")}
+
+    out1 = subprocess.run([sys.executable, "-c", DAE_PROGRAM], env=env, capture_output=True, text=True, check=True)
+    first = objects()
+    out2 = subprocess.run([sys.executable, "-c", DAE_PROGRAM], env=env, capture_output=True, text=True, check=True)
+    assert first and objects() == first
+    assert out1.stdout == out2.stdout and out1.stdout.strip()

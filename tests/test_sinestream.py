@@ -11,6 +11,7 @@ from pneuforce import trim
 from pneuforce.analysis.freqresp import freq_eval
 from pneuforce.analysis.linearize import linearize
 from pneuforce.analysis.loop import loop_model
+from pneuforce.analysis.operating import stall_force
 from pneuforce.analysis.sinestream import (
     LinearPath,
     PlantPath,
@@ -22,6 +23,8 @@ from pneuforce.analysis.sinestream import (
     sine_stream_point,
     validity_map,
 )
+from pneuforce.analysis.sinestream.response import VALIDITY_OPTIONS, _plant_path
+from pneuforce.jit import jit_available
 
 
 def _db(H):
@@ -116,6 +119,34 @@ def test_validity_map_small(bench):
     assert large["jacobian_valid"].iloc[0] and not large["jacobian_valid"].iloc[-1]
     assert ((large["thd"] > 0.05) == ~large["jacobian_valid"]).all()
     assert len(plot_validity_map(df).axes) >= 2
+
+
+@pytest.mark.skipif(not jit_available(), reason="no C compiler")
+def test_compiled_and_interpreted_estimates_agree(bench):
+    """The driven DAE compiled by gcc against CasADi's interpreter, on the plant at 40 % of the stall force, where
+    the valve saturates (the hardest case for the integrator): the same arithmetic, so the same estimate to well
+    inside the integration's tolerance (rtol 1e-7; observed identical to the last digit here, but a compiler may
+    order or fuse operations differently)."""
+    system = _plant_path(bench, "closed", None)
+    amp = 0.4 * stall_force(bench)
+    for w in (3.0, 200.0):
+        a = sine_stream_point(system, w, amp, SineStreamOptions(jit=True))
+        b = sine_stream_point(system, w, amp, SineStreamOptions(jit=False))
+        assert a.settle_periods == b.settle_periods
+        assert abs(_db(a.H) - _db(b.H)) < 1e-5 and abs(math.degrees(np.angle(a.H / b.H))) < 1e-4
+        assert abs(a.thd - b.thd) < 1e-6
+
+
+def test_validity_map_tolerance_against_the_tighter_estimate(bench):
+    """The map's looser integration (VALIDITY_OPTIONS, rtol 1e-6) against Fig. 6's (rtol 1e-7) where it differs
+    most (the smallest amplitude, where atol weighs; and a saturated large one): within 0.01 dB and 0.05 deg, a
+    hundredth of the map's 1 dB / 5 deg classification (observed 0.002 dB / 0.007 deg over the report's map)."""
+    system = _plant_path(bench, "closed", None)
+    for frac, w in ((0.01, 30.0), (0.01, 300.0), (0.6, 100.0)):
+        amp = frac * stall_force(bench)
+        a = sine_stream_point(system, w, amp, VALIDITY_OPTIONS)
+        b = sine_stream_point(system, w, amp, SineStreamOptions())
+        assert abs(_db(a.H) - _db(b.H)) < 0.01 and abs(math.degrees(np.angle(a.H / b.H))) < 0.05
 
 
 def _lin_at(op, inputs):

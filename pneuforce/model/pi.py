@@ -28,6 +28,7 @@ from __future__ import annotations
 import casadi as ca
 
 from ..errors import InputError
+from ..fastcall import FastFunction
 from ..threads import built_once
 
 __all__ = ["ANTI_WINDUP", "DISCRETISATIONS", "pi_law", "pi_tf_coefficients", "discrete_pi_function", "DiscretePI",
@@ -127,7 +128,18 @@ class DiscretePI:
         self.params = (float(K_p), float(K_i), float(V_max), float(T_aw), float(Ts))
         self.method, self.anti_windup = method, anti_windup
         self._f = discrete_pi_function(method, anti_windup)
+        # called on numpy buffers: a plain Function call converts its ten arguments through DM, about 0.1 ms a
+        # sample against 10 us here (the sampled loops step a PI 15,000 times in the report)
+        self._call = FastFunction(self._f)
         self.q = float(q0)
+
+    def __getstate__(self) -> dict:  # the numpy-buffer call is rebuilt where the PI is unpickled or copied
+        return {k: v for k, v in self.__dict__.items() if k not in ("_f", "_call")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._f = discrete_pi_function(self.method, self.anti_windup)
+        self._call = FastFunction(self._f)
 
     @classmethod
     def of_bench(cls, bench, Ts: float, *, method: str = "zoh", q0: float = 0.0) -> DiscretePI:
@@ -137,7 +149,7 @@ class DiscretePI:
 
     def output(self, e: float, ff: float = 0.0) -> float:
         """The limited output [V] for error ``e`` [V], the state left as it is."""
-        return float(self._f(e, self.q, ff, 0.0, 0.0, *self.params)[0])
+        return float(self._call(e, self.q, ff, 0.0, 0.0, *self.params)[0][0, 0])
 
     def step(self, e: float, ff: float = 0.0, applied: float | None = None) -> float:
         """The limited output [V] for error ``e`` [V]; advances the integrator by one sample.
@@ -146,6 +158,6 @@ class DiscretePI:
         the integrator then tracks it (bumpless take-over).
         """
         track = 0.0 if applied is None else 1.0
-        u, q_next, _ = self._f(e, self.q, ff, 0.0 if applied is None else applied, track, *self.params)
-        self.q = float(q_next)
-        return float(u)
+        u, q_next, _ = self._call(e, self.q, ff, 0.0 if applied is None else applied, track, *self.params)
+        self.q = float(q_next[0, 0])
+        return float(u[0, 0])

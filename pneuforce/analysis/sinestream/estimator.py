@@ -25,6 +25,8 @@ from typing import Protocol, runtime_checkable
 import casadi as ca
 import numpy as np
 
+from ...jit import compiled_integrator, jit_available
+
 __all__ = ["FRSystem", "SineStreamOptions", "FRPoint", "sine_stream_point", "sine_stream_dae", "sine_stream_integrator",
            "estimate_fundamentals", "schroeder_phases", "multisine_point"]
 
@@ -71,7 +73,10 @@ class SineStreamOptions:
     samples : points per period; ramp_periods : fade-in; chunk_periods : periods per chunk;
     settle_tol : relative change of the per-period fundamental that counts as steady;
     measure_periods : periods averaged for the estimate; max_periods : give up after these;
-    rtol, atol : IDAS tolerances (atol on the scaled states).
+    rtol, atol : IDAS tolerances (atol on the scaled states); jit : compile the driven DAE with the system C
+    compiler where there is one (the same estimates to the integration's tolerance, the operations in another
+    order; 1.3-1.4x faster on the plant's large amplitudes, for about 0.35 s of gcc per structure and process:
+    BENCHMARKS.md, "The report's parts").
     """
 
     samples: int = 64
@@ -83,6 +88,7 @@ class SineStreamOptions:
     harmonics: int = 10
     rtol: float = 1e-7
     atol: float = 1e-8
+    jit: bool = True
 
 
 class _StructureCache:
@@ -127,13 +133,16 @@ def _driven(system: FRSystem, e, omega, amp, extra):
     return xs, zs, pf, ode / omega / ca.DM(system.x_scale), alg, y
 
 
-def _grid_integrator(name, xs, zs, tau, pf, ode, alg, outputs, samples, chunk_periods, rtol, atol, max_steps):
-    """IDAS over ``chunk_periods`` periods of normalised time, ``samples`` outputs per period."""
+def _grid_integrator(name, xs, zs, tau, pf, ode, alg, outputs, samples, chunk_periods, rtol, atol, max_steps,
+                     jit: bool = False):
+    """IDAS over ``chunk_periods`` periods of normalised time, ``samples`` outputs per period (its DAE compiled
+    when ``jit`` and a C compiler is there)."""
     dae = {"x": xs, "z": zs, "p": pf, "t": tau, "ode": ode, "alg": alg}
     n = samples * chunk_periods
     grid = np.linspace(0.0, 2 * math.pi * chunk_periods, n + 1)
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, "show_eval_warnings": False}
-    integ = ca.integrator(name, "idas", dae, 0.0, list(grid), opts)
+    build = compiled_integrator if jit and jit_available() else ca.integrator
+    integ = build(name, "idas", dae, 0.0, list(grid), opts)
     yfun = ca.Function(name + "_y", [xs, zs, pf, tau], outputs).map(n + 1, "serial")
     return integ, yfun, grid
 
@@ -160,15 +169,19 @@ def _build_chunk_dae(system: FRSystem) -> dict:
     return {"xs": xs, "zs": zs, "tau": tau, "p": pf, "ode": ode, "alg": alg, "y": y, "s": s}
 
 
-def sine_stream_integrator(system: FRSystem, samples: int, chunk_periods: int, rtol: float, atol: float):
+def sine_stream_integrator(system: FRSystem, samples: int, chunk_periods: int, rtol: float, atol: float,
+                           jit: bool = False):
     """``(integrator, outputs, grid)``: IDAS over ``chunk_periods`` periods in normalised time, output every
-    period/samples, built once per structure (call it before forking workers so they inherit it)."""
+    period/samples, built once per structure (call it before forking workers so they inherit it); ``jit``: its DAE
+    compiled (:class:`SineStreamOptions`)."""
+    jit = bool(jit) and jit_available()
+
     def build():
         d = sine_stream_dae(system)
         return _grid_integrator("fr", d["xs"], d["zs"], d["tau"], d["p"], d["ode"], d["alg"], [d["y"], d["s"]],
-                                samples, chunk_periods, rtol, atol, 500000)
+                                samples, chunk_periods, rtol, atol, 500000, jit)
 
-    return _CACHE.get(("chunk", system.key, samples, chunk_periods, rtol, atol), build)
+    return _CACHE.get(("chunk", system.key, samples, chunk_periods, rtol, atol, jit), build)
 
 
 def fundamental(t, y, omega: float) -> complex:
@@ -219,7 +232,7 @@ def sine_stream_point(system: FRSystem, omega: float, amplitude: float,
                       options: SineStreamOptions = SineStreamOptions()) -> FRPoint:
     """Estimate the response of ``system`` at ``omega`` [rad/s] for ``amplitude``."""
     o = options
-    integ, yfun, grid = sine_stream_integrator(system, o.samples, o.chunk_periods, o.rtol, o.atol)
+    integ, yfun, grid = sine_stream_integrator(system, o.samples, o.chunk_periods, o.rtol, o.atol, o.jit)
     tic = time.perf_counter()
     x0, z0 = system.initial()
     xs0 = x0 / system.x_scale

@@ -27,7 +27,7 @@ from .estimator import SineStreamOptions, multisine_point, sine_stream_integrato
 from .paths import PlantPath
 
 __all__ = ["FrequencyResponse", "frequency_response", "validity_map", "plot_validity_map", "multisine_response",
-           "default_workers"]
+           "default_workers", "VALIDITY_OPTIONS"]
 
 
 @built_once(maxsize=8)
@@ -172,7 +172,8 @@ def frequency_response(bench: Bench, omegas=None, amplitude: float = 1000.0, *, 
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
         if ctx is not None:  # build the plant path and its integrator once; forked workers inherit them
             system = _plant_path(bench, path, offset)
-            sine_stream_integrator(system, options.samples, options.chunk_periods, options.rtol, options.atol)
+            sine_stream_integrator(system, options.samples, options.chunk_periods, options.rtol, options.atol,
+                                   options.jit)
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
             for pt in ex.map(_plant_worker, tasks, chunksize=1):
                 points.append(pt)
@@ -200,6 +201,13 @@ def frequency_response(bench: Bench, omegas=None, amplitude: float = 1000.0, *, 
 
 
 # ------------------------------------------------------------------------------------------ validity map
+#: the validity map's sine-streams: the map sorts each point against tolerances of the order of 1 dB and 5 deg, so
+#: it integrates at rtol 1e-6 (atol 1e-7 on the scaled states) where Fig. 6 takes 1e-7: over the report's map (six
+#: amplitudes, 24 frequencies) the estimates moved by 0.002 dB and 0.007 deg at most, for two thirds of the time
+#: (tests/test_sinestream.py holds the agreement)
+VALIDITY_OPTIONS = SineStreamOptions(rtol=1e-6, atol=1e-7)
+
+
 def validity_map(bench: Bench, fractions=(0.01, 0.05, 0.1, 0.2, 0.4, 0.6), omegas=None, *, path: str = "closed",
                  mag_tol_db: float = 1.0, phase_tol_deg: float = 5.0, workers: int | None = None,
                  progress: bool = True, options: SineStreamOptions | None = None):
@@ -207,10 +215,12 @@ def validity_map(bench: Bench, fractions=(0.01, 0.05, 0.1, 0.2, 0.4, 0.6), omega
 
     Returns a DataFrame, one row per (amplitude, frequency), with the magnitude and phase
     differences of each linear model from the nonlinear estimate and whether they are within
-    ``mag_tol_db`` and ``phase_tol_deg``.
+    ``mag_tol_db`` and ``phase_tol_deg``. ``options``: the estimator's settings (default
+    :data:`VALIDITY_OPTIONS`).
     """
     import pandas as pd
 
+    options = VALIDITY_OPTIONS if options is None else options
     frames = []
     for f in fractions:
         amp = f * stall_force(bench)
