@@ -148,19 +148,26 @@ def _explicit_ode(plant: Plant, s: _ByStructure):
 
 
 def interval_integrator(plant: Plant, scenario: Scenario, h: float, rtol: float = DEFAULT_RTOL,
-                        atol: float = DEFAULT_ATOL):
+                        atol: float = DEFAULT_ATOL, *, jit: bool = True):
     """IDAS over one sample interval ``[t_k, t_k + h]`` for sampled-data loops (built once per structure).
 
     Parameters of the integrator: ``[p, theta, t_k]``; the scenario's signals (the command, e.g. a
     held ``V_ref``, and the rod motion) are evaluated at absolute time ``t_k + tau``. A sampled signal's piecewise
     input ``u`` is one column for the interval: its samples must not fall inside it (the caller's sample times
-    include them, :func:`pneuforce.control.mpc_runner.sampled_loop` checks it).
+    include them, :func:`pneuforce.control.mpc_runner.sampled_loop` checks it). ``jit``: the integrator compiled as
+    a whole where there is a C compiler (the same arithmetic; a sample's integration about a quarter cheaper, and
+    the compiled objects kept on disk between processes: docs/conventions.md U10).
     """
-    return _interval_integrator(plant, _ByStructure(scenario), float(h), float(rtol), float(atol))
+    return _interval_integrator(plant, _ByStructure(scenario), float(h), float(rtol), float(atol),
+                                bool(jit) and jit_available())
+
+
+def _sampled_integrator(name: str, dae: dict, t_end: float, opts: dict, jit: bool):
+    return (compiled_integrator if jit else ca.integrator)(name, "idas", dae, 0.0, t_end, opts)
 
 
 @built_once(maxsize=32)
-def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, atol: float):
+def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, atol: float, jit: bool = False):
     dae, _ = _dae_functions(plant, s)
     tk = ca.SX.sym("t_k")
     tau = ca.SX.sym("tau")
@@ -172,18 +179,20 @@ def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, a
     sub.pop("ff", None)
     if not s.n_u:
         sub.pop("u", None)
-    return ca.integrator("interval", "idas", sub, 0.0, h, _options(rtol, atol, 0.0, nx=plant.nx))
+    return _sampled_integrator("interval", sub, h, _options(rtol, atol, 0.0, nx=plant.nx), jit)
 
 
-def stretch_integrator(plant: Plant, scenario: Scenario, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL):
+def stretch_integrator(plant: Plant, scenario: Scenario, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, *,
+                       jit: bool = True):
     """IDAS over an interval ``[t_k, t_k + h]`` of any length: the DAE in the stretched time ``s = (t - t_k)/h``
     over ``[0, 1]``, parameters ``[p, theta, t_k, h]`` (built once per structure). For the pieces of a sampled-data
-    loop's period that a sampled signal's knot splits (:mod:`pneuforce.control.mpc_runner`)."""
-    return _stretch_integrator(plant, _ByStructure(scenario), float(rtol), float(atol))
+    loop's period that a sampled signal's knot splits (:mod:`pneuforce.control.mpc_runner`); ``jit`` as for
+    :func:`interval_integrator`."""
+    return _stretch_integrator(plant, _ByStructure(scenario), float(rtol), float(atol), bool(jit) and jit_available())
 
 
 @built_once(maxsize=16)
-def _stretch_integrator(plant: Plant, s: _ByStructure, rtol: float, atol: float):
+def _stretch_integrator(plant: Plant, s: _ByStructure, rtol: float, atol: float, jit: bool = False):
     dae, _ = _dae_functions(plant, s)
     tk, h, tau = ca.SX.sym("t_k"), ca.SX.sym("h"), ca.SX.sym("s")
     sub = dict(dae)
@@ -194,7 +203,7 @@ def _stretch_integrator(plant: Plant, s: _ByStructure, rtol: float, atol: float)
     sub.pop("ff", None)
     if not s.n_u:
         sub.pop("u", None)
-    return ca.integrator("stretch", "idas", sub, 0.0, 1.0, _options(rtol, atol, 0.0, nx=plant.nx))
+    return _sampled_integrator("stretch", sub, 1.0, _options(rtol, atol, 0.0, nx=plant.nx), jit)
 
 
 def _integrable(dae: dict) -> dict:

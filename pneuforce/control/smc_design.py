@@ -34,6 +34,8 @@ from ..analysis.capacity import plant_param, pressure_force_rate, valve_limits
 from ..analysis.freqresp import freq_eval, margins_on_grid
 from ..analysis.operating import trim
 from ..errors import InputError
+from ..fastcall import on_columns
+from ..jit import jit_available, jit_options
 from ..model.params import Bench
 from ..model.plant import Plant, plant_for
 from ..threads import built_once
@@ -210,6 +212,18 @@ def rate_error_function(plant: Plant) -> ca.Function:
     return ca.Function("rate_error", [P, rod, rate, v_err, plant.p, p_true], [got - rate, at_limit])
 
 
+@built_once(maxsize=8)
+def _rate_error_numeric(plant: Plant) -> ca.Function:
+    """:func:`rate_error_function` with its two outputs stacked, compiled by the system C compiler where there is one
+    (the same arithmetic): the bound evaluates it at every point of the envelope times the box (174,375 with a rod
+    speed and its error). The refinement differentiates the symbolic one."""
+    f = rate_error_function(plant)
+    ins = f.sx_in()
+    out = ca.vertcat(*f.call(ins))  # one output, (error, at the limit), for fastcall.on_columns
+    return ca.Function("rate_error_c", ins, [out], f.name_in(), ["error_and_limit"],
+                       jit_options() if jit_available() else {})
+
+
 def _envelope(bench: Bench, plant: Plant, force: float, rate: float, speed: float, speed_error: float) -> np.ndarray:
     """Columns ``(P1, P2, x_rod, v_rod, a_rod, rate, v_err)`` of the operating envelope."""
     pts = []
@@ -269,12 +283,13 @@ def rate_error_bound(bench: Bench, box: dict, *, force: float = 12e3, rate: floa
     idx = [plant.param_names.index(k) for k in names]
     f = rate_error_function(plant)
     n_env = env.shape[1]
-    P_true = np.repeat(p_nom[:, None], pts.shape[0], axis=1)
-    P_true[idx, :] = pts.T
-    fm = f.map(n_env * pts.shape[0], "serial")
-    reps = lambda a: np.tile(a, (1, pts.shape[0]))  # noqa: E731
-    D, lim = (np.asarray(o).reshape(pts.shape[0], n_env) for o in fm(
-        reps(env[0:2]), reps(env[2:5]), reps(env[5:6]), reps(env[6:7]), p_nom, np.repeat(P_true, n_env, axis=1)))
+    # every box point over the whole envelope, one point a call on numpy buffers (one map of the envelope's size:
+    # a single map over envelope x box took the plant's ~60 parameters per point through DM, 4 s with a rod speed)
+    fnum, D, lim = _rate_error_numeric(plant), np.empty((pts.shape[0], n_env)), np.empty((pts.shape[0], n_env))
+    p_true = p_nom.copy()
+    for i, th_i in enumerate(pts):
+        p_true[idx] = th_i
+        D[i], lim[i] = on_columns(fnum, env[0:2], env[2:5], env[5:6], env[6:7], p_nom, p_true)
     # where the nominal law asks the valve's limit, the rate is beyond the valve, not a model error: not counted
     A = np.where(lim > 0.5, 0.0, np.abs(D))
     order = np.argsort(A.max(axis=1))[::-1]
