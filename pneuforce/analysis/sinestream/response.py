@@ -203,7 +203,7 @@ def frequency_response(bench: Bench, omegas=None, amplitude: float = 1000.0, *, 
 # ------------------------------------------------------------------------------------------ validity map
 #: the validity map's sine-streams: the map sorts each point against tolerances of the order of 1 dB and 5 deg, so
 #: it integrates at rtol 1e-6 (atol 1e-7 on the scaled states) where Fig. 6 takes 1e-7: over the report's map (six
-#: amplitudes, 24 frequencies) the estimates moved by 0.002 dB and 0.007 deg at most, for two thirds of the time
+#: amplitudes, 24 frequencies) the estimates moved by 0.0022 dB and 0.056 deg at most, for two thirds of the time
 #: (tests/test_sinestream.py holds the agreement)
 VALIDITY_OPTIONS = SineStreamOptions(rtol=1e-6, atol=1e-7)
 
