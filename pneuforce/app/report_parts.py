@@ -21,12 +21,13 @@ from ..errors import PneuforceError
 
 __all__ = ["TASKS", "run_parallel", "run_task", "merge", "ReportWorkerDied"]
 
-#: the report's tasks, longest first (seconds on 2 cores, full report): (label, [(method, argument or None)])
+#: the report's tasks, longest first (seconds of each alone beside another on 2 cores, the full report, 2026-12-18:
+#: 6.7, 6.4, 4.9, 3.9, 3.6, 3.0, 2.7, 1.9, 1.0): (label, [(method, argument or None)])
 TASKS = (("load simulation", [("loadsim", None)]), ("validity map", [("validity", None)]),
          ("margins and Fig. 6", [("margins", None), ("fig6", None)]),
-         ("MPC mpc_sine", [("mpc", "mpc_sine")]), ("MPC mpc_rod_speed", [("mpc", "mpc_rod_speed")]),
-         ("MPC mpc_steps", [("mpc", "mpc_steps")]), ("robustness", [("robustness", None)]),
-         ("calibration", [("calibration", None)]),
+         ("MPC mpc_sine", [("mpc", "mpc_sine")]), ("MPC mpc_steps", [("mpc", "mpc_steps")]),
+         ("calibration", [("calibration", None)]), ("MPC mpc_rod_speed", [("mpc", "mpc_rod_speed")]),
+         ("robustness", [("robustness", None)]),
          ("secant check and PI tuning", [("secant", None), ("pi", None)]))
 
 
