@@ -7,14 +7,20 @@ a structure's DAE) is decided by :mod:`pneuforce.analysis.simulate`.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
 import shutil
 import sys
 import tempfile
+import threading
+import time
 
 import casadi as ca
 
-__all__ = ["jit_available", "jit_directory", "jit_cache_directory", "jit_options", "compiled_integrator", "JIT_FLAGS"]
+__all__ = ["jit_available", "jit_directory", "jit_cache_directory", "jit_options", "compiled_integrator",
+           "strays_removed",
+           "JIT_FLAGS"]
 
 #: gcc's flags: -O1 evaluates the compiled plant as fast as -O2 and compiles in less time (the figures:
 #: BENCHMARKS.md, "Calibration")
@@ -26,12 +32,65 @@ def jit_available() -> bool:
     return shutil.which("gcc") is not None
 
 
+def _jit_root() -> str:
+    return os.path.join(tempfile.gettempdir(), f"pneuforce-jit-{os.getuid() if hasattr(os, 'getuid') else 0}")
+
+
+_CLEANED: set[int] = set()
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True
+    return True
+
+
+def _clean_stale(root: str) -> None:
+    """Remove what killed processes left: the folders of processes that are gone, and loose files of the
+    earlier layout (one folder for every process) older than an hour. Once per process."""
+    if os.getpid() in _CLEANED:
+        return
+    _CLEANED.add(os.getpid())
+    try:
+        entries = list(os.scandir(root))
+    except OSError:
+        return
+    now = time.time()
+    for e in entries:
+        try:
+            if e.is_dir(follow_symlinks=False):
+                if e.name.startswith("p") and e.name[1:].isdigit() and not _pid_alive(int(e.name[1:])):
+                    shutil.rmtree(e.path, ignore_errors=True)
+            elif now - e.stat(follow_symlinks=False).st_mtime > 3600.0:
+                os.remove(e.path)
+        except OSError:
+            pass
+
+
+def _remove_own(folder: str, pid: int) -> None:
+    if os.getpid() == pid:  # not from a forked child, whose parent still uses the folder
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def jit_directory() -> str:
-    """The folder CasADi compiles in: ``pneuforce-jit-<uid>`` in the system's temporary folder, not the working
-    folder, which would otherwise collect the generated C and shared objects while they are in use (and keep
-    them if the process is killed). CasADi gives each file a unique name and removes it when its Function goes."""
-    folder = os.path.join(tempfile.gettempdir(), f"pneuforce-jit-{os.getuid() if hasattr(os, 'getuid') else 0}")
-    os.makedirs(folder, mode=0o700, exist_ok=True)
+    """The folder CasADi compiles in: ``pneuforce-jit-<uid>/p<pid>`` in the system's temporary folder, not the
+    working folder, which would otherwise collect the generated C and shared objects while they are in use (and
+    keep them if the process is killed). CasADi gives each file a unique name and removes it when its Function
+    goes. One folder per process, because :func:`compiled_integrator` tells its own files by what appears in the
+    folder during its build: with a folder shared by processes side by side (the test workers, a sweep's workers)
+    it would take another process's new file for its own and remove that one's working copy while gcc reads it.
+    The folder goes when the process exits; the folders of processes that are gone are removed by the next one."""
+    root = _jit_root()
+    folder = os.path.join(root, f"p{os.getpid()}")
+    if not os.path.isdir(folder):
+        os.makedirs(root, mode=0o700, exist_ok=True)
+        os.makedirs(folder, mode=0o700, exist_ok=True)
+        _clean_stale(root)
+        atexit.register(_remove_own, folder, os.getpid())
     return folder
 
 
@@ -76,14 +135,28 @@ def compiled_integrator(name: str, plugin: str, dae: dict, t0: float, grid: list
 
     An integrator compiled as a whole writes each generated file into :func:`jit_directory` (and removes it with
     the integrator) but CasADi 3.8 also writes a copy of the same name into the working folder, which nothing
-    removes (measured: two files of a load simulation's DAE per build). The names are unique temporary names, so
-    a file in the working folder is removed only when the jit folder holds one of the same name made by this
-    build.
+    removes (measured: two files of a load simulation's DAE per build): :func:`strays_removed` removes them.
     """
+    with strays_removed():
+        return ca.integrator(name, plugin, dae, t0, grid, {**opts, **jit_options()})
+
+
+_BUILD_LOCK = threading.RLock()
+
+
+@contextlib.contextmanager
+def strays_removed():
+    """Remove, after the block, the copies CasADi 3.8 leaves in the working folder of the code it generated in the
+    block for an integrator compiled as a whole: the integrator itself and the derivative integrators a Jacobian of
+    it builds with the same options (a calibration's sensitivity equations). The names are unique temporary names,
+    so a file in the working folder is removed only when the process's own jit folder holds one of the same name
+    made in the block; blocks in threads of one process run one at a time."""
     folder = jit_directory()
-    before = set(os.listdir(folder))
-    out = ca.integrator(name, plugin, dae, t0, grid, {**opts, **jit_options()})
-    for stray in set(os.listdir(folder)) - before:
-        if stray.endswith(".c") and os.path.isfile(stray):
-            os.remove(stray)
-    return out
+    with _BUILD_LOCK:
+        before = set(os.listdir(folder))
+        try:
+            yield
+        finally:
+            for stray in set(os.listdir(folder)) - before:
+                if stray.endswith(".c") and os.path.isfile(stray):
+                    os.remove(stray)

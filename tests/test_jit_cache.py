@@ -151,3 +151,25 @@ def test_an_integrator_compiled_as_a_whole_is_found_by_the_next_process(tmp_path
     out2 = subprocess.run([sys.executable, "-c", DAE_PROGRAM], env=env, capture_output=True, text=True, check=True)
     assert first and objects() == first
     assert out1.stdout == out2.stdout and out1.stdout.strip()
+
+
+def test_each_process_compiles_in_its_own_folder_and_a_gone_process_folder_is_removed(tmp_path, monkeypatch):
+    """compiled_integrator tells its own generated files by what appears in the jit folder during its build, so the
+    folder is the process's own (a shared one let a test worker remove another's working copy while gcc read it);
+    a folder left by a process that is gone is removed by the next process, a live one's is kept."""
+    monkeypatch.setattr(jit.tempfile, "gettempdir", lambda: str(tmp_path))
+    monkeypatch.setattr(jit, "_CLEANED", set())
+    root = Path(jit._jit_root())
+    gone = 2**22 + 12345  # above the largest pid_max Linux allows (2**22): no process has it
+    assert not jit._pid_alive(gone)
+    (root / f"p{gone}").mkdir(parents=True)
+    (root / f"p{gone}" / "jit_tmp_x.c").write_text("/* left by a killed process */\n")
+    (root / f"p{os.getppid()}").mkdir()  # the parent is alive
+    folder = jit.jit_directory()
+    assert Path(folder) == root / f"p{os.getpid()}" and Path(folder).is_dir()
+    assert not (root / f"p{gone}").exists() and (root / f"p{os.getppid()}").exists()
+    child = subprocess.run([sys.executable, "-c", "import tempfile, sys; tempfile.tempdir = sys.argv[1]; "
+                            "from pneuforce import jit; print(jit.jit_directory())", str(tmp_path)],
+                           capture_output=True, text=True, check=True).stdout.strip()
+    assert Path(child).parent == root and Path(child) != Path(folder)
+    assert not Path(child).exists(), "a process's folder goes when it exits"

@@ -26,6 +26,7 @@ import casadi as ca
 import numpy as np
 
 from ..budget import TIME_BUDGET, check_time
+from ..jit import strays_removed
 from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
 from ..model.plant import plant_for
 from ..model.sampled import integration_grid
@@ -70,6 +71,12 @@ class Experiment:
 
     def __init__(self, bench: Bench, rec: Recording, names, scale, sigma: dict, jit: bool = False,
                  rtol: float | None = None, atol: float | None = None):
+        # the Jacobian below builds the sensitivity integrators, compiled as the integrator is: their generated
+        # code's copies in the working folder are removed with the integrator's (pneuforce.jit.strays_removed)
+        with strays_removed():
+            self._build(bench, rec, names, scale, sigma, jit, rtol, atol)
+
+    def _build(self, bench, rec, names, scale, sigma, jit, rtol, atol):
         self.rec = rec
         plant = plant_for(bench, loop=rec.loop)
         t = rec.t - rec.t[0]
@@ -77,7 +84,7 @@ class Experiment:
         tg, out_idx = integration_grid(t, scen.knots())
         integ = simulator(plant, scen, tuple(tg), RTOL if rtol is None else rtol, ATOL if atol is None else atol,
                           scen.max_step(), 10**6, sensitivity_error_control=False,
-                          jit="plant" if jit else False)
+                          jit="structure" if jit else False)
         p_nom = plant.param_vector(bench)
         th = ca.MX.sym("theta", len(names))
         # the open loop has no equilibrium to start from: its initial chamber pressures are fitted with the rest
@@ -301,13 +308,13 @@ def calibrate(bench: Bench, recordings, fit, *, priors: dict | None = None, loss
     ``priors``: name -> spread [SI] of a Gaussian prior at the bench's value; ``loss``: scipy's
     ``linear`` (least squares), ``soft_l1``, ``huber`` or ``cauchy`` (robust to outliers); ``validation``:
     recordings left out of the fit and scored; ``sigma``: channel -> noise standard deviation [SI]
-    (default: estimated from each recording's second differences, pooled per channel); ``jit``: compile the plant
-    and the derivatives its sensitivity equations need with the C compiler, once per plant and process for every
-    recording (:func:`~pneuforce.analysis.simulate.compiled_core`; a few seconds of gcc, then faster sensitivity
-    runs: BENCHMARKS.md, "Calibration"); unset:
-    when a C compiler is on PATH. The results are those of the interpreted plant to the
-    integration's tolerance (tests/test_calibrate.py). ``budget`` [s]: the first evaluation is timed and the fit
-    refused when that times ``max_iter + 1`` is beyond it (None: no limit; docs/conventions.md U8).
+    (default: estimated from each recording's second differences, pooled per channel); ``jit``: compile each
+    recording's whole DAE and the derivatives its sensitivity equations need with the C compiler (recordings of one
+    shape share the code, their samples being the integrator's input; the objects are kept on disk, so gcc runs once
+    per machine: docs/conventions.md U10, BENCHMARKS.md "Calibration"); unset: when a C compiler is on PATH. The
+    results are those of the interpreted plant to the integration's tolerance (tests/test_calibrate.py).
+    ``budget`` [s]: the first evaluation is timed and the fit refused when that times ``max_iter + 1`` is beyond
+    it (None: no limit; docs/conventions.md U8).
 
     Examples
     --------
