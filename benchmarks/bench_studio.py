@@ -4,10 +4,15 @@
    200-point Bode data of L and T) against the same figures from python-control (``stability_margins``,
    ``bandwidth``, ``frequency_response``) on the same two loops, median of 21.
 2. ``pneuforce studio`` in a subprocess and headless Chromium (Debian's chromium and chromedriver through
-   Selenium): the page's numbers on screen after the request (``first paint``), then six gain changes, each from the
-   input's ``change`` event to the redrawn margins (``performance.now()``); three fresh servers and browsers.
+   Selenium): the page's numbers on screen after the request (``first paint``); once the page has settled (the
+   linear views it asks for again once on screen are shown: docs/studio.md D3), six gain changes, each timed two
+   ways from the input's ``change`` event (``performance.now()``): to the moment Selenium's poll (every 50 ms, a
+   script walking the page) sees the new margins, and to the first animation frame after the margins show the new
+   gain and all four Bode sources hold new data, checked every frame in the page itself. Three fresh servers and
+   browsers.
 
-Run: python benchmarks/bench_studio.py   (needs chromium and chromedriver on PATH)
+Run: python benchmarks/bench_studio.py [--immediate]   (needs chromium and chromedriver on PATH; ``--immediate``: the
+first change sent as soon as the numbers show, racing the page's second views)
 """
 
 from __future__ import annotations
@@ -55,7 +60,34 @@ def server_share() -> None:
           f"{t_peer * 1e3:.1f} ms (ratio {t_peer / t_ours:.2f}x)")
 
 
-def page_once() -> tuple[float, list[float]]:
+#: the page's own clock: from the input's ``change`` event to the first animation frame after the margins show the
+#: new K_p and each of the four Bode sources holds new data (the frame that paints them), checked every frame
+#: (16.7 ms) in the page; no round trip to Selenium in the figure
+WATCH = """
+window.pfT = null; window.pfT0 = null;
+const target = arguments[0], input = inner('pf-k_p', 'input'), pane = find(document.body, 'pf-margins');
+const srcs = ['secant', 'jacobian'].flatMap(m => ['L', 'T'].map(p => Bokeh.documents[0].get_model_by_name(
+  'bode-' + m + '-' + p)));
+const before = srcs.map(s => s.data['mag']);
+input.addEventListener('change', () => {
+  window.pfT0 = performance.now();
+  const tick = () => {
+    const x = (pane.shadowRoot && pane.shadowRoot.querySelector('#pf-margins')) || pane.querySelector('#pf-margins');
+    const q = x && x.getAttribute('data-design');
+    if (q && JSON.parse(q).K_p === target && srcs.every((s, k) => s.data['mag'] !== before[k]))
+      requestAnimationFrame(() => { window.pfT = performance.now() - window.pfT0; });
+    else requestAnimationFrame(tick);
+  };
+  requestAnimationFrame(tick);
+}, {once: true});
+"""
+
+
+#: ``--immediate``: the first change sent as soon as the numbers show, while the page still takes its second views
+IMMEDIATE = "--immediate" in sys.argv
+
+
+def page_once() -> tuple[float, list[float], list[float], float]:
     import test_studio as T
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
@@ -76,14 +108,19 @@ def page_once() -> tuple[float, list[float]]:
         d.get(f"http://127.0.0.1:{port}/")
         T._until(lambda: T._design(d))
         first = time.perf_counter() - t0
-        changes = []
+        if not IMMEDIATE:
+            # the page settled: the views it asks for again once on screen (revision 2, docs/studio.md D3) shown
+            T._until(lambda: d.execute_script(T.FIND + "const x = inner('pf-margins', '#pf-margins'); "
+                                              "return x && Number(x.getAttribute('data-revision')) >= 2;"))
+        settled = time.perf_counter() - t0 - first
+        changes, painted = [], []
         for kp in (10.0, 11.0, 12.0, 13.0, 14.0, 15.0):
-            d.execute_script(T.FIND + """window.pfT0 = null; const i = inner('pf-k_p', 'input');
-                i.addEventListener('change', () => { window.pfT0 = performance.now(); }, {once: true});""")
+            d.execute_script(T.FIND + WATCH, kp)
             T._type(d, "pf-k_p", f"{kp:g}")
             T._until(lambda kp=kp: (q := T._design(d)) and q["K_p"] == kp and q)
             changes.append(d.execute_script("return performance.now() - window.pfT0;"))
-        return first, changes
+            painted.append(T._until(lambda: d.execute_script("return window.pfT;")))
+        return first, changes, painted, settled
     finally:
         d.quit()
         p.terminate()
@@ -96,13 +133,16 @@ def main() -> None:
     server_share()
     runs = [page_once() for _ in range(3)]
     firsts = [r[0] for r in runs]
-    first_change = [r[1][0] for r in runs]
-    later = [c for r in runs for c in r[1][1:]]
+    for label, k in (("Selenium's poll (50 ms) sees the margins", 1), ("the page paints margins and Bode", 2)):
+        first_change = [r[k][0] for r in runs]
+        later = [c for r in runs for c in r[k][1:]]
+        print(f"{label}: first gain change median {statistics.median(first_change):.0f} ms (runs "
+              f"{', '.join(f'{t:.0f}' for t in first_change)}); later changes median {statistics.median(later):.0f} "
+              f"ms, largest {max(later):.0f} ms ({len(later)} changes)")
     print(f"first paint (the page's numbers after the request): median {statistics.median(firsts):.2f} s "
-          f"(runs {', '.join(f'{t:.2f}' for t in firsts)})")
-    print(f"first gain change: median {statistics.median(first_change):.0f} ms (runs "
-          f"{', '.join(f'{t:.0f}' for t in first_change)}); later changes: median {statistics.median(later):.0f} ms, "
-          f"largest {max(later):.0f} ms ({len(later)} changes)")
+          f"(runs {', '.join(f'{t:.2f}' for t in firsts)}); settled (its second views shown) "
+          f"{', '.join(f'{r[3] * 1e3:.0f}' for r in runs)} ms later" + (" (not waited for: --immediate)" if IMMEDIATE
+                                                                          else ""))
 
 
 if __name__ == "__main__":

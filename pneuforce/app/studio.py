@@ -49,6 +49,22 @@ def _bode_figure(title: str, y_label: str):
     return f
 
 
+_LIVE_INPUT = []
+
+
+def _live_input(pn, **kw):
+    """A number input whose edit reaches the server's handler at once. Panel holds a change that comes from the
+    browser for 50 ms (``Reactive._debounce``) to gather the several properties one edit can send; an edited
+    number sends one, its ``value``, and the 50 ms were a fifth of a gain change's round trip (docs/studio.md D3).
+    Panel's own hook for that is the class's ``_priority_changes``, hence a subclass."""
+    if not _LIVE_INPUT:
+        class LiveFloatInput(pn.widgets.FloatInput):
+            _priority_changes = ["value"]
+
+        _LIVE_INPUT.append(LiveFloatInput)
+    return _LIVE_INPUT[0](**kw)
+
+
 class Studio:
     """One page's widgets and its design state (one per browser session)."""
 
@@ -60,8 +76,8 @@ class Studio:
         self.state = Design.of(load_bench(bench_name))
         b = self.state.bench
         self.message = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["pf-message"])
-        self.gains = {k: pn.widgets.FloatInput(name=_label(k, b), value=float(getattr(b, k)), start=0.0,
-                                               css_classes=[f"pf-{k.lower()}"]) for k in ("K_p", "K_i")}
+        self.gains = {k: _live_input(pn, name=_label(k, b), value=float(getattr(b, k)), start=0.0,
+                                     css_classes=[f"pf-{k.lower()}"]) for k in ("K_p", "K_i")}
         self.params = {}
         # the bench's parameters: each group's inputs built when its card is first opened (sixty inputs were most of
         # the page's first paint; docs/studio.md D3)
@@ -119,7 +135,7 @@ class Studio:
                 continue
             ws = []
             for k in keys:
-                w = pn.widgets.FloatInput(name=_label(k, b), value=float(getattr(b, k)), css_classes=[f"pf-p-{k}"])
+                w = _live_input(pn, name=_label(k, b), value=float(getattr(b, k)), css_classes=[f"pf-p-{k}"])
                 w.param.watch(lambda e, key=k: self._set(key, e.new, e), "value")
                 self.params[k] = w
                 ws.append(w)
@@ -167,12 +183,13 @@ class Studio:
         """Once the page is on screen, the linear views sent again as they are (the same values, a new revision
         number): the first update of a pane's text in a session makes Bokeh walk every model of the document on
         the server (about 50 ms), which the user's first gain change then no longer pays (docs/studio.md D3)."""
-        self._show(self.state.linear())
+        self._show(self._views, texts_only=True)
 
-    def _show(self, views: dict) -> None:
+    def _show(self, views: dict, texts_only: bool = False) -> None:
         self._revision = getattr(self, "_revision", 0) + 1
+        self._views = views
         self._say("")
-        for m, v in views.items():
+        for m, v in ({} if texts_only else views).items():
             self.sources[(m, "L")].data = {"w": OMEGA, "mag": v["L_mag_db"], "ph": v["L_phase_deg"]}
             self.sources[(m, "T")].data = {"w": OMEGA, "mag": v["T_mag_db"], "ph": v["T_phase_deg"]}
         figures = {m: {k: float(x) for k, x in v["figures"].items()} for m, v in views.items()}
