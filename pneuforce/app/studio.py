@@ -180,10 +180,13 @@ class Studio:
             self._show(views)
 
     def rehearse(self) -> None:
-        """Once the page is on screen, the linear views sent again as they are (the same values, a new revision
-        number): the first update of a pane's text in a session makes Bokeh walk every model of the document on
-        the server (about 50 ms), which the user's first gain change then no longer pays (docs/studio.md D3)."""
-        self._show(self._views, texts_only=True)
+        """Once the page is on screen, the margins' and the link's text sent again as they are (the same values, a
+        new revision number): the first update of a pane's text in a session makes Bokeh walk every model of the
+        document on the server (about 50 ms), which the user's first gain change then no longer pays. The plots'
+        data are not sent again: their redraw in the browser was what a change made just after the page appeared
+        waited for (docs/studio.md D3)."""
+        if getattr(self, "_views", None) is not None:
+            self._show(self._views, texts_only=True)
 
     def _show(self, views: dict, texts_only: bool = False) -> None:
         self._revision = getattr(self, "_revision", 0) + 1
