@@ -13,9 +13,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["Margins", "freq_eval", "batch_freq_eval", "modal_form", "modal_grid", "modal_at", "first_crossings",
-           "margins_on_grid", "margins_from_curves", "loop_margins", "bandwidth", "bode_data", "bode_overlay",
-           "peak_sensitivity"]
+__all__ = ["Margins", "Response", "freq_eval", "batch_freq_eval", "modal_form", "modal_grid", "modal_at",
+           "first_crossings", "margins_on_grid", "margins_from_curves", "loop_margins", "bandwidth", "bode_data",
+           "bode_overlay", "peak_sensitivity"]
 
 
 def _abcd(sys):
@@ -33,6 +33,60 @@ def _balance(A):
     return Ab, s
 
 
+class Response:
+    """The SISO response of one state-space system at any points, balanced once (:func:`freq_eval`'s rule).
+
+    :func:`freq_eval` builds one for each call; the margins' and the bandwidth's root searches evaluate the same
+    system at a grid, then at a few dozen single points, and build one for all of them (the balancing was most of
+    a single point's cost). Each call gives exactly what :func:`freq_eval` gives for the same points."""
+
+    def __init__(self, sys):
+        A, B, C, D = _abcd(sys)
+        dt = getattr(sys, "dt", 0)
+        self.discrete = dt not in (0, None, True) and dt > 0
+        self.dt = float(dt) if self.discrete else 0.0
+        self.n = A.shape[0]
+        self.D = D[0, 0]
+        if self.n:
+            A, sc = _balance(A)
+            self.A, self.B, self.C = A, (B / sc[:, None])[:, :1], (C * sc[None, :])[:1]
+            self.eye = np.eye(self.n)
+
+    def direct(self, z):
+        """``C (zI - A)^-1 B + D`` by one solve a point (batched)."""
+        M = z[:, None, None] * self.eye[None] - self.A[None]
+        x = np.linalg.solve(M, np.broadcast_to(self.B, (z.size, self.n, 1)))
+        return (self.C @ x)[:, 0, 0] + self.D
+
+    def __call__(self, omega) -> np.ndarray:
+        w = np.atleast_1d(np.asarray(omega, float))
+        if self.n == 0:
+            return np.full(w.shape, self.D, dtype=complex)
+        s = np.exp(1j * w * self.dt) if self.discrete else 1j * w
+        if w.size <= 16:
+            return self.direct(s)
+        A, B, C, D = self.A, self.B, self.C, self.D
+        lam, V = np.linalg.eig(A)
+        if np.linalg.cond(V) < 1e8:
+            cb = (C @ V)[0]
+            vb = np.linalg.solve(V, B)[:, 0]
+            terms = cb * vb / (s[:, None] - lam[None, :])
+            H = np.sum(terms, axis=1) + D
+            k = np.unique(np.linspace(0, w.size - 1, 8).astype(int))
+            ref = self.direct(s[k])
+            if np.all(np.abs(H[k] - ref) <= 1e-9 * np.abs(ref) + 1e-12 * np.max(np.abs(ref))):
+                # where the terms cancel to more than 3.5 of the 15.7 digits (a high-order roll-off), solved directly
+                lost = np.abs(H) * 1e-9 < 1e3 * np.finfo(float).eps * (np.sum(np.abs(terms), axis=1) + abs(D))
+                if lost.any():
+                    H[lost] = self.direct(s[lost])
+                return H
+        return self.direct(s)
+
+    def at(self, w: float) -> complex:
+        """The response at one frequency [rad/s]."""
+        return self(np.array([w]))[0]
+
+
 def freq_eval(sys, omega) -> np.ndarray:
     """SISO response ``H(j omega)`` of a state-space system, vectorised over ``omega`` [rad/s]; of a discrete one
     (``dt > 0``), ``H(exp(j omega dt))``.
@@ -43,39 +97,9 @@ def freq_eval(sys, omega) -> np.ndarray:
     of its points: where the modal sum loses digits (clustered poles, as a sampled loop's near z = 1) to more than
     1e-9 of the response (plus 1e-12 of its largest value), and at a few points, by direct solves; so are the
     points where the sum's terms cancel beyond what its rounding leaves 1e-9 of (far down a high-order roll-off).
+    One system at many calls: :class:`Response`.
     """
-    A, B, C, D = _abcd(sys)
-    w = np.atleast_1d(np.asarray(omega, float))
-    dt = getattr(sys, "dt", 0)
-    s = np.exp(1j * w * dt) if dt not in (0, None, True) and dt > 0 else 1j * w
-    n = A.shape[0]
-    if n == 0:
-        return np.full(w.shape, D[0, 0], dtype=complex)
-    A, sc = _balance(A)
-    B, C = B / sc[:, None], C * sc[None, :]
-
-    def direct(z):
-        M = z[:, None, None] * np.eye(n)[None] - A[None]
-        x = np.linalg.solve(M, np.broadcast_to(B[:, :1], (z.size, n, 1)))
-        return (C[:1] @ x)[:, 0, 0] + D[0, 0]
-
-    if w.size <= 16:
-        return direct(s)
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e8:
-        cb = (C @ V)[0]
-        vb = np.linalg.solve(V, B)[:, 0]
-        terms = cb * vb / (s[:, None] - lam[None, :])
-        H = np.sum(terms, axis=1) + D[0, 0]
-        k = np.unique(np.linspace(0, w.size - 1, 8).astype(int))
-        ref = direct(s[k])
-        if np.all(np.abs(H[k] - ref) <= 1e-9 * np.abs(ref) + 1e-12 * np.max(np.abs(ref))):
-            # where the terms cancel to more than 3.5 of the 15.7 digits (a high-order roll-off), solved directly
-            lost = np.abs(H) * 1e-9 < 1e3 * np.finfo(float).eps * (np.sum(np.abs(terms), axis=1) + abs(D[0, 0]))
-            if lost.any():
-                H[lost] = direct(s[lost])
-            return H
-    return direct(s)
+    return Response(sys)(omega)
 
 
 @dataclass(frozen=True)
@@ -241,44 +265,46 @@ def batch_freq_eval(A, B, C, D, omega, shared_balance: bool = False) -> np.ndarr
     return out[:, 0] if np.ndim(C) == 2 else out
 
 
-def loop_margins(L, omega=None) -> Margins:
+def loop_margins(L, omega=None, ms: bool = False) -> Margins:
     """Gain margin at the lowest phase crossover (-180 deg) and phase margin at the
-    lowest gain crossover (|L| = 1) of a SISO loop transfer ``L``.
+    lowest gain crossover (|L| = 1) of a SISO loop transfer ``L``; with ``ms``, the peak sensitivity
+    (:func:`peak_sensitivity`) from the same grid's response.
 
     The phase is unwrapped along the grid; crossings of ``-180 - k 360`` count as phase
     crossovers. Infinite gain margin (no phase crossover) is reported as ``inf``.
     """
     w = _grid() if omega is None else np.asarray(omega, float)
-    H = freq_eval(L, w)
+    R = L if isinstance(L, Response) else Response(L)
+    H = R(w)
     mag = np.abs(H)
     ph = np.unwrap(np.angle(H))
     # gain crossover: first downward crossing of |L| = 1
     (k,), (has,), (kq,), (hasp,), (target,) = first_crossings(np.log(mag), ph)
     wgc, pm = np.nan, np.inf
     if has:
-        f = lambda lw: np.log(np.abs(freq_eval(L, [np.exp(lw)])[0]))  # noqa: E731
+        f = lambda lw: np.log(np.abs(R.at(np.exp(lw))))  # noqa: E731
         lw = brentq(f, np.log(w[k]), np.log(w[k + 1]), xtol=1e-12)
         wgc = float(np.exp(lw))
-        phase = _phase_at(L, wgc, w, ph)
+        phase = _phase_at(R, wgc, w, ph)
         pm = float(np.degrees(phase) + 180.0)
         pm = (pm + 180.0) % 360.0 - 180.0
     # phase crossover: phase passes -180 (mod 360)
     wpc, gm = np.nan, np.inf
     if hasp:
         def g(lw):
-            return _phase_at(L, np.exp(lw), w, ph) - target
+            return _phase_at(R, np.exp(lw), w, ph) - target
 
         lw = brentq(g, np.log(w[kq]), np.log(w[kq + 1]), xtol=1e-12)
         wpc = float(np.exp(lw))
-        gm = float(-20.0 * np.log10(np.abs(freq_eval(L, [wpc])[0])))
-    return Margins(gm, wpc, pm, wgc)
+        gm = float(-20.0 * np.log10(np.abs(R.at(wpc))))
+    return Margins(gm, wpc, pm, wgc, ms=float(np.max(1.0 / np.abs(1.0 + H))) if ms else float("nan"))
 
 
-def _phase_at(L, wq, w, ph):
-    """Unwrapped phase at ``wq``, continued from the grid's unwrapped phase."""
+def _phase_at(R, wq, w, ph):
+    """Unwrapped phase at ``wq``, continued from the grid's unwrapped phase (``R``: a :class:`Response`)."""
     k = int(np.clip(np.searchsorted(w, wq), 1, w.size - 1))
     ref = ph[k - 1]
-    val = np.angle(freq_eval(L, [wq])[0])
+    val = np.angle(R.at(wq))
     return val + 2 * np.pi * np.round((ref - val) / (2 * np.pi))
 
 
@@ -286,7 +312,8 @@ def bandwidth(T, omega=None, level_db: float = -3.0) -> float:
     """Closed-loop bandwidth [Hz]: the lowest frequency where ``|T|`` falls ``level_db``
     below its low-frequency value."""
     w = _grid(1e-3, 1e5, 4000) if omega is None else np.asarray(omega, float)
-    mag_db = 20 * np.log10(np.abs(freq_eval(T, w)))
+    R = T if isinstance(T, Response) else Response(T)
+    mag_db = 20 * np.log10(np.abs(R(w)))
     ref = mag_db[0]
     d = mag_db - ref - level_db
     idx = np.nonzero((d[:-1] > 0) & (d[1:] <= 0))[0]
@@ -295,7 +322,7 @@ def bandwidth(T, omega=None, level_db: float = -3.0) -> float:
     k = idx[0]
 
     def f(lw):
-        return 20 * np.log10(np.abs(freq_eval(T, [np.exp(lw)])[0])) - ref - level_db
+        return 20 * np.log10(np.abs(R.at(np.exp(lw)))) - ref - level_db
 
     return float(np.exp(brentq(f, np.log(w[k]), np.log(w[k + 1]), xtol=1e-12)) / (2 * np.pi))
 

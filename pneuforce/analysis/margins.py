@@ -11,7 +11,7 @@ import numpy as np
 
 from ..model.benchfile import load_bench
 from ..model.params import Bench
-from .freqresp import bandwidth, loop_margins, peak_sensitivity
+from .freqresp import bandwidth, loop_margins
 from .loop import loop_model
 from .operating import stall_force
 
@@ -44,12 +44,10 @@ def loop_figures(bench: Bench, model: str = "secant", *, ms: bool = False, loop=
     caller has built it already (``bench`` and ``model`` are then not used).
     """
     lm = loop if loop is not None else loop_model(bench, model)
-    m = loop_margins(lm.L)
-    out = m.to_dict()
+    out = loop_margins(lm.L, ms=ms).to_dict()  # Ms from the margins' own grid (peak_sensitivity's)
     out["bandwidth_hz"] = bandwidth(lm.T)
-    out.pop("ms", None)
-    if ms:
-        out["ms"] = peak_sensitivity(lm.L)
+    if not ms:
+        out.pop("ms", None)
     return out
 
 
