@@ -7,7 +7,6 @@ a structure's DAE) is decided by :mod:`pneuforce.analysis.simulate`.
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import os
 import shutil
@@ -71,11 +70,6 @@ def _clean_stale(root: str) -> None:
             pass
 
 
-def _remove_own(folder: str, pid: int) -> None:
-    if os.getpid() == pid:  # not from a forked child, whose parent still uses the folder
-        shutil.rmtree(folder, ignore_errors=True)
-
-
 def jit_directory() -> str:
     """The folder CasADi compiles in: ``pneuforce-jit-<uid>/p<pid>`` in the system's temporary folder, not the
     working folder, which would otherwise collect the generated C and shared objects while they are in use (and
@@ -83,14 +77,14 @@ def jit_directory() -> str:
     goes. One folder per process, because :func:`compiled_integrator` tells its own files by what appears in the
     folder during its build: with a folder shared by processes side by side (the test workers, a sweep's workers)
     it would take another process's new file for its own and remove that one's working copy while gcc reads it.
-    The folder goes when the process exits; the folders of processes that are gone are removed by the next one."""
+    CasADi removes each file as its Function goes, the last ones after every exit hook; the folders of processes
+    that are gone are removed by the next process."""
     root = _jit_root()
     folder = os.path.join(root, f"p{os.getpid()}")
     if not os.path.isdir(folder):
         os.makedirs(root, mode=0o700, exist_ok=True)
         os.makedirs(folder, mode=0o700, exist_ok=True)
         _clean_stale(root)
-        atexit.register(_remove_own, folder, os.getpid())
     return folder
 
 
@@ -110,23 +104,25 @@ def jit_cache_directory() -> str | None:
     return folder
 
 
-def _compiler_command() -> str:
-    """The command CasADi's shell plugin runs to compile: gcc through the caching script :mod:`pneuforce._jitcc`
-    (the same object for the same source, flags and compiler), or gcc itself without a cache or where a path holds
-    a space (the plugin joins the command line with spaces)."""
+def _compiler_command(link: bool = False) -> str:
+    """The command CasADi's shell plugin runs to compile (or, with ``link``, to link the object into a shared
+    library): gcc through the caching script :mod:`pneuforce._jitcc` (the same object for the same source, flags
+    and compiler; the same library for the same object), or gcc itself without a cache or where a path holds a
+    space (the plugin joins the command line with spaces)."""
     folder = jit_cache_directory()
     script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_jitcc.py")
     parts = [sys.executable, script, folder or ""]
     if folder is None or any(" " in p for p in parts):
         return "gcc"
-    return f"{sys.executable} -I -S {script} {folder} gcc"
+    return f"{sys.executable} -I -S {script}{' --link' if link else ''} {folder} gcc"
 
 
 def jit_options() -> dict:
     """CasADi's just-in-time options: the system C compiler through the shell plugin, in :func:`jit_directory`, its
     objects cached on disk (:func:`jit_cache_directory`)."""
     return {"jit": True, "compiler": "shell",
-            "jit_options": {"compiler": _compiler_command(), "flags": list(JIT_FLAGS),
+            "jit_options": {"compiler": _compiler_command(), "linker": _compiler_command(link=True),
+                            "flags": list(JIT_FLAGS),
                             "directory": jit_directory() + os.sep}}
 
 

@@ -47,6 +47,37 @@ def test_the_same_source_is_compiled_once_and_another_source_again(tmp_path):
     assert len(list(cache.glob("*.o"))) == 3 and not list(cache.glob("*.part"))
 
 
+def test_the_same_object_is_linked_once_and_another_object_again(tmp_path):
+    """``--link``: CasADi's link of an object (``cc obj.o -o lib.so -shared``) keyed by the object's bytes and the
+    flags; the second link of the same bytes copies the stored library (the stub is not called), a changed object
+    or flag links again."""
+    cc, cache = _stub_link(tmp_path), tmp_path / "cache"
+    obj = tmp_path / "a.o"
+    obj.write_bytes(b"object 1")
+
+    def run(out, *flags):
+        return _jitcc.main(["--link", str(cache), str(cc), str(obj), "-o", str(tmp_path / out), *flags])
+
+    assert run("1.so", "-shared") == 0 and _calls(tmp_path) == 1
+    assert run("2.so", "-shared") == 0 and _calls(tmp_path) == 1
+    assert (tmp_path / "2.so").read_bytes() == b"object 1"
+    assert run("3.so", "-shared", "-s") == 0 and _calls(tmp_path) == 2
+    obj.write_bytes(b"object 2")
+    assert run("4.so", "-shared") == 0 and _calls(tmp_path) == 3
+    assert (tmp_path / "4.so").read_bytes() == b"object 2"
+    assert len(list(cache.glob("*.so"))) == 3 and not list(cache.glob("*.part"))
+
+
+def _stub_link(tmp_path) -> Path:
+    """A linker that counts its calls and writes a 'library' holding the object."""
+    cc = tmp_path / "ld.sh"
+    cc.write_text('#!/bin/sh\necho x >> "$(dirname "$0")/calls"\nin=""; out=""\n'
+                  'while [ $# -gt 0 ]; do case "$1" in -o) out="$2"; shift;; *.o) in="$1";; esac; shift; done\n'
+                  'cp "$in" "$out"\n')
+    cc.chmod(0o755)
+    return cc
+
+
 def test_a_failed_compilation_stores_nothing_and_passes_its_code_on(tmp_path):
     cc = tmp_path / "fail.sh"
     cc.write_text("#!/bin/sh\nexit 3\n")
@@ -172,4 +203,6 @@ def test_each_process_compiles_in_its_own_folder_and_a_gone_process_folder_is_re
                             "from pneuforce import jit; print(jit.jit_directory())", str(tmp_path)],
                            capture_output=True, text=True, check=True).stdout.strip()
     assert Path(child).parent == root and Path(child) != Path(folder)
-    assert not Path(child).exists(), "a process's folder goes when it exits"
+    monkeypatch.setattr(jit, "_CLEANED", set())
+    jit._clean_stale(str(root))  # what the next process does first
+    assert not Path(child).exists() and Path(folder).exists(), "a gone process's folder is removed, a live one's kept"
