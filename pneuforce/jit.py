@@ -18,8 +18,7 @@ import time
 import casadi as ca
 
 __all__ = ["jit_available", "jit_directory", "jit_cache_directory", "jit_options", "compiled_integrator",
-           "strays_removed",
-           "JIT_FLAGS"]
+           "strays_removed", "JIT_FLAGS"]
 
 #: gcc's flags: -O1 evaluates the compiled plant as fast as -O2 and compiles in less time (the figures:
 #: BENCHMARKS.md, "Calibration")
@@ -74,8 +73,8 @@ def jit_directory() -> str:
     """The folder CasADi compiles in: ``pneuforce-jit-<uid>/p<pid>`` in the system's temporary folder, not the
     working folder, which would otherwise collect the generated C and shared objects while they are in use (and
     keep them if the process is killed). CasADi gives each file a unique name and removes it when its Function
-    goes. One folder per process, because :func:`compiled_integrator` tells its own files by what appears in the
-    folder during its build: with a folder shared by processes side by side (the test workers, a sweep's workers)
+    goes. One folder per process, because :func:`strays_removed` tells a build's own files by what appears in the
+    folder during the build: with a folder shared by processes side by side (the test workers, a sweep's workers)
     it would take another process's new file for its own and remove that one's working copy while gcc reads it.
     CasADi removes each file as its Function goes, the last ones after every exit hook; the folders of processes
     that are gone are removed by the next process."""

@@ -76,6 +76,24 @@ def test_a_group_of_the_page_is_built_when_opened_with_the_designs_values(bench)
     assert s.state.bench.C_max == 1.2e-7
 
 
+@pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")
+def test_the_rehearsal_sends_the_texts_again_not_the_plots_and_keeps_a_message(bench):
+    """What the page sends once it is on screen (docs/studio.md D3): the margins' and the link's text with a new
+    revision and the same values; the Bode sources keep their data objects (nothing for the browser to redraw);
+    a message shown since (a bad gain in a permalink) stays."""
+    from pneuforce.app.studio import Studio
+
+    s = Studio("bertolino2025")
+    before = {k: src.data for k, src in s.sources.items()}
+    text = s.margins.object
+    s._say("K_p in the link: 'x' is not a number")
+    s.rehearse()
+    assert all(s.sources[k].data is before[k] for k in before)
+    assert "data-revision='2'" in s.margins.object and "data-revision='1'" in text
+    assert s.margins.object.replace("data-revision='2'", "data-revision='1'") == text
+    assert s.message.visible and "not a number" in s.message.object
+
+
 def test_the_sine_stream_stops_between_frequencies(bench):
     calls = []
     rows = Design.of(bench).sine_stream([10.0, 20.0, 30.0], cancelled=lambda: len(calls) >= 1,

@@ -191,7 +191,8 @@ class Studio:
     def _show(self, views: dict, texts_only: bool = False) -> None:
         self._revision = getattr(self, "_revision", 0) + 1
         self._views = views
-        self._say("")
+        if not texts_only:  # a message shown since (a bad gain in the link) stays through the rehearsal
+            self._say("")
         for m, v in ({} if texts_only else views).items():
             self.sources[(m, "L")].data = {"w": OMEGA, "mag": v["L_mag_db"], "ph": v["L_phase_deg"]}
             self.sources[(m, "T")].data = {"w": OMEGA, "mag": v["T_mag_db"], "ph": v["T_phase_deg"]}
