@@ -12,11 +12,13 @@ from pneuforce import _jitcc, jit
 needs_gcc = pytest.mark.skipif(not jit.jit_available(), reason="no C compiler")
 
 
-def _stub_compiler(tmp_path) -> Path:
-    """A compiler that counts its calls and writes an 'object' holding the source."""
-    cc = tmp_path / "cc.sh"
+def _stub_compiler(tmp_path, link: bool = False) -> Path:
+    """A compiler (or, with ``link``, a linker) that counts its calls and writes an 'object' holding the source (a
+    'library' holding the object)."""
+    cc = tmp_path / ("ld.sh" if link else "cc.sh")
+    take = '*.o) src="$1";;' if link else '-c) src="$2"; shift;;'
     cc.write_text('#!/bin/sh\necho x >> "$(dirname "$0")/calls"\nsrc=""; out=""\n'
-                  'while [ $# -gt 0 ]; do case "$1" in -c) src="$2"; shift;; -o) out="$2"; shift;; esac; shift; done\n'
+                  f'while [ $# -gt 0 ]; do case "$1" in -o) out="$2"; shift;; {take} esac; shift; done\n'
                   'cp "$src" "$out"\n')
     cc.chmod(0o755)
     return cc
@@ -51,7 +53,7 @@ def test_the_same_object_is_linked_once_and_another_object_again(tmp_path):
     """``--link``: CasADi's link of an object (``cc obj.o -o lib.so -shared``) keyed by the object's bytes and the
     flags; the second link of the same bytes copies the stored library (the stub is not called), a changed object
     or flag links again."""
-    cc, cache = _stub_link(tmp_path), tmp_path / "cache"
+    cc, cache = _stub_compiler(tmp_path, link=True), tmp_path / "cache"
     obj = tmp_path / "a.o"
     obj.write_bytes(b"object 1")
 
@@ -66,16 +68,6 @@ def test_the_same_object_is_linked_once_and_another_object_again(tmp_path):
     assert run("4.so", "-shared") == 0 and _calls(tmp_path) == 3
     assert (tmp_path / "4.so").read_bytes() == b"object 2"
     assert len(list(cache.glob("*.so"))) == 3 and not list(cache.glob("*.part"))
-
-
-def _stub_link(tmp_path) -> Path:
-    """A linker that counts its calls and writes a 'library' holding the object."""
-    cc = tmp_path / "ld.sh"
-    cc.write_text('#!/bin/sh\necho x >> "$(dirname "$0")/calls"\nin=""; out=""\n'
-                  'while [ $# -gt 0 ]; do case "$1" in -o) out="$2"; shift;; *.o) in="$1";; esac; shift; done\n'
-                  'cp "$in" "$out"\n')
-    cc.chmod(0o755)
-    return cc
 
 
 def test_a_failed_compilation_stores_nothing_and_passes_its_code_on(tmp_path):
@@ -119,21 +111,28 @@ print(repr(float(f([0.3, 0.2, 0.1])[2])), repr(float(J([0.3, 0.2, 0.1], 0)[2, 0]
 """
 
 
+def _run_twice(tmp_path, program: str) -> None:
+    """``program`` in two processes with one cache folder: the second finds every object and every linked library
+    the first stored (the same files: a miss would replace them by new ones) and prints the same numbers to the
+    last digit."""
+    env = {**os.environ, "PNEUFORCE_JIT_CACHE": str(tmp_path / "cache")}
+
+    def stored(pattern):
+        return {p.name: p.stat().st_ino for p in (tmp_path / "cache").glob(pattern)}
+
+    out1 = subprocess.run([sys.executable, "-c", program], env=env, capture_output=True, text=True, check=True)
+    first = stored("*.o"), stored("*.so")
+    out2 = subprocess.run([sys.executable, "-c", program], env=env, capture_output=True, text=True, check=True)
+    assert all(first) and (stored("*.o"), stored("*.so")) == first
+    assert out1.stdout == out2.stdout and out1.stdout.strip()
+
+
 @needs_gcc
 def test_a_second_process_loads_what_the_first_compiled(tmp_path):
     """Two processes compile the same Function through CasADi's jit with one cache folder and evaluate it and its
     Jacobian: the second finds the objects (the same files: a miss would replace them by new ones) and prints the
     same numbers to the last digit."""
-    env = {**os.environ, "PNEUFORCE_JIT_CACHE": str(tmp_path / "cache")}
-
-    def objects():
-        return {p.name: p.stat().st_ino for p in (tmp_path / "cache").glob("*.o")}
-
-    out1 = subprocess.run([sys.executable, "-c", PROGRAM], env=env, capture_output=True, text=True, check=True)
-    first = objects()
-    out2 = subprocess.run([sys.executable, "-c", PROGRAM], env=env, capture_output=True, text=True, check=True)
-    assert first and objects() == first
-    assert out1.stdout == out2.stdout and out1.stdout.strip()
+    _run_twice(tmp_path, PROGRAM)
 
 
 def test_sources_that_differ_only_by_their_file_stem_share_an_object(tmp_path):
@@ -172,16 +171,7 @@ print(repr(float(r[0, 1])), repr(float(r[1, 1])))
 def test_an_integrator_compiled_as_a_whole_is_found_by_the_next_process(tmp_path):
     """A whole integrator compiled in two processes (each names its generated file at random): the second links the
     objects the first stored (the same files) and integrates to the same numbers to the last digit."""
-    env = {**os.environ, "PNEUFORCE_JIT_CACHE": str(tmp_path / "cache")}
-
-    def objects():
-        return {p.name: p.stat().st_ino for p in (tmp_path / "cache").glob("*.o")}
-
-    out1 = subprocess.run([sys.executable, "-c", DAE_PROGRAM], env=env, capture_output=True, text=True, check=True)
-    first = objects()
-    out2 = subprocess.run([sys.executable, "-c", DAE_PROGRAM], env=env, capture_output=True, text=True, check=True)
-    assert first and objects() == first
-    assert out1.stdout == out2.stdout and out1.stdout.strip()
+    _run_twice(tmp_path, DAE_PROGRAM)
 
 
 def test_each_process_compiles_in_its_own_folder_and_a_gone_process_folder_is_removed(tmp_path, monkeypatch):
