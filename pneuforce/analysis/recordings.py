@@ -146,7 +146,7 @@ def RecordedSignal(t, values, interpolation=INTERPOLATION["command"]):  # noqa: 
 
     warnings.warn("RecordedSignal is deprecated: use pneuforce.Sampled(t, values, interpolation)",
                   DeprecationWarning, stacklevel=2)
-    return Sampled(tuple(t), tuple(values), "spline" if interpolation == "bspline" else interpolation)
+    return Sampled(t, values, "spline" if interpolation == "bspline" else interpolation)
 
 
 def RecordedRod(t, x, v, a, interpolation=INTERPOLATION["rod"]):  # noqa: N802 - the old class's name
@@ -157,7 +157,7 @@ def RecordedRod(t, x, v, a, interpolation=INTERPOLATION["rod"]):  # noqa: N802 -
 
     warnings.warn("RecordedRod is deprecated: use pneuforce.RodSampled(t, x, v, a, interpolation)",
                   DeprecationWarning, stacklevel=2)
-    return RodSampled(tuple(t), tuple(x), tuple(v), tuple(a), "spline" if interpolation == "bspline" else interpolation)
+    return RodSampled(t, x, v, a, "spline" if interpolation == "bspline" else interpolation)
 
 
 def _to_si(values: np.ndarray, unit: str | None, si: str, where: str) -> np.ndarray:

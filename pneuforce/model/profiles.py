@@ -288,7 +288,7 @@ def read_trajectory(path, dt: float | None = None, window: float = 0.02,
         # position that keeps the sensor's noise (which the chambers' volumes would otherwise follow sample by
         # sample, docs/signals.md S2)
         xu = savgol_filter(xu, n, 3, deriv=0)
-    return RodSampled(tuple(tu), tuple(xu), tuple(v), tuple(a), interpolation)
+    return RodSampled(tu, xu, v, a, interpolation)  # arrays: made tuples of floats once, by RodSampled
 
 
 def read_force(path, interpolation: str = DEFAULT_INTERPOLATION["setpoint"]) -> Sampled:
@@ -301,4 +301,4 @@ def read_force(path, interpolation: str = DEFAULT_INTERPOLATION["setpoint"]) -> 
     F = _column(p, df, cols, "F_set", "N")
     if not np.all(np.isfinite(F)):
         raise ProfileError(f"{p}: F_set has missing or non-finite values")
-    return Sampled(t=tuple(t), values=tuple(F), interpolation=interpolation)
+    return Sampled(t=t, values=F, interpolation=interpolation)
