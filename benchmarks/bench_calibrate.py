@@ -39,9 +39,9 @@ NAMES = ["xi_n", "x_m", "C_max", "F_C", "sigma_R"]
 _PEER: dict = {}  # the peer's recordings, weights and start, inherited by its forked worker processes
 
 
-def _peer_one(i: int, values: dict) -> list:
+def _peer_one(i: int, values: dict, sig: dict) -> list:
     """The peer's weighted residuals of recording ``i`` by ``simulate()`` (rtol 1e-8, as the toolkit)."""
-    r, sig = _PEER["recs"][i], _PEER["sig"]
+    r = _PEER["recs"][i]
     t = r.t - r.t[0]
     sim = pf.simulate(_PEER["start"].replace(**values), r.scenario(), float(t[-1]), t=t, rtol=1e-8, atol=1e-9,
                       max_num_steps=10**6)
@@ -63,6 +63,15 @@ def main() -> None:
             f = Path(tmp) / f"e{i}.csv"
             write_recording(make_recording(truth, sc, 2.0, rate=1000.0, noise=noise, seed=i, interpolation="spline"), f)
             recs.append(read_recording(f))
+    # the peer's two worker processes, forked now: with the recordings, and without the plant and the integrators
+    # that the toolkit's fits below build in this process (forked after them, the workers inherited those, and the
+    # peer's clock left out what the toolkit's includes)
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    _PEER.update(recs=recs, start=start)
+    pool = ProcessPoolExecutor(max_workers=2, mp_context=mp.get_context("fork"))
+    assert list(pool.map(abs, [-1, -2])) == [1, 2]  # both workers started (a fork pool starts all at its first task)
     import scipy.optimize as so
 
     plain = so.least_squares
@@ -88,18 +97,13 @@ def main() -> None:
     sig = res.sigma
     peer_trace = []
 
-    # the peer's three recordings on two processes (simulate() shares CasADi Functions between calls, which
-    # CasADi does not let two threads evaluate at once)
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
-
-    _PEER.update(recs=recs, sig=sig, start=start)
-    pool = ProcessPoolExecutor(max_workers=2, mp_context=mp.get_context("fork"))
+    # the peer's three recordings on the two processes forked above (simulate() shares CasADi Functions between
+    # calls, which CasADi does not let two threads evaluate at once)
 
     def residuals(theta):
         values = dict(zip(NAMES, (theta * scale).tolist(), strict=True))
-        rr = np.concatenate([x for rows in pool.map(_peer_one, range(len(recs)), [values] * len(recs))
-                             for x in rows])
+        rr = np.concatenate([x for rows in pool.map(_peer_one, range(len(recs)), [values] * len(recs),
+                                                    [sig] * len(recs)) for x in rows])
         peer_trace[-1].append((time.perf_counter() - t0, 0.5 * float(rr @ rr)))
         return rr
 
