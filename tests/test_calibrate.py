@@ -45,13 +45,13 @@ def test_noise_free_data_give_back_the_truth(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("jit", [False, True], ids=["interpreted", "compiled"])
 def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path, jit):
-    """The residuals' Jacobian comes from IDAS forward sensitivities with the Gauss-Newton settings (no
-    sensitivity error test, no second-order correction, rtol 1e-8), the plant interpreted or compiled by gcc
-    (the default where gcc is, :func:`pneuforce.analysis.simulate.compiled_core`). Against central differences
-    of the same residuals, interpreted and integrated at rtol 1e-11 with a step of 1e-3 relative, where the
-    differences are best (their truncation error ~h^2 ~1e-6; the integration's noise grows as 1e-11/h and wins
-    below h ~1e-4, measured): every column agrees to 1e-5 relative (measured 3e-7 to 8e-7 either way; tight
-    sensitivities differ from the fast ones by 5e-7 at most)."""
+    """The residuals' Jacobian comes from forward sensitivities (CVODES, the fit's integrator) with the
+    Gauss-Newton settings (no sensitivity error test, no second-order correction, rtol 1e-8), the plant
+    interpreted or compiled by gcc (the default where gcc is). Against central differences of the same residuals,
+    interpreted and integrated at rtol 1e-11 with a step of 1e-3 relative, where the differences are best (their
+    truncation error ~h^2 ~1e-6; the integration's noise grows as 1e-11/h and wins below h ~1e-4, measured): every
+    column agrees to 1e-5 relative (measured 3e-7 to 8e-7 either way with IDAS; tight sensitivities differ from the
+    fast ones by 5e-7 at most)."""
     import pneuforce.analysis.calibrate as cal
     from pneuforce.analysis.simulate import jit_available
 
@@ -73,6 +73,55 @@ def test_the_jacobian_matches_central_differences_of_a_tight_simulation(tmp_path
             assert np.linalg.norm(J[:, j]) < 1e-6 * np.linalg.norm(J)
             continue
         assert np.linalg.norm(J[:, j] - fd) < 1e-5 * np.linalg.norm(fd), name
+
+
+def test_the_two_integrators_give_one_experiment(tmp_path):
+    """A second integrator for the same recording (docs/calibration.md): CVODES on the ODE with the algebraic force
+    eliminated (what the fit takes) against IDAS on the DAE (what it takes when F_e itself is recorded), both at the
+    fit's rtol 1e-8 with the Gauss-Newton settings, on a rod sine with friction: the weighted residuals within 1e-5
+    of their spread (measured 8e-6 noise standard deviations against a spread of 7.7: 1e-6, the two integrations' own
+    error) and every Jacobian column within 1e-5 of its norm (measured 1e-8 to 4e-7)."""
+    import pneuforce.analysis.calibrate as cal
+
+    names = ["xi_n", "x_m", "C_max", "F_C", "sigma_R"]
+    scen = pf.Scenario(pf.Constant(2000.0), pf.RodSine(amplitude=0.02, omega=2 * np.pi))
+    rec = recording(tmp_path, "rod", B, scen, T=0.6, noise={"F_m": 2.0, "P1": 300.0, "P2": 300.0}, seed=3)
+    sig = {"F_m": 2.0, "P1": 300.0, "P2": 300.0}
+    scale = cal.parameter_scales(B, names)
+    th = np.array([getattr(B, n) for n in names]) / scale * np.array([1.1, 0.9, 1.05, 1.2, 0.95])
+    cv = cal.Experiment(B, rec, names, scale, sig, jit=True)
+    ida = cal.Experiment(B, rec, names, scale, sig, jit=True, integrator="idas")
+    assert (cv.integrator, ida.integrator) == ("cvodes", "idas")
+    r1, J1 = cv.jacobian(th)
+    r2, J2 = ida.jacobian(th)
+    assert np.max(np.abs(r1 - r2)) < 1e-5 * np.std(r2)
+    for j in range(len(names)):
+        assert np.linalg.norm(J1[:, j] - J2[:, j]) < 1e-5 * np.linalg.norm(J2[:, j]), names[j]
+    with_force = cal.Experiment(B, recording(tmp_path, "rod_fe", B, scen, T=0.2, channels=["F_m", "F_e"]), names,
+                                scale, {"F_m": 2.0, "F_e": 2.0})
+    assert with_force.integrator == "idas"  # the recorded algebraic force: IDAS's values at the grid points
+
+
+def test_a_held_input_is_integrated_by_idas_and_a_failed_cvodes_run_falls_back_to_it(tmp_path):
+    """A chirp to 150 rad/s held at every sample of 1 kHz (a digital bench): CVODES fails on it at every point tried
+    (CV_ERR_FAILURE), IDAS on the DAE steps through. ``auto`` takes IDAS for a held input; an experiment made to
+    take CVODES is rebuilt on IDAS at its first failure and gives IDAS's numbers exactly."""
+    import pneuforce.analysis.calibrate as cal
+
+    names = ["xi_n", "C_max"]
+    scen = pf.Scenario(pf.Chirp(amplitude=500.0, omega0=5.0, omega1=150.0, duration=0.6))
+    f = tmp_path / "held.csv"
+    noise = {"F_m": 2.0, "P1": 300.0, "P2": 300.0}
+    write_recording(make_recording(B, scen, 0.6, noise=noise, seed=1, interpolation="zoh"), f)
+    rec = read_recording(f)
+    scale = cal.parameter_scales(B, names)
+    th = np.array([getattr(B, n) for n in names]) / scale
+    auto = cal.Experiment(B, rec, names, scale, noise, jit=True)
+    forced = cal.Experiment(B, rec, names, scale, noise, jit=True, integrator="cvodes")
+    assert (auto.integrator, forced.integrator) == ("idas", "cvodes")
+    r1, J1 = forced.jacobian(th)
+    r2, J2 = auto.jacobian(th)
+    assert forced.integrator == "idas" and np.array_equal(r1, r2) and np.array_equal(J1, J2)
 
 
 @pytest.mark.slow

@@ -1,12 +1,14 @@
 """Calibration: the bench's parameters from its own recordings, with honest error bars (docs/calibration.md).
 
 Weighted least squares on the recordings (:mod:`pneuforce.analysis.recordings`) with the exact derivatives of
-the one CasADi plant: each experiment is the IDAS integrator of :func:`~pneuforce.analysis.simulate.simulator`
-on the recording's own time grid, driven by its recorded input and rod motion, started from the closed
-loop's equilibrium at the first setpoint (:func:`~pneuforce.analysis.operating.equilibrium_function`, a
-rootfinder that CasADi differentiates by the implicit function theorem) or, in the open loop, from the first
-measured pressures and force. CasADi differentiates the whole chain; IDAS integrates the forward
-sensitivities. The optimiser is scipy's trust-region reflective ``least_squares`` (bounds, robust losses)
+the one CasADi plant: each experiment is the integrator of :func:`~pneuforce.analysis.simulate.ode_simulator`
+(CVODES on the ODE with the algebraic force eliminated; IDAS on the DAE of
+:func:`~pneuforce.analysis.simulate.simulator` where that force is recorded) on the recording's own time grid,
+driven by its recorded input and rod motion, started from the closed loop's equilibrium at the first setpoint
+(:func:`~pneuforce.analysis.operating.equilibrium_function`, a rootfinder that CasADi differentiates by the
+implicit function theorem) or, in the open loop, from the first measured pressures and force. CasADi
+differentiates the whole chain; the integrator integrates the forward sensitivities. The optimiser is scipy's
+trust-region reflective ``least_squares`` (bounds, robust losses)
 on the parameters scaled by their initial values.
 
 At the optimum: standard errors and 95 % intervals from the Fisher information (the Gauss-Newton
@@ -44,7 +46,7 @@ from .frexperiment import FRExperiment, closed_loop_response
 from .operating import equilibrium_function
 from .protocol import Result
 from .recordings import CHANNELS, FrequencyResponseData, Recording, noise_sigma
-from .simulate import jit_available, simulator
+from .simulate import jit_available, ode_simulator, simulator
 
 __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
            "closed_loop_response", "relative_offset", "Experiment", "parameter_scales", "solve_least_squares",
@@ -66,25 +68,55 @@ class _AtNoiseFloor(Exception):
 
 class Experiment:
     """One recording as CasADi Functions of the scaled fitted parameters (``names``, divided by ``scale``, see
-    :func:`parameter_scales`): residuals and their Jacobian by IDAS forward sensitivities, integrated at ``rtol`` and
-    ``atol`` (the fit's, :data:`RTOL` and :data:`ATOL`; a check may ask for a tighter integration)."""
+    :func:`parameter_scales`): residuals and their Jacobian by forward sensitivities, integrated at ``rtol`` and
+    ``atol`` (the fit's, :data:`RTOL` and :data:`ATOL`; a check may ask for a tighter integration). ``integrator``:
+    ``auto`` takes CVODES on the ODE with the algebraic force eliminated (:func:`~pneuforce.analysis.simulate.
+    ode_simulator`) unless a recorded channel is that force or an input is held between samples (``zoh``), then
+    IDAS on the DAE; ``cvodes`` or ``idas`` one of them; where CVODES fails on a point, IDAS from then on. The one
+    taken is :attr:`integrator`."""
 
     def __init__(self, bench: Bench, rec: Recording, names, scale, sigma: dict, jit: bool = False,
-                 rtol: float | None = None, atol: float | None = None):
+                 rtol: float | None = None, atol: float | None = None, integrator: str = "auto"):
         # the Jacobian below builds the sensitivity integrators, compiled as the integrator is: their generated
         # code's copies in the working folder are removed with the integrator's (pneuforce.jit.strays_removed)
+        if integrator not in ("auto", "cvodes", "idas"):
+            raise ValueError(f"integrator = {integrator!r}: 'auto', 'cvodes' or 'idas'")
+        self._args = (bench, rec, names, scale, sigma, jit, rtol, atol)
         with strays_removed():
-            self._build(bench, rec, names, scale, sigma, jit, rtol, atol)
+            self._build(*self._args, integrator)
 
-    def _build(self, bench, rec, names, scale, sigma, jit, rtol, atol):
+    def _call(self, f: str, theta):
+        """``self.<f>(theta)``; where CVODES fails (it did on a setpoint held at every sample of a fast chirp,
+        where IDAS on the DAE steps through), the experiment rebuilt on IDAS and the call made again."""
+        try:
+            return getattr(self, f)(theta)
+        except RuntimeError:
+            if self.integrator != "cvodes":
+                raise
+            with strays_removed():
+                self._build(*self._args, "idas")
+            return getattr(self, f)(theta)
+
+    def _build(self, bench, rec, names, scale, sigma, jit, rtol, atol, integrator):
         self.rec = rec
         plant = plant_for(bench, loop=rec.loop)
         t = rec.t - rec.t[0]
         scen = rec.scenario()
         tg, out_idx = integration_grid(t, scen.knots())
-        integ = simulator(plant, scen, tuple(tg), RTOL if rtol is None else rtol, ATOL if atol is None else atol,
-                          scen.max_step(), 10**6, sensitivity_error_control=False,
-                          jit="structure" if jit else False)
+        rtol, atol = RTOL if rtol is None else rtol, ATOL if atol is None else atol
+        # CVODES on the ODE with the algebraic force eliminated, unless a recorded channel is that force (its
+        # values at the grid points are then IDAS's): the same trajectories to the integration's tolerance, the
+        # sensitivity runs 0.70x the cost (simulate.ode_simulator; BENCHMARKS.md "Calibration")
+        ode = None
+        held = "zoh" in getattr(rec, "interpolation", {}).values()  # a jump at every sample: IDAS steps through
+        if integrator == "cvodes" or (integrator == "auto" and not held
+                                      and not any(k in plant.alg_names for k in rec.channels)):
+            ode = ode_simulator(plant, scen, tuple(tg), rtol, atol, scen.max_step(), 10**6,
+                                sensitivity_error_control=False, jit=jit)
+        self.integrator = "cvodes" if ode is not None else "idas"
+        integ = ode if ode is not None else simulator(plant, scen, tuple(tg), rtol, atol, scen.max_step(), 10**6,
+                                                      sensitivity_error_control=False,
+                                                      jit="structure" if jit else False)
         p_nom = plant.param_vector(bench)
         th = ca.MX.sym("theta", len(names))
         # the open loop has no equilibrium to start from: its initial chamber pressures are fitted with the rest
@@ -112,10 +144,15 @@ class Experiment:
                           "P1": ex[0] * 1e5, "P2": ex[1] * 1e5})
             xs0 = plant.state_vector(first, bench) / ca.DM(plant.x_scale)
             zs0 = ca.DM(np.zeros(plant.nz))
-        out = integ(x0=xs0, z0=zs0, p=ca.vertcat(p, scen.params()), u=ca.DM(scen.integrator_u(tg)))
+        args = {"x0": xs0, "p": ca.vertcat(p, scen.params()), "u": ca.DM(scen.integrator_u(tg))}
+        if ode is None:
+            args["z0"] = zs0
+        elif scen.n_u == 0:
+            del args["u"]
+        out = integ(**args)
         sel = out_idx.tolist()
         X = out["xf"][:, sel] * ca.DM(plant.x_scale)
-        Z = out["zf"][:, sel] * ca.DM(plant.z_scale) if plant.nz else None
+        Z = out["zf"][:, sel] * ca.DM(plant.z_scale) if plant.nz and ode is None else None
         rows, self.channel_rows, self.model_rows = [], {}, {}
         start = 0
         for name in CHANNELS:
@@ -147,17 +184,17 @@ class Experiment:
         self._last = (None, None)  # the model channels of the last Jacobian run (the same integration)
 
     def residuals(self, theta):
-        return np.asarray(self.f_res(theta)).ravel()
+        return np.asarray(self._call("f_res", theta)).ravel()
 
     def jacobian(self, theta):
-        r, J, M = self.f_jac(theta)
+        r, J, M = self._call("f_jac", theta)
         self._last = (np.asarray(theta, float).tobytes(), np.asarray(M))
         return np.asarray(r).ravel(), np.asarray(J)
 
     def model(self, theta) -> dict:
         key, M = self._last
         if key != np.asarray(theta, float).tobytes():
-            M = np.asarray(self.f_model(theta))
+            M = np.asarray(self._call("f_model", theta))
         return {name: M[:, k] for k, name in enumerate(self.model_rows)}
 
 

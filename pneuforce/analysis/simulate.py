@@ -26,8 +26,8 @@ from .operating import consistent_z
 from .simcheck import check_run_memory, check_sampled_span, check_scenario, initial_state, output_grid
 from .simresult import SimulationResult, outputs_on_grid
 
-__all__ = ["SimulationResult", "simulate", "simulator", "dae_functions", "explicit_ode", "interval_integrator",
-           "stretch_integrator",
+__all__ = ["SimulationResult", "simulate", "simulator", "ode_simulator", "dae_functions", "explicit_ode",
+           "interval_integrator", "stretch_integrator",
            "eliminate_affine_z", "compiled_core", "jit_available",
            "jit_directory", "jit_options"]
 
@@ -332,6 +332,44 @@ def _simulator(plant: Plant, s: _ByStructure, g: _Grid, rtol: float, atol: float
     if jit == "structure":
         return compiled_integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
     return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
+
+
+def ode_simulator(plant: Plant, scenario: Scenario, grid, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+                  max_step: float = 0.0, max_num_steps: int = 200000, sensitivity_error_control: bool = True,
+                  jit: bool = False):
+    """CVODES on the plant's DAE with its algebraic variable eliminated (:func:`eliminate_affine_z`: the residual
+    is affine in ``z``, so the ODE is exact), for one plant, scenario structure and output grid (built once);
+    inputs ``x0`` (scaled states), ``p`` (as :func:`simulator`'s) and ``u`` where a signal is sampled, output
+    ``xf`` on the grid. None where the algebraic equation is not affine in ``z`` (then :func:`simulator`).
+
+    Why a second integrator: with forward sensitivities of a few parameters over a long recording (a calibration's
+    Jacobian), CVODES on the ODE cost 0.70x of IDAS on the DAE (0.23 s against 0.33 s, a 2 s rod-sine recording,
+    five directions, both compiled), the trajectories within 2e-7 of each other's range at rtol 1e-8
+    (tests/test_calibrate.py; BENCHMARKS.md "Calibration"). ``sensitivity_error_control`` and ``jit`` (True: the
+    whole ODE compiled where there is a C compiler) as :func:`simulator`'s.
+    """
+    return _ode_simulator(plant, _ByStructure(scenario), _Grid(grid), float(rtol), float(atol), float(max_step),
+                          int(max_num_steps), bool(sensitivity_error_control), bool(jit) and jit_available())
+
+
+@built_once(maxsize=64)
+def _ode_simulator(plant: Plant, s: _ByStructure, g: _Grid, rtol: float, atol: float, max_step: float,
+                   max_num_steps: int, sens_err: bool, jit: bool):
+    dae, _ = _dae_functions(plant, s)
+    try:
+        ode, _ = eliminate_affine_z(dae["ode"], dae["alg"], dae["z"])
+    except InputError:
+        return None
+    opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx)
+    opts.pop("calc_ic")  # an IDAS option: an ODE has no algebraic variables to make consistent
+    if not sens_err:
+        opts["fsens_err_con"] = False
+        opts["second_order_correction"] = False
+    d = {"x": dae["x"], "t": dae["t"], "p": dae["p"], "ode": ode}
+    if dae["u"].numel():
+        d["u"] = dae["u"]
+    grid = g.values.tolist()
+    return (compiled_integrator if jit else ca.integrator)("ode_sim", "cvodes", d, grid[0], grid, opts)
 
 
 def _start(bench: Bench, plant: Plant, scenario: Scenario, compensator, t, x0, p):
