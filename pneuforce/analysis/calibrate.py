@@ -24,15 +24,12 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from ..budget import TIME_BUDGET, check_time
-from ..jit import strays_removed
-from ..model.params import PARAM_NAMES, SPEC_BY_NAME, Bench
-from ..model.plant import plant_for
-from ..model.sampled import integration_grid
+from ..model.params import SPEC_BY_NAME, Bench
 from ..model.signals import RodStill, Scenario
+from .experiment import Experiment
 from .fitcheck import CalibrationError, beyond_capacity, check_fittable, check_request
 from .fitstats import (
     fit_percent,
@@ -43,16 +40,14 @@ from .fitstats import (
     sandwich_covariance,
 )
 from .frexperiment import FRExperiment, closed_loop_response
-from .operating import equilibrium_function
 from .protocol import Result
-from .recordings import CHANNELS, FrequencyResponseData, Recording, noise_sigma
-from .simulate import jit_available, ode_simulator, simulator
+from .recordings import CHANNELS, FrequencyResponseData, noise_sigma
+from .simulate import jit_available
 
 __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
            "closed_loop_response", "relative_offset", "Experiment", "parameter_scales", "solve_least_squares",
            "lack_of_fit", "sandwich_covariance", "check_fittable"]
 
-RTOL, ATOL = 1e-8, 1e-9
 #: the fit has converged when the Gauss-Newton step left is this small a fraction of the confidence region's
 #: radius (Bates and Watts' relative offset, docs/calibration.md R3): the cost can then fall by no more than
 #: about ``0.5 p RELATIVE_OFFSET^2 s^2`` (2.5e-6 for five parameters at unit residual variance)
@@ -64,138 +59,6 @@ NOISE_OFFSET = 0.02
 
 class _AtNoiseFloor(Exception):
     """A trial step from a point within NOISE_OFFSET of the optimum gained nothing: the integration's noise."""
-
-
-class Experiment:
-    """One recording as CasADi Functions of the scaled fitted parameters (``names``, divided by ``scale``, see
-    :func:`parameter_scales`): residuals and their Jacobian by forward sensitivities, integrated at ``rtol`` and
-    ``atol`` (the fit's, :data:`RTOL` and :data:`ATOL`; a check may ask for a tighter integration). ``integrator``:
-    ``auto`` takes CVODES on the ODE with the algebraic force eliminated (:func:`~pneuforce.analysis.simulate.
-    ode_simulator`) unless a recorded channel is that force or an input is held between samples (``zoh``), then
-    IDAS on the DAE; ``cvodes`` or ``idas`` one of them; where CVODES fails on a point, IDAS from then on. The one
-    taken is :attr:`integrator`."""
-
-    def __init__(self, bench: Bench, rec: Recording, names, scale, sigma: dict, jit: bool = False,
-                 rtol: float | None = None, atol: float | None = None, integrator: str = "auto"):
-        # the Jacobian below builds the sensitivity integrators, compiled as the integrator is: their generated
-        # code's copies in the working folder are removed with the integrator's (pneuforce.jit.strays_removed)
-        if integrator not in ("auto", "cvodes", "idas"):
-            raise ValueError(f"integrator = {integrator!r}: 'auto', 'cvodes' or 'idas'")
-        self._args = (bench, rec, names, scale, sigma, jit, rtol, atol)
-        with strays_removed():
-            self._build(*self._args, integrator)
-
-    def _call(self, f: str, theta):
-        """``self.<f>(theta)``; where CVODES fails (it did on a setpoint held at every sample of a fast chirp,
-        where IDAS on the DAE steps through), the experiment rebuilt on IDAS and the call made again."""
-        try:
-            return getattr(self, f)(theta)
-        except RuntimeError:
-            if self.integrator != "cvodes":
-                raise
-            with strays_removed():
-                self._build(*self._args, "idas")
-            return getattr(self, f)(theta)
-
-    def _build(self, bench, rec, names, scale, sigma, jit, rtol, atol, integrator):
-        self.rec = rec
-        plant = plant_for(bench, loop=rec.loop)
-        t = rec.t - rec.t[0]
-        scen = rec.scenario()
-        tg, out_idx = integration_grid(t, scen.knots())
-        rtol, atol = RTOL if rtol is None else rtol, ATOL if atol is None else atol
-        # CVODES on the ODE with the algebraic force eliminated, unless a recorded channel is that force (its
-        # values at the grid points are then IDAS's): the same trajectories to the integration's tolerance, the
-        # sensitivity runs 0.70x the cost (simulate.ode_simulator; BENCHMARKS.md "Calibration")
-        ode = None
-        held = "zoh" in getattr(rec, "interpolation", {}).values()  # a jump at every sample: IDAS steps through
-        if integrator == "cvodes" or (integrator == "auto" and not held
-                                      and not any(k in plant.alg_names for k in rec.channels)):
-            ode = ode_simulator(plant, scen, tuple(tg), rtol, atol, scen.max_step(), 10**6,
-                                sensitivity_error_control=False, jit=jit)
-        self.integrator = "cvodes" if ode is not None else "idas"
-        integ = ode if ode is not None else simulator(plant, scen, tuple(tg), rtol, atol, scen.max_step(), 10**6,
-                                                      sensitivity_error_control=False,
-                                                      jit="structure" if jit else False)
-        p_nom = plant.param_vector(bench)
-        th = ca.MX.sym("theta", len(names))
-        # the open loop has no equilibrium to start from: its initial chamber pressures are fitted with the rest
-        # (nuisance parameters, in bar, started from the first samples)
-        self.extra_names, self.extra_init, self.extra_scale, self.extra_bounds = [], [], [], []
-        if rec.loop == "open":
-            for k in ("P1", "P2"):
-                y = rec.channels.get(k)
-                first = float(y[np.isfinite(y)][0]) if y is not None else 0.5 * (bench.P_s + bench.P_d)
-                self.extra_names.append(f"{rec.name}:{k}(0)")
-                self.extra_init.append(first / 1e5)
-                self.extra_scale.append(1e5)
-                self.extra_bounds.append((0.5 * bench.P_d / 1e5, 1.5 * bench.P_s / 1e5))
-        ex = ca.MX.sym("x0", len(self.extra_names))
-        idx = {n: i for i, n in enumerate(names)}
-        p = ca.vertcat(*[th[idx[k]] * scale[idx[k]] if k in idx else p_nom[i] for i, k in enumerate(PARAM_NAMES)])
-        x_rod0 = float(rec.x_rod[0]) if rec.x_rod is not None else 0.0
-        if rec.loop == "closed":
-            xs0, zs0 = equilibrium_function(plant, bench, float(rec.command[0]), x_rod0)(p)
-        else:  # the open loop: the fitted initial pressures, the first measured force, the spool at rest, the
-            # rest (lines, thermal chambers, supply) at rest as the plant fills it in
-            first = {k: float(rec.channels[k][np.isfinite(rec.channels[k])][0]) for k in plant.state_names
-                     if k in rec.channels}
-            first.update({"Cv": p[PARAM_NAMES.index("C_max")] / bench.V_max * float(rec.command[0]),
-                          "P1": ex[0] * 1e5, "P2": ex[1] * 1e5})
-            xs0 = plant.state_vector(first, bench) / ca.DM(plant.x_scale)
-            zs0 = ca.DM(np.zeros(plant.nz))
-        args = {"x0": xs0, "p": ca.vertcat(p, scen.params()), "u": ca.DM(scen.integrator_u(tg))}
-        if ode is None:
-            args["z0"] = zs0
-        elif scen.n_u == 0:
-            del args["u"]
-        out = integ(**args)
-        sel = out_idx.tolist()
-        X = out["xf"][:, sel] * ca.DM(plant.x_scale)
-        Z = out["zf"][:, sel] * ca.DM(plant.z_scale) if plant.nz and ode is None else None
-        rows, self.channel_rows, self.model_rows = [], {}, {}
-        start = 0
-        for name in CHANNELS:
-            if name not in rec.channels:
-                continue
-            y = rec.channels[name]
-            keep = np.flatnonzero(np.isfinite(y))
-            if name in plant.state_names:
-                model = X[plant.state_names.index(name), :].T
-            elif Z is not None and name in plant.alg_names:
-                model = Z[plant.alg_names.index(name), :].T
-            else:
-                continue
-            s = sigma[name]
-            rows.append((model[keep.tolist()] - ca.DM(y[keep])) / s)
-            self.channel_rows[name] = (start, start + keep.size, keep, s)
-            self.model_rows[name] = model
-            start += keep.size
-        if not rows:
-            raise CalibrationError(f"{rec.name}: none of its channels ({', '.join(rec.channels)}) is an output "
-                                   f"of the {rec.loop}-loop plant")
-        r = ca.vertcat(*rows)
-        self.m = start
-        w = ca.vertcat(th, ex)  # the experiment's unknowns: the bench's fitted parameters, then its own
-        self.f_res = ca.Function("residuals", [w], [r])
-        M = ca.horzcat(*self.model_rows.values())
-        self.f_jac = ca.Function("res_jac", [w], [r, ca.jacobian(r, w), M])
-        self.f_model = ca.Function("model", [w], [M])
-        self._last = (None, None)  # the model channels of the last Jacobian run (the same integration)
-
-    def residuals(self, theta):
-        return np.asarray(self._call("f_res", theta)).ravel()
-
-    def jacobian(self, theta):
-        r, J, M = self._call("f_jac", theta)
-        self._last = (np.asarray(theta, float).tobytes(), np.asarray(M))
-        return np.asarray(r).ravel(), np.asarray(J)
-
-    def model(self, theta) -> dict:
-        key, M = self._last
-        if key != np.asarray(theta, float).tobytes():
-            M = np.asarray(self._call("f_model", theta))
-        return {name: M[:, k] for k, name in enumerate(self.model_rows)}
 
 
 def _experiment(bench, rec, names, scale, sigma, jit=False):
