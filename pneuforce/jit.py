@@ -18,7 +18,7 @@ import time
 import casadi as ca
 
 __all__ = ["jit_available", "jit_directory", "jit_cache_directory", "jit_options", "compiled_integrator",
-           "strays_removed", "JIT_FLAGS"]
+           "build_integrator", "strays_removed", "JIT_FLAGS"]
 
 #: gcc's flags: -O1 evaluates the compiled plant as fast as -O2 and compiles in less time (the figures:
 #: BENCHMARKS.md, "Calibration")
@@ -134,6 +134,14 @@ def compiled_integrator(name: str, plugin: str, dae: dict, t0: float, grid: list
     """
     with strays_removed():
         return ca.integrator(name, plugin, dae, t0, grid, {**opts, **jit_options()})
+
+
+def build_integrator(name: str, plugin: str, dae: dict, t0: float, grid, opts: dict, compiled: bool) -> ca.Function:
+    """``casadi.integrator`` compiled as a whole (:func:`compiled_integrator`) when ``compiled`` and a C compiler is
+    here, else interpreted by CasADi's virtual machine: the one place every integrator of the toolkit that may be
+    compiled is built."""
+    build = compiled_integrator if compiled and jit_available() else ca.integrator
+    return build(name, plugin, dae, t0, grid, opts)
 
 
 _BUILD_LOCK = threading.RLock()

@@ -149,20 +149,22 @@ def test_margins_vs_python_control(bench, model):
     assert_allclose(freq_eval(lm.T, w), control.frequency_response(lm.T, w).complex.ravel(), rtol=1e-9)
 
 
-def test_one_response_gives_what_freq_eval_gives_and_ms_comes_from_the_margins_grid(bench):
-    """:class:`Response` (the system balanced once, for a root search's many points) returns exactly
-    :func:`freq_eval`'s numbers on a grid (modal path) and at single points (direct path); the peak sensitivity
-    that ``loop_margins(..., ms=True)`` takes from its own grid is :func:`peak_sensitivity`'s, to the bit."""
-    from pneuforce.analysis.freqresp import Response, peak_sensitivity
+def test_one_response_at_a_grid_and_at_single_points_and_its_ms_against_python_control(bench):
+    """:class:`Response` (the system balanced once for a root search's many points) against python-control's own
+    ``frequency_response`` of the same loop, independent of the balancing and the modal sum: on a grid (the modal
+    path) and at single points (the direct path) to 1e-9 relative; the peak sensitivity ``loop_margins(...,
+    ms=True)`` takes from its grid against ``max |1/(1 + L)|`` of python-control's response on that grid."""
+    from pneuforce.analysis.freqresp import Response, _grid
 
     lm = loop_model(bench, "jacobian")
     R = Response(lm.L)
     w = np.logspace(-2, 5, 300)
-    assert np.array_equal(R(w), freq_eval(lm.L, w))
+    assert_allclose(R(w), control.frequency_response(lm.L, w).complex.ravel(), rtol=1e-9)
     for wq in (0.3, 36.0, 425.0, 9e4):
-        assert R.at(wq) == freq_eval(lm.L, [wq])[0]
-    m = loop_margins(lm.L, ms=True)
-    assert m.ms == peak_sensitivity(lm.L) and m.gain_margin_db == loop_margins(lm.L).gain_margin_db
+        assert_allclose(R.at(wq), control.frequency_response(lm.L, [wq]).complex.ravel()[0], rtol=1e-9)
+    g = _grid()
+    ms_ref = np.max(1.0 / np.abs(1.0 + control.frequency_response(lm.L, g).complex.ravel()))
+    assert_allclose(loop_margins(lm.L, ms=True).ms, ms_ref, rtol=1e-9)
 
 
 def test_bandwidth_is_the_minus_3db_point(bench):

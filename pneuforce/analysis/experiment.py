@@ -63,7 +63,7 @@ class Experiment:
         t = rec.t - rec.t[0]
         scen = rec.scenario()
         tg, out_idx = integration_grid(t, scen.knots())
-        integ, ode = self._integrator(plant, rec, scen, tg, jit, rtol, atol, integrator)
+        integ = self._integrator(plant, rec, scen, tg, jit, rtol, atol, integrator)
         p_nom = plant.param_vector(bench)
         th = ca.MX.sym("theta", len(names))
         # the open loop has no equilibrium to start from: its initial chamber pressures are fitted with the rest
@@ -91,7 +91,7 @@ class Experiment:
                           "P1": ex[0] * 1e5, "P2": ex[1] * 1e5})
             xs0 = plant.state_vector(first, bench) / ca.DM(plant.x_scale)
             zs0 = ca.DM(np.zeros(plant.nz))
-        X, Z = self._run(integ, ode, plant, scen, tg, out_idx, xs0, zs0, p)
+        X, Z = self._run(integ, self.integrator == "cvodes", plant, scen, tg, out_idx, xs0, zs0, p)
         rows, self.channel_rows, self.model_rows = [], {}, {}
         start = 0
         for name in CHANNELS:
@@ -123,36 +123,34 @@ class Experiment:
         self._last = (None, None)  # the model channels of the last Jacobian run (the same integration)
 
     def _integrator(self, plant, rec, scen, tg, jit, rtol, atol, integrator):
-        """The recording's integrator, twice when it is CVODES's (then ``ode``, whose inputs have no ``z0``), else
-        IDAS's and None. CVODES on the ODE with the algebraic force eliminated, unless a recorded channel is that
-        force (its values at the samples are then IDAS's) or an input is held between samples: the same
-        trajectories to the integration's tolerance, the sensitivity runs 0.57-0.72x the cost
-        (simulate.ode_simulator; BENCHMARKS.md "Calibration")."""
+        """The recording's integrator (which one: :attr:`integrator`). CVODES on the ODE with the algebraic force
+        eliminated, unless a recorded channel is that force (its values at the samples are then IDAS's) or an input
+        is held between samples: the same trajectories to the integration's tolerance, the sensitivity runs
+        0.57-0.72x the cost (simulate.ode_simulator; BENCHMARKS.md "Calibration")."""
         rtol, atol = RTOL if rtol is None else rtol, ATOL if atol is None else atol
         ode = None
-        held = "zoh" in getattr(rec, "interpolation", {}).values()  # a jump at every sample: IDAS steps through
+        held = "zoh" in rec.interpolation.values()  # a jump at every sample: IDAS steps through
         if integrator == "cvodes" or (integrator == "auto" and not held
                                       and not any(k in plant.alg_names for k in rec.channels)):
             ode = ode_simulator(plant, scen, tuple(tg), rtol, atol, scen.max_step(), 10**6,
                                 sensitivity_error_control=False, jit=jit)
         self.integrator = "cvodes" if ode is not None else "idas"
-        integ = ode if ode is not None else simulator(plant, scen, tuple(tg), rtol, atol, scen.max_step(), 10**6,
-                                                      sensitivity_error_control=False,
-                                                      jit="structure" if jit else False)
-        return integ, ode
+        if ode is not None:
+            return ode
+        return simulator(plant, scen, tuple(tg), rtol, atol, scen.max_step(), 10**6, sensitivity_error_control=False,
+                         jit="structure" if jit else False)
 
     @staticmethod
-    def _run(integ, ode, plant, scen, tg, out_idx, xs0, zs0, p):
-        """The states and algebraic variables (unscaled) on the recording's samples, as CasADi expressions."""
+    def _run(integ, is_ode: bool, plant, scen, tg, out_idx, xs0, zs0, p):
+        """The states and (IDAS's) algebraic variables, unscaled, on the recording's samples, as CasADi
+        expressions."""
         args = {"x0": xs0, "p": ca.vertcat(p, scen.params()), "u": ca.DM(scen.integrator_u(tg))}
-        if ode is None:
+        if not is_ode:
             args["z0"] = zs0
-        elif scen.n_u == 0:
-            del args["u"]
         out = integ(**args)
         sel = out_idx.tolist()
         X = out["xf"][:, sel] * ca.DM(plant.x_scale)
-        Z = out["zf"][:, sel] * ca.DM(plant.z_scale) if plant.nz and ode is None else None
+        Z = out["zf"][:, sel] * ca.DM(plant.z_scale) if plant.nz and not is_ode else None
         return X, Z
 
     def residuals(self, theta):

@@ -297,7 +297,7 @@ def loop_margins(L, omega=None, ms: bool = False) -> Margins:
         lw = brentq(g, np.log(w[kq]), np.log(w[kq + 1]), xtol=1e-12)
         wpc = float(np.exp(lw))
         gm = float(-20.0 * np.log10(np.abs(R.at(wpc))))
-    return Margins(gm, wpc, pm, wgc, ms=float(np.max(1.0 / np.abs(1.0 + H))) if ms else float("nan"))
+    return Margins(gm, wpc, pm, wgc, ms=_peak_sensitivity(H) if ms else float("nan"))
 
 
 def _phase_at(R, wq, w, ph):
@@ -330,7 +330,13 @@ def bandwidth(T, omega=None, level_db: float = -3.0) -> float:
 def peak_sensitivity(L, omega=None) -> float:
     """``max |1/(1 + L(j omega))|`` over the grid."""
     w = _grid() if omega is None else np.asarray(omega, float)
-    return float(np.max(1.0 / np.abs(1.0 + freq_eval(L, w))))
+    return _peak_sensitivity(freq_eval(L, w))
+
+
+def _peak_sensitivity(H) -> float:
+    """``max |1/(1 + L)|`` of a loop's response ``H`` on a grid: the rule :func:`peak_sensitivity` and
+    ``loop_margins(..., ms=True)`` share."""
+    return float(np.max(1.0 / np.abs(1.0 + H)))
 
 
 def bode_data(sys, omega) -> tuple[np.ndarray, np.ndarray]:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import InputError, SimulationError, renamed
 from ..fastcall import BufferedCall, buffered
-from ..jit import compiled_integrator, jit_available, jit_directory, jit_options
+from ..jit import build_integrator, jit_available, jit_directory, jit_options
 from ..model.params import Bench, require_bench
 from ..model.plant import Plant, plant_for
 from ..model.sampled import integration_grid
@@ -162,10 +162,6 @@ def interval_integrator(plant: Plant, scenario: Scenario, h: float, rtol: float 
                                 bool(jit) and jit_available())
 
 
-def _sampled_integrator(name: str, dae: dict, t_end: float, opts: dict, jit: bool):
-    return (compiled_integrator if jit else ca.integrator)(name, "idas", dae, 0.0, t_end, opts)
-
-
 @built_once(maxsize=32)
 def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, atol: float, jit: bool = False):
     dae, _ = _dae_functions(plant, s)
@@ -179,7 +175,7 @@ def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, a
     sub.pop("ff", None)
     if not s.n_u:
         sub.pop("u", None)
-    return _sampled_integrator("interval", sub, h, _options(rtol, atol, 0.0, nx=plant.nx), jit)
+    return build_integrator("interval", "idas", sub, 0.0, h, _options(rtol, atol, 0.0, nx=plant.nx), jit)
 
 
 def stretch_integrator(plant: Plant, scenario: Scenario, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, *,
@@ -203,7 +199,7 @@ def _stretch_integrator(plant: Plant, s: _ByStructure, rtol: float, atol: float,
     sub.pop("ff", None)
     if not s.n_u:
         sub.pop("u", None)
-    return _sampled_integrator("stretch", sub, 1.0, _options(rtol, atol, 0.0, nx=plant.nx), jit)
+    return build_integrator("stretch", "idas", sub, 0.0, 1.0, _options(rtol, atol, 0.0, nx=plant.nx), jit)
 
 
 def _integrable(dae: dict) -> dict:
@@ -218,13 +214,20 @@ def _integrable(dae: dict) -> dict:
 SPARSE_LU_STATES = 30
 
 
-def _options(rtol, atol, max_step, max_num_steps=200000, nx: int = 0):
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_num_steps, "calc_ic": True,
-            "show_eval_warnings": False}
+def _options(rtol, atol, max_step, max_num_steps=200000, nx: int = 0, sens_err: bool = True, dae: bool = True):
+    """The SUNDIALS options of the toolkit's integrators; ``sens_err=False``: the Gauss-Newton settings of
+    :func:`simulator` (forward sensitivities out of the error test, no second-order correction); ``dae=False``:
+    for CVODES (no consistent initial algebraic variables to compute)."""
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_num_steps, "show_eval_warnings": False}
+    if dae:
+        opts["calc_ic"] = True
     if max_step:
         opts["max_step_size"] = max_step
     if nx >= SPARSE_LU_STATES:
         opts["linear_solver"] = "csparse"
+    if not sens_err:
+        opts["fsens_err_con"] = False
+        opts["second_order_correction"] = False
     return opts
 
 
@@ -323,15 +326,10 @@ def _simulator(plant: Plant, s: _ByStructure, g: _Grid, rtol: float, atol: float
                max_num_steps: int, sens_err: bool = True, jit: bool | str = False):
     grid = g.values.tolist()
     dae, _ = _dae_functions(plant, s)
-    opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx)
+    opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx, sens_err=sens_err)
     if jit == "plant":  # the plant compiled once, the inputs an argument of it
         dae = _compiled_dae(plant, s)
-    if not sens_err:
-        opts["fsens_err_con"] = False
-        opts["second_order_correction"] = False
-    if jit == "structure":
-        return compiled_integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
-    return ca.integrator("sim", "idas", _integrable(dae), grid[0], list(grid), opts)
+    return build_integrator("sim", "idas", _integrable(dae), grid[0], grid, opts, jit == "structure")
 
 
 def ode_simulator(plant: Plant, scenario: Scenario, grid, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
@@ -343,8 +341,8 @@ def ode_simulator(plant: Plant, scenario: Scenario, grid, rtol: float = DEFAULT_
     ``xf`` on the grid. None where the algebraic equation is not affine in ``z`` (then :func:`simulator`).
 
     Why a second integrator: with forward sensitivities of a few parameters over a long recording (a calibration's
-    Jacobian), CVODES on the ODE cost 0.70x of IDAS on the DAE (0.23 s against 0.33 s, a 2 s rod-sine recording,
-    five directions, both compiled), the trajectories within 2e-7 of each other's range at rtol 1e-8
+    Jacobian), CVODES on the ODE cost 0.57-0.72x of IDAS on the DAE (a 2 s rod-sine recording, five directions,
+    both compiled: 356 ms against 498 ms), the trajectories within 2e-7 of each other's range at rtol 1e-8
     (tests/test_calibrate.py; BENCHMARKS.md "Calibration"). ``sensitivity_error_control`` and ``jit`` (True: the
     whole ODE compiled where there is a C compiler) as :func:`simulator`'s.
     """
@@ -360,16 +358,12 @@ def _ode_simulator(plant: Plant, s: _ByStructure, g: _Grid, rtol: float, atol: f
         ode, _ = eliminate_affine_z(dae["ode"], dae["alg"], dae["z"])
     except InputError:
         return None
-    opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx)
-    opts.pop("calc_ic")  # an IDAS option: an ODE has no algebraic variables to make consistent
-    if not sens_err:
-        opts["fsens_err_con"] = False
-        opts["second_order_correction"] = False
+    opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx, sens_err=sens_err, dae=False)
     d = {"x": dae["x"], "t": dae["t"], "p": dae["p"], "ode": ode}
     if dae["u"].numel():
         d["u"] = dae["u"]
     grid = g.values.tolist()
-    return (compiled_integrator if jit else ca.integrator)("ode_sim", "cvodes", d, grid[0], grid, opts)
+    return build_integrator("ode_sim", "cvodes", d, grid[0], grid, opts, jit)
 
 
 def _start(bench: Bench, plant: Plant, scenario: Scenario, compensator, t, x0, p):

@@ -25,7 +25,7 @@ from typing import Protocol, runtime_checkable
 import casadi as ca
 import numpy as np
 
-from ...jit import compiled_integrator, jit_available
+from ...jit import build_integrator, jit_available
 
 __all__ = ["FRSystem", "SineStreamOptions", "FRPoint", "sine_stream_point", "sine_stream_dae", "sine_stream_integrator",
            "estimate_fundamentals", "schroeder_phases", "multisine_point"]
@@ -141,8 +141,7 @@ def _grid_integrator(name, xs, zs, tau, pf, ode, alg, outputs, samples, chunk_pe
     n = samples * chunk_periods
     grid = np.linspace(0.0, 2 * math.pi * chunk_periods, n + 1)
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, "show_eval_warnings": False}
-    build = compiled_integrator if jit and jit_available() else ca.integrator
-    integ = build(name, "idas", dae, 0.0, list(grid), opts)
+    integ = build_integrator(name, "idas", dae, 0.0, list(grid), opts, jit)
     yfun = ca.Function(name + "_y", [xs, zs, pf, tau], outputs).map(n + 1, "serial")
     return integ, yfun, grid
 
