@@ -17,6 +17,7 @@ What the page computes is :class:`~pneuforce.app.studio_state.Design`'s; this mo
 
 from __future__ import annotations
 
+import functools
 import json
 import threading
 
@@ -49,20 +50,22 @@ def _bode_figure(title: str, y_label: str):
     return f
 
 
-_LIVE_INPUT = []
-
-
-def _live_input(pn, **kw):
+@functools.cache
+def _live_input_class(pn):
     """A number input whose edit reaches the server's handler at once. Panel holds a change that comes from the
     browser for 50 ms (``Reactive._debounce``) to gather the several properties one edit can send; an edited
     number sends one, its ``value``, and the 50 ms were a fifth of a gain change's round trip (docs/studio.md D3).
-    Panel's own hook for that is the class's ``_priority_changes``, hence a subclass."""
-    if not _LIVE_INPUT:
-        class LiveFloatInput(pn.widgets.FloatInput):
-            _priority_changes = ["value"]
+    Panel's own hook for that is the class's ``_priority_changes``, hence a subclass (made once, Panel imported
+    lazily)."""
 
-        _LIVE_INPUT.append(LiveFloatInput)
-    return _LIVE_INPUT[0](**kw)
+    class LiveFloatInput(pn.widgets.FloatInput):
+        _priority_changes = ["value"]
+
+    return LiveFloatInput
+
+
+def _live_input(pn, **kw):
+    return _live_input_class(pn)(**kw)
 
 
 class Studio:
