@@ -167,3 +167,75 @@ def test_a_long_grid_integrates_on_its_own_buffers_with_the_same_result(monkeypa
     own = S.simulate(b, sc, 0.3)
     for k in ("F_e", "P1", "P2", "Cv", "q"):
         assert np.array_equal(kept[k], own[k]), k
+
+
+def _sampled_scenario(T: float = 0.3):
+    """A 1500 N step with a 5 mm / 3 Hz rod sine given as its samples at 1 kHz (spline): a sampled input whose
+    samples are knots of the integration grid."""
+    from pneuforce.model.profiles import RodSampled
+
+    ts = np.arange(int(round(T / 1e-3)) + 1) * 1e-3
+    w = 2 * np.pi * 3.0
+    return Scenario(Step(final=1500.0, t_step=0.05),
+                    RodSampled(ts, 0.005 * np.sin(w * ts), 0.005 * w * np.cos(w * ts), -0.005 * w**2 * np.sin(w * ts),
+                               "spline"))
+
+
+@pytest.mark.parametrize("dt", [1e-3, 1e-2 / 3])
+def test_a_grid_above_the_long_limit_is_integrated_in_pieces_to_the_tolerance(bench, monkeypatch, dt):
+    """docs/signals.md S3: above ``LONG_GRID`` points the grid is integrated in pieces of at most ``PIECE_POINTS``
+    points that meet at output points, IDAS restarted at each from where the piece before ended. The limits are
+    made small here (50 and 23 points) so that a 0.3 s run takes 14-18 pieces. Against the run in one piece at
+    rtol = atol = 1e-9: measured 3.3e-9 (dt 1 ms) and 4.0e-9 of the force's range, 2.1e-8 and 5.3e-8 of the
+    pressures' at the worst output point (the restarts' own error, at the integration's tolerance); the bound is
+    1e-7 of the range. ``dt = 1/300 s`` puts output points between the samples, so pieces end on output points
+    that are not knots."""
+    import pneuforce.analysis.simulate as S
+
+    sc = _sampled_scenario()
+    t = np.linspace(0.0, 0.3, int(round(0.3 / dt)) + 1)
+    whole = simulate(bench, sc, 0.3, t=t, rtol=1e-9, atol=1e-9)
+    monkeypatch.setattr(S, "LONG_GRID", 50)
+    monkeypatch.setattr(S, "PIECE_POINTS", 23)
+    tg, out = S.integration_grid(t, sc.knots())
+    pieces = S.grid_pieces(tg.size, out)
+    assert pieces[0][0] == 0 and pieces[-1][1] == tg.size - 1 and len(pieces) >= 14
+    assert all(b - a + 1 <= 23 for a, b in pieces) and all(p[1] == q[0] for p, q in zip(pieces, pieces[1:]))
+    assert {b for _, b in pieces} <= set(out.tolist())  # every piece ends on an output point
+    cut = simulate(bench, sc, 0.3, t=t, rtol=1e-9, atol=1e-9)
+    assert np.array_equal(cut.t, whole.t)
+    for k in ("F_e", "P1", "P2"):
+        assert np.abs(cut[k] - whole[k]).max() <= 1e-7 * np.ptp(whole[k]), k
+
+
+def test_a_piece_runs_to_the_next_output_point_when_none_falls_within_its_limit(monkeypatch):
+    """Outputs every 10 grid points and a limit of 4 points: each piece is one output interval of 11 points; a
+    grid of at most ``LONG_GRID`` points is one piece."""
+    import pneuforce.analysis.simulate as S
+
+    out = np.arange(0, 101, 10)
+    assert S.grid_pieces(101, out) == [(0, 100)]
+    monkeypatch.setattr(S, "LONG_GRID", 10)
+    assert S.grid_pieces(101, out, limit=4) == [(a, a + 10) for a in range(0, 100, 10)]
+    assert S.grid_pieces(101, out, limit=25) == [(0, 20), (20, 40), (40, 60), (60, 80), (80, 100)]
+
+
+def test_a_failure_in_a_later_piece_reports_its_time_and_the_partial_from_the_start(bench, monkeypatch):
+    """The failing step of test_failure_reports_time_state_and_partial, integrated in pieces of 4 points: the
+    failure is located inside its piece (the same time, 0.05 s, as in one piece) and the partial result starts at
+    t = 0 with the pieces before it (the same signals as the one-piece partial to the integration's tolerance)."""
+    import pneuforce.analysis.simulate as S
+
+    sc = Scenario(Step(final=3000.0, t_step=0.05, t_rise=1e-4))
+    with pytest.raises(SimulationError) as whole:
+        simulate(bench, sc, 0.2, dt=0.005, max_num_steps=20)
+    monkeypatch.setattr(S, "LONG_GRID", 10)
+    monkeypatch.setattr(S, "PIECE_POINTS", 4)
+    with pytest.raises(SimulationError) as cut:
+        simulate(bench, sc, 0.2, dt=0.005, max_num_steps=20)
+    e, w = cut.value, whole.value
+    assert e.t_fail == pytest.approx(0.05) and w.t_fail == pytest.approx(0.05)
+    assert not e.partial.complete and np.array_equal(e.partial.t, w.partial.t)
+    for k in ("F_e", "P1", "P2"):
+        assert np.abs(e.partial[k] - w.partial[k]).max() <= 1e-6 * max(np.ptp(w.partial[k]), 1.0), k
+    assert "IDA_TOO_MUCH_WORK" in str(e) and "t = 0.05 s" in str(e)

@@ -14,7 +14,8 @@ import time
 import casadi as ca
 import numpy as np
 
-from ..errors import InputError, SimulationError, renamed
+from .. import threads
+from ..errors import InputError, renamed
 from ..fastcall import BufferedCall, buffered
 from ..jit import build_integrator, jit_available, jit_directory, jit_options
 from ..model.params import Bench, require_bench
@@ -24,18 +25,21 @@ from ..model.signals import Scenario
 from ..threads import built_once
 from .operating import consistent_z
 from .simcheck import check_run_memory, check_sampled_span, check_scenario, initial_state, output_grid
+from .simfailure import locate_failure
 from .simresult import SimulationResult, outputs_on_grid
 
 __all__ = ["SimulationResult", "simulate", "simulator", "ode_simulator", "dae_functions", "explicit_ode",
-           "interval_integrator", "stretch_integrator",
+           "interval_integrator", "stretch_integrator", "piece_simulator", "grid_pieces",
            "eliminate_affine_z", "compiled_core", "jit_available",
            "jit_directory", "jit_options"]
 
 #: IDAS's default tolerances: relative, and absolute on the scaled states
 DEFAULT_RTOL = 1e-6
 DEFAULT_ATOL = 1e-7  # on the scaled states (order one): 0.01 Pa, 1e-4 N, ...
-#: output grids longer than this many points integrate on buffers of their own, freed after the run
+#: integration grids longer than this many points are integrated in pieces of at most :data:`PIECE_POINTS`
+#: points, each on an integrator and buffers of its own, freed after the piece (docs/signals.md S3)
 LONG_GRID = 20_000
+PIECE_POINTS = 10_000
 
 
 class _ByStructure:
@@ -253,12 +257,17 @@ def simulator(plant: Plant, scenario: Scenario, grid, rtol: float = DEFAULT_RTOL
       forward sensitivities repay; in a plain simulation it may or may not (BENCHMARKS.md, "Calibration" and
       "Load simulation").
     """
+    return _simulator(plant, _ByStructure(scenario, compensator), _Grid(grid), float(rtol),
+                      float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control),
+                      _jit_mode(jit))
+
+
+def _jit_mode(jit) -> bool | str:
+    """:func:`simulator`'s ``jit`` as False, ``"structure"`` or ``"plant"`` (False without a C compiler)."""
     mode = {False: False, None: False, True: "structure", "structure": "structure", "plant": "plant"}.get(jit)
     if mode is None:
         raise InputError(f"jit = {jit!r}: False, True ('structure') or 'plant'")
-    return _simulator(plant, _ByStructure(scenario, compensator), _Grid(grid), float(rtol),
-                      float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control),
-                      mode if jit_available() else False)
+    return mode if jit_available() else False
 
 
 class _Grid:
@@ -321,15 +330,20 @@ def _compiled_feedforward(plant: Plant, s: _ByStructure) -> ca.Function:
     return ca.Function("ff_compiled", ins, ff.call(ins), ff.name_in(), ff.name_out(), jit_options())
 
 
-@built_once(maxsize=64)
-def _simulator(plant: Plant, s: _ByStructure, g: _Grid, rtol: float, atol: float, max_step: float,
-               max_num_steps: int, sens_err: bool = True, jit: bool | str = False):
-    grid = g.values.tolist()
+def _build_simulator(plant: Plant, s: _ByStructure, grid: np.ndarray, rtol: float, atol: float, max_step: float,
+                     max_num_steps: int, sens_err: bool = True, jit: bool | str = False):
+    grid = np.asarray(grid, float).tolist()
     dae, _ = _dae_functions(plant, s)
     opts = _options(rtol, atol, max_step, max_num_steps, nx=plant.nx, sens_err=sens_err)
     if jit == "plant":  # the plant compiled once, the inputs an argument of it
         dae = _compiled_dae(plant, s)
     return build_integrator("sim", "idas", _integrable(dae), grid[0], grid, opts, jit == "structure")
+
+
+@built_once(maxsize=64)
+def _simulator(plant: Plant, s: _ByStructure, g: _Grid, rtol: float, atol: float, max_step: float,
+               max_num_steps: int, sens_err: bool = True, jit: bool | str = False):
+    return _build_simulator(plant, s, g.values, rtol, atol, max_step, max_num_steps, sens_err, jit)
 
 
 def ode_simulator(plant: Plant, scenario: Scenario, grid, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
@@ -465,18 +479,13 @@ def simulate(
     p = plant.param_vector(bench)
     t = output_grid(t, t_end, dt)
     theta, dae, inputs_fun, warnings, x_init, z_init = _start(bench, plant, scenario, compensator, t, x0, p)
-    pf = np.concatenate([p, theta])
     tg, out = integration_grid(t, scenario.knots())
     check_run_memory(plant, tg.size, t.size)
-    max_step = _sampled_max_step(max_step, scenario)
-    integ = simulator(plant, scenario, tg, rtol, atol, max_step, max_num_steps, compensator, jit=jit)
+    tols = (rtol, atol, _sampled_max_step(max_step, scenario), max_num_steps)
+    integ = simulator(plant, scenario, tg, *tols, compensator, jit=jit) if tg.size <= LONG_GRID else None
     tic = time.perf_counter()
-    try:
-        xs, zs = _integrate(integ, plant, scenario, tg, out, x_init, z_init, pf)
-    except RuntimeError as exc:
-        _locate_failure(plant, scenario, theta, t, x_init, z_init, p, (rtol, atol, max_step, max_num_steps),
-                        bench, exc, inputs_fun, time.perf_counter() - tic, compensator)
-        raise  # pragma: no cover - _locate_failure always raises
+    xs, zs = _run(integ, bench, plant, scenario, compensator, t, tg, out, (x_init, z_init), (p, theta), inputs_fun,
+                  tols, jit, tic)
     wall = time.perf_counter() - tic
     sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
     return SimulationResult(t, sig, bench, scenario, wall, meta=_result_meta(scenario, warnings))
@@ -492,13 +501,44 @@ def _result_meta(scenario: Scenario, warnings: list) -> dict:
     return meta
 
 
-def _integrate(integ, plant: Plant, scenario: Scenario, tg, out, x_init, z_init, pf):
+def _run(integ, bench, plant, scenario, compensator, t, tg, out, start, params, inputs_fun, tols, jit, tic):
+    """The run over the integration grid ``tg``: by ``integ`` at once, or, when ``integ`` is None (a grid of more
+    than :data:`LONG_GRID` points), piece by piece (:func:`grid_pieces`), each piece on an integrator built for it
+    and freed with it, started from the state the piece before ended in (docs/signals.md S3). The scaled states
+    and algebraic variables at the output times ``t``; a failure located within its piece (SimulationError)."""
+    x_init, z_init = start
+    p, theta = params
+    pf = np.concatenate([p, theta])
+    xs, zs = np.empty((plant.nx, t.size)), np.empty((plant.nz, t.size))
+    done = 0  # outputs filled
+    for a, b in grid_pieces(tg.size, out):
+        k = int(np.searchsorted(out, b))  # the output index of the piece's last point
+        piece = integ if integ is not None else piece_simulator(plant, scenario, tg[a:b + 1], tols, compensator, jit)
+        try:
+            xp, zp = _integrate(piece, plant, scenario, tg[a:b + 1], out[done:k + 1] - a, x_init, z_init, pf,
+                                kept=integ is not None)
+        except RuntimeError as exc:
+            locate_failure(plant, scenario, theta, t[done:], x_init, z_init, p, tols, bench, exc, inputs_fun,
+                           time.perf_counter() - tic,
+                           lambda g: piece_simulator(plant, scenario, g, tols, compensator, False),
+                           dae_functions(plant, scenario, compensator)[0].get("ff"),
+                           (t[:done], xs[:, :done], zs[:, :done]) if done else None)
+            raise  # pragma: no cover - locate_failure always raises
+        xs[:, done:k + 1], zs[:, done:k + 1] = xp, zp
+        x_init, z_init = xp[:, -1] * plant.x_scale, zp[:, -1] * plant.z_scale
+        done = k  # the next piece starts at this output point
+        del piece, xp, zp
+    return xs, zs
+
+
+def _integrate(integ, plant: Plant, scenario: Scenario, tg, out, x_init, z_init, pf, kept: bool = True):
     """One IDAS run over the integration grid ``tg``: the scaled states and algebraic variables at the output
-    points ``out`` (scaled, as IDAS holds them); ``RuntimeError`` when IDAS fails or returns a non-finite state."""
+    points ``out`` (scaled, as IDAS holds them); ``RuntimeError`` when IDAS fails or returns a non-finite state.
+    ``kept``: the integrator is a cached one, whose buffers are kept for its next run (pneuforce.fastcall); a
+    piece's integrator of a long grid is not, and its buffers (the inputs and every state at every point) go with
+    the call."""
     args = {"u": scenario.integrator_u(tg)} if scenario.n_u else {}
-    # a long grid's buffers (the inputs and every state at every point) are this call's alone and go with it; a
-    # short one's are kept for the next run of the same integrator (pneuforce.fastcall)
-    call = buffered(integ) if tg.size <= LONG_GRID else BufferedCall(integ)
+    call = buffered(integ) if kept else BufferedCall(integ)
     r = call(x0=x_init / plant.x_scale, z0=z_init / plant.z_scale if plant.nz else [], p=pf, copy=False, **args)
     del args
     xs = r["xf"][:, out]  # copies: the views in r are the buffers'
@@ -509,72 +549,35 @@ def _integrate(integ, plant: Plant, scenario: Scenario, tg, out, x_init, z_init,
     return xs, zs
 
 
+def grid_pieces(n: int, out: np.ndarray, limit: int | None = None) -> list[tuple[int, int]]:
+    """The pieces ``(first, last)`` an integration grid of ``n`` points is integrated in: the whole grid up to
+    :data:`LONG_GRID` points, else pieces of at most ``limit`` (:data:`PIECE_POINTS`) points that meet at output
+    points ``out`` (a piece reaches the next output point when none falls within the limit)."""
+    if n <= LONG_GRID:
+        return [(0, n - 1)]
+    limit = PIECE_POINTS if limit is None else limit
+    pieces, a = [], 0
+    while a < n - 1:
+        j = int(np.searchsorted(out, a + limit - 1, side="right")) - 1
+        b = int(out[j]) if out[j] > a else int(out[np.searchsorted(out, a, side="right")])
+        pieces.append((a, b))
+        a = b
+    return pieces
+
+
+def piece_simulator(plant: Plant, scenario: Scenario, grid: np.ndarray, tols: tuple, compensator, jit):
+    """An integrator over ``grid`` built as :func:`simulator` builds it (the same DAE and options; ``tols``: ``rtol,
+    atol, max_step, max_num_steps``) but not kept: one piece of a long grid, or a prefix of a failed run's grid
+    (:mod:`pneuforce.analysis.simfailure`). It holds memory in proportion to its grid (CasADi's dense patterns of
+    the inputs and outputs, about 27 integers a point for the 13-state plant) until it is dropped."""
+    with threads.BUILD_LOCK:  # read at call time: a forked child has its own
+        return _build_simulator(plant, _ByStructure(scenario, compensator), grid, *map(float, tols[:3]),
+                                int(tols[3]), True, _jit_mode(jit))
+
+
 def _sampled_max_step(max_step: float, scenario: Scenario) -> float:
     """The caller's step limit, tightened to what the sampled signals allow (0: none), docs/signals.md S1."""
     limit = scenario.max_step()
     if not limit:
         return max_step
     return min(max_step, limit) if max_step else limit
-
-
-def _idas_reason(exc: BaseException) -> str:
-    text = str(exc)
-    for tag in ("IDA_TOO_MUCH_WORK", "IDA_CONV_FAIL", "IDA_ERR_FAIL", "IDA_REP_RES_ERR", "IDA_RES_FAIL",
-                "IDA_LSETUP_FAIL", "IDA_LSOLVE_FAIL", "IDA_CONSTR_FAIL", "IDA_TOO_MUCH_ACC", "non-finite"):
-        if tag in text:
-            return tag
-    return text.splitlines()[-1] if text else type(exc).__name__
-
-
-def _locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, exc, inputs_fun, wall,
-                    compensator=None):
-    """Find the last output time IDAS reaches and raise SimulationError with the partial result.
-
-    IDAS is restarted over prefixes of the output grid (bisection, about log2(N) runs):
-    the same steps are taken as in the failed run, so the prefix that succeeds is
-    exactly what the failed run had computed.
-    """
-    pf = np.concatenate([p, theta])
-    x0s = x_init / plant.x_scale
-    z0s = z_init / plant.z_scale if plant.nz else []
-    tg, on_grid = integration_grid(t, scenario.knots())
-    ug = scenario.integrator_u(tg)
-
-    def run(k):  # integrate over t[0..k]; None on failure
-        try:
-            dae_c = _integrable(dae_functions(plant, scenario, compensator)[0])
-            n = int(on_grid[k]) + 1
-            integ = ca.integrator("sim_prefix", "idas", dae_c, t[0], list(tg[:n]), _options(*tols, nx=plant.nx))
-            r = integ(x0=x0s, z0=z0s, p=pf, **({"u": ug[:, :n]} if scenario.n_u else {}))
-        except RuntimeError:
-            return None
-        sel = np.searchsorted(tg[:n], t[: k + 1])
-        r = {"xf": np.asarray(r["xf"])[:, sel], "zf": np.asarray(r["zf"])[:, sel] if plant.nz else None}
-        xs = np.asarray(r["xf"])
-        if not np.all(np.isfinite(xs)):
-            return None
-        return xs, (np.asarray(r["zf"]) if plant.nz else np.zeros((0, xs.shape[1])))
-
-    lo, hi, best = 0, t.size - 1, None  # t[lo] reachable, t[hi] not
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        out = run(mid)
-        if out is None:
-            hi = mid
-        else:
-            lo, best = mid, out
-    if best is None:
-        xs, zs = x0s.reshape(-1, 1), np.asarray(z0s, float).reshape(-1, 1) if plant.nz else np.zeros((0, 1))
-    else:
-        xs, zs = best
-    tp = t[: lo + 1]
-    sig = outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun,
-                           dae_functions(plant, scenario, compensator)[0].get("ff"), scenario.u_columns(tp))
-    partial = SimulationResult(tp, sig, bench, scenario, wall, complete=False)
-    state = {name: float(sig[name][-1]) for name in plant.state_names}
-    shown = ", ".join(f"{k} = {v:.6g}" for k, v in state.items())
-    raise SimulationError(
-        f"IDAS failed between t = {tp[-1]:.6g} s and t = {t[lo + 1]:.6g} s ({_idas_reason(exc)}); "
-        f"last state reached: {shown}",
-        t_fail=float(tp[-1]), state=state, partial=partial,
-    ) from exc
