@@ -200,7 +200,8 @@ def test_a_grid_above_the_long_limit_is_integrated_in_pieces_to_the_tolerance(be
     tg, out = S.integration_grid(t, sc.knots())
     pieces = S.grid_pieces(tg.size, out)
     assert pieces[0][0] == 0 and pieces[-1][1] == tg.size - 1 and len(pieces) >= 14
-    assert all(b - a + 1 <= 23 for a, b in pieces) and all(p[1] == q[0] for p, q in zip(pieces, pieces[1:]))
+    assert all(b - a + 1 <= 23 for a, b in pieces)
+    assert all(p[1] == q[0] for p, q in zip(pieces, pieces[1:], strict=False))
     assert {b for _, b in pieces} <= set(out.tolist())  # every piece ends on an output point
     cut = simulate(bench, sc, 0.3, t=t, rtol=1e-9, atol=1e-9)
     assert np.array_equal(cut.t, whole.t)
