@@ -56,12 +56,64 @@ _QTY = re.compile(rf"^\s*({_NUM})\s*(.*?)\s*$", re.IGNORECASE)
 
 @functools.cache
 def unit_registry():
-    """The toolkit's pint registry (built on first use): pint's defaults plus the normal litre."""
+    """The toolkit's pint registry (built on first use): pint's defaults plus the normal litre.
+
+    pint parses its definition files at every start (0.3 s, a third of a command's bench loading); its own disk
+    cache (``cache_folder``) keeps the parsed result, but it writes each file in place, so a process started beside
+    the one writing (the test workers, a sweep's workers) could read half a file. The cache is therefore built in a
+    folder of this process's own and published whole by one rename (:func:`_registry_cache`); one that cannot be
+    read is set aside and the registry parsed afresh (docs/conventions.md U10).
+    """
     import pint
 
-    ureg = pint.UnitRegistry()
+    folder = _registry_cache(pint)
+    try:
+        ureg = pint.UnitRegistry(cache_folder=folder) if folder else pint.UnitRegistry()
+    except Exception:  # a damaged cache (pickle, EOF, OS errors): without it, and not again
+        _set_aside(folder)
+        ureg = pint.UnitRegistry()
     ureg.define("normal_litre = liter = Nl = NL")
     return ureg
+
+
+def _registry_cache(pint) -> str | None:
+    """The folder of pint's parsed definitions, one per pint version and definition file (its size and time): built
+    on first use in a temporary folder beside it and renamed into place complete; None where nothing can be kept
+    (``PNEUFORCE_JIT_CACHE=off``, the toolkit's switch for its caches, or a folder that cannot be written)."""
+    import os
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    env = os.environ.get("PNEUFORCE_JIT_CACHE", "")
+    if env.lower() in ("0", "off"):
+        return None
+    try:
+        defs = Path(pint.__file__).parent / "default_en.txt"
+        st = defs.stat()
+        root = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "pneuforce"
+        folder = root / f"pint-{pint.__version__}-{st.st_size}-{st.st_mtime_ns}"
+        if folder.is_dir():
+            return str(folder)
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = tempfile.mkdtemp(prefix=".pint-", dir=root)
+        try:
+            pint.UnitRegistry(cache_folder=tmp)  # parses and writes the cache, in this process's folder alone
+            os.rename(tmp, folder)  # whole or not at all; another process's folder may have come first
+        except OSError:
+            pass
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return str(folder) if folder.is_dir() else None
+    except OSError:
+        return None
+
+
+def _set_aside(folder: str | None) -> None:
+    if folder:
+        import shutil
+
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _known(si_unit: str) -> str:

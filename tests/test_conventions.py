@@ -355,3 +355,50 @@ def test_the_bench_file_reader_moved_and_its_old_path_still_answers():
         assert params.load_bench is benchfile.load_bench
     with pytest.raises(AttributeError):
         params.no_such_name  # noqa: B018
+
+
+def _spellings():
+    from pneuforce.units import EXAMPLES
+
+    return [(si, u) for si, us in EXAMPLES.items() for u in us if si != "-"]
+
+
+def test_the_unit_registry_cache_is_published_whole_and_reads_as_the_parsed_one(tmp_path, monkeypatch):
+    """docs/conventions.md U10: pint's parsed definitions kept between processes, built in a folder of the process's
+    own and renamed into place; a registry read from it converts every spelling the toolkit shows exactly as one
+    parsed afresh; with the toolkit's caches off nothing is written."""
+    import pint
+
+    from pneuforce.units import _registry_cache, unit_registry
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("PNEUFORCE_JIT_CACHE", raising=False)
+    folder = _registry_cache(pint)
+    assert folder and Path(folder).parent == tmp_path / "pneuforce"
+    assert any(Path(folder).glob("*.pickle"))
+    assert [p.name for p in (tmp_path / "pneuforce").iterdir()] == [Path(folder).name]  # no temporary left
+    cached, fresh = unit_registry.__wrapped__(), pint.UnitRegistry()
+    fresh.define("normal_litre = liter = Nl = NL")
+    for si, u in _spellings():
+        assert cached.Quantity(1.0, u).to(si).magnitude == fresh.Quantity(1.0, u).to(si).magnitude, u
+    assert _registry_cache(pint) == folder  # found, not built again
+    monkeypatch.setenv("PNEUFORCE_JIT_CACHE", "off")
+    assert _registry_cache(pint) is None
+
+
+def test_a_damaged_unit_registry_cache_is_set_aside(tmp_path, monkeypatch):
+    """Cut files in the cache (a disk that filled up): the registry is parsed afresh, the units convert, and the
+    damaged folder is removed so that the next process builds it again."""
+    import pint
+
+    from pneuforce.units import _registry_cache, unit_registry
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.delenv("PNEUFORCE_JIT_CACHE", raising=False)
+    folder = Path(_registry_cache(pint))
+    for f in folder.glob("*.pickle"):
+        f.write_bytes(f.read_bytes()[:100])
+    ureg = unit_registry.__wrapped__()
+    assert ureg.Quantity(3.0, "bar").to("Pa").magnitude == pytest.approx(3e5)
+    assert ureg.Quantity(60.0, "Nl/min").to("m^3/s").magnitude == pytest.approx(1e-3)
+    assert not folder.exists()
