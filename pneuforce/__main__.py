@@ -1,7 +1,5 @@
 """``python -m pneuforce``: the command line."""
 
-import sys
+from .app.cli import console
 
-from .app.cli import main
-
-sys.exit(main())
+console()

@@ -142,3 +142,17 @@ def test_the_bode_overlay_is_still_importable_from_the_figures_module():
     from pneuforce.app.figures import bode_overlay
 
     assert bode_overlay is home
+
+
+def test_the_program_ends_without_the_teardown_but_with_its_output_and_status(tmp_path):
+    """``python -m pneuforce`` (and the ``pneuforce`` script) end by ``os._exit`` after the exit handlers and a flush
+    of the standard streams (pneuforce.app.cli.console): a large JSON answer through a pipe arrives whole, the
+    status of an error is kept."""
+    p = subprocess.run([sys.executable, "-m", "pneuforce", "bench", "show", "bertolino2025", "--json"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    answer = json.loads(p.stdout)  # whole: it parses (about 10 kB through the pipe)
+    assert answer["bench"] == "bertolino2025" and len(answer["parameters"]) > 40 and len(p.stdout) > 10_000
+    p = subprocess.run([sys.executable, "-m", "pneuforce", "simulate", "no_such_bench"], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 2 and "no bench named 'no_such_bench'" in p.stderr

@@ -8,9 +8,11 @@ no traceback.
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import os
 import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -210,7 +212,6 @@ def _sigterm_as_interrupt():
     command runs, so a stopped command cleans up as Ctrl-C does: the outputs it was writing are left as they were
     (docs/conventions.md U7). Elsewhere (a thread, an embedding program's own handler) nothing is changed."""
     import signal
-    import threading
 
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -251,5 +252,24 @@ def _run(args) -> int:
         return 1
 
 
+def console() -> None:
+    """The ``pneuforce`` program: :func:`main`, then the process ends without the interpreter's teardown.
+
+    Python's exit clears every module one by one (about 1,700 once the plant, scipy, python-control and matplotlib
+    are loaded) and collects their objects: 0.3-0.5 s after a command whose work is done and written (measured on
+    ``pneuforce report``, BENCHMARKS.md "Report"). The exit handlers are still run and the standard streams flushed;
+    only the teardown is skipped, and only when no other thread is left (one would be joined by a normal exit)."""
+    code = main()
+    if threading.active_count() > 1:
+        sys.exit(code)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can reach it
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()
