@@ -257,8 +257,9 @@ def console() -> None:
 
     Python's exit clears every module one by one (about 1,700 once the plant, scipy, python-control and matplotlib
     are loaded) and collects their objects: 0.3-0.5 s after a command whose work is done and written (measured on
-    ``pneuforce report``, BENCHMARKS.md "The report's parts side by side"). The exit handlers are still run and the standard streams flushed;
-    only the teardown is skipped, and only when no other thread is left (one would be joined by a normal exit)."""
+    ``pneuforce report``, BENCHMARKS.md "The report's parts side by side"). The exit handlers are still run and the
+    standard streams flushed; only the teardown is skipped, and only when no other thread is left (one would be
+    joined by a normal exit)."""
     code = main()
     if threading.active_count() > 1:
         sys.exit(code)
