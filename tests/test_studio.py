@@ -178,11 +178,14 @@ def test_a_saved_bench_loads_back_and_a_bad_value_is_answered_in_place(server, b
     shutil.copy(saved[0], out)
     b = load_bench(out)
     assert (b.K_p, b.K_i) == (page["K_p"], page["K_i"]) and b.provenance["K_p"] == "tuned"
-    # the bench's parameters are built when their group is opened: open the one that holds C_max
+    # the bench's parameters are built when their group is chosen: choose the one that holds C_max, as a user does
+    # (the select's option picked and its change event fired)
     from pneuforce.app.studio_state import page_groups
 
     i = next(j for j, (_, keys) in enumerate(page_groups(load_bench("bertolino2025"))) if "C_max" in keys)
-    d.execute_script(FIND + f"findAll(document.body, 'accordion-header')[{i}].click();")
+    sel = d.execute_script(FIND + "return inner('pf-group', 'select');")
+    d.execute_script("arguments[0].selectedIndex = arguments[1]; "
+                     "arguments[0].dispatchEvent(new Event('change', {bubbles: true}));", sel, i + 1)
     _until(lambda: d.execute_script(FIND + "return find(document.body, 'pf-p-C_max') !== null;"))
     d.execute_script(FIND + "const e = find(document.body, 'pf-p-C_max'); if (e) e.scrollIntoView();")
     _type(d, "pf-p-C_max", "-1")

@@ -62,18 +62,28 @@ def test_the_export_and_the_groups(bench):
 
 @pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")  # Panel 1.9 renames name and button_type;
 def test_a_group_of_the_page_is_built_when_opened_with_the_designs_values(bench):  # the floor (1.5) has only these
-    """The bench's parameters on the page are built when their group opens (docs/studio.md D3), from the design's
-    current values, and a change there goes to the design as an input built at the start would."""
+    """The bench's parameters on the page are built when their group is chosen (docs/studio.md D3), from the design's
+    current values, once: a change there goes to the design as an input built at the start would, and a group
+    chosen again shows the same inputs."""
     from pneuforce.app.studio import Studio
 
     s = Studio("bertolino2025")
     assert s.params == {}
     s.state.set_value("C_max", 1.1e-7)
     i = next(j for j, (_, keys) in enumerate(s._groups) if "C_max" in keys)
-    s.accordion.active = [i]
+    s.group.value = i
     assert s.params["C_max"].value == 1.1e-7 and set(s._groups[i][1]) <= set(s.params)
+    assert list(s.group_inputs.objects) == [s.params[k] for k in s._groups[i][1]]
     s.params["C_max"].value = 1.2e-7
     assert s.state.bench.C_max == 1.2e-7
+    other = (i + 1) % len(s._groups)  # another group, then back: the same inputs, not built again
+    s.group.value = other
+    assert list(s.group_inputs.objects) == [s.params[k] for k in s._groups[other][1]]
+    kept = s.params["C_max"]
+    s.group.value = i
+    assert s.params["C_max"] is kept and s.group_inputs.objects[s._groups[i][1].index("C_max")] is kept
+    s.group.value = -1
+    assert list(s.group_inputs.objects) == []
 
 
 @pytest.mark.filterwarnings("ignore::PendingDeprecationWarning")

@@ -85,8 +85,6 @@ class Studio:
         # the bench's parameters: each group's inputs built when its card is first opened (sixty inputs were most of
         # the page's first paint; docs/studio.md D3)
         self._groups = page_groups(b)
-        groups = [(g, pn.Column(pn.pane.Markdown(f"{len(keys)} parameters: {', '.join(keys)}", css_classes=["pf-lazy"]),
-                                sizing_mode="stretch_width")) for g, keys in self._groups]
         for k, w in self.gains.items():
             w.param.watch(lambda ev, key=k: self._set(key, ev.new, ev), "value")
         self.targets = {"gm": pn.widgets.FloatInput(name="GM >= [dB]", value=10.0, css_classes=["pf-gm"]),
@@ -114,8 +112,12 @@ class Studio:
         grid = gridplot([[f] for f in figs], merge_tools=True, toolbar_location="right", sizing_mode="stretch_width")
         self.bode = pn.Column(pn.pane.Bokeh(grid, sizing_mode="stretch_width"), sizing_mode="stretch_width")
         self._build_runs(ColumnDataSource)
-        self.accordion = pn.Accordion(*groups, sizing_mode="stretch_width", css_classes=["pf-groups"])
-        self.accordion.param.watch(self._open_groups, "active")
+        # one group's inputs at a time, chosen by name: a card per group (Panel's Accordion) was 41 of the page's
+        # 254 Bokeh models, each built, sent and laid out in the first paint (docs/studio.md D3)
+        self.group = pn.widgets.Select(name="group", options={"(choose a group)": -1, **{
+            f"{g} ({len(keys)})": i for i, (g, keys) in enumerate(self._groups)}}, value=-1, css_classes=["pf-group"])
+        self.group_inputs = pn.Column(sizing_mode="stretch_width", css_classes=["pf-group-inputs"])
+        self.group.param.watch(self._open_group, "value")
         self.download_bench = pn.widgets.FileDownload(callback=self._bench_file, filename=f"{b.name}_tuned.toml",
                                                       label="Save bench (TOML)", css_classes=["pf-save"])
         self.download_c = pn.widgets.FileDownload(callback=self._c_zip, filename=f"{b.name}_pi_c.zip",
@@ -124,25 +126,25 @@ class Studio:
         self.sidebar = [pn.pane.Markdown(f"**{b.name}**: {b.title}" if getattr(b, "title", "") else f"**{b.name}**"),
                         pn.pane.Markdown("### PI gains"), *self.gains.values(),
                         pn.pane.Markdown("### Design to targets"), *self.targets.values(), self.design_button,
-                        pn.pane.Markdown("### Bench parameters"), self.accordion,
+                        pn.pane.Markdown("### Bench parameters"), self.group, self.group_inputs,
                         self.download_bench, self.download_c, self.permalink]
         self.main = [self.message, self.margins, self.bode, self.runs]
         self.refresh()
 
-    def _open_groups(self, ev) -> None:
-        """Build the inputs of the groups just opened (once), with the design's current values."""
+    def _open_group(self, ev) -> None:
+        """Show the inputs of the group just chosen, built the first time with the design's current values."""
+        if ev.new is None or ev.new < 0:
+            self.group_inputs.objects = []
+            return
         pn, b = self.pn, self.state.bench
-        for i in ev.new:
-            keys = self._groups[i][1]
-            if keys[0] in self.params:
-                continue
-            ws = []
-            for k in keys:
+        ws = []
+        for k in self._groups[ev.new][1]:
+            if k not in self.params:
                 w = _live_input(pn, name=_label(k, b), value=float(getattr(b, k)), css_classes=[f"pf-p-{k}"])
                 w.param.watch(lambda e, key=k: self._set(key, e.new, e), "value")
                 self.params[k] = w
-                ws.append(w)
-            self.accordion[i].objects = ws
+            ws.append(self.params[k])
+        self.group_inputs.objects = ws
 
     # ------------------------------------------------------------------------------------------ changes
     def _set(self, key, value, ev=None):
