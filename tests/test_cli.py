@@ -156,3 +156,18 @@ def test_the_program_ends_without_the_teardown_but_with_its_output_and_status(tm
     p = subprocess.run([sys.executable, "-m", "pneuforce", "simulate", "no_such_bench"], capture_output=True,
                        text=True, timeout=120)
     assert p.returncode == 2 and "no bench named 'no_such_bench'" in p.stderr
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly():
+    """docs/conventions.md U4: the standard output a pipe whose reader has closed it: no error line, status 141 (the
+    shell's 128 + SIGPIPE), where the operating-system error's one line and status 1 used to be."""
+    import os
+
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before the first byte
+    try:
+        p = subprocess.run([sys.executable, "-m", "pneuforce", "bench", "show", "bertolino2025", "--json"], stdout=w,
+                           stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and p.stderr == "", (p.returncode, p.stderr)

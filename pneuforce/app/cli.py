@@ -233,6 +233,9 @@ def _run(args) -> int:
     except PneuforceError as exc:
         print(f"pneuforce {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`pneuforce bench list | head -1`): quietly, as a Unix tool does
+        _drop_stdout()
+        return 141  # 128 + SIGPIPE, the status the shell reports for a tool the closed pipe stopped
     except OSError as exc:  # the machine's answer (a file that cannot be read, a full disk), not a bug
         where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
         print(f"pneuforce {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
@@ -250,6 +253,16 @@ def _run(args) -> int:
         print(f"pneuforce {args.command}: internal error: the traceback above is a bug in pneuforce, not a "
               "mistake in the command; please report it with the command line", file=sys.stderr)
         return 1
+
+
+def _drop_stdout() -> None:
+    """Point the standard output at the null device, so that nothing more (the interpreter's own flush at exit
+    included) is written into a pipe whose reader has gone."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # no real stream to redirect (a test's captured output)
+        pass
 
 
 def console() -> None:
