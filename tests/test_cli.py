@@ -171,3 +171,37 @@ def test_a_reader_that_goes_away_ends_the_command_quietly():
     finally:
         os.close(w)
     assert p.returncode == 141 and p.stderr == "", (p.returncode, p.stderr)
+
+
+def test_the_program_skips_the_teardown_beside_a_daemon_thread_but_not_beside_a_thread_to_join(monkeypatch):
+    """``console``: a daemon thread (tqdm's monitor after a progress bar) does not keep the teardown; a non-daemon
+    thread, which a normal exit joins, does (the exit is then ``sys.exit``). ``os._exit``, ``main`` and the exit
+    handlers' runner replaced (the test process's own handlers must not run here)."""
+    import threading
+
+    from pneuforce.app import cli
+
+    class Ended(Exception):
+        pass
+
+    def fake_exit(code):
+        raise Ended(code)
+
+    handlers = []
+    monkeypatch.setattr(cli.os, "_exit", fake_exit)
+    monkeypatch.setattr(cli.atexit, "_run_exitfuncs", lambda: handlers.append(1))
+    monkeypatch.setattr(cli, "main", lambda: 3)
+    hold = threading.Event()
+    daemon = threading.Thread(target=hold.wait, daemon=True)
+    daemon.start()
+    try:
+        with pytest.raises(Ended) as e:
+            cli.console()
+        assert e.value.args == (3,) and handlers == [1]
+        joined = threading.Thread(target=hold.wait)
+        joined.start()
+        with pytest.raises(SystemExit) as s:
+            cli.console()
+        assert s.value.code == 3 and handlers == [1]  # a normal exit runs them itself
+    finally:
+        hold.set()

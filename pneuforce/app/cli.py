@@ -271,11 +271,11 @@ def console() -> None:
     Python's exit clears every module one by one (about 1,700 once the plant, scipy, python-control and matplotlib
     are loaded) and collects their objects: 0.3-0.5 s after a command whose work is done and written (measured on
     ``pneuforce report``, BENCHMARKS.md "The report's parts side by side"). The exit handlers are still run and the
-    standard streams flushed; only the teardown is skipped, and only when no other thread is left (one would be
-    joined by a normal exit)."""
+    standard streams flushed; only the teardown is skipped, and only when no thread is left that a normal exit
+    would join (daemon threads, such as tqdm's monitor, it does not)."""
     code = main()
-    if threading.active_count() > 1:
-        sys.exit(code)
+    if any(t is not threading.main_thread() and not t.daemon for t in threading.enumerate()):
+        sys.exit(code)  # a thread a normal exit would wait for (a daemon, such as tqdm's monitor, it would not)
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:
