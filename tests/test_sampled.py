@@ -358,3 +358,57 @@ def test_samples_within_rounding_of_the_output_grid():
     got = integral_of(Scenario(Sampled(tuple(t_s), tuple(v), "zoh")), t_out)
     exact = np.concatenate([[0.0], np.cumsum(v[:-1] * 0.1)])
     assert np.max(np.abs(got - exact)) < 1e-9
+
+
+def _sampled_sine(A=0.01, w=2 * math.pi * 2, T=2.5, step=1e-3):
+    ts = np.arange(int(round(T / step)) + 1) * step
+    return RodSampled(ts, A * np.sin(w * ts), A * w * np.cos(w * ts), -A * w * w * np.sin(w * ts), "spline")
+
+
+def test_the_late_copy_of_a_sampled_motion_is_the_motion_delayed_exactly():
+    """docs/signals.md S4: ``Scenario.with_late_rod(d)`` adds the sampled motion's copy ``d`` later; through the
+    integrator's input it is the motion at ``t - d`` to rounding (1e-12 of the speed's range: the same
+    polynomials, their start times moved) at times on, just after and between the samples, and holds the first
+    sample before ``t0 + d`` (as the motion itself holds it before ``t0``). Its knots fall on the motion's own for a
+    delay of whole samples (one stop each); an analytic motion or no delay gives the scenario itself."""
+    rod = _sampled_sine(T=0.5)
+    for d in (1e-3, 0.37e-3):
+        sc = Scenario(Constant(1000.0), rod).with_late_rod(d)
+        assert sc.late is not None and sc.n_u == 2 * rod.n_u
+        tt = np.concatenate([np.arange(0.0, 0.49, 1e-3) + d, np.arange(0.0, 0.49, 1e-3) + d + 1e-7,
+                             np.linspace(d, 0.49, 777)])
+        t, th = ca.SX.sym("t"), ca.SX.sym("th", sc.params().size)
+        w = ca.SX.sym("w", sc.n_u)
+        e = sc.input_exprs(t, th, w)
+        f = ca.Function("f", [t, th, w], [ca.vertcat(e["late_x_rod"], e["late_v_rod"], e["late_a_rod"],
+                                                     e["x_rod"], e["v_rod"], e["a_rod"])])
+        late = np.hstack([np.asarray(f(ti, sc.params(), sc.u_columns([ti])))[:3] for ti in tt])
+        now = np.hstack([np.asarray(f(ti - d, sc.params(), sc.u_columns([ti - d])))[3:] for ti in tt])
+        for c in range(3):
+            assert np.abs(late[c] - now[c]).max() <= 1e-12 * np.ptp(now[c]), c
+        before = np.hstack([np.asarray(f(ti, sc.params(), sc.u_columns([ti])))[:3] for ti in (0.0, 0.5 * d)])
+        assert np.allclose(before, np.array(rod.evaluate([0.0])).reshape(3, 1), rtol=0, atol=1e-15)
+    whole = Scenario(Constant(1000.0), rod).with_late_rod(1e-3)
+    assert whole.knots().size == rod.samples.t.size + 1  # the copy's last sample is the one beyond the motion's
+    analytic = Scenario(Constant(1000.0), RodSine(0.01, 3.0))
+    assert analytic.with_late_rod(1e-3) is analytic and Scenario(Constant(1.0), rod).with_late_rod(0.0).late is None
+
+
+def test_a_feedforward_on_a_late_sampled_speed_is_the_analytic_ones():
+    """The flow feedforward on a speed 1 ms late (the measured-velocity load simulation), for a 10 mm / 2 Hz rod sine
+    given as its samples at 1 kHz against the analytic sine: its voltage within 1e-5 V of the analytic run's after
+    0.1 s (measured 3.5e-6 V of a 20 V range: the spline's own error) and the force within 0.05 N (measured
+    0.015 N; the two motions differ before t = 1 ms, where the sampled one holds its first sample and the sine is
+    its expression at negative time, and that start decays). Before the late copy (S4), the delayed speed was the
+    current sample piece extrapolated back by 1 ms, and the voltage parted from the analytic one by 5.5e-2 V."""
+    from pneuforce.control.compensators import FlowFeedforward
+
+    b = pf.load_bench("bertolino2025")
+    t = np.linspace(0.0, 2.5, 12501)
+    comp = FlowFeedforward(delay=1e-3)
+    ra = pf.simulate(b, Scenario(Constant(1500.0), RodSine(0.01, 2 * math.pi * 2)), 2.5, t=t, compensator=comp)
+    rs = pf.simulate(b, Scenario(Constant(1500.0), _sampled_sine()), 2.5, t=t, compensator=comp)
+    m = t > 0.1
+    assert np.abs(ra["V_ff"] - rs["V_ff"])[m].max() <= 1e-5
+    assert np.abs(ra["F_e"] - rs["F_e"])[m].max() <= 0.05
+    assert rs.scenario.late is None  # the result records the scenario as given

@@ -478,6 +478,8 @@ def simulate(
     plant = plant or plant_for(bench, loop=loop)
     p = plant.param_vector(bench)
     t = output_grid(t, t_end, dt)
+    given = scenario  # what the result records; the run's own carries a late copy of a sampled motion where a
+    scenario = scenario.with_late_rod(float(getattr(compensator, "delay", 0.0) or 0.0))  # compensator reads one (S4)
     theta, dae, inputs_fun, warnings, x_init, z_init = _start(bench, plant, scenario, compensator, t, x0, p)
     tg, out = integration_grid(t, scenario.knots())
     check_run_memory(plant, tg.size, t.size)
@@ -488,7 +490,7 @@ def simulate(
                   tols, jit, tic)
     wall = time.perf_counter() - tic
     sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
-    return SimulationResult(t, sig, bench, scenario, wall, meta=_result_meta(scenario, warnings))
+    return SimulationResult(t, sig, bench, given, wall, meta=_result_meta(given, warnings))
 
 
 def _result_meta(scenario: Scenario, warnings: list) -> dict:

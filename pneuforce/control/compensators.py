@@ -63,11 +63,17 @@ def _noise(t, th):
 
 def _motion(inputs: dict, t, delay, noise=None):
     """Rod speed, acceleration and jerk as seen ``delay`` [s] late (0: the actuator's command), the speed with
-    the measurement noise of parameters ``noise`` (:func:`noise_params`) when given."""
-    v, a = inputs["v_rod"], inputs["a_rod"]
-    j = ca.jacobian(a, t)
-    if delay is not None:
-        v, a, j = (ca.substitute(e, t, t - delay) for e in (v, a, j))
+    the measurement noise of parameters ``noise`` (:func:`noise_params`) when given. A sampled motion's late copy
+    (``late_*`` inputs, docs/signals.md S4) is its exact delayed value; an analytic motion's is its expression at
+    ``t - delay``."""
+    if delay is not None and "late_v_rod" in inputs:
+        v, a = inputs["late_v_rod"], inputs["late_a_rod"]
+        j = ca.jacobian(a, t)
+    else:
+        v, a = inputs["v_rod"], inputs["a_rod"]
+        j = ca.jacobian(a, t)
+        if delay is not None:
+            v, a, j = (ca.substitute(e, t, t - delay) for e in (v, a, j))
     if noise is not None:
         v = v + _noise(t, noise)
     return v, a, j

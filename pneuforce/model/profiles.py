@@ -13,6 +13,7 @@ Every profile is a CasADi expression of time with its values as parameters, like
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,6 +71,11 @@ class _SampledMotion(SampledMixin, RodMotion):
 
     def evaluate(self, t) -> np.ndarray:
         return self.samples.evaluate(t)
+
+    def shifted(self, dt: float):
+        """The same motion ``dt`` [s] later (its samples' times moved, the same values and reconstruction): what a
+        sensor ``dt`` late reports, exactly (docs/signals.md S4)."""
+        return dataclasses.replace(self, t=tuple((np.asarray(self.t, float) + float(dt)).tolist()))
 
 
 @dataclass(frozen=True)

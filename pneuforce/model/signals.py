@@ -8,6 +8,7 @@ numeric values through the same expression.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -288,26 +289,43 @@ class Scenario:
 
     command: Signal = field(default_factory=Constant)
     rod: RodMotion = field(default_factory=RodStill)
+    #: a sampled rod motion as a late sensor reports it: its copy shifted by the sensor's delay, which a feedforward
+    #: on a measured speed reads (docs/signals.md S4; :func:`~pneuforce.analysis.simulate.simulate` sets it for a
+    #: compensator with a delay); None for an analytic motion, whose late value is the expression at ``t - delay``
+    late: RodMotion | None = None
 
     def params(self) -> np.ndarray:
         return np.concatenate([self.command.params(), self.rod.params()])
 
     def structure_key(self) -> tuple:
-        return (self.command.structure_key(), len(self.command.param_names), self.rod.structure_key())
+        late = self.late.structure_key() if self.late is not None else None
+        return (self.command.structure_key(), len(self.command.param_names), self.rod.structure_key(), late)
 
     @property
     def n_u(self) -> int:
-        """Entries of the integrator's piecewise input: the sampled signals' blocks, the command's first."""
-        return int(self.command.n_u + self.rod.n_u)
+        """Entries of the integrator's piecewise input: the sampled signals' blocks, the command's first, then the
+        rod's, then its late copy's."""
+        return int(sum(s.n_u for s in self.sampled_parts()))
 
     def sampled_parts(self) -> list:
-        return [s for s in (self.command, self.rod) if s.n_u]
+        return [s for s in (self.command, self.rod, self.late) if s is not None and s.n_u]
+
+    def with_late_rod(self, delay: float) -> Scenario:
+        """This scenario with the late copy of its sampled rod motion (``delay`` [s]); itself for an analytic
+        motion, no delay, or a copy already there."""
+        if delay <= 0 or not self.rod.n_u or self.late is not None:
+            return self
+        return dataclasses.replace(self, late=self.rod.shifted(delay))
 
     def knots(self) -> np.ndarray | None:
         """Where the integrator must stop for the sampled signals (their samples, docs/signals.md S1; None
-        when all signals are analytic)."""
+        when all signals are analytic). Stops of two signals within 1e-9 s of each other (a late copy's samples
+        shifted by a whole number of sample intervals fall on the motion's own, to rounding) are one stop."""
         parts = self.sampled_parts()
-        return np.unique(np.concatenate([s.samples.stops for s in parts])) if parts else None
+        if not parts:
+            return None
+        kn = np.unique(np.concatenate([s.samples.stops for s in parts]))
+        return kn[np.concatenate([[True], np.diff(kn) > 1e-9])] if len(parts) > 1 else kn
 
     def max_step(self) -> float:
         """The longest integrator step the sampled signals allow (0: no limit), docs/signals.md S1."""
@@ -353,13 +371,17 @@ class Scenario:
         if self.n_u and (u is None or u.numel() != self.n_u):
             raise InputError(f"the scenario's sampled signals need an input u of {self.n_u} entries")
         if self.rod.n_u:
-            xr, vr, ar = self.rod.sampled_exprs(t, u[n_uc:])
+            xr, vr, ar = self.rod.sampled_exprs(t, u[n_uc:n_uc + self.rod.n_u])
         else:
             xr, vr, ar = self.rod.exprs(t, theta[nc:])
+        late = {}
+        if self.late is not None and self.late.n_u:
+            lx, lv, la = self.late.sampled_exprs(t, u[n_uc + self.rod.n_u:])
+            late = {"late_x_rod": lx, "late_v_rod": lv, "late_a_rod": la}
         still = self.command.sampled_expr(t, u[:n_uc]) if n_uc else self.command.expr(t, theta[:nc])
         if hasattr(self.command, "coupled_expr"):
             cmd = self.command.coupled_expr(t, theta[:nc], xr, vr, ar)
         else:
             cmd = still
         # command_still: the command were the rod held still (it differs for a force coupled to the motion)
-        return {"command": cmd, "command_still": still, "x_rod": xr, "v_rod": vr, "a_rod": ar}
+        return {"command": cmd, "command_still": still, "x_rod": xr, "v_rod": vr, "a_rod": ar, **late}
