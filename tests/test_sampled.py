@@ -388,8 +388,15 @@ def test_the_late_copy_of_a_sampled_motion_is_the_motion_delayed_exactly():
             assert np.abs(late[c] - now[c]).max() <= 1e-12 * np.ptp(now[c]), c
         before = np.hstack([np.asarray(f(ti, sc.params(), sc.u_columns([ti])))[:3] for ti in (0.0, 0.5 * d)])
         assert np.allclose(before, np.array(rod.evaluate([0.0])).reshape(3, 1), rtol=0, atol=1e-15)
+    # a whole-sample delay: the copy's samples fall on the motion's own to rounding, and the integration grid (on
+    # outputs that are mostly not samples) holds each once: the outputs and the motion's interior samples only
     whole = Scenario(Constant(1000.0), rod).with_late_rod(1e-3)
-    assert whole.knots().size == rod.samples.t.size + 1  # the copy's last sample is the one beyond the motion's
+    t_out = np.linspace(0.0, 0.5, 7)
+    grid, _ = integration_grid(t_out, whole.knots())
+    inner = rod.samples.t[(rod.samples.t > 0.0) & (rod.samples.t < 0.5)]
+    assert whole.knots().size > rod.samples.t.size  # the copy's own stops are there, 1e-16 s off the motion's
+    assert grid.size == np.union1d(t_out, inner).size  # (the sample at 0.25 s is an output time)
+    assert np.diff(grid).min() > 1e-4
     analytic = Scenario(Constant(1000.0), RodSine(0.01, 3.0))
     assert analytic.with_late_rod(1e-3) is analytic and Scenario(Constant(1.0), rod).with_late_rod(0.0).late is None
 

@@ -153,9 +153,9 @@ def test_the_compiled_plant_serves_every_scenario_and_gives_the_interpreted_resu
 
 
 def test_a_long_grid_integrates_on_its_own_buffers_with_the_same_result(monkeypatch):
-    """Above ``LONG_GRID`` points the integration runs on buffers of its own, freed with the call (the memory of a
-    long recording, BENCHMARKS.md "Sampled signals"), instead of the kept per-thread ones: the same numbers to the
-    last bit (the same integrator, the same inputs)."""
+    """Above ``LONG_GRID`` points the integration runs on an integrator and buffers of its own, freed with the run
+    (the memory of a long recording, docs/signals.md S3), instead of the cached integrator and its kept buffers; a
+    0.3 s run is then one piece, built from the same DAE with the same options: the same numbers to the last bit."""
     import pneuforce.analysis.simulate as S
     from pneuforce.model.benchfile import load_bench
     from pneuforce.model.signals import RodSine, Scenario, Step

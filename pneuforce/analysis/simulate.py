@@ -75,8 +75,8 @@ def dae_functions(plant: Plant, scenario: Scenario, compensator=None):
     sampled signals' piecewise input (:meth:`Scenario.integrator_u`, no entries for analytic signals), and a
     Function ``inputs(t, theta, w) -> u_plant`` (the scenario's inputs, no feedforward; ``w`` the piecewise input at
     that time). ``theta`` holds the scenario's values, then the compensator's.
-    With a ``compensator`` (an object with ``key``, ``params()``
-    and ``v_ff(plant, x, z, inputs, t, theta_c)``, see :mod:`pneuforce.control.compensators`) the
+    With a ``compensator`` (an object with ``key``, ``params()``, ``v_ff(plant, x, z, inputs, t, theta_c)`` and,
+    where it reads the rod motion late, ``delay`` [s]; see :mod:`pneuforce.control.compensators`) the
     closed loop's ``V_ff`` input is its feedforward, an expression of the states and the rod motion, and
     the dict has ``ff``, a Function ``(t, theta, x, z, p) -> V_ff`` in SI.
     """
@@ -478,8 +478,7 @@ def simulate(
     plant = plant or plant_for(bench, loop=loop)
     p = plant.param_vector(bench)
     t = output_grid(t, t_end, dt)
-    given = scenario  # what the result records; the run's own carries a late copy of a sampled motion where a
-    scenario = scenario.with_late_rod(float(getattr(compensator, "delay", 0.0) or 0.0))  # compensator reads one (S4)
+    given, scenario = scenario, _as_run(scenario, compensator)  # the result records the scenario as given
     theta, dae, inputs_fun, warnings, x_init, z_init = _start(bench, plant, scenario, compensator, t, x0, p)
     tg, out = integration_grid(t, scenario.knots())
     check_run_memory(plant, tg.size, t.size)
@@ -491,6 +490,12 @@ def simulate(
     wall = time.perf_counter() - tic
     sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
     return SimulationResult(t, sig, bench, given, wall, meta=_result_meta(given, warnings))
+
+
+def _as_run(scenario: Scenario, compensator) -> Scenario:
+    """The scenario as the run integrates it: with the late copy of a sampled rod motion when the compensator reads
+    the motion late (its ``delay`` [s], docs/signals.md S4)."""
+    return scenario.with_late_rod(float(getattr(compensator, "delay", 0.0) or 0.0))
 
 
 def _result_meta(scenario: Scenario, warnings: list) -> dict:

@@ -66,14 +66,11 @@ def _motion(inputs: dict, t, delay, noise=None):
     the measurement noise of parameters ``noise`` (:func:`noise_params`) when given. A sampled motion's late copy
     (``late_*`` inputs, docs/signals.md S4) is its exact delayed value; an analytic motion's is its expression at
     ``t - delay``."""
-    if delay is not None and "late_v_rod" in inputs:
-        v, a = inputs["late_v_rod"], inputs["late_a_rod"]
-        j = ca.jacobian(a, t)
-    else:
-        v, a = inputs["v_rod"], inputs["a_rod"]
-        j = ca.jacobian(a, t)
-        if delay is not None:
-            v, a, j = (ca.substitute(e, t, t - delay) for e in (v, a, j))
+    late = delay is not None and "late_v_rod" in inputs
+    v, a = (inputs["late_v_rod"], inputs["late_a_rod"]) if late else (inputs["v_rod"], inputs["a_rod"])
+    j = ca.jacobian(a, t)
+    if delay is not None and not late:
+        v, a, j = (ca.substitute(e, t, t - delay) for e in (v, a, j))
     if noise is not None:
         v = v + _noise(t, noise)
     return v, a, j

@@ -207,16 +207,24 @@ def check_span(t0: float, t1: float, span: tuple[float, float], what: str) -> No
                                f"{span[1]:.6g} s")
 
 
+#: stops closer than this [s] are one stop of the integration grid
+KNOT_MERGE = 1e-9
+
+
 def integration_grid(t_out: np.ndarray, knots) -> tuple[np.ndarray, np.ndarray]:
     """The integrator's grid: the output times and every stop of the sampled signals (``knots``: their samples,
     :attr:`PiecewiseSamples.stops`) strictly inside them. A knot within 1e-6 of an output interval's length from
-    an output time is that time (the rounding of a resampled grid, never a sample of its own). Returns the grid
+    an output time is that time (the rounding of a resampled grid, never a sample of its own), and knots within
+    :data:`KNOT_MERGE` of each other are one. Returns the grid
     and the output indices."""
     t_out = np.asarray(t_out, float)
     if knots is None or len(knots) == 0:
         return t_out, np.arange(t_out.size)
-    kn = np.asarray(knots, float)
+    kn = np.unique(np.asarray(knots, float))
     kn = kn[(kn > t_out[0]) & (kn < t_out[-1])]
+    # stops of two signals that coincide to rounding (a late copy shifted by whole samples, docs/signals.md S4) are
+    # one stop, not an interval of 1e-16 s for IDAS to step across
+    kn = kn[np.concatenate([[True], np.diff(kn) > KNOT_MERGE])] if kn.size else kn
     if kn.size:
         step = np.diff(t_out)
         near = np.searchsorted(t_out, kn)

@@ -319,13 +319,10 @@ class Scenario:
 
     def knots(self) -> np.ndarray | None:
         """Where the integrator must stop for the sampled signals (their samples, docs/signals.md S1; None
-        when all signals are analytic). Stops of two signals within 1e-9 s of each other (a late copy's samples
-        shifted by a whole number of sample intervals fall on the motion's own, to rounding) are one stop."""
+        when all signals are analytic); stops that coincide to rounding are merged by
+        :func:`~pneuforce.model.sampled.integration_grid`."""
         parts = self.sampled_parts()
-        if not parts:
-            return None
-        kn = np.unique(np.concatenate([s.samples.stops for s in parts]))
-        return kn[np.concatenate([[True], np.diff(kn) > 1e-9])] if len(parts) > 1 else kn
+        return np.unique(np.concatenate([s.samples.stops for s in parts])) if parts else None
 
     def max_step(self) -> float:
         """The longest integrator step the sampled signals allow (0: no limit), docs/signals.md S1."""
