@@ -29,7 +29,7 @@ from .simfailure import locate_failure
 from .simresult import SimulationResult, outputs_on_grid
 
 __all__ = ["SimulationResult", "simulate", "simulator", "ode_simulator", "dae_functions", "explicit_ode",
-           "interval_integrator", "stretch_integrator", "piece_simulator", "grid_pieces",
+           "stretch_integrator", "ByStructure", "piece_simulator", "grid_pieces",
            "eliminate_affine_z", "compiled_core", "jit_available",
            "jit_directory", "jit_options"]
 
@@ -42,7 +42,7 @@ LONG_GRID = 20_000
 PIECE_POINTS = 10_000
 
 
-class _ByStructure:
+class ByStructure:
     """A scenario as a cache key: equal to every scenario of the same structure, whatever its values.
 
     The integrators take the signal values as parameters, so one build serves every amplitude,
@@ -64,7 +64,7 @@ class _ByStructure:
         return hash((self.key, self.n_theta, self.n_u))
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, _ByStructure) and ((self.key, self.n_theta, self.n_u)
+        return isinstance(other, ByStructure) and ((self.key, self.n_theta, self.n_u)
                                                     == (other.key, other.n_theta, other.n_u))
 
 
@@ -80,11 +80,11 @@ def dae_functions(plant: Plant, scenario: Scenario, compensator=None):
     closed loop's ``V_ff`` input is its feedforward, an expression of the states and the rod motion, and
     the dict has ``ff``, a Function ``(t, theta, x, z, p) -> V_ff`` in SI.
     """
-    return _dae_functions(plant, _ByStructure(scenario, compensator))
+    return _dae_functions(plant, ByStructure(scenario, compensator))
 
 
 @built_once(maxsize=64)
-def _dae_functions(plant: Plant, s: _ByStructure):
+def _dae_functions(plant: Plant, s: ByStructure):
     xs = ca.SX.sym("xs", plant.nx)
     zs = ca.SX.sym("zs", plant.nz)
     t = ca.SX.sym("t")
@@ -137,11 +137,11 @@ def explicit_ode(plant: Plant, scenario: Scenario):
     ``rhs(t, xs, p[, w]) -> dxs/dt`` and ``jac(t, xs, p[, w]) -> d(dxs/dt)/dxs`` (scaled states; ``w``, for a
     scenario with sampled signals only, their piecewise input at ``t``, :meth:`Scenario.u_columns`).
     """
-    return _explicit_ode(plant, _ByStructure(scenario))
+    return _explicit_ode(plant, ByStructure(scenario))
 
 
 @built_once(maxsize=32)
-def _explicit_ode(plant: Plant, s: _ByStructure):
+def _explicit_ode(plant: Plant, s: ByStructure):
     dae, _ = _dae_functions(plant, s)
     xs, zs, t, pf, w = dae["x"], dae["z"], dae["t"], dae["p"], dae["u"]
     ode, _ = eliminate_affine_z(dae["ode"], dae["alg"], zs)
@@ -151,48 +151,17 @@ def _explicit_ode(plant: Plant, s: _ByStructure):
     return rhs, jac
 
 
-def interval_integrator(plant: Plant, scenario: Scenario, h: float, rtol: float = DEFAULT_RTOL,
-                        atol: float = DEFAULT_ATOL, *, jit: bool = True):
-    """IDAS over one sample interval ``[t_k, t_k + h]`` for sampled-data loops (built once per structure).
-
-    Parameters of the integrator: ``[p, theta, t_k]``; the scenario's signals (the command, e.g. a
-    held ``V_ref``, and the rod motion) are evaluated at absolute time ``t_k + tau``. A sampled signal's piecewise
-    input ``u`` is one column for the interval: its samples must not fall inside it (the caller's sample times
-    include them, :func:`pneuforce.control.mpc_runner.sampled_loop` checks it). ``jit``: the integrator compiled as
-    a whole where there is a C compiler (the same arithmetic; a sample's integration about a quarter cheaper, and
-    the compiled objects kept on disk between processes: docs/conventions.md U10).
-    """
-    return _interval_integrator(plant, _ByStructure(scenario), float(h), float(rtol), float(atol),
-                                bool(jit) and jit_available())
-
-
-@built_once(maxsize=32)
-def _interval_integrator(plant: Plant, s: _ByStructure, h: float, rtol: float, atol: float, jit: bool = False):
-    dae, _ = _dae_functions(plant, s)
-    tk = ca.SX.sym("t_k")
-    tau = ca.SX.sym("tau")
-    sub = dict(dae)
-    sub["ode"] = ca.substitute(dae["ode"], dae["t"], tk + tau)
-    sub["alg"] = ca.substitute(dae["alg"], dae["t"], tk + tau)
-    sub["t"] = tau
-    sub["p"] = ca.vertcat(dae["p"], tk)
-    sub.pop("ff", None)
-    if not s.n_u:
-        sub.pop("u", None)
-    return build_integrator("interval", "idas", sub, 0.0, h, _options(rtol, atol, 0.0, nx=plant.nx), jit)
-
-
 def stretch_integrator(plant: Plant, scenario: Scenario, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, *,
                        jit: bool = True):
     """IDAS over an interval ``[t_k, t_k + h]`` of any length: the DAE in the stretched time ``s = (t - t_k)/h``
-    over ``[0, 1]``, parameters ``[p, theta, t_k, h]`` (built once per structure). For the pieces of a sampled-data
-    loop's period that a sampled signal's knot splits (:mod:`pneuforce.control.mpc_runner`); ``jit`` as for
-    :func:`interval_integrator`."""
-    return _stretch_integrator(plant, _ByStructure(scenario), float(rtol), float(atol), bool(jit) and jit_available())
+    over ``[0, 1]``, parameters ``[p, theta, t_k, h]`` (built once per structure). A sampled-data loop's period where
+    its Radau steps do not converge (:mod:`pneuforce.analysis.periods`), and the reference the tests hold them to;
+    ``jit``: the integrator compiled as a whole where there is a C compiler (docs/conventions.md U10)."""
+    return _stretch_integrator(plant, ByStructure(scenario), float(rtol), float(atol), bool(jit) and jit_available())
 
 
 @built_once(maxsize=16)
-def _stretch_integrator(plant: Plant, s: _ByStructure, rtol: float, atol: float, jit: bool = False):
+def _stretch_integrator(plant: Plant, s: ByStructure, rtol: float, atol: float, jit: bool = False):
     dae, _ = _dae_functions(plant, s)
     tk, h, tau = ca.SX.sym("t_k"), ca.SX.sym("h"), ca.SX.sym("s")
     sub = dict(dae)
@@ -257,7 +226,7 @@ def simulator(plant: Plant, scenario: Scenario, grid, rtol: float = DEFAULT_RTOL
       forward sensitivities repay; in a plain simulation it may or may not (BENCHMARKS.md, "Calibration" and
       "Load simulation").
     """
-    return _simulator(plant, _ByStructure(scenario, compensator), _Grid(grid), float(rtol),
+    return _simulator(plant, ByStructure(scenario, compensator), _Grid(grid), float(rtol),
                       float(atol), float(max_step), int(max_num_steps), bool(sensitivity_error_control),
                       _jit_mode(jit))
 
@@ -305,7 +274,7 @@ def compiled_core(plant: Plant) -> ca.Function:
                        ["xs", "zs", "u", "p"], ["ode", "alg"], jit_options())
 
 
-def _compiled_dae(plant: Plant, s: _ByStructure) -> dict:
+def _compiled_dae(plant: Plant, s: ByStructure) -> dict:
     """The DAE of :func:`dae_functions` (same variables, same parameter vector) as calls of compiled code: the
     plant once per plant (:func:`compiled_core`), a feedforward compensator once per structure; the scenario's
     inputs are evaluated by CasADi's virtual machine."""
@@ -323,14 +292,14 @@ def _compiled_dae(plant: Plant, s: _ByStructure) -> dict:
 
 
 @built_once(maxsize=32)
-def _compiled_feedforward(plant: Plant, s: _ByStructure) -> ca.Function:
+def _compiled_feedforward(plant: Plant, s: ByStructure) -> ca.Function:
     """The compensator's ``ff(t, theta, w, x, z, p) -> V_ff`` of :func:`dae_functions`, compiled."""
     ff = _dae_functions(plant, s)[0]["ff"]
     ins = ff.sx_in()
     return ca.Function("ff_compiled", ins, ff.call(ins), ff.name_in(), ff.name_out(), jit_options())
 
 
-def _build_simulator(plant: Plant, s: _ByStructure, grid: np.ndarray, rtol: float, atol: float, max_step: float,
+def _build_simulator(plant: Plant, s: ByStructure, grid: np.ndarray, rtol: float, atol: float, max_step: float,
                      max_num_steps: int, sens_err: bool = True, jit: bool | str = False):
     grid = np.asarray(grid, float).tolist()
     dae, _ = _dae_functions(plant, s)
@@ -341,7 +310,7 @@ def _build_simulator(plant: Plant, s: _ByStructure, grid: np.ndarray, rtol: floa
 
 
 @built_once(maxsize=64)
-def _simulator(plant: Plant, s: _ByStructure, g: _Grid, rtol: float, atol: float, max_step: float,
+def _simulator(plant: Plant, s: ByStructure, g: _Grid, rtol: float, atol: float, max_step: float,
                max_num_steps: int, sens_err: bool = True, jit: bool | str = False):
     return _build_simulator(plant, s, g.values, rtol, atol, max_step, max_num_steps, sens_err, jit)
 
@@ -360,12 +329,12 @@ def ode_simulator(plant: Plant, scenario: Scenario, grid, rtol: float = DEFAULT_
     (tests/test_calibrate.py; BENCHMARKS.md "Calibration"). ``sensitivity_error_control`` and ``jit`` (True: the
     whole ODE compiled where there is a C compiler) as :func:`simulator`'s.
     """
-    return _ode_simulator(plant, _ByStructure(scenario), _Grid(grid), float(rtol), float(atol), float(max_step),
+    return _ode_simulator(plant, ByStructure(scenario), _Grid(grid), float(rtol), float(atol), float(max_step),
                           int(max_num_steps), bool(sensitivity_error_control), bool(jit) and jit_available())
 
 
 @built_once(maxsize=64)
-def _ode_simulator(plant: Plant, s: _ByStructure, g: _Grid, rtol: float, atol: float, max_step: float,
+def _ode_simulator(plant: Plant, s: ByStructure, g: _Grid, rtol: float, atol: float, max_step: float,
                    max_num_steps: int, sens_err: bool, jit: bool):
     dae, _ = _dae_functions(plant, s)
     try:
@@ -578,7 +547,7 @@ def piece_simulator(plant: Plant, scenario: Scenario, grid: np.ndarray, tols: tu
     (:mod:`pneuforce.analysis.simfailure`). It holds memory in proportion to its grid (CasADi's dense patterns of
     the inputs and outputs, about 27 integers a point for the 13-state plant) until it is dropped."""
     with threads.BUILD_LOCK:  # read at call time: a forked child has its own
-        return _build_simulator(plant, _ByStructure(scenario, compensator), grid, *map(float, tols[:3]),
+        return _build_simulator(plant, ByStructure(scenario, compensator), grid, *map(float, tols[:3]),
                                 int(tols[3]), True, _jit_mode(jit))
 
 

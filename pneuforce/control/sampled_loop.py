@@ -1,10 +1,10 @@
 """The sampled loop of the MPC runner: a controller every ``Ts`` against the nonlinear plant held over the sample.
 
-:func:`sampled_loop` sets the loop up (the open-loop plant with the scenario's rod motion, its interval integrator,
-the trim at the initial setpoint, the setpoint and the rod's motion on the sample grid); :func:`closed_loop` runs one
-controller in it (``step(k, y_meas, F_ref) -> (V_ref, info)``) and logs every sample. The runner
-(:mod:`pneuforce.control.mpc_runner`), the load simulation's sampled controllers and the software-in-the-loop runs
-of the exported C all go through these two.
+:func:`sampled_loop` sets the loop up (the open-loop plant with the scenario's rod motion, its period integrator
+(docs/signals.md S5), the trim at the initial setpoint, the setpoint and the rod's motion on the sample grid);
+:func:`closed_loop` runs one controller in it (``step(k, y_meas, F_ref) -> (V_ref, info)``) and logs every sample.
+The runner (:mod:`pneuforce.control.mpc_runner`), the load simulation's sampled controllers and the
+software-in-the-loop runs of the exported C all go through these two.
 """
 
 from __future__ import annotations
@@ -12,9 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..analysis.operating import trim
-from ..analysis.simulate import dae_functions, interval_integrator, stretch_integrator
+from ..analysis.periods import period_integrator
+from ..analysis.simulate import dae_functions
 from ..errors import SimulationError
-from ..fastcall import FastFunction, buffered
+from ..fastcall import FastFunction
 from ..model.plant import plant_for
 from ..model.signals import Constant, Scenario
 
@@ -53,25 +54,18 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
                      info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
                      info["d_force_N"], *x, *uk[i_rod], *yk, *extra.values()))
         try:
-            if k in loop["splits"]:  # a sampled motion's knot inside the period: one stretched piece per part
-                cuts = [tk, *loop["splits"][k], tk + Ts]
-                for a, bnd in zip(cuts[:-1], cuts[1:], strict=True):
-                    res = buffered(loop["stretch"])(x0=x / plant.x_scale, z0=z / plant.z_scale,
-                                                    p=np.concatenate([p, th, [a, bnd - a]]),
-                                                    u=loop["held"].u_columns([0.5 * (a + bnd)]))
-                    x, z = res["xf"].ravel() * plant.x_scale, res["zf"].ravel() * plant.z_scale
-                res = {"xf": x / plant.x_scale, "zf": z / plant.z_scale}
-            else:
-                # the period's piece, looked up at its middle (a knot within rounding of t_k starts it)
-                w_mid = loop["held"].u_columns([tk + 0.5 * Ts]) if wk.shape[0] else None
-                res = buffered(integ)(x0=x / plant.x_scale, z0=z / plant.z_scale, p=np.concatenate([p, th, [tk]]),
-                                      **({"u": w_mid} if wk.shape[0] else {}))
+            # a sampled motion's knot inside the period: one piece per part, each with its own piece of the input
+            cuts = [tk, *loop["splits"][k], tk + Ts] if k in loop["splits"] else (tk, tk + Ts)
+            xs, zs = x / plant.x_scale, z / plant.z_scale
+            for a, bnd in zip(cuts[:-1], cuts[1:], strict=True):
+                # the piece of the input looked up at the part's middle (a knot within rounding of t_k starts it)
+                w_mid = loop["held"].u_columns([0.5 * (a + bnd)]) if wk.shape[0] else None
+                xs, zs = integ(xs, zs, np.concatenate([p, th]), a, bnd - a, w_mid)
         except RuntimeError as exc:
             state = dict(zip(plant.state_names, x.tolist(), strict=True))
             raise SimulationError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
                                   f"state {state}", t_fail=tk, state=state) from exc
-        x = res["xf"].ravel() * plant.x_scale
-        z = res["zf"].ravel() * plant.z_scale
+        x, z = xs * plant.x_scale, zs * plant.z_scale
         bar.update(1)
     bar.close()
     cols = (["t_s", "F_set_N", "F_e_N", "P1_Pa", "P2_Pa", "F_m_N", "V_ref_V", "controller_time_s", "solver_status",
@@ -83,7 +77,7 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
 
 
 def sampled_loop(sc) -> dict:
-    """The sampled loop's set-up: the open-loop plant held over each sample, its integrator, the trim at the
+    """The sampled loop's set-up: the open-loop plant held over each sample, its period integrator, the trim at the
     initial setpoint, the setpoint and the rod speed on the sample grid (plus the horizon)."""
     b, s = sc.bench, sc.settings
     Ts, N = s.Ts, s.N
@@ -93,8 +87,7 @@ def sampled_loop(sc) -> dict:
     plant = plant_for(b, loop="open")
     held = Scenario(Constant(0.0), sc.rod)
     splits = _splits(held, Ts, sc.duration)
-    integ = interval_integrator(plant, held, Ts, 1e-7, 1e-8)
-    stretch = stretch_integrator(plant, held, 1e-7, 1e-8) if splits else None
+    integ = period_integrator(plant, held, Ts)
     _, inputs_fun = dae_functions(plant, held)
     theta_rod = held.params()[1:]
     i_rod = [plant.input_names.index(k) for k in ("x_rod", "v_rod", "a_rod")]  # the imposed rod motion
@@ -103,7 +96,7 @@ def sampled_loop(sc) -> dict:
     op = trim(b, F_first, x_rod0, loop="open", plant=plant)
     grid = Scenario(sc.setpoint, sc.rod).evaluate(np.arange(n_steps + N + 1) * Ts)
     return {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "held": held, "splits": splits,
-            "stretch": stretch, "p": plant.param_vector(b),
+            "p": plant.param_vector(b),
             "Ts": Ts,
             "n_steps": n_steps, "F_ref": grid["command"], "v_rod": grid["v_rod"], "x_rod": grid["x_rod"],
             "a_rod": grid["a_rod"],
