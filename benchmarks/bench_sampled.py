@@ -6,6 +6,9 @@ Each case runs in its own process so that its peak memory (``ru_maxrss``) is its
 
 * scipy's ``solve_ivp`` (BDF, the analytic Jacobian) on the same plant (the compiled right-hand side of
   :func:`pneuforce.analysis.simulate.explicit_ode`) with the same sampled input looked up at each call.
+* For the sample period's integrator (docs/signals.md S5, ``--case periods``): IDAS over each period (compiled, the
+  loop's integrator before) and CasADi's own ``collocation`` integrator (the same Radau steps, compiled, without
+  an error estimate), on the same periods.
 
 The previous mechanism (the samples as parameters of an interpolant baked into the DAE) is not kept to be run;
 its figures on the same profiles are in BENCHMARKS.md.
@@ -176,6 +179,75 @@ def case_calibration_cost(total: float, pieces: int, repeat: int) -> dict:
             "peak_mb": _peak_mb()}
 
 
+def case_periods(repeat: int) -> dict:
+    """600 periods of 1 ms (a 2 Hz rod sine, a jumping valve command) on each integrator, medians of ``repeat``,
+    errors against IDAS at rtol 1e-11."""
+    import casadi as ca
+
+    import pneuforce as pf
+    from pneuforce.analysis.periods import period_integrator
+    from pneuforce.analysis.simulate import dae_functions, stretch_integrator
+    from pneuforce.control.mpc import MPCSettings
+    from pneuforce.control.mpc_runner import MPCScenario, sampled_loop
+    from pneuforce.fastcall import buffered
+    from pneuforce.jit import jit_options
+    from pneuforce.model.signals import RodSine, Sine
+
+    Ts, n = 1e-3, 600
+    sc = MPCScenario("periods", pf.load_bench("bertolino2025"), MPCSettings(Ts=Ts, N=10),
+                     Sine(800.0, 20.0, offset=1500.0), RodSine(0.01, 4.0 * math.pi), n * Ts)
+    lp = sampled_loop(sc)
+    plant, held = lp["plant"], lp["held"]
+
+    def on_stretch(f):
+        return lambda x, z, p, tk: (lambda r: (r["xf"].ravel(), r["zf"].ravel()))(
+            f(x0=x, z0=z, p=np.concatenate([p, [tk, Ts]])))
+
+    dae, _ = dae_functions(plant, held)
+    tk, tau = ca.SX.sym("t_k"), ca.SX.sym("tau")
+    local = {"x": dae["x"], "z": dae["z"], "t": tau, "p": ca.vertcat(dae["p"], tk),
+             "ode": ca.substitute(dae["ode"], dae["t"], tk + tau), "alg": ca.substitute(dae["alg"], dae["t"], tk + tau)}
+    c = ca.integrator("coll", "collocation", local, 0.0, Ts, {"number_of_finite_elements": 3,
+                      "interpolation_order": 3, "collocation_scheme": "radau", "rootfinder": "fast_newton",
+                      "simplify": True})
+    coll = buffered(ca.Function("coll_c", c.mx_in(), c.call(c.mx_in()), c.name_in(), c.name_out(), jit_options()))
+    radau = period_integrator(plant, held, Ts)
+    runs = {"radau": radau,
+            "idas": on_stretch(buffered(stretch_integrator(plant, held, 1e-7, 1e-8))),
+            "casadi_collocation": lambda x, z, p, t: (lambda r: (r["xf"].ravel(), r["zf"].ravel()))(
+                coll(x0=x, z0=z, p=np.concatenate([p, [t]])))}
+    ref_f = on_stretch(buffered(stretch_integrator(plant, held, 1e-11, 1e-12)))
+
+    def drive(f):
+        xs, zs = lp["x0"] / plant.x_scale, lp["z0"] / plant.z_scale
+        out = []
+        tic = time.perf_counter()
+        for k in range(n):
+            V = 0.3 * math.sin(20 * k * Ts) + 0.05 * math.copysign(1.0, math.sin(150 * k * Ts + 0.1))
+            xs, zs = f(xs, zs, np.concatenate([lp["p"], [V], lp["theta_rod"]]), k * Ts)
+            out.append(xs * plant.x_scale)
+        return time.perf_counter() - tic, np.array(out)
+
+    _, ref = drive(ref_f)
+    rng = np.ptp(ref, axis=0)
+    out = {}
+    for name, f in runs.items():
+        drive(f)  # builds and warms
+        walls = [drive(f)[0] for _ in range(repeat)]
+        err = np.max(np.abs(drive(f)[1] - ref), axis=0) / rng
+        out[name] = {"per_period_us": 1e6 * statistics.median(walls) / n,
+                     "max_error_of_range": dict(zip(plant.state_names, err.tolist(), strict=True))}
+    for name in ("idas", "casadi_collocation"):
+        out[name]["ratio_to_radau"] = out[name]["per_period_us"] / out["radau"]["per_period_us"]
+    radau.halvings = radau.fallbacks = 0
+    drive(radau)
+    out["radau"]["halvings"], out["radau"]["fallbacks"] = radau.halvings, radau.fallbacks  # of one drive
+    print(json.dumps(out, indent=1), file=sys.stderr)
+    ratios = out["idas"]["ratio_to_radau"], out["casadi_collocation"]["ratio_to_radau"]
+    return {"case": f"sample periods, 600 x 1 ms: Radau (IDAS x{ratios[0]:.2f}, CasADi collocation x{ratios[1]:.2f})",
+            "median_s": out["radau"]["per_period_us"] * n * 1e-6, "peak_mb": _peak_mb(), "detail": out}
+
+
 CASES = {
     "measured_pi": lambda r: case_loadsim("loadsim_measured", "pi", r),
     "measured_flow": lambda r: case_loadsim("loadsim_measured", "pi+ff_flow", r),
@@ -187,6 +259,7 @@ CASES = {
     "reconstructions": lambda r: case_reconstructions(r),
     "cal_1x20": lambda r: case_calibration_cost(20.0, 1, r),
     "cal_10x2": lambda r: case_calibration_cost(20.0, 10, r),
+    "periods": lambda r: case_periods(r),
 }
 
 

@@ -19,6 +19,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 
@@ -276,6 +277,15 @@ class LinearMPC:
         self._params = [self.x0, self.d, self.r, self.u_prev, self.w]
         self._build_fast_path()
         self._last_x = None
+
+    def fresh(self) -> LinearMPC:
+        """The same problem and extracted QP without this one's solver state (the active set it warm-starts from,
+        OSQP's workspace): a second controller on the same model and settings without building them again (the
+        cvxpy problem and its extraction are most of a controller's set-up)."""
+        other = copy.copy(self)
+        other._sense = np.zeros_like(self._sense)
+        other._osqp, other._last_x = None, None
+        return other
 
     # ------------------------------------------------------------------ plain cvxpy
     def solve_cvxpy(self, x, d, r, u_prev, w=None, **kw):

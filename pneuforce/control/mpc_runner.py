@@ -298,12 +298,14 @@ class MPCRun(ControllerRuns):
 class MPCController:
     """The MPC with its Kalman filter and the fallback chain (shifted plan, then the tracking PI)."""
 
-    def __init__(self, model, settings, bench: Bench, preview: bool, fails, v_rod=None, check_deadline: bool = True):
+    def __init__(self, model, settings, bench: Bench, preview: bool, fails, v_rod=None, check_deadline: bool = True,
+                 mpc: LinearMPC | None = None):
         self.m, self.s, self.b, self.preview = model, settings, bench, preview
         self.check_deadline = check_deadline  # off: the result does not depend on the machine's speed (tests)
         # with rod_preview the actuator's commanded speed is known over the horizon (a load simulation)
         self.v = np.asarray(v_rod, float) if settings.rod_preview and v_rod is not None else None
-        self.mpc = LinearMPC(model, settings)
+        # ``mpc``: the problem built for another controller on the same model and settings (its solver state not)
+        self.mpc = LinearMPC(model, settings) if mpc is None else mpc.fresh()
         self.kf = KalmanEstimator(model, settings)
         self.pi = DiscretePI.of_bench(bench, settings.Ts)
         self.fails = set(fails)
@@ -394,11 +396,17 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     model = model if model is not None else own
     loop = sampled_loop(sc if plant_bench is None else dataclasses.replace(sc, bench=plant_bench))
     x_rod0 = loop["x_rod0"]
+    qp: list = []  # the MPC's problem, built for the first of its controllers
+
+    def mpc_controller(preview: bool):
+        c = MPCController(model, settings, b, preview, sc.inject_failures, loop["v_rod"] if preview else None,
+                          check_deadline=check_deadline, mpc=qp[0] if qp else None)
+        qp.append(c.mpc)
+        return c
+
     make = {
-        "mpc": lambda: MPCController(model, settings, b, True, sc.inject_failures, loop["v_rod"],
-                                      check_deadline=check_deadline),
-        "mpc_no_preview": lambda: MPCController(model, settings, b, False, sc.inject_failures,
-                                                 check_deadline=check_deadline),
+        "mpc": lambda: mpc_controller(True),
+        "mpc_no_preview": lambda: mpc_controller(False),
         "pi": lambda: _PIController(b, Ts),
         "pi_ff": lambda: _PIController(b, Ts, PreviewFeedforward(model, settings)),
     }

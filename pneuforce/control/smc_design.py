@@ -343,10 +343,16 @@ def design_smc(bench: Bench, Ts: float = 1e-3, *, variant: str = "smc", box: dic
 
 def designs_for_run(bench: Bench, settings: MPCSettings, controllers, given: dict) -> dict:
     """The sliding-mode laws a sampled run asks for (the names of :data:`~pneuforce.control.smc.VARIANTS` among
-    ``controllers``): given, or designed from the bench at the run's ``Ts`` about its linearization point."""
-    return {name: given.get(name) or design_smc(bench, settings.Ts, variant=name,
-                                                point_force=float(settings.point_force or 0.0))
+    ``controllers``): given, or designed from the bench at the run's ``Ts`` about its linearization point (once per
+    bench, ``Ts``, variant and point in a process: the report's four scenarios on one bench share it)."""
+    return {name: given.get(name) or _default_design(bench, float(settings.Ts), name,
+                                                     float(settings.point_force or 0.0))
             for name in controllers if name in VARIANTS}
+
+
+@built_once(maxsize=16)
+def _default_design(bench: Bench, Ts: float, variant: str, point_force: float) -> SMCDesign:
+    return design_smc(bench, Ts, variant=variant, point_force=point_force)
 
 
 def run_summary(d: SMCDesign, log, bench: Bench) -> dict:
