@@ -176,3 +176,21 @@ def test_the_step_times_are_counted_whether_or_not_the_deadline_is_enforced(benc
     assert s["deadline_checked"] is False and s["deadline_misses"] == 0
     assert s["steps_over_Ts"] == int((ct > sc.settings.Ts).sum())
     assert s["fallbacks"] == {}  # no miss acted on, no injected failure in this spec
+
+
+def test_a_fresh_copy_solves_as_a_new_build(mpc_setup):
+    """``LinearMPC.fresh``: the problem and extracted QP shared, the warm start its own: a sequence of steps on the
+    copy gives what a newly built controller gives, bit for bit, whatever the original solved before."""
+    _, s, m, mpc = mpc_setup
+    rng = np.random.default_rng(5)
+    for _ in range(3):  # the original's active set moved by problems of its own
+        mpc.solve(rng.normal(0, 0.01, m.A.shape[0]), rng.normal(0, 0.01, 2), np.full(s.N, 5.0), 0.0)
+    assert np.any(mpc._sense)  # limits active: the original has a working set to warm-start from
+    copy, new = mpc.fresh(), LinearMPC(m, s)
+    assert copy._H is mpc._H and not np.any(copy._sense)
+    for scale in (0.01, 1.0, 10.0):
+        x, d = rng.normal(0, 0.01, m.A.shape[0]), rng.normal(0, 0.01, 2)
+        r, u_prev = rng.uniform(-scale, scale) * np.ones(s.N), rng.uniform(-0.1, 0.1)
+        (ua, sa), (ub, sb) = copy.solve(x, d, r, u_prev), new.solve(x, d, r, u_prev)
+        assert sa == sb == "optimal"
+        np.testing.assert_array_equal(ua, ub)
