@@ -9,6 +9,7 @@ software-in-the-loop runs of the exported C all go through these two.
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from ..analysis.operating import trim
@@ -18,6 +19,7 @@ from ..errors import SimulationError
 from ..fastcall import FastFunction
 from ..model.plant import plant_for
 from ..model.signals import Constant, Scenario
+from ..threads import built_once
 
 __all__ = ["sampled_loop", "closed_loop"]
 
@@ -35,11 +37,9 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
     x, z = loop["x0"].copy(), loop["z0"].copy()
     rng = np.random.default_rng(sc.seed)  # the same noise sequence for every controller
     rows = []
-    # the plant's outputs and the inputs at each sample through numpy buffers (a plain Function call converts every
-    # argument through DM: a third of a sample's time, BENCHMARKS.md "Sampled signals")
-    outputs = FastFunction(plant.f)
-    i_y = [plant.f.name_out(i) for i in range(plant.f.n_out())].index("y")
-    inputs = FastFunction(inputs_fun)
+    # the inputs and the plant's outputs at each sample, one Function on numpy buffers (a plain Function call converts
+    # every argument through DM: a third of a sample's time, BENCHMARKS.md "Sampled signals")
+    logged = FastFunction(_logged(plant, inputs_fun))
     bar = tqdm(total=n_steps, disable=not progress, desc=f"{label} {sc.name}", unit="step")
     for k in range(n_steps):
         tk = k * Ts
@@ -47,8 +47,7 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
         V, info = ctrl.step(k, y_meas, F_ref)
         th = np.concatenate([[V], theta_rod])
         wk = loop["held"].u_columns([tk])
-        uk = inputs(tk, th, wk)[0].ravel()
-        yk = outputs(x, z, uk, p)[i_y].ravel()
+        uk, yk = (v.ravel() for v in logged(tk, th, wk, x, z, p))
         extra = info.get("extra", {})
         rows.append((tk, F_ref[k], float(yk[iFe]), x[iP1], x[iP2], x[iF], V, info["controller_time_s"],
                      info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
@@ -74,6 +73,15 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
             + [f"y_{n}" for n in plant.output_names] + list(extra))
     return pd.DataFrame(rows, columns=cols)
 
+
+
+@built_once(maxsize=32)
+def _logged(plant, inputs_fun: ca.Function) -> ca.Function:
+    """``(t, theta, w, x, z, p) -> (u, y)``: the plant's inputs from the scenario's and its outputs, for the log."""
+    t, th, w = (ca.SX.sym(inputs_fun.name_in(i), inputs_fun.sparsity_in(i)) for i in range(3))
+    x, z, p = ca.SX.sym("x", plant.nx), ca.SX.sym("z", plant.nz), ca.SX.sym("p", plant.p.numel())
+    u = inputs_fun(t, th, w)
+    return ca.Function("logged", [t, th, w, x, z, p], [u, plant.f(x, z, u, p)[2]])
 
 
 def sampled_loop(sc) -> dict:
