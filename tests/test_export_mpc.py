@@ -90,26 +90,26 @@ def test_the_c_mpc_gives_the_python_commands_on_the_same_measurements(built, nam
 
 @needs_cc
 def test_software_in_the_loop_on_the_nonlinear_plant(built):
-    """The C MPC against the IDAS plant on the shipped sine: the Python MPC's commands to 1e-6 V of 10 V
-    (measured 2.6e-7 V). The two controllers agree to rounding on the same input (the replay test); in the loop,
-    IDAS's adaptive steps (rtol 1e-7) turn those rounding-level differences into differences at the integrator's
-    tolerance, as the saturation test below measures with a nudge of 1e-12 V (a 1e-9 bound held on one machine
-    and failed by 2.6e-7 V with CasADi 3.8.2 and numpy 2.4 on another, the code before this change as well)."""
+    """The C MPC against the nonlinear plant on the shipped sine: the Python MPC's commands to 1e-8 V of 10 V
+    (measured 1.5e-12 V). The two controllers agree to rounding on the same input (the replay test), and the plant's
+    sample periods are Radau steps (docs/signals.md S5), a smooth map of the command: rounding-level differences
+    stay at rounding level in the loop. (On IDAS, whose adaptive steps turned them into differences at its
+    tolerance, the bound was 1e-6 V, measured 2.6e-7 V.)"""
     sc, d = built["mpc_sine"]
     sc = dataclasses.replace(sc, duration=0.4)
     loop = sampled_loop(sc)
     ref = run_controller(sc, python_mpc(sc, True, loop))
     log = run_controller(sc, ExportedMPC(d / "libpneuforce_mpc.so", True, loop["v_rod"]))
-    np.testing.assert_allclose(log["V_ref_V"], ref["V_ref_V"], rtol=0.0, atol=1e-6)
+    np.testing.assert_allclose(log["V_ref_V"], ref["V_ref_V"], rtol=0.0, atol=1e-8)
 
 
 @pytest.mark.slow
 @needs_cc
 def test_in_the_loop_through_saturation_the_integrator_sets_the_tolerance(built):
-    """Through 12 kN steps (the valve saturated) the closed loops of the C and the Python MPC part by up to
-    ~1e-7 V although the controllers agree to 1e-12 on the same input (the replay test): IDAS's adaptive steps
-    (rtol 1e-7) turn rounding-level input differences into differences at its tolerance. The Python MPC
-    against itself with its commands moved by 1e-12 V parts by as much; the tolerance is set from that."""
+    """Through 12 kN steps (the valve saturated) the closed loops of the C and the Python MPC part by no more than
+    the Python MPC against itself with its commands moved by 1e-12 V, and by under 1e-8 V (measured 1.8e-12 V and
+    2.9e-12 V): the sample periods' Radau steps keep rounding-level input differences at rounding level where
+    IDAS's adaptive steps had turned them into ~1e-7 V (docs/signals.md S5)."""
     sc, d = built["mpc_steps"]
     sc = dataclasses.replace(sc, duration=0.6)
     loop = sampled_loop(sc)
@@ -126,8 +126,8 @@ def test_in_the_loop_through_saturation_the_integrator_sets_the_tolerance(built)
     nudged = run_controller(sc, Nudged())["V_ref_V"].to_numpy()
     c = run_controller(sc, ExportedMPC(d / "libpneuforce_mpc.so", True, loop["v_rod"]))["V_ref_V"].to_numpy()
     spread_py, spread_c = np.abs(nudged - ref).max(), np.abs(c - ref).max()
-    assert spread_c < 1e-5  # V, on +-10 V
-    assert spread_c < 100 * max(spread_py, 1e-9)  # of the order of the integrator's own sensitivity
+    assert spread_c < 1e-8  # V, on +-10 V
+    assert spread_c < 100 * max(spread_py, 1e-11)  # of the order of the loop's own sensitivity to rounding
 
 
 @pytest.mark.slow

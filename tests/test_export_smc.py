@@ -45,7 +45,8 @@ def test_the_c_law_is_the_python_law(bench, tmp_path, spec, variant, rod_preview
     """Replay: the Python controller's measurements and references into the C law give its commands, sliding
     variable and asked rate to 1e-9 (the same CasADi expression, compiled by gcc here and evaluated by CasADi's
     virtual machine there, the gains and bench values folded in as constants); then the C law in the sampled loop
-    against the IDAS plant gives the Python run's commands to 1e-9."""
+    against the nonlinear plant (its sample periods on Radau steps, docs/signals.md S5) gives the Python run's
+    commands to 1e-9."""
     sc, ref, py, lib = _case(bench, spec, variant, rod_preview, tmp_path, **kw)
     c = ExportedSMC(lib, rod_at=py.rod_at)
     y = ref[["F_m_N", "P1_Pa", "P2_Pa"]].to_numpy()
