@@ -4,17 +4,19 @@ A digital controller holds its command over each period, so the loop integrates 
 from the state the last one ended in (:mod:`pneuforce.control.sampled_loop`). IDAS restarts at every call: order
 one, a tiny first step, a consistent-initialisation solve, so a 1 ms period of the bench cost about 28 steps, and
 every evaluation of its residual passes CasADi's timers (two ``clock()`` system calls each; a third of the time
-was system time, BENCHMARKS.md "Sampled signals"). Here a period is ``steps`` steps of the three-stage Radau IIA
-method (order 5, L-stable and stiffly accurate: the spool's and the load cell's fast modes are damped, not
-resolved), each step's collocation equations solved by Newton's method, the whole period one Function compiled to
-C (docs/signals.md S5).
+was system time). Here a period is ``steps`` steps of the three-stage Radau IIA method (order 5, L-stable and
+stiffly accurate: the spool's and the load cell's fast modes are damped, not resolved), each step's collocation
+equations solved by Newton's method, each step's local error estimated as RADAU5 does, the whole period one
+Function compiled to C (docs/signals.md S5).
 
 The collocation coefficients are CasADi's (``collocation_points``, ``collocation_coeff``); the equations are written
-here rather than taken from CasADi's ``collocation`` integrator because its Newton solver, compiled, returns its
-last iterate without a word when it has not converged. This one returns the largest residual of the period
-beside the state, and :class:`PeriodIntegrator` integrates a period whose residual is not small (or not finite) again
+here rather than taken from CasADi's ``collocation`` integrator because that one has no error estimate and its
+Newton solver, compiled, returns its last iterate without a word when it has not converged. This Function returns
+the period's largest Newton residual and largest error estimate beside the state, and :class:`PeriodIntegrator`
+integrates a period whose estimate is above the tolerances, or whose residual is not small, again in halves, then
 with IDAS: a result is never a silent non-convergence. The tests hold the method against IDAS at tight tolerances
-(tests/test_periods.py).
+and against CasADi's collocation integrator (tests/test_periods.py); the cost against both is in BENCHMARKS.md
+"Sampled signals".
 """
 
 from __future__ import annotations
@@ -31,18 +33,19 @@ from ..threads import built_once
 
 __all__ = ["PeriodIntegrator", "period_integrator", "radau_period", "period_steps", "RADAU_STEP", "NEWTON_TOL"]
 
-#: the longest Radau step [s]: a 1 ms period in three steps (measured on a sampled loop of the bench: the force,
-#: the pressures and the spool within 1e-9 of the range of IDAS at rtol 1e-11, tests/test_periods.py; IDAS at
-#: the loop's rtol 1e-7 was within 1e-5)
+#: the longest Radau step [s]: a 1 ms period in three steps (a sampled loop of the bench, a rod sine and a jumping
+#: command: the force and the pressures within 2e-9 of their ranges of IDAS at rtol 1e-11, every state within
+#: 2.4e-8; IDAS at the loop's rtol 1e-7 was within 2.4e-5; tests/test_periods.py)
 RADAU_STEP = 3.4e-4
 #: the Newton iterations of one step stop at this largest residual (scaled states, order one) ...
 NEWTON_TOL = 1e-11
 #: ... or after this many iterations; a period whose largest residual is above :data:`ACCEPT_TOL` is integrated
-#: again by IDAS
+#: again in halves
 NEWTON_MAX_ITER = 30
 ACCEPT_TOL = 1e-8
 #: the local error tolerances of a step (on the scaled states, order one; the sampled loop's IDAS had the same): a
-#: period whose estimate is above them is integrated again in two halves, down to :data:`MAX_HALVINGS` times
+#: period whose estimate is above them is integrated again in two halves, down to :data:`MAX_HALVINGS` times, then
+#: by IDAS with the same tolerances
 RTOL, ATOL = 1e-7, 1e-8
 MAX_HALVINGS = 5
 
@@ -173,7 +176,7 @@ class PeriodIntegrator:
         from .simulate import stretch_integrator
 
         if self._idas is None:
-            self._idas = stretch_integrator(self.plant, self.scenario, 1e-7, 1e-8)
+            self._idas = stretch_integrator(self.plant, self.scenario, RTOL, ATOL)
         args = {"u": u} if u.size else {}
         r = buffered(self._idas)(x0=x0, z0=z0, p=np.concatenate([p, [tk, h]]), **args)
         return r["xf"].ravel(), r["zf"].ravel()
