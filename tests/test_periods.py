@@ -165,3 +165,21 @@ def test_a_split_period_is_two_shorter_radau_pieces(loop):
     x1, z1 = integ(xs, zs, pv, 0.0, 0.37e-3)
     parts = integ(x1, z1, pv, 0.37e-3, 0.63e-3)
     np.testing.assert_allclose(parts[0], whole[0], rtol=0, atol=1e-8)
+
+
+def test_a_period_that_cannot_be_integrated_reports_when_and_where(loop):
+    """The fault injected: a command that is not a number at the sixth sample. Radau's residual is not finite, IDAS
+    fails on it too, and the loop reports the sample's time, the command and the state it started from."""
+    from pneuforce.errors import SimulationError
+
+    sc, lp = loop
+
+    class Broken:
+        def step(self, k, y, F):
+            return (float("nan") if k == 5 else 0.1), {"controller_time_s": 0.0, "solver_status": "", "deadline_miss":
+                                                       False, "fallback": "", "d_valve": 0.0, "d_force_N": 0.0}
+
+    with pytest.raises(SimulationError, match="failed at t = 0.005 s with V_ref = nan") as e:
+        closed_loop(sc, Broken(), lp, False, "broken")
+    assert e.value.t_fail == pytest.approx(5 * TS)
+    assert set(e.value.state) == set(lp["plant"].state_names) and all(np.isfinite(list(e.value.state.values())))
