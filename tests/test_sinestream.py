@@ -151,6 +151,28 @@ def test_validity_map_tolerance_against_the_tighter_estimate(bench):
         assert abs(_db(a.H) - _db(b.H)) < 0.01 and abs(math.degrees(np.angle(a.H / b.H))) < 0.2
 
 
+def test_the_ode_on_cvodes_is_the_dae_on_idas(bench, monkeypatch):
+    """The driven plant as an ODE on CVODES (its algebraic variable solved for, ``ODE_WHERE_AFFINE``) against the DAE
+    on IDAS, at the same tolerances (Fig. 6's, rtol 1e-7): the estimates within 1e-4 dB and 1e-3 deg at a small and
+    a saturating amplitude (measured 1e-6 dB and 1.2e-5 deg: two integrators of other families, their difference
+    is the tolerance's); the validity map's 144 points, at its rtol 1e-6, within 0.0022 dB and 0.056 deg
+    (BENCHMARKS.md)."""
+    from pneuforce.analysis.sinestream import estimator
+
+    system = _plant_path(bench, "closed", None)
+    got = {}
+    for flag in (True, False):
+        monkeypatch.setattr(estimator, "ODE_WHERE_AFFINE", flag)
+        estimator._CACHE._d.clear()
+        got[flag] = [sine_stream_point(system, w, f * stall_force(bench), SineStreamOptions())
+                     for f, w in ((0.01, 40.0), (0.4, 200.0))]
+    estimator._CACHE._d.clear()
+    for a, b in zip(got[True], got[False], strict=True):
+        assert a.settled and b.settled
+        assert a.settle_periods == b.settle_periods
+        assert abs(_db(a.H) - _db(b.H)) < 1e-4 and abs(math.degrees(np.angle(a.H / b.H))) < 1e-3
+
+
 def _lin_at(op, inputs):
     return linearize(op.plant, op, inputs=inputs, outputs=["F_e"])
 

@@ -6,7 +6,7 @@ then measured periods; the estimate is the fundamental of the output over that o
 (DFT at the excitation frequency), with the harmonic distortion and a convergence figure.
 
 The simulation runs in normalised time ``tau = omega t``: every frequency then shares one
-output grid (``samples`` points per period) and one IDAS integrator, built once per system
+output grid (``samples`` points per period) and one integrator, built once per system
 structure (its ``key``), with ``omega`` a parameter. The estimator measures anything that
 satisfies :class:`FRSystem`: the pneumatic plant on one of its paths
 (:mod:`pneuforce.analysis.sinestream.paths`), or, for the tests, a linear system or a static
@@ -25,7 +25,9 @@ from typing import Protocol, runtime_checkable
 import casadi as ca
 import numpy as np
 
+from ...errors import InputError
 from ...jit import build_integrator, jit_available
+from ..simulate import eliminate_affine_z
 
 __all__ = ["FRSystem", "SineStreamOptions", "FRPoint", "sine_stream_point", "sine_stream_dae", "sine_stream_integrator",
            "estimate_fundamentals", "schroeder_phases", "multisine_point"]
@@ -73,7 +75,7 @@ class SineStreamOptions:
     samples : points per period; ramp_periods : fade-in; chunk_periods : periods per chunk;
     settle_tol : relative change of the per-period fundamental that counts as steady;
     measure_periods : periods averaged for the estimate; max_periods : give up after these;
-    rtol, atol : IDAS tolerances (atol on the scaled states); jit : compile the driven DAE with the system C
+    rtol, atol : the integrator's tolerances (atol on the scaled states); jit : compile the driven DAE with the system C
     compiler where there is one (the same estimates to the integration's tolerance, the operations in another
     order; 1.3-1.4x faster on the plant's large amplitudes, for about 0.35 s of gcc per structure and process:
     BENCHMARKS.md, "The report's parts").
@@ -133,17 +135,46 @@ def _driven(system: FRSystem, e, omega, amp, extra):
     return xs, zs, pf, ode / omega / ca.DM(system.x_scale), alg, y
 
 
+#: integrate the driven system as an ODE on CVODES where its algebraic variables enter their equations affinely
+#: (solved for by one exact Newton step), on IDAS otherwise: the same estimates within the tolerances (the validity
+#: map's 144 points: at most 0.0022 dB and 0.056 deg apart, no flag changed), 13 % faster (BENCHMARKS.md "The
+#: report's parts")
+ODE_WHERE_AFFINE = True
+
+
 def _grid_integrator(name, xs, zs, tau, pf, ode, alg, outputs, samples, chunk_periods, rtol, atol, max_steps,
                      jit: bool = False):
-    """IDAS over ``chunk_periods`` periods of normalised time, ``samples`` outputs per period (its DAE compiled
-    when ``jit`` and a C compiler is there)."""
-    dae = {"x": xs, "z": zs, "p": pf, "t": tau, "ode": ode, "alg": alg}
+    """``(integrator, outputs, grid)``: the driven system over ``chunk_periods`` periods of normalised time,
+    ``samples`` outputs per period (its equations compiled when ``jit`` and a C compiler is there). The integrator
+    is a Function ``(x0, z0, p) -> (xf, zf)`` on the grid either way: CVODES on the ODE with the algebraic variables
+    eliminated (:data:`ODE_WHERE_AFFINE`, their values on the grid from the states), or IDAS on the DAE."""
     n = samples * chunk_periods
     grid = np.linspace(0.0, 2 * math.pi * chunk_periods, n + 1)
     opts = {"abstol": atol, "reltol": rtol, "max_num_steps": max_steps, "show_eval_warnings": False}
-    integ = build_integrator(name, "idas", dae, 0.0, list(grid), opts, jit)
     yfun = ca.Function(name + "_y", [xs, zs, pf, tau], outputs).map(n + 1, "serial")
-    return integ, yfun, grid
+    explicit = _explicit(ode, alg, zs) if ODE_WHERE_AFFINE else None
+    if explicit is None:
+        dae = {"x": xs, "z": zs, "p": pf, "t": tau, "ode": ode, "alg": alg}
+        return build_integrator(name, "idas", dae, 0.0, list(grid), opts, jit), yfun, grid
+    ode_x, z_of_x = explicit
+    cv = build_integrator(name, "cvodes", {"x": xs, "p": pf, "t": tau, "ode": ode_x}, 0.0, list(grid), opts, jit)
+    x0, z0, p = ca.MX.sym("x0", xs.numel()), ca.MX.sym("z0", zs.numel()), ca.MX.sym("p", pf.numel())
+    xf = cv(x0=x0, p=p)["xf"]
+    zf = ca.Function(name + "_z", [xs, pf, tau], [z_of_x]).map(n + 1, "serial")(xf, ca.repmat(p, 1, n + 1),
+                                                                                 ca.DM(grid).T)
+    return ca.Function(name + "_ode", [x0, z0, p], [xf, zf], ["x0", "z0", "p"], ["xf", "zf"]), yfun, grid
+
+
+def _explicit(ode, alg, zs):
+    """``(ode(x), z(x))`` with the algebraic variables solved for (:func:`~pneuforce.analysis.simulate.
+    eliminate_affine_z`), or None where there are none (the DAE is an ODE already) or they do not enter affinely."""
+    if zs.numel() == 0:
+        return None
+    try:
+        ode_x, z_x = eliminate_affine_z(ode, alg, zs)
+    except InputError:
+        return None
+    return ode_x, z_x
 
 
 def sine_stream_dae(system: FRSystem) -> dict:
@@ -170,7 +201,7 @@ def _build_chunk_dae(system: FRSystem) -> dict:
 
 def sine_stream_integrator(system: FRSystem, samples: int, chunk_periods: int, rtol: float, atol: float,
                            jit: bool = False):
-    """``(integrator, outputs, grid)``: IDAS over ``chunk_periods`` periods in normalised time, output every
+    """``(integrator, outputs, grid)``: the integrator over ``chunk_periods`` periods in normalised time, output every
     period/samples, built once per structure (call it before forking workers so they inherit it); ``jit``: its DAE
     compiled (:class:`SineStreamOptions`)."""
     jit = bool(jit) and jit_available()
@@ -297,7 +328,7 @@ def schroeder_phases(K: int) -> np.ndarray:
 
 def _multisine_integrator(system: FRSystem, harmonics: tuple, samples: int, chunk_periods: int, rtol: float,
                           atol: float):
-    """IDAS over one period of a Schroeder multisine (lines ``harmonics * omega0``), in ``tau = omega0 t``."""
+    """The integrator over one period of a Schroeder multisine (lines ``harmonics * omega0``), in ``tau = omega0 t``."""
     return _CACHE.get(("multisine", system.key, harmonics, samples, chunk_periods, rtol, atol),
                       lambda: _build_multisine(system, harmonics, samples, chunk_periods, rtol, atol))
 
