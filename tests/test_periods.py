@@ -1,6 +1,8 @@
 """The sample period's integrator (docs/signals.md S5): Radau IIA collocation against IDAS at tight tolerances,
 against CasADi's own collocation integrator, its IDAS fallback, and a closed loop on it against one on IDAS."""
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -183,3 +185,17 @@ def test_a_period_that_cannot_be_integrated_reports_when_and_where(loop):
         closed_loop(sc, Broken(), lp, False, "broken")
     assert e.value.t_fail == pytest.approx(5 * TS)
     assert set(e.value.state) == set(lp["plant"].state_names) and all(np.isfinite(list(e.value.state.values())))
+
+
+def test_an_mpc_run_reports_how_its_periods_went():
+    """The run's summary says how the plant was integrated: three Radau steps a 1 ms period, the periods halved
+    (measured: none under the PI on the first 50 ms of the shipped sine, 17 under the MPC, whose commands jump
+    more), none left to IDAS."""
+    from pneuforce.control.mpc_runner import load_mpc_spec, run_mpc
+    from pneuforce.model.benchfile import synthesis_dir
+
+    sc = dataclasses.replace(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), duration=0.05)
+    pi = run_mpc(sc, controllers=("pi",), check_deadline=False).summary()["plant_periods"]
+    both = run_mpc(sc, controllers=("pi", "mpc"), check_deadline=False).summary()["plant_periods"]
+    assert pi["method"] == "Radau IIA" and pi["steps_per_period"] == 3 and pi["on_idas"] == both["on_idas"] == 0
+    assert pi["halved"] < both["halved"]

@@ -424,6 +424,9 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
         summary["sliding_mode"] = {name: run_summary(d, logs[name], b) for name, d in designs.items()}
     if "mpc" in logs:
         summary["deadline_checked"] = check_deadline
+    integ = loop["integ"]  # how the plant's periods went, every controller's together (docs/signals.md S5)
+    summary["plant_periods"] = {"method": "Radau IIA", "steps_per_period": integ.steps, "halved": integ.halvings,
+                                "on_idas": integ.fallbacks}
     lo, hi = blocked_force(b, b.P_d, b.P_s, x_rod0), blocked_force(b, b.P_s, b.P_d, x_rod0)
     F = loop["F_ref"]
     summary["warnings"] = ([f"the setpoint reaches {F.max() if F.max() >= hi else F.min():.6g} N, beyond the force "
