@@ -40,13 +40,16 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
     # the inputs and the plant's outputs at each sample, one Function on numpy buffers (a plain Function call converts
     # every argument through DM: a third of a sample's time, BENCHMARKS.md "Sampled signals")
     logged = FastFunction(_logged(plant, inputs_fun))
+    held = loop["held"]
+    pieces = held.n_u > 0  # a sampled motion: its piece of the input looked up at each sample, else none
+    no_u = np.zeros((0, 1))
     bar = tqdm(total=n_steps, disable=not progress, desc=f"{label} {sc.name}", unit="step")
     for k in range(n_steps):
         tk = k * Ts
         y_meas = np.array([x[iF], x[iP1], x[iP2]]) + rng.normal(0.0, 1.0, 3) * np.asarray(sc.noise)
         V, info = ctrl.step(k, y_meas, F_ref)
         th = np.concatenate([[V], theta_rod])
-        wk = loop["held"].u_columns([tk])
+        wk = held.u_columns([tk]) if pieces else no_u
         uk, yk = (v.ravel() for v in logged(tk, th, wk, x, z, p))
         extra = info.get("extra", {})
         rows.append((tk, F_ref[k], float(yk[iFe]), x[iP1], x[iP2], x[iF], V, info["controller_time_s"],
@@ -58,7 +61,7 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
             xs, zs = x / plant.x_scale, z / plant.z_scale
             for a, bnd in zip(cuts[:-1], cuts[1:], strict=True):
                 # the piece of the input looked up at the part's middle (a knot within rounding of t_k starts it)
-                w_mid = loop["held"].u_columns([0.5 * (a + bnd)]) if wk.shape[0] else None
+                w_mid = held.u_columns([0.5 * (a + bnd)]) if pieces else None
                 xs, zs = integ(xs, zs, np.concatenate([p, th]), a, bnd - a, w_mid)
         except RuntimeError as exc:
             state = dict(zip(plant.state_names, x.tolist(), strict=True))
