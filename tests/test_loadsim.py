@@ -333,3 +333,21 @@ def test_the_reversal_surplus_follows_the_friction_at_the_slew_rate(bench):
     assert all(a > b for a, b in zip(rms, rms[1:], strict=False))
     late = reversal_surplus(bench, t, v, 5e4, lag=2e-3)
     assert float(np.sqrt(np.mean(late ** 2))) > rms[1]
+
+
+@pytest.mark.parametrize("name", ["loadsim_sine_20mm_1Hz", "loadsim_scurve_stiffness"])
+def test_the_no_preview_bound_on_its_lattice_is_the_fine_one(name):
+    """The bound on the load simulation's lattice (``BOUND_DT``, 0.1 ms) against a 10 us one: both RMS figures within
+    0.1 % (measured 0.018 % / 0.021 % on the sine, 0.044 % / 0.020 % on the S-curve)."""
+    from pneuforce.analysis.capacity import load_bounds
+    from pneuforce.control.loadsim import BOUND_DT, _initial_force
+    from pneuforce.model.benchfile import synthesis_dir
+
+    spec = load_loadsim_spec(synthesis_dir() / f"{name}.toml")
+    F0 = _initial_force(spec)
+    got = {}
+    for dt in (BOUND_DT, 1e-5):
+        t = np.arange(0.0, spec.duration, dt)
+        got[dt] = load_bounds(spec.bench, F0, t, spec.motion.evaluate(t)[1], spec.settle, 100.0)
+    for key in ("no_preview_surplus_rms_N", "no_preview_with_valve_lag_surplus_rms_N"):
+        assert got[BOUND_DT][key] == pytest.approx(got[1e-5][key], rel=1e-3)

@@ -387,6 +387,11 @@ def _sampled_frame(spec: LoadSimSpec, F0: float, name: str = "mpc"):
                          "x_rod_m": lg["u_x_rod"], "v_rod_m_s": lg["u_v_rod"]})
 
 
+#: the lattice [s] the no-preview bound is evaluated on: on every shipped profile its RMS is within 0.06 % of the one
+#: on a 10 us lattice (0.005 dB; tests/test_loadsim.py), and it costs a fifth of the 20 us lattice it had, where it
+#: was as long as the PI's whole run on the S-curve (BENCHMARKS.md "Sampled signals")
+BOUND_DT = 1e-4
+
 #: motions longer than this [s] are timed on a pilot before the run
 PILOT_ABOVE = 10.0
 
@@ -457,7 +462,7 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False, budget: float | No
     for r in rows:
         r["attenuation_db"] = (20 * math.log10(base / r["surplus_rms_N"]) if base and r["surplus_rms_N"] > 0
                                else None)
-    tb = np.arange(0.0, spec.duration, 2e-5)
+    tb = np.arange(0.0, spec.duration, BOUND_DT)
     bounds = load_bounds(b, F0, tb, spec.motion.evaluate(tb)[1], spec.settle, base)
     for r in rows:  # how far each controller is from what no controller without preview can pass
         r["below_no_preview_bound_db"] = (bounds["no_preview_attenuation_db"] - r["attenuation_db"]
