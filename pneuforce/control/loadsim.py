@@ -387,9 +387,8 @@ def _sampled_frame(spec: LoadSimSpec, F0: float, name: str = "mpc"):
                          "x_rod_m": lg["u_x_rod"], "v_rod_m_s": lg["u_v_rod"]})
 
 
-#: the lattice [s] the no-preview bound is evaluated on: on every shipped profile its RMS is within 0.06 % of the one
-#: on a 10 us lattice (0.005 dB; tests/test_loadsim.py), and it costs a fifth of the 20 us lattice it had, where it
-#: was as long as the PI's whole run on the S-curve (BENCHMARKS.md "Sampled signals")
+#: the no-preview bound's lattice [s]: its RMS within 0.06 % of a 10 us one's on every shipped profile (tests); the
+#: 20 us it had cost as much as the PI's run on the S-curve (BENCHMARKS.md "Sampled signals")
 BOUND_DT = 1e-4
 
 #: motions longer than this [s] are timed on a pilot before the run
