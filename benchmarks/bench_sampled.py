@@ -185,8 +185,8 @@ def case_periods(repeat: int) -> dict:
     import casadi as ca
 
     import pneuforce as pf
-    from pneuforce.analysis.periods import period_integrator
-    from pneuforce.analysis.simulate import dae_functions, stretch_integrator
+    from pneuforce.analysis.periods import period_dae, period_integrator
+    from pneuforce.analysis.simulate import stretch_integrator
     from pneuforce.control.mpc import MPCSettings
     from pneuforce.control.mpc_runner import MPCScenario, sampled_loop
     from pneuforce.fastcall import buffered
@@ -203,10 +203,7 @@ def case_periods(repeat: int) -> dict:
         return lambda x, z, p, tk: (lambda r: (r["xf"].ravel(), r["zf"].ravel()))(
             f(x0=x, z0=z, p=np.concatenate([p, [tk, Ts]])))
 
-    dae, _ = dae_functions(plant, held)
-    tk, tau = ca.SX.sym("t_k"), ca.SX.sym("tau")
-    local = {"x": dae["x"], "z": dae["z"], "t": tau, "p": ca.vertcat(dae["p"], tk),
-             "ode": ca.substitute(dae["ode"], dae["t"], tk + tau), "alg": ca.substitute(dae["alg"], dae["t"], tk + tau)}
+    local = {k: v for k, v in period_dae(plant, held).items() if k != "u"}  # the rod sine is analytic: no sampled input
     c = ca.integrator("coll", "collocation", local, 0.0, Ts, {"number_of_finite_elements": 3,
                       "interpolation_order": 3, "collocation_scheme": "radau", "rootfinder": "fast_newton",
                       "simplify": True})

@@ -9,7 +9,7 @@ import pytest
 
 import pneuforce as pf
 from pneuforce.analysis import periods
-from pneuforce.analysis.periods import PeriodIntegrator, period_steps, radau_period
+from pneuforce.analysis.periods import PeriodIntegrator, period_dae, period_steps, radau_period
 from pneuforce.analysis.simulate import stretch_integrator
 from pneuforce.control.mpc import MPCSettings
 from pneuforce.control.mpc_runner import MPCScenario, sampled_loop
@@ -84,17 +84,14 @@ def test_radau_period_is_casadis_collocation(loop):
     the same steps): one period from the same state agrees to 1e-10 of the state's scale (the Newton tolerances)."""
     sc, lp = loop
     plant = lp["plant"]
-    from pneuforce.analysis.simulate import dae_functions
-
-    dae, _ = dae_functions(plant, lp["held"])
-    local = {k: dae[k] for k in ("x", "z", "t", "p", "u", "ode", "alg")}
+    local = period_dae(plant, lp["held"])
     mine = radau_period(local, 3)
     theirs = ca.integrator("c", "collocation", {k: v for k, v in local.items() if k != "u" or v.numel()}, 0.0, TS,
                            {"number_of_finite_elements": 3, "interpolation_order": 3, "collocation_scheme": "radau",
                             "rootfinder": "fast_newton"})
     xs, zs = lp["x0"] / plant.x_scale, lp["z0"] / plant.z_scale
-    for V in (0.4, -0.2, 0.05):  # three periods in a row, each from where the last ended
-        pv = np.concatenate([lp["p"], [V], lp["theta_rod"]])
+    for k, V in enumerate((0.4, -0.2, 0.05)):  # three periods in a row, each from where the last ended
+        pv = np.concatenate([lp["p"], [V], lp["theta_rod"], [k * TS]])
         a = [m.full().ravel() for m in mine(xs, zs, np.concatenate([pv, [TS]]), np.zeros(0))]
         b = theirs(x0=xs, z0=zs, p=pv)["xf"].full().ravel()
         assert a[2][0] < periods.ACCEPT_TOL

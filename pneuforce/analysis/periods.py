@@ -31,7 +31,8 @@ from ..jit import jit_available, jit_options
 from ..model.plant import Plant
 from ..threads import built_once
 
-__all__ = ["PeriodIntegrator", "period_integrator", "radau_period", "period_steps", "RADAU_STEP", "NEWTON_TOL"]
+__all__ = ["PeriodIntegrator", "period_integrator", "period_dae", "radau_period", "period_steps", "RADAU_STEP",
+           "NEWTON_TOL"]
 
 #: the longest Radau step [s]: a 1 ms period in three steps (a sampled loop of the bench, a rod sine and a jumping
 #: command: the force and the pressures within 2e-9 of their ranges of IDAS at rtol 1e-11, every state within
@@ -126,16 +127,21 @@ def radau_period(dae: dict, steps: int, *, rtol: float = RTOL, atol: float = ATO
                        ["xf", "zf", "residual", "error"], opts or {})
 
 
-@built_once(maxsize=32)
-def _compiled_period(plant: Plant, s, steps: int, jit: bool) -> ca.Function:
+def period_dae(plant: Plant, scenario) -> dict:
+    """The plant's scaled DAE under ``scenario``'s signals (:func:`~pneuforce.analysis.simulate.dae_functions`) in the
+    period's local time ``tau = t - t_k``: ``x, z, t`` (``tau``), ``p = [p, theta, t_k]``, ``u``, ``ode``, ``alg``, as
+    :func:`radau_period` and CasADi's integrators take it."""
     from .simulate import dae_functions
 
-    dae, _ = dae_functions(plant, s.scenario)
-    tk = ca.SX.sym("t_k")
-    tau = ca.SX.sym("tau")
-    local = {"x": dae["x"], "z": dae["z"], "t": tau, "p": ca.vertcat(dae["p"], tk), "u": dae["u"],
-             "ode": ca.substitute(dae["ode"], dae["t"], tk + tau), "alg": ca.substitute(dae["alg"], dae["t"], tk + tau)}
-    return radau_period(local, steps, rtol=RTOL, atol=ATOL, max_iter=NEWTON_MAX_ITER,
+    dae, _ = dae_functions(plant, scenario)
+    tk, tau = ca.SX.sym("t_k"), ca.SX.sym("tau")
+    return {"x": dae["x"], "z": dae["z"], "t": tau, "p": ca.vertcat(dae["p"], tk), "u": dae["u"],
+            "ode": ca.substitute(dae["ode"], dae["t"], tk + tau), "alg": ca.substitute(dae["alg"], dae["t"], tk + tau)}
+
+
+@built_once(maxsize=32)
+def _compiled_period(plant: Plant, s, steps: int, jit: bool) -> ca.Function:
+    return radau_period(period_dae(plant, s.scenario), steps, rtol=RTOL, atol=ATOL, max_iter=NEWTON_MAX_ITER,
                         opts=jit_options() if jit and jit_available() else None)
 
 

@@ -390,62 +390,25 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
     >>> run.summary()["steps"], sorted(run.logs)
     (10, ['mpc', 'pi'])
     """
-    b = sc.bench
-    Ts = sc.settings.Ts
     own, settings = mpc_model(sc)
     model = model if model is not None else own
     loop = sampled_loop(sc if plant_bench is None else dataclasses.replace(sc, bench=plant_bench))
-    x_rod0 = loop["x_rod0"]
-    qp: list = []  # the MPC's problem, built for the first of its controllers
-
-    def mpc_controller(preview: bool):
-        c = MPCController(model, settings, b, preview, sc.inject_failures, loop["v_rod"] if preview else None,
-                          check_deadline=check_deadline, mpc=qp[0] if qp else None)
-        qp.append(c.mpc)
-        return c
-
-    make = {
-        "mpc": lambda: mpc_controller(True),
-        "mpc_no_preview": lambda: mpc_controller(False),
-        "pi": lambda: _PIController(b, Ts),
-        "pi_ff": lambda: _PIController(b, Ts, PreviewFeedforward(model, settings)),
-    }
     controllers = tuple(sc.controllers if controllers is None else controllers)
     unknown = set(controllers) - set(KNOWN_CONTROLLERS)
     if unknown:
         raise InputError(f"controllers {sorted(unknown)}: known are {', '.join(KNOWN_CONTROLLERS)}")
     designs = designs_for_run(sc.bench, settings, controllers, smc_designs or {})
-    rod = {k: loop[k] for k in ("x_rod", "v_rod", "a_rod")} if settings.rod_preview else None
-    for name, d in designs.items():
-        make[name] = lambda d=d: SlidingModeController(d, b, loop["x0"], rod=rod, **(smc_options or {}))
+    make = _factories(sc, model, settings, loop, check_deadline, designs, smc_options or {})
     logs = {name: closed_loop(sc, make[name](), loop, progress, name) for name in controllers}
     summary = _summary(sc, settings, logs)
     if designs:
-        summary["sliding_mode"] = {name: run_summary(d, logs[name], b) for name, d in designs.items()}
+        summary["sliding_mode"] = {name: run_summary(d, logs[name], sc.bench) for name, d in designs.items()}
     if "mpc" in logs:
         summary["deadline_checked"] = check_deadline
     integ = loop["integ"]  # how the plant's periods went, every controller's together (docs/signals.md S5)
     summary["plant_periods"] = {"method": "Radau IIA", "steps_per_period": integ.steps, "halved": integ.halvings,
                                 "on_idas": integ.fallbacks}
-    lo, hi = blocked_force(b, b.P_d, b.P_s, x_rod0), blocked_force(b, b.P_s, b.P_d, x_rod0)
-    F = loop["F_ref"]
-    summary["warnings"] = ([f"the setpoint reaches {F.max() if F.max() >= hi else F.min():.6g} N, beyond the force "
-                            f"the bench can hold, ({lo:.6g}, {hi:.6g}) N: no controller can follow it there"]
-                           if F.max() >= hi or F.min() <= lo else [])
-    if any(c.startswith("mpc") for c in controllers):  # the MPC's own loop away from its limits (K2)
-        from .mpc_margins import mpc_loop_check
-
-        mg, warn = mpc_loop_check(model, settings)
-        summary["mpc_margins"] = {k: mg[k] for k in ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
-                                                      "max_pole_modulus", "stable")}
-        summary["warnings"] += warn
-    if any(c.startswith("pi") for c in controllers):  # the PI compared is sampled at the MPC's Ts
-        from .tuning import sampled_pi_check
-
-        try:
-            summary["warnings"] += sampled_pi_check(b, settings.Ts)[1]
-        except InputError as exc:
-            summary["warnings"].append(f"the PI compared: {exc}")
+    summary.update(_run_checks(sc.bench, model, settings, controllers, loop))
     return MPCRun(sc, logs, summary)
 
 
@@ -457,6 +420,55 @@ def mpc_model(sc: MPCScenario) -> tuple[DiscreteModel, MPCSettings]:
     F_first = float(sc.setpoint.evaluate([0.0])[0])
     settings = s if s.point_force is not None else MPCSettings(**{**s.__dict__, "point_force": F_first})
     return discrete_model(sc.bench, settings), settings
+
+
+def _factories(sc: MPCScenario, model, settings: MPCSettings, loop: dict, check_deadline: bool, designs: dict,
+               smc_options: dict) -> dict:
+    """Each known controller's constructor for the run: the MPC's two share one problem (the first builds it, the
+    second takes a fresh copy, :meth:`~pneuforce.control.mpc.LinearMPC.fresh`), the sliding-mode laws of ``designs``
+    with the rod's motion when the settings preview it."""
+    b, Ts = sc.bench, settings.Ts
+    shared: dict = {}
+
+    def mpc_controller(preview: bool):
+        c = MPCController(model, settings, b, preview, sc.inject_failures, loop["v_rod"] if preview else None,
+                          check_deadline=check_deadline, mpc=shared.get("qp"))
+        shared.setdefault("qp", c.mpc)
+        return c
+
+    make = {"mpc": lambda: mpc_controller(True), "mpc_no_preview": lambda: mpc_controller(False),
+            "pi": lambda: _PIController(b, Ts),
+            "pi_ff": lambda: _PIController(b, Ts, PreviewFeedforward(model, settings))}
+    rod = {k: loop[k] for k in ("x_rod", "v_rod", "a_rod")} if settings.rod_preview else None
+    for name, d in designs.items():
+        make[name] = lambda d=d: SlidingModeController(d, b, loop["x0"], rod=rod, **smc_options)
+    return make
+
+
+def _run_checks(b: Bench, model, settings: MPCSettings, controllers: tuple, loop: dict) -> dict:
+    """What the run's summary says about the scenario beside the logs: a setpoint beyond the force the bench can
+    hold, the MPC's own loop away from its limits (docs/controllers.md K2), the PI sampled at the MPC's ``Ts``;
+    ``warnings`` and, with an MPC, ``mpc_margins``."""
+    x_rod0, F = loop["x_rod0"], loop["F_ref"]
+    lo, hi = blocked_force(b, b.P_d, b.P_s, x_rod0), blocked_force(b, b.P_s, b.P_d, x_rod0)
+    out = {"warnings": [f"the setpoint reaches {F.max() if F.max() >= hi else F.min():.6g} N, beyond the force the "
+                        f"bench can hold, ({lo:.6g}, {hi:.6g}) N: no controller can follow it there"]
+           if F.max() >= hi or F.min() <= lo else []}
+    if any(c.startswith("mpc") for c in controllers):
+        from .mpc_margins import mpc_loop_check
+
+        mg, warn = mpc_loop_check(model, settings)
+        out["mpc_margins"] = {k: mg[k] for k in ("gain_margin_db", "phase_margin_deg", "gain_crossover_rad_s",
+                                                  "max_pole_modulus", "stable")}
+        out["warnings"] += warn
+    if any(c.startswith("pi") for c in controllers):
+        from .tuning import sampled_pi_check
+
+        try:
+            out["warnings"] += sampled_pi_check(b, settings.Ts)[1]
+        except InputError as exc:
+            out["warnings"].append(f"the PI compared: {exc}")
+    return out
 
 
 def run_controller(sc: MPCScenario, controller, *, progress: bool = False, label: str = "controller"):
