@@ -32,6 +32,7 @@ def test_the_parts_in_parallel_are_the_parts_in_order(report, tmp_path):
 
     out, R = report
     assert R["jobs"] >= 2 or (R["jobs"] == 1 and len(R["part_times_s"]) == 8)
+    assert R["sine_stream_workers"] == 1  # as asked; by default too while the parts run side by side
     steps = dict(TASKS)["secant check and PI tuning"]
     part, figs, _ = run_task(ReportParts, load_bench("bertolino2025"), str(tmp_path), True, 1, steps)
     assert json.dumps(part["pi"], sort_keys=True) == json.dumps(R["pi"], sort_keys=True)

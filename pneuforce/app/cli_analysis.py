@@ -456,7 +456,7 @@ def register_report(sub) -> None:
                     help="output folder (default out/report)")
     rp.add_argument("--quick", action="store_true", help="smoke version (fewer points, short MPC runs)")
     rp.add_argument("--workers", type=integer("--workers", 1, 256), default=None,
-                    help="processes for the sine-stream (default: cores)")
+                    help="processes for each sine-stream (default: 1 when the parts run side by side, else cores)")
     rp.add_argument("--jobs", type=integer("--jobs", 1, 256), default=None,
                     help="report parts run side by side (default: cores; 1: in order; docs/conventions.md U9)")
     rp.add_argument("--overwrite", action="store_true",

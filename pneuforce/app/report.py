@@ -22,7 +22,7 @@ from ..analysis.freqresp import bode_data, bode_overlay, peak_sensitivity
 from ..analysis.loop import loop_model
 from ..analysis.margins import compare_to_paper, loop_figures, paper_scaled_force
 from ..analysis.operating import stall_force
-from ..analysis.sinestream import frequency_response, plot_validity_map, validity_map
+from ..analysis.sinestream import default_workers, frequency_response, plot_validity_map, validity_map
 from ..control.loadsim import check_followable, load_loadsim_spec, run_loadsim
 from ..control.mpc_runner import CONTROLLERS, load_mpc_spec, run_mpc
 from ..control.tuning import tune_pi, verify_nonlinear
@@ -246,7 +246,9 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     Forces are the paper's (1000 N excitation and step, the scenarios' setpoints) scaled by the
     ratio of the bench's stall force to the scenario bench's, so that another bench is driven as
     hard as the paper drives its own. The parts run side by side on ``jobs`` processes (default: the machine's
-    cores; :mod:`pneuforce.app.report_parts`), or with ``jobs = 1`` in order (:data:`PARTS`), with a progress bar,
+    cores; :mod:`pneuforce.app.report_parts`; each part's sine-streams then in its own process, unless ``workers``
+    says otherwise), or with ``jobs = 1`` in order (:data:`PARTS`; the sine-streams on ``workers`` processes, default
+    the cores), with a progress bar,
     into a staging folder published when the report is complete (docs/conventions.md U7): a report stopped midway
     leaves the earlier one as it was. The figures do not depend on ``jobs``.
     """
@@ -259,6 +261,8 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
 
     tic = time.perf_counter()
     jobs = min(os.cpu_count() or 1, len(TASKS)) if jobs is None else int(jobs)
+    if workers is None and jobs > 1:  # the parts fill the cores: a sine-stream's own pool would only oversubscribe them
+        workers = 1
     with staged_folder(out_dir, overwrite) as out:
         parts = ReportParts(bench, out, quick, workers)
         R, figs = parts.R, parts.figs
@@ -277,7 +281,7 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
                 times[label] = time.perf_counter() - t0
                 bar.update(1)
         bar.set_postfix_str("writing")
-        R["jobs"], R["part_times_s"] = jobs, times
+        R["jobs"], R["sine_stream_workers"], R["part_times_s"] = jobs, workers or default_workers(), times
         R["wall_time_s"] = time.perf_counter() - tic
         R["figures"] = figs
         write_json(out / "report.json", R)
