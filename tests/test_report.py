@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pneuforce import load_bench, loop_model
+from pneuforce.analysis.sinestream import default_workers
 from pneuforce.app.report import build_report, render_markdown
 
 #: the report is built once for the module (35 s): a test of the full suite's;
@@ -20,7 +21,8 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
-    R = build_report(load_bench("bertolino2025"), out, quick=True, progress=False, workers=1)
+    # the default workers: a part's sine-streams in its own process while the parts run side by side
+    R = build_report(load_bench("bertolino2025"), out, quick=True, progress=False)
     return out, R
 
 
@@ -32,7 +34,8 @@ def test_the_parts_in_parallel_are_the_parts_in_order(report, tmp_path):
 
     out, R = report
     assert R["jobs"] >= 2 or (R["jobs"] == 1 and len(R["part_times_s"]) == 8)
-    assert R["sine_stream_workers"] == 1  # as asked; by default too while the parts run side by side
+    # by default no pool of the sine-stream's own inside a part that shares the cores with the others (U9)
+    assert R["sine_stream_workers"] == (1 if R["jobs"] > 1 else default_workers())
     steps = dict(TASKS)["secant check and PI tuning"]
     part, figs, _ = run_task(ReportParts, load_bench("bertolino2025"), str(tmp_path), True, 1, steps)
     assert json.dumps(part["pi"], sort_keys=True) == json.dumps(R["pi"], sort_keys=True)
