@@ -10,7 +10,8 @@ import numpy as np
 from ..model.flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
 from ..model.params import Bench
 
-__all__ = ["fig2_charging", "fig3_discharging", "save_figure"]  # the Bode overlay: analysis.freqresp's
+# the Bode overlay: analysis.freqresp's
+__all__ = ["fig2_charging", "fig3_discharging", "save_figure", "write_png", "DPI"]
 
 
 def __getattr__(name: str):
@@ -23,6 +24,25 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
+#: the resolution of every figure the toolkit writes [dots per inch]
+DPI = 110
+
+
+def write_png(fig, path) -> None:
+    """``fig`` as a PNG at :data:`DPI`, drawn once.
+
+    ``tight_layout`` leaves a figure with a placeholder layout engine, and ``savefig`` draws a figure that has any
+    layout engine twice: once unrendered, for a layout that a live engine (constrained layout) would redo, then for
+    the pixels. A placeholder does nothing in that first draw, so it is removed first: the same bytes, the figure
+    drawn once (a quarter of ``savefig``'s time; BENCHMARKS.md, the report's parts).
+    """
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
+    if isinstance(fig.get_layout_engine(), PlaceHolderLayoutEngine):
+        fig.set_layout_engine(None)
+    fig.savefig(path, dpi=DPI)
+
+
 def save_figure(fig, path) -> None:
     """Write ``fig`` to ``path`` (the folder made if needed) at the toolkit's resolution, then close it."""
     from pathlib import Path
@@ -33,7 +53,7 @@ def save_figure(fig, path) -> None:
 
     try:
         with atomic_path(Path(path)) as tmp:  # written whole or not at all (docs/conventions.md U7)
-            fig.savefig(tmp, dpi=110)
+            write_png(fig, tmp)
     finally:
         plt.close(fig)
 

@@ -33,7 +33,7 @@ from ..model.lines import quarter_wave_hz
 from ..model.params import CHAMBERS, Bench
 from ..model.signals import Constant, Sampled, Sine, Step
 from ..outputs import staged_folder, write_text
-from .figures import fig2_charging, fig3_discharging
+from .figures import DPI, fig2_charging, fig3_discharging, write_png
 from .report_text import render_html, render_markdown
 
 #: connecting-line lengths [m] of the report's fidelity study (docs/assumptions.md A11)
@@ -72,7 +72,7 @@ class ReportParts:
 
     def save(self, fig, name):
         path = self.out / f"{name}.png"
-        fig.savefig(path, dpi=110)
+        write_png(fig, path)
         self._plt.close(fig)
         self.figs[name] = path.name
 
@@ -255,6 +255,11 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
     import matplotlib
 
     matplotlib.use("Agg")
+    with matplotlib.rc_context({"figure.dpi": DPI}):  # laid out at the resolution they are written at, not redone
+        return _build(bench, out_dir, quick=quick, progress=progress, workers=workers, overwrite=overwrite, jobs=jobs)
+
+
+def _build(bench: Bench, out_dir, *, quick, progress, workers, overwrite, jobs) -> dict:
     from tqdm.auto import tqdm
 
     from .report_parts import TASKS, merge, run_parallel
