@@ -4,7 +4,10 @@
    200-point Bode data of L and T) against the same figures from python-control (``stability_margins``,
    ``bandwidth``, ``frequency_response``) on the same two loops, median of 21.
 2. ``pneuforce studio`` in a subprocess and headless Chromium (Debian's chromium and chromedriver through
-   Selenium): the page's numbers on screen after the request (``first paint``); once the page has settled (the
+   Selenium): the page's numbers on screen after the request (``first paint``), seen by Selenium's poll from the
+   moment it is asked to load the page, and by the page's own clock from the navigation's start to the first
+   animation frame after the margins are on the page (a script put in the page before its own, checking every
+   frame; how long after Selenium was asked the navigation began is printed too); once the page has settled (the
    linear views it asks for again once on screen are shown: docs/studio.md D3), six gain changes, each timed two
    ways from the input's ``change`` event (``performance.now()``): to the moment Selenium's poll (every 50 ms, a
    script walking the page) sees the new margins, and to the first animation frame after the margins show the new
@@ -83,11 +86,23 @@ input.addEventListener('change', () => {
 """
 
 
+#: put in the page before its own scripts: the page's clock (from the navigation's start) at the first animation frame
+#: after the margins are on the page, checked every frame
+PAINTED = """
+window.pfPainted = null;
+const pfTick = () => {
+  const x = document.body && inner('pf-margins', '#pf-margins');
+  if (x && x.getAttribute('data-design')) requestAnimationFrame(() => { window.pfPainted = performance.now(); });
+  else requestAnimationFrame(pfTick);
+};
+requestAnimationFrame(pfTick);
+"""
+
 #: ``--immediate``: the first change sent as soon as the numbers show, while the page still takes its second views
 IMMEDIATE = "--immediate" in sys.argv
 
 
-def page_once() -> tuple[float, list[float], list[float], float]:
+def page_once() -> tuple[float, list[float], list[float], float, float, float]:
     import test_studio as T
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
@@ -103,11 +118,14 @@ def page_once() -> tuple[float, list[float], list[float], float]:
               "--window-size=1400,1800", f"--user-data-dir={profile}"):
         o.add_argument(a)
     d = webdriver.Chrome(service=Service(T.DRIVER), options=o)
+    d.execute_cdp_cmd("Page.addScriptToEvaluateOnNewDocument", {"source": T.FIND + PAINTED})
     try:
-        t0 = time.perf_counter()
+        t0, epoch0 = time.perf_counter(), time.time()
         d.get(f"http://127.0.0.1:{port}/")
         T._until(lambda: T._design(d))
         first = time.perf_counter() - t0
+        page_first = T._until(lambda: d.execute_script("return window.pfPainted;")) / 1e3
+        driver = d.execute_script("return performance.timeOrigin;") / 1e3 - epoch0
         if not IMMEDIATE:
             # the page settled: the views it asks for again once on screen (revision 2, docs/studio.md D3) shown
             T._until(lambda: d.execute_script(T.FIND + "const x = inner('pf-margins', '#pf-margins'); "
@@ -120,7 +138,7 @@ def page_once() -> tuple[float, list[float], list[float], float]:
             T._until(lambda kp=kp: (q := T._design(d)) and q["K_p"] == kp and q)
             changes.append(d.execute_script("return performance.now() - window.pfT0;"))
             painted.append(T._until(lambda: d.execute_script("return window.pfT;")))
-        return first, changes, painted, settled
+        return first, changes, painted, settled, page_first, driver
     finally:
         d.quit()
         p.terminate()
@@ -139,6 +157,10 @@ def main() -> None:
         print(f"{label}: first gain change median {statistics.median(first_change):.0f} ms (runs "
               f"{', '.join(f'{t:.0f}' for t in first_change)}); later changes median {statistics.median(later):.0f} "
               f"ms, largest {max(later):.0f} ms ({len(later)} changes)")
+    page_firsts, drivers = [r[4] for r in runs], [r[5] for r in runs]
+    print(f"first paint by the page's own clock (the navigation's start to the frame after the margins are on the "
+          f"page): median {statistics.median(page_firsts):.2f} s (runs {', '.join(f'{t:.2f}' for t in page_firsts)}); "
+          f"the navigation began {', '.join(f'{t * 1e3:.0f}' for t in drivers)} ms after Selenium was asked for it")
     print(f"first paint (the page's numbers after the request): median {statistics.median(firsts):.2f} s "
           f"(runs {', '.join(f'{t:.2f}' for t in firsts)}); settled (its second views shown) "
           f"{', '.join(f'{r[3] * 1e3:.0f}' for r in runs)} ms later" + (" (not waited for: --immediate)" if IMMEDIATE

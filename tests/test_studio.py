@@ -148,6 +148,10 @@ def test_the_page_shows_what_the_api_gives_and_follows_a_gain(server, browser):
     ref, _ = bode_data(loop_model(bench, "jacobian").with_gains(10.0, bench.K_i).T, OMEGA)
     T = np.array(_source(d, "bode-jacobian-T", "mag"))
     np.testing.assert_allclose(T, ref, rtol=1e-9, atol=1e-9)
+    # everything the page loaded came from this server: scripts, stylesheets, icons (nothing from the internet)
+    loaded = d.execute_script("return performance.getEntriesByType('resource').map(r => r.name);")
+    assert any(u.endswith(".css") or ".css?" in u for u in loaded), loaded
+    assert [u for u in loaded if not u.startswith(server)] == []
 
 
 def test_the_nonlinear_step_runs_from_the_page(server, browser):

@@ -384,6 +384,23 @@ def serve(bench_name: str, port: int = 5006, show: bool = True):
     page = Studio(bench_name)
     page.layout().get_root()
     page._set("K_p", page.state.K_p * 1.01)
-    pn.serve({"/": lambda: make_app(bench_name)}, port=port, address="127.0.0.1", show=show, threaded=False,
-             websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"], title="pneuforce studio",
-             print_url=True)
+    server = pn.serve({"/": lambda: make_app(bench_name)}, port=port, address="127.0.0.1", show=show, start=False,
+                      threaded=False, websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"],
+                      title="pneuforce studio", print_url=True)
+
+    async def warm():
+        # the page requested once through the server as soon as it listens, while the browser starts: the server's
+        # first session took twice as long as the next (docs/studio.md D3), and the first visitor now gets the next
+        from tornado.httpclient import AsyncHTTPClient
+
+        try:
+            await AsyncHTTPClient().fetch(f"http://127.0.0.1:{port}/", request_timeout=120)
+        except Exception as exc:  # noqa: BLE001 - a warm-up only: the visitor's own request reports what is wrong
+            print(f"pneuforce studio: warming the page up failed ({exc}); serving anyway", flush=True)
+
+    server.io_loop.add_callback(warm)
+    server.start()
+    try:
+        server.io_loop.start()
+    except RuntimeError:  # the loop stopped by Ctrl-C (Panel's handler)
+        pass
