@@ -386,7 +386,7 @@ def serve(bench_name: str, port: int = 5006, show: bool = True):
     page._set("K_p", page.state.K_p * 1.01)
     server = pn.serve({"/": lambda: make_app(bench_name)}, port=port, address="127.0.0.1", show=show, start=False,
                       threaded=False, websocket_origin=[f"127.0.0.1:{port}", f"localhost:{port}"],
-                      title="pneuforce studio", print_url=True)
+                      title="pneuforce studio")  # Panel says the address (its verbose default)
 
     async def warm():
         # the page requested once through the server as soon as it listens, while the browser starts: the server's
