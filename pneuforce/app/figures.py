@@ -10,8 +10,7 @@ import numpy as np
 from ..model.flow import iso6358_mass_flow, secant_charge_flow, secant_discharge_flow
 from ..model.params import Bench
 
-# the Bode overlay: analysis.freqresp's
-__all__ = ["fig2_charging", "fig3_discharging", "save_figure", "write_png", "DPI"]
+__all__ = ["fig2_charging", "fig3_discharging", "save_figure", "write_png", "DPI"]  # bode_overlay: freqresp's
 
 
 def __getattr__(name: str):

@@ -389,8 +389,9 @@ def serve(bench_name: str, port: int = 5006, show: bool = True):
                       title="pneuforce studio")  # Panel says the address (its verbose default)
 
     async def warm():
-        # the page requested once through the server as soon as it listens, while the browser starts: the server's
-        # first session took twice as long as the next (docs/studio.md D3), and the first visitor now gets the next
+        # the page requested once through the server as soon as it listens, while the browser starts: a server's
+        # first session took longer than the next (0.53 s against 0.36 s to the HTML, docs/studio.md D3), and the
+        # first visitor now gets the next
         from tornado.httpclient import AsyncHTTPClient
 
         try:
