@@ -24,6 +24,7 @@ from scipy.integrate import solve_ivp
 
 import pneuforce as pf
 from pneuforce.analysis.simulate import explicit_ode
+from pneuforce.app.figures import save_figure
 from pneuforce.control.compensators import FlowFeedforward, VelocityFeedforward, linear_feedforward_gains
 from pneuforce.control.loadsim import valve_limits
 
@@ -137,7 +138,7 @@ def main(argv) -> int:
     ax.legend(fontsize=8)
     fig.tight_layout()
     out = Path(__file__).with_name("loadsim_attenuation.png")
-    fig.savefig(out, dpi=110)
+    save_figure(fig, out)
     print(f"figure: {out.name}")
     return 0
 
