@@ -84,7 +84,7 @@ def _logged(plant, inputs_fun: ca.Function) -> ca.Function:
     t, th, w = (ca.SX.sym(inputs_fun.name_in(i), inputs_fun.sparsity_in(i)) for i in range(3))
     x, z, p = ca.SX.sym("x", plant.nx), ca.SX.sym("z", plant.nz), ca.SX.sym("p", plant.p.numel())
     u = inputs_fun(t, th, w)
-    y = plant.f(x, z, u, p)[[plant.f.name_out(i) for i in range(plant.f.n_out())].index("y")]
+    y = plant.f(x, z, u, p)[plant.f.index_out("y")]  # the outputs by name
     return ca.Function("logged", [t, th, w, x, z, p], [u, y])
 
 
