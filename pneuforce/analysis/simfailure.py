@@ -12,7 +12,7 @@ from ..errors import SimulationError
 from ..model.sampled import integration_grid
 from .simresult import SimulationResult, outputs_on_grid
 
-__all__ = ["locate_failure", "idas_reason"]
+__all__ = ["locate_failure", "idas_reason", "raise_failed"]
 
 _TAGS = ("IDA_TOO_MUCH_WORK", "IDA_CONV_FAIL", "IDA_ERR_FAIL", "IDA_REP_RES_ERR", "IDA_RES_FAIL",
          "IDA_LSETUP_FAIL", "IDA_LSOLVE_FAIL", "IDA_CONSTR_FAIL", "IDA_TOO_MUCH_ACC", "non-finite")
@@ -73,12 +73,22 @@ def locate_failure(plant, scenario, theta, t, x_init, z_init, p, tols, bench, ex
     if before is not None:
         tb, xb, zb = before
         tp, xs, zs = np.concatenate([tb, tp]), np.hstack([xb, xs]), np.hstack([zb, zs])
+    raise_failed(plant, scenario, theta, p, bench, tp, xs, zs, inputs_fun, ff, wall, float(t[lo + 1]), exc, "IDAS")
+
+
+def raise_failed(plant, scenario, theta, p, bench, tp, xs, zs, inputs_fun, ff, wall, t_next, exc, who):
+    """Raise SimulationError for a run that reached the output times ``tp`` (the scaled states ``xs`` and algebraic
+    variables ``zs`` there) and failed before ``t_next``:
+    the partial result, the last state reached and the integrator's reason (``who``: which integrator)."""
+    if not tp.size:  # nothing reached: the partial result is empty
+        raise SimulationError(f"{who} failed before t = {t_next:.6g} s ({idas_reason(exc)})", t_fail=float("nan"),
+                              state={}, partial=None) from exc
     sig = outputs_on_grid(plant, xs, zs, tp, theta, p, inputs_fun, ff, scenario.u_columns(tp))
     partial = SimulationResult(tp, sig, bench, scenario, wall, complete=False)
     state = {name: float(sig[name][-1]) for name in plant.state_names}
     shown = ", ".join(f"{k} = {v:.6g}" for k, v in state.items())
     raise SimulationError(
-        f"IDAS failed between t = {tp[-1]:.6g} s and t = {t[lo + 1]:.6g} s ({idas_reason(exc)}); "
+        f"{who} failed between t = {tp[-1]:.6g} s and t = {t_next:.6g} s ({idas_reason(exc)}); "
         f"last state reached: {shown}",
         t_fail=float(tp[-1]), state=state, partial=partial,
     ) from exc

@@ -152,12 +152,13 @@ def _explicit_ode(plant: Plant, s: ByStructure):
 
 
 def stretch_integrator(plant: Plant, scenario: Scenario, rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL, *,
-                       jit: bool = True):
+                       jit: bool = True, compensator=None):
     """IDAS over an interval ``[t_k, t_k + h]`` of any length: the DAE in the stretched time ``s = (t - t_k)/h``
     over ``[0, 1]``, parameters ``[p, theta, t_k, h]`` (built once per structure). A sampled-data loop's period where
     its Radau steps do not converge (:mod:`pneuforce.analysis.periods`), and the reference the tests hold them to;
     ``jit``: the integrator compiled as a whole where there is a C compiler (docs/conventions.md U10)."""
-    return _stretch_integrator(plant, ByStructure(scenario), float(rtol), float(atol), bool(jit) and jit_available())
+    return _stretch_integrator(plant, ByStructure(scenario, compensator), float(rtol), float(atol),
+                               bool(jit) and jit_available())
 
 
 @built_once(maxsize=16)
@@ -384,6 +385,7 @@ def simulate(
     compensator=None,
     jit: bool | str = False,
     t_end: float | None = None,
+    method: str = "idas",
 ) -> SimulationResult:
     """Simulate the nonlinear plant over an output grid.
 
@@ -420,6 +422,10 @@ def simulate(
         Compile the DAE with the system C compiler (``True`` or ``"structure"``, or ``"plant"``; see
         :func:`simulator`): for long or repeated runs of one structure; the results are those of the interpreted
         DAE to the integration's tolerance (the operations run in another order).
+    method : {"idas", "radau"}
+        The integrator: IDAS over the whole grid, or Radau IIA interval by interval of the integration grid, many
+        intervals in one compiled call (:mod:`pneuforce.analysis.radau_run`, docs/signals.md S6): for sampled
+        signals with a stop every millisecond, where IDAS's history breaks at every stop; the same tolerances.
 
     Returns
     -------
@@ -452,13 +458,20 @@ def simulate(
     tg, out = integration_grid(t, scenario.knots())
     check_run_memory(plant, tg.size, t.size)
     tols = (rtol, atol, _sampled_max_step(max_step, scenario), max_num_steps)
-    integ = simulator(plant, scenario, tg, *tols, compensator, jit=jit) if tg.size <= LONG_GRID else None
+    stats = None
     tic = time.perf_counter()
-    xs, zs = _run(integ, bench, plant, scenario, compensator, t, tg, out, (x_init, z_init), (p, theta), inputs_fun,
-                  tols, jit, tic)
+    if _method(method) == "radau":
+        from .radau_run import run_radau
+
+        xs, zs, stats = run_radau(bench, plant, scenario, compensator, t, tg, out, x_init, (p, theta), inputs_fun,
+                                  (rtol, atol), bool(jit) and jit_available(), tic)
+    else:
+        integ = simulator(plant, scenario, tg, *tols, compensator, jit=jit) if tg.size <= LONG_GRID else None
+        xs, zs = _run(integ, bench, plant, scenario, compensator, t, tg, out, (x_init, z_init), (p, theta),
+                      inputs_fun, tols, jit, tic)
     wall = time.perf_counter() - tic
     sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
-    return SimulationResult(t, sig, bench, given, wall, meta=_result_meta(given, warnings))
+    return SimulationResult(t, sig, bench, given, wall, meta=_result_meta(given, warnings, stats))
 
 
 def _as_run(scenario: Scenario, compensator) -> Scenario:
@@ -467,10 +480,23 @@ def _as_run(scenario: Scenario, compensator) -> Scenario:
     return scenario.with_late_rod(float(getattr(compensator, "delay", 0.0) or 0.0))
 
 
-def _result_meta(scenario: Scenario, warnings: list) -> dict:
-    """What a result records beside its signals: the scenario's warnings and, for sampled signals, how each was
-    rebuilt between its samples (docs/signals.md S2)."""
+#: the integrators :func:`simulate` offers
+METHODS = ("idas", "radau")
+
+
+def _method(method: str) -> str:
+    if method not in METHODS:
+        raise InputError(f"simulate: method = {method!r} is not an integrator here; allowed: "
+                         f"{', '.join(map(repr, METHODS))}")
+    return method
+
+
+def _result_meta(scenario: Scenario, warnings: list, stats: dict | None = None) -> dict:
+    """What a result records beside its signals: the scenario's warnings, for sampled signals how each was rebuilt
+    between its samples (docs/signals.md S2), and for a run by Radau IIA its intervals' halvings (``integrator``)."""
     meta = {"warnings": warnings}
+    if stats is not None:
+        meta["integrator"] = {"method": "radau", **stats}
     if scenario.n_u:
         meta["interpolation"] = {name: part.interpolation for name, part in
                                  (("command", scenario.command), ("rod", scenario.rod)) if part.n_u}

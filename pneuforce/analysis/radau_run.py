@@ -1,0 +1,397 @@
+"""A whole run by Radau IIA: the intervals of the integration grid, many of them in one compiled call.
+
+IDAS is a multistep method: it carries the solution's history from step to step, so a sampled input whose
+polynomial changes at every sample (a spline's jerk, a line's slope, a held value) breaks that history at every
+stop of the grid, and IDAS pays with error-test failures and small steps after each one (docs/signals.md S1). A
+one-step method starts every interval afresh at no cost. This module integrates each interval of the grid (the
+output times and the samples' stops, so each interval lies inside one piece of every sampled signal and the input
+is a polynomial there) by the three-stage Radau IIA method, the method of :mod:`pneuforce.analysis.periods`, in
+the form Hairer and Wanner's RADAU5 solves it:
+
+* the plant's algebraic variable eliminated first (its residual is affine in it, :func:`eliminate_affine_z`, so
+  the ODE is exact); a plant where it is not is refused (then IDAS);
+* each step's collocation equations by simplified Newton iterations: the Jacobian once at the step's start, the
+  stage system split by the eigenvalues of the method's matrix into one real and one complex system of the size of
+  the state, each inverted once a step (the complex one through ``(B + i b)^-1 = (B - i b) (B^2 + b^2 I)^-1``), a
+  fixed number of iterations, and RADAU5's convergence test on the last increments;
+* each step's local error by RADAU5's embedded estimate, its second, stiff-proof evaluation, weighed as RADAU5
+  weighs it (the tolerances transformed to ``0.1 rtol^(2/3)``);
+* an interval whose step fails the error or convergence test is integrated again in 2, 4, ... steps, down to
+  :data:`LEVELS` halvings, all inside the compiled call (a short-circuit conditional); one that still fails is
+  flagged, and the caller integrates it by IDAS and goes on from there.
+
+A chunk of :data:`CHUNK` intervals is one call of a compiled ``mapaccum``: no Python between intervals. Accuracy and
+cost: docs/signals.md S6, tests/test_radau_run.py, BENCHMARKS.md "Sampled signals".
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+from ..errors import InputError
+from ..fastcall import buffered, on_columns
+from ..jit import jit_available, jit_options
+from ..model.plant import Plant
+from ..threads import built_once
+
+__all__ = ["radau_tableau", "radau_step", "RadauRun", "radau_run", "RadauFailure", "integrate_on_grid", "LEVELS",
+           "CHUNK", "NEWTON_ITERATIONS", "newton_tolerance", "run_radau"]
+
+#: simplified Newton iterations of a step (unrolled; the last two increments give RADAU5's convergence test)
+NEWTON_ITERATIONS = 2
+#: a last Newton increment at most this (in the weighted norm, where 1 is the step's error tolerance) has converged
+#: to rounding: the contraction test, meaningless there, is skipped
+ROUNDING = 1e-6
+#: an interval is integrated in 1, 2, 4, ... 2**LEVELS steps before it is handed to IDAS
+LEVELS = 4
+#: intervals per compiled call
+CHUNK = 256
+
+
+def radau_tableau() -> dict:
+    """The three-stage Radau IIA method: nodes ``c``, matrix ``A`` (``Z_i = h sum_j A_ij f(Y_j)``), the real
+    eigenvalue ``gamma`` and the complex pair ``alpha +- i beta`` of ``A^-1``, the real basis ``T`` with
+    ``T^-1 A^-1 T = [[gamma, 0, 0], [0, alpha, beta], [0, -beta, alpha]]``, and RADAU5's error weights ``dd``. Computed
+    from CasADi's collocation coefficients (the derivative matrix of the stages), not copied digits."""
+    tau = np.asarray(ca.collocation_points(3, "radau"), float)
+    C, _, _ = ca.collocation_coeff(list(tau))
+    Ainv = np.asarray(C)[1:, :].T  # h f(Y_j) = sum_i C[i, j] Z_i
+    w, V = np.linalg.eig(Ainv)
+    ir = int(np.argmin(np.abs(w.imag)))
+    ic = next(i for i in range(3) if i != ir and w[i].imag > 0)
+    T = np.column_stack([V[:, ir].real, V[:, ic].real, V[:, ic].imag])
+    sq6 = math.sqrt(6.0)
+    dd = np.array([-(13.0 + 7.0 * sq6) / 3.0, (-13.0 + 7.0 * sq6) / 3.0, -1.0 / 3.0])
+    return {"c": tau, "A": np.linalg.inv(Ainv), "Ainv": Ainv, "gamma": float(w[ir].real), "alpha": float(w[ic].real),
+            "beta": float(w[ic].imag), "T": T, "Tinv": np.linalg.inv(T), "dd": dd}
+
+
+def _wnorm(v, scale):
+    return ca.sqrt(ca.sumsqr(v / scale) / v.numel())
+
+
+# Sparse LU factorisations written out on SX scalars: the structural zeros of the plant's Jacobian (22 of 81 entries
+# are not) stay zeros, so a factorisation and its solves cost a few hundred operations, where CasADi's symbolic
+# ``solve`` of a 9 x 9 matrix costs about 2,400 and an explicit inverse's products more again. No pivoting: the
+# matrices are ``c/h I - J`` (c = gamma, or alpha + i beta, both with positive real parts) for a stable Jacobian, so
+# every pivot is away from zero; a factorisation gone wrong shows as iterations that do not contract, and the step
+# is refused (the convergence test), never taken.
+
+def _lu(A: list) -> list:
+    """Doolittle's LU of a square matrix given as rows of SX scalars, in place of a copy (unit lower part)."""
+    n = len(A)
+    A = [row[:] for row in A]
+    for k in range(n):
+        inv = 1.0 / A[k][k]
+        for i in range(k + 1, n):
+            if A[i][k].is_zero():
+                continue
+            A[i][k] = A[i][k] * inv
+            for j in range(k + 1, n):
+                if not A[k][j].is_zero():
+                    A[i][j] = A[i][j] - A[i][k] * A[k][j]
+    return A
+
+
+def _lu_solve(LU: list, b: list) -> list:
+    n = len(LU)
+    y = list(b)
+    for i in range(n):
+        for j in range(i):
+            if not LU[i][j].is_zero():
+                y[i] = y[i] - LU[i][j] * y[j]
+    for i in reversed(range(n)):
+        for j in range(i + 1, n):
+            if not LU[i][j].is_zero():
+                y[i] = y[i] - LU[i][j] * y[j]
+        y[i] = y[i] / LU[i][i]
+    return y
+
+
+def _cmul(a, b):
+    return (a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0])
+
+
+def _csub(a, b):
+    return (a[0] - b[0], a[1] - b[1])
+
+
+def _nz(a) -> bool:
+    return not (a[0].is_zero() and a[1].is_zero())
+
+
+def _clu(A: list) -> tuple:
+    """:func:`_lu` in complex arithmetic, entries as ``(re, im)`` pairs; also the pivots' reciprocals."""
+    n = len(A)
+    A = [row[:] for row in A]
+    inv = []
+    for k in range(n):
+        d = A[k][k][0] * A[k][k][0] + A[k][k][1] * A[k][k][1]
+        inv.append((A[k][k][0] / d, -A[k][k][1] / d))
+        for i in range(k + 1, n):
+            if not _nz(A[i][k]):
+                continue
+            A[i][k] = _cmul(A[i][k], inv[k])
+            for j in range(k + 1, n):
+                if _nz(A[k][j]):
+                    A[i][j] = _csub(A[i][j], _cmul(A[i][k], A[k][j]))
+    return A, inv
+
+
+def _clu_solve(fac: tuple, b: list) -> list:
+    LU, inv = fac
+    n = len(LU)
+    y = list(b)
+    for i in range(n):
+        for j in range(i):
+            if _nz(LU[i][j]):
+                y[i] = _csub(y[i], _cmul(LU[i][j], y[j]))
+    for i in reversed(range(n)):
+        for j in range(i + 1, n):
+            if _nz(LU[i][j]):
+                y[i] = _csub(y[i], _cmul(LU[i][j], y[j]))
+        y[i] = _cmul(y[i], inv[i])
+    return y
+
+
+def _entries(v) -> list:
+    return [v[i] for i in range(v.numel())]
+
+
+def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: float,
+               iterations: int = NEWTON_ITERATIONS) -> ca.Function:
+    """``(x0, t0, h, *args) -> (x1, error, newton)``: one Radau IIA step of ``x' = ode(x, t, *args)`` from ``(t0,
+    x0)``. ``error``: RADAU5's estimate in its weighted RMS norm (at most 1 is within the tolerances);
+    ``newton``: RADAU5's convergence measure of the simplified Newton iterations (``theta / (1 - theta)`` times the
+    last increment's norm, infinite when they do not contract), to be at most :func:`newton_tolerance`."""
+    tb = radau_tableau()
+    n = x.numel()
+    f = ca.Function("f", [x, t, *args], [ode])
+    x0, t0, h = ca.SX.sym("x0", n), ca.SX.sym("t0"), ca.SX.sym("h")
+    J = ca.substitute(ca.jacobian(ode, x), ca.vertcat(x, t), ca.vertcat(x0, t0))
+    g, a, b = tb["gamma"] / h, tb["alpha"] / h, tb["beta"] / h
+    E1 = _lu([[(g if i == j else 0.0) - J[i, j] for j in range(n)] for i in range(n)])
+    E2 = _clu([[((a if i == j else 0.0) - J[i, j], (-b if i == j else ca.SX(0.0))) for j in range(n)]
+               for i in range(n)])
+    rt = 0.1 * rtol ** (2.0 / 3.0)
+    scale = rt * atol / rtol + rt * ca.fabs(x0)
+    T, Ti = tb["T"], tb["Tinv"]
+    W = [ca.SX.zeros(n) for _ in range(3)]
+    Z = [ca.SX.zeros(n) for _ in range(3)]
+    dn = []
+    for _ in range(iterations):
+        F = [f(x0 + Z[i], t0 + tb["c"][i] * h, *args) for i in range(3)]
+        G = [sum(Ti[k, i] * F[i] for i in range(3)) for k in range(3)]
+        r1 = G[0] - g * W[0]
+        r2, r3 = G[1] - (a * W[1] + b * W[2]), G[2] - (a * W[2] - b * W[1])
+        d1 = ca.vertcat(*_lu_solve(E1, _entries(r1)))
+        w = _clu_solve(E2, list(zip(_entries(r2), _entries(r3), strict=True)))  # (B - i b) w = r2 + i r3
+        d2, d3 = ca.vertcat(*[e[0] for e in w]), ca.vertcat(*[e[1] for e in w])
+        W = [W[0] + d1, W[1] + d2, W[2] + d3]
+        Z = [sum(T[i, k] * W[k] for k in range(3)) for i in range(3)]
+        dn.append(ca.sqrt((ca.sumsqr(d1 / scale) + ca.sumsqr(d2 / scale) + ca.sumsqr(d3 / scale)) / (3 * n)))
+    theta = dn[-1] / ca.fmax(dn[-2], 1e-300)
+    # increments that stall at rounding (theta near 1 on increments of 1e-9 of the tolerance) are converged too
+    newton = ca.if_else(dn[-1] <= ROUNDING, 0.0, ca.if_else(theta < 1.0, theta / (1.0 - theta) * dn[-1], ca.inf))
+    x1 = x0 + Z[2]  # stiffly accurate: the step ends at its last stage
+    lead = sum(tb["dd"][i] * Z[i] for i in range(3)) / h
+    e = ca.vertcat(*_lu_solve(E1, _entries(f(x0, t0, *args) + lead)))
+    e = ca.vertcat(*_lu_solve(E1, _entries(f(x0 + e, t0, *args) + lead)))  # RADAU5's second, stiff-proof estimate
+    w = rt * atol / rtol + rt * ca.fmax(ca.fabs(x0), ca.fabs(x1))
+    return ca.Function("radau_step", [x0, t0, h, *args], [x1, _wnorm(e, w), newton],
+                       ["x0", "t0", "h"] + [f"a{i}" for i in range(len(args))], ["x1", "error", "newton"],
+                       {"cse": True})
+
+
+def newton_tolerance(rtol: float) -> float:
+    """RADAU5's bound on the Newton iterations' convergence measure (``fnewt``), for the transformed tolerance."""
+    rt = 0.1 * rtol ** (2.0 / 3.0)
+    return max(10.0 * np.finfo(float).eps / rt, min(0.03, math.sqrt(rt)))
+
+
+def _steps(step: ca.Function, n_steps: int, nargs: int, fnewt: float) -> ca.Function:
+    """``(x0, tk, h, *args) -> (x1, ok)``: ``n_steps`` equal steps over ``[tk, tk + h]``; ``ok`` when every step
+    passed the error and the convergence tests and the state is finite."""
+    x0, tk, h = ca.MX.sym("x0", step.size1_in(0)), ca.MX.sym("tk"), ca.MX.sym("h")
+    args = [ca.MX.sym(f"a{i}", step.sparsity_in(3 + i)) for i in range(nargs)]
+    xk, ok, hs = x0, ca.MX(1.0), h / n_steps
+    for k in range(n_steps):
+        xk, err, newt = step(xk, tk + k * hs, hs, *args)
+        ok = ok * (err <= 1.0) * (newt <= fnewt)
+    ok = ok * (ca.sum1(xk - xk) == 0)  # NaN and inf fail (x - x is NaN for both)
+    return ca.Function(f"steps{n_steps}", [x0, tk, h, *args], [xk, ok])
+
+
+def _interval(step: ca.Function, nargs: int, fnewt: float, levels: int) -> ca.Function:
+    """``(x0, [tk, h], *args) -> (x1, level)`` on the state with a last entry ``dead``: the interval in one step,
+    else in 2, 4, ... ``2**levels`` (each tried only when the one before failed: short-circuit conditionals);
+    ``level`` is the halvings used. When every try fails, or the state comes in dead (an interval before it in the
+    chunk failed), ``x1`` is ``x0``, dead, and ``level`` is ``levels + 1``: the rest of the chunk costs nothing and
+    the caller goes on from the failed interval."""
+    nx = step.size1_in(0)
+    xd, th = ca.MX.sym("x0", nx + 1), ca.MX.sym("th", 2)
+    x0 = xd[:nx]
+    args = [ca.MX.sym(f"a{i}", step.sparsity_in(3 + i)) for i in range(nargs)]
+    tries = [_steps(step, 2 ** k, nargs, fnewt) for k in range(levels + 1)]
+    dead = ca.vertcat(x0, 1.0, levels + 1.0)
+    out = dead
+    for k in reversed(range(levels + 1)):  # innermost: the finest try
+        xk, ok = tries[k](x0, th[0], th[1], *args)
+        out = ca.if_else(ok, ca.vertcat(xk, 0.0, float(k)), out, True)
+        fine = ca.Function(f"after{k}", [xd, th, *args], [out])  # evaluated only when the try before failed
+        out = fine(xd, th, *args)
+    out = ca.if_else(th[1] > 0, out, ca.vertcat(x0, 0.0, 0.0), True)  # an interval of no length: the padding
+    out = ca.if_else(xd[nx] > 0, dead, out, True)
+    return ca.Function("interval", [xd, th, *args], [out[:nx + 1], out[nx + 1]])
+
+
+@built_once(maxsize=16)
+def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool):
+    from .simulate import dae_functions, eliminate_affine_z
+
+    dae, _ = dae_functions(plant, s.scenario, s.compensator)
+    try:
+        ode, zsol = eliminate_affine_z(dae["ode"], dae["alg"], dae["z"])
+    except InputError as exc:
+        raise InputError("method 'radau' needs a plant whose algebraic equation is affine in its algebraic "
+                         "variable; use method 'idas'") from exc
+    args = [dae["p"], dae["u"]]
+    step = radau_step(ode, dae["x"], dae["t"], args, rtol, atol)
+    interval = _interval(step, len(args), newton_tolerance(rtol), LEVELS)
+    chunk = interval.mapaccum("radau_chunk", CHUNK, [0], [0])
+    x, th = ca.MX.sym("x0", plant.nx), ca.MX.sym("th", 2, CHUNK)
+    p, w = ca.MX.sym("p", dae["p"].numel()), ca.MX.sym("w", dae["u"].numel(), CHUNK)
+    xs, lev = chunk(ca.vertcat(x, 0.0), th, ca.repmat(p, 1, CHUNK), w)
+    opts = jit_options() if jit and jit_available() else {}
+    fun = ca.Function("radau_chunk", [x, th, p, w], [xs[:plant.nx, :], lev], ["x0", "th", "p", "w"], ["x", "level"],
+                      opts)
+    zs = zsol if zsol is not None else ca.SX(0, 1)
+    zfun = ca.Function("z_of_x", [dae["x"], dae["t"], dae["p"], dae["u"]], [zs])
+    return fun, zfun
+
+
+class RadauFailure(RuntimeError):
+    """An interval that neither the halvings nor IDAS could integrate: ``k``, its index in the grid (it begins at
+    ``tg[k]``), ``X`` and ``Z`` the scaled states and algebraic variables up to its start, ``cause`` IDAS's
+    error."""
+
+    def __init__(self, k: int, X: np.ndarray, Z: np.ndarray, cause: BaseException):
+        self.k, self.X, self.Z, self.cause = int(k), X, Z, cause
+        super().__init__(f"interval {k} of the grid: {cause}")
+
+
+class RadauRun:
+    """A run over an integration grid by Radau IIA (the module's text), for one plant, scenario structure and
+    compensator; ``stats``: the intervals integrated at each level of halving, and those handed to IDAS."""
+
+    def __init__(self, plant: Plant, scenario, compensator=None, rtol: float = 1e-6, atol: float = 1e-7,
+                 jit: bool = True):
+        from .simulate import ByStructure
+
+        self.plant, self.scenario, self.compensator = plant, scenario, compensator
+        self.rtol, self.atol = float(rtol), float(atol)
+        self._s = ByStructure(scenario, compensator)
+        self._fun, self._zfun = _chunk_function(plant, self._s, self.rtol, self.atol, bool(jit))
+        self._idas = None
+        self.stats = {"levels": [0] * (LEVELS + 1), "idas": 0}
+
+    def __call__(self, tg: np.ndarray, x_init: np.ndarray, pf: np.ndarray, U: np.ndarray | None):
+        """The scaled states at every point of ``tg`` from the scaled ``x_init``; ``U``: the integrator's
+        piecewise input on ``tg`` (:meth:`Scenario.integrator_u`; column ``k`` holds over ``(tg[k-1], tg[k]]``)."""
+        tg = np.asarray(tg, float)
+        n = tg.size - 1
+        nu = self._fun.size1_in(3)
+        U = np.zeros((nu, tg.size)) if U is None or not U.size else U
+        th = np.vstack([tg[:-1], np.diff(tg)])
+        X = np.empty((self.plant.nx, tg.size))
+        X[:, 0] = x_init
+        self.levels = np.zeros(n, dtype=np.int8)  # each interval's halvings; LEVELS + 1: integrated by IDAS
+        call = buffered(self._fun)
+        k = 0
+        while k < n:
+            m = min(CHUNK, n - k)
+            thc, wc = np.zeros((2, CHUNK)), np.zeros((nu, CHUNK))
+            thc[:, :m], wc[:, :m] = th[:, k:k + m], U[:, k + 1:k + 1 + m]
+            thc[0, m:] = tg[-1]  # padding: intervals of no length at the end
+            r = call(x0=X[:, k], th=thc, p=pf, w=wc, copy=False)
+            lev = r["level"].ravel()[:m]
+            bad = np.flatnonzero(lev > LEVELS)
+            good = m if not bad.size else int(bad[0])
+            X[:, k + 1:k + 1 + good] = r["x"][:, :good]
+            self.levels[k:k + good] = lev[:good]
+            k += good
+            if good < m:  # the interval after the good ones: by IDAS, then on from its end
+                try:
+                    X[:, k + 1] = self._by_idas(X[:, k], tg[k], tg[k + 1] - tg[k], pf, U[:, k + 1])
+                except RuntimeError as exc:
+                    Xk = X[:, :k + 1].copy()
+                    raise RadauFailure(k, Xk, self.z_of(Xk, tg[:k + 1], pf, U[:, :k + 1]), exc) from exc
+                self.levels[k] = LEVELS + 1
+                k += 1
+        counts = np.bincount(self.levels, minlength=LEVELS + 2)
+        self.stats = {"levels": counts[:LEVELS + 1].tolist(), "idas": int(counts[LEVELS + 1])}
+        return X
+
+    def z_of(self, X: np.ndarray, tg: np.ndarray, pf: np.ndarray, U: np.ndarray | None) -> np.ndarray:
+        """The scaled algebraic variables at the states ``X`` (one column per point of ``tg``; ``U``: the piecewise
+        input there, each column the piece that ends at its point, as IDAS sees it)."""
+        if not self.plant.nz:
+            return np.zeros((0, X.shape[1]))
+        nu = self._zfun.size1_in(3)
+        U = np.zeros((nu, tg.size)) if U is None or not U.size else U
+        return on_columns(self._zfun, X, np.asarray(tg, float)[None, :], pf, U)
+
+    def _by_idas(self, xs, tk, h, pf, w):
+        from .simulate import stretch_integrator
+
+        if self._idas is None:
+            self._idas = stretch_integrator(self.plant, self.scenario, self.rtol, self.atol,
+                                            compensator=self.compensator)
+        z = self.z_of(xs[:, None], np.array([tk]), pf, w[:, None])[:, 0]
+        args = {"u": w} if w.size else {}
+        r = buffered(self._idas)(x0=xs, z0=z, p=np.concatenate([pf, [tk, h]]), **args)
+        if not np.all(np.isfinite(r["xf"])):
+            raise RuntimeError(f"non-finite state at t = {tk + h:.6g} s")
+        return r["xf"].ravel()
+
+
+def radau_run(plant: Plant, scenario, compensator=None, *, rtol: float = 1e-6, atol: float = 1e-7,
+              jit: bool = True) -> RadauRun:
+    """The :class:`RadauRun` of ``plant`` under ``scenario``'s structure (and ``compensator``'s)."""
+    return RadauRun(plant, scenario, compensator, rtol, atol, jit)
+
+
+def integrate_on_grid(plant: Plant, scenario, compensator, tg, out, x_init, pf, rtol: float, atol: float,
+                      jit: bool = True):
+    """:func:`~pneuforce.analysis.simulate.simulate`'s run by Radau IIA: the scaled states and algebraic variables at
+    the output points ``out`` of the integration grid ``tg`` from the SI state ``x_init``, and the run's statistics
+    (the intervals at each level of halving, those integrated by IDAS). Raises :class:`RadauFailure`."""
+    run = radau_run(plant, scenario, compensator, rtol=rtol, atol=atol, jit=jit)
+    U = scenario.integrator_u(tg) if scenario.n_u else None
+    X = run(tg, np.asarray(x_init, float) / plant.x_scale, pf, U)
+    xs = X[:, out]
+    zs = run.z_of(xs, np.asarray(tg)[out], pf, U[:, out] if U is not None else None)
+    return xs, zs, run.stats
+
+
+def run_radau(bench, plant: Plant, scenario, compensator, t, tg, out, x_init, params, inputs_fun, tols, jit, tic):
+    """:func:`~pneuforce.analysis.simulate.simulate`'s run by Radau IIA (:func:`integrate_on_grid`); an interval that
+    nothing integrates raises SimulationError with the time it begins at, the state there and the result up to
+    it."""
+    import time
+
+    from .simfailure import raise_failed
+    from .simulate import dae_functions
+
+    p, theta = params
+    try:
+        return integrate_on_grid(plant, scenario, compensator, tg, out, x_init, np.concatenate([p, theta]), *tols,
+                                 jit=jit)
+    except RadauFailure as exc:
+        k = int(np.searchsorted(out, exc.k, side="right"))  # the output points up to the failed interval's start
+        raise_failed(plant, scenario, theta, p, bench, t[:k], exc.X[:, out[:k]], exc.Z[:, out[:k]], inputs_fun,
+                     dae_functions(plant, scenario, compensator)[0].get("ff"), time.perf_counter() - tic,
+                     float(tg[exc.k + 1]), exc.cause, "Radau IIA and IDAS")
