@@ -31,9 +31,9 @@ def test_simulate_and_trim_on_two_threads_give_what_one_thread_gives():
     rootfinder shared its work memory: a trim reported a failure it did not have, from the other thread's
     statistics, or the interpreter died (a segfault in CasADi's Newton solver); measured in 2 runs of 3 with
     half as many trims."""
-    from pneuforce.analysis import operating, simulate
+    from pneuforce.analysis import dae, operating, simulate
 
-    for f in (simulate._simulator, simulate._dae_functions, operating._trim_solver, operating._z_solver):
+    for f in (simulate._simulator, dae.structure_dae, operating._trim_solver, operating._z_solver):
         f.cache_clear()  # the builders too run from both threads at once
     with ThreadPoolExecutor(max_workers=2) as pool:
         parallel = list(pool.map(_task, range(18)))

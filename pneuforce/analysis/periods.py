@@ -131,7 +131,7 @@ def period_dae(plant: Plant, scenario) -> dict:
     """The plant's scaled DAE under ``scenario``'s signals (:func:`~pneuforce.analysis.simulate.dae_functions`) in the
     period's local time ``tau = t - t_k``: ``x, z, t`` (``tau``), ``p = [p, theta, t_k]``, ``u``, ``ode``, ``alg``, as
     :func:`radau_period` and CasADi's integrators take it."""
-    from .simulate import dae_functions
+    from .dae import dae_functions
 
     dae, _ = dae_functions(plant, scenario)
     tk, tau = ca.SX.sym("t_k"), ca.SX.sym("tau")
@@ -153,7 +153,7 @@ class PeriodIntegrator:
     :attr:`fallbacks`); a failure of IDAS raises its ``RuntimeError``. Each thread calls on buffers of its own."""
 
     def __init__(self, plant: Plant, scenario, h: float, jit: bool = True):
-        from .simulate import ByStructure
+        from .dae import ByStructure
 
         self.plant, self.scenario, self.h = plant, scenario, float(h)
         self.steps = period_steps(self.h)
@@ -179,7 +179,7 @@ class PeriodIntegrator:
         return self._fallback(x0, z0, p, tk, h, u)
 
     def _fallback(self, x0, z0, p, tk, h, u):
-        from .simulate import stretch_integrator
+        from .dae import stretch_integrator
 
         if self._idas is None:
             self._idas = stretch_integrator(self.plant, self.scenario, RTOL, ATOL)

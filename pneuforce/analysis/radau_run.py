@@ -27,6 +27,7 @@ cost: docs/signals.md S6, tests/test_radau_run.py, BENCHMARKS.md "Sampled signal
 from __future__ import annotations
 
 import math
+import time
 
 import casadi as ca
 import numpy as np
@@ -36,6 +37,8 @@ from ..fastcall import buffered, on_columns
 from ..jit import jit_available, jit_options
 from ..model.plant import Plant
 from ..threads import built_once
+from .dae import ByStructure, dae_functions, eliminate_affine_z, stretch_integrator
+from .simfailure import raise_failed
 
 __all__ = ["radau_tableau", "radau_step", "RadauRun", "radau_run", "RadauFailure", "integrate_on_grid", "LEVELS",
            "CHUNK", "NEWTON_ITERATIONS", "newton_tolerance", "run_radau"]
@@ -161,8 +164,13 @@ def _entries(v) -> list:
     return [v[i] for i in range(v.numel())]
 
 
+def jacobian_function(ode: ca.SX, x: ca.SX, t: ca.SX, args: list) -> ca.Function:
+    """``(x0, t0, *args) -> J``: the Jacobian of ``ode`` in ``x`` (its structural nonzeros)."""
+    return ca.Function("ode_jacobian", [x, t, *args], [ca.jacobian(ode, x)], {"cse": True})
+
+
 def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: float,
-               iterations: int = NEWTON_ITERATIONS) -> ca.Function:
+               iterations: int = NEWTON_ITERATIONS, jacobian_input: bool = False) -> ca.Function:
     """``(x0, t0, h, *args) -> (x1, error, newton)``: one Radau IIA step of ``x' = ode(x, t, *args)`` from ``(t0,
     x0)``. ``error``: RADAU5's estimate in its weighted RMS norm (at most 1 is within the tolerances);
     ``newton``: RADAU5's convergence measure of the simplified Newton iterations (``theta / (1 - theta)`` times the
@@ -171,7 +179,8 @@ def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: fl
     n = x.numel()
     f = ca.Function("f", [x, t, *args], [ode])
     x0, t0, h = ca.SX.sym("x0", n), ca.SX.sym("t0"), ca.SX.sym("h")
-    J = ca.substitute(ca.jacobian(ode, x), ca.vertcat(x, t), ca.vertcat(x0, t0))
+    Jx = ca.jacobian(ode, x)
+    J = ca.SX.sym("J", Jx.sparsity()) if jacobian_input else ca.substitute(Jx, ca.vertcat(x, t), ca.vertcat(x0, t0))
     g, a, b = tb["gamma"] / h, tb["alpha"] / h, tb["beta"] / h
     E1 = _lu([[(g if i == j else 0.0) - J[i, j] for j in range(n)] for i in range(n)])
     E2 = _clu([[((a if i == j else 0.0) - J[i, j], (-b if i == j else ca.SX(0.0))) for j in range(n)]
@@ -201,9 +210,9 @@ def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: fl
     e = ca.vertcat(*_lu_solve(E1, _entries(f(x0, t0, *args) + lead)))
     e = ca.vertcat(*_lu_solve(E1, _entries(f(x0 + e, t0, *args) + lead)))  # RADAU5's second, stiff-proof estimate
     w = rt * atol / rtol + rt * ca.fmax(ca.fabs(x0), ca.fabs(x1))
-    return ca.Function("radau_step", [x0, t0, h, *args], [x1, _wnorm(e, w), newton],
-                       ["x0", "t0", "h"] + [f"a{i}" for i in range(len(args))], ["x1", "error", "newton"],
-                       {"cse": True})
+    head, names = ([x0, t0, h, J], ["x0", "t0", "h", "J"]) if jacobian_input else ([x0, t0, h], ["x0", "t0", "h"])
+    return ca.Function("radau_step", [*head, *args], [x1, _wnorm(e, w), newton],
+                       names + [f"a{i}" for i in range(len(args))], ["x1", "error", "newton"], {"cse": True})
 
 
 def newton_tolerance(rtol: float) -> float:
@@ -213,45 +222,50 @@ def newton_tolerance(rtol: float) -> float:
 
 
 def _steps(step: ca.Function, n_steps: int, nargs: int, fnewt: float) -> ca.Function:
-    """``(x0, tk, h, *args) -> (x1, ok)``: ``n_steps`` equal steps over ``[tk, tk + h]``; ``ok`` when every step
-    passed the error and the convergence tests and the state is finite."""
+    """``(x0, tk, h, J, *args) -> (x1, ok)``: ``n_steps`` equal steps over ``[tk, tk + h]``, each step's Newton
+    iterations on the Jacobian ``J`` (the interval's, at its start); ``ok`` when every step passed the error and
+    the convergence tests and the state is finite."""
     x0, tk, h = ca.MX.sym("x0", step.size1_in(0)), ca.MX.sym("tk"), ca.MX.sym("h")
-    args = [ca.MX.sym(f"a{i}", step.sparsity_in(3 + i)) for i in range(nargs)]
+    J = ca.MX.sym("J", step.sparsity_in(3))
+    args = [ca.MX.sym(f"a{i}", step.sparsity_in(4 + i)) for i in range(nargs)]
     xk, ok, hs = x0, ca.MX(1.0), h / n_steps
     for k in range(n_steps):
-        xk, err, newt = step(xk, tk + k * hs, hs, *args)
+        xk, err, newt = step(xk, tk + k * hs, hs, J, *args)
         ok = ok * (err <= 1.0) * (newt <= fnewt)
     ok = ok * (ca.sum1(xk - xk) == 0)  # NaN and inf fail (x - x is NaN for both)
-    return ca.Function(f"steps{n_steps}", [x0, tk, h, *args], [xk, ok])
+    return ca.Function(f"steps{n_steps}", [x0, tk, h, J, *args], [xk, ok])
 
 
-def _interval(step: ca.Function, nargs: int, fnewt: float, levels: int) -> ca.Function:
+def _interval(step: ca.Function, jac: ca.Function, nargs: int, fnewt: float, levels: int) -> ca.Function:
     """``(x0, [tk, h], *args) -> (x1, level)`` on the state with a last entry ``dead``: the interval in one step,
-    else in 2, 4, ... ``2**levels`` (each tried only when the one before failed: short-circuit conditionals);
-    ``level`` is the halvings used. When every try fails, or the state comes in dead (an interval before it in the
-    chunk failed), ``x1`` is ``x0``, dead, and ``level`` is ``levels + 1``: the rest of the chunk costs nothing and
-    the caller goes on from the failed interval."""
+    else in 2, 4, ... ``2**levels`` (each tried only when the one before failed: short-circuit conditionals), every
+    step on the Jacobian at the interval's start (simplified Newton iterations, as RADAU5 keeps a Jacobian while its
+    iterations contract; the convergence test refuses a step where it does not serve); ``level`` is the halvings
+    used. When every try fails, or the state comes in dead (an interval before it in the chunk failed), ``x1`` is
+    ``x0``, dead, and ``level`` is ``levels + 1``: the rest of the chunk costs nothing and the caller goes on from
+    the failed interval."""
     nx = step.size1_in(0)
     xd, th = ca.MX.sym("x0", nx + 1), ca.MX.sym("th", 2)
     x0 = xd[:nx]
-    args = [ca.MX.sym(f"a{i}", step.sparsity_in(3 + i)) for i in range(nargs)]
+    J = ca.MX.sym("J", step.sparsity_in(3))
+    args = [ca.MX.sym(f"a{i}", step.sparsity_in(4 + i)) for i in range(nargs)]
     tries = [_steps(step, 2 ** k, nargs, fnewt) for k in range(levels + 1)]
-    dead = ca.vertcat(x0, 1.0, levels + 1.0)
-    out = dead
+    out = ca.vertcat(x0, 1.0, levels + 1.0)
     for k in reversed(range(levels + 1)):  # innermost: the finest try
-        xk, ok = tries[k](x0, th[0], th[1], *args)
+        xk, ok = tries[k](x0, th[0], th[1], J, *args)
         out = ca.if_else(ok, ca.vertcat(xk, 0.0, float(k)), out, True)
-        fine = ca.Function(f"after{k}", [xd, th, *args], [out])  # evaluated only when the try before failed
-        out = fine(xd, th, *args)
-    out = ca.if_else(th[1] > 0, out, ca.vertcat(x0, 0.0, 0.0), True)  # an interval of no length: the padding
-    out = ca.if_else(xd[nx] > 0, dead, out, True)
+        fine = ca.Function(f"after{k}", [xd, th, J, *args], [out])  # evaluated only when the try before failed
+        out = fine(xd, th, J, *args)
+    body = ca.Function("body", [xd, th, J, *args], [out])
+    out = body(xd, th, jac(x0, th[0], *args), *args)
+    live = ca.Function("live", [xd, th, *args], [out])
+    out = ca.if_else(th[1] > 0, live(xd, th, *args), ca.vertcat(x0, 0.0, 0.0), True)  # no length: the padding
+    out = ca.if_else(xd[nx] > 0, ca.vertcat(x0, 1.0, levels + 1.0), out, True)
     return ca.Function("interval", [xd, th, *args], [out[:nx + 1], out[nx + 1]])
 
 
 @built_once(maxsize=16)
 def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool):
-    from .simulate import dae_functions, eliminate_affine_z
-
     dae, _ = dae_functions(plant, s.scenario, s.compensator)
     try:
         ode, zsol = eliminate_affine_z(dae["ode"], dae["alg"], dae["z"])
@@ -259,8 +273,9 @@ def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool):
         raise InputError("method 'radau' needs a plant whose algebraic equation is affine in its algebraic "
                          "variable; use method 'idas'") from exc
     args = [dae["p"], dae["u"]]
-    step = radau_step(ode, dae["x"], dae["t"], args, rtol, atol)
-    interval = _interval(step, len(args), newton_tolerance(rtol), LEVELS)
+    step = radau_step(ode, dae["x"], dae["t"], args, rtol, atol, jacobian_input=True)
+    interval = _interval(step, jacobian_function(ode, dae["x"], dae["t"], args), len(args), newton_tolerance(rtol),
+                         LEVELS)
     chunk = interval.mapaccum("radau_chunk", CHUNK, [0], [0])
     x, th = ca.MX.sym("x0", plant.nx), ca.MX.sym("th", 2, CHUNK)
     p, w = ca.MX.sym("p", dae["p"].numel()), ca.MX.sym("w", dae["u"].numel(), CHUNK)
@@ -289,8 +304,6 @@ class RadauRun:
 
     def __init__(self, plant: Plant, scenario, compensator=None, rtol: float = 1e-6, atol: float = 1e-7,
                  jit: bool = True):
-        from .simulate import ByStructure
-
         self.plant, self.scenario, self.compensator = plant, scenario, compensator
         self.rtol, self.atol = float(rtol), float(atol)
         self._s = ByStructure(scenario, compensator)
@@ -345,8 +358,6 @@ class RadauRun:
         return on_columns(self._zfun, X, np.asarray(tg, float)[None, :], pf, U)
 
     def _by_idas(self, xs, tk, h, pf, w):
-        from .simulate import stretch_integrator
-
         if self._idas is None:
             self._idas = stretch_integrator(self.plant, self.scenario, self.rtol, self.atol,
                                             compensator=self.compensator)
@@ -381,10 +392,6 @@ def run_radau(bench, plant: Plant, scenario, compensator, t, tg, out, x_init, pa
     """:func:`~pneuforce.analysis.simulate.simulate`'s run by Radau IIA (:func:`integrate_on_grid`); an interval that
     nothing integrates raises SimulationError with the time it begins at, the state there and the result up to
     it."""
-    import time
-
-    from .simfailure import raise_failed
-    from .simulate import dae_functions
 
     p, theta = params
     try:

@@ -34,11 +34,10 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.capacity import load_bounds, valve_limits
-from ..analysis.operating import stall_force, trim
+from ..analysis.operating import stall_force
 from ..analysis.protocol import ControllerRuns
 from ..analysis.simcheck import MAX_GRID_POINTS
-from ..analysis.simulate import simulate
-from ..analysis.sinestream.estimator import fundamental
+from ..analysis.simulate import INTEGRATORS, simulate
 from ..budget import TIME_BUDGET, check_time
 from ..errors import InputError, JobSpecError, ParameterError
 from ..model.benchfile import load_bench
@@ -60,6 +59,7 @@ from .compensators import (
     linear_feedforward_gains,
     preview_flow_feedforward,
 )
+from .disturbance import disturbance_response, plot_disturbance_response
 
 __all__ = ["CONTROLLERS", "LoadSimSpec", "load_loadsim_spec", "run_loadsim", "LoadSimResult", "valve_limits",
            "attenuation_map", "plot_attenuation_map", "check_followable", "disturbance_response",
@@ -95,7 +95,10 @@ SPEC = SpecKind("loadsim", "load-simulation spec", "Hold a force while the actua
                     Field("delay", unit="s", lo=0.0, hi=0.1, doc="delay of a measured speed (default 1 ms)"),
                     Field("noise", unit="m/s", lo=0.0, hi=1.0, default=0.0,
                           doc="standard deviation of the noise on a measured speed"),
-                    Field("jit", "bool", doc=f"compile the DAE (unset: when duration >= {JIT_AUTO_DURATION:g} s)")),
+                    Field("jit", "bool", doc=f"compile the DAE (unset: when duration >= {JIT_AUTO_DURATION:g} s)"),
+                    Field("integrator", "choice", choices=INTEGRATORS, default="idas",
+                          doc="the continuous controllers' integrator: IDAS, or Radau IIA interval by interval "
+                              "(for a sampled motion with a stop every sample, docs/signals.md S6)")),
                     "The run.", required=True),
                  Table("motion", (), "The rod's motion, imposed by the actuator under test.", kinds={
                      "sine": (Field("amplitude", unit="m", lo=0.0, hi=_X, default=0.0, doc="amplitude"),
@@ -160,6 +163,7 @@ class LoadSimSpec:
     description: str = ""
     source: str = ""
     jit: bool | None = None  # None: compile the DAE when the profile lasts JIT_AUTO_DURATION or longer
+    integrator: str = "idas"  # the continuous controllers' (simulate's ``integrator``)
 
     @property
     def compiled(self) -> bool:
@@ -238,7 +242,7 @@ def load_loadsim_spec(path) -> LoadSimSpec:
     motion = _motion(m, src, p.parent, duration)
     force = _force(v["force"], src, p.parent)
     spec = LoadSimSpec(str(v[""].get("name", p.stem)), bench, motion, force, duration, dt, settle, tuple(ctrl),
-                       velocity, delay, ls["noise"], v[""]["description"], src, ls.get("jit"))
+                       velocity, delay, ls["noise"], v[""]["description"], src, ls.get("jit"), ls["integrator"])
     check_followable(spec)
     return spec
 
@@ -404,7 +408,8 @@ def _check_time(spec: LoadSimSpec, scen, t, F0, budget: float | None) -> None:
     tp = t[t <= span]
     tic = time.perf_counter()
     if name not in SAMPLED:
-        simulate(spec.bench, scen, span, t=tp, compensator=_compensator(name, spec, F0), jit=spec.compiled)
+        simulate(spec.bench, scen, span, t=tp, compensator=_compensator(name, spec, F0), jit=spec.compiled,
+                 integrator=spec.integrator)
     else:
         _sampled_frame(dataclasses.replace(spec, duration=span), F0, name)
     pilot = time.perf_counter() - tic
@@ -443,7 +448,8 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False, budget: float | No
         if name in SAMPLED:
             df = _sampled_frame(spec, F0, name)
         else:
-            res = simulate(b, scen, spec.duration, t=t, compensator=_compensator(name, spec, F0), jit=spec.compiled)
+            res = simulate(b, scen, spec.duration, t=t, compensator=_compensator(name, spec, F0), jit=spec.compiled,
+                           integrator=spec.integrator)
             warnings += [w for w in res.meta.get("warnings", []) if w not in warnings]
             df = pd.DataFrame({"t_s": res.t, "F_set_N": res["F_set"], "F_e_N": res["F_e"],
                                "surplus_N": res["F_e"] - res["F_set"], "V_ref_V": res["V_ref"],
@@ -532,69 +538,4 @@ def plot_attenuation_map(df):
                     ax.text(f, A * 1e3, f"{M[i, j]:.0f}", ha="center", va="center", fontsize=7)
     axes[0, 0].set_ylabel("rod amplitude [mm]")
     fig.colorbar(pc, ax=list(axes[0]), label="attenuation [dB] (grey: not followable)")
-    return fig
-
-
-
-
-def disturbance_response(bench: Bench, omegas, *, speed: float = 0.01, force: float = 2000.0,
-                         controllers=("pi", "pi+ff_linear", "pi+ff_flow"), periods: int = 10,
-                         design_hz: float = 1.0, progress: bool = False):
-    """The disturbance path, rod speed -> surplus force [N/(m/s)], of the nonlinear plant with each controller,
-    measured sine by sine, against the linear models.
-
-    For each ``omega`` [rad/s] the rod follows a sine of peak speed ``speed`` [m/s]; after half of
-    ``max(1 s, periods)`` the fundamental of ``F_e - F_set`` over that of ``v_rod`` is the estimate (the
-    sine-stream's method, on :func:`pneuforce.simulate`). The linear models are the exact Jacobian loop at the
-    blocked-rod trim holding ``force``: ``G_d S`` for the PI alone and ``(G_d + P_F D (K_v + j w K_a)) S`` with
-    the linear feedforward designed at ``design_hz``. Returns a DataFrame with ``omega_rad_s`` and, per
-    controller, ``<name>_mag_db``/``<name>_phase_deg`` (nonlinear) and ``linear_pi_*``, ``linear_ff_*``.
-    """
-    import pandas as pd
-    from tqdm.auto import tqdm
-
-    from ..analysis.freqresp import freq_eval
-    from ..analysis.loop import loop_model
-
-    K_v, K_a = linear_feedforward_gains(bench, force, omega0=2 * math.pi * design_hz)
-    smooth = bench.replace(F_C=0.0, F_brk=0.0, f_v=0.0)
-    op = trim(smooth, force, loop="open")
-    lm = loop_model(smooth, "jacobian", point=op)
-    comps = {"pi": None, "pi+ff_linear": VelocityFeedforward(K_v, K_a),
-             "pi+ff_flow": FlowFeedforward(friction=bench.F_C > 0 or bench.F_brk > 0)}
-    rows = []
-    for w in tqdm(np.asarray(omegas, float), disable=not progress, desc="disturbance path", unit="freq"):
-        T = max(1.0, periods * 2 * math.pi / w)
-        t = np.linspace(0.0, T, int(round(T * max(1e4, 40 * w / (2 * math.pi)))) + 1)
-        scen = Scenario(Constant(force), RodSine(amplitude=speed / w, omega=w))
-        late = t >= T / 2
-        row = {"omega_rad_s": float(w)}
-        for name in controllers:
-            r = simulate(bench, scen, T, t=t, compensator=comps[name])
-            H = fundamental(t[late], (r["F_e"] - r["F_set"])[late], w) / fundamental(t[late], r["v_rod"][late], w)
-            row[f"{name}_mag_db"], row[f"{name}_phase_deg"] = 20 * math.log10(abs(H)), math.degrees(np.angle(H))
-        S = 1.0 / (1.0 + complex(freq_eval(lm.L, [w])[0]))
-        Gd = complex(lm.disturbance(1j * w))
-        PFD = complex(freq_eval(lm.plant[0, 0], [w])[0]) * complex(freq_eval(lm.delay, [w])[0])
-        for label, H in (("linear_pi", Gd * S), ("linear_ff", (Gd + PFD * (K_v + 1j * w * K_a)) * S)):
-            row[f"{label}_mag_db"], row[f"{label}_phase_deg"] = 20 * math.log10(abs(H)), math.degrees(np.angle(H))
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def plot_disturbance_response(df):
-    """Magnitude of the disturbance path per controller, nonlinear (markers) and linear (lines)."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    w = df["omega_rad_s"]
-    for c in [c for c in df.columns if c.endswith("_mag_db")]:
-        name = c[:-7]
-        style = "-" if name.startswith("linear") else "o"
-        ax.semilogx(w, df[c], style, ms=4, label=name.replace("linear_", "linear model, "))
-    ax.set_xlabel("omega [rad/s]")
-    ax.set_ylabel("|surplus force / rod speed| [dB re 1 N s/m]")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
     return fig
