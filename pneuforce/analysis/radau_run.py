@@ -361,7 +361,8 @@ class RadauRun:
         if self._idas is None:
             self._idas = stretch_integrator(self.plant, self.scenario, self.rtol, self.atol,
                                             compensator=self.compensator)
-        z = self.z_of(xs[:, None], np.array([tk]), pf, w[:, None])[:, 0]
+        z = (buffered(self._zfun)(xs, tk, pf, w, copy=False)["o0"].ravel().copy() if self.plant.nz
+             else np.zeros(0))
         args = {"u": w} if w.size else {}
         r = buffered(self._idas)(x0=xs, z0=z, p=np.concatenate([pf, [tk, h]]), **args)
         if not np.all(np.isfinite(r["xf"])):
