@@ -71,7 +71,55 @@ def _trajectory_file(folder: Path, duration: float) -> Path:
     return f
 
 
-def case_long(duration: float, repeat: int) -> dict:
+def case_integrators(repeat: int, span: float = 0.5) -> dict:
+    """``loadsim_measured``'s PI over its first ``span`` s, the same output grid (0.2 ms), on four integrators at
+    rtol 1e-6 / atol 1e-7: pneuforce's Radau run (docs/signals.md S6) and IDAS, both compiled, and scipy's
+    ``solve_ivp`` Radau and BDF on the same compiled right-hand side and Jacobian, the sampled input looked up at
+    each call. Errors against IDAS at rtol = atol = 1e-10 as a fraction of each state's range (the largest)."""
+    from scipy.integrate import solve_ivp
+
+    import pneuforce as pf
+    from pneuforce.analysis.simulate import explicit_ode
+    from pneuforce.control.loadsim import load_loadsim_spec
+    from pneuforce.model.signals import Scenario
+
+    spec = load_loadsim_spec(ROOT / "synthesis" / "loadsim_measured.toml")
+    b, scen = spec.bench, Scenario(spec.force, spec.motion)
+    t = np.linspace(0.0, span, int(round(span / spec.dt)) + 1)
+    plant = pf.plant_for(b)
+    ref = pf.simulate(b, scen, span, t=t, rtol=1e-10, atol=1e-10, jit=True)
+    rng = {n: np.ptp(ref[n]) for n in plant.state_names}
+    out = {}
+    for name in ("radau", "idas"):
+        pf.simulate(b, scen, span, t=t, jit=True, integrator=name)
+        walls = []
+        for _ in range(repeat):
+            r = pf.simulate(b, scen, span, t=t, jit=True, integrator=name)
+            walls.append(r.wall_time)
+        out[f"pneuforce {name}"] = {"s": statistics.median(walls), "error": max(
+            float(np.max(np.abs(r[n] - ref[n])) / rng[n]) for n in plant.state_names)}
+    rhs, jac = explicit_ode(plant, scen)
+    p = np.concatenate([plant.param_vector(b), scen.params()])
+    x0 = np.array([ref[n][0] for n in plant.state_names]) / plant.x_scale
+    for method in ("Radau", "BDF"):
+        tic = time.perf_counter()
+        sol = solve_ivp(lambda tt, xx: np.asarray(rhs(tt, xx, p, scen.u_columns([tt]))).ravel(), (0.0, span), x0,
+                        method=method, jac=lambda tt, xx: np.asarray(jac(tt, xx, p, scen.u_columns([tt]))),
+                        rtol=1e-6, atol=1e-7, t_eval=t)
+        wall = time.perf_counter() - tic
+        X = sol.y * plant.x_scale[:, None]
+        out[f"scipy {method}"] = {"s": wall, "status": int(sol.status), "nfev": int(sol.nfev), "error": max(
+            float(np.max(np.abs(X[i] - ref[n])) / rng[n]) for i, n in enumerate(plant.state_names))}
+    base = out["pneuforce radau"]["s"]
+    for v in out.values():
+        v["ratio_to_radau"] = v["s"] / base
+    print(json.dumps(out, indent=1), file=sys.stderr)
+    return {"case": f"integrators on loadsim_measured's PI, {span:g} s: " + ", ".join(
+        f"{k} {v['s']:.3g} s (x{v['ratio_to_radau']:.1f}, error {v['error']:.1e})" for k, v in out.items()),
+        "median_s": base, "detail": out, "peak_mb": _peak_mb()}
+
+
+def case_long(duration: float, repeat: int, integrator: str = "idas") -> dict:
     import pneuforce as pf
     from pneuforce.model.profiles import read_trajectory
     from pneuforce.model.signals import Constant, Scenario
@@ -83,10 +131,12 @@ def case_long(duration: float, repeat: int) -> dict:
     walls = []
     for _ in range(repeat + 1):
         tic = time.perf_counter()
-        pf.simulate(b, Scenario(Constant(1500.0), motion), duration, t=t)
+        pf.simulate(b, Scenario(Constant(1500.0), motion), duration, t=t, integrator=integrator,
+                    jit=integrator == "radau")
         walls.append(time.perf_counter() - tic)
     warm = statistics.median(walls[1:])
-    return {"case": f"trajectory {duration:g} s at 1 kHz, PI", "duration_s": duration, "first_run_s": walls[0],
+    return {"case": f"trajectory {duration:g} s at 1 kHz, PI, {integrator}", "duration_s": duration,
+            "first_run_s": walls[0],
             "median_s": warm, "real_time_factor": duration / warm, "peak_mb": _peak_mb()}
 
 
@@ -252,6 +302,9 @@ CASES = {
     "scurve_flow": lambda r: case_loadsim("loadsim_scurve_stiffness", "pi+ff_flow", r),
     "long_6": lambda r: case_long(6.0, r),
     "long_60": lambda r: case_long(60.0, max(1, r // 2)),
+    "long_6_radau": lambda r: case_long(6.0, r, "radau"),
+    "long_60_radau": lambda r: case_long(60.0, max(1, r // 2), "radau"),
+    "integrators": lambda r: case_integrators(r),
     "scipy_6": lambda r: case_scipy(6.0),
     "reconstructions": lambda r: case_reconstructions(r),
     "cal_1x20": lambda r: case_calibration_cost(20.0, 1, r),

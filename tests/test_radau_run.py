@@ -219,3 +219,20 @@ def test_a_sampled_trajectory_of_zeros_stays_at_the_trim():
     got = pf.simulate(b, scen, 0.1, t=np.linspace(0.0, 0.1, 501), integrator="radau", jit=True)
     assert np.max(np.abs(got["F_e"] - 1500.0)) < 1e-3
     assert got.meta["integrator"]["levels"][0] >= 499
+
+
+def test_an_interval_begins_with_steps_of_at_most_the_period_step():
+    """The first try's steps are at most RADAU_STEP (0.34 ms) for the grid's median interval: a 1 ms grid begins
+    with four steps, 0.5 ms with two, 0.2 ms with one; and a run on a 1 ms grid (the measured trajectory, every
+    output a sample) is IDAS at rtol 1e-10 to three times IDAS's own error at the run's tolerances."""
+    assert [RR.first_level(np.arange(0.0, 0.1, h)) for h in (1e-3, 5e-4, 2e-4, 1e-2)] == [2, 1, 0, 5]
+    spec, scen, _ = _bench_step()
+    b = spec.bench
+    t = np.linspace(0.0, 0.3, 301)
+    ref = pf.simulate(b, scen, 0.3, t=t, rtol=1e-10, atol=1e-10, jit=True)
+    got = pf.simulate(b, scen, 0.3, t=t, jit=True, integrator="radau")
+    ida = pf.simulate(b, scen, 0.3, t=t, jit=True)
+    assert got.meta["integrator"]["first_steps"] == 4
+    for n in ("F_e", "F_m", "P1", "P2", "Cv"):
+        scale = np.ptp(ref[n])
+        assert np.max(np.abs(got[n] - ref[n])) <= max(3.0 * np.max(np.abs(ida[n] - ref[n])), 1e-6 * scale), n

@@ -38,6 +38,7 @@ from ..jit import jit_available, jit_options
 from ..model.plant import Plant
 from ..threads import built_once
 from .dae import ByStructure, dae_functions, eliminate_affine_z, stretch_integrator
+from .periods import RADAU_STEP
 from .simfailure import raise_failed
 
 __all__ = ["radau_tableau", "radau_step", "RadauRun", "radau_run", "RadauFailure", "integrate_on_grid", "LEVELS",
@@ -215,6 +216,16 @@ def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: fl
                        names + [f"a{i}" for i in range(len(args))], ["x1", "error", "newton"], {"cse": True})
 
 
+def first_level(tg) -> int:
+    """The halvings of an interval's first try: its first steps are at most :data:`~pneuforce.analysis.periods.
+    RADAU_STEP` long (the sample period's step, S5: a 1 ms interval begins with four steps, a 0.2 ms one with one),
+    for the grid's median interval (one compiled chunk serves every interval of a run)."""
+    h = np.diff(np.asarray(tg, float))
+    if not h.size:
+        return 0
+    return max(0, math.ceil(math.log2(float(np.median(h)) / RADAU_STEP) - 1e-9))
+
+
 def newton_tolerance(rtol: float) -> float:
     """RADAU5's bound on the Newton iterations' convergence measure (``fnewt``), for the transformed tolerance."""
     rt = 0.1 * rtol ** (2.0 / 3.0)
@@ -236,7 +247,7 @@ def _steps(step: ca.Function, n_steps: int, nargs: int, fnewt: float) -> ca.Func
     return ca.Function(f"steps{n_steps}", [x0, tk, h, J, *args], [xk, ok])
 
 
-def _interval(step: ca.Function, jac: ca.Function, nargs: int, fnewt: float, levels: int) -> ca.Function:
+def _interval(step: ca.Function, jac: ca.Function, nargs: int, fnewt: float, levels: int, base: int) -> ca.Function:
     """``(x0, [tk, h], *args) -> (x1, level)`` on the state with a last entry ``dead``: the interval in one step,
     else in 2, 4, ... ``2**levels`` (each tried only when the one before failed: short-circuit conditionals), every
     step on the Jacobian at the interval's start (simplified Newton iterations, as RADAU5 keeps a Jacobian while its
@@ -249,7 +260,7 @@ def _interval(step: ca.Function, jac: ca.Function, nargs: int, fnewt: float, lev
     x0 = xd[:nx]
     J = ca.MX.sym("J", step.sparsity_in(3))
     args = [ca.MX.sym(f"a{i}", step.sparsity_in(4 + i)) for i in range(nargs)]
-    tries = [_steps(step, 2 ** k, nargs, fnewt) for k in range(levels + 1)]
+    tries = [_steps(step, 2 ** (base + k), nargs, fnewt) for k in range(levels + 1)]
     out = ca.vertcat(x0, 1.0, levels + 1.0)
     for k in reversed(range(levels + 1)):  # innermost: the finest try
         xk, ok = tries[k](x0, th[0], th[1], J, *args)
@@ -265,7 +276,7 @@ def _interval(step: ca.Function, jac: ca.Function, nargs: int, fnewt: float, lev
 
 
 @built_once(maxsize=16)
-def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool):
+def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool, base: int = 0):
     dae, _ = dae_functions(plant, s.scenario, s.compensator)
     try:
         ode, zsol = eliminate_affine_z(dae["ode"], dae["alg"], dae["z"])
@@ -275,7 +286,7 @@ def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool):
     args = [dae["p"], dae["u"]]
     step = radau_step(ode, dae["x"], dae["t"], args, rtol, atol, jacobian_input=True)
     interval = _interval(step, jacobian_function(ode, dae["x"], dae["t"], args), len(args), newton_tolerance(rtol),
-                         LEVELS)
+                         LEVELS, base)
     chunk = interval.mapaccum("radau_chunk", CHUNK, [0], [0])
     x, th = ca.MX.sym("x0", plant.nx), ca.MX.sym("th", 2, CHUNK)
     p, w = ca.MX.sym("p", dae["p"].numel()), ca.MX.sym("w", dae["u"].numel(), CHUNK)
@@ -307,7 +318,8 @@ class RadauRun:
         self.plant, self.scenario, self.compensator = plant, scenario, compensator
         self.rtol, self.atol = float(rtol), float(atol)
         self._s = ByStructure(scenario, compensator)
-        self._fun, self._zfun = _chunk_function(plant, self._s, self.rtol, self.atol, bool(jit))
+        self.jit = bool(jit)
+        self._fun = self._zfun = None  # built by the first call, for its grid's first steps
         self._idas = None
         self.stats = {"levels": [0] * (LEVELS + 1), "idas": 0}
 
@@ -316,6 +328,8 @@ class RadauRun:
         piecewise input on ``tg`` (:meth:`Scenario.integrator_u`; column ``k`` holds over ``(tg[k-1], tg[k]]``)."""
         tg = np.asarray(tg, float)
         n = tg.size - 1
+        base = first_level(tg)
+        self._fun, self._zfun = _chunk_function(self.plant, self._s, self.rtol, self.atol, self.jit, base)
         nu = self._fun.size1_in(3)
         U = np.zeros((nu, tg.size)) if U is None or not U.size else U
         th = np.vstack([tg[:-1], np.diff(tg)])
@@ -345,7 +359,7 @@ class RadauRun:
                 self.levels[k] = LEVELS + 1
                 k += 1
         counts = np.bincount(self.levels, minlength=LEVELS + 2)
-        self.stats = {"levels": counts[:LEVELS + 1].tolist(), "idas": int(counts[LEVELS + 1])}
+        self.stats = {"first_steps": 2 ** base, "levels": counts[:LEVELS + 1].tolist(), "idas": int(counts[LEVELS + 1])}
         return X
 
     def z_of(self, X: np.ndarray, tg: np.ndarray, pf: np.ndarray, U: np.ndarray | None) -> np.ndarray:
