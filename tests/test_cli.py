@@ -52,6 +52,20 @@ def test_simulate_json_and_files(capsys, tmp_path):
     assert rec.loop == "closed" and rec.t.size == 2001 and rec.interpolation["command"] == "spline"
 
 
+def test_simulate_on_either_integrator(capsys):
+    """``--integrator radau`` (docs/signals.md S6) gives the IDAS run's final force to the tolerance (1e-3 N of
+    1000 N: both at rtol 1e-6), and an unknown one is refused with the allowed names."""
+    finals = []
+    for name in ("idas", "radau"):
+        rc, out, _ = run(capsys, "simulate", "bertolino2025", "--duration", "0.1", "--integrator", name, "--json")
+        assert rc == 0
+        finals.append(json.loads(out)["final_force_N"])
+    assert finals[1] == pytest.approx(finals[0], abs=1e-3)
+    with pytest.raises(SystemExit):
+        main(["simulate", "bertolino2025", "--integrator", "rk4"])
+    assert "choose from 'idas', 'radau'" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
     "args, needle",
     [

@@ -108,7 +108,7 @@ def _cmd_simulate(args) -> int:
     if args.rod_speed and args.rod_amplitude:
         raise InputError("--rod-speed and --rod-amplitude are two rod motions; give one")
     scen = scenario_from_args(args, bench)
-    res = simulate(bench, scen, args.duration, dt=args.dt, loop=args.loop)
+    res = simulate(bench, scen, args.duration, dt=args.dt, loop=args.loop, integrator=args.integrator)
     for w in res.meta.get("warnings", []):
         print(f"pneuforce simulate: warning: {w}", file=sys.stderr)
     if args.out:
@@ -145,7 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--json", action="store_true")
     bs.set_defaults(func=_cmd_bench_show)
 
-    sp = sub.add_parser("simulate", help="simulate the nonlinear plant (IDAS)")
+    sp = sub.add_parser("simulate", help="simulate the nonlinear plant (IDAS, or Radau IIA)")
     sp.add_argument("bench")
     sp.add_argument("--loop", choices=["closed", "open"], default="closed",
                     help="closed: command is F_set [N]; open: command is V_ref [V]")
@@ -171,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="rod sine amplitude [m]")
     sp.add_argument("--rod-frequency", type=number("--rod-frequency", "Hz", 0.0, 1e4, lo_open=True),
                     default="1 rad/s", help="rod sine frequency [Hz] (default 1 rad/s)")
+    sp.add_argument("--integrator", choices=["idas", "radau"], default="idas",
+                    help="IDAS (default), or Radau IIA interval by interval (docs/signals.md S6)")
     sp.add_argument("--out", type=output_file("--out", (".csv", ".parquet")),
                     help="write all signals to CSV (or .parquet)")
     sp.add_argument("--plot", type=output_file("--plot", (".png", ".pdf", ".svg")), help="write a plot")

@@ -475,8 +475,7 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False, budget: float | No
                                           is not None else None)
     summary = {"bench": b.name, "profile": spec.name, "duration_s": spec.duration, "settle_s": spec.settle,
                "velocity": spec.velocity, "delay_s": spec.delay, "noise_m_per_s": spec.noise,
-               "controllers": rows, "bounds": bounds,
-               "warnings": warnings}
+               "integrator": spec.integrator, "controllers": rows, "bounds": bounds, "warnings": warnings}
     return LoadSimResult(spec, frames, summary)
 
 
