@@ -295,7 +295,7 @@ def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool, base: 
     fun = ca.Function("radau_chunk", [x, th, p, w], [xs[:plant.nx, :], lev], ["x0", "th", "p", "w"], ["x", "level"],
                       opts)
     zs = zsol if zsol is not None else ca.SX(0, 1)
-    zfun = ca.Function("z_of_x", [dae["x"], dae["t"], dae["p"], dae["u"]], [zs])
+    zfun = ca.Function("z_of_x", [dae["x"], dae["t"], dae["p"], dae["u"]], [zs], opts)
     return fun, zfun
 
 

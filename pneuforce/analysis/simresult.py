@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from ..fastcall import MAP_CHUNK, on_columns
+from ..jit import jit_options
 from ..model.params import Bench
 from ..model.plant import Plant
 from ..model.signals import Scenario
@@ -138,8 +139,11 @@ class SimulationResult(Result):
 
 
 @built_once(maxsize=16)
-def _output_function(plant: Plant) -> ca.Function:
-    return ca.Function("outputs", [plant.x, plant.z, plant.u, plant.p], [plant.y])
+@built_once(maxsize=32)
+def _output_function(plant: Plant, compiled: bool = False) -> ca.Function:
+    """The plant's outputs ``(x, z, u, p) -> y``; ``compiled``: by the C compiler (a compiled run's outputs over a
+    long grid cost less than interpreted; docs/conventions.md U10 keeps the object between processes)."""
+    return ca.Function("outputs", [plant.x, plant.z, plant.u, plant.p], [plant.y], jit_options() if compiled else {})
 
 
 class _Signals(Mapping):
@@ -172,9 +176,10 @@ class _Signals(Mapping):
         return len(self._names)
 
 
-def outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None, w=None):
+def outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None, w=None, compiled: bool = False):
     """The named signals on the grid ``t`` from the scaled states ``xs``, ``zs``: states, algebraic variables and
-    inputs (``inputs_fun(t, theta, w)``, the feedforward ``ff_fun`` where given) at once, outputs on first use."""
+    inputs (``inputs_fun(t, theta, w)``, the feedforward ``ff_fun`` where given) at once, outputs on first use
+    (``compiled``: the outputs' Function compiled, for a compiled run)."""
     N = t.size
     w = np.zeros((0, N)) if w is None else w
     U = on_columns(inputs_fun, t.reshape(1, -1), theta.reshape(-1, 1), w)
@@ -191,7 +196,7 @@ def outputs_on_grid(plant: Plant, xs, zs, t, theta, p, inputs_fun, ff_fun=None, 
             eager.setdefault(name, M[k])
 
     def outputs():
-        Y = on_columns(_output_function(plant), X, Z, U, p.reshape(-1, 1))
+        Y = on_columns(_output_function(plant, compiled), X, Z, U, p.reshape(-1, 1))
         return {name: np.array(Y[k], dtype=float) for k, name in enumerate(plant.output_names)}
 
     return _Signals(eager, outputs, plant.output_names)

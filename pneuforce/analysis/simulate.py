@@ -316,7 +316,10 @@ def simulate(
         xs, zs = _run(integ, bench, plant, scenario, compensator, t, tg, out, (x_init, z_init), (p, theta),
                       inputs_fun, tols, jit, tic)
     wall = time.perf_counter() - tic
-    sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, dae.get("ff"), scenario.u_columns(t))
+    compiled = bool(jit) and jit_available()  # a compiled run's outputs by compiled code too
+    ff = (_compiled_feedforward(plant, ByStructure(scenario, compensator)) if compiled and "ff" in dae
+          else dae.get("ff"))
+    sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, ff, scenario.u_columns(t), compiled)
     return SimulationResult(t, sig, bench, given, wall, meta=_result_meta(given, warnings, stats))
 
 
