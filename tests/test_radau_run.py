@@ -211,14 +211,16 @@ def test_the_loadsim_spec_chooses_the_integrator(tmp_path):
 
 def test_a_sampled_trajectory_of_zeros_stays_at_the_trim():
     """A rod held still by its samples (no motion, every piece the same): the run stays at the blocked-rod trim to
-    the tolerance, every interval passing in one step (nothing for a step to resolve)."""
+    the tolerance, every interval passing at its first try (nothing for a step to resolve): one step, or two for the
+    100 intervals that begin at a sample (a new piece, docs/signals.md S6)."""
     b = pf.load_bench("bertolino2025")
     ts = np.arange(0.0, 0.1001, 1e-3)
     z = tuple(np.zeros_like(ts))
     scen = Scenario(Constant(1500.0), RodSampled(tuple(ts), z, z, z, "spline"))
     got = pf.simulate(b, scen, 0.1, t=np.linspace(0.0, 0.1, 501), integrator="radau", jit=True)
     assert np.max(np.abs(got["F_e"] - 1500.0)) < 1e-3
-    assert got.meta["integrator"]["levels"][0] >= 499
+    st = got.meta["integrator"]
+    assert st["levels"][:2] == [400, 100] and sum(st["levels"][2:]) == 0 and st["idas"] == 0
 
 
 def test_an_interval_begins_with_steps_of_at_most_the_period_step():

@@ -248,25 +248,28 @@ def _steps(step: ca.Function, n_steps: int, nargs: int, fnewt: float) -> ca.Func
 
 
 def _interval(step: ca.Function, jac: ca.Function, nargs: int, fnewt: float, levels: int, base: int) -> ca.Function:
-    """``(x0, [tk, h], *args) -> (x1, level)`` on the state with a last entry ``dead``: the interval in one step,
-    else in 2, 4, ... ``2**levels`` (each tried only when the one before failed: short-circuit conditionals), every
-    step on the Jacobian at the interval's start (simplified Newton iterations, as RADAU5 keeps a Jacobian while its
-    iterations contract; the convergence test refuses a step where it does not serve); ``level`` is the halvings
-    used. When every try fails, or the state comes in dead (an interval before it in the chunk failed), ``x1`` is
-    ``x0``, dead, and ``level`` is ``levels + 1``: the rest of the chunk costs nothing and the caller goes on from
-    the failed interval."""
+    """``(x0, [tk, h, knot], *args) -> (x1, level)`` on the state with a last entry ``dead``: the interval in
+    ``2**base`` steps (twice as many where ``knot``), else in twice as many, up to ``levels`` halvings (each tried
+    only when the one before failed: short-circuit conditionals), every step on the Jacobian at the interval's start
+    (simplified Newton iterations, as RADAU5 keeps a Jacobian while its iterations contract; the convergence test
+    refuses a step where it does not serve); ``level`` is the halvings used. When every try fails, or the state
+    comes in dead (an interval before it in the chunk failed), ``x1`` is ``x0``, dead, and ``level`` is ``levels +
+    1``: the rest of the chunk costs nothing and the caller goes on from the failed interval."""
     nx = step.size1_in(0)
-    xd, th = ca.MX.sym("x0", nx + 1), ca.MX.sym("th", 2)
+    xd, th = ca.MX.sym("x0", nx + 1), ca.MX.sym("th", 3)
     x0 = xd[:nx]
     J = ca.MX.sym("J", step.sparsity_in(3))
     args = [ca.MX.sym(f"a{i}", step.sparsity_in(4 + i)) for i in range(nargs)]
     tries = [_steps(step, 2 ** (base + k), nargs, fnewt) for k in range(levels + 1)]
     out = ca.vertcat(x0, 1.0, levels + 1.0)
+    after = [None] * (levels + 1)
     for k in reversed(range(levels + 1)):  # innermost: the finest try
         xk, ok = tries[k](x0, th[0], th[1], J, *args)
         out = ca.if_else(ok, ca.vertcat(xk, 0.0, float(k)), out, True)
-        fine = ca.Function(f"after{k}", [xd, th, J, *args], [out])  # evaluated only when the try before failed
-        out = fine(xd, th, J, *args)
+        after[k] = ca.Function(f"after{k}", [xd, th, J, *args], [out])  # evaluated only when the try before failed
+        out = after[k](xd, th, J, *args)
+    if levels:  # an interval where the sampled input's piece changes (th[2] > 0) begins with twice the steps
+        out = ca.if_else(th[2] > 0, after[1](xd, th, J, *args), out, True)
     body = ca.Function("body", [xd, th, J, *args], [out])
     out = body(xd, th, jac(x0, th[0], *args), *args)
     live = ca.Function("live", [xd, th, *args], [out])
@@ -288,7 +291,7 @@ def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool, base: 
     interval = _interval(step, jacobian_function(ode, dae["x"], dae["t"], args), len(args), newton_tolerance(rtol),
                          LEVELS, base)
     chunk = interval.mapaccum("radau_chunk", CHUNK, [0], [0])
-    x, th = ca.MX.sym("x0", plant.nx), ca.MX.sym("th", 2, CHUNK)
+    x, th = ca.MX.sym("x0", plant.nx), ca.MX.sym("th", 3, CHUNK)
     p, w = ca.MX.sym("p", dae["p"].numel()), ca.MX.sym("w", dae["u"].numel(), CHUNK)
     xs, lev = chunk(ca.vertcat(x, 0.0), th, ca.repmat(p, 1, CHUNK), w)
     opts = jit_options() if jit and jit_available() else {}
@@ -332,7 +335,11 @@ class RadauRun:
         self._fun, self._zfun = _chunk_function(self.plant, self._s, self.rtol, self.atol, self.jit, base)
         nu = self._fun.size1_in(3)
         U = np.zeros((nu, tg.size)) if U is None or not U.size else U
-        th = np.vstack([tg[:-1], np.diff(tg)])
+        # where the sampled input's piece changes (its polynomial's derivatives jump there; and the first interval,
+        # from the trim) an interval begins with twice the steps: on the measured trajectory one step failed at 67 %
+        # (the PI) and 97 % (the flow feedforward) of them (docs/signals.md S6)
+        knot = np.concatenate([[1.0], np.any(U[:, 2:] != U[:, 1:-1], axis=0)]) if n > 0 else np.zeros(0)
+        th = np.vstack([tg[:-1], np.diff(tg), knot])
         X = np.empty((self.plant.nx, tg.size))
         X[:, 0] = x_init
         self.levels = np.zeros(n, dtype=np.int8)  # each interval's halvings; LEVELS + 1: integrated by IDAS
@@ -340,7 +347,7 @@ class RadauRun:
         k = 0
         while k < n:
             m = min(CHUNK, n - k)
-            thc, wc = np.zeros((2, CHUNK)), np.zeros((nu, CHUNK))
+            thc, wc = np.zeros((3, CHUNK)), np.zeros((nu, CHUNK))
             thc[:, :m], wc[:, :m] = th[:, k:k + m], U[:, k + 1:k + 1 + m]
             thc[0, m:] = tg[-1]  # padding: intervals of no length at the end
             r = call(x0=X[:, k], th=thc, p=pf, w=wc, copy=False)
