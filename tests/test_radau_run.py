@@ -238,3 +238,34 @@ def test_an_interval_begins_with_steps_of_at_most_the_period_step():
     for n in ("F_e", "F_m", "P1", "P2", "Cv"):
         scale = np.ptp(ref[n])
         assert np.max(np.abs(got[n] - ref[n])) <= max(3.0 * np.max(np.abs(ida[n] - ref[n])), 1e-6 * scale), n
+
+
+def test_the_time_parts_are_the_ode_with_its_parts_of_time_hoisted():
+    """The flow feedforward's ODE with its parts of the parameters alone and of time and parameters replaced by
+    symbols (the noise's 32 cosines among the second), evaluated with those parts (once, and at the step's four time
+    points): the same step as on the ODE itself, to rounding (1e-12 of the states' scale)."""
+    spec, scen, comp = _bench_step("pi+ff_flow")
+    plant = pf.plant_for(spec.bench)
+    sc = scen.with_late_rod(comp.delay)
+    dae, _ = S.dae_functions(plant, sc, comp)
+    ode, _ = S.eliminate_affine_z(dae["ode"], dae["alg"], dae["z"])
+    x, t, p, u = dae["x"], dae["t"], dae["p"], dae["u"]
+    ode_tau, tau, parts, kappa, constants = RR.time_parts(ode, t, p)
+    assert ca.depends_on(parts(t, p, kappa), t) and not ca.depends_on(ode_tau, p[-1])  # the noise's phases hoisted
+    plain = RR.radau_step(ode, x, t, [p, u], 1e-6, 1e-7, jacobian_input=True)
+    split = RR.radau_step(ode_tau, x, t, [p, kappa, u], 1e-6, 1e-7, jacobian_input=True, tau=tau)
+    jac = ca.Function("j", [x, t, p, u], [ca.jacobian(ode, x)])
+    pv = np.concatenate([plant.param_vector(spec.bench), sc.params(), comp.params()])
+    tg = np.linspace(0.0, 0.01, 51)
+    U = sc.integrator_u(tg)
+    c = RR.radau_tableau()["c"]
+    run = pf.simulate(spec.bench, scen, 0.01, t=tg, compensator=comp)
+    for k in (5, 20, 40):
+        xs = np.array([run[n][k] for n in plant.state_names]) / plant.x_scale
+        h = tg[k + 1] - tg[k]
+        J = jac(xs, tg[k], pv, U[:, k + 1])
+        kv = constants(pv)
+        T = np.column_stack([np.asarray(parts(tg[k] + ci * h, pv, kv)).ravel() for ci in (0.0, *c)])
+        a = np.asarray(plain(xs, tg[k], h, J, pv, U[:, k + 1])[0]).ravel()
+        b = np.asarray(split(xs, tg[k], h, J, T, pv, kv, U[:, k + 1])[0]).ravel()
+        assert np.max(np.abs(a - b)) <= 1e-12 * max(1.0, np.max(np.abs(a)))

@@ -171,16 +171,27 @@ def jacobian_function(ode: ca.SX, x: ca.SX, t: ca.SX, args: list) -> ca.Function
 
 
 def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: float,
-               iterations: int = NEWTON_ITERATIONS, jacobian_input: bool = False) -> ca.Function:
+               iterations: int = NEWTON_ITERATIONS, jacobian_input: bool = False, tau: ca.SX | None = None
+               ) -> ca.Function:
     """``(x0, t0, h, *args) -> (x1, error, newton)``: one Radau IIA step of ``x' = ode(x, t, *args)`` from ``(t0,
     x0)``. ``error``: RADAU5's estimate in its weighted RMS norm (at most 1 is within the tolerances);
     ``newton``: RADAU5's convergence measure of the simplified Newton iterations (``theta / (1 - theta)`` times the
-    last increment's norm, infinite when they do not contract), to be at most :func:`newton_tolerance`."""
+    last increment's norm, infinite when they do not contract), to be at most :func:`newton_tolerance`.
+    ``jacobian_input``: the Jacobian is an input ``J`` after ``h``. ``tau``: symbols in ``ode`` for its parts of
+    time and parameters alone (:func:`time_parts`), then an input ``T`` after ``J``, their values at ``t0`` and
+    at the three stages (a column each), so that a step's last column serves the next step's first."""
     tb = radau_tableau()
     n = x.numel()
-    f = ca.Function("f", [x, t, *args], [ode])
+    lead_args = [tau] if tau is not None else []
+    f = ca.Function("f", [x, t, *lead_args, *args], [ode])
+    Tv = ca.SX.sym("T", tau.numel(), 4) if tau is not None else None
+
+    def at(k):  # the time parts at point k (0: t0, 1-3: the stages)
+        return [Tv[:, k]] if Tv is not None else []
     x0, t0, h = ca.SX.sym("x0", n), ca.SX.sym("t0"), ca.SX.sym("h")
     Jx = ca.jacobian(ode, x)
+    if tau is not None and not jacobian_input:
+        raise ValueError("time parts need the Jacobian as an input")
     J = ca.SX.sym("J", Jx.sparsity()) if jacobian_input else ca.substitute(Jx, ca.vertcat(x, t), ca.vertcat(x0, t0))
     g, a, b = tb["gamma"] / h, tb["alpha"] / h, tb["beta"] / h
     E1 = _lu([[(g if i == j else 0.0) - J[i, j] for j in range(n)] for i in range(n)])
@@ -193,7 +204,7 @@ def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: fl
     Z = [ca.SX.zeros(n) for _ in range(3)]
     dn = []
     for _ in range(iterations):
-        F = [f(x0 + Z[i], t0 + tb["c"][i] * h, *args) for i in range(3)]
+        F = [f(x0 + Z[i], t0 + tb["c"][i] * h, *at(i + 1), *args) for i in range(3)]
         G = [sum(Ti[k, i] * F[i] for i in range(3)) for k in range(3)]
         r1 = G[0] - g * W[0]
         r2, r3 = G[1] - (a * W[1] + b * W[2]), G[2] - (a * W[2] - b * W[1])
@@ -208,10 +219,12 @@ def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: fl
     newton = ca.if_else(dn[-1] <= ROUNDING, 0.0, ca.if_else(theta < 1.0, theta / (1.0 - theta) * dn[-1], ca.inf))
     x1 = x0 + Z[2]  # stiffly accurate: the step ends at its last stage
     lead = sum(tb["dd"][i] * Z[i] for i in range(3)) / h
-    e = ca.vertcat(*_lu_solve(E1, _entries(f(x0, t0, *args) + lead)))
-    e = ca.vertcat(*_lu_solve(E1, _entries(f(x0 + e, t0, *args) + lead)))  # RADAU5's second, stiff-proof estimate
+    e = ca.vertcat(*_lu_solve(E1, _entries(f(x0, t0, *at(0), *args) + lead)))
+    e = ca.vertcat(*_lu_solve(E1, _entries(f(x0 + e, t0, *at(0), *args) + lead)))  # RADAU5's second, stiff-proof
     w = rt * atol / rtol + rt * ca.fmax(ca.fabs(x0), ca.fabs(x1))
     head, names = ([x0, t0, h, J], ["x0", "t0", "h", "J"]) if jacobian_input else ([x0, t0, h], ["x0", "t0", "h"])
+    if Tv is not None:
+        head, names = head + [Tv], names + ["T"]
     return ca.Function("radau_step", [*head, *args], [x1, _wnorm(e, w), newton],
                        names + [f"a{i}" for i in range(len(args))], ["x1", "error", "newton"], {"cse": True})
 
@@ -232,50 +245,81 @@ def newton_tolerance(rtol: float) -> float:
     return max(10.0 * np.finfo(float).eps / rt, min(0.03, math.sqrt(rt)))
 
 
-def _steps(step: ca.Function, n_steps: int, nargs: int, fnewt: float) -> ca.Function:
-    """``(x0, tk, h, J, *args) -> (x1, ok)``: ``n_steps`` equal steps over ``[tk, tk + h]``, each step's Newton
-    iterations on the Jacobian ``J`` (the interval's, at its start); ``ok`` when every step passed the error and
-    the convergence tests and the state is finite."""
+def _steps(step: ca.Function, parts: ca.Function, n_steps: int, nargs: int, fnewt: float) -> ca.Function:
+    """``(x0, tk, h, J, T0, *args) -> (x1, ok, T1)``: ``n_steps`` equal steps over ``[tk, tk + h]``, each step's
+    Newton iterations on the Jacobian ``J`` (the interval's, at its start); ``T0`` the time parts at ``tk``
+    (:func:`time_parts`), ``T1`` at ``tk + h``: each step evaluates them at its three stages only, its start's
+    being the step before's last stage. ``ok`` when every step passed the error and the convergence tests and the
+    state is finite."""
     x0, tk, h = ca.MX.sym("x0", step.size1_in(0)), ca.MX.sym("tk"), ca.MX.sym("h")
-    J = ca.MX.sym("J", step.sparsity_in(3))
-    args = [ca.MX.sym(f"a{i}", step.sparsity_in(4 + i)) for i in range(nargs)]
-    xk, ok, hs = x0, ca.MX(1.0), h / n_steps
+    J, T0 = ca.MX.sym("J", step.sparsity_in(3)), ca.MX.sym("T0", step.size1_in(4))
+    args = [ca.MX.sym(f"a{i}", step.sparsity_in(5 + i)) for i in range(nargs)]
+    c = radau_tableau()["c"]
+    xk, ok, hs, Tk = x0, ca.MX(1.0), h / n_steps, T0
     for k in range(n_steps):
-        xk, err, newt = step(xk, tk + k * hs, hs, J, *args)
+        t0 = tk + k * hs
+        T = ca.horzcat(Tk, *[parts(t0 + c[i] * hs, args[0], args[1]) for i in range(3)])
+        xk, err, newt = step(xk, t0, hs, J, T, *args)
         ok = ok * (err <= 1.0) * (newt <= fnewt)
+        Tk = T[:, 3]
     ok = ok * (ca.sum1(xk - xk) == 0)  # NaN and inf fail (x - x is NaN for both)
-    return ca.Function(f"steps{n_steps}", [x0, tk, h, J, *args], [xk, ok])
+    return ca.Function(f"steps{n_steps}", [x0, tk, h, J, T0, *args], [xk, ok, Tk])
 
 
-def _interval(step: ca.Function, jac: ca.Function, nargs: int, fnewt: float, levels: int, base: int) -> ca.Function:
-    """``(x0, [tk, h, knot], *args) -> (x1, level)`` on the state with a last entry ``dead``: the interval in
-    ``2**base`` steps (twice as many where ``knot``), else in twice as many, up to ``levels`` halvings (each tried
-    only when the one before failed: short-circuit conditionals), every step on the Jacobian at the interval's start
-    (simplified Newton iterations, as RADAU5 keeps a Jacobian while its iterations contract; the convergence test
-    refuses a step where it does not serve); ``level`` is the halvings used. When every try fails, or the state
-    comes in dead (an interval before it in the chunk failed), ``x1`` is ``x0``, dead, and ``level`` is ``levels +
-    1``: the rest of the chunk costs nothing and the caller goes on from the failed interval."""
-    nx = step.size1_in(0)
-    xd, th = ca.MX.sym("x0", nx + 1), ca.MX.sym("th", 3)
-    x0 = xd[:nx]
+def _interval(step: ca.Function, jac: ca.Function, parts: ca.Function, nargs: int, fnewt: float, levels: int,
+              base: int) -> ca.Function:
+    """``(x0, [tk, h, knot], *args) -> (x1, level)`` on the state extended by ``dead`` and the time parts at ``tk``
+    (:func:`time_parts`; at ``tk + h`` in ``x1``): the interval in ``2**base`` steps (twice as many where
+    ``knot``), else in twice as many, up to ``levels`` halvings (each tried only when the one before failed:
+    short-circuit conditionals), every step on the Jacobian at the interval's start (simplified Newton iterations,
+    as RADAU5 keeps a Jacobian while its iterations contract; the convergence test refuses a step where it does not
+    serve); ``level`` is the halvings used. When every try fails, or the state comes in dead (an interval before it
+    in the chunk failed), ``x1`` is ``x0``, dead, and ``level`` is ``levels + 1``: the rest of the chunk costs
+    nothing and the caller goes on from the failed interval."""
+    nx, nt = step.size1_in(0), step.size1_in(4)
+    xd, th = ca.MX.sym("x0", nx + 1 + nt), ca.MX.sym("th", 3)
+    x0, T0 = xd[:nx], xd[nx + 1:]
     J = ca.MX.sym("J", step.sparsity_in(3))
-    args = [ca.MX.sym(f"a{i}", step.sparsity_in(4 + i)) for i in range(nargs)]
-    tries = [_steps(step, 2 ** (base + k), nargs, fnewt) for k in range(levels + 1)]
-    out = ca.vertcat(x0, 1.0, levels + 1.0)
+    args = [ca.MX.sym(f"a{i}", step.sparsity_in(5 + i)) for i in range(nargs)]
+    tries = [_steps(step, parts, 2 ** (base + k), nargs, fnewt) for k in range(levels + 1)]
+    dead = ca.vertcat(x0, 1.0, T0, levels + 1.0)
+    out = dead
     after = [None] * (levels + 1)
     for k in reversed(range(levels + 1)):  # innermost: the finest try
-        xk, ok = tries[k](x0, th[0], th[1], J, *args)
-        out = ca.if_else(ok, ca.vertcat(xk, 0.0, float(k)), out, True)
+        xk, ok, Tk = tries[k](x0, th[0], th[1], J, T0, *args)
+        out = ca.if_else(ok, ca.vertcat(xk, 0.0, Tk, float(k)), out, True)
         after[k] = ca.Function(f"after{k}", [xd, th, J, *args], [out])  # evaluated only when the try before failed
         out = after[k](xd, th, J, *args)
     if levels:  # an interval where the sampled input's piece changes (th[2] > 0) begins with twice the steps
         out = ca.if_else(th[2] > 0, after[1](xd, th, J, *args), out, True)
     body = ca.Function("body", [xd, th, J, *args], [out])
-    out = body(xd, th, jac(x0, th[0], *args), *args)
+    out = body(xd, th, jac(x0, th[0], T0, *args), *args)
     live = ca.Function("live", [xd, th, *args], [out])
-    out = ca.if_else(th[1] > 0, live(xd, th, *args), ca.vertcat(x0, 0.0, 0.0), True)  # no length: the padding
-    out = ca.if_else(xd[nx] > 0, ca.vertcat(x0, 1.0, levels + 1.0), out, True)
-    return ca.Function("interval", [xd, th, *args], [out[:nx + 1], out[nx + 1]])
+    out = ca.if_else(th[1] > 0, live(xd, th, *args), ca.vertcat(xd, 0.0), True)  # no length: the padding
+    out = ca.if_else(xd[nx] > 0, dead, out, True)
+    return ca.Function("interval", [xd, th, *args], [out[:nx + 1 + nt], out[nx + 1 + nt]])
+
+
+def time_parts(ode: ca.SX, t: ca.SX, p: ca.SX):
+    """``ode`` with its parts of the parameters alone and of the time and the parameters replaced by symbols
+    (CasADi's ``extract_parametric``): ``(ode_tau, tau, parts, kappa, constants)``. ``constants(p) -> kappa``, the
+    parameters' own combinations, once a run; ``parts(t, p, kappa) -> tau``, what depends on the time but not on
+    the states (the speed noise's cosines, an analytic signal), which a step evaluates at its stages only
+    (:func:`_steps`): the noise of a measured speed, 32 cosines at each time point, was half of a flow-feedforward
+    step evaluated at four."""
+    ode_k, ksyms, kvals = ca.extract_parametric(ode, p)
+    kappa = ca.vertcat(*ksyms) if ksyms else ca.SX(0, 1)
+    ode_t, tsyms, tvals = ca.extract_parametric(ode_k, ca.vertcat(t, p, kappa))
+    timed = [ca.depends_on(v, t) for v in tvals]
+    back = [(sy, v) for sy, v, d in zip(tsyms, tvals, timed, strict=True) if not d]  # the step's own, as before
+    if back:
+        ode_t = ca.substitute([ode_t], [ca.vertcat(*[b[0] for b in back])], [ca.vertcat(*[b[1] for b in back])])[0]
+    tau = [sy for sy, d in zip(tsyms, timed, strict=True) if d]
+    tv = [v for v, d in zip(tvals, timed, strict=True) if d]
+    tau = ca.vertcat(*tau) if tau else ca.SX(0, 1)
+    parts = ca.Function("time_parts", [t, p, kappa], [ca.vertcat(*tv) if tv else ca.SX(0, 1)])
+    constants = ca.Function("constants", [p], [ca.vertcat(*kvals) if kvals else ca.SX(0, 1)])
+    return ode_t, tau, parts, kappa, constants
 
 
 @built_once(maxsize=16)
@@ -284,22 +328,24 @@ def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool, base: 
     try:
         ode, zsol = eliminate_affine_z(dae["ode"], dae["alg"], dae["z"])
     except InputError as exc:
-        raise InputError("method 'radau' needs a plant whose algebraic equation is affine in its algebraic "
-                         "variable; use method 'idas'") from exc
-    args = [dae["p"], dae["u"]]
-    step = radau_step(ode, dae["x"], dae["t"], args, rtol, atol, jacobian_input=True)
-    interval = _interval(step, jacobian_function(ode, dae["x"], dae["t"], args), len(args), newton_tolerance(rtol),
-                         LEVELS, base)
+        raise InputError("integrator 'radau' needs a plant whose algebraic equation is affine in its algebraic "
+                         "variable; use integrator 'idas'") from exc
+    x, t, pp, uu = dae["x"], dae["t"], dae["p"], dae["u"]
+    ode_tau, tau, parts, kappa, constants = time_parts(ode, t, pp)
+    args = [pp, kappa, uu]  # the parameters first: the time parts are a function of them (_steps)
+    step = radau_step(ode_tau, x, t, args, rtol, atol, jacobian_input=True, tau=tau)
+    jac = jacobian_function(ode_tau, x, t, [tau, *args])
+    interval = _interval(step, jac, parts, len(args), newton_tolerance(rtol), LEVELS, base)
     chunk = interval.mapaccum("radau_chunk", CHUNK, [0], [0])
-    x, th = ca.MX.sym("x0", plant.nx), ca.MX.sym("th", 3, CHUNK)
-    p, w = ca.MX.sym("p", dae["p"].numel()), ca.MX.sym("w", dae["u"].numel(), CHUNK)
-    xs, lev = chunk(ca.vertcat(x, 0.0), th, ca.repmat(p, 1, CHUNK), w)
     opts = jit_options() if jit and jit_available() else {}
-    fun = ca.Function("radau_chunk", [x, th, p, w], [xs[:plant.nx, :], lev], ["x0", "th", "p", "w"], ["x", "level"],
-                      opts)
+    x0, th = ca.MX.sym("x0", plant.nx + 1 + tau.numel()), ca.MX.sym("th", 3, CHUNK)
+    p, w = ca.MX.sym("p", pp.numel()), ca.MX.sym("w", uu.numel(), CHUNK)
+    k = constants(p)  # once a call
+    xs, lev = chunk(x0, th, ca.repmat(p, 1, CHUNK), ca.repmat(k, 1, CHUNK), w)
+    fun = ca.Function("radau_chunk", [x0, th, p, w], [xs, lev], ["x0", "th", "p", "w"], ["x", "level"], opts)
     zs = zsol if zsol is not None else ca.SX(0, 1)
-    zfun = ca.Function("z_of_x", [dae["x"], dae["t"], dae["p"], dae["u"]], [zs], opts)
-    return fun, zfun
+    zfun = ca.Function("z_of_x", [x, t, pp, uu], [zs], opts)
+    return fun, zfun, ca.Function("time_parts_c", [t, pp], [parts(t, pp, constants(pp))], opts)
 
 
 class RadauFailure(RuntimeError):
@@ -332,7 +378,8 @@ class RadauRun:
         tg = np.asarray(tg, float)
         n = tg.size - 1
         base = first_level(tg)
-        self._fun, self._zfun = _chunk_function(self.plant, self._s, self.rtol, self.atol, self.jit, base)
+        self._fun, self._zfun, parts = _chunk_function(self.plant, self._s, self.rtol, self.atol, self.jit, base)
+        parts = buffered(parts)
         nu = self._fun.size1_in(3)
         U = np.zeros((nu, tg.size)) if U is None or not U.size else U
         # where the sampled input's piece changes (its polynomial's derivatives jump there; and the first interval,
@@ -340,21 +387,27 @@ class RadauRun:
         # (the PI) and 97 % (the flow feedforward) of them (docs/signals.md S6)
         knot = np.concatenate([[1.0], np.any(U[:, 2:] != U[:, 1:-1], axis=0)]) if n > 0 else np.zeros(0)
         th = np.vstack([tg[:-1], np.diff(tg), knot])
-        X = np.empty((self.plant.nx, tg.size))
+        nx = self.plant.nx
+        X = np.empty((nx, tg.size))
         X[:, 0] = x_init
         self.levels = np.zeros(n, dtype=np.int8)  # each interval's halvings; LEVELS + 1: integrated by IDAS
         call = buffered(self._fun)
-        k = 0
+        k, start = 0, None  # start: the extended state the next chunk begins with (the states, dead, time parts)
         while k < n:
             m = min(CHUNK, n - k)
             thc, wc = np.zeros((3, CHUNK)), np.zeros((nu, CHUNK))
             thc[:, :m], wc[:, :m] = th[:, k:k + m], U[:, k + 1:k + 1 + m]
             thc[0, m:] = tg[-1]  # padding: intervals of no length at the end
-            r = call(x0=X[:, k], th=thc, p=pf, w=wc, copy=False)
+            if start is None:
+                tau = parts(tg[k], pf).get("o0", np.zeros(0))  # (no entry when nothing depends on the time alone)
+                start = np.concatenate([X[:, k], [0.0], np.ravel(tau)])
+            r = call(x0=start, th=thc, p=pf, w=wc, copy=False)
             lev = r["level"].ravel()[:m]
             bad = np.flatnonzero(lev > LEVELS)
             good = m if not bad.size else int(bad[0])
-            X[:, k + 1:k + 1 + good] = r["x"][:, :good]
+            X[:, k + 1:k + 1 + good] = r["x"][:nx, :good]
+            if good:
+                start = r["x"][:, good - 1].copy()
             self.levels[k:k + good] = lev[:good]
             k += good
             if good < m:  # the interval after the good ones: by IDAS, then on from its end
@@ -364,7 +417,7 @@ class RadauRun:
                     Xk = X[:, :k + 1].copy()
                     raise RadauFailure(k, Xk, self.z_of(Xk, tg[:k + 1], pf, U[:, :k + 1]), exc) from exc
                 self.levels[k] = LEVELS + 1
-                k += 1
+                k, start = k + 1, None
         counts = np.bincount(self.levels, minlength=LEVELS + 2)
         self.stats = {"first_steps": 2 ** base, "levels": counts[:LEVELS + 1].tolist(), "idas": int(counts[LEVELS + 1])}
         return X
