@@ -10,15 +10,18 @@ the form Hairer and Wanner's RADAU5 solves it:
 
 * the plant's algebraic variable eliminated first (its residual is affine in it, :func:`eliminate_affine_z`, so
   the ODE is exact); a plant where it is not is refused (then IDAS);
-* each step's collocation equations by simplified Newton iterations: the Jacobian once at the step's start, the
+* the ODE's parts of the parameters alone computed once a call and its parts of the time alone (a measured
+  speed's noise) at each step's stages only (:func:`time_parts`);
+* each step's collocation equations by simplified Newton iterations on the Jacobian at the interval's start, the
   stage system split by the eigenvalues of the method's matrix into one real and one complex system of the size of
-  the state, each inverted once a step (the complex one through ``(B + i b)^-1 = (B - i b) (B^2 + b^2 I)^-1``), a
-  fixed number of iterations, and RADAU5's convergence test on the last increments;
+  the state, each factorised once a step by a sparse LU written out on CasADi scalars, a fixed number of
+  iterations, and RADAU5's convergence test on the last increments;
 * each step's local error by RADAU5's embedded estimate, its second, stiff-proof evaluation, weighed as RADAU5
   weighs it (the tolerances transformed to ``0.1 rtol^(2/3)``);
-* an interval whose step fails the error or convergence test is integrated again in 2, 4, ... steps, down to
-  :data:`LEVELS` halvings, all inside the compiled call (a short-circuit conditional); one that still fails is
-  flagged, and the caller integrates it by IDAS and goes on from there.
+* an interval's first try in steps of at most the sample period's step (:func:`first_level`), twice as many where
+  the sampled input's piece changes; a try that fails the error or convergence test is followed by one in twice
+  as many steps, up to :data:`LEVELS` halvings, all inside the compiled call (short-circuit conditionals); an
+  interval that still fails is flagged, and the caller integrates it by IDAS and goes on from there.
 
 A chunk of :data:`CHUNK` intervals is one call of a compiled ``mapaccum``: no Python between intervals. Accuracy and
 cost: docs/signals.md S6, tests/test_radau_run.py, BENCHMARKS.md "Sampled signals".
@@ -41,15 +44,17 @@ from .dae import ByStructure, dae_functions, eliminate_affine_z, stretch_integra
 from .periods import RADAU_STEP
 from .simfailure import raise_failed
 
-__all__ = ["radau_tableau", "radau_step", "RadauRun", "radau_run", "RadauFailure", "integrate_on_grid", "LEVELS",
-           "CHUNK", "NEWTON_ITERATIONS", "newton_tolerance", "run_radau"]
+__all__ = ["radau_tableau", "radau_step", "jacobian_function", "time_parts", "first_level", "newton_tolerance",
+           "RadauRun", "radau_run", "RadauFailure", "integrate_on_grid", "run_radau", "LEVELS", "CHUNK",
+           "NEWTON_ITERATIONS"]
 
 #: simplified Newton iterations of a step (unrolled; the last two increments give RADAU5's convergence test)
 NEWTON_ITERATIONS = 2
-#: a last Newton increment at most this (in the weighted norm, where 1 is the step's error tolerance) has converged
-#: to rounding: the contraction test, meaningless there, is skipped
+#: a last Newton increment at most this (in the weighted norm, where 1 is the step's transformed error tolerance)
+#: has converged to rounding: the contraction test, meaningless there, is skipped
 ROUNDING = 1e-6
-#: an interval is integrated in 1, 2, 4, ... 2**LEVELS steps before it is handed to IDAS
+#: an interval is tried in its first try's steps and then twice, four, ... 2**LEVELS times as many before it is
+#: handed to IDAS
 LEVELS = 4
 #: intervals per compiled call
 CHUNK = 256
