@@ -125,6 +125,20 @@ def test_a_run_on_the_measured_trajectory_is_idas_at_tight_tolerances(comp_name)
     assert st["method"] == "radau" and sum(st["levels"]) + st["idas"] == t.size - 1
 
 
+def test_a_held_valve_command_in_open_loop():
+    """The open loop under a valve command held at 1 kHz (a jump every millisecond) and a rod sine, against IDAS at
+    1e-10: the force and a pressure within 1e-6 of their ranges, where IDAS at the run's rtol 1e-6 is off by about
+    1e-4 (its history through the jumps: measured 1.1e-4 and 1.6e-4)."""
+    b = pf.load_bench("bertolino2025")
+    ts = np.arange(0.0, 0.1001, 1e-3)
+    scen = Scenario(Sampled(tuple(ts), tuple(0.3 * np.sin(40.0 * ts)), "zoh"), RodSine(0.002, 6.0))
+    t = np.linspace(0.0, 0.1, 501)
+    ref = pf.simulate(b, scen, 0.1, t=t, loop="open", rtol=1e-10, atol=1e-10)
+    got = pf.simulate(b, scen, 0.1, t=t, loop="open", integrator="radau", jit=True)
+    for n in ("F_e", "P1"):
+        assert np.max(np.abs(got[n] - ref[n])) <= 1e-6 * np.ptp(ref[n]), n
+
+
 def test_a_held_command_and_an_analytic_run():
     """A zero-order-hold setpoint (a jump at every sample) and an analytic step with the rod on a sine (no sampled
     signal: no piecewise input at all) against IDAS at 1e-10: the force within 1e-5 of its range."""

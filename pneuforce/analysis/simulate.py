@@ -271,7 +271,8 @@ def simulate(
     integrator : {"idas", "radau"}
         IDAS over the whole grid, or Radau IIA interval by interval of the integration grid, many
         intervals in one compiled call (:mod:`pneuforce.analysis.radau_run`, docs/signals.md S6): for sampled
-        signals with a stop every millisecond, where IDAS's history breaks at every stop; the same tolerances.
+        signals with a stop every millisecond, where IDAS's history breaks at every stop; the same ``rtol`` and
+        ``atol`` (``max_step`` and ``max_num_steps`` are IDAS's: Radau IIA takes its steps per interval).
 
     Returns
     -------
