@@ -271,6 +271,18 @@ def _steps(step: ca.Function, parts: ca.Function, n_steps: int, nargs: int, fnew
     return ca.Function(f"steps{n_steps}", [x0, tk, h, J, T0, *args], [xk, ok, Tk])
 
 
+def _select(cond, value, alternative: ca.Function, args: list):
+    """``value`` where ``cond``, else ``alternative(*args)``, evaluated only then. CasADi's short-circuit
+    ``if_else`` builds each branch as a Function of the branch's symbols, so a branch that uses a value computed
+    outside it (a try whose test is the condition) computes that value again inside: measured, a try accepted cost
+    twice its steps. Here the value enters the switch as an input."""
+    v = ca.MX.sym("v", value.sparsity())
+    a = [ca.MX.sym(f"a{i}", x.sparsity()) for i, x in enumerate(args)]
+    keep = ca.Function("keep", [v, *a], [v])
+    other = ca.Function("other", [v, *a], [alternative(*a)])
+    return ca.Function.if_else("select", keep, other)(cond, value, *args)
+
+
 def _interval(step: ca.Function, jac: ca.Function, parts: ca.Function, nargs: int, fnewt: float, levels: int,
               base: int) -> ca.Function:
     """``(x0, [tk, h, knot], *args) -> (x1, level)`` on the state extended by ``dead`` and the time parts at ``tk``
@@ -292,8 +304,9 @@ def _interval(step: ca.Function, jac: ca.Function, parts: ca.Function, nargs: in
     after = [None] * (levels + 1)
     for k in reversed(range(levels + 1)):  # innermost: the finest try
         xk, ok, Tk = tries[k](x0, th[0], th[1], J, T0, *args)
-        out = ca.if_else(ok, ca.vertcat(xk, 0.0, Tk, float(k)), out, True)
-        after[k] = ca.Function(f"after{k}", [xd, th, J, *args], [out])  # evaluated only when the try before failed
+        finer = ca.Function(f"finer{k}", [xd, th, J, *args], [out])  # evaluated only when this try failed
+        out = _select(ok, ca.vertcat(xk, 0.0, Tk, float(k)), finer, [xd, th, J, *args])
+        after[k] = ca.Function(f"after{k}", [xd, th, J, *args], [out])
         out = after[k](xd, th, J, *args)
     if levels:  # an interval where the sampled input's piece changes (th[2] > 0) begins with twice the steps
         out = ca.if_else(th[2] > 0, after[1](xd, th, J, *args), out, True)
