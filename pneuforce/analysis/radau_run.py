@@ -55,7 +55,7 @@ NEWTON_ITERATIONS = 2
 ROUNDING = 1e-6
 #: an interval is tried in its first try's steps and then twice, four, ... 2**LEVELS times as many before it is
 #: handed to IDAS
-LEVELS = 4
+LEVELS = 8
 #: intervals per compiled call
 CHUNK = 256
 
@@ -283,33 +283,75 @@ def _select(cond, value, alternative: ca.Function, args: list):
     return ca.Function.if_else("select", keep, other)(cond, value, *args)
 
 
+def _bisection(step: ca.Function, parts: ca.Function, nargs: int, fnewt: float, depth: int) -> ca.Function:
+    """``(x0, tk, h, J, T0, *args) -> [x1; ok; T1; used]``: ``[tk, tk + h]`` in one step; where that step fails the
+    error or the convergence test, each half of it the same way, down to ``depth`` halvings. Only the part that
+    needs the small steps gets them: a jump inside the interval (a friction reversal of a noisy speed) is closed in
+    by halving toward it, a transient at the interval's start by refining its first half. ``ok`` when every step
+    passed; ``used``: the deepest halving taken; ``T0``, ``T1`` the time parts at the ends (:func:`time_parts`)."""
+    nx, nt = step.size1_in(0), step.size1_in(4)
+    x0, tk, h = ca.MX.sym("x0", nx), ca.MX.sym("tk"), ca.MX.sym("h")
+    J, T0 = ca.MX.sym("J", step.sparsity_in(3)), ca.MX.sym("T0", nt)
+    args = [ca.MX.sym(f"a{i}", step.sparsity_in(5 + i)) for i in range(nargs)]
+    ins = [x0, tk, h, J, T0, *args]
+    one = _steps(step, parts, 1, nargs, fnewt)
+    below = None
+    for d in reversed(range(depth + 1)):
+        x1, ok, T1 = one(*ins)
+        passed = ca.vertcat(x1, 1.0, T1, 0.0)
+        if below is None:  # the deepest: what this step gives
+            out = ca.vertcat(x1, ok, T1, 0.0)
+        else:
+            r = below(x0, tk, 0.5 * h, J, T0, *args)
+            xa, oka, Ta, ua = r[:nx], r[nx], r[nx + 1:nx + 1 + nt], r[nx + 1 + nt]
+            xm, Tm = ca.MX.sym("xm", nx), ca.MX.sym("Tm", nt)  # the second half's start
+            second = ca.Function(f"second{d}", ins + [xm, Tm], [below(xm, tk + 0.5 * h, 0.5 * h, J, Tm, *args)])
+            rb = _select(1 - oka, ca.vertcat(xa, 0.0, Ta, 0.0), second, ins + [xa, Ta])  # no second after a fail
+            halves = ca.vertcat(rb[:nx], oka * rb[nx], rb[nx + 1:nx + 1 + nt], 1.0 + ca.fmax(ua, rb[nx + 1 + nt]))
+            split = ca.Function(f"halves{d}", ins, [halves])
+            out = _select(ok, passed, split, ins)
+        below = ca.Function(f"bisect{d}", ins, [out])
+    return below
+
+
 def _interval(step: ca.Function, jac: ca.Function, parts: ca.Function, nargs: int, fnewt: float, levels: int,
               base: int) -> ca.Function:
     """``(x0, [tk, h, knot], *args) -> (x1, level)`` on the state extended by ``dead`` and the time parts at ``tk``
-    (:func:`time_parts`; at ``tk + h`` in ``x1``): the interval in ``2**base`` steps (twice as many where
-    ``knot``), else in twice as many, up to ``levels`` halvings (each tried only when the one before failed:
-    short-circuit conditionals), every step on the Jacobian at the interval's start (simplified Newton iterations,
-    as RADAU5 keeps a Jacobian while its iterations contract; the convergence test refuses a step where it does not
-    serve); ``level`` is the halvings used. When every try fails, or the state comes in dead (an interval before it
-    in the chunk failed), ``x1`` is ``x0``, dead, and ``level`` is ``levels + 1``: the rest of the chunk costs
-    nothing and the caller goes on from the failed interval."""
+    (:func:`time_parts`; at ``tk + h`` in ``x1``): the interval as ``2**base`` equal pieces (twice as many where
+    ``knot``), each by :func:`_bisection` down to ``levels`` halvings, every step on the Jacobian at the interval's
+    start (simplified Newton iterations, as RADAU5 keeps a Jacobian while its iterations contract; the convergence
+    test refuses a step where it does not serve); ``level``: the deepest halving taken (a knot's first split
+    counted). When a piece fails at the deepest halving, or the state comes in dead (an interval before it in the
+    chunk failed), ``x1`` is ``x0``, dead, and ``level`` is ``levels + 1``: the rest of the chunk costs nothing
+    and the caller goes on from the failed interval."""
     nx, nt = step.size1_in(0), step.size1_in(4)
     xd, th = ca.MX.sym("x0", nx + 1 + nt), ca.MX.sym("th", 3)
     x0, T0 = xd[:nx], xd[nx + 1:]
     J = ca.MX.sym("J", step.sparsity_in(3))
     args = [ca.MX.sym(f"a{i}", step.sparsity_in(5 + i)) for i in range(nargs)]
-    tries = [_steps(step, parts, 2 ** (base + k), nargs, fnewt) for k in range(levels + 1)]
+    piece = _bisection(step, parts, nargs, fnewt, levels)
     dead = ca.vertcat(x0, 1.0, T0, levels + 1.0)
-    out = dead
-    after = [None] * (levels + 1)
-    for k in reversed(range(levels + 1)):  # innermost: the finest try
-        xk, ok, Tk = tries[k](x0, th[0], th[1], J, T0, *args)
-        finer = ca.Function(f"finer{k}", [xd, th, J, *args], [out])  # evaluated only when this try failed
-        out = _select(ok, ca.vertcat(xk, 0.0, Tk, float(k)), finer, [xd, th, J, *args])
-        after[k] = ca.Function(f"after{k}", [xd, th, J, *args], [out])
-        out = after[k](xd, th, J, *args)
-    if levels:  # an interval where the sampled input's piece changes (th[2] > 0) begins with twice the steps
-        out = ca.if_else(th[2] > 0, after[1](xd, th, J, *args), out, True)
+
+    def pieces(n: int) -> ca.Function:
+        """The interval as ``n`` equal pieces, each after the one before passed: ``[x1; dead; T1; level]``."""
+        xs, ts = ca.MX.sym("xs", nx), ca.MX.sym("ts", nt)
+        rest = None
+        for j in reversed(range(n)):
+            r = piece(xs, th[0] + j * th[1] / n, th[1] / n, J, ts, *args)
+            x1, ok, T1, used = r[:nx], r[nx], r[nx + 1:nx + 1 + nt], r[nx + 1 + nt]
+            failed = ca.vertcat(xs, 1.0, ts, levels + 1.0)  # dead from here
+            if rest is None:
+                out = ca.if_else(ok, ca.vertcat(x1, 0.0, T1, used), failed)
+            else:
+                tail = _select(1 - ok, failed, rest, [x1, T1, th, J, *args])
+                out = ca.vertcat(tail[:nx + 1 + nt], ca.fmax(used, tail[nx + 1 + nt]))
+            rest = ca.Function(f"pieces{n}_{j}", [xs, ts, th, J, *args], [out])
+        return rest
+
+    first, knotted = pieces(2 ** base), pieces(2 ** (base + 1))
+    r_knot = knotted(x0, T0, th, J, *args)
+    r_knot = ca.vertcat(r_knot[:nx + 1 + nt], ca.fmin(r_knot[nx + 1 + nt] + 1.0, levels + 1.0))  # the first split
+    out = ca.if_else(th[2] > 0, r_knot, first(x0, T0, th, J, *args), True)
     body = ca.Function("body", [xd, th, J, *args], [out])
     out = body(xd, th, jac(x0, th[0], T0, *args), *args)
     live = ca.Function("live", [xd, th, *args], [out])
