@@ -18,10 +18,10 @@ the form Hairer and Wanner's RADAU5 solves it:
   iterations, and RADAU5's convergence test on the last increments;
 * each step's local error by RADAU5's embedded estimate, its second, stiff-proof evaluation, weighed as RADAU5
   weighs it (the tolerances transformed to ``0.1 rtol^(2/3)``);
-* an interval's first try in steps of at most the sample period's step (:func:`first_level`), twice as many where
-  the sampled input's piece changes; a try that fails the error or convergence test is followed by one in twice
-  as many steps, up to :data:`LEVELS` halvings, all inside the compiled call (short-circuit conditionals); an
-  interval that still fails is flagged, and the caller integrates it by IDAS and goes on from there.
+* an interval as equal pieces of at most the sample period's step (:func:`first_level`), twice as many where the
+  sampled input's piece changes; a piece whose step fails the error or convergence test taken as two halves, each
+  the same way, down to :data:`LEVELS` halvings (:func:`_bisection`), all inside the compiled call; an interval
+  that still fails is flagged, and the caller integrates it by IDAS and goes on from there.
 
 A chunk of :data:`CHUNK` intervals is one call of a compiled ``mapaccum``: no Python between intervals. Accuracy and
 cost: docs/signals.md S6, tests/test_radau_run.py, BENCHMARKS.md "Sampled signals".
@@ -53,8 +53,7 @@ NEWTON_ITERATIONS = 2
 #: a last Newton increment at most this (in the weighted norm, where 1 is the step's transformed error tolerance)
 #: has converged to rounding: the contraction test, meaningless there, is skipped
 ROUNDING = 1e-6
-#: an interval is tried in its first try's steps and then twice, four, ... 2**LEVELS times as many before it is
-#: handed to IDAS
+#: the halvings a piece of an interval may take toward where its steps fail before the interval is handed to IDAS
 LEVELS = 8
 #: intervals per compiled call
 CHUNK = 256
