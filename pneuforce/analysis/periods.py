@@ -32,7 +32,7 @@ from ..model.plant import Plant
 from ..threads import built_once
 
 __all__ = ["PeriodIntegrator", "period_integrator", "period_dae", "radau_period", "period_steps", "RADAU_STEP",
-           "NEWTON_TOL"]
+           "NEWTON_TOL", "RADAU5_DD", "RADAU5_GAMMA", "radau5_tolerances"]
 
 #: the longest Radau step [s]: a 1 ms period in three steps (a sampled loop of the bench, a rod sine and a jumping
 #: command: the force and the pressures within 2e-9 of their ranges of IDAS at rtol 1e-11, every state within
@@ -56,11 +56,18 @@ def period_steps(h: float) -> int:
     return max(1, math.ceil(h / RADAU_STEP - 1e-9))
 
 
-#: Radau IIA's embedded error estimate (Hairer and Wanner's RADAU5): the stage weights and the real eigenvalue's
-#: factor of the method's matrix
+#: Radau IIA's embedded error estimate (Hairer and Wanner's RADAU5): the stage weights and the real eigenvalue of
+#: the inverse of the method's matrix (the one home of both: :mod:`pneuforce.analysis.radau_run` uses them too)
 _SQ6 = math.sqrt(6.0)
-_DD = ((-13.0 - 7.0 * _SQ6) / 3.0, (-13.0 + 7.0 * _SQ6) / 3.0, -1.0 / 3.0)
-_U1 = 30.0 / (6.0 + 81.0 ** (1.0 / 3.0) - 9.0 ** (1.0 / 3.0))
+RADAU5_DD = ((-13.0 - 7.0 * _SQ6) / 3.0, (-13.0 + 7.0 * _SQ6) / 3.0, -1.0 / 3.0)
+RADAU5_GAMMA = 30.0 / (6.0 + 81.0 ** (1.0 / 3.0) - 9.0 ** (1.0 / 3.0))
+
+
+def radau5_tolerances(rtol: float, atol: float) -> tuple[float, float]:
+    """The tolerances RADAU5 weighs its estimate with: the estimate is of the embedded third-order solution, the
+    step's of the fifth, so ``rtol -> 0.1 rtol^(2/3)`` and ``atol`` in the same ratio."""
+    rt = 0.1 * rtol ** (2.0 / 3.0)
+    return rt, rt * atol / rtol
 
 
 def radau_period(dae: dict, steps: int, *, rtol: float = RTOL, atol: float = ATOL, max_iter: int = NEWTON_MAX_ITER,
@@ -95,16 +102,16 @@ def radau_period(dae: dict, steps: int, *, rtol: float = RTOL, atol: float = ATO
     y0 = ca.vertcat(xa, za)
     J = ca.jacobian(ca.vertcat(ode0, alg0), y0)
     M = ca.diag(ca.vertcat(ca.DM.ones(nx), ca.DM.zeros(nz)))
-    lead = sum(_DD[j] * (X[:, j] - xa) for j in range(3)) / ha
-    E1 = _U1 / ha * M - J
+    lead = sum(RADAU5_DD[j] * (X[:, j] - xa) for j in range(3)) / ha
+    E1 = RADAU5_GAMMA / ha * M - J
     err = ca.solve(E1, ca.vertcat(ode0 + lead, alg0))
     # RADAU5's second estimate, the one it trusts on stiff components: f at the first estimate's point
     ode1, alg1 = f(xa + err[:nx], za + err[nx:], ta, dae["p"], u)
     err = ca.solve(E1, ca.vertcat(ode1 + lead, alg1))[:nx]
     # the estimate is of the embedded third-order solution, the step's is of the fifth: RADAU5 compares it with
     # tolerances transformed so (rtol -> 0.1 rtol^(2/3), atol in the same ratio), and so does this
-    rt = 0.1 * rtol ** (2.0 / 3.0)
-    w = rt * atol / rtol + rt * ca.fmax(ca.fabs(xa), ca.fabs(X[:, 2]))
+    rt, at = radau5_tolerances(rtol, atol)
+    w = at + rt * ca.fmax(ca.fabs(xa), ca.fabs(X[:, 2]))
     E = ca.Function("E", [V, za, prm], [ca.sqrt(ca.sumsqr(err / w) / nx)])
     # not converged is the residual's to tell, the same interpreted as compiled (where the solver cannot raise)
     newton = ca.rootfinder("radau_newton", "fast_newton", G, {"abstol": NEWTON_TOL, "abstolStep": 0.0,

@@ -41,7 +41,7 @@ from ..jit import jit_available, jit_options
 from ..model.plant import Plant
 from ..threads import built_once
 from .dae import ByStructure, dae_functions, eliminate_affine_z, stretch_integrator
-from .periods import RADAU_STEP
+from .periods import RADAU5_DD, RADAU_STEP, radau5_tolerances
 from .simfailure import raise_failed
 
 __all__ = ["radau_tableau", "radau_step", "jacobian_function", "time_parts", "first_level", "newton_tolerance",
@@ -71,8 +71,7 @@ def radau_tableau() -> dict:
     ir = int(np.argmin(np.abs(w.imag)))
     ic = next(i for i in range(3) if i != ir and w[i].imag > 0)
     T = np.column_stack([V[:, ir].real, V[:, ic].real, V[:, ic].imag])
-    sq6 = math.sqrt(6.0)
-    dd = np.array([-(13.0 + 7.0 * sq6) / 3.0, (-13.0 + 7.0 * sq6) / 3.0, -1.0 / 3.0])
+    dd = np.array(RADAU5_DD)
     return {"c": tau, "A": np.linalg.inv(Ainv), "Ainv": Ainv, "gamma": float(w[ir].real), "alpha": float(w[ic].real),
             "beta": float(w[ic].imag), "T": T, "Tinv": np.linalg.inv(T), "dd": dd}
 
@@ -201,8 +200,8 @@ def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: fl
     E1 = _lu([[(g if i == j else 0.0) - J[i, j] for j in range(n)] for i in range(n)])
     E2 = _clu([[((a if i == j else 0.0) - J[i, j], (-b if i == j else ca.SX(0.0))) for j in range(n)]
                for i in range(n)])
-    rt = 0.1 * rtol ** (2.0 / 3.0)
-    scale = rt * atol / rtol + rt * ca.fabs(x0)
+    rt, ab = radau5_tolerances(rtol, atol)  # the relative and the absolute tolerance of the estimate
+    scale = ab + rt * ca.fabs(x0)
     T, Ti = tb["T"], tb["Tinv"]
     W = [ca.SX.zeros(n) for _ in range(3)]
     Z = [ca.SX.zeros(n) for _ in range(3)]
@@ -225,7 +224,7 @@ def radau_step(ode: ca.SX, x: ca.SX, t: ca.SX, args: list, rtol: float, atol: fl
     lead = sum(tb["dd"][i] * Z[i] for i in range(3)) / h
     e = ca.vertcat(*_lu_solve(E1, _entries(f(x0, t0, *at(0), *args) + lead)))
     e = ca.vertcat(*_lu_solve(E1, _entries(f(x0 + e, t0, *at(0), *args) + lead)))  # RADAU5's second, stiff-proof
-    w = rt * atol / rtol + rt * ca.fmax(ca.fabs(x0), ca.fabs(x1))
+    w = ab + rt * ca.fmax(ca.fabs(x0), ca.fabs(x1))
     head, names = ([x0, t0, h, J], ["x0", "t0", "h", "J"]) if jacobian_input else ([x0, t0, h], ["x0", "t0", "h"])
     if Tv is not None:
         head, names = head + [Tv], names + ["T"]
@@ -245,29 +244,23 @@ def first_level(tg) -> int:
 
 def newton_tolerance(rtol: float) -> float:
     """RADAU5's bound on the Newton iterations' convergence measure (``fnewt``), for the transformed tolerance."""
-    rt = 0.1 * rtol ** (2.0 / 3.0)
+    rt, _ = radau5_tolerances(rtol, 1.0)
     return max(10.0 * np.finfo(float).eps / rt, min(0.03, math.sqrt(rt)))
 
 
-def _steps(step: ca.Function, parts: ca.Function, n_steps: int, nargs: int, fnewt: float) -> ca.Function:
-    """``(x0, tk, h, J, T0, *args) -> (x1, ok, T1)``: ``n_steps`` equal steps over ``[tk, tk + h]``, each step's
-    Newton iterations on the Jacobian ``J`` (the interval's, at its start); ``T0`` the time parts at ``tk``
-    (:func:`time_parts`), ``T1`` at ``tk + h``: each step evaluates them at its three stages only, its start's
-    being the step before's last stage. ``ok`` when every step passed the error and the convergence tests and the
-    state is finite."""
+def _one_step(step: ca.Function, parts: ca.Function, nargs: int, fnewt: float) -> ca.Function:
+    """``(x0, tk, h, J, T0, *args) -> (x1, ok, T1)``: one step over ``[tk, tk + h]``, its Newton iterations on the
+    Jacobian ``J`` (the interval's, at its start); ``T0`` the time parts at ``tk`` (:func:`time_parts`), ``T1`` at
+    ``tk + h``: a step evaluates them at its three stages only, its start's being the step before's last stage.
+    ``ok`` when the step passed the error and the convergence tests and the state is finite."""
     x0, tk, h = ca.MX.sym("x0", step.size1_in(0)), ca.MX.sym("tk"), ca.MX.sym("h")
     J, T0 = ca.MX.sym("J", step.sparsity_in(3)), ca.MX.sym("T0", step.size1_in(4))
     args = [ca.MX.sym(f"a{i}", step.sparsity_in(5 + i)) for i in range(nargs)]
     c = radau_tableau()["c"]
-    xk, ok, hs, Tk = x0, ca.MX(1.0), h / n_steps, T0
-    for k in range(n_steps):
-        t0 = tk + k * hs
-        T = ca.horzcat(Tk, *[parts(t0 + c[i] * hs, args[0], args[1]) for i in range(3)])
-        xk, err, newt = step(xk, t0, hs, J, T, *args)
-        ok = ok * (err <= 1.0) * (newt <= fnewt)
-        Tk = T[:, 3]
-    ok = ok * (ca.sum1(xk - xk) == 0)  # NaN and inf fail (x - x is NaN for both)
-    return ca.Function(f"steps{n_steps}", [x0, tk, h, J, T0, *args], [xk, ok, Tk])
+    T = ca.horzcat(T0, *[parts(tk + c[i] * h, args[0], args[1]) for i in range(3)])
+    x1, err, newt = step(x0, tk, h, J, T, *args)
+    ok = (err <= 1.0) * (newt <= fnewt) * (ca.sum1(x1 - x1) == 0)  # NaN and inf fail (x - x is NaN for both)
+    return ca.Function("one_step", [x0, tk, h, J, T0, *args], [x1, ok, T[:, 3]])
 
 
 def _select(cond, value, alternative: ca.Function, args: list):
@@ -293,7 +286,7 @@ def _bisection(step: ca.Function, parts: ca.Function, nargs: int, fnewt: float, 
     J, T0 = ca.MX.sym("J", step.sparsity_in(3)), ca.MX.sym("T0", nt)
     args = [ca.MX.sym(f"a{i}", step.sparsity_in(5 + i)) for i in range(nargs)]
     ins = [x0, tk, h, J, T0, *args]
-    one = _steps(step, parts, 1, nargs, fnewt)
+    one = _one_step(step, parts, nargs, fnewt)
     below = None
     for d in reversed(range(depth + 1)):
         x1, ok, T1 = one(*ins)
@@ -364,7 +357,7 @@ def time_parts(ode: ca.SX, t: ca.SX, p: ca.SX):
     (CasADi's ``extract_parametric``): ``(ode_tau, tau, parts, kappa, constants)``. ``constants(p) -> kappa``, the
     parameters' own combinations, once a run; ``parts(t, p, kappa) -> tau``, what depends on the time but not on
     the states (the speed noise's cosines, an analytic signal), which a step evaluates at its stages only
-    (:func:`_steps`): the noise of a measured speed, 32 cosines at each time point, was half of a flow-feedforward
+    (:func:`_one_step`): the noise of a measured speed, 32 cosines at each time point, was half of a flow-feedforward
     step evaluated at four."""
     ode_k, ksyms, kvals = ca.extract_parametric(ode, p)
     kappa = ca.vertcat(*ksyms) if ksyms else ca.SX(0, 1)
@@ -391,7 +384,7 @@ def _chunk_function(plant: Plant, s, rtol: float, atol: float, jit: bool, base: 
                          "variable; use integrator 'idas'") from exc
     x, t, pp, uu = dae["x"], dae["t"], dae["p"], dae["u"]
     ode_tau, tau, parts, kappa, constants = time_parts(ode, t, pp)
-    args = [pp, kappa, uu]  # the parameters first: the time parts are a function of them (_steps)
+    args = [pp, kappa, uu]  # the parameters first: the time parts are a function of them (_one_step)
     step = radau_step(ode_tau, x, t, args, rtol, atol, jacobian_input=True, tau=tau)
     jac = jacobian_function(ode_tau, x, t, [tau, *args])
     interval = _interval(step, jac, parts, len(args), newton_tolerance(rtol), LEVELS, base)

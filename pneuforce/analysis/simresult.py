@@ -138,7 +138,6 @@ class SimulationResult(Result):
         return fig
 
 
-@built_once(maxsize=16)
 @built_once(maxsize=32)
 def _output_function(plant: Plant, compiled: bool = False) -> ca.Function:
     """The plant's outputs ``(x, z, u, p) -> y``; ``compiled``: by the C compiler (a compiled run's outputs over a

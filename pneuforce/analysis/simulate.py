@@ -36,6 +36,7 @@ from .dae import (
     sundials_options,
 )
 from .operating import consistent_z
+from .radau_run import run_radau
 from .simcheck import check_run_memory, check_sampled_span, check_scenario, initial_state, output_grid
 from .simfailure import locate_failure
 from .simresult import SimulationResult, outputs_on_grid
@@ -294,6 +295,7 @@ def simulate(
     """
     t_end = renamed("t_end", "duration", t_end, duration, "simulate")
     require_bench(bench, "simulate")
+    _integrator(integrator)
     if not isinstance(scenario, Scenario):
         raise InputError(f"simulate: scenario = {scenario!r} is a {type(scenario).__name__}, not a Scenario; e.g. "
                          "Scenario(Step(final=1000.0, t_step=0.01))")
@@ -305,23 +307,34 @@ def simulate(
     tg, out = integration_grid(t, scenario.knots())
     check_run_memory(plant, tg.size, t.size)
     tols = (rtol, atol, _sampled_max_step(max_step, scenario), max_num_steps)
-    stats = None
     tic = time.perf_counter()
-    if _integrator(integrator) == "radau":
-        from .radau_run import run_radau
-
-        xs, zs, stats = run_radau(bench, plant, scenario, compensator, t, tg, out, x_init, (p, theta), inputs_fun,
-                                  (rtol, atol), bool(jit) and jit_available(), tic)
-    else:
-        integ = simulator(plant, scenario, tg, *tols, compensator, jit=jit) if tg.size <= LONG_GRID else None
-        xs, zs = _run(integ, bench, plant, scenario, compensator, t, tg, out, (x_init, z_init), (p, theta),
-                      inputs_fun, tols, jit, tic)
+    xs, zs, stats = _integration(integrator, bench, plant, scenario, compensator, t, (tg, out), (x_init, z_init),
+                                 (p, theta), inputs_fun, tols, jit, tic)
     wall = time.perf_counter() - tic
-    compiled = bool(jit) and jit_available()  # a compiled run's outputs by compiled code too
+    sig = _grid_signals(plant, scenario, compensator, dae, xs, zs, t, (p, theta), inputs_fun, jit)
+    return SimulationResult(t, sig, bench, given, wall, meta=_result_meta(given, warnings, stats))
+
+
+def _integration(integrator, bench, plant, scenario, compensator, t, grid, start, params, inputs_fun, tols, jit, tic):
+    """The run on the chosen integrator: IDAS over the integration grid (:func:`_run`) or Radau IIA interval by
+    interval (:func:`~pneuforce.analysis.radau_run.run_radau`, which takes ``rtol`` and ``atol`` of ``tols``). The
+    scaled states and algebraic variables at the output times and the Radau run's statistics (None on IDAS)."""
+    tg, out = grid
+    if integrator == "radau":
+        return run_radau(bench, plant, scenario, compensator, t, tg, out, start[0], params, inputs_fun, tols[:2],
+                         bool(jit) and jit_available(), tic)
+    integ = simulator(plant, scenario, tg, *tols, compensator, jit=jit) if tg.size <= LONG_GRID else None
+    xs, zs = _run(integ, bench, plant, scenario, compensator, t, tg, out, start, params, inputs_fun, tols, jit, tic)
+    return xs, zs, None
+
+
+def _grid_signals(plant, scenario, compensator, dae, xs, zs, t, params, inputs_fun, jit):
+    """The named signals on the output grid; a compiled run's outputs and feedforward by compiled code too."""
+    p, theta = params
+    compiled = bool(jit) and jit_available()
     ff = (_compiled_feedforward(plant, ByStructure(scenario, compensator)) if compiled and "ff" in dae
           else dae.get("ff"))
-    sig = outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, ff, scenario.u_columns(t), compiled)
-    return SimulationResult(t, sig, bench, given, wall, meta=_result_meta(given, warnings, stats))
+    return outputs_on_grid(plant, xs, zs, t, theta, p, inputs_fun, ff, scenario.u_columns(t), compiled)
 
 
 def _as_run(scenario: Scenario, compensator) -> Scenario:
