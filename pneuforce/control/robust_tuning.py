@@ -23,11 +23,11 @@ import numpy as np
 from ..analysis.fig4 import closed_loop_jw
 from ..analysis.freqresp import batch_freq_eval, margins_on_grid
 from ..analysis.protocol import Result
-from ..analysis.robust import delay_jw, pi_jw, sample_loops
+from ..analysis.robust import batch_margins, delay_jw, pi_jw, sample_loops
 from ..errors import InputError
 from ..model.uncertainty import UncertaintySet
 
-__all__ = ["RobustDesign", "robust_pi"]
+__all__ = ["RobustDesign", "robust_pi", "refined_margins"]
 
 GRID = np.logspace(-1, 4, 360)  # rad/s
 
@@ -83,7 +83,7 @@ def _plants(unc: UncertaintySet, samples: int, seed: int, corners: bool = True):
     tau = np.array([m["tau_d"] for m in ok])
     pade = np.array([m["pade"] for m in ok])
     K_tf = np.array([m["K_tf"] for m in ok])
-    return G, tau, pade, K_tf, len(cases) - len(ok), [cases[i] for i in keep]
+    return G, tau, pade, K_tf, len(cases) - len(ok), [cases[i] for i in keep], ok
 
 
 def _evaluate(G, D, K_tf, kp, ki):
@@ -179,14 +179,54 @@ def _search_on(G, D, K_tf, gm, pm, rows, shrink: bool, probability: float | None
     return best, binding
 
 
-def _describe(G, D, K_tf, kp, ki, gm: float, pm: float, rows) -> dict:
-    m = _evaluate(G, D, K_tf, np.array([kp]), np.array([ki]))
-    w = int(np.argmin(m["gain_margin_db"][0]))
-    ok = (m["gain_margin_db"][0, rows] >= gm) & (m["phase_margin_deg"][0, rows] >= pm)
-    return {"K_p": float(kp), "K_i": float(ki), "bandwidth_hz": float(m["bandwidth_hz"][0, 0]),
-            "gm_nominal_db": float(m["gain_margin_db"][0, 0]), "pm_nominal_deg": float(m["phase_margin_deg"][0, 0]),
-            "gm_worst_db": float(np.min(m["gain_margin_db"][0])),
-            "pm_worst_deg": float(np.min(m["phase_margin_deg"][0])), "worst_plant": w,
+def refined_margins(loops: list, kp: float, ki: float) -> dict:
+    """The margins of every plant of ``loops`` (:func:`~pneuforce.analysis.robust.loop_matrices`' entries) under
+    the PI ``(kp, ki)``, each crossing refined on the exact response: the one margin routine of the uncertainty set
+    (:func:`~pneuforce.analysis.robust.batch_margins`, which ``robust`` and its worst case read too)."""
+    m = {k: np.array([x[k] for x in loops]) for k in loops[0]}
+    m["K_p"], m["K_i"] = np.full(len(loops), float(kp)), np.full(len(loops), float(ki))
+    return batch_margins(m)
+
+
+def _hold(loops: list, kp: float, ki: float, gm: float, pm: float, rows, probability: float | None) -> float:
+    """The largest scale ``s`` in (0, 1] of both gains at which the refined margins meet the targets at every plant
+    of ``rows`` (or at the share ``probability`` of them): the search reads its margins off the grid, which
+    over-reads them by up to a few hundredths of a dB. The gain margin falls by exactly ``20 log10 s``; the phase
+    margin by bisection in ``log s``."""
+    rows = np.asarray(rows)
+    allowed = 0 if probability is None else math.floor((1.0 - probability) * rows.size + 1e-9)
+
+    def fails(scale):
+        m = refined_margins(loops, kp * scale, ki * scale)
+        return int(np.sum((m["gain_margin_db"][rows] < gm) | (m["phase_margin_deg"][rows] < pm)))
+
+    s = 1.0
+    gmr = np.sort(refined_margins(loops, kp, ki)["gain_margin_db"][rows])[allowed]  # the share's worst
+    if gmr < gm:
+        s = 10.0 ** ((gmr - gm) / 20.0) * (1.0 - 1e-9)
+    if fails(s) <= allowed:
+        return s
+    lo, hi = 0.5 * s, s
+    if fails(lo) > allowed:
+        raise InputError(f"robust design: the gains K_p = {kp:.4g}, K_i = {ki:.4g} found on the grid miss the targets "
+                         "at the refined margins, and no scale of them meets them")
+    for _ in range(30):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if fails(mid) <= allowed else (lo, mid)
+    return lo
+
+
+def _describe(loops: list, kp, ki, gm: float, pm: float, rows) -> dict:
+    """The design's figures at the refined margins (:func:`refined_margins`): nominal, worst over the plants, the
+    share of ``rows`` meeting the targets."""
+    m = refined_margins(loops, kp, ki)
+    w = int(np.argmin(m["gain_margin_db"]))
+    ok = (m["gain_margin_db"][rows] >= gm) & (m["phase_margin_deg"][rows] >= pm)
+    return {"K_p": float(kp), "K_i": float(ki), "bandwidth_hz": float(m["bandwidth_hz"][0]),
+            "gm_nominal_db": float(m["gain_margin_db"][0]), "pm_nominal_deg": float(m["phase_margin_deg"][0]),
+            "gm_worst_db": float(np.min(m["gain_margin_db"])),
+            "pm_worst_deg": float(np.min(m["phase_margin_deg"])), "worst_plant": w,
+            "worst_pm_plant": int(np.argmin(m["phase_margin_deg"])),
             "share_meeting_targets": float(np.mean(ok)), "share_lower_95": _lower_bound(int(ok.sum()), ok.size)}
 
 
@@ -212,14 +252,20 @@ def robust_pi(unc: UncertaintySet, gm: float = 10.0, pm: float = 60.0, *, sample
             raise InputError(f"probability = {probability!r}: allowed [0.5, 1); for 1, the worst case, leave it out")
         if samples < 100:
             raise InputError(f"probability = {probability:g} needs samples >= 100 draws to stand on (got {samples})")
-    G, tau, pade, K_tf, failed, cases = _plants(unc, samples, seed, corners=probability is None)
+    G, tau, pade, K_tf, failed, cases, loops = _plants(unc, samples, seed, corners=probability is None)
     D = delay_jw(tau, pade, GRID)
     every = np.arange(G.shape[0])
     draws = every[1:] if probability is not None else every  # the share is over the draws, not the nominal
-    robust = _describe(G, D, K_tf, *_search(G, D, K_tf, gm, pm, draws, probability), gm, pm, draws)
-    nominal = _describe(G, D, K_tf, *_search(G, D, K_tf, gm, pm, np.array([0])), gm, pm, draws)
+    found = {}
+    for name, rows, share in (("robust", draws, probability), ("nominal", np.array([0]), None)):
+        kp, ki = _search(G, D, K_tf, gm, pm, rows, share)
+        scale = _hold(loops, kp, ki, gm, pm, rows, share)  # the targets met at the refined margins
+        found[name] = _describe(loops, kp * scale, ki * scale, gm, pm, draws)
+    robust, nominal = found["robust"], found["nominal"]
     for d in (robust, nominal):
         d["plants_without_loop"] = failed
         d["worst_at"] = {k: float(v) if isinstance(v, float | int) else v for k, v in cases[d["worst_plant"]].items()}
+        d["worst_pm_at"] = {k: float(v) if isinstance(v, float | int) else v
+                            for k, v in cases[d["worst_pm_plant"]].items()}
     targets = {"gm": gm, "pm": pm, **({"probability": probability} if probability is not None else {})}
     return RobustDesign(unc, robust, nominal, int(G.shape[0]), targets)

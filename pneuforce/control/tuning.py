@@ -29,7 +29,7 @@ from .schema import TARGET_FIELDS
 
 __all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
            "check_targets", "TARGET_RANGES", "TARGET_FIELDS", "sampled_pi_check", "below_targets",
-           "NonlinearMetrics"]
+           "NonlinearMetrics", "confirmed_margins", "hold_targets", "CONFIRM_OMEGA"]
 
 
 class TuningError(PneuforceError, ValueError):
@@ -45,7 +45,9 @@ DEFAULT_OMEGA = np.logspace(-2, 4.5, 500)
 #: deprecated: (unit, lo, hi, lo_open, hi_open) of each target; TARGET_FIELDS is the one home
 TARGET_RANGES = {k: (f.unit if f.unit != "-" else "", f.lo, f.hi, f.lo_open, f.hi_open)
                  for k, f in TARGET_FIELDS.items()}
-#: how close the confirmed design must come to a target (the frequency grid's resolution)
+#: how close the confirmed design must come to a target: the crossover target's (a fixed crossover is not scaled to
+#: the margins, so its margins are read at that crossover); the bandwidth objective's margins meet the targets
+#: exactly (:func:`hold_targets`), so its slack for gm, pm and ms is nil
 TARGET_SLACK = {"gm": 0.05, "pm": 0.2, "ms": 0.01, "crossover": 0.01}
 
 
@@ -181,7 +183,7 @@ def _feasible(mg, gm_min, pm_min, ms_max):
 
 def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0, ms: float | None = None,
             crossover: float | None = None, ti_range=(1e-3, 10.0), n_ti: int = 30, omega=None,
-            confirm: bool = True) -> TuningResult:
+            confirm: bool = True, also: tuple = ()) -> TuningResult:
     """Design a PI for ``loop``.
 
     Objectives:
@@ -192,7 +194,11 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
       (smallest ``T_i``) that keeps the margins.
 
     ``confirm=True`` recomputes the final margins on the loop's state space (exact crossings, see
-    :func:`_finish`); ``False`` reports the grid figures (for batch sweeps).
+    :func:`_finish`) and, for the bandwidth objective, scales both gains down (the integral time kept) until the
+    confirmed margins meet the targets exactly on ``loop`` and on every loop of ``also`` (the other linear models
+    the design must hold on, e.g. the Jacobian beside the secant; :func:`hold_targets`): the search reads its
+    crossings off a grid, which over-reads a margin by up to a few hundredths of a dB. ``False`` reports the grid
+    figures (for batch sweeps).
 
     Raises
     ------
@@ -237,37 +243,104 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
     # phase crossover: a closed form on the grid, for all T_i at once. Feasibility need not be monotonic
     # in K_p (the phase dips and recovers), which this handles; Ms, and any T_i where |L| is not
     # monotonic, go through a grid scan with bisection instead.
-    best = _closed_form(resp, ti, gm, pm, ms)
-    if ms is not None:  # Ms trades K_p against T_i: scan as well and keep the better design
+    others = tuple(LoopResponse.of(lp, omega) for lp in also)  # the other models the design must hold on
+    best = None if others else _closed_form(resp, ti, gm, pm, ms)
+    if ms is not None and not others:  # Ms trades K_p against T_i: scan as well and keep the better design
         alt = _scan(resp, ti, np.logspace(-3, 3.5, 18), gm, pm, ms)
         if alt is not None and (best is None or alt[2] > best[2]):
             best = alt
     i = int(np.argmin(np.abs(ti - best[1]))) if best is not None else None
     if best is None:
-        best = _scan(resp, ti, np.logspace(-3, 3.5, 27), gm, pm, ms)
+        best = _scan(resp, ti, np.logspace(-3, 3.5, 27), gm, pm, ms, others)
         if best is None:
             mg = batch_margins(resp, np.full(n_ti, 1e-3), 1e-3 / ti, False)
             binding = _binding(mg, gm, pm, ms)
             raise TuningError(f"no PI gains meet the targets: {binding} binds", binding)
         i = int(np.argmin(np.abs(ti - best[1])))
     ti2 = np.logspace(np.log10(ti[max(i - 1, 0)]), np.log10(ti[min(i + 1, n_ti - 1)]), 21)
-    best2 = _closed_form(resp, ti2, gm, pm, ms) or _scan(resp, ti2, np.logspace(-3, 3.5, 27), gm, pm, ms)
+    best2 = (None if others else _closed_form(resp, ti2, gm, pm, ms)) or _scan(
+        resp, ti2, np.logspace(-3, 3.5, 27), gm, pm, ms, others)
     if best2 is not None and best2[2] > best[2]:
         best = best2
     kp, t_i, _ = best
-    return _met(_finish(loop, float(kp), float(kp / t_i), targets, resp if not confirm else None))
+    kp, ki = float(kp), float(kp / t_i)
+    if not confirm:
+        return _met(_finish(loop, kp, ki, targets, resp))
+    try:
+        scale = hold_targets((loop, *also), kp, ki, gm=gm, pm=pm, ms=ms)
+    except TuningError:  # no scale meets them: the confirmed figures of the search's gains say which target misses
+        scale = 1.0
+    r = _met(_finish(loop, kp * scale, ki * scale, targets), strict=True)
+    for other in also:  # the same targets, no slack, on every other model the design must hold on
+        _met(_finish(other, r.K_p, r.K_i, targets), strict=True)
+    return r
 
 
-def _met(r: TuningResult) -> TuningResult:
-    """The design, or ``TuningError`` when the confirmed figures miss a target by more than the grid's slack."""
+def confirmed_margins(loop: LoopModel, K_p: float, K_i: float) -> dict:
+    """The margins of ``loop`` with the PI ``(K_p, K_i)`` as every design figure of the toolkit is confirmed:
+    :func:`~pneuforce.analysis.freqresp.loop_margins` on 6,000 points from 1e-5 rad/s (below the crossover the
+    integrator puts there for small gains) with each crossing refined by root finding, Ms from
+    :func:`~pneuforce.analysis.freqresp.peak_sensitivity` and the -3 dB bandwidth of the closed loop [Hz]."""
+    lm = loop.with_gains(K_p, K_i)
+    m = loop_margins(lm.L, CONFIRM_OMEGA).to_dict()
+    m["ms"] = float(peak_sensitivity(lm.L))
+    m["bandwidth_hz"] = float(bandwidth(lm.T))
+    return {k: float(v) for k, v in m.items()}
+
+
+#: the grid the confirmed margins start from [rad/s] (each crossing then refined by root finding)
+CONFIRM_OMEGA = np.logspace(-5, 5, 6000)
+
+
+def _holds(m: dict, gm, pm, ms) -> bool:
+    return ((gm is None or m["gain_margin_db"] >= gm) and (pm is None or m["phase_margin_deg"] >= pm)
+            and (ms is None or m["ms"] <= ms) and m["gain_margin_db"] > 0 and m["phase_margin_deg"] > 0)
+
+
+def hold_targets(loops, K_p: float, K_i: float, *, gm=None, pm=None, ms=None, halvings: int = 30) -> float:
+    """The largest scale ``s`` in (0, 1] of both gains (``T_i = K_p/K_i`` kept) at which the confirmed margins
+    (:func:`confirmed_margins`) of every loop meet the targets; 1 when they already do.
+
+    The gain margin in dB falls by exactly ``20 log10 s`` under the scale (the phase crossover does not move), so
+    its share is a closed form; the phase margin and Ms move with the gain crossover and are found by bisection in
+    ``log s`` to 2^-30 of the first bracket. ``TuningError`` when no scale down to 1e-3 meets them."""
+    loops = tuple(loops)
+    s = 1.0
+    if gm is not None:  # closed form: GM(s) = GM(1) - 20 log10 s
+        worst = min(confirmed_margins(lp, K_p, K_i)["gain_margin_db"] for lp in loops)
+        if worst < gm:
+            s = 10.0 ** ((worst - gm) / 20.0) * (1.0 - 1e-9)
+
+    def ok(scale):
+        return all(_holds(confirmed_margins(lp, K_p * scale, K_i * scale), gm, pm, ms) for lp in loops)
+
+    if ok(s):
+        return s
+    lo, hi = s * 1e-3, s
+    if not ok(lo):
+        names = ", ".join(lp.name for lp in loops)
+        raise TuningError(f"no scale of the gains K_p = {K_p:.4g}, K_i = {K_i:.4g} meets the targets on the {names} "
+                          "loops", "pm")
+    for _ in range(halvings):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
+
+
+def _met(r: TuningResult, strict: bool = False) -> TuningResult:
+    """The design, or ``TuningError`` when the confirmed figures miss a target by more than the grid's slack (by
+    anything at all with ``strict``, the bandwidth objective's margins, which :func:`hold_targets` met exactly);
+    the message names the model the figures are of."""
     t = r.targets
+    slack = {k: 0.0 for k in TARGET_SLACK} if strict else TARGET_SLACK
     misses = []
-    if t["gm_db"] is not None and r.gain_margin_db < t["gm_db"] - TARGET_SLACK["gm"]:
-        misses.append(("gm", f"GM >= {t['gm_db']:g} dB (reached {r.gain_margin_db:.4g} dB)"))
-    if t["pm_deg"] is not None and r.phase_margin_deg < t["pm_deg"] - TARGET_SLACK["pm"]:
-        misses.append(("pm", f"PM >= {t['pm_deg']:g} deg (reached {r.phase_margin_deg:.4g} deg)"))
-    if t["ms"] is not None and r.ms > t["ms"] + TARGET_SLACK["ms"]:
-        misses.append(("ms", f"Ms <= {t['ms']:g} (reached {r.ms:.4g})"))
+    if t["gm_db"] is not None and r.gain_margin_db < t["gm_db"] - slack["gm"]:
+        misses.append(("gm", f"GM >= {t['gm_db']:g} dB (reached {r.gain_margin_db:.4g} dB on the {r.model} model)"))
+    if t["pm_deg"] is not None and r.phase_margin_deg < t["pm_deg"] - slack["pm"]:
+        misses.append(("pm", f"PM >= {t['pm_deg']:g} deg (reached {r.phase_margin_deg:.4g} deg on the {r.model} "
+                             "model)"))
+    if t["ms"] is not None and r.ms > t["ms"] + slack["ms"]:
+        misses.append(("ms", f"Ms <= {t['ms']:g} (reached {r.ms:.4g} on the {r.model} model)"))
     c = t["crossover_rad_s"]
     if c is not None and abs(r.gain_crossover_rad_s / c - 1.0) > TARGET_SLACK["crossover"]:
         misses.append(("crossover", f"crossover {c:g} rad/s (reached {r.gain_crossover_rad_s:.4g} rad/s)"))
@@ -329,12 +402,18 @@ def _closed_form(resp, ti, gm, pm, ms):
     return kp[j], ti[j], bw[j]
 
 
-def _scan(resp, ti, kp_grid, gm, pm, ms):
-    """Largest feasible K_p per T_i (grid scan + bisection); returns (kp, ti, bandwidth) of the best."""
+def _scan(resp, ti, kp_grid, gm, pm, ms, also=()):
+    """Largest feasible K_p per T_i (grid scan + bisection), feasible on ``resp`` and on every response of
+    ``also``; returns (kp, ti, bandwidth on ``resp``) of the best."""
     n_ti, n_kp = ti.size, kp_grid.size
     KP = np.broadcast_to(kp_grid[None, :], (n_ti, n_kp))
     TI = np.broadcast_to(ti[:, None], (n_ti, n_kp))
-    ok = _feasible(batch_margins(resp, KP, KP / TI, False), gm, pm, ms)
+
+    def feasible(kp, t_i):
+        return np.logical_and.reduce([_feasible(batch_margins(r, kp, kp / t_i, False), gm, pm, ms)
+                                      for r in (resp, *also)])
+
+    ok = feasible(KP, TI)
     has = ok.any(axis=1)
     if not has.any():
         return None
@@ -343,7 +422,7 @@ def _scan(resp, ti, kp_grid, gm, pm, ms):
     hi = np.where(j + 1 < n_kp, kp_grid[np.minimum(j + 1, n_kp - 1)], kp_grid[-1])
     for _ in range(16):  # a grid step (x2.4) to 2e-5 relative
         mid = np.sqrt(lo * hi)
-        okm = _feasible(batch_margins(resp, mid, mid / ti, False), gm, pm, ms)
+        okm = feasible(mid, ti)
         lo = np.where(okm, mid, lo)
         hi = np.where(okm, hi, mid)
     bw = batch_margins(resp, lo, lo / ti)["bandwidth_hz"]
@@ -375,12 +454,9 @@ def _finish(loop: LoopModel, kp: float, ki: float, targets: dict, resp: LoopResp
         return TuningResult(kp, ki, mg["gain_margin_db"], mg["phase_margin_deg"], mg["gain_crossover_rad_s"],
                             mg["phase_crossover_rad_s"], mg["bandwidth_hz"], mg["ms"], loop.name, targets)
 
-    lm = loop.with_gains(kp, ki)
-    # the PI's integrator puts a gain crossover below any grid for small enough gains: search from 1e-5 rad/s
-    m = loop_margins(lm.L, np.logspace(-5, 5, 6000)).to_dict()
-    return TuningResult(kp, ki, float(m["gain_margin_db"]), float(m["phase_margin_deg"]),
-                        float(m["gain_crossover_rad_s"]), float(m["phase_crossover_rad_s"]), float(bandwidth(lm.T)),
-                        float(peak_sensitivity(lm.L)), loop.name, targets)
+    m = confirmed_margins(loop, kp, ki)
+    return TuningResult(kp, ki, m["gain_margin_db"], m["phase_margin_deg"], m["gain_crossover_rad_s"],
+                        m["phase_crossover_rad_s"], m["bandwidth_hz"], m["ms"], loop.name, targets)
 
 
 # ------------------------------------------------------------------------------ nonlinear verification
