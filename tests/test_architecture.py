@@ -12,7 +12,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "pneuforce"
 #: lower layers first; a module may import only from its own layer or those before it
 LAYERS = ("errors", "outputs", "jsonio", "budget", "threads", "fastcall", "jit", "units", "specfile", "model",
-          "analysis", "control", "batch", "app")
+          "analysis", "control", "design", "batch", "app")
 
 
 def _module_name(path: Path) -> str:

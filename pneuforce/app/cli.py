@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InputError, PneuforceError, Terminated
 from ..jsonio import dumps
-from . import cli_analysis, cli_calibrate, cli_export, cli_loadsim, cli_robust, cli_spec, cli_studio
+from . import cli_analysis, cli_calibrate, cli_design, cli_export, cli_loadsim, cli_robust, cli_spec, cli_studio
 from .argtypes import OneLineParser, command_unit, number, output_file
 from .figures import save_figure
 
@@ -81,9 +81,9 @@ def scenario_from_args(args, bench):
 
 def _cmd_simulate(args) -> int:
     from ..analysis.simulate import simulate
-    from ..model.benchfile import load_bench
+    from ..design.record import bench_of
 
-    bench = load_bench(args.bench)
+    bench = bench_of(args.bench)
     args.t_step_given = args.t_step is not None
     args.t_step = STEP_TIME if args.t_step is None else args.t_step
     # checks that need the values together, before any work
@@ -186,6 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
     cli_spec.register(sub)
     cli_robust.register(sub)
     cli_studio.register(sub)
+    cli_design.register(sub)
     return ap
 
 

@@ -24,9 +24,9 @@ def _out(args, obj, text):
 
 def _cmd_linearize(args) -> int:
     from ..analysis.check import secant_check
-    from ..model.benchfile import load_bench
+    from ..design.record import bench_of
 
-    bench = load_bench(args.bench)
+    bench = bench_of(args.bench)
     chk = secant_check(bench)
     if args.plot:
         from ..analysis.freqresp import bode_overlay
@@ -48,9 +48,9 @@ def _cmd_linearize(args) -> int:
 
 def _cmd_margins(args) -> int:
     from ..analysis.margins import compare_to_paper, loop_figures
-    from ..model.benchfile import load_bench
+    from ..design.record import bench_of
 
-    bench = load_bench(args.bench)
+    bench = bench_of(args.bench)
     model = {"secant": "secant", "jacobian": "jacobian"}[args.model]
     figs = loop_figures(bench, model, ms=True)
     cmp = compare_to_paper(figs)
@@ -70,9 +70,9 @@ def _cmd_margins(args) -> int:
 
 def _cmd_sensitivity(args) -> int:
     from ..analysis.sensitivity import sensitivities
-    from ..model.benchfile import load_bench
+    from ..design.record import bench_of
 
-    bench = load_bench(args.bench)
+    bench = bench_of(args.bench)
     tab = sensitivities(bench)
     if args.json:
         _out(args, tab.to_dict(), "")
@@ -156,9 +156,9 @@ def _cmd_freqresp(args) -> int:
     from ..analysis.margins import loop_figures
     from ..analysis.operating import stall_force
     from ..analysis.sinestream import frequency_response, multisine_response, plot_validity_map, validity_map
-    from ..model.benchfile import load_bench
+    from ..design.record import bench_of
 
-    bench = load_bench(args.bench)
+    bench = bench_of(args.bench)
     if not args.omega_max > args.omega_min:
         raise InputError(f"--omega-max = {args.omega_max:g} rad/s: must exceed --omega-min = {args.omega_min:g} rad/s")
     if args.map and args.multisine:
@@ -231,11 +231,10 @@ def register_freqresp(sub) -> None:
 
 def _cmd_tune(args) -> int:
     from ..analysis.loop import loop_model
-    from ..analysis.margins import paper_scaled_force
-    from ..control.tuning import tune_pi, verify_nonlinear
-    from ..model.benchfile import load_bench
+    from ..control.tuning import tune_pi
+    from ..design.record import load_design
 
-    bench = load_bench(args.bench)
+    bench = load_design(args.bench).bench  # tuned anew on the design's bench
     if args.controller != "pi":
         from .cli_smc import tune_smc
 
@@ -247,23 +246,52 @@ def _cmd_tune(args) -> int:
         return _tune_robust(args, bench)
     if args.probability is not None or args.robust_samples:
         raise InputError("--probability and --robust-samples are the robust design's: give --robust UNC.toml")
-    res = tune_pi(loop_model(bench, args.model), gm=args.gm, pm=args.pm, ms=args.ms, crossover=args.crossover)
+    # the targets held on both linear models (the bandwidth maximised on --model's): a design met on one model only
+    # is not a design the other fronts would call met (docs/design.md)
+    other = "jacobian" if args.model == "secant" else "secant"
+    res = tune_pi(loop_model(bench, args.model), gm=args.gm, pm=args.pm, ms=args.ms, crossover=args.crossover,
+                  also=(loop_model(bench, other),))
+    from ..design.record import pi_design
+    from ..design.verify import verify
+
+    d = pi_design(bench, res.K_p, res.K_i, provenance="tuned", requirements={
+        "gm": args.gm, "pm": args.pm, "ms": args.ms, "crossover": args.crossover})
+    ver = verify(d, nonlinear=not args.no_verify, step=args.step, sine_omega=args.sine_omega)
     obj = res.to_dict()
-    # the paper's 1000 N, scaled to the bench's stall force (1000 N exactly on the paper's bench)
-    step = args.step if args.step is not None else paper_scaled_force(bench)
+    obj["models"] = {m: ver.figures[m] for m in ("secant", "jacobian", "sampled")}
     if not args.no_verify:
-        nl = verify_nonlinear(bench, res.K_p, res.K_i, step=step, sine_amplitude=step, sine_omega=args.sine_omega)
-        obj.update(nl.to_dict())
-    lines = [f"{bench.name}, {args.model} model: K_p = {res.K_p:.5g} [V/V], K_i = {res.K_i:.5g} [1/s]",
-             f"  GM {res.gain_margin_db:.3g} dB at {res.phase_crossover_rad_s:.4g} rad/s, "
-             f"PM {res.phase_margin_deg:.3g} deg at {res.gain_crossover_rad_s:.4g} rad/s, "
+        nl = dict(ver.figures["nonlinear"])
+        step = nl.pop("step_N")
+        obj.update(nl)
+    obj["verification"] = {"passed": ver.passed, "failures": ver.failures}
+    obj.update(d.stamp())
+    lines = [f"{bench.name}, {args.model} model: K_p = {res.K_p:.5g} [V/V], K_i = {res.K_i:.5g} [1/s], "
+             f"T_aw = {d.controller['T_aw']:.4g} s (derived)",
+             f"  GM {res.gain_margin_db:.4g} dB at {res.phase_crossover_rad_s:.4g} rad/s, "
+             f"PM {res.phase_margin_deg:.4g} deg at {res.gain_crossover_rad_s:.4g} rad/s, "
              f"bandwidth {res.bandwidth_hz:.3g} Hz, Ms {res.ms:.3g}"]
+    f = ver.figures[other]
+    lines.append(f"  on the {other} model: GM {f['gain_margin_db']:.4g} dB, PM {f['phase_margin_deg']:.4g} deg, "
+                 f"bandwidth {f['bandwidth_hz']:.3g} Hz")
     if not args.no_verify:
         lines.append(f"  nonlinear {step:.4g} N step: overshoot {obj['overshoot_pct']:.3g} %, settling "
                      f"{obj['settling_time_s']:.3g} s, IAE {obj['iae']:.4g} N s; sine {args.sine_omega:g} rad/s: "
                      f"RMS error {obj['sine_rms_error_N']:.4g} N")
+    lines += [r for r in ver.lines() if "FAIL" in r]
+    _write_design(args, d, ver, obj, lines)
     _out(args, obj, "\n".join(lines))
     return 0
+
+
+def _write_design(args, d, ver, obj: dict, lines: list) -> None:
+    """``tune --out DESIGN.toml``: the design with its verification (docs/design.md)."""
+    if getattr(args, "out", None) is None:
+        return
+    from ..design.record import write_design
+
+    write_design(d.with_verification(ver.to_dict()), args.out)
+    obj["design_file"] = str(args.out)
+    lines.append(f"  design written to {args.out} (check it with: pneuforce check {args.out})")
 
 
 def _tune_robust(args, bench) -> int:
@@ -275,9 +303,18 @@ def _tune_robust(args, bench) -> int:
         raise InputError("--robust designs to --gm and --pm; --ms and --crossover are the nominal design's")
     if args.probability is not None and args.robust_samples == 0:
         args.robust_samples = 400
-    d = robust_pi(load_uncertainty(args.robust, bench), args.gm, args.pm, samples=args.robust_samples,
-                  probability=args.probability)
+    unc = load_uncertainty(args.robust, bench)
+    d = robust_pi(unc, args.gm, args.pm, samples=args.robust_samples, probability=args.probability)
     s = d.summary()
+    from ..design.record import pi_design
+    from ..design.verify import verify
+
+    rec = pi_design(bench, d.robust["K_p"], d.robust["K_i"], provenance="robust", requirements={
+        "gm": args.gm, "pm": args.pm, "uncertainty": unc.source, "probability": args.probability,
+        "samples": args.robust_samples if args.probability is not None else None})
+    if getattr(args, "out", None) is not None:  # the design's worst plant by robust --worst-case's own search
+        ver = verify(rec, nonlinear=not args.no_verify)
+        s["verification"] = {"passed": ver.passed, "failures": ver.failures}
     if args.probability is None:
         lines = [f"{bench.name}: a PI for every plant of {args.robust} ({s['plants']} plants: the box's corners, the "
                  f"nominal{', samples' if args.robust_samples else ''})"]
@@ -290,6 +327,10 @@ def _tune_robust(args, bench) -> int:
                      f"GM {r['gm_nominal_db']:.3g} dB nominal, {r['gm_worst_db']:.3g} dB worst; PM "
                      f"{r['pm_nominal_deg']:.3g} deg nominal, {r['pm_worst_deg']:.3g} deg worst; targets met at "
                      f"{r['share_meeting_targets']:.1%} of the draws (95 % lower bound {r['share_lower_95']:.1%})")
+    s.update(rec.stamp())
+    if getattr(args, "out", None) is not None:
+        lines += [r for r in ver.lines() if "FAIL" in r]
+        _write_design(args, rec, ver, s, lines)
     _out(args, s, "\n".join(lines))
     return 0
 
@@ -333,6 +374,9 @@ def register_tune(sub) -> None:
     tp.add_argument("--sine-omega", type=number("--sine-omega", "rad/s", 0.0, 1e5, lo_open=True), default=10.0,
                     help="nonlinear check sine [rad/s]")
     tp.add_argument("--no-verify", action="store_true", help="skip the nonlinear check")
+    tp.add_argument("--out", type=output_file("--out", (".toml",)), default=None,
+                    help="write the design (DESIGN.toml: bench, controller, requirements, verification; "
+                    "docs/design.md)")
     tp.add_argument("--json", action="store_true")
     tp.set_defaults(func=_cmd_tune)
 

@@ -14,9 +14,12 @@ __all__ = ["register"]
 def _cmd_export(args) -> int:
     import dataclasses
 
-    from ..model.benchfile import load_bench
+    from ..design.record import is_design_file, load_design
 
-    bench = load_bench(args.bench)
+    design = load_design(args.bench)
+    if is_design_file(args.bench) and not args.plant:
+        return _export_design(args, design)
+    bench = design.bench
     if args.plant:
         from ..control.plant_export import export_plant
 
@@ -70,14 +73,54 @@ def _cmd_export(args) -> int:
         margins, warnings = sampled_pi_check(bench, ts, method)  # refuses a PI unstable at this rate
         for w in warnings:
             print(f"pneuforce export: warning: {w}", file=sys.stderr)
-        files = export_pi(bench, args.out, ts, method, overwrite=args.overwrite)
-        obj = {"bench": bench.name, "controller": "pi", "Ts_s": ts, "method": method,
+        files = export_pi(bench, args.out, ts, method, overwrite=args.overwrite, stamp=design.stamp())
+        obj = {"bench": bench.name, "controller": "pi", "Ts_s": ts, "method": method, **design.stamp(),
                "sampled_margins": {k: margins[k] for k in ("gain_margin_db", "phase_margin_deg",
                                                            "gain_crossover_rad_s", "max_pole_modulus")},
                "warnings": warnings, "files": [str(p) for p in files.values()]}
         text = (f"{bench.name}: the PI ({method}, Ts = {ts:g} s) in {args.out}: " + ", ".join(files)
                 + "; build with make")
     print(dumps(obj) if args.json else text)
+    return 0
+
+
+def _export_design(args, d) -> int:
+    """``export DESIGN.toml``: the design's controller with its own parameters and sample time -- nothing designed
+    again, nothing taken from flags (docs/design.md)."""
+    from ..design.record import PI_KINDS, SMC_KINDS
+
+    given = [f for f, v in (("--controller", args.controller), ("--ts", args.ts), ("--method", args.method),
+                            ("--spec", args.spec)) if v is not None]
+    if given:
+        raise InputError(f"{args.bench} is a design: its controller ({d.kind}), sample time and discretisation are "
+                         f"the design's; leave out {', '.join(given)} (or export the bench instead)")
+    if d.kind in PI_KINDS:
+        from ..control.export import export_pi
+        from ..control.tuning import sampled_pi_check
+
+        b = d.controlled_bench()
+        method = d.controller["method"]
+        margins, warnings = sampled_pi_check(b, d.Ts, method)  # refuses a PI unstable at this rate
+        for w in warnings:
+            print(f"pneuforce export: warning: {w}", file=sys.stderr)
+        files = export_pi(b, args.out, d.Ts, method, overwrite=args.overwrite, stamp=d.stamp())
+        obj = {"bench": b.name, "controller": d.kind, "Ts_s": d.Ts, "method": method, **d.stamp(),
+               "K_p": b.K_p, "K_i": b.K_i, "T_aw": b.T_aw,
+               "sampled_margins": {k: margins[k] for k in ("gain_margin_db", "phase_margin_deg",
+                                                           "gain_crossover_rad_s", "max_pole_modulus")},
+               "warnings": warnings, "files": [str(p) for p in files.values()]}
+        text = f"{d.source}: the PI ({method}, Ts = {d.Ts:g} s) of design {d.hash[:12]} in {args.out}: "
+    elif d.kind in SMC_KINDS:
+        from ..control.export_smc import export_smc
+
+        files = export_smc(d.smc_design(), d.bench, args.out, overwrite=args.overwrite, stamp=d.stamp())
+        obj = {"bench": d.bench.name, "controller": d.kind, "Ts_s": d.Ts, **d.stamp(),
+               "design": d.smc_design().to_dict(), "files": [str(p) for p in files.values()]}
+        text = f"{d.source}: the {d.kind} law (Ts = {d.Ts:g} s) of design {d.hash[:12]} in {args.out}: "
+    else:
+        raise InputError(f"{args.bench}: an MPC design is exported from its job spec (export BENCH --controller mpc "
+                         "--spec SPEC.toml); its export from the design file is not there yet")
+    print(dumps(obj) if args.json else text + ", ".join(files) + "; build with make")
     return 0
 
 
@@ -104,7 +147,8 @@ def _export_smc(args, bench) -> tuple[dict, str]:
 
 def register(sub) -> None:
     ep = sub.add_parser("export", help="the bench's controller as a self-contained C99 library")
-    ep.add_argument("bench")
+    ep.add_argument("bench", help="a bench (its own gains), or a design file (DESIGN.toml: its controller, "
+                    "parameters and sample time, docs/design.md)")
     ep.add_argument("--controller", choices=["pi", "mpc", "smc", "smc_st"], default=None,
                     help="the controller to export (pi, the default; mpc; or a sliding-mode law, designed as tune "
                     "--controller designs it)")

@@ -18,10 +18,10 @@ HANDFUL = 4
 def _cmd_robust(args) -> int:
     from ..analysis.robust import TARGETS, confirm_nonlinear, monte_carlo
     from ..analysis.worstcase import worst_case
-    from ..model.benchfile import load_bench
+    from ..design.record import bench_of
     from ..model.uncertainty import load_uncertainty
 
-    unc = load_uncertainty(args.uncertainty, load_bench(args.bench))
+    unc = load_uncertainty(args.uncertainty, bench_of(args.bench))
     if args.force is not None:
         unc.force = args.force
     targets = dict(TARGETS, **({"gain_margin_db": args.gm} if args.gm is not None else {}),

@@ -49,5 +49,17 @@ def tune_smc(args, bench, out) -> int:
         lines.append(f"  nonlinear {amp:.4g} N sine at {args.sine_omega:g} rad/s: RMS error {m['rms_error_N']:.4g} N, "
                      f"inside the layer {100 * c['inside_layer_fraction']:.0f} % of the time, command power above "
                      f"{c['hf_hz']:g} Hz {100 * c['hf_power_fraction']:.2g} %")
+    if getattr(args, "out", None) is not None:
+        from ..design.record import smc_design_record, write_design
+        from ..design.verify import verify
+
+        rec = smc_design_record(bench, d, provenance="tuned", requirements={"gm": args.gm, "pm": args.pm})
+        ver = verify(rec)
+        write_design(rec.with_verification(ver.to_dict()), args.out)
+        obj.update(rec.stamp())
+        obj["verification"] = {"passed": ver.passed, "failures": ver.failures}
+        obj["design_file"] = str(args.out)
+        lines += [r for r in ver.lines() if "FAIL" in r]
+        lines.append(f"  design written to {args.out} (check it with: pneuforce check {args.out})")
     out(args, obj, "\n".join(lines))
     return 0

@@ -6,12 +6,13 @@ __all__ = ["register", "spec_kinds", "bench_markdown", "specs_markdown"]
 
 
 def spec_kinds() -> dict:
-    """Every spec kind's schema by name: ``job`` (sweeps), ``mpc``, ``loadsim``."""
+    """Every spec kind's schema by name: ``job`` (sweeps), ``mpc``, ``loadsim``, ``design``."""
     from ..batch.sweep import SPEC as JOB
     from ..control.loadsim import SPEC as LOADSIM
     from ..control.mpc_runner import SPEC as MPC
+    from ..design.record import DESIGN_SPEC
 
-    return {s.name: s for s in (JOB, MPC, LOADSIM)}
+    return {s.name: s for s in (JOB, MPC, LOADSIM, DESIGN_SPEC)}
 
 
 def bench_markdown() -> str:
@@ -57,5 +58,5 @@ def _cmd_spec(args) -> int:
 
 def register(sub) -> None:
     sp = sub.add_parser("spec", help="the schema of a spec file kind: every key, its unit, range and default")
-    sp.add_argument("kind", choices=["job", "mpc", "loadsim", "bench", "all"])
+    sp.add_argument("kind", choices=["job", "mpc", "loadsim", "design", "bench", "all"])
     sp.set_defaults(func=_cmd_spec)

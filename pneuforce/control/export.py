@@ -32,7 +32,8 @@ from ..model.params import Bench
 from ..model.pi import discrete_pi_function
 from ..outputs import staged_folder
 
-__all__ = ["export_pi", "export_mpc", "DAQP_VERSION", "daqp_sources", "makefile", "c_string", "PRAGMA", "define_macro"]
+__all__ = ["export_pi", "export_mpc", "DAQP_VERSION", "daqp_sources", "makefile", "c_string", "PRAGMA", "define_macro",
+           "stamp_lines"]
 
 #: the DAQP release whose C sources are vendored in ``pneuforce/control/vendor/daqp`` (see its README)
 DAQP_VERSION = "0.11.0"
@@ -104,8 +105,12 @@ def _bench_params_header(bench: Bench, Ts: float, method: str, extra: tuple = ()
     return "\n".join(lines)
 
 
-def export_pi(bench: Bench, out_dir, Ts: float, method: str = "zoh", *, overwrite: bool = False) -> dict:
+def export_pi(bench: Bench, out_dir, Ts: float, method: str = "zoh", *, overwrite: bool = False,
+              stamp: dict | None = None) -> dict:
     """Write the C library of the bench's PI sampled at ``Ts`` [s] into ``out_dir``; returns the file paths.
+
+    ``stamp``: the design the PI is of (:meth:`~pneuforce.design.record.Design.stamp`: its hash and provenance),
+    written into the header.
 
     Examples
     --------
@@ -118,15 +123,24 @@ def export_pi(bench: Bench, out_dir, Ts: float, method: str = "zoh", *, overwrit
     if not (Ts > 0 and Ts <= 0.1):
         raise InputError(f"Ts = {Ts!r} s: allowed (0, 0.1] s")
     with staged_folder(out_dir, overwrite) as out:
-        _write_export_pi(bench, Ts, method, out)
+        _write_export_pi(bench, Ts, method, out, stamp)
         names = sorted(p.name for p in out.iterdir())
     return {n: Path(out_dir) / n for n in names}
 
 
-def _write_export_pi(bench, Ts, method, out: Path) -> None:
+def stamp_lines(stamp: dict | None) -> tuple:
+    """The header's lines naming the design an export is of (its hash and provenance; none without one)."""
+    if not stamp:
+        return ()
+    return (f"/* design: {c_string(stamp['design_hash'])} ({c_string(stamp['design_provenance'])}), from "
+            f"{c_string(stamp['design_source'])} (docs/design.md) */",
+            f'#define PF_DESIGN_HASH "{c_string(stamp["design_hash"])}"')
+
+
+def _write_export_pi(bench, Ts, method, out: Path, stamp: dict | None = None) -> None:
     """The files of :func:`export_pi`, written into ``out`` (a staging folder)."""
     name = _write_pi_core(out, method, bench.anti_windup)
-    (out / "bench_params.h").write_text(_bench_params_header(bench, Ts, method))
+    (out / "bench_params.h").write_text(_bench_params_header(bench, Ts, method, stamp_lines(stamp)))
 
     (out / "pneuforce_pi.h").write_text('''/* pneuforce: the bench's PI as a C99 library (generated). */
 #ifndef PNEUFORCE_PI_H

@@ -25,7 +25,7 @@ from ..analysis.operating import trim
 from ..model.params import Bench
 from ..model.plant import plant_for
 from ..outputs import staged_folder
-from .export import PRAGMA, c_string, define_macro, makefile
+from .export import PRAGMA, c_string, define_macro, makefile, stamp_lines
 from .smc import GAIN_NAMES, ROD_NAMES, SMCDesign, smc_law
 
 __all__ = ["export_smc", "smc_core_function"]
@@ -43,7 +43,7 @@ def smc_core_function(design: SMCDesign, bench: Bench, x_fix) -> ca.Function:
 
 
 def export_smc(design: SMCDesign, bench: Bench, out_dir, *, point_force: float = 0.0, x_fix=None,
-               overwrite: bool = False) -> dict:
+               overwrite: bool = False, stamp: dict | None = None) -> dict:
     """Write the C library of the sliding-mode law ``design`` for ``bench`` into ``out_dir``; ``x_fix`` (default:
     the trim holding ``point_force``) fills the model's unmeasured states. Returns the written file paths.
 
@@ -60,17 +60,17 @@ def export_smc(design: SMCDesign, bench: Bench, out_dir, *, point_force: float =
     if x_fix is None:
         x_fix = trim(bench, point_force, loop="open").x
     with staged_folder(out_dir, overwrite) as out:
-        _write(design, bench, np.asarray(x_fix, float), out)
+        _write(design, bench, np.asarray(x_fix, float), out, stamp)
         names = sorted(p.name for p in out.iterdir())
     return {n: Path(out_dir) / n for n in names}
 
 
-def _params_header(design: SMCDesign, bench: Bench, f: ca.Function) -> str:
+def _params_header(design: SMCDesign, bench: Bench, f: ca.Function, stamp: dict | None = None) -> str:
     g = dict(zip(GAIN_NAMES, design.gains().tolist(), strict=True))
     lines = ["/* pneuforce: the sliding-mode law's numbers, generated; do not edit. */", "#ifndef PF_SMC_PARAMS_H",
              "#define PF_SMC_PARAMS_H", f"/* bench: {c_string(bench.name)} ({c_string(bench.source)}) */",
              f"/* law: {design.variant} (docs/controllers.md K7), designed as docs/controllers.md K8 states; the "
-             "numbers below are built into pf_smc_core.c, listed here for the reader */"]
+             "numbers below are built into pf_smc_core.c, listed here for the reader */", *stamp_lines(stamp)]
     units = {"Ts": "s", "lam": "1/s", "k": "N/s", "phi": "N", "st": "-", "alpha_min": "N^0.5/s",
              "alpha_max": "N^0.5/s", "beta_ratio": "1/s", "mu": "N", "adapt_rate": "N^0.5/s^2", "friction": "-",
              "v_brk_ff": "m/s"}
@@ -83,14 +83,14 @@ def _params_header(design: SMCDesign, bench: Bench, f: ca.Function) -> str:
     return "\n".join(lines)
 
 
-def _write(design: SMCDesign, bench: Bench, x_fix: np.ndarray, out: Path) -> None:
+def _write(design: SMCDesign, bench: Bench, x_fix: np.ndarray, out: Path, stamp: dict | None = None) -> None:
     f = smc_core_function(design, bench, x_fix)
     cg = ca.CodeGenerator("pf_smc_core", {"with_header": True, "casadi_real": "double", "casadi_int": "int"})
     cg.add(f)
     cg.generate(str(out) + "/")
     core = out / "pf_smc_core.c"
     core.write_text(PRAGMA + core.read_text())
-    (out / "bench_params.h").write_text(_params_header(design, bench, f))
+    (out / "bench_params.h").write_text(_params_header(design, bench, f, stamp))
     _write_api(f.name(), out)
     (out / "Makefile").write_text(makefile("sliding-mode law", "pneuforce_smc", "pneuforce_smc.c pf_smc_core.c",
                                            "pneuforce_smc.h pf_smc_core.h bench_params.h"))

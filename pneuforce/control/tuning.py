@@ -293,8 +293,11 @@ CONFIRM_OMEGA = np.logspace(-5, 5, 6000)
 
 
 def _holds(m: dict, gm, pm, ms) -> bool:
-    return ((gm is None or m["gain_margin_db"] >= gm) and (pm is None or m["phase_margin_deg"] >= pm)
-            and (ms is None or m["ms"] <= ms) and m["gain_margin_db"] > 0 and m["phase_margin_deg"] > 0)
+    """The confirmed margins meet the targets, and the loop crosses over at all (a gain so small that ``|L| < 1``
+    down to 1e-5 rad/s has an infinite phase margin and no bandwidth: no design)."""
+    return (math.isfinite(m["gain_crossover_rad_s"]) and (gm is None or m["gain_margin_db"] >= gm)
+            and (pm is None or m["phase_margin_deg"] >= pm) and (ms is None or m["ms"] <= ms)
+            and m["gain_margin_db"] > 0 and m["phase_margin_deg"] > 0)
 
 
 def hold_targets(loops, K_p: float, K_i: float, *, gm=None, pm=None, ms=None, halvings: int = 30) -> float:

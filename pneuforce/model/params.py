@@ -381,6 +381,17 @@ class Bench:
             raise InputError(f"x_rod = {x[k]:.6g} m{at} leaves the stroke; allowed [-{half:g}, {half:g}] m "
                              f"(L = {self.L:g} m)")
 
+    def restated(self, provenance: Mapping[str, str], notes: Mapping[str, str] | None = None) -> Bench:
+        """A copy whose ``provenance`` (and ``notes``) of the named parameters are replaced, the values unchanged:
+        a design's tuned gains are labelled ``tuned``, not with the bench file's provenance of the gains it had."""
+        bad = [p for p in provenance.values() if p not in PROVENANCES]
+        if bad:
+            raise InputError(f"provenance {bad[0]!r}: must be one of {', '.join(PROVENANCES)}")
+        new = copy.copy(self)
+        object.__setattr__(new, "provenance", {**self.provenance, **provenance})
+        object.__setattr__(new, "notes", {**self.notes, **(notes or {})})
+        return new
+
     def replace(self, **changes: Any) -> Bench:
         """A validated copy with some values changed (SI, or ``"<number> <unit>"``)."""
         parsed = {}
