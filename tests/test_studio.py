@@ -3,6 +3,7 @@ what the API gives for the same gains, answers a changed gain, runs the nonlinea
 back, and answers a bad value in place with the command line's message (docs/studio.md)."""
 
 import json
+import re
 import shutil
 import socket
 import subprocess
@@ -164,6 +165,13 @@ def test_the_nonlinear_step_runs_from_the_page(server, browser):
     F = np.array(_until(lambda: (f := _source(d, "step", "F_e")) and len(f) > 10 and f))
     ref = Design.of(load_bench("bertolino2025")).step(1000.0)
     np.testing.assert_allclose(F, ref["F_e"], rtol=1e-9, atol=1e-6)
+    # the overshoot the page states is tune's own figure for the same gains (tune's nonlinear check)
+    from pneuforce.control.tuning import verify_nonlinear
+
+    b = load_bench("bertolino2025")
+    text = d.execute_script(FIND + "return inner('pf-run-status', '#pf-run-done').textContent;")
+    shown = float(re.search(r"overshoot ([0-9.eE+-]+) %", text).group(1))
+    assert shown == pytest.approx(verify_nonlinear(b, b.K_p, b.K_i).overshoot_pct, rel=1e-3)
 
 
 def test_a_saved_bench_loads_back_and_a_bad_value_is_answered_in_place(server, browser, tmp_path):

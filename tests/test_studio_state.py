@@ -26,7 +26,7 @@ def test_the_design_saves_a_bench_that_loads_back(bench, tmp_path):
     targets in the note and the tracking time rewritten by K4's rule; the rest of the file kept."""
     d = Design.of(bench)
     d.design(gm=10.0, pm=60.0)
-    r = tune_pi(loop_model(bench, "secant"), gm=10.0, pm=60.0)
+    r = tune_pi(loop_model(bench, "secant"), gm=10.0, pm=60.0, also=(loop_model(bench, "jacobian"),))
     assert (d.K_p, d.K_i) == (r.K_p, r.K_i)
     p = tmp_path / "tuned.toml"
     p.write_bytes(d.bench_toml())
@@ -127,3 +127,27 @@ def test_the_load_simulation_on_request_is_loadsims_and_stops_between_controller
     spec = load_loadsim_spec(synthesis_dir() / "loadsim_sine_20mm_1Hz.toml")
     ref = run_loadsim(dataclasses.replace(spec, bench=bench, duration=0.6, settle=0.2, controllers=("pi",)))
     assert r["pi"]["rms_N"] == ref.summary()["controllers"][0]["surplus_rms_N"]
+
+
+def test_after_a_gain_change_every_view_runs_the_derived_tracking_time(bench):
+    """Issue 43: the step, the load simulation and the export took the bench's old T_aw after a gain change. Now
+    every view runs the design record's bench: T_aw = K_p/K_i (computed here), the export's header carries it with
+    provenance ``derived``, the gains ``edited``, and the design's hash; the step's overshoot is tune's figure
+    (verify_nonlinear, the command's check) for the same gains."""
+    import re
+
+    from pneuforce.control.tuning import verify_nonlinear
+
+    d = Design.of(bench)
+    assert d.current().T_aw == bench.T_aw  # the bench's own gains: its own tracking time
+    d.set_value("K_p", 12.0)
+    d.set_value("K_i", 400.0)
+    assert d.current().T_aw == pytest.approx(12.0 / 400.0, rel=1e-12)
+    with zipfile.ZipFile(io.BytesIO(d.export_zip())) as z:
+        h = z.read("pi/bench_params.h").decode()
+    taw = float(re.search(r"#define PF_T_AW (\S+) /\* T_aw \[s\], derived", h).group(1))
+    assert taw == pytest.approx(12.0 / 400.0, rel=1e-12)
+    assert re.search(r"PF_K_P 12\.0 .*edited", h) and d.record().hash in h
+    step = d.step(1000.0)
+    ref = verify_nonlinear(bench, 12.0, 400.0)  # its default tracking time: the gains' K_p/K_i
+    assert step["overshoot_pct"] == pytest.approx(ref.overshoot_pct, rel=1e-3)

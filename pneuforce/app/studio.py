@@ -300,8 +300,10 @@ class Studio:
 
         tic = time.perf_counter()
         r = self.state.step(float(self.step_size.value or 1000.0))
-        self._push(lambda: self._show_run("step", self.step_source, {k: v.tolist() for k, v in r.items()}))
-        return f"step of {self.step_size.value:g} N: F_e at 1 s {r['F_e'][-1]:.5g} N, computed in " \
+        curves = {k: r[k].tolist() for k in ("t", "F_set", "F_e")}
+        self._push(lambda: self._show_run("step", self.step_source, curves))
+        return f"step of {self.step_size.value:g} N: overshoot {r['overshoot_pct']:.4g} %, settling " \
+               f"{r['settling_time_s']:.3g} s, F_e at {r['t'][-1]:g} s {r['F_e'][-1]:.5g} N, computed in " \
                f"{time.perf_counter() - tic:.2f} s"
 
     def _do_sine(self) -> str:

@@ -81,10 +81,24 @@ class Design:
     K_p: float
     K_i: float
     targets: dict = field(default_factory=lambda: {"gm": 10.0, "pm": 60.0, "ms": None, "crossover": None})
+    provenance: str = "edited"
 
     @classmethod
     def of(cls, bench: Bench) -> Design:
         return cls(bench, float(bench.K_p), float(bench.K_i))
+
+    def record(self):
+        """The design in memory as the toolkit's design record (docs/design.md): the bench's own PI while the gains
+        are the bench's, else the gains with the tracking time derived from them (the one rule,
+        :func:`~pneuforce.design.record.pi_parameters`) and the page's targets as requirements. Every view and the
+        export run :meth:`current`, its bench."""
+        from ..design.record import design_from_bench, pi_design
+
+        if (self.K_p, self.K_i) == (self.bench.K_p, self.bench.K_i):
+            return design_from_bench(self.bench)
+        t = self.targets
+        return pi_design(self.bench, self.K_p, self.K_i, provenance=self.provenance, requirements={
+            "gm": t.get("gm"), "pm": t.get("pm"), "ms": t.get("ms"), "crossover": t.get("crossover")})
 
     def set_value(self, key: str, value: float) -> None:
         """One bench value [SI] or gain; a value the bench refuses raises the bench's own error (the CLI's
@@ -94,12 +108,16 @@ class Design:
                 raise InputError(f"{key} = {value!r}: must be a finite number >= 0")
             if key == "K_p" and value == 0 and self.K_i == 0:
                 raise InputError("K_p = 0 with K_i = 0: the loop has no controller")
-        self.bench = self.bench.replace(**{key: value})  # ParameterError with the key, the unit and the range
-        if key in ("K_p", "K_i"):
+        checked = self.bench.replace(**{key: value})  # ParameterError with the key, the unit and the range
+        if key in ("K_p", "K_i"):  # the design's gains; the bench keeps its own (record() compares with them)
             setattr(self, key, float(value))
+            self.provenance = "edited"
+        else:
+            self.bench = checked
 
     def current(self) -> Bench:
-        return self.bench.replace(K_p=self.K_p, K_i=self.K_i)
+        """The bench every view runs: the design record's (:meth:`record`), its PI and tracking time in it."""
+        return self.record().controlled_bench()
 
     def linear(self) -> dict:
         """The live views: per model (secant, Jacobian) its margins, crossovers, bandwidth, Ms and the Bode data of
@@ -124,17 +142,21 @@ class Design:
         from ..control.tuning import tune_pi
 
         self.targets = {"gm": gm, "pm": pm, "ms": ms, "crossover": crossover}
-        res = tune_pi(loop_model(self.bench, model), gm=gm, pm=pm, ms=ms, crossover=crossover)
+        other = "jacobian" if model == "secant" else "secant"  # the targets held on both models, as tune holds them
+        res = tune_pi(loop_model(self.bench, model), gm=gm, pm=pm, ms=ms, crossover=crossover,
+                      also=(loop_model(self.bench, other),))
         self.K_p, self.K_i = float(res.K_p), float(res.K_i)
+        self.provenance = "tuned"
         return res.to_dict()
 
-    def step(self, size: float = 1000.0, duration: float = 1.0) -> dict:
-        """The nonlinear step of ``size`` [N] on IDAS: times, setpoint and load-cell force."""
-        from ..analysis.simulate import simulate
-        from ..model.signals import RodStill, Scenario, Step
+    def step(self, size: float = 1000.0, duration: float = 1.5) -> dict:
+        """The nonlinear step of ``size`` [N] on IDAS: times, setpoint and load-cell force, and its overshoot [%]
+        and settling time [s] -- ``tune``'s own step (:func:`~pneuforce.control.tuning.step_response`)."""
+        from ..control.tuning import step_response
 
-        res = simulate(self.current(), Scenario(Step(size, 0.0, 0.01, 1e-3), RodStill()), duration)
-        return {"t": np.asarray(res.t), "F_set": np.asarray(res["F_set"]), "F_e": np.asarray(res["F_e"])}
+        res, overshoot, settle, _ = step_response(self.current(), size, duration=duration)
+        return {"t": np.asarray(res.t), "F_set": np.asarray(res["F_set"]), "F_e": np.asarray(res["F_e"]),
+                "overshoot_pct": overshoot, "settling_time_s": settle}
 
     def sine_stream(self, omegas, amplitude: float = 1000.0, cancelled=lambda: False, progress=lambda k, n: None):
         """Fig. 6 at ``omegas`` [rad/s], one frequency at a time (stopping between them when ``cancelled()``):
@@ -194,7 +216,8 @@ class Design:
         from ..control.export import export_pi
 
         with tempfile.TemporaryDirectory() as tmp:
-            files = export_pi(self.current(), Path(tmp) / "pi", Ts)
+            d = self.record()
+            files = export_pi(self.current(), Path(tmp) / "pi", Ts, stamp=d.stamp())
             buf = io.BytesIO()
             with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
                 for name, path in sorted(files.items()):

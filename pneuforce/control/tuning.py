@@ -29,7 +29,8 @@ from .schema import TARGET_FIELDS
 
 __all__ = ["TuningError", "LoopResponse", "batch_margins", "tune_pi", "TuningResult", "verify_nonlinear",
            "check_targets", "TARGET_RANGES", "TARGET_FIELDS", "sampled_pi_check", "below_targets",
-           "NonlinearMetrics", "confirmed_margins", "hold_targets", "CONFIRM_OMEGA"]
+           "NonlinearMetrics", "confirmed_margins", "hold_targets", "CONFIRM_OMEGA", "step_response", "STEP_TIME",
+           "STEP_DT"]
 
 
 class TuningError(PneuforceError, ValueError):
@@ -502,7 +503,7 @@ def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offse
     True
     """
     from ..analysis.simulate import simulate
-    from ..model.signals import Scenario, Sine, Step
+    from ..model.signals import Scenario, Sine
 
     t_end = renamed("t_end", "duration", t_end, duration, "verify_nonlinear")
     t_end = 1.5 if t_end is None else t_end
@@ -510,16 +511,7 @@ def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offse
         same = (kp, ki) == (bench.K_p, bench.K_i)
         t_aw = bench.T_aw if same or not ki > 0 else tracking_time(kp, ki)
     b = bench.replace(K_p=kp, K_i=ki, T_aw=t_aw)
-    t0 = 0.01
-    res = simulate(b, Scenario(Step(final=offset + step, initial=offset, t_step=t0)), t_end, dt=5e-4)
-    t, F = res.t, res["F_e"] - offset
-    ref = res["F_set"] - offset
-    peak = np.max(F) if step > 0 else np.min(F)
-    overshoot = max(0.0, (peak - step) / step * 100.0)
-    outside = np.nonzero(np.abs(F - step) > band * abs(step))[0]
-    settle = float(t[outside[-1] + 1] - t0) if outside.size and outside[-1] + 1 < t.size else (
-        math.inf if outside.size else 0.0)
-    iae = float(np.trapezoid(np.abs(ref - F), t))
+    res, overshoot, settle, iae = step_response(b, step, offset=offset, duration=t_end, band=band)
     period = 2 * np.pi / sine_omega
     n_per = max(3, int(np.ceil(0.6 / period)) + 2)
     ts = np.linspace(0, n_per * period, n_per * 128 + 1)
@@ -531,7 +523,32 @@ def verify_nonlinear(bench, kp: float, ki: float, *, step: float = 1000.0, offse
     H = fundamental(tt, y, sine_omega) / fundamental(tt, sine_amplitude * np.sin(sine_omega * tt), sine_omega)
     return NonlinearMetrics(overshoot, settle, iae, sine_omega, float(np.sqrt(np.mean(e**2))),
                             float(20 * np.log10(abs(H))), float(np.degrees(np.angle(H))),
-                            float(step - F[-1]))
+                            float(step - (res["F_e"][-1] - offset)))
+
+
+#: the nonlinear step's time [s] and output step [s] (tune's check, the design's verification, the studio's step)
+STEP_TIME, STEP_DT = 0.01, 5e-4
+
+
+def step_response(bench, step: float = 1000.0, *, offset: float = 0.0, duration: float = 1.5, band: float = 0.02):
+    """The closed-loop step of the nonlinear plant as every front shows it: ``(result, overshoot [%], settling
+    time [s] into +-``band`` of the step, IAE [N s])`` for a ``step`` [N] from ``offset`` at :data:`STEP_TIME` on a
+    :data:`STEP_DT` grid, the bench's own PI (its gains and its ``T_aw``). ``tune``'s check, a design's
+    verification and the studio's step are this one run."""
+    from ..analysis.simulate import simulate
+    from ..model.signals import Scenario, Step
+
+    t0 = STEP_TIME
+    res = simulate(bench, Scenario(Step(final=offset + step, initial=offset, t_step=t0)), duration, dt=STEP_DT)
+    t, F = res.t, res["F_e"] - offset
+    ref = res["F_set"] - offset
+    peak = np.max(F) if step > 0 else np.min(F)
+    overshoot = max(0.0, (peak - step) / step * 100.0)
+    outside = np.nonzero(np.abs(F - step) > band * abs(step))[0]
+    settle = float(t[outside[-1] + 1] - t0) if outside.size and outside[-1] + 1 < t.size else (
+        math.inf if outside.size else 0.0)
+    iae = float(np.trapezoid(np.abs(ref - F), t))
+    return res, float(overshoot), settle, iae
 
 
 def sampled_pi_check(bench, Ts: float, method: str = "zoh") -> tuple[dict, list[str]]:

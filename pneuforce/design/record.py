@@ -211,8 +211,8 @@ class Design:
             return self.bench
         b = self.bench.replace(K_p=c["K_p"], K_i=c["K_i"], T_aw=c["T_aw"], anti_windup=c["anti_windup"])
         prov = "tuned" if self.provenance in ("tuned", "robust", "sized") else self.provenance
-        if prov in ("bench", "edited"):
-            prov = None  # the bench's own gains, or edited ones: the bench's provenance kept for unchanged values
+        if prov == "bench" or (c["K_p"], c["K_i"], c["T_aw"]) == (self.bench.K_p, self.bench.K_i, self.bench.T_aw):
+            prov = None  # the bench's own gains: the bench file's provenance of them stands
         stamp = {k: ("derived" if k in c["derived"] else prov) for k in ("K_p", "K_i", "T_aw")}
         stamp = {k: v for k, v in stamp.items() if v is not None and v in BENCH_PROVENANCES}
         notes = {k: f"design {self.hash[:12]} ({self.provenance})" for k in stamp}

@@ -52,7 +52,7 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'pneuforce.model.params' has no attribute {name!r}")
 
 #: where a value comes from; "catalogue": a component data sheet
-PROVENANCES = ("table-1", "paper", "catalogue", "derived", "assumed", "fitted", "tuned")
+PROVENANCES = ("table-1", "paper", "catalogue", "derived", "assumed", "fitted", "tuned", "edited")
 INF = math.inf
 
 
