@@ -49,7 +49,11 @@ class RodSineSweep(RodMotion):
 
     def exprs(self, t, theta):
         A, f0, f1, T, off, ramp = (theta[k] for k in range(6))
-        tc = ca.fmin(t, T)
+        # the chirp up to and including T (left-continuous there), the held frequency after: the acceleration steps
+        # by A 2 pi (f1 - f0)/T cos(phi) at T, and a period ending at T -- a run as long as its sweep -- must see the
+        # chirp's own derivatives at its end (fmin's derivative at t = T is the mean of both sides: the last sample
+        # period then met a jump at its last stage, which neither Radau nor IDAS could step onto; issue 43)
+        tc = ca.if_else(t <= T, t, T)
         phase = 2 * math.pi * (f0 * tc + 0.5 * (f1 - f0) / T * tc**2) + 2 * math.pi * f1 * (t - tc)
         # a C2 fade-in (6 s^5 - 15 s^4 + 10 s^3): the acceleration stays continuous, so the algebraic force
         # of Eq. (6) has no jump for the integrator to stop at
