@@ -56,11 +56,11 @@ def test_the_margins_agree_with_python_control_and_move_with_a_gain_as_the_close
     assert mg["phase_crossover_rad_s"] == pytest.approx(wpc, rel=2e-3)
     assert mg["stable"] and mg["fixed_modes_on_unit_circle"] >= 0
     k = 1.5
-    hot = mpc_margins(m, s, plant=replace(m, B=m.B * k))
+    hot = mpc_margins(m, s, plant=replace(m, B=m.B * k, Bc=m.Bc * k))
     assert hot["gain_margin_db"] == pytest.approx(mg["gain_margin_db"] - 20 * np.log10(k), abs=0.02)
     assert hot["phase_crossover_rad_s"] == pytest.approx(mg["phase_crossover_rad_s"], rel=2e-3)
     k_over = 10 ** ((mg["gain_margin_db"] + 1.0) / 20)
-    assert not mpc_margins(m, s, plant=replace(m, B=m.B * k_over))["stable"]
+    assert not mpc_margins(m, s, plant=replace(m, B=m.B * k_over, Bc=m.Bc * k_over))["stable"]
 
 
 def test_the_runner_and_the_export_state_the_mpcs_margins(model, bench, tmp_path, capsys):

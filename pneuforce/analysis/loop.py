@@ -34,7 +34,8 @@ from .secant import (
     secant_plant_tf,
 )
 
-__all__ = ["sampled_loop", "sampled_margins", "LoopModel", "pi_controller", "delay_model", "secant_loop",
+__all__ = ["sampled_loop", "sampled_margins", "zoh_delayed", "sampled_stability", "loop_delay_split", "STABILITY_TOL",
+           "LoopModel", "pi_controller", "delay_model", "secant_loop",
            "jacobian_loop", "loop_model"]
 
 MODELS = ("secant", "jacobian", "secant_jacobian")
@@ -191,13 +192,91 @@ def loop_model(bench: Bench, model: str = "secant", point: OperatingPoint | None
     raise InputError(f"model = {model!r}: must be one of {', '.join(MODELS)}")
 
 
+#: a sampled closed loop is stable when every pole it moves lies this far inside the unit circle (a pole within
+#: 1e-9 of the circle is marginal: the same rule for the PI, the MPC and the sliding-mode law)
+STABILITY_TOL = 1e-9
+
+
+def loop_delay_split(delay: float, Ts: float) -> tuple[int, float]:
+    """``(whole, frac)`` with ``delay = whole Ts + frac``, ``0 <= frac < Ts`` [s] (a fraction within 1e-9 of a
+    sample is none: the delay is then whole samples). The sampled runner and the discrete loops split alike."""
+    whole = int(np.floor(delay / Ts + 1e-9))
+    frac = float(delay - whole * Ts)
+    return whole, (frac if frac > 1e-9 * Ts else 0.0)
+
+
+def zoh_delayed(A, B, C, D, Ts: float, delay: float) -> control.StateSpace:
+    """The continuous plant ``x' = A x + B u(t - delay)``, ``y = C x + D u(t - delay)`` behind a zero-order hold at
+    ``Ts``, discretised exactly (Astrom and Wittenmark, *Computer-Controlled Systems*, 3rd ed., sec. 2.3): with
+    ``delay = whole Ts + frac``, over a sample the input ``u_{k-whole-1}`` acts for ``frac`` and ``u_{k-whole}`` for
+    the rest, so ``x_{k+1} = Phi x_k + Gamma_1 u_{k-whole-1} + Gamma_0 u_{k-whole}``, the past inputs kept in a shift
+    register of the state. The loop delay every sampled controller sees (docs/controllers.md K10)."""
+    import scipy.linalg
+
+    A, B, C, D = (np.atleast_2d(np.asarray(x, float)) for x in (A, B, C, D))
+    n, nu = A.shape[0], B.shape[1]
+    whole, frac = loop_delay_split(float(delay), float(Ts))
+
+    def phi_gamma(h):
+        M = np.zeros((n + nu, n + nu))
+        M[:n, :n], M[:n, n:] = A, B
+        E = scipy.linalg.expm(M * h)
+        return E[:n, :n], E[:n, n:]
+
+    Phi, G_full = phi_gamma(Ts)
+    if frac:
+        Phi_a, G0 = phi_gamma(Ts - frac)
+        G1 = Phi_a @ phi_gamma(frac)[1]
+    else:
+        G0, G1 = G_full, None
+    terms = [(whole, G0)] + ([(whole + 1, G1)] if G1 is not None else [])  # (inputs ago, its matrix)
+    depth = max(j for j, _ in terms)
+    if depth == 0:
+        return control.ss(Phi, G0, C, D, Ts)
+    N = n + depth * nu  # state [x; u_{k-1}; ...; u_{k-depth}]
+    Ad, Bd = np.zeros((N, N)), np.zeros((N, nu))
+    Ad[:n, :n] = Phi
+    for j, G in terms:
+        if j == 0:
+            Bd[:n] = G
+        else:
+            Ad[:n, n + (j - 1) * nu:n + j * nu] = G
+    Bd[n:n + nu] = np.eye(nu)  # u_{k-1}+ = u_k
+    for j in range(1, depth):  # u_{k-j-1}+ = u_{k-j}
+        Ad[n + j * nu:n + (j + 1) * nu, n + (j - 1) * nu:n + j * nu] = np.eye(nu)
+    Cd, Dd = np.hstack([C, np.zeros((C.shape[0], depth * nu))]), np.zeros((C.shape[0], nu))
+    lag = whole + (1 if frac else 0)  # the feedthrough acts with the input that is applied at the sample
+    if np.any(D):
+        if lag == 0:
+            Dd = D
+        else:
+            Cd[:, n + (lag - 1) * nu:n + lag * nu] += D
+    return control.ss(Ad, Bd, Cd, Dd, Ts)
+
+
+def sampled_stability(L, A_plant=None) -> dict:
+    """The one stability test of a sampled loop (PI, MPC, sliding-mode law): the poles of the closed loop
+    ``L/(1 + L)``; a mode of the plant (state matrix ``A_plant``) on the unit circle that the loop leaves where it
+    is (the chambers' common pressure of a blocked rod: the force does not see it) is not the controller's to move
+    and does not count. ``stable`` when every pole it moves is :data:`STABILITY_TOL` inside the circle."""
+    poles = np.linalg.eigvals(np.asarray(control.feedback(L, 1).A, float))
+    fixed = np.zeros(poles.size, bool)
+    if A_plant is not None and poles.size:
+        open_poles = np.linalg.eigvals(np.asarray(A_plant, float))
+        fixed = np.array([abs(p) >= 1.0 - 1e-6 and np.min(np.abs(open_poles - p)) < 1e-6 for p in poles], bool)
+    moved = poles[~fixed]
+    rho = float(np.max(np.abs(moved))) if moved.size else 0.0
+    return {"max_pole_modulus": rho, "fixed_modes_on_unit_circle": int(fixed.sum()),
+            "stable": bool(rho < 1.0 - STABILITY_TOL)}
+
+
 def sampled_loop(loop: LoopModel, Ts: float, method: str = "zoh") -> control.StateSpace:
     """The loop with the bench's PI sampled at ``Ts`` [s], broken at the valve input (docs/controllers.md K2).
 
     ``C(z)`` is the discrete PI of :mod:`pneuforce.model.pi` (``zoh``: ``K_p + K_i Ts/(z - 1)``; ``tustin``:
-    ``K_p + K_i (Ts/2)(z + 1)/(z - 1)``); the valve, the plant and the loop delay ``tau_d`` are seen through the
-    D/A converter's zero-order hold (``c2d``, which adds the half-sample lag). ``tau_d`` stands for the
-    acquisition, computation and output delays, as in the continuous loop.
+    ``K_p + K_i (Ts/2)(z + 1)/(z - 1)``); the valve and the plant are seen through the D/A converter's zero-order
+    hold with the loop delay ``tau_d`` exactly (:func:`zoh_delayed`, the delay the sampled runner applies).
+    ``tau_d`` stands for the acquisition, computation and output delays, as in the continuous loop.
     """
     if not (Ts > 0 and math.isfinite(Ts)):
         raise InputError(f"Ts = {Ts!r} s: must be a finite number > 0")
@@ -208,18 +287,19 @@ def sampled_loop(loop: LoopModel, Ts: float, method: str = "zoh") -> control.Sta
         C = control.tf([b.K_p + b.K_i * Ts / 2, b.K_i * Ts / 2 - b.K_p], [1.0, -1.0], Ts)
     else:
         raise InputError(f"method = {method!r}: 'zoh' or 'tustin'")
-    Gd = control.c2d(control.series(loop.delay, loop.plant[1, 0]), Ts, "zoh")
+    P = loop.plant[1, 0]
+    Gd = zoh_delayed(P.A, P.B, P.C, P.D, Ts, b.tau_d)
     return control.series(control.tf2ss(C), Gd)
 
 
 def sampled_margins(loop: LoopModel, Ts: float, method: str = "zoh") -> dict:
     """The margins of :func:`sampled_loop` (on a grid to just below the Nyquist frequency ``pi/Ts``) and whether
-    its closed loop is stable (every pole inside the unit circle; ``max_pole_modulus``)."""
+    its closed loop is stable (:func:`sampled_stability`: ``max_pole_modulus``, ``stable``)."""
     from .freqresp import loop_margins
 
     L = sampled_loop(loop, Ts, method)
     w = np.logspace(-2, np.log10(0.999 * math.pi / Ts), 4000)
     m = loop_margins(L, w).to_dict()
-    poles = np.linalg.eigvals(np.asarray(control.feedback(L, 1).A, float))
-    rho = float(np.max(np.abs(poles))) if poles.size else 0.0
-    return {**m, "Ts_s": Ts, "method": method, "max_pole_modulus": rho, "stable": rho < 1.0}
+    P = loop.plant[1, 0]
+    st = sampled_stability(L, zoh_delayed(P.A, P.B, P.C, P.D, Ts, loop.bench.tau_d).A)
+    return {**m, "Ts_s": Ts, "method": method, "delay_s": float(loop.bench.tau_d), **st}

@@ -87,6 +87,25 @@ class DiscreteModel:
     state_names: tuple
     bench: Bench = field(repr=False)
     Bv: np.ndarray | None = None
+    #: the continuous model the ZOH model was made from (scaled states, input V/V_max, measurements' rows as Cy's),
+    #: before the unobservable part is dropped: the sampled loops discretise it again with the loop delay
+    #: (:func:`~pneuforce.analysis.loop.zoh_delayed`)
+    Ac: np.ndarray | None = field(default=None, repr=False)
+    Bc: np.ndarray | None = field(default=None, repr=False)
+    Cyc: np.ndarray | None = field(default=None, repr=False)
+
+    def delayed_plant(self, delay: float | None = None):
+        """The plant from the command (``V/V_max``) to the measurements ``(F_m, P1, P2)`` (kN, bar) behind the
+        hold with the loop delay (default: the bench's ``tau_d``), exactly (:func:`~pneuforce.analysis.loop.
+        zoh_delayed`); without the continuous model, the ZOH model itself."""
+        import control
+
+        from ..analysis.loop import zoh_delayed
+
+        delay = self.bench.tau_d if delay is None else delay
+        if self.Ac is None:
+            return control.ss(self.A, self.B[:, None], self.Cy, np.zeros((self.Cy.shape[0], 1)), self.Ts)
+        return zoh_delayed(self.Ac, self.Bc[:, None], self.Cyc, np.zeros((self.Cyc.shape[0], 1)), self.Ts, delay)
 
 
 def discrete_model(bench: Bench, settings: MPCSettings = MPCSettings()) -> DiscreteModel:
@@ -117,9 +136,10 @@ def discrete_model(bench: Bench, settings: MPCSettings = MPCSettings()) -> Discr
     Ad, (Bd, Bvd), (Cf, Cy), kept = observable_part(Ad, [Bd, Bvd], [Cf, Cy])
     if kept < n:  # e.g. a regulated supply behind a closed valve: states the measurements never see
         names = tuple(f"mode{k + 1}" for k in range(kept))
+    Cy_full = np.vstack([C[1] / F_SCALE, C[2] / P_SCALE, C[3] / P_SCALE])
     return DiscreteModel(Ad, Bd, Cf, Cy, Cy[1:], pt.x.copy(), float(pt.inputs["V_ref"]),
                          float(outs["F_e"]), np.array([outs["P1"], outs["P2"]]), S, bench.V_max, settings.Ts,
-                         names, pt.bench, Bvd)
+                         names, pt.bench, Bvd, A, B, Cy_full)
 
 
 def observable_part(A, Bs, Cs, tol: float = 1e-10):

@@ -7,8 +7,9 @@ time update with the applied command) and the first move of the unconstrained fi
 command). Written as a discrete state space from the measurements ``(F_m, P1, P2)`` to the valve command and put
 in series with the MPC's own ZOH model of the plant, it gives the loop broken at the valve input, whose margins
 and closed-loop poles say whether the MPC, away from its limits, keeps the loop stable at ``Ts`` and how far from
-the edge. The command is applied at the sample (as in the runner's loop); the half-sample lag of the hold is in
-the ZOH model.
+the edge. The command reaches the valve the bench's loop delay after the sample, as in the runner's loop: the plant
+is the MPC's continuous model behind the hold with that delay (:func:`~pneuforce.analysis.loop.zoh_delayed`), and
+stability is the toolkit's one rule for sampled loops (:func:`~pneuforce.analysis.loop.sampled_stability`).
 """
 
 from __future__ import annotations
@@ -19,9 +20,10 @@ import control
 import numpy as np
 
 from ..analysis.freqresp import loop_margins
+from ..analysis.loop import sampled_stability
 from .mpc import DiscreteModel, KalmanEstimator, MPCSettings, lq_first_move
 
-__all__ = ["unconstrained_controller", "mpc_loop", "mpc_margins", "mpc_loop_check", "moved_pole_modulus"]
+__all__ = ["unconstrained_controller", "mpc_loop", "mpc_margins", "mpc_loop_check"]
 
 
 def _first_move_gains(m: DiscreteModel, s: MPCSettings):
@@ -62,8 +64,7 @@ def mpc_loop(m: DiscreteModel, s: MPCSettings, plant: DiscreteModel | None = Non
     is stable when ``1 + L`` has its zeros inside the unit circle), with ``G`` the ZOH model ``plant`` (default:
     the MPC's own model ``m``) from the command to the measurements."""
     g = plant if plant is not None else m
-    G = control.ss(g.A, g.B[:, None], g.Cy, np.zeros((g.Cy.shape[0], 1)), m.Ts)
-    return -control.series(G, unconstrained_controller(m, s))
+    return -control.series(g.delayed_plant(), unconstrained_controller(m, s))
 
 
 def mpc_margins(m: DiscreteModel, s: MPCSettings, plant: DiscreteModel | None = None) -> dict:
@@ -73,21 +74,8 @@ def mpc_margins(m: DiscreteModel, s: MPCSettings, plant: DiscreteModel | None = 
     w = np.logspace(-2, np.log10(0.999 * math.pi / m.Ts), 4000)
     out = loop_margins(L, w).to_dict()
     g = plant if plant is not None else m
-    rho, fixed = moved_pole_modulus(L, g.A)
-    return {**out, "Ts_s": m.Ts, "N": s.N, "max_pole_modulus": rho, "stable": rho < 1.0,
-            "fixed_modes_on_unit_circle": fixed}
-
-
-def moved_pole_modulus(L, A_plant) -> tuple[float, int]:
-    """``(rho, fixed)``: the largest modulus of the closed loop ``L/(1 + L)``'s poles that the loop moves, and how
-    many it leaves on the unit circle. A mode of the plant (state matrix ``A_plant``) on the unit circle that the
-    loop leaves where it is (the chambers' common pressure of a blocked rod: the force does not see it, the valve's
-    leakage sets it) is not the controller's to move, so it does not count against stability."""
-    poles = np.linalg.eigvals(np.asarray(control.feedback(L, 1).A, float))
-    open_poles = np.linalg.eigvals(A_plant)
-    fixed = np.array([abs(p) >= 1.0 - 1e-6 and np.min(np.abs(open_poles - p)) < 1e-6 for p in poles], bool)
-    moved = poles[~fixed]
-    return (float(np.max(np.abs(moved))) if moved.size else 0.0), int(fixed.sum())
+    st = sampled_stability(L, g.delayed_plant().A)
+    return {**out, "Ts_s": m.Ts, "N": s.N, "delay_s": float(g.bench.tau_d), **st}
 
 
 def mpc_loop_check(m: DiscreteModel, s: MPCSettings) -> tuple[dict, list[str]]:

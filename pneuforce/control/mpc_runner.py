@@ -405,6 +405,7 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
         summary["sliding_mode"] = {name: run_summary(d, logs[name], sc.bench) for name, d in designs.items()}
     if "mpc" in logs:
         summary["deadline_checked"] = check_deadline
+    summary["loop_delay_s"] = loop["delay"]  # every controller's command applied tau_d after its sample
     integ = loop["integ"]  # how the plant's periods went, every controller's together (docs/signals.md S5)
     summary["plant_periods"] = {"method": "Radau IIA", "steps_per_period": integ.steps, "halved": integ.halvings,
                                 "on_idas": integ.fallbacks}
@@ -497,8 +498,8 @@ def _summary(sc: MPCScenario, settings: MPCSettings, logs: dict) -> dict:
                                   "mpc": {"controller": a, **metrics[a]}, "pi": {"controller": b, **metrics[b]}}
     summary = {"scenario": sc.name, "model": settings.model, "Ts_s": settings.Ts, "N": settings.N,
                "steps": int(next(iter(logs.values())).shape[0]), "controllers": metrics, "comparisons": comparisons,
-               "sampling": "every controller sampled at Ts in the same loop, command applied at the sample, the "
-                           "same measurement noise and D/A limit"}
+               "sampling": "every controller sampled at Ts in the same loop, its command applied the bench's loop "
+                           "delay tau_d after the sample, the same measurement noise and D/A limit"}
     if "mpc" in logs:
         lg = logs["mpc"]
         ct = lg["controller_time_s"].to_numpy()

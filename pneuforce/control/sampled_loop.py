@@ -1,5 +1,9 @@
 """The sampled loop of the MPC runner: a controller every ``Ts`` against the nonlinear plant held over the sample.
 
+Every controller's command reaches the valve the bench's loop delay ``tau_d`` after its sample (acquisition,
+computation and output, the delay the continuous PI's loop carries as its Pade approximant): the one sampled-data
+loop of every controller (docs/controllers.md K10).
+
 :func:`sampled_loop` sets the loop up (the open-loop plant with the scenario's rod motion, its period integrator
 (docs/signals.md S5), the trim at the initial setpoint, the setpoint and the rod's motion on the sample grid);
 :func:`closed_loop` runs one controller in it (``step(k, y_meas, F_ref) -> (V_ref, info)``) and logs every sample.
@@ -12,6 +16,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..analysis.loop import loop_delay_split
 from ..analysis.operating import trim
 from ..analysis.periods import period_integrator
 from ..analysis.simulate import dae_functions
@@ -21,7 +26,7 @@ from ..model.plant import plant_for
 from ..model.signals import Constant, Scenario
 from ..threads import built_once
 
-__all__ = ["sampled_loop", "closed_loop"]
+__all__ = ["sampled_loop", "closed_loop", "loop_delay_split"]
 
 
 def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
@@ -44,10 +49,17 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
     pieces = held.n_u > 0  # a sampled motion: its piece of the input looked up at each sample, else none
     no_u = np.zeros((0, 1))
     bar = tqdm(total=n_steps, disable=not progress, desc=f"{label} {sc.name}", unit="step")
+    whole, frac = loop["delay_samples"], loop["delay_fraction"]
+    issued: list = []  # the commands in the order they were issued
+
+    def applied(j: int) -> float:  # the command issued at sample j (before the run: the trim's)
+        return issued[j] if j >= 0 else loop["V0"]
+
     for k in range(n_steps):
         tk = k * Ts
         y_meas = np.array([x[iF], x[iP1], x[iP2]]) + rng.normal(0.0, 1.0, 3) * np.asarray(sc.noise)
         V, info = ctrl.step(k, y_meas, F_ref)
+        issued.append(V)
         th = np.concatenate([[V], theta_rod])
         wk = held.u_columns([tk]) if pieces else no_u
         uk, yk = (v.ravel() for v in logged(tk, th, wk, x, z, p))
@@ -56,13 +68,16 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
                      info["solver_status"], info["deadline_miss"], info["fallback"], info["d_valve"],
                      info["d_force_N"], *x, *uk[i_rod], *yk, *extra.values()))
         try:
-            # a sampled motion's knot inside the period: one piece per part, each with its own piece of the input
-            cuts = [tk, *loop["splits"][k], tk + Ts] if k in loop["splits"] else (tk, tk + Ts)
+            # a sampled motion's knot inside the period: one piece per part, each with its own piece of the input;
+            # the loop delay tau_d = whole Ts + frac: the command issued `whole` samples ago from t_k + frac, the one
+            # before it until then (docs/controllers.md K10)
+            cuts = sorted({tk, tk + Ts, *loop["splits"].get(k, ()), *((tk + frac,) if frac else ())})
             xs, zs = x / plant.x_scale, z / plant.z_scale
             for a, bnd in zip(cuts[:-1], cuts[1:], strict=True):
                 # the piece of the input looked up at the part's middle (a knot within rounding of t_k starts it)
                 w_mid = held.u_columns([0.5 * (a + bnd)]) if pieces else None
-                xs, zs = integ(xs, zs, np.concatenate([p, th]), a, bnd - a, w_mid)
+                Va = applied(k - whole - (1 if a < tk + frac else 0))
+                xs, zs = integ(xs, zs, np.concatenate([p, [Va], theta_rod]), a, bnd - a, w_mid)
         except RuntimeError as exc:
             state = dict(zip(plant.state_names, x.tolist(), strict=True))
             raise SimulationError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
@@ -107,7 +122,10 @@ def sampled_loop(sc) -> dict:
                               ).ravel()[i_rod[0]])
     op = trim(b, F_first, x_rod0, loop="open", plant=plant)
     grid = Scenario(sc.setpoint, sc.rod).evaluate(np.arange(n_steps + N + 1) * Ts)
+    whole, frac = loop_delay_split(b.tau_d, Ts)
     return {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "held": held, "splits": splits,
+            "delay": float(b.tau_d), "delay_samples": whole, "delay_fraction": frac,
+            "V0": float(op.u[plant.input_names.index("V_ref")]),
             "p": plant.param_vector(b),
             "Ts": Ts,
             "n_steps": n_steps, "F_ref": grid["command"], "v_rod": grid["v_rod"], "x_rod": grid["x_rod"],

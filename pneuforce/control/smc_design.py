@@ -32,6 +32,7 @@ import numpy as np
 
 from ..analysis.capacity import plant_param, pressure_force_rate, valve_limits
 from ..analysis.freqresp import freq_eval, margins_on_grid
+from ..analysis.loop import sampled_stability
 from ..analysis.operating import trim
 from ..errors import InputError
 from ..fastcall import on_columns
@@ -42,7 +43,6 @@ from ..threads import built_once
 from .chattering import chattering
 from .compensators import motion_force_rate, preview_friction, rate_inverse, valve_rate_slopes
 from .mpc import F_SCALE, MPCSettings, discrete_model
-from .mpc_margins import moved_pole_modulus
 from .smc import VARIANTS, SMCDesign
 
 __all__ = ["design_smc", "smc_loop", "smc_margins", "rate_error_bound", "rate_error_function", "LAM_RATIO", "ETA",
@@ -74,7 +74,7 @@ def _plant_part(bench: Bench, Ts: float, point_force: float):
     m = discrete_model(bench, MPCSettings(Ts=Ts, point_force=point_force))
     plant = plant_for(bench, loop="open")
     g = _slope(plant, trim(bench, point_force, loop="open", plant=plant))
-    G = control.ss(m.A, m.B[:, None], m.Cy[:1], np.zeros((1, 1)), Ts)
+    G = m.delayed_plant()[0, 0]  # to F_m, behind the hold with the loop delay (the runner's)
     return G, F_SCALE / (bench.C_max * g)  # V/V_max per (N/s) times N per kN
 
 
@@ -108,17 +108,18 @@ def smc_loop(design: SMCDesign, bench: Bench, point_force: float = 0.0):
 
 
 def smc_margins(design: SMCDesign, bench: Bench, point_force: float = 0.0) -> dict:
-    """Margins of :func:`smc_loop` with the loop delay ``tau_d`` on the frequency axis (to just below ``pi/Ts``) and
-    the closed loop's largest pole modulus without it (``stable`` below 1)."""
+    """Margins of :func:`smc_loop` (to just below ``pi/Ts``; the loop delay ``tau_d`` in its plant, exactly, as the
+    runner applies it) and its stability by the toolkit's one rule for sampled loops
+    (:func:`~pneuforce.analysis.loop.sampled_stability`)."""
     L, G, K = smc_loop(design, bench, point_force)
     w, Gw = _plant_response(bench, float(design.Ts), float(point_force))
-    Lw = freq_eval(K, w) * Gw * np.exp(-1j * w * bench.tau_d)  # L = K G: the plant's part once per plant
+    Lw = freq_eval(K, w) * Gw  # L = K G (the loop delay in G): the plant's part once per plant
     mg = {k: float(v[0]) for k, v in margins_on_grid(w, Lw[None]).items() if k != "bandwidth_hz"}
     mg.update(_gain_margins(Lw))
     if "phase_crossover_index" in mg:
         mg["phase_crossover_rad_s"] = float(w[mg.pop("phase_crossover_index")])
-    rho, _ = moved_pole_modulus(L, G.A)
-    return {**mg, "max_pole_modulus": rho, "stable": rho < 1.0 - 1e-9, "omega_s_rad_s": design.omega_s,
+    st = sampled_stability(L, G.A)
+    return {**mg, **st, "omega_s_rad_s": design.omega_s,
             "lam_rad_s": design.lam, "Ts_s": design.Ts, "delay_s": bench.tau_d}
 
 
