@@ -20,8 +20,9 @@ from __future__ import annotations
 import functools
 import os
 import threading
+import time
 
-__all__ = ["built_once", "BUILD_LOCK"]
+__all__ = ["built_once", "BUILD_LOCK", "build_seconds"]
 
 #: held while a cached CasADi object is looked up or built (re-entrant: builders call builders)
 BUILD_LOCK = threading.RLock()
@@ -38,8 +39,20 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_fresh_lock_in_child)
 
 
+#: per thread: the seconds spent filling :func:`built_once` caches (outermost builds only), and the nesting depth
+_BUILDS = threading.local()
+
+
+def build_seconds() -> float:
+    """The seconds this thread has spent building what :func:`built_once` keeps (graphs, integrators, compiled
+    code; a build inside a build counted once): the ``build_s`` of a run is the difference across it, its ``run_s``
+    the rest (docs/conventions.md U11)."""
+    return getattr(_BUILDS, "seconds", 0.0)
+
+
 def built_once(maxsize: int = 32):
-    """``functools.lru_cache(maxsize)`` whose misses are filled under :data:`BUILD_LOCK`."""
+    """``functools.lru_cache(maxsize)`` whose misses are filled under :data:`BUILD_LOCK`, and timed
+    (:func:`build_seconds`)."""
 
     def decorate(fn):
         cached = functools.lru_cache(maxsize=maxsize)(fn)
@@ -47,7 +60,17 @@ def built_once(maxsize: int = 32):
         @functools.wraps(fn)
         def wrapper(*args, **kwargs):
             with BUILD_LOCK:
-                return cached(*args, **kwargs)
+                if getattr(_BUILDS, "depth", 0):  # inside another build: that one's time holds this one's
+                    return cached(*args, **kwargs)
+                misses = cached.cache_info().misses
+                _BUILDS.depth = 1
+                tic = time.perf_counter()
+                try:
+                    return cached(*args, **kwargs)
+                finally:
+                    _BUILDS.depth = 0
+                    if cached.cache_info().misses != misses:
+                        _BUILDS.seconds = build_seconds() + time.perf_counter() - tic
 
         wrapper.cache_clear = cached.cache_clear
         wrapper.cache_info = cached.cache_info

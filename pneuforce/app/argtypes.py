@@ -18,7 +18,7 @@ from ..specfile import Field
 from ..units import range_text
 
 __all__ = ["OneLineParser", "Quantity", "number", "integer", "output_file", "output_dir", "fractions",
-           "check_output_file", "check_output_dir", "command_unit", "renamed_flag", "choices"]
+           "check_output_file", "check_output_dir", "command_unit", "renamed_flag", "choices", "command_seconds"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -216,3 +216,14 @@ def output_dir(flag: str):
     return conv
 
 
+
+
+def command_seconds() -> float:
+    """The seconds since this process started (the command's own wall time, its imports included): what a user
+    waits for one command, beside the build and run times of its parts (docs/conventions.md U11). psutil reads the
+    start time the operating system recorded (it comes with dask.distributed)."""
+    import time
+
+    import psutil
+
+    return float(time.time() - psutil.Process().create_time())

@@ -9,7 +9,7 @@ from ..budget import TIME_BUDGET
 from ..errors import InputError
 from ..jsonio import dumps
 from ..outputs import staged_folder, write_csv
-from .argtypes import choices, fractions, integer, number, output_dir, output_file
+from .argtypes import choices, command_seconds, fractions, integer, number, output_dir, output_file
 from .figures import save_figure
 
 __all__ = ["register"]
@@ -455,6 +455,7 @@ def _cmd_mpc(args) -> int:
         *[f"  {name}: RMS error {m['rms_error_N']:.4g} N, max {m['max_error_N']:.4g} N"
           for name, m in s["controllers"].items() if name not in _compared(s)],
     ])
+    s["command_wall_s"] = command_seconds()  # the whole command (docs/conventions.md U11)
     _out(args, s, text)
     return 0
 

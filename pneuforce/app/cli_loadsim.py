@@ -5,7 +5,7 @@ from __future__ import annotations
 from ..budget import TIME_BUDGET
 from ..jsonio import dumps
 from ..outputs import staged_folder, write_csv
-from .argtypes import fractions, integer, number, output_dir
+from .argtypes import command_seconds, fractions, integer, number, output_dir
 from .figures import save_figure
 
 __all__ = ["register"]
@@ -58,6 +58,7 @@ def _cmd_loadsim(args) -> int:
                 write_recording(df, d / f"{spec.name}_{name.replace('+', '_')}.parquet")
             save_figure(res.plot(), d / f"{spec.name}.png")
     s = res.summary()
+    s["command_wall_s"] = command_seconds()  # the whole command, from the process's start (docs/conventions.md U11)
     if args.json:
         print(dumps(s))
         return 0

@@ -53,6 +53,7 @@ from ..model.profiles import (
 from ..model.sampled import DEFAULT_INTERPOLATION, SampledSpanError
 from ..model.signals import Constant, RodMotion, RodSine, Scenario, Signal
 from ..specfile import REQUIRED, Field, SpecKind, Table, read_spec
+from ..threads import build_seconds
 from .compensators import (
     FlowFeedforward,
     VelocityFeedforward,
@@ -444,7 +445,7 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False, budget: float | No
     _check_time(spec, scen, t, F0, budget)
     frames, rows, warnings = {}, [], []
     for name in tqdm(spec.controllers, disable=not progress, desc=f"loadsim {spec.name}", unit="controller"):
-        tic = time.perf_counter()
+        tic, built = time.perf_counter(), build_seconds()
         if name in SAMPLED:
             df = _sampled_frame(spec, F0, name)
         else:
@@ -455,6 +456,7 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False, budget: float | No
                                "surplus_N": res["F_e"] - res["F_set"], "V_ref_V": res["V_ref"],
                                "V_ff_V": res["V_ff"], "x_rod_m": res["x_rod"], "v_rod_m_s": res["v_rod"]})
         wall = time.perf_counter() - tic
+        build = build_seconds() - built  # first use in the process: its graphs, integrators and compiled code
         frames[name] = df
         late = df["t_s"] >= spec.settle
         s = df["surplus_N"][late].to_numpy()
@@ -462,7 +464,8 @@ def run_loadsim(spec: LoadSimSpec, *, progress: bool = False, budget: float | No
         rows.append({"name": name, "surplus_rms_N": float(np.sqrt(np.mean(s**2))),
                      "surplus_peak_N": float(np.max(np.abs(s))), "max_valve_command_V": float(np.max(np.abs(V))),
                      "saturated_fraction": float(np.mean(np.abs(V) >= b.V_max * (1 - 1e-9))),
-                     "wall_time_s": wall, "real_time_factor": spec.duration / wall})
+                     "wall_time_s": wall, "build_s": build, "run_s": wall - build,
+                     "real_time_factor": spec.duration / max(wall - build, 1e-12)})
     base = next((r["surplus_rms_N"] for r in rows if r["name"] == "pi"), None)
     for r in rows:
         r["attenuation_db"] = (20 * math.log10(base / r["surplus_rms_N"]) if base and r["surplus_rms_N"] > 0

@@ -37,6 +37,7 @@ from ..model.params import Bench
 from ..model.pi import DiscretePI
 from ..model.signals import Chirp, Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Sine, Step
 from ..specfile import REQUIRED, Field, SpecKind, Table, read_spec
+from ..threads import build_seconds
 from .feedforward import PreviewFeedforward
 from .mpc import F_SCALE, P_SCALE, DiscreteModel, KalmanEstimator, LinearMPC, MPCSettings, discrete_model
 from .sampled_loop import closed_loop, sampled_loop
@@ -399,8 +400,16 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
         raise InputError(f"controllers {sorted(unknown)}: known are {', '.join(KNOWN_CONTROLLERS)}")
     designs = designs_for_run(sc.bench, settings, controllers, smc_designs or {})
     make = _factories(sc, model, settings, loop, check_deadline, designs, smc_options or {})
-    logs = {name: closed_loop(sc, make[name](), loop, progress, name) for name in controllers}
+    logs, times = {}, {}
+    for name in controllers:  # each controller's build (its first use in the process) and run, apart (U11)
+        tic, built = time.perf_counter(), build_seconds()
+        logs[name] = closed_loop(sc, make[name](), loop, progress, name)
+        wall, build = time.perf_counter() - tic, build_seconds() - built
+        times[name] = {"wall_time_s": wall, "build_s": build, "run_s": wall - build,
+                       "real_time_factor": sc.duration / max(wall - build, 1e-12)}
     summary = _summary(sc, settings, logs)
+    for name, tm in times.items():
+        summary["controllers"][name].update(tm)
     if designs:
         summary["sliding_mode"] = {name: run_summary(d, logs[name], sc.bench) for name, d in designs.items()}
     if "mpc" in logs:
