@@ -85,7 +85,8 @@ def test_every_mpc_setting_has_a_ranged_key_with_its_default():
 
 def test_every_loadsim_value_comes_from_a_ranged_key():
     keys = {x.name for x in spec_kinds()["loadsim"].table("loadsim").fields}
-    filled_by_other = {"name", "bench", "motion", "force", "description", "source"}
+    # filled by the reader from the other tables, or (laws) by a design given with --design (docs/design.md DS6)
+    filled_by_other = {"name", "bench", "motion", "force", "description", "source", "laws"}
     for fld in dataclasses.fields(LoadSimSpec):
         assert fld.name in keys or fld.name in filled_by_other, fld.name
     for t in spec_kinds()["loadsim"].tables:

@@ -17,7 +17,7 @@ import pytest
 from pneuforce.app.cli import main
 from pneuforce.design.record import design_hash, load_design, pi_design, write_design
 from pneuforce.design.verify import check_design, verify
-from pneuforce.model.benchfile import load_bench, models_dir
+from pneuforce.model.benchfile import load_bench, models_dir, synthesis_dir
 
 
 def _header_value(text: str, macro: str) -> float:
@@ -189,3 +189,69 @@ def test_readme_four_commands(tmp_path, capsys):
                  "--samples", "100", "--worst-case", "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["worst_case"]["gain_margin_db"]["value"] == pytest.approx(rows[("gm", "worst plant")], abs=0.01)
+
+
+def _short_specs(tmp_path):
+    """A shipped load-simulation profile and MPC scenario cut short for the fast tier (the shipped files run whole in
+    tests/test_shipped_as_shipped.py)."""
+    ls = (synthesis_dir() / "loadsim_sine_4mm_5Hz.toml").read_text()
+    ls = ls.replace('duration = "2 s"', 'duration = "0.15 s"').replace('settle = "0.6 s"', 'settle = "0.05 s"')
+    ls = ls.replace("[loadsim]\n", '[loadsim]\ncontrollers = ["pi", "smc"]\n')
+    (tmp_path / "ls.toml").write_text(ls)
+    mp = (synthesis_dir() / "mpc_sine.toml").read_text().replace("duration = 1.0", "duration = 0.05")
+    mp = mp.replace("[scenario]\n", '[scenario]\ncontrollers = ["pi", "smc"]\n')
+    (tmp_path / "mp.toml").write_text(mp)
+    return tmp_path / "ls.toml", tmp_path / "mp.toml"
+
+
+def test_loadsim_and_mpc_run_a_design_as_recorded(tmp_path, bench_copy, capsys, monkeypatch):
+    """``--design``: the PI runs with the design's gains and tracking time (the same surplus force as the bench
+    with those values, run here directly), the sliding-mode law as recorded (the designer made to raise), and the
+    JSON names the design."""
+    import dataclasses
+    import json
+
+    from pneuforce.control.loadsim import load_loadsim_spec, run_loadsim
+
+    ls, mp = _short_specs(tmp_path)
+    dpi, dsmc = tmp_path / "pi.toml", tmp_path / "smc.toml"
+    write_design(pi_design(load_bench(bench_copy), 12.0, 400.0), dpi)
+    assert main(["tune", str(bench_copy), "--controller", "smc", "--no-verify", "--out", str(dsmc)]) == 0
+    capsys.readouterr()
+    import pneuforce.control.smc_design as smc_design
+
+    assert main(["loadsim", str(ls), "--design", str(dpi), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["design_hash"] == load_design(dpi).hash
+    spec = load_loadsim_spec(ls)
+    b = load_bench(bench_copy).replace(K_p=12.0, K_i=400.0, T_aw=12.0 / 400.0)
+    ref = run_loadsim(dataclasses.replace(spec, bench=b, controllers=("pi",)), budget=None).summary()
+    got = next(c for c in s["controllers"] if c["name"] == "pi")
+    assert got["surplus_rms_N"] == pytest.approx(ref["controllers"][0]["surplus_rms_N"], rel=1e-9)
+
+    def no_design(*a, **k):
+        raise AssertionError("the law was designed again")
+
+    monkeypatch.setattr(smc_design, "design_smc", no_design)
+    assert main(["loadsim", str(ls), "--design", str(dsmc), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["design_hash"] == load_design(dsmc).hash and s["design_provenance"] == "tuned"
+    assert main(["mpc", str(mp), "--design", str(dsmc), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["design_hash"] == load_design(dsmc).hash and "smc" in s["controllers"]
+    assert s["loop_delay_s"] == load_bench(bench_copy).tau_d
+
+
+def test_robust_takes_the_designs_uncertainty_set_and_commands_warn_of_a_stale_design(tmp_path, bench_copy, capsys):
+    import json
+
+    unc = tmp_path / "bertolino2025_uncertainty.toml"
+    d = tmp_path / "d.toml"
+    write_design(pi_design(load_bench(bench_copy), 3.9, 24.6, requirements={"gm": 10.0, "uncertainty": unc}), d)
+    assert main(["robust", str(d), "--samples", "20", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["uncertainty"] == str(unc.resolve()) and s["design_hash"] == load_design(d).hash
+    bench_copy.write_text(bench_copy.read_text() + "\n# edited\n")
+    assert main(["export", str(d), "--out", str(tmp_path / "c")]) == 0
+    err = capsys.readouterr().err
+    assert "changed since the design" in err and bench_copy.name in err

@@ -208,3 +208,37 @@ def test_a_saved_bench_loads_back_and_a_bad_value_is_answered_in_place(server, b
                                                  ".join(' ').trim() || null;"))
     assert want and want in msg.replace("\n", " ")
     assert _design(d)["K_p"] == page["K_p"]
+
+
+def test_after_a_gain_change_the_step_is_tunes_and_the_export_takes_the_derived_tracking_time(server, browser):
+    """Issue 43: type new gains, run the step, export the C. The step's overshoot on the page is tune's figure for
+    those gains (verify_nonlinear, its tracking time K_p/K_i) within 0.1 %, and the exported header's T_aw is
+    K_p/K_i (computed here), labelled derived, the gains labelled edited."""
+    import io
+    import zipfile
+
+    from pneuforce.control.tuning import verify_nonlinear
+
+    d = browser
+    d.get(server)
+    _until(lambda: _design(d))
+    _type(d, "pf-k_p", "12")
+    _until(lambda: (p := _design(d)) and p["K_p"] == 12.0)
+    _type(d, "pf-k_i", "400")
+    _until(lambda: (p := _design(d)) and p["K_i"] == 400.0)
+    d.execute_script(FIND + "inner('pf-run-step', 'button').click();")
+    text = _until(lambda: (t := d.execute_script(
+        FIND + "const e = inner('pf-run-status', '#pf-run-done'); return e ? e.textContent : null;")) and
+        "overshoot" in t and t)
+    shown = float(re.search(r"overshoot ([0-9.eE+-]+) %", text).group(1))
+    want = verify_nonlinear(load_bench("bertolino2025"), 12.0, 400.0).overshoot_pct
+    assert shown == pytest.approx(want, rel=1e-3)
+    for old in Path(d.downloads).glob("*.zip"):
+        old.unlink()
+    d.execute_script(FIND + "inner('pf-export', 'a').click();")
+    z = _until(lambda: [p for p in Path(d.downloads).glob("*.zip") if p.stat().st_size > 0])
+    with zipfile.ZipFile(io.BytesIO(z[0].read_bytes())) as f:
+        h = f.read("pi/bench_params.h").decode()
+    taw = float(re.search(r"#define PF_T_AW (\S+) /\* T_aw \[s\], derived", h).group(1))
+    assert taw == pytest.approx(12.0 / 400.0, rel=1e-12)
+    assert re.search(r"#define PF_K_P 12\.0 .*edited", h)

@@ -151,3 +151,23 @@ def test_after_a_gain_change_every_view_runs_the_derived_tracking_time(bench):
     step = d.step(1000.0)
     ref = verify_nonlinear(bench, 12.0, 400.0)  # its default tracking time: the gains' K_p/K_i
     assert step["overshoot_pct"] == pytest.approx(ref.overshoot_pct, rel=1e-3)
+
+
+def test_the_page_opens_and_saves_a_design_file(bench, tmp_path):
+    """A design file in (its gains and requirements), a design file out that reads back as the same design and
+    that check verifies (docs/design.md); a bench changed on the page is refused as a design, naming what to do."""
+    from pneuforce.design.record import load_design, pi_design, write_design
+    from pneuforce.design.verify import check_design
+
+    src = tmp_path / "in.toml"
+    write_design(pi_design(bench, 12.0, 400.0, requirements={"gm": 8.0, "pm": 50.0}), src)
+    d = Design.open(src)
+    assert (d.K_p, d.K_i) == (12.0, 400.0) and d.targets["gm"] == 8.0 and d.targets["pm"] == 50.0
+    out = tmp_path / "out.toml"
+    out.write_bytes(d.design_toml())
+    rec = load_design(out)
+    assert rec.hash == load_design(src).hash  # the same design: bench, controller, requirements
+    assert check_design(out, nonlinear=False).status == 0
+    d.set_value("C_max", bench.C_max * 1.1)
+    with pytest.raises(PneuforceError, match="save the bench"):
+        d.design_toml()

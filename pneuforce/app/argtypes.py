@@ -18,7 +18,8 @@ from ..specfile import Field
 from ..units import range_text
 
 __all__ = ["OneLineParser", "Quantity", "number", "integer", "output_file", "output_dir", "fractions",
-           "check_output_file", "check_output_dir", "command_unit", "renamed_flag", "choices", "command_seconds"]
+           "check_output_file", "check_output_dir", "command_unit", "renamed_flag", "choices", "command_seconds",
+           "warn_if_stale"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -227,3 +228,13 @@ def command_seconds() -> float:
     import psutil
 
     return float(time.time() - psutil.Process().create_time())
+
+
+def warn_if_stale(design, command: str) -> None:
+    """One line on the standard error for each file a design names that changed since it was written: the run goes
+    on with the file as it is now, and ``pneuforce check`` says the design is stale (docs/design.md DS5)."""
+    import sys
+
+    for f in design.stale_files():
+        print(f"pneuforce {command}: warning: {f['file']} changed since the design {design.source} was written: the "
+              "run uses it as it is now; pneuforce check says the design is stale", file=sys.stderr)

@@ -9,7 +9,7 @@ from ..budget import TIME_BUDGET
 from ..errors import InputError
 from ..jsonio import dumps
 from ..outputs import staged_folder, write_csv
-from .argtypes import choices, command_seconds, fractions, integer, number, output_dir, output_file
+from .argtypes import choices, command_seconds, fractions, integer, number, output_dir, output_file, warn_if_stale
 from .figures import save_figure
 
 __all__ = ["register"]
@@ -425,7 +425,15 @@ def _cmd_mpc(args) -> int:
     from ..control.mpc_runner import load_mpc_spec, run_mpc
 
     sc = load_mpc_spec(args.spec)
-    run = run_mpc(sc, progress=not args.json, controllers=args.controllers)
+    design, laws = None, {}
+    if args.design is not None:  # the design's bench and controller, nothing designed again (docs/design.md)
+        from ..design.apply import mpc_with_design
+        from ..design.record import load_design
+
+        design = load_design(args.design)
+        warn_if_stale(design, "mpc")
+        sc, laws = mpc_with_design(sc, design)
+    run = run_mpc(sc, progress=not args.json, controllers=args.controllers, smc_designs=laws or None)
     for w in run.summary()["warnings"]:
         print(f"pneuforce mpc: warning: {w}", file=sys.stderr)
     if args.out:
@@ -455,6 +463,8 @@ def _cmd_mpc(args) -> int:
         *[f"  {name}: RMS error {m['rms_error_N']:.4g} N, max {m['max_error_N']:.4g} N"
           for name, m in s["controllers"].items() if name not in _compared(s)],
     ])
+    if design is not None:
+        s.update(design.stamp())
     s["command_wall_s"] = command_seconds()  # the whole command (docs/conventions.md U11)
     _out(args, s, text)
     return 0
@@ -477,17 +487,22 @@ def register_mpc(sub) -> None:
     mp.add_argument("--controllers", type=choices("--controllers", KNOWN_CONTROLLERS), default=None,
                     help="comma-separated controllers to run, instead of the spec's: "
                     f"{', '.join(KNOWN_CONTROLLERS)}")
+    mp.add_argument("--design", metavar="DESIGN.toml", default=None,
+                    help="run the scenario with a design's bench and controller (an MPC design's settings, a "
+                    "sliding-mode law as recorded, a PI's gains; docs/design.md)")
     mp.add_argument("--json", action="store_true")
     mp.set_defaults(func=_cmd_mpc)
 
 
 def _cmd_report(args) -> int:
-    from ..model.benchfile import load_bench
+    from ..design.record import is_design_file, load_design
     from .report import build_report
 
-    bench = load_bench(args.bench)
+    design = load_design(args.bench)  # a bench, or a design: its bench with its controller (docs/design.md)
+    bench = design.controlled_bench()
     R = build_report(bench, args.out, quick=args.quick, progress=not args.json, workers=args.workers,
-                     overwrite=args.overwrite, jobs=args.jobs)
+                     overwrite=args.overwrite, jobs=args.jobs,
+                     design=design.stamp() if is_design_file(args.bench) else None)
     obj = {"out": str(args.out), "report": str(Path(args.out) / "report.md"), "wall_time_s": R["wall_time_s"],
            "figures": R["figures"]}
     _out(args, obj, f"report written to {Path(args.out) / 'report.md'} and report.html in {R['wall_time_s']:.0f} s")
@@ -496,7 +511,8 @@ def _cmd_report(args) -> int:
 
 def register_report(sub) -> None:
     rp = sub.add_parser("report", help="the paper reproduced end to end: figures, tables, report.md/.html")
-    rp.add_argument("bench", nargs="?", default="bertolino2025")
+    rp.add_argument("bench", nargs="?", default="bertolino2025", help="a bench, or a design file (its bench with its "
+                    "controller, named in the report)")
     rp.add_argument("--out", default="out/report", type=output_dir("--out"),
                     help="output folder (default out/report)")
     rp.add_argument("--quick", action="store_true", help="smoke version (fewer points, short MPC runs)")

@@ -6,7 +6,7 @@ import sys
 
 from ..errors import InputError
 from ..jsonio import dumps
-from .argtypes import number, output_dir
+from .argtypes import number, output_dir, warn_if_stale
 
 __all__ = ["register"]
 
@@ -17,6 +17,7 @@ def _cmd_export(args) -> int:
     from ..design.record import is_design_file, load_design
 
     design = load_design(args.bench)
+    warn_if_stale(design, "export")
     if is_design_file(args.bench) and not args.plant:
         return _export_design(args, design)
     bench = design.bench

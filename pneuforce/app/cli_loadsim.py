@@ -5,10 +5,23 @@ from __future__ import annotations
 from ..budget import TIME_BUDGET
 from ..jsonio import dumps
 from ..outputs import staged_folder, write_csv
-from .argtypes import command_seconds, fractions, integer, number, output_dir
+from .argtypes import command_seconds, fractions, integer, number, output_dir, warn_if_stale
 from .figures import save_figure
 
 __all__ = ["register"]
+
+
+def _spec_and_design(args, spec):
+    """The profile with ``--design``'s bench and controller (nothing designed again, docs/design.md), and the
+    design (None without the flag)."""
+    if args.design is None:
+        return spec, None
+    from ..design.apply import loadsim_with_design
+    from ..design.record import load_design
+
+    design = load_design(args.design)
+    warn_if_stale(design, "loadsim")
+    return loadsim_with_design(spec, design), design
 
 
 def _cmd_loadsim(args) -> int:
@@ -23,7 +36,7 @@ def _cmd_loadsim(args) -> int:
         run_loadsim,
     )
 
-    spec = load_loadsim_spec(args.spec)
+    spec, design = _spec_and_design(args, load_loadsim_spec(args.spec))
     if args.disturbance:
         F0 = float(spec.force.evaluate([0.0])[0])
         df = disturbance_response(spec.bench, np.logspace(0, 2.5, args.points), speed=args.speed, force=F0,
@@ -58,6 +71,8 @@ def _cmd_loadsim(args) -> int:
                 write_recording(df, d / f"{spec.name}_{name.replace('+', '_')}.parquet")
             save_figure(res.plot(), d / f"{spec.name}.png")
     s = res.summary()
+    if design is not None:
+        s.update(design.stamp())
     s["command_wall_s"] = command_seconds()  # the whole command, from the process's start (docs/conventions.md U11)
     if args.json:
         print(dumps(s))
@@ -108,5 +123,8 @@ def register(sub) -> None:
                     help="peak rod speed of the --disturbance sines [m/s] (default 0.005)")
     lp.add_argument("--points", type=integer("--points", 2, 60), default=12,
                     help="frequencies of --disturbance over 1-316 rad/s (default 12)")
+    lp.add_argument("--design", metavar="DESIGN.toml", default=None,
+                    help="run the profile with a design's bench and controller (a PI's gains and T_aw, a sliding-mode "
+                    "law as recorded; docs/design.md)")
     lp.add_argument("--json", action="store_true")
     lp.set_defaults(func=_cmd_loadsim)

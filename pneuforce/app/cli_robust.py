@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import sys
 
+from ..errors import InputError
 from ..jsonio import dumps
 from ..outputs import staged_folder
-from .argtypes import integer, number, output_dir
+from .argtypes import integer, number, output_dir, warn_if_stale
 from .figures import save_figure
 
 __all__ = ["register", "HANDFUL"]
@@ -18,10 +19,15 @@ HANDFUL = 4
 def _cmd_robust(args) -> int:
     from ..analysis.robust import TARGETS, confirm_nonlinear, monte_carlo
     from ..analysis.worstcase import worst_case
-    from ..design.record import bench_of
+    from ..design.record import load_design
     from ..model.uncertainty import load_uncertainty
 
-    unc = load_uncertainty(args.uncertainty, bench_of(args.bench))
+    design = load_design(args.bench)  # a bench, or a design: its bench with its PI (docs/design.md)
+    warn_if_stale(design, "robust")
+    path = args.uncertainty or design.requirements.get("uncertainty")
+    if path is None:
+        raise InputError(f"robust {args.bench}: give --uncertainty UNC.toml (the design names no uncertainty set)")
+    unc = load_uncertainty(path, design.controlled_bench())
     if args.force is not None:
         unc.force = args.force
     targets = dict(TARGETS, **({"gain_margin_db": args.gm} if args.gm is not None else {}),
@@ -42,6 +48,7 @@ def _cmd_robust(args) -> int:
                              desc="robust: nonlinear")
         confirm_nonlinear(res, args.nonlinear, workers=1, mapper=mapper)
     s = res.summary()
+    s.update(design.stamp())  # the design the margins are of (a bench: its own gains, provenance paper or bench)
     if s["failed"]:
         print(f"pneuforce robust: warning: {s['failed']} of {s['samples']} samples have no loop; first reasons: "
               + "; ".join(s["failure_reasons"]), file=sys.stderr)
@@ -77,7 +84,7 @@ def _cmd_robust(args) -> int:
 def register(sub) -> None:
     rp = sub.add_parser("robust", help="margins over the bench's uncertainty: Monte Carlo and worst case")
     rp.add_argument("bench")
-    rp.add_argument("--uncertainty", required=True, help="uncertainty file, e.g. "
+    rp.add_argument("--uncertainty", default=None, help="(default: a design's own set) uncertainty file, e.g. "
                     "models/bertolino2025_uncertainty.toml (docs/robustness.md RB1)")
     rp.add_argument("--samples", type=integer("--samples", 1, 1_000_000), default=1000)
     rp.add_argument("--seed", type=integer("--seed", 0, 2**31 - 1), default=0)

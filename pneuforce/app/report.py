@@ -240,8 +240,12 @@ PARTS = (("secant check and Figs. 2-3", "secant"), ("margins", "margins"), ("Fig
 
 
 def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, progress: bool = True,
-                 workers: int | None = None, overwrite: bool = False, jobs: int | None = None) -> dict:
+                 workers: int | None = None, overwrite: bool = False, jobs: int | None = None,
+                 design: dict | None = None) -> dict:
     """Build the report; returns the dictionary written to ``report.json``.
+
+    ``design``: the stamp of the design the bench is of (:meth:`~pneuforce.design.record.Design.stamp`), named in
+    the report and its JSON.
 
     Forces are the paper's (1000 N excitation and step, the scenarios' setpoints) scaled by the
     ratio of the bench's stall force to the scenario bench's, so that another bench is driven as
@@ -256,10 +260,11 @@ def build_report(bench: Bench, out_dir: str | Path, *, quick: bool = False, prog
 
     matplotlib.use("Agg")
     with matplotlib.rc_context({"figure.dpi": DPI}):  # laid out at the resolution they are written at, not redone
-        return _build(bench, out_dir, quick=quick, progress=progress, workers=workers, overwrite=overwrite, jobs=jobs)
+        return _build(bench, out_dir, quick=quick, progress=progress, workers=workers, overwrite=overwrite, jobs=jobs,
+                      design=design)
 
 
-def _build(bench: Bench, out_dir, *, quick, progress, workers, overwrite, jobs) -> dict:
+def _build(bench: Bench, out_dir, *, quick, progress, workers, overwrite, jobs, design=None) -> dict:
     from tqdm.auto import tqdm
 
     from .report_parts import TASKS, merge, run_parallel
@@ -287,6 +292,8 @@ def _build(bench: Bench, out_dir, *, quick, progress, workers, overwrite, jobs) 
                 bar.update(1)
         bar.set_postfix_str("writing")
         R["jobs"], R["sine_stream_workers"], R["part_times_s"] = jobs, workers or default_workers(), times
+        if design:
+            R["design"] = design
         R["wall_time_s"] = time.perf_counter() - tic
         R["figures"] = figs
         write_json(out / "report.json", R)

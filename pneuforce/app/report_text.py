@@ -45,6 +45,10 @@ def _head_markdown(R: dict) -> list[str]:
     """The title, the quick-run warning and what the status means."""
     L: list[str] = []
     L += [f"# pneuforce report: {R['bench']}", ""]
+    if R.get("design"):
+        d = R["design"]
+        L += [f"*The design `{d['design_source']}` ({d['design_provenance']}, {d['controller']}), hash "
+              f"`{d['design_hash'][:12]}`: its bench with its controller (docs/design.md).*", ""]
     if R["quick"]:
         L += ["*Quick version (fewer frequencies and amplitudes, shortened MPC runs): a smoke test, not the "
               "figures to quote.*", ""]

@@ -25,7 +25,6 @@ import numpy as np
 
 from ..analysis.margins import PAPER_FIGURES
 from ..errors import PneuforceError
-from ..model.benchfile import load_bench
 from ..model.params import SPEC_BY_NAME
 from .studio_state import OMEGA, Design, page_groups
 
@@ -76,10 +75,10 @@ class Studio:
         from bokeh.models import ColumnDataSource
 
         self.pn = pn
-        self.state = Design.of(load_bench(bench_name))
+        self.state = Design.open(bench_name)  # a bench, or a PI design file (docs/design.md)
         b = self.state.bench
         self.message = pn.pane.Alert("", alert_type="danger", visible=False, css_classes=["pf-message"])
-        self.gains = {k: _live_input(pn, name=_label(k, b), value=float(getattr(b, k)), start=0.0,
+        self.gains = {k: _live_input(pn, name=_label(k, b), value=float(getattr(self.state, k)), start=0.0,
                                      css_classes=[f"pf-{k.lower()}"]) for k in ("K_p", "K_i")}
         self.params = {}
         # the bench's parameters: each group's inputs built when its card is first opened (sixty inputs were most of
@@ -87,11 +86,12 @@ class Studio:
         self._groups = page_groups(b)
         for k, w in self.gains.items():
             w.param.watch(lambda ev, key=k: self._set(key, ev.new, ev), "value")
-        self.targets = {"gm": pn.widgets.FloatInput(name="GM >= [dB]", value=10.0, css_classes=["pf-gm"]),
-                        "pm": pn.widgets.FloatInput(name="PM >= [deg]", value=60.0, css_classes=["pf-pm"]),
-                        "ms": pn.widgets.FloatInput(name="Ms <= (optional)", value=None, css_classes=["pf-ms"]),
-                        "crossover": pn.widgets.FloatInput(name="crossover [rad/s] (optional)", value=None,
-                                                           css_classes=["pf-crossover"])}
+        t0 = self.state.targets  # a design's requirements, or the defaults
+        self.targets = {"gm": pn.widgets.FloatInput(name="GM >= [dB]", value=t0.get("gm"), css_classes=["pf-gm"]),
+                        "pm": pn.widgets.FloatInput(name="PM >= [deg]", value=t0.get("pm"), css_classes=["pf-pm"]),
+                        "ms": pn.widgets.FloatInput(name="Ms <= (optional)", value=t0.get("ms"), css_classes=["pf-ms"]),
+                        "crossover": pn.widgets.FloatInput(name="crossover [rad/s] (optional)",
+                                                           value=t0.get("crossover"), css_classes=["pf-crossover"])}
         self.design_button = pn.widgets.Button(name="Design the PI", button_type="primary", css_classes=["pf-design"])
         self.design_button.on_click(self._design)
         self.margins = pn.pane.HTML("", css_classes=["pf-margins"], sizing_mode="stretch_width")
@@ -122,12 +122,14 @@ class Studio:
                                                       label="Save bench (TOML)", css_classes=["pf-save"])
         self.download_c = pn.widgets.FileDownload(callback=self._c_zip, filename=f"{b.name}_pi_c.zip",
                                                   label="Export C (zip)", css_classes=["pf-export"])
+        self.download_design = pn.widgets.FileDownload(callback=self._design_file, filename=f"{b.name}_design.toml",
+                                                       label="Save design (TOML)", css_classes=["pf-save-design"])
         self.permalink = pn.pane.HTML("", css_classes=["pf-permalink"])
         self.sidebar = [pn.pane.Markdown(f"**{b.name}**: {b.title}" if getattr(b, "title", "") else f"**{b.name}**"),
                         pn.pane.Markdown("### PI gains"), *self.gains.values(),
                         pn.pane.Markdown("### Design to targets"), *self.targets.values(), self.design_button,
                         pn.pane.Markdown("### Bench parameters"), self.group, self.group_inputs,
-                        self.download_bench, self.download_c, self.permalink]
+                        self.download_bench, self.download_design, self.download_c, self.permalink]
         self.main = [self.message, self.margins, self.bode, self.runs]
         self.refresh()
 
@@ -343,6 +345,15 @@ class Studio:
         import io
 
         return io.BytesIO(self.state.bench_toml())
+
+    def _design_file(self):
+        import io
+
+        try:
+            return io.BytesIO(self.state.design_toml())
+        except PneuforceError as exc:  # a bench changed on the page: said on the page, nothing downloaded
+            self._say(str(exc))
+            return io.BytesIO(b"")
 
     def _c_zip(self):
         import io

@@ -87,6 +87,41 @@ class Design:
     def of(cls, bench: Bench) -> Design:
         return cls(bench, float(bench.K_p), float(bench.K_i))
 
+    @classmethod
+    def open(cls, name_or_path) -> Design:
+        """A bench, or a PI design file (docs/design.md): its bench, its gains, its requirements as the targets."""
+        from ..design.record import PI_KINDS, load_design
+
+        rec = load_design(name_or_path)
+        if rec.kind not in PI_KINDS:
+            raise InputError(f"{rec.source}: a {rec.kind} design; the design page tunes the PI (a pi design or a "
+                             "bench)")
+        d = cls(rec.bench, float(rec.controller["K_p"]), float(rec.controller["K_i"]))
+        if rec.requirements:
+            d.targets = {k: rec.requirements.get(k) for k in ("gm", "pm", "ms", "crossover")}
+        d.provenance = rec.provenance if rec.provenance in ("tuned", "robust", "edited") else "edited"
+        return d
+
+    def design_toml(self) -> bytes:
+        """The design in memory as a design file (docs/design.md) with its verification on the linear and sampled
+        models (the nonlinear step is the page's own button), checked by loading it back. The bench is named by its
+        file, so a bench whose values were changed on the page is saved as a bench first."""
+        from ..design.record import load_design, write_design
+        from ..design.verify import verify
+        from ..model.benchfile import load_bench
+
+        if load_bench(self.bench.source).to_dict() != self.bench.to_dict():
+            raise InputError("the bench's values were changed on the page: save the bench (TOML) first, then open "
+                             "it; a design names its bench file")
+        rec = self.record()
+        rec = rec.with_verification(verify(rec, nonlinear=False).to_dict())
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "design.toml"
+            write_design(rec, out, absolute=True)  # the downloaded file lands anywhere: the bench by its full path
+            if load_design(out).hash != rec.hash:  # pragma: no cover - the writer and the reader disagree
+                raise RuntimeError("the saved design does not read back as the page's")
+            return out.read_bytes()
+
     def record(self):
         """The design in memory as the toolkit's design record (docs/design.md): the bench's own PI while the gains
         are the bench's, else the gains with the tracking time derived from them (the one rule,

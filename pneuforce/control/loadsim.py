@@ -165,6 +165,7 @@ class LoadSimSpec:
     source: str = ""
     jit: bool | None = None  # None: compile the DAE when the profile lasts JIT_AUTO_DURATION or longer
     integrator: str = "idas"  # the continuous controllers' (simulate's ``integrator``)
+    laws: tuple = ()  # sliding-mode laws given (a design's: SMCDesign), used as they are instead of designed here
 
     @property
     def compiled(self) -> bool:
@@ -377,11 +378,17 @@ def _sampled_frame(spec: LoadSimSpec, F0: float, name: str = "mpc"):
         late = spec.velocity == "measured"
         err = (spec.delay * float(np.max(np.abs(a))) + 3 * spec.noise) if late else 0.0
         law = "smc" if name == "smc_preview" else name
-        designs[law] = design_smc(spec.bench, settings.Ts, variant=law, point_force=F0,
-                                  speed=float(np.max(np.abs(v))), speed_error=err)
-        # the friction's change asked from a wider speed band (docs/controllers.md K7); with preview also ahead, as
-        # the preview flow feedforward asks it
-        designs[law] = with_friction_band(designs[law], spec.bench, F0, preview=name == "smc_preview")
+        given = next((d for d in spec.laws if d.variant == law), None)
+        if given is not None:  # a design's law, as recorded (its Ts the loop's)
+            designs[law] = given
+            settings = dataclasses.replace(settings, Ts=given.Ts)
+            sc = dataclasses.replace(sc, settings=settings)
+        else:
+            designs[law] = design_smc(spec.bench, settings.Ts, variant=law, point_force=F0,
+                                      speed=float(np.max(np.abs(v))), speed_error=err)
+            # the friction's change asked from a wider speed band (docs/controllers.md K7); with preview also ahead,
+            # as the preview flow feedforward asks it
+            designs[law] = with_friction_band(designs[law], spec.bench, F0, preview=name == "smc_preview")
         if late:
             options = {"rod_delay": int(round(spec.delay / settings.Ts)), "rod_noise": spec.noise}
     # an offline study: every optimal plan applied, so that the attenuation does not depend on the machine's speed

@@ -256,15 +256,17 @@ class MPCRun(ControllerRuns):
         """Every controller's log as a recording table (docs/calibration.md R1), as ``mpc --out`` writes them.
 
         Between samples the plant was driven open loop by the held valve command: the recording's input is
-        ``V_ref`` rebuilt ``zoh``; the reference tracked is the channel ``F_ref``; the rod's motion is rebuilt
-        as it was given (its own reconstruction, the spline for an analytic one). ``calibrate`` reads them.
+        ``V_ref`` as the valve received it, the loop delay after each sample (:func:`~pneuforce.control.
+        sampled_loop.at_valve`), rebuilt ``zoh``; the reference tracked is the channel ``F_ref``; the rod's motion is
+        rebuilt as it was given (its own reconstruction, the spline for an analytic one). ``calibrate`` reads them.
         """
         from ..analysis.recordings import log_recording
+        from .sampled_loop import at_valve
 
         rod = self.scenario.rod
         interp = {"command": "zoh",
                   "rod": rod.interpolation if getattr(rod, "n_u", 0) and rod.interpolation != "exact" else "spline"}
-        return {name: log_recording(lg, loop="open", interpolation=interp, rename={"F_set": "F_ref"})
+        return {name: log_recording(at_valve(lg, rod), loop="open", interpolation=interp, rename={"F_set": "F_ref"})
                 for name, lg in self.logs.items()}
 
     def plot(self):

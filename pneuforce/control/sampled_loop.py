@@ -26,7 +26,7 @@ from ..model.plant import plant_for
 from ..model.signals import Constant, Scenario
 from ..threads import built_once
 
-__all__ = ["sampled_loop", "closed_loop", "loop_delay_split"]
+__all__ = ["sampled_loop", "closed_loop", "loop_delay_split", "at_valve"]
 
 
 def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
@@ -89,7 +89,47 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
              "deadline_miss", "fallback", "d_valve", "d_force_N"]
             + [f"x_{n}" for n in plant.state_names] + [f"u_{plant.input_names[i]}" for i in i_rod]
             + [f"y_{n}" for n in plant.output_names] + list(extra))
-    return pd.DataFrame(rows, columns=cols)
+    out = pd.DataFrame(rows, columns=cols)
+    # what the valve got: V_ref_V is the command as issued at each sample; it reached the valve loop_delay_s later,
+    # the trim's command before the first one arrived (at_valve rebuilds it)
+    out.attrs.update({"loop_delay_s": loop["delay"], "Ts_s": Ts, "V_before": loop["V0"]})
+    return out
+
+
+def at_valve(lg, rod):
+    """A sampled loop's log with the command as the valve received it (docs/controllers.md K10), for a recording
+    whose input is rebuilt ``zoh``: at each sample the command in force there, and, with a delay that is not a whole
+    number of samples, a row at ``t_k + frac`` where the next one took over (the measured channels missing there,
+    the rod's motion ``rod``'s own). The log itself unchanged without a delay."""
+    import pandas as pd
+
+    delay, Ts, V0 = lg.attrs.get("loop_delay_s", 0.0), lg.attrs.get("Ts_s"), lg.attrs.get("V_before")
+    if not delay:
+        return lg
+    whole, frac = loop_delay_split(delay, Ts)
+    V = lg["V_ref_V"].to_numpy()
+    k = np.arange(V.size)
+
+    def issued(j):  # the command issued j samples into the run (before it: the trim's)
+        return np.where(j >= 0, V[np.clip(j, 0, V.size - 1)], V0)
+
+    at_k = lg.copy()
+    at_k["V_ref_V"] = issued(k - whole - (1 if frac else 0))
+    if not frac:
+        return at_k
+    mid = pd.DataFrame(np.nan, index=range(V.size), columns=lg.columns)
+    mid["t_s"] = lg["t_s"].to_numpy() + frac
+    mid["V_ref_V"] = issued(k - whole)
+    x, v, a = rod.evaluate(mid["t_s"].to_numpy())[:3]
+    for c, val in (("u_x_rod", x), ("u_v_rod", v), ("u_a_rod", a)):
+        if c in mid:
+            mid[c] = val
+    for c in lg.columns:  # the non-numeric columns (solver status, fallback) as the sample's
+        if lg[c].dtype == object:
+            mid[c] = lg[c].to_numpy()
+    both = pd.concat([at_k, mid], ignore_index=True).sort_values("t_s", kind="stable").reset_index(drop=True)
+    both.attrs.update(lg.attrs)
+    return both
 
 
 

@@ -235,6 +235,20 @@ class Design:
             raise InputError(f"design {self.source}: controller kind {self.kind!r} is not an MPC")
         return MPCSettings(**{k: v for k, v in self.controller.items() if k != "kind"})
 
+    def stale_files(self) -> list[dict]:
+        """The files the design names whose content no longer has the recorded SHA-256 (the bench file, the
+        uncertainty set): ``{file, recorded, current}`` each; empty when the design is what was verified."""
+        out = []
+        checks = [(self.bench_file, self.bench_sha256)]
+        if self.requirements.get("uncertainty"):
+            checks.append((self.requirements["uncertainty"], self.requirements.get("uncertainty_sha256")))
+        for f, recorded in checks:
+            if f and recorded and Path(f).is_file():
+                now = file_sha256(f)
+                if now != recorded:
+                    out.append({"file": str(f), "recorded": recorded, "current": now})
+        return out
+
     def with_verification(self, verification: dict) -> Design:
         return dataclasses.replace(self, verification=verification)
 
@@ -429,10 +443,11 @@ def _toml_value(v):
     return v
 
 
-def write_design(d: Design, path) -> Path:
-    """Write ``d`` to ``path`` (atomically), the bench and the files it names relative to the file's folder, the
-    bench's and the uncertainty set's content hashes recorded; returns the path. TOML by ``tomli_w`` (the
-    standard library reads TOML but does not write it)."""
+def write_design(d: Design, path, *, absolute: bool = False) -> Path:
+    """Write ``d`` to ``path`` (atomically), the bench and the files it names relative to the file's folder (with
+    ``absolute``: by their full paths, for a file that will be moved), the bench's and the uncertainty set's content
+    hashes recorded; returns the path. TOML by ``tomli_w`` (the standard library reads TOML but does not write
+    it)."""
     import tomli_w
 
     from ..outputs import write_text
@@ -447,7 +462,7 @@ def write_design(d: Design, path) -> Path:
                          "first")
 
     def rel(f):
-        return os.path.relpath(Path(f).resolve(), folder)
+        return str(Path(f).resolve()) if absolute else os.path.relpath(Path(f).resolve(), folder)
 
     req = dict(d.requirements)
     for key in ("uncertainty", "loadsim"):

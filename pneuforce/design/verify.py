@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import InputError
-from .record import PI_KINDS, SMC_KINDS, Design, file_sha256, load_design, toolkit_version
+from .record import PI_KINDS, SMC_KINDS, Design, load_design, toolkit_version
 
 __all__ = ["Verification", "verify", "check_design", "CheckReport", "REQUIREMENT_ROWS"]
 
@@ -273,13 +273,5 @@ def check_design(path, *, nonlinear: bool = True, progress: bool = False) -> Che
     the hash the design records (the requirements are then not verified: the design is not what it was), else
     :func:`verify`. A bench given instead of a design is verified as a design with no requirements."""
     d = load_design(path)
-    stale = []
-    checks = [(d.bench_file, d.bench_sha256)]
-    if d.requirements.get("uncertainty"):
-        checks.append((d.requirements["uncertainty"], d.requirements.get("uncertainty_sha256")))
-    for f, recorded in checks:
-        if f and recorded:
-            now = file_sha256(f)
-            if now != recorded:
-                stale.append({"file": str(f), "recorded": recorded, "current": now})
+    stale = d.stale_files()
     return CheckReport(d, stale, None if stale else verify(d, nonlinear=nonlinear, progress=progress))
