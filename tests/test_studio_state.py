@@ -171,3 +171,18 @@ def test_the_page_opens_and_saves_a_design_file(bench, tmp_path):
     d.set_value("C_max", bench.C_max * 1.1)
     with pytest.raises(PneuforceError, match="save the bench"):
         d.design_toml()
+
+
+def test_the_targets_are_judged_on_both_models_the_worse_named(bench):
+    """Issue 43: the page judged the targets on the secant model only. The secant-tuned gains of the issue (GM 9.99
+    dB on the secant, PM 58.0 deg on the Jacobian) miss both, each on its own model."""
+    d = Design.of(bench)
+    d.set_value("K_p", 17.58)
+    d.set_value("K_i", 646.4)
+    figs = {m: v["figures"] for m, v in d.linear().items()}
+    j = {x["target"]: x for x in d.judge(figs)}
+    assert j["gm"]["model"] == "secant" and not j["gm"]["met"] and j["gm"]["value"] < 10.0
+    assert j["pm"]["model"] == "jacobian" and not j["pm"]["met"] and j["pm"]["value"] == pytest.approx(58.04, abs=0.01)
+    d.design(gm=10.0, pm=60.0)
+    figs = {m: v["figures"] for m, v in d.linear().items()}
+    assert all(x["met"] for x in d.judge(figs))

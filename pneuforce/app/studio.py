@@ -204,7 +204,12 @@ class Studio:
             self.sources[(m, "L")].data = {"w": OMEGA, "mag": v["L_mag_db"], "ph": v["L_phase_deg"]}
             self.sources[(m, "T")].data = {"w": OMEGA, "mag": v["T_mag_db"], "ph": v["T_phase_deg"]}
         figures = {m: {k: float(x) for k, x in v["figures"].items()} for m, v in views.items()}
-        data = {**figures, "K_p": self.state.K_p, "K_i": self.state.K_i}
+        judged = self.state.judge(figures)  # the targets on both models, the worse named
+        data = {**figures, "K_p": self.state.K_p, "K_i": self.state.K_i, "targets": judged}
+        names = {"gm": ("GM", "dB", ">="), "pm": ("PM", "deg", ">="), "ms": ("Ms", "", "<=")}
+        verdict = "; ".join(f"{names[j['target']][0]} {names[j['target']][2]} {j['limit']:g} {names[j['target']][1]}: "
+                            f"{'met' if j['met'] else 'MISSED'} (worst {j['value']:.4g} on the {j['model']} model)"
+                            for j in judged)
         rows = "".join(
             f"<tr><td>{m}</td><td>{f['gain_margin_db']:.3f}</td><td>{f['phase_margin_deg']:.3f}</td>"
             f"<td>{f['gain_crossover_rad_s']:.4g}</td><td>{f['phase_crossover_rad_s']:.4g}</td>"
@@ -218,7 +223,7 @@ class Studio:
             "<tr><th>model</th><th>GM [dB]</th>"
             "<th>PM [deg]</th><th>gain crossover [rad/s]</th><th>phase crossover [rad/s]</th><th>bandwidth [Hz]</th>"
             f"<th>Ms</th></tr>{rows}</table><p>K_p = {self.state.K_p:.6g} V/V, K_i = {self.state.K_i:.6g} 1/s</p>"
-            "</div>")
+            f"<p class='pf-verdict'>targets: {verdict or 'none'}</p></div>")
         q = "&".join(f"{k}={getattr(self.state, k)!r}" for k in ("K_p", "K_i"))
         self.permalink.object = (f"<a class='pf-link' data-revision='{self._revision}' href='?{q}'>permalink of this "
                                  "design</a>")

@@ -171,6 +171,20 @@ class Design:
                           "T_phase_deg": phT}
         return out
 
+    def judge(self, figures: dict) -> list[dict]:
+        """Each target of the page (``gm``, ``pm``, ``ms``) judged on both linear models' figures (``figures``:
+        :meth:`linear`'s per model), the worse model named: ``{target, limit, value, model, met}`` each."""
+        out = []
+        for key, fig, worse in (("gm", "gain_margin_db", min), ("pm", "phase_margin_deg", min), ("ms", "ms", max)):
+            limit = self.targets.get(key)
+            if limit is None:
+                continue
+            model = worse(figures, key=lambda m: figures[m][fig])
+            value = float(figures[model][fig])
+            out.append({"target": key, "limit": float(limit), "value": value, "model": model,
+                        "met": bool(value >= limit if worse is min else value <= limit)})
+        return out
+
     def design(self, gm=None, pm=None, ms=None, crossover=None, model: str = "secant") -> dict:
         """The tuner's gains for the targets (``tune`` on the command line); they become the design's."""
         from ..analysis.loop import loop_model
