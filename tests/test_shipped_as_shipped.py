@@ -9,7 +9,7 @@ import json
 import pytest
 
 from pneuforce.app.cli import main
-from pneuforce.model.benchfile import synthesis_dir
+from pneuforce.model.benchfile import models_dir, synthesis_dir
 
 LOADSIM = sorted(p.name for p in synthesis_dir().glob("loadsim_*.toml"))
 MPC = sorted(p.name for p in synthesis_dir().glob("mpc_*.toml"))
@@ -64,3 +64,52 @@ def test_the_sweep_is_left_continuous_where_its_chirp_ends():
     assert float(f(T, p)[2]) == pytest.approx(a_left, rel=1e-9)
     assert float(f(T + 1e-9, p)[2]) == pytest.approx(a_right, abs=1e-6)
     assert float(f(T, p)[1]) == pytest.approx(A * w1 * math.cos(phi), rel=1e-9)
+
+
+JOBS = sorted(p.name for p in synthesis_dir().glob("*.toml")
+              if not p.name.startswith(("loadsim_", "mpc_")))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", JOBS)
+def test_each_sweep_job_runs_as_shipped(name, tmp_path, capsys):
+    """Every case of the job, through the command a user types; a failed case is a bench the grid makes invalid
+    (recorded with its ParameterError, the batch going on), never anything else."""
+    import pandas as pd
+
+    out = tmp_path / "out"
+    assert main(["sweep", str(synthesis_dir() / name), "--out", str(out), "--workers", "2"]) == 0
+    capsys.readouterr()
+    df = pd.read_parquet(out / "results.parquet")
+    from pneuforce.batch.sweep import load_job
+
+    assert len(df) == load_job(synthesis_dir() / name).n_cases
+    ok = df["status"] == "ok"
+    assert ok.mean() > 0.5 and (df.loc[ok, "K_p"] > 0).all()
+    assert df.loc[~ok, "error"].str.startswith("ParameterError").all(), df.loc[~ok, "error"].tolist()
+
+
+BENCHES = sorted(p.stem for p in models_dir().glob("*.toml") if not p.stem.endswith("_uncertainty"))
+SETS = sorted(p.name for p in models_dir().glob("*_uncertainty.toml"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", BENCHES)
+def test_each_bench_checks_as_a_design(name, capsys):
+    """A shipped bench is a design with its own gains: check verifies it on every model, the nonlinear step
+    included, and its sampled loop at 1 ms is stable."""
+    rc = main(["check", name, "--json"])
+    s = json.loads(capsys.readouterr().out)
+    assert rc == 0, s
+    assert s["figures"]["sampled"]["stable"] and s["figures"]["nonlinear"]["overshoot_pct"] >= 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SETS)
+def test_each_uncertainty_set_runs_as_shipped(name, capsys):
+    """The set's own command line (its file's header), at the default sample count, with its worst case."""
+    bench = name.removesuffix("_uncertainty.toml")
+    assert main(["robust", bench, "--uncertainty", str(models_dir() / name), "--worst-case", "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["failed"] == 0 and s["samples"] == 1000
+    assert s["worst_case"]["gain_margin_db"]["value"] <= s["nominal"]["gain_margin_db"]
