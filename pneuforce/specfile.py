@@ -21,7 +21,7 @@ from .errors import InputError, JobSpecError, suggest, why_not_a_file
 from .units import in_range, parse_quantity, range_text
 
 __all__ = ["suggest", "check_keys", "read_toml", "Field", "Table", "SpecKind", "read_table", "read_spec", "REQUIRED",
-           "schema_markdown"]
+           "schema_markdown", "quantity"]
 
 #: a field's default when the key must be given
 REQUIRED = object()
@@ -172,6 +172,19 @@ class SpecKind:
 
     def table(self, name: str) -> Table:
         return next(t for t in self.tables if t.name == name)
+
+
+def quantity(name: str, value, unit: str, lo: float = -math.inf, hi: float = math.inf, *, lo_open: bool = False,
+             hi_open: bool = False) -> float:
+    """One argument of the Python API read as the command line reads its flag: a number in ``unit`` or a unit
+    string (``"1 s"``, ``"1 kN"``), checked against its range; ``InputError`` naming the argument, the value as
+    given, the unit and the range (the same words as a flag's or a spec key's, :class:`Field`)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | str) and not hasattr(value, "__float__"):
+        raise InputError(f"{name} = {value!r}: expected a number in {unit} or a unit string "
+                         f"(e.g. '1 {unit}'), allowed {range_text(lo, hi, lo_open, hi_open, unit)}")
+    if not isinstance(value, str):
+        value = float(value)
+    return Field(name, unit=unit, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open).read(value)
 
 
 def check_keys(table, allowed, where: str, source: str) -> None:

@@ -7,7 +7,7 @@ import pytest
 
 import pneuforce as pf
 from pneuforce.analysis.linearize import linearize
-from pneuforce.errors import OperatingPointError, ParameterError
+from pneuforce.errors import InputError, OperatingPointError, ParameterError
 
 
 @pytest.mark.parametrize("args, needle", [
@@ -80,3 +80,51 @@ def test_rod_faster_than_the_valve_can_feed_runs_with_a_warning(bench):
     res = pf.simulate(long, pf.Scenario(pf.Constant(0.0), pf.RodConstantSpeed(speed=0.8, t_start=0.1)), 0.5)
     (w,) = res.meta["warnings"]
     assert "0.8 m/s" in w and "valve can feed" in w
+
+
+# ---- issue 46: the Python API's doors are the command line's (the same ranges, units and words), each message exact
+API_ROWS = [
+    ("with_gains-negative", lambda b: pf.loop_model(b).with_gains(-1, 100), ParameterError,
+     "K_p = -1.0 is out of range; allowed [0, 100000]"),
+    ("with_gains-nan", lambda b: pf.loop_model(b).with_gains(float("nan"), 100), ParameterError,
+     "K_p = nan is out of range; allowed [0, 100000]"),
+    ("frequency_response-zero", lambda b: __import__("pneuforce.analysis.sinestream", fromlist=["x"])
+     .frequency_response(b, omegas=[0, -5, 10], workers=1, progress=False), InputError,
+     "omegas = 0.0 rad/s: allowed (0, 1e+06] rad/s"),
+    ("Scenario-float-command", lambda b: pf.Scenario(command=1000.0), InputError,
+     "Scenario(command=1000.0): a float, not a Signal; e.g. Scenario(command=Constant(1000.0))"),
+    ("Scenario-rod-number", lambda b: pf.Scenario(rod=0.01), InputError,
+     "Scenario(rod=0.01): a float, not a RodMotion"),
+    ("load_bench-None", lambda b: pf.load_bench(None), ParameterError,
+     "bench = None: a NoneType; give a shipped bench's name"),
+    ("simulate-negative-duration-string", lambda b: pf.simulate(b, pf.Scenario(), "-1 s"), InputError,
+     "duration = '-1 s': allowed (0, 3600] s"),
+    ("simulate-negative-duration", lambda b: pf.simulate(b, pf.Scenario(), -1.0), InputError,
+     "duration = -1.0 s: allowed (0, 3600] s"),
+    ("simulate-wrong-unit", lambda b: pf.simulate(b, pf.Scenario(), "1 kg"), InputError,
+     "duration = '1 kg': unit 'kg' is not a unit of s"),
+    ("trim-wrong-unit", lambda b: pf.trim(b, "1 kg"), OperatingPointError,
+     "force = '1 kg': unit 'kg' is not a unit of N"),
+    ("trim-nan-string", lambda b: pf.trim(b, "nan N"), OperatingPointError, "force = 'nan N'"),
+]
+
+
+@pytest.mark.parametrize("name", [r[0] for r in API_ROWS])
+def test_the_api_refuses_as_the_command_line_does(bench, name):
+    _, call, kind, message = next(r for r in API_ROWS if r[0] == name)
+    with pytest.raises(kind) as exc:
+        call(bench)
+    assert message in str(exc.value)
+    assert "\n" not in str(exc.value)
+
+
+def test_the_api_takes_the_unit_strings_the_command_line_takes(bench):
+    """The same quantity as a number in its unit and as a unit string gives the same result."""
+    a = pf.trim(bench, "1 kN")
+    b = pf.trim(bench, 1000.0)
+    np.testing.assert_array_equal(a.x, b.x)
+    s1 = pf.simulate(bench, pf.Scenario(pf.Step(final=1000.0, t_step=0.01)), "50 ms")
+    s2 = pf.simulate(bench, pf.Scenario(pf.Step(final=1000.0, t_step=0.01)), 0.05)
+    np.testing.assert_array_equal(s1["F_e"], s2["F_e"])
+    lm = pf.loop_model(bench).with_gains("12", "400 1/s")
+    assert (lm.bench.K_p, lm.bench.K_i) == (12.0, 400.0)

@@ -286,6 +286,32 @@ ROWS = [
     ("sweep-beyond-time-budget", ["sweep", "j.toml", "--out", "o", "--workers", "1", "--budget", "1 ms"],
      {"j.toml": JOB.replace('P_s = ["6 bar", "8 bar"]', 'P_s = ["5 bar", "6 bar", "7 bar", "8 bar", "9 bar"]')},
      "beyond the budget of 0.001 s; give --budget"),
+    # ---- issue 46: uncertainty sets checked as a whole before any sample; mode flags; events inside the run
+    ("robust-spread-infinite", ["robust", "bertolino2025", "--uncertainty", "u.toml"],
+     {"u.toml": '[parameters]\nC_max = { dist = "interval", spread = "inf %" }\n'},
+     "u.toml: C_max.spread = 'inf %': must be a finite percentage"),
+    ("robust-choice-outside-the-range", ["robust", "bertolino2025", "--uncertainty", "u.toml"],
+     {"u.toml": '[choices]\nL_line = ["-1 m", "1 km"]\n'}, "u.toml: [choices] L_line = -1.0: the bench refuses it"),
+    ("robust-box-reaches-negative", ["robust", "bertolino2025", "--uncertainty", "u.toml"],
+     {"u.toml": '[parameters]\nC_max = { dist = "interval", spread = "200 %" }\n'},
+     "C_max: its bounds make the box [-9e-08, 2.7e-07] m^3/(s Pa), which leaves the bench's range"),
+    ("robust-force-nan", ["robust", "bertolino2025", "--uncertainty", "u.toml"],
+     {"u.toml": 'force = "nan N"\n[parameters]\nxi_n = { dist = "normal", std = 0.01 }\n'},
+     "force = 'nan N': must be a finite number"),
+    ("robust-normal-box-beyond-range", ["robust", "bertolino2025", "--uncertainty", "u.toml"],
+     {"u.toml": '[parameters]\nn = { dist = "normal", std = 0.2 }\n'},
+     "n: its three standard deviations make the box"),
+    ("export-force-without-plant", ["export", "bertolino2025", "--force", "1000", "--out", "c"], {},
+     "--force: the plant export's flags; give --plant"),
+    ("mpc-step-after-the-run", ["mpc", "m.toml"],
+     {"m.toml": '[mpc]\nbench = "bertolino2025"\n[scenario]\nduration = 0.2\n[scenario.setpoint]\nkind = "step"\n'
+                'final = 1000.0\nt_step = 5.0\n[scenario.rod]\nkind = "still"\n'},
+     "[scenario.setpoint] t_step = 5 s: the event lies outside the run of 0.2 s"),
+    ("loadsim-scurve-cut-short", ["loadsim", "s.toml"],
+     {"s.toml": (ROOT / "synthesis" / "loadsim_scurve_stiffness.toml").read_text().replace(
+         'duration = "3.5 s"', 'duration = "1 s"')},
+     "[motion] the moves end at 2.27833 s, after the run's 1 s"),
+    ("check-not-a-design", ["check", "d.toml"], {"d.toml": 'kind = "design"\n'}, "no [bench] table"),
 ]
 
 

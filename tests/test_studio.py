@@ -242,3 +242,39 @@ def test_after_a_gain_change_the_step_is_tunes_and_the_export_takes_the_derived_
     taw = float(re.search(r"#define PF_T_AW (\S+) /\* T_aw \[s\], derived", h).group(1))
     assert taw == pytest.approx(12.0 / 400.0, rel=1e-12)
     assert re.search(r"#define PF_K_P 12\.0 .*edited", h)
+
+
+def test_a_link_with_two_bad_values_says_both_and_a_refused_value_is_not_shown(server, browser):
+    """Issue 46: a permalink with two bad gains reported one; an input kept showing the value it refused."""
+    d = browser
+    d.get(server + "?K_p=-1&K_i=abc")
+    _until(lambda: _design(d))
+    msg = _until(lambda: _message(d))
+    assert "K_p in the link" in msg and "K_i in the link: 'abc' is not a number" in msg
+    page = _design(d)
+    bench = load_bench("bertolino2025")
+    assert (page["K_p"], page["K_i"]) == (bench.K_p, bench.K_i)  # neither taken
+    _type(d, "pf-k_i", "1e12")  # beyond the bench's range for K_i (the input's own bound is only its start, 0)
+    _until(lambda: "K_i: " in (_message(d) or ""))
+    shown = _until(lambda: (v := d.execute_script(FIND + "return inner('pf-k_i', 'input').value;")) and
+                   float(v) != 1e12 and v)
+    assert float(shown) == pytest.approx(bench.K_i)
+
+
+def test_a_port_in_use_is_refused_in_one_line_naming_it():
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sk:
+        sk.bind(("127.0.0.1", 0))
+        sk.listen()
+        port = sk.getsockname()[1]
+        r = subprocess.run([sys.executable, "-m", "pneuforce", "studio", "bertolino2025", "--port", str(port),
+                            "--no-browser"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert f"--port {port}: 127.0.0.1:{port} cannot be listened on" in r.stderr and r.stderr.count("\n") == 1
+
+
+def _message(d):
+    """The page's message text (None while there is none)."""
+    return d.execute_script(FIND + "const e = find(document.body, 'pf-message'); if (!e) return null; "
+                                   "const r = e.shadowRoot || e; return Array.from(r.children).filter("
+                                   "c => !['STYLE', 'LINK'].includes(c.tagName)).map(c => c.innerText)"
+                                   ".join(' ').trim() || null;")

@@ -93,8 +93,10 @@ class LoopModel:
         return self.disturbance_factory()
 
     def with_gains(self, K_p: float, K_i: float) -> LoopModel:
-        """The same loop with other PI gains."""
-        return LoopModel(self.name, self.bench, self.plant, pi_controller(K_p, K_i), self.delay, self.K_tf,
+        """The same loop with other PI gains (numbers or unit strings), checked by the bench's own field table: a
+        gain the bench file would refuse (negative, not finite, beyond its range) is refused here too."""
+        b = self.bench.replace(K_p=K_p, K_i=K_i)  # ParameterError naming the gain, its unit and its range
+        return LoopModel(self.name, b, self.plant, pi_controller(b.K_p, b.K_i), self.delay, self.K_tf,
                          self.disturbance_factory, self.point, self.coefficients)
 
     @property

@@ -332,6 +332,7 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
     True
     """
     require_bench(bench, "trim")
+    force, x_rod = _quantities(force, x_rod)
     plant = plant or plant_for(bench, loop=loop)
     P_sum = _check_trim_request(bench, force, x_rod, P_sum)
     leak_free = bench.C_leak == 0.0
@@ -358,6 +359,20 @@ def trim(bench: Bench, force: float = 0.0, x_rod: float = 0.0, *, loop: str = "c
         desc += f", P1 + P2 = {P_sum:g} Pa"
     return OperatingPoint(plant, bench, x, z, u, plant.evaluate(x, z, u, p)["ode"], "trim", desc,
                           {"P_sum": P_sum if leak_free else None})
+
+
+def _quantities(force, x_rod) -> tuple[float, float]:
+    """``force`` [N] and ``x_rod`` [m] as the command line reads them (numbers, or unit strings such as "1 kN");
+    a value that is no quantity, or not finite, is an ``OperatingPointError`` naming it."""
+    from ..specfile import quantity
+
+    out = []
+    for name, v, unit, bound in (("force", force, "N", 1e8), ("x_rod", x_rod, "m", 10.0)):
+        try:  # the ranges of the command line's --offset/--force and --rod-position
+            out.append(quantity(name, v, unit, -bound, bound))
+        except InputError as exc:
+            raise OperatingPointError(str(exc)) from None
+    return out[0], out[1]
 
 
 def _check_trim_request(bench: Bench, force, x_rod, P_sum) -> float:

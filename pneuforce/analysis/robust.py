@@ -186,6 +186,24 @@ def batch_margins(m: dict, w=GRID) -> dict:
     return out
 
 
+#: a number standing alone in a message (not part of a name such as ``bertolino2025.toml`` or a unit's ``m^3``)
+_NUMBER = r"(?<![\w^.])[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![\w.])"
+
+
+def _grouped_reasons(reasons, most: int = 3) -> dict:
+    """The failures' reasons grouped by their wording with the numbers left out, the ``most`` most frequent, each
+    shown by its first case with its own numbers: ``{example: count}``."""
+    import re
+
+    groups: dict = {}
+    for r in reasons:
+        key = re.sub(_NUMBER, "#", str(r))
+        first, n = groups.get(key, (str(r), 0))
+        groups[key] = (first, n + 1)
+    top = sorted(groups.values(), key=lambda fn: -fn[1])[:most]
+    return {first: n for first, n in top}
+
+
 def sample_loop(unc: UncertaintySet, values: dict):
     """``(loop_matrices of the bench with values, "")``, or ``(None, reason)`` for a sample the bench refuses or
     cannot trim (recorded, never raised: a batch goes on)."""
@@ -313,11 +331,10 @@ class RobustResult(Result):
         if self.targets:
             meets = np.all([ok[c].to_numpy() >= v for c, v in self.targets.items()], axis=0)
             prob["all targets"] = float(np.mean(meets)) if len(ok) else float("nan")
-        reasons = df.loc[df["status"] != "ok", "reason"].str.replace(r"[-+]?\d[\d.]*(e[-+]?\d+)?", "#",
-                                                                      regex=True).value_counts().head(3)
+        reasons = _grouped_reasons(df.loc[df["status"] != "ok", "reason"])
         return {"bench": self.bench.name, "uncertainty": self.uncertainty.source, "force_N": self.uncertainty.force,
                 "samples": int(len(df)), "failed": int((df["status"] != "ok").sum()),
-                "failure_reasons": {str(k): int(v) for k, v in reasons.items()},
+                "failure_reasons": reasons,
                 "nominal": self.nominal, "percentiles": pct, "probability": prob, "targets": self.targets,
                 "worst_case": self.worst, "nonlinear": self.nonlinear}
 

@@ -13,12 +13,16 @@ from ..errors import InputError, OperatingPointError, suggest
 from ..model.params import Bench
 from ..model.plant import Plant
 from ..model.signals import Scenario
+from ..specfile import quantity
 from .capacity import valve_limits
 from .operating import blocked_force, trim
 from .simresult import MAP_CHUNK, on_columns
 
 __all__ = ["MAX_GRID_POINTS", "output_grid", "check_run_memory", "initial_state", "check_physical",
            "check_sampled_span", "check_scenario"]
+
+#: the longest run the API takes [s], as ``simulate --duration`` (an hour of simulated time)
+MAX_DURATION = 3600.0
 
 #: the largest output grid a simulation accepts: about 40 signals of 8 bytes each per point, 0.3 GB
 MAX_GRID_POINTS = MAX_SAMPLES
@@ -28,10 +32,10 @@ def output_grid(t, t_end, dt) -> np.ndarray:
     """The output grid: ``t`` as given, or ``0, dt, ..`` up to ``t_end`` [s] (``dt`` default ``t_end/2000``);
     checked: 1-D, finite, increasing, within :data:`MAX_GRID_POINTS`."""
     if t is None:
-        if not (isinstance(t_end, int | float) and math.isfinite(t_end) and t_end > 0):
-            raise InputError(f"duration = {t_end!r} s: must be a finite number > 0")
-        if dt is not None and not (math.isfinite(dt) and dt > 0):
-            raise InputError(f"dt = {dt!r} s: must be a finite number > 0")
+        # the command line's door: a number in s or a unit string, the same range and words as --duration and --dt
+        t_end = quantity("duration", t_end, "s", 0.0, MAX_DURATION, lo_open=True)
+        if dt is not None:
+            dt = quantity("dt", dt, "s", 0.0, MAX_DURATION, lo_open=True)
         dt = dt or t_end / 2000.0
         if dt > t_end:
             raise InputError(f"dt = {dt:g} s is longer than duration = {t_end:g} s: the output grid needs two points "

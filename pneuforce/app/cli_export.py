@@ -27,6 +27,7 @@ def _cmd_export(args) -> int:
         if args.spec is not None or args.ts is not None or args.method is not None or args.controller is not None:
             raise InputError("--plant exports the plant: --controller, --spec, --ts and --method are the controllers'")
         args.rate = 1e5 if args.rate is None else args.rate
+        args.force = 0.0 if args.force is None else args.force
         args.loop, args.scheme = args.loop or "open", args.scheme or "be"
         files = export_plant(bench, args.out, args.rate, args.loop, args.scheme, force=args.force,
                              overwrite=args.overwrite)
@@ -35,8 +36,11 @@ def _cmd_export(args) -> int:
         print(dumps(obj) if args.json else f"{bench.name}: the {args.loop}-loop plant ({args.scheme}, {args.rate:g} Hz)"
               f" in {args.out}: " + ", ".join(files) + "; build with make")
         return 0
-    if args.rate is not None or args.loop is not None or args.scheme is not None:
-        raise InputError("--rate, --loop and --scheme are the plant's: give --plant")
+    given = [f for f, v in (("--rate", args.rate), ("--loop", args.loop), ("--scheme", args.scheme),
+                            ("--force", args.force)) if v is not None]
+    if given:
+        raise InputError(f"{', '.join(given)}: the plant export's flags; give --plant (the controller's export takes "
+                         "none of them)")
     if args.controller in ("smc", "smc_st"):
         obj, text = _export_smc(args, bench)
     elif args.controller == "mpc":
@@ -90,6 +94,11 @@ def _export_design(args, d) -> int:
     again, nothing taken from flags (docs/design.md)."""
     from ..design.record import PI_KINDS, SMC_KINDS
 
+    plant = [f for f, v in (("--rate", args.rate), ("--loop", args.loop), ("--scheme", args.scheme),
+                            ("--force", args.force)) if v is not None]
+    if plant:
+        raise InputError(f"{', '.join(plant)}: the plant export's flags; give --plant (a design's controller export "
+                         "takes none of them)")
     given = [f for f, v in (("--controller", args.controller), ("--ts", args.ts), ("--method", args.method),
                             ("--spec", args.spec)) if v is not None]
     if given:
@@ -165,7 +174,7 @@ def register(sub) -> None:
                     help="with --plant: open (input V_ref, for HIL; the default) or closed (the bench with its PI)")
     ep.add_argument("--scheme", choices=["be", "radau2"], default=None,
                     help="with --plant: backward Euler (the paper's ode1be; the default) or 2-stage Radau IIA")
-    ep.add_argument("--force", type=number("--force", "N", -1e7, 1e7), default=0.0,
+    ep.add_argument("--force", type=number("--force", "N", -1e7, 1e7), default=None,
                     help="with --plant: the initial equilibrium's force [N] (default 0)")
     ep.add_argument("--overwrite", action="store_true",
                     help="replace files in --out that pneuforce did not write, or that were edited since")

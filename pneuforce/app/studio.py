@@ -24,7 +24,7 @@ import threading
 import numpy as np
 
 from ..analysis.margins import PAPER_FIGURES
-from ..errors import PneuforceError
+from ..errors import InputError, PneuforceError
 from ..model.params import SPEC_BY_NAME
 from .studio_state import OMEGA, Design, page_groups
 
@@ -150,14 +150,26 @@ class Studio:
 
     # ------------------------------------------------------------------------------------------ changes
     def _set(self, key, value, ev=None):
-        if value is None:
+        if value is None or getattr(self, "_reverting", False):
             return
         try:
             self.state.set_value(key, float(value))
         except (PneuforceError, ValueError) as exc:
             self._say(f"{key}: {exc}")
+            self._revert(key)
             return
         self.refresh()
+
+    def _revert(self, key) -> None:
+        """The input of ``key`` back to the value in force (a refused value is said, not shown as if taken)."""
+        w = self.gains.get(key) or self.params.get(key)
+        if w is None:
+            return
+        self._reverting = True
+        try:
+            w.value = float(getattr(self.state, key) if key in self.gains else getattr(self.state.bench, key))
+        finally:
+            self._reverting = False
 
     def _say(self, text: str) -> None:
         self.message.object = text
@@ -381,14 +393,48 @@ def make_app(bench_name: str):
     pn.extension(notifications=False)
     s = Studio(bench_name)
     args = pn.state.session_args or {}
+    refused = []  # every bad value of the link said, not only the last
     for key in ("K_p", "K_i"):
         if key in args:
-            try:
-                s.gains[key].value = float(args[key][0].decode())
-            except ValueError:
-                s._say(f"{key} in the link: {args[key][0].decode()!r} is not a number")
+            text = args[key][0].decode()
+            why = link_value_error(s.state, key, text)
+            if why:
+                refused.append(why)
+            else:
+                s.gains[key].value = float(text)
+    if refused:
+        s._say("; ".join(refused))
     pn.state.onload(s.rehearse)
     return s.layout()
+
+
+def link_value_error(state: Design, key: str, text: str) -> str | None:
+    """Why a permalink's ``key=text`` is refused (None when it is taken): not a number, or the bench's own
+    message for the value."""
+    try:
+        v = float(text)
+    except ValueError:
+        return f"{key} in the link: {text!r} is not a number"
+    trial = Design(state.bench, state.K_p, state.K_i)
+    try:
+        trial.set_value(key, v)
+    except (PneuforceError, ValueError) as exc:
+        return f"{key} in the link: {exc}"
+    return None
+
+
+def check_port(port: int) -> None:
+    """``InputError`` naming the port when 127.0.0.1 cannot listen on it (another server has it): a mistake in the
+    command, said in one line with status 2 before anything is built."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sk:
+        sk.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds: a port in TIME_WAIT is free
+        try:
+            sk.bind(("127.0.0.1", int(port)))
+        except OSError as exc:
+            raise InputError(f"--port {port}: 127.0.0.1:{port} cannot be listened on ({exc.strerror or exc}); another "
+                             "server has it: give another --port") from None
 
 
 def serve(bench_name: str, port: int = 5006, show: bool = True):
@@ -398,6 +444,7 @@ def serve(bench_name: str, port: int = 5006, show: bool = True):
     # one page built and thrown away before the server listens: a bad name is refused here, the bench's linear
     # models are built (and cached) so that the first page does not wait for them, and Panel's and Bokeh's
     # first-use work is done, with that of a gain change (a new bench's loops, margins and Bode data)
+    check_port(port)
     pn.extension(notifications=False)
     page = Studio(bench_name)
     page.layout().get_root()

@@ -51,7 +51,7 @@ from ..model.profiles import (
     scurve_moves,
 )
 from ..model.sampled import DEFAULT_INTERPOLATION, SampledSpanError
-from ..model.signals import Constant, RodMotion, RodSine, Scenario, Signal
+from ..model.signals import Constant, RodMotion, RodSine, Scenario, Signal, check_events
 from ..specfile import REQUIRED, Field, SpecKind, Table, read_spec
 from ..threads import build_seconds
 from .compensators import (
@@ -243,6 +243,11 @@ def load_loadsim_spec(path) -> LoadSimSpec:
                             f"{0.5 / dt:g} Hz of [loadsim] dt = {dt:g} s; use a smaller dt or a lower frequency")
     motion = _motion(m, src, p.parent, duration)
     force = _force(v["force"], src, p.parent)
+    for where, sig in (("motion", motion), ("force", force)):
+        try:
+            check_events(sig, duration, where)  # an event, or a move, that the run would not reach
+        except InputError as exc:
+            raise _bad(src, str(exc)) from None
     spec = LoadSimSpec(str(v[""].get("name", p.stem)), bench, motion, force, duration, dt, settle, tuple(ctrl),
                        velocity, delay, ls["noise"], v[""]["description"], src, ls.get("jit"), ls["integrator"])
     check_followable(spec)

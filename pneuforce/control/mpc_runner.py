@@ -35,7 +35,17 @@ from ..errors import InputError, JobSpecError, ParameterError
 from ..model.benchfile import load_bench
 from ..model.params import Bench
 from ..model.pi import DiscretePI
-from ..model.signals import Chirp, Constant, RodConstantSpeed, RodSine, RodStill, Sampled, Sine, Step
+from ..model.signals import (
+    Chirp,
+    Constant,
+    RodConstantSpeed,
+    RodSine,
+    RodStill,
+    Sampled,
+    Sine,
+    Step,
+    check_events,
+)
 from ..specfile import REQUIRED, Field, SpecKind, Table, read_spec
 from ..threads import build_seconds
 from .feedforward import PreviewFeedforward
@@ -205,6 +215,10 @@ def load_mpc_spec(path: str | Path) -> MPCScenario:
     rod = _signal(dict(v["scenario.rod"]), ROD_CLASSES, "scenario.rod", src)
     nyquist = math.pi / settings.Ts
     for where, sig in (("scenario.setpoint", setpoint), ("scenario.rod", rod)):
+        try:
+            check_events(sig, duration, where)  # a step or a start the run would not reach
+        except InputError as exc:
+            raise JobSpecError(f"{src}: {exc}") from None
         key = "omega1" if hasattr(sig, "omega1") else "omega"
         w = getattr(sig, key, None)
         if w is not None and not 0 < w < nyquist:

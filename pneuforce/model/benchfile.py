@@ -66,6 +66,9 @@ def list_benches() -> list[str]:
 
 def bench_path(name_or_path: str | os.PathLike) -> Path:
     """Resolve a bench name (``"bertolino2025"``) or a path to a TOML file."""
+    if not isinstance(name_or_path, str | os.PathLike):
+        raise ParameterError(f"bench = {name_or_path!r}: a {type(name_or_path).__name__}; give a shipped bench's name "
+                             f"({', '.join(list_benches())}) or the path of a bench file (.toml)")
     if not str(name_or_path).strip():
         raise ParameterError(f"the bench name is empty; shipped benches: {', '.join(list_benches())}")
     p = Path(name_or_path)

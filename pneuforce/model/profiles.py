@@ -135,6 +135,13 @@ class RodPieces(_SampledMotion):
         return PiecewiseSamples(self.t, None, EXACT, pieces=self.pieces)
 
     @property
+    def ends_at(self) -> float:
+        """When the last move ends [s]: the end of the last piece that moves (a dwell after it is not a move)."""
+        v = np.asarray(self.pieces[1], float)  # speed coefficients (powers of tau) x pieces
+        moving = np.flatnonzero(np.any(np.abs(v) > 1e-15, axis=0))
+        return float(self.t[moving[-1] + 1]) if moving.size else float(self.t[0])
+
+    @property
     def holds_at_rest(self) -> bool:
         """Whether the motion ends at rest, so that holding its end after the last knot is the motion itself."""
         end = self.samples.values[:, -1]

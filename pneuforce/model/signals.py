@@ -18,7 +18,7 @@ from ..errors import InputError
 from ..fastcall import on_columns
 from .sampled import DEFAULT_INTERPOLATION, PiecewiseSamples, check_span
 
-__all__ = [
+__all__ = ["check_events", "EVENT_FIELDS",
     "Signal", "Constant", "Step", "Sine", "Chirp", "Sampled",
     "RodMotion", "RodStill", "RodSine", "RodConstantSpeed", "Scenario", "smoothstep", "evaluate_on", "SampledMixin",
 ]
@@ -219,6 +219,25 @@ class Sampled(SampledMixin, Signal):
         return self.samples.evaluate(t)[0]
 
 
+#: the fields that place an event in time, per kind of signal: it must happen inside the run
+EVENT_FIELDS = ("t_step", "t_start")
+
+
+def check_events(signal, duration: float, where: str) -> None:
+    """``InputError`` when an event of ``signal`` (a step's time, a sine's start; :data:`EVENT_FIELDS`) lies at or
+    after the end of the run, where it could not act -- the check ``simulate --t-step`` makes, for every front
+    that reads a signal from a spec; a motion made of pieces (an S-curve) must also end within the run."""
+    for name in EVENT_FIELDS:
+        t = getattr(signal, name, None)
+        if t is not None and t > 0 and not t < duration:
+            raise InputError(f"[{where}] {name} = {t:g} s: the event lies outside the run of {duration:g} s; give a "
+                             f"{name} in [0, {duration:g}) s or a longer duration")
+    end = getattr(signal, "ends_at", None)
+    if end is not None and end > duration * (1 + 1e-12):
+        raise InputError(f"[{where}] the moves end at {end:g} s, after the run's {duration:g} s: they would be cut "
+                         f"short; give a duration of {end:.6g} s or more, or fewer moves")
+
+
 class RodMotion:
     """Base class of imposed rod motions: ``exprs(t, theta) -> (x, v, a)``."""
 
@@ -293,6 +312,15 @@ class Scenario:
     #: on a measured speed reads (docs/signals.md S4; :func:`~pneuforce.analysis.simulate.simulate` sets it for a
     #: compensator with a delay); None for an analytic motion, whose late value is the expression at ``t - delay``
     late: RodMotion | None = None
+
+    def __post_init__(self):
+        for name, value, kind, example in (("command", self.command, Signal, "Constant(1000.0), Step(final=1000.0)"),
+                                           ("rod", self.rod, RodMotion, "RodStill(), RodSine(0.01, 6.28)")):
+            if not isinstance(value, kind):
+                raise InputError(f"Scenario({name}={value!r}): a {type(value).__name__}, not a {kind.__name__}; "
+                                 f"e.g. Scenario({name}={example.split(', ')[0]}) ({example})")
+        if self.late is not None and not isinstance(self.late, RodMotion):
+            raise InputError(f"Scenario(late={self.late!r}): a {type(self.late).__name__}, not a RodMotion")
 
     def params(self) -> np.ndarray:
         return np.concatenate([self.command.params(), self.rod.params()])

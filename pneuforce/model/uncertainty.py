@@ -20,12 +20,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError, suggest
+from ..errors import InputError, PneuforceError, suggest
 from ..units import parse_quantity
 from .benchfile import load_bench
 from .params import CHOICE_KEYS, SPEC_BY_NAME, Bench
 
-__all__ = ["Uncertain", "Correlated", "UncertaintySet", "load_uncertainty", "write_uncertainty", "DISTRIBUTIONS"]
+__all__ = ["Uncertain", "Correlated", "UncertaintySet", "load_uncertainty", "write_uncertainty", "DISTRIBUTIONS",
+           "check_set"]
 
 DISTRIBUTIONS = ("normal", "lognormal", "uniform", "interval")
 
@@ -130,13 +131,19 @@ def _q(src: str, where: str, value, unit: str, nominal: float | None = None) -> 
         if nominal is None:
             raise UncertaintyError(f"{src}: {where} = {value!r}: a percentage is allowed for a spread only")
         try:
-            return abs(nominal) * float(value.strip()[:-1]) / 100.0
+            x = abs(nominal) * float(value.strip()[:-1]) / 100.0
         except ValueError:
             raise UncertaintyError(f"{src}: {where} = {value!r}: expected a number before '%'") from None
+        if not np.isfinite(x):
+            raise UncertaintyError(f"{src}: {where} = {value!r}: must be a finite percentage")
+        return x
     try:
-        return float(parse_quantity(value, unit)) if unit else float(value)
+        x = float(parse_quantity(value, unit)) if unit else float(value)
     except (ValueError, TypeError) as exc:
         raise UncertaintyError(f"{src}: {where} = {value!r}: {exc}") from None
+    if not np.isfinite(x):
+        raise UncertaintyError(f"{src}: {where} = {value!r}: must be a finite number")
+    return x
 
 
 def _parameter(src: str, bench: Bench, name: str, entry) -> Uncertain:
@@ -236,7 +243,34 @@ def load_uncertainty(path, bench: Bench | str | None = None) -> UncertaintySet:
             choices[k] = [_q(src, f"[choices] {k}", v, _unit(k)) for v in values]
         else:
             raise UncertaintyError(f"{src}: [choices] {k!r} is not a bench parameter or choice")
-    return UncertaintySet(b, params, corr, choices, force, src)
+    unc = UncertaintySet(b, params, corr, choices, force, src)
+    check_set(unc)
+    return unc
+
+
+def check_set(unc: UncertaintySet) -> None:
+    """The whole set against its bench before any sample is drawn: the force finite; every parameter's box (its
+    bounds, or three standard deviations about the nominal value for a normal or lognormal one) inside the
+    parameter's range; every choice a value the bench takes. ``UncertaintyError`` names the parameter, its box and
+    the range (docs/robustness.md RB1)."""
+    src, b = unc.source, unc.bench
+    if not (np.isfinite(unc.force) and abs(unc.force) <= 1e8):
+        raise UncertaintyError(f"{src}: force = {unc.force!r} N: a finite force within [-1e8, 1e8] N")
+    for name, (lo, hi) in unc.box().items():
+        spec = SPEC_BY_NAME[name]
+        how = next((p.dist for p in unc.params if p.name == name), "correlated")
+        which = "its bounds" if how in ("uniform", "interval") else "its three standard deviations"
+        if not (np.isfinite(lo) and np.isfinite(hi)):
+            raise UncertaintyError(f"{src}: {name}: the box [{lo:.4g}, {hi:.4g}]{spec.unit_text} is not finite")
+        if not (spec.contains(lo) and spec.contains(hi)):
+            raise UncertaintyError(f"{src}: {name}: {which} make the box [{lo:.4g}, {hi:.4g}]{spec.unit_text}, "
+                                   f"which leaves the bench's range {spec.range_text()}; narrow it")
+    for k, values in unc.choices.items():
+        for v in values:
+            try:
+                b.replace(**{k: v})
+            except PneuforceError as exc:
+                raise UncertaintyError(f"{src}: [choices] {k} = {v!r}: the bench refuses it ({exc})") from None
 
 
 def write_uncertainty(path, bench_ref: str, names, std, correlation, *, force: float = 1000.0, note: str = "") -> None:

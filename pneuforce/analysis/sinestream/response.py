@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...errors import InputError
 from ...model.params import Bench
 from ...threads import built_once
 from ..freqresp import freq_eval
@@ -125,6 +126,17 @@ def _wrap_deg(d):
     return (d + 180.0) % 360.0 - 180.0
 
 
+def _omegas(omegas) -> np.ndarray:
+    """The frequencies [rad/s] asked for: a non-empty list of finite numbers > 0 (or unit strings such as "2 Hz"),
+    ``InputError`` naming the first that is not."""
+    from ...specfile import quantity
+
+    vals = [omegas] if isinstance(omegas, int | float | str) else list(np.ravel(np.asarray(omegas, dtype=object)))
+    if not vals:
+        raise InputError("omegas = []: give one frequency or more, each > 0 rad/s")
+    return np.array([quantity("omegas", v, "rad/s", 0.0, 1e6, lo_open=True) for v in vals], float)
+
+
 def frequency_response(bench: Bench, omegas=None, amplitude: float = 1000.0, *, path: str = "closed",
                        offset: float | None = None, options: SineStreamOptions | None = None,
                        workers: int | None = None, progress: bool = True) -> FrequencyResponse:
@@ -155,7 +167,7 @@ def frequency_response(bench: Bench, omegas=None, amplitude: float = 1000.0, *, 
     import pandas as pd
     from tqdm.auto import tqdm
 
-    w = np.logspace(-1, 3, 40) if omegas is None else np.asarray(omegas, float)
+    w = np.logspace(-1, 3, 40) if omegas is None else _omegas(omegas)
     options = options or SineStreamOptions()
     workers = default_workers() if workers is None else int(workers)
     tic = time.perf_counter()
