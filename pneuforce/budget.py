@@ -19,12 +19,15 @@ import os
 from .errors import InputError
 
 __all__ = ["BudgetError", "check_count", "check_memory", "check_time", "available_memory", "format_bytes",
-           "format_duration", "MAX_SAMPLES", "MAX_CASES", "MEMORY_FRACTION", "TIME_BUDGET"]
+           "format_duration", "MAX_SAMPLES", "MAX_CASES", "MAX_SPEC_BYTES", "MEMORY_FRACTION", "TIME_BUDGET"]
 
 #: output samples of one simulation, recording or trajectory at most
 MAX_SAMPLES = 1_000_000
 #: cases of one sweep at most
 MAX_CASES = 100_000
+#: bytes of one spec file (TOML) at most: the standard library's reader parses about 4 MB/s here, so a spec is read
+#: in about 2 s at most (a 32 MiB spec of 2,000,000 samples took 8.5 s and 636 MB); long signals go in data files
+MAX_SPEC_BYTES = 8_000_000
 #: the share of the memory available at the start that one run may plan to hold
 MEMORY_FRACTION = 0.5
 #: the time a run may be estimated to take without ``--budget`` [s]

@@ -240,10 +240,17 @@ def read_table(data, table: Table, source: str, where: str | None = None, *, fil
 
 def read_toml(path, kind: str) -> tuple[Path, dict]:
     """The parsed file, or ``JobSpecError`` saying that it is missing or not TOML."""
+    from .budget import MAX_SPEC_BYTES, BudgetError, format_bytes
+
     p = Path(path)
     why = why_not_a_file(p)
     if why:
         raise JobSpecError(f"{kind} {str(p)!r} {why}")
+    size = p.stat().st_size
+    if size > MAX_SPEC_BYTES:  # refused from its size, before it is parsed (docs/conventions.md U8)
+        raise BudgetError(f"{kind} {str(p)!r} is {format_bytes(size)}, beyond the {format_bytes(MAX_SPEC_BYTES)} a "
+                          "spec file holds; put long sampled signals in a CSV or Parquet file (a load-simulation "
+                          "[motion] or [force] of kind = \"file\"), or fewer samples")
     try:
         return p, tomllib.loads(p.read_text(encoding="utf-8-sig"))  # a byte-order mark dropped
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:

@@ -122,3 +122,63 @@ def test_a_calibration_and_a_load_simulation_beyond_their_time_budget_are_refuse
     with pytest.raises(BudgetError, match=r"load simulation .* \(the pi run over 2 % of the 12 s took .* x 50, x 1 "
                                           r"controllers\), beyond the budget of 0.001 s"):
         run_loadsim(long, budget=1e-3)
+
+
+#: run ``python -m pneuforce ARGS`` from a small process of its own and print the child's peak memory [kB]: a child
+#: forked from the test process would count the test's own pages until it execs
+_MEASURE = """import os, subprocess, sys
+with subprocess.Popen([sys.executable, "-m", "pneuforce", *sys.argv[1:]]) as p:
+    _, status, usage = os.wait4(p.pid, 0)
+    p.returncode = os.waitstatus_to_exitcode(status)
+print(usage.ru_maxrss, p.returncode)
+"""
+
+
+def _peak_rss_kb(cmd, cwd):
+    """The command's wall time [s], its own peak resident memory [kB] (``wait4``'s rusage of that child alone, as
+    /usr/bin/time reports it), its status and its standard error."""
+    import subprocess
+    import sys
+    import time
+
+    tic = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", _MEASURE, *cmd], cwd=cwd, capture_output=True, text=True, timeout=300)
+    wall = time.perf_counter() - tic
+    rss, rc = (int(x) for x in r.stdout.split()[-2:])
+    return wall, rss, rc, r.stderr
+
+
+def test_a_long_recording_is_estimated_and_refused_before_it_is_read(tmp_path):
+    """Issue 46: a 600 s recording at 1 kHz (the shipped 1 s chirp repeated, 54 MB) under --budget "20 s": the
+    estimate is printed and the fit refused from the first 2,000 rows, well within 5 s and 500 MB (measured 2.0 s
+    and 190 MB; the limits are the issue's)."""
+    import pandas as pd
+
+    from pneuforce.model.benchfile import synthesis_dir
+
+    src = synthesis_dir() / "data" / "calibration_chirp.csv"
+    df = pd.read_csv(src, comment="#")
+    t = df.iloc[:, 0].to_numpy()
+    period = t[-1] - t[0] + (t[1] - t[0])
+    big = pd.concat([df.assign(**{df.columns[0]: t + k * period}) for k in range(600)], ignore_index=True)
+    with open(tmp_path / "big.csv", "w") as f:
+        f.writelines(line for line in src.read_text().splitlines(keepends=True) if line.startswith("#"))
+        big.to_csv(f, index=False)
+    wall, rss, rc, err = _peak_rss_kb(["calibrate", "bertolino2025", "big.csv", "--fit", "xi_n,C_max", "--budget",
+                                       "20 s"], tmp_path)
+    assert rc == 2, err
+    assert "600,600 samples: the fit estimated at about" in err and "beyond the budget of 20 s" in err
+    assert wall < 5.0 and rss < 500_000, (wall, rss)
+
+
+def test_a_spec_too_large_to_read_is_refused_from_its_size(tmp_path):
+    """Issue 46: a spec of 2,000,000 setpoint samples (34 MB) took 11.7 s and 636 MB to read; refused from its
+    size, within 5 s and 500 MB."""
+    n = 2_000_000
+    (tmp_path / "huge.toml").write_text(
+        '[mpc]\nbench = "bertolino2025"\n[scenario]\nduration = 0.2\n[scenario.setpoint]\nkind = "sampled"\n'
+        f"t = [{','.join(f'{k * 1e-7:.7f}' for k in range(n))}]\nvalues = [{','.join('1000.0' for _ in range(n))}]\n"
+        '[scenario.rod]\nkind = "still"\n')
+    wall, rss, rc, err = _peak_rss_kb(["mpc", "huge.toml"], tmp_path)
+    assert rc == 2 and "beyond the 8 MB a spec file holds" in err, err
+    assert wall < 5.0 and rss < 500_000, (wall, rss)

@@ -46,7 +46,7 @@ from .simulate import jit_available
 
 __all__ = ["calibrate", "CalibrationResult", "CalibrationError", "experiment_residuals", "fit_percent",
            "closed_loop_response", "relative_offset", "Experiment", "parameter_scales", "solve_least_squares",
-           "lack_of_fit", "sandwich_covariance", "check_fittable"]
+           "lack_of_fit", "sandwich_covariance", "check_fittable", "evaluation_seconds"]
 
 #: the fit has converged when the Gauss-Newton step left is this small a fraction of the confidence region's
 #: radius (Bates and Watts' relative offset, docs/calibration.md R3): the cost can then fall by no more than
@@ -65,6 +65,25 @@ def _experiment(bench, rec, names, scale, sigma, jit=False):
     if isinstance(rec, FrequencyResponseData):
         return FRExperiment(bench, rec, names, scale)
     return Experiment(bench, rec, names, scale, sigma, jit)
+
+
+def evaluation_seconds(bench: Bench, recordings, fit, *, jit: bool = False) -> float:
+    """The seconds one evaluation of the fit (the residuals and their Jacobian of every recording, as the fit's
+    trust-region steps take them) takes at the bench's values, timed on a second call (the first builds): the
+    budget's pilot before the whole recordings are read (:mod:`pneuforce.analysis.fitbudget`)."""
+    names = [n.strip() for n in fit.split(",")] if isinstance(fit, str) else list(fit)
+    recordings = list(recordings)
+    sig = _noise_sigmas(recordings, None)
+    scale = parameter_scales(bench, names)
+    th0 = np.clip(np.array([getattr(bench, n) for n in names], float) / scale, *_bounds(names, scale))
+    exps = [_experiment(bench, r, names, scale, sig, jit) for r in recordings]
+    thetas = [np.concatenate([th0, e.extra_init]) for e in exps]
+    for e, th in zip(exps, thetas, strict=True):
+        e.jacobian(th)
+    tic = time.perf_counter()
+    for e, th in zip(exps, thetas, strict=True):
+        e.jacobian(th)
+    return time.perf_counter() - tic
 
 
 def experiment_residuals(bench: Bench, rec, names, values, sigma: dict | None = None) -> dict:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..budget import TIME_BUDGET
-from ..errors import InputError
+from ..errors import InputError, why_not_a_file
 from ..jsonio import dumps, write_json
 from ..outputs import OutputError, staged_folder, write_csv
 from .argtypes import command_unit, integer, number, output_dir, output_file, renamed_flag
@@ -162,6 +162,7 @@ def _cmd_calibrate(args) -> int:
     bench = load_bench(args.bench)
     if args.write is not None and Path(args.write).resolve() == Path(bench.source).resolve():
         raise InputError(f"--write {args.write}: that is the bench file itself; name a new file")
+    _budget_first(args, bench)  # the fit's time estimated from the files' sizes before they are read whole
     recs = [read_any(p, args.interpolation) for p in args.data]
     held = [read_any(p, args.interpolation) for p in args.validate]
     for r in recs + held:
@@ -225,6 +226,29 @@ def _cmd_calibrate(args) -> int:
         print(f"  written: {args.write}, and its {res.trusted} covariance as the uncertainty set "
               f"{_sidecar(args.write)} (pneuforce robust {args.write} --uncertainty {_sidecar(args.write)})")
     return 0
+
+
+def _budget_first(args, bench) -> None:
+    """The fit's time estimated on the first rows of each recording (:mod:`pneuforce.analysis.fitbudget`), printed
+    and held to ``--budget`` before the recordings are read whole (docs/conventions.md U8)."""
+    if args.budget is None or any(Path(p).suffix.lower() not in (".csv", ".parquet") for p in args.data):
+        return  # a frequency-response file, or no budget: the fit's own first evaluation is the pilot
+    from ..analysis.fitbudget import estimate_fit
+    from ..budget import check_time, format_duration
+
+    for p in args.data:
+        why = why_not_a_file(Path(p))
+        if why:
+            raise InputError(f"recording {p!r} {why}")
+    est = estimate_fit(bench, args.data, args.fit, interpolation=args.interpolation)
+    if est is None:
+        return
+    print(f"pneuforce calibrate: {est['rows']:,} samples: the fit estimated at about "
+          f"{format_duration(est['estimate_s'])} (one evaluation of the first {est['pilot_rows']:,} took "
+          f"{est['evaluation_s']:.3g} s, at most 51 evaluations)", file=sys.stderr)
+    check_time("the calibration", est["estimate_s"], args.budget, f"one evaluation of the first {est['pilot_rows']:,} "
+               f"of {est['rows']:,} samples took {est['evaluation_s']:.3g} s, scaled to them, at most 51 evaluations",
+               "fewer or shorter recordings", force_flag=None)
 
 
 def register(sub) -> None:
