@@ -312,6 +312,16 @@ ROWS = [
          'duration = "3.5 s"', 'duration = "1 s"')},
      "[motion] the moves end at 2.27833 s, after the run's 1 s"),
     ("check-not-a-design", ["check", "d.toml"], {"d.toml": 'kind = "design"\n'}, "no [bench] table"),
+    ("check-missing-file", ["check", "nope.toml"], {}, "design or bench file 'nope.toml' does not exist"),
+    ("margins-of-an-mpc-design", ["margins", "d.toml"],
+     {"d.toml": 'kind = "design"\n[bench]\npath = "b.toml"\n[controller]\nkind = "mpc"\n', "b.toml": BENCH},
+     "d.toml: a design of kind 'mpc'; this command runs the PI"),
+    ("check-design-negative-taw", ["check", "d.toml"],
+     {"d.toml": 'kind = "design"\n[bench]\npath = "b.toml"\n[controller]\nK_p = 1.0\nK_i = 10.0\nT_aw = -1.0\n',
+      "b.toml": BENCH}, "[controller] T_aw = -1.0 s: allowed (0, 1000] s"),
+    ("check-design-smc-missing-gain", ["check", "d.toml"],
+     {"d.toml": 'kind = "design"\n[bench]\npath = "b.toml"\n[controller]\nkind = "smc"\nlam = 10.0\n',
+      "b.toml": BENCH}, "[controller] kind = 'smc' needs 'k'"),
 ]
 
 

@@ -96,6 +96,8 @@ class LoopModel:
         """The same loop with other PI gains (numbers or unit strings), checked by the bench's own field table: a
         gain the bench file would refuse (negative, not finite, beyond its range) is refused here too."""
         b = self.bench.replace(K_p=K_p, K_i=K_i)  # ParameterError naming the gain, its unit and its range
+        if b.K_p == 0 and b.K_i == 0:
+            raise InputError("K_p = 0 with K_i = 0: the loop has no controller (L = 0: no crossover, no margins)")
         return LoopModel(self.name, b, self.plant, pi_controller(b.K_p, b.K_i), self.delay, self.K_tf,
                          self.disturbance_factory, self.point, self.coefficients)
 

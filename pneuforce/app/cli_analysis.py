@@ -495,10 +495,10 @@ def register_mpc(sub) -> None:
 
 
 def _cmd_report(args) -> int:
-    from ..design.record import is_design_file, load_design
+    from ..design.record import is_design_file, load_design, pi_design_only
     from .report import build_report
 
-    design = load_design(args.bench)  # a bench, or a design: its bench with its controller (docs/design.md)
+    design = pi_design_only(load_design(args.bench), "report")  # a bench, or a PI design (docs/design.md)
     bench = design.controlled_bench()
     R = build_report(bench, args.out, quick=args.quick, progress=not args.json, workers=args.workers,
                      overwrite=args.overwrite, jobs=args.jobs,

@@ -19,10 +19,10 @@ HANDFUL = 4
 def _cmd_robust(args) -> int:
     from ..analysis.robust import TARGETS, confirm_nonlinear, monte_carlo
     from ..analysis.worstcase import worst_case
-    from ..design.record import load_design
+    from ..design.record import load_design, pi_design_only
     from ..model.uncertainty import load_uncertainty
 
-    design = load_design(args.bench)  # a bench, or a design: its bench with its PI (docs/design.md)
+    design = pi_design_only(load_design(args.bench), "robust")  # a bench, or a PI design (docs/design.md)
     warn_if_stale(design, "robust")
     path = args.uncertainty or design.requirements.get("uncertainty")
     if path is None:

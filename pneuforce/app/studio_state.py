@@ -94,8 +94,8 @@ class Design:
 
         rec = load_design(name_or_path)
         if rec.kind not in PI_KINDS:
-            raise InputError(f"{rec.source}: a {rec.kind} design; the design page tunes the PI (a pi design or a "
-                             "bench)")
+            raise InputError(f"{rec.source}: a design of kind {rec.kind!r}; the design page tunes the PI (a PI "
+                             "design or a bench)")
         d = cls(rec.bench, float(rec.controller["K_p"]), float(rec.controller["K_i"]))
         if rec.requirements:
             d.targets = {k: rec.requirements.get(k) for k in ("gm", "pm", "ms", "crossover")}

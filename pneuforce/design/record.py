@@ -42,7 +42,7 @@ from ..specfile import REQUIRED, Field, SpecKind, Table, read_table
 
 __all__ = ["Design", "DESIGN_SPEC", "CONTROLLER_KINDS", "DESIGN_PROVENANCES", "load_design", "design_from_bench",
            "write_design", "design_hash", "file_sha256", "pi_parameters", "is_design_file", "toolkit_version",
-           "pi_design", "smc_design_record", "PI_KINDS", "SMC_KINDS", "bench_of"]
+           "pi_design", "smc_design_record", "PI_KINDS", "SMC_KINDS", "bench_of", "pi_design_only"]
 
 #: where a design came from (the artefacts name it beside the hash)
 DESIGN_PROVENANCES = ("paper", "bench", "tuned", "robust", "fitted", "edited", "sized")
@@ -289,11 +289,22 @@ def design_hash(d: Design) -> str:
     return hashlib.sha256(json.dumps(_canonical(body), sort_keys=True).encode()).hexdigest()
 
 
-def bench_of(name_or_path) -> Bench:
+def bench_of(name_or_path, what: str = "this command") -> Bench:
     """The bench a command runs on when given a bench or a design: a design's bench with its PI in it
-    (:meth:`Design.controlled_bench`), a bench as it is. The one reader every command's bench argument goes
-    through, so a design works wherever a bench does."""
-    return load_design(name_or_path).controlled_bench()
+    (:meth:`Design.controlled_bench`), a bench as it is. The one reader every PI command's bench argument goes
+    through, so a PI design works wherever a bench does; a sliding-mode or MPC design is refused (``what`` runs the
+    bench's PI), never run with the bench's own gains in its name."""
+    d = load_design(name_or_path)
+    return pi_design_only(d, what).controlled_bench()
+
+
+def pi_design_only(d: Design, what: str = "this command") -> Design:
+    """``d`` when it is a PI design (a bench is one); ``InputError`` naming the kind otherwise."""
+    if d.kind not in PI_KINDS:
+        where = "mpc --design" if d.kind == "mpc" else "mpc --design, loadsim --design and export"
+        raise InputError(f"{d.source}: a design of kind {d.kind!r}; {what} runs the PI (give a PI design or a bench; "
+                         f"the {d.kind} runs in {where})")
+    return d
 
 
 def is_design_file(path) -> bool:
@@ -361,6 +372,12 @@ def load_design(name_or_path) -> Design:
     """
     if name_or_path is None or not str(name_or_path).strip():
         raise InputError(f"design = {name_or_path!r}: give a design file (.toml) or a bench name or file")
+    if str(name_or_path).endswith(".toml"):
+        from ..errors import why_not_a_file
+
+        why = why_not_a_file(Path(name_or_path))
+        if why:
+            raise InputError(f"design or bench file {str(name_or_path)!r} {why}")
     if not is_design_file(name_or_path):
         return design_from_bench(load_bench(name_or_path))
     p = Path(name_or_path)

@@ -29,6 +29,8 @@ __all__ = ["Uncertain", "Correlated", "UncertaintySet", "load_uncertainty", "wri
            "check_set"]
 
 DISTRIBUTIONS = ("normal", "lognormal", "uniform", "interval")
+#: the largest standard deviation of a lognormal's logarithm (its three-deviation box a factor exp(45) wide)
+LOG_STD_MAX = 15.0
 
 
 class UncertaintyError(InputError):
@@ -172,6 +174,10 @@ def _parameter(src: str, bench: Bench, name: str, entry) -> Uncertain:
             std = float(entry["std"].strip()[:-1]) / 100.0  # the log's standard deviation, as a fraction
         if not std > 0:
             raise UncertaintyError(f"{src}: [parameters] {name}.std = {entry['std']!r}: must be > 0")
+        if dist == "lognormal" and not std <= LOG_STD_MAX:  # exp(3 std): a factor of 8e19 at most
+            raise UncertaintyError(f"{src}: [parameters] {name}.std = {entry['std']!r}: the logarithm's standard "
+                                   f"deviation, allowed (0, {LOG_STD_MAX:g}] (a factor of e^{3 * LOG_STD_MAX:g} "
+                                   "at three of them); e.g. \"30 %\"")
         return Uncertain(name, dist, std, note=note)
     if dist == "interval":
         s = _q(src, f"{name}.spread", entry["spread"], unit, nominal)
