@@ -10,6 +10,8 @@ The package is layered; data flows one way (bench file -> parameters -> plant ->
   the nonlinear frequency response (sine-stream);
 * :mod:`pneuforce.control`: PI tuning, the linear MPC and its runner against the nonlinear plant, the load
   simulation and the C exports;
+* :mod:`pneuforce.design`: the design record (docs/design.md): one file for a bench, its controller, its
+  requirements and their verification, and ``check``;
 * :mod:`pneuforce.batch`: tuning sweeps on dask.distributed;
 * :mod:`pneuforce.app`: the ``pneuforce`` command, the report and the figures.
 
@@ -51,6 +53,14 @@ _LAZY = {
     "load_mpc_spec": "control.mpc_runner", "run_mpc": "control.mpc_runner",
     "load_loadsim_spec": "control.loadsim", "run_loadsim": "control.loadsim",
     "export_pi": "control.export", "export_mpc": "control.export", "export_plant": "control.plant_export",
+    # every result type a workflow returns (issue 44)
+    "FrequencyResponse": "analysis.sinestream", "LoadSimResult": "control.loadsim", "MPCRun": "control.mpc_runner",
+    "RobustResult": "analysis.robust", "RobustDesign": "control.robust_tuning", "SMCDesign": "control.smc",
+    "InputError": "errors",
+    # the design record (docs/design.md)
+    "Design": "design.record", "load_design": "design.record", "write_design": "design.record",
+    "pi_design": "design.record", "Verification": "design.verify", "verify": "design.verify",
+    "CheckReport": "design.verify", "check_design": "design.verify",
 }
 
 
@@ -82,4 +92,6 @@ __all__ = [
     "sensitivities", "read_recording", "write_recording", "make_recording", "calibrate", "CalibrationResult",
     "frequency_response", "tune_pi", "verify_nonlinear", "TuningResult", "load_mpc_spec", "run_mpc",
     "load_loadsim_spec", "run_loadsim", "export_pi", "export_mpc", "export_plant",
+    "FrequencyResponse", "LoadSimResult", "MPCRun", "RobustResult", "RobustDesign", "SMCDesign", "InputError",
+    "Design", "load_design", "write_design", "pi_design", "Verification", "verify", "CheckReport", "check_design",
 ]

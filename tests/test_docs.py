@@ -65,3 +65,45 @@ def test_the_readme_table_is_read():
 def test_every_readme_flag_exists(command, sub, flags):
     missing = set(flags) - _flags(command, sub)
     assert not missing, f"README shows pneuforce {command} {' '.join(sorted(missing))}, which it does not take"
+
+
+def test_the_cli_reference_is_the_parser():
+    """docs/cli.md is generated from the parser (issue 44): regenerate it with
+    ``python -c "from pneuforce.app.cli_docs import cli_markdown; open('docs/cli.md','w').write(cli_markdown())"``."""
+    from pneuforce.app.cli_docs import cli_markdown
+
+    assert (ROOT / "docs" / "cli.md").read_text(encoding="utf-8") == cli_markdown(), "docs/cli.md is stale"
+
+
+def test_every_command_takes_json():
+    from pneuforce.app.cli_docs import commands
+
+    missing = [name for name, p in commands().items() if "--json" not in {s for a in p._actions
+                                                                          for s in a.option_strings}]
+    assert not missing, missing
+
+
+def test_every_command_is_in_the_readme():
+    from pneuforce.app.cli_docs import commands
+
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    missing = [name for name in commands() if f"`pneuforce {name.split()[0]}" not in readme]
+    assert not missing, missing
+
+
+def test_the_readmes_python_example_runs():
+    """README "Ten lines of Python", as printed: run, and its figures checked against the documented ones."""
+    import re
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    code = re.search(r"## Ten lines of Python\n\n```python\n(.*?)```", text, re.S).group(1)
+    assert len(code.strip().splitlines()) <= 10
+    ns: dict = {}
+    exec(compile(code, "README.md", "exec"), ns)  # the README's own example
+    res, loop = ns["res"], ns["loop"]
+    assert abs(res.summary()["final_force_N"] - 1000.0) < 15.0  # the PI holds the 1 kN step within 1.5 %
+    m = ns["pf"].loop_margins(loop.L)
+    assert 10.0 < m.gain_margin_db < 30.0 and 60.0 < m.phase_margin_deg < 100.0

@@ -34,9 +34,12 @@ def _print_json(obj) -> None:
 def _cmd_bench_list(args) -> int:
     from ..model.benchfile import list_benches, load_bench
 
-    for name in list_benches():
-        b = load_bench(name)
-        print(f"{name}\t{b.title}")
+    rows = [{"name": name, "title": (b := load_bench(name)).title, "source": b.source} for name in list_benches()]
+    if args.json:
+        _print_json({"benches": rows})
+        return 0
+    for r in rows:
+        print(f"{r['name']}\t{r['title']}")
     return 0
 
 
@@ -139,6 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     bp = sub.add_parser("bench", help="list or show bench parameter sets")
     bsub = bp.add_subparsers(dest="bench_command", required=True)
     bl = bsub.add_parser("list", help="list the shipped benches")
+    bl.add_argument("--json", action="store_true")
     bl.set_defaults(func=_cmd_bench_list)
     bs = bsub.add_parser("show", help="every parameter in SI with its provenance")
     bs.add_argument("bench")

@@ -95,6 +95,11 @@ def _cmd_make_data(args) -> int:
                     comment=f"pneuforce make-data {args.bench} --scenario {args.scenario}; truth: "
                     + (", ".join(f"{k}={v}" for k, v in args.set.items()) or "the bench as it is")
                     + f"; noise {args.noise or 'none'}; seed {args.seed}; inputs played as {made}")
+    if args.json:
+        print(dumps({"out": str(args.out), "samples": len(df), "rate_Hz": args.rate, "columns": list(df.columns),
+                     "interpolation": df.attrs["interpolation"], "made_with": df.attrs["made_with"],
+                     "truth": dict(args.set), "seed": args.seed}))
+        return 0
     print(f"{args.out}: {len(df)} samples at {args.rate:g} Hz, columns {', '.join(df.columns)}; inputs played as "
           f"{made}")
     return 0
@@ -118,6 +123,10 @@ def _frequency_response_data(args, truth) -> int:
                        "force [N]": np.full(omega.size, args.offset)})
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_csv(df, args.out)
+    if args.json:
+        print(dumps({"out": str(args.out), "frequencies": int(omega.size), "omega_rad_s": [float(omega[0]),
+                     float(omega[-1])], "columns": list(df.columns), "seed": args.seed}))
+        return 0
     print(f"{args.out}: {omega.size} frequencies from {omega[0]:g} to {omega[-1]:g} rad/s")
     return 0
 
@@ -337,4 +346,5 @@ def _register_make_data(sub) -> None:
                          "the command), linear, spline (the default for the rod) or continuous (the ideal signal); "
                          "or F_set=zoh,x_rod=continuous. Written into the file (docs/signals.md S2)")
     mp.add_argument("--out", required=True, type=output_file("--out", (".csv", ".parquet")))
+    mp.add_argument("--json", action="store_true", help="print what was written as JSON")
     mp.set_defaults(func=_cmd_make_data)

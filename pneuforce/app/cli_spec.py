@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["register", "spec_kinds", "bench_markdown", "specs_markdown"]
+__all__ = ["register", "spec_kinds", "bench_markdown", "specs_markdown", "spec_json"]
 
 
 def spec_kinds() -> dict:
@@ -44,9 +44,39 @@ def specs_markdown() -> str:
     return head + "\n".join(schema_markdown(s) for s in spec_kinds().values()) + "\n" + bench_markdown()
 
 
+def spec_json(kind: str) -> dict:
+    """A kind's schema as data (``pneuforce spec KIND --json``): each table's fields with type, unit, what is
+    allowed, default and meaning; the bench's parameters with unit and range."""
+    from ..specfile import REQUIRED
+
+    def field(f):
+        d = f.default
+        default = "required" if d is REQUIRED else (list(d) if isinstance(d, tuple) else d)
+        return {"name": f.name, "type": f.type, "unit": f.unit or "-", "allowed": f.allowed(), "default": default,
+                "doc": f.doc}
+
+    if kind == "bench":
+        from ..model.params import PARAM_SPECS
+
+        return {"kind": "bench", "parameters": [{"name": p.name, "unit": p.unit, "allowed": p.range_text(),
+                                                 "doc": p.description} for p in PARAM_SPECS]}
+    sk = spec_kinds()[kind]
+    return {"kind": sk.name, "title": sk.title, "doc": sk.doc, "top": [field(f) for f in sk.top],
+            "tables": [{"name": t.name, "doc": t.doc, "required": t.required, "free": t.free,
+                        "fields": [field(f) for f in t.fields],
+                        "kinds": {k: [field(f) for f in fs] for k, fs in t.kinds.items()}} for t in sk.tables]}
+
+
 def _cmd_spec(args) -> int:
     from ..specfile import schema_markdown
 
+    if args.json:
+        from ..jsonio import dumps
+
+        kinds = [*spec_kinds(), "bench"] if args.kind == "all" else [args.kind]
+        out = {k: spec_json(k) for k in kinds}
+        print(dumps(out if args.kind == "all" else out[args.kind]))
+        return 0
     if args.kind == "all":
         print(specs_markdown(), end="")
     elif args.kind == "bench":
@@ -59,4 +89,5 @@ def _cmd_spec(args) -> int:
 def register(sub) -> None:
     sp = sub.add_parser("spec", help="the schema of a spec file kind: every key, its unit, range and default")
     sp.add_argument("kind", choices=["job", "mpc", "loadsim", "design", "bench", "all"])
+    sp.add_argument("--json", action="store_true", help="the schema as data instead of Markdown")
     sp.set_defaults(func=_cmd_spec)

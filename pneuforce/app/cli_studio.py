@@ -10,7 +10,7 @@ __all__ = ["register"]
 def _cmd_studio(args) -> int:
     from .studio import serve
 
-    serve(args.bench, port=args.port, show=not args.no_browser)
+    serve(args.bench, port=args.port, show=not args.no_browser, announce_json=args.json)
     return 0
 
 
@@ -20,4 +20,5 @@ def register(sub) -> None:
     sp.add_argument("--port", type=integer("--port", 1024, 65535), default=5006,
                     help="port on 127.0.0.1 (default 5006)")
     sp.add_argument("--no-browser", action="store_true", help="serve without opening a browser")
+    sp.add_argument("--json", action="store_true", help="say the page's address as one JSON line when it listens")
     sp.set_defaults(func=_cmd_studio)

@@ -437,8 +437,9 @@ def check_port(port: int) -> None:
                              "server has it: give another --port") from None
 
 
-def serve(bench_name: str, port: int = 5006, show: bool = True):
-    """Serve the page on 127.0.0.1 until stopped."""
+def serve(bench_name: str, port: int = 5006, show: bool = True, announce_json: bool = False):
+    """Serve the page on 127.0.0.1 until stopped; ``announce_json``: say its address as one JSON line (``{"url":
+    ...}``) once it listens, for a program that starts the page."""
     import panel as pn
 
     # one page built and thrown away before the server listens: a bad name is refused here, the bench's linear
@@ -466,6 +467,10 @@ def serve(bench_name: str, port: int = 5006, show: bool = True):
 
     server.io_loop.add_callback(warm)
     server.start()
+    if announce_json:
+        import json
+
+        print(json.dumps({"url": f"http://127.0.0.1:{port}/", "bench": page.state.bench.name}), flush=True)
     try:
         server.io_loop.start()
     except RuntimeError:  # the loop stopped by Ctrl-C (Panel's handler)
