@@ -153,3 +153,7 @@ def test_a_recording_beyond_the_benchs_capacity_is_noted_and_not_written_without
     captured = capsys.readouterr()
     assert rc == 0 and "25x what bench" in captured.err
     assert "beyond the bench's capacity" in out.read_text()
+    # the fit to such data leaves xi_n unidentified: its covariance's three-sigma box reaches below zero, so it is
+    # said and not written as an uncertainty set (one that could not be sampled; docs/robustness.md RB1)
+    assert "the fit's covariance is not written as an uncertainty set" in captured.err
+    assert not (tmp_path / "fit_uncertainty.toml").exists()

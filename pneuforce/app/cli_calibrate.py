@@ -143,7 +143,7 @@ def _sidecar(bench_file) -> Path:
 def _write_fitted_bench(args, bench, recs, res, obj) -> None:
     """``--write``: the fitted bench file and, beside it, the fit's covariance as an uncertainty set."""
     from ..analysis.fit import write_fitted
-    from ..model.uncertainty import write_uncertainty
+    from ..model.uncertainty import UncertaintyError, write_uncertainty
 
     out = Path(args.write)  # that it and its sidecar may be written was checked before the fit
     files = "; ".join(f"{Path(r.path).name} (sha256 {r.sha256})" for r in recs)
@@ -154,10 +154,16 @@ def _write_fitted_bench(args, bench, recs, res, obj) -> None:
     write_fitted(out, {n: float(v) for n, v in zip(res.names, res.values, strict=True)}, notes,
                  source=bench.source)
     names, std, corr = res.uncertainty()
-    write_uncertainty(_sidecar(out), out.name, names, std, corr,
-                      note=f"the fitted parameters of {out.name} as pneuforce calibrate found them on {files}: "
-                           f"the {res.trusted} covariance (docs/robustness.md RB1)")
     obj["written_to"] = args.write  # as typed
+    try:  # read back and checked as a whole before it replaces anything (docs/robustness.md RB1)
+        write_uncertainty(_sidecar(out), out.name, names, std, corr,
+                          note=f"the fitted parameters of {out.name} as pneuforce calibrate found them on {files}: "
+                               f"the {res.trusted} covariance (docs/robustness.md RB1)")
+    except UncertaintyError as exc:  # a covariance too wide for a set the bench can be sampled from: said, not written
+        print(f"pneuforce calibrate: warning: the fit's covariance is not written as an uncertainty set: {exc}",
+              file=sys.stderr)
+        obj["uncertainty_written_to"], obj["uncertainty_not_written"] = None, str(exc)
+        return
     obj["uncertainty_written_to"] = str(_sidecar(args.write))
 
 
