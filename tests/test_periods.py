@@ -185,14 +185,15 @@ def test_a_period_that_cannot_be_integrated_reports_when_and_where(loop):
 
 
 def test_an_mpc_run_reports_how_its_periods_went():
-    """The run's summary says how the plant was integrated: three Radau steps a 1 ms period, the periods halved
-    (measured: none under the PI on the first 50 ms of the shipped sine, 17 under the MPC, whose commands jump
-    more), none left to IDAS."""
+    """The run's summary says how the plant was integrated: a 1 ms period in four Radau steps (the bench's 0.1 ms
+    loop delay's lead-in in one, the 0.9 ms after it in three; docs/controllers.md K10), the periods halved (fewer
+    under the PI on the first 50 ms of the shipped sine than under the MPC, whose commands jump more), none left
+    to IDAS."""
     from pneuforce.control.mpc_runner import load_mpc_spec, run_mpc
     from pneuforce.model.benchfile import synthesis_dir
 
     sc = dataclasses.replace(load_mpc_spec(synthesis_dir() / "mpc_sine.toml"), duration=0.05)
     pi = run_mpc(sc, controllers=("pi",), check_deadline=False).summary()["plant_periods"]
     both = run_mpc(sc, controllers=("pi", "mpc"), check_deadline=False).summary()["plant_periods"]
-    assert pi["method"] == "Radau IIA" and pi["steps_per_period"] == 3 and pi["on_idas"] == both["on_idas"] == 0
+    assert pi["method"] == "Radau IIA" and pi["steps_per_period"] == 4 and pi["on_idas"] == both["on_idas"] == 0
     assert pi["halved"] < both["halved"]

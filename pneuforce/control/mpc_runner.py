@@ -432,8 +432,10 @@ def run_mpc(sc: MPCScenario, *, progress: bool = False, model=None, controllers=
         summary["deadline_checked"] = check_deadline
     summary["loop_delay_s"] = loop["delay"]  # every controller's command applied tau_d after its sample
     integ = loop["integ"]  # how the plant's periods went, every controller's together (docs/signals.md S5)
-    summary["plant_periods"] = {"method": "Radau IIA", "steps_per_period": integ.steps, "halved": integ.halvings,
-                                "on_idas": integ.fallbacks}
+    lead = loop.get("integ_lead")  # the delay's lead-in part, on its own integrator
+    summary["plant_periods"] = {"method": "Radau IIA", "steps_per_period": integ.steps + (lead.steps if lead else 0),
+                                "halved": integ.halvings + (lead.halvings if lead else 0),
+                                "on_idas": integ.fallbacks + (lead.fallbacks if lead else 0)}
     summary.update(_run_checks(sc.bench, model, settings, controllers, loop))
     return MPCRun(sc, logs, summary)
 

@@ -35,6 +35,7 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
     from tqdm.auto import tqdm
 
     plant, integ, inputs_fun, p = loop["plant"], loop["integ"], loop["inputs_fun"], loop["p"]
+    lead = loop.get("integ_lead")
     Ts, n_steps, F_ref = loop["Ts"], loop["n_steps"], loop["F_ref"]
     theta_rod, i_rod = loop["theta_rod"], loop["i_rod"]
     iF, iP1, iP2 = (plant.state_names.index(k) for k in ("F_m", "P1", "P2"))
@@ -77,7 +78,10 @@ def closed_loop(sc, ctrl, loop: dict, progress: bool, label: str):
                 # the piece of the input looked up at the part's middle (a knot within rounding of t_k starts it)
                 w_mid = held.u_columns([0.5 * (a + bnd)]) if pieces else None
                 Va = applied(k - whole - (1 if a < tk + frac else 0))
-                xs, zs = integ(xs, zs, np.concatenate([p, [Va], theta_rod]), a, bnd - a, w_mid)
+                # the delay's short lead-in by an integrator of its own length (one Radau step for 0.1 ms, where the
+                # period's took three): 4 steps a delayed period instead of 6 (BENCHMARKS.md "The design record")
+                step = lead if lead is not None and bnd - a <= frac * (1 + 1e-9) else integ
+                xs, zs = step(xs, zs, np.concatenate([p, [Va], theta_rod]), a, bnd - a, w_mid)
         except RuntimeError as exc:
             state = dict(zip(plant.state_names, x.tolist(), strict=True))
             raise SimulationError(f"{label}: the plant integration failed at t = {tk:.6g} s with V_ref = {V:.4g} V; "
@@ -163,7 +167,9 @@ def sampled_loop(sc) -> dict:
     op = trim(b, F_first, x_rod0, loop="open", plant=plant)
     grid = Scenario(sc.setpoint, sc.rod).evaluate(np.arange(n_steps + N + 1) * Ts)
     whole, frac = loop_delay_split(b.tau_d, Ts)
-    return {"plant": plant, "integ": integ, "inputs_fun": inputs_fun, "held": held, "splits": splits,
+    lead = period_integrator(plant, held, frac) if frac else None  # the part of a period before the command arrives
+    return {"plant": plant, "integ": integ, "integ_lead": lead, "inputs_fun": inputs_fun, "held": held,
+            "splits": splits,
             "delay": float(b.tau_d), "delay_samples": whole, "delay_fraction": frac,
             "V0": float(op.u[plant.input_names.index("V_ref")]),
             "p": plant.param_vector(b),
