@@ -23,6 +23,7 @@ from ..model.plant import Plant, plant_for
 from ..model.sampled import integration_grid
 from ..model.signals import Scenario
 from ..threads import built_once
+from . import INTEGRATORS
 from .dae import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
@@ -344,7 +345,6 @@ def _as_run(scenario: Scenario, compensator) -> Scenario:
 
 
 #: the integrators :func:`simulate` offers (docs/signals.md S6)
-INTEGRATORS = ("idas", "radau")
 
 
 def _integrator(name: str) -> str:

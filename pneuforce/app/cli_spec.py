@@ -7,9 +7,9 @@ __all__ = ["register", "spec_kinds", "bench_markdown", "specs_markdown", "spec_j
 
 def spec_kinds() -> dict:
     """Every spec kind's schema by name: ``job`` (sweeps), ``mpc``, ``loadsim``, ``design``."""
-    from ..batch.sweep import SPEC as JOB
-    from ..control.loadsim import SPEC as LOADSIM
-    from ..control.mpc_runner import SPEC as MPC
+    from ..batch.schema import SPEC as JOB  # the schemas' light homes: no tuner, plant or solver imported
+    from ..control.loadsim_schema import SPEC as LOADSIM
+    from ..control.mpc_schema import SPEC as MPC
     from ..design.record import DESIGN_SPEC
 
     return {s.name: s for s in (JOB, MPC, LOADSIM, DESIGN_SPEC)}

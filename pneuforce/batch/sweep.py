@@ -29,48 +29,15 @@ from pathlib import Path
 from typing import Any
 
 from ..budget import MAX_CASES, TIME_BUDGET, BudgetError, check_count, check_time
-from ..control.tuning import TARGET_FIELDS, check_targets
+from ..control.tuning import check_targets
 from ..errors import InputError, JobSpecError, ParameterError
 from ..model.benchfile import load_bench
 from ..outputs import atomic_path, write_text
-from ..specfile import Field, SpecKind, Table, check_keys, read_spec, read_toml
+from ..specfile import Field, check_keys, read_spec, read_toml
 from ..threads import built_once
+from .schema import SPEC, SPECIAL_CASE_KEYS, TARGET_KEYS, TOP_KEYS
 
 __all__ = ["JobSpec", "load_job", "expand_cases", "case_spec", "run_case", "run_sweep", "read_results", "plot_sweep"]
-
-TARGET_KEYS = {"gm", "pm", "ms", "crossover"}
-SPECIAL_CASE_KEYS = TARGET_KEYS | {"model", "force"}
-TOP_KEYS = {"job", "targets", "verify", "grid", "cases", "overrides", "plot"}
-#: the schema of a sweep job spec (docs/specs.md; ``pneuforce spec job``)
-SPEC = SpecKind("job", "job spec", "A batch of PI designs over bench values, targets and operating forces "
-                "(``pneuforce sweep SPEC --out DIR``); resumable, one Parquet part per chunk.", (), (
-                    Table("job", (
-                        Field("name", "string", doc="the job's name (default: the file's stem)"),
-                        Field("kind", "choice", choices=("pi_tuning",), default="pi_tuning", doc="what each case does"),
-                        Field("bench", "string", default="bertolino2025", doc="bench name or path"),
-                        Field("model", "choice", choices=("secant", "jacobian"), default="secant",
-                              doc="the linear model the PI is tuned on"),
-                        Field("description", "string", doc="free text"),
-                        Field("chunk_size", "integer", lo=1, hi=10**6, doc="cases per Parquet part (default: "
-                              "from the case count and the workers)")), "The job."),
-                    Table("targets", tuple(TARGET_FIELDS.values()), "The design targets of every case."),
-                    Table("verify", (
-                        Field("enabled", "bool", default=True, doc="check each design on the nonlinear plant"),
-                        Field("step", unit="N", lo=-1e8, hi=1e8, lo_open=True, hi_open=True, default=1000.0,
-                              doc="step of the nonlinear check (non-zero)"),
-                        Field("sine_omega", unit="rad/s", lo=0.0, hi=1e5, lo_open=True, default=10.0,
-                              doc="angular frequency of the sine check"),
-                        Field("duration", unit="s", lo=0.0, hi=60.0, lo_open=True, default=1.5,
-                              doc="length of each check"),
-                        Field("t_end", unit="s", lo=0.0, hi=60.0, lo_open=True,
-                              doc="the old name of duration (deprecated)")), "The nonlinear check of each design."),
-                    Table("grid", (), "Lists of values, crossed: any bench key (with units), a target, model, "
-                          "force [N].", free=True),
-                    Table("cases", (), "Listed cases ([[cases]]), instead of a grid: the same keys.", free=True),
-                    Table("overrides", (), "Bench values for every case (the bench file's keys and units).",
-                          free=True),
-                    Table("plot", (), "Axes of the sweep's plot: x, ys.", free=True)))
-
 
 @dataclass(frozen=True)
 class JobSpec:
@@ -164,7 +131,6 @@ def _check_case_values(grid: dict, listed: list, src: str) -> None:
     """Each value a case gives, checked alone before any case runs (a bad value would fail every case it is in):
     a bench value's unit and range, the model's name, the operating force. Combinations are the cases' own."""
     from ..model.params import SPEC_BY_NAME, check_value, coerce_value
-    from ..specfile import Field
 
     force = Field("force", unit="N", lo=-1e8, hi=1e8)
     where = [("grid", k, v) for k, vals in grid.items() for v in vals] + [

@@ -34,34 +34,13 @@ from ..budget import check_memory
 from ..errors import InputError
 from ..model.params import Bench
 from ..model.plant import plant_for
+from .mpc_schema import MPCSettings
 
 __all__ = ["MPCSettings", "DiscreteModel", "discrete_model", "LinearMPC", "KalmanEstimator", "lq_first_move",
            "lq_tracking_matrices", "horizon_difference"]
 
 F_SCALE = 1e3  # N per model force unit (kN)
 P_SCALE = 1e5  # Pa per model pressure unit (bar)
-
-
-@dataclass(frozen=True)
-class MPCSettings:
-    """Tuning of the MPC (weights on the scaled quantities: kN, V/V_max)."""
-
-    Ts: float = 1e-3
-    N: int = 20
-    q_force: float = 1.0       # on (F_e - r)^2, per kN^2
-    r_du: float = 0.05         # on (du)^2, per (V/V_max)^2
-    du_max: float = 0.5        # |du| per step, V/V_max
-    rho: float = 1e4           # on eps^2 (pressure softening, bar^2)
-    rho1: float = 1e2          # on eps (exact penalty)
-    model: str = "jacobian"    # or "secant"
-    point_force: float | None = None  # linearise at the trimmed equilibrium holding this force
-    kf_q_x: float = 1e-4       # process noise on the scaled states
-    kf_q_d: tuple = (1e-3, 1e-3)  # on the input disturbance (valve offset) and the force disturbance [kN^2]
-    kf_r: tuple = (1e-4, 1e-4, 1e-4)    # measurement noise: F_m [kN^2], P1, P2 [bar^2]
-    osqp_eps: float = 1e-6
-    daqp_primal_tol: float = 1e-9  # DAQP's primal feasibility tolerance (its default)
-    osqp_max_iter: int = 400
-    rod_preview: bool = False  # the rod speed over the horizon as a known disturbance (the actuator's command)
 
 
 @dataclass(frozen=True)
