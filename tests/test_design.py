@@ -255,3 +255,26 @@ def test_robust_takes_the_designs_uncertainty_set_and_commands_warn_of_a_stale_d
     assert main(["export", str(d), "--out", str(tmp_path / "c")]) == 0
     err = capsys.readouterr().err
     assert "changed since the design" in err and bench_copy.name in err
+
+
+def test_an_mpc_design_is_written_by_its_run_checked_and_exported(tmp_path, bench_copy, capsys):
+    """``mpc SPEC --save-design``: the run's MPC as a design (its settings, linearised where the run was), which
+    check verifies (the loop away from its limits stable at Ts) and export writes with the design's numbers and
+    hash; the MPC the design exports is the one the spec's export gives (the same header values)."""
+    import re as _re
+
+    _, mp = _short_specs(tmp_path)
+    d = tmp_path / "mpc.toml"
+    assert main(["mpc", str(mp), "--controllers", "mpc", "--save-design", str(d)]) == 0
+    capsys.readouterr()
+    c = tomllib.loads(d.read_text())["controller"]
+    assert c["kind"] == "mpc" and c["N"] == 20 and c["Ts"] == 1e-3
+    assert main(["check", str(d), "--no-nonlinear"]) == 0
+    assert main(["export", str(d), "--out", str(tmp_path / "a")]) == 0
+    assert main(["export", "bertolino2025", "--controller", "mpc", "--spec", str(mp), "--out", str(tmp_path / "b")]) == 0
+    ha, hb = ((tmp_path / x / "bench_params.h").read_text() for x in ("a", "b"))
+    assert load_design(d).hash in ha
+    for macro in ("PF_TS", "PF_MPC_N", "PF_K_P", "PF_V_MAX"):
+        va = _re.search(rf"#define {macro} (\S+)", ha).group(1)
+        assert va == _re.search(rf"#define {macro} (\S+)", hb).group(1), macro
+    assert (tmp_path / "a" / "pf_mpc_data.c").read_text() == (tmp_path / "b" / "pf_mpc_data.c").read_text()

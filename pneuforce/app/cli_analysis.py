@@ -465,6 +465,17 @@ def _cmd_mpc(args) -> int:
     ])
     if design is not None:
         s.update(design.stamp())
+    if args.save_design is not None:  # the run's MPC as a design record (docs/design.md), verified
+        from ..control.mpc_runner import mpc_model
+        from ..design.record import mpc_design_record, write_design
+        from ..design.verify import verify
+
+        rec = design if design is not None and design.kind == "mpc" else mpc_design_record(
+            sc.bench, mpc_model(sc)[1], name=sc.name)
+        write_design(rec.with_verification(verify(rec).to_dict()), args.save_design)
+        s["design_file"] = str(args.save_design)
+        text += (f"\nthe MPC's design written to {args.save_design} (export it with: pneuforce export "
+                 f"{args.save_design})")
     s["command_wall_s"] = command_seconds()  # the whole command (docs/conventions.md U11)
     _out(args, s, text)
     return 0
@@ -487,6 +498,9 @@ def register_mpc(sub) -> None:
     mp.add_argument("--controllers", type=choices("--controllers", KNOWN_CONTROLLERS), default=None,
                     help="comma-separated controllers to run, instead of the spec's: "
                     f"{', '.join(KNOWN_CONTROLLERS)}")
+    mp.add_argument("--save-design", type=output_file("--save-design", (".toml",)), default=None,
+                    help="write the run's MPC (its settings, linearised where the run was) as a design file with its "
+                    "verification (docs/design.md)")
     mp.add_argument("--design", metavar="DESIGN.toml", default=None,
                     help="run the scenario with a design's bench and controller (an MPC design's settings, a "
                     "sliding-mode law as recorded, a PI's gains; docs/design.md)")

@@ -127,9 +127,24 @@ def _export_design(args, d) -> int:
         obj = {"bench": d.bench.name, "controller": d.kind, "Ts_s": d.Ts, **d.stamp(),
                "design": d.smc_design().to_dict(), "files": [str(p) for p in files.values()]}
         text = f"{d.source}: the {d.kind} law (Ts = {d.Ts:g} s) of design {d.hash[:12]} in {args.out}: "
-    else:
-        raise InputError(f"{args.bench}: an MPC design is exported from its job spec (export BENCH --controller mpc "
-                         "--spec SPEC.toml); its export from the design file is not there yet")
+    else:  # an MPC design: its settings, linearised at its point_force (0 N unset), as export --spec would
+        from ..control.export import export_mpc
+        from ..control.mpc_margins import mpc_loop_check
+        from ..control.mpc_runner import MPCScenario, mpc_model
+        from ..model.signals import Constant, RodStill
+
+        s = d.mpc_settings()
+        F0 = 0.0 if s.point_force is None else float(s.point_force)
+        sc = MPCScenario(d.name or "design", d.bench, s, Constant(F0), RodStill(), 10 * s.Ts)
+        margins, warnings = mpc_loop_check(*mpc_model(sc))  # refuses an MPC that is unstable away from its limits
+        for w in warnings:
+            print(f"pneuforce export: warning: {w}", file=sys.stderr)
+        files = export_mpc(sc, args.out, overwrite=args.overwrite, stamp=d.stamp())
+        obj = {"bench": d.bench.name, "controller": "mpc", "Ts_s": s.Ts, "N": s.N, **d.stamp(),
+               "unconstrained_margins": {k: margins[k] for k in ("gain_margin_db", "phase_margin_deg",
+                                                                 "gain_crossover_rad_s", "max_pole_modulus")},
+               "warnings": warnings, "files": [str(p) for p in files.values()]}
+        text = f"{d.source}: the MPC (Ts = {s.Ts:g} s, N = {s.N}) of design {d.hash[:12]} in {args.out}: "
     print(dumps(obj) if args.json else text + ", ".join(files) + "; build with make")
     return 0
 

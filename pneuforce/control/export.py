@@ -228,7 +228,7 @@ def _c_array(ctype: str, name: str, values, comment: str) -> str:
     return f"/* {comment} */\nconst {ctype} {name}[{max(flat.size, 1)}] = {{{body or '0'}}};\n"
 
 
-def export_mpc(scenario, out_dir, *, overwrite: bool = False) -> dict:
+def export_mpc(scenario, out_dir, *, overwrite: bool = False, stamp: dict | None = None) -> dict:
     """Write the C library of the MPC of an MPC job spec (:func:`~pneuforce.control.mpc_runner.load_mpc_spec`).
 
     The same controller as the runner's ``mpc``/``mpc_no_preview`` (docs/controllers.md K3, K6): the scaled
@@ -248,12 +248,12 @@ def export_mpc(scenario, out_dir, *, overwrite: bool = False) -> dict:
     True
     """
     with staged_folder(out_dir, overwrite) as out:
-        _write_export_mpc(scenario, out)
+        _write_export_mpc(scenario, out, stamp)
         names = sorted(p.name for p in out.iterdir())
     return {n: Path(out_dir) / n for n in names}
 
 
-def _write_export_mpc(scenario, out: Path) -> None:
+def _write_export_mpc(scenario, out: Path, stamp: dict | None = None) -> None:
     """The files of :func:`export_mpc`, written into ``out`` (a staging folder)."""
     from .mpc import F_SCALE, P_SCALE, KalmanEstimator, LinearMPC
     from .mpc_runner import mpc_model
@@ -287,7 +287,7 @@ def _write_export_mpc(scenario, out: Path) -> None:
              f"#define PF_MPC_ROD_PREVIEW {1 if settings.rod_preview else 0} /* the rod speed over the horizon */",
              f"#define PF_MPC_PRIMAL_TOL {settings.daqp_primal_tol!r} /* DAQP's primal feasibility tolerance */",
              f"#define PF_DAQP_VERSION \"{DAQP_VERSION}\"")
-    (out / "bench_params.h").write_text(_bench_params_header(bench, settings.Ts, "zoh", extra))
+    (out / "bench_params.h").write_text(_bench_params_header(bench, settings.Ts, "zoh", extra + stamp_lines(stamp)))
     data = ["/* pneuforce: the MPC's matrices (scaled deviations, docs/controllers.md K3), generated. */",
             '#include "pf_mpc_data.h"', "",
             _c_array("double", "pf_mpc_Aa", kf.Aa, "estimator: x+ = Aa x + Ba u + Bva v, row-major"),

@@ -42,7 +42,7 @@ from ..specfile import REQUIRED, Field, SpecKind, Table, read_table
 
 __all__ = ["Design", "DESIGN_SPEC", "CONTROLLER_KINDS", "DESIGN_PROVENANCES", "load_design", "design_from_bench",
            "write_design", "design_hash", "file_sha256", "pi_parameters", "is_design_file", "toolkit_version",
-           "pi_design", "smc_design_record", "PI_KINDS", "SMC_KINDS", "bench_of", "pi_design_only"]
+           "pi_design", "smc_design_record", "PI_KINDS", "SMC_KINDS", "bench_of", "pi_design_only", "mpc_design_record"]
 
 #: where a design came from (the artefacts name it beside the hash)
 DESIGN_PROVENANCES = ("paper", "bench", "tuned", "robust", "fitted", "edited", "sized")
@@ -344,6 +344,15 @@ def smc_design_record(bench: Bench, design, *, requirements: dict | None = None,
     """A sliding-mode design (:class:`~pneuforce.control.smc.SMCDesign`) as a design record."""
     c = {"kind": design.variant, **{f.name: getattr(design, f.name) for f in dataclasses.fields(design)
                                     if f.name not in ("variant", "derivation")}}
+    return _new(bench, c, requirements, provenance, name)
+
+
+def mpc_design_record(bench: Bench, settings, *, requirements: dict | None = None, provenance: str = "edited",
+                      name: str = "") -> Design:
+    """An MPC's settings (:class:`~pneuforce.control.mpc.MPCSettings`) as a design record: the fields of the design
+    file's MPC controller (the solver's tolerances and the Kalman filter's noises stay the settings' defaults)."""
+    keep = [f.name for f in DESIGN_SPEC.table("controller").kinds["mpc"]]
+    c = {"kind": "mpc", **{k: getattr(settings, k) for k in keep}}
     return _new(bench, c, requirements, provenance, name)
 
 
