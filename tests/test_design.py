@@ -271,7 +271,8 @@ def test_an_mpc_design_is_written_by_its_run_checked_and_exported(tmp_path, benc
     assert c["kind"] == "mpc" and c["N"] == 20 and c["Ts"] == 1e-3
     assert main(["check", str(d), "--no-nonlinear"]) == 0
     assert main(["export", str(d), "--out", str(tmp_path / "a")]) == 0
-    assert main(["export", "bertolino2025", "--controller", "mpc", "--spec", str(mp), "--out", str(tmp_path / "b")]) == 0
+    spec_export = ["export", "bertolino2025", "--controller", "mpc", "--spec", str(mp), "--out", str(tmp_path / "b")]
+    assert main(spec_export) == 0
     ha, hb = ((tmp_path / x / "bench_params.h").read_text() for x in ("a", "b"))
     assert load_design(d).hash in ha
     for macro in ("PF_TS", "PF_MPC_N", "PF_K_P", "PF_V_MAX"):
