@@ -148,6 +148,7 @@ def _peak_rss_kb(cmd, cwd):
     return wall, rss, rc, r.stderr
 
 
+@pytest.mark.slow
 def test_a_long_recording_is_estimated_and_refused_before_it_is_read(tmp_path):
     """Issue 46: a 600 s recording at 1 kHz (the shipped 1 s chirp repeated, 54 MB) under --budget "20 s": the
     estimate is printed and the fit refused from the first 2,000 rows, well within 5 s and 500 MB (measured 2.0 s
