@@ -301,8 +301,13 @@ ROWS = [
     ("robust-normal-box-beyond-range", ["robust", "bertolino2025", "--uncertainty", "u.toml"],
      {"u.toml": '[parameters]\nn = { dist = "normal", std = 0.2 }\n'},
      "n: its three standard deviations make the box"),
-    ("export-force-without-plant", ["export", "bertolino2025", "--force", "1000", "--out", "c"], {},
-     "--force: the plant export's flags; give --plant"),
+    ("export-force-without-plant", ["export", "bertolino2025", "--operating-force", "1000", "--out", "c"], {},
+     "--operating-force: the plant export's flags; give --plant"),
+    ("export-force-is-not-a-number-flag", ["export", "bertolino2025", "--plant", "--force", "1000", "--out", "c"], {},
+     "--force: --force means 'do it anyway' (loadsim, sweep, calibrate); the plant's initial equilibrium force is "
+     "--operating-force; give --operating-force N"),
+    ("robust-force-is-not-a-number-flag", ["robust", "bertolino2025", "--uncertainty", "u.toml", "--force", "1 kN"],
+     {"u.toml": '[parameters]\nxi_n = { dist = "normal", std = 0.01 }\n'}, "give --operating-force N"),
     ("mpc-step-after-the-run", ["mpc", "m.toml"],
      {"m.toml": '[mpc]\nbench = "bertolino2025"\n[scenario]\nduration = 0.2\n[scenario.setpoint]\nkind = "step"\n'
                 'final = 1000.0\nt_step = 5.0\n[scenario.rod]\nkind = "still"\n'},

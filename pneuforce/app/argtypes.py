@@ -19,7 +19,7 @@ from ..units import range_text
 
 __all__ = ["OneLineParser", "Quantity", "number", "integer", "output_file", "output_dir", "fractions",
            "check_output_file", "check_output_dir", "command_unit", "renamed_flag", "choices", "command_seconds",
-           "warn_if_stale"]
+           "warn_if_stale", "refused_flag"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -88,6 +88,17 @@ def renamed_flag(new: str):
             setattr(namespace, self.dest, values)
 
     return Renamed
+
+
+def refused_flag(new: str, why: str):
+    """An argparse action for a flag whose name now means something else in the toolkit's one vocabulary
+    (docs/cli.md): refused in one line naming the new spelling (issue 44), never taken silently."""
+
+    class Refused(argparse.Action):
+        def __call__(self, parser, namespace, values, option_string=None):
+            parser.error(f"{option_string}: {why}; give {new}")
+
+    return Refused
 
 
 def command_unit(flag: str, value, loop: str) -> None:

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from ..errors import InputError
 from ..jsonio import dumps
-from .argtypes import number, output_dir, warn_if_stale
+from .argtypes import number, output_dir, refused_flag, warn_if_stale
 
 __all__ = ["register"]
 
@@ -37,7 +38,7 @@ def _cmd_export(args) -> int:
               f" in {args.out}: " + ", ".join(files) + "; build with make")
         return 0
     given = [f for f, v in (("--rate", args.rate), ("--loop", args.loop), ("--scheme", args.scheme),
-                            ("--force", args.force)) if v is not None]
+                            ("--operating-force", args.force)) if v is not None]
     if given:
         raise InputError(f"{', '.join(given)}: the plant export's flags; give --plant (the controller's export takes "
                          "none of them)")
@@ -95,7 +96,7 @@ def _export_design(args, d) -> int:
     from ..design.record import PI_KINDS, SMC_KINDS
 
     plant = [f for f, v in (("--rate", args.rate), ("--loop", args.loop), ("--scheme", args.scheme),
-                            ("--force", args.force)) if v is not None]
+                            ("--operating-force", args.force)) if v is not None]
     if plant:
         raise InputError(f"{', '.join(plant)}: the plant export's flags; give --plant (a design's controller export "
                          "takes none of them)")
@@ -189,7 +190,10 @@ def register(sub) -> None:
                     help="with --plant: open (input V_ref, for HIL; the default) or closed (the bench with its PI)")
     ep.add_argument("--scheme", choices=["be", "radau2"], default=None,
                     help="with --plant: backward Euler (the paper's ode1be; the default) or 2-stage Radau IIA")
-    ep.add_argument("--force", type=number("--force", "N", -1e7, 1e7), default=None,
+    ep.add_argument("--force", nargs="?", action=refused_flag("--operating-force N", "--force means 'do it anyway' "
+                    "(loadsim, sweep, calibrate); the plant's initial equilibrium force is --operating-force"),
+                    help=argparse.SUPPRESS)
+    ep.add_argument("--operating-force", dest="force", type=number("--operating-force", "N", -1e7, 1e7), default=None,
                     help="with --plant: the initial equilibrium's force [N] (default 0)")
     ep.add_argument("--overwrite", action="store_true",
                     help="replace files in --out that pneuforce did not write, or that were edited since")

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from ..errors import InputError
 from ..jsonio import dumps
 from ..outputs import staged_folder
-from .argtypes import integer, number, output_dir, warn_if_stale
+from .argtypes import integer, number, output_dir, refused_flag, warn_if_stale
 from .figures import save_figure
 
 __all__ = ["register", "HANDFUL"]
@@ -90,7 +91,10 @@ def register(sub) -> None:
     rp.add_argument("--seed", type=integer("--seed", 0, 2**31 - 1), default=0)
     rp.add_argument("--workers", type=integer("--workers", 1, 256), default=2,
                     help="the local Dask cluster's worker processes for --nonlinear (default 2)")
-    rp.add_argument("--force", type=number("--force", "N", -1e6, 1e6), default=None,
+    rp.add_argument("--force", nargs="?", action=refused_flag("--operating-force N", "--force means 'do it anyway' "
+                    "(loadsim, sweep, calibrate); the force the loops are linearised at is --operating-force"),
+                    help=argparse.SUPPRESS)
+    rp.add_argument("--operating-force", dest="force", type=number("--operating-force", "N", -1e6, 1e6), default=None,
                     help="the operating force the loops are linearised at (default: the file's)")
     rp.add_argument("--gm", type=number("--gm", "dB", 0.0, 60.0, lo_open=True), default=None,
                     help="gain-margin target (default 10 dB)")
