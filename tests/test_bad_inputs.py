@@ -306,6 +306,8 @@ ROWS = [
     ("export-force-is-not-a-number-flag", ["export", "bertolino2025", "--plant", "--force", "1000", "--out", "c"], {},
      "--force: --force means 'do it anyway' (loadsim, sweep, calibrate); the plant's initial equilibrium force is "
      "--operating-force; give --operating-force N"),
+    ("fit-margins-write-is-in-place-now", ["fit-margins", "bertolino2025", "--write"], {},
+     "--write: --write takes a new file's path (calibrate); the bench file itself is updated with; give --in-place"),
     ("robust-force-is-not-a-number-flag", ["robust", "bertolino2025", "--uncertainty", "u.toml", "--force", "1 kN"],
      {"u.toml": '[parameters]\nxi_n = { dist = "normal", std = 0.01 }\n'}, "give --operating-force N"),
     ("mpc-step-after-the-run", ["mpc", "m.toml"],

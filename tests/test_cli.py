@@ -129,7 +129,7 @@ def test_fit_margins_write(tmp_path, capsys):
 
     p = tmp_path / "bench.toml"
     shutil.copy(bench_path("bertolino2025"), p)
-    rc, out, _ = run(capsys, "fit-margins", str(p), "--write", "--json")
+    rc, out, _ = run(capsys, "fit-margins", str(p), "--in-place", "--json")
     assert rc == 0
     b = load_bench(p)
     d = json.loads(out)

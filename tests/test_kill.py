@@ -142,7 +142,7 @@ CASES = {
                              "--out", "cal", "--overwrite"]),
     "fit-margins": (["mine.toml"],
                     lambda t: ["bench", "show", _bench_copy(t)],
-                    lambda t: ["fit-margins", "mine.toml", "--write"]),
+                    lambda t: ["fit-margins", "mine.toml", "--in-place"]),
     "export": (["pi"],
                lambda t: ["export", "bertolino2025", "--out", "pi", "--ts", "1 ms"],
                lambda t: ["export", "bertolino2025", "--out", "pi", "--ts", "0.5 ms"]),

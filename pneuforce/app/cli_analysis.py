@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -9,7 +10,17 @@ from ..budget import TIME_BUDGET
 from ..errors import InputError
 from ..jsonio import dumps
 from ..outputs import staged_folder, write_csv
-from .argtypes import choices, command_seconds, fractions, integer, number, output_dir, output_file, warn_if_stale
+from .argtypes import (
+    choices,
+    command_seconds,
+    fractions,
+    integer,
+    number,
+    output_dir,
+    output_file,
+    refused_flag,
+    warn_if_stale,
+)
 from .figures import save_figure
 
 __all__ = ["register"]
@@ -139,8 +150,10 @@ def register(sub) -> None:
     fp = sub.add_parser("fit-margins", help="fit xi_n, sigma_R, K_p, K_i, tau_d to the paper's margins")
     fp.add_argument("bench")
     fp.add_argument("--include-bandwidth", action="store_true", help="also fit the 6.8 Hz bandwidth")
-    fp.add_argument("--write", action="store_true", help="write the fitted values into the bench file (provenance "
-                    "'fitted')")
+    fp.add_argument("--in-place", dest="write", action="store_true",
+                    help="write the fitted values into the bench file itself (provenance 'fitted')")
+    fp.add_argument("--write", nargs=0, action=refused_flag("--in-place", "--write takes a new file's path "
+                    "(calibrate); the bench file itself is updated with"), help=argparse.SUPPRESS)
     fp.add_argument("--json", action="store_true")
     fp.set_defaults(func=_cmd_fit)
     register_freqresp(sub)

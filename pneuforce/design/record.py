@@ -119,8 +119,8 @@ REQUIREMENTS = Table("requirements", (
 DESIGN_SPEC = SpecKind(
     "design", "design file",
     "One design: a bench, a controller with every parameter, its requirements and how it was verified "
-    "(docs/design.md). Written by `tune --out`, the studio's save and `check --write`; read by `check`, `export` and "
-    "every command that takes a bench.",
+    "(docs/design.md). Written by `tune --out`, `mpc --save-design`, the studio's save and `check --in-place`; read "
+    "by `check`, `export` and every command that takes a bench.",
     (Field("kind", "choice", choices=("design",), default=REQUIRED, doc="marks the file as a design"),
      Field("name", "string", default=None, doc="a name for people (not hashed)"),
      Field("provenance", "choice", choices=DESIGN_PROVENANCES, default="edited", doc="where the design came from"),
@@ -135,7 +135,7 @@ DESIGN_SPEC = SpecKind(
                   "pi+ff_flow_preview": _PI_FIELDS, "smc": _SMC_FIELDS, "smc_st": _SMC_FIELDS, "mpc": _MPC_FIELDS},
            default_kind="pi", required=True),
      REQUIREMENTS,
-     Table("verification", doc="Written by the toolkit (`check --write`, `tune --out`): each requirement on each "
+     Table("verification", doc="Written by the toolkit (`check --in-place`, `tune --out`): each requirement on each "
            "model with pass or fail, the version, the date and the design's hash.", free=True)),
 )
 
