@@ -63,9 +63,16 @@ def server():
     line = p.stdout.readline()  # blocks until the server says it listens (or dies)
     assert "Launching server" in line, line
     yield f"http://127.0.0.1:{port}/"
+    # stopped as a user stops it (SIGTERM), then killed if a loaded machine keeps it past the grace: how fast the
+    # server stops is not what this module tests, and a server left behind would hold its port and its pipe
     p.terminate()
-    p.wait(timeout=30)
-    p.stdout.close()
+    try:
+        p.wait(timeout=60)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait()
+    finally:
+        p.stdout.close()
 
 
 @pytest.fixture(scope="module")
