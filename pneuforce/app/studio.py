@@ -475,3 +475,18 @@ def serve(bench_name: str, port: int = 5006, show: bool = True, announce_json: b
         server.io_loop.start()
     except RuntimeError:  # the loop stopped by Ctrl-C (Panel's handler)
         pass
+    finally:
+        _stop_executor(server.io_loop)
+
+
+def _stop_executor(io_loop) -> None:
+    """The event loop's default thread pool shut down once the loop has stopped (the warm-up's name lookup made one):
+    its idle thread is not a daemon, so the process would otherwise leave by the interpreter's full teardown, 3 s
+    after a SIGTERM instead of at once (the command line's fast exit needs no thread left, app/cli.console)."""
+    loop = getattr(io_loop, "asyncio_loop", None)
+    if loop is None or loop.is_running() or loop.is_closed():
+        return
+    try:
+        loop.run_until_complete(loop.shutdown_default_executor())
+    except RuntimeError:  # the loop cannot run any more: nothing to wait for
+        pass
