@@ -172,7 +172,7 @@ def test_readme_four_commands(tmp_path, capsys):
     import subprocess
 
     d = tmp_path / "d.toml"
-    assert main(["tune", "bertolino2025", "--gm", "10 dB", "--pm", "60 deg", "--robust",
+    assert main(["tune", "bertolino2025", "--gm", "10 dB", "--pm", "60 deg", "--uncertainty",
                  str(models_dir() / "bertolino2025_uncertainty.toml"), "--out", str(d)]) == 0
     assert main(["check", str(d)]) == 0
     out = capsys.readouterr().out

@@ -88,7 +88,7 @@ def test_tuned_on_one_model_meets_there_with_no_slack():
 
 @pytest.mark.slow
 def test_robust_design_equals_the_worst_case_search():
-    """``tune --robust``'s recorded worst margins against ``robust --worst-case`` (IPOPT over the box, its own
+    """``tune --uncertainty``'s recorded worst margins against ``robust --worst-case`` (IPOPT over the box, its own
     search) on the design's gains: the design meets 10 dB and 60 deg, and the two agree to 0.01 dB / 0.05 deg."""
     from pneuforce.analysis.worstcase import worst_case
     from pneuforce.control.robust_tuning import robust_pi

@@ -252,13 +252,12 @@ def _cmd_tune(args) -> int:
         from .cli_smc import tune_smc
 
         return tune_smc(args, bench, _out)
-    if args.uncertainty is not None or args.adaptive:
-        raise InputError("--uncertainty and --adaptive are the sliding-mode design's (--controller smc or smc_st); "
-                         "the PI's robust design is --robust")
-    if args.robust is not None:
+    if args.adaptive:
+        raise InputError("--adaptive is the sliding-mode design's (--controller smc_st)")
+    if args.uncertainty is not None:  # the PI for every plant of the set (docs/robustness.md RB4)
         return _tune_robust(args, bench)
-    if args.probability is not None or args.robust_samples:
-        raise InputError("--probability and --robust-samples are the robust design's: give --robust UNC.toml")
+    if args.probability is not None or args.samples:
+        raise InputError("--probability and --samples are the robust design's: give --uncertainty UNC.toml")
     # the targets held on both linear models (the bandwidth maximised on --model's): a design met on one model only
     # is not a design the other fronts would call met (docs/design.md)
     other = "jacobian" if args.model == "secant" else "secant"
@@ -308,32 +307,32 @@ def _write_design(args, d, ver, obj: dict, lines: list) -> None:
 
 
 def _tune_robust(args, bench) -> int:
-    """``tune --robust UNC.toml``: the targets held at every plant of the set's box (docs/robustness.md RB4)."""
+    """``tune --uncertainty UNC.toml``: the targets held at every plant of the set's box (docs/robustness.md RB4)."""
     from ..control.robust_tuning import robust_pi
     from ..model.uncertainty import load_uncertainty
 
     if args.ms is not None or args.crossover is not None:
-        raise InputError("--robust designs to --gm and --pm; --ms and --crossover are the nominal design's")
-    if args.probability is not None and args.robust_samples == 0:
-        args.robust_samples = 400
-    unc = load_uncertainty(args.robust, bench)
-    d = robust_pi(unc, args.gm, args.pm, samples=args.robust_samples, probability=args.probability)
+        raise InputError("--uncertainty designs the PI to --gm and --pm; --ms and --crossover are the nominal design's")
+    if args.probability is not None and args.samples == 0:
+        args.samples = 400
+    unc = load_uncertainty(args.uncertainty, bench)
+    d = robust_pi(unc, args.gm, args.pm, samples=args.samples, probability=args.probability)
     s = d.summary()
     from ..design.record import pi_design
     from ..design.verify import verify
 
     rec = pi_design(bench, d.robust["K_p"], d.robust["K_i"], provenance="robust", requirements={
         "gm": args.gm, "pm": args.pm, "uncertainty": unc.source, "probability": args.probability,
-        "samples": args.robust_samples if args.probability is not None else None})
+        "samples": args.samples if args.probability is not None else None})
     if getattr(args, "out", None) is not None:  # the design's worst plant by robust --worst-case's own search
         ver = verify(rec, nonlinear=not args.no_verify)
         s["verification"] = {"passed": ver.passed, "failures": ver.failures}
     if args.probability is None:
-        lines = [f"{bench.name}: a PI for every plant of {args.robust} ({s['plants']} plants: the box's corners, the "
-                 f"nominal{', samples' if args.robust_samples else ''})"]
+        lines = [f"{bench.name}: a PI for every plant of {args.uncertainty} ({s['plants']} plants: the box's corners, "
+                 f"the nominal{', samples' if args.samples else ''})"]
     else:
         lines = [f"{bench.name}: a PI meeting the targets with probability >= {args.probability:g} over "
-                 f"{args.robust} ({args.robust_samples} draws of its distribution)"]
+                 f"{args.uncertainty} ({args.samples} draws of its distribution)"]
     for name in ("robust", "nominal"):
         r = s[name]
         lines.append(f"  {name:<8} K_p = {r['K_p']:.4g}, K_i = {r['K_i']:.4g}: bandwidth {r['bandwidth_hz']:.3g} Hz; "
@@ -355,8 +354,9 @@ def register_tune(sub) -> None:
     tp.add_argument("--controller", choices=["pi", "smc", "smc_st"], default="pi",
                     help="the PI (default) or a sliding-mode law (docs/controllers.md K7-K8)")
     tp.add_argument("--uncertainty", metavar="UNC.toml", default=None,
-                    help="with --controller smc/smc_st: the box the switching gain must cover (default: the mismatch "
-                    "set of docs/controllers.md K8)")
+                    help="an uncertainty set: the PI is designed to hold --gm and --pm at every plant of its box "
+                    "(docs/robustness.md RB4); with --controller smc/smc_st, the box the switching gain must cover "
+                    "(default: the mismatch set of docs/controllers.md K8)")
     tp.add_argument("--ts", type=number("--ts", "s", 1e-5, 0.1), default=1e-3,
                     help="with --controller smc/smc_st: the sample period (default 1 ms)")
     tp.add_argument("--adaptive", action="store_true", help="with --controller smc_st: the adaptive-gain form")
@@ -370,14 +370,16 @@ def register_tune(sub) -> None:
     tp.add_argument("--pm", type=target("pm"), default=60.0, help="phase margin >= [deg] (default 60)")
     tp.add_argument("--ms", type=target("ms"), default=None,
                     help="peak sensitivity <= (optional; Ms >= 1 for every loop)")
-    tp.add_argument("--robust", metavar="UNC.toml", default=None,
-                    help="hold --gm and --pm at every plant of an uncertainty set's box (docs/robustness.md RB4)")
-    tp.add_argument("--robust-samples", type=integer("--robust-samples", 0, 10000), default=0,
-                    help="with --robust: Monte Carlo samples added to the box's corners (with --probability: the "
+    tp.add_argument("--robust", nargs="?", action=refused_flag("--uncertainty UNC.toml", "the uncertainty set is "
+                    "--uncertainty, as on robust"), help=argparse.SUPPRESS)
+    tp.add_argument("--samples", type=integer("--samples", 0, 10000), default=0,
+                    help="with --uncertainty: Monte Carlo samples added to the box's corners (with --probability: the "
                     "draws the share is counted on; default 400)")
+    tp.add_argument("--robust-samples", nargs="?", action=refused_flag("--samples N", "the draws are --samples, as on "
+                    "robust"), help=argparse.SUPPRESS)
     tp.add_argument("--probability", type=number("--probability", "", 0.5, 1.0, hi_open=True), default=None,
-                    help="with --robust: hold the targets with this probability over the set's distribution instead "
-                    "of at every corner (a share of --robust-samples draws; docs/robustness.md RB4)")
+                    help="with --uncertainty: hold the targets with this probability over the set's distribution "
+                    "instead of at every corner (a share of --samples draws; docs/robustness.md RB4)")
     tp.add_argument("--crossover", type=target("crossover"), default=None,
                     help="gain crossover [rad/s, an angular frequency; or '5 Hz'] instead of max bandwidth")
     tp.add_argument("--model", choices=["secant", "jacobian"], default="secant")

@@ -15,9 +15,9 @@ def tune_smc(args, bench, out) -> int:
     from ..control.smc_design import design_smc, mismatch_box
     from ..model.signals import RodStill, Sine
 
-    if args.ms is not None or args.crossover is not None or args.robust is not None:
+    if args.ms is not None or args.crossover is not None or args.probability is not None or args.samples:
         raise InputError(f"--controller {args.controller} designs to --gm and --pm over --uncertainty's box; --ms, "
-                         "--crossover and --robust are the PI's")
+                         "--crossover, --probability and --samples are the PI's")
     if args.uncertainty is not None:
         from ..model.uncertainty import load_uncertainty
 
