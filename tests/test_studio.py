@@ -285,3 +285,27 @@ def _message(d):
                                    "const r = e.shadowRoot || e; return Array.from(r.children).filter("
                                    "c => !['STYLE', 'LINK'].includes(c.tagName)).map(c => c.innerText)"
                                    ".join(' ').trim() || null;")
+
+
+def test_the_server_stops_on_sigterm_with_a_page_open_and_a_run_going(browser):
+    """SIGTERM is a request to the server's event loop to stop, answered as every command answers it (status 143,
+    its one line): never an exception raised inside a session's callback, where Bokeh's or Tornado's handlers took it
+    for the callback's error and the server went on serving (a test run once saw one outlive its SIGTERM)."""
+    port = _free_port()
+    p = subprocess.Popen([sys.executable, "-m", "pneuforce", "studio", "bertolino2025", "--port", str(port),
+                          "--no-browser"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert "Launching server" in p.stdout.readline()
+        d = browser
+        d.get(f"http://127.0.0.1:{port}/")
+        _until(lambda: _design(d))
+        d.execute_script(FIND + "inner('pf-run-step', 'button').click();")  # a nonlinear run on its thread
+        p.terminate()
+        rc = p.wait(timeout=60)
+        out = p.stdout.read()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        p.stdout.close()
+    assert rc == 143 and "pneuforce studio: stopped (SIGTERM)" in out

@@ -24,7 +24,7 @@ import threading
 import numpy as np
 
 from ..analysis.margins import PAPER_FIGURES
-from ..errors import InputError, PneuforceError
+from ..errors import InputError, PneuforceError, Terminated
 from ..model.params import SPEC_BY_NAME
 from .studio_state import OMEGA, Design, page_groups
 
@@ -471,12 +471,46 @@ def serve(bench_name: str, port: int = 5006, show: bool = True, announce_json: b
         import json
 
         print(json.dumps({"url": f"http://127.0.0.1:{port}/", "bench": page.state.bench.name}), flush=True)
+    stopped = _stop_on_sigterm(server.io_loop)
     try:
         server.io_loop.start()
     except RuntimeError:  # the loop stopped by Ctrl-C (Panel's handler)
         pass
     finally:
         _stop_executor(server.io_loop)
+        stopped.restore()
+    if stopped.signum is not None:  # said and answered as every command answers SIGTERM (docs/conventions.md U7)
+        raise Terminated(stopped.signum)
+
+
+class _SigtermStop:
+    """SIGTERM as a request to the event loop to stop, not an exception raised wherever the server's thread stands:
+    raised inside a session's callback, Bokeh's or Tornado's handlers could take it for the callback's error and go
+    on serving (a test run once saw a server outlive its SIGTERM by minutes). The command line's own answer (status
+    143, its one line) is given once the loop has stopped."""
+
+    def __init__(self, io_loop):
+        import signal
+        import threading
+
+        self.signum, self._previous = None, None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._stop)
+        self._loop = io_loop
+
+    def _stop(self, signum, frame):
+        self.signum = signum
+        self._loop.add_callback_from_signal(self._loop.stop)
+
+    def restore(self) -> None:
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+
+
+def _stop_on_sigterm(io_loop) -> _SigtermStop:
+    return _SigtermStop(io_loop)
 
 
 def _stop_executor(io_loop) -> None:
