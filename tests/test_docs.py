@@ -107,3 +107,18 @@ def test_the_readmes_python_example_runs():
     assert abs(res.summary()["final_force_N"] - 1000.0) < 15.0  # the PI holds the 1 kN step within 1.5 %
     m = ns["pf"].loop_margins(loop.L)
     assert 10.0 < m.gain_margin_db < 30.0 and 60.0 < m.phase_margin_deg < 100.0
+
+
+def test_the_architecture_picture_is_drawn_from_the_source(tmp_path):
+    """docs/studies/import_graph.py, as shipped, on the tree as it is: every arrow it draws points down the layers
+    (the rule tests/test_architecture.py holds module by module), and it draws a PNG."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("import_graph", ROOT / "docs" / "studies" / "import_graph.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    edges, sizes = study.edges()
+    assert edges and all(study.ROOMS.index(a) > study.ROOMS.index(b) for a, b in edges), edges
+    assert sizes["design"] >= 3 and sizes["app"] > 10
+    out = study.main(tmp_path / "a.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
