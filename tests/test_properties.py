@@ -87,6 +87,12 @@ def test_the_frequencies_door(omegas):
     assert w.size >= 1 and np.all(np.isfinite(w)) and np.all(w > 0)
 
 
+def toml(v) -> str:
+    """A generated value as TOML: a string quoted, a non-finite number as a string (TOML's own inf/nan would be
+    taken as numbers), a number as it is."""
+    return f"{v!r}".replace("'", '"') if isinstance(v, str) else (f'"{v}"' if not math.isfinite(v) else f"{v}")
+
+
 spreads = st.one_of(quantities, st.builds(lambda x: f"{x} %", numbers))
 dists = st.sampled_from(["interval", "normal", "lognormal", "uniform", "gaussian", ""])
 
@@ -97,9 +103,6 @@ dists = st.sampled_from(["interval", "normal", "lognormal", "uniform", "gaussian
 def test_an_uncertainty_set_is_whole_or_refused_before_sampling(b, tmp_path_factory, dist, a, lo, hi, force, choice):
     from pneuforce.model.params import SPEC_BY_NAME
     from pneuforce.model.uncertainty import load_uncertainty
-
-    def toml(v):
-        return f"{v!r}".replace("'", '"') if isinstance(v, str) else (f'"{v}"' if not math.isfinite(v) else f"{v}")
 
     key = {"interval": "spread", "normal": "std", "lognormal": "std"}.get(dist)
     entry = f"{key} = {toml(a)}" if key else f"low = {toml(lo)}, high = {toml(hi)}"
@@ -123,9 +126,6 @@ def test_an_uncertainty_set_is_whole_or_refused_before_sampling(b, tmp_path_fact
 @given(duration=quantities, t_step=quantities, final=quantities)
 def test_an_mpc_spec_is_read_whole_or_refused(tmp_path_factory, duration, t_step, final):
     from pneuforce.control.mpc_runner import load_mpc_spec
-
-    def toml(v):
-        return f"{v!r}".replace("'", '"') if isinstance(v, str) else (f'"{v}"' if not math.isfinite(v) else f"{v}")
 
     p = tmp_path_factory.mktemp("m") / "m.toml"
     p.write_text(f'[mpc]\nbench = "bertolino2025"\n[scenario]\nduration = {toml(duration)}\n[scenario.setpoint]\n'

@@ -19,7 +19,7 @@ from ..units import range_text
 
 __all__ = ["OneLineParser", "Quantity", "number", "integer", "output_file", "output_dir", "fractions",
            "check_output_file", "check_output_dir", "command_unit", "renamed_flag", "choices", "command_seconds",
-           "warn_if_stale", "refused_flag"]
+           "warn_if_stale", "refused_flag", "add_in_place"]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -99,6 +99,15 @@ def refused_flag(new: str, why: str):
             parser.error(f"{option_string}: {why}; give {new}")
 
     return Refused
+
+
+def add_in_place(parser, what: str, help: str) -> None:
+    """``--in-place`` (update ``what``, e.g. "the bench file", itself; ``args.write``; ``help`` its words), and the
+    old ``--write`` of that meaning refused naming it: ``--write PATH`` writes a new file everywhere (docs/cli.md,
+    CHANGELOG.md)."""
+    parser.add_argument("--in-place", dest="write", action="store_true", help=help)
+    parser.add_argument("--write", nargs=0, action=refused_flag("--in-place", "--write takes a new file's path "
+                        f"(calibrate); {what} itself is updated with"), help=argparse.SUPPRESS)
 
 
 def command_unit(flag: str, value, loop: str) -> None:

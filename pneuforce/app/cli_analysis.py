@@ -11,6 +11,7 @@ from ..errors import InputError
 from ..jsonio import dumps
 from ..outputs import staged_folder, write_csv
 from .argtypes import (
+    add_in_place,
     choices,
     command_seconds,
     fractions,
@@ -150,10 +151,7 @@ def register(sub) -> None:
     fp = sub.add_parser("fit-margins", help="fit xi_n, sigma_R, K_p, K_i, tau_d to the paper's margins")
     fp.add_argument("bench")
     fp.add_argument("--include-bandwidth", action="store_true", help="also fit the 6.8 Hz bandwidth")
-    fp.add_argument("--in-place", dest="write", action="store_true",
-                    help="write the fitted values into the bench file itself (provenance 'fitted')")
-    fp.add_argument("--write", nargs=0, action=refused_flag("--in-place", "--write takes a new file's path "
-                    "(calibrate); the bench file itself is updated with"), help=argparse.SUPPRESS)
+    add_in_place(fp, "the bench file", "write the fitted values into the bench file itself (provenance 'fitted')")
     fp.add_argument("--json", action="store_true")
     fp.set_defaults(func=_cmd_fit)
     register_freqresp(sub)

@@ -3,10 +3,8 @@
 
 from __future__ import annotations
 
-import argparse
-
 from ..jsonio import dumps
-from .argtypes import refused_flag
+from .argtypes import add_in_place
 
 __all__ = ["register"]
 
@@ -28,9 +26,6 @@ def register(sub) -> None:
     cp.add_argument("design", help="a design file (DESIGN.toml, docs/design.md), or a bench")
     cp.add_argument("--no-nonlinear", action="store_true",
                     help="leave out the nonlinear plant's step (an overshoot requirement is then not checked)")
-    cp.add_argument("--in-place", dest="write", action="store_true",
-                    help="record the new verification in the design file itself")
-    cp.add_argument("--write", nargs=0, action=refused_flag("--in-place", "--write takes a new file's path "
-                    "(calibrate); the design file itself is updated with"), help=argparse.SUPPRESS)
+    add_in_place(cp, "the design file", "record the new verification in the design file itself")
     cp.add_argument("--json", action="store_true")
     cp.set_defaults(func=_cmd_check)

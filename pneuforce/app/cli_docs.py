@@ -57,7 +57,7 @@ def cli_markdown() -> str:
         lines += [f"## `pneuforce {name}`", "", _help_of(p, name), "", "```", " ".join(p.format_usage().split()),
                   "```", "", "| argument | meaning |", "|---|---|"]
         for a in p._actions:
-            if isinstance(a, argparse._HelpAction):
+            if isinstance(a, argparse._HelpAction) or a.help == argparse.SUPPRESS:  # an old spelling, refused
                 continue
             flag = ", ".join(a.option_strings) if a.option_strings else a.dest
             choices = f" (one of: {', '.join(map(str, a.choices))})" if a.choices else ""

@@ -471,7 +471,7 @@ def serve(bench_name: str, port: int = 5006, show: bool = True, announce_json: b
         import json
 
         print(json.dumps({"url": f"http://127.0.0.1:{port}/", "bench": page.state.bench.name}), flush=True)
-    stopped = _stop_on_sigterm(server.io_loop)
+    stopped = _SigtermStop(server.io_loop)
     try:
         server.io_loop.start()
     except RuntimeError:  # the loop stopped by Ctrl-C (Panel's handler)
@@ -507,10 +507,6 @@ class _SigtermStop:
 
         if self._previous is not None:
             signal.signal(signal.SIGTERM, self._previous)
-
-
-def _stop_on_sigterm(io_loop) -> _SigtermStop:
-    return _SigtermStop(io_loop)
 
 
 def _stop_executor(io_loop) -> None:

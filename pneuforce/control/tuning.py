@@ -238,13 +238,38 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
                 f"a pure P controller would have PM {pure_p_pm:.3g} deg)", binding)
         i = int(np.argmax(ok))  # smallest feasible T_i: strongest integral action
         return _met(_finish(loop, float(kp[i]), float(ki[i]), targets, resp if not confirm else None))
-    # bandwidth objective. The PI's phase -atan(1/(w T_i)) does not depend on K_p; where |L| falls
-    # monotonically, the gain crossover moves up with K_p, so the best K_p for a T_i puts the crossover
-    # at the highest frequency where the phase still leaves `pm` and |L| there still leaves `gm` at the
-    # phase crossover: a closed form on the grid, for all T_i at once. Feasibility need not be monotonic
-    # in K_p (the phase dips and recovers), which this handles; Ms, and any T_i where |L| is not
-    # monotonic, go through a grid scan with bisection instead.
-    others = tuple(LoopResponse.of(lp, omega) for lp in also)  # the other models the design must hold on
+    kp, t_i = _widest_bandwidth(resp, ti, gm, pm, ms, tuple(LoopResponse.of(lp, omega) for lp in also))
+    kp, ki = float(kp), float(kp / t_i)
+    if not confirm:
+        return _met(_finish(loop, kp, ki, targets, resp))
+    return _held(loop, also, kp, ki, targets, gm, pm, ms)
+
+
+def _held(loop: LoopModel, also, kp: float, ki: float, targets: dict, gm, pm, ms) -> TuningResult:
+    """The search's gains scaled to meet the targets exactly at the confirmed margins on ``loop`` and every loop of
+    ``also`` (:func:`hold_targets`), or ``TuningError`` naming the target missed and its model."""
+    try:
+        scale = hold_targets((loop, *also), kp, ki, gm=gm, pm=pm, ms=ms)
+    except TuningError:  # no scale meets them: the confirmed figures of the search's gains say which target misses
+        scale = 1.0
+    r = _met(_finish(loop, kp * scale, ki * scale, targets), strict=True)
+    for other in also:  # the same targets, no slack, on every other model the design must hold on
+        _met(_finish(other, r.K_p, r.K_i, targets), strict=True)
+    return r
+
+
+def _widest_bandwidth(resp: LoopResponse, ti, gm, pm, ms, others=()) -> tuple[float, float]:
+    """``(K_p, T_i)`` of the widest bandwidth on ``resp`` meeting the targets on the grid, on ``resp`` and every
+    response of ``others`` (the other models the design must hold on); ``TuningError`` when none does.
+
+    The PI's phase -atan(1/(w T_i)) does not depend on K_p; where |L| falls
+    monotonically, the gain crossover moves up with K_p, so the best K_p for a T_i puts the crossover
+    at the highest frequency where the phase still leaves `pm` and |L| there still leaves `gm` at the
+    phase crossover: a closed form on the grid, for all T_i at once. Feasibility need not be monotonic
+    in K_p (the phase dips and recovers), which this handles; Ms, and any T_i where |L| is not
+    monotonic, go through a grid scan with bisection instead.
+    """
+    n_ti = ti.size
     best = None if others else _closed_form(resp, ti, gm, pm, ms)
     if ms is not None and not others:  # Ms trades K_p against T_i: scan as well and keep the better design
         alt = _scan(resp, ti, np.logspace(-3, 3.5, 18), gm, pm, ms)
@@ -264,17 +289,7 @@ def tune_pi(loop: LoopModel, *, gm: float | None = 10.0, pm: float | None = 60.0
     if best2 is not None and best2[2] > best[2]:
         best = best2
     kp, t_i, _ = best
-    kp, ki = float(kp), float(kp / t_i)
-    if not confirm:
-        return _met(_finish(loop, kp, ki, targets, resp))
-    try:
-        scale = hold_targets((loop, *also), kp, ki, gm=gm, pm=pm, ms=ms)
-    except TuningError:  # no scale meets them: the confirmed figures of the search's gains say which target misses
-        scale = 1.0
-    r = _met(_finish(loop, kp * scale, ki * scale, targets), strict=True)
-    for other in also:  # the same targets, no slack, on every other model the design must hold on
-        _met(_finish(other, r.K_p, r.K_i, targets), strict=True)
-    return r
+    return kp, t_i
 
 
 def confirmed_margins(loop: LoopModel, K_p: float, K_i: float) -> dict:
